@@ -1,0 +1,100 @@
+//! Error types of the controller crate, one enum per concern, each variant carrying the data a
+//! user needs to act on it.
+
+use std::path::PathBuf;
+
+/// Errors of the camera model.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    /// The point lies on or behind the image plane (z ≤ 0 in the lens frame).
+    #[error("point at depth z = {z} m is behind the camera")]
+    BehindCamera {
+        /// Depth of the point in the lens frame (m).
+        z: f64,
+    },
+    /// An input coordinate was NaN or infinite.
+    #[error("non-finite {what}")]
+    NonFinite {
+        /// Which input it was.
+        what: &'static str,
+    },
+    /// The point is so far off-axis that the distortion polynomial has folded back: its pixel
+    /// would be wrong, so none is given.
+    #[error(
+        "point at normalised radius {radius:.3} is outside the lens model's valid field (max {max_radius:.3})"
+    )]
+    OutsideValidField {
+        /// Normalised radius `sqrt(x² + y²)` of the point.
+        radius: f64,
+        /// Largest radius the model accepts.
+        max_radius: f64,
+    },
+    /// Iterative undistortion did not converge (the pixel lies outside the region where the
+    /// distortion model is invertible).
+    #[error("undistortion of pixel ({u}, {v}) did not converge (residual {residual:e})")]
+    UndistortionDiverged {
+        /// Pixel column (px).
+        u: f64,
+        /// Pixel row (px).
+        v: f64,
+        /// Last residual in normalised image coordinates.
+        residual: f64,
+    },
+    /// The calibration itself is invalid.
+    #[error("invalid camera calibration: {0}")]
+    InvalidCalibration(String),
+}
+
+/// A rig file that could not be read, with the place in the file that is wrong.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}:{line}: {field}: {message}", path.display())]
+pub struct RigFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line of the offending entry (0 when the file could not be read at all).
+    pub line: usize,
+    /// Dotted path of the offending field (`left.K`), or `file` for I/O errors.
+    pub field: String,
+    /// What was expected.
+    pub message: String,
+}
+
+/// Errors of the kinematics and inverse kinematics.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KinematicsError {
+    /// An input was NaN or infinite.
+    #[error("non-finite {what}")]
+    NonFinite {
+        /// Which input it was.
+        what: &'static str,
+    },
+    /// The geometry is not physical.
+    #[error("invalid manipulator geometry: {0}")]
+    InvalidGeometry(String),
+    /// A linear solve inside the inverse kinematics failed.
+    #[error("singular Jacobian could not be inverted (σ_min = {sigma_min:e})")]
+    SingularJacobian {
+        /// Smallest singular value met.
+        sigma_min: f64,
+    },
+}
+
+/// Errors reported by a manipulator driver or a stereo frame source.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DriverError {
+    /// A command contained NaN or infinite values.
+    #[error("non-finite value in {what}")]
+    NonFinite {
+        /// Which command it was.
+        what: &'static str,
+    },
+    /// A position command outside the joint limits was refused.
+    #[error("command outside joint limits: {0}")]
+    OutOfLimits(String),
+    /// The source has no more frames (end of a recording, camera closed).
+    #[error("end of stream")]
+    EndOfStream,
+    /// The device or transport failed.
+    #[error("device error: {0}")]
+    Device(String),
+}

@@ -1,0 +1,84 @@
+//! The `ctwin` command line: argument parsing and the subcommands.
+
+mod args;
+mod json;
+mod kinematics_cmd;
+mod rig_cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Digital twin of continuum surgical manipulators under vision-based pose control.
+#[derive(Debug, Parser)]
+#[command(name = "ctwin", version, about, propagate_version = true)]
+pub struct Cli {
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `ctwin`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Forward kinematics of a configuration: every frame and the sampled centre line (JSON).
+    Fk(kinematics_cmd::FkArgs),
+    /// Inverse kinematics of a tip pose in the trocar frame (JSON).
+    Ik(kinematics_cmd::IkArgs),
+    /// Print a stereo rig (the default one, or a validated rig file) as TOML, or its
+    /// calibration messages (K, D, R, P) as JSON.
+    Rig(rig_cmd::RigArgs),
+}
+
+/// Parse the process arguments and run; bad arguments print one line and exit with 2.
+pub fn main_entry() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(e),
+    };
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn usage_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        _ => {
+            eprintln!("{}", one_line(&e.to_string()));
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// The first line of clap's message, joined with the next when it ends in a colon (clap lists
+/// missing arguments on the following lines).
+fn one_line(text: &str) -> String {
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+    let first = lines
+        .next()
+        .unwrap_or("error: invalid arguments")
+        .to_string();
+    match (first.ends_with(':'), lines.next()) {
+        (true, Some(next)) if !next.starts_with("Usage") => format!("{first} {next}"),
+        _ => first,
+    }
+}
+
+/// Run a parsed command line, printing to stdout; returns the process exit code.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Fk(args) => kinematics_cmd::fk(&args),
+        Command::Ik(args) => kinematics_cmd::ik(&args),
+        Command::Rig(args) => rig_cmd::rig(&args),
+    }
+}

@@ -1,0 +1,8 @@
+//! Scenario files, the closed-loop runner and the `ctwin` command-line tool.
+//!
+//! So far: the `fk`, `ik` and `rig` subcommands over the controller's kinematics and camera
+//! model. The runner, MCAP recorder and plots arrive with the closed loop.
+#![deny(missing_docs)]
+
+pub mod cli;
+pub mod units;

@@ -1,0 +1,63 @@
+# Shared set-up for scripts/demo and scripts/test (sourced, not run).
+#
+# The renderer draws with wgpu on Vulkan. On a machine without a GPU driver that is Mesa's
+# software rasteriser lavapipe (Debian/Ubuntu: libvulkan1 + mesa-vulkan-drivers). These
+# functions install it when it is missing and we may, and say what to install when we may not.
+
+ctwin_note() { printf 'ctwin: %s\n' "$*" >&2; }
+
+ctwin_require_cargo() {
+  if ! command -v cargo >/dev/null 2>&1; then
+    ctwin_note "cargo not found: install Rust 1.95 (https://rustup.rs) and try again."
+    exit 1
+  fi
+}
+
+# A Vulkan loader and at least one installable client driver (ICD) manifest.
+ctwin_have_vulkan_driver() {
+  ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' || return 1
+  [ -n "${VK_DRIVER_FILES:-}${VK_ICD_FILENAMES:-}" ] && return 0
+  local d
+  for d in /usr/share/vulkan/icd.d /etc/vulkan/icd.d /usr/local/share/vulkan/icd.d \
+           "${XDG_DATA_HOME:-${HOME:-/root}/.local/share}/vulkan/icd.d"; do
+    ls "$d"/*.json >/dev/null 2>&1 && return 0
+  done
+  return 1
+}
+
+ctwin_ensure_vulkan_driver() {
+  if ctwin_have_vulkan_driver; then
+    return 0
+  fi
+  if [ -n "${CTWIN_SKIP_VULKAN_SETUP:-}" ]; then
+    ctwin_note "no Vulkan driver found; CTWIN_SKIP_VULKAN_SETUP is set, so not installing one (rendering will fail)."
+    return 0
+  fi
+  local sudo=""
+  if [ "$(id -u)" -ne 0 ]; then
+    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+      sudo="sudo -n"
+    else
+      ctwin_note "no Vulkan driver found, and installing one needs root. Please run:"
+      ctwin_note "    sudo apt-get install libvulkan1 mesa-vulkan-drivers"
+      ctwin_note "(or install your GPU's Vulkan driver), then run this command again."
+      exit 1
+    fi
+  fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    ctwin_note "no Vulkan driver found and no apt-get here. Install the Vulkan loader and Mesa's"
+    ctwin_note "lavapipe driver with your package manager (Fedora: vulkan-loader mesa-vulkan-drivers;"
+    ctwin_note "Arch: vulkan-icd-loader vulkan-swrast), then run this command again."
+    exit 1
+  fi
+  ctwin_note "no Vulkan driver found: installing Mesa's software driver (libvulkan1 mesa-vulkan-drivers)..."
+  export DEBIAN_FRONTEND=noninteractive
+  $sudo apt-get update -qq >&2 || { ctwin_note "apt-get update failed"; exit 1; }
+  $sudo apt-get install -y -qq --no-install-recommends libvulkan1 mesa-vulkan-drivers >&2 \
+    || { ctwin_note "apt-get install libvulkan1 mesa-vulkan-drivers failed"; exit 1; }
+  if ! ctwin_have_vulkan_driver; then
+    ctwin_note "installed libvulkan1 and mesa-vulkan-drivers, but still no Vulkan driver is visible."
+    exit 1
+  fi
+  ctwin_note "Vulkan driver installed."
+}

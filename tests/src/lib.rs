@@ -1,0 +1,13 @@
+//! Headless end-to-end tests of ctwin; the tests live in `tests/tests/`. This library holds
+//! helpers they share.
+#![deny(missing_docs)]
+
+use std::path::PathBuf;
+
+/// The workspace root (the folder holding the top-level `Cargo.toml`).
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits inside the workspace")
+        .to_path_buf()
+}

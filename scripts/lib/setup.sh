@@ -52,9 +52,15 @@ ctwin_ensure_vulkan_driver() {
   fi
   ctwin_note "no Vulkan driver found: installing Mesa's software driver (libvulkan1 mesa-vulkan-drivers)..."
   export DEBIAN_FRONTEND=noninteractive
-  $sudo apt-get update -qq >&2 || { ctwin_note "apt-get update failed"; exit 1; }
-  $sudo apt-get install -y -qq --no-install-recommends libvulkan1 mesa-vulkan-drivers >&2 \
-    || { ctwin_note "apt-get install libvulkan1 mesa-vulkan-drivers failed"; exit 1; }
+  local log
+  log=$(mktemp -t ctwin-apt.XXXXXX)
+  if ! { $sudo apt-get update -qq && $sudo apt-get install -y -qq --no-install-recommends \
+           libvulkan1 mesa-vulkan-drivers; } >"$log" 2>&1; then
+    tail -n 20 "$log" >&2
+    ctwin_note "installing libvulkan1 mesa-vulkan-drivers failed (log above, in full at $log)"
+    exit 1
+  fi
+  rm -f "$log"
   if ! ctwin_have_vulkan_driver; then
     ctwin_note "installed libvulkan1 and mesa-vulkan-drivers, but still no Vulkan driver is visible."
     exit 1

@@ -1,1 +1,7 @@
-//! placeholder
+//! The Cosserat-rod simulator of the continuum manipulators: the twin's "real robot", with
+//! gravity, tip loads and the unmodelled effects (transmission gain, backlash, stem compliance,
+//! registration error) that make open-loop control inaccurate (DESIGN.md §4).
+//!
+//! Empty until the simulator issue. It implements the controller's driver traits and never
+//! depends on the renderer (DESIGN.md §1).
+#![deny(missing_docs)]

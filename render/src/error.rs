@@ -1,0 +1,25 @@
+/// Errors of the renderer.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No GPU adapter at all: not even a software one.
+    #[error(
+        "no GPU adapter found ({0}). Install a Vulkan driver: on Debian/Ubuntu without a GPU, \
+         Mesa's software driver: sudo apt-get install libvulkan1 mesa-vulkan-drivers \
+         (scripts/test and scripts/demo do this for you)"
+    )]
+    NoAdapter(String),
+    /// The adapter refused to open a device.
+    #[error("GPU adapter '{adapter}' refused to open a device: {message}")]
+    DeviceRefused {
+        /// Adapter name.
+        adapter: String,
+        /// Its reason.
+        message: String,
+    },
+    /// Waiting for the GPU failed or timed out.
+    #[error("GPU did not finish: {0}")]
+    Poll(String),
+    /// Mapping a read-back buffer failed.
+    #[error("reading back from the GPU failed: {0}")]
+    ReadBack(String),
+}

@@ -15,7 +15,11 @@ ctwin_require_cargo() {
 
 # A Vulkan loader and at least one installable client driver (ICD) manifest.
 ctwin_have_vulkan_driver() {
-  ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' || return 1
+  # Read the whole cache first: `ldconfig -p | grep -q` can fail under `pipefail` when grep
+  # exits early and ldconfig dies of SIGPIPE.
+  local cache
+  cache=$(ldconfig -p 2>/dev/null || true)
+  case "$cache" in *libvulkan.so.1*) ;; *) return 1 ;; esac
   [ -n "${VK_DRIVER_FILES:-}${VK_ICD_FILENAMES:-}" ] && return 0
   local d
   for d in /usr/share/vulkan/icd.d /etc/vulkan/icd.d /usr/local/share/vulkan/icd.d \

@@ -7,6 +7,19 @@ use std::ops::Mul;
 /// Read a value named `a_T_b` as "the pose of frame b in frame a": it maps coordinates of a
 /// point in `b` to coordinates in `a` (`a_p = a_R_b * b_p + a_p_b`), and composes as
 /// `a_T_c = a_T_b * b_T_c`. This is the one pose type shared by every ctwin crate.
+///
+/// ```
+/// use ctwin_controller::Pose;
+/// use nalgebra::{Point3, Vector3};
+///
+/// // The wrist marker 60 mm in front of the left lens, and the tip 12 mm along its axis.
+/// let ll_t_wm = Pose::from_translation(Vector3::new(0.0, 0.0, 0.060));
+/// let wm_t_tip = Pose::translation_z(0.012);
+/// let ll_t_tip = ll_t_wm * wm_t_tip;
+/// let ll_p_tip = ll_t_tip.transform_point(&Point3::origin());
+/// assert!((ll_p_tip.z - 0.072).abs() < 1e-15);
+/// assert!((ll_t_tip.inverse() * ll_t_tip).translation.norm() < 1e-15);
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
     /// Rotation `a_R_b`: columns are the axes of `b` expressed in `a`.

@@ -58,7 +58,10 @@ impl Intrinsics {
 /// Invariant (kornia's pinhole doc, with distortion): for a point `p` in the lens frame with
 /// `p.z > 0` inside the model's valid field, `unproject(project(p))` is parallel to `p`, and
 /// `project(z · unproject(px)) = px` for any `z > 0`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+///
+/// Serialisable for records; read calibrations through the validated rig file
+/// ([`parse_rig`](super::parse_rig)), never by deserialising this type.
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CameraModel {
     /// Image width (px).
     pub width: u32,

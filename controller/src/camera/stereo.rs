@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 ///
 /// The tracker reports marker poses in `{ll}` (paper §III.C); the right lens sees
 /// `rl_p = ll_T_rl⁻¹ · ll_p`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StereoRig {
     /// Left lens `{ll}`.
     pub left: CameraModel,

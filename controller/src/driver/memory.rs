@@ -29,11 +29,15 @@ impl InMemoryManipulator {
         })
     }
 
-    /// Let `dt` seconds pass: integrate the commanded rate, stopping at the limits.
+    /// Let `dt` seconds pass: integrate the commanded rate, stopping at the limits. Time never
+    /// runs backwards: a negative or non-finite `dt` does nothing.
     pub fn advance(&mut self, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
         let next = *self.position.as_vector() + self.velocity.0 * dt;
         self.position = self.limits.clamp(&Configuration::from_vector(next));
-        self.clock = Timestamp(self.clock.0 + (dt.max(0.0) * 1e9).round() as u64);
+        self.clock = Timestamp(self.clock.0 + (dt * 1e9).round() as u64);
     }
 }
 
@@ -153,6 +157,23 @@ mod tests {
             .unwrap();
         robot.advance(1.0);
         assert_eq!(robot.measured_js().unwrap().position.feed(), limits.feed[1]);
+        // Time does not run backwards.
+        let before = robot.measured_js().unwrap();
+        robot.advance(-1.0);
+        robot.advance(f64::NAN);
+        assert_eq!(robot.measured_js().unwrap(), before);
+    }
+
+    #[test]
+    fn timestamps_refuse_what_is_not_a_time() {
+        assert_eq!(
+            Timestamp::from_secs_f64(1.5),
+            Some(Timestamp(1_500_000_000))
+        );
+        assert_eq!(Timestamp::from_secs_f64(-1e-3), None);
+        assert_eq!(Timestamp::from_secs_f64(f64::NAN), None);
+        assert_eq!(Timestamp::from_secs_f64(1e30), None);
+        assert!((Timestamp(2_500_000_000).as_secs_f64() - 2.5).abs() < 1e-15);
     }
 
     #[test]

@@ -11,13 +11,10 @@ use serde::{Deserialize, Serialize};
 pub struct Timestamp(pub u64);
 
 impl Timestamp {
-    /// From seconds (negative and non-finite values clamp to 0).
-    pub fn from_secs_f64(secs: f64) -> Self {
-        if secs.is_finite() && secs > 0.0 {
-            Self((secs * 1e9).round() as u64)
-        } else {
-            Self(0)
-        }
+    /// From seconds; `None` for negative, non-finite or out-of-range values.
+    pub fn from_secs_f64(secs: f64) -> Option<Self> {
+        let ns = (secs * 1e9).round();
+        (secs.is_finite() && secs >= 0.0 && ns < u64::MAX as f64).then_some(Self(ns as u64))
     }
 
     /// In seconds.

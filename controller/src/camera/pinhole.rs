@@ -262,30 +262,24 @@ mod tests {
 
     #[test]
     fn invalid_calibrations_are_refused() {
-        let k = Intrinsics {
-            fx: -1.0,
-            fy: 1.0,
-            cx: 0.0,
-            cy: 0.0,
-            skew: 0.0,
-        };
-        assert!(CameraModel::new(10, 10, k, Distortion::none()).is_err());
-        let k = Intrinsics {
-            fx: 1.0,
-            fy: 1.0,
-            cx: f64::NAN,
-            cy: 0.0,
-            skew: 0.0,
-        };
-        assert!(CameraModel::new(10, 10, k, Distortion::none()).is_err());
-        let k = Intrinsics {
+        let good = Intrinsics {
             fx: 1.0,
             fy: 1.0,
             cx: 0.0,
             cy: 0.0,
             skew: 0.0,
         };
-        assert!(CameraModel::new(0, 10, k, Distortion::none()).is_err());
+        let refused = |width, k| CameraModel::new(width, 10, k, Distortion::none()).is_err();
+        assert!(!refused(10, good));
+        assert!(refused(10, Intrinsics { fx: -1.0, ..good }));
+        assert!(refused(
+            10,
+            Intrinsics {
+                cx: f64::NAN,
+                ..good
+            }
+        ));
+        assert!(refused(0, good));
         assert!(
             Intrinsics::from_k_row_major([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0]).is_err()
         );

@@ -2,6 +2,11 @@
 //! gravity, tip loads and the unmodelled effects (transmission gain, backlash, stem compliance,
 //! registration error) that make open-loop control inaccurate (DESIGN.md §4).
 //!
-//! Empty until the simulator issue. It implements the controller's driver traits and never
-//! depends on the renderer (DESIGN.md §1).
+//! It implements the controller's driver traits and never depends on the renderer
+//! (DESIGN.md §1).
 #![deny(missing_docs)]
+
+mod error;
+pub mod rod;
+
+pub use error::SimError;

@@ -1,0 +1,15 @@
+//! Statics of Cosserat and Kirchhoff rods, and of chains of rods and rigid bodies, by
+//! shooting (Rucker & Webster 2011; Till & Rucker's formulation with its globals removed).
+
+mod chain;
+pub mod dual;
+mod material;
+pub mod ode;
+mod shooting;
+
+pub use chain::{Chain, CurvaturePiece, Element, PointLoad, RigidBody, Rod, Wrench};
+pub use material::{ConstitutiveModel, Stiffness};
+pub use shooting::{Solution, SolverOptions, WarmStart, solve};
+
+#[cfg(test)]
+mod validation;

@@ -1,0 +1,569 @@
+//! Static equilibrium of a [`Chain`] by shooting: guess the base wrench `[n(0), m(0)]`,
+//! integrate out to the free end, and drive the end-wrench mismatch to zero with Newton's
+//! method.
+//!
+//! The Jacobian comes from the variational equations, carried by integrating the same RK4
+//! map in [`Dual6`] numbers: exact for the discretised residual, so Newton converges
+//! quadratically. A warm start reuses the previous solution and its Jacobian (chord steps,
+//! plain `f64` integrations) until they stop contracting fast. When a cold Newton fails, the
+//! loads are applied in increments (continuation) before an error is returned.
+
+use super::chain::{Chain, Element};
+use super::dual::{Dual6, Real};
+use super::material::ConstitutiveModel;
+use super::ode::{self, Coefficients};
+use crate::SimError;
+use ctwin_controller::Pose;
+use nalgebra::{Matrix3, Matrix6, Rotation3, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// How finely to integrate and when to stop.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverOptions {
+    /// Longest RK4 step (m).
+    pub max_step: f64,
+    /// Largest intrinsic turning per step, `|u*| h` (rad).
+    pub max_turn: f64,
+    /// Newton iterations before giving up (per continuation stage).
+    pub max_iterations: usize,
+    /// Convergence: end-wrench mismatch relative to the problem's force and moment scales.
+    pub tolerance: f64,
+}
+
+impl Default for SolverOptions {
+    /// 1 mm steps, at most 0.02 rad of intrinsic turning per step, 30 iterations, 1e-11.
+    fn default() -> Self {
+        Self {
+            max_step: 1e-3,
+            max_turn: 0.02,
+            max_iterations: 30,
+            tolerance: 1e-11,
+        }
+    }
+}
+
+/// The solved shape.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Solution {
+    /// Internal force at the base, `n(0)`: the force the chain exerts on its clamp (N, world).
+    pub base_force: Vector3<f64>,
+    /// Internal moment at the base, `m(0)`, about the base point (N m, world).
+    pub base_moment: Vector3<f64>,
+    /// Newton (and chord) iterations used.
+    pub iterations: usize,
+    /// Integrations in dual numbers (each one a residual with its Jacobian, ~7× the cost of
+    /// a plain integration); a good warm start needs none.
+    pub jacobian_evaluations: usize,
+    /// Final end-wrench mismatch, scaled (dimensionless; see [`SolverOptions::tolerance`]).
+    pub residual: f64,
+    /// World pose of the distal end of every element.
+    pub element_ends: Vec<Pose>,
+    /// World poses along every element: each RK4 node of a rod, both ends of a rigid body.
+    pub samples: Vec<Vec<Pose>>,
+    /// Arc length within its element of every sample (m; 0 and the offset length for a rigid
+    /// body).
+    pub sample_arc_lengths: Vec<Vec<f64>>,
+}
+
+impl Solution {
+    /// Pose of the free end.
+    pub fn tip(&self) -> Pose {
+        *self
+            .element_ends
+            .last()
+            .expect("a chain has at least one element")
+    }
+}
+
+/// What a warm start keeps between solves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WarmStart {
+    x: Vector6<f64>,
+    jacobian_inverse: Option<Matrix6<f64>>,
+}
+
+enum Step {
+    Rod {
+        coefficients: Coefficients,
+        h: f64,
+        steps: usize,
+    },
+    PointLoad {
+        force: Vector3<f64>,
+        moment: Vector3<f64>,
+    },
+    Rigid {
+        offset: Pose,
+        weight: Vector3<f64>,
+        centre_of_mass: Vector3<f64>,
+    },
+    EndOfElement,
+}
+
+/// The chain cut into constant-coefficient pieces, each with its step count.
+struct Plan {
+    steps: Vec<Step>,
+    base: Pose,
+    tip: Vector6<f64>,
+    force_scale: f64,
+    moment_scale: f64,
+}
+
+fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
+    let mut steps = Vec::new();
+    let mut max_ei: f64 = 0.0;
+    for element in &chain.elements {
+        match element {
+            Element::Rod(rod) => {
+                let k = &rod.stiffness;
+                max_ei = max_ei.max(k.bending[0]).max(k.bending[1]);
+                let inv_kbt = [1.0 / k.bending[0], 1.0 / k.bending[1], 1.0 / k.torsion];
+                let inv_kse = match rod.model {
+                    ConstitutiveModel::Kirchhoff => [0.0; 3],
+                    ConstitutiveModel::Cosserat => [1.0 / k.shear, 1.0 / k.shear, 1.0 / k.axial],
+                };
+                let f = chain.gravity * rod.mass_per_length;
+                // Breakpoints: curvature piece ends and point loads.
+                let mut cuts: Vec<f64> = rod
+                    .curvature
+                    .iter()
+                    .map(|c| c.until.min(rod.length))
+                    .collect();
+                cuts.extend(rod.point_loads.iter().map(|l| l.s));
+                cuts.push(rod.length);
+                cuts.sort_by(f64::total_cmp);
+                cuts.dedup_by(|a, b| (*a - *b).abs() <= 1e-15 * rod.length);
+                let mut start = 0.0;
+                for &end in &cuts {
+                    let len = end - start;
+                    if len > 1e-15 * rod.length {
+                        let mid = 0.5 * (start + end);
+                        let u = rod
+                            .curvature
+                            .iter()
+                            .find(|c| mid < c.until)
+                            .map(|c| c.u)
+                            .unwrap_or_else(Vector3::zeros);
+                        let turn_limited = options.max_turn / u.norm().max(1e-300);
+                        let h_max = options.max_step.min(turn_limited);
+                        let count = ((len / h_max).ceil() as usize).max(1);
+                        steps.push(Step::Rod {
+                            coefficients: Coefficients {
+                                inv_kbt,
+                                inv_kse,
+                                u_star: [u.x, u.y, u.z],
+                                f: [f.x, f.y, f.z],
+                            },
+                            h: len / count as f64,
+                            steps: count,
+                        });
+                    }
+                    for load in rod
+                        .point_loads
+                        .iter()
+                        .filter(|l| (l.s - end).abs() <= 1e-15 * rod.length)
+                    {
+                        steps.push(Step::PointLoad {
+                            force: load.wrench.force,
+                            moment: load.wrench.moment,
+                        });
+                    }
+                    start = end;
+                }
+            }
+            Element::Rigid(body) => steps.push(Step::Rigid {
+                offset: body.offset,
+                weight: chain.gravity * body.mass,
+                centre_of_mass: body.centre_of_mass,
+            }),
+        }
+        steps.push(Step::EndOfElement);
+    }
+    let reach = chain.reach().max(1e-6);
+    let force_scale = chain
+        .total_force()
+        .norm()
+        .max(chain.tip_load.moment.norm() / reach)
+        .max(max_ei / (reach * reach));
+    let t = &chain.tip_load;
+    Plan {
+        steps,
+        base: chain.base,
+        tip: Vector6::new(
+            t.force.x, t.force.y, t.force.z, t.moment.x, t.moment.y, t.moment.z,
+        ),
+        force_scale,
+        moment_scale: force_scale * reach,
+    }
+}
+
+/// Collects poses while integrating the final solution.
+struct Recorder {
+    element_ends: Vec<Pose>,
+    samples: Vec<Vec<Pose>>,
+    arc_lengths: Vec<Vec<f64>>,
+    current: Vec<Pose>,
+    current_s: Vec<f64>,
+}
+
+impl Recorder {
+    fn new(base: Pose) -> Self {
+        Self {
+            element_ends: Vec::new(),
+            samples: Vec::new(),
+            arc_lengths: Vec::new(),
+            current: vec![base],
+            current_s: vec![0.0],
+        }
+    }
+
+    fn push(&mut self, pose: Pose, ds: f64) {
+        let s = self.current_s.last().copied().unwrap_or(0.0) + ds;
+        self.current.push(pose);
+        self.current_s.push(s);
+    }
+}
+
+fn pose_of(y: &[f64; 18]) -> Pose {
+    let r = Matrix3::from_row_slice(&y[ode::R..ode::R + 9]);
+    Pose::new(
+        Rotation3::from_matrix_unchecked(r),
+        Vector3::new(y[ode::P], y[ode::P + 1], y[ode::P + 2]),
+    )
+}
+
+/// Integrate from the base with base wrench `x` and loads scaled by `load_scale`; return the
+/// end-wrench mismatch (scaled), or `None` if the state stopped being finite.
+fn integrate<T: Real>(
+    plan: &Plan,
+    x: [T; 6],
+    load_scale: f64,
+    mut record: Option<&mut Recorder>,
+) -> Option<[T; 6]> {
+    let mut y = [T::constant(0.0); 18];
+    let b = &plan.base;
+    let rb = b.rotation.matrix();
+    for i in 0..3 {
+        y[ode::P + i] = T::constant(b.translation[i]);
+        for j in 0..3 {
+            y[ode::R + 3 * i + j] = T::constant(rb[(i, j)]);
+        }
+        // x is dimensionless: the base wrench in units of the problem's force and moment scales.
+        y[ode::N + i] = x[i].scale(plan.force_scale);
+        y[ode::M + i] = x[3 + i].scale(plan.moment_scale);
+    }
+    for step in &plan.steps {
+        match step {
+            Step::Rod {
+                coefficients,
+                h,
+                steps,
+            } => {
+                let mut c = *coefficients;
+                c.f = c.f.map(|v| v * load_scale);
+                for _ in 0..*steps {
+                    y = ode::rk4_step(&y, *h, &c);
+                    if let Some(rec) = record.as_deref_mut() {
+                        rec.push(pose_of(&y.map(|v| v.value())), *h);
+                    }
+                }
+            }
+            Step::PointLoad { force, moment } => {
+                for i in 0..3 {
+                    y[ode::N + i] = y[ode::N + i] - T::constant(force[i] * load_scale);
+                    y[ode::M + i] = y[ode::M + i] - T::constant(moment[i] * load_scale);
+                }
+            }
+            Step::Rigid {
+                offset,
+                weight,
+                centre_of_mass,
+            } => {
+                let r = |i: usize, j: usize| y[ode::R + 3 * i + j];
+                let rotate = |v: &Vector3<f64>| {
+                    [0, 1, 2].map(|i| r(i, 0).scale(v.x) + r(i, 1).scale(v.y) + r(i, 2).scale(v.z))
+                };
+                let arm_b = rotate(&offset.translation); // p_B − p_A
+                let arm_c = rotate(centre_of_mass); // p_C − p_A
+                let w = weight * load_scale;
+                let ro = offset.rotation.matrix();
+                let mut next = y;
+                for i in 0..3 {
+                    next[ode::P + i] = y[ode::P + i] + arm_b[i];
+                    for j in 0..3 {
+                        next[ode::R + 3 * i + j] = r(i, 0).scale(ro[(0, j)])
+                            + r(i, 1).scale(ro[(1, j)])
+                            + r(i, 2).scale(ro[(2, j)]);
+                    }
+                    next[ode::N + i] = y[ode::N + i] - T::constant(w[i]);
+                }
+                // m_B = m_A − (p_B − p_A) × n_B − (p_C − p_A) × W.
+                let nb = [next[ode::N], next[ode::N + 1], next[ode::N + 2]];
+                let cross_b = [
+                    arm_b[1] * nb[2] - arm_b[2] * nb[1],
+                    arm_b[2] * nb[0] - arm_b[0] * nb[2],
+                    arm_b[0] * nb[1] - arm_b[1] * nb[0],
+                ];
+                let cross_c = [
+                    arm_c[1].scale(w[2]) - arm_c[2].scale(w[1]),
+                    arm_c[2].scale(w[0]) - arm_c[0].scale(w[2]),
+                    arm_c[0].scale(w[1]) - arm_c[1].scale(w[0]),
+                ];
+                for i in 0..3 {
+                    next[ode::M + i] = y[ode::M + i] - cross_b[i] - cross_c[i];
+                }
+                y = next;
+                if let Some(rec) = record.as_deref_mut() {
+                    rec.push(pose_of(&y.map(|v| v.value())), offset.translation.norm());
+                }
+            }
+            Step::EndOfElement => {
+                if let Some(rec) = record.as_deref_mut() {
+                    let end = pose_of(&y.map(|v| v.value()));
+                    rec.element_ends.push(end);
+                    let done = std::mem::replace(&mut rec.current, vec![end]);
+                    rec.samples.push(done);
+                    let done_s = std::mem::replace(&mut rec.current_s, vec![0.0]);
+                    rec.arc_lengths.push(done_s);
+                }
+            }
+        }
+        if !y.iter().all(|v| v.value().is_finite()) {
+            return None;
+        }
+    }
+    let mut r = [T::constant(0.0); 6];
+    for i in 0..3 {
+        r[i] =
+            (y[ode::N + i] - T::constant(plan.tip[i] * load_scale)).scale(1.0 / plan.force_scale);
+        r[3 + i] = (y[ode::M + i] - T::constant(plan.tip[3 + i] * load_scale))
+            .scale(1.0 / plan.moment_scale);
+    }
+    Some(r)
+}
+
+fn residual(plan: &Plan, x: &Vector6<f64>, load_scale: f64) -> Option<Vector6<f64>> {
+    integrate::<f64>(plan, (*x).into(), load_scale, None).map(Vector6::from)
+}
+
+fn residual_and_jacobian(
+    plan: &Plan,
+    x: &Vector6<f64>,
+    load_scale: f64,
+) -> Option<(Vector6<f64>, Matrix6<f64>)> {
+    let seeded: [Dual6; 6] = std::array::from_fn(|k| Dual6::variable(x[k], k));
+    let r = integrate(plan, seeded, load_scale, None)?;
+    let mut j = Matrix6::zeros();
+    let mut value = Vector6::zeros();
+    for i in 0..6 {
+        value[i] = r[i].v;
+        for k in 0..6 {
+            j[(i, k)] = r[i].d[k];
+        }
+    }
+    Some((value, j))
+}
+
+/// Full Newton with backtracking from `x`; returns the converged x, the inverse Jacobian at the
+/// last full evaluation, and the iterations used, or the last residual norm on failure.
+/// Work done by a solve.
+#[derive(Default)]
+struct Counters {
+    iterations: usize,
+    jacobians: usize,
+}
+
+fn newton(
+    plan: &Plan,
+    mut x: Vector6<f64>,
+    load_scale: f64,
+    options: &SolverOptions,
+    counters: &mut Counters,
+) -> Result<(Vector6<f64>, Option<Matrix6<f64>>), f64> {
+    let mut last_norm = f64::INFINITY;
+    let mut inverse = None;
+    for _ in 0..options.max_iterations {
+        counters.jacobians += 1;
+        let Some((r, j)) = residual_and_jacobian(plan, &x, load_scale) else {
+            return Err(last_norm);
+        };
+        let norm = r.amax();
+        last_norm = norm;
+        if norm <= options.tolerance {
+            return Ok((x, inverse));
+        }
+        counters.iterations += 1;
+        let Some(j_inv) = j.try_inverse() else {
+            return Err(norm);
+        };
+        inverse = Some(j_inv);
+        let dx = -(j_inv * r);
+        let mut alpha = 1.0;
+        let mut accepted = false;
+        for _ in 0..12 {
+            let trial = x + dx * alpha;
+            if let Some(rt) = residual(plan, &trial, load_scale)
+                && rt.amax() < norm
+            {
+                x = trial;
+                accepted = true;
+                break;
+            }
+            alpha *= 0.5;
+        }
+        if !accepted {
+            return Err(norm);
+        }
+    }
+    match residual(plan, &x, load_scale) {
+        Some(r) if r.amax() <= options.tolerance => Ok((x, inverse)),
+        Some(r) => Err(r.amax()),
+        None => Err(last_norm),
+    }
+}
+
+/// Equilibrium of the chain at the unloaded shape: a cheap first guess of the base wrench.
+fn unloaded_guess(chain: &Chain, plan: &Plan) -> Vector6<f64> {
+    let mut rec = Recorder::new(plan.base);
+    let _ = integrate::<f64>(plan, [0.0; 6], 0.0, Some(&mut rec));
+    let origin = plan.base.translation;
+    let mut moment = chain.tip_load.moment;
+    if let Some(end) = rec.element_ends.last() {
+        moment += (end.translation - origin).cross(&chain.tip_load.force);
+    }
+    for (element, samples) in chain.elements.iter().zip(&rec.samples) {
+        match element {
+            Element::Rod(rod) => {
+                let w = chain.gravity
+                    * (rod.mass_per_length * rod.length / samples.len().max(1) as f64);
+                for p in samples {
+                    moment += (p.translation - origin).cross(&w);
+                }
+                for load in &rod.point_loads {
+                    let k = ((load.s / rod.length) * (samples.len() - 1) as f64).round() as usize;
+                    moment += (samples[k].translation - origin).cross(&load.wrench.force)
+                        + load.wrench.moment;
+                }
+            }
+            Element::Rigid(body) => {
+                let at = samples[0].transform_point(&nalgebra::Point3::from(body.centre_of_mass));
+                moment += (at.coords - origin).cross(&(chain.gravity * body.mass));
+            }
+        }
+    }
+    let f = chain.total_force();
+    Vector6::new(
+        f.x / plan.force_scale,
+        f.y / plan.force_scale,
+        f.z / plan.force_scale,
+        moment.x / plan.moment_scale,
+        moment.y / plan.moment_scale,
+        moment.z / plan.moment_scale,
+    )
+}
+
+/// Solve the chain's static equilibrium; `warm` (from the previous solve of a nearby problem)
+/// speeds it up. Returns the solution and the warm start for the next solve.
+pub fn solve(
+    chain: &Chain,
+    options: &SolverOptions,
+    warm: Option<&WarmStart>,
+) -> Result<(Solution, WarmStart), SimError> {
+    chain.validate()?;
+    if !(options.max_step > 0.0 && options.max_turn > 0.0 && options.tolerance > 0.0) {
+        return Err(SimError::InvalidInput(
+            "solver step, turn and tolerance must be positive".into(),
+        ));
+    }
+    let plan = plan(chain, options);
+    let mut counters = Counters::default();
+    let mut found: Option<(Vector6<f64>, Option<Matrix6<f64>>)> = None;
+    // Warm start: chord steps with the previous inverse Jacobian while they contract fast.
+    if let Some(w) = warm {
+        let (mut x, j_inv) = (w.x, w.jacobian_inverse);
+        if let (Some(j_inv), Some(mut r)) = (j_inv, residual(&plan, &w.x, 1.0)) {
+            for _ in 0..6 {
+                if r.amax() <= options.tolerance {
+                    found = Some((x, Some(j_inv)));
+                    break;
+                }
+                let trial = x - j_inv * r;
+                counters.iterations += 1;
+                match residual(&plan, &trial, 1.0) {
+                    Some(rt) if rt.amax() < 0.25 * r.amax() => {
+                        x = trial;
+                        r = rt;
+                    }
+                    _ => break,
+                }
+            }
+            if found.is_none() && r.amax() <= options.tolerance {
+                found = Some((x, Some(j_inv)));
+            }
+        }
+        if found.is_none() {
+            found = newton(&plan, x, 1.0, options, &mut counters).ok();
+        }
+    }
+    let mut last = f64::NAN;
+    if found.is_none() {
+        let guess = unloaded_guess(chain, &plan);
+        match newton(&plan, guess, 1.0, options, &mut counters) {
+            Ok(v) => found = Some(v),
+            Err(norm) => {
+                last = norm;
+                // Continuation: apply the loads in increments.
+                let stages = 16;
+                let mut x = Vector6::zeros();
+                let mut ok = true;
+                for k in 1..=stages {
+                    match newton(&plan, x, k as f64 / stages as f64, options, &mut counters) {
+                        Ok((xk, j)) => {
+                            x = xk;
+                            if k == stages {
+                                found = Some((xk, j));
+                            }
+                        }
+                        Err(norm) => {
+                            last = norm;
+                            ok = false;
+                            break;
+                        }
+                    }
+                }
+                if !ok {
+                    found = None;
+                }
+            }
+        }
+    }
+    let Some((x, jacobian_inverse)) = found else {
+        return Err(SimError::NotConverged {
+            iterations: counters.iterations,
+            residual: last,
+        });
+    };
+    let mut rec = Recorder::new(plan.base);
+    let r =
+        integrate::<f64>(&plan, x.into(), 1.0, Some(&mut rec)).ok_or(SimError::NotConverged {
+            iterations: counters.iterations,
+            residual: f64::INFINITY,
+        })?;
+    let solution = Solution {
+        base_force: Vector3::new(x[0], x[1], x[2]) * plan.force_scale,
+        base_moment: Vector3::new(x[3], x[4], x[5]) * plan.moment_scale,
+        iterations: counters.iterations,
+        jacobian_evaluations: counters.jacobians,
+        residual: Vector6::from(r).amax(),
+        element_ends: rec.element_ends,
+        samples: rec.samples,
+        sample_arc_lengths: rec.arc_lengths,
+    };
+    Ok((
+        solution,
+        WarmStart {
+            x,
+            jacobian_inverse,
+        },
+    ))
+}

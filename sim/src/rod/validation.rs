@@ -1,0 +1,329 @@
+//! Validation of the rod solver against independent solutions.
+//!
+//! - Small deflection: a cantilever with a tip force `F` perpendicular to it deflects by
+//!   `F L³ / (3 EI)` to first order; the nonlinear correction is O((F L²/EI)²).
+//! - Large deflection: the planar elastica `EI θ'' = −F cos θ` (θ the tangent angle from the
+//!   clamp axis, force along the deflection direction), solved here by scalar shooting on
+//!   `θ'(0)` with bisection and a fine midpoint integration, i.e. by another method than the
+//!   6-unknown Newton shooting under test.
+//! - Preshaped arc: with `u* = (0, κ, 0)` and no load, `p(s) = ((1 − cos κs)/κ, 0, sin κs/κ)`.
+//! - Global equilibrium: the base wrench balances every external load taken about the base,
+//!   with the distributed weight integrated over the solved centre line.
+//! - Cosserat vs Kirchhoff: the extra compliance is `K_se⁻¹`, so the shape difference scales
+//!   with 1/(GA, EA).
+
+use super::*;
+use crate::SimError;
+use ctwin_controller::Pose;
+use nalgebra::Vector3;
+
+fn nitinol(radius: f64) -> Stiffness {
+    Stiffness::solid_circle(radius, 60e9, 0.3).unwrap()
+}
+
+fn cantilever(rod: Rod, tip_force: Vector3<f64>) -> Chain {
+    Chain {
+        base: Pose::identity(),
+        elements: vec![Element::Rod(rod)],
+        gravity: Vector3::zeros(),
+        tip_load: Wrench {
+            force: tip_force,
+            moment: Vector3::zeros(),
+        },
+    }
+}
+
+#[test]
+fn small_deflection_cantilever_matches_beam_theory() {
+    let (l, r) = (0.05, 0.5e-3);
+    let k = nitinol(r);
+    let f = 1e-3;
+    let chain = cantilever(
+        Rod::straight(l, ConstitutiveModel::Kirchhoff, k),
+        Vector3::new(f, 0.0, 0.0),
+    );
+    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
+    let beam = f * l.powi(3) / (3.0 * k.bending[0]);
+    let x = s.tip().translation.x;
+    assert!(((x - beam) / beam).abs() < 1e-5, "{x} vs {beam}");
+    // Reaction: the rod pulls its clamp along +x and twists it about −y·… : m(0) = p_L × F.
+    assert!((s.base_force - Vector3::new(f, 0.0, 0.0)).norm() < 1e-10);
+    assert!((s.base_moment.y - f * s.tip().translation.z).abs() < 1e-12);
+}
+
+/// Planar elastica by scalar shooting: returns the tip (x, z) for a cantilever of length `l`,
+/// bending stiffness `ei`, with tip force `f` along +x.
+fn elastica_tip(l: f64, ei: f64, f: f64) -> (f64, f64) {
+    let steps = 200_000;
+    let h = l / steps as f64;
+    // θ' = ω, ω' = −(f/ei) cos θ; x' = sin θ, z' = cos θ; shoot ω(0) so that ω(l) = 0.
+    let run = |omega0: f64| {
+        let (mut th, mut om, mut x, mut z) = (0.0f64, omega0, 0.0f64, 0.0f64);
+        for _ in 0..steps {
+            // Explicit midpoint rule.
+            let thm = th + 0.5 * h * om;
+            let omm = om - 0.5 * h * f / ei * th.cos();
+            x += h * thm.sin();
+            z += h * thm.cos();
+            th += h * omm;
+            om -= h * f / ei * thm.cos();
+        }
+        (om, x, z)
+    };
+    let (mut lo, mut hi) = (0.0, f * l / ei * 1.0001);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if run(mid).0 > 0.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let (_, x, z) = run(0.5 * (lo + hi));
+    (x, z)
+}
+
+#[test]
+fn large_deflection_cantilever_matches_the_elastica() {
+    let (l, r) = (0.05, 0.5e-3);
+    let k = nitinol(r);
+    // F L² / EI = 3: the tip turns by about 60°.
+    let f = 3.0 * k.bending[0] / (l * l);
+    let chain = cantilever(
+        Rod::straight(l, ConstitutiveModel::Kirchhoff, k),
+        Vector3::new(f, 0.0, 0.0),
+    );
+    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
+    let (x, z) = elastica_tip(l, k.bending[0], f);
+    let tip = s.tip().translation;
+    assert!(x > 0.3 * l, "deflection is large: {x}");
+    let err = ((tip.x - x).powi(2) + (tip.z - z).powi(2)).sqrt();
+    assert!(
+        err <= 1e-6 * l,
+        "tip error {err:e} m (ours {tip:?}, elastica ({x}, {z}))"
+    );
+}
+
+#[test]
+fn preshaped_arc_without_load_is_the_exact_arc_with_fourth_order_convergence() {
+    let (l, kappa) = (0.04, 2.0 / 0.04); // 2 rad over 40 mm.
+    let rod = Rod::arc(
+        l,
+        ConstitutiveModel::Kirchhoff,
+        nitinol(0.5e-3),
+        Vector3::new(0.0, kappa, 0.0),
+    );
+    let chain = cantilever(rod, Vector3::zeros());
+    let exact = Vector3::new(
+        (1.0 - (kappa * l).cos()) / kappa,
+        0.0,
+        (kappa * l).sin() / kappa,
+    );
+    let error_with = |max_step: f64| {
+        let options = SolverOptions {
+            max_step,
+            max_turn: 10.0,
+            ..SolverOptions::default()
+        };
+        let (s, _) = solve(&chain, &options, None).unwrap();
+        (s.tip().translation - exact).norm()
+    };
+    // Default options meet the 1e-6·L.
+    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
+    assert!((s.tip().translation - exact).norm() <= 1e-6 * l);
+    let errors: Vec<f64> = [4e-3, 2e-3, 1e-3].iter().map(|&h| error_with(h)).collect();
+    let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    eprintln!("arc tip errors {errors:?}, observed orders {orders:.2?}");
+    for p in orders {
+        assert!((p - 4.0).abs() < 0.3, "observed order {p}");
+    }
+}
+
+#[test]
+fn every_solved_shape_is_in_global_equilibrium() {
+    let l = 0.06;
+    let mut rod = Rod::arc(
+        l,
+        ConstitutiveModel::Cosserat,
+        nitinol(0.6e-3),
+        Vector3::new(5.0, 20.0, 3.0),
+    );
+    rod.curvature.push(CurvaturePiece {
+        until: l,
+        u: Vector3::new(0.0, -10.0, 0.0),
+    });
+    rod.curvature[0].until = 0.03;
+    rod.mass_per_length = 6450.0 * std::f64::consts::PI * 0.6e-3f64.powi(2);
+    rod.point_loads.push(PointLoad {
+        s: 0.02,
+        wrench: Wrench {
+            force: Vector3::new(0.05, -0.02, 0.01),
+            moment: Vector3::new(0.0, 1e-3, -2e-4),
+        },
+    });
+    let gravity = Vector3::new(0.0, -9.81, -2.0);
+    let chain = Chain {
+        base: Pose::from_rpy(0.2, -0.4, 1.0, Vector3::new(0.01, 0.0, -0.02)),
+        elements: vec![
+            Element::Rod(rod.clone()),
+            Element::Rigid(RigidBody {
+                offset: Pose::from_rpy(0.1, 0.2, 0.0, Vector3::new(0.0, 0.002, 0.01)),
+                mass: 0.004,
+                centre_of_mass: Vector3::new(0.0, 0.001, 0.005),
+            }),
+        ],
+        gravity,
+        tip_load: Wrench {
+            force: Vector3::new(-0.3, 0.1, 0.2),
+            moment: Vector3::new(2e-3, 0.0, 1e-3),
+        },
+    };
+    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
+    let o = chain.base.translation;
+    let tip = s.tip().translation;
+    let mut force = chain.tip_load.force;
+    let mut moment = chain.tip_load.moment + (tip - o).cross(&chain.tip_load.force);
+    // Distributed weight, trapezoid rule over the RK4 nodes.
+    let samples = &s.samples[0];
+    let arc = &s.sample_arc_lengths[0];
+    assert!((arc.last().unwrap() - l).abs() < 1e-15);
+    let w = gravity * rod.mass_per_length;
+    for i in 1..samples.len() {
+        let ds = arc[i] - arc[i - 1];
+        for p in [&samples[i - 1], &samples[i]] {
+            force += w * (0.5 * ds);
+            moment += (p.translation - o).cross(&(w * (0.5 * ds)));
+        }
+    }
+    // The point load sits on the node at s = 20 mm.
+    let node = arc
+        .iter()
+        .position(|s| (s - 0.02).abs() < 1e-12)
+        .expect("a node at the point load");
+    let at = samples[node].translation;
+    force += rod.point_loads[0].wrench.force;
+    moment += (at - o).cross(&rod.point_loads[0].wrench.force) + rod.point_loads[0].wrench.moment;
+    // The rigid body's weight at its centre of mass.
+    let end = s.element_ends[0];
+    let body_weight = gravity * 0.004;
+    let com = end.transform_point(&nalgebra::Point3::new(0.0, 0.001, 0.005));
+    force += body_weight;
+    moment += (com.coords - o).cross(&body_weight);
+    assert!(
+        (s.base_force - force).norm() <= 1e-9,
+        "{:e}",
+        (s.base_force - force).norm()
+    );
+    assert!(
+        (s.base_moment - moment).norm() <= 1e-9,
+        "{:e}",
+        (s.base_moment - moment).norm()
+    );
+}
+
+#[test]
+fn cosserat_differs_from_kirchhoff_in_proportion_to_the_compliance() {
+    let l = 0.05;
+    let k = nitinol(0.5e-3);
+    let load = Vector3::new(0.5, 0.0, -0.8);
+    let tip_of = |model, scale: f64| {
+        let mut stiff = k;
+        stiff.shear *= scale;
+        stiff.axial *= scale;
+        let chain = cantilever(
+            Rod::arc(l, model, stiff, Vector3::new(0.0, 10.0, 0.0)),
+            load,
+        );
+        solve(&chain, &SolverOptions::default(), None)
+            .unwrap()
+            .0
+            .tip()
+            .translation
+    };
+    let kirchhoff = tip_of(ConstitutiveModel::Kirchhoff, 1.0);
+    let d1 = (tip_of(ConstitutiveModel::Cosserat, 1.0) - kirchhoff).norm();
+    let d10 = (tip_of(ConstitutiveModel::Cosserat, 10.0) - kirchhoff).norm();
+    let d100 = (tip_of(ConstitutiveModel::Cosserat, 100.0) - kirchhoff).norm();
+    eprintln!("Cosserat − Kirchhoff: {d1:e}, {d10:e}, {d100:e} m");
+    assert!(d1 > 0.0);
+    assert!((d1 / d10 - 10.0).abs() < 0.5, "{}", d1 / d10);
+    assert!((d10 / d100 - 10.0).abs() < 0.5, "{}", d10 / d100);
+}
+
+#[test]
+fn warm_start_reaches_the_same_solution_in_fewer_iterations() {
+    let k = nitinol(0.5e-3);
+    let chain = |f: f64| {
+        cantilever(
+            Rod::arc(
+                0.05,
+                ConstitutiveModel::Kirchhoff,
+                k,
+                Vector3::new(0.0, 15.0, 0.0),
+            ),
+            Vector3::new(f, 0.2, 0.0),
+        )
+    };
+    let (_, warm) = solve(&chain(1.0), &SolverOptions::default(), None).unwrap();
+    let (cold, _) = solve(&chain(1.02), &SolverOptions::default(), None).unwrap();
+    let (hot, _) = solve(&chain(1.02), &SolverOptions::default(), Some(&warm)).unwrap();
+    assert!((cold.tip().translation - hot.tip().translation).norm() < 1e-12);
+    assert!(hot.residual <= SolverOptions::default().tolerance);
+    // The warm solve needs no Jacobian at all: chord steps with the previous one.
+    assert_eq!(hot.jacobian_evaluations, 0);
+    assert!(cold.jacobian_evaluations >= 2);
+}
+
+#[test]
+fn bad_inputs_and_absurd_loads_are_errors_not_nan() {
+    let k = nitinol(0.5e-3);
+    let options = SolverOptions::default();
+    for bad in [
+        Rod::straight(-0.01, ConstitutiveModel::Kirchhoff, k),
+        Rod::straight(f64::NAN, ConstitutiveModel::Kirchhoff, k),
+        Rod::arc(
+            0.05,
+            ConstitutiveModel::Kirchhoff,
+            k,
+            Vector3::new(f64::INFINITY, 0.0, 0.0),
+        ),
+    ] {
+        assert!(matches!(
+            solve(&cantilever(bad, Vector3::zeros()), &options, None),
+            Err(SimError::InvalidInput(_))
+        ));
+    }
+    let rod = Rod::straight(0.05, ConstitutiveModel::Kirchhoff, k);
+    assert!(
+        solve(
+            &cantilever(rod.clone(), Vector3::new(f64::NAN, 0.0, 0.0)),
+            &options,
+            None
+        )
+        .is_err()
+    );
+    // A lateral load 10⁶ times the elastic scale with a tight iteration budget: an error that
+    // carries the last residual, never a NaN pose.
+    let tight = SolverOptions {
+        max_iterations: 2,
+        ..options
+    };
+    match solve(
+        &cantilever(rod.clone(), Vector3::new(1e6, 0.0, 0.0)),
+        &tight,
+        None,
+    ) {
+        Err(SimError::NotConverged { residual, .. }) => assert!(!residual.is_nan()),
+        other => panic!("expected NotConverged, got {other:?}"),
+    }
+    // Whatever the outcome with the full budget, nothing is NaN.
+    for f in [1e3, 1e6, -1e4] {
+        if let Ok((s, _)) = solve(
+            &cantilever(rod.clone(), Vector3::new(f, 0.0, f)),
+            &options,
+            None,
+        ) {
+            assert!(s.tip().is_finite() && s.base_moment.iter().all(|v| v.is_finite()));
+        }
+    }
+}

@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod manipulator;
 pub mod rod;
 
 pub use error::SimError;

@@ -6,6 +6,7 @@ pub mod dual;
 mod material;
 pub mod ode;
 mod shooting;
+pub mod spec;
 
 pub use chain::{Chain, CurvaturePiece, Element, PointLoad, RigidBody, Rod, Wrench};
 pub use material::{ConstitutiveModel, Stiffness};

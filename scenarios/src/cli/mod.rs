@@ -4,6 +4,7 @@ mod args;
 mod json;
 mod kinematics_cmd;
 mod rig_cmd;
+mod sim_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -27,6 +28,12 @@ pub enum Command {
     /// Print a stereo rig (the default one, or a validated rig file) as TOML, or its
     /// calibration messages (K, D, R, P) as JSON.
     Rig(rig_cmd::RigArgs),
+    /// Solve the statics of one rod from a spec file (SI units) and print its tip, base wrench
+    /// and centre line.
+    Rod(sim_cmd::RodArgs),
+    /// Solve the simulated arm at a configuration under a tip load and compare it with the
+    /// constant-curvature model.
+    SimArm(sim_cmd::SimArmArgs),
 }
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
@@ -80,5 +87,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Fk(args) => kinematics_cmd::fk(&args),
         Command::Ik(args) => kinematics_cmd::ik(&args),
         Command::Rig(args) => rig_cmd::rig(&args),
+        Command::Rod(args) => sim_cmd::rod(&args),
+        Command::SimArm(args) => sim_cmd::sim_arm(&args),
     }
 }

@@ -197,30 +197,59 @@ fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
     }
 }
 
-/// Collects poses while integrating the final solution.
+/// The value part of every node of the last integration, so that the converged shape never
+/// needs an integration of its own.
+#[derive(Default)]
 struct Recorder {
-    element_ends: Vec<Pose>,
-    samples: Vec<Vec<Pose>>,
-    arc_lengths: Vec<Vec<f64>>,
-    current: Vec<Pose>,
-    current_s: Vec<f64>,
+    nodes: Vec<[f64; 18]>,
+    /// Arc length from the chain's base of every node (m).
+    arc: Vec<f64>,
+    /// Index into `nodes` of the end of every element.
+    ends: Vec<usize>,
 }
 
 impl Recorder {
-    fn new(base: Pose) -> Self {
-        Self {
-            element_ends: Vec::new(),
-            samples: Vec::new(),
-            arc_lengths: Vec::new(),
-            current: vec![base],
-            current_s: vec![0.0],
+    fn start(&mut self, y: [f64; 18]) {
+        self.nodes.clear();
+        self.arc.clear();
+        self.ends.clear();
+        self.nodes.push(y);
+        self.arc.push(0.0);
+    }
+
+    fn push(&mut self, y: [f64; 18], ds: f64) {
+        let s = self.arc.last().copied().unwrap_or(0.0) + ds;
+        self.nodes.push(y);
+        self.arc.push(s);
+    }
+
+    /// A point load changed the wrench at the last node (not its pose).
+    fn replace_last(&mut self, y: [f64; 18]) {
+        if let Some(last) = self.nodes.last_mut() {
+            *last = y;
         }
     }
 
-    fn push(&mut self, pose: Pose, ds: f64) {
-        let s = self.current_s.last().copied().unwrap_or(0.0) + ds;
-        self.current.push(pose);
-        self.current_s.push(s);
+    fn end_element(&mut self) {
+        self.ends.push(self.nodes.len() - 1);
+    }
+
+    /// Element end poses, per-element samples and per-element arc lengths.
+    fn finish(&self) -> (Vec<Pose>, Vec<Vec<Pose>>, Vec<Vec<f64>>) {
+        let mut begin = 0;
+        let (mut ends, mut samples, mut arcs) = (Vec::new(), Vec::new(), Vec::new());
+        for &end in &self.ends {
+            ends.push(pose_of(&self.nodes[end]));
+            samples.push(self.nodes[begin..=end].iter().map(pose_of).collect());
+            arcs.push(
+                self.arc[begin..=end]
+                    .iter()
+                    .map(|s| s - self.arc[begin])
+                    .collect(),
+            );
+            begin = end;
+        }
+        (ends, samples, arcs)
     }
 }
 
@@ -238,7 +267,7 @@ fn integrate<T: Real>(
     plan: &Plan,
     x: [T; 6],
     load_scale: f64,
-    mut record: Option<&mut Recorder>,
+    rec: &mut Recorder,
 ) -> Option<[T; 6]> {
     let mut y = [T::constant(0.0); 18];
     let b = &plan.base;
@@ -252,6 +281,7 @@ fn integrate<T: Real>(
         y[ode::N + i] = x[i].scale(plan.force_scale);
         y[ode::M + i] = x[3 + i].scale(plan.moment_scale);
     }
+    rec.start(y.map(|v| v.value()));
     for step in &plan.steps {
         match step {
             Step::Rod {
@@ -263,9 +293,7 @@ fn integrate<T: Real>(
                 c.f = c.f.map(|v| v * load_scale);
                 for _ in 0..*steps {
                     y = ode::rk4_step(&y, *h, &c);
-                    if let Some(rec) = record.as_deref_mut() {
-                        rec.push(pose_of(&y.map(|v| v.value())), *h);
-                    }
+                    rec.push(y.map(|v| v.value()), *h);
                 }
             }
             Step::PointLoad { force, moment } => {
@@ -273,6 +301,7 @@ fn integrate<T: Real>(
                     y[ode::N + i] = y[ode::N + i] - T::constant(force[i] * load_scale);
                     y[ode::M + i] = y[ode::M + i] - T::constant(moment[i] * load_scale);
                 }
+                rec.replace_last(y.map(|v| v.value()));
             }
             Step::Rigid {
                 offset,
@@ -313,20 +342,9 @@ fn integrate<T: Real>(
                     next[ode::M + i] = y[ode::M + i] - cross_b[i] - cross_c[i];
                 }
                 y = next;
-                if let Some(rec) = record.as_deref_mut() {
-                    rec.push(pose_of(&y.map(|v| v.value())), offset.translation.norm());
-                }
+                rec.push(y.map(|v| v.value()), offset.translation.norm());
             }
-            Step::EndOfElement => {
-                if let Some(rec) = record.as_deref_mut() {
-                    let end = pose_of(&y.map(|v| v.value()));
-                    rec.element_ends.push(end);
-                    let done = std::mem::replace(&mut rec.current, vec![end]);
-                    rec.samples.push(done);
-                    let done_s = std::mem::replace(&mut rec.current_s, vec![0.0]);
-                    rec.arc_lengths.push(done_s);
-                }
-            }
+            Step::EndOfElement => rec.end_element(),
         }
         if !y.iter().all(|v| v.value().is_finite()) {
             return None;
@@ -342,17 +360,23 @@ fn integrate<T: Real>(
     Some(r)
 }
 
-fn residual(plan: &Plan, x: &Vector6<f64>, load_scale: f64) -> Option<Vector6<f64>> {
-    integrate::<f64>(plan, (*x).into(), load_scale, None).map(Vector6::from)
+fn residual(
+    plan: &Plan,
+    x: &Vector6<f64>,
+    load_scale: f64,
+    rec: &mut Recorder,
+) -> Option<Vector6<f64>> {
+    integrate::<f64>(plan, (*x).into(), load_scale, rec).map(Vector6::from)
 }
 
 fn residual_and_jacobian(
     plan: &Plan,
     x: &Vector6<f64>,
     load_scale: f64,
+    rec: &mut Recorder,
 ) -> Option<(Vector6<f64>, Matrix6<f64>)> {
     let seeded: [Dual6; 6] = std::array::from_fn(|k| Dual6::variable(x[k], k));
-    let r = integrate(plan, seeded, load_scale, None)?;
+    let r = integrate(plan, seeded, load_scale, rec)?;
     let mut j = Matrix6::zeros();
     let mut value = Vector6::zeros();
     for i in 0..6 {
@@ -364,27 +388,32 @@ fn residual_and_jacobian(
     Some((value, j))
 }
 
-/// Full Newton with backtracking from `x`; returns the converged x, the inverse Jacobian at the
-/// last full evaluation, and the iterations used, or the last residual norm on failure.
-/// Work done by a solve.
+/// Work done by a solve, and the recordings of the last integrations.
 #[derive(Default)]
-struct Counters {
+struct Workspace {
     iterations: usize,
     jacobians: usize,
+    /// Holds the shape of the iterate whose residual was evaluated last at the accepted x.
+    current: Recorder,
+    /// Scratch for trial steps.
+    trial: Recorder,
 }
 
+/// Full Newton with backtracking from `x`; returns the converged x and the inverse Jacobian at
+/// the last full evaluation, or the last residual norm on failure. On success
+/// `work.current` holds the converged shape.
 fn newton(
     plan: &Plan,
     mut x: Vector6<f64>,
     load_scale: f64,
     options: &SolverOptions,
-    counters: &mut Counters,
+    work: &mut Workspace,
 ) -> Result<(Vector6<f64>, Option<Matrix6<f64>>), f64> {
     let mut last_norm = f64::INFINITY;
     let mut inverse = None;
-    for _ in 0..options.max_iterations {
-        counters.jacobians += 1;
-        let Some((r, j)) = residual_and_jacobian(plan, &x, load_scale) else {
+    for _ in 0..=options.max_iterations {
+        work.jacobians += 1;
+        let Some((r, j)) = residual_and_jacobian(plan, &x, load_scale, &mut work.current) else {
             return Err(last_norm);
         };
         let norm = r.amax();
@@ -392,7 +421,7 @@ fn newton(
         if norm <= options.tolerance {
             return Ok((x, inverse));
         }
-        counters.iterations += 1;
+        work.iterations += 1;
         let Some(j_inv) = j.try_inverse() else {
             return Err(norm);
         };
@@ -402,7 +431,7 @@ fn newton(
         let mut accepted = false;
         for _ in 0..12 {
             let trial = x + dx * alpha;
-            if let Some(rt) = residual(plan, &trial, load_scale)
+            if let Some(rt) = residual(plan, &trial, load_scale, &mut work.trial)
                 && rt.amax() < norm
             {
                 x = trial;
@@ -415,23 +444,19 @@ fn newton(
             return Err(norm);
         }
     }
-    match residual(plan, &x, load_scale) {
-        Some(r) if r.amax() <= options.tolerance => Ok((x, inverse)),
-        Some(r) => Err(r.amax()),
-        None => Err(last_norm),
-    }
+    Err(last_norm)
 }
 
 /// Equilibrium of the chain at the unloaded shape: a cheap first guess of the base wrench.
-fn unloaded_guess(chain: &Chain, plan: &Plan) -> Vector6<f64> {
-    let mut rec = Recorder::new(plan.base);
-    let _ = integrate::<f64>(plan, [0.0; 6], 0.0, Some(&mut rec));
+fn unloaded_guess(chain: &Chain, plan: &Plan, rec: &mut Recorder) -> Vector6<f64> {
+    let _ = integrate::<f64>(plan, [0.0; 6], 0.0, rec);
+    let (ends, samples, _) = rec.finish();
     let origin = plan.base.translation;
     let mut moment = chain.tip_load.moment;
-    if let Some(end) = rec.element_ends.last() {
+    if let Some(end) = ends.last() {
         moment += (end.translation - origin).cross(&chain.tip_load.force);
     }
-    for (element, samples) in chain.elements.iter().zip(&rec.samples) {
+    for (element, samples) in chain.elements.iter().zip(&samples) {
         match element {
             Element::Rod(rod) => {
                 let w = chain.gravity
@@ -476,23 +501,27 @@ pub fn solve(
         ));
     }
     let plan = plan(chain, options);
-    let mut counters = Counters::default();
+    let mut work = Workspace::default();
     let mut found: Option<(Vector6<f64>, Option<Matrix6<f64>>)> = None;
     // Warm start: chord steps with the previous inverse Jacobian while they contract fast.
     if let Some(w) = warm {
-        let (mut x, j_inv) = (w.x, w.jacobian_inverse);
-        if let (Some(j_inv), Some(mut r)) = (j_inv, residual(&plan, &w.x, 1.0)) {
+        let mut x = w.x;
+        if let (Some(j_inv), Some(mut r)) = (
+            w.jacobian_inverse,
+            residual(&plan, &w.x, 1.0, &mut work.current),
+        ) {
             for _ in 0..6 {
                 if r.amax() <= options.tolerance {
                     found = Some((x, Some(j_inv)));
                     break;
                 }
                 let trial = x - j_inv * r;
-                counters.iterations += 1;
-                match residual(&plan, &trial, 1.0) {
+                work.iterations += 1;
+                match residual(&plan, &trial, 1.0, &mut work.trial) {
                     Some(rt) if rt.amax() < 0.25 * r.amax() => {
                         x = trial;
                         r = rt;
+                        std::mem::swap(&mut work.current, &mut work.trial);
                     }
                     _ => break,
                 }
@@ -502,22 +531,21 @@ pub fn solve(
             }
         }
         if found.is_none() {
-            found = newton(&plan, x, 1.0, options, &mut counters).ok();
+            found = newton(&plan, x, 1.0, options, &mut work).ok();
         }
     }
     let mut last = f64::NAN;
     if found.is_none() {
-        let guess = unloaded_guess(chain, &plan);
-        match newton(&plan, guess, 1.0, options, &mut counters) {
+        let guess = unloaded_guess(chain, &plan, &mut work.trial);
+        match newton(&plan, guess, 1.0, options, &mut work) {
             Ok(v) => found = Some(v),
             Err(norm) => {
                 last = norm;
                 // Continuation: apply the loads in increments.
                 let stages = 16;
                 let mut x = Vector6::zeros();
-                let mut ok = true;
                 for k in 1..=stages {
-                    match newton(&plan, x, k as f64 / stages as f64, options, &mut counters) {
+                    match newton(&plan, x, k as f64 / stages as f64, options, &mut work) {
                         Ok((xk, j)) => {
                             x = xk;
                             if k == stages {
@@ -526,38 +554,31 @@ pub fn solve(
                         }
                         Err(norm) => {
                             last = norm;
-                            ok = false;
                             break;
                         }
                     }
-                }
-                if !ok {
-                    found = None;
                 }
             }
         }
     }
     let Some((x, jacobian_inverse)) = found else {
         return Err(SimError::NotConverged {
-            iterations: counters.iterations,
+            iterations: work.iterations,
             residual: last,
         });
     };
-    let mut rec = Recorder::new(plan.base);
-    let r =
-        integrate::<f64>(&plan, x.into(), 1.0, Some(&mut rec)).ok_or(SimError::NotConverged {
-            iterations: counters.iterations,
-            residual: f64::INFINITY,
-        })?;
+    // `work.current` holds the integration at exactly x.
+    let r = residual_of_record(&plan, &work.current);
+    let (element_ends, samples, sample_arc_lengths) = work.current.finish();
     let solution = Solution {
         base_force: Vector3::new(x[0], x[1], x[2]) * plan.force_scale,
         base_moment: Vector3::new(x[3], x[4], x[5]) * plan.moment_scale,
-        iterations: counters.iterations,
-        jacobian_evaluations: counters.jacobians,
-        residual: Vector6::from(r).amax(),
-        element_ends: rec.element_ends,
-        samples: rec.samples,
-        sample_arc_lengths: rec.arc_lengths,
+        iterations: work.iterations,
+        jacobian_evaluations: work.jacobians,
+        residual: r,
+        element_ends,
+        samples,
+        sample_arc_lengths,
     };
     Ok((
         solution,
@@ -566,4 +587,22 @@ pub fn solve(
             jacobian_inverse,
         },
     ))
+}
+
+/// The scaled end-wrench mismatch of a recorded integration at full load.
+fn residual_of_record(plan: &Plan, rec: &Recorder) -> f64 {
+    let y = rec
+        .nodes
+        .last()
+        .expect("an integration records its base at least");
+    (0..6)
+        .map(|i| {
+            let (value, scale) = if i < 3 {
+                (y[ode::N + i], plan.force_scale)
+            } else {
+                (y[ode::M + i - 3], plan.moment_scale)
+            };
+            ((value - plan.tip[i]) / scale).abs()
+        })
+        .fold(0.0, f64::max)
 }

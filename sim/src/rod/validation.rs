@@ -327,3 +327,41 @@ fn bad_inputs_and_absurd_loads_are_errors_not_nan() {
         }
     }
 }
+
+#[test]
+fn a_point_load_at_the_very_tip_equals_a_tip_load() {
+    let k = nitinol(0.5e-3);
+    let force = Vector3::new(0.3, -0.1, 0.05);
+    let mut with_point = Rod::arc(
+        0.05,
+        ConstitutiveModel::Kirchhoff,
+        k,
+        Vector3::new(0.0, 10.0, 0.0),
+    );
+    with_point.point_loads.push(PointLoad {
+        s: 0.05,
+        wrench: Wrench {
+            force,
+            moment: Vector3::zeros(),
+        },
+    });
+    let plain = Rod::arc(
+        0.05,
+        ConstitutiveModel::Kirchhoff,
+        k,
+        Vector3::new(0.0, 10.0, 0.0),
+    );
+    let (a, _) = solve(
+        &cantilever(with_point, Vector3::zeros()),
+        &SolverOptions::default(),
+        None,
+    )
+    .unwrap();
+    let (b, _) = solve(&cantilever(plain, force), &SolverOptions::default(), None).unwrap();
+    assert!((a.tip().translation - b.tip().translation).norm() < 1e-12);
+    assert!(
+        a.residual <= SolverOptions::default().tolerance,
+        "{}",
+        a.residual
+    );
+}

@@ -4,8 +4,9 @@
 //!
 //! The Jacobian comes from the variational equations, carried by integrating the same RK4
 //! map in [`Dual6`] numbers: exact for the discretised residual, so Newton converges
-//! quadratically. A warm start reuses the previous solution and its Jacobian (chord steps,
-//! plain `f64` integrations) until they stop contracting fast. When a cold Newton fails, the
+//! quadratically. A warm start reuses the previous solution and its inverse Jacobian,
+//! updated by Broyden's method (plain `f64` integrations only), until the steps stop
+//! contracting fast. When a cold Newton fails, the
 //! loads are applied in increments (continuation) before an error is returned.
 
 use super::chain::{Chain, Element};
@@ -503,22 +504,30 @@ pub fn solve(
     let plan = plan(chain, options);
     let mut work = Workspace::default();
     let mut found: Option<(Vector6<f64>, Option<Matrix6<f64>>)> = None;
-    // Warm start: chord steps with the previous inverse Jacobian while they contract fast.
+    // Warm start: quasi-Newton steps from the previous solution, with its inverse Jacobian
+    // kept current by Broyden's ("good") update, while they contract fast.
     if let Some(w) = warm {
         let mut x = w.x;
-        if let (Some(j_inv), Some(mut r)) = (
+        if let (Some(mut h), Some(mut r)) = (
             w.jacobian_inverse,
             residual(&plan, &w.x, 1.0, &mut work.current),
         ) {
-            for _ in 0..6 {
+            for _ in 0..8 {
                 if r.amax() <= options.tolerance {
-                    found = Some((x, Some(j_inv)));
+                    found = Some((x, Some(h)));
                     break;
                 }
-                let trial = x - j_inv * r;
+                let dx = -(h * r);
+                let trial = x + dx;
                 work.iterations += 1;
                 match residual(&plan, &trial, 1.0, &mut work.trial) {
-                    Some(rt) if rt.amax() < 0.25 * r.amax() => {
+                    Some(rt) if rt.amax() < 0.5 * r.amax() => {
+                        let dr = rt - r;
+                        let h_dr = h * dr;
+                        let denominator = dx.dot(&h_dr);
+                        if denominator.abs() > 1e-300 {
+                            h += (dx - h_dr) * (dx.transpose() * h) / denominator;
+                        }
                         x = trial;
                         r = rt;
                         std::mem::swap(&mut work.current, &mut work.trial);
@@ -527,7 +536,7 @@ pub fn solve(
                 }
             }
             if found.is_none() && r.amax() <= options.tolerance {
-                found = Some((x, Some(j_inv)));
+                found = Some((x, Some(h)));
             }
         }
         if found.is_none() {

@@ -8,6 +8,7 @@
 
 mod error;
 pub mod manipulator;
+mod pose_math;
 pub mod rod;
 
 pub use error::SimError;

@@ -196,8 +196,8 @@ impl Default for ArmParameters {
             gravity: Vector3::new(0.0, 0.0, -9.81),
             mismatch: Mismatch::default(),
             solver: SolverOptions {
-                max_step: 2e-3,
-                max_turn: 0.025,
+                max_step: 4e-3,
+                max_turn: 0.07,
                 ..SolverOptions::default()
             },
         }

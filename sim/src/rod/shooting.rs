@@ -12,8 +12,9 @@
 use super::chain::{Chain, Element};
 use super::dual::{Dual6, Real};
 use super::material::ConstitutiveModel;
-use super::ode::{self, Coefficients};
+use super::ode::{self, Node};
 use crate::SimError;
+use crate::pose_math::Mat3;
 use ctwin_controller::Pose;
 use nalgebra::{Matrix3, Matrix6, Rotation3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
@@ -85,7 +86,12 @@ pub struct WarmStart {
 
 enum Step {
     Rod {
-        coefficients: Coefficients,
+        /// RK4 nodes: `2·steps + 1` of them.
+        nodes: Vec<Node>,
+        /// Intrinsic rotation `E` at each full step (`steps + 1`).
+        frames: Vec<Mat3>,
+        /// Weight per unit length, world frame (N/m).
+        f: [f64; 3],
         h: f64,
         steps: usize,
     },
@@ -120,8 +126,10 @@ fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
                 max_ei = max_ei.max(k.bending[0]).max(k.bending[1]);
                 let inv_kbt = [1.0 / k.bending[0], 1.0 / k.bending[1], 1.0 / k.torsion];
                 let inv_kse = match rod.model {
-                    ConstitutiveModel::Kirchhoff => [0.0; 3],
-                    ConstitutiveModel::Cosserat => [1.0 / k.shear, 1.0 / k.shear, 1.0 / k.axial],
+                    ConstitutiveModel::Kirchhoff => None,
+                    ConstitutiveModel::Cosserat => {
+                        Some([1.0 / k.shear, 1.0 / k.shear, 1.0 / k.axial])
+                    }
                 };
                 let f = chain.gravity * rod.mass_per_length;
                 // Breakpoints: curvature piece ends and point loads.
@@ -148,14 +156,14 @@ fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
                         let turn_limited = options.max_turn / u.norm().max(1e-300);
                         let h_max = options.max_step.min(turn_limited);
                         let count = ((len / h_max).ceil() as usize).max(1);
+                        let h = len / count as f64;
+                        let (nodes, frames) =
+                            ode::piece_nodes([u.x, u.y, u.z], inv_kbt, inv_kse, h, count);
                         steps.push(Step::Rod {
-                            coefficients: Coefficients {
-                                inv_kbt,
-                                inv_kse,
-                                u_star: [u.x, u.y, u.z],
-                                f: [f.x, f.y, f.z],
-                            },
-                            h: len / count as f64,
+                            nodes,
+                            frames,
+                            f: [f.x, f.y, f.z],
+                            h,
                             steps: count,
                         });
                     }
@@ -286,16 +294,27 @@ fn integrate<T: Real>(
     for step in &plan.steps {
         match step {
             Step::Rod {
-                coefficients,
+                nodes,
+                frames,
+                f,
                 h,
                 steps,
             } => {
-                let mut c = *coefficients;
-                c.f = c.f.map(|v| v * load_scale);
-                for _ in 0..*steps {
-                    y = ode::rk4_step(&y, *h, &c);
-                    rec.push(y.map(|v| v.value()), *h);
+                // Inside the piece the rotation block holds Q, with R = Q E(s); at its start
+                // E = I so Q = R.
+                let f = f.map(|v| v * load_scale);
+                for k in 0..*steps {
+                    y = ode::rk4_step(
+                        &y,
+                        *h,
+                        &f,
+                        [&nodes[2 * k], &nodes[2 * k + 1], &nodes[2 * k + 2]],
+                    );
+                    let mut shown = y.map(|v| v.value());
+                    ode::rotate_block(&mut shown, &frames[k + 1]);
+                    rec.push(shown, *h);
                 }
+                ode::rotate_block(&mut y, &frames[*steps]);
             }
             Step::PointLoad { force, moment } => {
                 for i in 0..3 {

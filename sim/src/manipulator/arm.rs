@@ -234,7 +234,12 @@ impl ArmSim {
         Ok(self.state.as_ref().expect("just set"))
     }
 
-    /// The rod chain of one actuation, in the true trocar frame.
+    /// The rod chain this simulator solves for an actuation and load (true trocar frame).
+    pub fn chain_of(&self, actuation: &Actuation, load: &ArmLoad) -> Result<Chain, SimError> {
+        self.chain(actuation, load).map(|(chain, _)| chain)
+    }
+
+    /// The rod chain of one actuation, in the true trocar frame, with the frame layout.
     fn chain(&self, a: &Actuation, load: &ArmLoad) -> Result<(Chain, Layout), SimError> {
         let p = &self.params;
         let g = &p.geometry;

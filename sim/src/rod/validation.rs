@@ -33,6 +33,89 @@ fn cantilever(rod: Rod, tip_force: Vector3<f64>) -> Chain {
     }
 }
 
+/// Net force and moment (about the base) of every external load and the base reaction on the
+/// solved shape, with the distributed weight integrated over the solved centre line by
+/// composite Simpson (3/8 on an odd tail) on each run of equally spaced nodes. Both are zero
+/// for a shape in equilibrium.
+fn equilibrium_error(chain: &Chain, s: &Solution) -> (f64, f64) {
+    let o = chain.base.translation;
+    let tip = s.tip().translation;
+    let mut force = chain.tip_load.force - s.base_force;
+    let mut moment = chain.tip_load.moment + (tip - o).cross(&chain.tip_load.force) - s.base_moment;
+    for (k, element) in chain.elements.iter().enumerate() {
+        let (poses, arc) = (&s.samples[k], &s.sample_arc_lengths[k]);
+        match element {
+            Element::Rod(rod) => {
+                let w = chain.gravity * rod.mass_per_length;
+                // ∫ (p − o) ds over runs of equal spacing.
+                let mut integral = Vector3::zeros();
+                let mut begin = 0;
+                while begin + 1 < poses.len() {
+                    let h = arc[begin + 1] - arc[begin];
+                    let mut end = begin + 1;
+                    while end + 1 < poses.len()
+                        && ((arc[end + 1] - arc[end]) - h).abs() < 1e-12 * rod.length
+                    {
+                        end += 1;
+                    }
+                    let f = |i: usize| poses[i].translation - o;
+                    let n = end - begin;
+                    let simpson = |a: usize, b: usize| {
+                        let mut acc = f(a) + f(b);
+                        for i in a + 1..b {
+                            acc += f(i) * if (i - a) % 2 == 1 { 4.0 } else { 2.0 };
+                        }
+                        acc * (h / 3.0)
+                    };
+                    integral += match n {
+                        1 => (f(begin) + f(end)) * (0.5 * h),
+                        _ if n % 2 == 0 => simpson(begin, end),
+                        3 => {
+                            (f(begin) + f(begin + 1) * 3.0 + f(begin + 2) * 3.0 + f(end))
+                                * (3.0 * h / 8.0)
+                        }
+                        _ => {
+                            simpson(begin, end - 3)
+                                + (f(end - 3) + f(end - 2) * 3.0 + f(end - 1) * 3.0 + f(end))
+                                    * (3.0 * h / 8.0)
+                        }
+                    };
+                    begin = end;
+                }
+                force += w * rod.length;
+                moment += integral.cross(&w);
+                for load in &rod.point_loads {
+                    let node = arc
+                        .iter()
+                        .position(|a| (a - load.s).abs() < 1e-12)
+                        .expect("a node at each point load");
+                    force += load.wrench.force;
+                    moment += (poses[node].translation - o).cross(&load.wrench.force)
+                        + load.wrench.moment;
+                }
+            }
+            Element::Rigid(body) => {
+                let weight = chain.gravity * body.mass;
+                let com = poses[0].transform_point(&nalgebra::Point3::from(body.centre_of_mass));
+                force += weight;
+                moment += (com.coords - o).cross(&weight);
+            }
+        }
+    }
+    (force.norm(), moment.norm())
+}
+
+/// Solve and check global equilibrium to 1e-9 (N and N m).
+fn solve_balanced(chain: &Chain, options: &SolverOptions) -> Solution {
+    let (s, _) = solve(chain, options, None).unwrap();
+    let (f, m) = equilibrium_error(chain, &s);
+    assert!(
+        f <= 1e-9 && m <= 1e-9,
+        "out of equilibrium by {f:e} N and {m:e} N m"
+    );
+    s
+}
+
 #[test]
 fn small_deflection_cantilever_matches_beam_theory() {
     let (l, r) = (0.05, 0.5e-3);
@@ -129,7 +212,7 @@ fn preshaped_arc_without_load_is_the_exact_arc_with_fourth_order_convergence() {
         (s.tip().translation - exact).norm()
     };
     // Default options meet the 1e-6·L.
-    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
+    let s = solve_balanced(&chain, &SolverOptions::default());
     assert!((s.tip().translation - exact).norm() <= 1e-6 * l);
     let errors: Vec<f64> = [4e-3, 2e-3, 1e-3].iter().map(|&h| error_with(h)).collect();
     let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
@@ -178,47 +261,7 @@ fn every_solved_shape_is_in_global_equilibrium() {
             moment: Vector3::new(2e-3, 0.0, 1e-3),
         },
     };
-    let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
-    let o = chain.base.translation;
-    let tip = s.tip().translation;
-    let mut force = chain.tip_load.force;
-    let mut moment = chain.tip_load.moment + (tip - o).cross(&chain.tip_load.force);
-    // Distributed weight, trapezoid rule over the RK4 nodes.
-    let samples = &s.samples[0];
-    let arc = &s.sample_arc_lengths[0];
-    assert!((arc.last().unwrap() - l).abs() < 1e-15);
-    let w = gravity * rod.mass_per_length;
-    for i in 1..samples.len() {
-        let ds = arc[i] - arc[i - 1];
-        for p in [&samples[i - 1], &samples[i]] {
-            force += w * (0.5 * ds);
-            moment += (p.translation - o).cross(&(w * (0.5 * ds)));
-        }
-    }
-    // The point load sits on the node at s = 20 mm.
-    let node = arc
-        .iter()
-        .position(|s| (s - 0.02).abs() < 1e-12)
-        .expect("a node at the point load");
-    let at = samples[node].translation;
-    force += rod.point_loads[0].wrench.force;
-    moment += (at - o).cross(&rod.point_loads[0].wrench.force) + rod.point_loads[0].wrench.moment;
-    // The rigid body's weight at its centre of mass.
-    let end = s.element_ends[0];
-    let body_weight = gravity * 0.004;
-    let com = end.transform_point(&nalgebra::Point3::new(0.0, 0.001, 0.005));
-    force += body_weight;
-    moment += (com.coords - o).cross(&body_weight);
-    assert!(
-        (s.base_force - force).norm() <= 1e-9,
-        "{:e}",
-        (s.base_force - force).norm()
-    );
-    assert!(
-        (s.base_moment - moment).norm() <= 1e-9,
-        "{:e}",
-        (s.base_moment - moment).norm()
-    );
+    solve_balanced(&chain, &SolverOptions::default());
 }
 
 #[test]
@@ -363,5 +406,30 @@ fn a_point_load_at_the_very_tip_equals_a_tip_load() {
         a.residual <= SolverOptions::default().tolerance,
         "{}",
         a.residual
+    );
+}
+
+#[test]
+fn the_loaded_arm_chain_is_in_global_equilibrium() {
+    use crate::manipulator::{ArmLoad, ArmParameters, ArmSim, reference_configuration};
+    // The arm's own chain (stem compliance, two segments, link, wrist, 120 g), solved with the
+    // arm's default (coarse) steps, checked with the quadrature above.
+    let mut sim = ArmSim::new(ArmParameters::default()).unwrap();
+    let state = sim
+        .step(
+            &reference_configuration(),
+            None,
+            0.0,
+            &ArmLoad::grams(120.0),
+        )
+        .unwrap()
+        .clone();
+    let chain = sim
+        .chain_of(&state.actuation, &ArmLoad::grams(120.0))
+        .unwrap();
+    let (f, m) = equilibrium_error(&chain, &state.solution);
+    assert!(
+        f <= 1e-9 && m <= 1e-9,
+        "arm out of equilibrium by {f:e} N and {m:e} N m"
     );
 }

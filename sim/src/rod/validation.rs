@@ -128,6 +128,10 @@ fn small_deflection_cantilever_matches_beam_theory() {
     let (s, _) = solve(&chain, &SolverOptions::default(), None).unwrap();
     let beam = f * l.powi(3) / (3.0 * k.bending[0]);
     let x = s.tip().translation.x;
+    eprintln!(
+        "small deflection: {x:e} m vs F L³/3EI = {beam:e} m (relative {:e})",
+        (x - beam) / beam
+    );
     assert!(((x - beam) / beam).abs() < 1e-5, "{x} vs {beam}");
     // Reaction: the rod pulls its clamp along +x and twists it about −y·… : m(0) = p_L × F.
     assert!((s.base_force - Vector3::new(f, 0.0, 0.0)).norm() < 1e-10);
@@ -181,6 +185,10 @@ fn large_deflection_cantilever_matches_the_elastica() {
     let tip = s.tip().translation;
     assert!(x > 0.3 * l, "deflection is large: {x}");
     let err = ((tip.x - x).powi(2) + (tip.z - z).powi(2)).sqrt();
+    eprintln!(
+        "elastica: tip ({:.9}, {:.9}) m vs ({x:.9}, {z:.9}) m, difference {err:e} m",
+        tip.x, tip.z
+    );
     assert!(
         err <= 1e-6 * l,
         "tip error {err:e} m (ours {tip:?}, elastica ({x}, {z}))"

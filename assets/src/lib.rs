@@ -1,7 +1,19 @@
-//! The wrist-marker design of Wu et al. (RA-L 2021, §II): 26 pattern elements, pattern units
-//! chosen by the paper's two criteria, cycled and distinctive rows, the marker catalog, the
-//! cylinder texture with its exact mapping, and printable sheets.
+//! The wrist-marker design of Wu et al. (RA-L 2021, §II) and everything the renderer and the
+//! tracker need from it: the 26 pattern elements, pattern units selected by the paper's two
+//! criteria, the marker catalog, marker geometry in `{wm}`, template patches, the unwrapped
+//! cylinder texture with its exact mapping, and printable 1:1 sheets.
 //!
-//! Empty until the marker-design issue; it sits at the bottom of the dependency graph
-//! (DESIGN.md §1) so that the controller's tracker and the renderer share one marker geometry.
+//! It sits at the bottom of the dependency graph (DESIGN.md §1), so the controller's tracker
+//! and the renderer share one marker geometry.
 #![deny(missing_docs)]
+
+pub mod catalog;
+pub mod element;
+pub mod geometry;
+pub mod selection;
+pub mod sheet;
+pub mod template;
+pub mod texture;
+pub mod unit;
+
+pub use catalog::{Catalog, MarkerDesign};

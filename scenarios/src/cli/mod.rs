@@ -3,6 +3,7 @@
 mod args;
 mod json;
 mod kinematics_cmd;
+mod markers_cmd;
 mod rig_cmd;
 mod sim_cmd;
 
@@ -34,6 +35,8 @@ pub enum Command {
     /// Solve the simulated arm at a configuration under a tip load and compare it with the
     /// constant-curvature model.
     SimArm(sim_cmd::SimArmArgs),
+    /// Wrist-marker design: generate the catalog, write textures and printable sheets.
+    Markers(markers_cmd::MarkersArgs),
 }
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
@@ -89,5 +92,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Rig(args) => rig_cmd::rig(&args),
         Command::Rod(args) => sim_cmd::rod(&args),
         Command::SimArm(args) => sim_cmd::sim_arm(&args),
+        Command::Markers(args) => markers_cmd::markers(&args),
     }
 }

@@ -1,0 +1,240 @@
+//! The marker catalog: elements, selected units, counts and the default marker set, as a
+//! versioned JSON file committed at `assets/markers.json`.
+
+use crate::element::{CELLS, Element, elements};
+use crate::geometry;
+use crate::selection::select;
+use crate::unit::{MAX_CORRELATION, Unit};
+use serde::{Deserialize, Serialize};
+
+/// Format version of `markers.json`.
+pub const FORMAT_VERSION: u32 = 1;
+/// The committed catalog.
+pub const COMMITTED_JSON: &str = include_str!("../markers.json");
+/// Cycled units in the default set (paper Fig. 10(c): three).
+pub const DEFAULT_CYCLED: usize = 3;
+/// Distinctive groups in the default set (paper Fig. 10(c): five).
+pub const DEFAULT_GROUPS: usize = 5;
+
+/// Errors reading a catalog.
+#[derive(Debug, thiserror::Error)]
+pub enum CatalogError {
+    /// Not valid catalog JSON.
+    #[error("invalid marker catalog: {0}")]
+    Parse(#[from] serde_json::Error),
+    /// A different format version.
+    #[error("marker catalog format {found} is not the supported {FORMAT_VERSION}")]
+    Version {
+        /// Version in the file.
+        found: u32,
+    },
+    /// No marker with that id.
+    #[error("no marker with id {id} (the catalog has ids 0..{count})")]
+    UnknownMarker {
+        /// Requested id.
+        id: u32,
+        /// Number of markers.
+        count: usize,
+    },
+}
+
+/// One element as stored: its rows as text, `#` black.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ElementEntry {
+    /// Index 0..26.
+    pub index: usize,
+    /// Rows top to bottom.
+    pub rows: [String; CELLS],
+}
+
+/// What the selection guaranteed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Criteria {
+    /// Criterion (ii) threshold.
+    pub max_correlation: f64,
+    /// Criterion (i): edge lines meeting at a unit's centre.
+    pub min_centre_edges: u32,
+    /// Orientations over which cycled units were compared.
+    pub cycled_orientations: String,
+    /// Orientations over which distinctive units were compared.
+    pub distinctive_orientations: String,
+}
+
+/// Counts of the selection.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counts {
+    /// Cycled units.
+    pub cycled: usize,
+    /// Distinctive units.
+    pub distinctive: usize,
+    /// Groups of six distinctive units.
+    pub groups: usize,
+    /// Markers: cycled × groups.
+    pub markers: usize,
+}
+
+/// A marker as stored: indices into the catalog's unit lists.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MarkerEntry {
+    /// Marker id: `cycled × groups + group`.
+    pub id: u32,
+    /// Index into `cycled_units`.
+    pub cycled: usize,
+    /// Indices into `distinctive_units`, A to F.
+    pub distinctive: [usize; 6],
+}
+
+/// A marker resolved to its units.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MarkerDesign {
+    /// Marker id.
+    pub id: u32,
+    /// The cycled unit `a-b-c-d`.
+    pub cycled: Unit,
+    /// The six distinctive units, A (above corner 0) to F (above corner 20).
+    pub distinctive: [Unit; 6],
+}
+
+/// The catalog file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Catalog {
+    /// File format version.
+    pub format_version: u32,
+    /// What this is.
+    pub description: String,
+    /// Marker radius (mm).
+    pub radius_mm: f64,
+    /// Marker corners.
+    pub corners: usize,
+    /// Element side (mm).
+    pub element_mm: f64,
+    /// Cells per element side.
+    pub element_cells: usize,
+    /// Selection criteria.
+    pub criteria: Criteria,
+    /// The 26 elements.
+    pub elements: Vec<ElementEntry>,
+    /// Counts (paper: 69 cycled, 166 distinctive, 1862 markers).
+    pub counts: Counts,
+    /// Cycled units `[a, b, c, d]` (element indices).
+    pub cycled_units: Vec<[u8; 4]>,
+    /// Distinctive units `[a, b, c, d]`.
+    pub distinctive_units: Vec<[u8; 4]>,
+    /// The default set: 5 distinctive groups × 3 cycled units.
+    pub default_markers: Vec<MarkerEntry>,
+}
+
+impl Catalog {
+    /// Run the design procedure.
+    pub fn generate() -> Self {
+        let e = elements();
+        let s = select(&e);
+        let groups = s.distinctive.len() / 6;
+        let counts = Counts {
+            cycled: s.cycled.len(),
+            distinctive: s.distinctive.len(),
+            groups,
+            markers: s.marker_count(),
+        };
+        let mut default_markers = Vec::new();
+        for c in 0..DEFAULT_CYCLED.min(s.cycled.len()) {
+            for g in 0..DEFAULT_GROUPS.min(groups) {
+                default_markers.push(MarkerEntry {
+                    id: (c * groups + g) as u32,
+                    cycled: c,
+                    distinctive: std::array::from_fn(|k| 6 * g + k),
+                });
+            }
+        }
+        Self {
+            format_version: FORMAT_VERSION,
+            description: "ctwin wrist-marker catalog (Wu et al., RA-L 2021, §II); regenerate with `ctwin markers generate`".into(),
+            radius_mm: geometry::RADIUS * 1e3,
+            corners: geometry::CORNERS,
+            element_mm: geometry::ELEMENT * 1e3,
+            element_cells: CELLS,
+            criteria: Criteria {
+                max_correlation: MAX_CORRELATION,
+                min_centre_edges: 4,
+                cycled_orientations: "quarter turns that keep the X-corner polarity".into(),
+                distinctive_orientations: "in place (orientation known from the marker pose)".into(),
+            },
+            elements: e
+                .iter()
+                .enumerate()
+                .map(|(index, el)| ElementEntry { index, rows: el.rows() })
+                .collect(),
+            counts,
+            cycled_units: s.cycled.iter().map(|u| u.0).collect(),
+            distinctive_units: s.distinctive.iter().map(|u| u.0).collect(),
+            default_markers,
+        }
+    }
+
+    /// The file text: pretty JSON with a final newline.
+    pub fn to_json(&self) -> String {
+        let mut text = serde_json::to_string_pretty(self).expect("catalog serialises");
+        text.push('\n');
+        text
+    }
+
+    /// Parse a catalog.
+    pub fn from_json(text: &str) -> Result<Self, CatalogError> {
+        let catalog: Catalog = serde_json::from_str(text)?;
+        if catalog.format_version != FORMAT_VERSION {
+            return Err(CatalogError::Version {
+                found: catalog.format_version,
+            });
+        }
+        Ok(catalog)
+    }
+
+    /// The committed catalog.
+    pub fn committed() -> Result<Self, CatalogError> {
+        Self::from_json(COMMITTED_JSON)
+    }
+
+    /// The elements as stored.
+    pub fn element_set(&self) -> Vec<Element> {
+        self.elements
+            .iter()
+            .map(|e| {
+                let mut bits = 0u16;
+                for (r, row) in e.rows.iter().enumerate() {
+                    for (c, ch) in row.chars().enumerate() {
+                        if ch == '#' {
+                            bits |= 1 << (CELLS * r + c);
+                        }
+                    }
+                }
+                Element(bits)
+            })
+            .collect()
+    }
+
+    /// Marker `id` (any id below `counts.markers`, not only the default set).
+    pub fn marker(&self, id: u32) -> Result<MarkerDesign, CatalogError> {
+        let groups = self.counts.groups;
+        let unknown = CatalogError::UnknownMarker {
+            id,
+            count: self.counts.markers,
+        };
+        if groups == 0 || id as usize >= self.counts.markers {
+            return Err(unknown);
+        }
+        let (c, g) = (id as usize / groups, id as usize % groups);
+        Ok(MarkerDesign {
+            id,
+            cycled: Unit(self.cycled_units[c]),
+            distinctive: std::array::from_fn(|k| Unit(self.distinctive_units[6 * g + k])),
+        })
+    }
+
+    /// The default marker set, resolved.
+    pub fn default_set(&self) -> Vec<MarkerDesign> {
+        self.default_markers
+            .iter()
+            .map(|m| self.marker(m.id).expect("default markers exist"))
+            .collect()
+    }
+}

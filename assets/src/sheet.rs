@@ -132,3 +132,67 @@ pub fn sheet_svg(elements: &[Element], designs: &[MarkerDesign]) -> String {
     out.push_str("</svg>\n");
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::catalog::Catalog;
+    use crate::texture::{COLUMN0_ANGLE, is_black};
+
+    /// The sheet is drawn by its own code (element by element); every rectangle must land on a
+    /// black cell of the layout the texture samples, and together they must cover all of it.
+    #[test]
+    fn sheet_rectangles_are_exactly_the_black_cells_of_the_layout() {
+        let catalog = Catalog::committed().unwrap();
+        let e = catalog.element_set();
+        let design = catalog.marker(17).unwrap();
+        let svg = sheet_svg(&e, std::slice::from_ref(&design));
+        let number = |s: &str, key: &str| -> f64 {
+            let start = s.find(&format!("{key}=\"")).unwrap() + key.len() + 2;
+            s[start..].split('"').next().unwrap().parse().unwrap()
+        };
+        let e_mm = geometry::ELEMENT * 1e3;
+        let (mut area, mut count) = (0.0, 0);
+        for line in svg
+            .lines()
+            .filter(|l| l.trim_start().starts_with("<rect x=") && !l.contains("fill"))
+        {
+            let (x, y, w, h) = (
+                number(line, "x"),
+                number(line, "y"),
+                number(line, "width"),
+                number(line, "height"),
+            );
+            assert!((w - e_mm / 4.0).abs() < 1e-3 && (h - e_mm / 4.0).abs() < 1e-3);
+            let (cx, cy) = (x + w / 2.0, y + h / 2.0);
+            let angle = COLUMN0_ANGLE + cx / e_mm * geometry::BETA;
+            let z = (geometry::Z_MAX * 1e3 - cy) * 1e-3;
+            assert!(
+                is_black(&e, &design, angle, z),
+                "rect at ({x}, {y}) is not on a black cell"
+            );
+            assert!(x >= -1e-9 && x + w <= geometry::CIRCUMFERENCE * 1e3 + 1e-3);
+            area += w * h;
+            count += 1;
+        }
+        // Black area of the layout by fine sampling.
+        let (nu, nv) = (2400, 600);
+        let height = (geometry::Z_MAX - geometry::Z_MIN) * 1e3;
+        let width = geometry::CIRCUMFERENCE * 1e3;
+        let mut black = 0usize;
+        for i in 0..nu {
+            for j in 0..nv {
+                let angle =
+                    COLUMN0_ANGLE + (i as f64 + 0.5) / nu as f64 * 2.0 * std::f64::consts::PI;
+                let z = geometry::Z_MAX - (j as f64 + 0.5) / nv as f64 * height * 1e-3;
+                black += is_black(&e, &design, angle, z) as usize;
+            }
+        }
+        let sampled = black as f64 / (nu * nv) as f64 * width * height;
+        assert!(count > 100);
+        assert!(
+            (area - sampled).abs() < 0.01 * sampled,
+            "{area} vs {sampled} mm²"
+        );
+    }
+}

@@ -1,8 +1,6 @@
 //! Error types of the controller crate, one enum per concern, each variant carrying the data a
 //! user needs to act on it.
 
-use std::path::PathBuf;
-
 /// Errors of the camera model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CameraError {
@@ -46,18 +44,7 @@ pub enum CameraError {
 }
 
 /// A rig file that could not be read, with the place in the file that is wrong.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{line}: {field}: {message}", path.display())]
-pub struct RigFileError {
-    /// The file.
-    pub path: PathBuf,
-    /// 1-based line of the offending entry (0 when the file could not be read at all).
-    pub line: usize,
-    /// Dotted path of the offending field (`left.K`), or `file` for I/O errors.
-    pub field: String,
-    /// What was expected.
-    pub message: String,
-}
+pub type RigFileError = crate::toml_location::FileError;
 
 /// Errors of the kinematics and inverse kinematics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

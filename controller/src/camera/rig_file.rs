@@ -27,7 +27,7 @@
 use super::{CameraModel, Distortion, Intrinsics, StereoRig};
 use crate::error::RigFileError;
 use crate::pose::Pose;
-use crate::toml_location::{field_at, line_of};
+use crate::toml_location::read_file;
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
@@ -66,31 +66,14 @@ struct ExtrinsicsSpec {
 
 /// Read and validate a rig file.
 pub fn load_rig(path: &Path) -> Result<StereoRig, RigFileError> {
-    let source = std::fs::read_to_string(path).map_err(|e| RigFileError {
-        path: path.to_path_buf(),
-        line: 0,
-        field: "file".into(),
-        message: e.to_string(),
-    })?;
-    parse_rig(&source, path)
+    parse_rig(&read_file(path)?, path)
 }
 
 /// Parse and validate the rig in `source`; `path` only names the file in errors.
 pub fn parse_rig(source: &str, path: &Path) -> Result<StereoRig, RigFileError> {
-    let spec: RigSpec = toml::from_str(source).map_err(|e| {
-        let offset = e.span().map(|s| s.start).unwrap_or(0);
-        RigFileError {
-            path: path.to_path_buf(),
-            line: line_of(source, offset),
-            field: field_at(source, offset),
-            message: e.message().trim().to_string(),
-        }
-    })?;
-    let fail = |span: std::ops::Range<usize>, field: &str, message: String| RigFileError {
-        path: path.to_path_buf(),
-        line: line_of(source, span.start),
-        field: field.to_string(),
-        message,
+    let spec: RigSpec = toml::from_str(source).map_err(|e| RigFileError::toml(path, source, &e))?;
+    let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
+        RigFileError::at(path, source, span, field, message)
     };
     if *spec.format.get_ref() != FORMAT {
         return Err(fail(

@@ -19,7 +19,7 @@ pub struct InMemoryManipulator {
 impl InMemoryManipulator {
     /// A manipulator at `start` (which must lie within `limits`).
     pub fn new(name: &str, limits: JointLimits, start: Configuration) -> Result<Self, DriverError> {
-        check_position(&limits, &start)?;
+        check_position_command(&limits, &start)?;
         Ok(Self {
             name: name.to_string(),
             limits,
@@ -41,7 +41,8 @@ impl InMemoryManipulator {
     }
 }
 
-fn check_position(limits: &JointLimits, q: &Configuration) -> Result<(), DriverError> {
+/// The check every driver owes a position command: finite and within the joint limits.
+pub fn check_position_command(limits: &JointLimits, q: &Configuration) -> Result<(), DriverError> {
     if !q.is_finite() {
         return Err(DriverError::NonFinite { what: "servo_jp" });
     }
@@ -67,7 +68,7 @@ impl ManipulatorDriver for InMemoryManipulator {
     }
 
     fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError> {
-        check_position(&self.limits, goal)?;
+        check_position_command(&self.limits, goal)?;
         self.position = *goal;
         self.velocity = ConfigurationRate::default();
         Ok(())

@@ -9,5 +9,5 @@
 mod memory;
 mod traits;
 
-pub use memory::{InMemoryManipulator, InMemoryStereoSource};
+pub use memory::{InMemoryManipulator, InMemoryStereoSource, check_position_command};
 pub use traits::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};

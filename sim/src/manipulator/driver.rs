@@ -4,7 +4,7 @@
 use super::arm::{ArmLoad, ArmSim, ArmState};
 use super::params::ArmParameters;
 use crate::SimError;
-use ctwin_controller::driver::{JointState, ManipulatorDriver, Timestamp};
+use ctwin_controller::driver::{JointState, ManipulatorDriver, Timestamp, check_position_command};
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate};
 use ctwin_controller::{DriverError, Pose};
 
@@ -88,12 +88,7 @@ impl ManipulatorDriver for SimulatedArm {
     }
 
     fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError> {
-        if !goal.is_finite() {
-            return Err(DriverError::NonFinite { what: "servo_jp" });
-        }
-        if !self.sim.params().geometry.limits.contains(goal) {
-            return Err(DriverError::OutOfLimits(format!("{goal:?}")));
-        }
+        check_position_command(&self.sim.params().geometry.limits, goal)?;
         self.command = *goal;
         self.rate = ConfigurationRate::default();
         Ok(())

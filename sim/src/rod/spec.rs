@@ -19,25 +19,14 @@
 
 use super::{Chain, ConstitutiveModel, CurvaturePiece, Element, Rod, Stiffness, Wrench};
 use ctwin_controller::Pose;
-use ctwin_controller::toml_location::{field_at, line_of};
+use ctwin_controller::toml_location::{FileError, read_file};
 use nalgebra::Vector3;
 use serde::Deserialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use toml::Spanned;
 
 /// A spec file that could not be read, with the place that is wrong.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{line}: {field}: {message}", path.display())]
-pub struct SpecError {
-    /// The file.
-    pub path: PathBuf,
-    /// 1-based line (0 when the file could not be read).
-    pub line: usize,
-    /// Dotted field name.
-    pub field: String,
-    /// What was expected.
-    pub message: String,
-}
+pub type SpecError = FileError;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -70,31 +59,14 @@ struct CurvatureFile {
 
 /// Read a rod spec file into a one-rod [`Chain`].
 pub fn load_rod_spec(path: &Path) -> Result<Chain, SpecError> {
-    let source = std::fs::read_to_string(path).map_err(|e| SpecError {
-        path: path.to_path_buf(),
-        line: 0,
-        field: "file".into(),
-        message: e.to_string(),
-    })?;
-    parse_rod_spec(&source, path)
+    parse_rod_spec(&read_file(path)?, path)
 }
 
 /// Parse a rod spec; `path` only names the file in errors.
 pub fn parse_rod_spec(source: &str, path: &Path) -> Result<Chain, SpecError> {
-    let file: RodFile = toml::from_str(source).map_err(|e| {
-        let offset = e.span().map(|s| s.start).unwrap_or(0);
-        SpecError {
-            path: path.to_path_buf(),
-            line: line_of(source, offset),
-            field: field_at(source, offset),
-            message: e.message().trim().to_string(),
-        }
-    })?;
-    let fail = |span: std::ops::Range<usize>, field: &str, message: &str| SpecError {
-        path: path.to_path_buf(),
-        line: line_of(source, span.start),
-        field: field.to_string(),
-        message: message.to_string(),
+    let file: RodFile = toml::from_str(source).map_err(|e| FileError::toml(path, source, &e))?;
+    let fail = |span: std::ops::Range<usize>, field: &str, message: &str| {
+        FileError::at(path, source, span, field, message)
     };
     let positive = |v: &Spanned<f64>, field: &str| {
         let x = *v.get_ref();

@@ -19,6 +19,9 @@ pub enum RenderError {
     /// Waiting for the GPU failed or timed out.
     #[error("GPU did not finish: {0}")]
     Poll(String),
+    /// A request the renderer cannot honour (bad region, unsupported camera, unknown marker).
+    #[error("render: {0}")]
+    Unsupported(String),
     /// Mapping a read-back buffer failed.
     #[error("reading back from the GPU failed: {0}")]
     ReadBack(String),

@@ -11,6 +11,8 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// The adapter chosen.
     pub adapter_info: wgpu::AdapterInfo,
+    /// Whether samplers may use anisotropic filtering.
+    pub adapter_downlevel_anisotropic: bool,
 }
 
 /// Longest wait for one submission before it counts as a failure.
@@ -30,6 +32,10 @@ impl GpuContext {
         ))
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let adapter_info = adapter.get_info();
+        let adapter_downlevel_anisotropic = adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::ANISOTROPIC_FILTERING);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ctwin"),
             required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
@@ -43,6 +49,7 @@ impl GpuContext {
             device,
             queue,
             adapter_info,
+            adapter_downlevel_anisotropic,
         })
     }
 

@@ -2,13 +2,26 @@
 //! occluders drawn through the endoscope camera model of `ctwin-controller`, headless, on Mesa's
 //! lavapipe in CI and on any GPU elsewhere.
 //!
-//! So far: the GPU context (adapter selection with a clear message when there is none) and a
-//! read-back check that the adapter really renders. The scene and the stereo renderer arrive
-//! with their issue.
+//! Two passes per lens. The scene pass draws into an undistorted pinhole image with a margin
+//! and optional supersampling, lit by a light at the lens. The remap pass then walks the output
+//! (distorted) image, looks every pixel up in a table computed on the CPU by the controller's
+//! `CameraModel::unproject` — so a point at `p` lands at `project(p)` with no second copy of
+//! the lens maths — filters, and applies the sensor (blur, vignetting, seeded noise, gamma). A
+//! region of interest renders only its pixels and equals the same pixels of a full frame.
 #![deny(missing_docs)]
 
 mod error;
 pub mod gpu;
+pub mod mesh;
+mod renderer;
+pub mod scene;
+pub mod settings;
+pub mod truth;
+pub mod view;
 
 pub use error::RenderError;
 pub use gpu::GpuContext;
+pub use renderer::{Roi, StereoImages, StereoRenderer};
+pub use scene::{Instrument, MarkerInstance, Needle, Occluder, Scene, Sphere, Tissue};
+pub use settings::{LightSettings, RenderSettings, SensorSettings};
+pub use truth::{FrameTruth, LensTruth, MarkerTruth, PointTruth};

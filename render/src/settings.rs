@@ -1,0 +1,99 @@
+//! Render and sensor settings with documented defaults.
+
+use serde::{Deserialize, Serialize};
+
+/// Sensor effects, applied in the remap pass.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SensorSettings {
+    /// Gaussian read noise σ, in units of full scale.
+    pub read_noise: f32,
+    /// Shot noise: variance per unit of signal (full scale).
+    pub shot_noise: f32,
+    /// Vignetting: gain `1 / (1 + k r²)²`, r the distance from the principal point over the
+    /// half diagonal.
+    pub vignetting: f32,
+    /// Defocus blur radius (output px); 0 is sharp.
+    pub defocus_px: f32,
+    /// Motion blur extent in the image (output px).
+    pub motion_blur_px: [f32; 2],
+    /// Display gamma of the output encoding.
+    pub gamma: f32,
+}
+
+impl SensorSettings {
+    /// No noise, no blur, no vignetting, linear output: for geometric tests.
+    pub fn ideal() -> Self {
+        Self {
+            read_noise: 0.0,
+            shot_noise: 0.0,
+            vignetting: 0.0,
+            defocus_px: 0.0,
+            motion_blur_px: [0.0, 0.0],
+            gamma: 1.0,
+        }
+    }
+}
+
+impl Default for SensorSettings {
+    /// A 3-D endoscope frame: read noise 0.8 % of full scale, shot noise 0.02 % per unit
+    /// signal (≈ 1.4 % at full scale), vignetting k = 0.35 (corners at 57 %), slight defocus
+    /// (0.4 px), no motion blur, gamma 2.2.
+    fn default() -> Self {
+        Self {
+            read_noise: 0.008,
+            shot_noise: 0.0002,
+            vignetting: 0.35,
+            defocus_px: 0.4,
+            motion_blur_px: [0.0, 0.0],
+            gamma: 2.2,
+        }
+    }
+}
+
+/// Light at the lens and exposure.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightSettings {
+    /// Radiant intensity of the light at the lens, such that a white diffuse surface facing the
+    /// lens at distance d receives `power / d²` (d in m).
+    pub power: f32,
+    /// Ambient term.
+    pub ambient: f32,
+    /// Exposure multiplier.
+    pub exposure: f32,
+}
+
+impl Default for LightSettings {
+    /// Exposed so that white at 60 mm facing the lens reads about 0.8 of full scale.
+    fn default() -> Self {
+        Self {
+            power: 0.0036,
+            ambient: 0.03,
+            exposure: 0.8,
+        }
+    }
+}
+
+/// Everything that shapes a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Supersampling of the intermediate image (1 = no anti-aliasing, 2 = 2×2).
+    pub supersampling: u32,
+    /// Sensor effects.
+    pub sensor: SensorSettings,
+    /// Lighting.
+    pub light: LightSettings,
+    /// Texture resolution of the wrist markers (px/mm).
+    pub marker_px_per_mm: f64,
+}
+
+impl Default for RenderSettings {
+    /// 2×2 supersampling, default sensor and light, markers at 40 px/mm.
+    fn default() -> Self {
+        Self {
+            supersampling: 2,
+            sensor: SensorSettings::default(),
+            light: LightSettings::default(),
+            marker_px_per_mm: 40.0,
+        }
+    }
+}

@@ -1,0 +1,124 @@
+// Scene pass: draw the scene through an undistorted pinhole with a margin (the distortion is
+// applied afterwards by the remap pass), lit by a point light at the lens.
+
+struct View {
+    lens_from_world: mat4x4<f32>,
+    // fx, fy, cx, cy of the intermediate image, framebuffer convention (pixel centres at +0.5).
+    intrinsics: vec4<f32>,
+    // width, height, near, far.
+    size: vec4<f32>,
+    // light power (W-like units), ambient, exposure, unused.
+    light: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> view: View;
+@group(0) @binding(1) var marker_texture: texture_2d_array<f32>;
+@group(0) @binding(2) var marker_sampler: sampler;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) material: u32,
+    @location(4) layer: u32,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) lens_p: vec3<f32>,
+    @location(1) lens_n: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) @interpolate(flat) material: u32,
+    @location(4) @interpolate(flat) layer: u32,
+    @location(5) world_p: vec3<f32>,
+};
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    let p = (view.lens_from_world * vec4<f32>(v.position, 1.0)).xyz;
+    let n = (view.lens_from_world * vec4<f32>(v.normal, 0.0)).xyz;
+    let w = view.size.x;
+    let h = view.size.y;
+    let near = view.size.z;
+    let far = view.size.w;
+    // Pixel (framebuffer) u = fx X/Z + cx; NDC x = 2u/w − 1, y = 1 − 2v/h; clip = NDC · Z.
+    let u = view.intrinsics.x * p.x + view.intrinsics.z * p.z;
+    let vv = view.intrinsics.y * p.y + view.intrinsics.w * p.z;
+    var out: VertexOut;
+    out.clip = vec4<f32>(2.0 * u / w - p.z, p.z - 2.0 * vv / h, (p.z - near) * far / (far - near), p.z);
+    out.lens_p = p;
+    out.lens_n = n;
+    out.uv = v.uv;
+    out.material = v.material;
+    out.layer = v.layer;
+    out.world_p = v.position;
+    return out;
+}
+
+fn hash3(p: vec3<f32>) -> f32 {
+    let q = fract(p * 0.1031);
+    let r = q + dot(q, q.yzx + 33.33);
+    return fract((r.x + r.y) * r.z);
+}
+
+fn value_noise(p: vec3<f32>) -> f32 {
+    let i = floor(p);
+    let f = fract(p);
+    let s = f * f * (3.0 - 2.0 * f);
+    let a = mix(mix(hash3(i), hash3(i + vec3<f32>(1.0, 0.0, 0.0)), s.x),
+                mix(hash3(i + vec3<f32>(0.0, 1.0, 0.0)), hash3(i + vec3<f32>(1.0, 1.0, 0.0)), s.x), s.y);
+    let b = mix(mix(hash3(i + vec3<f32>(0.0, 0.0, 1.0)), hash3(i + vec3<f32>(1.0, 0.0, 1.0)), s.x),
+                mix(hash3(i + vec3<f32>(0.0, 1.0, 1.0)), hash3(i + vec3<f32>(1.0, 1.0, 1.0)), s.x), s.y);
+    return mix(a, b, s.z);
+}
+
+struct FragmentOut {
+    @location(0) colour: vec4<f32>,
+    @location(1) depth: f32,
+};
+
+@fragment
+fn fs_main(in: VertexOut) -> FragmentOut {
+    var out: FragmentOut;
+    out.depth = in.lens_p.z;
+    if (in.material == 4u) {
+        out.colour = vec4<f32>(1.0, 1.0, 1.0, 1.0);
+        return out;
+    }
+    var albedo = vec3<f32>(0.6, 0.6, 0.62);
+    var specular = 0.5;
+    var shininess = 40.0;
+    switch in.material {
+        case 0u: { albedo = vec3<f32>(0.55, 0.56, 0.58); specular = 0.9; shininess = 30.0; }
+        case 1u: {
+            let g = textureSample(marker_texture, marker_sampler, in.uv, i32(in.layer)).r;
+            // Printed ink on white label stock.
+            albedo = vec3<f32>(mix(0.05, 0.85, g));
+            specular = 0.25;
+            shininess = 20.0;
+        }
+        case 2u: {
+            let p = in.world_p * 400.0;
+            let n = 0.55 * value_noise(p) + 0.3 * value_noise(p * 2.3) + 0.15 * value_noise(p * 5.1);
+            let vessels = smoothstep(0.47, 0.5, value_noise(p * 0.7)) * (1.0 - smoothstep(0.5, 0.53, value_noise(p * 0.7)));
+            albedo = mix(vec3<f32>(0.55, 0.22, 0.2), vec3<f32>(0.8, 0.45, 0.4), n) * (1.0 - 0.5 * vessels);
+            specular = 0.35;
+            shininess = 60.0;
+        }
+        case 3u: { albedo = vec3<f32>(0.08, 0.08, 0.09); specular = 0.6; shininess = 50.0; }
+        case 5u: { albedo = vec3<f32>(0.35, 0.5, 0.15); specular = 0.4; shininess = 80.0; }
+        default: {}
+    }
+    // Point light at the lens: inverse-square falloff; viewer and light coincide, so the
+    // half vector is the light direction.
+    let to_light = -in.lens_p;
+    let d2 = max(dot(to_light, to_light), 1e-8);
+    let l = to_light * inverseSqrt(d2);
+    var n = normalize(in.lens_n);
+    if (dot(n, l) < 0.0) { n = -n; }
+    let ndl = max(dot(n, l), 0.0);
+    let irradiance = view.light.x / d2;
+    let radiance = albedo * (ndl * irradiance + view.light.y) + vec3<f32>(specular * pow(ndl, shininess) * irradiance);
+    out.colour = vec4<f32>(radiance * view.light.z, 1.0);
+    return out;
+}

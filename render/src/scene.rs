@@ -89,3 +89,100 @@ pub struct Scene {
     /// Tissue background, if any.
     pub tissue: Option<Tissue>,
 }
+
+/// Distance from the end ring of segment 2 to the marker frame `{wm}` along `z_2e` (m): the
+/// marker carrier sits on the wrist, its distinctive row towards the gripper.
+pub const MARKER_OFFSET: f64 = 4.5e-3;
+
+/// An instrument in the pose the constant-curvature model gives for `q`, mounted at
+/// `world_t_tc`, and its marker frame `world_T_wm` (marker `MARKER_OFFSET` past `2e`).
+pub fn instrument_from_kinematics(
+    geometry: &ctwin_controller::kinematics::ManipulatorGeometry,
+    q: &ctwin_controller::kinematics::Configuration,
+    world_t_tc: &Pose,
+) -> (Instrument, Pose) {
+    use ctwin_controller::kinematics::{forward_kinematics, sample_centerline};
+    let frames = forward_kinematics(geometry, q);
+    let c = sample_centerline(geometry, q, 24);
+    let mut centerline = vec![*world_t_tc];
+    centerline.extend(c.segment1.iter().map(|p| *world_t_tc * *p));
+    centerline.extend(c.segment2.iter().map(|p| *world_t_tc * *p));
+    let world_t_wrist = *world_t_tc * frames.tc_t_2e;
+    let instrument = Instrument {
+        centerline,
+        radius: geometry.outer_diameter / 2.0,
+        disk_spacing: 5e-3,
+        world_t_wrist,
+        wrist_length: geometry.tip_offset,
+        world_t_tip: *world_t_tc * frames.tc_t_tip,
+    };
+    (
+        instrument,
+        world_t_wrist * Pose::translation_z(MARKER_OFFSET),
+    )
+}
+
+/// A typical view: one instrument crossing the view from the left with marker `marker_id`
+/// about 60 mm in front of the left lens, tissue 100 mm behind, optionally a hex key in
+/// front of the marker. The world frame is the left lens frame.
+pub fn example_scene(marker_id: u32, with_occluder: bool) -> Scene {
+    use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
+    use nalgebra::Vector3;
+    let geometry = ManipulatorGeometry::default();
+    // Stem along +x of the lens frame, 58 mm deep, entering from the left.
+    let world_t_tc = Pose::new(
+        nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+            0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0,
+        )),
+        Vector3::new(-0.075, 0.004, 0.062),
+    );
+    let q = Configuration::new(
+        0.0,
+        0.0,
+        25f64.to_radians(),
+        0.0,
+        25f64.to_radians(),
+        std::f64::consts::PI,
+    );
+    let (instrument, world_t_wm) = instrument_from_kinematics(&geometry, &q, &world_t_tc);
+    let mut scene = Scene {
+        instruments: vec![instrument],
+        markers: vec![MarkerInstance {
+            id: marker_id,
+            world_t_wm,
+        }],
+        tissue: Some(Tissue {
+            world_t_plane: Pose::from_rpy(
+                std::f64::consts::PI,
+                0.0,
+                0.0,
+                Vector3::new(0.0, 0.0, 0.16),
+            ),
+            size: 0.4,
+        }),
+        ..Scene::default()
+    };
+    if with_occluder {
+        let marker_centre = world_t_wm.translation;
+        scene.occluders.push(Occluder::HexKey {
+            world_t_key: Pose::from_rpy(
+                0.0,
+                0.0,
+                0.5,
+                Vector3::new(
+                    marker_centre.x + 0.003,
+                    marker_centre.y,
+                    marker_centre.z - 0.02,
+                ),
+            ) * Pose::from_rpy(
+                std::f64::consts::FRAC_PI_2,
+                0.0,
+                0.0,
+                Vector3::zeros(),
+            ),
+            across_flats: 3e-3,
+            length: 0.08,
+        });
+    }
+    scene
+}

@@ -89,7 +89,7 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     var specular = 0.5;
     var shininess = 40.0;
     switch in.material {
-        case 0u: { albedo = vec3<f32>(0.55, 0.56, 0.58); specular = 0.9; shininess = 30.0; }
+        case 0u: { albedo = vec3<f32>(0.42, 0.43, 0.45); specular = 0.35; shininess = 30.0; }
         case 1u: {
             let g = textureSample(marker_texture, marker_sampler, in.uv, i32(in.layer)).r;
             // Printed ink on white label stock.
@@ -105,7 +105,7 @@ fn fs_main(in: VertexOut) -> FragmentOut {
             specular = 0.35;
             shininess = 60.0;
         }
-        case 3u: { albedo = vec3<f32>(0.08, 0.08, 0.09); specular = 0.6; shininess = 50.0; }
+        case 3u: { albedo = vec3<f32>(0.06, 0.06, 0.07); specular = 0.12; shininess = 50.0; }
         case 5u: { albedo = vec3<f32>(0.35, 0.5, 0.15); specular = 0.4; shininess = 80.0; }
         default: {}
     }

@@ -123,26 +123,28 @@ pub fn instrument_from_kinematics(
 }
 
 /// A typical view: one instrument crossing the view from the left with marker `marker_id`
-/// about 60 mm in front of the left lens, tissue 100 mm behind, optionally a hex key in
+/// about 62 mm in front of the left lens, tissue 160 mm from the lens, optionally a hex key in
 /// front of the marker. The world frame is the left lens frame.
 pub fn example_scene(marker_id: u32, with_occluder: bool) -> Scene {
     use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
     use nalgebra::Vector3;
     let geometry = ManipulatorGeometry::default();
-    // Stem along +x of the lens frame, 58 mm deep, entering from the left.
+    // Stem along +x of the lens frame, 62 mm deep, entering from the left.
     let world_t_tc = Pose::new(
         nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
             0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0,
         )),
-        Vector3::new(-0.075, 0.004, 0.062),
+        Vector3::new(-0.075, -0.014, 0.062),
     );
+    // An S-curve in the image plane (bending along ±y of the lens) keeps the marker ~62 mm deep;
+    // the same as `render/scenes/example.toml`.
     let q = Configuration::new(
         0.0,
         0.0,
         25f64.to_radians(),
-        0.0,
+        90f64.to_radians(),
         25f64.to_radians(),
-        std::f64::consts::PI,
+        270f64.to_radians(),
     );
     let (instrument, world_t_wm) = instrument_from_kinematics(&geometry, &q, &world_t_tc);
     let mut scene = Scene {

@@ -5,4 +5,5 @@
 #![deny(missing_docs)]
 
 pub mod cli;
+pub mod scene_file;
 pub mod units;

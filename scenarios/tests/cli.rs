@@ -334,3 +334,59 @@ fn markers_commands_generate_texture_and_sheet() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn render_writes_images_and_truth_for_the_example_scene() {
+    let scene = format!(
+        "{}/../render/scenes/example.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let dir = std::env::temp_dir().join(format!("ctwin-render-{}", std::process::id()));
+    let out = ctwin(&["render", "--scene", &scene, "--out", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["left.png", "right.png", "truth.json"] {
+        assert!(dir.join(f).exists(), "missing {f}");
+    }
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json")).unwrap()).unwrap();
+    let marker = &truth["left"]["markers"][0];
+    assert_eq!(marker["id"], 3);
+    let z = marker["ll_T_wm"]["position_mm"][2].as_f64().unwrap();
+    assert!((z - 62.0).abs() < 1.0, "{z}");
+    let visible = marker["corners"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["visible"] == true)
+        .count();
+    assert!(visible >= 8, "{visible}");
+    // A bad scene names its line and field.
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&scene).unwrap().replacen(
+            "supersampling = 2",
+            "supersampling = 9",
+            1,
+        ),
+    )
+    .unwrap();
+    let out = ctwin(&[
+        "render",
+        "--scene",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("render.supersampling") && stderr.contains("bad.toml:"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -4,6 +4,7 @@ mod args;
 mod json;
 mod kinematics_cmd;
 mod markers_cmd;
+mod render_cmd;
 mod rig_cmd;
 mod sim_cmd;
 
@@ -37,6 +38,8 @@ pub enum Command {
     SimArm(sim_cmd::SimArmArgs),
     /// Wrist-marker design: generate the catalog, write textures and printable sheets.
     Markers(markers_cmd::MarkersArgs),
+    /// Render one stereo frame of a scene file: left.png, right.png and truth.json.
+    Render(render_cmd::RenderArgs),
 }
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
@@ -93,5 +96,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Rod(args) => sim_cmd::rod(&args),
         Command::SimArm(args) => sim_cmd::sim_arm(&args),
         Command::Markers(args) => markers_cmd::markers(&args),
+        Command::Render(args) => render_cmd::render(&args),
     }
 }

@@ -16,6 +16,7 @@ pub mod mesh;
 mod renderer;
 pub mod scene;
 pub mod settings;
+mod tissue;
 pub mod truth;
 pub mod view;
 

@@ -98,6 +98,9 @@ pub struct StereoRenderer {
     settings: RenderSettings,
     lenses: [LensTargets; 2],
     scene_pipeline: wgpu::RenderPipeline,
+    colour_pipeline: wgpu::RenderPipeline,
+    tissue: wgpu::Texture,
+    tissue_sampler: wgpu::Sampler,
     scene_layout: wgpu::BindGroupLayout,
     remap_pipeline: wgpu::RenderPipeline,
     remap_layout: wgpu::BindGroupLayout,
@@ -183,6 +186,8 @@ impl StereoRenderer {
                 uniform_entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT),
                 texture_entry(1, wgpu::TextureViewDimension::D2Array, true),
                 sampler_entry(2),
+                texture_entry(3, wgpu::TextureViewDimension::D2, true),
+                sampler_entry(4),
             ],
         });
         let remap_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -202,40 +207,48 @@ impl StereoRenderer {
             })
         };
         let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2, 3 => Uint32, 4 => Uint32];
-        let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&layout(&scene_layout)),
-            vertex: wgpu::VertexState {
-                module: &scene_shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attributes,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &scene_shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(COLOUR_FORMAT.into()), Some(LINEAR_DEPTH_FORMAT.into())],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let scene_layout_pipeline = layout(&scene_layout);
+        let scene_vertex_buffers = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })];
+        let scene_targets_depth = [Some(COLOUR_FORMAT.into()), Some(LINEAR_DEPTH_FORMAT.into())];
+        let scene_targets_colour = [Some(COLOUR_FORMAT.into())];
+        let make_scene_pipeline = |entry: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&scene_layout_pipeline),
+                vertex: wgpu::VertexState {
+                    module: &scene_shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &scene_vertex_buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &scene_shader,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let scene_pipeline = make_scene_pipeline("fs_main", &scene_targets_depth);
+        let colour_pipeline = make_scene_pipeline("fs_colour", &scene_targets_colour);
         let remap_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("remap"),
             layout: Some(&layout(&remap_layout)),
@@ -267,6 +280,7 @@ impl StereoRenderer {
         let marker_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("marker"),
             address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
@@ -340,7 +354,45 @@ impl StereoRenderer {
                 })
             };
         let lenses = [make(&rig.left)?, make(&rig.right)?];
+        let side = crate::tissue::SIZE;
+        let tissue = texture(
+            &gpu,
+            "tissue",
+            side,
+            side,
+            wgpu::TextureFormat::Rgba8Unorm,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            1,
+            1,
+        );
+        gpu.queue.write_texture(
+            tissue.as_image_copy(),
+            &crate::tissue::tissue_texture(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(side * 4),
+                rows_per_image: Some(side),
+            },
+            wgpu::Extent3d {
+                width: side,
+                height: side,
+                depth_or_array_layers: 1,
+            },
+        );
+        // Plain bilinear for the tissue: anisotropic filtering over a whole frame is what a
+        // software rasteriser pays most for.
+        let tissue_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("tissue"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
         Ok(Self {
+            colour_pipeline,
+            tissue,
+            tissue_sampler,
             catalog: Catalog::committed().map_err(|e| RenderError::Unsupported(e.to_string()))?,
             gpu,
             rig,
@@ -479,12 +531,21 @@ impl StereoRenderer {
         self.prepare_markers(scene)?;
         let markers = self.markers.as_ref().expect("prepared");
         let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;
+        let t0 = std::time::Instant::now();
         let mesh = build_scene_mesh(
             scene,
             layer_of,
             markers.map.v0_z_mm * 1e-3,
             markers.map.height_mm * 1e-3,
         );
+        let profile = std::env::var("CTWIN_PROFILE").is_ok();
+        if profile {
+            eprintln!(
+                "  mesh {:.1} ms ({} triangles)",
+                t0.elapsed().as_secs_f64() * 1e3,
+                mesh.indices.len() / 3
+            );
+        }
         let device = &self.gpu.device;
         let (vertices, indices) = if mesh.indices.is_empty() {
             (
@@ -513,6 +574,7 @@ impl StereoRenderer {
             contents: bytemuck::cast_slice(&indices),
             usage: wgpu::BufferUsages::INDEX,
         });
+        let tissue_view = self.tissue.create_view(&Default::default());
         let marker_view = markers.texture.create_view(&wgpu::TextureViewDescriptor {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
             ..Default::default()
@@ -587,6 +649,14 @@ impl StereoRenderer {
                         binding: 2,
                         resource: wgpu::BindingResource::Sampler(&self.marker_sampler),
                     },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::TextureView(&tissue_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: wgpu::BindingResource::Sampler(&self.tissue_sampler),
+                    },
                 ],
             });
             let colour_view = t.colour.create_view(&Default::default());
@@ -630,32 +700,37 @@ impl StereoRenderer {
                     load: wgpu::LoadOp::Clear(c),
                     store: wgpu::StoreOp::Store,
                 };
+                let colour_attachment = wgpu::RenderPassColorAttachment {
+                    view: &colour_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color {
+                        r: 0.01,
+                        g: 0.005,
+                        b: 0.005,
+                        a: 1.0,
+                    }),
+                };
+                let depth_attachment = wgpu::RenderPassColorAttachment {
+                    view: &linear_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: clear(wgpu::Color {
+                        r: f64::INFINITY,
+                        g: 0.0,
+                        b: 0.0,
+                        a: 0.0,
+                    }),
+                };
+                let with_depth = [Some(colour_attachment.clone()), Some(depth_attachment)];
+                let colour_only = [Some(colour_attachment)];
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("scene"),
-                    color_attachments: &[
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: &colour_view,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: clear(wgpu::Color {
-                                r: 0.01,
-                                g: 0.005,
-                                b: 0.005,
-                                a: 1.0,
-                            }),
-                        }),
-                        Some(wgpu::RenderPassColorAttachment {
-                            view: &linear_view,
-                            depth_slice: None,
-                            resolve_target: None,
-                            ops: clear(wgpu::Color {
-                                r: f64::INFINITY,
-                                g: 0.0,
-                                b: 0.0,
-                                a: 0.0,
-                            }),
-                        }),
-                    ],
+                    color_attachments: if keep_depth {
+                        &with_depth
+                    } else {
+                        &colour_only
+                    },
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                         view: &depth_view,
                         depth_ops: Some(wgpu::Operations {
@@ -666,7 +741,11 @@ impl StereoRenderer {
                     }),
                     ..Default::default()
                 });
-                pass.set_pipeline(&self.scene_pipeline);
+                pass.set_pipeline(if keep_depth {
+                    &self.scene_pipeline
+                } else {
+                    &self.colour_pipeline
+                });
                 pass.set_bind_group(0, &scene_group, &[]);
                 pass.set_vertex_buffer(0, vertex_buffer.slice(..));
                 pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
@@ -740,8 +819,16 @@ impl StereoRenderer {
                 );
                 b
             });
+            let t1 = std::time::Instant::now();
             self.gpu.queue.submit([encoder.finish()]);
             let bytes = read_buffer(&self.gpu, &readback)?;
+            if profile {
+                eprintln!(
+                    "  lens {lens}: GPU {:.1} ms",
+                    t1.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            let t2 = std::time::Instant::now();
             let mut img = RgbImage::new(roi.width, roi.height);
             for (y, row) in bytes
                 .chunks(padded as usize)
@@ -755,6 +842,12 @@ impl StereoRenderer {
                         image::Rgb([row[4 * x], row[4 * x + 1], row[4 * x + 2]]),
                     );
                 }
+            }
+            if profile {
+                eprintln!(
+                    "  lens {lens}: convert {:.1} ms",
+                    t2.elapsed().as_secs_f64() * 1e3
+                );
             }
             images.push(img);
             self.last_depth[lens] = match depth_readback {

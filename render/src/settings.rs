@@ -36,14 +36,15 @@ impl SensorSettings {
 
 impl Default for SensorSettings {
     /// A 3-D endoscope frame: read noise 0.8 % of full scale, shot noise 0.02 % per unit
-    /// signal (≈ 1.4 % at full scale), vignetting k = 0.35 (corners at 57 %), slight defocus
-    /// (0.4 px), no motion blur, gamma 2.2.
+    /// signal (≈ 1.4 % at full scale), vignetting k = 0.35 (corners at 57 %), gamma 2.2. No
+    /// defocus or motion blur by default (each costs eight extra filter taps per pixel); set
+    /// them per scenario.
     fn default() -> Self {
         Self {
             read_noise: 0.008,
             shot_noise: 0.0002,
             vignetting: 0.35,
-            defocus_px: 0.4,
+            defocus_px: 0.0,
             motion_blur_px: [0.0, 0.0],
             gamma: 2.2,
         }

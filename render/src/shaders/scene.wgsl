@@ -14,6 +14,8 @@ struct View {
 @group(0) @binding(0) var<uniform> view: View;
 @group(0) @binding(1) var marker_texture: texture_2d_array<f32>;
 @group(0) @binding(2) var marker_sampler: sampler;
+@group(0) @binding(3) var tissue_texture: texture_2d<f32>;
+@group(0) @binding(4) var tissue_sampler: sampler;
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -55,35 +57,14 @@ fn vs_main(v: VertexIn) -> VertexOut {
     return out;
 }
 
-fn hash3(p: vec3<f32>) -> f32 {
-    let q = fract(p * 0.1031);
-    let r = q + dot(q, q.yzx + 33.33);
-    return fract((r.x + r.y) * r.z);
-}
-
-fn value_noise(p: vec3<f32>) -> f32 {
-    let i = floor(p);
-    let f = fract(p);
-    let s = f * f * (3.0 - 2.0 * f);
-    let a = mix(mix(hash3(i), hash3(i + vec3<f32>(1.0, 0.0, 0.0)), s.x),
-                mix(hash3(i + vec3<f32>(0.0, 1.0, 0.0)), hash3(i + vec3<f32>(1.0, 1.0, 0.0)), s.x), s.y);
-    let b = mix(mix(hash3(i + vec3<f32>(0.0, 0.0, 1.0)), hash3(i + vec3<f32>(1.0, 0.0, 1.0)), s.x),
-                mix(hash3(i + vec3<f32>(0.0, 1.0, 1.0)), hash3(i + vec3<f32>(1.0, 1.0, 1.0)), s.x), s.y);
-    return mix(a, b, s.z);
-}
-
 struct FragmentOut {
     @location(0) colour: vec4<f32>,
     @location(1) depth: f32,
 };
 
-@fragment
-fn fs_main(in: VertexOut) -> FragmentOut {
-    var out: FragmentOut;
-    out.depth = in.lens_p.z;
+fn shade(in: VertexOut) -> vec4<f32> {
     if (in.material == 4u) {
-        out.colour = vec4<f32>(1.0, 1.0, 1.0, 1.0);
-        return out;
+        return vec4<f32>(1.0, 1.0, 1.0, 1.0);
     }
     var albedo = vec3<f32>(0.6, 0.6, 0.62);
     var specular = 0.5;
@@ -98,10 +79,8 @@ fn fs_main(in: VertexOut) -> FragmentOut {
             shininess = 20.0;
         }
         case 2u: {
-            let p = in.world_p * 400.0;
-            let n = 0.55 * value_noise(p) + 0.3 * value_noise(p * 2.3) + 0.15 * value_noise(p * 5.1);
-            let vessels = smoothstep(0.47, 0.5, value_noise(p * 0.7)) * (1.0 - smoothstep(0.5, 0.53, value_noise(p * 0.7)));
-            albedo = mix(vec3<f32>(0.55, 0.22, 0.2), vec3<f32>(0.8, 0.45, 0.4), n) * (1.0 - 0.5 * vessels);
+            // Procedural tissue, precomputed on the CPU (see tissue.rs), tiled 16 times.
+            albedo = textureSample(tissue_texture, tissue_sampler, in.uv * 16.0).rgb;
             specular = 0.35;
             shininess = 60.0;
         }
@@ -119,6 +98,20 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     let ndl = max(dot(n, l), 0.0);
     let irradiance = view.light.x / d2;
     let radiance = albedo * (ndl * irradiance + view.light.y) + vec3<f32>(specular * pow(ndl, shininess) * irradiance);
-    out.colour = vec4<f32>(radiance * view.light.z, 1.0);
+    return vec4<f32>(radiance * view.light.z, 1.0);
+}
+
+// Colour and linear depth (for ground-truth visibility).
+@fragment
+fn fs_main(in: VertexOut) -> FragmentOut {
+    var out: FragmentOut;
+    out.colour = shade(in);
+    out.depth = in.lens_p.z;
     return out;
+}
+
+// Colour only: the fast path when no ground truth is asked for.
+@fragment
+fn fs_colour(in: VertexOut) -> @location(0) vec4<f32> {
+    return shade(in);
 }

@@ -98,6 +98,8 @@ pub struct StereoRenderer {
     settings: RenderSettings,
     lenses: [LensTargets; 2],
     scene_pipeline: wgpu::RenderPipeline,
+    /// Clears of the region only: with and without the linear-depth target.
+    background_pipelines: [wgpu::RenderPipeline; 2],
     colour_pipeline: wgpu::RenderPipeline,
     tissue: wgpu::Texture,
     tissue_sampler: wgpu::Sampler,
@@ -215,15 +217,19 @@ impl StereoRenderer {
         })];
         let scene_targets_depth = [Some(COLOUR_FORMAT.into()), Some(LINEAR_DEPTH_FORMAT.into())];
         let scene_targets_colour = [Some(COLOUR_FORMAT.into())];
-        let make_scene_pipeline = |entry: &str, targets: &[Option<wgpu::ColorTargetState>]| {
+        let make_pipeline = |vertex: &str,
+                             entry: &str,
+                             targets: &[Option<wgpu::ColorTargetState>],
+                             buffers: &[Option<wgpu::VertexBufferLayout>],
+                             compare: wgpu::CompareFunction| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(entry),
                 layout: Some(&scene_layout_pipeline),
                 vertex: wgpu::VertexState {
                     module: &scene_shader,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(vertex),
                     compilation_options: Default::default(),
-                    buffers: &scene_vertex_buffers,
+                    buffers,
                 },
                 primitive: wgpu::PrimitiveState {
                     cull_mode: None,
@@ -232,7 +238,7 @@ impl StereoRenderer {
                 depth_stencil: Some(wgpu::DepthStencilState {
                     format: DEPTH_FORMAT,
                     depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    depth_compare: Some(compare),
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
@@ -247,8 +253,38 @@ impl StereoRenderer {
                 cache: None,
             })
         };
-        let scene_pipeline = make_scene_pipeline("fs_main", &scene_targets_depth);
-        let colour_pipeline = make_scene_pipeline("fs_colour", &scene_targets_colour);
+        let less = wgpu::CompareFunction::Less;
+        let always = wgpu::CompareFunction::Always;
+        let scene_pipeline = make_pipeline(
+            "vs_main",
+            "fs_main",
+            &scene_targets_depth,
+            &scene_vertex_buffers,
+            less,
+        );
+        let colour_pipeline = make_pipeline(
+            "vs_main",
+            "fs_colour",
+            &scene_targets_colour,
+            &scene_vertex_buffers,
+            less,
+        );
+        let background_pipelines = [
+            make_pipeline(
+                "vs_background",
+                "fs_background",
+                &scene_targets_depth,
+                &[],
+                always,
+            ),
+            make_pipeline(
+                "vs_background",
+                "fs_background_colour",
+                &scene_targets_colour,
+                &[],
+                always,
+            ),
+        ];
         let remap_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("remap"),
             layout: Some(&layout(&remap_layout)),
@@ -390,6 +426,7 @@ impl StereoRenderer {
             ..Default::default()
         });
         Ok(Self {
+            background_pipelines,
             colour_pipeline,
             tissue,
             tissue_sampler,
@@ -696,8 +733,15 @@ impl StereoRenderer {
             {
                 let depth_view = t.depth.create_view(&Default::default());
                 let linear_view = t.linear_depth.create_view(&Default::default());
+                // A region clears only its source box (by the background pipeline below); a full
+                // frame clears the whole targets.
+                let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
                 let clear = |c: wgpu::Color| wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(c),
+                    load: if partial {
+                        wgpu::LoadOp::Load
+                    } else {
+                        wgpu::LoadOp::Clear(c)
+                    },
                     store: wgpu::StoreOp::Store,
                 };
                 let colour_attachment = wgpu::RenderPassColorAttachment {
@@ -734,19 +778,28 @@ impl StereoRenderer {
                     depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                         view: &depth_view,
                         depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(1.0),
+                            load: if partial {
+                                wgpu::LoadOp::Load
+                            } else {
+                                wgpu::LoadOp::Clear(1.0)
+                            },
                             store: wgpu::StoreOp::Store,
                         }),
                         stencil_ops: None,
                     }),
                     ..Default::default()
                 });
+                pass.set_bind_group(0, &scene_group, &[]);
+                pass.set_scissor_rect(sx, sy, sw, sh);
+                if partial {
+                    pass.set_pipeline(&self.background_pipelines[if keep_depth { 0 } else { 1 }]);
+                    pass.draw(0..3, 0..1);
+                }
                 pass.set_pipeline(if keep_depth {
                     &self.scene_pipeline
                 } else {
                     &self.colour_pipeline
                 });
-                pass.set_bind_group(0, &scene_group, &[]);
                 pass.set_vertex_buffer(0, vertex_buffer.slice(..));
                 pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
                 pass.set_scissor_rect(sx, sy, sw, sh);

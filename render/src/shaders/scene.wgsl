@@ -115,3 +115,27 @@ fn fs_main(in: VertexOut) -> FragmentOut {
 fn fs_colour(in: VertexOut) -> @location(0) vec4<f32> {
     return shade(in);
 }
+
+// Background: clears only the scissored region of interest (a full-screen triangle at the far
+// plane), writing exactly what a clear of the whole target would.
+@vertex
+fn vs_background(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let x = f32(i32(i & 1u) * 4 - 1);
+    let y = f32(i32(i >> 1u) * 4 - 1);
+    return vec4<f32>(x, y, 1.0, 1.0);
+}
+
+const BACKGROUND: vec4<f32> = vec4<f32>(0.01, 0.005, 0.005, 1.0);
+
+@fragment
+fn fs_background() -> FragmentOut {
+    var out: FragmentOut;
+    out.colour = BACKGROUND;
+    out.depth = bitcast<f32>(0x7f800000u);
+    return out;
+}
+
+@fragment
+fn fs_background_colour() -> @location(0) vec4<f32> {
+    return BACKGROUND;
+}

@@ -78,6 +78,25 @@ impl GpuContext {
             .map_err(|e| RenderError::Poll(e.to_string()))
     }
 
+    /// Wait for the GPU and copy out a `MAP_READ` buffer's bytes.
+    pub fn read_buffer(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
+        let slice = buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|e| RenderError::ReadBack(e.to_string()))?
+            .map_err(|e| RenderError::ReadBack(e.to_string()))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| RenderError::ReadBack(e.to_string()))?
+            .to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+
     /// Clear a `width`×`height` RGBA8 target to `rgba` on the GPU and read it back: the
     /// smallest proof that the adapter executes render passes and copies.
     pub fn clear_and_read_back(
@@ -145,24 +164,11 @@ impl GpuContext {
             size,
         );
         self.queue.submit([encoder.finish()]);
-        let slice = buffer.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.wait()?;
-        rx.recv()
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?;
+        let data = self.read_buffer(&buffer)?;
         let mut out = Vec::with_capacity((unpadded * height) as usize);
         for row in data.chunks(padded as usize) {
             out.extend_from_slice(&row[..unpadded as usize]);
         }
-        drop(data);
-        buffer.unmap();
         Ok(out)
     }
 }

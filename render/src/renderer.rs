@@ -874,7 +874,7 @@ impl StereoRenderer {
             });
             let t1 = std::time::Instant::now();
             self.gpu.queue.submit([encoder.finish()]);
-            let bytes = read_buffer(&self.gpu, &readback)?;
+            let bytes = self.gpu.read_buffer(&readback)?;
             if profile {
                 eprintln!(
                     "  lens {lens}: GPU {:.1} ms",
@@ -905,7 +905,7 @@ impl StereoRenderer {
             images.push(img);
             self.last_depth[lens] = match depth_readback {
                 Some(b) => {
-                    let raw = read_buffer(&self.gpu, &b)?;
+                    let raw = self.gpu.read_buffer(&b)?;
                     let mut depth = Vec::with_capacity((v.width * v.height) as usize);
                     for row in raw.chunks(depth_padded as usize).take(v.height as usize) {
                         depth.extend(
@@ -923,22 +923,4 @@ impl StereoRenderer {
         let left = images.pop().expect("two lenses");
         Ok(StereoImages { roi, left, right })
     }
-}
-
-fn read_buffer(gpu: &GpuContext, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
-    let slice = buffer.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    gpu.wait()?;
-    rx.recv()
-        .map_err(|e| RenderError::ReadBack(e.to_string()))?
-        .map_err(|e| RenderError::ReadBack(e.to_string()))?;
-    let data = slice
-        .get_mapped_range()
-        .map_err(|e| RenderError::ReadBack(e.to_string()))?
-        .to_vec();
-    buffer.unmap();
-    Ok(data)
 }

@@ -26,6 +26,10 @@
 //! [tissue]
 //! distance_mm = 160.0                 # plane facing the lens, along its optical axis
 //! ```
+//!
+//! The world frame is the simulator's: gravity along world −z. With the camera at the origin
+//! and no rotation (as in the example) that is along the lens's −z, towards the lens; rotate
+//! the camera to look down on the scene.
 
 use crate::units::{MM_PER_M, configuration_from_deg_mm, pose_from_mm_rpy_deg};
 use ctwin_controller::Pose;
@@ -356,4 +360,83 @@ fn sim_instrument(
         },
         world_t_wrist * Pose::translation_z(MARKER_OFFSET),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn example_text() -> String {
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../render/scenes/example.toml"
+        ))
+        .unwrap()
+    }
+
+    fn job_of(text: &str) -> Result<RenderJob, FileError> {
+        let dir =
+            std::env::temp_dir().join(format!("ctwin-scene-{}-{}", std::process::id(), text.len()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("scene.toml");
+        std::fs::write(&path, text).unwrap();
+        let job = load_scene(&path);
+        std::fs::remove_dir_all(&dir).ok();
+        job
+    }
+
+    #[test]
+    fn a_simulated_instrument_sags_under_its_load() {
+        let kinematic = job_of(&example_text()).unwrap();
+        let simulated = job_of(&example_text().replacen(
+            "source = \"kinematics\"",
+            "source = \"sim\"\nload_g = 120.0",
+            1,
+        ))
+        .unwrap();
+        let a = kinematic.scene.markers[0].world_t_wm.translation;
+        let b = simulated.scene.markers[0].world_t_wm.translation;
+        // The default mounting's gravity (world −z) is the lens's −z here: the wrist moves by
+        // the sag of 120 g plus the mismatch, centimetre-scale at this reach.
+        let moved = (a - b).norm();
+        assert!(moved > 5e-3 && moved < 0.05, "{moved}");
+    }
+
+    #[test]
+    fn bad_scene_fields_are_named() {
+        for (from, to, field) in [
+            (
+                "source = \"kinematics\"",
+                "source = \"magic\"",
+                "instrument[0].source",
+            ),
+            (
+                "marker_id = 3",
+                "marker_id = 999999",
+                "instrument.marker_id",
+            ),
+            (
+                "distance_mm = 160.0",
+                "distance_mm = -1.0",
+                "tissue.distance_mm",
+            ),
+            (
+                "config = [0.0, 0.0, 25.0, 90.0, 25.0, 270.0]",
+                "config = [0.0, 0.0, 150.0, 90.0, 25.0, 270.0]",
+                "instrument[0].config",
+            ),
+            (
+                "sensor = \"endoscope\"",
+                "sensor = \"fancy\"",
+                "render.sensor",
+            ),
+        ] {
+            let text = example_text().replacen(from, to, 1);
+            let e = job_of(&text)
+                .err()
+                .unwrap_or_else(|| panic!("{to} accepted"));
+            assert_eq!(e.field, field, "{e}");
+            assert!(e.line > 0);
+        }
+    }
 }

@@ -60,7 +60,8 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
     let defocus = params.taps.y;
     let motion = params.taps.zw;
     if (defocus > 0.0 || dot(motion, motion) > 0.0) {
-        // Eight taps on a disc of the defocus radius, spread along the motion vector.
+        // Eight taps: on a disc of the defocus radius, spread evenly along the motion vector
+        // (the exposure sweeps the path uniformly); a pure defocus also keeps the centre tap.
         var acc = vec3<f32>(0.0);
         for (var k = 0; k < 8; k = k + 1) {
             let a = 6.2831853 * (f32(k) + 0.5) / 8.0;
@@ -68,7 +69,11 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
             let o = (vec2<f32>(cos(a), sin(a)) * defocus * 0.7 + motion * t) * s;
             acc = acc + sample_at(q + o);
         }
-        colour = 0.5 * acc / 8.0 + 0.5 * sample_at(q);
+        if (dot(motion, motion) > 0.0) {
+            colour = acc / 8.0;
+        } else {
+            colour = (acc + sample_at(q)) / 9.0;
+        }
     } else {
         colour = sample_at(q);
     }

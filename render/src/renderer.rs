@@ -323,9 +323,7 @@ impl StereoRenderer {
             anisotropy_clamp: if anisotropic { 8 } else { 1 },
             ..Default::default()
         });
-        let margin = 2.0
-            + settings.sensor.defocus_px as f64
-            + settings.sensor.motion_blur_px[0].hypot(settings.sensor.motion_blur_px[1]) as f64;
+        let margin = settings.sensor.blur_reach_px();
         let make =
             |cam: &ctwin_controller::camera::CameraModel| -> Result<LensTargets, RenderError> {
                 let view = LensView::new(cam, settings.supersampling, margin)?;
@@ -720,10 +718,7 @@ impl StereoRenderer {
                     },
                 ],
             });
-            let grow = v.scale as f64
-                * (2.0
-                    + s.defocus_px as f64
-                    + s.motion_blur_px[0].hypot(s.motion_blur_px[1]) as f64);
+            let grow = v.scale as f64 * s.blur_reach_px();
             let (sx, sy, sw, sh) = if roi == Roi::full(w, h) {
                 (0, 0, v.width, v.height)
             } else {

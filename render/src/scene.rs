@@ -107,19 +107,34 @@ pub fn instrument_from_kinematics(
     let mut centerline = vec![*world_t_tc];
     centerline.extend(c.segment1.iter().map(|p| *world_t_tc * *p));
     centerline.extend(c.segment2.iter().map(|p| *world_t_tc * *p));
-    let world_t_wrist = *world_t_tc * frames.tc_t_2e;
-    let instrument = Instrument {
+    Instrument::with_marker(
+        geometry,
         centerline,
-        radius: geometry.outer_diameter / 2.0,
-        disk_spacing: 5e-3,
-        world_t_wrist,
-        wrist_length: geometry.tip_offset,
-        world_t_tip: *world_t_tc * frames.tc_t_tip,
-    };
-    (
-        instrument,
-        world_t_wrist * Pose::translation_z(MARKER_OFFSET),
+        *world_t_tc * frames.tc_t_2e,
+        *world_t_tc * frames.tc_t_tip,
     )
+}
+
+impl Instrument {
+    /// An instrument of `geometry` along `centerline` (world frame), with its wrist base at
+    /// `world_t_2e` and tip at `world_t_tip`, spacer disks every 5 mm; also its marker frame
+    /// `world_T_wm`, `MARKER_OFFSET` past `2e`. Kinematic and simulated shapes both come here.
+    pub fn with_marker(
+        geometry: &ctwin_controller::kinematics::ManipulatorGeometry,
+        centerline: Vec<Pose>,
+        world_t_2e: Pose,
+        world_t_tip: Pose,
+    ) -> (Instrument, Pose) {
+        let instrument = Instrument {
+            centerline,
+            radius: geometry.outer_diameter / 2.0,
+            disk_spacing: 5e-3,
+            world_t_wrist: world_t_2e,
+            wrist_length: geometry.tip_offset,
+            world_t_tip,
+        };
+        (instrument, world_t_2e * Pose::translation_z(MARKER_OFFSET))
+    }
 }
 
 /// A typical view: one instrument crossing the view from the left with marker `marker_id`

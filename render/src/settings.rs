@@ -21,6 +21,13 @@ pub struct SensorSettings {
 }
 
 impl SensorSettings {
+    /// How far (output px) the remap's filter taps reach from a pixel: the bilinear footprint
+    /// plus the defocus radius and the motion-blur length. The intermediate image keeps this
+    /// margin, and a region renders this much around itself.
+    pub fn blur_reach_px(&self) -> f64 {
+        2.0 + self.defocus_px as f64 + self.motion_blur_px[0].hypot(self.motion_blur_px[1]) as f64
+    }
+
     /// No noise, no blur, no vignetting, linear output: for geometric tests.
     pub fn ideal() -> Self {
         Self {

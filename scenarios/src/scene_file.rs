@@ -36,7 +36,7 @@ use ctwin_controller::Pose;
 use ctwin_controller::camera::{StereoRig, load_rig};
 use ctwin_controller::kinematics::ManipulatorGeometry;
 use ctwin_controller::toml_location::{FileError, read_file};
-use ctwin_render::scene::{MARKER_OFFSET, instrument_from_kinematics};
+use ctwin_render::scene::instrument_from_kinematics;
 use ctwin_render::{
     Instrument, MarkerInstance, Occluder, RenderSettings, Scene, SensorSettings, Tissue,
 };
@@ -183,6 +183,9 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
     }
     let mut scene = Scene::default();
     let geometry = ManipulatorGeometry::default();
+    let marker_count = ctwin_assets::Catalog::committed()
+        .map(|c| c.counts.markers)
+        .unwrap_or(0);
     for (i, spec) in file.instrument.iter().enumerate() {
         let field = |f: &str| format!("instrument[{i}].{f}");
         let c = spec.config.get_ref();
@@ -240,6 +243,16 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
         };
         scene.instruments.push(instrument);
         if let Some(id) = &spec.marker_id {
+            if *id.get_ref() as usize >= marker_count {
+                return Err(fail(
+                    id.span(),
+                    &field("marker_id"),
+                    format!(
+                        "no marker {} in the catalog (ids 0..{marker_count})",
+                        id.get_ref()
+                    ),
+                ));
+            }
             scene.markers.push(MarkerInstance {
                 id: *id.get_ref(),
                 world_t_wm,
@@ -295,25 +308,6 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
             size: 4.0 * d / MM_PER_M,
         });
     }
-    for (i, m) in scene.markers.iter().enumerate() {
-        if ctwin_assets::Catalog::committed()
-            .map(|c| m.id as usize >= c.counts.markers)
-            .unwrap_or(true)
-        {
-            let spec = file
-                .instrument
-                .iter()
-                .filter(|s| s.marker_id.is_some())
-                .nth(i)
-                .and_then(|s| s.marker_id.as_ref());
-            let span = spec.map(|s| s.span()).unwrap_or(0..0);
-            return Err(fail(
-                span,
-                "instrument.marker_id",
-                format!("no marker {} in the catalog", m.id),
-            ));
-        }
-    }
     Ok(RenderJob {
         rig,
         settings,
@@ -348,17 +342,11 @@ fn sim_instrument(
         .iter()
         .map(|p| world_t_true_tc * *p)
         .collect();
-    let world_t_wrist = world_t_true_tc * state.frames.tc_t_2e;
-    Ok((
-        Instrument {
-            centerline,
-            radius: geometry.outer_diameter / 2.0,
-            disk_spacing: 5e-3,
-            world_t_wrist,
-            wrist_length: geometry.tip_offset,
-            world_t_tip: world_t_true_tc * state.frames.tc_t_tip,
-        },
-        world_t_wrist * Pose::translation_z(MARKER_OFFSET),
+    Ok(Instrument::with_marker(
+        geometry,
+        centerline,
+        world_t_true_tc * state.frames.tc_t_2e,
+        world_t_true_tc * state.frames.tc_t_tip,
     ))
 }
 
@@ -413,7 +401,7 @@ mod tests {
             (
                 "marker_id = 3",
                 "marker_id = 999999",
-                "instrument.marker_id",
+                "instrument[0].marker_id",
             ),
             (
                 "distance_mm = 160.0",

@@ -96,8 +96,9 @@ fn hysteresis_separates_up_and_down_going_commands() {
     let params = ArmParameters::default();
     let q = reference_configuration();
     let offset = Vector6::new(0.05, 0.005, 0.2, 0.2, 0.2, 0.2);
-    let approach = |from: Vector6<f64>| {
-        let mut sim = ArmSim::new(params.clone()).unwrap();
+    // A monotone ramp from `from` to q in 20 steps.
+    let approach = |p: &ArmParameters, from: Vector6<f64>| {
+        let mut sim = ArmSim::new(p.clone()).unwrap();
         sim.step(
             &Configuration::from_vector(from),
             None,
@@ -105,7 +106,6 @@ fn hysteresis_separates_up_and_down_going_commands() {
             &ArmLoad::default(),
         )
         .unwrap();
-        // A monotone ramp to q in 20 steps.
         for k in 1..=20 {
             let s = k as f64 / 20.0;
             let c = Configuration::from_vector(from + (q.as_vector() - from) * s);
@@ -113,8 +113,8 @@ fn hysteresis_separates_up_and_down_going_commands() {
         }
         sim.state().unwrap().tc_t_tip().translation
     };
-    let from_below = approach(q.as_vector() - offset);
-    let from_above = approach(q.as_vector() + offset);
+    let from_below = approach(&params, q.as_vector() - offset);
+    let from_above = approach(&params, q.as_vector() + offset);
     let gap = (from_below - from_above).norm();
     eprintln!(
         "hysteresis gap at the reference configuration: {:.2} mm",
@@ -128,22 +128,8 @@ fn hysteresis_separates_up_and_down_going_commands() {
         feed: 0.0,
         bending: [0.0, 0.0],
     };
-    let solve_ramp = |p: &ArmParameters, from: Vector6<f64>| {
-        let mut sim = ArmSim::new(p.clone()).unwrap();
-        sim.step(
-            &Configuration::from_vector(from),
-            None,
-            0.0,
-            &ArmLoad::default(),
-        )
-        .unwrap();
-        sim.step(&q, None, 0.01, &ArmLoad::default())
-            .unwrap()
-            .tc_t_tip()
-            .translation
-    };
-    let d = (solve_ramp(&no_play, q.as_vector() - offset)
-        - solve_ramp(&no_play, q.as_vector() + offset))
+    let d = (approach(&no_play, q.as_vector() - offset)
+        - approach(&no_play, q.as_vector() + offset))
     .norm();
     assert!(d < 1e-9, "{d}");
 }

@@ -1,5 +1,6 @@
 //! Frame cost on the adapter found (lavapipe in CI): a full 1920×1080 stereo pair at default
-//! quality (2×2 supersampling), the same without anti-aliasing, and a 256×256 region pair.
+//! quality (2×2 supersampling), the same with 4× MSAA instead, without anti-aliasing, and a
+//! 256×256 region pair.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ctwin_controller::Pose;
@@ -11,9 +12,14 @@ fn render(c: &mut Criterion) {
     let scene = example_scene(3, false);
     let mut group = c.benchmark_group("render");
     group.sample_size(10);
-    for (name, supersampling) in [("pair_1080p_aa2x", 2), ("pair_1080p_no_aa", 1)] {
+    for (name, supersampling, msaa_samples) in [
+        ("pair_1080p_aa2x", 2, 1),
+        ("pair_1080p_msaa4", 1, 4),
+        ("pair_1080p_no_aa", 1, 1),
+    ] {
         let settings = RenderSettings {
             supersampling,
+            msaa_samples,
             ..RenderSettings::default()
         };
         let mut r = StereoRenderer::new(StereoRig::default_endoscope(), settings).unwrap();

@@ -83,6 +83,14 @@ struct LensTargets {
     colour: wgpu::Texture,
     linear_depth: wgpu::Texture,
     depth: wgpu::Texture,
+    /// Multisampled colour and depth targets, resolved into `colour`, when MSAA is on.
+    msaa: Option<(wgpu::Texture, wgpu::Texture)>,
+}
+
+/// The colour-only pipelines at the MSAA sample count: the scene and the region clear.
+struct MsaaPipelines {
+    scene: wgpu::RenderPipeline,
+    background: wgpu::RenderPipeline,
 }
 
 struct MarkerTextures {
@@ -101,6 +109,7 @@ pub struct StereoRenderer {
     /// Clears of the region only: with and without the linear-depth target.
     background_pipelines: [wgpu::RenderPipeline; 2],
     colour_pipeline: wgpu::RenderPipeline,
+    msaa_pipelines: Option<MsaaPipelines>,
     tissue: wgpu::Texture,
     tissue_sampler: wgpu::Sampler,
     scene_layout: wgpu::BindGroupLayout,
@@ -125,6 +134,21 @@ fn texture(
     mips: u32,
     layers: u32,
 ) -> wgpu::Texture {
+    multisampled_texture(gpu, label, w, h, format, usage, mips, layers, 1)
+}
+
+#[allow(clippy::too_many_arguments)] // as `texture`, plus the sample count
+fn multisampled_texture(
+    gpu: &GpuContext,
+    label: &str,
+    w: u32,
+    h: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+    mips: u32,
+    layers: u32,
+    sample_count: u32,
+) -> wgpu::Texture {
     gpu.device.create_texture(&wgpu::TextureDescriptor {
         label: Some(label),
         size: wgpu::Extent3d {
@@ -133,12 +157,108 @@ fn texture(
             depth_or_array_layers: layers,
         },
         mip_level_count: mips,
-        sample_count: 1,
+        sample_count,
         dimension: wgpu::TextureDimension::D2,
         format,
         usage,
         view_formats: &[],
     })
+}
+
+/// The attachments of one scene pass.
+struct SceneTargets<'a> {
+    colour: &'a wgpu::TextureView,
+    /// Where a multisampled `colour` resolves to.
+    resolve: Option<&'a wgpu::TextureView>,
+    depth: &'a wgpu::TextureView,
+    /// The linear-depth target, when the truth needs it.
+    linear_depth: Option<&'a wgpu::TextureView>,
+}
+
+/// What one scene pass draws, and where.
+struct SceneDraw<'a> {
+    group: &'a wgpu::BindGroup,
+    vertices: &'a wgpu::Buffer,
+    indices: &'a wgpu::Buffer,
+    index_count: u32,
+    /// The source box (x, y, width, height) of the intermediate image.
+    scissor: (u32, u32, u32, u32),
+    /// Whether only the box is drawn (a region), so the rest of the targets is kept.
+    partial: bool,
+}
+
+impl SceneDraw<'_> {
+    fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &SceneTargets,
+        background: &wgpu::RenderPipeline,
+        scene: &wgpu::RenderPipeline,
+    ) {
+        let partial = self.partial;
+        let clear = |c: wgpu::Color| wgpu::Operations {
+            load: if partial {
+                wgpu::LoadOp::Load
+            } else {
+                wgpu::LoadOp::Clear(c)
+            },
+            store: wgpu::StoreOp::Store,
+        };
+        let colour = Some(wgpu::RenderPassColorAttachment {
+            view: targets.colour,
+            depth_slice: None,
+            resolve_target: targets.resolve,
+            ops: clear(wgpu::Color {
+                r: 0.01,
+                g: 0.005,
+                b: 0.005,
+                a: 1.0,
+            }),
+        });
+        let linear_depth = targets
+            .linear_depth
+            .map(|view| wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color {
+                    r: f64::INFINITY,
+                    g: 0.0,
+                    b: 0.0,
+                    a: 0.0,
+                }),
+            });
+        let attachments = [colour, linear_depth];
+        let count = if targets.linear_depth.is_some() { 2 } else { 1 };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("scene"),
+            color_attachments: &attachments[..count],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: if partial {
+                        wgpu::LoadOp::Load
+                    } else {
+                        wgpu::LoadOp::Clear(1.0)
+                    },
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            ..Default::default()
+        });
+        let (sx, sy, sw, sh) = self.scissor;
+        pass.set_bind_group(0, self.group, &[]);
+        pass.set_scissor_rect(sx, sy, sw, sh);
+        if partial {
+            pass.set_pipeline(background);
+            pass.draw(0..3, 0..1);
+        }
+        pass.set_pipeline(scene);
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..self.index_count, 0, 0..1);
+    }
 }
 
 impl StereoRenderer {
@@ -149,6 +269,12 @@ impl StereoRenderer {
             return Err(RenderError::Unsupported(format!(
                 "supersampling must be 1–4, got {}",
                 settings.supersampling
+            )));
+        }
+        if ![1, 4].contains(&settings.msaa_samples) {
+            return Err(RenderError::Unsupported(format!(
+                "MSAA samples must be 1 or 4 (the counts every Vulkan device supports), got {}",
+                settings.msaa_samples
             )));
         }
         let gpu = GpuContext::new()?;
@@ -221,7 +347,8 @@ impl StereoRenderer {
                              entry: &str,
                              targets: &[Option<wgpu::ColorTargetState>],
                              buffers: &[Option<wgpu::VertexBufferLayout>],
-                             compare: wgpu::CompareFunction| {
+                             compare: wgpu::CompareFunction,
+                             samples: u32| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(entry),
                 layout: Some(&scene_layout_pipeline),
@@ -242,7 +369,10 @@ impl StereoRenderer {
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
-                multisample: Default::default(),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
+                    ..Default::default()
+                },
                 fragment: Some(wgpu::FragmentState {
                     module: &scene_shader,
                     entry_point: Some(entry),
@@ -261,6 +391,7 @@ impl StereoRenderer {
             &scene_targets_depth,
             &scene_vertex_buffers,
             less,
+            1,
         );
         let colour_pipeline = make_pipeline(
             "vs_main",
@@ -268,6 +399,7 @@ impl StereoRenderer {
             &scene_targets_colour,
             &scene_vertex_buffers,
             less,
+            1,
         );
         let background_pipelines = [
             make_pipeline(
@@ -276,6 +408,7 @@ impl StereoRenderer {
                 &scene_targets_depth,
                 &[],
                 always,
+                1,
             ),
             make_pipeline(
                 "vs_background",
@@ -283,8 +416,28 @@ impl StereoRenderer {
                 &scene_targets_colour,
                 &[],
                 always,
+                1,
             ),
         ];
+        let msaa = settings.msaa_samples;
+        let msaa_pipelines = (msaa > 1).then(|| MsaaPipelines {
+            scene: make_pipeline(
+                "vs_main",
+                "fs_colour",
+                &scene_targets_colour,
+                &scene_vertex_buffers,
+                less,
+                msaa,
+            ),
+            background: make_pipeline(
+                "vs_background",
+                "fs_background_colour",
+                &scene_targets_colour,
+                &[],
+                always,
+                msaa,
+            ),
+        });
         let remap_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("remap"),
             layout: Some(&layout(&remap_layout)),
@@ -383,6 +536,25 @@ impl StereoRenderer {
                         1,
                         1,
                     ),
+                    msaa: (msaa > 1).then(|| {
+                        let target = |label, format| {
+                            multisampled_texture(
+                                &gpu,
+                                label,
+                                view.width,
+                                view.height,
+                                format,
+                                render,
+                                1,
+                                1,
+                                msaa,
+                            )
+                        };
+                        (
+                            target("colour-msaa", COLOUR_FORMAT),
+                            target("depth-msaa", DEPTH_FORMAT),
+                        )
+                    }),
                     lut,
                     view,
                 })
@@ -426,6 +598,7 @@ impl StereoRenderer {
         Ok(Self {
             background_pipelines,
             colour_pipeline,
+            msaa_pipelines,
             tissue,
             tissue_sampler,
             catalog: Catalog::committed().map_err(|e| RenderError::Unsupported(e.to_string()))?,
@@ -725,80 +898,50 @@ impl StereoRenderer {
                 v.source_box(&roi, grow)
             };
             let mut encoder = device.create_command_encoder(&Default::default());
-            {
-                let depth_view = t.depth.create_view(&Default::default());
-                let linear_view = t.linear_depth.create_view(&Default::default());
-                // A region clears only its source box (by the background pipeline below); a full
-                // frame clears the whole targets.
-                let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
-                let clear = |c: wgpu::Color| wgpu::Operations {
-                    load: if partial {
-                        wgpu::LoadOp::Load
-                    } else {
-                        wgpu::LoadOp::Clear(c)
-                    },
-                    store: wgpu::StoreOp::Store,
-                };
-                let colour_attachment = wgpu::RenderPassColorAttachment {
-                    view: &colour_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color {
-                        r: 0.01,
-                        g: 0.005,
-                        b: 0.005,
-                        a: 1.0,
-                    }),
-                };
-                let depth_attachment = wgpu::RenderPassColorAttachment {
-                    view: &linear_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: clear(wgpu::Color {
-                        r: f64::INFINITY,
-                        g: 0.0,
-                        b: 0.0,
-                        a: 0.0,
-                    }),
-                };
-                let with_depth = [Some(colour_attachment.clone()), Some(depth_attachment)];
-                let colour_only = [Some(colour_attachment)];
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("scene"),
-                    color_attachments: if keep_depth {
-                        &with_depth
-                    } else {
-                        &colour_only
-                    },
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &depth_view,
-                        depth_ops: Some(wgpu::Operations {
-                            load: if partial {
-                                wgpu::LoadOp::Load
-                            } else {
-                                wgpu::LoadOp::Clear(1.0)
-                            },
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    ..Default::default()
-                });
-                pass.set_bind_group(0, &scene_group, &[]);
-                pass.set_scissor_rect(sx, sy, sw, sh);
-                if partial {
-                    pass.set_pipeline(&self.background_pipelines[if keep_depth { 0 } else { 1 }]);
-                    pass.draw(0..3, 0..1);
+            // A region clears only its source box (by the background pipeline below); a full
+            // frame clears the whole targets.
+            let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
+            let linear_view = keep_depth.then(|| t.linear_depth.create_view(&Default::default()));
+            let targets = SceneTargets {
+                colour: &colour_view,
+                resolve: None,
+                depth: &t.depth.create_view(&Default::default()),
+                linear_depth: linear_view.as_ref(),
+            };
+            let draw = SceneDraw {
+                group: &scene_group,
+                vertices: &vertex_buffer,
+                indices: &index_buffer,
+                index_count: indices.len() as u32,
+                scissor: (sx, sy, sw, sh),
+                partial,
+            };
+            match (&t.msaa, &self.msaa_pipelines) {
+                (Some((colour_ms, depth_ms)), Some(msaa)) => {
+                    // The truth's linear depth is drawn single-sampled (an average of depths
+                    // across an edge is no surface's depth); the MSAA pass then resolves over
+                    // its colour.
+                    if keep_depth {
+                        let (background, scene) =
+                            (&self.background_pipelines[0], &self.scene_pipeline);
+                        draw.encode(&mut encoder, &targets, background, scene);
+                    }
+                    let ms_targets = SceneTargets {
+                        colour: &colour_ms.create_view(&Default::default()),
+                        resolve: Some(&colour_view),
+                        depth: &depth_ms.create_view(&Default::default()),
+                        linear_depth: None,
+                    };
+                    draw.encode(&mut encoder, &ms_targets, &msaa.background, &msaa.scene);
                 }
-                pass.set_pipeline(if keep_depth {
-                    &self.scene_pipeline
-                } else {
-                    &self.colour_pipeline
-                });
-                pass.set_vertex_buffer(0, vertex_buffer.slice(..));
-                pass.set_index_buffer(index_buffer.slice(..), wgpu::IndexFormat::Uint32);
-                pass.set_scissor_rect(sx, sy, sw, sh);
-                pass.draw_indexed(0..indices.len() as u32, 0, 0..1);
+                _ => {
+                    let (background, scene) = if keep_depth {
+                        (&self.background_pipelines[0], &self.scene_pipeline)
+                    } else {
+                        (&self.background_pipelines[1], &self.colour_pipeline)
+                    };
+                    draw.encode(&mut encoder, &targets, background, scene);
+                }
             }
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {

@@ -86,6 +86,9 @@ impl Default for LightSettings {
 pub struct RenderSettings {
     /// Supersampling of the intermediate image (1 = no anti-aliasing, 2 = 2×2).
     pub supersampling: u32,
+    /// Multisample anti-aliasing of the scene pass: 1 (off) or 4 samples per intermediate
+    /// pixel. Edges only; textures are filtered by their mipmaps either way.
+    pub msaa_samples: u32,
     /// Sensor effects.
     pub sensor: SensorSettings,
     /// Lighting.
@@ -99,6 +102,7 @@ impl Default for RenderSettings {
     fn default() -> Self {
         Self {
             supersampling: 2,
+            msaa_samples: 1,
             sensor: SensorSettings::default(),
             light: LightSettings::default(),
             marker_px_per_mm: 40.0,

@@ -63,11 +63,12 @@ fn centroid(img: &RgbImage, guess: Point2<f64>, half: i64) -> Option<Point2<f64>
     (sw > 0.0).then(|| Point2::new(sx / sw, sy / sw))
 }
 
-#[test]
-fn dots_land_where_project_says_across_the_whole_image() {
+/// The worst distance (px) between a dot's centroid and its projection, over both lenses, and
+/// the number of right-lens dots checked.
+fn worst_dot_error(settings: RenderSettings) -> (f64, usize) {
     let rig = StereoRig::default_endoscope();
     let (scene, centres) = dot_scene(&rig);
-    let mut renderer = StereoRenderer::new(rig.clone(), ideal_settings()).unwrap();
+    let mut renderer = StereoRenderer::new(rig.clone(), settings).unwrap();
     let frame = renderer
         .render(&scene, &Pose::identity(), None, 1, false)
         .unwrap();
@@ -99,6 +100,23 @@ fn dots_land_where_project_says_across_the_whole_image() {
         "dot centroids vs project: worst {worst:.4} px over {} left + {checked} right dots",
         centres.len()
     );
+    (worst, checked)
+}
+
+#[test]
+fn dots_land_where_project_says_across_the_whole_image() {
+    let (worst, checked) = worst_dot_error(ideal_settings());
+    assert!(checked > 20);
+    assert!(worst <= 0.1, "worst {worst} px");
+}
+
+#[test]
+fn dots_land_where_project_says_with_msaa_instead_of_supersampling() {
+    let (worst, checked) = worst_dot_error(RenderSettings {
+        supersampling: 1,
+        msaa_samples: 4,
+        ..ideal_settings()
+    });
     assert!(checked > 20);
     assert!(worst <= 0.1, "worst {worst} px");
 }
@@ -163,10 +181,25 @@ fn disparity_gives_depth_within_one_percent() {
 
 #[test]
 fn frames_are_deterministic_and_regions_equal_the_full_frame() {
+    // Default sensor: noise, blur and vignetting on.
+    check_determinism_and_regions(RenderSettings::default());
+}
+
+#[test]
+fn msaa_frames_are_deterministic_and_regions_equal_the_full_frame() {
+    check_determinism_and_regions(RenderSettings {
+        supersampling: 1,
+        msaa_samples: 4,
+        ..RenderSettings::default()
+    });
+}
+
+/// Same scene and seed → same bytes; a region (with or without the truth's depth pass) is the
+/// same pixels as the full frame.
+fn check_determinism_and_regions(settings: RenderSettings) {
     let rig = StereoRig::default_endoscope();
     let (scene, _) = dot_scene(&rig);
-    // Default sensor: noise, blur and vignetting on.
-    let mut renderer = StereoRenderer::new(rig, RenderSettings::default()).unwrap();
+    let mut renderer = StereoRenderer::new(rig, settings).unwrap();
     let a = renderer
         .render(&scene, &Pose::identity(), None, 42, false)
         .unwrap();
@@ -198,16 +231,18 @@ fn frames_are_deterministic_and_regions_equal_the_full_frame() {
             height: 48,
         },
     ] {
-        let part = renderer
-            .render(&scene, &Pose::identity(), Some(roi), 42, false)
-            .unwrap();
-        for (full, crop) in [(&a.left, &part.left), (&a.right, &part.right)] {
-            let expected =
-                image::imageops::crop_imm(full, roi.x, roi.y, roi.width, roi.height).to_image();
-            assert!(
-                expected == *crop,
-                "region {roi:?} differs from the full frame"
-            );
+        for keep_depth in [false, true] {
+            let part = renderer
+                .render(&scene, &Pose::identity(), Some(roi), 42, keep_depth)
+                .unwrap();
+            for (full, crop) in [(&a.left, &part.left), (&a.right, &part.right)] {
+                let expected =
+                    image::imageops::crop_imm(full, roi.x, roi.y, roi.width, roi.height).to_image();
+                assert!(
+                    expected == *crop,
+                    "region {roi:?} (depth kept: {keep_depth}) differs from the full frame"
+                );
+            }
         }
     }
     assert!(

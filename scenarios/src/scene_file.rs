@@ -8,6 +8,7 @@
 //! rpy_deg = [0.0, 0.0, 0.0]           # R = Rz(yaw) Ry(pitch) Rx(roll)
 //! [render]
 //! supersampling = 2                   # 1 (no anti-aliasing) to 4
+//! msaa_samples = 1                    # 1 (off) or 4: multisampling, alone or with the above
 //! sensor = "endoscope"                # or "ideal" (no noise, blur, vignetting; linear)
 //! [[instrument]]
 //! source = "kinematics"               # or "sim" (Cosserat rod under its weight and load)
@@ -75,6 +76,8 @@ struct CameraSpec {
 struct RenderSpec {
     #[serde(default)]
     supersampling: Option<Spanned<u32>>,
+    #[serde(default)]
+    msaa_samples: Option<Spanned<u32>>,
     #[serde(default)]
     sensor: Option<Spanned<String>>,
 }
@@ -166,6 +169,16 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
                 ));
             }
             settings.supersampling = *s.get_ref();
+        }
+        if let Some(s) = &r.msaa_samples {
+            if ![1, 4].contains(s.get_ref()) {
+                return Err(fail(
+                    s.span(),
+                    "render.msaa_samples",
+                    format!("expected 1 or 4, got {}", s.get_ref()),
+                ));
+            }
+            settings.msaa_samples = *s.get_ref();
         }
         if let Some(s) = &r.sensor {
             settings.sensor = match s.get_ref().as_str() {

@@ -12,6 +12,7 @@ pub mod error;
 pub mod kinematics;
 pub mod pose;
 pub mod toml_location;
+pub mod tracker;
 
 pub use error::{CameraError, DriverError, KinematicsError, RigFileError};
 pub use pose::Pose;

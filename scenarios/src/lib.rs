@@ -6,4 +6,5 @@
 
 pub mod cli;
 pub mod scene_file;
+pub mod tracker_eval;
 pub mod units;

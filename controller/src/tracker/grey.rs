@@ -1,0 +1,175 @@
+//! Grey images in [0, 1], possibly a region of a larger frame (an ROI read-out), and the
+//! rectangles the tracker works on.
+
+use image::{DynamicImage, GrayImage, RgbImage};
+
+/// An axis-aligned rectangle of full-frame pixels: columns `x0..x1`, rows `y0..y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    /// First column.
+    pub x0: i32,
+    /// First row.
+    pub y0: i32,
+    /// One past the last column.
+    pub x1: i32,
+    /// One past the last row.
+    pub y1: i32,
+}
+
+impl Rect {
+    /// A square of side `side` centred on (`cx`, `cy`).
+    pub fn square(cx: f64, cy: f64, side: f64) -> Self {
+        let h = 0.5 * side;
+        Self {
+            x0: (cx - h).floor() as i32,
+            y0: (cy - h).floor() as i32,
+            x1: (cx + h).ceil() as i32,
+            y1: (cy + h).ceil() as i32,
+        }
+    }
+
+    /// The overlap of two rectangles (possibly empty).
+    pub fn intersect(&self, other: &Rect) -> Rect {
+        Rect {
+            x0: self.x0.max(other.x0),
+            y0: self.y0.max(other.y0),
+            x1: self.x1.min(other.x1),
+            y1: self.y1.min(other.y1),
+        }
+    }
+
+    /// Width (0 when empty).
+    pub fn width(&self) -> usize {
+        (self.x1 - self.x0).max(0) as usize
+    }
+
+    /// Height (0 when empty).
+    pub fn height(&self) -> usize {
+        (self.y1 - self.y0).max(0) as usize
+    }
+
+    /// Whether the rectangle holds no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.width() == 0 || self.height() == 0
+    }
+
+    /// Whether a (sub-pixel) point lies inside.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        x >= self.x0 as f64 && y >= self.y0 as f64 && x < self.x1 as f64 && y < self.y1 as f64
+    }
+}
+
+/// A grey image (0 black … 1 white) covering `rect` of a full frame of `frame_width` ×
+/// `frame_height` pixels. Pixel centres sit at integer full-frame coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreyImage {
+    /// The full frame's size (px).
+    pub frame_width: u32,
+    /// The full frame's size (px).
+    pub frame_height: u32,
+    /// Which part of the frame `data` holds.
+    pub rect: Rect,
+    /// Row-major samples of `rect`.
+    pub data: Vec<f32>,
+}
+
+impl GreyImage {
+    /// A whole frame from 8-bit RGB (Rec. 601 luma of the encoded values).
+    pub fn from_rgb(image: &RgbImage) -> Self {
+        Self::region_from_rgb(image, image.width(), image.height(), 0, 0)
+    }
+
+    /// A region read out at (`x`, `y`) of a `frame_width` × `frame_height` frame.
+    pub fn region_from_rgb(
+        image: &RgbImage,
+        frame_width: u32,
+        frame_height: u32,
+        x: u32,
+        y: u32,
+    ) -> Self {
+        let data = image
+            .pixels()
+            .map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32) / 255.0)
+            .collect();
+        Self {
+            frame_width,
+            frame_height,
+            rect: Rect {
+                x0: x as i32,
+                y0: y as i32,
+                x1: (x + image.width()) as i32,
+                y1: (y + image.height()) as i32,
+            },
+            data,
+        }
+    }
+
+    /// A whole frame from 8-bit grey.
+    pub fn from_luma(image: &GrayImage) -> Self {
+        Self {
+            frame_width: image.width(),
+            frame_height: image.height(),
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: image.width() as i32,
+                y1: image.height() as i32,
+            },
+            data: image.pixels().map(|p| p[0] as f32 / 255.0).collect(),
+        }
+    }
+
+    /// Any decoded image (16-bit, alpha, grey …), converted to grey.
+    pub fn from_dynamic(image: &DynamicImage) -> Self {
+        Self::from_rgb(&image.to_rgb8())
+    }
+
+    /// Pixel at full-frame (`x`, `y`), if held.
+    #[inline]
+    pub fn get(&self, x: i32, y: i32) -> Option<f32> {
+        let r = &self.rect;
+        (x >= r.x0 && y >= r.y0 && x < r.x1 && y < r.y1)
+            .then(|| self.data[(y - r.y0) as usize * r.width() + (x - r.x0) as usize])
+    }
+
+    /// Bilinear sample at full-frame (`x`, `y`), if its four neighbours are held.
+    #[inline]
+    pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
+        if !(x.is_finite() && y.is_finite()) {
+            return None;
+        }
+        let (xf, yf) = (x.floor(), y.floor());
+        let (xi, yi) = (xf as i32, yf as i32);
+        let r = &self.rect;
+        if xi < r.x0 || yi < r.y0 || xi + 1 >= r.x1 || yi + 1 >= r.y1 {
+            return None;
+        }
+        let (fx, fy) = ((x - xf) as f32, (y - yf) as f32);
+        let w = r.width();
+        let i = (yi - r.y0) as usize * w + (xi - r.x0) as usize;
+        let d = &self.data;
+        let top = d[i] + fx * (d[i + 1] - d[i]);
+        let bottom = d[i + w] + fx * (d[i + w + 1] - d[i + w]);
+        Some(top + fy * (bottom - top))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn regions_keep_their_frame_coordinates() {
+        let mut rgb = RgbImage::new(4, 3);
+        rgb.put_pixel(1, 2, image::Rgb([255, 255, 255]));
+        let g = GreyImage::region_from_rgb(&rgb, 100, 50, 10, 20);
+        assert_eq!(g.get(11, 22), Some(1.0));
+        assert_eq!(g.get(1, 2), None);
+        assert!((g.sample(11.0, 21.5).unwrap() - 0.5).abs() < 1e-6);
+        assert_eq!(g.sample(13.5, 21.0), None);
+        assert_eq!(g.sample(f64::NAN, 21.0), None);
+        let r = Rect::square(10.0, 10.0, 4.0);
+        assert_eq!((r.width(), r.height()), (4, 4));
+        assert!(r.intersect(&Rect { x0: 20, y0: 0, x1: 30, y1: 5 }).is_empty());
+    }
+}

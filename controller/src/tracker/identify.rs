@@ -1,0 +1,202 @@
+//! From an ordered corner row to a marker pose in one lens: IPPE for the intermediate frame
+//! (x through the first corner found), then the distinctive units re-projected through both
+//! IPPE solutions and template-matched, giving the roll (which corner lies under 'A'), the
+//! marker identity and the right IPPE solution.
+
+use super::grey::GreyImage;
+use super::ippe::ippe;
+use super::lm::{LensObservations, Observation, refine_pose};
+use super::pattern::{MarkerTemplates, ncc, sample_surface};
+use crate::Pose;
+use crate::camera::CameraModel;
+use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, RADIUS};
+use nalgebra::{Point3, Rotation3, Vector2, Vector3};
+
+/// Correlation a distinctive unit must reach to count as seen.
+pub const DISTINCTIVE_MATCH: f64 = 0.5;
+/// How much better (summed correlation) the chosen reading must be than the next one.
+pub const IDENTITY_MARGIN: f64 = 0.4;
+
+/// A corner row in one lens: corner `j` (relative index, angle `j β` from the first corner)
+/// seen at a pixel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CornerRow {
+    /// Relative corner indices, increasing angle.
+    pub indices: Vec<i32>,
+    /// Their sub-pixel positions.
+    pub pixels: Vec<Vector2<f64>>,
+    /// Parity of relative index 0 (0 even, 1 odd in `{wm}`).
+    pub parity: usize,
+}
+
+/// One lens's reading of a marker.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Identified {
+    /// Which deployed marker (index into the list given).
+    pub marker: usize,
+    /// `lens_T_wm`.
+    pub lens_t_wm: Pose,
+    /// `{wm}` index of every corner of the row, with its pixel.
+    pub corners: Vec<(usize, Vector2<f64>)>,
+    /// Summed correlation of the distinctive units read.
+    pub score: f64,
+    /// Distinctive units that matched.
+    pub units_seen: usize,
+    /// Whether the next-best reading came within [`IDENTITY_MARGIN`].
+    pub ambiguous: bool,
+}
+
+/// Why a row gave no reading.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum IdentifyError {
+    /// IPPE failed.
+    #[error("no pose from the corner row: {0}")]
+    Pose(#[from] super::ippe::IppeError),
+    /// A corner could not be undistorted.
+    #[error("a corner could not be undistorted")]
+    Undistort,
+    /// No distinctive unit of the candidate markers was recognised.
+    #[error("no distinctive unit recognised")]
+    NoDistinctiveUnit,
+}
+
+/// Read a row: `candidates` are the deployed markers (indices into `templates`) whose cycled
+/// unit matched.
+pub fn identify(
+    image: &GreyImage,
+    camera: &CameraModel,
+    row: &CornerRow,
+    templates: &[MarkerTemplates],
+    candidates: &[usize],
+) -> Result<Identified, IdentifyError> {
+    let plane: Vec<Vector2<f64>> = row
+        .indices
+        .iter()
+        .map(|&j| {
+            let a = j as f64 * BETA;
+            Vector2::new(RADIUS * a.cos(), RADIUS * a.sin())
+        })
+        .collect();
+    let normalised = row
+        .pixels
+        .iter()
+        .map(|p| {
+            camera
+                .unproject(&nalgebra::Point2::new(p.x, p.y))
+                .map(|r| Vector2::new(r.x, r.y))
+                .map_err(|_| IdentifyError::Undistort)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let poses = ippe(&plane, &normalised)?;
+    // IPPE is exact only for a homography well away from degenerate; a corner circle seen
+    // nearly edge-on (marker axis across the view) is close to degenerate, so each solution is
+    // polished by the monocular reprojection fit of the corners (the row alone fixes the
+    // circle's plane even edge-on: it contains the lens centre and the row's image).
+    let observations: Vec<Observation> = plane
+        .iter()
+        .zip(&row.pixels)
+        .map(|(p, px)| Observation {
+            wm_p: Point3::new(p.x, p.y, 0.0),
+            pixel: nalgebra::Point2::new(px.x, px.y),
+        })
+        .collect();
+    let poses = poses.map(|p| {
+        let lens = [LensObservations {
+            camera,
+            lens_t_ll: Pose::identity(),
+            points: &observations,
+        }];
+        refine_pose(&lens, &p).map_or(p, |f| f.ll_t_wm)
+    });
+    let (jmin, jmax) = (
+        *row.indices.iter().min().expect("non-empty"),
+        *row.indices.iter().max().expect("non-empty"),
+    );
+    // Every (score, pose index, marker, roll) reading.
+    let mut readings: Vec<(f64, usize, usize, usize, usize)> = Vec::new();
+    for (p, lens_t_wma) in poses.iter().enumerate() {
+        if !faces_camera(lens_t_wma, &row.indices) {
+            continue;
+        }
+        // Samples above each corner of the row's span (and one beyond each end).
+        let samples: Vec<(i32, Option<[f32; 64]>)> = (jmin - 1..=jmax + 1)
+            .map(|j| {
+                let a = j as f64 * BETA;
+                let facing = facing_at(lens_t_wma, a);
+                (
+                    j,
+                    facing
+                        .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
+                        .flatten(),
+                )
+            })
+            .collect();
+        for &m in candidates {
+            for roll in (row.parity..CORNERS).step_by(2) {
+                let (mut sum, mut seen) = (0.0, 0);
+                for (j, s) in &samples {
+                    let i = (roll as i32 + j).rem_euclid(CORNERS as i32) as usize;
+                    if i % 4 != 0 {
+                        continue;
+                    }
+                    if let Some(s) = s {
+                        let score = ncc(s, templates[m].distinctive[i / 4 % DISTINCTIVE]);
+                        sum += score;
+                        if score >= DISTINCTIVE_MATCH {
+                            seen += 1;
+                        }
+                    }
+                }
+                readings.push((sum, p, m, roll, seen));
+            }
+        }
+    }
+    readings.sort_by(|a, b| b.0.total_cmp(&a.0));
+    if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
+        for (k, p) in poses.iter().enumerate() {
+            eprintln!("  ippe {k}: {p:?} faces {}", faces_camera(p, &row.indices));
+        }
+        eprintln!("  readings {:?}", &readings[..readings.len().min(4)]);
+    }
+    let &(score, p, m, roll, seen) = readings.first().ok_or(IdentifyError::NoDistinctiveUnit)?;
+    if seen == 0 {
+        return Err(IdentifyError::NoDistinctiveUnit);
+    }
+    let ambiguous = readings
+        .get(1)
+        .is_some_and(|r| r.0 > score - IDENTITY_MARGIN);
+    // {wmA} is {wm} turned by roll·β about z: lens_T_wm = lens_T_wmA · wmA_T_wm.
+    let wma_r_wm = Rotation3::from_axis_angle(&Vector3::z_axis(), -(roll as f64) * BETA);
+    let lens_t_wm = poses[p] * Pose::from_rotation(wma_r_wm);
+    let corners = row
+        .indices
+        .iter()
+        .zip(&row.pixels)
+        .map(|(&j, px)| ((roll as i32 + j).rem_euclid(CORNERS as i32) as usize, *px))
+        .collect();
+    Ok(Identified {
+        marker: m,
+        lens_t_wm,
+        corners,
+        score,
+        units_seen: seen,
+        ambiguous,
+    })
+}
+
+/// Whether the surface at angle `a` (about z of the pose's frame) faces the lens.
+pub fn facing_at(lens_t_frame: &Pose, a: f64) -> bool {
+    let p = lens_t_frame.transform_point(&Point3::new(RADIUS * a.cos(), RADIUS * a.sin(), 0.0));
+    let n = lens_t_frame.transform_vector(&Vector3::new(a.cos(), a.sin(), 0.0));
+    n.dot(&p.coords) < 0.0
+}
+
+/// Whether most corners of a row face the lens under a pose (the mirror IPPE solution puts
+/// them on the far side).
+fn faces_camera(lens_t_frame: &Pose, indices: &[i32]) -> bool {
+    let facing = indices
+        .iter()
+        .filter(|&&j| facing_at(lens_t_frame, j as f64 * BETA))
+        .count();
+    2 * facing > indices.len()
+}

@@ -1,0 +1,294 @@
+//! Corner likelihood of eq. (1) over a region, computed once and kept for the later stages
+//! (edge directions, ray search, sub-pixel refinement), and the 9×9 non-maximum suppression.
+
+use super::grey::{GreyImage, Rect};
+
+/// ε of eq. (1) (paper: 2, after its reference [18]).
+pub const EPSILON: f32 = 2.0;
+/// Candidates need a corner likelihood above this (intensities in [0, 1]; paper: 0.06).
+pub const THRESHOLD: f32 = 0.06;
+/// Side of the non-maximum-suppression cells (px; paper: 9).
+pub const NMS_CELL: usize = 9;
+/// σ of the Gaussian applied before differentiation (px). Small enough for the finest cells
+/// of a marker at 120 mm (≈ 2.5 px), large enough to tame sensor noise.
+pub const SMOOTHING_SIGMA: f32 = 1.0;
+
+/// The smoothed gradient and the corner likelihood over `rect`.
+#[derive(Clone, Debug)]
+pub struct CornerMaps {
+    /// Region covered (full-frame px).
+    pub rect: Rect,
+    /// ∂I/∂x of the smoothed image.
+    pub ix: Vec<f32>,
+    /// ∂I/∂y of the smoothed image.
+    pub iy: Vec<f32>,
+    /// Corner likelihood, eq. (1).
+    pub cl: Vec<f32>,
+}
+
+/// A corner candidate: pixel and its corner likelihood.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Candidate {
+    /// Column (full frame).
+    pub x: i32,
+    /// Row (full frame).
+    pub y: i32,
+    /// Corner likelihood.
+    pub cl: f32,
+}
+
+fn gaussian_kernel(sigma: f32) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as i32;
+    let mut k: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let s: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    k
+}
+
+impl CornerMaps {
+    /// Compute the maps over `want` ∩ the part of `image` where the filters have support.
+    /// Returns `None` when nothing of `want` is usable.
+    pub fn compute(image: &GreyImage, want: &Rect) -> Option<Self> {
+        let kernel = gaussian_kernel(SMOOTHING_SIGMA);
+        let r = (kernel.len() / 2) as i32;
+        let margin = r + 2; // blur support, then two central differences
+        let inner = Rect {
+            x0: image.rect.x0 + margin,
+            y0: image.rect.y0 + margin,
+            x1: image.rect.x1 - margin,
+            y1: image.rect.y1 - margin,
+        };
+        let rect = want.intersect(&inner);
+        if rect.width() < 3 || rect.height() < 3 {
+            return None;
+        }
+        // Smooth over rect grown by 2 (for the differences), reading r more around it.
+        let grown = Rect {
+            x0: rect.x0 - 2,
+            y0: rect.y0 - 2,
+            x1: rect.x1 + 2,
+            y1: rect.y1 + 2,
+        };
+        let (gw, gh) = (grown.width(), grown.height());
+        let src_w = image.rect.width();
+        // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
+        let rows = gh + 2 * r as usize;
+        let mut horizontal = vec![0.0f32; rows * gw];
+        for j in 0..rows {
+            let y = grown.y0 - r + j as i32;
+            let row = &image.data[(y - image.rect.y0) as usize * src_w..][..src_w];
+            for i in 0..gw {
+                let x = grown.x0 + i as i32 - r - image.rect.x0;
+                let taps = &row[x as usize..x as usize + kernel.len()];
+                horizontal[j * gw + i] = taps.iter().zip(&kernel).map(|(a, b)| a * b).sum();
+            }
+        }
+        let mut smooth = vec![0.0f32; gh * gw];
+        for j in 0..gh {
+            for i in 0..gw {
+                let mut acc = 0.0;
+                for (k, w) in kernel.iter().enumerate() {
+                    acc += w * horizontal[(j + k) * gw + i];
+                }
+                smooth[j * gw + i] = acc;
+            }
+        }
+        let (w, h) = (rect.width(), rect.height());
+        let mut ix = vec![0.0f32; w * h];
+        let mut iy = vec![0.0f32; w * h];
+        let mut cl = vec![0.0f32; w * h];
+        let s = |i: usize, j: usize| smooth[j * gw + i];
+        let e = EPSILON;
+        let inv_sqrt2 = std::f32::consts::FRAC_1_SQRT_2;
+        for j in 0..h {
+            for i in 0..w {
+                let (gi, gj) = (i + 2, j + 2);
+                let dx = 0.5 * (s(gi + 1, gj) - s(gi - 1, gj));
+                let dy = 0.5 * (s(gi, gj + 1) - s(gi, gj - 1));
+                let dxx = s(gi + 1, gj) - 2.0 * s(gi, gj) + s(gi - 1, gj);
+                let dyy = s(gi, gj + 1) - 2.0 * s(gi, gj) + s(gi, gj - 1);
+                let dxy = 0.25
+                    * (s(gi + 1, gj + 1) - s(gi - 1, gj + 1) - s(gi + 1, gj - 1)
+                        + s(gi - 1, gj - 1));
+                let d45 = (dx + dy) * inv_sqrt2;
+                let dn45 = (dx - dy) * inv_sqrt2;
+                // Mixed second derivative along π/4 and −π/4.
+                let d45_45 = 0.5 * (dxx - dyy);
+                let c_xy = e * e * dxy.abs() - 1.5 * e * (d45.abs() + dn45.abs());
+                let c_45 = e * e * d45_45.abs() - 1.5 * e * (dx.abs() + dy.abs());
+                let k = j * w + i;
+                ix[k] = dx;
+                iy[k] = dy;
+                cl[k] = c_xy.max(c_45).max(0.0);
+            }
+        }
+        Some(Self { rect, ix, iy, cl })
+    }
+
+    /// Index of full-frame pixel (`x`, `y`), if covered.
+    #[inline]
+    pub fn index(&self, x: i32, y: i32) -> Option<usize> {
+        let r = &self.rect;
+        (x >= r.x0 && y >= r.y0 && x < r.x1 && y < r.y1)
+            .then(|| (y - r.y0) as usize * r.width() + (x - r.x0) as usize)
+    }
+
+    /// Corner likelihood at a pixel (0 outside the maps).
+    #[inline]
+    pub fn cl_at(&self, x: i32, y: i32) -> f32 {
+        self.index(x, y).map_or(0.0, |k| self.cl[k])
+    }
+
+    /// The strongest pixel of each 9×9 cell of `within` (∩ the maps) above the threshold,
+    /// strongest first.
+    pub fn candidates(&self, within: &Rect) -> Vec<Candidate> {
+        let area = within.intersect(&self.rect);
+        let mut out = Vec::new();
+        let mut y0 = area.y0;
+        while y0 < area.y1 {
+            let mut x0 = area.x0;
+            while x0 < area.x1 {
+                let mut best = Candidate {
+                    x: 0,
+                    y: 0,
+                    cl: THRESHOLD,
+                };
+                for y in y0..(y0 + NMS_CELL as i32).min(area.y1) {
+                    let row = (y - self.rect.y0) as usize * self.rect.width();
+                    for x in x0..(x0 + NMS_CELL as i32).min(area.x1) {
+                        let v = self.cl[row + (x - self.rect.x0) as usize];
+                        if v > best.cl {
+                            best = Candidate { x, y, cl: v };
+                        }
+                    }
+                }
+                if best.cl > THRESHOLD {
+                    out.push(best);
+                }
+                x0 += NMS_CELL as i32;
+            }
+            y0 += NMS_CELL as i32;
+        }
+        out.sort_by(|a, b| b.cl.total_cmp(&a.cl));
+        out
+    }
+
+    /// Local maxima (3×3) above the threshold in the square of half-side `half` around
+    /// (`x`, `y`), nearest first.
+    pub fn local_maxima_near(&self, x: f64, y: f64, half: f64) -> Vec<Candidate> {
+        let window = Rect {
+            x0: (x - half).round() as i32,
+            y0: (y - half).round() as i32,
+            x1: (x + half).round() as i32 + 1,
+            y1: (y + half).round() as i32 + 1,
+        }
+        .intersect(&self.rect);
+        let mut out = Vec::new();
+        for yy in window.y0..window.y1 {
+            for xx in window.x0..window.x1 {
+                let v = self.cl_at(xx, yy);
+                if v <= THRESHOLD {
+                    continue;
+                }
+                let is_max = (-1..=1).all(|dy| {
+                    (-1..=1).all(|dx| {
+                        (dx == 0 && dy == 0) || {
+                            let o = self.cl_at(xx + dx, yy + dy);
+                            o < v || (o == v && (dy, dx) > (0, 0))
+                        }
+                    })
+                });
+                if is_max {
+                    out.push(Candidate { x: xx, y: yy, cl: v });
+                }
+            }
+        }
+        let d = |c: &Candidate| (c.x as f64 - x).powi(2) + (c.y as f64 - y).powi(2);
+        out.sort_by(|a, b| d(a).total_cmp(&d(b)));
+        out
+    }
+
+    /// The strongest pixel above the threshold in the square of half-side `half` around
+    /// (`x`, `y`), if any.
+    pub fn strongest_near(&self, x: f64, y: f64, half: f64) -> Option<Candidate> {
+        let window = Rect {
+            x0: (x - half).round() as i32,
+            y0: (y - half).round() as i32,
+            x1: (x + half).round() as i32 + 1,
+            y1: (y + half).round() as i32 + 1,
+        }
+        .intersect(&self.rect);
+        let mut best: Option<Candidate> = None;
+        for yy in window.y0..window.y1 {
+            for xx in window.x0..window.x1 {
+                let v = self.cl_at(xx, yy);
+                if v > THRESHOLD && best.is_none_or(|b| v > b.cl) {
+                    best = Some(Candidate { x: xx, y: yy, cl: v });
+                }
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A checkerboard X-corner at (cx, cy), turned by `angle`.
+    pub(crate) fn x_corner(cx: f64, cy: f64, angle: f64) -> GreyImage {
+        let (w, h) = (64u32, 64u32);
+        let (s, c) = angle.sin_cos();
+        let mut data = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = 0.0;
+                for sy in 0..16 {
+                    for sx in 0..16 {
+                        let dx = x as f64 + (sx as f64 + 0.5) / 16.0 - 0.5 - cx;
+                        let dy = y as f64 + (sy as f64 + 0.5) / 16.0 - 0.5 - cy;
+                        let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
+                        acc += if (u > 0.0) == (v > 0.0) { 0.9 } else { 0.1 };
+                    }
+                }
+                data.push(acc as f32 / 256.0);
+            }
+        }
+        GreyImage {
+            frame_width: w,
+            frame_height: h,
+            rect: Rect { x0: 0, y0: 0, x1: w as i32, y1: h as i32 },
+            data,
+        }
+    }
+
+    #[test]
+    fn an_x_corner_is_the_strongest_candidate_at_any_turn() {
+        for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 1.2] {
+            let img = x_corner(31.3, 30.6, angle);
+            let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+            let c = maps.candidates(&maps.rect);
+            let best = c[0];
+            assert!((best.x - 31).abs() <= 1 && (best.y - 31).abs() <= 1, "{angle}: {best:?}");
+            // Contrast 0.8: far above the threshold at every turn (weakest near 17°, between
+            // the two saddle filters).
+            eprintln!("turn {angle}: corner likelihood {}", best.cl);
+            assert!(best.cl > 2.0 * THRESHOLD, "{}", best.cl);
+        }
+    }
+
+    #[test]
+    fn a_straight_edge_and_a_flat_image_give_no_candidate() {
+        let mut img = x_corner(31.0, 31.0, 0.0);
+        for (k, v) in img.data.iter_mut().enumerate() {
+            *v = if k % 64 < 30 { 0.1 } else { 0.9 };
+        }
+        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        assert!(maps.candidates(&maps.rect).is_empty());
+        img.data.iter_mut().for_each(|v| *v = 0.5);
+        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        assert!(maps.candidates(&maps.rect).is_empty());
+    }
+}

@@ -1,0 +1,217 @@
+//! Levenberg–Marquardt refinement of `ll_T_wm` over the reprojection errors of every observed
+//! corner and pattern centre in both lenses, through the full camera model (eq. 3, squared).
+//!
+//! Written here rather than taken from the `levenberg-marquardt` crate: that crate builds on a
+//! second nalgebra (0.34) and needs its default features forced on for f64; six parameters
+//! and a few dozen residuals need forty lines.
+
+use crate::Pose;
+use crate::camera::CameraModel;
+use crate::pose::exp_so3;
+use nalgebra::{Matrix6, Point2, Point3, SMatrix, Vector3, Vector6};
+
+/// One observation: a point of the marker in `{wm}` (m) seen at `pixel` by a lens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Observation {
+    /// The point in `{wm}`.
+    pub wm_p: Point3<f64>,
+    /// Where it was measured (px).
+    pub pixel: Point2<f64>,
+}
+
+/// A lens and what it saw: `lens_t_ll` maps `{ll}` into the lens (identity for the left).
+pub struct LensObservations<'a> {
+    /// The lens's camera model.
+    pub camera: &'a CameraModel,
+    /// `lens_T_ll`.
+    pub lens_t_ll: Pose,
+    /// Observations.
+    pub points: &'a [Observation],
+}
+
+/// The refined pose and its fit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Refined {
+    /// `ll_T_wm`.
+    pub ll_t_wm: Pose,
+    /// RMS reprojection error per lens (px), `NaN` for a lens without observations.
+    pub rms_px: [f64; 2],
+    /// Iterations used.
+    pub iterations: usize,
+}
+
+/// Why the refinement failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    /// Fewer residuals than parameters.
+    #[error("{0} observations cannot fix six pose parameters")]
+    TooFewObservations(usize),
+    /// A point fell behind a lens or outside its valid field, or the system became singular.
+    #[error("the pose refinement diverged")]
+    Diverged,
+}
+
+fn residuals(lenses: &[LensObservations], ll_t_wm: &Pose, out: &mut Vec<f64>) -> bool {
+    out.clear();
+    for lens in lenses {
+        let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
+        for o in lens.points {
+            match lens.camera.project(&lens_t_wm.transform_point(&o.wm_p)) {
+                Ok(px) => {
+                    out.push(px.x - o.pixel.x);
+                    out.push(px.y - o.pixel.y);
+                }
+                Err(_) => return false,
+            }
+        }
+    }
+    true
+}
+
+/// Perturb a pose on the left by `δ = (ω, v)` (rotation vector, translation; m and rad).
+fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
+    let r = exp_so3(&Vector3::new(delta[0], delta[1], delta[2]));
+    Pose::new(
+        r * pose.rotation,
+        r * pose.translation + Vector3::new(delta[3], delta[4], delta[5]),
+    )
+}
+
+/// Minimise the summed squared reprojection error from `start`.
+pub fn refine_pose(lenses: &[LensObservations], start: &Pose) -> Result<Refined, RefineError> {
+    let n: usize = lenses.iter().map(|l| l.points.len()).sum();
+    if 2 * n < 8 {
+        return Err(RefineError::TooFewObservations(n));
+    }
+    let mut pose = *start;
+    let mut r = Vec::with_capacity(2 * n);
+    if !residuals(lenses, &pose, &mut r) {
+        return Err(RefineError::Diverged);
+    }
+    let mut cost: f64 = r.iter().map(|v| v * v).sum();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut rp = Vec::with_capacity(2 * n);
+    let mut jac: Vec<SMatrix<f64, 1, 6>> = vec![SMatrix::zeros(); 2 * n];
+    // Steps: 1e-7 rad and 1e-7 m (central differences).
+    let h = 1e-7;
+    for it in 0..50 {
+        iterations = it + 1;
+        for k in 0..6 {
+            let mut d = Vector6::zeros();
+            d[k] = h;
+            let mut rm = Vec::with_capacity(2 * n);
+            if !residuals(lenses, &perturbed(&pose, &d), &mut rp)
+                || !residuals(lenses, &perturbed(&pose, &(-d)), &mut rm)
+            {
+                return Err(RefineError::Diverged);
+            }
+            for i in 0..2 * n {
+                jac[i][k] = (rp[i] - rm[i]) / (2.0 * h);
+            }
+        }
+        let mut jtj = Matrix6::zeros();
+        let mut jtr = Vector6::zeros();
+        for (row, &ri) in jac.iter().zip(&r) {
+            jtj += row.transpose() * row;
+            jtr += row.transpose() * ri;
+        }
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut a = jtj;
+            for k in 0..6 {
+                a[(k, k)] += lambda * jtj[(k, k)].max(1e-9);
+            }
+            let Some(step) = a.cholesky().map(|c| c.solve(&(-jtr))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let candidate = perturbed(&pose, &step);
+            if residuals(lenses, &candidate, &mut rp) {
+                let c: f64 = rp.iter().map(|v| v * v).sum();
+                if c <= cost {
+                    let gain = cost - c;
+                    pose = candidate;
+                    std::mem::swap(&mut r, &mut rp);
+                    cost = c;
+                    lambda = (lambda * 0.3).max(1e-9);
+                    improved = true;
+                    if step.norm() < 1e-10 || gain <= 1e-12 * cost.max(1e-12) {
+                        return finish(lenses, pose, iterations);
+                    }
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            // No step lowers the cost: a minimum to working precision.
+            return finish(lenses, pose, iterations);
+        }
+    }
+    finish(lenses, pose, iterations)
+}
+
+fn finish(lenses: &[LensObservations], pose: Pose, iterations: usize) -> Result<Refined, RefineError> {
+    if !pose.is_finite() {
+        return Err(RefineError::Diverged);
+    }
+    let mut rms = [f64::NAN; 2];
+    let mut r = Vec::new();
+    for (k, lens) in lenses.iter().enumerate().take(2) {
+        if lens.points.is_empty() {
+            continue;
+        }
+        if !residuals(std::slice::from_ref(lens), &pose, &mut r) {
+            return Err(RefineError::Diverged);
+        }
+        rms[k] = (r.iter().map(|v| v * v).sum::<f64>() / lens.points.len() as f64).sqrt();
+    }
+    Ok(Refined {
+        ll_t_wm: pose,
+        rms_px: rms,
+        iterations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+
+    #[test]
+    fn converges_from_a_perturbed_start_on_exact_stereo_data() {
+        let rig = StereoRig::default_endoscope();
+        let truth = Pose::from_rpy(1.2, 0.3, -0.5, Vector3::new(0.003, 0.002, 0.07));
+        let rl_t_ll = rig.ll_t_rl.inverse();
+        let pts: Vec<Point3<f64>> = (0..10)
+            .map(|i| {
+                let a = 0.3 * i as f64;
+                Point3::new(0.004 * a.cos(), 0.004 * a.sin(), if i % 3 == 0 { 0.0026 } else { 0.0 })
+            })
+            .collect();
+        let obs = |cam: &CameraModel, lens_t_ll: Pose| -> Vec<Observation> {
+            pts.iter()
+                .map(|p| Observation {
+                    wm_p: *p,
+                    pixel: cam.project(&(lens_t_ll * truth).transform_point(p)).unwrap(),
+                })
+                .collect()
+        };
+        let left = obs(&rig.left, Pose::identity());
+        let right = obs(&rig.right, rl_t_ll);
+        let lenses = [
+            LensObservations { camera: &rig.left, lens_t_ll: Pose::identity(), points: &left },
+            LensObservations { camera: &rig.right, lens_t_ll: rl_t_ll, points: &right },
+        ];
+        let start = perturbed(&truth, &Vector6::new(0.05, -0.03, 0.04, 0.001, -0.002, 0.004));
+        let fit = refine_pose(&lenses, &start).unwrap();
+        assert!((fit.ll_t_wm.translation - truth.translation).norm() < 1e-9);
+        assert!(crate::pose::angle_error(&fit.ll_t_wm.rotation, &truth.rotation).norm() < 1e-8);
+        assert!(fit.rms_px[0] < 1e-6 && fit.rms_px[1] < 1e-6);
+        assert!(matches!(
+            refine_pose(&lenses[..1].iter().map(|l| LensObservations { camera: l.camera, lens_t_ll: l.lens_t_ll, points: &l.points[..3] }).collect::<Vec<_>>(), &start),
+            Err(RefineError::TooFewObservations(3))
+        ));
+    }
+}

@@ -1,0 +1,732 @@
+//! The stereo wrist-marker tracker of the paper's §III (DESIGN.md §7). It runs on the robot:
+//! grey images in, `ll_T_wm` per deployed marker out, with an honest status.
+//!
+//! Stages, one module each: [`grey`] images and regions, [`likelihood`] (eq. 1 and the 9×9
+//! non-maximum suppression), [`edges`] (eq. 2, mean shift), [`pattern`] (templates and
+//! correlation), [`search`] (first corner and ray search), [`subpixel`] (Geiger refinement),
+//! [`ippe`], [`identify`] (distinctive units: roll and identity), [`lm`] (eq. 3 over both
+//! lenses), and this module: regions of interest from the last frame, both lenses, fusion.
+
+pub mod edges;
+pub mod grey;
+pub mod identify;
+pub mod ippe;
+pub mod likelihood;
+pub mod lm;
+pub mod pattern;
+pub mod search;
+pub mod subpixel;
+
+use crate::Pose;
+use crate::camera::{CameraModel, StereoRig};
+use ctwin_assets::catalog::MarkerDesign;
+use ctwin_assets::element::elements;
+use ctwin_assets::geometry::{DISTINCTIVE, corner_positions, distinctive_centres};
+use grey::{GreyImage, Rect};
+use identify::{CornerRow, Identified, identify};
+use likelihood::CornerMaps;
+use lm::{LensObservations, Observation, refine_pose};
+use nalgebra::{Point2, Vector2};
+use pattern::MarkerTemplates;
+use search::{match_first_corner, ray_search};
+use serde::{Deserialize, Serialize};
+
+/// Tunable behaviour; the defaults follow the paper where it gives a number.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackerConfig {
+    /// ROI side in mean corner spacings (paper: 10).
+    pub roi_spacings: f64,
+    /// ROI growth per missed frame (paper: 1.05).
+    pub roi_growth: f64,
+    /// Consecutive misses after which a marker is searched in the whole image.
+    pub misses_before_full_search: u32,
+    /// Fewest corners of a row in one lens to estimate a pose from it.
+    pub min_corners: usize,
+    /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked.
+    pub max_rms_px: f64,
+    /// Residual (px) beyond which an observation is dropped and the pose refitted.
+    pub outlier_px: f64,
+    /// How many corner candidates a search tries as first corners, at most.
+    pub max_first_candidates: usize,
+    /// Points whose surface normal makes a cosine below this with the line of sight are not
+    /// used in the pose fit (0.4: beyond ~66°).
+    pub min_facing_cosine: f64,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            roi_spacings: 10.0,
+            roi_growth: 1.05,
+            misses_before_full_search: 10,
+            min_corners: 5,
+            max_rms_px: 1.5,
+            outlier_px: 2.5,
+            max_first_candidates: 600,
+            min_facing_cosine: 0.4,
+        }
+    }
+}
+
+/// What the tracker can say about a marker.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackStatus {
+    /// Pose estimated and supported by the data.
+    Tracked,
+    /// Not found (out of view, occluded, or the fit did not support a pose).
+    Lost,
+    /// Found, but its roll or identity could not be told apart from another reading.
+    Ambiguous,
+}
+
+/// One deployed marker's result for a frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerEstimate {
+    /// Marker id.
+    pub id: u32,
+    /// Status; `ll_t_wm` is `Some` only when tracked.
+    pub status: TrackStatus,
+    /// `ll_T_wm`.
+    pub ll_t_wm: Option<Pose>,
+    /// RMS reprojection error per lens (px); `NaN` for a lens that did not contribute.
+    pub rms_px: [f64; 2],
+    /// Points (corners and pattern centres) used per lens.
+    pub points: [usize; 2],
+    /// Corners of those, per lens.
+    pub corners: [usize; 2],
+}
+
+/// A region the caller predicts a marker in (e.g. from the kinematics), per lens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RoiHint {
+    /// Marker id.
+    pub id: u32,
+    /// Regions in the left and right images.
+    pub rects: [Rect; 2],
+}
+
+/// Why a tracker could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TrackerError {
+    /// No markers to track.
+    #[error("no markers deployed")]
+    NoMarkers,
+    /// The same id twice.
+    #[error("marker {0} is deployed twice")]
+    DuplicateMarker(u32),
+    /// The images do not match the rig.
+    #[error("the {lens} image is {got_w}×{got_h}, the rig expects {want_w}×{want_h}")]
+    ImageSize {
+        /// Which lens.
+        lens: &'static str,
+        /// Got.
+        got_w: u32,
+        /// Got.
+        got_h: u32,
+        /// Expected.
+        want_w: u32,
+        /// Expected.
+        want_h: u32,
+    },
+}
+
+/// Where a marker was last seen in one lens.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct LensMemory {
+    centre: Vector2<f64>,
+    spacing: f64,
+}
+
+#[derive(Clone, Debug, Default)]
+struct MarkerState {
+    last: [Option<LensMemory>; 2],
+    misses: u32,
+}
+
+/// Cosine between the outward normal at a marker point (in `{wm}`) and the direction from the
+/// point to the lens.
+fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f64 {
+    let p = lens_t_wm.transform_point(&wm_p);
+    let n = lens_t_wm.transform_vector(&nalgebra::Vector3::new(wm_p.x, wm_p.y, 0.0).normalize());
+    -n.dot(&p.coords.normalize())
+}
+
+/// The stereo marker tracker.
+pub struct Tracker {
+    rig: StereoRig,
+    config: TrackerConfig,
+    templates: Vec<MarkerTemplates>,
+    states: Vec<MarkerState>,
+}
+
+/// One lens's detection of a marker with the maps it was found in.
+struct LensReading {
+    identified: Identified,
+    spacing: f64,
+    centre: Vector2<f64>,
+    maps_index: usize,
+}
+
+impl Tracker {
+    /// A tracker for `markers` (ids unique) seen through `rig`.
+    pub fn new(
+        rig: StereoRig,
+        markers: &[MarkerDesign],
+        config: TrackerConfig,
+    ) -> Result<Self, TrackerError> {
+        if markers.is_empty() {
+            return Err(TrackerError::NoMarkers);
+        }
+        for (k, m) in markers.iter().enumerate() {
+            if markers[..k].iter().any(|o| o.id == m.id) {
+                return Err(TrackerError::DuplicateMarker(m.id));
+            }
+        }
+        let e = elements();
+        Ok(Self {
+            rig,
+            config,
+            templates: markers.iter().map(|m| MarkerTemplates::new(m, &e)).collect(),
+            states: vec![MarkerState::default(); markers.len()],
+        })
+    }
+
+    /// The rig.
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    /// Forget every marker's last position (the next frame searches the whole images).
+    pub fn reset(&mut self) {
+        self.states.iter_mut().for_each(|s| *s = MarkerState::default());
+    }
+
+    /// The part of each image the next [`track`](Self::track) call will read: the union of the
+    /// markers' regions, or the whole image when some marker needs a full search. A camera
+    /// with a region-of-interest read-out only needs these pixels.
+    pub fn regions_needed(&self, hints: &[RoiHint]) -> [Rect; 2] {
+        std::array::from_fn(|lens| {
+            let full = self.full_rect(lens);
+            let mut union: Option<Rect> = None;
+            for k in 0..self.templates.len() {
+                let r = match self.region_for(k, lens, hints) {
+                    Some(r) => r.intersect(&full),
+                    None => return full,
+                };
+                union = Some(match union {
+                    None => r,
+                    Some(u) => Rect {
+                        x0: u.x0.min(r.x0),
+                        y0: u.y0.min(r.y0),
+                        x1: u.x1.max(r.x1),
+                        y1: u.y1.max(r.y1),
+                    },
+                });
+            }
+            union.unwrap_or(full)
+        })
+    }
+
+    fn camera(&self, lens: usize) -> &CameraModel {
+        if lens == 0 { &self.rig.left } else { &self.rig.right }
+    }
+
+    fn full_rect(&self, lens: usize) -> Rect {
+        let c = self.camera(lens);
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: c.width as i32,
+            y1: c.height as i32,
+        }
+    }
+
+    /// The region marker `k` is looked for in, or `None` for the whole image.
+    fn region_for(&self, k: usize, lens: usize, hints: &[RoiHint]) -> Option<Rect> {
+        if let Some(h) = hints.iter().find(|h| h.id == self.templates[k].id) {
+            return Some(h.rects[lens]);
+        }
+        let s = &self.states[k];
+        if s.misses >= self.config.misses_before_full_search {
+            return None;
+        }
+        let memory = s.last[lens].or(s.last[1 - lens])?;
+        let side = self.config.roi_spacings
+            * memory.spacing
+            * self.config.roi_growth.powi(s.misses as i32);
+        // The other lens's memory, shifted by nothing: the disparity (≤ f·b/30 mm ≈ 190 px) is
+        // inside the region's growth only for near markers, so grow it by that much.
+        let extra = if s.last[lens].is_none() { 400.0 } else { 0.0 };
+        Some(Rect::square(memory.centre.x, memory.centre.y, side + extra))
+    }
+
+    /// Track every deployed marker in a stereo pair (whole frames or region read-outs of the
+    /// rig's image size). `hints` may give predicted regions per marker.
+    pub fn track(
+        &mut self,
+        left: &GreyImage,
+        right: &GreyImage,
+        hints: &[RoiHint],
+    ) -> Result<Vec<MarkerEstimate>, TrackerError> {
+        for (lens, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
+            let c = self.camera(lens);
+            if img.frame_width != c.width || img.frame_height != c.height {
+                return Err(TrackerError::ImageSize {
+                    lens: name,
+                    got_w: img.frame_width,
+                    got_h: img.frame_height,
+                    want_w: c.width,
+                    want_h: c.height,
+                });
+            }
+        }
+        let n = self.templates.len();
+        let mut readings: Vec<[Option<LensReading>; 2]> = (0..n).map(|_| [None, None]).collect();
+        let mut maps_of_lens: [Vec<CornerMaps>; 2] = [Vec::new(), Vec::new()];
+        for (lens, image) in [left, right].into_iter().enumerate() {
+            // Markers with a region first, each in its own; then one search of the whole image
+            // for the rest (and for those their region missed, when they need it).
+            let mut full_search: Vec<usize> = Vec::new();
+            for k in 0..n {
+                let Some(region) = self.region_for(k, lens, hints) else {
+                    full_search.push(k);
+                    continue;
+                };
+                let Some(maps) = CornerMaps::compute(image, &region) else {
+                    continue;
+                };
+                let hint = self.states[k].last[lens].map(|m| m.spacing);
+                let found = self.detect(image, lens, &maps, &[k], hint);
+                maps_of_lens[lens].push(maps);
+                let index = maps_of_lens[lens].len() - 1;
+                for (m, mut reading) in found {
+                    reading.maps_index = index;
+                    readings[m][lens] = Some(reading);
+                }
+            }
+            if !full_search.is_empty() {
+                let full = image.rect;
+                if let Some(maps) = CornerMaps::compute(image, &full) {
+                    let found = self.detect(image, lens, &maps, &full_search, None);
+                    maps_of_lens[lens].push(maps);
+                    let index = maps_of_lens[lens].len() - 1;
+                    for (m, mut reading) in found {
+                        reading.maps_index = index;
+                        readings[m][lens] = Some(reading);
+                    }
+                }
+            }
+        }
+        let mut out = Vec::with_capacity(n);
+        for (k, pair) in readings.into_iter().enumerate() {
+            let estimate = self.fuse(k, &pair, &maps_of_lens, [left, right]);
+            let state = &mut self.states[k];
+            if estimate.status == TrackStatus::Tracked {
+                state.misses = 0;
+                for (lens, r) in pair.iter().enumerate() {
+                    state.last[lens] = r.as_ref().map(|r| LensMemory {
+                        centre: r.centre,
+                        spacing: r.spacing,
+                    });
+                }
+            } else {
+                state.misses = state.misses.saturating_add(1);
+                if state.misses >= self.config.misses_before_full_search {
+                    state.last = [None, None];
+                }
+            }
+            out.push(estimate);
+        }
+        Ok(out)
+    }
+
+    /// Find the markers `wanted` (indices) in one lens within `maps`.
+    fn detect(
+        &self,
+        image: &GreyImage,
+        lens: usize,
+        maps: &CornerMaps,
+        wanted: &[usize],
+        scale_hint: Option<f64>,
+    ) -> Vec<(usize, LensReading)> {
+        let camera = self.camera(lens);
+        let mut wanted: Vec<usize> = wanted.to_vec();
+        let mut found = Vec::new();
+        let mut consumed: Vec<Rect> = Vec::new();
+        for cand in maps
+            .candidates(&maps.rect)
+            .iter()
+            .take(self.config.max_first_candidates)
+        {
+            if wanted.is_empty() {
+                break;
+            }
+            if consumed
+                .iter()
+                .any(|r| r.contains(cand.x as f64, cand.y as f64))
+            {
+                continue;
+            }
+            // The distinct cycled units among the markers still wanted.
+            let mut units: Vec<[u8; 4]> = Vec::new();
+            for &m in &wanted {
+                if !units.contains(&self.templates[m].cycled_unit) {
+                    units.push(self.templates[m].cycled_unit);
+                }
+            }
+            let pairs: Vec<_> = units
+                .iter()
+                .map(|u| {
+                    let m = wanted
+                        .iter()
+                        .find(|&&m| self.templates[m].cycled_unit == *u)
+                        .expect("unit of a wanted marker");
+                    self.templates[*m].cycled
+                })
+                .collect();
+            let Some(first) = match_first_corner(image, maps, cand, &pairs, scale_hint) else {
+                continue;
+            };
+            let templates = pairs[first.unit];
+            let forward = ray_search(image, maps, &first.corner, first.parity, &templates, 1);
+            let backward = ray_search(image, maps, &first.corner, first.parity, &templates, -1);
+            let count = 1 + forward.len() + backward.len();
+            if count < self.config.min_corners {
+                continue;
+            }
+            let mut indices = Vec::with_capacity(count);
+            let mut pixels = Vec::with_capacity(count);
+            for (j, c) in backward.iter().enumerate().rev() {
+                indices.push(-(j as i32) - 1);
+                pixels.push(c.pixel);
+            }
+            indices.push(0);
+            pixels.push(first.corner.pixel);
+            for (j, c) in forward.iter().enumerate() {
+                indices.push(j as i32 + 1);
+                pixels.push(c.pixel);
+            }
+            let row = CornerRow {
+                indices,
+                pixels,
+                parity: first.parity,
+            };
+            let candidates: Vec<usize> = wanted
+                .iter()
+                .copied()
+                .filter(|&m| self.templates[m].cycled_unit == units[first.unit])
+                .collect();
+            let Ok(identified) = identify(image, camera, &row, &self.templates, &candidates)
+            else {
+                continue;
+            };
+            let spacing = row
+                .pixels
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm())
+                .sum::<f64>()
+                / (row.pixels.len() - 1) as f64;
+            let centre = row.pixels.iter().sum::<Vector2<f64>>() / row.pixels.len() as f64;
+            let (mut lo, mut hi) = (row.pixels[0], row.pixels[0]);
+            for p in &row.pixels {
+                lo = lo.inf(p);
+                hi = hi.sup(p);
+            }
+            consumed.push(Rect {
+                x0: (lo.x - 2.0 * spacing) as i32,
+                y0: (lo.y - 4.0 * spacing) as i32,
+                x1: (hi.x + 2.0 * spacing) as i32,
+                y1: (hi.y + 4.0 * spacing) as i32,
+            });
+            let m = identified.marker;
+            wanted.retain(|&w| w != m);
+            found.push((
+                m,
+                LensReading {
+                    identified,
+                    spacing,
+                    centre,
+                    maps_index: 0,
+                },
+            ));
+        }
+        found
+    }
+
+    /// Both lenses' readings of marker `k` → one refined `ll_T_wm`.
+    fn fuse(
+        &self,
+        k: usize,
+        pair: &[Option<LensReading>; 2],
+        maps: &[Vec<CornerMaps>; 2],
+        images: [&GreyImage; 2],
+    ) -> MarkerEstimate {
+        let image_of = |lens: usize| images[lens];
+        let id = self.templates[k].id;
+        let lost = |status| MarkerEstimate {
+            id,
+            status,
+            ll_t_wm: None,
+            rms_px: [f64::NAN; 2],
+            points: [0, 0],
+            corners: [0, 0],
+        };
+        let ll_t_rl = self.rig.ll_t_rl;
+        let rl_t_ll = ll_t_rl.inverse();
+        let lens_t_ll = [Pose::identity(), rl_t_ll];
+        // Start from a confident lens, the left first.
+        let confident: Vec<usize> = (0..2)
+            .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.identified.ambiguous))
+            .collect();
+        let Some(&first) = confident.first() else {
+            return lost(if pair.iter().any(|r| r.is_some()) {
+                TrackStatus::Ambiguous
+            } else {
+                TrackStatus::Lost
+            });
+        };
+        let reading = pair[first].as_ref().expect("confident");
+        let start = lens_t_ll[first].inverse() * reading.identified.lens_t_wm;
+        // A lens whose own reading disagrees with the start by more than a corner spacing
+        // in roll or a few mm is a misreading: its corners are re-associated by projection.
+        let corners_wm = corner_positions();
+        let centres_wm = distinctive_centres();
+        let mut observations: [Vec<Observation>; 2] = [Vec::new(), Vec::new()];
+        let mut corner_counts = [0usize; 2];
+        for lens in 0..2 {
+            let Some(r) = &pair[lens] else {
+                continue;
+            };
+            let own = lens_t_ll[lens].inverse() * r.identified.lens_t_wm;
+            let agrees = (own.translation - start.translation).norm() < 3e-3
+                && crate::pose::angle_error(&own.rotation, &start.rotation).norm()
+                    < 0.5 * ctwin_assets::geometry::BETA;
+            if !agrees {
+                continue;
+            }
+            let lens_t_wm = lens_t_ll[lens] * start;
+            for (i, px) in &r.identified.corners {
+                // Grazing corners (seen beyond ~65° from their normal) are compressed below
+                // two pixels a cell; their saddles are unreliable.
+                if facing_cosine(&lens_t_wm, corners_wm[*i]) < self.config.min_facing_cosine {
+                    continue;
+                }
+                observations[lens].push(Observation {
+                    wm_p: corners_wm[*i],
+                    pixel: Point2::new(px.x, px.y),
+                });
+            }
+            corner_counts[lens] = observations[lens].len();
+            // Pattern centres: X-junctions of the distinctive units, refined where the pose
+            // puts them.
+            let m = &maps[lens][r.maps_index];
+            let camera = self.camera(lens);
+            for c in centres_wm.iter().take(DISTINCTIVE) {
+                if facing_cosine(&lens_t_wm, *c) < self.config.min_facing_cosine {
+                    continue;
+                }
+                let Ok(px) = camera.project(&lens_t_wm.transform_point(c)) else {
+                    continue;
+                };
+                if m.cl_at(px.x.round() as i32, px.y.round() as i32) <= likelihood::THRESHOLD {
+                    continue;
+                }
+                let cell = 0.25 * r.spacing;
+                if let Some(q) = subpixel::refine_saddle_exact(
+                    image_of(lens),
+                    Vector2::new(px.x, px.y),
+                    (0.22 * cell).clamp(0.8, 1.6),
+                    (0.35 * cell).max(1.0),
+                )
+                {
+                    observations[lens].push(Observation {
+                        wm_p: *c,
+                        pixel: Point2::new(q.x, q.y),
+                    });
+                }
+            }
+        }
+        let mut fit = None;
+        for _ in 0..4 {
+            let lenses: Vec<LensObservations> = (0..2)
+                .map(|l| LensObservations {
+                    camera: self.camera(l),
+                    lens_t_ll: lens_t_ll[l],
+                    points: &observations[l],
+                })
+                .collect();
+            let Ok(f) = refine_pose(&lenses, &fit.map_or(start, |f: lm::Refined| f.ll_t_wm))
+            else {
+                return lost(TrackStatus::Lost);
+            };
+            fit = Some(f);
+            // Drop outliers (a corner refined onto a neighbouring junction, a saddle pulled by
+            // an occluder's edge) beyond three median residuals (0.5 px at least, `outlier_px`
+            // at most) and refit.
+            let residual = |l: usize, o: &Observation| {
+                self.camera(l)
+                    .project(&(lens_t_ll[l] * f.ll_t_wm).transform_point(&o.wm_p))
+                    .map_or(f64::INFINITY, |p| (p - o.pixel).norm())
+            };
+            let mut all: Vec<f64> = (0..2)
+                .flat_map(|l| observations[l].iter().map(move |o| (l, o)))
+                .map(|(l, o)| residual(l, o))
+                .collect();
+            all.sort_by(f64::total_cmp);
+            let median = all.get(all.len() / 2).copied().unwrap_or(0.0);
+            let limit = (3.0 * median).clamp(0.5, self.config.outlier_px);
+            let mut dropped = false;
+            for l in 0..2 {
+                let before = observations[l].len();
+                let kept: Vec<Observation> = observations[l]
+                    .iter()
+                    .filter(|o| residual(l, o) <= limit)
+                    .copied()
+                    .collect();
+                observations[l] = kept;
+                dropped |= observations[l].len() != before;
+            }
+            if !dropped {
+                break;
+            }
+        }
+        let f = fit.expect("fitted");
+        if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
+            for l in 0..2 {
+                let lens_t_wm = lens_t_ll[l] * f.ll_t_wm;
+                for o in &observations[l] {
+                    let p = self.camera(l).project(&lens_t_wm.transform_point(&o.wm_p));
+                    eprintln!("  lens {l} {:?} residual {:?}", o.wm_p, p.map(|p| p - o.pixel));
+                }
+            }
+        }
+        let points = [observations[0].len(), observations[1].len()];
+        let supported = points.iter().sum::<usize>() >= self.config.min_corners
+            && f.rms_px
+                .iter()
+                .all(|r| r.is_nan() || *r <= self.config.max_rms_px);
+        if !supported {
+            return lost(TrackStatus::Lost);
+        }
+        let corners = std::array::from_fn(|l| {
+            observations[l]
+                .iter()
+                .filter(|o| o.wm_p.z == 0.0)
+                .count()
+                .min(corner_counts[l])
+        });
+        MarkerEstimate {
+            id,
+            status: TrackStatus::Tracked,
+            ll_t_wm: Some(f.ll_t_wm),
+            rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
+            points,
+            corners,
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod synthetic;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+    use ctwin_assets::catalog::Catalog;
+    use ctwin_assets::geometry::BETA;
+    use nalgebra::{Rotation3, Vector3};
+
+    /// `ll_T_wm` of a marker `depth` m in front, its axis `tilt` from the optical axis
+    /// (leaning along x_ll), rolled by `roll` so that corner 0 faces the lens at roll 0.
+    pub(crate) fn placement(depth: f64, tilt: f64, roll: f64, lateral: [f64; 2]) -> Pose {
+        let z = Vector3::new(tilt.sin(), 0.0, tilt.cos());
+        let toward = -Vector3::z();
+        let x = (toward - z * toward.dot(&z)).normalize();
+        let y = z.cross(&x);
+        let base = Rotation3::from_basis_unchecked(&[x, y, z]);
+        let roll = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(z), roll);
+        Pose::new(roll * base, Vector3::new(lateral[0], lateral[1], depth))
+    }
+
+    fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let designs: Vec<_> = poses.iter().map(|(id, _)| catalog.marker(*id).unwrap()).collect();
+        let rl_t_ll = rig.ll_t_rl.inverse();
+        let left: Vec<_> = poses.iter().zip(&designs).map(|((_, p), d)| (*p, d)).collect();
+        let right: Vec<_> = poses.iter().zip(&designs).map(|((_, p), d)| (rl_t_ll * *p, d)).collect();
+        let l = synthetic::draw_markers(&rig.left, &left);
+        let r = synthetic::draw_markers(&rig.right, &right);
+        let mut tracker = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
+        (tracker.track(&l, &r, &[]).unwrap(), rig)
+    }
+
+    #[test]
+    fn tracks_a_synthetic_marker_to_a_few_hundredths_of_a_millimetre() {
+        for (depth, tilt, roll) in [
+            (0.06, 90f64.to_radians(), 0.0),
+            (0.05, 60f64.to_radians(), 5.0 * BETA),
+            (0.09, 75f64.to_radians(), -7.3 * BETA),
+        ] {
+            let truth = placement(depth, tilt, roll, [0.002, -0.001]);
+            let (out, _) = track_synthetic(&[(3, truth)]);
+            assert_eq!(out.len(), 1);
+            let e = &out[0];
+            assert_eq!(e.status, TrackStatus::Tracked, "{depth} {tilt} {roll}: {e:?}");
+            let p = e.ll_t_wm.unwrap();
+            let dp = (p.translation - truth.translation).norm();
+            let dr = crate::pose::angle_error(&p.rotation, &truth.rotation).norm();
+            eprintln!(
+                "synthetic {depth} m, tilt {:.0}°, roll {roll:.2}: {:.4} mm, {:.3}°, rms {:?}, points {:?}",
+                tilt.to_degrees(),
+                dp * 1e3,
+                dr.to_degrees(),
+                e.rms_px,
+                e.points
+            );
+            assert!(dp < 0.05e-3, "{dp}");
+            assert!(dr < 0.3f64.to_radians(), "{dr}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod debug_refine {
+    use super::tests::placement;
+    use super::*;
+    use ctwin_assets::catalog::Catalog;
+    use ctwin_assets::geometry::BETA;
+
+    #[test]
+    #[ignore]
+    fn print_refinement_errors() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let d = catalog.marker(3).unwrap();
+        let truth = placement(0.06, 90f64.to_radians(), 0.0 * BETA, [0.002, -0.001]);
+        let img = synthetic::draw_markers(&rig.left, &[(truth, &d)]);
+        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        for (i, c) in corner_positions().iter().enumerate() {
+            if !identify::facing_at(&truth, i as f64 * BETA) { continue; }
+            let px = rig.left.project(&truth.transform_point(c)).unwrap();
+            let start = Vector2::new(px.x.round(), px.y.round());
+            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0].iter().map(|&r| match subpixel::refine_corner(&maps, start, r) {
+                Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y), None => "-".into() }).collect();
+            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) { Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() });
+            for sg in [0.8, 1.2, 1.6] { errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) { Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() }); }
+            eprintln!("corner {i:2} cl {:.2}: {}", maps.cl_at(start.x as i32, start.y as i32), errs.join("  "));
+        }
+        for (u, c) in distinctive_centres().iter().enumerate() {
+            if !identify::facing_at(&truth, u as f64 * 4.0 * BETA) { continue; }
+            let px = rig.left.project(&truth.transform_point(c)).unwrap();
+            let start = Vector2::new(px.x.round(), px.y.round());
+            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0].iter().map(|&r| match subpixel::refine_corner(&maps, start, r) {
+                Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y), None => "-".into() }).collect();
+            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) { Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() });
+            for sg in [0.8, 1.2, 1.6] { errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) { Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() }); }
+            eprintln!("centre {u} cl {:.2}: {}", maps.cl_at(start.x as i32, start.y as i32), errs.join("  "));
+        }
+    }
+}

@@ -1,0 +1,186 @@
+//! Sub-pixel corner refinement after Geiger et al. (ICRA 2012): the corner is the point that
+//! every edge gradient in its neighbourhood is orthogonal to, `argmin Σ (gᵀ(p − c))²`.
+
+use super::grey::GreyImage;
+use super::likelihood::CornerMaps;
+use nalgebra::{Matrix2, Vector2};
+
+/// Refine the corner near `start` using gradients within `radius` px. Iterates to a fixed point
+/// (at most five times); `None` when the system is degenerate or the corner walks off by more
+/// than `radius`.
+pub fn refine_corner(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Option<Vector2<f64>> {
+    let mut c = start;
+    let r = radius.max(1.5);
+    let ri = r.ceil() as i32;
+    for _ in 0..5 {
+        let (cx, cy) = (c.x.round() as i32, c.y.round() as i32);
+        let mut a = Matrix2::zeros();
+        let mut b = Vector2::zeros();
+        for y in cy - ri..=cy + ri {
+            for x in cx - ri..=cx + ri {
+                let p = Vector2::new(x as f64, y as f64);
+                let d2 = (p - c).norm_squared();
+                if d2 > r * r {
+                    continue;
+                }
+                let Some(k) = maps.index(x, y) else {
+                    return None;
+                };
+                let g = Vector2::new(maps.ix[k] as f64, maps.iy[k] as f64);
+                // Gaussian weight keeps the estimate local (cell edges parallel to the corner's
+                // edges but one cell away would pull it).
+                let w = (-d2 / (r * r)).exp();
+                let ggt = g * g.transpose() * w;
+                a += ggt;
+                b += ggt * p;
+            }
+        }
+        if a.determinant().abs() < 1e-12 * (a.trace() * a.trace()).max(1e-300) {
+            return None;
+        }
+        let next = a.try_inverse()? * b;
+        if !(next.x.is_finite() && next.y.is_finite()) || (next - start).norm() > r {
+            return None;
+        }
+        let moved = (next - c).norm();
+        c = next;
+        if moved < 1e-3 {
+            break;
+        }
+    }
+    Some(c)
+}
+
+/// Bilinear interpolation of a map at sub-pixel (`x`, `y`).
+fn interpolate(maps: &CornerMaps, map: &[f32], x: f64, y: f64) -> Option<f64> {
+    let (xf, yf) = (x.floor(), y.floor());
+    let (xi, yi) = (xf as i32, yf as i32);
+    let k00 = maps.index(xi, yi)?;
+    maps.index(xi + 1, yi + 1)?;
+    let w = maps.rect.width();
+    let (fx, fy) = (x - xf, y - yf);
+    let v = |k: usize| map[k] as f64;
+    let top = v(k00) + fx * (v(k00 + 1) - v(k00));
+    let bottom = v(k00 + w) + fx * (v(k00 + w + 1) - v(k00 + w));
+    Some(top + fy * (bottom - top))
+}
+
+/// The saddle point of the smoothed image near `start`: Newton's method on its gradient
+/// (interpolated from the maps), the Hessian by central differences of that gradient. An
+/// X-corner is point-symmetric within its four cells, so the smoothed gradient vanishes exactly
+/// at its centre whatever lies beyond them. `None` when the point is no saddle, the iteration
+/// does not settle, or it walks more than `radius` px.
+pub fn refine_saddle(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Option<Vector2<f64>> {
+    let mut c = start;
+    let grad = |p: &Vector2<f64>| -> Option<Vector2<f64>> {
+        Some(Vector2::new(
+            interpolate(maps, &maps.ix, p.x, p.y)?,
+            interpolate(maps, &maps.iy, p.x, p.y)?,
+        ))
+    };
+    for _ in 0..12 {
+        let g = grad(&c)?;
+        let h = 0.5;
+        let gx = (grad(&(c + Vector2::new(h, 0.0)))? - grad(&(c - Vector2::new(h, 0.0)))?) / (2.0 * h);
+        let gy = (grad(&(c + Vector2::new(0.0, h)))? - grad(&(c - Vector2::new(0.0, h)))?) / (2.0 * h);
+        let hxy = 0.5 * (gx.y + gy.x);
+        let hess = Matrix2::new(gx.x, hxy, hxy, gy.y);
+        if hess.determinant() >= 0.0 {
+            return None;
+        }
+        let mut step = -(hess.try_inverse()? * g);
+        let n = step.norm();
+        if !n.is_finite() {
+            return None;
+        }
+        if n > 0.5 {
+            step *= 0.5 / n;
+        }
+        c += step;
+        if (c - start).norm() > radius {
+            return None;
+        }
+        if n < 1e-3 {
+            return Some(c);
+        }
+    }
+    None
+}
+
+/// The saddle point of the image smoothed by a Gaussian of `sigma` px, near `start`: Newton's
+/// method with the gradient and Hessian evaluated exactly at the sub-pixel estimate by
+/// convolving the samples with shifted derivative-of-Gaussian kernels (interpolating maps
+/// computed on the pixel grid pulls the estimate towards pixel centres by up to 0.15 px).
+/// An X-corner is point-symmetric within its four cells, so the smoothed gradient vanishes at
+/// its centre. `None` when the point is no saddle, the iteration does not settle, or it walks
+/// more than `radius` px.
+pub fn refine_saddle_exact(
+    image: &GreyImage,
+    start: Vector2<f64>,
+    sigma: f64,
+    radius: f64,
+) -> Option<Vector2<f64>> {
+    let mut c = start;
+    let reach = (3.0 * sigma).ceil() as i32 + 1;
+    let s2 = sigma * sigma;
+    for _ in 0..15 {
+        let (cx, cy) = (c.x.round() as i32, c.y.round() as i32);
+        let (mut gx, mut gy, mut hxx, mut hyy, mut hxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for y in cy - reach..=cy + reach {
+            for x in cx - reach..=cx + reach {
+                let v = image.get(x, y)? as f64;
+                let (dx, dy) = (x as f64 - c.x, y as f64 - c.y);
+                let g = (-(dx * dx + dy * dy) / (2.0 * s2)).exp();
+                // ∂/∂c of G(p − c) = G · (p − c)/σ², and so on.
+                gx += v * g * dx / s2;
+                gy += v * g * dy / s2;
+                hxx += v * g * (dx * dx / s2 - 1.0) / s2;
+                hyy += v * g * (dy * dy / s2 - 1.0) / s2;
+                hxy += v * g * dx * dy / (s2 * s2);
+            }
+        }
+        let hess = Matrix2::new(hxx, hxy, hxy, hyy);
+        if hess.determinant() >= 0.0 {
+            return None;
+        }
+        let mut step = -(hess.try_inverse()? * Vector2::new(gx, gy));
+        let n = step.norm();
+        if !n.is_finite() {
+            return None;
+        }
+        if n > 0.5 {
+            step *= 0.5 / n;
+        }
+        c += step;
+        if (c - start).norm() > radius {
+            return None;
+        }
+        if n < 1e-4 {
+            return Some(c);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracker::likelihood::tests::x_corner;
+
+    #[test]
+    fn refines_an_x_corner_to_a_few_hundredths_of_a_pixel() {
+        // The estimator's own bias on an ideal corner is a few hundredths of a pixel (the
+        // smoothed gradients bend near the centre); the pose needs a tenth.
+        for (cx, cy, angle) in [(31.3f64, 30.6f64, 0.2), (30.8, 31.45, 0.9), (31.0, 31.0, 0.0)] {
+            let img = x_corner(cx, cy, angle);
+            let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+            let c = refine_saddle(&maps, Vector2::new(cx.round(), cy.round()), 2.0).unwrap();
+            assert!((c - Vector2::new(cx, cy)).norm() < 0.05, "saddle {c:?} vs {cx} {cy}");
+            let c = refine_saddle_exact(&img, Vector2::new(cx.round(), cy.round()), 1.2, 2.0).unwrap();
+            eprintln!("exact {:?}", c - Vector2::new(cx, cy));
+            assert!((c - Vector2::new(cx, cy)).norm() < 0.01, "exact saddle {c:?} vs {cx} {cy}");
+            let c = refine_corner(&maps, Vector2::new(cx.round(), cy.round()), 4.0).unwrap();
+            assert!((c - Vector2::new(cx, cy)).norm() < 0.05, "{c:?} vs {cx} {cy}");
+        }
+    }
+}

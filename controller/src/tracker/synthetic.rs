@@ -1,0 +1,93 @@
+//! Test images made without the renderer: a marker cylinder ray-cast per pixel through the
+//! camera model (8×8 sub-samples, rays linearised about the pixel centre), black 0.1, white 0.9, on a 0.45 grey background. The
+//! tracker's tests use it so that they check the tracker against geometry alone.
+
+use super::grey::{GreyImage, Rect};
+use crate::Pose;
+use crate::camera::CameraModel;
+use ctwin_assets::catalog::MarkerDesign;
+use ctwin_assets::element::elements;
+use ctwin_assets::geometry::{RADIUS, Z_MAX, Z_MIN};
+use ctwin_assets::texture::is_black;
+use nalgebra::{Point2, Point3};
+
+/// Draw `markers` (`lens_T_wm`, design) into a full frame of `camera`.
+pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> GreyImage {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let mut data = vec![0.45f32; w * h];
+    let e = elements();
+    for (lens_t_wm, design) in markers {
+        let wm_t_lens = lens_t_wm.inverse();
+        let origin = wm_t_lens.translation;
+        // Bounding box of the marker's image.
+        let (mut lo, mut hi) = (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN));
+        for k in 0..16 {
+            let a = k as f64 * std::f64::consts::TAU / 16.0;
+            for z in [Z_MIN, Z_MAX] {
+                let p = Point3::new(1.2 * RADIUS * a.cos(), 1.2 * RADIUS * a.sin(), z);
+                if let Ok(px) = camera.project(&lens_t_wm.transform_point(&p)) {
+                    lo = lo.inf(&px);
+                    hi = hi.sup(&px);
+                }
+            }
+        }
+        let x0 = (lo.x.floor().max(0.0)) as usize;
+        let y0 = (lo.y.floor().max(0.0)) as usize;
+        let x1 = (hi.x.ceil().min(w as f64 - 1.0)) as usize;
+        let y1 = (hi.y.ceil().min(h as f64 - 1.0)) as usize;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let (mut sum, mut hits) = (0.0, 0);
+                let centre = Point2::new(x as f64, y as f64);
+                let (Ok(r0), Ok(rx), Ok(ry)) = (
+                    camera.unproject(&centre),
+                    camera.unproject(&Point2::new(centre.x + 0.5, centre.y)),
+                    camera.unproject(&Point2::new(centre.x, centre.y + 0.5)),
+                ) else {
+                    continue;
+                };
+                const SUB: usize = 8;
+                for sy in 0..SUB {
+                    for sx in 0..SUB {
+                        let ox = (sx as f64 + 0.5) / SUB as f64 - 0.5;
+                        let oy = (sy as f64 + 0.5) / SUB as f64 - 0.5;
+                        let ray = r0 + (rx - r0) * (2.0 * ox) + (ry - r0) * (2.0 * oy);
+                        let d = wm_t_lens.transform_vector(&ray);
+                        // |o_xy + t d_xy| = r, nearest positive root.
+                        let a = d.x * d.x + d.y * d.y;
+                        let b = 2.0 * (origin.x * d.x + origin.y * d.y);
+                        let c = origin.x * origin.x + origin.y * origin.y - RADIUS * RADIUS;
+                        let disc = b * b - 4.0 * a * c;
+                        if a <= 0.0 || disc < 0.0 {
+                            sum += 0.45;
+                            continue;
+                        }
+                        let t = (-b - disc.sqrt()) / (2.0 * a);
+                        let p = origin + d * t;
+                        if t <= 0.0 || !(Z_MIN..Z_MAX).contains(&p.z) {
+                            sum += 0.45;
+                            continue;
+                        }
+                        hits += 1;
+                        let angle = p.y.atan2(p.x);
+                        sum += if is_black(&e, design, angle, p.z) { 0.1 } else { 0.9 };
+                    }
+                }
+                if hits > 0 {
+                    data[y * w + x] = sum as f32 / (SUB * SUB) as f32;
+                }
+            }
+        }
+    }
+    GreyImage {
+        frame_width: camera.width,
+        frame_height: camera.height,
+        rect: Rect {
+            x0: 0,
+            y0: 0,
+            x1: w as i32,
+            y1: h as i32,
+        },
+        data,
+    }
+}

@@ -788,6 +788,32 @@ impl StereoRenderer {
             ..Default::default()
         });
         let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
+        // Metering distance for automatic exposure: the nearest marker, else instrument tip.
+        let ll_t_world = world_t_ll.inverse();
+        let metered_points: Vec<_> = if scene.markers.is_empty() {
+            scene
+                .instruments
+                .iter()
+                .map(|i| i.world_t_tip.translation)
+                .collect()
+        } else {
+            scene
+                .markers
+                .iter()
+                .map(|m| m.world_t_wm.translation)
+                .collect()
+        };
+        // A marker's label is its radius nearer than its axis.
+        let surface = if scene.markers.is_empty() {
+            0.0
+        } else {
+            ctwin_assets::geometry::RADIUS
+        };
+        let metered = metered_points
+            .iter()
+            .map(|p| ll_t_world.transform_point(&(*p).into()).coords.norm() - surface)
+            .min_by(f64::total_cmp);
+        let exposure = self.settings.light.exposure_at(metered);
         let output = texture(
             &self.gpu,
             "output",
@@ -810,7 +836,7 @@ impl StereoRenderer {
                 lens_from_world: pose_to_glam_mat4(&pose.inverse()).to_cols_array(),
                 intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
                 size: [v.width as f32, v.height as f32, NEAR, FAR],
-                light: [light.power, light.ambient, light.exposure, 0.0],
+                light: [light.power, light.ambient, exposure, 0.0],
             };
             let s = &self.settings.sensor;
             let cam = &v.camera;

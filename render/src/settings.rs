@@ -68,15 +68,38 @@ pub struct LightSettings {
     pub ambient: f32,
     /// Exposure multiplier.
     pub exposure: f32,
+    /// Automatic exposure, as an endoscope's camera control unit meters on the instrument: the
+    /// exposure is scaled by `(d / 60 mm)²` (clamped to 1/8…4), `d` the distance from the left
+    /// lens to the nearest wrist marker's surface (or instrument tip), so that the label reads the same
+    /// at every working distance instead of burning out at 30 mm.
+    pub auto_exposure: bool,
+}
+
+/// Distance the fixed exposure is set for (m).
+pub const EXPOSURE_REFERENCE_DISTANCE: f64 = 0.06;
+
+impl LightSettings {
+    /// The exposure multiplier for a frame whose metered distance is `distance` (m).
+    pub fn exposure_at(&self, distance: Option<f64>) -> f32 {
+        match (self.auto_exposure, distance) {
+            (true, Some(d)) if d.is_finite() && d > 0.0 => {
+                let gain = (d / EXPOSURE_REFERENCE_DISTANCE).powi(2).clamp(0.125, 4.0);
+                self.exposure * gain as f32
+            }
+            _ => self.exposure,
+        }
+    }
 }
 
 impl Default for LightSettings {
-    /// Exposed so that white at 60 mm facing the lens reads about 0.8 of full scale.
+    /// Exposed so that white at 60 mm facing the lens reads about 0.8 of full scale, with
+    /// automatic exposure on.
     fn default() -> Self {
         Self {
             power: 0.0036,
             ambient: 0.03,
             exposure: 0.8,
+            auto_exposure: true,
         }
     }
 }

@@ -182,3 +182,69 @@ fn grape_and_needle_are_drawn_where_they_project() {
         "needle missing"
     );
 }
+
+/// The 95th-percentile luminance of the left image in a box around the marker origin.
+fn label_white(renderer: &mut StereoRenderer, depth: f64) -> f64 {
+    use ctwin_render::scene::MarkerInstance;
+    // Axis along x of the lens, corner 0 facing the lens.
+    let r = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+        0.0, 0.0, 1.0, 0.0, 1.0, 0.0, -1.0, 0.0, 0.0,
+    ));
+    let scene = Scene {
+        markers: vec![MarkerInstance {
+            id: 3,
+            world_t_wm: Pose::new(r, Vector3::new(0.0, 0.0, depth)),
+        }],
+        ..Scene::default()
+    };
+    let frame = renderer
+        .render(&scene, &Pose::identity(), None, 1, false)
+        .unwrap();
+    let c = renderer
+        .rig()
+        .left
+        .project(&Point3::new(0.0, 0.0, depth))
+        .unwrap();
+    let half = (0.002 * 1150.0 / depth) as i64;
+    let mut values = Vec::new();
+    for y in c.y as i64 - half..=c.y as i64 + half {
+        for x in c.x as i64 - half..=c.x as i64 + half {
+            values.push(luminance(&frame.left, x as u32, y as u32));
+        }
+    }
+    values.sort_by(f64::total_cmp);
+    values[values.len() * 95 / 100]
+}
+
+#[test]
+fn automatic_exposure_keeps_the_label_from_burning_out_up_close() {
+    let rig = StereoRig::default_endoscope();
+    let mut settings = RenderSettings {
+        sensor: SensorSettings::ideal(),
+        ..RenderSettings::default()
+    };
+    let mut auto = StereoRenderer::new(rig.clone(), settings).unwrap();
+    let near = label_white(&mut auto, 0.03);
+    let mid = label_white(&mut auto, 0.06);
+    let far = label_white(&mut auto, 0.12);
+    settings.light.auto_exposure = false;
+    let mut fixed = StereoRenderer::new(rig, settings).unwrap();
+    let near_fixed = label_white(&mut fixed, 0.03);
+    let far_fixed = label_white(&mut fixed, 0.12);
+    eprintln!(
+        "label white (95th pct.) auto 30/60/120 mm: {near:.3} {mid:.3} {far:.3}; fixed 30/120 mm: {near_fixed:.3} {far_fixed:.3}"
+    );
+    assert!(
+        near_fixed >= 0.99,
+        "fixed exposure burns out at 30 mm: {near_fixed}"
+    );
+    assert!(near < 0.95 && far < 0.95, "{near} {far}");
+    assert!(
+        (near - mid).abs() < 0.08 && (far - mid).abs() < 0.08,
+        "{near} {mid} {far}"
+    );
+    assert!(
+        far_fixed < mid - 0.2,
+        "fixed exposure is dim at 120 mm: {far_fixed}"
+    );
+}

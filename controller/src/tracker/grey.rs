@@ -170,6 +170,14 @@ mod tests {
         assert_eq!(g.sample(f64::NAN, 21.0), None);
         let r = Rect::square(10.0, 10.0, 4.0);
         assert_eq!((r.width(), r.height()), (4, 4));
-        assert!(r.intersect(&Rect { x0: 20, y0: 0, x1: 30, y1: 5 }).is_empty());
+        assert!(
+            r.intersect(&Rect {
+                x0: 20,
+                y0: 0,
+                x1: 30,
+                y1: 5
+            })
+            .is_empty()
+        );
     }
 }

@@ -136,7 +136,7 @@ pub fn identify(
                 let (mut sum, mut seen) = (0.0, 0);
                 for (j, s) in &samples {
                     let i = (roll as i32 + j).rem_euclid(CORNERS as i32) as usize;
-                    if i % 4 != 0 {
+                    if !i.is_multiple_of(4) {
                         continue;
                     }
                     if let Some(s) = s {

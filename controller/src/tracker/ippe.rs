@@ -27,7 +27,17 @@ fn homography(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Option<Matrix3<
             return None;
         }
         let s = std::f64::consts::SQRT_2 / spread;
-        Some(Matrix3::new(s, 0.0, -s * mean.x, 0.0, s, -s * mean.y, 0.0, 0.0, 1.0))
+        Some(Matrix3::new(
+            s,
+            0.0,
+            -s * mean.x,
+            0.0,
+            s,
+            -s * mean.y,
+            0.0,
+            0.0,
+            1.0,
+        ))
     };
     let tp = normaliser(plane)?;
     let ti = normaliser(image)?;
@@ -65,7 +75,11 @@ pub fn ippe(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Result<[Pose; 2],
     if plane.len() < 4 || plane.len() != image.len() {
         return Err(IppeError::TooFewPoints(plane.len().min(image.len())));
     }
-    if !plane.iter().chain(image).all(|p| p.x.is_finite() && p.y.is_finite()) {
+    if !plane
+        .iter()
+        .chain(image)
+        .all(|p| p.x.is_finite() && p.y.is_finite())
+    {
         return Err(IppeError::Degenerate);
     }
     // Centre the plane points; IPPE works at the centroid.
@@ -102,8 +116,12 @@ pub fn ippe(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Result<[Pose; 2],
         return Err(IppeError::Degenerate);
     }
     let r = a / gamma;
-    let b0 = (1.0 - r[(0, 0)].powi(2) - r[(1, 0)].powi(2)).max(0.0).sqrt();
-    let mut b1 = (1.0 - r[(0, 1)].powi(2) - r[(1, 1)].powi(2)).max(0.0).sqrt();
+    let b0 = (1.0 - r[(0, 0)].powi(2) - r[(1, 0)].powi(2))
+        .max(0.0)
+        .sqrt();
+    let mut b1 = (1.0 - r[(0, 1)].powi(2) - r[(1, 1)].powi(2))
+        .max(0.0)
+        .sqrt();
     if r[(0, 0)] * r[(0, 1)] + r[(1, 0)] * r[(1, 1)] > 0.0 {
         b1 = -b1;
     }

@@ -201,7 +201,11 @@ impl CornerMaps {
                     })
                 });
                 if is_max {
-                    out.push(Candidate { x: xx, y: yy, cl: v });
+                    out.push(Candidate {
+                        x: xx,
+                        y: yy,
+                        cl: v,
+                    });
                 }
             }
         }
@@ -225,7 +229,11 @@ impl CornerMaps {
             for xx in window.x0..window.x1 {
                 let v = self.cl_at(xx, yy);
                 if v > THRESHOLD && best.is_none_or(|b| v > b.cl) {
-                    best = Some(Candidate { x: xx, y: yy, cl: v });
+                    best = Some(Candidate {
+                        x: xx,
+                        y: yy,
+                        cl: v,
+                    });
                 }
             }
         }
@@ -259,7 +267,12 @@ pub(crate) mod tests {
         GreyImage {
             frame_width: w,
             frame_height: h,
-            rect: Rect { x0: 0, y0: 0, x1: w as i32, y1: h as i32 },
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: w as i32,
+                y1: h as i32,
+            },
             data,
         }
     }
@@ -271,7 +284,10 @@ pub(crate) mod tests {
             let maps = CornerMaps::compute(&img, &img.rect).unwrap();
             let c = maps.candidates(&maps.rect);
             let best = c[0];
-            assert!((best.x - 31).abs() <= 1 && (best.y - 31).abs() <= 1, "{angle}: {best:?}");
+            assert!(
+                (best.x - 31).abs() <= 1 && (best.y - 31).abs() <= 1,
+                "{angle}: {best:?}"
+            );
             // Contrast 0.8: far above the threshold at every turn (weakest near 17°, between
             // the two saddle filters).
             eprintln!("turn {angle}: corner likelihood {}", best.cl);

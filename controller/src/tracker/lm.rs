@@ -152,7 +152,11 @@ pub fn refine_pose(lenses: &[LensObservations], start: &Pose) -> Result<Refined,
     finish(lenses, pose, iterations)
 }
 
-fn finish(lenses: &[LensObservations], pose: Pose, iterations: usize) -> Result<Refined, RefineError> {
+fn finish(
+    lenses: &[LensObservations],
+    pose: Pose,
+    iterations: usize,
+) -> Result<Refined, RefineError> {
     if !pose.is_finite() {
         return Err(RefineError::Diverged);
     }
@@ -187,30 +191,57 @@ mod tests {
         let pts: Vec<Point3<f64>> = (0..10)
             .map(|i| {
                 let a = 0.3 * i as f64;
-                Point3::new(0.004 * a.cos(), 0.004 * a.sin(), if i % 3 == 0 { 0.0026 } else { 0.0 })
+                Point3::new(
+                    0.004 * a.cos(),
+                    0.004 * a.sin(),
+                    if i % 3 == 0 { 0.0026 } else { 0.0 },
+                )
             })
             .collect();
         let obs = |cam: &CameraModel, lens_t_ll: Pose| -> Vec<Observation> {
             pts.iter()
                 .map(|p| Observation {
                     wm_p: *p,
-                    pixel: cam.project(&(lens_t_ll * truth).transform_point(p)).unwrap(),
+                    pixel: cam
+                        .project(&(lens_t_ll * truth).transform_point(p))
+                        .unwrap(),
                 })
                 .collect()
         };
         let left = obs(&rig.left, Pose::identity());
         let right = obs(&rig.right, rl_t_ll);
         let lenses = [
-            LensObservations { camera: &rig.left, lens_t_ll: Pose::identity(), points: &left },
-            LensObservations { camera: &rig.right, lens_t_ll: rl_t_ll, points: &right },
+            LensObservations {
+                camera: &rig.left,
+                lens_t_ll: Pose::identity(),
+                points: &left,
+            },
+            LensObservations {
+                camera: &rig.right,
+                lens_t_ll: rl_t_ll,
+                points: &right,
+            },
         ];
-        let start = perturbed(&truth, &Vector6::new(0.05, -0.03, 0.04, 0.001, -0.002, 0.004));
+        let start = perturbed(
+            &truth,
+            &Vector6::new(0.05, -0.03, 0.04, 0.001, -0.002, 0.004),
+        );
         let fit = refine_pose(&lenses, &start).unwrap();
         assert!((fit.ll_t_wm.translation - truth.translation).norm() < 1e-9);
         assert!(crate::pose::angle_error(&fit.ll_t_wm.rotation, &truth.rotation).norm() < 1e-8);
         assert!(fit.rms_px[0] < 1e-6 && fit.rms_px[1] < 1e-6);
         assert!(matches!(
-            refine_pose(&lenses[..1].iter().map(|l| LensObservations { camera: l.camera, lens_t_ll: l.lens_t_ll, points: &l.points[..3] }).collect::<Vec<_>>(), &start),
+            refine_pose(
+                &lenses[..1]
+                    .iter()
+                    .map(|l| LensObservations {
+                        camera: l.camera,
+                        lens_t_ll: l.lens_t_ll,
+                        points: &l.points[..3]
+                    })
+                    .collect::<Vec<_>>(),
+                &start
+            ),
             Err(RefineError::TooFewObservations(3))
         ));
     }

@@ -187,7 +187,10 @@ impl Tracker {
         Ok(Self {
             rig,
             config,
-            templates: markers.iter().map(|m| MarkerTemplates::new(m, &e)).collect(),
+            templates: markers
+                .iter()
+                .map(|m| MarkerTemplates::new(m, &e))
+                .collect(),
             states: vec![MarkerState::default(); markers.len()],
         })
     }
@@ -199,7 +202,9 @@ impl Tracker {
 
     /// Forget every marker's last position (the next frame searches the whole images).
     pub fn reset(&mut self) {
-        self.states.iter_mut().for_each(|s| *s = MarkerState::default());
+        self.states
+            .iter_mut()
+            .for_each(|s| *s = MarkerState::default());
     }
 
     /// The part of each image the next [`track`](Self::track) call will read: the union of the
@@ -229,7 +234,11 @@ impl Tracker {
     }
 
     fn camera(&self, lens: usize) -> &CameraModel {
-        if lens == 0 { &self.rig.left } else { &self.rig.right }
+        if lens == 0 {
+            &self.rig.left
+        } else {
+            &self.rig.right
+        }
     }
 
     fn full_rect(&self, lens: usize) -> Rect {
@@ -417,8 +426,7 @@ impl Tracker {
                 .copied()
                 .filter(|&m| self.templates[m].cycled_unit == units[first.unit])
                 .collect();
-            let Ok(identified) = identify(image, camera, &row, &self.templates, &candidates)
-            else {
+            let Ok(identified) = identify(image, camera, &row, &self.templates, &candidates) else {
                 continue;
             };
             let spacing = row
@@ -538,8 +546,7 @@ impl Tracker {
                     Vector2::new(px.x, px.y),
                     (0.22 * cell).clamp(0.8, 1.6),
                     (0.35 * cell).max(1.0),
-                )
-                {
+                ) {
                     observations[lens].push(Observation {
                         wm_p: *c,
                         pixel: Point2::new(q.x, q.y),
@@ -556,8 +563,7 @@ impl Tracker {
                     points: &observations[l],
                 })
                 .collect();
-            let Ok(f) = refine_pose(&lenses, &fit.map_or(start, |f: lm::Refined| f.ll_t_wm))
-            else {
+            let Ok(f) = refine_pose(&lenses, &fit.map_or(start, |f: lm::Refined| f.ll_t_wm)) else {
                 return lost(TrackStatus::Lost);
             };
             fit = Some(f);
@@ -597,7 +603,11 @@ impl Tracker {
                 let lens_t_wm = lens_t_ll[l] * f.ll_t_wm;
                 for o in &observations[l] {
                     let p = self.camera(l).project(&lens_t_wm.transform_point(&o.wm_p));
-                    eprintln!("  lens {l} {:?} residual {:?}", o.wm_p, p.map(|p| p - o.pixel));
+                    eprintln!(
+                        "  lens {l} {:?} residual {:?}",
+                        o.wm_p,
+                        p.map(|p| p - o.pixel)
+                    );
                 }
             }
         }
@@ -653,10 +663,21 @@ mod tests {
     fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {
         let rig = StereoRig::default_endoscope();
         let catalog = Catalog::committed().unwrap();
-        let designs: Vec<_> = poses.iter().map(|(id, _)| catalog.marker(*id).unwrap()).collect();
+        let designs: Vec<_> = poses
+            .iter()
+            .map(|(id, _)| catalog.marker(*id).unwrap())
+            .collect();
         let rl_t_ll = rig.ll_t_rl.inverse();
-        let left: Vec<_> = poses.iter().zip(&designs).map(|((_, p), d)| (*p, d)).collect();
-        let right: Vec<_> = poses.iter().zip(&designs).map(|((_, p), d)| (rl_t_ll * *p, d)).collect();
+        let left: Vec<_> = poses
+            .iter()
+            .zip(&designs)
+            .map(|((_, p), d)| (*p, d))
+            .collect();
+        let right: Vec<_> = poses
+            .iter()
+            .zip(&designs)
+            .map(|((_, p), d)| (rl_t_ll * *p, d))
+            .collect();
         let l = synthetic::draw_markers(&rig.left, &left);
         let r = synthetic::draw_markers(&rig.right, &right);
         let mut tracker = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
@@ -674,7 +695,11 @@ mod tests {
             let (out, _) = track_synthetic(&[(3, truth)]);
             assert_eq!(out.len(), 1);
             let e = &out[0];
-            assert_eq!(e.status, TrackStatus::Tracked, "{depth} {tilt} {roll}: {e:?}");
+            assert_eq!(
+                e.status,
+                TrackStatus::Tracked,
+                "{depth} {tilt} {roll}: {e:?}"
+            );
             let p = e.ll_t_wm.unwrap();
             let dp = (p.translation - truth.translation).norm();
             let dr = crate::pose::angle_error(&p.rotation, &truth.rotation).norm();
@@ -709,24 +734,62 @@ mod debug_refine {
         let img = synthetic::draw_markers(&rig.left, &[(truth, &d)]);
         let maps = CornerMaps::compute(&img, &img.rect).unwrap();
         for (i, c) in corner_positions().iter().enumerate() {
-            if !identify::facing_at(&truth, i as f64 * BETA) { continue; }
+            if !identify::facing_at(&truth, i as f64 * BETA) {
+                continue;
+            }
             let px = rig.left.project(&truth.transform_point(c)).unwrap();
             let start = Vector2::new(px.x.round(), px.y.round());
-            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0].iter().map(|&r| match subpixel::refine_corner(&maps, start, r) {
-                Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y), None => "-".into() }).collect();
-            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) { Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() });
-            for sg in [0.8, 1.2, 1.6] { errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) { Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() }); }
-            eprintln!("corner {i:2} cl {:.2}: {}", maps.cl_at(start.x as i32, start.y as i32), errs.join("  "));
+            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0]
+                .iter()
+                .map(|&r| match subpixel::refine_corner(&maps, start, r) {
+                    Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y),
+                    None => "-".into(),
+                })
+                .collect();
+            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) {
+                Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
+                None => "-".into(),
+            });
+            for sg in [0.8, 1.2, 1.6] {
+                errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) {
+                    Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
+                    None => "-".into(),
+                });
+            }
+            eprintln!(
+                "corner {i:2} cl {:.2}: {}",
+                maps.cl_at(start.x as i32, start.y as i32),
+                errs.join("  ")
+            );
         }
         for (u, c) in distinctive_centres().iter().enumerate() {
-            if !identify::facing_at(&truth, u as f64 * 4.0 * BETA) { continue; }
+            if !identify::facing_at(&truth, u as f64 * 4.0 * BETA) {
+                continue;
+            }
             let px = rig.left.project(&truth.transform_point(c)).unwrap();
             let start = Vector2::new(px.x.round(), px.y.round());
-            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0].iter().map(|&r| match subpixel::refine_corner(&maps, start, r) {
-                Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y), None => "-".into() }).collect();
-            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) { Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() });
-            for sg in [0.8, 1.2, 1.6] { errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) { Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y), None => "-".into() }); }
-            eprintln!("centre {u} cl {:.2}: {}", maps.cl_at(start.x as i32, start.y as i32), errs.join("  "));
+            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0]
+                .iter()
+                .map(|&r| match subpixel::refine_corner(&maps, start, r) {
+                    Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y),
+                    None => "-".into(),
+                })
+                .collect();
+            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) {
+                Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
+                None => "-".into(),
+            });
+            for sg in [0.8, 1.2, 1.6] {
+                errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) {
+                    Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
+                    None => "-".into(),
+                });
+            }
+            eprintln!(
+                "centre {u} cl {:.2}: {}",
+                maps.cl_at(start.x as i32, start.y as i32),
+                errs.join("  ")
+            );
         }
     }
 }

@@ -126,11 +126,20 @@ mod tests {
         let t = unit.template(&e);
         // Draw the unit at 16 px per element, centre (32, 32), right = +x, up = −y.
         let patch = ctwin_assets::template::unit_patch(&e, &unit, 16.0, 0.0, 64);
-        let data = patch.data.iter().map(|v| if v.is_nan() { 1.0 } else { *v }).collect();
+        let data = patch
+            .data
+            .iter()
+            .map(|v| if v.is_nan() { 1.0 } else { *v })
+            .collect();
         let img = GreyImage {
             frame_width: 64,
             frame_height: 64,
-            rect: Rect { x0: 0, y0: 0, x1: 64, y1: 64 },
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 64,
+                y1: 64,
+            },
             data,
         };
         // Pixel centres sit at integers: the patch centre is at 31.5.

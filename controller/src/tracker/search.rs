@@ -58,7 +58,12 @@ pub fn refine(
     up: &Vector2<f64>,
 ) -> Option<Vector2<f64>> {
     let cell = 0.25 * right.norm().min(up.norm());
-    refine_saddle_exact(image, start, (0.22 * cell).clamp(0.8, 1.6), (0.35 * cell).max(1.0))
+    refine_saddle_exact(
+        image,
+        start,
+        (0.22 * cell).clamp(0.8, 1.6),
+        (0.35 * cell).max(1.0),
+    )
 }
 
 /// The four unit frames (right, up) that two edge lines allow for a corner seen from outside
@@ -92,7 +97,9 @@ pub fn match_first_corner(
         Some(s) => (0.8 * s, 1.25 * s),
         None => SCALES,
     };
-    let mut best: Option<(f64, usize, usize, Vector2<f64>, Vector2<f64>)> = None;
+    // (score, unit, parity, right, up) of the best match so far.
+    type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
+    let mut best: Option<Best> = None;
     for (r, u) in frames(&edges) {
         let mut s = lo;
         while s <= hi {

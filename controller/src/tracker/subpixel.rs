@@ -23,9 +23,7 @@ pub fn refine_corner(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Opt
                 if d2 > r * r {
                     continue;
                 }
-                let Some(k) = maps.index(x, y) else {
-                    return None;
-                };
+                let k = maps.index(x, y)?;
                 let g = Vector2::new(maps.ix[k] as f64, maps.iy[k] as f64);
                 // Gaussian weight keeps the estimate local (cell edges parallel to the corner's
                 // edges but one cell away would pull it).
@@ -81,8 +79,10 @@ pub fn refine_saddle(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Opt
     for _ in 0..12 {
         let g = grad(&c)?;
         let h = 0.5;
-        let gx = (grad(&(c + Vector2::new(h, 0.0)))? - grad(&(c - Vector2::new(h, 0.0)))?) / (2.0 * h);
-        let gy = (grad(&(c + Vector2::new(0.0, h)))? - grad(&(c - Vector2::new(0.0, h)))?) / (2.0 * h);
+        let gx =
+            (grad(&(c + Vector2::new(h, 0.0)))? - grad(&(c - Vector2::new(h, 0.0)))?) / (2.0 * h);
+        let gy =
+            (grad(&(c + Vector2::new(0.0, h)))? - grad(&(c - Vector2::new(0.0, h)))?) / (2.0 * h);
         let hxy = 0.5 * (gx.y + gy.x);
         let hess = Matrix2::new(gx.x, hxy, hxy, gy.y);
         if hess.determinant() >= 0.0 {
@@ -171,16 +171,30 @@ mod tests {
     fn refines_an_x_corner_to_a_few_hundredths_of_a_pixel() {
         // The estimator's own bias on an ideal corner is a few hundredths of a pixel (the
         // smoothed gradients bend near the centre); the pose needs a tenth.
-        for (cx, cy, angle) in [(31.3f64, 30.6f64, 0.2), (30.8, 31.45, 0.9), (31.0, 31.0, 0.0)] {
+        for (cx, cy, angle) in [
+            (31.3f64, 30.6f64, 0.2),
+            (30.8, 31.45, 0.9),
+            (31.0, 31.0, 0.0),
+        ] {
             let img = x_corner(cx, cy, angle);
             let maps = CornerMaps::compute(&img, &img.rect).unwrap();
             let c = refine_saddle(&maps, Vector2::new(cx.round(), cy.round()), 2.0).unwrap();
-            assert!((c - Vector2::new(cx, cy)).norm() < 0.05, "saddle {c:?} vs {cx} {cy}");
-            let c = refine_saddle_exact(&img, Vector2::new(cx.round(), cy.round()), 1.2, 2.0).unwrap();
+            assert!(
+                (c - Vector2::new(cx, cy)).norm() < 0.05,
+                "saddle {c:?} vs {cx} {cy}"
+            );
+            let c =
+                refine_saddle_exact(&img, Vector2::new(cx.round(), cy.round()), 1.2, 2.0).unwrap();
             eprintln!("exact {:?}", c - Vector2::new(cx, cy));
-            assert!((c - Vector2::new(cx, cy)).norm() < 0.01, "exact saddle {c:?} vs {cx} {cy}");
+            assert!(
+                (c - Vector2::new(cx, cy)).norm() < 0.01,
+                "exact saddle {c:?} vs {cx} {cy}"
+            );
             let c = refine_corner(&maps, Vector2::new(cx.round(), cy.round()), 4.0).unwrap();
-            assert!((c - Vector2::new(cx, cy)).norm() < 0.05, "{c:?} vs {cx} {cy}");
+            assert!(
+                (c - Vector2::new(cx, cy)).norm() < 0.05,
+                "{c:?} vs {cx} {cy}"
+            );
         }
     }
 }

@@ -20,7 +20,10 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
         let wm_t_lens = lens_t_wm.inverse();
         let origin = wm_t_lens.translation;
         // Bounding box of the marker's image.
-        let (mut lo, mut hi) = (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN));
+        let (mut lo, mut hi) = (
+            Point2::new(f64::MAX, f64::MAX),
+            Point2::new(f64::MIN, f64::MIN),
+        );
         for k in 0..16 {
             let a = k as f64 * std::f64::consts::TAU / 16.0;
             for z in [Z_MIN, Z_MAX] {
@@ -70,7 +73,11 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
                         }
                         hits += 1;
                         let angle = p.y.atan2(p.x);
-                        sum += if is_black(&e, design, angle, p.z) { 0.1 } else { 0.9 };
+                        sum += if is_black(&e, design, angle, p.z) {
+                            0.1
+                        } else {
+                            0.9
+                        };
                     }
                 }
                 if hits > 0 {

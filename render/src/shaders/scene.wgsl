@@ -73,9 +73,9 @@ fn shade(in: VertexOut) -> vec4<f32> {
         case 0u: { albedo = vec3<f32>(0.42, 0.43, 0.45); specular = 0.35; shininess = 30.0; }
         case 1u: {
             let g = textureSample(marker_texture, marker_sampler, in.uv, i32(in.layer)).r;
-            // Printed ink on white label stock.
+            // Printed ink on white label stock (satin: a weak, broad highlight).
             albedo = vec3<f32>(mix(0.05, 0.85, g));
-            specular = 0.25;
+            specular = 0.1;
             shininess = 20.0;
         }
         case 2u: {

@@ -51,7 +51,13 @@ impl CornerMaps {
     /// Compute the maps over `want` ∩ the part of `image` where the filters have support.
     /// Returns `None` when nothing of `want` is usable.
     pub fn compute(image: &GreyImage, want: &Rect) -> Option<Self> {
-        let kernel = gaussian_kernel(SMOOTHING_SIGMA);
+        Self::compute_with(image, want, SMOOTHING_SIGMA)
+    }
+
+    /// As [`compute`](Self::compute) with smoothing `sigma` (px). The likelihood is
+    /// scale-normalised (derivatives times σ^order), so one threshold serves every σ.
+    pub fn compute_with(image: &GreyImage, want: &Rect, sigma: f32) -> Option<Self> {
+        let kernel = gaussian_kernel(sigma);
         let r = (kernel.len() / 2) as i32;
         let margin = r + 2; // blur support, then two central differences
         let inner = Rect {
@@ -116,8 +122,9 @@ impl CornerMaps {
                 let dn45 = (dx - dy) * inv_sqrt2;
                 // Mixed second derivative along π/4 and −π/4.
                 let d45_45 = 0.5 * (dxx - dyy);
-                let c_xy = e * e * dxy.abs() - 1.5 * e * (d45.abs() + dn45.abs());
-                let c_45 = e * e * d45_45.abs() - 1.5 * e * (dx.abs() + dy.abs());
+                let (n1, n2) = (sigma, sigma * sigma);
+                let c_xy = e * e * n2 * dxy.abs() - 1.5 * e * n1 * (d45.abs() + dn45.abs());
+                let c_45 = e * e * n2 * d45_45.abs() - 1.5 * e * n1 * (dx.abs() + dy.abs());
                 let k = j * w + i;
                 ix[k] = dx;
                 iy[k] = dy;

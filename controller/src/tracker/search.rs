@@ -185,6 +185,9 @@ pub fn ray_search(
                     continue;
                 };
                 let score = ncc(&samples, templates[parity]);
+                if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
+                    eprintln!("  step {n} dir {direction}: pred ({:.1},{:.1}) half {h} cand ({:.1},{:.1}) right ({:.1},{:.1}) up ({:.1},{:.1}) score {score:.2}", predicted.x, predicted.y, pixel.x, pixel.y, right.x, right.y, up.x, up.y);
+                }
                 if score >= NEXT_MATCH {
                     accepted = Some(MatchedCorner {
                         pixel,

@@ -1,6 +1,7 @@
 //! The `ctwin` command line: argument parsing and the subcommands.
 
 mod args;
+mod eval_cmd;
 mod json;
 mod kinematics_cmd;
 mod markers_cmd;
@@ -40,6 +41,8 @@ pub enum Command {
     Markers(markers_cmd::MarkersArgs),
     /// Render one stereo frame of a scene file: left.png, right.png and truth.json.
     Render(render_cmd::RenderArgs),
+    /// Evaluate a component on rendered frames (`ctwin eval tracker`).
+    Eval(eval_cmd::EvalArgs),
 }
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
@@ -97,5 +100,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::SimArm(args) => sim_cmd::sim_arm(&args),
         Command::Markers(args) => markers_cmd::markers(&args),
         Command::Render(args) => render_cmd::render(&args),
+        Command::Eval(args) => eval_cmd::run(args),
     }
 }

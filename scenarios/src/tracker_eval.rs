@@ -401,6 +401,9 @@ pub fn run_cell(benches: &mut Benches, spec: &CellSpec, seed: u64) -> anyhow::Re
             azimuth: std::f64::consts::TAU * uniform(&mut rng),
         };
         let pose = ll_t_wm(&placement);
+        if std::env::var("CTWIN_EVAL_DEBUG").is_ok() {
+            eprintln!("placement {placement:?}");
+        }
         let mut scene = marker_scene(&[(SWEEP_MARKER, pose)]);
         let frame_seed = seed.wrapping_mul(31).wrapping_add(k as u64);
         if spec.occlusion_pct > 0 {
@@ -474,6 +477,9 @@ fn account(
             *in_range += 1;
             *tracked += 1;
             let e = pose_error(&p, pose);
+            if std::env::var("CTWIN_EVAL_DEBUG").is_ok() {
+                eprintln!("  error {:.3} mm {:.3}°: {:?}", e.position * 1e3, e.orientation.to_degrees(), r.estimates);
+            }
             pos.push(e.position * 1e3);
             rot.push(e.orientation.to_degrees());
         }

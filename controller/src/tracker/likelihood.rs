@@ -182,9 +182,9 @@ impl CornerMaps {
         out
     }
 
-    /// Local maxima (3×3) above the threshold in the square of half-side `half` around
-    /// (`x`, `y`), nearest first.
-    pub fn local_maxima_near(&self, x: f64, y: f64, half: f64) -> Vec<Candidate> {
+    /// Local maxima (3×3) above `min_cl` in the square of half-side `half` around (`x`, `y`),
+    /// nearest first.
+    pub fn local_maxima_near(&self, x: f64, y: f64, half: f64, min_cl: f32) -> Vec<Candidate> {
         let window = Rect {
             x0: (x - half).round() as i32,
             y0: (y - half).round() as i32,
@@ -196,7 +196,7 @@ impl CornerMaps {
         for yy in window.y0..window.y1 {
             for xx in window.x0..window.x1 {
                 let v = self.cl_at(xx, yy);
-                if v <= THRESHOLD {
+                if v <= min_cl {
                     continue;
                 }
                 let is_max = (-1..=1).all(|dy| {

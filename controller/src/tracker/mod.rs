@@ -21,7 +21,7 @@ use crate::Pose;
 use crate::camera::{CameraModel, StereoRig};
 use ctwin_assets::catalog::MarkerDesign;
 use ctwin_assets::element::elements;
-use ctwin_assets::geometry::{DISTINCTIVE, corner_positions, distinctive_centres};
+use ctwin_assets::geometry::{corner_positions, distinctive_centres};
 use grey::{GreyImage, Rect};
 use identify::{CornerRow, Identified, identify};
 use likelihood::CornerMaps;
@@ -60,7 +60,7 @@ impl Default for TrackerConfig {
             roi_growth: 1.05,
             misses_before_full_search: 10,
             min_corners: 5,
-            max_rms_px: 1.5,
+            max_rms_px: 0.6,
             outlier_px: 2.5,
             max_first_candidates: 600,
             min_facing_cosine: 0.4,
@@ -165,7 +165,6 @@ struct LensReading {
     identified: Identified,
     spacing: f64,
     centre: Vector2<f64>,
-    maps_index: usize,
 }
 
 impl Tracker {
@@ -292,7 +291,6 @@ impl Tracker {
         }
         let n = self.templates.len();
         let mut readings: Vec<[Option<LensReading>; 2]> = (0..n).map(|_| [None, None]).collect();
-        let mut maps_of_lens: [Vec<CornerMaps>; 2] = [Vec::new(), Vec::new()];
         for (lens, image) in [left, right].into_iter().enumerate() {
             // Markers with a region first, each in its own; then one search of the whole image
             // for the rest (and for those their region missed, when they need it).
@@ -306,22 +304,14 @@ impl Tracker {
                     continue;
                 };
                 let hint = self.states[k].last[lens].map(|m| m.spacing);
-                let found = self.detect(image, lens, &maps, &[k], hint);
-                maps_of_lens[lens].push(maps);
-                let index = maps_of_lens[lens].len() - 1;
-                for (m, mut reading) in found {
-                    reading.maps_index = index;
+                for (m, reading) in self.detect(image, lens, &maps, &[k], hint) {
                     readings[m][lens] = Some(reading);
                 }
             }
             if !full_search.is_empty() {
                 let full = image.rect;
                 if let Some(maps) = CornerMaps::compute(image, &full) {
-                    let found = self.detect(image, lens, &maps, &full_search, None);
-                    maps_of_lens[lens].push(maps);
-                    let index = maps_of_lens[lens].len() - 1;
-                    for (m, mut reading) in found {
-                        reading.maps_index = index;
+                    for (m, reading) in self.detect(image, lens, &maps, &full_search, None) {
                         readings[m][lens] = Some(reading);
                     }
                 }
@@ -329,7 +319,7 @@ impl Tracker {
         }
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {
-            let estimate = self.fuse(k, &pair, &maps_of_lens, [left, right]);
+            let estimate = self.fuse(k, &pair, [left, right]);
             let state = &mut self.states[k];
             if estimate.status == TrackStatus::Tracked {
                 state.misses = 0;
@@ -455,11 +445,75 @@ impl Tracker {
                     identified,
                     spacing,
                     centre,
-                    maps_index: 0,
                 },
             ));
         }
         found
+    }
+
+    /// The observations of one lens under `lens_t_wm`: every corner and pattern centre that
+    /// faces the lens and is resolved (cells of 1.5 px at least), at its own ray-search position
+    /// when `own` has it, else at the saddle refined from its projection.
+    fn gather(
+        &self,
+        image: &GreyImage,
+        lens: usize,
+        lens_t_wm: &Pose,
+        own: Option<&[(usize, Vector2<f64>)]>,
+    ) -> Vec<Observation> {
+        use ctwin_assets::geometry::{BETA, ELEMENT};
+        let camera = self.camera(lens);
+        let corners = corner_positions();
+        let centres = distinctive_centres();
+        let points = corners
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (Some(i), *p, i as f64 * BETA))
+            .chain(
+                centres
+                    .iter()
+                    .enumerate()
+                    .map(|(u, p)| (None, *p, 4.0 * u as f64 * BETA)),
+            );
+        let mut out = Vec::new();
+        for (corner, wm_p, angle) in points {
+            if facing_cosine(lens_t_wm, wm_p) < self.config.min_facing_cosine {
+                continue;
+            }
+            if let Some(px) = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i)) {
+                out.push(Observation {
+                    wm_p,
+                    pixel: Point2::new(px.1.x, px.1.y),
+                });
+                continue;
+            }
+            let project = |p: nalgebra::Point3<f64>| camera.project(&lens_t_wm.transform_point(&p));
+            let (a, z) = (angle + 0.25 * BETA, wm_p.z + 0.25 * ELEMENT);
+            let r = ctwin_assets::geometry::RADIUS;
+            let (Ok(px), Ok(pa), Ok(pz)) = (
+                project(wm_p),
+                project(nalgebra::Point3::new(r * a.cos(), r * a.sin(), wm_p.z)),
+                project(nalgebra::Point3::new(wm_p.x, wm_p.y, z)),
+            ) else {
+                continue;
+            };
+            let cell = (pa - px).norm().min((pz - px).norm());
+            if cell < 1.5 || !camera.contains(&px) {
+                continue;
+            }
+            if let Some(q) = subpixel::refine_saddle_exact(
+                image,
+                Vector2::new(px.x, px.y),
+                (0.22 * cell).clamp(0.8, 1.6),
+                (0.35 * cell).max(1.0),
+            ) {
+                out.push(Observation {
+                    wm_p,
+                    pixel: Point2::new(q.x, q.y),
+                });
+            }
+        }
+        out
     }
 
     /// Both lenses' readings of marker `k` → one refined `ll_T_wm`.
@@ -467,10 +521,8 @@ impl Tracker {
         &self,
         k: usize,
         pair: &[Option<LensReading>; 2],
-        maps: &[Vec<CornerMaps>; 2],
         images: [&GreyImage; 2],
     ) -> MarkerEstimate {
-        let image_of = |lens: usize| images[lens];
         let id = self.templates[k].id;
         let lost = |status| MarkerEstimate {
             id,
@@ -496,64 +548,37 @@ impl Tracker {
         };
         let reading = pair[first].as_ref().expect("confident");
         let start = lens_t_ll[first].inverse() * reading.identified.lens_t_wm;
-        // A lens whose own reading disagrees with the start by more than a corner spacing
-        // in roll or a few mm is a misreading: its corners are re-associated by projection.
-        let corners_wm = corner_positions();
-        let centres_wm = distinctive_centres();
-        let mut observations: [Vec<Observation>; 2] = [Vec::new(), Vec::new()];
-        let mut corner_counts = [0usize; 2];
-        for lens in 0..2 {
-            let Some(r) = &pair[lens] else {
-                continue;
-            };
+        // A lens whose own reading disagrees with the start (by more than half a corner
+        // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
+        let own: [Option<&[(usize, Vector2<f64>)]>; 2] = std::array::from_fn(|lens| {
+            let r = pair[lens].as_ref()?;
             let own = lens_t_ll[lens].inverse() * r.identified.lens_t_wm;
             let agrees = (own.translation - start.translation).norm() < 3e-3
                 && crate::pose::angle_error(&own.rotation, &start.rotation).norm()
                     < 0.5 * ctwin_assets::geometry::BETA;
-            if !agrees {
-                continue;
-            }
-            let lens_t_wm = lens_t_ll[lens] * start;
-            for (i, px) in &r.identified.corners {
-                // Grazing corners (seen beyond ~65° from their normal) are compressed below
-                // two pixels a cell; their saddles are unreliable.
-                if facing_cosine(&lens_t_wm, corners_wm[*i]) < self.config.min_facing_cosine {
-                    continue;
-                }
-                observations[lens].push(Observation {
-                    wm_p: corners_wm[*i],
-                    pixel: Point2::new(px.x, px.y),
+            agrees.then_some(r.identified.corners.as_slice())
+        });
+        let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
+            self.gather(images[lens], lens, &(lens_t_ll[lens] * start), own[lens])
+        });
+        // One more association round from the stereo fit: its projections are better than the
+        // monocular start's, most of all in the lens that saw nothing by itself.
+        {
+            let lenses: Vec<LensObservations> = (0..2)
+                .map(|l| LensObservations {
+                    camera: self.camera(l),
+                    lens_t_ll: lens_t_ll[l],
+                    points: &observations[l],
+                })
+                .collect();
+            if let Ok(f) = refine_pose(&lenses, &start) {
+                observations = std::array::from_fn(|lens| {
+                    self.gather(images[lens], lens, &(lens_t_ll[lens] * f.ll_t_wm), own[lens])
                 });
             }
-            corner_counts[lens] = observations[lens].len();
-            // Pattern centres: X-junctions of the distinctive units, refined where the pose
-            // puts them.
-            let m = &maps[lens][r.maps_index];
-            let camera = self.camera(lens);
-            for c in centres_wm.iter().take(DISTINCTIVE) {
-                if facing_cosine(&lens_t_wm, *c) < self.config.min_facing_cosine {
-                    continue;
-                }
-                let Ok(px) = camera.project(&lens_t_wm.transform_point(c)) else {
-                    continue;
-                };
-                if m.cl_at(px.x.round() as i32, px.y.round() as i32) <= likelihood::THRESHOLD {
-                    continue;
-                }
-                let cell = 0.25 * r.spacing;
-                if let Some(q) = subpixel::refine_saddle_exact(
-                    image_of(lens),
-                    Vector2::new(px.x, px.y),
-                    (0.22 * cell).clamp(0.8, 1.6),
-                    (0.35 * cell).max(1.0),
-                ) {
-                    observations[lens].push(Observation {
-                        wm_p: *c,
-                        pixel: Point2::new(q.x, q.y),
-                    });
-                }
-            }
         }
+        let corner_counts: [usize; 2] =
+            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
         let mut fit = None;
         for _ in 0..4 {
             let lenses: Vec<LensObservations> = (0..2)

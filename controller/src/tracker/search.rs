@@ -170,7 +170,10 @@ pub fn ray_search(
         let mut tried: Vec<(i32, i32)> = Vec::new();
         'windows: loop {
             let h = half.min(limit);
-            for c in maps.local_maxima_near(predicted.x, predicted.y, h) {
+            // The paper's threshold selects first-corner candidates; along the ray the window's
+            // strongest response is taken whatever its level (the template decides), which
+            // keeps small, far corners.
+            for c in maps.local_maxima_near(predicted.x, predicted.y, h, 0.0) {
                 if tried.contains(&(c.x, c.y)) {
                     continue;
                 }

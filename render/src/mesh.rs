@@ -220,7 +220,8 @@ impl Mesh {
         let segments = 192; // chord sagitta 2 µm at r = 4 mm
         let rings = [v0_z - height, v0_z];
         let first = self.vertices.len() as u32;
-        let r = geometry::RADIUS + 5e-6;
+        // Exactly the radius the truth and the tracker use (the wrist under it is 2 % thinner).
+        let r = geometry::RADIUS;
         for k in 0..=segments {
             let t = k as f64 / segments as f64;
             let angle = COLUMN0_ANGLE + 2.0 * std::f64::consts::PI * t;
@@ -243,6 +244,12 @@ impl Mesh {
             let (a, b) = (first + 2 * k, first + 2 * k + 1);
             let (c, d) = (first + 2 * k + 3, first + 2 * k + 2);
             self.quad(a, d, c, b);
+        }
+        // The sleeve sits on the instrument: close its ends with the instrument's metal so a
+        // marker drawn alone never shows its inside.
+        for (z, sign) in [(v0_z, 1.0), (v0_z - height, -1.0)] {
+            let f = m.world_t_wm * Pose::translation_z(z);
+            self.disk(&f, geometry::RADIUS, 64, sign, Material::Metal);
         }
     }
 

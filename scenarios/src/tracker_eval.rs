@@ -109,7 +109,10 @@ pub fn occluder_over(
     }
     let along = along.normalize();
     let across = Vector3::z().cross(&along);
-    let mut s: Vec<f64> = visible.iter().map(|p| (p.coords - centre).dot(&across)).collect();
+    let mut s: Vec<f64> = visible
+        .iter()
+        .map(|p| (p.coords - centre).dot(&across))
+        .collect();
     s.sort_by(f64::total_cmp);
     let group = &s[..hide.min(s.len())];
     let spacing = if s.len() > 1 {
@@ -118,7 +121,10 @@ pub fn occluder_over(
         1e-3
     };
     // Cover the group from half a spacing before its first to half a spacing after its last.
-    let (lo, hi) = (group[0] - 0.5 * spacing, group[group.len() - 1] + 0.5 * spacing);
+    let (lo, hi) = (
+        group[0] - 0.5 * spacing,
+        group[group.len() - 1] + 0.5 * spacing,
+    );
     let depth_ratio = (centre.z - 0.008) / centre.z;
     let at = centre + across * (0.5 * (lo + hi)) * depth_ratio - Vector3::new(0.0, 0.0, 0.008);
     let width = (hi - lo) * depth_ratio;
@@ -321,7 +327,11 @@ pub fn sweep_cells(quick: bool) -> Vec<CellSpec> {
     let (depths, tilts, rolls): (&[f64], &[f64], usize) = if quick {
         (&[30.0, 60.0, 120.0], &[45.0, 90.0], 2)
     } else {
-        (&[30.0, 45.0, 60.0, 90.0, 120.0], &[30.0, 45.0, 60.0, 75.0, 90.0], 6)
+        (
+            &[30.0, 45.0, 60.0, 90.0, 120.0],
+            &[30.0, 45.0, 60.0, 75.0, 90.0],
+            6,
+        )
     };
     for &d in depths {
         for &t in tilts {
@@ -337,7 +347,15 @@ pub fn sweep_cells(quick: bool) -> Vec<CellSpec> {
         }
     }
     for occlusion in [0, 20, 40] {
-        cells.push(base("occlusion", 60.0, 75.0, Noise::Default, true, occlusion, rolls));
+        cells.push(base(
+            "occlusion",
+            60.0,
+            75.0,
+            Noise::Default,
+            true,
+            occlusion,
+            rolls,
+        ));
     }
     cells
 }
@@ -425,10 +443,26 @@ pub fn run_cell(benches: &mut Benches, spec: &CellSpec, seed: u64) -> anyhow::Re
             let with = bench.track(&scene, &[SWEEP_MARKER], frame_seed)?;
             let after = visible_corners(&with.truth, SWEEP_MARKER);
             hidden.push(100.0 * (before.saturating_sub(after)) as f64 / before.max(1) as f64);
-            account(&with, &pose, &mut in_range, &mut tracked, &mut tracked_out, &mut pos, &mut rot);
+            account(
+                &with,
+                &pose,
+                &mut in_range,
+                &mut tracked,
+                &mut tracked_out,
+                &mut pos,
+                &mut rot,
+            );
         } else {
             let r = bench.track(&scene, &[SWEEP_MARKER], frame_seed)?;
-            account(&r, &pose, &mut in_range, &mut tracked, &mut tracked_out, &mut pos, &mut rot);
+            account(
+                &r,
+                &pose,
+                &mut in_range,
+                &mut tracked,
+                &mut tracked_out,
+                &mut pos,
+                &mut rot,
+            );
         }
     }
     Ok(CellResult {
@@ -478,7 +512,12 @@ fn account(
             *tracked += 1;
             let e = pose_error(&p, pose);
             if std::env::var("CTWIN_EVAL_DEBUG").is_ok() {
-                eprintln!("  error {:.3} mm {:.3}°: {:?}", e.position * 1e3, e.orientation.to_degrees(), r.estimates);
+                eprintln!(
+                    "  error {:.3} mm {:.3}°: {:?}",
+                    e.position * 1e3,
+                    e.orientation.to_degrees(),
+                    r.estimates
+                );
             }
             pos.push(e.position * 1e3);
             rot.push(e.orientation.to_degrees());

@@ -204,8 +204,8 @@ mod tests {
 
     #[test]
     fn shipped_example_parses() {
-        let text = include_str!("../../../examples/rig-default.toml");
-        assert!(parse_rig(text, Path::new("examples/rig-default.toml")).is_ok());
+        let text = include_str!("../../rigs/default.toml");
+        assert!(parse_rig(text, Path::new("controller/rigs/default.toml")).is_ok());
     }
 
     fn error_of(text: &str) -> RigFileError {

@@ -14,6 +14,8 @@ use nalgebra::{Point3, Rotation3, Vector2, Vector3};
 
 /// Correlation a distinctive unit must reach to count as seen.
 pub const DISTINCTIVE_MATCH: f64 = 0.5;
+/// Mean correlation the re-projected cycled units of a row must reach.
+pub const CYCLED_AGREEMENT: f64 = 0.5;
 /// How much better (summed correlation) the chosen reading must be than the next one.
 pub const IDENTITY_MARGIN: f64 = 0.4;
 
@@ -114,8 +116,17 @@ pub fn identify(
     );
     // Every (score, pose index, marker, roll) reading.
     let mut readings: Vec<(f64, usize, usize, usize, usize)> = Vec::new();
+    let cycled = candidates
+        .first()
+        .map(|&m| templates[m].cycled)
+        .ok_or(IdentifyError::NoDistinctiveUnit)?;
     for (p, lens_t_wma) in poses.iter().enumerate() {
         if !faces_camera(lens_t_wma, &row.indices) {
+            continue;
+        }
+        // The row must read as the cycled row under this pose: a distinctive unit can look
+        // like a cycled corner, and a row started there re-projects the cycled units wrongly.
+        if row_agreement(image, camera, lens_t_wma, row, &cycled) < CYCLED_AGREEMENT {
             continue;
         }
         // Samples above each corner of the row's span (and one beyond each end).
@@ -182,6 +193,26 @@ pub fn identify(
         units_seen: seen,
         ambiguous,
     })
+}
+
+/// Mean correlation of the cycled units re-projected at the row's corners with the templates
+/// their parity expects.
+fn row_agreement(
+    image: &GreyImage,
+    camera: &CameraModel,
+    lens_t_wma: &Pose,
+    row: &CornerRow,
+    cycled: &[ctwin_assets::unit::Template; 2],
+) -> f64 {
+    let (mut sum, mut n) = (0.0, 0);
+    for &j in &row.indices {
+        let parity = (row.parity as i32 + j).rem_euclid(2) as usize;
+        if let Some(s) = sample_surface(image, camera, lens_t_wma, j as f64 * BETA, 0.0) {
+            sum += ncc(&s, cycled[parity]);
+            n += 1;
+        }
+    }
+    if n == 0 { 0.0 } else { sum / n as f64 }
 }
 
 /// Whether the surface at angle `a` (about z of the pose's frame) faces the lens.

@@ -146,7 +146,18 @@ pub fn ippe(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Result<[Pose; 2],
                 rhs += row * value;
             }
         }
-        let t = m.try_inverse().ok_or(IppeError::Degenerate)? * rhs;
+        let mut t = m.try_inverse().ok_or(IppeError::Degenerate)? * rhs;
+        // The linear system fixes the translation only up to the sign of the depths: a
+        // solution with the plane behind the lens projects the same points as its point
+        // reflection through the lens centre, (−R·diag(1, 1, −1), −t), which is in front.
+        let rot = if t.z < 0.0 {
+            t = -t;
+            Rotation3::from_matrix_unchecked(
+                -(rot.matrix() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0))),
+            )
+        } else {
+            rot
+        };
         // Undo the centring: lens_T_plane = lens_T_centred · centred_T_plane.
         let t = t - rot * Vector3::new(centroid.x, centroid.y, 0.0);
         let pose = Pose::new(rot, t);

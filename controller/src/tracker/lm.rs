@@ -51,21 +51,61 @@ pub enum RefineError {
     Diverged,
 }
 
-fn residuals(lenses: &[LensObservations], ll_t_wm: &Pose, out: &mut Vec<f64>) -> bool {
+/// Weighted residuals (√w · reprojection error, x and y per point, lenses in order); `false`
+/// when a point does not project.
+fn residuals(
+    lenses: &[LensObservations],
+    ll_t_wm: &Pose,
+    weights: &[f64],
+    out: &mut Vec<f64>,
+) -> bool {
     out.clear();
+    let mut k = 0;
     for lens in lenses {
         let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
         for o in lens.points {
+            let w = weights.get(k).map_or(1.0, |w| w.sqrt());
+            k += 1;
             match lens.camera.project(&lens_t_wm.transform_point(&o.wm_p)) {
                 Ok(px) => {
-                    out.push(px.x - o.pixel.x);
-                    out.push(px.y - o.pixel.y);
+                    out.push(w * (px.x - o.pixel.x));
+                    out.push(w * (px.y - o.pixel.y));
                 }
                 Err(_) => return false,
             }
         }
     }
     true
+}
+
+/// Reprojection error (px) of every observation, lenses in order.
+pub fn reprojection_errors(lenses: &[LensObservations], ll_t_wm: &Pose) -> Option<Vec<f64>> {
+    let mut r = Vec::new();
+    residuals(lenses, ll_t_wm, &[], &mut r).then(|| r.chunks(2).map(|c| c[0].hypot(c[1])).collect())
+}
+
+/// Iteratively reweighted refinement with the Cauchy weight `1 / (1 + (e / scale)²)` of each
+/// point's reprojection error `e` (px): a few wrong corners cannot drag the pose. Returns the
+/// fit (its RMS is the plain, unweighted one) and the final errors.
+pub fn refine_pose_robust(
+    lenses: &[LensObservations],
+    start: &Pose,
+    scale: f64,
+) -> Result<(Refined, Vec<f64>), RefineError> {
+    let mut weights: Vec<f64> = Vec::new();
+    let mut pose = *start;
+    let mut fit = None;
+    for _ in 0..4 {
+        let f = refine_weighted(lenses, &pose, &weights)?;
+        pose = f.ll_t_wm;
+        let errors = reprojection_errors(lenses, &pose).ok_or(RefineError::Diverged)?;
+        weights = errors
+            .iter()
+            .map(|e| 1.0 / (1.0 + (e / scale).powi(2)))
+            .collect();
+        fit = Some((f, errors));
+    }
+    fit.ok_or(RefineError::Diverged)
 }
 
 /// Perturb a pose on the left by `δ = (ω, v)` (rotation vector, translation; m and rad).
@@ -79,13 +119,22 @@ fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
 
 /// Minimise the summed squared reprojection error from `start`.
 pub fn refine_pose(lenses: &[LensObservations], start: &Pose) -> Result<Refined, RefineError> {
+    refine_weighted(lenses, start, &[])
+}
+
+/// As [`refine_pose`] with a weight per observation (lenses in order; empty: all 1).
+fn refine_weighted(
+    lenses: &[LensObservations],
+    start: &Pose,
+    weights: &[f64],
+) -> Result<Refined, RefineError> {
     let n: usize = lenses.iter().map(|l| l.points.len()).sum();
     if 2 * n < 8 {
         return Err(RefineError::TooFewObservations(n));
     }
     let mut pose = *start;
     let mut r = Vec::with_capacity(2 * n);
-    if !residuals(lenses, &pose, &mut r) {
+    if !residuals(lenses, &pose, weights, &mut r) {
         return Err(RefineError::Diverged);
     }
     let mut cost: f64 = r.iter().map(|v| v * v).sum();
@@ -101,8 +150,8 @@ pub fn refine_pose(lenses: &[LensObservations], start: &Pose) -> Result<Refined,
             let mut d = Vector6::zeros();
             d[k] = h;
             let mut rm = Vec::with_capacity(2 * n);
-            if !residuals(lenses, &perturbed(&pose, &d), &mut rp)
-                || !residuals(lenses, &perturbed(&pose, &(-d)), &mut rm)
+            if !residuals(lenses, &perturbed(&pose, &d), weights, &mut rp)
+                || !residuals(lenses, &perturbed(&pose, &(-d)), weights, &mut rm)
             {
                 return Err(RefineError::Diverged);
             }
@@ -127,7 +176,7 @@ pub fn refine_pose(lenses: &[LensObservations], start: &Pose) -> Result<Refined,
                 continue;
             };
             let candidate = perturbed(&pose, &step);
-            if residuals(lenses, &candidate, &mut rp) {
+            if residuals(lenses, &candidate, weights, &mut rp) {
                 let c: f64 = rp.iter().map(|v| v * v).sum();
                 if c <= cost {
                     let gain = cost - c;
@@ -166,7 +215,7 @@ fn finish(
         if lens.points.is_empty() {
             continue;
         }
-        if !residuals(std::slice::from_ref(lens), &pose, &mut r) {
+        if !residuals(std::slice::from_ref(lens), &pose, &[], &mut r) {
             return Err(RefineError::Diverged);
         }
         rms[k] = (r.iter().map(|v| v * v).sum::<f64>() / lens.points.len() as f64).sqrt();

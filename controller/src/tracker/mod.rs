@@ -49,7 +49,7 @@ pub struct TrackerConfig {
     /// How many corner candidates a search tries as first corners, at most.
     pub max_first_candidates: usize,
     /// Points whose surface normal makes a cosine below this with the line of sight are not
-    /// used in the pose fit (0.4: beyond ~66°).
+    /// used in the pose fit (0.25: beyond ~75°).
     pub min_facing_cosine: f64,
 }
 
@@ -63,7 +63,7 @@ impl Default for TrackerConfig {
             max_rms_px: 0.6,
             outlier_px: 2.5,
             max_first_candidates: 600,
-            min_facing_cosine: 0.4,
+            min_facing_cosine: 0.25,
         }
     }
 }
@@ -131,11 +131,18 @@ pub enum TrackerError {
     },
 }
 
+/// A marker point's index and where it was measured (px).
+type IndexedPixel = (usize, Vector2<f64>);
+
 /// Where a marker was last seen in one lens.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct LensMemory {
     centre: Vector2<f64>,
+    /// Mean distance between adjacent corners (px): the paper's ROI scale.
     spacing: f64,
+    /// Largest distance between adjacent corners (px): about one element at the corner facing
+    /// the lens, the first-corner match's scale hint.
+    element_px: f64,
 }
 
 #[derive(Clone, Debug, Default)]
@@ -303,7 +310,7 @@ impl Tracker {
                 let Some(maps) = CornerMaps::compute(image, &region) else {
                     continue;
                 };
-                let hint = self.states[k].last[lens].map(|m| m.spacing);
+                let hint = self.states[k].last[lens].map(|m| m.element_px);
                 for (m, reading) in self.detect(image, lens, &maps, &[k], hint) {
                     readings[m][lens] = Some(reading);
                 }
@@ -320,14 +327,18 @@ impl Tracker {
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {
             let estimate = self.fuse(k, &pair, [left, right]);
+            let memory = estimate.ll_t_wm.map(|p| self.project_memory(&p));
             let state = &mut self.states[k];
-            if estimate.status == TrackStatus::Tracked {
+            if let Some(memory) = memory {
                 state.misses = 0;
-                for (lens, r) in pair.iter().enumerate() {
-                    state.last[lens] = r.as_ref().map(|r| LensMemory {
+                // Where the fused pose puts the corner row in each lens (a lens whose own
+                // search missed still gets its region).
+                for lens in 0..2 {
+                    state.last[lens] = memory[lens].or(pair[lens].as_ref().map(|r| LensMemory {
                         centre: r.centre,
                         spacing: r.spacing,
-                    });
+                        element_px: r.spacing,
+                    }));
                 }
             } else {
                 state.misses = state.misses.saturating_add(1);
@@ -338,6 +349,41 @@ impl Tracker {
             out.push(estimate);
         }
         Ok(out)
+    }
+
+    /// The corner row's centre and mean corner spacing in each lens under `ll_t_wm` (facing
+    /// corners only), for the next frame's regions.
+    fn project_memory(&self, ll_t_wm: &Pose) -> [Option<LensMemory>; 2] {
+        let lens_t_ll = [Pose::identity(), self.rig.ll_t_rl.inverse()];
+        std::array::from_fn(|lens| {
+            let lens_t_wm = lens_t_ll[lens] * *ll_t_wm;
+            let camera = self.camera(lens);
+            let corners = corner_positions();
+            let px: Vec<Option<Vector2<f64>>> = corners
+                .iter()
+                .map(|c| {
+                    (facing_cosine(&lens_t_wm, *c) > 0.0)
+                        .then(|| camera.project(&lens_t_wm.transform_point(c)).ok())
+                        .flatten()
+                        .map(|p| Vector2::new(p.x, p.y))
+                })
+                .collect();
+            let seen: Vec<Vector2<f64>> = px.iter().flatten().copied().collect();
+            if seen.is_empty() {
+                return None;
+            }
+            let centre = seen.iter().sum::<Vector2<f64>>() / seen.len() as f64;
+            let gaps: Vec<f64> = (0..corners.len())
+                .filter_map(|i| Some((px[i]? - px[(i + 1) % corners.len()]?).norm()))
+                .collect();
+            let element_px = gaps.iter().cloned().fold(0.0, f64::max);
+            let spacing = gaps.iter().sum::<f64>() / gaps.len().max(1) as f64;
+            (element_px > 0.0).then_some(LensMemory {
+                centre,
+                spacing,
+                element_px,
+            })
+        })
     }
 
     /// Find the markers `wanted` (indices) in one lens within `maps`.
@@ -459,7 +505,7 @@ impl Tracker {
         image: &GreyImage,
         lens: usize,
         lens_t_wm: &Pose,
-        own: Option<&[(usize, Vector2<f64>)]>,
+        own: Option<&[IndexedPixel]>,
     ) -> Vec<Observation> {
         use ctwin_assets::geometry::{BETA, ELEMENT};
         let camera = self.camera(lens);
@@ -480,13 +526,7 @@ impl Tracker {
             if facing_cosine(lens_t_wm, wm_p) < self.config.min_facing_cosine {
                 continue;
             }
-            if let Some(px) = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i)) {
-                out.push(Observation {
-                    wm_p,
-                    pixel: Point2::new(px.1.x, px.1.y),
-                });
-                continue;
-            }
+            let own_px = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i).map(|p| p.1));
             let project = |p: nalgebra::Point3<f64>| camera.project(&lens_t_wm.transform_point(&p));
             let (a, z) = (angle + 0.25 * BETA, wm_p.z + 0.25 * ELEMENT);
             let r = ctwin_assets::geometry::RADIUS;
@@ -501,12 +541,17 @@ impl Tracker {
             if cell < 1.5 || !camera.contains(&px) {
                 continue;
             }
-            if let Some(q) = subpixel::refine_saddle_exact(
-                image,
-                Vector2::new(px.x, px.y),
-                (0.22 * cell).clamp(0.8, 1.6),
-                (0.35 * cell).max(1.0),
-            ) {
+            // A corner the ray search found keeps its refined position; the rest are refined
+            // from their projections.
+            let refined = own_px.or_else(|| {
+                subpixel::refine_saddle_exact(
+                    image,
+                    Vector2::new(px.x, px.y),
+                    (0.22 * cell).clamp(0.8, 1.6),
+                    (0.35 * cell).max(1.0),
+                )
+            });
+            if let Some(q) = refined {
                 out.push(Observation {
                     wm_p,
                     pixel: Point2::new(q.x, q.y),
@@ -550,7 +595,7 @@ impl Tracker {
         let start = lens_t_ll[first].inverse() * reading.identified.lens_t_wm;
         // A lens whose own reading disagrees with the start (by more than half a corner
         // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
-        let own: [Option<&[(usize, Vector2<f64>)]>; 2] = std::array::from_fn(|lens| {
+        let own: [Option<&[IndexedPixel]>; 2] = std::array::from_fn(|lens| {
             let r = pair[lens].as_ref()?;
             let own = lens_t_ll[lens].inverse() * r.identified.lens_t_wm;
             let agrees = (own.translation - start.translation).norm() < 3e-3
@@ -573,14 +618,20 @@ impl Tracker {
                 .collect();
             if let Ok(f) = refine_pose(&lenses, &start) {
                 observations = std::array::from_fn(|lens| {
-                    self.gather(images[lens], lens, &(lens_t_ll[lens] * f.ll_t_wm), own[lens])
+                    self.gather(
+                        images[lens],
+                        lens,
+                        &(lens_t_ll[lens] * f.ll_t_wm),
+                        own[lens],
+                    )
                 });
             }
         }
         let corner_counts: [usize; 2] =
             std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
-        let mut fit = None;
-        for _ in 0..4 {
+        // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
+        // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
+        let robust = {
             let lenses: Vec<LensObservations> = (0..2)
                 .map(|l| LensObservations {
                     camera: self.camera(l),
@@ -588,39 +639,42 @@ impl Tracker {
                     points: &observations[l],
                 })
                 .collect();
-            let Ok(f) = refine_pose(&lenses, &fit.map_or(start, |f: lm::Refined| f.ll_t_wm)) else {
-                return lost(TrackStatus::Lost);
-            };
-            fit = Some(f);
-            // Drop outliers (a corner refined onto a neighbouring junction, a saddle pulled by
-            // an occluder's edge) beyond three median residuals (0.5 px at least, `outlier_px`
-            // at most) and refit.
-            let residual = |l: usize, o: &Observation| {
-                self.camera(l)
-                    .project(&(lens_t_ll[l] * f.ll_t_wm).transform_point(&o.wm_p))
-                    .map_or(f64::INFINITY, |p| (p - o.pixel).norm())
-            };
-            let mut all: Vec<f64> = (0..2)
-                .flat_map(|l| observations[l].iter().map(move |o| (l, o)))
-                .map(|(l, o)| residual(l, o))
+            lm::refine_pose_robust(&lenses, &start, 0.3)
+        };
+        let Ok((robust_fit, errors)) = robust else {
+            return lost(TrackStatus::Lost);
+        };
+        let mut sorted = errors.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        let limit = (3.0 * 1.4826 * median).clamp(0.5, self.config.outlier_px);
+        let n_left = observations[0].len();
+        for l in 0..2 {
+            let offset = if l == 0 { 0 } else { n_left };
+            let kept: Vec<Observation> = observations[l]
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| errors[offset + i] <= limit)
+                .map(|(_, o)| *o)
                 .collect();
-            all.sort_by(f64::total_cmp);
-            let median = all.get(all.len() / 2).copied().unwrap_or(0.0);
-            let limit = (3.0 * median).clamp(0.5, self.config.outlier_px);
-            let mut dropped = false;
-            for l in 0..2 {
-                let before = observations[l].len();
-                let kept: Vec<Observation> = observations[l]
-                    .iter()
-                    .filter(|o| residual(l, o) <= limit)
-                    .copied()
-                    .collect();
-                observations[l] = kept;
-                dropped |= observations[l].len() != before;
+            observations[l] = kept;
+        }
+        let lenses: Vec<LensObservations> = (0..2)
+            .map(|l| LensObservations {
+                camera: self.camera(l),
+                lens_t_ll: lens_t_ll[l],
+                points: &observations[l],
+            })
+            .collect();
+        let fit = refine_pose(&lenses, &robust_fit.ll_t_wm).ok();
+        if fit.is_none() {
+            if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
+                eprintln!(
+                    "  pose refinement failed with points {:?}",
+                    [observations[0].len(), observations[1].len()]
+                );
             }
-            if !dropped {
-                break;
-            }
+            return lost(TrackStatus::Lost);
         }
         let f = fit.expect("fitted");
         if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
@@ -642,6 +696,9 @@ impl Tracker {
                 .iter()
                 .all(|r| r.is_nan() || *r <= self.config.max_rms_px);
         if !supported {
+            if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
+                eprintln!("  unsupported fit: points {points:?}, rms {:?}", f.rms_px);
+            }
             return lost(TrackStatus::Lost);
         }
         let corners = std::array::from_fn(|l| {
@@ -738,83 +795,6 @@ mod tests {
             );
             assert!(dp < 0.05e-3, "{dp}");
             assert!(dr < 0.3f64.to_radians(), "{dr}");
-        }
-    }
-}
-
-#[cfg(test)]
-mod debug_refine {
-    use super::tests::placement;
-    use super::*;
-    use ctwin_assets::catalog::Catalog;
-    use ctwin_assets::geometry::BETA;
-
-    #[test]
-    #[ignore]
-    fn print_refinement_errors() {
-        let rig = StereoRig::default_endoscope();
-        let catalog = Catalog::committed().unwrap();
-        let d = catalog.marker(3).unwrap();
-        let truth = placement(0.06, 90f64.to_radians(), 0.0 * BETA, [0.002, -0.001]);
-        let img = synthetic::draw_markers(&rig.left, &[(truth, &d)]);
-        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
-        for (i, c) in corner_positions().iter().enumerate() {
-            if !identify::facing_at(&truth, i as f64 * BETA) {
-                continue;
-            }
-            let px = rig.left.project(&truth.transform_point(c)).unwrap();
-            let start = Vector2::new(px.x.round(), px.y.round());
-            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0]
-                .iter()
-                .map(|&r| match subpixel::refine_corner(&maps, start, r) {
-                    Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y),
-                    None => "-".into(),
-                })
-                .collect();
-            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) {
-                Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
-                None => "-".into(),
-            });
-            for sg in [0.8, 1.2, 1.6] {
-                errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) {
-                    Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
-                    None => "-".into(),
-                });
-            }
-            eprintln!(
-                "corner {i:2} cl {:.2}: {}",
-                maps.cl_at(start.x as i32, start.y as i32),
-                errs.join("  ")
-            );
-        }
-        for (u, c) in distinctive_centres().iter().enumerate() {
-            if !identify::facing_at(&truth, u as f64 * 4.0 * BETA) {
-                continue;
-            }
-            let px = rig.left.project(&truth.transform_point(c)).unwrap();
-            let start = Vector2::new(px.x.round(), px.y.round());
-            let mut errs: Vec<String> = [1.5, 2.0, 3.0, 4.0]
-                .iter()
-                .map(|&r| match subpixel::refine_corner(&maps, start, r) {
-                    Some(q) => format!("{:+.2},{:+.2}", q.x - px.x, q.y - px.y),
-                    None => "-".into(),
-                })
-                .collect();
-            errs.push(match subpixel::refine_saddle(&maps, start, 2.0) {
-                Some(q) => format!("saddle {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
-                None => "-".into(),
-            });
-            for sg in [0.8, 1.2, 1.6] {
-                errs.push(match subpixel::refine_saddle_exact(&img, start, sg, 2.0) {
-                    Some(q) => format!("ex{sg} {:+.3},{:+.3}", q.x - px.x, q.y - px.y),
-                    None => "-".into(),
-                });
-            }
-            eprintln!(
-                "centre {u} cl {:.2}: {}",
-                maps.cl_at(start.x as i32, start.y as i32),
-                errs.join("  ")
-            );
         }
     }
 }

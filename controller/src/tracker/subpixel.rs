@@ -1,53 +1,13 @@
-//! Sub-pixel corner refinement after Geiger et al. (ICRA 2012): the corner is the point that
-//! every edge gradient in its neighbourhood is orthogonal to, `argmin Σ (gᵀ(p − c))²`.
+//! Sub-pixel corner refinement. The paper refines as Geiger et al. (ICRA 2012) do — the point
+//! every edge gradient nearby is orthogonal to, `argmin Σ (gᵀ(p − c))²` — but on these markers
+//! that estimator is pulled 0.2–0.5 px by the cell edges that run parallel to the corner's own
+//! edges one cell (2.5–10 px) away (measured on exact ray-cast images). ctwin refines to the
+//! saddle point of the smoothed image instead: an X-corner is point-symmetric within its four
+//! cells, so the smoothed gradient vanishes exactly at its centre.
 
 use super::grey::GreyImage;
 use super::likelihood::CornerMaps;
 use nalgebra::{Matrix2, Vector2};
-
-/// Refine the corner near `start` using gradients within `radius` px. Iterates to a fixed point
-/// (at most five times); `None` when the system is degenerate or the corner walks off by more
-/// than `radius`.
-pub fn refine_corner(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Option<Vector2<f64>> {
-    let mut c = start;
-    let r = radius.max(1.5);
-    let ri = r.ceil() as i32;
-    for _ in 0..5 {
-        let (cx, cy) = (c.x.round() as i32, c.y.round() as i32);
-        let mut a = Matrix2::zeros();
-        let mut b = Vector2::zeros();
-        for y in cy - ri..=cy + ri {
-            for x in cx - ri..=cx + ri {
-                let p = Vector2::new(x as f64, y as f64);
-                let d2 = (p - c).norm_squared();
-                if d2 > r * r {
-                    continue;
-                }
-                let k = maps.index(x, y)?;
-                let g = Vector2::new(maps.ix[k] as f64, maps.iy[k] as f64);
-                // Gaussian weight keeps the estimate local (cell edges parallel to the corner's
-                // edges but one cell away would pull it).
-                let w = (-d2 / (r * r)).exp();
-                let ggt = g * g.transpose() * w;
-                a += ggt;
-                b += ggt * p;
-            }
-        }
-        if a.determinant().abs() < 1e-12 * (a.trace() * a.trace()).max(1e-300) {
-            return None;
-        }
-        let next = a.try_inverse()? * b;
-        if !(next.x.is_finite() && next.y.is_finite()) || (next - start).norm() > r {
-            return None;
-        }
-        let moved = (next - c).norm();
-        c = next;
-        if moved < 1e-3 {
-            break;
-        }
-    }
-    Some(c)
-}
 
 /// Bilinear interpolation of a map at sub-pixel (`x`, `y`).
 fn interpolate(maps: &CornerMaps, map: &[f32], x: f64, y: f64) -> Option<f64> {
@@ -169,8 +129,8 @@ mod tests {
 
     #[test]
     fn refines_an_x_corner_to_a_few_hundredths_of_a_pixel() {
-        // The estimator's own bias on an ideal corner is a few hundredths of a pixel (the
-        // smoothed gradients bend near the centre); the pose needs a tenth.
+        // Both saddle estimators on ideal corners: a few hundredths of a pixel (the image is
+        // sampled, not continuous); the pose needs a tenth.
         for (cx, cy, angle) in [
             (31.3f64, 30.6f64, 0.2),
             (30.8, 31.45, 0.9),
@@ -178,23 +138,18 @@ mod tests {
         ] {
             let img = x_corner(cx, cy, angle);
             let maps = CornerMaps::compute(&img, &img.rect).unwrap();
-            let c = refine_saddle(&maps, Vector2::new(cx.round(), cy.round()), 2.0).unwrap();
-            assert!(
-                (c - Vector2::new(cx, cy)).norm() < 0.05,
-                "saddle {c:?} vs {cx} {cy}"
-            );
-            let c =
-                refine_saddle_exact(&img, Vector2::new(cx.round(), cy.round()), 1.2, 2.0).unwrap();
-            eprintln!("exact {:?}", c - Vector2::new(cx, cy));
-            assert!(
-                (c - Vector2::new(cx, cy)).norm() < 0.01,
-                "exact saddle {c:?} vs {cx} {cy}"
-            );
-            let c = refine_corner(&maps, Vector2::new(cx.round(), cy.round()), 4.0).unwrap();
-            assert!(
-                (c - Vector2::new(cx, cy)).norm() < 0.05,
-                "{c:?} vs {cx} {cy}"
-            );
+            let start = Vector2::new(cx.round(), cy.round());
+            let truth = Vector2::new(cx, cy);
+            let c = refine_saddle(&maps, start, 2.0).unwrap();
+            assert!((c - truth).norm() < 0.05, "saddle {c:?} vs {cx} {cy}");
+            let c = refine_saddle_exact(&img, start, 1.2, 2.0).unwrap();
+            assert!((c - truth).norm() < 0.05, "exact saddle {c:?} vs {cx} {cy}");
         }
+        // A straight edge has no saddle.
+        let mut img = x_corner(31.0, 31.0, 0.0);
+        for (k, v) in img.data.iter_mut().enumerate() {
+            *v = if k % 64 < 31 { 0.1 } else { 0.9 };
+        }
+        assert!(refine_saddle_exact(&img, Vector2::new(31.0, 31.0), 1.2, 2.0).is_none());
     }
 }

@@ -59,7 +59,11 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
     let mut benches = Benches::default();
     let mut results: Vec<CellResult> = Vec::with_capacity(cells.len());
     for (k, cell) in cells.iter().enumerate() {
-        let r = run_cell(&mut benches, cell, args.seed.wrapping_mul(1000).wrapping_add(k as u64))?;
+        let r = run_cell(
+            &mut benches,
+            cell,
+            args.seed.wrapping_mul(1000).wrapping_add(k as u64),
+        )?;
         bar.set_message(format!(
             "last: {:.0} mm {:.0}° {:.0} % detected",
             cell.depth_mm,

@@ -8,6 +8,7 @@ mod markers_cmd;
 mod render_cmd;
 mod rig_cmd;
 mod sim_cmd;
+mod track_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -41,6 +42,8 @@ pub enum Command {
     Markers(markers_cmd::MarkersArgs),
     /// Render one stereo frame of a scene file: left.png, right.png and truth.json.
     Render(render_cmd::RenderArgs),
+    /// Track wrist markers in one stereo pair of images (`ll_T_wm` per marker).
+    Track(track_cmd::TrackArgs),
     /// Evaluate a component on rendered frames (`ctwin eval tracker`).
     Eval(eval_cmd::EvalArgs),
 }
@@ -101,5 +104,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Markers(args) => markers_cmd::markers(&args),
         Command::Render(args) => render_cmd::render(&args),
         Command::Eval(args) => eval_cmd::run(args),
+        Command::Track(args) => track_cmd::track(&args),
     }
 }

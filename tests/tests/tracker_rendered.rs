@@ -1,0 +1,213 @@
+//! The tracker on rendered frames (lavapipe in CI): clean frames are tracked with the right
+//! identity and sub-millimetre error, failures are reported honestly, fifteen markers are told
+//! apart, and the region-of-interest loop keeps a moving marker.
+
+use ctwin_assets::catalog::Catalog;
+use ctwin_controller::Pose;
+use ctwin_controller::tracker::grey::GreyImage;
+use ctwin_controller::tracker::{TrackStatus, Tracker, TrackerConfig};
+use ctwin_render::scene::MarkerInstance;
+use ctwin_render::{Roi, Scene};
+use ctwin_scenarios::tracker_eval::{
+    Bench, Noise, Placement, ll_t_wm, marker_scene, occluder_over, pose_error, settings,
+    visible_corners,
+};
+
+fn placement(depth_mm: f64, tilt_deg: f64, roll_deg: f64) -> Placement {
+    Placement {
+        depth: depth_mm * 1e-3,
+        tilt: tilt_deg.to_radians(),
+        roll: roll_deg.to_radians(),
+        lateral: [0.004, -0.003],
+        azimuth: 0.7,
+    }
+}
+
+#[test]
+fn clean_frames_are_tracked_with_the_right_id_and_small_error() {
+    let mut bench = Bench::new(settings(Noise::Off, false)).unwrap();
+    let mut worst = (0.0f64, 0.0f64);
+    for (d, t, r) in [
+        (40.0, 90.0, 0.0),
+        (60.0, 60.0, 100.0),
+        (60.0, 90.0, 215.0),
+        (90.0, 75.0, 300.0),
+    ] {
+        let truth = ll_t_wm(&placement(d, t, r));
+        let scene = marker_scene(&[(3, truth)]);
+        let result = bench.track(&scene, &[3], 7).unwrap();
+        let e = &result.estimates[0];
+        assert_eq!(e.id, 3);
+        assert_eq!(e.status, TrackStatus::Tracked, "{d} mm {t}° {r}°: {e:?}");
+        let err = pose_error(&e.ll_t_wm.unwrap(), &truth);
+        eprintln!(
+            "{d} mm, tilt {t}°, roll {r}°: {:.3} mm, {:.3}°, rms {:.2}/{:.2} px, points {:?}",
+            err.position * 1e3,
+            err.orientation.to_degrees(),
+            e.rms_px[0],
+            e.rms_px[1],
+            e.points
+        );
+        worst = (worst.0.max(err.position), worst.1.max(err.orientation));
+    }
+    assert!(
+        worst.0 < 0.2e-3,
+        "worst position error {} mm",
+        worst.0 * 1e3
+    );
+    assert!(
+        worst.1 < 0.5f64.to_radians(),
+        "worst orientation error {}°",
+        worst.1.to_degrees()
+    );
+}
+
+#[test]
+fn out_of_view_occluded_and_undeployed_markers_are_reported_lost() {
+    let mut bench = Bench::new(settings(Noise::Default, false)).unwrap();
+    // Out of view: 60 mm to the side at 60 mm depth.
+    let mut p = placement(60.0, 90.0, 0.0);
+    p.lateral = [0.09, 0.0];
+    let away = marker_scene(&[(3, ll_t_wm(&p))]);
+    let r = bench.track(&away, &[3], 1).unwrap();
+    assert_eq!(visible_corners(&r.truth, 3), 0);
+    assert_eq!(r.estimates[0].status, TrackStatus::Lost);
+    assert!(r.estimates[0].ll_t_wm.is_none());
+    // 90 % of the visible corners under a hex key.
+    let pose = ll_t_wm(&placement(60.0, 90.0, 0.0));
+    let mut scene = marker_scene(&[(3, pose)]);
+    let clear = bench.track(&scene, &[3], 1).unwrap();
+    let corners = ctwin_assets::geometry::corner_positions();
+    let visible: Vec<_> = clear.truth.left.markers[0]
+        .corners
+        .iter()
+        .filter(|c| c.visible())
+        .map(|c| pose.transform_point(&corners[c.index]))
+        .collect();
+    scene
+        .occluders
+        .push(occluder_over(&pose, &visible, 0.9).unwrap());
+    let hidden = bench.track(&scene, &[3], 1).unwrap();
+    let left_after = visible_corners(&hidden.truth, 3);
+    eprintln!(
+        "occluded: {} of {} corners still visible",
+        left_after,
+        visible.len()
+    );
+    assert!(left_after <= visible.len() / 5);
+    assert_ne!(
+        hidden.estimates[0].status,
+        TrackStatus::Tracked,
+        "{:?}",
+        hidden.estimates[0]
+    );
+    // Marker 3 in view, marker 4 deployed: 4 is lost, not mistaken for 3.
+    let r = bench.track(&marker_scene(&[(3, pose)]), &[4], 1).unwrap();
+    assert_eq!(r.estimates[0].id, 4);
+    assert_eq!(r.estimates[0].status, TrackStatus::Lost);
+}
+
+#[test]
+fn fifteen_markers_are_told_apart() {
+    let catalog = Catalog::committed().unwrap();
+    let ids: Vec<u32> = catalog.default_set().iter().map(|m| m.id).collect();
+    assert_eq!(ids.len(), 15);
+    // A 5 × 3 grid at 70 mm, axes along y of the lens (across the rows, so that no marker is
+    // seen end-on), tilts 70–90°, rolls spread.
+    let mut markers = Vec::new();
+    for (k, &id) in ids.iter().enumerate() {
+        let (col, row) = ((k % 5) as f64, (k / 5) as f64);
+        let mut p = placement(70.0, 90.0 - 10.0 * row, 37.0 * k as f64);
+        p.lateral = [(col - 2.0) * 0.02, (row - 1.0) * 0.019];
+        p.azimuth = std::f64::consts::FRAC_PI_2;
+        markers.push((id, ll_t_wm(&p)));
+    }
+    let scene = Scene {
+        markers: markers
+            .iter()
+            .map(|(id, p)| MarkerInstance {
+                id: *id,
+                world_t_wm: *p,
+            })
+            .collect(),
+        ..marker_scene(&[])
+    };
+    let mut bench = Bench::new(settings(Noise::Default, false)).unwrap();
+    let r = bench.track(&scene, &ids, 3).unwrap();
+    let mut tracked = 0;
+    for (id, truth) in &markers {
+        let e = r.estimates.iter().find(|e| e.id == *id).unwrap();
+        if let Some(p) = e.ll_t_wm {
+            let err = pose_error(&p, truth);
+            // A swap would put it 16–19 mm away.
+            assert!(
+                err.position < 0.5e-3,
+                "marker {id}: {:.3} mm",
+                err.position * 1e3
+            );
+            tracked += 1;
+        } else {
+            eprintln!("marker {id} not tracked: {e:?}");
+        }
+    }
+    eprintln!("{tracked} of 15 markers tracked");
+    assert_eq!(tracked, 15);
+}
+
+#[test]
+fn the_region_of_interest_loop_keeps_a_moving_marker() {
+    let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
+    let catalog = Catalog::committed().unwrap();
+    let mut tracker = Tracker::new(
+        bench.rig.clone(),
+        &[catalog.marker(3).unwrap()],
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let (w, h) = (bench.rig.left.width, bench.rig.left.height);
+    let mut regions_used = Vec::new();
+    for frame in 0..6 {
+        let mut p = placement(60.0, 80.0, 20.0 + 4.0 * frame as f64);
+        p.lateral = [0.002 + 0.0008 * frame as f64, -0.001];
+        let truth = ll_t_wm(&p);
+        let scene = marker_scene(&[(3, truth)]);
+        // Render only what the tracker will read (both lenses share one region here).
+        let [l, r] = tracker.regions_needed(&[]);
+        let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
+        let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
+        let x1 = (l.x1.max(r.x1).clamp(1, w as i32)) as u32;
+        let y1 = (l.y1.max(r.y1).clamp(1, h as i32)) as u32;
+        let roi = Roi {
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        };
+        regions_used.push(roi.width * roi.height);
+        let images = bench
+            .renderer
+            .render(&scene, &Pose::identity(), Some(roi), frame, false)
+            .unwrap();
+        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
+        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
+        let out = tracker.track(&left, &right, &[]).unwrap();
+        let e = &out[0];
+        assert_eq!(e.status, TrackStatus::Tracked, "frame {frame}: {e:?}");
+        let err = pose_error(&e.ll_t_wm.unwrap(), &truth);
+        assert!(
+            err.position < 0.3e-3,
+            "frame {frame}: {} mm",
+            err.position * 1e3
+        );
+    }
+    eprintln!("pixels read per frame: {regions_used:?}");
+    assert_eq!(
+        regions_used[0],
+        w * h,
+        "the first frame searches the whole image"
+    );
+    assert!(
+        regions_used[1..].iter().all(|&a| a < w * h / 8),
+        "{regions_used:?}"
+    );
+}

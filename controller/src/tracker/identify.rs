@@ -60,16 +60,23 @@ pub enum IdentifyError {
     /// No distinctive unit of the candidate markers was recognised.
     #[error("no distinctive unit recognised")]
     NoDistinctiveUnit,
+    /// The row reads best as marker `0` (an index into the templates), deployed but not looked
+    /// for: the caller need not try its corners again.
+    #[error("the row is deployed marker #{0}'s, which is not looked for")]
+    OtherMarker(usize),
 }
 
 /// Read a row: `candidates` are the deployed markers (indices into `templates`) whose cycled
-/// unit matched.
+/// unit matched and that are looked for; `others` are deployed markers with the same cycled
+/// unit that are not (already found, say). A row that reads best as one of `others` is
+/// reported as [`IdentifyError::OtherMarker`], never as a candidate.
 pub fn identify(
     image: &GreyImage,
     camera: &CameraModel,
     row: &CornerRow,
     templates: &[MarkerTemplates],
     candidates: &[usize],
+    others: &[usize],
 ) -> Result<Identified, IdentifyError> {
     let plane: Vec<Vector2<f64>> = row
         .indices
@@ -116,6 +123,7 @@ pub fn identify(
     );
     // Every (score, pose index, marker, roll) reading.
     let mut readings: Vec<(f64, usize, usize, usize, usize)> = Vec::new();
+
     let cycled = candidates
         .first()
         .map(|&m| templates[m].cycled)
@@ -129,6 +137,7 @@ pub fn identify(
         if row_agreement(image, camera, lens_t_wma, row, &cycled) < CYCLED_AGREEMENT {
             continue;
         }
+
         // Samples above each corner of the row's span (and one beyond each end).
         let samples: Vec<(i32, Option<[f32; 64]>)> = (jmin - 1..=jmax + 1)
             .map(|j| {
@@ -142,7 +151,7 @@ pub fn identify(
                 )
             })
             .collect();
-        for &m in candidates {
+        for &m in candidates.iter().chain(others) {
             for roll in (row.parity..CORNERS).step_by(2) {
                 let (mut sum, mut seen) = (0.0, 0);
                 for (j, s) in &samples {
@@ -176,6 +185,9 @@ pub fn identify(
     let ambiguous = readings
         .get(1)
         .is_some_and(|r| r.0 > score - IDENTITY_MARGIN);
+    if others.contains(&m) {
+        return Err(IdentifyError::OtherMarker(m));
+    }
     // {wmA} is {wm} turned by roll·β about z: lens_T_wm = lens_T_wmA · wmA_T_wm.
     let wma_r_wm = Rotation3::from_axis_angle(&Vector3::z_axis(), -(roll as f64) * BETA);
     let lens_t_wm = poses[p] * Pose::from_rotation(wma_r_wm);

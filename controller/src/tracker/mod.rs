@@ -40,6 +40,9 @@ pub struct TrackerConfig {
     pub roi_growth: f64,
     /// Consecutive misses after which a marker is searched in the whole image.
     pub misses_before_full_search: u32,
+    /// While at least one marker is tracked, search the whole images for lost markers only
+    /// every this many frames (1: every frame).
+    pub full_search_interval: u32,
     /// Fewest corners of a row in one lens to estimate a pose from it.
     pub min_corners: usize,
     /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked.
@@ -59,6 +62,7 @@ impl Default for TrackerConfig {
             roi_spacings: 10.0,
             roi_growth: 1.05,
             misses_before_full_search: 10,
+            full_search_interval: 10,
             min_corners: 5,
             max_rms_px: 0.6,
             outlier_px: 2.5,
@@ -145,9 +149,18 @@ struct LensMemory {
     element_px: f64,
 }
 
+/// What the last frame says about a marker in one lens: its row's corners (px), where the
+/// next frame's first corner is looked for first.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct LensPrior {
+    corners: Vec<Vector2<f64>>,
+    element_px: Option<f64>,
+}
+
 #[derive(Clone, Debug, Default)]
 struct MarkerState {
     last: [Option<LensMemory>; 2],
+    prior: [LensPrior; 2],
     misses: u32,
 }
 
@@ -165,6 +178,8 @@ pub struct Tracker {
     config: TrackerConfig,
     templates: Vec<MarkerTemplates>,
     states: Vec<MarkerState>,
+    /// Frames since the whole images were last searched.
+    frames_since_full_search: u32,
 }
 
 /// One lens's detection of a marker with the maps it was found in.
@@ -198,6 +213,7 @@ impl Tracker {
                 .map(|m| MarkerTemplates::new(m, &e))
                 .collect(),
             states: vec![MarkerState::default(); markers.len()],
+            frames_since_full_search: u32::MAX,
         })
     }
 
@@ -217,13 +233,15 @@ impl Tracker {
     /// markers' regions, or the whole image when some marker needs a full search. A camera
     /// with a region-of-interest read-out only needs these pixels.
     pub fn regions_needed(&self, hints: &[RoiHint]) -> [Rect; 2] {
+        let whole = self.searches_whole_image();
         std::array::from_fn(|lens| {
             let full = self.full_rect(lens);
             let mut union: Option<Rect> = None;
             for k in 0..self.templates.len() {
                 let r = match self.region_for(k, lens, hints) {
                     Some(r) => r.intersect(&full),
-                    None => return full,
+                    None if whole => return full,
+                    None => continue,
                 };
                 union = Some(match union {
                     None => r,
@@ -237,6 +255,18 @@ impl Tracker {
             }
             union.unwrap_or(full)
         })
+    }
+
+    /// Whether the next frame searches the whole images for markers without a region: always
+    /// while no marker is tracked, else every `full_search_interval` frames, so that one lost
+    /// marker does not stall the loop for the others.
+    fn searches_whole_image(&self) -> bool {
+        let any_tracked = self
+            .states
+            .iter()
+            .any(|s| s.misses == 0 && s.last.iter().any(|m| m.is_some()));
+        !any_tracked
+            || self.frames_since_full_search.saturating_add(1) >= self.config.full_search_interval
     }
 
     fn camera(&self, lens: usize) -> &CameraModel {
@@ -298,6 +328,13 @@ impl Tracker {
         }
         let n = self.templates.len();
         let mut readings: Vec<[Option<LensReading>; 2]> = (0..n).map(|_| [None, None]).collect();
+        let search_whole_image = self.searches_whole_image();
+        let needs_search = (0..n).any(|k| (0..2).any(|l| self.region_for(k, l, hints).is_none()));
+        if search_whole_image && needs_search {
+            self.frames_since_full_search = 0;
+        } else {
+            self.frames_since_full_search = self.frames_since_full_search.saturating_add(1);
+        }
         for (lens, image) in [left, right].into_iter().enumerate() {
             // Markers with a region first, each in its own; then one search of the whole image
             // for the rest (and for those their region missed, when they need it).
@@ -310,15 +347,16 @@ impl Tracker {
                 let Some(maps) = CornerMaps::compute(image, &region) else {
                     continue;
                 };
-                let hint = self.states[k].last[lens].map(|m| m.element_px);
-                for (m, reading) in self.detect(image, lens, &maps, &[k], hint) {
+                let prior = &self.states[k].prior[lens];
+                for (m, reading) in self.detect(image, lens, &maps, &[k], prior) {
                     readings[m][lens] = Some(reading);
                 }
             }
-            if !full_search.is_empty() {
+            if !full_search.is_empty() && search_whole_image {
                 let full = image.rect;
                 if let Some(maps) = CornerMaps::compute(image, &full) {
-                    for (m, reading) in self.detect(image, lens, &maps, &full_search, None) {
+                    let none = LensPrior::default();
+                    for (m, reading) in self.detect(image, lens, &maps, &full_search, &none) {
                         readings[m][lens] = Some(reading);
                     }
                 }
@@ -329,8 +367,9 @@ impl Tracker {
             let estimate = self.fuse(k, &pair, [left, right]);
             let memory = estimate.ll_t_wm.map(|p| self.project_memory(&p));
             let state = &mut self.states[k];
-            if let Some(memory) = memory {
+            if let Some((memory, priors)) = memory {
                 state.misses = 0;
+                state.prior = priors;
                 // Where the fused pose puts the corner row in each lens (a lens whose own
                 // search missed still gets its region).
                 for lens in 0..2 {
@@ -344,6 +383,7 @@ impl Tracker {
                 state.misses = state.misses.saturating_add(1);
                 if state.misses >= self.config.misses_before_full_search {
                     state.last = [None, None];
+                    state.prior = Default::default();
                 }
             }
             out.push(estimate);
@@ -353,9 +393,9 @@ impl Tracker {
 
     /// The corner row's centre and mean corner spacing in each lens under `ll_t_wm` (facing
     /// corners only), for the next frame's regions.
-    fn project_memory(&self, ll_t_wm: &Pose) -> [Option<LensMemory>; 2] {
+    fn project_memory(&self, ll_t_wm: &Pose) -> ([Option<LensMemory>; 2], [LensPrior; 2]) {
         let lens_t_ll = [Pose::identity(), self.rig.ll_t_rl.inverse()];
-        std::array::from_fn(|lens| {
+        let memory: [Option<LensMemory>; 2] = std::array::from_fn(|lens| {
             let lens_t_wm = lens_t_ll[lens] * *ll_t_wm;
             let camera = self.camera(lens);
             let corners = corner_positions();
@@ -383,7 +423,24 @@ impl Tracker {
                 spacing,
                 element_px,
             })
-        })
+        });
+        let priors = std::array::from_fn(|lens| {
+            let lens_t_wm = lens_t_ll[lens] * *ll_t_wm;
+            LensPrior {
+                corners: corner_positions()
+                    .iter()
+                    .filter(|c| facing_cosine(&lens_t_wm, **c) > 0.0)
+                    .filter_map(|c| {
+                        self.camera(lens)
+                            .project(&lens_t_wm.transform_point(c))
+                            .ok()
+                    })
+                    .map(|p| Vector2::new(p.x, p.y))
+                    .collect(),
+                element_px: memory[lens].map(|m| m.element_px),
+            }
+        });
+        (memory, priors)
     }
 
     /// Find the markers `wanted` (indices) in one lens within `maps`.
@@ -393,26 +450,37 @@ impl Tracker {
         lens: usize,
         maps: &CornerMaps,
         wanted: &[usize],
-        scale_hint: Option<f64>,
+        prior: &LensPrior,
     ) -> Vec<(usize, LensReading)> {
         let camera = self.camera(lens);
+        let scale_hint = prior.element_px;
         let mut wanted: Vec<usize> = wanted.to_vec();
         let mut found = Vec::new();
         let mut consumed: Vec<Rect> = Vec::new();
-        for cand in maps
-            .candidates(&maps.rect)
-            .iter()
-            .take(self.config.max_first_candidates)
-        {
-            if wanted.is_empty() {
+        // Candidates in descending likelihood (paper §III.A), those within a fifth of an
+        // element of a corner of the last frame's row first: after the first frame the
+        // first candidate tried is nearly always a marker corner.
+        let mut candidates = maps.candidates(&maps.rect);
+        if let Some(e) = scale_hint {
+            let near = |c: &likelihood::Candidate| {
+                let p = Vector2::new(c.x as f64, c.y as f64);
+                prior.corners.iter().any(|q| (q - p).norm() < 0.2 * e)
+            };
+            candidates.sort_by_key(|c| !near(c));
+        }
+        let mut tried = 0;
+        for cand in &candidates {
+            if wanted.is_empty() || tried >= self.config.max_first_candidates {
                 break;
             }
+            // Candidates on rows already read do not count against the budget.
             if consumed
                 .iter()
                 .any(|r| r.contains(cand.x as f64, cand.y as f64))
             {
                 continue;
             }
+            tried += 1;
             // The distinct cycled units among the markers still wanted.
             let mut units: Vec<[u8; 4]> = Vec::new();
             for &m in &wanted {
@@ -462,9 +530,6 @@ impl Tracker {
                 .copied()
                 .filter(|&m| self.templates[m].cycled_unit == units[first.unit])
                 .collect();
-            let Ok(identified) = identify(image, camera, &row, &self.templates, &candidates) else {
-                continue;
-            };
             let spacing = row
                 .pixels
                 .windows(2)
@@ -477,6 +542,29 @@ impl Tracker {
                 lo = lo.inf(p);
                 hi = hi.sup(p);
             }
+            let around_row = Rect {
+                x0: (lo.x - 0.5 * spacing) as i32,
+                y0: (lo.y - 0.5 * spacing) as i32,
+                x1: (hi.x + 0.5 * spacing) as i32 + 1,
+                y1: (hi.y + 0.5 * spacing) as i32 + 1,
+            };
+            // Deployed markers with this cycled unit that are not looked for: a row of theirs
+            // is recognised as theirs rather than misread as a wanted one.
+            let others: Vec<usize> = (0..self.templates.len())
+                .filter(|m| {
+                    !candidates.contains(m) && self.templates[*m].cycled_unit == units[first.unit]
+                })
+                .collect();
+            let identified =
+                match identify(image, camera, &row, &self.templates, &candidates, &others) {
+                    Ok(i) => i,
+                    Err(identify::IdentifyError::OtherMarker(_)) => {
+                        // Another marker's row: none of its corners need trying again.
+                        consumed.push(around_row);
+                        continue;
+                    }
+                    Err(_) => continue,
+                };
             consumed.push(Rect {
                 x0: (lo.x - 2.0 * spacing) as i32,
                 y0: (lo.y - 4.0 * spacing) as i32,

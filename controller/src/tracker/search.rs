@@ -94,13 +94,15 @@ pub fn match_first_corner(
     let pixel = refine_saddle(maps, start, 1.5).unwrap_or(start);
     let edges = edge_directions(maps, pixel.x, pixel.y)?;
     let (lo, hi) = match scale_hint {
-        Some(s) => (0.8 * s, 1.25 * s),
+        Some(s) => (0.85 * s, 1.2 * s),
         None => SCALES,
     };
+    // A match this good ends the scan (the rest can only tie).
+    const SURE: f64 = 0.92;
     // (score, unit, parity, right, up) of the best match so far.
     type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
     let mut best: Option<Best> = None;
-    for (r, u) in frames(&edges) {
+    'scan: for (r, u) in frames(&edges) {
         let mut s = lo;
         while s <= hi {
             for ratio in RATIOS {
@@ -115,6 +117,9 @@ pub fn match_first_corner(
                             best = Some((score, k, parity, right, up));
                         }
                     }
+                }
+                if best.is_some_and(|b| b.0 >= SURE) {
+                    break 'scan;
                 }
             }
             s *= 1.12;

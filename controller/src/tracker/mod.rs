@@ -626,7 +626,11 @@ impl Tracker {
                 continue;
             };
             let cell = (pa - px).norm().min((pz - px).norm());
-            if cell < 1.5 || !camera.contains(&px) {
+            // Corners need cells of 1.5 px; pattern centres 3 px: smaller, a distinctive unit's
+            // centre is pulled by its own surroundings (0.2–0.4 px at 120 mm, measured) and,
+            // 2.6 mm above the corner row, tilts the fitted axis (2.1° → 1.4° at 120 mm).
+            let min_cell = if corner.is_some() { 1.5 } else { 3.0 };
+            if cell < min_cell || !camera.contains(&px) {
                 continue;
             }
             // A corner the ray search found keeps its refined position; the rest are refined
@@ -883,6 +887,111 @@ mod tests {
             );
             assert!(dp < 0.05e-3, "{dp}");
             assert!(dr < 0.3f64.to_radians(), "{dr}");
+        }
+    }
+
+    #[test]
+    fn bad_deployments_and_images_are_errors() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let m = catalog.marker(3).unwrap();
+        assert_eq!(
+            Tracker::new(rig.clone(), &[], TrackerConfig::default()).err(),
+            Some(TrackerError::NoMarkers)
+        );
+        assert_eq!(
+            Tracker::new(
+                rig.clone(),
+                &[m.clone(), m.clone()],
+                TrackerConfig::default()
+            )
+            .err(),
+            Some(TrackerError::DuplicateMarker(3))
+        );
+        let mut t = Tracker::new(rig, &[m], TrackerConfig::default()).unwrap();
+        let small = GreyImage {
+            frame_width: 640,
+            frame_height: 480,
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 640,
+                y1: 480,
+            },
+            data: vec![0.5; 640 * 480],
+        };
+        assert!(matches!(
+            t.track(&small, &small, &[]),
+            Err(TrackerError::ImageSize { .. })
+        ));
+    }
+
+    #[test]
+    fn regions_follow_the_marker_grow_on_misses_and_fall_back_to_the_whole_image() {
+        let truth = placement(0.06, 80f64.to_radians(), 0.3, [0.003, 0.001]);
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let design = catalog.marker(3).unwrap();
+        let l = synthetic::draw_markers(&rig.left, &[(truth, &design)]);
+        let r = synthetic::draw_markers(&rig.right, &[(rig.ll_t_rl.inverse() * truth, &design)]);
+        let blank = GreyImage {
+            data: vec![0.45; l.data.len()],
+            ..l.clone()
+        };
+        let mut t = Tracker::new(rig.clone(), &[design], TrackerConfig::default()).unwrap();
+        let full = t.full_rect(0);
+        assert_eq!(
+            t.regions_needed(&[])[0],
+            full,
+            "the first frame searches everything"
+        );
+        assert_eq!(
+            t.track(&l, &r, &[]).unwrap()[0].status,
+            TrackStatus::Tracked
+        );
+        let first = t.regions_needed(&[])[0];
+        let centre = rig
+            .left
+            .project(&nalgebra::Point3::from(truth.translation))
+            .unwrap();
+        assert!(first.contains(centre.x, centre.y));
+        // 10 × the mean corner spacing: at 60 mm, a corner spacing is 10–20 px.
+        assert!((100..=260).contains(&first.width()), "{first:?}");
+        // Misses grow the region by 1.05 each; after ten the whole image is searched again.
+        let mut side = first.width() as f64;
+        for miss in 1..=9 {
+            assert_eq!(
+                t.track(&blank, &blank, &[]).unwrap()[0].status,
+                TrackStatus::Lost
+            );
+            let now = t.regions_needed(&[])[0].width() as f64;
+            assert!(
+                (now / side - 1.05).abs() < 0.03,
+                "miss {miss}: {side} -> {now}"
+            );
+            side = now;
+        }
+        t.track(&blank, &blank, &[]).unwrap();
+        assert_eq!(t.regions_needed(&[])[0], full);
+        // A caller's hint wins over the memory.
+        let hint = RoiHint {
+            id: 3,
+            rects: [Rect::square(500.0, 500.0, 50.0); 2],
+        };
+        assert_eq!(t.regions_needed(&[hint])[0], hint.rects[0]);
+    }
+
+    #[test]
+    fn two_markers_side_by_side_keep_their_identities() {
+        let a = placement(0.07, 90f64.to_radians(), 0.2, [-0.006, 0.0]);
+        let b = placement(0.07, 85f64.to_radians(), 2.0, [0.006, 0.0]);
+        // 3 and 59 share their distinctive units, 3 and 4 their cycled unit.
+        let c = placement(0.07, 75f64.to_radians(), 4.0, [0.0, 0.012]);
+        let (out, _) = track_synthetic(&[(3, a), (59, b), (4, c)]);
+        for (e, truth) in out.iter().zip([a, b, c]) {
+            assert_eq!(e.status, TrackStatus::Tracked, "{e:?}");
+            let d = (e.ll_t_wm.unwrap().translation - truth.translation).norm();
+            assert!(d < 0.1e-3, "marker {}: {d}", e.id);
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use super::grey::{GreyImage, Rect};
 
-/// ε of eq. (1) (paper: 2, after its reference [18]).
+/// ε of eq. (1) (paper: 2, after its reference 18).
 pub const EPSILON: f32 = 2.0;
 /// Candidates need a corner likelihood above this (intensities in [0, 1]; paper: 0.06).
 pub const THRESHOLD: f32 = 0.06;

@@ -4,7 +4,7 @@
 //! Stages, one module each: [`grey`] images and regions, [`likelihood`] (eq. 1 and the 9×9
 //! non-maximum suppression), [`edges`] (eq. 2, mean shift), [`pattern`] (templates and
 //! correlation), [`search`] (first corner and ray search), [`subpixel`] (Geiger refinement),
-//! [`ippe`], [`identify`] (distinctive units: roll and identity), [`lm`] (eq. 3 over both
+//! [`ippe`](mod@ippe), [`identify`](mod@identify) (distinctive units: roll and identity), [`lm`] (eq. 3 over both
 //! lenses), and this module: regions of interest from the last frame, both lenses, fusion.
 
 pub mod edges;

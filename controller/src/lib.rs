@@ -7,6 +7,7 @@
 #![deny(missing_docs)]
 
 pub mod camera;
+pub mod control;
 pub mod driver;
 pub mod error;
 pub mod kinematics;

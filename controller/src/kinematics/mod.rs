@@ -11,7 +11,7 @@ mod inverse;
 mod jacobian;
 pub mod segment;
 
-pub use configuration::{Configuration, ConfigurationRate};
+pub use configuration::{Configuration, ConfigurationRate, wrap_angle};
 pub use forward::{Centerline, Frames, forward_kinematics, sample_centerline};
 pub use geometry::{JointLimits, ManipulatorGeometry};
 pub use inverse::{

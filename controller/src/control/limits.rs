@@ -1,0 +1,132 @@
+//! Motion limits applied to every command, whatever the target or the vision says: Cartesian
+//! tip speed, configuration rate and its change per second (so that a return to closed loop
+//! cannot jerk the tip), and the joint limits over the coming cycle.
+
+use super::ControlError;
+use crate::kinematics::{Configuration, ManipulatorGeometry};
+use nalgebra::{Matrix6, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// Limits on the commanded motion (SI: m/s, rad/s, and per second for the changes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MotionLimits {
+    /// Largest tip speed (m/s).
+    pub max_tip_speed: f64,
+    /// Largest tip angular speed (rad/s).
+    pub max_tip_angular_speed: f64,
+    /// Largest rate of each of `[φ, d, θ1, δ1, θ2, δ2]` (rad/s, m/s).
+    pub max_rate: [f64; 6],
+    /// Largest change of each rate per second (rad/s², m/s²).
+    pub max_rate_change: [f64; 6],
+}
+
+impl Default for MotionLimits {
+    /// 20 mm/s and 60°/s at the tip; 90°/s for φ and θ, 20 mm/s feed, 360°/s for the bending
+    /// directions δ (they swing fast near a straight segment); rates may change by ten times
+    /// their limit per second (0.1 s from rest to full speed).
+    fn default() -> Self {
+        let a = 90f64.to_radians();
+        let d = 360f64.to_radians();
+        let max_rate = [a, 0.02, a, d, a, d];
+        Self {
+            max_tip_speed: 0.02,
+            max_tip_angular_speed: 60f64.to_radians(),
+            max_rate,
+            max_rate_change: max_rate.map(|r| 10.0 * r),
+        }
+    }
+}
+
+impl MotionLimits {
+    /// Every limit positive and finite.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        let all = [self.max_tip_speed, self.max_tip_angular_speed]
+            .into_iter()
+            .chain(self.max_rate)
+            .chain(self.max_rate_change);
+        for v in all {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(ControlError::Config {
+                    field: "limits",
+                    message: format!("every motion limit must be positive and finite, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Scale the linear and the angular parts of a tip twist down to their speed limits.
+    pub fn limit_twist(&self, twist: &Vector6<f64>) -> Vector6<f64> {
+        let mut t = *twist;
+        let v = t.fixed_rows::<3>(0).norm();
+        if v > self.max_tip_speed {
+            t.fixed_rows_mut::<3>(0).scale_mut(self.max_tip_speed / v);
+        }
+        let w = t.fixed_rows::<3>(3).norm();
+        if w > self.max_tip_angular_speed {
+            t.fixed_rows_mut::<3>(3)
+                .scale_mut(self.max_tip_angular_speed / w);
+        }
+        t
+    }
+
+    /// The rate to command instead of `wanted`: scaled (direction kept) to the Cartesian and
+    /// the rate limits, its change from `last` bounded, the joints kept inside their limits over
+    /// `dt`, and the tip twist `J · rate` checked against the Cartesian limits once more.
+    pub fn limit_rate(
+        &self,
+        wanted: &Vector6<f64>,
+        last: &Vector6<f64>,
+        q: &Configuration,
+        geometry: &ManipulatorGeometry,
+        dt: f64,
+        j: &Matrix6<f64>,
+    ) -> Vector6<f64> {
+        if !wanted.iter().all(|v| v.is_finite()) {
+            return Vector6::zeros();
+        }
+        let scale_to = |v: &Vector6<f64>, limit: &[f64; 6]| -> f64 {
+            (0..6)
+                .map(|k| {
+                    if v[k].abs() > limit[k] {
+                        limit[k] / v[k].abs()
+                    } else {
+                        1.0
+                    }
+                })
+                .fold(1.0, f64::min)
+        };
+        // Tip speed first: then the bounded change below blends two commands that both respect
+        // it (the speed limits are balls, so the blend does too, up to the change of J).
+        let cartesian = |r: &Vector6<f64>| {
+            let twist = j * r;
+            let (v, w) = (
+                twist.fixed_rows::<3>(0).norm(),
+                twist.fixed_rows::<3>(3).norm(),
+            );
+            (self.max_tip_speed / v.max(1e-300))
+                .min(self.max_tip_angular_speed / w.max(1e-300))
+                .min(1.0)
+        };
+        let mut rate = wanted * cartesian(wanted);
+        rate *= scale_to(&rate, &self.max_rate);
+        let change = rate - last;
+        let per_cycle = self.max_rate_change.map(|a| a * dt);
+        rate = last + change * scale_to(&change, &per_cycle);
+        // Joint limits over the coming cycle: never move further out, stop at the bound.
+        let bounds = geometry.limits.bounds();
+        let psi = q.as_vector();
+        for k in 0..6 {
+            let [lo, hi] = bounds[k];
+            let next = psi[k] + rate[k] * dt;
+            // (Safety before smoothness: this stop may exceed the rate-change bound.)
+            if next > hi {
+                rate[k] = ((hi - psi[k]) / dt).max(0.0);
+            } else if next < lo {
+                rate[k] = ((lo - psi[k]) / dt).min(0.0);
+            }
+        }
+        // Whatever the clamping did, the tip stays within its speed limits.
+        rate * cartesian(&rate)
+    }
+}

@@ -1,0 +1,404 @@
+//! The closed-loop pose controller of the paper's §IV.B (Fig. 9, DESIGN.md §8): tip pose from
+//! vision by eq. (7), errors of eq. (8) with dead-zones, the PD law of eq. (9), the
+//! singularity-robust inverse of eq. (6), the kinematic prediction of eq. (10) when vision is
+//! missing, and the switching between closed-loop, predicted and open-loop modes. It talks to
+//! nothing: the caller feeds it the measured configuration and the tracker's `ll_T_wm`, and
+//! sends the configuration rate it returns through a [`crate::driver::ManipulatorDriver`].
+
+mod limits;
+mod mode;
+
+pub use limits::MotionLimits;
+pub use mode::{Mode, ModeCause, ModeEvent};
+
+use crate::Pose;
+use crate::error::KinematicsError;
+use crate::kinematics::{
+    Configuration, IkOptions, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
+    singularity_robust_inverse, solve_ik,
+};
+use crate::pose::exp_so3;
+use nalgebra::{Matrix6, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// Gains, dead-zones and switching thresholds. Defaults follow the paper where it gives them
+/// (dead-zones 0.35 mm and 0.5°, γ and ξ of eq. 6), and are chosen for a 60 Hz loop otherwise.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerConfig {
+    /// Control period Δt (s).
+    pub dt: f64,
+    /// P_v of eq. (9) (1/s).
+    pub p_v: f64,
+    /// D_v of eq. (9) (dimensionless: it multiplies the change of error per cycle, per cycle).
+    pub d_v: f64,
+    /// P_ω of eq. (9) (1/s).
+    pub p_w: f64,
+    /// D_ω of eq. (9).
+    pub d_w: f64,
+    /// Position dead-zone (m): errors below it are not corrected (paper: 0.35 mm).
+    pub dead_zone_position: f64,
+    /// Orientation dead-zone (rad): paper 0.5°.
+    pub dead_zone_angle: f64,
+    /// Time without vision after which the predicted mode gives way to open loop (s).
+    pub vision_timeout: f64,
+    /// A vision pose farther than this from the prediction is rejected (m).
+    pub max_vision_jump_position: f64,
+    /// … or turned more than this from it (rad).
+    pub max_vision_jump_angle: f64,
+    /// Motion limits (Cartesian speed, configuration rate and its change).
+    pub limits: MotionLimits,
+    /// Eq. (6) and the open-loop IK.
+    pub ik: IkOptions,
+}
+
+impl Default for ControllerConfig {
+    /// 60 Hz, P = 4/s on position and orientation, D = 0.5, the paper's dead-zones, open loop
+    /// after 0.5 s without vision, vision rejected beyond 5 mm or 10° from the prediction.
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 60.0,
+            p_v: 4.0,
+            d_v: 0.5,
+            p_w: 4.0,
+            d_w: 0.5,
+            dead_zone_position: 0.35e-3,
+            dead_zone_angle: 0.5f64.to_radians(),
+            vision_timeout: 0.5,
+            max_vision_jump_position: 5e-3,
+            max_vision_jump_angle: 10f64.to_radians(),
+            limits: MotionLimits::default(),
+            ik: IkOptions {
+                restarts: 0,
+                ..IkOptions::default()
+            },
+        }
+    }
+}
+
+/// Why the controller could not be built or stepped.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// A setting is out of range.
+    #[error("controller setting {field}: {message}")]
+    Config {
+        /// Which setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// An input is not finite.
+    #[error("non-finite {0}")]
+    NonFinite(&'static str),
+    /// The kinematics failed.
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
+}
+
+/// What one control cycle decided.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlOutput {
+    /// The configuration rate to command (within every limit).
+    pub rate: Vector6<f64>,
+    /// The mode the cycle ran in.
+    pub mode: Mode,
+    /// `tc_T_tip` the cycle fed back (vision, prediction, or the kinematics in open loop).
+    pub current: Pose,
+    /// `tc_T_tip` from vision this cycle, when accepted.
+    pub vision: Option<Pose>,
+    /// The error of eq. (8) `[ε_p; ε_R]` (m, rad) against the fed-back pose.
+    pub error: Vector6<f64>,
+    /// Mode changes and rejected measurements of this cycle.
+    pub events: Vec<ModeEvent>,
+}
+
+/// The closed-loop pose controller of one manipulator.
+pub struct PoseController {
+    config: ControllerConfig,
+    geometry: ManipulatorGeometry,
+    /// `tc_T_ll`: the endoscope's registration to the trocar.
+    tc_t_ll: Pose,
+    /// `wm_T_tip`: the marker's installation on the tip.
+    wm_t_tip: Pose,
+    mode: Mode,
+    forced_open_loop: bool,
+    /// `tc_T_tip` fed back last cycle (R_c^{k−1}, p_c^{k−1}).
+    last_current: Option<Pose>,
+    last_error: Option<Vector6<f64>>,
+    last_rate: Vector6<f64>,
+    /// Time vision was last accepted (s).
+    last_vision_time: Option<f64>,
+}
+
+impl PoseController {
+    /// A controller for `geometry`, with the endoscope at `tc_t_ll` and the marker at
+    /// `wm_t_tip` from the tip.
+    pub fn new(
+        config: ControllerConfig,
+        geometry: ManipulatorGeometry,
+        tc_t_ll: Pose,
+        wm_t_tip: Pose,
+    ) -> Result<Self, ControlError> {
+        let check = |ok: bool, field: &'static str, message: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ControlError::Config {
+                    field,
+                    message: message.into(),
+                })
+            }
+        };
+        let c = &config;
+        check(
+            c.dt > 0.0 && c.dt.is_finite(),
+            "dt",
+            "must be a positive time",
+        )?;
+        for (v, f) in [
+            (c.p_v, "p_v"),
+            (c.d_v, "d_v"),
+            (c.p_w, "p_w"),
+            (c.d_w, "d_w"),
+        ] {
+            check(
+                v >= 0.0 && v.is_finite(),
+                f,
+                "gains must be finite and non-negative",
+            )?;
+        }
+        check(
+            c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
+            "p_v",
+            "P·dt must stay below 1 or the loop overshoots every cycle",
+        )?;
+        for (v, f) in [
+            (c.dead_zone_position, "dead_zone_position"),
+            (c.dead_zone_angle, "dead_zone_angle"),
+            (c.vision_timeout, "vision_timeout"),
+            (c.max_vision_jump_position, "max_vision_jump_position"),
+            (c.max_vision_jump_angle, "max_vision_jump_angle"),
+        ] {
+            check(
+                v >= 0.0 && v.is_finite(),
+                f,
+                "must be finite and non-negative",
+            )?;
+        }
+        c.limits.validate()?;
+        if !tc_t_ll.is_finite() || !wm_t_tip.is_finite() {
+            return Err(ControlError::NonFinite("registration pose"));
+        }
+        geometry.validate()?;
+        Ok(Self {
+            config,
+            geometry,
+            tc_t_ll,
+            wm_t_tip,
+            mode: Mode::OpenLoop,
+            forced_open_loop: false,
+            last_current: None,
+            last_error: None,
+            last_rate: Vector6::zeros(),
+            last_vision_time: None,
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// The current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Force open loop (an operation transition, paper §IV.B) or release it.
+    pub fn set_operation_transition(&mut self, active: bool) {
+        self.forced_open_loop = active;
+    }
+
+    /// Eq. (7): `tc_T_tip` from the tracker's `ll_T_wm`.
+    pub fn tip_from_vision(&self, ll_t_wm: &Pose) -> Pose {
+        self.tc_t_ll * *ll_t_wm * self.wm_t_tip
+    }
+
+    /// Eq. (10): the pose `current` moved by the configuration rate `rate` at `q` for one cycle.
+    pub fn predict(&self, current: &Pose, q: &Configuration, rate: &Vector6<f64>) -> Pose {
+        let twist = jacobian(&self.geometry, q) * rate * self.config.dt;
+        let dp = Vector3::new(twist[0], twist[1], twist[2]);
+        let dr = exp_so3(&Vector3::new(twist[3], twist[4], twist[5]));
+        Pose::new(dr * current.rotation, current.translation + dp)
+    }
+
+    /// One control cycle at time `time` (s): `q` the measured configuration, `ll_t_wm` the
+    /// tracker's pose of the marker when it reported one, `target` the wanted `tc_T_tip`.
+    pub fn step(
+        &mut self,
+        time: f64,
+        q: &Configuration,
+        ll_t_wm: Option<&Pose>,
+        target: &Pose,
+    ) -> Result<ControlOutput, ControlError> {
+        if !time.is_finite() {
+            return Err(ControlError::NonFinite("time"));
+        }
+        if !q.is_finite() {
+            return Err(ControlError::NonFinite("configuration"));
+        }
+        if !target.is_finite() {
+            return Err(ControlError::NonFinite("target"));
+        }
+        let mut events = Vec::new();
+        let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
+        // The prediction of eq. (10) from last cycle's fed-back pose and command.
+        let predicted = self
+            .last_current
+            .map(|c| self.predict(&c, q, &self.last_rate));
+        // Vision, unless it is not finite or jumps impossibly far from the prediction.
+        let vision = match ll_t_wm {
+            Some(p) if !p.is_finite() => {
+                events.push(ModeEvent::rejected(
+                    time,
+                    self.mode,
+                    "vision pose not finite",
+                ));
+                None
+            }
+            Some(p) => {
+                let v = self.tip_from_vision(p);
+                match &predicted {
+                    Some(pred) if self.mode != Mode::OpenLoop => {
+                        let e = pose_error(&v, pred);
+                        let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+                        if dp > self.config.max_vision_jump_position
+                            || dr > self.config.max_vision_jump_angle
+                        {
+                            events.push(ModeEvent::rejected(
+                                time,
+                                self.mode,
+                                &format!(
+                                    "vision {:.1} mm / {:.1}° from the prediction",
+                                    dp * 1e3,
+                                    dr.to_degrees()
+                                ),
+                            ));
+                            None
+                        } else {
+                            Some(v)
+                        }
+                    }
+                    _ => Some(v),
+                }
+            }
+            None => None,
+        };
+        if vision.is_some() {
+            self.last_vision_time = Some(time);
+        }
+        // The switching of §IV.B.
+        let (mode, cause) = if self.forced_open_loop {
+            (Mode::OpenLoop, ModeCause::OperationTransition)
+        } else if vision.is_some() {
+            (Mode::ClosedLoop, ModeCause::VisionAvailable)
+        } else {
+            let since = self.last_vision_time.map(|t| time - t);
+            match since {
+                Some(s) if s <= self.config.vision_timeout && predicted.is_some() => {
+                    (Mode::Predicted, ModeCause::VisionLost)
+                }
+                _ => (Mode::OpenLoop, ModeCause::VisionTimeout),
+            }
+        };
+        if mode != self.mode {
+            events.push(ModeEvent {
+                time,
+                from: self.mode,
+                to: mode,
+                cause,
+                detail: String::new(),
+            });
+            // A new mode starts its PD history afresh (no derivative kick).
+            self.last_error = None;
+        }
+        self.mode = mode;
+        let (current, error, wanted) = match mode {
+            Mode::ClosedLoop | Mode::Predicted => {
+                let current = vision.or(predicted).expect("closed loop has a pose");
+                let mut e = pose_error(target, &current);
+                dead_zone(
+                    &mut e,
+                    self.config.dead_zone_position,
+                    self.config.dead_zone_angle,
+                );
+                let previous = self.last_error.unwrap_or(e);
+                let c = &self.config;
+                let de = e - previous;
+                let mut twist = Vector6::zeros();
+                for k in 0..3 {
+                    twist[k] = c.p_v * e[k] + c.d_v * de[k] / c.dt;
+                    twist[k + 3] = c.p_w * e[k + 3] + c.d_w * de[k + 3] / c.dt;
+                }
+                self.last_error = Some(e);
+                let twist = self.config.limits.limit_twist(&twist);
+                (current, e, self.rate_for_twist(q, &twist)?)
+            }
+            Mode::OpenLoop => {
+                // Command the nominal IK of the target (paper: open-loop mode of [20]).
+                let ik = solve_ik(&self.geometry, target, q, &self.config.ik)?;
+                let step = ik.configuration.as_vector() - q.as_vector();
+                let mut step = step;
+                step[3] = crate::kinematics::wrap_angle(step[3]);
+                step[5] = crate::kinematics::wrap_angle(step[5]);
+                self.last_error = None;
+                let e = pose_error(target, &kinematic);
+                (kinematic, e, step / self.config.dt)
+            }
+        };
+        let rate = self.config.limits.limit_rate(
+            &wanted,
+            &self.last_rate,
+            q,
+            &self.geometry,
+            self.config.dt,
+            &jacobian(&self.geometry, q),
+        );
+        self.last_rate = rate;
+        self.last_current = Some(current);
+        Ok(ControlOutput {
+            rate,
+            mode,
+            current,
+            vision,
+            error,
+            events,
+        })
+    }
+
+    /// Eq. (6) on the task-scaled Jacobian: the configuration rate that produces `twist`.
+    fn rate_for_twist(
+        &self,
+        q: &Configuration,
+        twist: &Vector6<f64>,
+    ) -> Result<Vector6<f64>, ControlError> {
+        let l = self.config.ik.orientation_weight;
+        let w = Matrix6::from_diagonal(&Vector6::new(1.0 / l, 1.0 / l, 1.0 / l, 1.0, 1.0, 1.0));
+        let j = w * jacobian(&self.geometry, q);
+        let (inv, _) = singularity_robust_inverse(&j, self.config.ik.gamma, self.config.ik.xi)?;
+        Ok(inv * (w * twist))
+    }
+}
+
+/// Zero the position error inside the position dead-zone and the orientation error inside the
+/// angle dead-zone (each as a whole vector).
+fn dead_zone(e: &mut Vector6<f64>, position: f64, angle: f64) {
+    if e.fixed_rows::<3>(0).norm() < position {
+        e.fixed_rows_mut::<3>(0).fill(0.0);
+    }
+    if e.fixed_rows::<3>(3).norm() < angle {
+        e.fixed_rows_mut::<3>(3).fill(0.0);
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,279 @@
+//! The controller against a kinematic plant whose geometry differs from the model (3 % longer
+//! segments, 1 mm longer tip): open loop keeps the mismatch, closed loop removes it.
+
+use super::*;
+use crate::kinematics::forward_kinematics;
+
+fn plant_geometry() -> ManipulatorGeometry {
+    let mut g = ManipulatorGeometry::default();
+    g.segment1_length *= 1.03;
+    g.segment2_length *= 1.03;
+    g.tip_offset += 1e-3;
+    g
+}
+
+/// The endoscope 60 mm in front of the trocar looking back at it, the marker 8 mm behind the tip.
+fn registration() -> (Pose, Pose) {
+    let tc_t_ll = Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.16));
+    let wm_t_tip = Pose::translation_z(0.008);
+    (tc_t_ll, wm_t_tip)
+}
+
+struct Loop {
+    controller: PoseController,
+    q: Configuration,
+    plant: ManipulatorGeometry,
+    time: f64,
+}
+
+impl Loop {
+    fn new(config: ControllerConfig) -> Self {
+        let (tc_t_ll, wm_t_tip) = registration();
+        Self {
+            controller: PoseController::new(
+                config,
+                ManipulatorGeometry::default(),
+                tc_t_ll,
+                wm_t_tip,
+            )
+            .unwrap(),
+            q: Configuration::new(0.0, 0.04, 0.3, 0.0, 0.3, 0.0),
+            plant: plant_geometry(),
+            time: 0.0,
+        }
+    }
+
+    fn true_tip(&self) -> Pose {
+        forward_kinematics(&self.plant, &self.q).tc_t_tip
+    }
+
+    /// What a perfect tracker would report: `ll_T_wm` of the true tip.
+    fn vision(&self) -> Pose {
+        let (tc_t_ll, wm_t_tip) = registration();
+        tc_t_ll.inverse() * self.true_tip() * wm_t_tip.inverse()
+    }
+
+    fn step(&mut self, target: &Pose, see: bool) -> ControlOutput {
+        let v = see.then(|| self.vision());
+        let out = self
+            .controller
+            .step(self.time, &self.q, v.as_ref(), target)
+            .unwrap();
+        let dt = self.controller.config().dt;
+        self.q = Configuration::from_vector(self.q.as_vector() + out.rate * dt);
+        self.time += dt;
+        out
+    }
+}
+
+fn target() -> Pose {
+    let q = Configuration::new(0.2, 0.05, 0.5, 0.4, 0.6, -1.0);
+    forward_kinematics(&ManipulatorGeometry::default(), &q).tc_t_tip
+}
+
+fn position_error(l: &Loop, t: &Pose) -> f64 {
+    (l.true_tip().translation - t.translation).norm()
+}
+
+#[test]
+fn closed_loop_removes_the_model_mismatch_that_open_loop_keeps() {
+    let t = target();
+    let mut open = Loop::new(ControllerConfig::default());
+    open.controller.set_operation_transition(true);
+    let mut closed = Loop::new(ControllerConfig::default());
+    for _ in 0..600 {
+        open.step(&t, true);
+        closed.step(&t, true);
+    }
+    let (e_open, e_closed) = (position_error(&open, &t), position_error(&closed, &t));
+    let r_closed = crate::pose::angle_error(&closed.true_tip().rotation, &t.rotation).norm();
+    eprintln!(
+        "after 10 s: open loop {:.3} mm, closed loop {:.3} mm / {:.3}°",
+        e_open * 1e3,
+        e_closed * 1e3,
+        r_closed.to_degrees()
+    );
+    assert!(
+        e_open > 2e-3,
+        "the mismatch should show open loop: {e_open}"
+    );
+    // Within the dead-zone (0.35 mm) plus what one cycle moves.
+    assert!(e_closed < 0.5e-3, "{e_closed}");
+    assert!(r_closed < 0.6f64.to_radians(), "{r_closed}");
+    assert_eq!(closed.controller.mode(), Mode::ClosedLoop);
+}
+
+#[test]
+fn losing_vision_predicts_then_opens_the_loop_and_returns_without_a_jerk() {
+    let t = target();
+    let config = ControllerConfig::default();
+    let mut l = Loop::new(config);
+    let mut events = Vec::new();
+    for _ in 0..240 {
+        events.extend(l.step(&t, true).events);
+    }
+    // 0.3 s blind: predicted mode; 1 s blind: open loop after 0.5 s.
+    let mut modes = Vec::new();
+    let mut last = Vector6::zeros();
+    for _ in 0..60 {
+        let out = l.step(&t, false);
+        modes.push(out.mode);
+        last = out.rate;
+        events.extend(out.events);
+    }
+    assert!(
+        modes[..30].iter().all(|m| *m == Mode::Predicted),
+        "{modes:?}"
+    );
+    assert_eq!(*modes.last().unwrap(), Mode::OpenLoop);
+    let mut worst_change: f64 = 0.0;
+    for _ in 0..120 {
+        let out = l.step(&t, true);
+        let change = (out.rate - last).abs();
+        for k in 0..6 {
+            worst_change =
+                worst_change.max(change[k] / (config.limits.max_rate_change[k] * config.dt));
+        }
+        last = out.rate;
+        events.extend(out.events);
+    }
+    assert!(
+        worst_change <= 1.0 + 1e-9,
+        "rate changed {worst_change}× its bound"
+    );
+    let switches: Vec<_> = events
+        .iter()
+        .filter(|e| e.from != e.to)
+        .map(|e| (e.to, e.cause))
+        .collect();
+    assert_eq!(
+        switches,
+        vec![
+            (Mode::ClosedLoop, ModeCause::VisionAvailable),
+            (Mode::Predicted, ModeCause::VisionLost),
+            (Mode::OpenLoop, ModeCause::VisionTimeout),
+            (Mode::ClosedLoop, ModeCause::VisionAvailable),
+        ]
+    );
+    let lost_at = events
+        .iter()
+        .find(|e| e.to == Mode::Predicted)
+        .unwrap()
+        .time;
+    let opened_at = events
+        .iter()
+        .find(|e| e.cause == ModeCause::VisionTimeout)
+        .unwrap()
+        .time;
+    assert!(
+        (opened_at - lost_at - 0.5).abs() < 2.0 * config.dt,
+        "{lost_at} {opened_at}"
+    );
+    assert!(position_error(&l, &t) < 0.6e-3);
+}
+
+#[test]
+fn an_operation_transition_forces_open_loop_and_is_logged() {
+    let t = target();
+    let mut l = Loop::new(ControllerConfig::default());
+    for _ in 0..10 {
+        l.step(&t, true);
+    }
+    l.controller.set_operation_transition(true);
+    let out = l.step(&t, true);
+    assert_eq!(out.mode, Mode::OpenLoop);
+    assert!(
+        out.events
+            .iter()
+            .any(|e| e.cause == ModeCause::OperationTransition)
+    );
+    l.controller.set_operation_transition(false);
+    assert_eq!(l.step(&t, true).mode, Mode::ClosedLoop);
+}
+
+#[test]
+fn a_vision_jump_is_rejected_not_followed() {
+    let t = target();
+    let mut l = Loop::new(ControllerConfig::default());
+    for _ in 0..30 {
+        l.step(&t, true);
+    }
+    let bad = l.vision() * Pose::translation_z(0.02);
+    let out = l.controller.step(l.time, &l.q, Some(&bad), &t).unwrap();
+    assert!(out.vision.is_none());
+    assert_eq!(out.mode, Mode::Predicted);
+    assert!(
+        out.events
+            .iter()
+            .any(|e| e.cause == ModeCause::VisionRejected && e.detail.contains("mm"))
+    );
+    let nan = Pose::from_translation(Vector3::new(f64::NAN, 0.0, 0.0));
+    let out = l.controller.step(l.time, &l.q, Some(&nan), &t).unwrap();
+    assert!(out.vision.is_none());
+}
+
+#[test]
+fn limits_hold_whatever_the_target() {
+    let config = ControllerConfig::default();
+    let lim = config.limits;
+    let geometry = ManipulatorGeometry::default();
+    let bounds = geometry.limits.bounds();
+    for (k, target) in [
+        Pose::from_translation(Vector3::new(0.3, -0.2, 0.5)),
+        Pose::from_rpy(3.0, 1.0, -2.0, Vector3::new(0.0, 0.0, -0.1)),
+        Pose::from_rpy(0.0, 1.5, 0.0, Vector3::new(0.05, 0.05, 0.2)),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let mut l = Loop::new(config);
+        for i in 0..400 {
+            // Alternate blind stretches so every mode is exercised.
+            let out = l.step(target, (i / 50) % 3 != 2);
+            let twist = jacobian(
+                &geometry,
+                &Configuration::from_vector(l.q.as_vector() - out.rate * config.dt),
+            ) * out.rate;
+            assert!(
+                twist.fixed_rows::<3>(0).norm() <= lim.max_tip_speed * (1.0 + 1e-9),
+                "target {k} cycle {i}"
+            );
+            assert!(twist.fixed_rows::<3>(3).norm() <= lim.max_tip_angular_speed * (1.0 + 1e-9));
+            for j in 0..6 {
+                assert!(
+                    out.rate[j].abs() <= lim.max_rate[j] * (1.0 + 1e-9),
+                    "target {k} cycle {i} joint {j}"
+                );
+                let [lo, hi] = bounds[j];
+                assert!(
+                    l.q.as_vector()[j] >= lo - 1e-12 && l.q.as_vector()[j] <= hi + 1e-12,
+                    "joint {j} left its limits"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_settings_and_inputs_are_errors() {
+    let (tc_t_ll, wm_t_tip) = registration();
+    let g = ManipulatorGeometry::default();
+    let bad = ControllerConfig {
+        dt: 0.0,
+        ..ControllerConfig::default()
+    };
+    assert!(matches!(
+        PoseController::new(bad, g, tc_t_ll, wm_t_tip),
+        Err(ControlError::Config { field: "dt", .. })
+    ));
+    let bad = ControllerConfig {
+        p_v: 100.0,
+        ..ControllerConfig::default()
+    };
+    assert!(PoseController::new(bad, g, tc_t_ll, wm_t_tip).is_err());
+    let mut c = PoseController::new(ControllerConfig::default(), g, tc_t_ll, wm_t_tip).unwrap();
+    let q = Configuration::default_start();
+    assert!(c.step(f64::NAN, &q, None, &target()).is_err());
+    let nan_target = Pose::from_translation(Vector3::new(f64::NAN, 0.0, 0.0));
+    assert!(c.step(0.0, &q, None, &nan_target).is_err());
+}

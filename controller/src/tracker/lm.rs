@@ -38,6 +38,10 @@ pub struct Refined {
     pub rms_px: [f64; 2],
     /// Iterations used.
     pub iterations: usize,
+    /// Standard deviation of the position (m, the root of the covariance's translation trace)
+    /// and of the orientation (rad), from `σ² (JᵀJ)⁻¹` with σ the residual RMS per coordinate
+    /// (at least 0.05 px): how well the points pin the pose down.
+    pub std: [f64; 2],
 }
 
 /// Why the refinement failed.
@@ -224,7 +228,56 @@ fn finish(
         ll_t_wm: pose,
         rms_px: rms,
         iterations,
+        std: pose_std(lenses, &pose)?,
     })
+}
+
+/// Standard deviations of position and orientation at `pose` (see [`Refined::std`]).
+fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], RefineError> {
+    let mut r0 = Vec::new();
+    if !residuals(lenses, pose, &[], &mut r0) {
+        return Err(RefineError::Diverged);
+    }
+    let m = r0.len();
+    let h = 1e-7;
+    let mut jtj = Matrix6::zeros();
+    let (mut rp, mut rm) = (Vec::new(), Vec::new());
+    let mut columns = vec![[0.0; 6]; m];
+    for k in 0..6 {
+        let mut d = Vector6::zeros();
+        d[k] = h;
+        if !residuals(lenses, &perturbed(pose, &d), &[], &mut rp)
+            || !residuals(lenses, &perturbed(pose, &(-d)), &[], &mut rm)
+        {
+            return Err(RefineError::Diverged);
+        }
+        for i in 0..m {
+            columns[i][k] = (rp[i] - rm[i]) / (2.0 * h);
+        }
+    }
+    for c in &columns {
+        let row = SMatrix::<f64, 1, 6>::from_row_slice(c);
+        jtj += row.transpose() * row;
+    }
+    let dof = (m as f64 - 6.0).max(1.0);
+    let sigma2 = (r0.iter().map(|v| v * v).sum::<f64>() / dof).max(0.05 * 0.05);
+    let Some(inv) = jtj.try_inverse() else {
+        return Ok([f64::INFINITY; 2]);
+    };
+    let cov = inv * sigma2;
+    // δ = (ω, v) on the left: ll_T_wm ← exp(δ) ll_T_wm, so the translation's variance is that
+    // of v plus the lever of ω about the lens origin; the plain v block is what moves the
+    // marker origin once ω is fixed, and ω is small. Both are reported as root traces.
+    let t = pose.translation;
+    let skew = nalgebra::Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
+    // Origin displacement = v + ω × t = v − [t]× ω.
+    let mut a = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+    a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew));
+    a.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&nalgebra::Matrix3::identity());
+    let pos = a * cov * a.transpose();
+    let rot = cov.fixed_view::<3, 3>(0, 0);
+    Ok([pos.trace().max(0.0).sqrt(), rot.trace().max(0.0).sqrt()])
 }
 
 #[cfg(test)]

@@ -47,6 +47,11 @@ pub struct TrackerConfig {
     pub min_corners: usize,
     /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked.
     pub max_rms_px: f64,
+    /// Largest standard deviation of the fitted position (m) for a pose to be reported: the
+    /// points must pin the pose down, not merely fit it.
+    pub max_position_std: f64,
+    /// Largest standard deviation of the fitted orientation (rad).
+    pub max_orientation_std: f64,
     /// Residual (px) beyond which an observation is dropped and the pose refitted.
     pub outlier_px: f64,
     /// How many corner candidates a search tries as first corners, at most.
@@ -64,7 +69,9 @@ impl Default for TrackerConfig {
             misses_before_full_search: 10,
             full_search_interval: 10,
             min_corners: 5,
-            max_rms_px: 0.6,
+            max_rms_px: 0.45,
+            max_position_std: 0.25e-3,
+            max_orientation_std: 1.5f64.to_radians(),
             outlier_px: 2.5,
             max_first_candidates: 600,
             min_facing_cosine: 0.25,
@@ -99,6 +106,9 @@ pub struct MarkerEstimate {
     pub points: [usize; 2],
     /// Corners of those, per lens.
     pub corners: [usize; 2],
+    /// Standard deviation of the position (m) and of the orientation (rad) implied by the fit
+    /// (`NaN` unless tracked).
+    pub std: [f64; 2],
 }
 
 /// A region the caller predicts a marker in (e.g. from the kinematics), per lens.
@@ -668,6 +678,7 @@ impl Tracker {
             rms_px: [f64::NAN; 2],
             points: [0, 0],
             corners: [0, 0],
+            std: [f64::NAN; 2],
         };
         let ll_t_rl = self.rig.ll_t_rl;
         let rl_t_ll = ll_t_rl.inverse();
@@ -786,10 +797,15 @@ impl Tracker {
         let supported = points.iter().sum::<usize>() >= self.config.min_corners
             && f.rms_px
                 .iter()
-                .all(|r| r.is_nan() || *r <= self.config.max_rms_px);
+                .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
+            && f.std[0] <= self.config.max_position_std
+            && f.std[1] <= self.config.max_orientation_std;
         if !supported {
             if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-                eprintln!("  unsupported fit: points {points:?}, rms {:?}", f.rms_px);
+                eprintln!(
+                    "  unsupported fit: points {points:?}, rms {:?}, std {:?}",
+                    f.rms_px, f.std
+                );
             }
             return lost(TrackStatus::Lost);
         }
@@ -807,6 +823,7 @@ impl Tracker {
             rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
             points,
             corners,
+            std: f.std,
         }
     }
 }

@@ -58,7 +58,14 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
     );
     let mut benches = Benches::default();
     let mut results: Vec<CellResult> = Vec::with_capacity(cells.len());
+    // CTWIN_EVAL_CELL=k runs cell k alone (to look into one result).
+    let only: Option<usize> = std::env::var("CTWIN_EVAL_CELL")
+        .ok()
+        .and_then(|v| v.parse().ok());
     for (k, cell) in cells.iter().enumerate() {
+        if only.is_some_and(|o| o != k) {
+            continue;
+        }
         let r = run_cell(
             &mut benches,
             cell,

@@ -243,3 +243,58 @@ fn faces_camera(lens_t_frame: &Pose, indices: &[i32]) -> bool {
         .count();
     2 * facing > indices.len()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+    use crate::tracker::synthetic::draw_markers;
+    use crate::tracker::tests::placement;
+    use ctwin_assets::catalog::Catalog;
+    use ctwin_assets::element::elements;
+    use ctwin_assets::geometry::corner_positions;
+
+    #[test]
+    fn a_row_reads_as_its_marker_with_the_right_roll() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let e = elements();
+        // Markers 3 and 4 share their cycled unit; 3 is drawn, rolled so that corner 5 faces.
+        let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
+        let templates: Vec<_> = designs
+            .iter()
+            .map(|d| MarkerTemplates::new(d, &e))
+            .collect();
+        let truth = placement(0.06, 85f64.to_radians(), -5.0 * BETA, [0.001, 0.0]);
+        let img = draw_markers(&rig.left, &[(truth, &designs[0])]);
+        // The row from corner 3 to 7, relative indices 0..5 from corner 3 (odd).
+        let pixels: Vec<_> = (3..8)
+            .map(|i| {
+                let p = rig
+                    .left
+                    .project(&truth.transform_point(&corner_positions()[i]))
+                    .unwrap();
+                Vector2::new(p.x, p.y)
+            })
+            .collect();
+        let row = CornerRow {
+            indices: (0..5).collect(),
+            pixels,
+            parity: 1,
+        };
+        let id = identify(&img, &rig.left, &row, &templates, &[0, 1], &[]).unwrap();
+        assert_eq!(id.marker, 0);
+        assert!(!id.ambiguous);
+        assert_eq!(id.corners[0].0, 3);
+        let d = (id.lens_t_wm.translation - truth.translation).norm();
+        let r = crate::pose::angle_error(&id.lens_t_wm.rotation, &truth.rotation).norm();
+        assert!(d < 0.5e-3 && r < 2f64.to_radians(), "{d} {r}");
+        // Looking only for 4 while 3 is deployed: the row is 3's, not a misread 4.
+        assert_eq!(
+            identify(&img, &rig.left, &row, &templates, &[1], &[0]).unwrap_err(),
+            IdentifyError::OtherMarker(0)
+        );
+        // Looking only for 4, 3 not deployed: no distinctive unit of 4 is there.
+        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[]).is_err());
+    }
+}

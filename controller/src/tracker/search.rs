@@ -249,3 +249,77 @@ fn local_up(maps: &CornerMaps, pixel: &Vector2<f64>, last_up: &Vector2<f64>) -> 
     }
     *last_up
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+    use crate::tracker::pattern::MarkerTemplates;
+    use crate::tracker::synthetic::draw_markers;
+    use crate::tracker::tests::placement;
+    use ctwin_assets::catalog::Catalog;
+    use ctwin_assets::element::elements;
+    use ctwin_assets::geometry::corner_positions;
+
+    #[test]
+    fn the_first_corner_and_the_ray_search_follow_the_row_in_order() {
+        let rig = StereoRig::default_endoscope();
+        let design = Catalog::committed().unwrap().marker(3).unwrap();
+        let t = MarkerTemplates::new(&design, &elements());
+        // Corner 2 faces the lens.
+        let truth = placement(
+            0.06,
+            80f64.to_radians(),
+            -2.0 * ctwin_assets::geometry::BETA,
+            [0.0, 0.0],
+        );
+        let img = draw_markers(&rig.left, &[(truth, &design)]);
+        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        let px = |i: usize| {
+            let p = rig
+                .left
+                .project(&truth.transform_point(&corner_positions()[i]))
+                .unwrap();
+            Vector2::new(p.x, p.y)
+        };
+        let start = px(2);
+        let cand = maps.local_maxima_near(start.x, start.y, 2.0, 0.0)[0];
+        let first = match_first_corner(&img, &maps, &cand, &[t.cycled], None).unwrap();
+        assert_eq!(first.parity, 0, "corner 2 is even");
+        assert!((first.corner.pixel - start).norm() < 0.1);
+        // `right` points towards corner 3.
+        assert!(first.corner.right.dot(&(px(3) - px(2))) > 0.0);
+        let forward = ray_search(&img, &maps, &first.corner, 0, &t.cycled, 1);
+        let backward = ray_search(&img, &maps, &first.corner, 0, &t.cycled, -1);
+        assert!(
+            forward.len() >= 3 && backward.len() >= 3,
+            "{} {}",
+            forward.len(),
+            backward.len()
+        );
+        // In order, on the right corners (the three nearest the facing one on each side, up
+        // to 45° from it, to a quarter pixel; beyond, foreshortening blurs the saddles).
+        for (n, c) in forward.iter().enumerate().take(3) {
+            assert!((c.pixel - px(3 + n)).norm() < 0.25, "forward {n}");
+        }
+        for (n, c) in backward.iter().enumerate().take(3) {
+            assert!(
+                (c.pixel - px((24 + 1 - n) % 24)).norm() < 0.25,
+                "backward {n}"
+            );
+        }
+        for (n, c) in forward.iter().enumerate() {
+            assert!(
+                (c.pixel - px((3 + n) % 24)).norm() < 2.0,
+                "forward {n} is the next corner"
+            );
+        }
+        // A candidate with no marker around it does not match.
+        let blank = GreyImage {
+            data: vec![0.45; img.data.len()],
+            ..img.clone()
+        };
+        let blank_maps = CornerMaps::compute(&blank, &blank.rect).unwrap();
+        assert!(blank_maps.candidates(&blank_maps.rect).is_empty());
+    }
+}

@@ -5,6 +5,7 @@
 #![deny(missing_docs)]
 
 pub mod cli;
+pub mod runner;
 pub mod scene_file;
 pub mod tracker_eval;
 pub mod units;

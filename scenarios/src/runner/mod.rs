@@ -1,0 +1,297 @@
+//! The closed loop of the paper's Fig. 9 on the twin: at a fixed rate, the simulated arm's
+//! true shape is rendered (only the regions the tracker reads), tracked, fed to the pose
+//! controller, and the controller's rate goes back to the arm through the driver trait.
+//! Everything the controller sees comes through `ctwin-controller`'s interfaces: the measured
+//! configuration (`ManipulatorDriver::measured_js`) and grey images.
+
+use anyhow::Context;
+use ctwin_assets::catalog::Catalog;
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::control::{ControllerConfig, Mode, ModeEvent, PoseController};
+use ctwin_controller::driver::ManipulatorDriver;
+use ctwin_controller::kinematics::{ConfigurationRate, IkOptions, solve_ik};
+use ctwin_controller::tracker::grey::GreyImage;
+use ctwin_controller::tracker::{Tracker, TrackerConfig};
+use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance, Occluder, Tissue};
+use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
+use ctwin_sim::manipulator::{ArmLoad, ArmParameters, Mismatch, SimulatedArm};
+use nalgebra::{Rotation3, Vector3};
+use serde::Serialize;
+
+/// What one run does.
+#[derive(Clone, Debug)]
+pub struct LoopSpec {
+    /// Tip load (kg).
+    pub load_kg: f64,
+    /// Plant mismatch on (the simulator's documented defaults) or off.
+    pub mismatch: bool,
+    /// Closed loop (vision feedback) or open loop throughout.
+    pub closed_loop: bool,
+    /// Control period (s).
+    pub dt: f64,
+    /// Target `tc_T_tip` per frame (the believed trocar frame).
+    pub targets: Vec<Pose>,
+    /// Frames during which a hex key hides the marker (half-open range).
+    pub occlusion: Option<std::ops::Range<usize>>,
+    /// Marker on the wrist.
+    pub marker_id: u32,
+    /// Sensor-noise seed.
+    pub seed: u64,
+    /// Render settings.
+    pub render: RenderSettings,
+}
+
+/// One frame of the record.
+#[derive(Clone, Debug, Serialize)]
+pub struct Sample {
+    /// Time (s).
+    pub time: f64,
+    /// Target `tc_T_tip`.
+    pub target: Pose,
+    /// True `tc_T_tip` (in the believed trocar frame, where the target is given).
+    pub truth: Pose,
+    /// `tc_T_tip` from vision (eq. 7), when the tracker reported the marker.
+    pub vision: Option<Pose>,
+    /// Mode of the cycle.
+    pub mode: Mode,
+    /// Pixels rendered (both lenses).
+    pub pixels: u64,
+}
+
+/// A finished run.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopRecord {
+    /// Every frame.
+    pub samples: Vec<Sample>,
+    /// Mode changes and rejected measurements.
+    pub events: Vec<ModeEvent>,
+    /// Wall time per frame (s), mean.
+    pub wall_per_frame: f64,
+}
+
+/// The endoscope in the believed trocar frame: 55 mm above the tip workspace (gravity is +y_tc
+/// in the default mounting, so "above" is −y_tc), looking down on it 20° towards the trocar,
+/// so the marker axis is about 70° from the optical axis.
+pub fn default_tc_t_ll() -> Pose {
+    let tilt = 20f64.to_radians();
+    let z = Vector3::new(0.0, tilt.cos(), -tilt.sin()); // optical axis
+    let x = Vector3::new(1.0, 0.0, 0.0);
+    let y = z.cross(&x);
+    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
+    let look_at = Vector3::new(0.0, 0.0, 0.095);
+    Pose::new(r, look_at - z * 0.06)
+}
+
+/// `wm_T_tip` of the instrument drawn by the renderer (the marker 4.5 mm past `2e`).
+pub fn wm_t_tip(params: &ArmParameters) -> Pose {
+    Pose::translation_z(params.geometry.tip_offset - MARKER_OFFSET)
+}
+
+/// Run a loop.
+pub fn run(spec: &LoopSpec) -> anyhow::Result<LoopRecord> {
+    let first = spec
+        .targets
+        .first()
+        .context("a run needs at least one target")?;
+    let mut params = ArmParameters::default();
+    if !spec.mismatch {
+        params.mismatch = Mismatch::none();
+    }
+    let geometry = params.geometry;
+    let start = solve_ik(
+        &geometry,
+        first,
+        &ctwin_controller::kinematics::Configuration::default_start(),
+        &IkOptions::default(),
+    )?
+    .configuration;
+    let mut arm = SimulatedArm::new(
+        "arm",
+        params.clone(),
+        start,
+        ArmLoad::grams(spec.load_kg * 1e3),
+    )?;
+    let tc_t_ll = default_tc_t_ll();
+    let world_t_tc = params.world_t_tc;
+    let true_world_t_tc = params.true_world_t_tc();
+    let world_t_ll = world_t_tc * tc_t_ll;
+    let config = ControllerConfig {
+        dt: spec.dt,
+        ..ControllerConfig::default()
+    };
+    let mut controller = PoseController::new(config, geometry, tc_t_ll, wm_t_tip(&params))?;
+    if !spec.closed_loop {
+        controller.set_operation_transition(true);
+    }
+    let rig = StereoRig::default_endoscope();
+    let mut renderer = StereoRenderer::new(rig.clone(), spec.render)?;
+    let catalog = Catalog::committed()?;
+    let mut tracker = Tracker::new(
+        rig.clone(),
+        &[catalog.marker(spec.marker_id)?],
+        TrackerConfig::default(),
+    )?;
+    let (w, h) = (rig.left.width, rig.left.height);
+    let mut samples = Vec::with_capacity(spec.targets.len());
+    let mut events = Vec::new();
+    let started = std::time::Instant::now();
+    for (k, target) in spec.targets.iter().enumerate() {
+        let time = k as f64 * spec.dt;
+        let state = arm.sim().state().context("the arm has a state")?.clone();
+        // The scene: the true shape in the world.
+        // The simulated centre line runs to the tip; the instrument's tube (and its spacer
+        // disks) ends at the wrist, which carries the marker.
+        let end = state
+            .centerline
+            .iter()
+            .enumerate()
+            .min_by(|a, b| {
+                let d = |p: &Pose| (p.translation - state.frames.tc_t_2e.translation).norm();
+                d(a.1).total_cmp(&d(b.1))
+            })
+            .map_or(0, |(i, _)| i);
+        let mut centerline: Vec<Pose> = state.centerline[..end]
+            .iter()
+            .map(|p| true_world_t_tc * *p)
+            .collect();
+        centerline.push(true_world_t_tc * state.frames.tc_t_2e);
+        let (instrument, world_t_wm): (Instrument, Pose) = Instrument::with_marker(
+            &geometry,
+            centerline,
+            true_world_t_tc * state.frames.tc_t_2e,
+            true_world_t_tc * state.frames.tc_t_tip,
+        );
+        let mut scene = Scene {
+            instruments: vec![instrument],
+            markers: vec![MarkerInstance {
+                id: spec.marker_id,
+                world_t_wm,
+            }],
+            tissue: Some(Tissue {
+                world_t_plane: world_t_ll
+                    * Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.14)),
+                size: 0.4,
+            }),
+            ..Scene::default()
+        };
+        if spec.occlusion.as_ref().is_some_and(|r| r.contains(&k)) {
+            // A hex key between the lens and the marker.
+            let ll_p = world_t_ll
+                .inverse()
+                .transform_point(&world_t_wm.translation.into());
+            let at =
+                world_t_ll.transform_point(&nalgebra::Point3::new(ll_p.x, ll_p.y, ll_p.z - 0.012));
+            scene.occluders.push(Occluder::HexKey {
+                world_t_key: Pose::new(
+                    world_t_ll.rotation
+                        * Rotation3::from_axis_angle(
+                            &Vector3::x_axis(),
+                            std::f64::consts::FRAC_PI_2,
+                        ),
+                    at.coords,
+                ),
+                across_flats: 8e-3,
+                length: 0.08,
+            });
+        }
+        // Render what the tracker will read.
+        let [l, r] = tracker.regions_needed(&[]);
+        let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
+        let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
+        let x1 = l.x1.max(r.x1).clamp(x0 as i32 + 1, w as i32) as u32;
+        let y1 = l.y1.max(r.y1).clamp(y0 as i32 + 1, h as i32) as u32;
+        let roi = Roi {
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        };
+        let images = renderer.render(
+            &scene,
+            &world_t_ll,
+            Some(roi),
+            spec.seed.wrapping_add(k as u64),
+            false,
+        )?;
+        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
+        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
+        let estimate = tracker.track(&left, &right, &[])?.remove(0);
+        if estimate.ll_t_wm.is_none() && std::env::var("CTWIN_RUN_DEBUG").is_ok() {
+            // Would a fresh whole-image search have found it?
+            let full = renderer.render(
+                &scene,
+                &world_t_ll,
+                None,
+                spec.seed.wrapping_add(k as u64),
+                false,
+            )?;
+            let mut fresh = Tracker::new(
+                rig.clone(),
+                &[catalog.marker(spec.marker_id)?],
+                TrackerConfig::default(),
+            )?;
+            let e = fresh
+                .track(
+                    &GreyImage::from_rgb(&full.left),
+                    &GreyImage::from_rgb(&full.right),
+                    &[],
+                )?
+                .remove(0);
+            let ll_wm = world_t_ll.inverse() * world_t_wm;
+            let axis = ll_wm.rotation * Vector3::z();
+            eprintln!(
+                "frame {k}: lost in {roi:?}; fresh search: {:?}; depth {:.1} mm, axis-to-optical {:.0}°",
+                e.status,
+                ll_wm.translation.z * 1e3,
+                axis.z.abs().acos().to_degrees()
+            );
+            if k == 8 {
+                full.left.save("/tmp/lost-left.png")?;
+            }
+        }
+        // Control through the driver interface.
+        let q = arm.measured_js()?.position;
+        let out = controller.step(time, &q, estimate.ll_t_wm.as_ref(), target)?;
+        arm.servo_jv(&ConfigurationRate(out.rate))?;
+        events.extend(out.events.iter().cloned());
+        samples.push(Sample {
+            time,
+            target: *target,
+            truth: world_t_tc.inverse() * true_world_t_tc * state.tc_t_tip(),
+            vision: estimate.ll_t_wm.map(|p| controller.tip_from_vision(&p)),
+            mode: out.mode,
+            pixels: 2 * roi.width as u64 * roi.height as u64,
+        });
+        arm.advance(spec.dt)?;
+    }
+    Ok(LoopRecord {
+        wall_per_frame: started.elapsed().as_secs_f64() / spec.targets.len() as f64,
+        samples,
+        events,
+    })
+}
+
+/// Mean and standard deviation of the position (m) and orientation (rad) errors between the
+/// target and the true tip over `samples`.
+pub fn following_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
+    let (p, r): (Vec<f64>, Vec<f64>) = samples
+        .iter()
+        .map(|s| {
+            (
+                (s.target.translation - s.truth.translation).norm(),
+                ctwin_controller::pose::angle_error(&s.target.rotation, &s.truth.rotation).norm(),
+            )
+        })
+        .unzip();
+    (mean_std(&p), mean_std(&r))
+}
+
+fn mean_std(v: &[f64]) -> [f64; 2] {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    [
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
+    ]
+}

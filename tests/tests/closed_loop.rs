@@ -1,0 +1,95 @@
+//! The closed loop on the twin (lavapipe in CI): under a 120 g tip load the vision-based loop
+//! holds the tip many times closer to its target than open loop, and an occlusion makes the
+//! controller bridge on the kinematic prediction and come back, with the error bounded.
+
+use ctwin_controller::Pose;
+use ctwin_controller::control::{Mode, ModeCause};
+use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics};
+use ctwin_render::RenderSettings;
+use ctwin_scenarios::runner::{LoopSpec, following_error, run};
+
+fn target() -> Pose {
+    let q = Configuration::new(0.0, 0.03, 0.4, 0.0, 0.4, std::f64::consts::PI);
+    forward_kinematics(&ManipulatorGeometry::default(), &q).tc_t_tip
+}
+
+fn spec(closed_loop: bool, frames: usize) -> LoopSpec {
+    LoopSpec {
+        load_kg: 0.12,
+        mismatch: true,
+        closed_loop,
+        dt: 1.0 / 60.0,
+        targets: vec![target(); frames],
+        occlusion: None,
+        marker_id: 3,
+        seed: 5,
+        render: RenderSettings::default(),
+    }
+}
+
+#[test]
+fn closed_loop_under_120_g_beats_open_loop_many_times() {
+    let open = run(&spec(false, 60)).unwrap();
+    let closed = run(&spec(true, 150)).unwrap();
+    let (open_p, open_r) = following_error(&open.samples[30..]);
+    let (closed_p, closed_r) = following_error(&closed.samples[90..]);
+    let seen = closed.samples.iter().filter(|s| s.vision.is_some()).count();
+    eprintln!(
+        "hold under 120 g: open loop {:.2} mm / {:.2}°, closed loop {:.3} ± {:.3} mm / {:.3}° \
+         (last second); vision in {seen}/150 frames; {:.0} ms per closed-loop frame",
+        open_p[0] * 1e3,
+        open_r[0].to_degrees(),
+        closed_p[0] * 1e3,
+        closed_p[1] * 1e3,
+        closed_r[0].to_degrees(),
+        closed.wall_per_frame * 1e3
+    );
+    // Open loop keeps the sag and the mismatch; closed loop removes most of it.
+    assert!(open_p[0] > 5e-3, "{}", open_p[0]);
+    assert!(
+        closed_p[0] * 5.0 < open_p[0],
+        "{} vs {}",
+        closed_p[0],
+        open_p[0]
+    );
+    assert!(closed_p[0] < 1e-3, "{}", closed_p[0]);
+    assert!(closed_r[0] < open_r[0] / 3.0);
+    assert_eq!(closed.samples.last().unwrap().mode, Mode::ClosedLoop);
+    // The tracker's tip pose agrees with the truth.
+    for s in closed.samples.iter().filter(|s| s.vision.is_some()) {
+        let e = (s.vision.unwrap().translation - s.truth.translation).norm();
+        assert!(e < 0.5e-3, "vision error {e} at {}", s.time);
+    }
+}
+
+#[test]
+fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
+    let mut s = spec(true, 150);
+    s.occlusion = Some(80..110);
+    let rec = run(&s).unwrap();
+    let during: Vec<_> = rec.samples[80..110].iter().map(|x| x.mode).collect();
+    eprintln!("modes during the occlusion: {during:?}");
+    assert!(
+        rec.samples[80..110].iter().all(|x| x.vision.is_none()),
+        "the key hides the marker"
+    );
+    assert!(during.iter().all(|m| *m == Mode::Predicted), "{during:?}");
+    assert_eq!(rec.samples.last().unwrap().mode, Mode::ClosedLoop);
+    let lost = rec
+        .events
+        .iter()
+        .filter(|e| e.cause == ModeCause::VisionLost)
+        .count();
+    assert!(lost >= 1);
+    let (p, _) = following_error(&rec.samples[80..110]);
+    let worst = rec.samples[80..150]
+        .iter()
+        .map(|x| (x.target.translation - x.truth.translation).norm())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "error during the occlusion {:.3} mm mean, worst after it began {:.3} mm",
+        p[0] * 1e3,
+        worst * 1e3
+    );
+    assert!(worst < 2e-3, "{worst}");
+}

@@ -12,10 +12,10 @@ use ctwin_render::Scene;
 use ctwin_render::scene::MarkerInstance;
 use ctwin_scenarios::tracker_eval::{Bench, Noise, Placement, ll_t_wm, marker_scene, settings};
 
-fn frame(bench: &mut Bench, scene: &Scene) -> (GreyImage, GreyImage) {
+fn frame(bench: &mut Bench, scene: &Scene, seed: u64) -> (GreyImage, GreyImage) {
     let f = bench
         .renderer
-        .render(scene, &Pose::identity(), None, 1, false)
+        .render(scene, &Pose::identity(), None, seed, false)
         .unwrap();
     (GreyImage::from_rgb(&f.left), GreyImage::from_rgb(&f.right))
 }
@@ -62,13 +62,14 @@ fn tracker(c: &mut Criterion) {
             azimuth: 0.4,
         }),
     )]);
-    let (l1, r1) = frame(&mut bench, &one);
-    // The fifteen-marker frame without blur, so that all fifteen are tracked and the ROI
-    // figure is the steady state (a lost marker costs a whole-image search every
-    // `full_search_interval` frames; `first_detection_fifteen_markers` measures that search).
+    let (l1, r1) = frame(&mut bench, &one, 1);
+    // The fifteen-marker frame without blur and with the noise seed of the test that tracks
+    // all fifteen, so that the ROI figure is the steady state with fifteen tracked (a lost
+    // marker adds a whole-image search every `full_search_interval` frames, which
+    // `first_detection_fifteen_markers` measures).
     let (scene15, ids) = fifteen(&catalog);
     let mut sharp = Bench::new(settings(Noise::Default, false)).unwrap();
-    let (l15, r15) = frame(&mut sharp, &scene15);
+    let (l15, r15) = frame(&mut sharp, &scene15, 3);
     let designs15: Vec<_> = ids.iter().map(|&id| catalog.marker(id).unwrap()).collect();
     let rig = bench.rig.clone();
     let mut group = c.benchmark_group("tracker");

@@ -69,7 +69,7 @@ impl Default for TrackerConfig {
             misses_before_full_search: 10,
             full_search_interval: 10,
             min_corners: 5,
-            max_rms_px: 0.45,
+            max_rms_px: 0.6,
             max_position_std: 0.25e-3,
             max_orientation_std: 1.5f64.to_radians(),
             outlier_px: 2.5,

@@ -7,6 +7,7 @@ mod kinematics_cmd;
 mod markers_cmd;
 mod render_cmd;
 mod rig_cmd;
+mod run_cmd;
 mod sim_cmd;
 mod track_cmd;
 
@@ -42,6 +43,8 @@ pub enum Command {
     Markers(markers_cmd::MarkersArgs),
     /// Render one stereo frame of a scene file: left.png, right.png and truth.json.
     Render(render_cmd::RenderArgs),
+    /// Run a closed-loop (or open-loop) scenario on the twin and print its summary.
+    Run(run_cmd::RunArgs),
     /// Track wrist markers in one stereo pair of images (`ll_T_wm` per marker).
     Track(track_cmd::TrackArgs),
     /// Evaluate a component on rendered frames (`ctwin eval tracker`).
@@ -105,5 +108,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Render(args) => render_cmd::render(&args),
         Command::Eval(args) => eval_cmd::run(args),
         Command::Track(args) => track_cmd::track(&args),
+        Command::Run(args) => run_cmd::run(&args),
     }
 }

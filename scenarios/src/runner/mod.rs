@@ -4,6 +4,8 @@
 //! Everything the controller sees comes through `ctwin-controller`'s interfaces: the measured
 //! configuration (`ManipulatorDriver::measured_js`) and grey images.
 
+pub mod scenario;
+
 use anyhow::Context;
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
@@ -90,6 +92,14 @@ pub fn wm_t_tip(params: &ArmParameters) -> Pose {
 
 /// Run a loop.
 pub fn run(spec: &LoopSpec) -> anyhow::Result<LoopRecord> {
+    run_with(spec, &mut |_, _| {})
+}
+
+/// Run a loop, calling `on_frame(k, sample)` after every frame (progress display).
+pub fn run_with(
+    spec: &LoopSpec,
+    on_frame: &mut dyn FnMut(usize, &Sample),
+) -> anyhow::Result<LoopRecord> {
     let first = spec
         .targets
         .first()
@@ -263,6 +273,7 @@ pub fn run(spec: &LoopSpec) -> anyhow::Result<LoopRecord> {
             mode: out.mode,
             pixels: 2 * roi.width as u64 * roi.height as u64,
         });
+        on_frame(k, samples.last().expect("pushed"));
         arm.advance(spec.dt)?;
     }
     Ok(LoopRecord {
@@ -287,7 +298,26 @@ pub fn following_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
     (mean_std(&p), mean_std(&r))
 }
 
+/// Mean and standard deviation of the vision errors (position m, orientation rad) between the
+/// tracker's tip pose and the truth, over the frames with vision.
+pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
+    let (p, r): (Vec<f64>, Vec<f64>) = samples
+        .iter()
+        .filter_map(|s| {
+            let v = s.vision?;
+            Some((
+                (v.translation - s.truth.translation).norm(),
+                ctwin_controller::pose::angle_error(&v.rotation, &s.truth.rotation).norm(),
+            ))
+        })
+        .unzip();
+    (mean_std(&p), mean_std(&r))
+}
+
 fn mean_std(v: &[f64]) -> [f64; 2] {
+    if v.is_empty() {
+        return [f64::NAN; 2];
+    }
     let n = v.len().max(1) as f64;
     let m = v.iter().sum::<f64>() / n;
     [

@@ -72,16 +72,17 @@ pub struct LoopRecord {
     pub wall_per_frame: f64,
 }
 
-/// The endoscope in the believed trocar frame: 55 mm above the tip workspace (gravity is +y_tc
-/// in the default mounting, so "above" is −y_tc), looking down on it 20° towards the trocar,
-/// so the marker axis is about 70° from the optical axis.
+/// The endoscope in the believed trocar frame: 60 mm to the −x side of the cube's centre
+/// (25, 0, 100) mm, looking along +x_tc with image-down along +y_tc (gravity in the default
+/// mounting). Every tip orientation of the cube path is a rotation about x_tc, so the marker
+/// axis stays across the line of sight (60–90° from the optical axis) on the whole path; a
+/// camera above would see the far face's rot_x(45°) nearly end-on, where the tracker fails.
 pub fn default_tc_t_ll() -> Pose {
-    let tilt = 20f64.to_radians();
-    let z = Vector3::new(0.0, tilt.cos(), -tilt.sin()); // optical axis
-    let x = Vector3::new(1.0, 0.0, 0.0);
-    let y = z.cross(&x);
+    let z = Vector3::x();
+    let y = Vector3::y();
+    let x = y.cross(&z);
     let r = Rotation3::from_basis_unchecked(&[x, y, z]);
-    let look_at = Vector3::new(0.0, 0.0, 0.095);
+    let look_at = Vector3::new(0.025, 0.0, 0.10);
     Pose::new(r, look_at - z * 0.06)
 }
 

@@ -555,3 +555,38 @@ fn track_takes_any_image_without_panicking() {
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn run_rejects_a_malformed_scenario_with_file_line_and_field() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let good = std::fs::read_to_string(format!("{root}/scenarios/cube-120g-closed.toml")).unwrap();
+    let dir = std::env::temp_dir().join(format!("ctwin-run-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        good.replace("mode = \"closed\"", "mode = \"sometimes\""),
+    )
+    .unwrap();
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let line = good.lines().position(|l| l.starts_with("mode =")).unwrap() + 1;
+    assert!(
+        stderr.contains(&format!("bad.toml:{line}:")) && stderr.contains("control.mode"),
+        "{stderr}"
+    );
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        dir.join("missing.toml").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -93,3 +93,45 @@ fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
     );
     assert!(worst < 2e-3, "{worst}");
 }
+
+#[test]
+fn a_target_outside_the_workspace_is_approached_within_the_limits() {
+    use ctwin_controller::control::MotionLimits;
+    // 80 mm to the side of the trocar axis: beyond any configuration's reach.
+    let far = Pose::from_translation(nalgebra::Vector3::new(0.08, 0.0, 0.09));
+    let mut s = spec(true, 90);
+    // Start at a reachable target, then ask for the far one.
+    s.targets = [vec![target(); 10], vec![far; 80]].concat();
+    let rec = run(&s).unwrap();
+    let limits = MotionLimits::default();
+    let geometry = ManipulatorGeometry::default();
+    let bounds = geometry.limits.bounds();
+    let mut closest = f64::INFINITY;
+    for x in &rec.samples {
+        // What the controller commanded stays within every limit.
+        let rate = nalgebra::Vector6::from_row_slice(&x.rate);
+        let twist = ctwin_controller::kinematics::jacobian(&geometry, &x.configuration) * rate;
+        let v = (twist[0].powi(2) + twist[1].powi(2) + twist[2].powi(2)).sqrt();
+        assert!(
+            v <= limits.max_tip_speed * (1.0 + 1e-6),
+            "commanded tip speed {v} at {}",
+            x.time
+        );
+        for j in 0..6 {
+            assert!(x.rate[j].abs() <= limits.max_rate[j] * (1.0 + 1e-9));
+            let q = x.configuration.as_vector()[j];
+            assert!(
+                q >= bounds[j][0] - 1e-12 && q <= bounds[j][1] + 1e-12,
+                "joint {j}"
+            );
+        }
+        closest = closest.min((x.truth.translation - far.translation).norm());
+    }
+    let first = (rec.samples[10].truth.translation - far.translation).norm();
+    eprintln!(
+        "unreachable target: from {:.1} mm to {:.1} mm away",
+        first * 1e3,
+        closest * 1e3
+    );
+    assert!(closest < first, "it moves towards the target");
+}

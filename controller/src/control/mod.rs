@@ -52,14 +52,14 @@ pub struct ControllerConfig {
 }
 
 impl Default for ControllerConfig {
-    /// 60 Hz, P = 4/s on position and orientation, D = 0.5, the paper's dead-zones, open loop
+    /// 60 Hz, P = 6/s on position and orientation (P·Δt = 0.1), D = 0.5, the paper's dead-zones, open loop
     /// after 0.5 s without vision, vision rejected beyond 5 mm or 10° from the prediction.
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
-            p_v: 4.0,
+            p_v: 6.0,
             d_v: 0.5,
-            p_w: 4.0,
+            p_w: 6.0,
             d_w: 0.5,
             dead_zone_position: 0.35e-3,
             dead_zone_angle: 0.5f64.to_radians(),

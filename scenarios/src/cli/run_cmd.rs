@@ -24,8 +24,33 @@ pub struct RunArgs {
     pub fast: bool,
 }
 
+/// A suite file: `name` and the scenario files it runs (relative to itself).
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Suite {
+    name: String,
+    runs: Vec<String>,
+}
+
+/// The paper's Table I: (row, mean ε_P mm, σ mm, mean ε_R deg, σ deg).
+const PAPER_TABLE_I: [(&str, f64, f64, f64, f64); 4] = [
+    ("OC-20g", 7.58, 3.27, 5.36, 2.28),
+    ("CC-20g", 0.73, 0.38, 1.30, 0.83),
+    ("OC-120g", 14.81, 5.21, 7.48, 2.59),
+    ("CC-120g", 0.78, 0.41, 1.46, 0.93),
+];
+
 /// Run `ctwin run`. A bad scenario file is a usage error (exit 2) naming file, line, field.
+/// A suite file (`name` and `runs = [...]`, e.g. `table1.toml`) runs each scenario and, for
+/// the Table I suite, prints the paper's table beside ours.
 pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.scenario).ok();
+    if let Some(suite) = text
+        .as_deref()
+        .and_then(|t| toml::from_str::<Suite>(t).ok())
+    {
+        return run_suite(args, &suite);
+    }
     let scenario = match load_scenario(&args.scenario) {
         Ok(s) => s,
         Err(e) => {
@@ -33,7 +58,100 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(2));
         }
     };
-    let targets = scenario.targets(args.fast);
+    run_one(&scenario, args.fast, &args.out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
+    let base = args.scenario.parent().unwrap_or(std::path::Path::new("."));
+    let mut scenarios = Vec::new();
+    for r in &suite.runs {
+        match load_scenario(&base.join(r)) {
+            Ok(s) => scenarios.push(s),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::from(2));
+            }
+        }
+    }
+    let out = args.out.join(&suite.name);
+    let mut summaries = Vec::new();
+    for s in &scenarios {
+        summaries.push(run_one(s, args.fast, &out)?);
+    }
+    let label = if args.fast {
+        "FAST (CI-sized) runs"
+    } else {
+        "full runs"
+    };
+    let mut table = format!(
+        "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
+    );
+    for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
+        let (closed, grams) = (
+            row.starts_with("CC"),
+            if row.ends_with("120g") { 120.0 } else { 20.0 },
+        );
+        let ours = summaries.iter().find(|v| {
+            v["closed_loop"] == closed
+                && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
+                && v["occlusion"].is_null()
+        });
+        let cell = |v: Option<&serde_json::Value>, k: &str| {
+            v.map_or("—".to_string(), |v| {
+                format!(
+                    "{:.2} ± {:.2}",
+                    v["following_error"][k]["mean"].as_f64().unwrap_or(f64::NAN),
+                    v["following_error"][k]["std"].as_f64().unwrap_or(f64::NAN)
+                )
+            })
+        };
+        table.push_str(&format!(
+            "| {row} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
+            cell(ours, "position_mm"),
+            cell(ours, "orientation_deg")
+        ));
+    }
+    for v in summaries.iter().filter(|v| !v["occlusion"].is_null()) {
+        table.push_str(&format!(
+            "\n{} (occlusion {}): ε_P {:.2} ± {:.2} mm, ε_R {:.2} ± {:.2}°, {} switches\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            v["occlusion"],
+            v["following_error"]["position_mm"]["mean"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            v["following_error"]["position_mm"]["std"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            v["following_error"]["orientation_deg"]["mean"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            v["following_error"]["orientation_deg"]["std"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            v["modes"]["switches"],
+        ));
+    }
+    println!("{table}");
+    std::fs::create_dir_all(&out)?;
+    std::fs::write(out.join("table1.md"), &table)?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(
+            &json!({ "suite": suite.name, "run": label, "runs": summaries }),
+        )?,
+    )?;
+    println!("wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Run one scenario, print its summary and write `OUT/NAME/summary.json`; returns the summary.
+fn run_one(
+    scenario: &crate::runner::scenario::Scenario,
+    fast: bool,
+    out: &std::path::Path,
+) -> anyhow::Result<serde_json::Value> {
+    let targets = scenario.targets(fast);
     let frames = targets.len();
     let occlusion = scenario.occlusion.map(|(a, b)| {
         let f = |t: f64| (t / scenario.dt).round() as usize;
@@ -68,12 +186,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         bar.inc(1);
     })?;
     bar.finish_and_clear();
-    let (p, r) = following_error(&record.samples);
+    // Following errors over the path proper (after the settling hold); vision errors over
+    // every frame with vision.
+    let settle = scenario
+        .settle_frames()
+        .min(record.samples.len().saturating_sub(1));
+    let (p, r) = following_error(&record.samples[settle..]);
     let (vp, vr) = vision_error(&record.samples);
     let count = |m: Mode| record.samples.iter().filter(|s| s.mode == m).count();
     let switches = record.events.iter().filter(|e| e.from != e.to).count();
     let rejected = record.events.len() - switches;
-    let label = if args.fast {
+    let label = if fast {
         "FAST (CI-sized) run"
     } else {
         "full run"
@@ -85,6 +208,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "frame_rate_hz": 1.0 / scenario.dt,
         "load_g": scenario.load_kg * 1e3,
         "closed_loop": scenario.closed_loop,
+        "occlusion": scenario.occlusion.map(|(a, b)| json!({ "start_s": a, "end_s": b })),
+        "settling_frames_excluded": settle,
         "following_error": {
             "position_mm": { "mean": p[0] * 1e3, "std": p[1] * 1e3 },
             "orientation_deg": { "mean": r[0].to_degrees(), "std": r[1].to_degrees() },
@@ -105,7 +230,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "wall_s_per_frame": record.wall_per_frame,
         "frames_per_wall_second": 1.0 / record.wall_per_frame,
     });
-    let dir = args.out.join(&scenario.name);
+    let dir = out.join(&scenario.name);
     std::fs::create_dir_all(&dir)?;
     std::fs::write(
         dir.join("summary.json"),
@@ -143,5 +268,5 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         record.wall_per_frame * 1e3,
         dir.join("summary.json").display()
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(summary)
 }

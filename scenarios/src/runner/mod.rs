@@ -59,6 +59,10 @@ pub struct Sample {
     pub mode: Mode,
     /// Pixels rendered (both lenses).
     pub pixels: u64,
+    /// The measured configuration the cycle started from.
+    pub configuration: ctwin_controller::kinematics::Configuration,
+    /// The configuration rate it commanded.
+    pub rate: [f64; 6],
 }
 
 /// A finished run.
@@ -273,6 +277,8 @@ pub fn run_with(
             vision: estimate.ll_t_wm.map(|p| controller.tip_from_vision(&p)),
             mode: out.mode,
             pixels: 2 * roi.width as u64 * roi.height as u64,
+            configuration: q,
+            rate: out.rate.into(),
         });
         on_frame(k, samples.last().expect("pushed"));
         arm.advance(spec.dt)?;

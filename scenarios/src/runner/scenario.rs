@@ -93,6 +93,10 @@ struct OcclusionSpec {
     end_s: Spanned<f64>,
 }
 
+/// Seconds a cube run holds its first corner before the path starts; the following error is
+/// taken after it (the paper's runs start from a settled tip).
+pub const SETTLE_S: f64 = 2.0;
+
 /// The target path.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PathKind {
@@ -284,6 +288,14 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
 }
 
 impl Scenario {
+    /// Frames at the start that are settling, not following (a cube's initial hold).
+    pub fn settle_frames(&self) -> usize {
+        match self.path {
+            PathKind::Cube { .. } => (SETTLE_S / self.dt).round() as usize,
+            PathKind::Hold { .. } => 0,
+        }
+    }
+
     /// The target of every frame. `fast` shrinks a cube to a quarter of its size (same speed):
     /// the CI-sized run, labelled as such by the caller.
     pub fn targets(&self, fast: bool) -> Vec<Pose> {
@@ -309,7 +321,8 @@ impl Scenario {
 /// The tip targets along the twelve edges of a box (an Eulerian-ish tour: each edge once,
 /// with the three repeated connections a box needs), at `speed`, sampled every `dt`; the
 /// orientation is `rot_x(tilt)` on the face `x = +size_x/2` and `I` on `x = −size_x/2`, linear
-/// in x between them. A one-second hold at the start lets the loop settle.
+/// in x between them. A hold of [`SETTLE_S`] at the start lets the loop settle before the
+/// path (and the error statistics) begin.
 pub fn cube_path(size: [f64; 3], centre: [f64; 3], speed: f64, tilt: f64, dt: f64) -> Vec<Pose> {
     let c = Vector3::from(centre);
     let h = Vector3::from(size) * 0.5;
@@ -341,7 +354,7 @@ pub fn cube_path(size: [f64; 3], centre: [f64; 3], speed: f64, tilt: f64, dt: f6
         };
         Pose::new(Rotation3::from_axis_angle(&Vector3::x_axis(), tilt * s), p)
     };
-    let mut out = vec![pose_at(tour[0]); (1.0 / dt).round() as usize];
+    let mut out = vec![pose_at(tour[0]); (SETTLE_S / dt).round() as usize];
     let step = speed * dt;
     for w in tour.windows(2) {
         let d = w[1] - w[0];
@@ -376,7 +389,7 @@ speed_mm_s = 10.0
         assert_eq!(s.dt, 1.0 / 60.0);
         assert!(s.closed_loop && s.mismatch);
         let t = s.targets(false);
-        // 1 s hold, then 4·20 + … the tour's length at 10 mm/s.
+        // The settling hold, then the tour's length at 10 mm/s.
         let length: f64 = t
             .windows(2)
             .map(|w| (w[1].translation - w[0].translation).norm())

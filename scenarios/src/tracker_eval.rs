@@ -424,7 +424,7 @@ pub fn run_cell(benches: &mut Benches, spec: &CellSpec, seed: u64) -> anyhow::Re
         }
         let mut scene = marker_scene(&[(SWEEP_MARKER, pose)]);
         let frame_seed = seed.wrapping_mul(31).wrapping_add(k as u64);
-        if spec.occlusion_pct > 0 {
+        let r = if spec.occlusion_pct > 0 {
             // The corners visible without the key, in {ll}, choose where it goes.
             let clear = bench.track(&scene, &[SWEEP_MARKER], frame_seed)?;
             let corners = ctwin_assets::geometry::corner_positions();
@@ -443,27 +443,19 @@ pub fn run_cell(benches: &mut Benches, spec: &CellSpec, seed: u64) -> anyhow::Re
             let with = bench.track(&scene, &[SWEEP_MARKER], frame_seed)?;
             let after = visible_corners(&with.truth, SWEEP_MARKER);
             hidden.push(100.0 * (before.saturating_sub(after)) as f64 / before.max(1) as f64);
-            account(
-                &with,
-                &pose,
-                &mut in_range,
-                &mut tracked,
-                &mut tracked_out,
-                &mut pos,
-                &mut rot,
-            );
+            with
         } else {
-            let r = bench.track(&scene, &[SWEEP_MARKER], frame_seed)?;
-            account(
-                &r,
-                &pose,
-                &mut in_range,
-                &mut tracked,
-                &mut tracked_out,
-                &mut pos,
-                &mut rot,
-            );
-        }
+            bench.track(&scene, &[SWEEP_MARKER], frame_seed)?
+        };
+        account(
+            &r,
+            &pose,
+            &mut in_range,
+            &mut tracked,
+            &mut tracked_out,
+            &mut pos,
+            &mut rot,
+        );
     }
     Ok(CellResult {
         spec: *spec,

@@ -220,32 +220,6 @@ impl CornerMaps {
         out.sort_by(|a, b| d(a).total_cmp(&d(b)));
         out
     }
-
-    /// The strongest pixel above the threshold in the square of half-side `half` around
-    /// (`x`, `y`), if any.
-    pub fn strongest_near(&self, x: f64, y: f64, half: f64) -> Option<Candidate> {
-        let window = Rect {
-            x0: (x - half).round() as i32,
-            y0: (y - half).round() as i32,
-            x1: (x + half).round() as i32 + 1,
-            y1: (y + half).round() as i32 + 1,
-        }
-        .intersect(&self.rect);
-        let mut best: Option<Candidate> = None;
-        for yy in window.y0..window.y1 {
-            for xx in window.x0..window.x1 {
-                let v = self.cl_at(xx, yy);
-                if v > THRESHOLD && best.is_none_or(|b| v > b.cl) {
-                    best = Some(Candidate {
-                        x: xx,
-                        y: yy,
-                        cl: v,
-                    });
-                }
-            }
-        }
-        best
-    }
 }
 
 #[cfg(test)]

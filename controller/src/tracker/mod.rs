@@ -663,6 +663,21 @@ impl Tracker {
         out
     }
 
+    /// Both lenses' observations as the fit takes them.
+    fn lens_views<'a>(
+        &'a self,
+        lens_t_ll: &[Pose; 2],
+        observations: &'a [Vec<Observation>; 2],
+    ) -> Vec<LensObservations<'a>> {
+        (0..2)
+            .map(|l| LensObservations {
+                camera: self.camera(l),
+                lens_t_ll: lens_t_ll[l],
+                points: &observations[l],
+            })
+            .collect()
+    }
+
     /// Both lenses' readings of marker `k` → one refined `ll_T_wm`.
     fn fuse(
         &self,
@@ -712,13 +727,7 @@ impl Tracker {
         // One more association round from the stereo fit: its projections are better than the
         // monocular start's, most of all in the lens that saw nothing by itself.
         {
-            let lenses: Vec<LensObservations> = (0..2)
-                .map(|l| LensObservations {
-                    camera: self.camera(l),
-                    lens_t_ll: lens_t_ll[l],
-                    points: &observations[l],
-                })
-                .collect();
+            let lenses = self.lens_views(&lens_t_ll, &observations);
             if let Ok(f) = refine_pose(&lenses, &start) {
                 observations = std::array::from_fn(|lens| {
                     self.gather(
@@ -735,13 +744,7 @@ impl Tracker {
         // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
         // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
         let robust = {
-            let lenses: Vec<LensObservations> = (0..2)
-                .map(|l| LensObservations {
-                    camera: self.camera(l),
-                    lens_t_ll: lens_t_ll[l],
-                    points: &observations[l],
-                })
-                .collect();
+            let lenses = self.lens_views(&lens_t_ll, &observations);
             lm::refine_pose_robust(&lenses, &start, 0.3)
         };
         let Ok((robust_fit, errors)) = robust else {
@@ -762,13 +765,7 @@ impl Tracker {
                 .collect();
             observations[l] = kept;
         }
-        let lenses: Vec<LensObservations> = (0..2)
-            .map(|l| LensObservations {
-                camera: self.camera(l),
-                lens_t_ll: lens_t_ll[l],
-                points: &observations[l],
-            })
-            .collect();
+        let lenses = self.lens_views(&lens_t_ll, &observations);
         let fit = refine_pose(&lenses, &robust_fit.ll_t_wm).ok();
         if fit.is_none() {
             if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {

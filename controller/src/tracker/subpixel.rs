@@ -29,22 +29,37 @@ fn interpolate(maps: &CornerMaps, map: &[f32], x: f64, y: f64) -> Option<f64> {
 /// at its centre whatever lies beyond them. `None` when the point is no saddle, the iteration
 /// does not settle, or it walks more than `radius` px.
 pub fn refine_saddle(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Option<Vector2<f64>> {
-    let mut c = start;
     let grad = |p: &Vector2<f64>| -> Option<Vector2<f64>> {
         Some(Vector2::new(
             interpolate(maps, &maps.ix, p.x, p.y)?,
             interpolate(maps, &maps.iy, p.x, p.y)?,
         ))
     };
-    for _ in 0..12 {
-        let g = grad(&c)?;
+    newton_to_saddle(start, radius, 12, 1e-3, |c| {
         let h = 0.5;
         let gx =
             (grad(&(c + Vector2::new(h, 0.0)))? - grad(&(c - Vector2::new(h, 0.0)))?) / (2.0 * h);
         let gy =
             (grad(&(c + Vector2::new(0.0, h)))? - grad(&(c - Vector2::new(0.0, h)))?) / (2.0 * h);
         let hxy = 0.5 * (gx.y + gy.x);
-        let hess = Matrix2::new(gx.x, hxy, hxy, gy.y);
+        Some((grad(&c)?, Matrix2::new(gx.x, hxy, hxy, gy.y)))
+    })
+}
+
+/// Newton's method towards the zero of a gradient whose Hessian is a saddle's (negative
+/// determinant), steps of at most half a pixel; `None` when the Hessian stops being a
+/// saddle's, a step is not finite, the estimate walks farther than `radius` from `start`, or
+/// it has not settled (steps below `tolerance` px) within `iterations`.
+fn newton_to_saddle(
+    start: Vector2<f64>,
+    radius: f64,
+    iterations: usize,
+    tolerance: f64,
+    mut derivatives: impl FnMut(Vector2<f64>) -> Option<(Vector2<f64>, Matrix2<f64>)>,
+) -> Option<Vector2<f64>> {
+    let mut c = start;
+    for _ in 0..iterations {
+        let (g, hess) = derivatives(c)?;
         if hess.determinant() >= 0.0 {
             return None;
         }
@@ -60,7 +75,7 @@ pub fn refine_saddle(maps: &CornerMaps, start: Vector2<f64>, radius: f64) -> Opt
         if (c - start).norm() > radius {
             return None;
         }
-        if n < 1e-3 {
+        if n < tolerance {
             return Some(c);
         }
     }
@@ -80,10 +95,9 @@ pub fn refine_saddle_exact(
     sigma: f64,
     radius: f64,
 ) -> Option<Vector2<f64>> {
-    let mut c = start;
     let reach = (3.0 * sigma).ceil() as i32 + 1;
     let s2 = sigma * sigma;
-    for _ in 0..15 {
+    newton_to_saddle(start, radius, 15, 1e-4, |c| {
         let (cx, cy) = (c.x.round() as i32, c.y.round() as i32);
         let (mut gx, mut gy, mut hxx, mut hyy, mut hxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for y in cy - reach..=cy + reach {
@@ -99,27 +113,8 @@ pub fn refine_saddle_exact(
                 hxy += v * g * dx * dy / (s2 * s2);
             }
         }
-        let hess = Matrix2::new(hxx, hxy, hxy, hyy);
-        if hess.determinant() >= 0.0 {
-            return None;
-        }
-        let mut step = -(hess.try_inverse()? * Vector2::new(gx, gy));
-        let n = step.norm();
-        if !n.is_finite() {
-            return None;
-        }
-        if n > 0.5 {
-            step *= 0.5 / n;
-        }
-        c += step;
-        if (c - start).norm() > radius {
-            return None;
-        }
-        if n < 1e-4 {
-            return Some(c);
-        }
-    }
-    None
+        Some((Vector2::new(gx, gy), Matrix2::new(hxx, hxy, hxy, hyy)))
+    })
 }
 
 #[cfg(test)]

@@ -590,3 +590,71 @@ fn run_rejects_a_malformed_scenario_with_file_line_and_field() {
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
+    let dir = std::env::temp_dir().join(format!("ctwin-run-mcap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("hold.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"hold\"\nseed = 2\n[manipulator]\nload_g = 20.0\n[control]\nmode = \"closed\"\n\
+         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.0\n",
+    )
+    .unwrap();
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
+            .unwrap();
+    let frames = summary["frames"].as_u64().unwrap();
+    assert_eq!(frames, 60);
+    assert!(
+        summary["following_error"]["position_mm"]["mean"]
+            .as_f64()
+            .unwrap()
+            .is_finite()
+    );
+    let bytes = std::fs::read(dir.join("hold/run.mcap")).unwrap();
+    let mut counts: std::collections::BTreeMap<String, (String, u64)> = Default::default();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .map_or(String::new(), |s| s.name.clone());
+        counts
+            .entry(m.channel.topic.clone())
+            .or_insert((schema, 0))
+            .1 += 1;
+    }
+    let count = |t: &str| counts.get(t).map_or(0, |c| c.1);
+    let schema = |t: &str| counts.get(t).map_or(String::new(), |c| c.0.clone());
+    assert_eq!(count("/tf"), frames, "{counts:?}");
+    assert_eq!(count("/tip/target"), frames);
+    assert_eq!(count("/tip/true"), frames);
+    assert_eq!(count("/control/state"), frames);
+    assert!(count("/tip/vision") > frames / 2);
+    assert_eq!(count("/ll/image"), frames.div_ceil(30));
+    assert_eq!(count("/rl/calibration"), frames.div_ceil(30));
+    assert!(
+        count("/control/mode_switch") >= 1,
+        "the start is a switch into closed loop"
+    );
+    assert_eq!(schema("/tf"), "foxglove.FrameTransforms");
+    assert_eq!(schema("/ll/image"), "foxglove.CompressedImage");
+    assert_eq!(schema("/ll/calibration"), "foxglove.CameraCalibration");
+    assert_eq!(schema("/tip/true"), "foxglove.PoseInFrame");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -24,6 +24,7 @@ fn spec(closed_loop: bool, frames: usize) -> LoopSpec {
         marker_id: 3,
         seed: 5,
         render: RenderSettings::default(),
+        record: None,
     }
 }
 

@@ -167,6 +167,17 @@ fn run_one(
         marker_id: 3,
         seed: scenario.seed,
         render: ctwin_render::RenderSettings::default(),
+        record: None,
+    };
+    let dir = out.join(&scenario.name);
+    std::fs::create_dir_all(&dir)?;
+    let mcap = dir.join("run.mcap");
+    if mcap.exists() {
+        std::fs::remove_file(&mcap)?;
+    }
+    let spec = LoopSpec {
+        record: Some((mcap.clone(), 30)),
+        ..spec
     };
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(frames as u64)
@@ -227,6 +238,7 @@ fn run_one(
             "rejected_measurements": rejected,
         },
         "events": record.events,
+        "mcap": mcap.display().to_string(),
         "wall_s_per_frame": record.wall_per_frame,
         "frames_per_wall_second": 1.0 / record.wall_per_frame,
     });
@@ -263,10 +275,11 @@ fn run_one(
         count(Mode::OpenLoop)
     );
     println!(
-        "  {:.1} frames per wall second ({:.0} ms per frame); wrote {}",
+        "  {:.1} frames per wall second ({:.0} ms per frame); wrote {} and {}",
         1.0 / record.wall_per_frame,
         record.wall_per_frame * 1e3,
-        dir.join("summary.json").display()
+        dir.join("summary.json").display(),
+        mcap.display()
     );
     Ok(summary)
 }

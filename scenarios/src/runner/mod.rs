@@ -4,6 +4,7 @@
 //! Everything the controller sees comes through `ctwin-controller`'s interfaces: the measured
 //! configuration (`ManipulatorDriver::measured_js`) and grey images.
 
+pub mod recording;
 pub mod scenario;
 
 use anyhow::Context;
@@ -42,6 +43,8 @@ pub struct LoopSpec {
     pub seed: u64,
     /// Render settings.
     pub render: RenderSettings,
+    /// Write an MCAP file here, with images every this many frames (0: none).
+    pub record: Option<(std::path::PathBuf, usize)>,
 }
 
 /// One frame of the record.
@@ -148,6 +151,10 @@ pub fn run_with(
         TrackerConfig::default(),
     )?;
     let (w, h) = (rig.left.width, rig.left.height);
+    let recorder = match &spec.record {
+        Some((path, every)) => Some(recording::Recorder::create(path, &rig, *every)?),
+        None => None,
+    };
     let mut samples = Vec::with_capacity(spec.targets.len());
     let mut events = Vec::new();
     let started = std::time::Instant::now();
@@ -280,8 +287,21 @@ pub fn run_with(
             configuration: q,
             rate: out.rate.into(),
         });
+        if let Some(r) = &recorder {
+            r.frame(
+                k,
+                samples.last().expect("pushed"),
+                &world_t_tc,
+                &tc_t_ll,
+                Some((&images.left, &images.right, roi.x, roi.y)),
+            )?;
+            out.events.iter().for_each(|e| r.event(e));
+        }
         on_frame(k, samples.last().expect("pushed"));
         arm.advance(spec.dt)?;
+    }
+    if let Some(r) = recorder {
+        r.close()?;
     }
     Ok(LoopRecord {
         wall_per_frame: started.elapsed().as_secs_f64() / spec.targets.len() as f64,

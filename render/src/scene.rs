@@ -73,6 +73,22 @@ pub struct Tissue {
     pub size: f64,
 }
 
+impl Tissue {
+    /// A square of side `size` (m) facing a lens at the world origin (looking along +z), at
+    /// `distance` (m) along its optical axis.
+    pub fn facing_lens(distance: f64, size: f64) -> Self {
+        Self {
+            world_t_plane: Pose::from_rpy(
+                std::f64::consts::PI,
+                0.0,
+                0.0,
+                nalgebra::Vector3::new(0.0, 0.0, distance),
+            ),
+            size,
+        }
+    }
+}
+
 /// Everything in view.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Scene {
@@ -168,15 +184,7 @@ pub fn example_scene(marker_id: u32, with_occluder: bool) -> Scene {
             id: marker_id,
             world_t_wm,
         }],
-        tissue: Some(Tissue {
-            world_t_plane: Pose::from_rpy(
-                std::f64::consts::PI,
-                0.0,
-                0.0,
-                Vector3::new(0.0, 0.0, 0.16),
-            ),
-            size: 0.4,
-        }),
+        tissue: Some(Tissue::facing_lens(0.16, 0.4)),
         ..Scene::default()
     };
     if with_occluder {

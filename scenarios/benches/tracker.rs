@@ -9,8 +9,9 @@ use ctwin_controller::tracker::grey::{GreyImage, Rect};
 use ctwin_controller::tracker::likelihood::CornerMaps;
 use ctwin_controller::tracker::{Tracker, TrackerConfig};
 use ctwin_render::Scene;
-use ctwin_render::scene::MarkerInstance;
-use ctwin_scenarios::tracker_eval::{Bench, Noise, Placement, ll_t_wm, marker_scene, settings};
+use ctwin_scenarios::tracker_eval::{
+    Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, settings,
+};
 
 fn frame(bench: &mut Bench, scene: &Scene, seed: u64) -> (GreyImage, GreyImage) {
     let f = bench
@@ -22,7 +23,7 @@ fn frame(bench: &mut Bench, scene: &Scene, seed: u64) -> (GreyImage, GreyImage) 
 
 fn fifteen(catalog: &Catalog) -> (Scene, Vec<u32>) {
     let ids: Vec<u32> = catalog.default_set().iter().map(|m| m.id).collect();
-    let markers = ids
+    let markers: Vec<(u32, Pose)> = ids
         .iter()
         .enumerate()
         .map(|(k, &id)| {
@@ -34,19 +35,10 @@ fn fifteen(catalog: &Catalog) -> (Scene, Vec<u32>) {
                 lateral: [(col - 2.0) * 0.02, (row - 1.0) * 0.019],
                 azimuth: std::f64::consts::FRAC_PI_2,
             };
-            MarkerInstance {
-                id,
-                world_t_wm: ll_t_wm(&p),
-            }
+            (id, ll_t_wm(&p))
         })
         .collect();
-    (
-        Scene {
-            markers,
-            ..marker_scene(&[])
-        },
-        ids,
-    )
+    (markers_only_scene(&markers), ids)
 }
 
 fn tracker(c: &mut Criterion) {

@@ -68,6 +68,14 @@ pub fn instrument_for(world_t_wm: &Pose) -> Instrument {
 pub fn marker_scene(markers: &[(u32, Pose)]) -> Scene {
     Scene {
         instruments: markers.iter().map(|(_, p)| instrument_for(p)).collect(),
+        ..markers_only_scene(markers)
+    }
+}
+
+/// The markers alone (no instruments) before the tissue: many markers close together, whose
+/// stems would hide each other.
+pub fn markers_only_scene(markers: &[(u32, Pose)]) -> Scene {
+    Scene {
         markers: markers
             .iter()
             .map(|(id, p)| MarkerInstance {
@@ -75,15 +83,7 @@ pub fn marker_scene(markers: &[(u32, Pose)]) -> Scene {
                 world_t_wm: *p,
             })
             .collect(),
-        tissue: Some(Tissue {
-            world_t_plane: Pose::from_rpy(
-                std::f64::consts::PI,
-                0.0,
-                0.0,
-                Vector3::new(0.0, 0.0, 0.16),
-            ),
-            size: 0.5,
-        }),
+        tissue: Some(Tissue::facing_lens(0.16, 0.5)),
         ..Scene::default()
     }
 }

@@ -6,11 +6,10 @@ use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::tracker::grey::GreyImage;
 use ctwin_controller::tracker::{TrackStatus, Tracker, TrackerConfig};
-use ctwin_render::scene::MarkerInstance;
-use ctwin_render::{Roi, Scene};
+use ctwin_render::Roi;
 use ctwin_scenarios::tracker_eval::{
-    Bench, Noise, Placement, ll_t_wm, marker_scene, occluder_over, pose_error, settings,
-    visible_corners,
+    Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, occluder_over, pose_error,
+    settings, visible_corners,
 };
 
 fn placement(depth_mm: f64, tilt_deg: f64, roll_deg: f64) -> Placement {
@@ -126,16 +125,7 @@ fn fifteen_markers_are_told_apart() {
         p.azimuth = std::f64::consts::FRAC_PI_2;
         markers.push((id, ll_t_wm(&p)));
     }
-    let scene = Scene {
-        markers: markers
-            .iter()
-            .map(|(id, p)| MarkerInstance {
-                id: *id,
-                world_t_wm: *p,
-            })
-            .collect(),
-        ..marker_scene(&[])
-    };
+    let scene = markers_only_scene(&markers);
     let mut bench = Bench::new(settings(Noise::Default, false)).unwrap();
     let r = bench.track(&scene, &ids, 3).unwrap();
     let mut tracked = 0;

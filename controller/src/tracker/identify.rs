@@ -172,12 +172,6 @@ pub fn identify(
         }
     }
     readings.sort_by(|a, b| b.0.total_cmp(&a.0));
-    if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-        for (k, p) in poses.iter().enumerate() {
-            eprintln!("  ippe {k}: {p:?} faces {}", faces_camera(p, &row.indices));
-        }
-        eprintln!("  readings {:?}", &readings[..readings.len().min(4)]);
-    }
     let &(score, p, m, roll, seen) = readings.first().ok_or(IdentifyError::NoDistinctiveUnit)?;
     if seen == 0 {
         return Err(IdentifyError::NoDistinctiveUnit);

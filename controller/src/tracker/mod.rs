@@ -192,13 +192,6 @@ pub struct Tracker {
     frames_since_full_search: u32,
 }
 
-/// One lens's detection of a marker with the maps it was found in.
-struct LensReading {
-    identified: Identified,
-    spacing: f64,
-    centre: Vector2<f64>,
-}
-
 impl Tracker {
     /// A tracker for `markers` (ids unique) seen through `rig`.
     pub fn new(
@@ -337,7 +330,7 @@ impl Tracker {
             }
         }
         let n = self.templates.len();
-        let mut readings: Vec<[Option<LensReading>; 2]> = (0..n).map(|_| [None, None]).collect();
+        let mut readings: Vec<[Option<Identified>; 2]> = (0..n).map(|_| [None, None]).collect();
         let search_whole_image = self.searches_whole_image();
         let needs_search = (0..n).any(|k| (0..2).any(|l| self.region_for(k, l, hints).is_none()));
         if search_whole_image && needs_search {
@@ -382,13 +375,7 @@ impl Tracker {
                 state.prior = priors;
                 // Where the fused pose puts the corner row in each lens (a lens whose own
                 // search missed still gets its region).
-                for lens in 0..2 {
-                    state.last[lens] = memory[lens].or(pair[lens].as_ref().map(|r| LensMemory {
-                        centre: r.centre,
-                        spacing: r.spacing,
-                        element_px: r.spacing,
-                    }));
-                }
+                state.last = memory;
             } else {
                 state.misses = state.misses.saturating_add(1);
                 if state.misses >= self.config.misses_before_full_search {
@@ -461,7 +448,7 @@ impl Tracker {
         maps: &CornerMaps,
         wanted: &[usize],
         prior: &LensPrior,
-    ) -> Vec<(usize, LensReading)> {
+    ) -> Vec<(usize, Identified)> {
         let camera = self.camera(lens);
         let scale_hint = prior.element_px;
         let mut wanted: Vec<usize> = wanted.to_vec();
@@ -546,7 +533,6 @@ impl Tracker {
                 .map(|w| (w[1] - w[0]).norm())
                 .sum::<f64>()
                 / (row.pixels.len() - 1) as f64;
-            let centre = row.pixels.iter().sum::<Vector2<f64>>() / row.pixels.len() as f64;
             let (mut lo, mut hi) = (row.pixels[0], row.pixels[0]);
             for p in &row.pixels {
                 lo = lo.inf(p);
@@ -583,14 +569,7 @@ impl Tracker {
             });
             let m = identified.marker;
             wanted.retain(|&w| w != m);
-            found.push((
-                m,
-                LensReading {
-                    identified,
-                    spacing,
-                    centre,
-                },
-            ));
+            found.push((m, identified));
         }
         found
     }
@@ -682,7 +661,7 @@ impl Tracker {
     fn fuse(
         &self,
         k: usize,
-        pair: &[Option<LensReading>; 2],
+        pair: &[Option<Identified>; 2],
         images: [&GreyImage; 2],
     ) -> MarkerEstimate {
         let id = self.templates[k].id;
@@ -700,7 +679,7 @@ impl Tracker {
         let lens_t_ll = [Pose::identity(), rl_t_ll];
         // Start from a confident lens, the left first.
         let confident: Vec<usize> = (0..2)
-            .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.identified.ambiguous))
+            .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
             .collect();
         let Some(&first) = confident.first() else {
             return lost(if pair.iter().any(|r| r.is_some()) {
@@ -710,16 +689,16 @@ impl Tracker {
             });
         };
         let reading = pair[first].as_ref().expect("confident");
-        let start = lens_t_ll[first].inverse() * reading.identified.lens_t_wm;
+        let start = lens_t_ll[first].inverse() * reading.lens_t_wm;
         // A lens whose own reading disagrees with the start (by more than half a corner
         // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
         let own: [Option<&[IndexedPixel]>; 2] = std::array::from_fn(|lens| {
             let r = pair[lens].as_ref()?;
-            let own = lens_t_ll[lens].inverse() * r.identified.lens_t_wm;
+            let own = lens_t_ll[lens].inverse() * r.lens_t_wm;
             let agrees = (own.translation - start.translation).norm() < 3e-3
                 && crate::pose::angle_error(&own.rotation, &start.rotation).norm()
                     < 0.5 * ctwin_assets::geometry::BETA;
-            agrees.then_some(r.identified.corners.as_slice())
+            agrees.then_some(r.corners.as_slice())
         });
         let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
             self.gather(images[lens], lens, &(lens_t_ll[lens] * start), own[lens])
@@ -739,8 +718,6 @@ impl Tracker {
                 });
             }
         }
-        let corner_counts: [usize; 2] =
-            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
         // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
         // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
         let robust = {
@@ -766,30 +743,9 @@ impl Tracker {
             observations[l] = kept;
         }
         let lenses = self.lens_views(&lens_t_ll, &observations);
-        let fit = refine_pose(&lenses, &robust_fit.ll_t_wm).ok();
-        if fit.is_none() {
-            if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-                eprintln!(
-                    "  pose refinement failed with points {:?}",
-                    [observations[0].len(), observations[1].len()]
-                );
-            }
+        let Ok(f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
             return lost(TrackStatus::Lost);
-        }
-        let f = fit.expect("fitted");
-        if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-            for l in 0..2 {
-                let lens_t_wm = lens_t_ll[l] * f.ll_t_wm;
-                for o in &observations[l] {
-                    let p = self.camera(l).project(&lens_t_wm.transform_point(&o.wm_p));
-                    eprintln!(
-                        "  lens {l} {:?} residual {:?}",
-                        o.wm_p,
-                        p.map(|p| p - o.pixel)
-                    );
-                }
-            }
-        }
+        };
         let points = [observations[0].len(), observations[1].len()];
         let supported = points.iter().sum::<usize>() >= self.config.min_corners
             && f.rms_px
@@ -798,21 +754,11 @@ impl Tracker {
             && f.std[0] <= self.config.max_position_std
             && f.std[1] <= self.config.max_orientation_std;
         if !supported {
-            if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-                eprintln!(
-                    "  unsupported fit: points {points:?}, rms {:?}, std {:?}",
-                    f.rms_px, f.std
-                );
-            }
             return lost(TrackStatus::Lost);
         }
-        let corners = std::array::from_fn(|l| {
-            observations[l]
-                .iter()
-                .filter(|o| o.wm_p.z == 0.0)
-                .count()
-                .min(corner_counts[l])
-        });
+        // Corners lie on z = 0 of {wm}; pattern centres above it.
+        let corners =
+            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
         MarkerEstimate {
             id,
             status: TrackStatus::Tracked,

@@ -126,12 +126,6 @@ pub fn match_first_corner(
         }
     }
     let (score, unit, parity, right, up) = best?;
-    if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-        eprintln!(
-            "  first-corner try at ({}, {}) cl {:.3}: best {score:.2} right ({:.1},{:.1}) up ({:.1},{:.1})",
-            candidate.x, candidate.y, candidate.cl, right.x, right.y, up.x, up.y
-        );
-    }
     if score < FIRST_MATCH {
         return None;
     }
@@ -199,12 +193,6 @@ pub fn ray_search(
                     continue;
                 };
                 let score = ncc(&samples, templates[parity]);
-                if std::env::var("CTWIN_TRACKER_DEBUG").is_ok() {
-                    eprintln!(
-                        "  step {n} dir {direction}: pred ({:.1},{:.1}) half {h} cand ({:.1},{:.1}) right ({:.1},{:.1}) up ({:.1},{:.1}) score {score:.2}",
-                        predicted.x, predicted.y, pixel.x, pixel.y, right.x, right.y, up.x, up.y
-                    );
-                }
                 if score >= NEXT_MATCH {
                     accepted = Some(MatchedCorner {
                         pixel,

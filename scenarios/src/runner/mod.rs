@@ -239,39 +239,6 @@ pub fn run_with(
         let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
         let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
         let estimate = tracker.track(&left, &right, &[])?.remove(0);
-        if estimate.ll_t_wm.is_none() && std::env::var("CTWIN_RUN_DEBUG").is_ok() {
-            // Would a fresh whole-image search have found it?
-            let full = renderer.render(
-                &scene,
-                &world_t_ll,
-                None,
-                spec.seed.wrapping_add(k as u64),
-                false,
-            )?;
-            let mut fresh = Tracker::new(
-                rig.clone(),
-                &[catalog.marker(spec.marker_id)?],
-                TrackerConfig::default(),
-            )?;
-            let e = fresh
-                .track(
-                    &GreyImage::from_rgb(&full.left),
-                    &GreyImage::from_rgb(&full.right),
-                    &[],
-                )?
-                .remove(0);
-            let ll_wm = world_t_ll.inverse() * world_t_wm;
-            let axis = ll_wm.rotation * Vector3::z();
-            eprintln!(
-                "frame {k}: lost in {roi:?}; fresh search: {:?}; depth {:.1} mm, axis-to-optical {:.0}°",
-                e.status,
-                ll_wm.translation.z * 1e3,
-                axis.z.abs().acos().to_degrees()
-            );
-            if k == 8 {
-                full.left.save("/tmp/lost-left.png")?;
-            }
-        }
         // Control through the driver interface.
         let q = arm.measured_js()?.position;
         let out = controller.step(time, &q, estimate.ll_t_wm.as_ref(), target)?;

@@ -599,7 +599,8 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
     std::fs::write(
         &scenario,
         "name = \"hold\"\nseed = 2\n[manipulator]\nload_g = 20.0\n[control]\nmode = \"closed\"\n\
-         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.0\n",
+         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.0\n\
+         [output]\nimages_every = 20\n",
     )
     .unwrap();
     let out = ctwin(&[
@@ -646,8 +647,9 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
     assert_eq!(count("/tip/true"), frames);
     assert_eq!(count("/control/state"), frames);
     assert!(count("/tip/vision") > frames / 2);
-    assert_eq!(count("/ll/image"), frames.div_ceil(30));
-    assert_eq!(count("/rl/calibration"), frames.div_ceil(30));
+    assert_eq!(count("/scene"), frames);
+    assert_eq!(count("/ll/image"), frames.div_ceil(20));
+    assert_eq!(count("/rl/calibration"), frames.div_ceil(20));
     assert!(
         count("/control/mode_switch") >= 1,
         "the start is a switch into closed loop"
@@ -656,5 +658,96 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
     assert_eq!(schema("/ll/image"), "foxglove.CompressedImage");
     assert_eq!(schema("/ll/calibration"), "foxglove.CameraCalibration");
     assert_eq!(schema("/tip/true"), "foxglove.PoseInFrame");
+    assert_eq!(schema("/scene"), "foxglove.SceneUpdate");
+    // Every frame of DESIGN.md §2 is in the transform tree (protobuf keeps strings verbatim).
+    let first_tf = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .find(|m| m.channel.topic == "/tf")
+        .unwrap();
+    for frame in [
+        "world", "tc", "tc_true", "1b", "1e", "2b", "2e", "tip", "wm", "ll", "rl",
+    ] {
+        let name = frame.as_bytes();
+        assert!(
+            first_tf.data.windows(name.len()).any(|w| w == name),
+            "frame {frame} missing from /tf"
+        );
+    }
+    // The plots are written and named in the summary.
+    for plot in ["path.png", "errors.png"] {
+        let img = image::open(dir.join("hold").join(plot)).unwrap();
+        assert!(img.width() > 100 && img.height() > 100);
+    }
+    assert_eq!(summary["plots"].as_array().unwrap().len(), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_run_killed_midway_leaves_an_mcap_the_reader_opens_up_to_its_last_chunk() {
+    use std::time::{Duration, Instant};
+    let dir = std::env::temp_dir().join(format!("ctwin-run-killed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("long.toml");
+    // A 60 s hold: far longer than the test waits.
+    std::fs::write(
+        &scenario,
+        "name = \"long\"\n[manipulator]\nload_g = 20.0\n[control]\nmode = \"closed\"\n\
+         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 60.0\n\
+         [output]\nimages_every = 0\n",
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ctwin"))
+        .args(["run", "--scenario", scenario.to_str().unwrap(), "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let file = dir.join("long/run.mcap");
+    // Wait until the recorder has flushed at least two seconds of run (it finishes a chunk
+    // every second); the deadline only guards against a hang.
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let mut flushed = 0;
+    let mut last_len = 0;
+    while flushed < 2 {
+        assert!(Instant::now() < deadline, "no chunk was written");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended early");
+        std::thread::sleep(Duration::from_millis(100));
+        let len = std::fs::metadata(&file).map_or(0, |m| m.len());
+        if len > last_len && len > 1000 {
+            flushed += 1;
+            last_len = len;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    // The file has no end: the strict reader reports it…
+    assert!(
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .any(|m| m.is_err()),
+        "the killed file should lack its summary and end magic"
+    );
+    // …and a lenient one reads every message of the chunks written before the kill.
+    let options = mcap::read::Options::IgnoreEndMagic.into();
+    let mut frames = 0;
+    let mut topics = std::collections::BTreeSet::new();
+    for m in mcap::MessageStream::new_with_options(&bytes, options).unwrap() {
+        let Ok(m) = m else { break };
+        if m.channel.topic == "/tf" {
+            frames += 1;
+        }
+        topics.insert(m.channel.topic.clone());
+    }
+    eprintln!(
+        "killed run: {} bytes, {frames} frames readable",
+        bytes.len()
+    );
+    assert!(frames >= 60, "at least the first flushed second: {frames}");
+    for t in ["/tf", "/scene", "/tip/true", "/control/state"] {
+        assert!(topics.contains(t), "{t} missing: {topics:?}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -16,15 +16,11 @@ fn target() -> Pose {
 fn spec(closed_loop: bool, frames: usize) -> LoopSpec {
     LoopSpec {
         load_kg: 0.12,
-        mismatch: true,
         closed_loop,
-        dt: 1.0 / 60.0,
         targets: vec![target(); frames],
-        occlusion: None,
-        marker_id: 3,
         seed: 5,
         render: RenderSettings::default(),
-        record: None,
+        ..LoopSpec::default()
     }
 }
 

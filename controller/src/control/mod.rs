@@ -39,12 +39,21 @@ pub struct ControllerConfig {
     pub dead_zone_position: f64,
     /// Orientation dead-zone (rad): paper 0.5°.
     pub dead_zone_angle: f64,
-    /// Time without vision after which the predicted mode gives way to open loop (s).
+    /// Time without vision after which the predicted mode gives way to open loop (s). The
+    /// default, 2 s, rides out a hand or an instrument passing over the marker: the
+    /// prediction (eq. 10) keeps the last measured correction and drifts only by the model's
+    /// error on the motion since, while open loop drops the correction at once (centimetres
+    /// under a heavy load).
     pub vision_timeout: f64,
     /// A vision pose farther than this from the prediction is rejected (m).
     pub max_vision_jump_position: f64,
     /// … or turned more than this from it (rad).
     pub max_vision_jump_angle: f64,
+    /// Target-velocity feed-forward, 0 to 1: the fraction of the target's own twist (its
+    /// change since the last cycle, per Δt) added to the PD twist. 0 is the paper's eq. (9),
+    /// whose P term lags a moving target by v/P (7.5° behind a 45°/s turn at P = 6/s); 1
+    /// removes that lag. Default 0.
+    pub feed_forward: f64,
     /// Motion limits (Cartesian speed, configuration rate and its change).
     pub limits: MotionLimits,
     /// Eq. (6) and the open-loop IK.
@@ -53,7 +62,7 @@ pub struct ControllerConfig {
 
 impl Default for ControllerConfig {
     /// 60 Hz, P = 6/s on position and orientation (P·Δt = 0.1), D = 0.5, the paper's dead-zones, open loop
-    /// after 0.5 s without vision, vision rejected beyond 5 mm or 10° from the prediction.
+    /// after 2 s without vision, vision rejected beyond 5 mm or 10° from the prediction.
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
@@ -63,7 +72,8 @@ impl Default for ControllerConfig {
             d_w: 0.5,
             dead_zone_position: 0.35e-3,
             dead_zone_angle: 0.5f64.to_radians(),
-            vision_timeout: 0.5,
+            vision_timeout: 2.0,
+            feed_forward: 0.0,
             max_vision_jump_position: 5e-3,
             max_vision_jump_angle: 10f64.to_radians(),
             limits: MotionLimits::default(),
@@ -125,6 +135,7 @@ pub struct PoseController {
     last_current: Option<Pose>,
     last_error: Option<Vector6<f64>>,
     last_rate: Vector6<f64>,
+    last_target: Option<Pose>,
     /// Time vision was last accepted (s).
     last_vision_time: Option<f64>,
 }
@@ -184,6 +195,11 @@ impl PoseController {
                 "must be finite and non-negative",
             )?;
         }
+        check(
+            (0.0..=1.0).contains(&c.feed_forward),
+            "feed_forward",
+            "must be between 0 and 1",
+        )?;
         c.limits.validate()?;
         if !tc_t_ll.is_finite() || !wm_t_tip.is_finite() {
             return Err(ControlError::NonFinite("registration pose"));
@@ -199,6 +215,7 @@ impl PoseController {
             last_current: None,
             last_error: None,
             last_rate: Vector6::zeros(),
+            last_target: None,
             last_vision_time: None,
         })
     }
@@ -334,10 +351,15 @@ impl PoseController {
                 let previous = self.last_error.unwrap_or(e);
                 let c = &self.config;
                 let de = e - previous;
-                let mut twist = Vector6::zeros();
+                let mut twist = match &self.last_target {
+                    Some(last) if c.feed_forward > 0.0 => {
+                        pose_error(target, last) * (c.feed_forward / c.dt)
+                    }
+                    _ => Vector6::zeros(),
+                };
                 for k in 0..3 {
-                    twist[k] = c.p_v * e[k] + c.d_v * de[k] / c.dt;
-                    twist[k + 3] = c.p_w * e[k + 3] + c.d_w * de[k + 3] / c.dt;
+                    twist[k] += c.p_v * e[k] + c.d_v * de[k] / c.dt;
+                    twist[k + 3] += c.p_w * e[k + 3] + c.d_w * de[k + 3] / c.dt;
                 }
                 self.last_error = Some(e);
                 let twist = self.config.limits.limit_twist(&twist);
@@ -365,6 +387,7 @@ impl PoseController {
         );
         self.last_rate = rate;
         self.last_current = Some(current);
+        self.last_target = Some(*target);
         Ok(ControlOutput {
             rate,
             mode,

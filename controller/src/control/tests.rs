@@ -106,7 +106,10 @@ fn closed_loop_removes_the_model_mismatch_that_open_loop_keeps() {
 #[test]
 fn losing_vision_predicts_then_opens_the_loop_and_returns_without_a_jerk() {
     let t = target();
-    let config = ControllerConfig::default();
+    let config = ControllerConfig {
+        vision_timeout: 0.5,
+        ..ControllerConfig::default()
+    };
     let mut l = Loop::new(config);
     let mut events = Vec::new();
     for _ in 0..240 {
@@ -276,4 +279,66 @@ fn bad_settings_and_inputs_are_errors() {
     assert!(c.step(f64::NAN, &q, None, &target()).is_err());
     let nan_target = Pose::from_translation(Vector3::new(f64::NAN, 0.0, 0.0));
     assert!(c.step(0.0, &q, None, &nan_target).is_err());
+}
+
+#[test]
+fn target_feed_forward_removes_the_lag_behind_a_moving_target() {
+    // The target turns at 20°/s about x_tc and moves at 5 mm/s for 3 s.
+    let start = target();
+    let moving = |k: usize| {
+        let t = k as f64 / 60.0;
+        Pose::new(
+            nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians() * t)
+                * start.rotation,
+            start.translation + Vector3::new(0.005 * t, 0.0, 0.0),
+        )
+    };
+    let lag = |feed_forward: f64| {
+        let mut l = Loop::new(ControllerConfig {
+            feed_forward,
+            ..ControllerConfig::default()
+        });
+        for _ in 0..300 {
+            l.step(&start, true);
+        }
+        let (mut p, mut r) = (0.0f64, 0.0f64);
+        for k in 0..180 {
+            let t = moving(k);
+            l.step(&t, true);
+            if k >= 120 {
+                p = p.max(position_error(&l, &t));
+                r = r.max(crate::pose::angle_error(&l.true_tip().rotation, &t.rotation).norm());
+            }
+        }
+        (p, r)
+    };
+    let (p0, r0) = lag(0.0);
+    let (p1, r1) = lag(1.0);
+    eprintln!(
+        "lag in the last second: eq. (9) {:.3} mm / {:.2}°, with feed-forward {:.3} mm / {:.2}°",
+        p0 * 1e3,
+        r0.to_degrees(),
+        p1 * 1e3,
+        r1.to_degrees()
+    );
+    // Eq. (9) lags by v/P: 20°/s / 6/s ≈ 3.3°, 5 mm/s / 6/s ≈ 0.8 mm (less the dead-zones).
+    assert!(r0 > 2f64.to_radians(), "{}", r0.to_degrees());
+    assert!(
+        r1 < r0 / 3.0 && r1 < 1f64.to_radians(),
+        "{}",
+        r1.to_degrees()
+    );
+    assert!(p1 < p0, "{p1} vs {p0}");
+    assert!(
+        PoseController::new(
+            ControllerConfig {
+                feed_forward: 1.5,
+                ..ControllerConfig::default()
+            },
+            ManipulatorGeometry::default(),
+            registration().0,
+            registration().1,
+        )
+        .is_err()
+    );
 }

@@ -153,22 +153,6 @@ fn run_one(
 ) -> anyhow::Result<serde_json::Value> {
     let targets = scenario.targets(fast);
     let frames = targets.len();
-    let occlusion = scenario.occlusion.map(|(a, b)| {
-        let f = |t: f64| (t / scenario.dt).round() as usize;
-        f(a)..f(b)
-    });
-    let spec = LoopSpec {
-        load_kg: scenario.load_kg,
-        mismatch: scenario.mismatch,
-        closed_loop: scenario.closed_loop,
-        dt: scenario.dt,
-        targets,
-        occlusion,
-        marker_id: 3,
-        seed: scenario.seed,
-        render: ctwin_render::RenderSettings::default(),
-        record: None,
-    };
     let dir = out.join(&scenario.name);
     std::fs::create_dir_all(&dir)?;
     let mcap = dir.join("run.mcap");
@@ -176,8 +160,23 @@ fn run_one(
         std::fs::remove_file(&mcap)?;
     }
     let spec = LoopSpec {
-        record: Some((mcap.clone(), 30)),
-        ..spec
+        load_kg: scenario.load_kg,
+        arm: scenario.arm.clone(),
+        closed_loop: scenario.closed_loop,
+        control: scenario.control,
+        dt: scenario.dt,
+        targets,
+        occlusion: scenario.occlusion_frames(),
+        marker_id: scenario.marker_id,
+        rig: scenario.rig.clone(),
+        tracker_rig: scenario.tracker_rig.clone(),
+        tc_t_ll: scenario.tc_t_ll,
+        seed: scenario.seed,
+        render: ctwin_render::RenderSettings::default(),
+        record: scenario
+            .output
+            .mcap
+            .then(|| (mcap.clone(), scenario.output.images_every)),
     };
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(frames as u64)
@@ -212,6 +211,17 @@ fn run_one(
     } else {
         "full run"
     };
+    let plots = if scenario.output.plots {
+        crate::runner::plots::write_plots(
+            &dir,
+            &record.samples,
+            &format!("{} ({label})", scenario.name),
+        )?
+    } else {
+        Vec::new()
+    };
+    let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
+    let st = &record.stages;
     let summary = json!({
         "scenario": scenario.name,
         "run": label,
@@ -219,6 +229,12 @@ fn run_one(
         "frame_rate_hz": 1.0 / scenario.dt,
         "load_g": scenario.load_kg * 1e3,
         "closed_loop": scenario.closed_loop,
+        "mismatch": scenario.mismatch,
+        "controller": {
+            "vision_timeout_s": scenario.control.vision_timeout,
+            "feed_forward": scenario.control.feed_forward,
+        },
+        "marker_id": scenario.marker_id,
         "occlusion": scenario.occlusion.map(|(a, b)| json!({ "start_s": a, "end_s": b })),
         "settling_frames_excluded": settle,
         "following_error": {
@@ -238,12 +254,21 @@ fn run_one(
             "rejected_measurements": rejected,
         },
         "events": record.events,
-        "mcap": mcap.display().to_string(),
+        "mcap": mcap_written,
+        "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "wall_s_per_frame": record.wall_per_frame,
         "frames_per_wall_second": 1.0 / record.wall_per_frame,
+        "wall_ms_per_frame_by_stage": {
+            "scene": st.scene * 1e3,
+            "render": st.render * 1e3,
+            "track": st.track * 1e3,
+            "control": st.control * 1e3,
+            "record": st.record * 1e3,
+            "sim": st.sim * 1e3,
+        },
+        "mean_pixels_rendered_per_frame": record.samples.iter().map(|s| s.pixels as f64).sum::<f64>()
+            / record.samples.len().max(1) as f64,
     });
-    let dir = out.join(&scenario.name);
-    std::fs::create_dir_all(&dir)?;
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
@@ -275,11 +300,19 @@ fn run_one(
         count(Mode::OpenLoop)
     );
     println!(
-        "  {:.1} frames per wall second ({:.0} ms per frame); wrote {} and {}",
+        "  {:.1} frames per wall second ({:.0} ms per frame: render {:.0}, track {:.1}, sim {:.1}, record {:.1}, scene {:.1}, control {:.2})",
         1.0 / record.wall_per_frame,
         record.wall_per_frame * 1e3,
-        dir.join("summary.json").display(),
-        mcap.display()
+        st.render * 1e3,
+        st.track * 1e3,
+        st.sim * 1e3,
+        st.record * 1e3,
+        st.scene * 1e3,
+        st.control * 1e3,
     );
+    let mut written = vec![dir.join("summary.json").display().to_string()];
+    written.extend(mcap_written);
+    written.extend(plots.iter().map(|p| p.display().to_string()));
+    println!("  wrote {}", written.join(", "));
     Ok(summary)
 }

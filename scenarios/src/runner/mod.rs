@@ -4,6 +4,7 @@
 //! Everything the controller sees comes through `ctwin-controller`'s interfaces: the measured
 //! configuration (`ManipulatorDriver::measured_js`) and grey images.
 
+pub mod plots;
 pub mod recording;
 pub mod scenario;
 
@@ -13,32 +14,44 @@ use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::{ControllerConfig, Mode, ModeEvent, PoseController};
 use ctwin_controller::driver::ManipulatorDriver;
-use ctwin_controller::kinematics::{ConfigurationRate, IkOptions, solve_ik};
+use ctwin_controller::kinematics::{ConfigurationRate, IkOptions, ManipulatorGeometry, solve_ik};
 use ctwin_controller::tracker::grey::GreyImage;
 use ctwin_controller::tracker::{Tracker, TrackerConfig};
 use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance, Occluder, Tissue};
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
-use ctwin_sim::manipulator::{ArmLoad, ArmParameters, Mismatch, SimulatedArm};
+use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm};
 use nalgebra::{Rotation3, Vector3};
 use serde::Serialize;
 
-/// What one run does.
+/// What one run does. [`LoopSpec::default`] is the documented default twin (default arm with
+/// its mismatch, default rig and registration, marker 3, 60 Hz, no load, closed loop); set
+/// `targets` at least.
 #[derive(Clone, Debug)]
 pub struct LoopSpec {
     /// Tip load (kg).
     pub load_kg: f64,
-    /// Plant mismatch on (the simulator's documented defaults) or off.
-    pub mismatch: bool,
+    /// The simulated arm (mounting, geometry, mismatch); its geometry is also the
+    /// controller's model.
+    pub arm: ArmParameters,
     /// Closed loop (vision feedback) or open loop throughout.
     pub closed_loop: bool,
+    /// The controller's settings (its `dt` is replaced by this spec's).
+    pub control: ControllerConfig,
     /// Control period (s).
     pub dt: f64,
     /// Target `tc_T_tip` per frame (the believed trocar frame).
     pub targets: Vec<Pose>,
-    /// Frames during which a hex key hides the marker (half-open range).
+    /// Frames during which a hex key hides the marker (half-open range); the key slides in
+    /// during the [`OCCLUDER_TRANSIT_S`] before and out during the same time after.
     pub occlusion: Option<std::ops::Range<usize>>,
     /// Marker on the wrist.
     pub marker_id: u32,
+    /// The rig that renders.
+    pub rig: StereoRig,
+    /// The calibration the tracker uses.
+    pub tracker_rig: StereoRig,
+    /// `tc_T_ll`, the endoscope's registration (true and believed).
+    pub tc_t_ll: Pose,
     /// Sensor-noise seed.
     pub seed: u64,
     /// Render settings.
@@ -46,6 +59,30 @@ pub struct LoopSpec {
     /// Write an MCAP file here, with images every this many frames (0: none).
     pub record: Option<(std::path::PathBuf, usize)>,
 }
+
+impl Default for LoopSpec {
+    fn default() -> Self {
+        Self {
+            load_kg: 0.0,
+            arm: ArmParameters::default(),
+            closed_loop: true,
+            control: ControllerConfig::default(),
+            dt: 1.0 / 60.0,
+            targets: Vec::new(),
+            occlusion: None,
+            marker_id: 3,
+            rig: StereoRig::default_endoscope(),
+            tracker_rig: StereoRig::default_endoscope(),
+            tc_t_ll: scenario::default_tc_t_ll(),
+            seed: 0,
+            render: RenderSettings::default(),
+            record: None,
+        }
+    }
+}
+
+/// Seconds the occluding key takes to slide over the marker (and away again).
+pub const OCCLUDER_TRANSIT_S: f64 = 0.25;
 
 /// One frame of the record.
 #[derive(Clone, Debug, Serialize)]
@@ -68,6 +105,45 @@ pub struct Sample {
     pub rate: [f64; 6],
 }
 
+/// Wall time of one frame's stages (s).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageTimes {
+    /// Reading the arm's state and building the scene.
+    pub scene: f64,
+    /// Rendering the regions the tracker reads (and reading them back).
+    pub render: f64,
+    /// Tracking.
+    pub track: f64,
+    /// The controller's cycle and the command.
+    pub control: f64,
+    /// Recording (MCAP).
+    pub record: f64,
+    /// Advancing the simulated arm by one period.
+    pub sim: f64,
+}
+
+impl StageTimes {
+    fn add(&mut self, o: &StageTimes) {
+        self.scene += o.scene;
+        self.render += o.render;
+        self.track += o.track;
+        self.control += o.control;
+        self.record += o.record;
+        self.sim += o.sim;
+    }
+
+    fn scaled(&self, s: f64) -> StageTimes {
+        StageTimes {
+            scene: self.scene * s,
+            render: self.render * s,
+            track: self.track * s,
+            control: self.control * s,
+            record: self.record * s,
+            sim: self.sim * s,
+        }
+    }
+}
+
 /// A finished run.
 #[derive(Clone, Debug, Serialize)]
 pub struct LoopRecord {
@@ -77,25 +153,108 @@ pub struct LoopRecord {
     pub events: Vec<ModeEvent>,
     /// Wall time per frame (s), mean.
     pub wall_per_frame: f64,
-}
-
-/// The endoscope in the believed trocar frame: 60 mm to the −x side of the cube's centre
-/// (25, 0, 100) mm, looking along +x_tc with image-down along +y_tc (gravity in the default
-/// mounting). Every tip orientation of the cube path is a rotation about x_tc, so the marker
-/// axis stays across the line of sight (60–90° from the optical axis) on the whole path; a
-/// camera above would see the far face's rot_x(45°) nearly end-on, where the tracker fails.
-pub fn default_tc_t_ll() -> Pose {
-    let z = Vector3::x();
-    let y = Vector3::y();
-    let x = y.cross(&z);
-    let r = Rotation3::from_basis_unchecked(&[x, y, z]);
-    let look_at = Vector3::new(0.025, 0.0, 0.10);
-    Pose::new(r, look_at - z * 0.06)
+    /// Wall time per frame and stage (s), mean.
+    pub stages: StageTimes,
 }
 
 /// `wm_T_tip` of the instrument drawn by the renderer (the marker 4.5 mm past `2e`).
 pub fn wm_t_tip(params: &ArmParameters) -> Pose {
     Pose::translation_z(params.geometry.tip_offset - MARKER_OFFSET)
+}
+
+/// What one frame shows, in the world: the scene to render and the frames to record.
+pub struct FrameScene {
+    /// The scene.
+    pub scene: Scene,
+    /// True `world_T_wm`.
+    pub world_t_wm: Pose,
+}
+
+/// The scene of the arm in `state` (true mounting `true_world_t_tc`) seen from `world_t_ll`,
+/// with the hex key `occluder_offset` (m) to the side of the line of sight to the marker when
+/// there is one.
+fn frame_scene(
+    geometry: &ManipulatorGeometry,
+    state: &ArmState,
+    true_world_t_tc: &Pose,
+    world_t_ll: &Pose,
+    marker_id: u32,
+    occluder_offset: Option<f64>,
+) -> FrameScene {
+    // The simulated centre line runs to the tip; the instrument's tube (and its spacer disks)
+    // ends at the wrist, which carries the marker.
+    let end = state
+        .centerline
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            let d = |p: &Pose| (p.translation - state.frames.tc_t_2e.translation).norm();
+            d(a.1).total_cmp(&d(b.1))
+        })
+        .map_or(0, |(i, _)| i);
+    let mut centerline: Vec<Pose> = state.centerline[..end]
+        .iter()
+        .map(|p| *true_world_t_tc * *p)
+        .collect();
+    centerline.push(*true_world_t_tc * state.frames.tc_t_2e);
+    let (instrument, world_t_wm) = Instrument::with_marker(
+        geometry,
+        centerline,
+        *true_world_t_tc * state.frames.tc_t_2e,
+        *true_world_t_tc * state.frames.tc_t_tip,
+    );
+    let mut scene = Scene {
+        instruments: vec![instrument],
+        markers: vec![MarkerInstance {
+            id: marker_id,
+            world_t_wm,
+        }],
+        tissue: Some(Tissue {
+            world_t_plane: *world_t_ll
+                * Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.14)),
+            size: 0.4,
+        }),
+        ..Scene::default()
+    };
+    if let Some(offset) = occluder_offset {
+        // A hex key 12 mm in front of the marker, across the image's vertical, `offset` to
+        // the side of the line of sight.
+        let ll_p = world_t_ll
+            .inverse()
+            .transform_point(&world_t_wm.translation.into());
+        let at = world_t_ll.transform_point(&nalgebra::Point3::new(
+            ll_p.x + offset,
+            ll_p.y,
+            ll_p.z - 0.012,
+        ));
+        scene.occluders.push(Occluder::HexKey {
+            world_t_key: Pose::new(
+                world_t_ll.rotation
+                    * Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                at.coords,
+            ),
+            across_flats: 8e-3,
+            length: 0.08,
+        });
+    }
+    FrameScene { scene, world_t_wm }
+}
+
+/// Lateral offset (m) of the occluding key in frame `k`: 0 over the window, sliding from (and
+/// back to) 20 mm to the side during `transit` frames before and after; `None` when it is out
+/// of view.
+fn occluder_offset(window: &std::ops::Range<usize>, transit: usize, k: usize) -> Option<f64> {
+    const SPAN: f64 = 0.02;
+    let t = transit.max(1) as f64;
+    if window.contains(&k) {
+        Some(0.0)
+    } else if k < window.start && window.start - k <= transit {
+        Some(-SPAN * (window.start - k) as f64 / t)
+    } else if k >= window.end && k - window.end < transit {
+        Some(SPAN * (k - window.end + 1) as f64 / t)
+    } else {
+        None
+    }
 }
 
 /// Run a loop.
@@ -112,10 +271,7 @@ pub fn run_with(
         .targets
         .first()
         .context("a run needs at least one target")?;
-    let mut params = ArmParameters::default();
-    if !spec.mismatch {
-        params.mismatch = Mismatch::none();
-    }
+    let params = spec.arm.clone();
     let geometry = params.geometry;
     let start = solve_ik(
         &geometry,
@@ -130,93 +286,59 @@ pub fn run_with(
         start,
         ArmLoad::grams(spec.load_kg * 1e3),
     )?;
-    let tc_t_ll = default_tc_t_ll();
+    let tc_t_ll = spec.tc_t_ll;
     let world_t_tc = params.world_t_tc;
     let true_world_t_tc = params.true_world_t_tc();
     let world_t_ll = world_t_tc * tc_t_ll;
     let config = ControllerConfig {
         dt: spec.dt,
-        ..ControllerConfig::default()
+        ..spec.control
     };
     let mut controller = PoseController::new(config, geometry, tc_t_ll, wm_t_tip(&params))?;
     if !spec.closed_loop {
         controller.set_operation_transition(true);
     }
-    let rig = StereoRig::default_endoscope();
+    let rig = spec.rig.clone();
     let mut renderer = StereoRenderer::new(rig.clone(), spec.render)?;
     let catalog = Catalog::committed()?;
     let mut tracker = Tracker::new(
-        rig.clone(),
+        spec.tracker_rig.clone(),
         &[catalog.marker(spec.marker_id)?],
         TrackerConfig::default(),
     )?;
     let (w, h) = (rig.left.width, rig.left.height);
-    let recorder = match &spec.record {
-        Some((path, every)) => Some(recording::Recorder::create(path, &rig, *every)?),
+    let mut recorder = match &spec.record {
+        Some((path, every)) => Some(recording::Recorder::create(
+            path,
+            &rig,
+            *every,
+            recording::flush_every(spec.dt),
+        )?),
         None => None,
     };
+    let transit = (OCCLUDER_TRANSIT_S / spec.dt).round() as usize;
     let mut samples = Vec::with_capacity(spec.targets.len());
     let mut events = Vec::new();
+    let mut stages = StageTimes::default();
     let started = std::time::Instant::now();
     for (k, target) in spec.targets.iter().enumerate() {
         let time = k as f64 * spec.dt;
+        let mut clock = Stopwatch::start();
+        let mut frame_times = StageTimes::default();
         let state = arm.sim().state().context("the arm has a state")?.clone();
-        // The scene: the true shape in the world.
-        // The simulated centre line runs to the tip; the instrument's tube (and its spacer
-        // disks) ends at the wrist, which carries the marker.
-        let end = state
-            .centerline
-            .iter()
-            .enumerate()
-            .min_by(|a, b| {
-                let d = |p: &Pose| (p.translation - state.frames.tc_t_2e.translation).norm();
-                d(a.1).total_cmp(&d(b.1))
-            })
-            .map_or(0, |(i, _)| i);
-        let mut centerline: Vec<Pose> = state.centerline[..end]
-            .iter()
-            .map(|p| true_world_t_tc * *p)
-            .collect();
-        centerline.push(true_world_t_tc * state.frames.tc_t_2e);
-        let (instrument, world_t_wm): (Instrument, Pose) = Instrument::with_marker(
+        let offset = spec
+            .occlusion
+            .as_ref()
+            .and_then(|window| occluder_offset(window, transit, k));
+        let FrameScene { scene, world_t_wm } = frame_scene(
             &geometry,
-            centerline,
-            true_world_t_tc * state.frames.tc_t_2e,
-            true_world_t_tc * state.frames.tc_t_tip,
+            &state,
+            &true_world_t_tc,
+            &world_t_ll,
+            spec.marker_id,
+            offset,
         );
-        let mut scene = Scene {
-            instruments: vec![instrument],
-            markers: vec![MarkerInstance {
-                id: spec.marker_id,
-                world_t_wm,
-            }],
-            tissue: Some(Tissue {
-                world_t_plane: world_t_ll
-                    * Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.14)),
-                size: 0.4,
-            }),
-            ..Scene::default()
-        };
-        if spec.occlusion.as_ref().is_some_and(|r| r.contains(&k)) {
-            // A hex key between the lens and the marker.
-            let ll_p = world_t_ll
-                .inverse()
-                .transform_point(&world_t_wm.translation.into());
-            let at =
-                world_t_ll.transform_point(&nalgebra::Point3::new(ll_p.x, ll_p.y, ll_p.z - 0.012));
-            scene.occluders.push(Occluder::HexKey {
-                world_t_key: Pose::new(
-                    world_t_ll.rotation
-                        * Rotation3::from_axis_angle(
-                            &Vector3::x_axis(),
-                            std::f64::consts::FRAC_PI_2,
-                        ),
-                    at.coords,
-                ),
-                across_flats: 8e-3,
-                length: 0.08,
-            });
-        }
+        frame_times.scene = clock.lap();
         // Render what the tracker will read.
         let [l, r] = tracker.regions_needed(&[]);
         let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
@@ -238,12 +360,15 @@ pub fn run_with(
         )?;
         let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
         let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
+        frame_times.render = clock.lap();
         let estimate = tracker.track(&left, &right, &[])?.remove(0);
+        frame_times.track = clock.lap();
         // Control through the driver interface.
         let q = arm.measured_js()?.position;
         let out = controller.step(time, &q, estimate.ll_t_wm.as_ref(), target)?;
         arm.servo_jv(&ConfigurationRate(out.rate))?;
         events.extend(out.events.iter().cloned());
+        frame_times.control = clock.lap();
         samples.push(Sample {
             time,
             target: *target,
@@ -254,27 +379,57 @@ pub fn run_with(
             configuration: q,
             rate: out.rate.into(),
         });
-        if let Some(r) = &recorder {
+        let sample = samples.last().expect("pushed");
+        if let Some(r) = &mut recorder {
             r.frame(
                 k,
-                samples.last().expect("pushed"),
-                &world_t_tc,
-                &tc_t_ll,
+                sample,
+                &recording::FrameTruth {
+                    world_t_tc: &world_t_tc,
+                    true_world_t_tc: &true_world_t_tc,
+                    tc_t_ll: &tc_t_ll,
+                    frames: &state.frames,
+                    wm_t_tip: &wm_t_tip(&params),
+                    world_t_wm: &world_t_wm,
+                    scene: &scene,
+                },
                 Some((&images.left, &images.right, roi.x, roi.y)),
             )?;
             out.events.iter().for_each(|e| r.event(e));
         }
-        on_frame(k, samples.last().expect("pushed"));
+        frame_times.record = clock.lap();
+        on_frame(k, sample);
         arm.advance(spec.dt)?;
+        frame_times.sim = clock.lap();
+        stages.add(&frame_times);
     }
     if let Some(r) = recorder {
         r.close()?;
     }
+    let n = spec.targets.len() as f64;
     Ok(LoopRecord {
-        wall_per_frame: started.elapsed().as_secs_f64() / spec.targets.len() as f64,
+        wall_per_frame: started.elapsed().as_secs_f64() / n,
+        stages: stages.scaled(1.0 / n),
         samples,
         events,
     })
+}
+
+/// Wall-clock laps.
+struct Stopwatch(std::time::Instant);
+
+impl Stopwatch {
+    fn start() -> Self {
+        Self(std::time::Instant::now())
+    }
+
+    /// Seconds since the last lap (or the start).
+    fn lap(&mut self) -> f64 {
+        let now = std::time::Instant::now();
+        let s = (now - self.0).as_secs_f64();
+        self.0 = now;
+        s
+    }
 }
 
 /// Mean and standard deviation of the position (m) and orientation (rad) errors between the

@@ -1,17 +1,32 @@
 //! MCAP recording of a run with Foxglove's schemas (DESIGN.md §10), one context per run so
-//! that concurrent runs never mix: per-lens `CompressedImage` (PNG, every `images_every`
-//! frames, the rendered regions placed in a black full frame) with `CameraCalibration`,
-//! `FrameTransforms` (world → tc → ll → rl, tc → tip, tip_target, tip_vision), the target, true
-//! and vision poses as `PoseInFrame`, and the configuration, errors, mode and mode switches as
-//! JSON-schema messages that plot in Foxglove.
+//! that concurrent runs never mix:
+//! - `/ll/image`, `/rl/image`: `CompressedImage` (PNG, every `images_every` frames, the
+//!   rendered regions placed in a black full frame), with `/ll/calibration`, `/rl/calibration`;
+//! - `/tf`: `FrameTransforms` of every frame of DESIGN.md §2 each cycle: `world → tc` (the
+//!   believed mounting, where targets are given), `world → tc_true` (the simulator's, with the
+//!   registration error), `tc_true → 1b, 1e, 2b, 2e, tip` (the true shape), `tip → wm`,
+//!   `tc → ll → rl`, `tc → tip_target`, and `tc → tip_vision → wm_vision` when the tracker
+//!   saw the marker. (`wm0`, the tracker's intermediate frame, never leaves the tracker.)
+//! - `/scene`: the instrument (tube, wrist, marker), the tissue and the occluder as a
+//!   `SceneUpdate` in `world`;
+//! - `/tip/target`, `/tip/true`, `/tip/vision`: `PoseInFrame` in `tc`;
+//! - `/control/state` (errors, mode, configuration, rate) and `/control/mode_switch`: JSON
+//!   schema messages that plot in Foxglove.
+//!
+//! The file is flushed (its open chunk finished) every second of run time, so a run killed
+//! midway leaves a file a reader opens up to its last second.
 
 use super::Sample;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::ModeEvent;
+use ctwin_controller::kinematics::Frames;
+use ctwin_render::Scene;
+use ctwin_render::scene::Occluder;
 use foxglove::schemas::{
-    CameraCalibration, CompressedImage, FrameTransform, FrameTransforms, PoseInFrame, Quaternion,
-    Timestamp, Vector3,
+    CameraCalibration, Color, CompressedImage, CubePrimitive, CylinderPrimitive, FrameTransform,
+    FrameTransforms, LinePrimitive, Point3, PoseInFrame, Quaternion, SceneEntity,
+    SceneEntityDeletion, SceneUpdate, Timestamp, Vector3,
 };
 use foxglove::{Channel, Context, McapWriterHandle};
 use image::RgbImage;
@@ -51,12 +66,38 @@ pub struct Recorder {
     images: [Channel<CompressedImage>; 2],
     calibrations: [Channel<CameraCalibration>; 2],
     tf: Channel<FrameTransforms>,
+    scene: Channel<SceneUpdate>,
     poses: [Channel<PoseInFrame>; 3],
     state: Channel<CycleState>,
     switches: Channel<ModeSwitch>,
     rig: StereoRig,
     /// Images every this many frames (0: none).
     pub images_every: usize,
+    /// Finish the open chunk every this many frames.
+    flush_every: usize,
+}
+
+/// Frames in one second of run time at period `dt`: how often a recording is flushed.
+pub fn flush_every(dt: f64) -> usize {
+    (1.0 / dt).round().max(1.0) as usize
+}
+
+/// The truth of one frame, for the transforms and the scene.
+pub struct FrameTruth<'a> {
+    /// Believed mounting `world_T_tc`.
+    pub world_t_tc: &'a Pose,
+    /// True mounting.
+    pub true_world_t_tc: &'a Pose,
+    /// Registration `tc_T_ll`.
+    pub tc_t_ll: &'a Pose,
+    /// The true frames of the arm, in the true trocar frame.
+    pub frames: &'a Frames,
+    /// `wm_T_tip`.
+    pub wm_t_tip: &'a Pose,
+    /// True `world_T_wm`.
+    pub world_t_wm: &'a Pose,
+    /// What was rendered.
+    pub scene: &'a Scene,
 }
 
 fn stamp(time: f64) -> Option<Timestamp> {
@@ -87,30 +128,155 @@ fn transform(time: f64, parent: &str, child: &str, p: &Pose) -> FrameTransform {
     }
 }
 
-fn pose_in(time: f64, frame: &str, p: &Pose) -> PoseInFrame {
+fn fox_pose(p: &Pose) -> foxglove::schemas::Pose {
     let q = p.quaternion_xyzw();
-    PoseInFrame {
-        timestamp: stamp(time),
-        frame_id: frame.into(),
-        pose: Some(foxglove::schemas::Pose {
-            position: Some(Vector3 {
-                x: p.translation.x,
-                y: p.translation.y,
-                z: p.translation.z,
-            }),
-            orientation: Some(Quaternion {
-                x: q[0],
-                y: q[1],
-                z: q[2],
-                w: q[3],
-            }),
+    foxglove::schemas::Pose {
+        position: Some(Vector3 {
+            x: p.translation.x,
+            y: p.translation.y,
+            z: p.translation.z,
+        }),
+        orientation: Some(Quaternion {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            w: q[3],
         }),
     }
 }
 
+fn pose_in(time: f64, frame: &str, p: &Pose) -> PoseInFrame {
+    PoseInFrame {
+        timestamp: stamp(time),
+        frame_id: frame.into(),
+        pose: Some(fox_pose(p)),
+    }
+}
+
+fn colour(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+/// A cylinder of `diameter` from `a_t_base` along its z axis for `length`.
+fn cylinder_along_z(
+    a_t_base: &Pose,
+    diameter: f64,
+    length: f64,
+    c: Option<Color>,
+) -> CylinderPrimitive {
+    CylinderPrimitive {
+        pose: Some(fox_pose(&(*a_t_base * Pose::translation_z(length / 2.0)))),
+        size: Some(Vector3 {
+            x: diameter,
+            y: diameter,
+            z: length,
+        }),
+        bottom_scale: 1.0,
+        top_scale: 1.0,
+        color: c,
+    }
+}
+
+/// The scene's shapes as Foxglove entities in `world` (the instrument's tube as a thick line
+/// strip, wrist and marker as cylinders, the tissue as a thin box, the key as a cylinder), and
+/// the deletion of the occluder when there is none.
+fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
+    let entity = |id: &str| SceneEntity {
+        timestamp: stamp(time),
+        frame_id: "world".into(),
+        id: id.into(),
+        frame_locked: false,
+        ..SceneEntity::default()
+    };
+    let mut entities = Vec::new();
+    for (i, instrument) in scene.instruments.iter().enumerate() {
+        let mut e = entity(&format!("instrument{i}"));
+        e.lines.push(LinePrimitive {
+            r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
+            pose: Some(fox_pose(&Pose::identity())),
+            thickness: 2.0 * instrument.radius,
+            scale_invariant: false,
+            points: instrument
+                .centerline
+                .iter()
+                .map(|p| Point3 {
+                    x: p.translation.x,
+                    y: p.translation.y,
+                    z: p.translation.z,
+                })
+                .collect(),
+            color: colour(0.75, 0.77, 0.8, 1.0),
+            ..LinePrimitive::default()
+        });
+        e.cylinders.push(cylinder_along_z(
+            &instrument.world_t_wrist,
+            2.0 * instrument.radius,
+            instrument.wrist_length,
+            colour(0.55, 0.57, 0.6, 1.0),
+        ));
+        entities.push(e);
+    }
+    for (i, marker) in scene.markers.iter().enumerate() {
+        let mut e = entity(&format!("marker{i}"));
+        let length = ctwin_assets::geometry::Z_MAX - ctwin_assets::geometry::Z_MIN;
+        e.cylinders.push(cylinder_along_z(
+            &(marker.world_t_wm * Pose::translation_z(ctwin_assets::geometry::Z_MIN)),
+            2.0 * ctwin_assets::geometry::RADIUS * 1.02,
+            length,
+            colour(0.1, 0.1, 0.1, 1.0),
+        ));
+        entities.push(e);
+    }
+    if let Some(t) = &scene.tissue {
+        let mut e = entity("tissue");
+        e.cubes.push(CubePrimitive {
+            pose: Some(fox_pose(&t.world_t_plane)),
+            size: Some(Vector3 {
+                x: t.size,
+                y: t.size,
+                z: 1e-3,
+            }),
+            color: colour(0.8, 0.45, 0.45, 0.6),
+        });
+        entities.push(e);
+    }
+    let mut deletions = Vec::new();
+    match scene.occluders.first() {
+        Some(Occluder::HexKey {
+            world_t_key,
+            across_flats,
+            length,
+        }) => {
+            let mut e = entity("occluder");
+            e.cylinders.push(cylinder_along_z(
+                &(*world_t_key * Pose::translation_z(-length / 2.0)),
+                *across_flats,
+                *length,
+                colour(0.3, 0.3, 0.35, 1.0),
+            ));
+            entities.push(e);
+        }
+        None => deletions.push(SceneEntityDeletion {
+            timestamp: stamp(time),
+            r#type: foxglove::schemas::scene_entity_deletion::Type::MatchingId as i32,
+            id: "occluder".into(),
+        }),
+    }
+    SceneUpdate {
+        deletions,
+        entities,
+    }
+}
+
 impl Recorder {
-    /// Create `path` (it must not exist yet).
-    pub fn create(path: &Path, rig: &StereoRig, images_every: usize) -> anyhow::Result<Self> {
+    /// Create `path` (it must not exist yet), recording images every `images_every` frames
+    /// (0: none) and finishing the open chunk every `flush_every` frames.
+    pub fn create(
+        path: &Path,
+        rig: &StereoRig,
+        images_every: usize,
+        flush_every: usize,
+    ) -> anyhow::Result<Self> {
         let context = Context::new();
         let writer = context.mcap_writer().create_new_buffered_file(path)?;
         let ch = |topic: &str| context.channel_builder(topic);
@@ -118,6 +284,7 @@ impl Recorder {
             images: [ch("/ll/image").build(), ch("/rl/image").build()],
             calibrations: [ch("/ll/calibration").build(), ch("/rl/calibration").build()],
             tf: ch("/tf").build(),
+            scene: ch("/scene").build(),
             poses: [
                 ch("/tip/target").build(),
                 ch("/tip/true").build(),
@@ -129,32 +296,42 @@ impl Recorder {
             _context: context,
             rig: rig.clone(),
             images_every,
+            flush_every: flush_every.max(1),
         })
     }
 
-    /// Record frame `k` at `time` (s): `world_t_tc` the believed mounting, `tc_t_ll` the
-    /// registration, `images` the rendered region of both lenses with its origin.
+    /// Record frame `k` of `sample` with its `truth` and `images`, the rendered region of
+    /// both lenses with its origin.
     pub fn frame(
-        &self,
+        &mut self,
         k: usize,
         sample: &Sample,
-        world_t_tc: &Pose,
-        tc_t_ll: &Pose,
+        truth: &FrameTruth<'_>,
         images: Option<(&RgbImage, &RgbImage, u32, u32)>,
     ) -> anyhow::Result<()> {
         let t = sample.time;
+        let tip_t_wm = truth.wm_t_tip.inverse();
         let mut transforms = vec![
-            transform(t, "world", "tc", world_t_tc),
-            transform(t, "tc", "ll", tc_t_ll),
-            transform(t, "ll", "rl", &self.rig.ll_t_rl),
-            transform(t, "tc", "tip", &sample.truth),
-            transform(t, "tc", "tip_target", &sample.target),
+            transform(t, "world", "tc", truth.world_t_tc),
+            transform(t, "world", "tc_true", truth.true_world_t_tc),
         ];
+        for (name, tc_t_frame) in truth.frames.named().into_iter().skip(1) {
+            transforms.push(transform(t, "tc_true", name, &tc_t_frame));
+        }
+        transforms.extend([
+            transform(t, "tip", "wm", &tip_t_wm),
+            transform(t, "tc", "ll", truth.tc_t_ll),
+            transform(t, "ll", "rl", &self.rig.ll_t_rl),
+            transform(t, "tc", "tip_target", &sample.target),
+        ]);
         if let Some(v) = &sample.vision {
             transforms.push(transform(t, "tc", "tip_vision", v));
+            transforms.push(transform(t, "tip_vision", "wm_vision", &tip_t_wm));
         }
         self.tf
             .log_with_time(&FrameTransforms { transforms }, (t * 1e9) as u64);
+        self.scene
+            .log_with_time(&scene_update(t, truth.scene), (t * 1e9) as u64);
         self.poses[0].log_with_time(&pose_in(t, "tc", &sample.target), (t * 1e9) as u64);
         self.poses[1].log_with_time(&pose_in(t, "tc", &sample.truth), (t * 1e9) as u64);
         if let Some(v) = &sample.vision {
@@ -222,6 +399,11 @@ impl Recorder {
                     (t * 1e9) as u64,
                 );
             }
+        }
+        if (k + 1).is_multiple_of(self.flush_every)
+            && let Some(w) = &self.writer
+        {
+            w.flush()?;
         }
         Ok(())
     }

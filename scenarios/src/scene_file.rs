@@ -71,15 +71,62 @@ struct CameraSpec {
     rpy_deg: Spanned<[f64; 3]>,
 }
 
+/// A `[render]` table (scene files and scenario files share it).
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RenderSpec {
+pub(crate) struct RenderSpec {
     #[serde(default)]
     supersampling: Option<Spanned<u32>>,
     #[serde(default)]
     msaa_samples: Option<Spanned<u32>>,
     #[serde(default)]
     sensor: Option<Spanned<String>>,
+}
+
+impl RenderSpec {
+    /// The settings this table gives (defaults for what it leaves out); `path` and `source`
+    /// name the file in errors.
+    pub(crate) fn settings(&self, path: &Path, source: &str) -> Result<RenderSettings, FileError> {
+        let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
+            FileError::at(path, source, span, field, message)
+        };
+        let r = self;
+        let mut settings = RenderSettings::default();
+        if let Some(s) = &r.supersampling {
+            if !(1..=4).contains(s.get_ref()) {
+                return Err(fail(
+                    s.span(),
+                    "render.supersampling",
+                    format!("expected 1 to 4, got {}", s.get_ref()),
+                ));
+            }
+            settings.supersampling = *s.get_ref();
+        }
+        if let Some(s) = &r.msaa_samples {
+            if ![1, 4].contains(s.get_ref()) {
+                return Err(fail(
+                    s.span(),
+                    "render.msaa_samples",
+                    format!("expected 1 or 4, got {}", s.get_ref()),
+                ));
+            }
+            settings.msaa_samples = *s.get_ref();
+        }
+        if let Some(s) = &r.sensor {
+            settings.sensor = match s.get_ref().as_str() {
+                "endoscope" | "default" => SensorSettings::default(),
+                "ideal" => SensorSettings::ideal(),
+                other => {
+                    return Err(fail(
+                        s.span(),
+                        "render.sensor",
+                        format!("expected \"endoscope\" or \"ideal\", got \"{other}\""),
+                    ));
+                }
+            };
+        }
+        Ok(settings)
+    }
 }
 
 #[derive(Deserialize)]
@@ -158,42 +205,10 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
         finite3(&file.camera.translation_mm, "camera.translation_mm")?,
         finite3(&file.camera.rpy_deg, "camera.rpy_deg")?,
     );
-    let mut settings = RenderSettings::default();
-    if let Some(r) = &file.render {
-        if let Some(s) = &r.supersampling {
-            if !(1..=4).contains(s.get_ref()) {
-                return Err(fail(
-                    s.span(),
-                    "render.supersampling",
-                    format!("expected 1 to 4, got {}", s.get_ref()),
-                ));
-            }
-            settings.supersampling = *s.get_ref();
-        }
-        if let Some(s) = &r.msaa_samples {
-            if ![1, 4].contains(s.get_ref()) {
-                return Err(fail(
-                    s.span(),
-                    "render.msaa_samples",
-                    format!("expected 1 or 4, got {}", s.get_ref()),
-                ));
-            }
-            settings.msaa_samples = *s.get_ref();
-        }
-        if let Some(s) = &r.sensor {
-            settings.sensor = match s.get_ref().as_str() {
-                "endoscope" | "default" => SensorSettings::default(),
-                "ideal" => SensorSettings::ideal(),
-                other => {
-                    return Err(fail(
-                        s.span(),
-                        "render.sensor",
-                        format!("expected \"endoscope\" or \"ideal\", got \"{other}\""),
-                    ));
-                }
-            };
-        }
-    }
+    let settings = match &file.render {
+        Some(r) => r.settings(path, &source)?,
+        None => RenderSettings::default(),
+    };
     let mut scene = Scene::default();
     let geometry = ManipulatorGeometry::default();
     let marker_count = ctwin_assets::Catalog::committed()

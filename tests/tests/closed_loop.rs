@@ -89,6 +89,21 @@ fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
         worst * 1e3
     );
     assert!(worst < 2e-3, "{worst}");
+    // Blind, the tracker searches where the prediction puts the marker, not the whole frames
+    // (a 1080p pair is 4.1 Mpx; one whole-image search every 30 blind frames is allowed).
+    let whole = rec.samples[80..110]
+        .iter()
+        .filter(|x| x.pixels > 2_000_000)
+        .count();
+    let largest_region = rec.samples[80..110]
+        .iter()
+        .map(|x| x.pixels)
+        .filter(|&p| p <= 2_000_000)
+        .max()
+        .unwrap();
+    eprintln!("blind frames: {whole} whole-image renders, largest region {largest_region} px");
+    assert!(whole <= 2, "{whole} whole-image renders while blind");
+    assert!(largest_region < 1_000_000);
 }
 
 #[test]

@@ -240,6 +240,12 @@ impl PoseController {
         self.tc_t_ll * *ll_t_wm * self.wm_t_tip
     }
 
+    /// The inverse of eq. (7): where the marker is, `ll_T_wm`, when the tip is at `tc_t_tip`
+    /// (e.g. the pose the controller fed back, to predict the tracker's region).
+    pub fn marker_from_tip(&self, tc_t_tip: &Pose) -> Pose {
+        self.tc_t_ll.inverse() * *tc_t_tip * self.wm_t_tip.inverse()
+    }
+
     /// Eq. (10): the pose `current` moved by the configuration rate `rate` at `q` for one cycle.
     pub fn predict(&self, current: &Pose, q: &Configuration, rate: &Vector6<f64>) -> Pose {
         let twist = jacobian(&self.geometry, q) * rate * self.config.dt;

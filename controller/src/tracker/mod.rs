@@ -260,6 +260,59 @@ impl Tracker {
         })
     }
 
+    /// The regions where marker `id` shows in both lenses when it sits at `ll_t_wm` (a
+    /// prediction: the kinematics, a pose from a moment ago), widened on every side by what
+    /// `margin` (m) spans at the marker's nearest depth. This is the paper's "ROI predicted
+    /// using the kinematics": it keeps a lost marker's search small where the tracker's own
+    /// memory would have grown to the whole image. `None` when `id` is not deployed or the
+    /// marker is not in front of both lenses.
+    pub fn hint_from_pose(&self, id: u32, ll_t_wm: &Pose, margin: f64) -> Option<RoiHint> {
+        self.templates.iter().find(|t| t.id == id)?;
+        if !ll_t_wm.is_finite() || !margin.is_finite() || margin < 0.0 {
+            return None;
+        }
+        use ctwin_assets::geometry::{RADIUS, Z_MAX, Z_MIN};
+        let rl_t_ll = self.rig.ll_t_rl.inverse();
+        let mut rects = [Rect {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        }; 2];
+        for (lens, rect) in rects.iter_mut().enumerate() {
+            let camera = self.camera(lens);
+            let (mut lo, mut hi) = (
+                Vector2::repeat(f64::INFINITY),
+                Vector2::repeat(f64::NEG_INFINITY),
+            );
+            let mut nearest = f64::INFINITY;
+            for i in 0..24 {
+                let a = i as f64 * std::f64::consts::TAU / 24.0;
+                for z in [Z_MIN, Z_MAX] {
+                    let wm_p = nalgebra::Point3::new(RADIUS * a.cos(), RADIUS * a.sin(), z);
+                    let ll_p = ll_t_wm.transform_point(&wm_p);
+                    let p = if lens == 0 {
+                        ll_p
+                    } else {
+                        rl_t_ll.transform_point(&ll_p)
+                    };
+                    let uv = camera.project(&p).ok()?;
+                    lo = lo.inf(&uv.coords);
+                    hi = hi.sup(&uv.coords);
+                    nearest = nearest.min(p.z);
+                }
+            }
+            let pad = camera.intrinsics.fx.max(camera.intrinsics.fy) * margin / nearest;
+            *rect = Rect {
+                x0: (lo.x - pad).floor() as i32,
+                y0: (lo.y - pad).floor() as i32,
+                x1: (hi.x + pad).ceil() as i32 + 1,
+                y1: (hi.y + pad).ceil() as i32 + 1,
+            };
+        }
+        Some(RoiHint { id, rects })
+    }
+
     /// Whether the next frame searches the whole images for markers without a region: always
     /// while no marker is tracked, else every `full_search_interval` frames, so that one lost
     /// marker does not stall the loop for the others.
@@ -792,6 +845,55 @@ mod tests {
         let base = Rotation3::from_basis_unchecked(&[x, y, z]);
         let roll = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(z), roll);
         Pose::new(roll * base, Vector3::new(lateral[0], lateral[1], depth))
+    }
+
+    #[test]
+    fn a_hint_from_a_pose_covers_the_marker_in_both_lenses_and_its_margin() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let tracker = Tracker::new(
+            rig.clone(),
+            &[catalog.marker(3).unwrap()],
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        let pose = placement(0.06, 1.2, 0.3, [0.004, -0.003]);
+        let tight = tracker.hint_from_pose(3, &pose, 0.0).unwrap();
+        let wide = tracker.hint_from_pose(3, &pose, 0.005).unwrap();
+        let rl_t_ll = rig.ll_t_rl.inverse();
+        for (lens, camera) in [&rig.left, &rig.right].into_iter().enumerate() {
+            // Every corner of the marker projects inside the tight region.
+            for c in corner_positions() {
+                let ll_p = pose.transform_point(&c);
+                let p = if lens == 0 {
+                    ll_p
+                } else {
+                    rl_t_ll.transform_point(&ll_p)
+                };
+                let uv = camera.project(&p).unwrap();
+                let r = tight.rects[lens];
+                assert!(
+                    uv.x >= r.x0 as f64
+                        && uv.x < r.x1 as f64
+                        && uv.y >= r.y0 as f64
+                        && uv.y < r.y1 as f64,
+                    "lens {lens}: {uv:?} outside {r:?}"
+                );
+            }
+            // 5 mm at ≤ 60 mm is at least 5·1150/60 ≈ 96 px on each side.
+            let (t, w) = (tight.rects[lens], wide.rects[lens]);
+            assert!(t.x0 - w.x0 >= 90 && w.y1 - t.y1 >= 90, "{t:?} {w:?}");
+            // The marker spans about 2·4 mm·1150/60 ≈ 150 px across.
+            assert!((100..400).contains(&(t.x1 - t.x0)), "{t:?}");
+        }
+        // The right lens sees it shifted left by the disparity (f·b/z ≈ 96 px).
+        assert!(tight.rects[0].x0 - tight.rects[1].x0 > 60);
+        assert!(
+            tracker.hint_from_pose(4, &pose, 0.0).is_none(),
+            "not deployed"
+        );
+        let behind = Pose::from_translation(Vector3::new(0.0, 0.0, -0.05));
+        assert!(tracker.hint_from_pose(3, &behind, 0.0).is_none());
     }
 
     fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {

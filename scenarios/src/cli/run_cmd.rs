@@ -96,6 +96,7 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
             v["closed_loop"] == closed
                 && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
                 && v["occlusion"].is_null()
+                && v["controller"]["feed_forward"].as_f64() == Some(0.0)
         });
         let cell = |v: Option<&serde_json::Value>, k: &str| {
             v.map_or("—".to_string(), |v| {
@@ -112,26 +113,67 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
             cell(ours, "orientation_deg")
         ));
     }
-    for v in summaries.iter().filter(|v| !v["occlusion"].is_null()) {
+    let paper_row = |v: &serde_json::Value| {
+        v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+    };
+    for v in summaries.iter().filter(|v| !paper_row(v)) {
+        let mut what = Vec::new();
+        if !v["occlusion"].is_null() {
+            what.push(format!(
+                "key over the marker {}–{} s",
+                v["occlusion"]["start_s"], v["occlusion"]["end_s"]
+            ));
+        }
+        let ff = v["controller"]["feed_forward"].as_f64().unwrap_or(0.0);
+        if ff > 0.0 {
+            what.push(format!("feed-forward {ff}"));
+        }
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
         table.push_str(&format!(
-            "\n{} (occlusion {}): ε_P {:.2} ± {:.2} mm, ε_R {:.2} ± {:.2}°, {} switches\n",
+            "\n{} ({}): ε_P {:.2} ± {:.2} mm, ε_R {:.2} ± {:.2}°, {} switches, {} predicted frames\n",
             v["scenario"].as_str().unwrap_or("?"),
-            v["occlusion"],
-            v["following_error"]["position_mm"]["mean"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            v["following_error"]["position_mm"]["std"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            v["following_error"]["orientation_deg"]["mean"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            v["following_error"]["orientation_deg"]["std"]
-                .as_f64()
-                .unwrap_or(f64::NAN),
+            what.join(", "),
+            num("following_error", "position_mm", "mean"),
+            num("following_error", "position_mm", "std"),
+            num("following_error", "orientation_deg", "mean"),
+            num("following_error", "orientation_deg", "std"),
             v["modes"]["switches"],
+            v["modes"]["predicted_frames"],
         ));
     }
+    let vision: Vec<String> = summaries
+        .iter()
+        .filter(|v| v["closed_loop"] == true)
+        .map(|v| {
+            format!(
+                "{} {:.3} mm / {:.2}°",
+                v["scenario"].as_str().unwrap_or("?"),
+                v["vision_error"]["position_mm"]["mean"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN),
+                v["vision_error"]["orientation_deg"]["mean"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    table.push_str(&format!(
+        "\nVision error (tracker vs truth; paper 0.65 mm / 1.05°): {}\n",
+        vision.join(", ")
+    ));
+    let fps: Vec<String> = summaries
+        .iter()
+        .map(|v| {
+            format!(
+                "{:.1}",
+                v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    table.push_str(&format!(
+        "Frames per wall second: {} (goal 60)\n",
+        fps.join(", ")
+    ));
     println!("{table}");
     std::fs::create_dir_all(&out)?;
     std::fs::write(out.join("table1.md"), &table)?;
@@ -172,7 +214,7 @@ fn run_one(
         tracker_rig: scenario.tracker_rig.clone(),
         tc_t_ll: scenario.tc_t_ll,
         seed: scenario.seed,
-        render: ctwin_render::RenderSettings::default(),
+        render: scenario.render,
         record: scenario
             .output
             .mcap
@@ -230,6 +272,10 @@ fn run_one(
         "load_g": scenario.load_kg * 1e3,
         "closed_loop": scenario.closed_loop,
         "mismatch": scenario.mismatch,
+        "render": {
+            "supersampling": scenario.render.supersampling,
+            "msaa_samples": scenario.render.msaa_samples,
+        },
         "controller": {
             "vision_timeout_s": scenario.control.vision_timeout,
             "feed_forward": scenario.control.feed_forward,

@@ -16,7 +16,7 @@ use ctwin_controller::control::{ControllerConfig, Mode, ModeEvent, PoseControlle
 use ctwin_controller::driver::ManipulatorDriver;
 use ctwin_controller::kinematics::{ConfigurationRate, IkOptions, ManipulatorGeometry, solve_ik};
 use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{Tracker, TrackerConfig};
+use ctwin_controller::tracker::{RoiHint, Tracker, TrackerConfig};
 use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance, Occluder, Tissue};
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
 use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm};
@@ -257,6 +257,30 @@ fn occluder_offset(window: &std::ops::Range<usize>, transit: usize, k: usize) ->
     }
 }
 
+/// Margin of the predicted region (m): 3 mm, growing by 5 mm per second blind, at most 15 mm.
+const HINT_MARGIN: [f64; 3] = [3e-3, 5e-3, 15e-3];
+
+/// Blind frames between full-image searches that ignore the prediction (in case it is wrong).
+const BLIND_FULL_SEARCH_EVERY: usize = 30;
+
+/// The tracker's region for a marker lost for `blind_frames`, predicted at `ll_t_wm`; none
+/// while it is tracked (its own memory is better) and every [`BLIND_FULL_SEARCH_EVERY`] blind
+/// frames.
+fn predicted_region(
+    tracker: &Tracker,
+    id: u32,
+    ll_t_wm: &Pose,
+    blind_frames: usize,
+    dt: f64,
+) -> Option<RoiHint> {
+    if blind_frames == 0 || blind_frames.is_multiple_of(BLIND_FULL_SEARCH_EVERY) {
+        return None;
+    }
+    let [base, per_second, most] = HINT_MARGIN;
+    let margin = (base + per_second * blind_frames as f64 * dt).min(most);
+    tracker.hint_from_pose(id, ll_t_wm, margin)
+}
+
 /// Run a loop.
 pub fn run(spec: &LoopSpec) -> anyhow::Result<LoopRecord> {
     run_with(spec, &mut |_, _| {})
@@ -267,80 +291,146 @@ pub fn run_with(
     spec: &LoopSpec,
     on_frame: &mut dyn FnMut(usize, &Sample),
 ) -> anyhow::Result<LoopRecord> {
-    let first = spec
-        .targets
-        .first()
-        .context("a run needs at least one target")?;
-    let params = spec.arm.clone();
-    let geometry = params.geometry;
-    let start = solve_ik(
-        &geometry,
-        first,
-        &ctwin_controller::kinematics::Configuration::default_start(),
-        &IkOptions::default(),
-    )?
-    .configuration;
-    let mut arm = SimulatedArm::new(
-        "arm",
-        params.clone(),
-        start,
-        ArmLoad::grams(spec.load_kg * 1e3),
-    )?;
-    let tc_t_ll = spec.tc_t_ll;
-    let world_t_tc = params.world_t_tc;
-    let true_world_t_tc = params.true_world_t_tc();
-    let world_t_ll = world_t_tc * tc_t_ll;
-    let config = ControllerConfig {
-        dt: spec.dt,
-        ..spec.control
-    };
-    let mut controller = PoseController::new(config, geometry, tc_t_ll, wm_t_tip(&params))?;
-    if !spec.closed_loop {
-        controller.set_operation_transition(true);
+    let mut runner = LoopRunner::new(spec)?;
+    let mut k = 0;
+    while let Some(sample) = runner.step()? {
+        on_frame(k, sample);
+        k += 1;
     }
-    let rig = spec.rig.clone();
-    let mut renderer = StereoRenderer::new(rig.clone(), spec.render)?;
-    let catalog = Catalog::committed()?;
-    let mut tracker = Tracker::new(
-        spec.tracker_rig.clone(),
-        &[catalog.marker(spec.marker_id)?],
-        TrackerConfig::default(),
-    )?;
-    let (w, h) = (rig.left.width, rig.left.height);
-    let mut recorder = match &spec.record {
-        Some((path, every)) => Some(recording::Recorder::create(
-            path,
-            &rig,
-            *every,
-            recording::flush_every(spec.dt),
-        )?),
-        None => None,
-    };
-    let transit = (OCCLUDER_TRANSIT_S / spec.dt).round() as usize;
-    let mut samples = Vec::with_capacity(spec.targets.len());
-    let mut events = Vec::new();
-    let mut stages = StageTimes::default();
-    let started = std::time::Instant::now();
-    for (k, target) in spec.targets.iter().enumerate() {
+    runner.finish()
+}
+
+/// A loop in progress, one frame per [`LoopRunner::step`]: the twin (simulated arm and
+/// renderer) on one side, the robot-side stack (tracker, controller) on the other, meeting only
+/// at the driver interface and the images.
+pub struct LoopRunner<'a> {
+    spec: &'a LoopSpec,
+    arm: SimulatedArm,
+    controller: PoseController,
+    renderer: StereoRenderer,
+    tracker: Tracker,
+    recorder: Option<recording::Recorder>,
+    geometry: ManipulatorGeometry,
+    wm_t_tip: Pose,
+    world_t_tc: Pose,
+    true_world_t_tc: Pose,
+    world_t_ll: Pose,
+    transit: usize,
+    hints: Vec<RoiHint>,
+    blind_frames: usize,
+    samples: Vec<Sample>,
+    events: Vec<ModeEvent>,
+    stages: StageTimes,
+    started: std::time::Instant,
+}
+
+impl<'a> LoopRunner<'a> {
+    /// Build the twin and the stack for `spec`, the arm settled at the IK of the first target.
+    pub fn new(spec: &'a LoopSpec) -> anyhow::Result<Self> {
+        let first = spec
+            .targets
+            .first()
+            .context("a run needs at least one target")?;
+        let params = &spec.arm;
+        let geometry = params.geometry;
+        let start = solve_ik(
+            &geometry,
+            first,
+            &ctwin_controller::kinematics::Configuration::default_start(),
+            &IkOptions::default(),
+        )?
+        .configuration;
+        let arm = SimulatedArm::new(
+            "arm",
+            params.clone(),
+            start,
+            ArmLoad::grams(spec.load_kg * 1e3),
+        )?;
+        let world_t_tc = params.world_t_tc;
+        let config = ControllerConfig {
+            dt: spec.dt,
+            ..spec.control
+        };
+        let mut controller = PoseController::new(config, geometry, spec.tc_t_ll, wm_t_tip(params))?;
+        if !spec.closed_loop {
+            controller.set_operation_transition(true);
+        }
+        let renderer = StereoRenderer::new(spec.rig.clone(), spec.render)?;
+        let catalog = Catalog::committed()?;
+        let tracker = Tracker::new(
+            spec.tracker_rig.clone(),
+            &[catalog.marker(spec.marker_id)?],
+            TrackerConfig::default(),
+        )?;
+        let recorder = match &spec.record {
+            Some((path, every)) => Some(recording::Recorder::create(
+                path,
+                &spec.rig,
+                *every,
+                recording::flush_every(spec.dt),
+            )?),
+            None => None,
+        };
+        Ok(Self {
+            spec,
+            arm,
+            controller,
+            renderer,
+            tracker,
+            recorder,
+            geometry,
+            wm_t_tip: wm_t_tip(params),
+            world_t_tc,
+            true_world_t_tc: params.true_world_t_tc(),
+            world_t_ll: world_t_tc * spec.tc_t_ll,
+            transit: (OCCLUDER_TRANSIT_S / spec.dt).round() as usize,
+            hints: Vec::new(),
+            blind_frames: 0,
+            samples: Vec::with_capacity(spec.targets.len()),
+            events: Vec::new(),
+            stages: StageTimes::default(),
+            started: std::time::Instant::now(),
+        })
+    }
+
+    /// Frames run so far.
+    pub fn frame(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Run the next frame; `None` once every target has had its frame.
+    pub fn step(&mut self) -> anyhow::Result<Option<&Sample>> {
+        let k = self.samples.len();
+        let Some(target) = self.spec.targets.get(k) else {
+            return Ok(None);
+        };
+        let spec = self.spec;
+        let (w, h) = (spec.rig.left.width, spec.rig.left.height);
         let time = k as f64 * spec.dt;
         let mut clock = Stopwatch::start();
         let mut frame_times = StageTimes::default();
-        let state = arm.sim().state().context("the arm has a state")?.clone();
+        let state = self
+            .arm
+            .sim()
+            .state()
+            .context("the arm has a state")?
+            .clone();
         let offset = spec
             .occlusion
             .as_ref()
-            .and_then(|window| occluder_offset(window, transit, k));
+            .and_then(|window| occluder_offset(window, self.transit, k));
         let FrameScene { scene, world_t_wm } = frame_scene(
-            &geometry,
+            &self.geometry,
             &state,
-            &true_world_t_tc,
-            &world_t_ll,
+            &self.true_world_t_tc,
+            &self.world_t_ll,
             spec.marker_id,
             offset,
         );
         frame_times.scene = clock.lap();
-        // Render what the tracker will read.
-        let [l, r] = tracker.regions_needed(&[]);
+        // Render what the tracker will read: while it has lost the marker, its region comes
+        // from the pose the controller fed back (vision, then the prediction of eq. 10).
+        let [l, r] = self.tracker.regions_needed(&self.hints);
         let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
         let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
         let x1 = l.x1.max(r.x1).clamp(x0 as i32 + 1, w as i32) as u32;
@@ -351,9 +441,9 @@ pub fn run_with(
             width: x1 - x0,
             height: y1 - y0,
         };
-        let images = renderer.render(
+        let images = self.renderer.render(
             &scene,
-            &world_t_ll,
+            &self.world_t_ll,
             Some(roi),
             spec.seed.wrapping_add(k as u64),
             false,
@@ -361,35 +451,53 @@ pub fn run_with(
         let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
         let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
         frame_times.render = clock.lap();
-        let estimate = tracker.track(&left, &right, &[])?.remove(0);
+        let estimate = self.tracker.track(&left, &right, &self.hints)?.remove(0);
         frame_times.track = clock.lap();
         // Control through the driver interface.
-        let q = arm.measured_js()?.position;
-        let out = controller.step(time, &q, estimate.ll_t_wm.as_ref(), target)?;
-        arm.servo_jv(&ConfigurationRate(out.rate))?;
-        events.extend(out.events.iter().cloned());
+        let q = self.arm.measured_js()?.position;
+        let out = self
+            .controller
+            .step(time, &q, estimate.ll_t_wm.as_ref(), target)?;
+        self.arm.servo_jv(&ConfigurationRate(out.rate))?;
+        self.events.extend(out.events.iter().cloned());
+        self.blind_frames = if estimate.ll_t_wm.is_some() {
+            0
+        } else {
+            self.blind_frames + 1
+        };
+        self.hints = predicted_region(
+            &self.tracker,
+            spec.marker_id,
+            &self.controller.marker_from_tip(&out.current),
+            self.blind_frames,
+            spec.dt,
+        )
+        .into_iter()
+        .collect();
         frame_times.control = clock.lap();
-        samples.push(Sample {
+        self.samples.push(Sample {
             time,
             target: *target,
-            truth: world_t_tc.inverse() * true_world_t_tc * state.tc_t_tip(),
-            vision: estimate.ll_t_wm.map(|p| controller.tip_from_vision(&p)),
+            truth: self.world_t_tc.inverse() * self.true_world_t_tc * state.tc_t_tip(),
+            vision: estimate
+                .ll_t_wm
+                .map(|p| self.controller.tip_from_vision(&p)),
             mode: out.mode,
             pixels: 2 * roi.width as u64 * roi.height as u64,
             configuration: q,
             rate: out.rate.into(),
         });
-        let sample = samples.last().expect("pushed");
-        if let Some(r) = &mut recorder {
+        let sample = self.samples.last().expect("pushed");
+        if let Some(r) = &mut self.recorder {
             r.frame(
                 k,
                 sample,
                 &recording::FrameTruth {
-                    world_t_tc: &world_t_tc,
-                    true_world_t_tc: &true_world_t_tc,
-                    tc_t_ll: &tc_t_ll,
+                    world_t_tc: &self.world_t_tc,
+                    true_world_t_tc: &self.true_world_t_tc,
+                    tc_t_ll: &spec.tc_t_ll,
                     frames: &state.frames,
-                    wm_t_tip: &wm_t_tip(&params),
+                    wm_t_tip: &self.wm_t_tip,
                     world_t_wm: &world_t_wm,
                     scene: &scene,
                 },
@@ -398,21 +506,25 @@ pub fn run_with(
             out.events.iter().for_each(|e| r.event(e));
         }
         frame_times.record = clock.lap();
-        on_frame(k, sample);
-        arm.advance(spec.dt)?;
+        self.arm.advance(spec.dt)?;
         frame_times.sim = clock.lap();
-        stages.add(&frame_times);
+        self.stages.add(&frame_times);
+        Ok(self.samples.last())
     }
-    if let Some(r) = recorder {
-        r.close()?;
+
+    /// Close the recording and hand over the record.
+    pub fn finish(self) -> anyhow::Result<LoopRecord> {
+        if let Some(r) = self.recorder {
+            r.close()?;
+        }
+        let n = self.samples.len().max(1) as f64;
+        Ok(LoopRecord {
+            wall_per_frame: self.started.elapsed().as_secs_f64() / n,
+            stages: self.stages.scaled(1.0 / n),
+            samples: self.samples,
+            events: self.events,
+        })
     }
-    let n = spec.targets.len() as f64;
-    Ok(LoopRecord {
-        wall_per_frame: started.elapsed().as_secs_f64() / n,
-        stages: stages.scaled(1.0 / n),
-        samples,
-        events,
-    })
 }
 
 /// Wall-clock laps.
@@ -473,4 +585,49 @@ fn mean_std(v: &[f64]) -> [f64; 2] {
         m,
         (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_key_slides_in_covers_the_window_and_slides_out() {
+        let window = 100..160;
+        assert_eq!(occluder_offset(&window, 15, 84), None);
+        assert_eq!(occluder_offset(&window, 15, 85), Some(-0.02));
+        assert!((occluder_offset(&window, 15, 92).unwrap() + 0.02 * 8.0 / 15.0).abs() < 1e-15);
+        assert!(
+            window
+                .clone()
+                .all(|k| occluder_offset(&window, 15, k) == Some(0.0))
+        );
+        assert!((occluder_offset(&window, 15, 160).unwrap() - 0.02 / 15.0).abs() < 1e-15);
+        assert_eq!(occluder_offset(&window, 15, 174), Some(0.02));
+        assert_eq!(occluder_offset(&window, 15, 175), None);
+    }
+
+    #[test]
+    fn a_predicted_region_is_given_only_while_blind_and_grows_with_the_time_blind() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let tracker =
+            Tracker::new(rig, &[catalog.marker(3).unwrap()], TrackerConfig::default()).unwrap();
+        let ll_t_wm = Pose::new(
+            Rotation3::from_axis_angle(&Vector3::x_axis(), 1.2),
+            Vector3::new(0.0, 0.0, 0.06),
+        );
+        let dt = 1.0 / 60.0;
+        assert!(predicted_region(&tracker, 3, &ll_t_wm, 0, dt).is_none());
+        assert!(predicted_region(&tracker, 3, &ll_t_wm, 30, dt).is_none());
+        let width = |n| {
+            let r = predicted_region(&tracker, 3, &ll_t_wm, n, dt)
+                .unwrap()
+                .rects[0];
+            r.x1 - r.x0
+        };
+        assert!(width(1) < width(20) && width(20) < width(59));
+        // The margin stops growing at 15 mm.
+        assert_eq!(width(10 * 60 + 1), width(20 * 60 + 1));
+    }
 }

@@ -47,6 +47,10 @@
 //! [occlusion]                    # optional: a hex key slides in over the marker, hides it
 //! start_s = 2.0                  #   from start_s to end_s, and slides out again
 //! end_s = 2.5
+//! [render]                       # as in scene files
+//! supersampling = 2              # 1 (no anti-aliasing) to 4 (2)
+//! msaa_samples = 1               # 1 (off) or 4 (1)
+//! sensor = "endoscope"           # "endoscope" (noise, blur) or "ideal"
 //! [output]
 //! mcap = true                    # write run.mcap (true)
 //! images_every = 30              # frames between recorded stereo images; 0: none (30)
@@ -62,6 +66,7 @@ use ctwin_controller::camera::StereoRig;
 use ctwin_controller::camera::load_rig;
 use ctwin_controller::control::ControllerConfig;
 use ctwin_controller::toml_location::{FileError, read_file};
+use ctwin_render::RenderSettings;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -85,6 +90,8 @@ struct ScenarioFile {
     path: PathSpec,
     #[serde(default)]
     occlusion: Option<OcclusionSpec>,
+    #[serde(default)]
+    render: Option<crate::scene_file::RenderSpec>,
     #[serde(default)]
     output: Option<OutputSpec>,
 }
@@ -311,6 +318,8 @@ pub struct Scenario {
     pub duration: Option<f64>,
     /// Occlusion window (s).
     pub occlusion: Option<(f64, f64)>,
+    /// How the endoscope images are rendered.
+    pub render: RenderSettings,
     /// Outputs.
     pub output: OutputOptions,
 }
@@ -709,6 +718,10 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
             },
         },
     };
+    let render = match &file.render {
+        Some(r) => r.settings(path, source)?,
+        None => RenderSettings::default(),
+    };
     Ok(Scenario {
         name: file.name.get_ref().clone(),
         seed: file.seed,
@@ -725,6 +738,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         path: path_kind,
         duration,
         occlusion,
+        render,
         output,
     })
 }

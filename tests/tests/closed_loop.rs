@@ -107,6 +107,54 @@ fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
 }
 
 #[test]
+fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
+    use ctwin_controller::control::MotionLimits;
+    let mut s = spec(true, 220);
+    s.operation_transitions = std::iter::once(60..100).collect();
+    let rec = run(&s).unwrap();
+    let modes: Vec<_> = rec.samples.iter().map(|x| x.mode).collect();
+    assert!(
+        modes[60..100].iter().all(|m| *m == Mode::OpenLoop),
+        "{modes:?}"
+    );
+    assert!(
+        modes[100..].iter().all(|m| *m != Mode::OpenLoop),
+        "{modes:?}"
+    );
+    let opened = rec
+        .events
+        .iter()
+        .find(|e| e.to == Mode::OpenLoop)
+        .expect("the transition is an event");
+    assert_eq!(opened.cause, ModeCause::OperationTransition);
+    assert!((opened.time - 1.0).abs() < 1e-9, "{}", opened.time);
+    // Under 120 g the open-loop tip sags away; back in closed loop it returns, and no cycle
+    // changes the command faster than the rate-change bound.
+    let error =
+        |x: &ctwin_scenarios::runner::Sample| (x.target.translation - x.truth.translation).norm();
+    let sagged = error(&rec.samples[99]);
+    let (back, _) = following_error(&rec.samples[190..]);
+    eprintln!(
+        "operation transition: {:.2} mm at its end, {:.3} mm in the last half second",
+        sagged * 1e3,
+        back[0] * 1e3
+    );
+    assert!(sagged > 5e-3, "{sagged}");
+    assert!(back[0] < 1e-3, "{}", back[0]);
+    let limits = MotionLimits::default();
+    for w in rec.samples.windows(2) {
+        for j in 0..6 {
+            let change = (w[1].rate[j] - w[0].rate[j]).abs();
+            assert!(
+                change <= limits.max_rate_change[j] * s.dt * (1.0 + 1e-9),
+                "joint {j} changed {change} at {}",
+                w[1].time
+            );
+        }
+    }
+}
+
+#[test]
 fn a_target_outside_the_workspace_is_approached_within_the_limits() {
     use ctwin_controller::control::MotionLimits;
     // 80 mm to the side of the trocar axis: beyond any configuration's reach.

@@ -131,8 +131,12 @@ pub struct PoseController {
     wm_t_tip: Pose,
     mode: Mode,
     forced_open_loop: bool,
-    /// `tc_T_tip` fed back last cycle (R_c^{k−1}, p_c^{k−1}).
-    last_current: Option<Pose>,
+    /// The vision-anchored tip pose of last cycle (R_c^{k−1}, p_c^{k−1}): the accepted vision
+    /// pose, or the prediction of eq. (10) chained from one, for at most the vision timeout.
+    /// `None` once the chain is broken: the nominal kinematics of open loop is no anchor (under
+    /// a load it is centimetres off), so neither predictions nor the rejection of vision jumps
+    /// are taken from it.
+    anchor: Option<Pose>,
     last_error: Option<Vector6<f64>>,
     last_rate: Vector6<f64>,
     last_target: Option<Pose>,
@@ -212,7 +216,7 @@ impl PoseController {
             wm_t_tip,
             mode: Mode::OpenLoop,
             forced_open_loop: false,
-            last_current: None,
+            anchor: None,
             last_error: None,
             last_rate: Vector6::zeros(),
             last_target: None,
@@ -238,6 +242,13 @@ impl PoseController {
     /// Eq. (7): `tc_T_tip` from the tracker's `ll_T_wm`.
     pub fn tip_from_vision(&self, ll_t_wm: &Pose) -> Pose {
         self.tc_t_ll * *ll_t_wm * self.wm_t_tip
+    }
+
+    /// The tip pose after the last cycle as far as vision vouches for it: the accepted vision
+    /// pose, or its prediction (eq. 10) for at most the vision timeout; `None` when there is
+    /// none (at the start, after the timeout). A tracker's predicted region comes from here.
+    pub fn anchor(&self) -> Option<&Pose> {
+        self.anchor.as_ref()
     }
 
     /// The inverse of eq. (7): where the marker is, `ll_T_wm`, when the tip is at `tc_t_tip`
@@ -274,10 +285,8 @@ impl PoseController {
         }
         let mut events = Vec::new();
         let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
-        // The prediction of eq. (10) from last cycle's fed-back pose and command.
-        let predicted = self
-            .last_current
-            .map(|c| self.predict(&c, q, &self.last_rate));
+        // The prediction of eq. (10) from last cycle's anchored pose and command.
+        let predicted = self.anchor.map(|c| self.predict(&c, q, &self.last_rate));
         // Vision, unless it is not finite or jumps impossibly far from the prediction.
         let vision = match ll_t_wm {
             Some(p) if !p.is_finite() => {
@@ -291,7 +300,7 @@ impl PoseController {
             Some(p) => {
                 let v = self.tip_from_vision(p);
                 match &predicted {
-                    Some(pred) if self.mode != Mode::OpenLoop => {
+                    Some(pred) => {
                         let e = pose_error(&v, pred);
                         let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
                         if dp > self.config.max_vision_jump_position
@@ -392,7 +401,17 @@ impl PoseController {
             &jacobian(&self.geometry, q),
         );
         self.last_rate = rate;
-        self.last_current = Some(current);
+        // The anchor: vision when accepted (in every mode, so that a forced open loop that
+        // still sees the marker hands a good pose back), else the prediction while it is
+        // young enough.
+        let fresh = self
+            .last_vision_time
+            .is_some_and(|t| time - t <= self.config.vision_timeout);
+        self.anchor = match (vision, predicted) {
+            (Some(v), _) => Some(v),
+            (None, Some(p)) if fresh => Some(p),
+            _ => None,
+        };
         self.last_target = Some(*target);
         Ok(ControlOutput {
             rate,

@@ -342,3 +342,66 @@ fn target_feed_forward_removes_the_lag_behind_a_moving_target() {
         .is_err()
     );
 }
+
+#[test]
+fn after_an_open_loop_vision_is_judged_against_vision_not_the_nominal_model() {
+    // A strict jump gate (1 mm) that the plant's mismatch exceeds in open loop.
+    let config = ControllerConfig {
+        max_vision_jump_position: 1e-3,
+        ..ControllerConfig::default()
+    };
+    let t = target();
+    let mut l = Loop::new(config);
+    for _ in 0..300 {
+        l.step(&t, true);
+    }
+    // An operation transition that sees the marker until its last few cycles: open loop
+    // drives the nominal model, millimetres from the truth.
+    l.controller.set_operation_transition(true);
+    for k in 0..180 {
+        l.step(&t, k < 170);
+    }
+    let nominal = forward_kinematics(&ManipulatorGeometry::default(), &l.q).tc_t_tip;
+    let gap = (nominal.translation - l.true_tip().translation).norm();
+    assert!(gap > 2e-3, "the model is off by {gap}");
+    assert!(
+        l.controller.anchor().is_some(),
+        "anchored on the last vision"
+    );
+    // Back to closed loop, still blind for two cycles: predicted from the last vision; then
+    // vision is accepted (judged against the nominal model it would be a 'jump').
+    l.controller.set_operation_transition(false);
+    for _ in 0..2 {
+        assert_eq!(l.step(&t, false).mode, Mode::Predicted);
+    }
+    let out = l.step(&t, true);
+    assert_eq!(out.mode, Mode::ClosedLoop, "{:?}", out.events);
+    assert!(
+        out.events
+            .iter()
+            .all(|e| e.cause != ModeCause::VisionRejected)
+    );
+    // A real jump is still refused.
+    let mut far = l.vision();
+    far.translation.x += 3e-3;
+    let out = l.controller.step(l.time, &l.q, Some(&far), &t).unwrap();
+    assert!(
+        out.events
+            .iter()
+            .any(|e| e.cause == ModeCause::VisionRejected)
+    );
+    // Blind past the timeout, the anchor is gone and the next vision starts afresh.
+    l.controller.set_operation_transition(true);
+    for _ in 0..180 {
+        l.step(&t, false);
+    }
+    assert!(l.controller.anchor().is_none());
+    l.controller.set_operation_transition(false);
+    let out = l.step(&t, true);
+    assert_eq!(out.mode, Mode::ClosedLoop);
+    assert!(
+        out.events
+            .iter()
+            .all(|e| e.cause != ModeCause::VisionRejected)
+    );
+}

@@ -209,6 +209,7 @@ fn run_one(
         dt: scenario.dt,
         targets,
         occlusion: scenario.occlusion_frames(),
+        operation_transitions: scenario.operation_transition_frames(),
         marker_id: scenario.marker_id,
         rig: scenario.rig.clone(),
         tracker_rig: scenario.tracker_rig.clone(),
@@ -282,6 +283,11 @@ fn run_one(
         },
         "marker_id": scenario.marker_id,
         "occlusion": scenario.occlusion.map(|(a, b)| json!({ "start_s": a, "end_s": b })),
+        "operation_transitions": scenario
+            .operation_transitions
+            .iter()
+            .map(|(a, b)| json!({ "start_s": a, "end_s": b }))
+            .collect::<Vec<_>>(),
         "settling_frames_excluded": settle,
         "following_error": {
             "position_mm": { "mean": p[0] * 1e3, "std": p[1] * 1e3 },

@@ -44,6 +44,9 @@ pub struct LoopSpec {
     /// Frames during which a hex key hides the marker (half-open range); the key slides in
     /// during the [`OCCLUDER_TRANSIT_S`] before and out during the same time after.
     pub occlusion: Option<std::ops::Range<usize>>,
+    /// Frames (half-open ranges) in which an operation transition forces open loop (the
+    /// paper's dual-arm hand-over), closed loop again after each.
+    pub operation_transitions: Vec<std::ops::Range<usize>>,
     /// Marker on the wrist.
     pub marker_id: u32,
     /// The rig that renders.
@@ -70,6 +73,7 @@ impl Default for LoopSpec {
             dt: 1.0 / 60.0,
             targets: Vec::new(),
             occlusion: None,
+            operation_transitions: Vec::new(),
             marker_id: 3,
             rig: StereoRig::default_endoscope(),
             tracker_rig: StereoRig::default_endoscope(),
@@ -429,7 +433,7 @@ impl<'a> LoopRunner<'a> {
         );
         frame_times.scene = clock.lap();
         // Render what the tracker will read: while it has lost the marker, its region comes
-        // from the pose the controller fed back (vision, then the prediction of eq. 10).
+        // from the controller's vision-anchored pose (vision, then the prediction of eq. 10).
         let [l, r] = self.tracker.regions_needed(&self.hints);
         let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
         let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
@@ -454,6 +458,9 @@ impl<'a> LoopRunner<'a> {
         let estimate = self.tracker.track(&left, &right, &self.hints)?.remove(0);
         frame_times.track = clock.lap();
         // Control through the driver interface.
+        let transition =
+            !spec.closed_loop || spec.operation_transitions.iter().any(|w| w.contains(&k));
+        self.controller.set_operation_transition(transition);
         let q = self.arm.measured_js()?.position;
         let out = self
             .controller
@@ -465,15 +472,23 @@ impl<'a> LoopRunner<'a> {
         } else {
             self.blind_frames + 1
         };
-        self.hints = predicted_region(
-            &self.tracker,
-            spec.marker_id,
-            &self.controller.marker_from_tip(&out.current),
-            self.blind_frames,
-            spec.dt,
-        )
-        .into_iter()
-        .collect();
+        // The predicted region needs a vision-anchored pose: the nominal kinematics of open
+        // loop can be centimetres off under a load, and the tracker's own search is then
+        // the better guess.
+        self.hints = self
+            .controller
+            .anchor()
+            .and_then(|tip| {
+                predicted_region(
+                    &self.tracker,
+                    spec.marker_id,
+                    &self.controller.marker_from_tip(tip),
+                    self.blind_frames,
+                    spec.dt,
+                )
+            })
+            .into_iter()
+            .collect();
         frame_times.control = clock.lap();
         self.samples.push(Sample {
             time,

@@ -185,6 +185,12 @@ fn draw_path(
         .border_style(BLACK)
         .draw()
         .map_err(|e| e.to_string())?;
+    root.draw(&Text::new(
+        "axes: x_tc along the front edge, z_tc into the page, y_tc up the page (mm)",
+        (20, HEIGHT as i32 - 30),
+        ("sans-serif", 18),
+    ))
+    .map_err(|e| e.to_string())?;
     Ok(())
 }
 

@@ -51,6 +51,9 @@
 //! supersampling = 2              # 1 (no anti-aliasing) to 4 (2)
 //! msaa_samples = 1               # 1 (off) or 4 (1)
 //! sensor = "endoscope"           # "endoscope" (noise, blur) or "ideal"
+//! [[operation_transition]]      # optional, any number: the arm forced into open loop (the
+//! start_s = 10.0                 #   paper's dual-arm hand-over), closed loop again after
+//! end_s = 12.0
 //! [output]
 //! mcap = true                    # write run.mcap (true)
 //! images_every = 30              # frames between recorded stereo images; 0: none (30)
@@ -89,7 +92,9 @@ struct ScenarioFile {
     control: ControlSpec,
     path: PathSpec,
     #[serde(default)]
-    occlusion: Option<OcclusionSpec>,
+    occlusion: Option<WindowSpec>,
+    #[serde(default)]
+    operation_transition: Vec<WindowSpec>,
     #[serde(default)]
     render: Option<crate::scene_file::RenderSpec>,
     #[serde(default)]
@@ -192,9 +197,10 @@ struct WaypointSpec {
     hold_s: Option<Spanned<f64>>,
 }
 
+/// A time window (s): `[occlusion]`, `[[operation_transition]]`.
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
-struct OcclusionSpec {
+struct WindowSpec {
     start_s: Spanned<f64>,
     end_s: Spanned<f64>,
 }
@@ -318,6 +324,8 @@ pub struct Scenario {
     pub duration: Option<f64>,
     /// Occlusion window (s).
     pub occlusion: Option<(f64, f64)>,
+    /// Windows (s) in which an operation transition forces open loop.
+    pub operation_transitions: Vec<(f64, f64)>,
     /// How the endoscope images are rendered.
     pub render: RenderSettings,
     /// Outputs.
@@ -336,12 +344,12 @@ pub fn look_at(position: Vector3<f64>, look_at: Vector3<f64>, down: Vector3<f64>
     ))
 }
 
-/// Default `camera.position_mm`, `look_at_mm` and `down`: 60 mm to the −x side of the cube's
-/// centre (25, 0, 100) mm, looking along +x_tc with image-down along +y_tc (gravity in the
-/// default mounting). Every tip orientation of the cube path is a rotation about x_tc, so the
-/// marker axis stays across the line of sight (60–90° from the optical axis) on the whole
-/// path; a camera above would see the far face's rot_x(45°) nearly end-on, where the tracker
-/// fails.
+/// Default `camera.position_mm`, `look_at_mm` and `down`: 60 mm to the −x side of
+/// (25, 0, 100) mm, looking along +x_tc with image-down along +y_tc (gravity in the default
+/// mounting). The cube scenarios put the camera the same way beside their cube: every tip
+/// orientation of the cube path is a rotation about x_tc, so the marker axis stays across the
+/// line of sight (60–90° from the optical axis) on the whole path; a camera above would see the
+/// far face's rot_x(45°) nearly end-on, where the tracker fails.
 pub const DEFAULT_CAMERA_MM: [[f64; 3]; 3] =
     [[-35.0, 0.0, 100.0], [25.0, 0.0, 100.0], [0.0, 1.0, 0.0]];
 
@@ -687,20 +695,27 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
             ));
         }
     };
-    let occlusion = match &file.occlusion {
-        None => None,
-        Some(o) => {
-            let (a, b) = (*o.start_s.get_ref(), *o.end_s.get_ref());
-            if !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b) {
-                return Err(fail(
-                    o.end_s.span(),
-                    "occlusion.end_s",
-                    format!("expected 0 ≤ start_s < end_s, got {a} and {b}"),
-                ));
-            }
-            Some((a, b))
+    let window = |o: &WindowSpec, field: &str| -> Result<(f64, f64), FileError> {
+        let (a, b) = (*o.start_s.get_ref(), *o.end_s.get_ref());
+        if a.is_finite() && b.is_finite() && 0.0 <= a && a < b {
+            Ok((a, b))
+        } else {
+            Err(fail(
+                o.end_s.span(),
+                field,
+                format!("expected 0 ≤ start_s < end_s, got {a} and {b}"),
+            ))
         }
     };
+    let occlusion = match &file.occlusion {
+        None => None,
+        Some(o) => Some(window(o, "occlusion.end_s")?),
+    };
+    let operation_transitions = file
+        .operation_transition
+        .iter()
+        .map(|o| window(o, "operation_transition.end_s"))
+        .collect::<Result<Vec<_>, _>>()?;
     let output = match &file.output {
         None => OutputOptions::default(),
         Some(o) => OutputOptions {
@@ -738,6 +753,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         path: path_kind,
         duration,
         occlusion,
+        operation_transitions,
         render,
         output,
     })
@@ -791,12 +807,23 @@ impl Scenario {
         targets
     }
 
+    /// Frames (half-open) of a window given in seconds.
+    fn frames_of(&self, (a, b): (f64, f64)) -> std::ops::Range<usize> {
+        let f = |t: f64| (t / self.dt).round() as usize;
+        f(a)..f(b)
+    }
+
     /// Frames (half-open) during which the occluder hides the marker.
     pub fn occlusion_frames(&self) -> Option<std::ops::Range<usize>> {
-        self.occlusion.map(|(a, b)| {
-            let f = |t: f64| (t / self.dt).round() as usize;
-            f(a)..f(b)
-        })
+        self.occlusion.map(|w| self.frames_of(w))
+    }
+
+    /// Frames (half-open) of each operation transition.
+    pub fn operation_transition_frames(&self) -> Vec<std::ops::Range<usize>> {
+        self.operation_transitions
+            .iter()
+            .map(|w| self.frames_of(*w))
+            .collect()
     }
 }
 
@@ -1049,10 +1076,13 @@ speed_mm_s = 2.0
             &format!(
                 "[camera]\nrig = \"{rig}\"\nposition_mm = [25.0, -60.0, 100.0]\nlook_at_mm = [25.0, 0.0, 100.0]\ndown = [0.0, 0.0, 1.0]\n[control]"
             ),
-        ) + "[output]\nimages_every = 0\nplots = false\n";
+        ) + "[output]\nimages_every = 0\nplots = false\n\
+               [[operation_transition]]\nstart_s = 1.0\nend_s = 2.0\n\
+               [[operation_transition]]\nstart_s = 3.0\nend_s = 3.5\n";
         let text = text.replace("load_g = 120.0", "load_g = 120.0\nmarker_id = 7\nmismatch = false\nmounting_rpy_deg = [0.0, 0.0, 0.0]\n[manipulator.geometry]\nsegment1_length_mm = 45.0");
         let s = parse_scenario(&text, Path::new("c.toml")).unwrap();
         assert_eq!(s.marker_id, 7);
+        assert_eq!(s.operation_transition_frames(), vec![60..120, 180..210]);
         assert_eq!(s.arm.mismatch, Mismatch::none());
         assert!((s.arm.geometry.segment1_length - 0.045).abs() < 1e-15);
         assert!(s.arm.world_t_tc.rotation.angle() < 1e-12);
@@ -1093,5 +1123,46 @@ speed_mm_s = 2.0
                 .to_string();
             assert!(e.starts_with("c.toml:") && e.contains(field), "{e}");
         }
+    }
+
+    #[test]
+    fn every_shipped_cube_lies_inside_the_workspace_with_room_to_correct() {
+        use ctwin_controller::kinematics::{Configuration, IkOptions, IkStatus, solve_ik};
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let Ok(s) = load_scenario(&path) else {
+                continue; // the suite file
+            };
+            if !matches!(s.path, PathKind::Cube { .. }) {
+                continue;
+            }
+            let g = s.arm.geometry;
+            let mut q = Configuration::default_start();
+            let (mut theta, mut feed) = (0.0f64, [f64::INFINITY, f64::NEG_INFINITY]);
+            for t in s.targets(false).iter().step_by(6) {
+                let r = solve_ik(&g, t, &q, &IkOptions::default()).unwrap();
+                assert_eq!(r.status, IkStatus::Converged, "{}", path.display());
+                let v = r.configuration.as_vector();
+                theta = theta.max(v[2].abs()).max(v[4].abs());
+                feed = [feed[0].min(v[1]), feed[1].max(v[1])];
+                q = r.configuration;
+            }
+            // Margins for the loop to bend and feed against the load: 20° of bending, 10 mm
+            // of feed on both sides.
+            assert!(
+                theta < g.limits.theta_max - 20f64.to_radians(),
+                "{}: θ {theta}",
+                path.display()
+            );
+            assert!(
+                feed[0] > g.limits.feed[0] + 0.01 && feed[1] < g.limits.feed[1] - 0.01,
+                "{}: feed {feed:?}",
+                path.display()
+            );
+            checked += 1;
+        }
+        assert!(checked >= 6, "{checked} cube scenarios");
     }
 }

@@ -261,27 +261,36 @@ fn occluder_offset(window: &std::ops::Range<usize>, transit: usize, k: usize) ->
     }
 }
 
-/// Margin of the predicted region (m): 3 mm, growing by 5 mm per second blind, at most 15 mm.
+/// Margin of the predicted region (m) around a vision-anchored pose: 3 mm, growing by 5 mm per
+/// second blind, at most 15 mm.
 const HINT_MARGIN: [f64; 3] = [3e-3, 5e-3, 15e-3];
 
-/// Blind frames between full-image searches that ignore the prediction (in case it is wrong).
+/// Margin (m) around the nominal kinematics when vision no longer vouches for any pose: the
+/// model's error under a heavy load (about 20 mm at 120 g).
+const UNANCHORED_MARGIN: f64 = 20e-3;
+
+/// Blind frames between whole-image searches that ignore the prediction (in case it is wrong).
 const BLIND_FULL_SEARCH_EVERY: usize = 30;
 
-/// The tracker's region for a marker lost for `blind_frames`, predicted at `ll_t_wm`; none
-/// while it is tracked (its own memory is better) and every [`BLIND_FULL_SEARCH_EVERY`] blind
-/// frames.
+/// [`HINT_MARGIN`] after `blind_frames` of period `dt`.
+fn blind_margin(blind_frames: usize, dt: f64) -> f64 {
+    let [base, per_second, most] = HINT_MARGIN;
+    (base + per_second * blind_frames as f64 * dt).min(most)
+}
+
+/// The tracker's region for a marker lost for `blind_frames`, predicted at `ll_t_wm` with
+/// `margin` (m); none while it is tracked (its own memory is better) and every
+/// [`BLIND_FULL_SEARCH_EVERY`] blind frames.
 fn predicted_region(
     tracker: &Tracker,
     id: u32,
     ll_t_wm: &Pose,
     blind_frames: usize,
-    dt: f64,
+    margin: f64,
 ) -> Option<RoiHint> {
     if blind_frames == 0 || blind_frames.is_multiple_of(BLIND_FULL_SEARCH_EVERY) {
         return None;
     }
-    let [base, per_second, most] = HINT_MARGIN;
-    let margin = (base + per_second * blind_frames as f64 * dt).min(most);
     tracker.hint_from_pose(id, ll_t_wm, margin)
 }
 
@@ -472,23 +481,21 @@ impl<'a> LoopRunner<'a> {
         } else {
             self.blind_frames + 1
         };
-        // The predicted region needs a vision-anchored pose: the nominal kinematics of open
-        // loop can be centimetres off under a load, and the tracker's own search is then
-        // the better guess.
-        self.hints = self
-            .controller
-            .anchor()
-            .and_then(|tip| {
-                predicted_region(
-                    &self.tracker,
-                    spec.marker_id,
-                    &self.controller.marker_from_tip(tip),
-                    self.blind_frames,
-                    spec.dt,
-                )
-            })
-            .into_iter()
-            .collect();
+        // The predicted region comes from the vision-anchored pose, or, once vision no longer
+        // vouches for one, from the nominal kinematics with a margin for its error under load.
+        let (tip, margin) = match self.controller.anchor() {
+            Some(tip) => (*tip, blind_margin(self.blind_frames, spec.dt)),
+            None => (out.current, UNANCHORED_MARGIN),
+        };
+        self.hints = predicted_region(
+            &self.tracker,
+            spec.marker_id,
+            &self.controller.marker_from_tip(&tip),
+            self.blind_frames,
+            margin,
+        )
+        .into_iter()
+        .collect();
         frame_times.control = clock.lap();
         self.samples.push(Sample {
             time,
@@ -633,10 +640,10 @@ mod tests {
             Vector3::new(0.0, 0.0, 0.06),
         );
         let dt = 1.0 / 60.0;
-        assert!(predicted_region(&tracker, 3, &ll_t_wm, 0, dt).is_none());
-        assert!(predicted_region(&tracker, 3, &ll_t_wm, 30, dt).is_none());
+        assert!(predicted_region(&tracker, 3, &ll_t_wm, 0, 0.01).is_none());
+        assert!(predicted_region(&tracker, 3, &ll_t_wm, 30, 0.01).is_none());
         let width = |n| {
-            let r = predicted_region(&tracker, 3, &ll_t_wm, n, dt)
+            let r = predicted_region(&tracker, 3, &ll_t_wm, n, blind_margin(n, dt))
                 .unwrap()
                 .rects[0];
             r.x1 - r.x0

@@ -18,6 +18,21 @@ const HEIGHT: u32 = 900;
 
 static REGISTER: Once = Once::new();
 
+/// The target's colour; the true tip's (and the following error's); vision's.
+const TARGET: RGBColor = RGBColor(30, 30, 30);
+const TRUE: RGBColor = RGBColor(220, 50, 40);
+const VISION: RGBColor = RGBColor(40, 90, 220);
+
+/// A legend key: a short line in `colour`.
+fn line_key(colour: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+}
+
+/// A legend key: a dot in `colour`.
+fn dot_key(colour: RGBColor) -> impl Fn((i32, i32)) -> Circle<(i32, i32), i32> {
+    move |(x, y)| Circle::new((x + 12, y), 4, colour.filled())
+}
+
 /// A plot could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
@@ -143,29 +158,22 @@ fn draw_path(
         .label_style(("sans-serif", 16))
         .draw()
         .map_err(|e| e.to_string())?;
-    let target_colour = RGBColor(30, 30, 30);
-    let true_colour = RGBColor(220, 50, 40);
-    let vision_colour = RGBColor(40, 90, 220);
     chart
         .draw_series(LineSeries::new(
             samples.iter().map(|s| mm(&s.target)),
-            target_colour.stroke_width(2),
+            TARGET.stroke_width(2),
         ))
         .map_err(|e| e.to_string())?
         .label("target")
-        .legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 24, y)], target_colour.stroke_width(3))
-        });
+        .legend(line_key(TARGET));
     chart
         .draw_series(LineSeries::new(
             samples.iter().map(|s| mm(&s.truth)),
-            true_colour.stroke_width(2),
+            TRUE.stroke_width(2),
         ))
         .map_err(|e| e.to_string())?
         .label("true tip")
-        .legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 24, y)], true_colour.stroke_width(3))
-        });
+        .legend(line_key(TRUE));
     // Vision only where the tracker saw the marker: points, every few frames.
     chart
         .draw_series(
@@ -173,11 +181,11 @@ fn draw_path(
                 .iter()
                 .step_by(4)
                 .filter_map(|s| s.vision.as_ref())
-                .map(|v| Circle::new(mm(v), 2, vision_colour.filled())),
+                .map(|v| Circle::new(mm(v), 2, VISION.filled())),
         )
         .map_err(|e| e.to_string())?
         .label("vision (eq. 7)")
-        .legend(move |(x, y)| Circle::new((x + 12, y), 4, vision_colour.filled()));
+        .legend(dot_key(VISION));
     chart
         .configure_series_labels()
         .label_font(("sans-serif", 18))
@@ -301,27 +309,23 @@ fn draw_error_panel(
                 Rectangle::new([(x, y - 6), (x + 24, y + 6)], colour.mix(0.45).filled())
             });
     }
-    let following_colour = RGBColor(220, 50, 40);
-    let vision_colour = RGBColor(40, 90, 220);
     chart
         .draw_series(LineSeries::new(
             samples.iter().map(|s| (s.time, following(s))),
-            following_colour.stroke_width(2),
+            TRUE.stroke_width(2),
         ))
         .map_err(|e| e.to_string())?
         .label("target − true (following)")
-        .legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 24, y)], following_colour.stroke_width(3))
-        });
+        .legend(line_key(TRUE));
     chart
         .draw_series(
-            samples.iter().filter_map(|s| {
-                vision(s).map(|v| Circle::new((s.time, v), 1, vision_colour.filled()))
-            }),
+            samples
+                .iter()
+                .filter_map(|s| vision(s).map(|v| Circle::new((s.time, v), 1, VISION.filled()))),
         )
         .map_err(|e| e.to_string())?
         .label("vision − true")
-        .legend(move |(x, y)| Circle::new((x + 12, y), 4, vision_colour.filled()));
+        .legend(dot_key(VISION));
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)

@@ -119,6 +119,8 @@ pub struct StereoRenderer {
     marker_sampler: wgpu::Sampler,
     markers: Option<MarkerTextures>,
     catalog: Catalog,
+    /// Print per-frame timings to stderr (`CTWIN_PROFILE` set when the renderer was made).
+    profile: bool,
     /// The linear depth (m) of the last frame's intermediate images, when kept for truth.
     pub(crate) last_depth: [Option<Vec<f32>>; 2],
 }
@@ -614,6 +616,7 @@ impl StereoRenderer {
             marker_sampler,
             markers: None,
             last_depth: [None, None],
+            profile: std::env::var_os("CTWIN_PROFILE").is_some(),
         })
     }
 
@@ -746,7 +749,7 @@ impl StereoRenderer {
             markers.map.v0_z_mm * 1e-3,
             markers.map.height_mm * 1e-3,
         );
-        let profile = std::env::var("CTWIN_PROFILE").is_ok();
+        let profile = self.profile;
         if profile {
             eprintln!(
                 "  mesh {:.1} ms ({} triangles)",

@@ -84,6 +84,10 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
     } else {
         "full runs"
     };
+    // A run of the paper's kind: no occluder, the paper's control law.
+    let paper_row = |v: &serde_json::Value| {
+        v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+    };
     let mut table = format!(
         "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
     );
@@ -95,8 +99,7 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
         let ours = summaries.iter().find(|v| {
             v["closed_loop"] == closed
                 && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
-                && v["occlusion"].is_null()
-                && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+                && paper_row(v)
         });
         let cell = |v: Option<&serde_json::Value>, k: &str| {
             v.map_or("—".to_string(), |v| {
@@ -113,9 +116,6 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
             cell(ours, "orientation_deg")
         ));
     }
-    let paper_row = |v: &serde_json::Value| {
-        v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
-    };
     for v in summaries.iter().filter(|v| !paper_row(v)) {
         let mut what = Vec::new();
         if !v["occlusion"].is_null() {
@@ -233,7 +233,7 @@ fn run_one(
     let record = run_with(&spec, &mut |_, s| {
         bar.set_message(format!(
             "ε_P {:.2} mm ({:?})",
-            (s.target.translation - s.truth.translation).norm() * 1e3,
+            s.following_gap().0 * 1e3,
             s.mode
         ));
         bar.inc(1);
@@ -272,7 +272,7 @@ fn run_one(
         "frame_rate_hz": 1.0 / scenario.dt,
         "load_g": scenario.load_kg * 1e3,
         "closed_loop": scenario.closed_loop,
-        "mismatch": scenario.mismatch,
+        "mismatch": scenario.has_mismatch(),
         "render": {
             "supersampling": scenario.render.supersampling,
             "msaa_samples": scenario.render.msaa_samples,

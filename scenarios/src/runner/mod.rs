@@ -109,6 +109,26 @@ pub struct Sample {
     pub rate: [f64; 6],
 }
 
+/// How far pose `a` is from pose `b`: distance between origins (m), rotation angle (rad).
+pub fn pose_gap(a: &Pose, b: &Pose) -> (f64, f64) {
+    (
+        (a.translation - b.translation).norm(),
+        ctwin_controller::pose::angle_error(&a.rotation, &b.rotation).norm(),
+    )
+}
+
+impl Sample {
+    /// The following error: target against the true tip (m, rad).
+    pub fn following_gap(&self) -> (f64, f64) {
+        pose_gap(&self.target, &self.truth)
+    }
+
+    /// The vision error: the tracker's tip against the true tip (m, rad), when it saw one.
+    pub fn vision_gap(&self) -> Option<(f64, f64)> {
+        self.vision.map(|v| pose_gap(&v, &self.truth))
+    }
+}
+
 /// Wall time of one frame's stages (s).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageTimes {
@@ -166,14 +186,6 @@ pub fn wm_t_tip(params: &ArmParameters) -> Pose {
     Pose::translation_z(params.geometry.tip_offset - MARKER_OFFSET)
 }
 
-/// What one frame shows, in the world: the scene to render and the frames to record.
-pub struct FrameScene {
-    /// The scene.
-    pub scene: Scene,
-    /// True `world_T_wm`.
-    pub world_t_wm: Pose,
-}
-
 /// The scene of the arm in `state` (true mounting `true_world_t_tc`) seen from `world_t_ll`,
 /// with the hex key `occluder_offset` (m) to the side of the line of sight to the marker when
 /// there is one.
@@ -184,7 +196,7 @@ fn frame_scene(
     world_t_ll: &Pose,
     marker_id: u32,
     occluder_offset: Option<f64>,
-) -> FrameScene {
+) -> Scene {
     // The simulated centre line runs to the tip; the instrument's tube (and its spacer disks)
     // ends at the wrist, which carries the marker.
     let end = state
@@ -241,7 +253,7 @@ fn frame_scene(
             length: 0.08,
         });
     }
-    FrameScene { scene, world_t_wm }
+    scene
 }
 
 /// Lateral offset (m) of the occluding key in frame `k`: 0 over the window, sliding from (and
@@ -432,7 +444,7 @@ impl<'a> LoopRunner<'a> {
             .occlusion
             .as_ref()
             .and_then(|window| occluder_offset(window, self.transit, k));
-        let FrameScene { scene, world_t_wm } = frame_scene(
+        let scene = frame_scene(
             &self.geometry,
             &state,
             &self.true_world_t_tc,
@@ -520,7 +532,6 @@ impl<'a> LoopRunner<'a> {
                     tc_t_ll: &spec.tc_t_ll,
                     frames: &state.frames,
                     wm_t_tip: &self.wm_t_tip,
-                    world_t_wm: &world_t_wm,
                     scene: &scene,
                 },
                 Some((&images.left, &images.right, roi.x, roi.y)),
@@ -569,31 +580,14 @@ impl Stopwatch {
 /// Mean and standard deviation of the position (m) and orientation (rad) errors between the
 /// target and the true tip over `samples`.
 pub fn following_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
-    let (p, r): (Vec<f64>, Vec<f64>) = samples
-        .iter()
-        .map(|s| {
-            (
-                (s.target.translation - s.truth.translation).norm(),
-                ctwin_controller::pose::angle_error(&s.target.rotation, &s.truth.rotation).norm(),
-            )
-        })
-        .unzip();
+    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().map(Sample::following_gap).unzip();
     (mean_std(&p), mean_std(&r))
 }
 
 /// Mean and standard deviation of the vision errors (position m, orientation rad) between the
 /// tracker's tip pose and the truth, over the frames with vision.
 pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
-    let (p, r): (Vec<f64>, Vec<f64>) = samples
-        .iter()
-        .filter_map(|s| {
-            let v = s.vision?;
-            Some((
-                (v.translation - s.truth.translation).norm(),
-                ctwin_controller::pose::angle_error(&v.rotation, &s.truth.rotation).norm(),
-            ))
-        })
-        .unzip();
+    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().filter_map(Sample::vision_gap).unzip();
     (mean_std(&p), mean_std(&r))
 }
 

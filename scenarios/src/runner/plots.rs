@@ -235,26 +235,19 @@ fn draw_errors(
         )
         .map_err(|e| e.to_string())?;
     let (top, bottom) = root.split_vertically(HEIGHT as i32 / 2 - 20);
-    let position =
-        |s: &Sample, p: &ctwin_controller::Pose| (p.translation - s.truth.translation).norm() * 1e3;
-    let orientation = |s: &Sample, p: &ctwin_controller::Pose| {
-        ctwin_controller::pose::angle_error(&p.rotation, &s.truth.rotation)
-            .norm()
-            .to_degrees()
-    };
     draw_error_panel(
         &top,
         samples,
         "position error (mm)",
-        &|s: &Sample| position(s, &s.target),
-        &|s: &Sample| s.vision.map(|v| position(s, &v)),
+        &|s: &Sample| s.following_gap().0 * 1e3,
+        &|s: &Sample| s.vision_gap().map(|g| g.0 * 1e3),
     )?;
     draw_error_panel(
         &bottom,
         samples,
         "orientation error (°)",
-        &|s: &Sample| orientation(s, &s.target),
-        &|s: &Sample| s.vision.map(|v| orientation(s, &v)),
+        &|s: &Sample| s.following_gap().1.to_degrees(),
+        &|s: &Sample| s.vision_gap().map(|g| g.1.to_degrees()),
     )
 }
 

@@ -94,8 +94,6 @@ pub struct FrameTruth<'a> {
     pub frames: &'a Frames,
     /// `wm_T_tip`.
     pub wm_t_tip: &'a Pose,
-    /// True `world_T_wm`.
-    pub world_t_wm: &'a Pose,
     /// What was rendered.
     pub scene: &'a Scene,
 }
@@ -109,22 +107,13 @@ fn stamp(time: f64) -> Option<Timestamp> {
 }
 
 fn transform(time: f64, parent: &str, child: &str, p: &Pose) -> FrameTransform {
-    let q = p.quaternion_xyzw();
+    let pose = fox_pose(p);
     FrameTransform {
         timestamp: stamp(time),
         parent_frame_id: parent.into(),
         child_frame_id: child.into(),
-        translation: Some(Vector3 {
-            x: p.translation.x,
-            y: p.translation.y,
-            z: p.translation.z,
-        }),
-        rotation: Some(Quaternion {
-            x: q[0],
-            y: q[1],
-            z: q[2],
-            w: q[3],
-        }),
+        translation: pose.position,
+        rotation: pose.orientation,
     }
 }
 
@@ -337,18 +326,9 @@ impl Recorder {
         if let Some(v) = &sample.vision {
             self.poses[2].log_with_time(&pose_in(t, "tc", v), (t * 1e9) as u64);
         }
-        let err = |a: &Pose, b: &Pose| {
-            (
-                (a.translation - b.translation).norm() * 1e3,
-                ctwin_controller::pose::angle_error(&a.rotation, &b.rotation)
-                    .norm()
-                    .to_degrees(),
-            )
-        };
-        let (pe, re) = err(&sample.target, &sample.truth);
-        let (vpe, vre) = sample
-            .vision
-            .map_or((f64::NAN, f64::NAN), |v| err(&v, &sample.truth));
+        let in_mm_deg = |(p, r): (f64, f64)| (p * 1e3, r.to_degrees());
+        let (pe, re) = in_mm_deg(sample.following_gap());
+        let (vpe, vre) = sample.vision_gap().map_or((f64::NAN, f64::NAN), in_mm_deg);
         self.state.log_with_time(
             &CycleState {
                 position_error_mm: pe,

@@ -302,8 +302,6 @@ pub struct Scenario {
     pub dt: f64,
     /// Tip load (kg).
     pub load_kg: f64,
-    /// Plant mismatch on (the simulator's defaults) or off.
-    pub mismatch: bool,
     /// The simulated arm: mounting, geometry, mismatch.
     pub arm: ArmParameters,
     /// Catalog marker on the wrist.
@@ -742,7 +740,6 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         seed: file.seed,
         dt: 1.0 / rate,
         load_kg: load_g * 1e-3,
-        mismatch: m.mismatch,
         arm,
         marker_id,
         rig,
@@ -760,6 +757,11 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
 }
 
 impl Scenario {
+    /// Whether the plant differs from the model (`manipulator.mismatch`).
+    pub fn has_mismatch(&self) -> bool {
+        self.arm.mismatch != Mismatch::none()
+    }
+
     /// Frames at the start that are settling, not following (a path's initial hold).
     pub fn settle_frames(&self) -> usize {
         match self.path {
@@ -932,7 +934,7 @@ speed_mm_s = 10.0
     fn a_cube_scenario_parses_and_walks_the_edges_at_its_speed() {
         let s = parse_scenario(GOOD, Path::new("good.toml")).unwrap();
         assert_eq!(s.dt, 1.0 / 60.0);
-        assert!(s.closed_loop && s.mismatch);
+        assert!(s.closed_loop && s.has_mismatch());
         let t = s.targets(false);
         // The settling hold, then the tour's length at 10 mm/s.
         let length: f64 = t

@@ -28,6 +28,14 @@ pub enum CatalogError {
         /// Version in the file.
         found: u32,
     },
+    /// The file parses but contradicts itself (counts against lists, an index past its list).
+    #[error("inconsistent marker catalog: {field}: {message}")]
+    Inconsistent {
+        /// The JSON field that is wrong (`counts.groups`, `default_markers[3].cycled`).
+        field: String,
+        /// What it disagrees with.
+        message: String,
+    },
     /// No marker with that id.
     #[error("no marker with id {id} (the catalog has ids 0..{count})")]
     UnknownMarker {
@@ -178,7 +186,10 @@ impl Catalog {
         text
     }
 
-    /// Parse a catalog.
+    /// Parse a catalog and check that it agrees with itself: counts against their lists,
+    /// every element row well formed, every unit's element and every default marker's unit
+    /// inside its list, and every default id the one its units give. A catalog that passes can
+    /// be indexed without bounds failures anywhere downstream.
     pub fn from_json(text: &str) -> Result<Self, CatalogError> {
         let catalog: Catalog = serde_json::from_str(text)?;
         if catalog.format_version != FORMAT_VERSION {
@@ -186,7 +197,104 @@ impl Catalog {
                 found: catalog.format_version,
             });
         }
+        catalog.validate()?;
         Ok(catalog)
+    }
+
+    /// The consistency checks of [`from_json`](Self::from_json).
+    pub fn validate(&self) -> Result<(), CatalogError> {
+        let fail =
+            |field: String, message: String| Err(CatalogError::Inconsistent { field, message });
+        if self.element_cells != CELLS {
+            return fail(
+                "element_cells".into(),
+                format!("expected {CELLS}, got {}", self.element_cells),
+            );
+        }
+        for (k, e) in self.elements.iter().enumerate() {
+            if e.index != k {
+                return fail(
+                    format!("elements[{k}].index"),
+                    format!("expected {k}, got {}", e.index),
+                );
+            }
+            for (r, row) in e.rows.iter().enumerate() {
+                if row.chars().count() != CELLS || row.chars().any(|c| c != '#' && c != '.') {
+                    return fail(
+                        format!("elements[{k}].rows[{r}]"),
+                        format!("expected {CELLS} characters of '#' and '.', got {row:?}"),
+                    );
+                }
+            }
+        }
+        let c = &self.counts;
+        for (field, count, len) in [
+            ("counts.cycled", c.cycled, self.cycled_units.len()),
+            (
+                "counts.distinctive",
+                c.distinctive,
+                self.distinctive_units.len(),
+            ),
+            ("counts.groups", c.groups, self.distinctive_units.len() / 6),
+            (
+                "counts.markers",
+                c.markers,
+                self.cycled_units.len() * (self.distinctive_units.len() / 6),
+            ),
+        ] {
+            if count != len {
+                return fail(field.into(), format!("says {count}, the lists give {len}"));
+            }
+        }
+        let n_elements = self.elements.len();
+        for (list, units) in [
+            ("cycled_units", &self.cycled_units),
+            ("distinctive_units", &self.distinctive_units),
+        ] {
+            for (k, u) in units.iter().enumerate() {
+                if let Some(e) = u.iter().find(|&&e| e as usize >= n_elements) {
+                    return fail(
+                        format!("{list}[{k}]"),
+                        format!("element {e} does not exist (the catalog has {n_elements})"),
+                    );
+                }
+            }
+        }
+        for (k, m) in self.default_markers.iter().enumerate() {
+            if m.cycled >= c.cycled {
+                return fail(
+                    format!("default_markers[{k}].cycled"),
+                    format!(
+                        "cycled unit {} does not exist (the catalog has {})",
+                        m.cycled, c.cycled
+                    ),
+                );
+            }
+            if let Some(d) = m.distinctive.iter().find(|&&d| d >= c.distinctive) {
+                return fail(
+                    format!("default_markers[{k}].distinctive"),
+                    format!(
+                        "distinctive unit {d} does not exist (the catalog has {})",
+                        c.distinctive
+                    ),
+                );
+            }
+            // The id names the marker: cycled × groups + group, its six units the group's.
+            let group = m.id as usize % c.groups.max(1);
+            let consistent = (m.id as usize) < c.markers
+                && m.id as usize / c.groups.max(1) == m.cycled
+                && m.distinctive == std::array::from_fn(|j| 6 * group + j);
+            if !consistent {
+                return fail(
+                    format!("default_markers[{k}].id"),
+                    format!(
+                        "id {} does not resolve to cycled unit {} and distinctive units {:?}",
+                        m.id, m.cycled, m.distinctive
+                    ),
+                );
+            }
+        }
+        Ok(())
     }
 
     /// The committed catalog.
@@ -215,26 +323,33 @@ impl Catalog {
     /// Marker `id` (any id below `counts.markers`, not only the default set).
     pub fn marker(&self, id: u32) -> Result<MarkerDesign, CatalogError> {
         let groups = self.counts.groups;
-        let unknown = CatalogError::UnknownMarker {
+        let unknown = || CatalogError::UnknownMarker {
             id,
             count: self.counts.markers,
         };
         if groups == 0 || id as usize >= self.counts.markers {
-            return Err(unknown);
+            return Err(unknown());
         }
         let (c, g) = (id as usize / groups, id as usize % groups);
+        // Checked by `validate`, and again here: the fields are public and may have been
+        // edited since.
+        let cycled = *self.cycled_units.get(c).ok_or_else(unknown)?;
+        let units = self
+            .distinctive_units
+            .get(6 * g..6 * g + 6)
+            .ok_or_else(unknown)?;
         Ok(MarkerDesign {
             id,
-            cycled: Unit(self.cycled_units[c]),
-            distinctive: std::array::from_fn(|k| Unit(self.distinctive_units[6 * g + k])),
+            cycled: Unit(cycled),
+            distinctive: std::array::from_fn(|k| Unit(units[k])),
         })
     }
 
     /// The default marker set, resolved.
-    pub fn default_set(&self) -> Vec<MarkerDesign> {
+    pub fn default_set(&self) -> Result<Vec<MarkerDesign>, CatalogError> {
         self.default_markers
             .iter()
-            .map(|m| self.marker(m.id).expect("default markers exist"))
+            .map(|m| self.marker(m.id))
             .collect()
     }
 }

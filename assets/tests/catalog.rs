@@ -193,3 +193,56 @@ fn texture_corners_are_x_corners_where_the_mapping_file_says() {
     );
     assert!(worst <= 0.5, "{worst}");
 }
+
+/// Regression (`ctwin track --catalog` panicked with an index out of bounds): a catalog whose
+/// counts, indices or default ids disagree with its lists is refused when read, naming the
+/// field, and a marker id past the lists is an error rather than a panic.
+#[test]
+fn regression_inconsistent_catalog_is_refused_when_read() {
+    let good: serde_json::Value = serde_json::from_str(COMMITTED_JSON).unwrap();
+    let edit = |f: &dyn Fn(&mut serde_json::Value)| {
+        let mut v = good.clone();
+        f(&mut v);
+        Catalog::from_json(&v.to_string())
+    };
+    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>)> = vec![
+        (
+            "counts.groups",
+            Box::new(|v| v["counts"]["groups"] = 999.into()),
+        ),
+        (
+            "counts.cycled",
+            Box::new(|v| v["counts"]["cycled"] = 3.into()),
+        ),
+        (
+            "counts.markers",
+            Box::new(|v| v["counts"]["markers"] = 100_000.into()),
+        ),
+        (
+            "cycled_units[2]",
+            Box::new(|v| v["cycled_units"][2][1] = 40.into()),
+        ),
+        (
+            "default_markers[4].cycled",
+            Box::new(|v| v["default_markers"][4]["cycled"] = 500.into()),
+        ),
+        (
+            "default_markers[1].id",
+            Box::new(|v| v["default_markers"][1]["id"] = 7.into()),
+        ),
+        (
+            "elements[3].rows[0]",
+            Box::new(|v| v["elements"][3]["rows"][0] = "#x#.".into()),
+        ),
+    ];
+    for (field, f) in cases {
+        let e = edit(&*f).expect_err(field).to_string();
+        assert!(e.contains(field), "{field}: {e}");
+    }
+    // Lists shortened behind validation's back: ids past them are errors, not panics.
+    let mut c = committed();
+    c.cycled_units.truncate(1);
+    assert!(c.marker(1500).is_err());
+    assert!(c.default_set().is_err());
+    assert_eq!(committed().default_set().unwrap().len(), 15);
+}

@@ -85,3 +85,28 @@ pub enum DriverError {
     #[error("device error: {0}")]
     Device(String),
 }
+
+/// Why a tracker could not be built.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TrackerError {
+    /// No markers to track.
+    #[error("no markers deployed")]
+    NoMarkers,
+    /// The same id twice.
+    #[error("marker {0} is deployed twice")]
+    DuplicateMarker(u32),
+    /// The images do not match the rig.
+    #[error("the {lens} image is {got_w}×{got_h}, the rig expects {want_w}×{want_h}")]
+    ImageSize {
+        /// Which lens.
+        lens: &'static str,
+        /// Got.
+        got_w: u32,
+        /// Got.
+        got_h: u32,
+        /// Expected.
+        want_w: u32,
+        /// Expected.
+        want_h: u32,
+    },
+}

@@ -5,8 +5,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
+use ctwin_controller::tracker::corner_likelihood::CornerMaps;
 use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::tracker::likelihood::CornerMaps;
 use ctwin_controller::tracker::{Tracker, TrackerConfig};
 use ctwin_render::Scene;
 use ctwin_scenarios::tracker_eval::{
@@ -22,7 +22,12 @@ fn frame(bench: &mut Bench, scene: &Scene, seed: u64) -> (GreyImage, GreyImage) 
 }
 
 fn fifteen(catalog: &Catalog) -> (Scene, Vec<u32>) {
-    let ids: Vec<u32> = catalog.default_set().iter().map(|m| m.id).collect();
+    let ids: Vec<u32> = catalog
+        .default_set()
+        .unwrap()
+        .iter()
+        .map(|m| m.id)
+        .collect();
     let markers: Vec<(u32, Pose)> = ids
         .iter()
         .enumerate()
@@ -108,7 +113,7 @@ fn tracker(c: &mut Criterion) {
         b.iter(|| CornerMaps::compute(&l1, &roi).unwrap())
     });
     group.bench_function("corner_maps_full_image", |b| {
-        b.iter(|| CornerMaps::compute(&l1, &l1.rect).unwrap())
+        b.iter(|| CornerMaps::compute(&l1, l1.rect()).unwrap())
     });
     group.finish();
 }

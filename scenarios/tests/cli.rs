@@ -553,6 +553,31 @@ fn track_takes_any_image_without_panicking() {
         "3,3",
     ]);
     assert_eq!(out.status.code(), Some(2));
+    // Regression: a catalog whose counts disagree with its lists used to panic (index out
+    // of bounds in assets/src/catalog.rs); it is now one line naming the field, exit 2.
+    let committed = std::fs::read_to_string(format!("{root}/../assets/markers.json")).unwrap();
+    let bad = committed.replacen("\"groups\": 56", "\"groups\": 560", 1);
+    assert_ne!(bad, committed);
+    std::fs::write(path("bad-catalog.json"), bad).unwrap();
+    let out = ctwin(&[
+        "track",
+        "--left",
+        &path("black.png"),
+        "--right",
+        &path("black.png"),
+        "--rig",
+        &rig,
+        "--catalog",
+        &path("bad-catalog.json"),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| !l.contains("XDG_RUNTIME_DIR"))
+        .collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(lines[0].contains("counts.groups"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

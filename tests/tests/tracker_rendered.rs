@@ -113,7 +113,12 @@ fn out_of_view_occluded_and_undeployed_markers_are_reported_lost() {
 #[test]
 fn fifteen_markers_are_told_apart() {
     let catalog = Catalog::committed().unwrap();
-    let ids: Vec<u32> = catalog.default_set().iter().map(|m| m.id).collect();
+    let ids: Vec<u32> = catalog
+        .default_set()
+        .unwrap()
+        .iter()
+        .map(|m| m.id)
+        .collect();
     assert_eq!(ids.len(), 15);
     // A 5 × 3 grid at 70 mm, axes along y of the lens (across the rows, so that no marker is
     // seen end-on), tilts 70–90°, rolls spread.
@@ -182,8 +187,8 @@ fn the_region_of_interest_loop_keeps_a_moving_marker() {
             .renderer
             .render(&scene, &Pose::identity(), Some(roi), frame, false)
             .unwrap();
-        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
-        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
+        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y).unwrap();
+        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y).unwrap();
         let out = tracker.track(&left, &right, &[]).unwrap();
         let e = &out[0];
         assert_eq!(e.status, TrackStatus::Tracked, "frame {frame}: {e:?}");

@@ -61,47 +61,165 @@ impl Rect {
 
 /// A grey image (0 black … 1 white) covering `rect` of a full frame of `frame_width` ×
 /// `frame_height` pixels. Pixel centres sit at integer full-frame coordinates.
+///
+/// The fields are private so that every image holds what it says: `rect` inside the frame, one
+/// finite sample per pixel of `rect`. Images come from [`GreyImage::new`] (checked) or the
+/// conversions below, which cannot break it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GreyImage {
-    /// The full frame's size (px).
-    pub frame_width: u32,
-    /// The full frame's size (px).
-    pub frame_height: u32,
-    /// Which part of the frame `data` holds.
-    pub rect: Rect,
-    /// Row-major samples of `rect`.
-    pub data: Vec<f32>,
+    frame_width: u32,
+    frame_height: u32,
+    rect: Rect,
+    data: Vec<f32>,
+}
+
+/// Why samples do not make a [`GreyImage`].
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GreyImageError {
+    /// The region is not inside the frame, or empty.
+    #[error("region {rect:?} is not inside the {frame_width}×{frame_height} frame")]
+    Region {
+        /// The region.
+        rect: Rect,
+        /// Frame width (px).
+        frame_width: u32,
+        /// Frame height (px).
+        frame_height: u32,
+    },
+    /// The samples do not fill the region.
+    #[error("{got} samples for a {width}×{height} region")]
+    Samples {
+        /// Samples given.
+        got: usize,
+        /// Region width (px).
+        width: usize,
+        /// Region height (px).
+        height: usize,
+    },
+    /// A sample is NaN or infinite.
+    #[error("sample {index} is not finite")]
+    NonFinite {
+        /// Row-major index in the region.
+        index: usize,
+    },
 }
 
 impl GreyImage {
+    /// `data` (row-major samples, 0 black … 1 white) of region `rect` of a `frame_width` ×
+    /// `frame_height` frame; refused unless the region lies inside the frame, the
+    /// samples fill it exactly and each is finite.
+    pub fn new(
+        frame_width: u32,
+        frame_height: u32,
+        rect: Rect,
+        data: Vec<f32>,
+    ) -> Result<Self, GreyImageError> {
+        let inside = rect.x0 >= 0
+            && rect.y0 >= 0
+            && rect.x1 <= frame_width as i32
+            && rect.y1 <= frame_height as i32
+            && rect.x1 >= rect.x0
+            && rect.y1 >= rect.y0;
+        if !inside {
+            return Err(GreyImageError::Region {
+                rect,
+                frame_width,
+                frame_height,
+            });
+        }
+        if data.len() != rect.width() * rect.height() {
+            return Err(GreyImageError::Samples {
+                got: data.len(),
+                width: rect.width(),
+                height: rect.height(),
+            });
+        }
+        if let Some(index) = data.iter().position(|v| !v.is_finite()) {
+            return Err(GreyImageError::NonFinite { index });
+        }
+        Ok(Self {
+            frame_width,
+            frame_height,
+            rect,
+            data,
+        })
+    }
+
+    /// The same region with every sample replaced by `value` (tests, blank frames).
+    pub fn filled(&self, value: f32) -> Self {
+        Self {
+            data: vec![if value.is_finite() { value } else { 0.0 }; self.data.len()],
+            ..self.clone()
+        }
+    }
+
+    /// The full frame's width (px).
+    pub fn frame_width(&self) -> u32 {
+        self.frame_width
+    }
+
+    /// The full frame's height (px).
+    pub fn frame_height(&self) -> u32 {
+        self.frame_height
+    }
+
+    /// Which part of the frame the samples cover.
+    pub fn rect(&self) -> &Rect {
+        &self.rect
+    }
+
+    /// The samples of [`rect`](Self::rect), row-major.
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The samples, to change in place (tests; every value written must be finite).
+    #[cfg(test)]
+    pub(crate) fn data_mut(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+
     /// A whole frame from 8-bit RGB (Rec. 601 luma of the encoded values).
     pub fn from_rgb(image: &RgbImage) -> Self {
         Self::region_from_rgb(image, image.width(), image.height(), 0, 0)
+            .unwrap_or_else(|| Self::blank(image.width(), image.height()))
     }
 
-    /// A region read out at (`x`, `y`) of a `frame_width` × `frame_height` frame.
+    /// A frame of `width` × `height` holding no samples (a camera that read nothing out).
+    pub fn blank(width: u32, height: u32) -> Self {
+        Self {
+            frame_width: width,
+            frame_height: height,
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            },
+            data: Vec::new(),
+        }
+    }
+
+    /// A region read out at (`x`, `y`) of a `frame_width` × `frame_height` frame; `None` when
+    /// the region does not lie inside the frame.
     pub fn region_from_rgb(
         image: &RgbImage,
         frame_width: u32,
         frame_height: u32,
         x: u32,
         y: u32,
-    ) -> Self {
+    ) -> Option<Self> {
+        let rect = Rect {
+            x0: i32::try_from(x).ok()?,
+            y0: i32::try_from(y).ok()?,
+            x1: i32::try_from(x.checked_add(image.width())?).ok()?,
+            y1: i32::try_from(y.checked_add(image.height())?).ok()?,
+        };
         let data = image
             .pixels()
             .map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32) / 255.0)
             .collect();
-        Self {
-            frame_width,
-            frame_height,
-            rect: Rect {
-                x0: x as i32,
-                y0: y as i32,
-                x1: (x + image.width()) as i32,
-                y1: (y + image.height()) as i32,
-            },
-            data,
-        }
+        Self::new(frame_width, frame_height, rect, data).ok()
     }
 
     /// A whole frame from 8-bit grey.
@@ -162,7 +280,30 @@ mod tests {
     fn regions_keep_their_frame_coordinates() {
         let mut rgb = RgbImage::new(4, 3);
         rgb.put_pixel(1, 2, image::Rgb([255, 255, 255]));
-        let g = GreyImage::region_from_rgb(&rgb, 100, 50, 10, 20);
+        let g = GreyImage::region_from_rgb(&rgb, 100, 50, 10, 20).unwrap();
+        assert!(
+            GreyImage::region_from_rgb(&rgb, 100, 50, 97, 20).is_none(),
+            "outside the frame"
+        );
+        let r = Rect {
+            x0: 0,
+            y0: 0,
+            x1: 2,
+            y1: 2,
+        };
+        assert!(GreyImage::new(10, 10, r, vec![0.5; 4]).is_ok());
+        assert!(matches!(
+            GreyImage::new(10, 10, r, vec![0.5; 3]),
+            Err(GreyImageError::Samples { .. })
+        ));
+        assert!(matches!(
+            GreyImage::new(10, 10, r, vec![0.5, f32::NAN, 0.5, 0.5]),
+            Err(GreyImageError::NonFinite { index: 1 })
+        ));
+        assert!(matches!(
+            GreyImage::new(1, 10, r, vec![0.5; 4]),
+            Err(GreyImageError::Region { .. })
+        ));
         assert_eq!(g.get(11, 22), Some(1.0));
         assert_eq!(g.get(1, 2), None);
         assert!((g.sample(11.0, 21.5).unwrap() - 0.5).abs() < 1e-6);

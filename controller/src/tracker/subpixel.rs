@@ -5,8 +5,8 @@
 //! saddle point of the smoothed image instead: an X-corner is point-symmetric within its four
 //! cells, so the smoothed gradient vanishes exactly at its centre.
 
+use super::corner_likelihood::CornerMaps;
 use super::grey::GreyImage;
-use super::likelihood::CornerMaps;
 use nalgebra::{Matrix2, Vector2};
 
 /// Bilinear interpolation of a map at sub-pixel (`x`, `y`).
@@ -117,10 +117,27 @@ pub fn refine_saddle_exact(
     })
 }
 
+/// Sub-pixel refinement of a corner whose unit frame is (`right`, `up`): the exact saddle of
+/// the image smoothed at a fifth of a cell (0.8–1.6 px), within a third of a cell.
+pub fn refine_corner(
+    image: &GreyImage,
+    start: Vector2<f64>,
+    right: &Vector2<f64>,
+    up: &Vector2<f64>,
+) -> Option<Vector2<f64>> {
+    let cell = 0.25 * right.norm().min(up.norm());
+    refine_saddle_exact(
+        image,
+        start,
+        (0.22 * cell).clamp(0.8, 1.6),
+        (0.35 * cell).max(1.0),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tracker::likelihood::tests::x_corner;
+    use crate::tracker::corner_likelihood::tests::x_corner;
 
     #[test]
     fn refines_an_x_corner_to_a_few_hundredths_of_a_pixel() {
@@ -132,7 +149,7 @@ mod tests {
             (31.0, 31.0, 0.0),
         ] {
             let img = x_corner(cx, cy, angle);
-            let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+            let maps = CornerMaps::compute(&img, img.rect()).unwrap();
             let start = Vector2::new(cx.round(), cy.round());
             let truth = Vector2::new(cx, cy);
             let c = refine_saddle(&maps, start, 2.0).unwrap();
@@ -142,7 +159,7 @@ mod tests {
         }
         // A straight edge has no saddle.
         let mut img = x_corner(31.0, 31.0, 0.0);
-        for (k, v) in img.data.iter_mut().enumerate() {
+        for (k, v) in img.data_mut().iter_mut().enumerate() {
             *v = if k % 64 < 31 { 0.1 } else { 0.9 };
         }
         assert!(refine_saddle_exact(&img, Vector2::new(31.0, 31.0), 1.2, 2.0).is_none());

@@ -86,15 +86,16 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
             }
         }
     }
-    GreyImage {
-        frame_width: camera.width,
-        frame_height: camera.height,
-        rect: Rect {
+    GreyImage::new(
+        camera.width,
+        camera.height,
+        Rect {
             x0: 0,
             y0: 0,
             x1: w as i32,
             y1: h as i32,
         },
         data,
-    }
+    )
+    .expect("a whole frame")
 }

@@ -68,7 +68,10 @@ pub fn track(args: &TrackArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let designs = match &args.markers {
-        None => catalog.default_set(),
+        None => match catalog.default_set() {
+            Ok(d) => d,
+            Err(e) => return usage(format!("catalog: {e}")),
+        },
         Some(ids) => match ids.iter().map(|&id| catalog.marker(id)).collect() {
             Ok(d) => d,
             Err(e) => return usage(format!("--markers: {e}")),

@@ -473,8 +473,10 @@ impl<'a> LoopRunner<'a> {
             spec.seed.wrapping_add(k as u64),
             false,
         )?;
-        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y);
-        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y);
+        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y)
+            .context("the rendered region lies in the frame")?;
+        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y)
+            .context("the rendered region lies in the frame")?;
         frame_times.render = clock.lap();
         let estimate = self.tracker.track(&left, &right, &self.hints)?.remove(0);
         frame_times.track = clock.lap();

@@ -61,10 +61,10 @@ impl CornerMaps {
         let r = (kernel.len() / 2) as i32;
         let margin = r + 2; // blur support, then two central differences
         let inner = Rect {
-            x0: image.rect.x0 + margin,
-            y0: image.rect.y0 + margin,
-            x1: image.rect.x1 - margin,
-            y1: image.rect.y1 - margin,
+            x0: image.rect().x0 + margin,
+            y0: image.rect().y0 + margin,
+            x1: image.rect().x1 - margin,
+            y1: image.rect().y1 - margin,
         };
         let rect = want.intersect(&inner);
         if rect.width() < 3 || rect.height() < 3 {
@@ -78,15 +78,15 @@ impl CornerMaps {
             y1: rect.y1 + 2,
         };
         let (gw, gh) = (grown.width(), grown.height());
-        let src_w = image.rect.width();
+        let src_w = image.rect().width();
         // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
         let rows = gh + 2 * r as usize;
         let mut horizontal = vec![0.0f32; rows * gw];
         for j in 0..rows {
             let y = grown.y0 - r + j as i32;
-            let row = &image.data[(y - image.rect.y0) as usize * src_w..][..src_w];
+            let row = &image.data()[(y - image.rect().y0) as usize * src_w..][..src_w];
             for i in 0..gw {
-                let x = grown.x0 + i as i32 - r - image.rect.x0;
+                let x = grown.x0 + i as i32 - r - image.rect().x0;
                 let taps = &row[x as usize..x as usize + kernel.len()];
                 horizontal[j * gw + i] = taps.iter().zip(&kernel).map(|(a, b)| a * b).sum();
             }
@@ -245,24 +245,25 @@ pub(crate) mod tests {
                 data.push(acc as f32 / 256.0);
             }
         }
-        GreyImage {
-            frame_width: w,
-            frame_height: h,
-            rect: Rect {
+        GreyImage::new(
+            w,
+            h,
+            Rect {
                 x0: 0,
                 y0: 0,
                 x1: w as i32,
                 y1: h as i32,
             },
             data,
-        }
+        )
+        .expect("a whole frame")
     }
 
     #[test]
     fn an_x_corner_is_the_strongest_candidate_at_any_turn() {
         for angle in [0.0, 0.3, std::f64::consts::FRAC_PI_4, 1.2] {
             let img = x_corner(31.3, 30.6, angle);
-            let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+            let maps = CornerMaps::compute(&img, img.rect()).unwrap();
             let c = maps.candidates(&maps.rect);
             let best = c[0];
             assert!(
@@ -279,13 +280,13 @@ pub(crate) mod tests {
     #[test]
     fn a_straight_edge_and_a_flat_image_give_no_candidate() {
         let mut img = x_corner(31.0, 31.0, 0.0);
-        for (k, v) in img.data.iter_mut().enumerate() {
+        for (k, v) in img.data_mut().iter_mut().enumerate() {
             *v = if k % 64 < 30 { 0.1 } else { 0.9 };
         }
-        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        let maps = CornerMaps::compute(&img, img.rect()).unwrap();
         assert!(maps.candidates(&maps.rect).is_empty());
-        img.data.iter_mut().for_each(|v| *v = 0.5);
-        let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+        img.data_mut().iter_mut().for_each(|v| *v = 0.5);
+        let maps = CornerMaps::compute(&img, img.rect()).unwrap();
         assert!(maps.candidates(&maps.rect).is_empty());
     }
 }

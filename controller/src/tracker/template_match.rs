@@ -1,8 +1,13 @@
-//! Template matching of pattern units: the deployed markers' templates, sampling the image at
-//! a unit's 8×8 cell centres (in an image-space frame before the pose is known, on the
-//! cylinder through the camera model after), and normalised cross-correlation.
+//! Template matching of pattern units (paper §III.A.2): the deployed markers' templates,
+//! sampling the image at a unit's 8×8 cell centres (in an image-space frame before the pose is
+//! known, on the cylinder through the camera model after), normalised cross-correlation, and
+//! the first marker corner: corner candidates matched against the deployed cycled units in the
+//! orientations their edge lines allow, over a scan of scales and axial ratios.
 
+use super::corner_likelihood::{Candidate, CornerMaps};
+use super::edge_directions::{EdgePair, edge_directions};
 use super::grey::GreyImage;
+use super::subpixel::{refine_corner, refine_saddle};
 use crate::Pose;
 use crate::camera::CameraModel;
 use ctwin_assets::catalog::MarkerDesign;
@@ -112,6 +117,115 @@ pub fn ncc(samples: &[f32; N], template: Template) -> f64 {
     st / (ss * tt).sqrt()
 }
 
+/// Correlation the first corner's template match must reach.
+pub const FIRST_MATCH: f64 = 0.7;
+/// Element sizes (px per element) tried for the first corner: 30–120 mm at f ≈ 1150 px with
+/// margin (the scale grows by 12 % per step).
+pub const SCALES: (f64, f64) = (6.0, 60.0);
+/// Ratios of the axial to the circumferential element size tried (marker axis 30°–90° to the
+/// optical axis, corners off the facing line).
+const RATIOS: [f64; 6] = [0.45, 0.6, 0.75, 0.9, 1.05, 1.25];
+
+/// A matched corner: position and the unit frame at it (px per element).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MatchedCorner {
+    /// Sub-pixel position (full-frame px).
+    pub pixel: Vector2<f64>,
+    /// Image vector of one element towards increasing angle about `z_wm`.
+    pub right: Vector2<f64>,
+    /// Image vector of one element towards `+z_wm`.
+    pub up: Vector2<f64>,
+    /// Correlation of the template match.
+    pub score: f64,
+}
+
+/// The first-corner match: which cycled unit, its parity and the frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FirstMatch {
+    /// Index into the cycled-unit list given.
+    pub unit: usize,
+    /// 0: the corner is even (`a-b-c-d` around it), 1: odd (`b-a-d-c`).
+    pub parity: usize,
+    /// The corner.
+    pub corner: MatchedCorner,
+}
+
+/// The four unit frames (right, up) that two edge lines allow for a corner seen from outside
+/// (right × up < 0 in image coordinates, y down), as unit vectors.
+fn frames(edges: &EdgePair) -> [(Vector2<f64>, Vector2<f64>); 4] {
+    let orient = |r: Vector2<f64>, u: Vector2<f64>| {
+        let u = if r.x * u.y - r.y * u.x < 0.0 { u } else { -u };
+        (r, u)
+    };
+    [
+        orient(edges.first, edges.second),
+        orient(-edges.first, edges.second),
+        orient(edges.second, edges.first),
+        orient(-edges.second, edges.first),
+    ]
+}
+
+/// Try a candidate as a first marker corner against `units` (each `[even, odd]` template pair).
+/// `scale_hint` (px per element) narrows the scales tried.
+pub fn match_first_corner(
+    image: &GreyImage,
+    maps: &CornerMaps,
+    candidate: &Candidate,
+    units: &[[Template; 2]],
+    scale_hint: Option<f64>,
+) -> Option<FirstMatch> {
+    let start = Vector2::new(candidate.x as f64, candidate.y as f64);
+    let pixel = refine_saddle(maps, start, 1.5).unwrap_or(start);
+    let edges = edge_directions(maps, pixel.x, pixel.y)?;
+    let (lo, hi) = match scale_hint {
+        Some(s) => (0.85 * s, 1.2 * s),
+        None => SCALES,
+    };
+    // A match this good ends the scan (the rest can only tie).
+    const SURE: f64 = 0.92;
+    // (score, unit, parity, right, up) of the best match so far.
+    type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
+    let mut best: Option<Best> = None;
+    'scan: for (r, u) in frames(&edges) {
+        let mut s = lo;
+        while s <= hi {
+            for ratio in RATIOS {
+                let (right, up) = (r * s, u * s * ratio);
+                let Some(samples) = sample_affine(image, pixel, right, up) else {
+                    continue;
+                };
+                for (k, pair) in units.iter().enumerate() {
+                    for (parity, t) in pair.iter().enumerate() {
+                        let score = ncc(&samples, *t);
+                        if best.is_none_or(|b| score > b.0) {
+                            best = Some((score, k, parity, right, up));
+                        }
+                    }
+                }
+                if best.is_some_and(|b| b.0 >= SURE) {
+                    break 'scan;
+                }
+            }
+            s *= 1.12;
+        }
+    }
+    let (score, unit, parity, right, up) = best?;
+    if score < FIRST_MATCH {
+        return None;
+    }
+    let pixel = refine_corner(image, pixel, &right, &up)?;
+    Some(FirstMatch {
+        unit,
+        parity,
+        corner: MatchedCorner {
+            pixel,
+            right,
+            up,
+            score,
+        },
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,17 +245,18 @@ mod tests {
             .iter()
             .map(|v| if v.is_nan() { 1.0 } else { *v })
             .collect();
-        let img = GreyImage {
-            frame_width: 64,
-            frame_height: 64,
-            rect: Rect {
+        let img = GreyImage::new(
+            64,
+            64,
+            Rect {
                 x0: 0,
                 y0: 0,
                 x1: 64,
                 y1: 64,
             },
             data,
-        };
+        )
+        .expect("a whole frame");
         // Pixel centres sit at integers: the patch centre is at 31.5.
         let c = Vector2::new(31.5, 31.5);
         let s = sample_affine(&img, c, Vector2::new(16.0, 0.0), Vector2::new(0.0, -16.0)).unwrap();

@@ -5,8 +5,8 @@
 
 use super::grey::GreyImage;
 use super::ippe::ippe;
-use super::lm::{LensObservations, Observation, refine_pose};
-use super::pattern::{MarkerTemplates, ncc, sample_surface};
+use super::stereo_refine::{LensObservations, Observation, refine_pose};
+use super::template_match::{MarkerTemplates, ncc, sample_surface};
 use crate::Pose;
 use crate::camera::CameraModel;
 use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, RADIUS};

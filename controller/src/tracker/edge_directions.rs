@@ -1,7 +1,7 @@
 //! Edge directions at a corner candidate (eq. 2): gradient angles weighted by their magnitude
 //! in a 9×9 neighbourhood, folded to [0, π), and the two modes found by mean shift.
 
-use super::likelihood::CornerMaps;
+use super::corner_likelihood::CornerMaps;
 use nalgebra::Vector2;
 
 /// Half side of the neighbourhood (paper: 9×9).
@@ -104,13 +104,13 @@ pub fn edge_directions_within(maps: &CornerMaps, x: f64, y: f64, half: i32) -> O
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tracker::likelihood::tests::x_corner;
+    use crate::tracker::corner_likelihood::tests::x_corner;
 
     #[test]
     fn edges_of_a_turned_x_corner() {
         for angle in [0.0f64, 0.4, 1.0] {
             let img = x_corner(31.0, 31.0, angle);
-            let maps = CornerMaps::compute(&img, &img.rect).unwrap();
+            let maps = CornerMaps::compute(&img, img.rect()).unwrap();
             let e = edge_directions(&maps, 31.0, 31.0).unwrap();
             // Edges along u (angle) and v (angle + π/2).
             let u = Vector2::new(angle.cos(), angle.sin());

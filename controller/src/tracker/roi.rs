@@ -1,0 +1,134 @@
+//! Where the tracker looks (paper §III.A.1): a square of ten mean corner spacings around the
+//! last frame's row, ×1.05 per missed frame, the whole image at the start and after ten misses;
+//! and, for a marker the tracker has lost, the region the kinematics predicts ("the ROI can also
+//! be predicted using the kinematics of the surgical manipulator"), from the pose the
+//! controller fed back.
+
+use super::grey::Rect;
+use super::{RoiHint, Tracker};
+use crate::Pose;
+use nalgebra::Vector2;
+
+impl Tracker {
+    /// The part of each image the next [`track`](Self::track) call will read: the union of the
+    /// markers' regions, or the whole image when some marker needs a full search. A camera
+    /// with a region-of-interest read-out only needs these pixels.
+    pub fn regions_needed(&self, hints: &[RoiHint]) -> [Rect; 2] {
+        let whole = self.searches_whole_image();
+        std::array::from_fn(|lens| {
+            let full = self.full_rect(lens);
+            let mut union: Option<Rect> = None;
+            for k in 0..self.templates.len() {
+                let r = match self.region_for(k, lens, hints) {
+                    Some(r) => r.intersect(&full),
+                    None if whole => return full,
+                    None => continue,
+                };
+                union = Some(match union {
+                    None => r,
+                    Some(u) => Rect {
+                        x0: u.x0.min(r.x0),
+                        y0: u.y0.min(r.y0),
+                        x1: u.x1.max(r.x1),
+                        y1: u.y1.max(r.y1),
+                    },
+                });
+            }
+            union.unwrap_or(full)
+        })
+    }
+
+    /// The regions where marker `id` shows in both lenses when it sits at `ll_t_wm` (a
+    /// prediction: the kinematics, a pose from a moment ago), widened on every side by what
+    /// `margin` (m) spans at the marker's nearest depth. This is the paper's "ROI predicted
+    /// using the kinematics": it keeps a lost marker's search small where the tracker's own
+    /// memory would have grown to the whole image. `None` when `id` is not deployed or the
+    /// marker is not in front of both lenses.
+    pub fn hint_from_pose(&self, id: u32, ll_t_wm: &Pose, margin: f64) -> Option<RoiHint> {
+        self.templates.iter().find(|t| t.id == id)?;
+        if !ll_t_wm.is_finite() || !margin.is_finite() || margin < 0.0 {
+            return None;
+        }
+        use ctwin_assets::geometry::{RADIUS, Z_MAX, Z_MIN};
+        let rl_t_ll = self.rig.ll_t_rl.inverse();
+        let mut rects = [Rect {
+            x0: 0,
+            y0: 0,
+            x1: 0,
+            y1: 0,
+        }; 2];
+        for (lens, rect) in rects.iter_mut().enumerate() {
+            let camera = self.camera(lens);
+            let (mut lo, mut hi) = (
+                Vector2::repeat(f64::INFINITY),
+                Vector2::repeat(f64::NEG_INFINITY),
+            );
+            let mut nearest = f64::INFINITY;
+            for i in 0..24 {
+                let a = i as f64 * std::f64::consts::TAU / 24.0;
+                for z in [Z_MIN, Z_MAX] {
+                    let wm_p = nalgebra::Point3::new(RADIUS * a.cos(), RADIUS * a.sin(), z);
+                    let ll_p = ll_t_wm.transform_point(&wm_p);
+                    let p = if lens == 0 {
+                        ll_p
+                    } else {
+                        rl_t_ll.transform_point(&ll_p)
+                    };
+                    let uv = camera.project(&p).ok()?;
+                    lo = lo.inf(&uv.coords);
+                    hi = hi.sup(&uv.coords);
+                    nearest = nearest.min(p.z);
+                }
+            }
+            let pad = camera.intrinsics.fx.max(camera.intrinsics.fy) * margin / nearest;
+            *rect = Rect {
+                x0: (lo.x - pad).floor() as i32,
+                y0: (lo.y - pad).floor() as i32,
+                x1: (hi.x + pad).ceil() as i32 + 1,
+                y1: (hi.y + pad).ceil() as i32 + 1,
+            };
+        }
+        Some(RoiHint { id, rects })
+    }
+
+    /// Whether the next frame searches the whole images for markers without a region: always
+    /// while no marker is tracked, else every `full_search_interval` frames, so that one lost
+    /// marker does not stall the loop for the others.
+    pub(super) fn searches_whole_image(&self) -> bool {
+        let any_tracked = self
+            .states
+            .iter()
+            .any(|s| s.misses == 0 && s.last.iter().any(|m| m.is_some()));
+        !any_tracked
+            || self.frames_since_full_search.saturating_add(1) >= self.config.full_search_interval
+    }
+
+    pub(super) fn full_rect(&self, lens: usize) -> Rect {
+        let c = self.camera(lens);
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: c.width as i32,
+            y1: c.height as i32,
+        }
+    }
+
+    /// The region marker `k` is looked for in, or `None` for the whole image.
+    pub(super) fn region_for(&self, k: usize, lens: usize, hints: &[RoiHint]) -> Option<Rect> {
+        if let Some(h) = hints.iter().find(|h| h.id == self.templates[k].id) {
+            return Some(h.rects[lens]);
+        }
+        let s = &self.states[k];
+        if s.misses >= self.config.misses_before_full_search {
+            return None;
+        }
+        let memory = s.last[lens].or(s.last[1 - lens])?;
+        let side = self.config.roi_spacings
+            * memory.spacing
+            * self.config.roi_growth.powi(s.misses as i32);
+        // The other lens's memory, shifted by nothing: the disparity (≤ f·b/30 mm ≈ 190 px) is
+        // inside the region's growth only for near markers, so grow it by that much.
+        let extra = if s.last[lens].is_none() { 400.0 } else { 0.0 };
+        Some(Rect::square(memory.centre.x, memory.centre.y, side + extra))
+    }
+}

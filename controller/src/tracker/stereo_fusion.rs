@@ -1,0 +1,220 @@
+//! Both lenses' readings of one marker → the points of eq. (3) and the fitted `ll_T_wm`
+//! (paper §III.C): a confident lens starts the pose, each lens's points are gathered at their
+//! projections (a lens that found nothing itself still contributes), a Cauchy-weighted fit is
+//! followed by outlier removal and a plain refit, and a pose is reported only when the fit
+//! pins it down.
+
+use super::distinctive::Identified;
+use super::grey::GreyImage;
+use super::stereo_refine::{self, LensObservations, Observation, refine_pose};
+use super::subpixel;
+use super::{IndexedPixel, MarkerEstimate, TrackStatus, Tracker};
+use crate::Pose;
+use ctwin_assets::geometry::{corner_positions, distinctive_centres};
+use nalgebra::{Point2, Vector2};
+
+/// Cosine between the outward normal at a marker point (in `{wm}`) and the direction from the
+/// point to the lens.
+pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f64 {
+    let p = lens_t_wm.transform_point(&wm_p);
+    let n = lens_t_wm.transform_vector(&nalgebra::Vector3::new(wm_p.x, wm_p.y, 0.0).normalize());
+    -n.dot(&p.coords.normalize())
+}
+
+impl Tracker {
+    /// The observations of one lens under `lens_t_wm`: every corner and pattern centre that
+    /// faces the lens and is resolved (cells of 1.5 px at least), at its own ray-search position
+    /// when `own` has it, else at the saddle refined from its projection.
+    pub(super) fn gather(
+        &self,
+        image: &GreyImage,
+        lens: usize,
+        lens_t_wm: &Pose,
+        own: Option<&[IndexedPixel]>,
+    ) -> Vec<Observation> {
+        use ctwin_assets::geometry::{BETA, ELEMENT};
+        let camera = self.camera(lens);
+        let corners = corner_positions();
+        let centres = distinctive_centres();
+        let points = corners
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (Some(i), *p, i as f64 * BETA))
+            .chain(
+                centres
+                    .iter()
+                    .enumerate()
+                    .map(|(u, p)| (None, *p, 4.0 * u as f64 * BETA)),
+            );
+        let mut out = Vec::new();
+        for (corner, wm_p, angle) in points {
+            if facing_cosine(lens_t_wm, wm_p) < self.config.min_facing_cosine {
+                continue;
+            }
+            let own_px = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i).map(|p| p.1));
+            let project = |p: nalgebra::Point3<f64>| camera.project(&lens_t_wm.transform_point(&p));
+            let (a, z) = (angle + 0.25 * BETA, wm_p.z + 0.25 * ELEMENT);
+            let r = ctwin_assets::geometry::RADIUS;
+            let (Ok(px), Ok(pa), Ok(pz)) = (
+                project(wm_p),
+                project(nalgebra::Point3::new(r * a.cos(), r * a.sin(), wm_p.z)),
+                project(nalgebra::Point3::new(wm_p.x, wm_p.y, z)),
+            ) else {
+                continue;
+            };
+            let cell = (pa - px).norm().min((pz - px).norm());
+            // Corners need cells of 1.5 px; pattern centres 3 px: smaller, a distinctive unit's
+            // centre is pulled by its own surroundings (0.2–0.4 px at 120 mm, measured) and,
+            // 2.6 mm above the corner row, tilts the fitted axis (2.1° → 1.4° at 120 mm).
+            let min_cell = if corner.is_some() { 1.5 } else { 3.0 };
+            if cell < min_cell || !camera.contains(&px) {
+                continue;
+            }
+            // A corner the ray search found keeps its refined position; the rest are refined
+            // from their projections.
+            let refined = own_px.or_else(|| {
+                subpixel::refine_saddle_exact(
+                    image,
+                    Vector2::new(px.x, px.y),
+                    (0.22 * cell).clamp(0.8, 1.6),
+                    (0.35 * cell).max(1.0),
+                )
+            });
+            if let Some(q) = refined {
+                out.push(Observation {
+                    wm_p,
+                    pixel: Point2::new(q.x, q.y),
+                });
+            }
+        }
+        out
+    }
+
+    /// Both lenses' observations as the fit takes them.
+    pub(super) fn lens_views<'a>(
+        &'a self,
+        lens_t_ll: &[Pose; 2],
+        observations: &'a [Vec<Observation>; 2],
+    ) -> Vec<LensObservations<'a>> {
+        (0..2)
+            .map(|l| LensObservations {
+                camera: self.camera(l),
+                lens_t_ll: lens_t_ll[l],
+                points: &observations[l],
+            })
+            .collect()
+    }
+
+    /// Both lenses' readings of marker `k` → one refined `ll_T_wm`.
+    pub(super) fn fuse(
+        &self,
+        k: usize,
+        pair: &[Option<Identified>; 2],
+        images: [&GreyImage; 2],
+    ) -> MarkerEstimate {
+        let id = self.templates[k].id;
+        let lost = |status| MarkerEstimate {
+            id,
+            status,
+            ll_t_wm: None,
+            rms_px: [f64::NAN; 2],
+            points: [0, 0],
+            corners: [0, 0],
+            std: [f64::NAN; 2],
+        };
+        let ll_t_rl = self.rig.ll_t_rl;
+        let rl_t_ll = ll_t_rl.inverse();
+        let lens_t_ll = [Pose::identity(), rl_t_ll];
+        // Start from a confident lens, the left first.
+        let confident: Vec<usize> = (0..2)
+            .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
+            .collect();
+        let Some(&first) = confident.first() else {
+            return lost(if pair.iter().any(|r| r.is_some()) {
+                TrackStatus::Ambiguous
+            } else {
+                TrackStatus::Lost
+            });
+        };
+        let reading = pair[first].as_ref().expect("confident");
+        let start = lens_t_ll[first].inverse() * reading.lens_t_wm;
+        // A lens whose own reading disagrees with the start (by more than half a corner
+        // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
+        let own: [Option<&[IndexedPixel]>; 2] = std::array::from_fn(|lens| {
+            let r = pair[lens].as_ref()?;
+            let own = lens_t_ll[lens].inverse() * r.lens_t_wm;
+            let agrees = (own.translation - start.translation).norm() < 3e-3
+                && crate::pose::angle_error(&own.rotation, &start.rotation).norm()
+                    < 0.5 * ctwin_assets::geometry::BETA;
+            agrees.then_some(r.corners.as_slice())
+        });
+        let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
+            self.gather(images[lens], lens, &(lens_t_ll[lens] * start), own[lens])
+        });
+        // One more association round from the stereo fit: its projections are better than the
+        // monocular start's, most of all in the lens that saw nothing by itself.
+        {
+            let lenses = self.lens_views(&lens_t_ll, &observations);
+            if let Ok(f) = refine_pose(&lenses, &start) {
+                observations = std::array::from_fn(|lens| {
+                    self.gather(
+                        images[lens],
+                        lens,
+                        &(lens_t_ll[lens] * f.ll_t_wm),
+                        own[lens],
+                    )
+                });
+            }
+        }
+        // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
+        // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
+        let robust = {
+            let lenses = self.lens_views(&lens_t_ll, &observations);
+            stereo_refine::refine_pose_robust(&lenses, &start, 0.3)
+        };
+        let Ok((robust_fit, errors)) = robust else {
+            return lost(TrackStatus::Lost);
+        };
+        let mut sorted = errors.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        let limit = (3.0 * 1.4826 * median).clamp(0.5, self.config.outlier_px);
+        let n_left = observations[0].len();
+        for l in 0..2 {
+            let offset = if l == 0 { 0 } else { n_left };
+            let kept: Vec<Observation> = observations[l]
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| errors[offset + i] <= limit)
+                .map(|(_, o)| *o)
+                .collect();
+            observations[l] = kept;
+        }
+        let lenses = self.lens_views(&lens_t_ll, &observations);
+        let Ok(f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
+            return lost(TrackStatus::Lost);
+        };
+        let points = [observations[0].len(), observations[1].len()];
+        let supported = points.iter().sum::<usize>() >= self.config.min_corners
+            && f.rms_px
+                .iter()
+                .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
+            && f.std[0] <= self.config.max_position_std
+            && f.std[1] <= self.config.max_orientation_std;
+        if !supported {
+            return lost(TrackStatus::Lost);
+        }
+        // Corners lie on z = 0 of {wm}; pattern centres above it.
+        let corners =
+            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
+        MarkerEstimate {
+            id,
+            status: TrackStatus::Tracked,
+            ll_t_wm: Some(f.ll_t_wm),
+            rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
+            points,
+            corners,
+            std: f.std,
+        }
+    }
+}

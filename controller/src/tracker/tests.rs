@@ -1,0 +1,229 @@
+//! The tracker as a whole on exact ray-cast marker images (`synthetic`).
+
+use super::*;
+use crate::Pose;
+use crate::camera::StereoRig;
+use ctwin_assets::catalog::Catalog;
+use ctwin_assets::geometry::BETA;
+use ctwin_assets::geometry::corner_positions;
+use nalgebra::{Rotation3, Vector3};
+
+/// `ll_T_wm` of a marker `depth` m in front, its axis `tilt` from the optical axis
+/// (leaning along x_ll), rolled by `roll` so that corner 0 faces the lens at roll 0.
+pub(crate) fn placement(depth: f64, tilt: f64, roll: f64, lateral: [f64; 2]) -> Pose {
+    let z = Vector3::new(tilt.sin(), 0.0, tilt.cos());
+    let toward = -Vector3::z();
+    let x = (toward - z * toward.dot(&z)).normalize();
+    let y = z.cross(&x);
+    let base = Rotation3::from_basis_unchecked(&[x, y, z]);
+    let roll = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(z), roll);
+    Pose::new(roll * base, Vector3::new(lateral[0], lateral[1], depth))
+}
+
+#[test]
+fn a_hint_from_a_pose_covers_the_marker_in_both_lenses_and_its_margin() {
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let tracker = Tracker::new(
+        rig.clone(),
+        &[catalog.marker(3).unwrap()],
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let pose = placement(0.06, 1.2, 0.3, [0.004, -0.003]);
+    let tight = tracker.hint_from_pose(3, &pose, 0.0).unwrap();
+    let wide = tracker.hint_from_pose(3, &pose, 0.005).unwrap();
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    for (lens, camera) in [&rig.left, &rig.right].into_iter().enumerate() {
+        // Every corner of the marker projects inside the tight region.
+        for c in corner_positions() {
+            let ll_p = pose.transform_point(&c);
+            let p = if lens == 0 {
+                ll_p
+            } else {
+                rl_t_ll.transform_point(&ll_p)
+            };
+            let uv = camera.project(&p).unwrap();
+            let r = tight.rects[lens];
+            assert!(
+                uv.x >= r.x0 as f64
+                    && uv.x < r.x1 as f64
+                    && uv.y >= r.y0 as f64
+                    && uv.y < r.y1 as f64,
+                "lens {lens}: {uv:?} outside {r:?}"
+            );
+        }
+        // 5 mm at ≤ 60 mm is at least 5·1150/60 ≈ 96 px on each side.
+        let (t, w) = (tight.rects[lens], wide.rects[lens]);
+        assert!(t.x0 - w.x0 >= 90 && w.y1 - t.y1 >= 90, "{t:?} {w:?}");
+        // The marker spans about 2·4 mm·1150/60 ≈ 150 px across.
+        assert!((100..400).contains(&(t.x1 - t.x0)), "{t:?}");
+    }
+    // The right lens sees it shifted left by the disparity (f·b/z ≈ 96 px).
+    assert!(tight.rects[0].x0 - tight.rects[1].x0 > 60);
+    assert!(
+        tracker.hint_from_pose(4, &pose, 0.0).is_none(),
+        "not deployed"
+    );
+    let behind = Pose::from_translation(Vector3::new(0.0, 0.0, -0.05));
+    assert!(tracker.hint_from_pose(3, &behind, 0.0).is_none());
+}
+
+fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let designs: Vec<_> = poses
+        .iter()
+        .map(|(id, _)| catalog.marker(*id).unwrap())
+        .collect();
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    let left: Vec<_> = poses
+        .iter()
+        .zip(&designs)
+        .map(|((_, p), d)| (*p, d))
+        .collect();
+    let right: Vec<_> = poses
+        .iter()
+        .zip(&designs)
+        .map(|((_, p), d)| (rl_t_ll * *p, d))
+        .collect();
+    let l = synthetic::draw_markers(&rig.left, &left);
+    let r = synthetic::draw_markers(&rig.right, &right);
+    let mut tracker = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
+    (tracker.track(&l, &r, &[]).unwrap(), rig)
+}
+
+#[test]
+fn tracks_a_synthetic_marker_to_a_few_hundredths_of_a_millimetre() {
+    for (depth, tilt, roll) in [
+        (0.06, 90f64.to_radians(), 0.0),
+        (0.05, 60f64.to_radians(), 5.0 * BETA),
+        (0.09, 75f64.to_radians(), -7.3 * BETA),
+    ] {
+        let truth = placement(depth, tilt, roll, [0.002, -0.001]);
+        let (out, _) = track_synthetic(&[(3, truth)]);
+        assert_eq!(out.len(), 1);
+        let e = &out[0];
+        assert_eq!(
+            e.status,
+            TrackStatus::Tracked,
+            "{depth} {tilt} {roll}: {e:?}"
+        );
+        let p = e.ll_t_wm.unwrap();
+        let dp = (p.translation - truth.translation).norm();
+        let dr = crate::pose::angle_error(&p.rotation, &truth.rotation).norm();
+        eprintln!(
+            "synthetic {depth} m, tilt {:.0}°, roll {roll:.2}: {:.4} mm, {:.3}°, rms {:?}, points {:?}",
+            tilt.to_degrees(),
+            dp * 1e3,
+            dr.to_degrees(),
+            e.rms_px,
+            e.points
+        );
+        assert!(dp < 0.05e-3, "{dp}");
+        assert!(dr < 0.3f64.to_radians(), "{dr}");
+    }
+}
+
+#[test]
+fn bad_deployments_and_images_are_errors() {
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let m = catalog.marker(3).unwrap();
+    assert_eq!(
+        Tracker::new(rig.clone(), &[], TrackerConfig::default()).err(),
+        Some(TrackerError::NoMarkers)
+    );
+    assert_eq!(
+        Tracker::new(
+            rig.clone(),
+            &[m.clone(), m.clone()],
+            TrackerConfig::default()
+        )
+        .err(),
+        Some(TrackerError::DuplicateMarker(3))
+    );
+    let mut t = Tracker::new(rig, &[m], TrackerConfig::default()).unwrap();
+    let small = GreyImage::new(
+        640,
+        480,
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: 640,
+            y1: 480,
+        },
+        vec![0.5; 640 * 480],
+    )
+    .expect("a whole frame");
+    assert!(matches!(
+        t.track(&small, &small, &[]),
+        Err(TrackerError::ImageSize { .. })
+    ));
+}
+
+#[test]
+fn regions_follow_the_marker_grow_on_misses_and_fall_back_to_the_whole_image() {
+    let truth = placement(0.06, 80f64.to_radians(), 0.3, [0.003, 0.001]);
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let design = catalog.marker(3).unwrap();
+    let l = synthetic::draw_markers(&rig.left, &[(truth, &design)]);
+    let r = synthetic::draw_markers(&rig.right, &[(rig.ll_t_rl.inverse() * truth, &design)]);
+    let blank = l.filled(0.45);
+    let mut t = Tracker::new(rig.clone(), &[design], TrackerConfig::default()).unwrap();
+    let full = t.full_rect(0);
+    assert_eq!(
+        t.regions_needed(&[])[0],
+        full,
+        "the first frame searches everything"
+    );
+    assert_eq!(
+        t.track(&l, &r, &[]).unwrap()[0].status,
+        TrackStatus::Tracked
+    );
+    let first = t.regions_needed(&[])[0];
+    let centre = rig
+        .left
+        .project(&nalgebra::Point3::from(truth.translation))
+        .unwrap();
+    assert!(first.contains(centre.x, centre.y));
+    // 10 × the mean corner spacing: at 60 mm, a corner spacing is 10–20 px.
+    assert!((100..=260).contains(&first.width()), "{first:?}");
+    // Misses grow the region by 1.05 each; after ten the whole image is searched again.
+    let mut side = first.width() as f64;
+    for miss in 1..=9 {
+        assert_eq!(
+            t.track(&blank, &blank, &[]).unwrap()[0].status,
+            TrackStatus::Lost
+        );
+        let now = t.regions_needed(&[])[0].width() as f64;
+        assert!(
+            (now / side - 1.05).abs() < 0.03,
+            "miss {miss}: {side} -> {now}"
+        );
+        side = now;
+    }
+    t.track(&blank, &blank, &[]).unwrap();
+    assert_eq!(t.regions_needed(&[])[0], full);
+    // A caller's hint wins over the memory.
+    let hint = RoiHint {
+        id: 3,
+        rects: [Rect::square(500.0, 500.0, 50.0); 2],
+    };
+    assert_eq!(t.regions_needed(&[hint])[0], hint.rects[0]);
+}
+
+#[test]
+fn two_markers_side_by_side_keep_their_identities() {
+    let a = placement(0.07, 90f64.to_radians(), 0.2, [-0.006, 0.0]);
+    let b = placement(0.07, 85f64.to_radians(), 2.0, [0.006, 0.0]);
+    // 3 and 59 share their distinctive units, 3 and 4 their cycled unit.
+    let c = placement(0.07, 75f64.to_radians(), 4.0, [0.0, 0.012]);
+    let (out, _) = track_synthetic(&[(3, a), (59, b), (4, c)]);
+    for (e, truth) in out.iter().zip([a, b, c]) {
+        assert_eq!(e.status, TrackStatus::Tracked, "{e:?}");
+        let d = (e.ll_t_wm.unwrap().translation - truth.translation).norm();
+        assert!(d < 0.1e-3, "marker {}: {d}", e.id);
+    }
+}

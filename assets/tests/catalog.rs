@@ -205,7 +205,8 @@ fn regression_inconsistent_catalog_is_refused_when_read() {
         f(&mut v);
         Catalog::from_json(&v.to_string())
     };
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(&str, Edit)> = vec![
         (
             "counts.groups",
             Box::new(|v| v["counts"]["groups"] = 999.into()),

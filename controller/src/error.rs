@@ -110,3 +110,83 @@ pub enum TrackerError {
         want_h: u32,
     },
 }
+
+/// Why the controller could not be built or stepped.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// A setting is out of range.
+    #[error("controller setting {field}: {message}")]
+    Config {
+        /// Which setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+    /// An input is not finite.
+    #[error("non-finite {0}")]
+    NonFinite(&'static str),
+    /// A cycle's time is not after the last cycle's.
+    #[error("cycle time {time} s is not after the last cycle's {last} s")]
+    TimeNotAfter {
+        /// This cycle's time (s).
+        time: f64,
+        /// The last cycle's time (s).
+        last: f64,
+    },
+    /// The kinematics failed.
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
+}
+
+/// Why a control cycle could not be built or run.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CycleError {
+    /// A cycle needs at least one arm.
+    #[error("a control cycle needs at least one arm")]
+    NoArms,
+    /// Two arms share a name.
+    #[error("two arms are named \"{0}\"")]
+    DuplicateArm(String),
+    /// The arms' controllers run at different nominal periods.
+    #[error("arm \"{arm}\" runs at a period of {dt} s, the first arm at {first} s")]
+    Periods {
+        /// The arm.
+        arm: String,
+        /// Its period (s).
+        dt: f64,
+        /// The first arm's (s).
+        first: f64,
+    },
+    /// `step` was given a different number of drivers or goals than there are arms.
+    #[error("{arms} arms, but {drivers} drivers and {goals} goals")]
+    ArmCount {
+        /// Arms.
+        arms: usize,
+        /// Drivers given.
+        drivers: usize,
+        /// Goals given.
+        goals: usize,
+    },
+    /// The tracker could not be built or could not read the frame.
+    #[error(transparent)]
+    Tracker(#[from] TrackerError),
+    /// The frame source failed (or ended: [`DriverError::EndOfStream`]).
+    #[error("frame source: {0}")]
+    Source(DriverError),
+    /// An arm's driver failed.
+    #[error("arm \"{arm}\": {error}")]
+    Driver {
+        /// The arm.
+        arm: String,
+        /// What its driver said.
+        error: DriverError,
+    },
+    /// An arm's controller could not be built or stepped.
+    #[error("arm \"{arm}\": {error}")]
+    Controller {
+        /// The arm.
+        arm: String,
+        /// What the controller said.
+        error: ControlError,
+    },
+}

@@ -15,5 +15,7 @@ pub mod pose;
 pub mod toml_location;
 pub mod tracker;
 
-pub use error::{CameraError, DriverError, KinematicsError, RigFileError};
+pub use error::{
+    CameraError, ControlError, CycleError, DriverError, KinematicsError, RigFileError, TrackerError,
+};
 pub use pose::Pose;

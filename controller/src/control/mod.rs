@@ -5,14 +5,18 @@
 //! nothing: the caller feeds it the measured configuration and the tracker's `ll_T_wm`, and
 //! sends the configuration rate it returns through a [`crate::driver::ManipulatorDriver`].
 
+pub mod cycle;
 mod limits;
 mod mode;
 
+pub use crate::error::ControlError;
+pub use cycle::{
+    ArmCycle, ArmGoal, ArmSetup, ControlCycle, CycleCounters, CycleOutcome, CycleReport,
+};
 pub use limits::MotionLimits;
 pub use mode::{Mode, ModeCause, ModeEvent};
 
 use crate::Pose;
-use crate::error::KinematicsError;
 use crate::kinematics::{
     Configuration, IkOptions, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
     singularity_robust_inverse, solve_ik,
@@ -85,25 +89,6 @@ impl Default for ControllerConfig {
     }
 }
 
-/// Why the controller could not be built or stepped.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum ControlError {
-    /// A setting is out of range.
-    #[error("controller setting {field}: {message}")]
-    Config {
-        /// Which setting.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// An input is not finite.
-    #[error("non-finite {0}")]
-    NonFinite(&'static str),
-    /// The kinematics failed.
-    #[error(transparent)]
-    Kinematics(#[from] KinematicsError),
-}
-
 /// What one control cycle decided.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControlOutput {
@@ -142,6 +127,9 @@ pub struct PoseController {
     last_target: Option<Pose>,
     /// Time vision was last accepted (s).
     last_vision_time: Option<f64>,
+    /// Time of the last cycle (s): the elapsed time to the next one is the Δt of its
+    /// prediction, derivative and rate-change bound.
+    last_time: Option<f64>,
 }
 
 impl PoseController {
@@ -221,6 +209,7 @@ impl PoseController {
             last_rate: Vector6::zeros(),
             last_target: None,
             last_vision_time: None,
+            last_time: None,
         })
     }
 
@@ -257,16 +246,21 @@ impl PoseController {
         self.tc_t_ll.inverse() * *tc_t_tip * self.wm_t_tip.inverse()
     }
 
-    /// Eq. (10): the pose `current` moved by the configuration rate `rate` at `q` for one cycle.
-    pub fn predict(&self, current: &Pose, q: &Configuration, rate: &Vector6<f64>) -> Pose {
-        let twist = jacobian(&self.geometry, q) * rate * self.config.dt;
+    /// Eq. (10): the pose `current` moved by the configuration rate `rate` at `q` for `dt`
+    /// seconds (the time since the last cycle, not necessarily the nominal period).
+    pub fn predict(&self, current: &Pose, q: &Configuration, rate: &Vector6<f64>, dt: f64) -> Pose {
+        let twist = jacobian(&self.geometry, q) * rate * dt;
         let dp = Vector3::new(twist[0], twist[1], twist[2]);
         let dr = exp_so3(&Vector3::new(twist[3], twist[4], twist[5]));
         Pose::new(dr * current.rotation, current.translation + dp)
     }
 
-    /// One control cycle at time `time` (s): `q` the measured configuration, `ll_t_wm` the
-    /// tracker's pose of the marker when it reported one, `target` the wanted `tc_T_tip`.
+    /// One control cycle at time `time` (s, the frame's time stamp): `q` the measured
+    /// configuration, `ll_t_wm` the tracker's pose of the marker when it reported one, `target`
+    /// the wanted `tc_T_tip`. The time since the last cycle (the nominal `dt` for the first) is
+    /// the Δt of the prediction (eq. 10), of the derivative (eq. 9) and of the rate-change
+    /// bound, so a late frame is handled with the time that really passed. `time` must be later
+    /// than the last cycle's.
     pub fn step(
         &mut self,
         time: f64,
@@ -283,10 +277,17 @@ impl PoseController {
         if !target.is_finite() {
             return Err(ControlError::NonFinite("target"));
         }
+        let dt = match self.last_time {
+            Some(last) if time > last => time - last,
+            Some(last) => return Err(ControlError::TimeNotAfter { time, last }),
+            None => self.config.dt,
+        };
         let mut events = Vec::new();
         let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
         // The prediction of eq. (10) from last cycle's anchored pose and command.
-        let predicted = self.anchor.map(|c| self.predict(&c, q, &self.last_rate));
+        let predicted = self
+            .anchor
+            .map(|c| self.predict(&c, q, &self.last_rate, dt));
         // Vision, unless it is not finite or jumps impossibly far from the prediction.
         let vision = match ll_t_wm {
             Some(p) if !p.is_finite() => {
@@ -368,20 +369,21 @@ impl PoseController {
                 let de = e - previous;
                 let mut twist = match &self.last_target {
                     Some(last) if c.feed_forward > 0.0 => {
-                        pose_error(target, last) * (c.feed_forward / c.dt)
+                        pose_error(target, last) * (c.feed_forward / dt)
                     }
                     _ => Vector6::zeros(),
                 };
                 for k in 0..3 {
-                    twist[k] += c.p_v * e[k] + c.d_v * de[k] / c.dt;
-                    twist[k + 3] += c.p_w * e[k + 3] + c.d_w * de[k + 3] / c.dt;
+                    twist[k] += c.p_v * e[k] + c.d_v * de[k] / dt;
+                    twist[k + 3] += c.p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
                 }
                 self.last_error = Some(e);
                 let twist = self.config.limits.limit_twist(&twist);
                 (current, e, self.rate_for_twist(q, &twist)?)
             }
             Mode::OpenLoop => {
-                // Command the nominal IK of the target (paper: open-loop mode of [20]).
+                // Command the nominal IK of the target (paper: open-loop mode of [20]), to be
+                // reached by the next cycle, a nominal period away.
                 let ik = solve_ik(&self.geometry, target, q, &self.config.ik)?;
                 let step = ik.configuration.as_vector() - q.as_vector();
                 let mut step = step;
@@ -397,10 +399,11 @@ impl PoseController {
             &self.last_rate,
             q,
             &self.geometry,
-            self.config.dt,
+            dt,
             &jacobian(&self.geometry, q),
         );
         self.last_rate = rate;
+        self.last_time = Some(time);
         // The anchor: vision when accepted (in every mode, so that a forced open loop that
         // still sees the marker hands a good pose back), else the prediction while it is
         // young enough.
@@ -448,5 +451,7 @@ fn dead_zone(e: &mut Vector6<f64>, position: f64, angle: f64) {
     }
 }
 
+#[cfg(test)]
+mod cycle_tests;
 #[cfg(test)]
 mod tests;

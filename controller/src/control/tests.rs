@@ -211,7 +211,8 @@ fn a_vision_jump_is_rejected_not_followed() {
             .any(|e| e.cause == ModeCause::VisionRejected && e.detail.contains("mm"))
     );
     let nan = Pose::from_translation(Vector3::new(f64::NAN, 0.0, 0.0));
-    let out = l.controller.step(l.time, &l.q, Some(&nan), &t).unwrap();
+    let next = l.time + l.controller.config().dt;
+    let out = l.controller.step(next, &l.q, Some(&nan), &t).unwrap();
     assert!(out.vision.is_none());
 }
 
@@ -385,6 +386,7 @@ fn after_an_open_loop_vision_is_judged_against_vision_not_the_nominal_model() {
     let mut far = l.vision();
     far.translation.x += 3e-3;
     let out = l.controller.step(l.time, &l.q, Some(&far), &t).unwrap();
+    l.time += l.controller.config().dt;
     assert!(
         out.events
             .iter()
@@ -404,4 +406,49 @@ fn after_an_open_loop_vision_is_judged_against_vision_not_the_nominal_model() {
             .iter()
             .all(|e| e.cause != ModeCause::VisionRejected)
     );
+}
+
+#[test]
+fn a_late_cycle_predicts_over_the_time_that_really_passed() {
+    // Two identical loops, moving towards a far target, then one cycle without vision: on
+    // time (Δt) for one, three periods late for the other.
+    let far = Pose::new(
+        target().rotation,
+        target().translation + Vector3::new(0.0, 0.01, 0.0),
+    );
+    let run = || {
+        let mut l = Loop::new(ControllerConfig::default());
+        for _ in 0..60 {
+            l.step(&target(), true);
+        }
+        for _ in 0..5 {
+            l.step(&far, true);
+        }
+        l
+    };
+    let (mut on_time, mut late) = (run(), run());
+    let anchor = *on_time.controller.anchor().unwrap();
+    let dt = on_time.controller.config().dt;
+    let q = on_time.q;
+    let a = on_time
+        .controller
+        .step(on_time.time, &q, None, &far)
+        .unwrap();
+    let b = late
+        .controller
+        .step(late.time + 2.0 * dt, &q, None, &far)
+        .unwrap();
+    assert_eq!((a.mode, b.mode), (Mode::Predicted, Mode::Predicted));
+    let moved_a = (a.current.translation - anchor.translation).norm();
+    let moved_b = (b.current.translation - anchor.translation).norm();
+    assert!(moved_a > 1e-5, "the arm is moving: {moved_a}");
+    assert!(
+        (moved_b / moved_a - 3.0).abs() < 1e-6,
+        "{moved_b} vs 3 × {moved_a}"
+    );
+    // A cycle at or before the last one's time is refused.
+    assert!(matches!(
+        late.controller.step(late.time + 2.0 * dt, &q, None, &far),
+        Err(ControlError::TimeNotAfter { .. })
+    ));
 }

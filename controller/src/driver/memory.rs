@@ -1,8 +1,10 @@
 //! Tiny in-memory implementations of the driver traits, for tests and examples.
 
 use super::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
+use crate::camera::StereoRig;
 use crate::error::DriverError;
 use crate::kinematics::{Configuration, ConfigurationRate, JointLimits};
+use crate::tracker::grey::Rect;
 use std::collections::VecDeque;
 
 /// An ideal manipulator: positions are reached at once, velocities are integrated exactly by
@@ -83,23 +85,36 @@ impl ManipulatorDriver for InMemoryManipulator {
     }
 }
 
-/// A queue of prepared stereo frames.
-#[derive(Clone, Debug, Default)]
+/// A queue of prepared stereo frames (`None`: a frame that does not come), seen through `rig`.
+#[derive(Clone, Debug)]
 pub struct InMemoryStereoSource {
-    frames: VecDeque<StereoFrame>,
+    rig: StereoRig,
+    frames: VecDeque<Option<StereoFrame>>,
+    /// The regions asked for before each frame, oldest first.
+    pub requests: Vec<[Rect; 2]>,
 }
 
 impl InMemoryStereoSource {
     /// A source that plays `frames` in order, then ends.
-    pub fn new(frames: impl IntoIterator<Item = StereoFrame>) -> Self {
+    pub fn new(rig: StereoRig, frames: impl IntoIterator<Item = Option<StereoFrame>>) -> Self {
         Self {
+            rig,
             frames: frames.into_iter().collect(),
+            requests: Vec::new(),
         }
     }
 }
 
 impl StereoFrameSource for InMemoryStereoSource {
-    fn next_stereo_frame(&mut self) -> Result<StereoFrame, DriverError> {
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    fn request_regions(&mut self, regions: &[Rect; 2]) {
+        self.requests.push(*regions);
+    }
+
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
         self.frames.pop_front().ok_or(DriverError::EndOfStream)
     }
 }
@@ -107,7 +122,7 @@ impl StereoFrameSource for InMemoryStereoSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use image::RgbImage;
+    use crate::tracker::grey::GreyImage;
     use nalgebra::Vector6;
 
     /// One cycle of a toy joint-space loop that talks only through the trait, as the
@@ -179,16 +194,30 @@ mod tests {
 
     #[test]
     fn stereo_source_plays_its_frames_then_ends() {
-        let frame = |i: u64| StereoFrame {
-            stamp: Timestamp(i * 16_666_667),
-            sequence: i,
-            left: RgbImage::new(4, 2),
-            right: RgbImage::new(4, 2),
+        let frame = |i: u64| {
+            StereoFrame::new(
+                Timestamp(i * 16_666_667),
+                i,
+                GreyImage::blank(4, 2),
+                GreyImage::blank(4, 2),
+            )
+            .ok()
         };
-        let mut source = InMemoryStereoSource::new((0..3).map(frame));
+        let mut source =
+            InMemoryStereoSource::new(StereoRig::default_endoscope(), (0..3).map(frame));
         for i in 0..3 {
-            assert_eq!(source.next_stereo_frame().unwrap().sequence, i);
+            assert_eq!(source.next_stereo_frame().unwrap().unwrap().sequence(), i);
         }
         assert_eq!(source.next_stereo_frame(), Err(DriverError::EndOfStream));
+        // Images of frames of different sizes are not one stereo frame.
+        assert!(
+            StereoFrame::new(
+                Timestamp(0),
+                0,
+                GreyImage::blank(4, 2),
+                GreyImage::blank(4, 3)
+            )
+            .is_err()
+        );
     }
 }

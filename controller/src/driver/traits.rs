@@ -1,7 +1,8 @@
+use crate::camera::StereoRig;
 use crate::error::DriverError;
 use crate::kinematics::{Configuration, ConfigurationRate};
 use crate::pose::Pose;
-use image::RgbImage;
+use crate::tracker::grey::{GreyImage, Rect};
 use serde::{Deserialize, Serialize};
 
 /// A time stamp on the driver's clock (ns since an arbitrary epoch), as MCAP stores it.
@@ -60,21 +61,81 @@ pub trait ManipulatorDriver {
     }
 }
 
-/// One synchronised exposure of both lenses of the stereo endoscope.
+/// One synchronised exposure of both lenses of the stereo endoscope, as grey images (what the
+/// tracker reads; a colour camera's driver converts once, a mono camera sends them as they
+/// are). Each image may be the whole frame or a region read-out of it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StereoFrame {
-    /// Mid-exposure time.
-    pub stamp: Timestamp,
-    /// Frame counter of the source; gaps mean dropped frames.
-    pub sequence: u64,
-    /// Left-lens image (sRGB, 8 bit).
-    pub left: RgbImage,
-    /// Right-lens image (sRGB, 8 bit).
-    pub right: RgbImage,
+    stamp: Timestamp,
+    sequence: u64,
+    left: GreyImage,
+    right: GreyImage,
 }
 
-/// A source of stereo frames: a renderer, a capture card, a recording.
+impl StereoFrame {
+    /// A frame taken at `stamp` (mid-exposure), the source's `sequence`-th; both images must be
+    /// of frames of the same size.
+    pub fn new(
+        stamp: Timestamp,
+        sequence: u64,
+        left: GreyImage,
+        right: GreyImage,
+    ) -> Result<Self, DriverError> {
+        if (left.frame_width(), left.frame_height()) != (right.frame_width(), right.frame_height())
+        {
+            return Err(DriverError::Device(format!(
+                "left frame {}×{} and right frame {}×{} differ in size",
+                left.frame_width(),
+                left.frame_height(),
+                right.frame_width(),
+                right.frame_height()
+            )));
+        }
+        Ok(Self {
+            stamp,
+            sequence,
+            left,
+            right,
+        })
+    }
+
+    /// Mid-exposure time.
+    pub fn stamp(&self) -> Timestamp {
+        self.stamp
+    }
+
+    /// Frame counter of the source; gaps mean frames the source dropped.
+    pub fn sequence(&self) -> u64 {
+        self.sequence
+    }
+
+    /// Left-lens image.
+    pub fn left(&self) -> &GreyImage {
+        &self.left
+    }
+
+    /// Right-lens image.
+    pub fn right(&self) -> &GreyImage {
+        &self.right
+    }
+}
+
+/// A source of stereo frames: a renderer, a capture card, a recording, a robot over a
+/// transport.
 pub trait StereoFrameSource {
-    /// The next frame; [`DriverError::EndOfStream`] when there is none.
-    fn next_stereo_frame(&mut self) -> Result<StereoFrame, DriverError>;
+    /// The calibration the images are to be read with (the tracker's rig). It may differ from
+    /// the optics that made them (a twin can give the tracker a deliberately wrong one).
+    fn rig(&self) -> &StereoRig;
+
+    /// Ask for only `regions` (full-frame pixels, left and right) of the next frame. A source
+    /// may honour it (a region read-out, a renderer that draws only those pixels) or ignore it
+    /// and send whole frames, as most cameras do; the tracker reads whatever it gets. The
+    /// default ignores it.
+    fn request_regions(&mut self, regions: &[Rect; 2]) {
+        let _ = regions;
+    }
+
+    /// The next frame. `Ok(None)` when this cycle's frame did not come (a dropped or late
+    /// frame: the cycle runs without vision); [`DriverError::EndOfStream`] when no more will.
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError>;
 }

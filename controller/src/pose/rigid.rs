@@ -77,6 +77,24 @@ impl Pose {
         Self::new(Rotation3::from_euler_angles(roll, pitch, yaw), translation)
     }
 
+    /// The pose of a camera frame (x right, y down, z forward, as `{ll}`) at `position` whose
+    /// optical axis points at `target` and whose image-down direction is `down` (all in the
+    /// parent frame); `None` when the directions are degenerate (target at the position, or
+    /// `down` along the line of sight).
+    pub fn looking_at(
+        position: Vector3<f64>,
+        target: Vector3<f64>,
+        down: Vector3<f64>,
+    ) -> Option<Self> {
+        let z = (target - position).try_normalize(1e-9)?;
+        let y = (down - z * down.dot(&z)).try_normalize(1e-6)?;
+        let x = y.cross(&z);
+        Some(Self::new(
+            Rotation3::from_basis_unchecked(&[x, y, z]),
+            position,
+        ))
+    }
+
     /// Roll, pitch, yaw (rad) of the rotation, in the convention of [`Pose::from_rpy`].
     pub fn rpy(&self) -> (f64, f64, f64) {
         self.rotation.euler_angles()

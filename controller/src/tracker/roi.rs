@@ -132,3 +132,117 @@ impl Tracker {
         Some(Rect::square(memory.centre.x, memory.centre.y, side + extra))
     }
 }
+
+/// Margin of a lost marker's predicted region (m) around a vision-anchored pose: 3 mm,
+/// growing by 5 mm per second blind, at most 15 mm.
+pub const ANCHORED_MARGIN: [f64; 3] = [3e-3, 5e-3, 15e-3];
+
+/// Margin (m) around the nominal kinematics when vision no longer vouches for any pose: the
+/// model's error under a heavy load (about 20 mm at 120 g).
+pub const UNANCHORED_MARGIN: f64 = 20e-3;
+
+/// Blind frames between whole-image searches that ignore the prediction (in case it is wrong).
+pub const BLIND_FULL_SEARCH_EVERY: usize = 30;
+
+/// The region a lost marker is looked for in: the paper's "ROI predicted using the kinematics"
+/// (§III.A.1). While the tracker sees the marker, its own memory is better and this gives
+/// nothing; once it is lost, the pose the controller fed back (vision-anchored: the last
+/// vision pose carried forward by eq. 10; else the nominal kinematics) is projected into both
+/// lenses with a margin that grows with the time blind; every
+/// [`BLIND_FULL_SEARCH_EVERY`] blind frames it gives nothing, so that the whole images are
+/// searched in case the prediction is wrong.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LostMarkerRegion {
+    blind_frames: usize,
+    last_seen: Option<f64>,
+}
+
+impl LostMarkerRegion {
+    /// Record whether the marker was seen in the frame at `time` (s); a frame that did not
+    /// come counts as not seen.
+    pub fn update(&mut self, seen: bool, time: f64) {
+        if seen {
+            self.blind_frames = 0;
+            self.last_seen = Some(time);
+        } else {
+            self.blind_frames += 1;
+        }
+    }
+
+    /// Frames in a row without the marker.
+    pub fn blind_frames(&self) -> usize {
+        self.blind_frames
+    }
+
+    /// The margin (m) at `time`: [`ANCHORED_MARGIN`] for a vision-anchored prediction, after
+    /// the time since the marker was last seen; [`UNANCHORED_MARGIN`] otherwise.
+    pub fn margin(&self, time: f64, anchored: bool) -> f64 {
+        let [base, per_second, most] = ANCHORED_MARGIN;
+        match self.last_seen {
+            Some(seen) if anchored => (base + per_second * (time - seen).max(0.0)).min(most),
+            _ => UNANCHORED_MARGIN,
+        }
+    }
+
+    /// The region for the next frame of marker `id` predicted at `ll_t_wm`, with `margin`;
+    /// `None` while the marker is seen, on every [`BLIND_FULL_SEARCH_EVERY`]-th blind frame, or
+    /// when the prediction is not in front of both lenses.
+    pub fn hint(&self, tracker: &Tracker, id: u32, ll_t_wm: &Pose, margin: f64) -> Option<RoiHint> {
+        let n = self.blind_frames;
+        if n == 0 || n.is_multiple_of(BLIND_FULL_SEARCH_EVERY) {
+            return None;
+        }
+        tracker.hint_from_pose(id, ll_t_wm, margin)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+    use crate::tracker::TrackerConfig;
+    use ctwin_assets::catalog::Catalog;
+    use nalgebra::{Rotation3, Vector3};
+
+    #[test]
+    fn a_predicted_region_is_given_only_while_blind_and_grows_with_the_time_blind() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let tracker =
+            Tracker::new(rig, &[catalog.marker(3).unwrap()], TrackerConfig::default()).unwrap();
+        let ll_t_wm = Pose::new(
+            Rotation3::from_axis_angle(&Vector3::x_axis(), 1.2),
+            Vector3::new(0.0, 0.0, 0.06),
+        );
+        let dt = 1.0 / 60.0;
+        let mut region = LostMarkerRegion::default();
+        region.update(true, 0.0);
+        assert!(region.hint(&tracker, 3, &ll_t_wm, 0.01).is_none(), "seen");
+        // Width of the region after `n` blind frames.
+        let width = |n: usize| {
+            let mut r = LostMarkerRegion::default();
+            r.update(true, 0.0);
+            for k in 1..=n {
+                r.update(false, k as f64 * dt);
+            }
+            let margin = r.margin(n as f64 * dt, true);
+            r.hint(&tracker, 3, &ll_t_wm, margin)
+                .map(|h| h.rects[0].x1 - h.rects[0].x0)
+        };
+        assert_eq!(
+            width(30),
+            None,
+            "a whole-image search every 30 blind frames"
+        );
+        let (a, b, c) = (width(1).unwrap(), width(20).unwrap(), width(59).unwrap());
+        assert!(a < b && b < c, "{a} {b} {c}");
+        // The margin stops growing at 15 mm.
+        assert_eq!(width(10 * 60 + 1), width(20 * 60 + 1));
+        // Without an anchor, the nominal kinematics' margin.
+        assert_eq!(region.margin(5.0, false), UNANCHORED_MARGIN);
+        assert_eq!(
+            LostMarkerRegion::default().margin(0.1, true),
+            UNANCHORED_MARGIN
+        );
+    }
+}

@@ -13,7 +13,31 @@ use nalgebra::{Point2, Point3};
 
 /// Draw `markers` (`lens_T_wm`, design) into a full frame of `camera`.
 pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> GreyImage {
-    let (w, h) = (camera.width as usize, camera.height as usize);
+    let full = Rect {
+        x0: 0,
+        y0: 0,
+        x1: camera.width as i32,
+        y1: camera.height as i32,
+    };
+    draw_markers_in(camera, markers, &full, 8)
+}
+
+/// As [`draw_markers`], only the region `clip` of the frame (a region read-out), with
+/// `sub` × `sub` rays per pixel.
+pub fn draw_markers_in(
+    camera: &CameraModel,
+    markers: &[(Pose, &MarkerDesign)],
+    clip: &Rect,
+    sub: usize,
+) -> GreyImage {
+    let frame = Rect {
+        x0: 0,
+        y0: 0,
+        x1: camera.width as i32,
+        y1: camera.height as i32,
+    };
+    let clip = clip.intersect(&frame);
+    let (w, h) = (clip.width(), clip.height());
     let mut data = vec![0.45f32; w * h];
     let e = elements();
     for (lens_t_wm, design) in markers {
@@ -34,10 +58,10 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
                 }
             }
         }
-        let x0 = (lo.x.floor().max(0.0)) as usize;
-        let y0 = (lo.y.floor().max(0.0)) as usize;
-        let x1 = (hi.x.ceil().min(w as f64 - 1.0)) as usize;
-        let y1 = (hi.y.ceil().min(h as f64 - 1.0)) as usize;
+        let x0 = lo.x.floor().max(clip.x0 as f64) as i32;
+        let y0 = lo.y.floor().max(clip.y0 as f64) as i32;
+        let x1 = hi.x.ceil().min(clip.x1 as f64 - 1.0) as i32;
+        let y1 = hi.y.ceil().min(clip.y1 as f64 - 1.0) as i32;
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let (mut sum, mut hits) = (0.0, 0);
@@ -49,11 +73,11 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
                 ) else {
                     continue;
                 };
-                const SUB: usize = 8;
-                for sy in 0..SUB {
-                    for sx in 0..SUB {
-                        let ox = (sx as f64 + 0.5) / SUB as f64 - 0.5;
-                        let oy = (sy as f64 + 0.5) / SUB as f64 - 0.5;
+                let sub = sub.max(1);
+                for sy in 0..sub {
+                    for sx in 0..sub {
+                        let ox = (sx as f64 + 0.5) / sub as f64 - 0.5;
+                        let oy = (sy as f64 + 0.5) / sub as f64 - 0.5;
                         let ray = r0 + (rx - r0) * (2.0 * ox) + (ry - r0) * (2.0 * oy);
                         let d = wm_t_lens.transform_vector(&ray);
                         // |o_xy + t d_xy| = r, nearest positive root.
@@ -81,21 +105,11 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
                     }
                 }
                 if hits > 0 {
-                    data[y * w + x] = sum as f32 / (SUB * SUB) as f32;
+                    let i = (y - clip.y0) as usize * w + (x - clip.x0) as usize;
+                    data[i] = sum as f32 / (sub * sub) as f32;
                 }
             }
         }
     }
-    GreyImage::new(
-        camera.width,
-        camera.height,
-        Rect {
-            x0: 0,
-            y0: 0,
-            x1: w as i32,
-            y1: h as i32,
-        },
-        data,
-    )
-    .expect("a whole frame")
+    GreyImage::new(camera.width, camera.height, clip, data).expect("a region of the frame")
 }

@@ -333,13 +333,7 @@ pub struct Scenario {
 /// `tc_T_ll` of a lens at `position` looking at `look_at` with image-down towards `down`
 /// (all in `{tc}`); `None` when the directions are degenerate.
 pub fn look_at(position: Vector3<f64>, look_at: Vector3<f64>, down: Vector3<f64>) -> Option<Pose> {
-    let z = (look_at - position).try_normalize(1e-9)?;
-    let y = (down - z * down.dot(&z)).try_normalize(1e-6)?;
-    let x = y.cross(&z);
-    Some(Pose::new(
-        Rotation3::from_basis_unchecked(&[x, y, z]),
-        position,
-    ))
+    Pose::looking_at(position, look_at, down)
 }
 
 /// Default `camera.position_mm`, `look_at_mm` and `down`: 60 mm to the −x side of

@@ -1,0 +1,323 @@
+//! The control cycle of DESIGN.md §1 and the paper's Fig. 9, for any number of arms seen by one
+//! stereo endoscope, against the driver traits only: the same cycle closes the loop on the
+//! twin, on a recording and on a robot over a transport.
+//!
+//! One [`ControlCycle::step`]:
+//! 1. ask the frame source for the regions the trackers need: each marker's region from the
+//!    last frame (§III.A.1), or, for a lost marker, the region its arm's kinematics predicts;
+//! 2. take the next timestamped stereo frame; one older than the last is dropped and counted,
+//!    a frame that does not come is a vision loss for every arm;
+//! 3. track every arm's marker in it (§III);
+//! 4. step each arm's pose controller (§IV.B) at the frame's time, so a late frame is
+//!    predicted and rate-limited over the time that really passed;
+//! 5. command each arm's driver (`servo_jv`).
+
+use super::{ControlOutput, ControllerConfig, PoseController};
+use crate::Pose;
+use crate::camera::StereoRig;
+use crate::driver::{JointState, ManipulatorDriver, StereoFrameSource, Timestamp};
+use crate::error::CycleError;
+use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
+use crate::tracker::grey::Rect;
+use crate::tracker::roi::LostMarkerRegion;
+use crate::tracker::{MarkerEstimate, RoiHint, Tracker, TrackerConfig};
+use ctwin_assets::catalog::MarkerDesign;
+
+/// One arm as the cycle runs it.
+#[derive(Clone, Debug)]
+pub struct ArmSetup {
+    /// A short name (`"left"`, `"psm1"`), unique in the cycle.
+    pub name: String,
+    /// The wrist marker on its tip (ids unique in the cycle).
+    pub marker: MarkerDesign,
+    /// The controller's kinematic model.
+    pub geometry: ManipulatorGeometry,
+    /// `tc_T_ll`: the endoscope's registration to this arm's trocar.
+    pub tc_t_ll: Pose,
+    /// `wm_T_tip`: the marker's installation on the tip.
+    pub wm_t_tip: Pose,
+    /// Gains, dead-zones, switching and limits; its `dt` is the nominal period.
+    pub config: ControllerConfig,
+}
+
+/// What an arm is asked to do this cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmGoal {
+    /// The wanted `tc_T_tip`.
+    pub target: Pose,
+    /// Force open loop (the paper's operation transition, e.g. both grippers on the needle).
+    pub operation_transition: bool,
+}
+
+/// How a cycle went.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CycleOutcome {
+    /// A frame came, was tracked, and every arm was commanded.
+    Stepped,
+    /// No frame came this cycle: every arm was stepped without vision.
+    FrameMissing,
+    /// The frame was not newer than the last one: dropped, nothing commanded.
+    FrameStale,
+    /// No frame has come yet, so there is no time to step on: nothing commanded.
+    NotStarted,
+}
+
+/// One arm's share of a cycle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmCycle {
+    /// The tracker's result for its marker (`None` when no frame came).
+    pub estimate: Option<MarkerEstimate>,
+    /// The configuration the controller started from.
+    pub measured: JointState,
+    /// What the controller decided and commanded.
+    pub output: ControlOutput,
+}
+
+/// A cycle's record.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CycleReport {
+    /// What happened.
+    pub outcome: CycleOutcome,
+    /// The frame's stamp (for a missing frame: the last stamp plus the nominal period).
+    pub stamp: Timestamp,
+    /// The cycle's time: seconds since the first frame's stamp.
+    pub time: f64,
+    /// The frame's sequence number, when a frame came.
+    pub sequence: Option<u64>,
+    /// The regions asked of the source (left, right).
+    pub regions: [Rect; 2],
+    /// One per arm, in the cycle's order; empty unless stepped or missing.
+    pub arms: Vec<ArmCycle>,
+}
+
+/// Counts over the cycle's life.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CycleCounters {
+    /// Cycles that commanded the arms.
+    pub stepped: u64,
+    /// Cycles without a frame.
+    pub missing_frames: u64,
+    /// Frames dropped for being older than (or as old as) the last.
+    pub stale_frames: u64,
+}
+
+struct ArmLoop {
+    name: String,
+    marker_id: u32,
+    controller: PoseController,
+    region: LostMarkerRegion,
+    /// The lost marker's predicted region for the next frame.
+    hint: Option<RoiHint>,
+}
+
+/// The control cycle of every arm under one endoscope.
+pub struct ControlCycle {
+    tracker: Tracker,
+    arms: Vec<ArmLoop>,
+    nominal_dt: f64,
+    first_stamp: Option<Timestamp>,
+    last_stamp: Option<Timestamp>,
+    counters: CycleCounters,
+}
+
+impl ControlCycle {
+    /// A cycle for `arms` seen through `rig` (the frame source's calibration). Names and
+    /// marker ids must be unique and every arm's nominal period the same.
+    pub fn new(
+        rig: StereoRig,
+        arms: Vec<ArmSetup>,
+        tracker_config: TrackerConfig,
+    ) -> Result<Self, CycleError> {
+        let first = arms.first().ok_or(CycleError::NoArms)?;
+        let nominal_dt = first.config.dt;
+        for (k, a) in arms.iter().enumerate() {
+            if arms[..k].iter().any(|o| o.name == a.name) {
+                return Err(CycleError::DuplicateArm(a.name.clone()));
+            }
+            if a.config.dt != nominal_dt {
+                return Err(CycleError::Periods {
+                    arm: a.name.clone(),
+                    dt: a.config.dt,
+                    first: nominal_dt,
+                });
+            }
+        }
+        let designs: Vec<MarkerDesign> = arms.iter().map(|a| a.marker.clone()).collect();
+        let tracker = Tracker::new(rig, &designs, tracker_config)?;
+        let arms = arms
+            .into_iter()
+            .map(|a| {
+                Ok(ArmLoop {
+                    marker_id: a.marker.id,
+                    controller: PoseController::new(a.config, a.geometry, a.tc_t_ll, a.wm_t_tip)
+                        .map_err(|e| CycleError::Controller {
+                            arm: a.name.clone(),
+                            error: e,
+                        })?,
+                    name: a.name,
+                    region: LostMarkerRegion::default(),
+                    hint: None,
+                })
+            })
+            .collect::<Result<_, CycleError>>()?;
+        Ok(Self {
+            tracker,
+            arms,
+            nominal_dt,
+            first_stamp: None,
+            last_stamp: None,
+            counters: CycleCounters::default(),
+        })
+    }
+
+    /// The arms' names, in order.
+    pub fn arm_names(&self) -> impl Iterator<Item = &str> {
+        self.arms.iter().map(|a| a.name.as_str())
+    }
+
+    /// Arm `k`'s pose controller (its mode, anchor, eq. 7 and its inverse).
+    pub fn controller(&self, k: usize) -> Option<&PoseController> {
+        self.arms.get(k).map(|a| &a.controller)
+    }
+
+    /// The tracker.
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// Counts so far.
+    pub fn counters(&self) -> CycleCounters {
+        self.counters
+    }
+
+    /// Run one cycle: `drivers[k]` and `goals[k]` belong to arm `k`.
+    pub fn step(
+        &mut self,
+        source: &mut dyn StereoFrameSource,
+        drivers: &mut [&mut dyn ManipulatorDriver],
+        goals: &[ArmGoal],
+    ) -> Result<CycleReport, CycleError> {
+        let n = self.arms.len();
+        if drivers.len() != n || goals.len() != n {
+            return Err(CycleError::ArmCount {
+                arms: n,
+                drivers: drivers.len(),
+                goals: goals.len(),
+            });
+        }
+        // 1. The regions the trackers need.
+        let hints: Vec<RoiHint> = self.arms.iter().filter_map(|a| a.hint).collect();
+        let regions = self.tracker.regions_needed(&hints);
+        source.request_regions(&regions);
+        // 2. The frame.
+        let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
+        let report = |outcome, stamp, time, sequence, arms| CycleReport {
+            outcome,
+            stamp,
+            time,
+            sequence,
+            regions,
+            arms,
+        };
+        let (outcome, stamp, sequence, estimates) = match frame {
+            Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
+                self.counters.stale_frames += 1;
+                let time = self.seconds(f.stamp());
+                return Ok(report(
+                    CycleOutcome::FrameStale,
+                    f.stamp(),
+                    time,
+                    Some(f.sequence()),
+                    Vec::new(),
+                ));
+            }
+            Some(f) => {
+                // 3. Track every marker.
+                let estimates = self.tracker.track(f.left(), f.right(), &hints)?;
+                (
+                    CycleOutcome::Stepped,
+                    f.stamp(),
+                    Some(f.sequence()),
+                    Some(estimates),
+                )
+            }
+            None => match self.last_stamp {
+                Some(last) => {
+                    self.counters.missing_frames += 1;
+                    let stamp = Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64);
+                    (CycleOutcome::FrameMissing, stamp, None, None)
+                }
+                None => {
+                    return Ok(report(
+                        CycleOutcome::NotStarted,
+                        Timestamp(0),
+                        0.0,
+                        None,
+                        Vec::new(),
+                    ));
+                }
+            },
+        };
+        self.first_stamp.get_or_insert(stamp);
+        self.last_stamp = Some(stamp);
+        let time = self.seconds(stamp);
+        // 4–5. Each arm's controller and command.
+        let mut arms = Vec::with_capacity(n);
+        for (k, (arm, driver)) in self.arms.iter_mut().zip(drivers.iter_mut()).enumerate() {
+            let estimate = estimates
+                .as_ref()
+                .and_then(|e| e.iter().find(|e| e.id == arm.marker_id).cloned());
+            let measured = driver.measured_js().map_err(|error| CycleError::Driver {
+                arm: arm.name.clone(),
+                error,
+            })?;
+            arm.controller
+                .set_operation_transition(goals[k].operation_transition);
+            let output = arm
+                .controller
+                .step(
+                    time,
+                    &measured.position,
+                    estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
+                    &goals[k].target,
+                )
+                .map_err(|error| CycleError::Controller {
+                    arm: arm.name.clone(),
+                    error,
+                })?;
+            driver
+                .servo_jv(&ConfigurationRate(output.rate))
+                .map_err(|error| CycleError::Driver {
+                    arm: arm.name.clone(),
+                    error,
+                })?;
+            // The lost marker's region for the next frame, from the vision-anchored pose, or
+            // from the nominal kinematics once vision vouches for none.
+            let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
+            arm.region.update(seen, time);
+            let (tip, anchored) = match arm.controller.anchor() {
+                Some(tip) => (*tip, true),
+                None => (output.current, false),
+            };
+            arm.hint = arm.region.hint(
+                &self.tracker,
+                arm.marker_id,
+                &arm.controller.marker_from_tip(&tip),
+                arm.region.margin(time, anchored),
+            );
+            arms.push(ArmCycle {
+                estimate,
+                measured,
+                output,
+            });
+        }
+        self.counters.stepped += 1;
+        Ok(report(outcome, stamp, time, sequence, arms))
+    }
+
+    /// Seconds from the first frame's stamp to `stamp` (negative before it).
+    fn seconds(&self, stamp: Timestamp) -> f64 {
+        let first = self.first_stamp.unwrap_or(stamp);
+        (stamp.0 as i128 - first.0 as i128) as f64 * 1e-9
+    }
+}

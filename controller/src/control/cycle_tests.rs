@@ -1,0 +1,371 @@
+//! The control cycle through the driver traits alone, on frames ray-cast without the renderer
+//! (`tracker::synthetic`): an ideal manipulator whose true geometry differs from the model, a
+//! camera that draws the marker where the true tip is. Closed loop removes the model's error;
+//! stale frames are dropped, missing frames are bridged by the prediction, two arms keep their
+//! markers apart.
+
+use super::cycle::*;
+use super::{ControllerConfig, Mode};
+use crate::Pose;
+use crate::camera::StereoRig;
+use crate::driver::{InMemoryManipulator, ManipulatorDriver, StereoFrame, StereoFrameSource};
+use crate::driver::{JointState, Timestamp};
+use crate::error::{CycleError, DriverError};
+use crate::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics, solve_ik};
+use crate::tracker::TrackerConfig;
+use crate::tracker::grey::Rect;
+use crate::tracker::synthetic::draw_markers_in;
+use ctwin_assets::catalog::{Catalog, MarkerDesign};
+use nalgebra::Vector3;
+
+const DT: f64 = 1.0 / 60.0;
+
+/// 3 % longer segments and a 1 mm longer tip than the model: what open loop cannot see.
+fn plant_geometry() -> ManipulatorGeometry {
+    let mut g = ManipulatorGeometry::default();
+    g.segment1_length *= 1.03;
+    g.segment2_length *= 1.03;
+    g.tip_offset += 1e-3;
+    g
+}
+
+/// The endoscope 50 mm to the −x side of the workspace looking along +x_tc, image-down +y_tc:
+/// the marker's axis lies across the line of sight.
+fn tc_t_ll() -> Pose {
+    Pose::looking_at(
+        Vector3::new(-0.035, 0.0, 0.1),
+        Vector3::new(0.025, 0.0, 0.1),
+        Vector3::y(),
+    )
+    .unwrap()
+}
+
+fn wm_t_tip() -> Pose {
+    Pose::translation_z(0.0105)
+}
+
+fn marker(id: u32) -> MarkerDesign {
+    Catalog::committed().unwrap().marker(id).unwrap()
+}
+
+fn setup(name: &str, id: u32) -> ArmSetup {
+    ArmSetup {
+        name: name.into(),
+        marker: marker(id),
+        geometry: ManipulatorGeometry::default(),
+        tc_t_ll: tc_t_ll(),
+        wm_t_tip: wm_t_tip(),
+        config: ControllerConfig::default(),
+    }
+}
+
+fn target(y: f64) -> Pose {
+    Pose::from_translation(Vector3::new(0.0167, y, 0.1175))
+}
+
+/// What the next frame shows: stamp, sequence, `ll_T_wm` of each marker.
+type Exposure = (Timestamp, u64, Vec<(Pose, MarkerDesign)>);
+
+/// A camera that shows, in its next frame, each marker where the true tip of its arm is; it
+/// honours the regions asked for (a region read-out), as the twin's renderer does.
+struct SyntheticCamera {
+    rig: StereoRig,
+    next: Option<Exposure>,
+    requests: Vec<[Rect; 2]>,
+}
+
+impl SyntheticCamera {
+    fn new() -> Self {
+        Self {
+            rig: StereoRig::default_endoscope(),
+            next: None,
+            requests: Vec::new(),
+        }
+    }
+
+    fn expose(
+        &mut self,
+        stamp: Timestamp,
+        sequence: u64,
+        arms: &[(&Configuration, &MarkerDesign)],
+    ) {
+        let plant = plant_geometry();
+        let ll_t_wm = arms
+            .iter()
+            .map(|(q, d)| {
+                let tip = forward_kinematics(&plant, q).tc_t_tip;
+                (
+                    tc_t_ll().inverse() * tip * wm_t_tip().inverse(),
+                    (*d).clone(),
+                )
+            })
+            .collect();
+        self.next = Some((stamp, sequence, ll_t_wm));
+    }
+}
+
+impl StereoFrameSource for SyntheticCamera {
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    fn request_regions(&mut self, regions: &[Rect; 2]) {
+        self.requests.push(*regions);
+    }
+
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
+        let Some((stamp, sequence, markers)) = self.next.take() else {
+            return Ok(None);
+        };
+        let [l, r] = *self.requests.last().expect("the cycle asks first");
+        let rl_t_ll = self.rig.ll_t_rl.inverse();
+        let left: Vec<(Pose, &MarkerDesign)> = markers.iter().map(|(p, d)| (*p, d)).collect();
+        let right: Vec<(Pose, &MarkerDesign)> =
+            markers.iter().map(|(p, d)| (rl_t_ll * *p, d)).collect();
+        StereoFrame::new(
+            stamp,
+            sequence,
+            draw_markers_in(&self.rig.left, &left, &l, 3),
+            draw_markers_in(&self.rig.right, &right, &r, 3),
+        )
+        .map(Some)
+    }
+}
+
+fn arm_at(target: &Pose) -> InMemoryManipulator {
+    let g = ManipulatorGeometry::default();
+    let start = solve_ik(
+        &g,
+        target,
+        &Configuration::default_start(),
+        &Default::default(),
+    )
+    .unwrap()
+    .configuration;
+    InMemoryManipulator::new("arm", g.limits, start).unwrap()
+}
+
+fn position(js: &JointState) -> Configuration {
+    js.position
+}
+
+fn true_error(arm: &mut InMemoryManipulator, target: &Pose) -> f64 {
+    let q = position(&arm.measured_js().unwrap());
+    (forward_kinematics(&plant_geometry(), &q)
+        .tc_t_tip
+        .translation
+        - target.translation)
+        .norm()
+}
+
+fn stamp(k: u64) -> Timestamp {
+    Timestamp((k as f64 * DT * 1e9).round() as u64)
+}
+
+#[test]
+fn the_cycle_closes_the_loop_through_the_traits_alone() {
+    let t = target(0.0);
+    let design = marker(3);
+    let mut arm = arm_at(&t);
+    let mut camera = SyntheticCamera::new();
+    let mut cycle = ControlCycle::new(
+        camera.rig.clone(),
+        vec![setup("arm", 3)],
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let open_error = true_error(&mut arm, &t);
+    let goal = [ArmGoal {
+        target: t,
+        operation_transition: false,
+    }];
+    for k in 0..45 {
+        let q = position(&arm.measured_js().unwrap());
+        camera.expose(stamp(k), k, &[(&q, &design)]);
+        let report = cycle.step(&mut camera, &mut [&mut arm], &goal).unwrap();
+        assert_eq!(report.outcome, CycleOutcome::Stepped);
+        assert_eq!(report.sequence, Some(k));
+        assert!((report.time - k as f64 * DT).abs() < 1e-9);
+        arm.advance(DT);
+    }
+    let closed_error = true_error(&mut arm, &t);
+    eprintln!(
+        "cycle on synthetic frames: {:.2} mm open loop, {:.3} mm after 0.75 s closed loop",
+        open_error * 1e3,
+        closed_error * 1e3
+    );
+    assert!(open_error > 2e-3, "{open_error}");
+    assert!(closed_error < 0.5e-3, "{closed_error}");
+    assert_eq!(cycle.controller(0).unwrap().mode(), Mode::ClosedLoop);
+    assert_eq!(cycle.counters().stepped, 45);
+    // After the first frame the cycle asks only for the marker's region.
+    let first = camera.requests[0][0];
+    let later = camera.requests[44][0];
+    assert_eq!((first.width(), first.height()), (1920, 1080));
+    assert!(later.width() < 400 && later.height() < 400, "{later:?}");
+}
+
+#[test]
+fn stale_frames_are_dropped_and_missing_frames_are_bridged_by_the_prediction() {
+    let t = target(0.0);
+    let design = marker(3);
+    let mut arm = arm_at(&t);
+    let mut camera = SyntheticCamera::new();
+    let mut cycle = ControlCycle::new(
+        camera.rig.clone(),
+        vec![setup("arm", 3)],
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let goal = [ArmGoal {
+        target: t,
+        operation_transition: false,
+    }];
+    // No frame before the first: nothing to step on.
+    let r = cycle.step(&mut camera, &mut [&mut arm], &goal).unwrap();
+    assert_eq!(r.outcome, CycleOutcome::NotStarted);
+    let mut k = 0;
+    let mut run =
+        |camera: &mut SyntheticCamera, arm: &mut InMemoryManipulator, frame: Option<u64>| {
+            if let Some(f) = frame {
+                let q = position(&arm.measured_js().unwrap());
+                camera.expose(stamp(f), f, &[(&q, &design)]);
+            }
+            let r = cycle.step(camera, &mut [arm], &goal).unwrap();
+            arm.advance(DT);
+            k += 1;
+            r
+        };
+    for f in 0..30 {
+        run(&mut camera, &mut arm, Some(f));
+    }
+    let before = arm.measured_js().unwrap();
+    // A frame as old as the last: dropped, the arm keeps its command.
+    let stale = run(&mut camera, &mut arm, Some(29));
+    assert_eq!(stale.outcome, CycleOutcome::FrameStale);
+    assert!(stale.arms.is_empty());
+    assert_eq!(
+        arm.measured_js().unwrap().velocity,
+        before.velocity,
+        "nothing commanded"
+    );
+    // Frames that do not come: the prediction (eq. 10) feeds back.
+    for _ in 0..3 {
+        let missing = run(&mut camera, &mut arm, None);
+        assert_eq!(missing.outcome, CycleOutcome::FrameMissing);
+        assert_eq!(missing.arms[0].output.mode, Mode::Predicted);
+        assert!(missing.arms[0].estimate.is_none());
+    }
+    // A late frame: its stamp is the time, and vision returns.
+    let late = run(&mut camera, &mut arm, Some(40));
+    assert_eq!(late.outcome, CycleOutcome::Stepped);
+    assert!((late.time - 40.0 * DT).abs() < 1e-9, "{}", late.time);
+    assert_eq!(late.arms[0].output.mode, Mode::ClosedLoop);
+    let counters = cycle.counters();
+    assert_eq!((counters.stale_frames, counters.missing_frames), (1, 3));
+}
+
+#[test]
+fn two_arms_keep_their_markers_and_converge() {
+    let (ta, tb) = (target(-0.009), target(0.009));
+    let (da, db) = (marker(3), marker(59));
+    let (mut a, mut b) = (arm_at(&ta), arm_at(&tb));
+    let mut camera = SyntheticCamera::new();
+    let mut cycle = ControlCycle::new(
+        camera.rig.clone(),
+        vec![setup("left", 3), setup("right", 59)],
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let goals = [
+        ArmGoal {
+            target: ta,
+            operation_transition: false,
+        },
+        ArmGoal {
+            target: tb,
+            operation_transition: false,
+        },
+    ];
+    let plant = plant_geometry();
+    for k in 0..45 {
+        let (qa, qb) = (
+            position(&a.measured_js().unwrap()),
+            position(&b.measured_js().unwrap()),
+        );
+        camera.expose(stamp(k), k, &[(&qa, &da), (&qb, &db)]);
+        let r = cycle
+            .step(&mut camera, &mut [&mut a, &mut b], &goals)
+            .unwrap();
+        // Each arm's vision is its own true tip, never the other's.
+        for (arm, q) in r.arms.iter().zip([qa, qb]) {
+            if let Some(v) = arm.output.vision {
+                let truth = forward_kinematics(&plant, &q).tc_t_tip;
+                assert!(
+                    (v.translation - truth.translation).norm() < 0.5e-3,
+                    "frame {k}"
+                );
+            }
+        }
+        assert_eq!(r.arms[0].estimate.as_ref().unwrap().id, 3);
+        assert_eq!(r.arms[1].estimate.as_ref().unwrap().id, 59);
+        a.advance(DT);
+        b.advance(DT);
+    }
+    assert!(true_error(&mut a, &ta) < 0.5e-3);
+    assert!(true_error(&mut b, &tb) < 0.5e-3);
+    assert_eq!(cycle.arm_names().collect::<Vec<_>>(), vec!["left", "right"]);
+}
+
+#[test]
+fn bad_cycles_are_errors() {
+    let rig = StereoRig::default_endoscope();
+    assert_eq!(
+        ControlCycle::new(rig.clone(), vec![], TrackerConfig::default()).err(),
+        Some(CycleError::NoArms)
+    );
+    assert!(matches!(
+        ControlCycle::new(
+            rig.clone(),
+            vec![setup("a", 3), setup("a", 4)],
+            TrackerConfig::default()
+        ),
+        Err(CycleError::DuplicateArm(_))
+    ));
+    assert!(matches!(
+        ControlCycle::new(
+            rig.clone(),
+            vec![setup("a", 3), setup("b", 3)],
+            TrackerConfig::default()
+        ),
+        Err(CycleError::Tracker(_))
+    ));
+    let mut slow = setup("b", 4);
+    slow.config.dt = 0.02;
+    assert!(matches!(
+        ControlCycle::new(
+            rig.clone(),
+            vec![setup("a", 3), slow],
+            TrackerConfig::default()
+        ),
+        Err(CycleError::Periods { .. })
+    ));
+    let mut cycle =
+        ControlCycle::new(rig.clone(), vec![setup("a", 3)], TrackerConfig::default()).unwrap();
+    let mut camera = SyntheticCamera::new();
+    assert!(matches!(
+        cycle.step(&mut camera, &mut [], &[]),
+        Err(CycleError::ArmCount { .. })
+    ));
+    // The end of the stream is the source's error.
+    let mut ended = crate::driver::InMemoryStereoSource::new(rig, []);
+    let mut arm = arm_at(&target(0.0));
+    let goal = [ArmGoal {
+        target: target(0.0),
+        operation_transition: false,
+    }];
+    assert_eq!(
+        cycle.step(&mut ended, &mut [&mut arm], &goal).err(),
+        Some(CycleError::Source(DriverError::EndOfStream))
+    );
+}

@@ -16,35 +16,7 @@ pub const DEFAULT_CYCLED: usize = 3;
 /// Distinctive groups in the default set (paper Fig. 10(c): five).
 pub const DEFAULT_GROUPS: usize = 5;
 
-/// Errors reading a catalog.
-#[derive(Debug, thiserror::Error)]
-pub enum CatalogError {
-    /// Not valid catalog JSON.
-    #[error("invalid marker catalog: {0}")]
-    Parse(#[from] serde_json::Error),
-    /// A different format version.
-    #[error("marker catalog format {found} is not the supported {FORMAT_VERSION}")]
-    Version {
-        /// Version in the file.
-        found: u32,
-    },
-    /// The file parses but contradicts itself (counts against lists, an index past its list).
-    #[error("inconsistent marker catalog: {field}: {message}")]
-    Inconsistent {
-        /// The JSON field that is wrong (`counts.groups`, `default_markers[3].cycled`).
-        field: String,
-        /// What it disagrees with.
-        message: String,
-    },
-    /// No marker with that id.
-    #[error("no marker with id {id} (the catalog has ids 0..{count})")]
-    UnknownMarker {
-        /// Requested id.
-        id: u32,
-        /// Number of markers.
-        count: usize,
-    },
-}
+pub use crate::error::CatalogError;
 
 /// One element as stored: its rows as text, `#` black.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -9,6 +9,7 @@
 
 pub mod catalog;
 pub mod element;
+pub mod error;
 pub mod geometry;
 pub mod selection;
 pub mod sheet;

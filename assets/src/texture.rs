@@ -98,13 +98,7 @@ pub fn is_black(elements: &[Element], design: &MarkerDesign, angle: f64, z: f64)
     }
 }
 
-/// Errors making a texture.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TextureError {
-    /// Scale out of range.
-    #[error("px_per_mm must be a finite number in [2, 200], got {0}")]
-    Scale(f64),
-}
+pub use crate::error::TextureError;
 
 /// Render the texture of `design` at about `px_per_mm` (the width is rounded to whole pixels
 /// and the exact scale recorded), 4×4 sub-samples per pixel.

@@ -1,6 +1,9 @@
 //! Error types of the controller crate, one enum per concern, each variant carrying the data a
 //! user needs to act on it.
 
+use crate::tracker::grey::Rect;
+use std::path::PathBuf;
+
 /// Errors of the camera model.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CameraError {
@@ -189,4 +192,89 @@ pub enum CycleError {
         /// What the controller said.
         error: ControlError,
     },
+}
+
+/// A file that could not be read or is wrong at a place a user can find.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}:{line}: {field}: {message}", path.display())]
+pub struct FileError {
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line of the offending entry (0 when the file could not be read at all).
+    pub line: usize,
+    /// Dotted path of the offending field (`left.K`), or `file` for I/O errors.
+    pub field: String,
+    /// What was expected.
+    pub message: String,
+}
+
+/// Why samples do not make a [`GreyImage`](crate::tracker::grey::GreyImage).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GreyImageError {
+    /// The region is not inside the frame, or empty.
+    #[error("region {rect:?} is not inside the {frame_width}×{frame_height} frame")]
+    Region {
+        /// The region.
+        rect: Rect,
+        /// Frame width (px).
+        frame_width: u32,
+        /// Frame height (px).
+        frame_height: u32,
+    },
+    /// The samples do not fill the region.
+    #[error("{got} samples for a {width}×{height} region")]
+    Samples {
+        /// Samples given.
+        got: usize,
+        /// Region width (px).
+        width: usize,
+        /// Region height (px).
+        height: usize,
+    },
+    /// A sample is NaN or infinite.
+    #[error("sample {index} is not finite")]
+    NonFinite {
+        /// Row-major index in the region.
+        index: usize,
+    },
+}
+
+/// Why the refinement failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RefineError {
+    /// Fewer residuals than parameters.
+    #[error("{0} observations cannot fix six pose parameters")]
+    TooFewObservations(usize),
+    /// A point fell behind a lens or outside its valid field, or the system became singular.
+    #[error("the pose refinement diverged")]
+    Diverged,
+}
+
+/// Why IPPE gave no pose.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum IppeError {
+    /// Fewer than four points, or mismatched lengths.
+    #[error("IPPE needs at least four point pairs, got {0}")]
+    TooFewPoints(usize),
+    /// The points do not determine a homography (collinear, coincident, or non-finite).
+    #[error("the points do not determine a plane's pose")]
+    Degenerate,
+}
+
+/// Why a row gave no reading.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum IdentifyError {
+    /// IPPE failed.
+    #[error("no pose from the corner row: {0}")]
+    Pose(#[from] IppeError),
+    /// A corner could not be undistorted.
+    #[error("a corner could not be undistorted")]
+    Undistort,
+    /// No distinctive unit of the candidate markers was recognised.
+    #[error("no distinctive unit recognised")]
+    NoDistinctiveUnit,
+    /// The row reads best as marker `0` (an index into the templates), deployed but not looked
+    /// for: the caller need not try its corners again.
+    #[error("the row is deployed marker #{0}'s, which is not looked for")]
+    OtherMarker(usize),
 }

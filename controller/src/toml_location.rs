@@ -1,23 +1,12 @@
-//! Turning a byte offset in a TOML file into the line and dotted field name a user can find.
-//!
-//! Shared by every ctwin file format so that each bad file is reported as `file:line: field:`.
+//! Turning a byte offset in a TOML file into the line and dotted field name a user can find,
+//! and the value checks every ctwin file format shares ([`Fields`]): rig, scene, scenario and
+//! rod spec files all report a bad value as `file:line: field: what was expected`.
 
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use toml::Spanned;
 
-/// A file that could not be read or is wrong at a place a user can find.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{line}: {field}: {message}", path.display())]
-pub struct FileError {
-    /// The file.
-    pub path: PathBuf,
-    /// 1-based line of the offending entry (0 when the file could not be read at all).
-    pub line: usize,
-    /// Dotted path of the offending field (`left.K`), or `file` for I/O errors.
-    pub field: String,
-    /// What was expected.
-    pub message: String,
-}
+pub use crate::error::FileError;
 
 impl FileError {
     /// The file could not be read.
@@ -55,6 +44,105 @@ impl FileError {
             field: field.to_string(),
             message: message.into(),
         }
+    }
+}
+
+/// The value checks of one file: each refuses what is not finite or out of range with a
+/// [`FileError`] at the value's line, naming the field.
+#[derive(Clone, Copy, Debug)]
+pub struct Fields<'a> {
+    path: &'a Path,
+    source: &'a str,
+}
+
+impl<'a> Fields<'a> {
+    /// Checks of the file at `path` whose text is `source`.
+    pub fn new(path: &'a Path, source: &'a str) -> Self {
+        Self { path, source }
+    }
+
+    /// The error for the value at `span` of `field`.
+    pub fn error(&self, span: Range<usize>, field: &str, message: impl Into<String>) -> FileError {
+        FileError::at(self.path, self.source, span, field, message)
+    }
+
+    /// A finite number.
+    pub fn finite(&self, v: &Spanned<f64>, field: &str) -> Result<f64, FileError> {
+        let x = *v.get_ref();
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(self.error(
+                v.span(),
+                field,
+                format!("expected a finite number, got {x}"),
+            ))
+        }
+    }
+
+    /// A finite number above zero.
+    pub fn positive(&self, v: &Spanned<f64>, field: &str) -> Result<f64, FileError> {
+        let x = *v.get_ref();
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(self.error(
+                v.span(),
+                field,
+                format!("expected a positive number, got {x}"),
+            ))
+        }
+    }
+
+    /// A finite number, zero or above.
+    pub fn non_negative(&self, v: &Spanned<f64>, field: &str) -> Result<f64, FileError> {
+        let x = *v.get_ref();
+        if x.is_finite() && x >= 0.0 {
+            Ok(x)
+        } else {
+            Err(self.error(v.span(), field, format!("expected a number ≥ 0, got {x}")))
+        }
+    }
+
+    /// A finite number from `lo` to `hi` (in `unit`, for the message).
+    pub fn within(
+        &self,
+        v: &Spanned<f64>,
+        field: &str,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+    ) -> Result<f64, FileError> {
+        let x = *v.get_ref();
+        if x.is_finite() && (lo..=hi).contains(&x) {
+            Ok(x)
+        } else {
+            Err(self.error(
+                v.span(),
+                field,
+                format!("expected {lo} to {hi}{unit}, got {x}"),
+            ))
+        }
+    }
+
+    /// `N` finite numbers (`what` names them in the message: "three finite numbers (mm)").
+    pub fn finite_array<const N: usize>(
+        &self,
+        v: &Spanned<[f64; N]>,
+        field: &str,
+        what: &str,
+    ) -> Result<[f64; N], FileError> {
+        let a = *v.get_ref();
+        if a.iter().all(|x| x.is_finite()) {
+            Ok(a)
+        } else {
+            Err(self.error(v.span(), field, format!("expected {what}, got {a:?}")))
+        }
+    }
+
+    /// Three finite numbers.
+    pub fn finite3(&self, v: &Spanned<[f64; 3]>, field: &str) -> Result<[f64; 3], FileError> {
+        self.finite_array(v, field, "three finite numbers")
     }
 }
 
@@ -108,6 +196,30 @@ pub fn field_at(source: &str, offset: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fields_refuse_what_is_not_finite_or_in_range_at_its_line() {
+        #[derive(serde::Deserialize)]
+        struct F {
+            a: Spanned<f64>,
+            b: Spanned<[f64; 3]>,
+        }
+        let src = "a = -1.0\nb = [1.0, nan, 2.0]\n";
+        let f: F = toml::from_str(src).unwrap();
+        let fields = Fields::new(Path::new("x.toml"), src);
+        let e = fields.positive(&f.a, "a").unwrap_err().to_string();
+        assert_eq!(e, "x.toml:1: a: expected a positive number, got -1");
+        assert_eq!(fields.finite(&f.a, "a"), Ok(-1.0));
+        assert!(fields.non_negative(&f.a, "a").is_err());
+        assert!(fields.within(&f.a, "a", -2.0, 0.0, " g").is_ok());
+        let e = fields
+            .within(&f.a, "a", 0.0, 500.0, " g")
+            .unwrap_err()
+            .to_string();
+        assert!(e.ends_with("expected 0 to 500 g, got -1"), "{e}");
+        let e = fields.finite3(&f.b, "b").unwrap_err();
+        assert_eq!((e.line, e.field.as_str()), (2, "b"));
+    }
 
     #[test]
     fn names_lines_and_fields() {

@@ -16,13 +16,22 @@ pub enum RenderError {
         /// Its reason.
         message: String,
     },
-    /// Waiting for the GPU failed or timed out.
-    #[error("GPU did not finish: {0}")]
-    Poll(String),
     /// A request the renderer cannot honour (bad region, unsupported camera, unknown marker).
     #[error("render: {0}")]
     Unsupported(String),
     /// Mapping a read-back buffer failed.
     #[error("reading back from the GPU failed: {0}")]
     ReadBack(String),
+    /// The marker catalog could not be read, or has no such marker.
+    #[error(transparent)]
+    Catalog(#[from] ctwin_assets::catalog::CatalogError),
+    /// A marker texture could not be made.
+    #[error(transparent)]
+    Texture(#[from] ctwin_assets::texture::TextureError),
+    /// The GPU refused to poll.
+    #[error("GPU did not finish: {0}")]
+    Wait(#[from] wgpu::PollError),
+    /// A read-back buffer could not be mapped.
+    #[error("reading back from the GPU failed: {0}")]
+    Map(#[from] wgpu::BufferAsyncError),
 }

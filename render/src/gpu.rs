@@ -75,7 +75,7 @@ impl GpuContext {
                 timeout: Some(POLL_TIMEOUT),
             })
             .map(|_| ())
-            .map_err(|e| RenderError::Poll(e.to_string()))
+            .map_err(RenderError::from)
     }
 
     /// Wait for the GPU and copy out a `MAP_READ` buffer's bytes.
@@ -87,8 +87,7 @@ impl GpuContext {
         });
         self.wait()?;
         rx.recv()
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?;
+            .map_err(|e| RenderError::ReadBack(format!("the map callback never ran: {e}")))??;
         let data = slice
             .get_mapped_range()
             .map_err(|e| RenderError::ReadBack(e.to_string()))?

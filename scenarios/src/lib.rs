@@ -5,7 +5,10 @@
 #![deny(missing_docs)]
 
 pub mod cli;
+pub mod error;
+pub mod replay;
 pub mod runner;
 pub mod scene_file;
 pub mod tracker_eval;
+pub mod twin;
 pub mod units;

@@ -36,7 +36,7 @@ use crate::units::{MM_PER_M, configuration_from_deg_mm, pose_from_mm_rpy_deg};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::{StereoRig, load_rig};
 use ctwin_controller::kinematics::ManipulatorGeometry;
-use ctwin_controller::toml_location::{FileError, read_file};
+use ctwin_controller::toml_location::{Fields, FileError, read_file};
 use ctwin_render::scene::instrument_from_kinematics;
 use ctwin_render::{
     Instrument, MarkerInstance, Occluder, RenderSettings, Scene, SensorSettings, Tissue,
@@ -87,8 +87,9 @@ impl RenderSpec {
     /// The settings this table gives (defaults for what it leaves out); `path` and `source`
     /// name the file in errors.
     pub(crate) fn settings(&self, path: &Path, source: &str) -> Result<RenderSettings, FileError> {
+        let fields = Fields::new(path, source);
         let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
-            FileError::at(path, source, span, field, message)
+            fields.error(span, field, message)
         };
         let r = self;
         let mut settings = RenderSettings::default();
@@ -179,20 +180,11 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
     let source = read_file(path)?;
     let file: SceneFile =
         toml::from_str(&source).map_err(|e| FileError::toml(path, &source, &e))?;
+    let fields = Fields::new(path, &source);
     let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
-        FileError::at(path, &source, span, field, message)
+        fields.error(span, field, message)
     };
-    let finite3 = |v: &Spanned<[f64; 3]>, field: &str| {
-        if v.get_ref().iter().all(|x| x.is_finite()) {
-            Ok(*v.get_ref())
-        } else {
-            Err(fail(
-                v.span(),
-                field,
-                "expected three finite numbers".into(),
-            ))
-        }
-    };
+    let finite3 = |v: &Spanned<[f64; 3]>, field: &str| fields.finite3(v, field);
     let rig = match &file.camera.rig {
         None => StereoRig::default_endoscope(),
         Some(s) if s.get_ref() == "default" => StereoRig::default_endoscope(),
@@ -296,17 +288,8 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
                 format!("expected \"hex_key\", got \"{}\"", o.kind.get_ref()),
             ));
         }
-        let positive = |v: &Spanned<f64>, f: &str| {
-            if v.get_ref().is_finite() && *v.get_ref() > 0.0 {
-                Ok(*v.get_ref() / MM_PER_M)
-            } else {
-                Err(fail(
-                    v.span(),
-                    &field(f),
-                    "expected a positive length in mm".into(),
-                ))
-            }
-        };
+        let positive =
+            |v: &Spanned<f64>, f: &str| fields.positive(v, &field(f)).map(|x| x / MM_PER_M);
         scene.occluders.push(Occluder::HexKey {
             world_t_key: pose_from_mm_rpy_deg(
                 finite3(&o.translation_mm, &field("translation_mm"))?,
@@ -317,14 +300,7 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
         });
     }
     if let Some(t) = &file.tissue {
-        let d = *t.distance_mm.get_ref();
-        if !(d.is_finite() && d > 0.0) {
-            return Err(fail(
-                t.distance_mm.span(),
-                "tissue.distance_mm",
-                "expected a positive distance in mm".into(),
-            ));
-        }
+        let d = fields.positive(&t.distance_mm, "tissue.distance_mm")?;
         let ll_t_plane = Pose::from_rpy(
             std::f64::consts::PI,
             0.0,

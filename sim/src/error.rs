@@ -1,6 +1,9 @@
 /// Errors of the simulator.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
+    /// The nominal geometry is not physical.
+    #[error(transparent)]
+    Geometry(#[from] ctwin_controller::KinematicsError),
     /// An input is out of its domain (non-positive length, non-finite load, …).
     #[error("invalid input: {0}")]
     InvalidInput(String),

@@ -6,7 +6,7 @@ use ctwin_controller::Pose;
 use ctwin_controller::control::{Mode, ModeCause};
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics};
 use ctwin_render::RenderSettings;
-use ctwin_scenarios::runner::{LoopSpec, following_error, run};
+use ctwin_scenarios::runner::{ArmSpec, LoopSpec, Occlusion, following_error, run};
 
 fn target() -> Pose {
     let q = Configuration::new(0.0, 0.03, 0.4, 0.0, 0.4, std::f64::consts::PI);
@@ -15,12 +15,14 @@ fn target() -> Pose {
 
 fn spec(closed_loop: bool, frames: usize) -> LoopSpec {
     LoopSpec {
-        load_kg: 0.12,
-        closed_loop,
-        targets: vec![target(); frames],
         seed: 5,
         render: RenderSettings::default(),
-        ..LoopSpec::default()
+        ..LoopSpec::single_arm(ArmSpec {
+            load_kg: 0.12,
+            closed_loop,
+            targets: vec![target(); frames],
+            ..ArmSpec::default()
+        })
     }
 }
 
@@ -28,9 +30,13 @@ fn spec(closed_loop: bool, frames: usize) -> LoopSpec {
 fn closed_loop_under_120_g_beats_open_loop_many_times() {
     let open = run(&spec(false, 60)).unwrap();
     let closed = run(&spec(true, 150)).unwrap();
-    let (open_p, open_r) = following_error(&open.samples[30..]);
-    let (closed_p, closed_r) = following_error(&closed.samples[90..]);
-    let seen = closed.samples.iter().filter(|s| s.vision.is_some()).count();
+    let (open_p, open_r) = following_error(&open.samples()[30..]);
+    let (closed_p, closed_r) = following_error(&closed.samples()[90..]);
+    let seen = closed
+        .samples()
+        .iter()
+        .filter(|s| s.vision.is_some())
+        .count();
     eprintln!(
         "hold under 120 g: open loop {:.2} mm / {:.2}°, closed loop {:.3} ± {:.3} mm / {:.3}° \
          (last second); vision in {seen}/150 frames; {:.0} ms per closed-loop frame",
@@ -51,9 +57,9 @@ fn closed_loop_under_120_g_beats_open_loop_many_times() {
     );
     assert!(closed_p[0] < 1e-3, "{}", closed_p[0]);
     assert!(closed_r[0] < open_r[0] / 3.0);
-    assert_eq!(closed.samples.last().unwrap().mode, Mode::ClosedLoop);
+    assert_eq!(closed.samples().last().unwrap().mode, Mode::ClosedLoop);
     // The tracker's tip pose agrees with the truth.
-    for s in closed.samples.iter().filter(|s| s.vision.is_some()) {
+    for s in closed.samples().iter().filter(|s| s.vision.is_some()) {
         let e = (s.vision.unwrap().translation - s.truth.translation).norm();
         assert!(e < 0.5e-3, "vision error {e} at {}", s.time);
     }
@@ -62,24 +68,27 @@ fn closed_loop_under_120_g_beats_open_loop_many_times() {
 #[test]
 fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
     let mut s = spec(true, 150);
-    s.occlusion = Some(80..110);
+    s.occlusion = Some(Occlusion {
+        arm: 0,
+        frames: 80..110,
+    });
     let rec = run(&s).unwrap();
-    let during: Vec<_> = rec.samples[80..110].iter().map(|x| x.mode).collect();
+    let during: Vec<_> = rec.samples()[80..110].iter().map(|x| x.mode).collect();
     eprintln!("modes during the occlusion: {during:?}");
     assert!(
-        rec.samples[80..110].iter().all(|x| x.vision.is_none()),
+        rec.samples()[80..110].iter().all(|x| x.vision.is_none()),
         "the key hides the marker"
     );
     assert!(during.iter().all(|m| *m == Mode::Predicted), "{during:?}");
-    assert_eq!(rec.samples.last().unwrap().mode, Mode::ClosedLoop);
+    assert_eq!(rec.samples().last().unwrap().mode, Mode::ClosedLoop);
     let lost = rec
-        .events
+        .events()
         .iter()
         .filter(|e| e.cause == ModeCause::VisionLost)
         .count();
     assert!(lost >= 1);
-    let (p, _) = following_error(&rec.samples[80..110]);
-    let worst = rec.samples[80..150]
+    let (p, _) = following_error(&rec.samples()[80..110]);
+    let worst = rec.samples()[80..150]
         .iter()
         .map(|x| (x.target.translation - x.truth.translation).norm())
         .fold(0.0, f64::max);
@@ -91,11 +100,11 @@ fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
     assert!(worst < 2e-3, "{worst}");
     // Blind, the tracker searches where the prediction puts the marker, not the whole frames
     // (a 1080p pair is 4.1 Mpx; one whole-image search every 30 blind frames is allowed).
-    let whole = rec.samples[80..110]
+    let whole = rec.samples()[80..110]
         .iter()
         .filter(|x| x.pixels > 2_000_000)
         .count();
-    let largest_region = rec.samples[80..110]
+    let largest_region = rec.samples()[80..110]
         .iter()
         .map(|x| x.pixels)
         .filter(|&p| p <= 2_000_000)
@@ -110,9 +119,9 @@ fn an_occlusion_switches_to_prediction_and_back_with_the_error_bounded() {
 fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
     use ctwin_controller::control::MotionLimits;
     let mut s = spec(true, 220);
-    s.operation_transitions = std::iter::once(60..100).collect();
+    s.arms[0].operation_transitions = std::iter::once(60..100).collect();
     let rec = run(&s).unwrap();
-    let modes: Vec<_> = rec.samples.iter().map(|x| x.mode).collect();
+    let modes: Vec<_> = rec.samples().iter().map(|x| x.mode).collect();
     assert!(
         modes[60..100].iter().all(|m| *m == Mode::OpenLoop),
         "{modes:?}"
@@ -122,7 +131,7 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
         "{modes:?}"
     );
     let opened = rec
-        .events
+        .events()
         .iter()
         .find(|e| e.to == Mode::OpenLoop)
         .expect("the transition is an event");
@@ -132,8 +141,8 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
     // changes the command faster than the rate-change bound.
     let error =
         |x: &ctwin_scenarios::runner::Sample| (x.target.translation - x.truth.translation).norm();
-    let sagged = error(&rec.samples[99]);
-    let (back, _) = following_error(&rec.samples[190..]);
+    let sagged = error(&rec.samples()[99]);
+    let (back, _) = following_error(&rec.samples()[190..]);
     eprintln!(
         "operation transition: {:.2} mm at its end, {:.3} mm in the last half second",
         sagged * 1e3,
@@ -142,7 +151,7 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
     assert!(sagged > 5e-3, "{sagged}");
     assert!(back[0] < 1e-3, "{}", back[0]);
     let limits = MotionLimits::default();
-    for w in rec.samples.windows(2) {
+    for w in rec.samples().windows(2) {
         for j in 0..6 {
             let change = (w[1].rate[j] - w[0].rate[j]).abs();
             assert!(
@@ -161,13 +170,13 @@ fn a_target_outside_the_workspace_is_approached_within_the_limits() {
     let far = Pose::from_translation(nalgebra::Vector3::new(0.08, 0.0, 0.09));
     let mut s = spec(true, 90);
     // Start at a reachable target, then ask for the far one.
-    s.targets = [vec![target(); 10], vec![far; 80]].concat();
+    s.arms[0].targets = [vec![target(); 10], vec![far; 80]].concat();
     let rec = run(&s).unwrap();
     let limits = MotionLimits::default();
     let geometry = ManipulatorGeometry::default();
     let bounds = geometry.limits.bounds();
     let mut closest = f64::INFINITY;
-    for x in &rec.samples {
+    for x in rec.samples() {
         // What the controller commanded stays within every limit.
         let rate = nalgebra::Vector6::from_row_slice(&x.rate);
         let twist = ctwin_controller::kinematics::jacobian(&geometry, &x.configuration) * rate;
@@ -187,7 +196,7 @@ fn a_target_outside_the_workspace_is_approached_within_the_limits() {
         }
         closest = closest.min((x.truth.translation - far.translation).norm());
     }
-    let first = (rec.samples[10].truth.translation - far.translation).norm();
+    let first = (rec.samples()[10].truth.translation - far.translation).norm();
     eprintln!(
         "unreachable target: from {:.1} mm to {:.1} mm away",
         first * 1e3,

@@ -27,7 +27,7 @@
 use super::{CameraModel, Distortion, Intrinsics, StereoRig};
 use crate::error::RigFileError;
 use crate::pose::Pose;
-use crate::toml_location::read_file;
+use crate::toml_location::{Fields, read_file};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
@@ -72,8 +72,9 @@ pub fn load_rig(path: &Path) -> Result<StereoRig, RigFileError> {
 /// Parse and validate the rig in `source`; `path` only names the file in errors.
 pub fn parse_rig(source: &str, path: &Path) -> Result<StereoRig, RigFileError> {
     let spec: RigSpec = toml::from_str(source).map_err(|e| RigFileError::toml(path, source, &e))?;
+    let fields = Fields::new(path, source);
     let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
-        RigFileError::at(path, source, span, field, message)
+        fields.error(span, field, message)
     };
     if *spec.format.get_ref() != FORMAT {
         return Err(fail(
@@ -82,25 +83,15 @@ pub fn parse_rig(source: &str, path: &Path) -> Result<StereoRig, RigFileError> {
             format!("expected format = {FORMAT}, got {}", spec.format.get_ref()),
         ));
     }
-    let left = lens(&spec.left, "left", &fail)?;
-    let right = lens(&spec.right, "right", &fail)?;
+    let left = lens(&spec.left, "left", &fields)?;
+    let right = lens(&spec.right, "right", &fields)?;
     let ext = &spec.ll_t_rl;
-    let t = ext.translation_mm.get_ref();
-    if t.iter().any(|v| !v.is_finite()) {
-        return Err(fail(
-            ext.translation_mm.span(),
-            "ll_T_rl.translation_mm",
-            "expected three finite numbers (mm)".into(),
-        ));
-    }
-    let rpy = ext.rpy_deg.get_ref();
-    if rpy.iter().any(|v| !v.is_finite()) {
-        return Err(fail(
-            ext.rpy_deg.span(),
-            "ll_T_rl.rpy_deg",
-            "expected three finite angles (deg)".into(),
-        ));
-    }
+    let t = fields.finite_array(
+        &ext.translation_mm,
+        "ll_T_rl.translation_mm",
+        "three finite numbers (mm)",
+    )?;
+    let rpy = fields.finite_array(&ext.rpy_deg, "ll_T_rl.rpy_deg", "three finite angles (deg)")?;
     let ll_t_rl = Pose::from_rpy(
         rpy[0].to_radians(),
         rpy[1].to_radians(),
@@ -116,11 +107,10 @@ pub fn parse_rig(source: &str, path: &Path) -> Result<StereoRig, RigFileError> {
     })
 }
 
-fn lens(
-    spec: &LensSpec,
-    name: &str,
-    fail: &dyn Fn(std::ops::Range<usize>, &str, String) -> RigFileError,
-) -> Result<CameraModel, RigFileError> {
+fn lens(spec: &LensSpec, name: &str, fields: &Fields<'_>) -> Result<CameraModel, RigFileError> {
+    let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
+        fields.error(span, field, message)
+    };
     let model = spec.distortion_model.get_ref();
     if model != "plumb_bob" {
         return Err(fail(
@@ -140,14 +130,11 @@ fn lens(
     }
     let intrinsics = Intrinsics::from_k_row_major(*spec.K.get_ref())
         .map_err(|e| fail(spec.K.span(), &format!("{name}.K"), e.to_string()))?;
-    let d = spec.D.get_ref();
-    if d.iter().any(|v| !v.is_finite()) {
-        return Err(fail(
-            spec.D.span(),
-            &format!("{name}.D"),
-            "expected five finite coefficients [k1, k2, p1, p2, k3]".into(),
-        ));
-    }
+    let d = &fields.finite_array(
+        &spec.D,
+        &format!("{name}.D"),
+        "five finite coefficients [k1, k2, p1, p2, k3]",
+    )?;
     CameraModel::new(
         *spec.width.get_ref(),
         *spec.height.get_ref(),

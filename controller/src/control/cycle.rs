@@ -88,6 +88,19 @@ pub struct CycleReport {
     pub regions: [Rect; 2],
     /// One per arm, in the cycle's order; empty unless stepped or missing.
     pub arms: Vec<ArmCycle>,
+    /// Wall time of the cycle's stages.
+    pub timings: CycleTimings,
+}
+
+/// Wall time of one cycle's stages (s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CycleTimings {
+    /// Waiting for the frame source (a renderer renders in here).
+    pub frame: f64,
+    /// Tracking every marker.
+    pub track: f64,
+    /// Every arm's controller and command.
+    pub control: f64,
 }
 
 /// Counts over the cycle's life.
@@ -205,19 +218,29 @@ impl ControlCycle {
                 goals: goals.len(),
             });
         }
+        let mut clock = std::time::Instant::now();
+        let mut lap = || {
+            let now = std::time::Instant::now();
+            let s = (now - clock).as_secs_f64();
+            clock = now;
+            s
+        };
+        let mut timings = CycleTimings::default();
         // 1. The regions the trackers need.
         let hints: Vec<RoiHint> = self.arms.iter().filter_map(|a| a.hint).collect();
         let regions = self.tracker.regions_needed(&hints);
         source.request_regions(&regions);
         // 2. The frame.
         let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
-        let report = |outcome, stamp, time, sequence, arms| CycleReport {
+        timings.frame = lap();
+        let report = |outcome, stamp, time, sequence, arms, timings| CycleReport {
             outcome,
             stamp,
             time,
             sequence,
             regions,
             arms,
+            timings,
         };
         let (outcome, stamp, sequence, estimates) = match frame {
             Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
@@ -229,6 +252,7 @@ impl ControlCycle {
                     time,
                     Some(f.sequence()),
                     Vec::new(),
+                    timings,
                 ));
             }
             Some(f) => {
@@ -254,10 +278,12 @@ impl ControlCycle {
                         0.0,
                         None,
                         Vec::new(),
+                        timings,
                     ));
                 }
             },
         };
+        timings.track = lap();
         self.first_stamp.get_or_insert(stamp);
         self.last_stamp = Some(stamp);
         let time = self.seconds(stamp);
@@ -312,7 +338,8 @@ impl ControlCycle {
             });
         }
         self.counters.stepped += 1;
-        Ok(report(outcome, stamp, time, sequence, arms))
+        timings.control = lap();
+        Ok(report(outcome, stamp, time, sequence, arms, timings))
     }
 
     /// Seconds from the first frame's stamp to `stamp` (negative before it).

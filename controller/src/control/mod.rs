@@ -12,6 +12,7 @@ mod mode;
 pub use crate::error::ControlError;
 pub use cycle::{
     ArmCycle, ArmGoal, ArmSetup, ControlCycle, CycleCounters, CycleOutcome, CycleReport,
+    CycleTimings,
 };
 pub use limits::MotionLimits;
 pub use mode::{Mode, ModeCause, ModeEvent};

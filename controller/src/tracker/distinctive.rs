@@ -48,23 +48,7 @@ pub struct Identified {
     pub ambiguous: bool,
 }
 
-/// Why a row gave no reading.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum IdentifyError {
-    /// IPPE failed.
-    #[error("no pose from the corner row: {0}")]
-    Pose(#[from] super::ippe::IppeError),
-    /// A corner could not be undistorted.
-    #[error("a corner could not be undistorted")]
-    Undistort,
-    /// No distinctive unit of the candidate markers was recognised.
-    #[error("no distinctive unit recognised")]
-    NoDistinctiveUnit,
-    /// The row reads best as marker `0` (an index into the templates), deployed but not looked
-    /// for: the caller need not try its corners again.
-    #[error("the row is deployed marker #{0}'s, which is not looked for")]
-    OtherMarker(usize),
-}
+pub use crate::error::IdentifyError;
 
 /// Read a row: `candidates` are the deployed markers (indices into `templates`) whose cycled
 /// unit matched and that are looked for; `others` are deployed markers with the same cycled

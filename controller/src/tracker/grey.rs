@@ -73,36 +73,7 @@ pub struct GreyImage {
     data: Vec<f32>,
 }
 
-/// Why samples do not make a [`GreyImage`].
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum GreyImageError {
-    /// The region is not inside the frame, or empty.
-    #[error("region {rect:?} is not inside the {frame_width}×{frame_height} frame")]
-    Region {
-        /// The region.
-        rect: Rect,
-        /// Frame width (px).
-        frame_width: u32,
-        /// Frame height (px).
-        frame_height: u32,
-    },
-    /// The samples do not fill the region.
-    #[error("{got} samples for a {width}×{height} region")]
-    Samples {
-        /// Samples given.
-        got: usize,
-        /// Region width (px).
-        width: usize,
-        /// Region height (px).
-        height: usize,
-    },
-    /// A sample is NaN or infinite.
-    #[error("sample {index} is not finite")]
-    NonFinite {
-        /// Row-major index in the region.
-        index: usize,
-    },
-}
+pub use crate::error::GreyImageError;
 
 impl GreyImage {
     /// `data` (row-major samples, 0 black … 1 white) of region `rect` of a `frame_width` ×

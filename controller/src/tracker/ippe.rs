@@ -6,16 +6,7 @@
 use crate::Pose;
 use nalgebra::{DMatrix, Matrix2, Matrix3, Rotation3, SymmetricEigen, Vector2, Vector3};
 
-/// Why IPPE gave no pose.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum IppeError {
-    /// Fewer than four points, or mismatched lengths.
-    #[error("IPPE needs at least four point pairs, got {0}")]
-    TooFewPoints(usize),
-    /// The points do not determine a homography (collinear, coincident, or non-finite).
-    #[error("the points do not determine a plane's pose")]
-    Degenerate,
-}
+pub use crate::error::IppeError;
 
 /// Homography `H` (3×3, up to scale) with `[u v 1]ᵀ ~ H [x y 1]ᵀ`, by the normalised DLT.
 fn homography(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Option<Matrix3<f64>> {

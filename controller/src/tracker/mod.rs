@@ -14,8 +14,8 @@
 //! - [`distinctive`]: re-projected distinctive units → roll and identity, `{wm}` (§III.B);
 //! - [`stereo_refine`]: eq. (3), both lenses, with distortion (§III.C);
 //!
-//! and the glue: [`monocular`] runs §III.A–B in one lens, [`stereo_fusion`] gathers both
-//! lenses' points for eq. (3), [`memory`] keeps what the next frame's regions need.
+//! and the glue: `monocular` runs §III.A–B in one lens, `stereo_fusion` gathers both
+//! lenses' points for eq. (3), `memory` keeps what the next frame's regions need.
 
 pub mod corner_likelihood;
 pub mod distinctive;

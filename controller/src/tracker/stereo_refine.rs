@@ -44,16 +44,7 @@ pub struct Refined {
     pub std: [f64; 2],
 }
 
-/// Why the refinement failed.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum RefineError {
-    /// Fewer residuals than parameters.
-    #[error("{0} observations cannot fix six pose parameters")]
-    TooFewObservations(usize),
-    /// A point fell behind a lens or outside its valid field, or the system became singular.
-    #[error("the pose refinement diverged")]
-    Diverged,
-}
+pub use crate::error::RefineError;
 
 /// Weighted residuals (√w · reprojection error, x and y per point, lenses in order); `false`
 /// when a point does not project.

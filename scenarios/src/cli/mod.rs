@@ -6,6 +6,7 @@ mod json;
 mod kinematics_cmd;
 mod markers_cmd;
 mod render_cmd;
+mod replay_cmd;
 mod rig_cmd;
 mod run_cmd;
 mod sim_cmd;
@@ -45,6 +46,8 @@ pub enum Command {
     Render(render_cmd::RenderArgs),
     /// Run a closed-loop (or open-loop) scenario on the twin and print its summary.
     Run(run_cmd::RunArgs),
+    /// Re-run the identical tracker and controllers on a recorded run (MCAP) and compare.
+    Replay(replay_cmd::ReplayArgs),
     /// Track wrist markers in one stereo pair of images (`ll_T_wm` per marker).
     Track(track_cmd::TrackArgs),
     /// Evaluate a component on rendered frames (`ctwin eval tracker`).
@@ -109,5 +112,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval_cmd::run(args),
         Command::Track(args) => track_cmd::track(&args),
         Command::Run(args) => run_cmd::run(&args),
+        Command::Replay(args) => replay_cmd::run(&args),
     }
 }

@@ -1,7 +1,7 @@
 //! `ctwin run`: one closed-loop (or open-loop) scenario on the twin, with its summary.
 
 use crate::runner::scenario::load_scenario;
-use crate::runner::{LoopSpec, following_error, run_with, vision_error};
+use crate::runner::{ArmRecord, Recording, following_error, run_with, vision_error};
 use clap::Args;
 use ctwin_controller::control::Mode;
 use serde_json::json;
@@ -187,40 +187,79 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// One arm's figures in the summary's shapes (`following_error`, `vision_error`, `modes`).
+fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures) {
+    let samples = &arm.samples;
+    let settle = settle.min(samples.len().saturating_sub(1));
+    let (p, r) = following_error(&samples[settle..]);
+    let (vp, vr) = vision_error(samples);
+    let count = |m: Mode| samples.iter().filter(|s| s.mode == m).count();
+    let switches = arm.events.iter().filter(|e| e.from != e.to).count();
+    let rejected = arm.events.len() - switches;
+    let seen = samples.iter().filter(|s| s.vision.is_some()).count();
+    let value = json!({
+        "name": arm.name,
+        "following_error": {
+            "position_mm": { "mean": p[0] * 1e3, "std": p[1] * 1e3 },
+            "orientation_deg": { "mean": r[0].to_degrees(), "std": r[1].to_degrees() },
+        },
+        "vision_error": {
+            "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3 },
+            "orientation_deg": { "mean": vr[0].to_degrees(), "std": vr[1].to_degrees() },
+            "frames_with_vision": seen,
+        },
+        "modes": {
+            "closed_loop_frames": count(Mode::ClosedLoop),
+            "predicted_frames": count(Mode::Predicted),
+            "open_loop_frames": count(Mode::OpenLoop),
+            "switches": switches,
+            "rejected_measurements": rejected,
+        },
+    });
+    let figures = ArmFigures {
+        following: (p, r),
+        vision: (vp, vr),
+        seen,
+        modes: [
+            count(Mode::ClosedLoop),
+            count(Mode::Predicted),
+            count(Mode::OpenLoop),
+        ],
+        switches,
+        rejected,
+    };
+    (value, figures)
+}
+
+/// What the printed summary needs of one arm.
+struct ArmFigures {
+    following: ([f64; 2], [f64; 2]),
+    vision: ([f64; 2], [f64; 2]),
+    seen: usize,
+    modes: [usize; 3],
+    switches: usize,
+    rejected: usize,
+}
+
 /// Run one scenario, print its summary and write `OUT/NAME/summary.json`; returns the summary.
 fn run_one(
     scenario: &crate::runner::scenario::Scenario,
     fast: bool,
     out: &std::path::Path,
 ) -> anyhow::Result<serde_json::Value> {
-    let targets = scenario.targets(fast);
-    let frames = targets.len();
     let dir = out.join(&scenario.name);
     std::fs::create_dir_all(&dir)?;
     let mcap = dir.join("run.mcap");
     if mcap.exists() {
         std::fs::remove_file(&mcap)?;
     }
-    let spec = LoopSpec {
-        load_kg: scenario.load_kg,
-        arm: scenario.arm.clone(),
-        closed_loop: scenario.closed_loop,
-        control: scenario.control,
-        dt: scenario.dt,
-        targets,
-        occlusion: scenario.occlusion_frames(),
-        operation_transitions: scenario.operation_transition_frames(),
-        marker_id: scenario.marker_id,
-        rig: scenario.rig.clone(),
-        tracker_rig: scenario.tracker_rig.clone(),
-        tc_t_ll: scenario.tc_t_ll,
-        seed: scenario.seed,
-        render: scenario.render,
-        record: scenario
-            .output
-            .mcap
-            .then(|| (mcap.clone(), scenario.output.images_every)),
-    };
+    let record_to = scenario.output.mcap.then(|| Recording {
+        path: mcap.clone(),
+        images_every: scenario.output.images_every,
+        scenario: scenario.name.clone(),
+    });
+    let spec = scenario.loop_spec(fast, record_to);
+    let frames = spec.frames();
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(frames as u64)
     } else {
@@ -230,34 +269,29 @@ fn run_one(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, ETA {eta} {msg}")
             .expect("valid template"),
     );
-    let record = run_with(&spec, &mut |_, s| {
-        bar.set_message(format!(
-            "ε_P {:.2} mm ({:?})",
-            s.following_gap().0 * 1e3,
-            s.mode
-        ));
+    let record = run_with(&spec, &mut |_, samples| {
+        let msg: Vec<String> = samples
+            .iter()
+            .map(|s| format!("ε_P {:.2} mm ({:?})", s.following_gap().0 * 1e3, s.mode))
+            .collect();
+        bar.set_message(msg.join(", "));
         bar.inc(1);
     })?;
     bar.finish_and_clear();
-    // Following errors over the path proper (after the settling hold); vision errors over
-    // every frame with vision.
-    let settle = scenario
-        .settle_frames()
-        .min(record.samples.len().saturating_sub(1));
-    let (p, r) = following_error(&record.samples[settle..]);
-    let (vp, vr) = vision_error(&record.samples);
-    let count = |m: Mode| record.samples.iter().filter(|s| s.mode == m).count();
-    let switches = record.events.iter().filter(|e| e.from != e.to).count();
-    let rejected = record.events.len() - switches;
     let label = if fast {
         "FAST (CI-sized) run"
     } else {
         "full run"
     };
+    // Following errors over the path proper (after the settling hold); vision errors over
+    // every frame with vision.
+    let settle = scenario.settle_frames();
+    let per_arm: Vec<(serde_json::Value, ArmFigures)> =
+        record.arms.iter().map(|a| arm_summary(a, settle)).collect();
     let plots = if scenario.output.plots {
         crate::runner::plots::write_plots(
             &dir,
-            &record.samples,
+            &record.arms,
             &format!("{} ({label})", scenario.name),
         )?
     } else {
@@ -265,47 +299,36 @@ fn run_one(
     };
     let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
     let st = &record.stages;
-    let summary = json!({
+    let pixels = record
+        .samples()
+        .iter()
+        .map(|s| s.pixels as f64)
+        .sum::<f64>()
+        / record.samples().len().max(1) as f64;
+    let mut summary = json!({
         "scenario": scenario.name,
         "run": label,
         "frames": frames,
         "frame_rate_hz": 1.0 / scenario.dt,
-        "load_g": scenario.load_kg * 1e3,
-        "closed_loop": scenario.closed_loop,
-        "mismatch": scenario.has_mismatch(),
         "render": {
             "supersampling": scenario.render.supersampling,
             "msaa_samples": scenario.render.msaa_samples,
         },
-        "controller": {
-            "vision_timeout_s": scenario.control.vision_timeout,
-            "feed_forward": scenario.control.feed_forward,
-        },
-        "marker_id": scenario.marker_id,
-        "occlusion": scenario.occlusion.map(|(a, b)| json!({ "start_s": a, "end_s": b })),
-        "operation_transitions": scenario
-            .operation_transitions
-            .iter()
-            .map(|(a, b)| json!({ "start_s": a, "end_s": b }))
-            .collect::<Vec<_>>(),
+        "occlusion": scenario.occlusion.map(|o| json!({
+            "arm": scenario.arms[o.arm].name,
+            "start_s": o.start,
+            "end_s": o.end,
+        })),
         "settling_frames_excluded": settle,
-        "following_error": {
-            "position_mm": { "mean": p[0] * 1e3, "std": p[1] * 1e3 },
-            "orientation_deg": { "mean": r[0].to_degrees(), "std": r[1].to_degrees() },
-        },
-        "vision_error": {
-            "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3 },
-            "orientation_deg": { "mean": vr[0].to_degrees(), "std": vr[1].to_degrees() },
-            "frames_with_vision": record.samples.iter().filter(|s| s.vision.is_some()).count(),
-        },
-        "modes": {
-            "closed_loop_frames": count(Mode::ClosedLoop),
-            "predicted_frames": count(Mode::Predicted),
-            "open_loop_frames": count(Mode::OpenLoop),
-            "switches": switches,
-            "rejected_measurements": rejected,
-        },
-        "events": record.events,
+        "arms": per_arm.iter().zip(&scenario.arms).map(|((v, _), a)| {
+            let mut v = v.clone();
+            v["marker_id"] = json!(a.marker_id);
+            v["load_g"] = json!(a.load_kg * 1e3);
+            v["closed_loop"] = json!(a.closed_loop);
+            v
+        }).collect::<Vec<_>>(),
+        "frames_missing": record.counters.missing_frames,
+        "frames_stale": record.counters.stale_frames,
         "mcap": mcap_written,
         "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "wall_s_per_frame": record.wall_per_frame,
@@ -318,9 +341,42 @@ fn run_one(
             "record": st.record * 1e3,
             "sim": st.sim * 1e3,
         },
-        "mean_pixels_rendered_per_frame": record.samples.iter().map(|s| s.pixels as f64).sum::<f64>()
-            / record.samples.len().max(1) as f64,
+        "mean_pixels_rendered_per_frame": pixels,
     });
+    if !scenario.multi_arm {
+        // The single-arm form keeps its arm's figures at the top level.
+        let arm = &scenario.arms[0];
+        let (v, _) = &per_arm[0];
+        let fields = [
+            ("load_g", json!(arm.load_kg * 1e3)),
+            ("closed_loop", json!(arm.closed_loop)),
+            ("mismatch", json!(arm.has_mismatch())),
+            ("marker_id", json!(arm.marker_id)),
+            (
+                "controller",
+                json!({
+                    "vision_timeout_s": arm.control.vision_timeout,
+                    "feed_forward": arm.control.feed_forward,
+                }),
+            ),
+            (
+                "operation_transitions",
+                json!(
+                    arm.operation_transitions
+                        .iter()
+                        .map(|(a, b)| json!({ "start_s": a, "end_s": b }))
+                        .collect::<Vec<_>>()
+                ),
+            ),
+            ("following_error", v["following_error"].clone()),
+            ("vision_error", v["vision_error"].clone()),
+            ("modes", v["modes"].clone()),
+            ("events", json!(record.arms[0].events)),
+        ];
+        for (k, value) in fields {
+            summary[k] = value;
+        }
+    }
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
@@ -330,27 +386,33 @@ fn run_one(
         scenario.name,
         1.0 / scenario.dt
     );
-    println!(
-        "  following error ε_P {:.3} ± {:.3} mm, ε_R {:.3} ± {:.3}°",
-        p[0] * 1e3,
-        p[1] * 1e3,
-        r[0].to_degrees(),
-        r[1].to_degrees()
-    );
-    println!(
-        "  vision error {:.3} ± {:.3} mm, {:.3} ± {:.3}° over {} frames",
-        vp[0] * 1e3,
-        vp[1] * 1e3,
-        vr[0].to_degrees(),
-        vr[1].to_degrees(),
-        record.samples.iter().filter(|s| s.vision.is_some()).count()
-    );
-    println!(
-        "  modes: {} closed-loop, {} predicted, {} open-loop frames; {switches} switches, {rejected} rejected measurements",
-        count(Mode::ClosedLoop),
-        count(Mode::Predicted),
-        count(Mode::OpenLoop)
-    );
+    for ((_, f), arm) in per_arm.iter().zip(&scenario.arms) {
+        let ((p, r), (vp, vr)) = (f.following, f.vision);
+        let who = if scenario.multi_arm {
+            format!("  [{}] ", arm.name)
+        } else {
+            "  ".to_string()
+        };
+        println!(
+            "{who}following error ε_P {:.3} ± {:.3} mm, ε_R {:.3} ± {:.3}°",
+            p[0] * 1e3,
+            p[1] * 1e3,
+            r[0].to_degrees(),
+            r[1].to_degrees()
+        );
+        println!(
+            "{who}vision error {:.3} ± {:.3} mm, {:.3} ± {:.3}° over {} frames",
+            vp[0] * 1e3,
+            vp[1] * 1e3,
+            vr[0].to_degrees(),
+            vr[1].to_degrees(),
+            f.seen
+        );
+        println!(
+            "{who}modes: {} closed-loop, {} predicted, {} open-loop frames; {} switches, {} rejected measurements",
+            f.modes[0], f.modes[1], f.modes[2], f.switches, f.rejected
+        );
+    }
     println!(
         "  {:.1} frames per wall second ({:.0} ms per frame: render {:.0}, track {:.1}, sim {:.1}, record {:.1}, scene {:.1}, control {:.2})",
         1.0 / record.wall_per_frame,

@@ -1,94 +1,154 @@
-//! The closed loop of the paper's Fig. 9 on the twin: at a fixed rate, the simulated arm's
-//! true shape is rendered (only the regions the tracker reads), tracked, fed to the pose
-//! controller, and the controller's rate goes back to the arm through the driver trait.
-//! Everything the controller sees comes through `ctwin-controller`'s interfaces: the measured
-//! configuration (`ManipulatorDriver::measured_js`) and grey images.
+//! The closed loop of the paper's Fig. 9 on the twin: build the twin (simulated arms, rendered
+//! endoscope), build the controller's [`ControlCycle`], then per frame: expose, step the cycle
+//! through the driver traits, record, advance. The runner holds no control logic of its own;
+//! it only reads the twin's ground truth for the statistics and the recording.
 
 pub mod plots;
 pub mod recording;
 pub mod scenario;
+mod stats;
 
+pub use stats::{following_error, mean_std, pose_gap, vision_error};
+
+use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, wm_t_tip};
 use anyhow::Context;
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
-use ctwin_controller::control::{ControllerConfig, Mode, ModeEvent, PoseController};
-use ctwin_controller::driver::ManipulatorDriver;
-use ctwin_controller::kinematics::{ConfigurationRate, IkOptions, ManipulatorGeometry, solve_ik};
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{RoiHint, Tracker, TrackerConfig};
-use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance, Occluder, Tissue};
-use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
-use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm};
-use nalgebra::{Rotation3, Vector3};
+use ctwin_controller::control::{
+    ArmGoal, ArmSetup, ControlCycle, ControllerConfig, CycleCounters, CycleOutcome, Mode, ModeEvent,
+};
+use ctwin_controller::kinematics::Configuration;
+use ctwin_controller::tracker::TrackerConfig;
+use ctwin_render::RenderSettings;
+use ctwin_sim::manipulator::ArmParameters;
 use serde::Serialize;
+use std::ops::Range;
+use std::path::PathBuf;
 
-/// What one run does. [`LoopSpec::default`] is the documented default twin (default arm with
-/// its mismatch, default rig and registration, marker 3, 60 Hz, no load, closed loop); set
-/// `targets` at least.
+/// One arm of a run. [`ArmSpec::default`] is the documented default arm (default plant with
+/// its mismatch, marker 3, no load, closed loop); set `targets` at least.
 #[derive(Clone, Debug)]
-pub struct LoopSpec {
+pub struct ArmSpec {
+    /// Name (topics, summaries), unique in the run.
+    pub name: String,
     /// Tip load (kg).
     pub load_kg: f64,
     /// The simulated arm (mounting, geometry, mismatch); its geometry is also the
     /// controller's model.
-    pub arm: ArmParameters,
-    /// Closed loop (vision feedback) or open loop throughout.
-    pub closed_loop: bool,
-    /// The controller's settings (its `dt` is replaced by this spec's).
-    pub control: ControllerConfig,
-    /// Control period (s).
-    pub dt: f64,
-    /// Target `tc_T_tip` per frame (the believed trocar frame).
-    pub targets: Vec<Pose>,
-    /// Frames during which a hex key hides the marker (half-open range); the key slides in
-    /// during the [`OCCLUDER_TRANSIT_S`] before and out during the same time after.
-    pub occlusion: Option<std::ops::Range<usize>>,
-    /// Frames (half-open ranges) in which an operation transition forces open loop (the
-    /// paper's dual-arm hand-over), closed loop again after each.
-    pub operation_transitions: Vec<std::ops::Range<usize>>,
+    pub params: ArmParameters,
     /// Marker on the wrist.
     pub marker_id: u32,
+    /// Closed loop (vision feedback) or open loop throughout.
+    pub closed_loop: bool,
+    /// The controller's settings (its `dt` is replaced by the run's).
+    pub control: ControllerConfig,
+    /// Target `tc_T_tip` per frame (the believed trocar frame); after the last, it is held.
+    pub targets: Vec<Pose>,
+    /// Frames (half-open ranges) in which an operation transition forces open loop (the
+    /// paper's dual-arm hand-over), closed loop again after each.
+    pub operation_transitions: Vec<Range<usize>>,
+}
+
+impl Default for ArmSpec {
+    fn default() -> Self {
+        Self {
+            name: "arm".into(),
+            load_kg: 0.0,
+            params: ArmParameters::default(),
+            marker_id: 3,
+            closed_loop: true,
+            control: ControllerConfig::default(),
+            targets: Vec::new(),
+            operation_transitions: Vec::new(),
+        }
+    }
+}
+
+/// A hex key over one arm's marker during `frames` (half-open); it slides in during the
+/// [`OCCLUDER_TRANSIT_S`] before and out during the same time after.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Occlusion {
+    /// Which arm's marker.
+    pub arm: usize,
+    /// The frames it hides the marker.
+    pub frames: Range<usize>,
+}
+
+/// What one run does.
+#[derive(Clone, Debug)]
+pub struct LoopSpec {
+    /// The arms (one at least).
+    pub arms: Vec<ArmSpec>,
+    /// Control and camera period (s).
+    pub dt: f64,
     /// The rig that renders.
     pub rig: StereoRig,
     /// The calibration the tracker uses.
     pub tracker_rig: StereoRig,
-    /// `tc_T_ll`, the endoscope's registration (true and believed).
-    pub tc_t_ll: Pose,
+    /// The endoscope's left lens, `world_T_ll`. Each arm's controller believes the
+    /// registration `tc_T_ll = world_T_tc⁻¹ · world_T_ll` with its believed mounting.
+    pub world_t_ll: Pose,
     /// Sensor-noise seed.
     pub seed: u64,
     /// Render settings.
     pub render: RenderSettings,
-    /// Write an MCAP file here, with images every this many frames (0: none).
-    pub record: Option<(std::path::PathBuf, usize)>,
+    /// The tracker's settings.
+    pub tracker: TrackerConfig,
+    /// A hex key over a marker.
+    pub occlusion: Option<Occlusion>,
+    /// Write an MCAP file here, with images every this many frames (0: none), naming the
+    /// scenario.
+    pub record: Option<Recording>,
 }
 
-impl Default for LoopSpec {
-    fn default() -> Self {
+/// Where and what to record.
+#[derive(Clone, Debug)]
+pub struct Recording {
+    /// The MCAP file (must not exist).
+    pub path: PathBuf,
+    /// Frames between recorded stereo images (0: none; 1: every frame, which `ctwin replay`
+    /// needs to re-run the tracker).
+    pub images_every: usize,
+    /// The scenario's name, recorded with the setup.
+    pub scenario: String,
+}
+
+impl LoopSpec {
+    /// One arm seen by the documented default endoscope (DESIGN.md §5) placed at the default
+    /// registration [`scenario::default_tc_t_ll`] from its believed trocar; 60 Hz, seed 0,
+    /// default rendering, nothing recorded.
+    pub fn single_arm(arm: ArmSpec) -> Self {
+        let world_t_ll = arm.params.world_t_tc * scenario::default_tc_t_ll();
         Self {
-            load_kg: 0.0,
-            arm: ArmParameters::default(),
-            closed_loop: true,
-            control: ControllerConfig::default(),
+            arms: vec![arm],
             dt: 1.0 / 60.0,
-            targets: Vec::new(),
-            occlusion: None,
-            operation_transitions: Vec::new(),
-            marker_id: 3,
             rig: StereoRig::default_endoscope(),
             tracker_rig: StereoRig::default_endoscope(),
-            tc_t_ll: scenario::default_tc_t_ll(),
+            world_t_ll,
             seed: 0,
             render: RenderSettings::default(),
+            tracker: TrackerConfig::default(),
+            occlusion: None,
             record: None,
         }
+    }
+
+    /// Frames in the run: the longest arm's targets.
+    pub fn frames(&self) -> usize {
+        self.arms.iter().map(|a| a.targets.len()).max().unwrap_or(0)
+    }
+
+    /// `tc_T_ll` that arm `k`'s controller believes.
+    pub fn registration(&self, k: usize) -> Option<Pose> {
+        Some(self.arms.get(k)?.params.world_t_tc.inverse() * self.world_t_ll)
     }
 }
 
 /// Seconds the occluding key takes to slide over the marker (and away again).
 pub const OCCLUDER_TRANSIT_S: f64 = 0.25;
 
-/// One frame of the record.
+/// One arm in one frame of the record.
 #[derive(Clone, Debug, Serialize)]
 pub struct Sample {
     /// Time (s).
@@ -101,20 +161,12 @@ pub struct Sample {
     pub vision: Option<Pose>,
     /// Mode of the cycle.
     pub mode: Mode,
-    /// Pixels rendered (both lenses).
+    /// Pixels rendered (both lenses) in the frame.
     pub pixels: u64,
     /// The measured configuration the cycle started from.
-    pub configuration: ctwin_controller::kinematics::Configuration,
+    pub configuration: Configuration,
     /// The configuration rate it commanded.
     pub rate: [f64; 6],
-}
-
-/// How far pose `a` is from pose `b`: distance between origins (m), rotation angle (rad).
-pub fn pose_gap(a: &Pose, b: &Pose) -> (f64, f64) {
-    (
-        (a.translation - b.translation).norm(),
-        ctwin_controller::pose::angle_error(&a.rotation, &b.rotation).norm(),
-    )
 }
 
 impl Sample {
@@ -132,17 +184,17 @@ impl Sample {
 /// Wall time of one frame's stages (s).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageTimes {
-    /// Reading the arm's state and building the scene.
+    /// Reading the arms' shapes and building the scene.
     pub scene: f64,
     /// Rendering the regions the tracker reads (and reading them back).
     pub render: f64,
     /// Tracking.
     pub track: f64,
-    /// The controller's cycle and the command.
+    /// The controllers and the commands.
     pub control: f64,
     /// Recording (MCAP).
     pub record: f64,
-    /// Advancing the simulated arm by one period.
+    /// Advancing the simulated arms by one period.
     pub sim: f64,
 }
 
@@ -168,98 +220,47 @@ impl StageTimes {
     }
 }
 
-/// A finished run.
+/// One arm's record.
 #[derive(Clone, Debug, Serialize)]
-pub struct LoopRecord {
+pub struct ArmRecord {
+    /// The arm's name.
+    pub name: String,
     /// Every frame.
     pub samples: Vec<Sample>,
     /// Mode changes and rejected measurements.
     pub events: Vec<ModeEvent>,
+}
+
+/// A finished run.
+#[derive(Clone, Debug, Serialize)]
+pub struct LoopRecord {
+    /// One per arm, in the spec's order.
+    pub arms: Vec<ArmRecord>,
     /// Wall time per frame (s), mean.
     pub wall_per_frame: f64,
     /// Wall time per frame and stage (s), mean.
     pub stages: StageTimes,
+    /// The cycle's counts (stepped, missing and stale frames).
+    #[serde(skip)]
+    pub counters: CycleCounters,
 }
 
-/// `wm_T_tip` of the instrument drawn by the renderer (the marker 4.5 mm past `2e`).
-pub fn wm_t_tip(params: &ArmParameters) -> Pose {
-    Pose::translation_z(params.geometry.tip_offset - MARKER_OFFSET)
-}
-
-/// The scene of the arm in `state` (true mounting `true_world_t_tc`) seen from `world_t_ll`,
-/// with the hex key `occluder_offset` (m) to the side of the line of sight to the marker when
-/// there is one.
-fn frame_scene(
-    geometry: &ManipulatorGeometry,
-    state: &ArmState,
-    true_world_t_tc: &Pose,
-    world_t_ll: &Pose,
-    marker_id: u32,
-    occluder_offset: Option<f64>,
-) -> Scene {
-    // The simulated centre line runs to the tip; the instrument's tube (and its spacer disks)
-    // ends at the wrist, which carries the marker.
-    let end = state
-        .centerline
-        .iter()
-        .enumerate()
-        .min_by(|a, b| {
-            let d = |p: &Pose| (p.translation - state.frames.tc_t_2e.translation).norm();
-            d(a.1).total_cmp(&d(b.1))
-        })
-        .map_or(0, |(i, _)| i);
-    let mut centerline: Vec<Pose> = state.centerline[..end]
-        .iter()
-        .map(|p| *true_world_t_tc * *p)
-        .collect();
-    centerline.push(*true_world_t_tc * state.frames.tc_t_2e);
-    let (instrument, world_t_wm) = Instrument::with_marker(
-        geometry,
-        centerline,
-        *true_world_t_tc * state.frames.tc_t_2e,
-        *true_world_t_tc * state.frames.tc_t_tip,
-    );
-    let mut scene = Scene {
-        instruments: vec![instrument],
-        markers: vec![MarkerInstance {
-            id: marker_id,
-            world_t_wm,
-        }],
-        tissue: Some(Tissue {
-            world_t_plane: *world_t_ll
-                * Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.14)),
-            size: 0.4,
-        }),
-        ..Scene::default()
-    };
-    if let Some(offset) = occluder_offset {
-        // A hex key 12 mm in front of the marker, across the image's vertical, `offset` to
-        // the side of the line of sight.
-        let ll_p = world_t_ll
-            .inverse()
-            .transform_point(&world_t_wm.translation.into());
-        let at = world_t_ll.transform_point(&nalgebra::Point3::new(
-            ll_p.x + offset,
-            ll_p.y,
-            ll_p.z - 0.012,
-        ));
-        scene.occluders.push(Occluder::HexKey {
-            world_t_key: Pose::new(
-                world_t_ll.rotation
-                    * Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-                at.coords,
-            ),
-            across_flats: 8e-3,
-            length: 0.08,
-        });
+impl LoopRecord {
+    /// The first arm's frames (the whole record of a single-arm run).
+    pub fn samples(&self) -> &[Sample] {
+        self.arms.first().map_or(&[], |a| a.samples.as_slice())
     }
-    scene
+
+    /// The first arm's events.
+    pub fn events(&self) -> &[ModeEvent] {
+        self.arms.first().map_or(&[], |a| a.events.as_slice())
+    }
 }
 
 /// Lateral offset (m) of the occluding key in frame `k`: 0 over the window, sliding from (and
 /// back to) 20 mm to the side during `transit` frames before and after; `None` when it is out
 /// of view.
-fn occluder_offset(window: &std::ops::Range<usize>, transit: usize, k: usize) -> Option<f64> {
+fn occluder_offset(window: &Range<usize>, transit: usize, k: usize) -> Option<f64> {
     const SPAN: f64 = 0.02;
     let t = transit.max(1) as f64;
     if window.contains(&k) {
@@ -273,146 +274,108 @@ fn occluder_offset(window: &std::ops::Range<usize>, transit: usize, k: usize) ->
     }
 }
 
-/// Margin of the predicted region (m) around a vision-anchored pose: 3 mm, growing by 5 mm per
-/// second blind, at most 15 mm.
-const HINT_MARGIN: [f64; 3] = [3e-3, 5e-3, 15e-3];
-
-/// Margin (m) around the nominal kinematics when vision no longer vouches for any pose: the
-/// model's error under a heavy load (about 20 mm at 120 g).
-const UNANCHORED_MARGIN: f64 = 20e-3;
-
-/// Blind frames between whole-image searches that ignore the prediction (in case it is wrong).
-const BLIND_FULL_SEARCH_EVERY: usize = 30;
-
-/// [`HINT_MARGIN`] after `blind_frames` of period `dt`.
-fn blind_margin(blind_frames: usize, dt: f64) -> f64 {
-    let [base, per_second, most] = HINT_MARGIN;
-    (base + per_second * blind_frames as f64 * dt).min(most)
-}
-
-/// The tracker's region for a marker lost for `blind_frames`, predicted at `ll_t_wm` with
-/// `margin` (m); none while it is tracked (its own memory is better) and every
-/// [`BLIND_FULL_SEARCH_EVERY`] blind frames.
-fn predicted_region(
-    tracker: &Tracker,
-    id: u32,
-    ll_t_wm: &Pose,
-    blind_frames: usize,
-    margin: f64,
-) -> Option<RoiHint> {
-    if blind_frames == 0 || blind_frames.is_multiple_of(BLIND_FULL_SEARCH_EVERY) {
-        return None;
-    }
-    tracker.hint_from_pose(id, ll_t_wm, margin)
-}
-
 /// Run a loop.
 pub fn run(spec: &LoopSpec) -> anyhow::Result<LoopRecord> {
     run_with(spec, &mut |_, _| {})
 }
 
-/// Run a loop, calling `on_frame(k, sample)` after every frame (progress display).
+/// Run a loop, calling `on_frame(k, samples)` after every frame with each arm's sample
+/// (progress display).
 pub fn run_with(
     spec: &LoopSpec,
-    on_frame: &mut dyn FnMut(usize, &Sample),
+    on_frame: &mut dyn FnMut(usize, &[Sample]),
 ) -> anyhow::Result<LoopRecord> {
     let mut runner = LoopRunner::new(spec)?;
     let mut k = 0;
-    while let Some(sample) = runner.step()? {
-        on_frame(k, sample);
+    while let Some(samples) = runner.step()? {
+        on_frame(k, samples);
         k += 1;
     }
     runner.finish()
 }
 
-/// A loop in progress, one frame per [`LoopRunner::step`]: the twin (simulated arm and
-/// renderer) on one side, the robot-side stack (tracker, controller) on the other, meeting only
-/// at the driver interface and the images.
+/// A loop in progress, one frame per [`LoopRunner::step`]: the twin on one side, the
+/// controller's cycle on the other, meeting only at the driver traits.
 pub struct LoopRunner<'a> {
     spec: &'a LoopSpec,
-    arm: SimulatedArm,
-    controller: PoseController,
-    renderer: StereoRenderer,
-    tracker: Tracker,
+    twin: Twin,
+    cycle: ControlCycle,
     recorder: Option<recording::Recorder>,
-    geometry: ManipulatorGeometry,
-    wm_t_tip: Pose,
-    world_t_tc: Pose,
-    true_world_t_tc: Pose,
-    world_t_ll: Pose,
     transit: usize,
-    hints: Vec<RoiHint>,
-    blind_frames: usize,
-    samples: Vec<Sample>,
-    events: Vec<ModeEvent>,
+    arms: Vec<ArmRecord>,
+    frame_samples: Vec<Sample>,
+    frame: usize,
     stages: StageTimes,
     started: std::time::Instant,
 }
 
 impl<'a> LoopRunner<'a> {
-    /// Build the twin and the stack for `spec`, the arm settled at the IK of the first target.
+    /// Build the twin and the cycle for `spec`, each arm settled at the IK of its first target.
     pub fn new(spec: &'a LoopSpec) -> anyhow::Result<Self> {
-        let first = spec
-            .targets
-            .first()
-            .context("a run needs at least one target")?;
-        let params = &spec.arm;
-        let geometry = params.geometry;
-        let start = solve_ik(
-            &geometry,
-            first,
-            &ctwin_controller::kinematics::Configuration::default_start(),
-            &IkOptions::default(),
-        )?
-        .configuration;
-        let arm = SimulatedArm::new(
-            "arm",
-            params.clone(),
-            start,
-            ArmLoad::grams(spec.load_kg * 1e3),
-        )?;
-        let world_t_tc = params.world_t_tc;
-        let config = ControllerConfig {
-            dt: spec.dt,
-            ..spec.control
-        };
-        let mut controller = PoseController::new(config, geometry, spec.tc_t_ll, wm_t_tip(params))?;
-        if !spec.closed_loop {
-            controller.set_operation_transition(true);
-        }
-        let renderer = StereoRenderer::new(spec.rig.clone(), spec.render)?;
+        anyhow::ensure!(!spec.arms.is_empty(), "a run needs at least one arm");
         let catalog = Catalog::committed()?;
-        let tracker = Tracker::new(
-            spec.tracker_rig.clone(),
-            &[catalog.marker(spec.marker_id)?],
-            TrackerConfig::default(),
-        )?;
+        let mut twin_arms = Vec::with_capacity(spec.arms.len());
+        let mut setups = Vec::with_capacity(spec.arms.len());
+        for (k, a) in spec.arms.iter().enumerate() {
+            let first = a
+                .targets
+                .first()
+                .with_context(|| format!("arm \"{}\" needs at least one target", a.name))?;
+            twin_arms.push(TwinArm::new(
+                &a.name,
+                &a.params,
+                a.marker_id,
+                a.load_kg,
+                first,
+            )?);
+            setups.push(ArmSetup {
+                name: a.name.clone(),
+                marker: catalog.marker(a.marker_id)?,
+                geometry: a.params.geometry,
+                tc_t_ll: spec.registration(k).context("arm index")?,
+                wm_t_tip: wm_t_tip(&a.params),
+                config: ControllerConfig {
+                    dt: spec.dt,
+                    ..a.control
+                },
+            });
+        }
+        let camera = TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?;
+        let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
+        let twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
         let recorder = match &spec.record {
-            Some((path, every)) => Some(recording::Recorder::create(
-                path,
-                &spec.rig,
-                *every,
+            Some(r) => Some(recording::Recorder::create(
+                &r.path,
+                &recording::RunSetup {
+                    scenario: &r.scenario,
+                    dt: spec.dt,
+                    rig: &spec.rig,
+                    tracker_rig: &spec.tracker_rig,
+                    tracker: &spec.tracker,
+                    arms: &setups,
+                },
+                r.images_every,
                 recording::flush_every(spec.dt),
             )?),
             None => None,
         };
         Ok(Self {
             spec,
-            arm,
-            controller,
-            renderer,
-            tracker,
+            twin,
+            cycle,
             recorder,
-            geometry,
-            wm_t_tip: wm_t_tip(params),
-            world_t_tc,
-            true_world_t_tc: params.true_world_t_tc(),
-            world_t_ll: world_t_tc * spec.tc_t_ll,
             transit: (OCCLUDER_TRANSIT_S / spec.dt).round() as usize,
-            hints: Vec::new(),
-            blind_frames: 0,
-            samples: Vec::with_capacity(spec.targets.len()),
-            events: Vec::new(),
+            arms: spec
+                .arms
+                .iter()
+                .map(|a| ArmRecord {
+                    name: a.name.clone(),
+                    samples: Vec::with_capacity(spec.frames()),
+                    events: Vec::new(),
+                })
+                .collect(),
+            frame_samples: Vec::new(),
+            frame: 0,
             stages: StageTimes::default(),
             started: std::time::Instant::now(),
         })
@@ -420,131 +383,93 @@ impl<'a> LoopRunner<'a> {
 
     /// Frames run so far.
     pub fn frame(&self) -> usize {
-        self.samples.len()
+        self.frame
     }
 
-    /// Run the next frame; `None` once every target has had its frame.
-    pub fn step(&mut self) -> anyhow::Result<Option<&Sample>> {
-        let k = self.samples.len();
-        let Some(target) = self.spec.targets.get(k) else {
-            return Ok(None);
-        };
+    /// Run the next frame; each arm's sample, or `None` once every target has had its frame.
+    pub fn step(&mut self) -> anyhow::Result<Option<&[Sample]>> {
+        let k = self.frame;
         let spec = self.spec;
-        let (w, h) = (spec.rig.left.width, spec.rig.left.height);
-        let time = k as f64 * spec.dt;
-        let mut clock = Stopwatch::start();
-        let mut frame_times = StageTimes::default();
-        let state = self
-            .arm
-            .sim()
-            .state()
-            .context("the arm has a state")?
-            .clone();
-        let offset = spec
-            .occlusion
-            .as_ref()
-            .and_then(|window| occluder_offset(window, self.transit, k));
-        let scene = frame_scene(
-            &self.geometry,
-            &state,
-            &self.true_world_t_tc,
-            &self.world_t_ll,
-            spec.marker_id,
-            offset,
-        );
-        frame_times.scene = clock.lap();
-        // Render what the tracker will read: while it has lost the marker, its region comes
-        // from the controller's vision-anchored pose (vision, then the prediction of eq. 10).
-        let [l, r] = self.tracker.regions_needed(&self.hints);
-        let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
-        let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
-        let x1 = l.x1.max(r.x1).clamp(x0 as i32 + 1, w as i32) as u32;
-        let y1 = l.y1.max(r.y1).clamp(y0 as i32 + 1, h as i32) as u32;
-        let roi = Roi {
-            x: x0,
-            y: y0,
-            width: x1 - x0,
-            height: y1 - y0,
-        };
-        let images = self.renderer.render(
-            &scene,
-            &self.world_t_ll,
-            Some(roi),
-            spec.seed.wrapping_add(k as u64),
-            false,
-        )?;
-        let left = GreyImage::region_from_rgb(&images.left, w, h, roi.x, roi.y)
-            .context("the rendered region lies in the frame")?;
-        let right = GreyImage::region_from_rgb(&images.right, w, h, roi.x, roi.y)
-            .context("the rendered region lies in the frame")?;
-        frame_times.render = clock.lap();
-        let estimate = self.tracker.track(&left, &right, &self.hints)?.remove(0);
-        frame_times.track = clock.lap();
-        // Control through the driver interface.
-        let transition =
-            !spec.closed_loop || spec.operation_transitions.iter().any(|w| w.contains(&k));
-        self.controller.set_operation_transition(transition);
-        let q = self.arm.measured_js()?.position;
-        let out = self
-            .controller
-            .step(time, &q, estimate.ll_t_wm.as_ref(), target)?;
-        self.arm.servo_jv(&ConfigurationRate(out.rate))?;
-        self.events.extend(out.events.iter().cloned());
-        self.blind_frames = if estimate.ll_t_wm.is_some() {
-            0
-        } else {
-            self.blind_frames + 1
-        };
-        // The predicted region comes from the vision-anchored pose, or, once vision no longer
-        // vouches for one, from the nominal kinematics with a margin for its error under load.
-        let (tip, margin) = match self.controller.anchor() {
-            Some(tip) => (*tip, blind_margin(self.blind_frames, spec.dt)),
-            None => (out.current, UNANCHORED_MARGIN),
-        };
-        self.hints = predicted_region(
-            &self.tracker,
-            spec.marker_id,
-            &self.controller.marker_from_tip(&tip),
-            self.blind_frames,
-            margin,
-        )
-        .into_iter()
-        .collect();
-        frame_times.control = clock.lap();
-        self.samples.push(Sample {
-            time,
-            target: *target,
-            truth: self.world_t_tc.inverse() * self.true_world_t_tc * state.tc_t_tip(),
-            vision: estimate
-                .ll_t_wm
-                .map(|p| self.controller.tip_from_vision(&p)),
-            mode: out.mode,
-            pixels: 2 * roi.width as u64 * roi.height as u64,
-            configuration: q,
-            rate: out.rate.into(),
+        if k >= spec.frames() {
+            return Ok(None);
+        }
+        let mut times = StageTimes::default();
+        let clock = std::time::Instant::now();
+        let key = spec.occlusion.as_ref().and_then(|o| {
+            occluder_offset(&o.frames, self.transit, k)
+                .map(|offset| KeyOverMarker { arm: o.arm, offset })
         });
-        let sample = self.samples.last().expect("pushed");
+        self.twin.expose(key)?;
+        times.scene = clock.elapsed().as_secs_f64();
+        let truths = (0..spec.arms.len())
+            .map(|a| self.twin.arm_truth(a))
+            .collect::<Result<Vec<_>, _>>()?;
+        let goals: Vec<ArmGoal> = spec
+            .arms
+            .iter()
+            .map(|a| ArmGoal {
+                target: a.targets[k.min(a.targets.len() - 1)],
+                operation_transition: !a.closed_loop
+                    || a.operation_transitions.iter().any(|w| w.contains(&k)),
+            })
+            .collect();
+        let (camera, mut drivers) = self.twin.devices();
+        let report = self.cycle.step(camera, &mut drivers, &goals)?;
+        anyhow::ensure!(
+            report.outcome == CycleOutcome::Stepped,
+            "the twin's frame {k} was not stepped: {:?}",
+            report.outcome
+        );
+        times.render = report.timings.frame;
+        times.track = report.timings.track;
+        times.control = report.timings.control;
+        let rendered = self.twin.camera().last_rendered();
+        let pixels = rendered.map_or(0, |r| 2 * r.roi.width as u64 * r.roi.height as u64);
+        self.frame_samples.clear();
+        for (a, ((arm, truth), goal)) in report.arms.iter().zip(&truths).zip(&goals).enumerate() {
+            let controller = self.cycle.controller(a).context("arm index")?;
+            let sample = Sample {
+                time: report.time,
+                target: goal.target,
+                truth: truth.tc_t_tip,
+                vision: arm
+                    .estimate
+                    .as_ref()
+                    .and_then(|e| e.ll_t_wm)
+                    .map(|p| controller.tip_from_vision(&p)),
+                mode: arm.output.mode,
+                pixels,
+                configuration: arm.measured.position,
+                rate: arm.output.rate.into(),
+            };
+            self.arms[a]
+                .events
+                .extend(arm.output.events.iter().cloned());
+            self.arms[a].samples.push(sample.clone());
+            self.frame_samples.push(sample);
+        }
+        let before_record = std::time::Instant::now();
         if let Some(r) = &mut self.recorder {
             r.frame(
                 k,
-                sample,
-                &recording::FrameTruth {
-                    world_t_tc: &self.world_t_tc,
-                    true_world_t_tc: &self.true_world_t_tc,
-                    tc_t_ll: &spec.tc_t_ll,
-                    frames: &state.frames,
-                    wm_t_tip: &self.wm_t_tip,
-                    scene: &scene,
+                &recording::FrameRecord {
+                    report: &report,
+                    goals: &goals,
+                    samples: &self.frame_samples,
+                    truths: &truths,
+                    world_t_ll: self.twin.world_t_ll(),
+                    scene: self.twin.scene(),
+                    rendered,
                 },
-                Some((&images.left, &images.right, roi.x, roi.y)),
             )?;
-            out.events.iter().for_each(|e| r.event(e));
         }
-        frame_times.record = clock.lap();
-        self.arm.advance(spec.dt)?;
-        frame_times.sim = clock.lap();
-        self.stages.add(&frame_times);
-        Ok(self.samples.last())
+        times.record = before_record.elapsed().as_secs_f64();
+        let before_sim = std::time::Instant::now();
+        self.twin.advance()?;
+        times.sim = before_sim.elapsed().as_secs_f64();
+        self.stages.add(&times);
+        self.frame += 1;
+        Ok(Some(&self.frame_samples))
     }
 
     /// Close the recording and hand over the record.
@@ -552,57 +477,14 @@ impl<'a> LoopRunner<'a> {
         if let Some(r) = self.recorder {
             r.close()?;
         }
-        let n = self.samples.len().max(1) as f64;
+        let n = self.frame.max(1) as f64;
         Ok(LoopRecord {
             wall_per_frame: self.started.elapsed().as_secs_f64() / n,
             stages: self.stages.scaled(1.0 / n),
-            samples: self.samples,
-            events: self.events,
+            arms: self.arms,
+            counters: self.cycle.counters(),
         })
     }
-}
-
-/// Wall-clock laps.
-struct Stopwatch(std::time::Instant);
-
-impl Stopwatch {
-    fn start() -> Self {
-        Self(std::time::Instant::now())
-    }
-
-    /// Seconds since the last lap (or the start).
-    fn lap(&mut self) -> f64 {
-        let now = std::time::Instant::now();
-        let s = (now - self.0).as_secs_f64();
-        self.0 = now;
-        s
-    }
-}
-
-/// Mean and standard deviation of the position (m) and orientation (rad) errors between the
-/// target and the true tip over `samples`.
-pub fn following_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
-    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().map(Sample::following_gap).unzip();
-    (mean_std(&p), mean_std(&r))
-}
-
-/// Mean and standard deviation of the vision errors (position m, orientation rad) between the
-/// tracker's tip pose and the truth, over the frames with vision.
-pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
-    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().filter_map(Sample::vision_gap).unzip();
-    (mean_std(&p), mean_std(&r))
-}
-
-fn mean_std(v: &[f64]) -> [f64; 2] {
-    if v.is_empty() {
-        return [f64::NAN; 2];
-    }
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    [
-        m,
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
-    ]
 }
 
 #[cfg(test)]
@@ -623,29 +505,5 @@ mod tests {
         assert!((occluder_offset(&window, 15, 160).unwrap() - 0.02 / 15.0).abs() < 1e-15);
         assert_eq!(occluder_offset(&window, 15, 174), Some(0.02));
         assert_eq!(occluder_offset(&window, 15, 175), None);
-    }
-
-    #[test]
-    fn a_predicted_region_is_given_only_while_blind_and_grows_with_the_time_blind() {
-        let rig = StereoRig::default_endoscope();
-        let catalog = Catalog::committed().unwrap();
-        let tracker =
-            Tracker::new(rig, &[catalog.marker(3).unwrap()], TrackerConfig::default()).unwrap();
-        let ll_t_wm = Pose::new(
-            Rotation3::from_axis_angle(&Vector3::x_axis(), 1.2),
-            Vector3::new(0.0, 0.0, 0.06),
-        );
-        let dt = 1.0 / 60.0;
-        assert!(predicted_region(&tracker, 3, &ll_t_wm, 0, 0.01).is_none());
-        assert!(predicted_region(&tracker, 3, &ll_t_wm, 30, 0.01).is_none());
-        let width = |n| {
-            let r = predicted_region(&tracker, 3, &ll_t_wm, n, blind_margin(n, dt))
-                .unwrap()
-                .rects[0];
-            r.x1 - r.x0
-        };
-        assert!(width(1) < width(20) && width(20) < width(59));
-        // The margin stops growing at 15 mm.
-        assert_eq!(width(10 * 60 + 1), width(20 * 60 + 1));
     }
 }

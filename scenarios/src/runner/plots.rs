@@ -5,7 +5,7 @@
 //! Text is drawn with DejaVu Sans, embedded (its licence is beside it in `fonts/`), so the
 //! plots look the same on every machine and need no system fonts.
 
-use super::Sample;
+use super::{ArmRecord, Sample};
 use ctwin_controller::control::Mode;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -33,29 +33,7 @@ fn dot_key(colour: RGBColor) -> impl Fn((i32, i32)) -> Circle<(i32, i32), i32> {
     move |(x, y)| Circle::new((x + 12, y), 4, colour.filled())
 }
 
-/// A plot could not be drawn or written.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// Drawing failed.
-    #[error("drawing {file}: {message}")]
-    Draw {
-        /// The plot.
-        file: String,
-        /// What the backend said.
-        message: String,
-    },
-    /// Writing the PNG failed.
-    #[error("writing {}: {source}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        source: image::ImageError,
-    },
-    /// There is nothing to plot.
-    #[error("no samples to plot")]
-    Empty,
-}
+pub use crate::error::PlotError;
 
 fn register_font() {
     REGISTER.call_once(|| {
@@ -112,16 +90,32 @@ fn padded_range(values: impl Iterator<Item = f64>, min_span: f64) -> std::ops::R
     (mid - 0.55 * span)..(mid + 0.55 * span)
 }
 
-/// Write `path.png` and `errors.png` into `dir`; `title` heads both. Returns the files.
-pub fn write_plots(dir: &Path, samples: &[Sample], title: &str) -> Result<Vec<PathBuf>, PlotError> {
-    if samples.is_empty() {
+/// Write `path.png` and `errors.png` into `dir` (one pair per arm, `path-<arm>.png` and
+/// `errors-<arm>.png`, for several arms); `title` heads them. Returns the files.
+pub fn write_plots(dir: &Path, arms: &[ArmRecord], title: &str) -> Result<Vec<PathBuf>, PlotError> {
+    if arms.iter().all(|a| a.samples.is_empty()) {
         return Err(PlotError::Empty);
     }
-    let path_png = dir.join("path.png");
-    let errors_png = dir.join("errors.png");
-    render_png(&path_png, |root| draw_path(root, samples, title))?;
-    render_png(&errors_png, |root| draw_errors(root, samples, title))?;
-    Ok(vec![path_png, errors_png])
+    let mut written = Vec::new();
+    for arm in arms {
+        let samples = &arm.samples;
+        // One arm: path.png and errors.png; several: path-<arm>.png and errors-<arm>.png,
+        // each in its own trocar frame.
+        let (suffix, title) = if arms.len() == 1 {
+            (String::new(), title.to_string())
+        } else {
+            (
+                format!("-{}", arm.name),
+                format!("{title}, arm {}", arm.name),
+            )
+        };
+        let path_png = dir.join(format!("path{suffix}.png"));
+        let errors_png = dir.join(format!("errors{suffix}.png"));
+        render_png(&path_png, |root| draw_path(root, samples, &title))?;
+        render_png(&errors_png, |root| draw_errors(root, samples, &title))?;
+        written.extend([path_png, errors_png]);
+    }
+    Ok(written)
 }
 
 fn draw_path(
@@ -370,9 +364,17 @@ mod tests {
     fn plots_are_written_as_pngs_with_drawn_content() {
         let dir = std::env::temp_dir().join(format!("ctwin-plots-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let s: Vec<Sample> = (0..120).map(sample).collect();
-        let files = write_plots(&dir, &s, "test").unwrap();
+        let arm = |name: &str| ArmRecord {
+            name: name.into(),
+            samples: (0..120).map(sample).collect(),
+            events: Vec::new(),
+        };
+        let files = write_plots(&dir, &[arm("arm")], "test").unwrap();
         assert_eq!(files.len(), 2);
+        assert!(files[0].ends_with("path.png") && files[1].ends_with("errors.png"));
+        let two = write_plots(&dir, &[arm("left"), arm("right")], "test").unwrap();
+        assert_eq!(two.len(), 4);
+        assert!(two[2].ends_with("path-right.png"), "{two:?}");
         for f in &files {
             let img = image::open(f).unwrap().to_rgb8();
             assert_eq!(img.dimensions(), (WIDTH, HEIGHT));

@@ -228,9 +228,7 @@ impl ArmParameters {
 
     /// Check every parameter.
     pub fn validate(&self) -> Result<(), SimError> {
-        self.geometry
-            .validate()
-            .map_err(|e| SimError::InvalidInput(e.to_string()))?;
+        self.geometry.validate()?;
         let positive = self
             .bending_stiffness
             .iter()

@@ -5,6 +5,8 @@ mod chain;
 pub mod dual;
 mod material;
 pub mod ode;
+mod plan;
+mod shape_record;
 mod shooting;
 pub mod spec;
 

@@ -19,7 +19,7 @@
 
 use super::{Chain, ConstitutiveModel, CurvaturePiece, Element, Rod, Stiffness, Wrench};
 use ctwin_controller::Pose;
-use ctwin_controller::toml_location::{FileError, read_file};
+use ctwin_controller::toml_location::{Fields, FileError, read_file};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;
@@ -65,34 +65,18 @@ pub fn load_rod_spec(path: &Path) -> Result<Chain, SpecError> {
 /// Parse a rod spec; `path` only names the file in errors.
 pub fn parse_rod_spec(source: &str, path: &Path) -> Result<Chain, SpecError> {
     let file: RodFile = toml::from_str(source).map_err(|e| FileError::toml(path, source, &e))?;
+    let fields = Fields::new(path, source);
     let fail = |span: std::ops::Range<usize>, field: &str, message: &str| {
-        FileError::at(path, source, span, field, message)
+        fields.error(span, field, message)
     };
-    let positive = |v: &Spanned<f64>, field: &str| {
-        let x = *v.get_ref();
-        if x.is_finite() && x > 0.0 {
-            Ok(x)
-        } else {
-            Err(fail(
-                v.span(),
-                field,
-                &format!("expected a positive finite number, got {x}"),
-            ))
-        }
-    };
+    let positive = |v: &Spanned<f64>, field: &str| fields.positive(v, field);
     let finite3 = |v: &Option<Spanned<[f64; 3]>>, field: &str| match v {
         None => Ok(Vector3::zeros()),
-        Some(s) if s.get_ref().iter().all(|x| x.is_finite()) => Ok(Vector3::from(*s.get_ref())),
-        Some(s) => Err(fail(s.span(), field, "expected three finite numbers")),
+        Some(s) => fields.finite3(s, field).map(Vector3::from),
     };
     let non_negative = |v: &Option<Spanned<f64>>, field: &str| match v {
         None => Ok(0.0),
-        Some(s) if s.get_ref().is_finite() && *s.get_ref() >= 0.0 => Ok(*s.get_ref()),
-        Some(s) => Err(fail(
-            s.span(),
-            field,
-            "expected a non-negative finite number",
-        )),
+        Some(s) => fields.non_negative(s, field),
     };
     let length = positive(&file.length, "length")?;
     let radius = positive(&file.radius, "radius")?;
@@ -117,16 +101,14 @@ pub fn parse_rod_spec(source: &str, path: &Path) -> Result<Chain, SpecError> {
                 &format!("expected an arc length in ({previous}, {length}] m, got {until}"),
             ));
         }
-        if !piece.u.get_ref().iter().all(|x| x.is_finite()) {
-            return Err(fail(
-                piece.u.span(),
-                &format!("curvature[{i}].u"),
-                "expected three finite numbers (1/m)",
-            ));
-        }
+        let u = fields.finite_array(
+            &piece.u,
+            &format!("curvature[{i}].u"),
+            "three finite numbers (1/m)",
+        )?;
         rod.curvature.push(CurvaturePiece {
             until,
-            u: Vector3::from(*piece.u.get_ref()),
+            u: Vector3::from(u),
         });
         previous = until;
     }

@@ -1,0 +1,476 @@
+//! One stereo frame: the scene pass of each lens into its intermediate image (a region's
+//! box only, when a region is asked), the remap through the lens model and the sensor, and
+//! the read-back.
+
+use super::*;
+
+/// The attachments of one scene pass.
+struct SceneTargets<'a> {
+    colour: &'a wgpu::TextureView,
+    /// Where a multisampled `colour` resolves to.
+    resolve: Option<&'a wgpu::TextureView>,
+    depth: &'a wgpu::TextureView,
+    /// The linear-depth target, when the truth needs it.
+    linear_depth: Option<&'a wgpu::TextureView>,
+}
+
+/// What one scene pass draws, and where.
+struct SceneDraw<'a> {
+    group: &'a wgpu::BindGroup,
+    vertices: &'a wgpu::Buffer,
+    indices: &'a wgpu::Buffer,
+    index_count: u32,
+    /// The source box (x, y, width, height) of the intermediate image.
+    scissor: (u32, u32, u32, u32),
+    /// Whether only the box is drawn (a region), so the rest of the targets is kept.
+    partial: bool,
+}
+
+impl SceneDraw<'_> {
+    fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &SceneTargets,
+        background: &wgpu::RenderPipeline,
+        scene: &wgpu::RenderPipeline,
+    ) {
+        let partial = self.partial;
+        let clear = |c: wgpu::Color| wgpu::Operations {
+            load: if partial {
+                wgpu::LoadOp::Load
+            } else {
+                wgpu::LoadOp::Clear(c)
+            },
+            store: wgpu::StoreOp::Store,
+        };
+        let colour = Some(wgpu::RenderPassColorAttachment {
+            view: targets.colour,
+            depth_slice: None,
+            resolve_target: targets.resolve,
+            ops: clear(wgpu::Color {
+                r: 0.01,
+                g: 0.005,
+                b: 0.005,
+                a: 1.0,
+            }),
+        });
+        let linear_depth = targets
+            .linear_depth
+            .map(|view| wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: clear(wgpu::Color {
+                    r: f64::INFINITY,
+                    g: 0.0,
+                    b: 0.0,
+                    a: 0.0,
+                }),
+            });
+        let attachments = [colour, linear_depth];
+        let count = if targets.linear_depth.is_some() { 2 } else { 1 };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("scene"),
+            color_attachments: &attachments[..count],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: targets.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: if partial {
+                        wgpu::LoadOp::Load
+                    } else {
+                        wgpu::LoadOp::Clear(1.0)
+                    },
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            ..Default::default()
+        });
+        let (sx, sy, sw, sh) = self.scissor;
+        pass.set_bind_group(0, self.group, &[]);
+        pass.set_scissor_rect(sx, sy, sw, sh);
+        if partial {
+            pass.set_pipeline(background);
+            pass.draw(0..3, 0..1);
+        }
+        pass.set_pipeline(scene);
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..self.index_count, 0, 0..1);
+    }
+}
+
+impl StereoRenderer {
+    /// Render `scene` seen from the left lens at `world_t_ll`, over `roi` (the whole image when
+    /// `None`); `frame_seed` seeds the sensor noise. With `keep_depth`, the intermediate depth
+    /// is read back for ground-truth visibility.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        roi: Option<Roi>,
+        frame_seed: u64,
+        keep_depth: bool,
+    ) -> Result<StereoImages, RenderError> {
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        let roi = roi.unwrap_or(Roi::full(w, h));
+        if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h {
+            return Err(RenderError::Unsupported(format!(
+                "region {roi:?} is not inside the {w}×{h} image"
+            )));
+        }
+        if !world_t_ll.is_finite() {
+            return Err(RenderError::Unsupported("camera pose is not finite".into()));
+        }
+        self.prepare_markers(scene)?;
+        let markers = self.markers.as_ref().expect("prepared");
+        let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;
+        let t0 = std::time::Instant::now();
+        let mesh = build_scene_mesh(
+            scene,
+            layer_of,
+            markers.map.v0_z_mm * 1e-3,
+            markers.map.height_mm * 1e-3,
+        );
+        let profile = self.profile;
+        if profile {
+            eprintln!(
+                "  mesh {:.1} ms ({} triangles)",
+                t0.elapsed().as_secs_f64() * 1e3,
+                mesh.indices.len() / 3
+            );
+        }
+        let device = &self.gpu.device;
+        let (vertices, indices) = if mesh.indices.is_empty() {
+            (
+                vec![
+                    Vertex {
+                        position: [0.0; 3],
+                        normal: [0.0, 0.0, 1.0],
+                        uv: [0.0; 2],
+                        material: 0,
+                        layer: 0
+                    };
+                    3
+                ],
+                vec![0u32, 0, 0],
+            )
+        } else {
+            (mesh.vertices, mesh.indices)
+        };
+        let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertices"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let index_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: bytemuck::cast_slice(&indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let tissue_view = self.tissue.create_view(&Default::default());
+        let marker_view = markers.texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
+        // Metering distance for automatic exposure: the nearest marker, else instrument tip.
+        let ll_t_world = world_t_ll.inverse();
+        let metered_points: Vec<_> = if scene.markers.is_empty() {
+            scene
+                .instruments
+                .iter()
+                .map(|i| i.world_t_tip.translation)
+                .collect()
+        } else {
+            scene
+                .markers
+                .iter()
+                .map(|m| m.world_t_wm.translation)
+                .collect()
+        };
+        // A marker's label is its radius nearer than its axis.
+        let surface = if scene.markers.is_empty() {
+            0.0
+        } else {
+            ctwin_assets::geometry::RADIUS
+        };
+        let metered = metered_points
+            .iter()
+            .map(|p| ll_t_world.transform_point(&(*p).into()).coords.norm() - surface)
+            .min_by(f64::total_cmp);
+        let exposure = self.settings.light.exposure_at(metered);
+        let output = texture(
+            &self.gpu,
+            "output",
+            roi.width,
+            roi.height,
+            OUTPUT_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            1,
+            1,
+        );
+        let output_view = output.create_view(&Default::default());
+        let padded = (roi.width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let mut images = Vec::new();
+        for (lens, pose) in world_t_lens.iter().enumerate() {
+            let t = &self.lenses[lens];
+            let v = &t.view;
+            let light = &self.settings.light;
+            let view_uniform = ViewUniform {
+                lens_from_world: pose_to_glam_mat4(&pose.inverse()).to_cols_array(),
+                intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
+                size: [v.width as f32, v.height as f32, NEAR, FAR],
+                light: [light.power, light.ambient, exposure, 0.0],
+            };
+            let s = &self.settings.sensor;
+            let cam = &v.camera;
+            let remap_uniform = RemapUniform {
+                roi: [roi.x as f32, roi.y as f32, w as f32, h as f32],
+                taps: [
+                    v.scale as f32,
+                    s.defocus_px,
+                    s.motion_blur_px[0],
+                    s.motion_blur_px[1],
+                ],
+                sensor: [s.read_noise, s.shot_noise, s.vignetting, s.gamma],
+                optics: [
+                    cam.intrinsics.cx as f32,
+                    cam.intrinsics.cy as f32,
+                    0.5 * (w as f32).hypot(h as f32),
+                    0.0,
+                ],
+                seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
+            };
+            let view_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("view"),
+                contents: bytemuck::bytes_of(&view_uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let remap_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("remap"),
+                contents: bytemuck::bytes_of(&remap_uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("scene"),
+                layout: &self.scene_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: view_buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&marker_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(&self.marker_sampler),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::TextureView(&tissue_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 4,
+                        resource: wgpu::BindingResource::Sampler(&self.tissue_sampler),
+                    },
+                ],
+            });
+            let colour_view = t.colour.create_view(&Default::default());
+            let lut_view = t.lut.create_view(&Default::default());
+            let remap_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("remap"),
+                layout: &self.remap_layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: remap_buffer.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&lut_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::TextureView(&colour_view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: wgpu::BindingResource::Sampler(&self.linear_sampler),
+                    },
+                ],
+            });
+            let grow = v.scale as f64 * s.blur_reach_px();
+            let (sx, sy, sw, sh) = if roi == Roi::full(w, h) {
+                (0, 0, v.width, v.height)
+            } else {
+                v.source_box(&roi, grow)
+            };
+            let mut encoder = device.create_command_encoder(&Default::default());
+            // A region clears only its source box (by the background pipeline below); a full
+            // frame clears the whole targets.
+            let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
+            let linear_view = keep_depth.then(|| t.linear_depth.create_view(&Default::default()));
+            let targets = SceneTargets {
+                colour: &colour_view,
+                resolve: None,
+                depth: &t.depth.create_view(&Default::default()),
+                linear_depth: linear_view.as_ref(),
+            };
+            let draw = SceneDraw {
+                group: &scene_group,
+                vertices: &vertex_buffer,
+                indices: &index_buffer,
+                index_count: indices.len() as u32,
+                scissor: (sx, sy, sw, sh),
+                partial,
+            };
+            match (&t.msaa, &self.msaa_pipelines) {
+                (Some((colour_ms, depth_ms)), Some(msaa)) => {
+                    // The truth's linear depth is drawn single-sampled (an average of depths
+                    // across an edge is no surface's depth); the MSAA pass then resolves over
+                    // its colour.
+                    if keep_depth {
+                        let (background, scene) =
+                            (&self.background_pipelines[0], &self.scene_pipeline);
+                        draw.encode(&mut encoder, &targets, background, scene);
+                    }
+                    let ms_targets = SceneTargets {
+                        colour: &colour_ms.create_view(&Default::default()),
+                        resolve: Some(&colour_view),
+                        depth: &depth_ms.create_view(&Default::default()),
+                        linear_depth: None,
+                    };
+                    draw.encode(&mut encoder, &ms_targets, &msaa.background, &msaa.scene);
+                }
+                _ => {
+                    let (background, scene) = if keep_depth {
+                        (&self.background_pipelines[0], &self.scene_pipeline)
+                    } else {
+                        (&self.background_pipelines[1], &self.colour_pipeline)
+                    };
+                    draw.encode(&mut encoder, &targets, background, scene);
+                }
+            }
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("remap"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &output_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    ..Default::default()
+                });
+                pass.set_pipeline(&self.remap_pipeline);
+                pass.set_bind_group(0, &remap_group, &[]);
+                pass.draw(0..3, 0..1);
+            }
+            let readback = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("read-back"),
+                size: (padded * roi.height) as u64,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            });
+            encoder.copy_texture_to_buffer(
+                output.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &readback,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded),
+                        rows_per_image: Some(roi.height),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: roi.width,
+                    height: roi.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+            let depth_padded = (v.width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+                * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+            let depth_readback = keep_depth.then(|| {
+                let b = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("depth read-back"),
+                    size: (depth_padded * v.height) as u64,
+                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                    mapped_at_creation: false,
+                });
+                encoder.copy_texture_to_buffer(
+                    t.linear_depth.as_image_copy(),
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &b,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(depth_padded),
+                            rows_per_image: Some(v.height),
+                        },
+                    },
+                    wgpu::Extent3d {
+                        width: v.width,
+                        height: v.height,
+                        depth_or_array_layers: 1,
+                    },
+                );
+                b
+            });
+            let t1 = std::time::Instant::now();
+            self.gpu.queue.submit([encoder.finish()]);
+            let bytes = self.gpu.read_buffer(&readback)?;
+            if profile {
+                eprintln!(
+                    "  lens {lens}: GPU {:.1} ms",
+                    t1.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            let t2 = std::time::Instant::now();
+            let mut img = RgbImage::new(roi.width, roi.height);
+            for (y, row) in bytes
+                .chunks(padded as usize)
+                .take(roi.height as usize)
+                .enumerate()
+            {
+                for x in 0..roi.width as usize {
+                    img.put_pixel(
+                        x as u32,
+                        y as u32,
+                        image::Rgb([row[4 * x], row[4 * x + 1], row[4 * x + 2]]),
+                    );
+                }
+            }
+            if profile {
+                eprintln!(
+                    "  lens {lens}: convert {:.1} ms",
+                    t2.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            images.push(img);
+            self.last_depth[lens] = match depth_readback {
+                Some(b) => {
+                    let raw = self.gpu.read_buffer(&b)?;
+                    let mut depth = Vec::with_capacity((v.width * v.height) as usize);
+                    for row in raw.chunks(depth_padded as usize).take(v.height as usize) {
+                        depth.extend(
+                            bytemuck::cast_slice::<u8, f32>(&row[..(v.width * 4) as usize])
+                                .iter()
+                                .copied(),
+                        );
+                    }
+                    Some(depth)
+                }
+                None => None,
+            };
+        }
+        let right = images.pop().expect("two lenses");
+        let left = images.pop().expect("two lenses");
+        Ok(StereoImages { roi, left, right })
+    }
+}

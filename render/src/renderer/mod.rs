@@ -1,0 +1,197 @@
+//! The stereo renderer: scene pass into an undistorted intermediate image per lens, then a
+//! remap pass through the lens model and the sensor, then read-back.
+//!
+//! Split by job: [`setup`] builds the pipelines, targets and remap tables once, [`markers`]
+//! uploads the marker textures a scene needs, [`frame`] renders one stereo frame.
+
+mod frame;
+mod markers;
+mod setup;
+
+use crate::mesh::{Vertex, build_scene_mesh};
+use crate::scene::Scene;
+use crate::settings::RenderSettings;
+use crate::view::LensView;
+use crate::{GpuContext, RenderError};
+use ctwin_assets::catalog::Catalog;
+use ctwin_assets::texture::{TextureMap, render_texture};
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::pose::pose_to_glam_mat4;
+use image::RgbImage;
+use wgpu::util::DeviceExt;
+
+/// Near and far planes of the scene pass (m).
+const NEAR: f32 = 1e-3;
+const FAR: f32 = 2.0;
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const LINEAR_DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
+/// A rectangle of the output image (px), as an industrial camera's region of interest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Roi {
+    /// Left column.
+    pub x: u32,
+    /// Top row.
+    pub y: u32,
+    /// Width.
+    pub width: u32,
+    /// Height.
+    pub height: u32,
+}
+
+impl Roi {
+    /// The whole image.
+    pub fn full(width: u32, height: u32) -> Self {
+        Self {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        }
+    }
+}
+
+/// One rendered stereo frame (both lenses cover the same region).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StereoImages {
+    /// Region rendered.
+    pub roi: Roi,
+    /// Left lens.
+    pub left: RgbImage,
+    /// Right lens.
+    pub right: RgbImage,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ViewUniform {
+    lens_from_world: [f32; 16],
+    intrinsics: [f32; 4],
+    size: [f32; 4],
+    light: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct RemapUniform {
+    roi: [f32; 4],
+    taps: [f32; 4],
+    sensor: [f32; 4],
+    optics: [f32; 4],
+    seed: [u32; 4],
+}
+
+struct LensTargets {
+    view: LensView,
+    lut: wgpu::Texture,
+    colour: wgpu::Texture,
+    linear_depth: wgpu::Texture,
+    depth: wgpu::Texture,
+    /// Multisampled colour and depth targets, resolved into `colour`, when MSAA is on.
+    msaa: Option<(wgpu::Texture, wgpu::Texture)>,
+}
+
+/// The colour-only pipelines at the MSAA sample count: the scene and the region clear.
+struct MsaaPipelines {
+    scene: wgpu::RenderPipeline,
+    background: wgpu::RenderPipeline,
+}
+
+struct MarkerTextures {
+    ids: Vec<u32>,
+    texture: wgpu::Texture,
+    map: TextureMap,
+}
+
+/// Renders stereo frames of a [`Scene`] through a [`StereoRig`].
+pub struct StereoRenderer {
+    gpu: GpuContext,
+    rig: StereoRig,
+    settings: RenderSettings,
+    lenses: [LensTargets; 2],
+    scene_pipeline: wgpu::RenderPipeline,
+    /// Clears of the region only: with and without the linear-depth target.
+    background_pipelines: [wgpu::RenderPipeline; 2],
+    colour_pipeline: wgpu::RenderPipeline,
+    msaa_pipelines: Option<MsaaPipelines>,
+    tissue: wgpu::Texture,
+    tissue_sampler: wgpu::Sampler,
+    scene_layout: wgpu::BindGroupLayout,
+    remap_pipeline: wgpu::RenderPipeline,
+    remap_layout: wgpu::BindGroupLayout,
+    linear_sampler: wgpu::Sampler,
+    marker_sampler: wgpu::Sampler,
+    markers: Option<MarkerTextures>,
+    catalog: Catalog,
+    /// Print per-frame timings to stderr (`CTWIN_PROFILE` set when the renderer was made).
+    profile: bool,
+    /// The linear depth (m) of the last frame's intermediate images, when kept for truth.
+    pub(crate) last_depth: [Option<Vec<f32>>; 2],
+}
+
+#[allow(clippy::too_many_arguments)] // a texture descriptor's fields, spelled out once
+fn texture(
+    gpu: &GpuContext,
+    label: &str,
+    w: u32,
+    h: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+    mips: u32,
+    layers: u32,
+) -> wgpu::Texture {
+    multisampled_texture(gpu, label, w, h, format, usage, mips, layers, 1)
+}
+
+#[allow(clippy::too_many_arguments)] // as `texture`, plus the sample count
+fn multisampled_texture(
+    gpu: &GpuContext,
+    label: &str,
+    w: u32,
+    h: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+    mips: u32,
+    layers: u32,
+    sample_count: u32,
+) -> wgpu::Texture {
+    gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: layers,
+        },
+        mip_level_count: mips,
+        sample_count,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
+impl StereoRenderer {
+    /// The rig.
+    pub fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RenderSettings {
+        &self.settings
+    }
+
+    /// One line naming the adapter.
+    pub fn adapter(&self) -> String {
+        self.gpu.describe()
+    }
+
+    /// The intermediate (undistorted) view of lens 0 (left) or 1 (right).
+    pub fn lens_view(&self, lens: usize) -> &LensView {
+        &self.lenses[lens].view
+    }
+}

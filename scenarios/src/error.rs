@@ -1,0 +1,96 @@
+//! Error types of the scenarios library (the twin, plots, replay), each variant carrying
+//! what a user needs to act on it. The `ctwin` binary turns them into one-line messages.
+
+use crate::replay::records::SETUP_TOPIC;
+use std::path::PathBuf;
+
+/// What can go wrong in the twin.
+#[derive(Debug, thiserror::Error)]
+pub enum TwinError {
+    /// The simulator failed (or was given something it refuses).
+    #[error(transparent)]
+    Sim(#[from] ctwin_sim::SimError),
+    /// The renderer could not be made.
+    #[error(transparent)]
+    Render(#[from] ctwin_render::RenderError),
+    /// The inverse kinematics of an arm's first target failed.
+    #[error(transparent)]
+    Kinematics(#[from] ctwin_controller::KinematicsError),
+    /// An arm has no solved shape.
+    #[error("arm \"{0}\" has no solved shape")]
+    Unsolved(String),
+    /// No arm with that index.
+    #[error("no arm {0}")]
+    NoArm(usize),
+}
+
+/// A plot could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// Drawing failed.
+    #[error("drawing {file}: {message}")]
+    Draw {
+        /// The plot.
+        file: String,
+        /// What the backend said.
+        message: String,
+    },
+    /// Writing the PNG failed.
+    #[error("writing {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: image::ImageError,
+    },
+    /// There is nothing to plot.
+    #[error("no samples to plot")]
+    Empty,
+}
+
+/// Why a file cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// Not an MCAP file at all.
+    #[error("{0}: not an MCAP file ({1})")]
+    NotMcap(String, String),
+    /// The file ends before its summary: a run killed midway, or a partial copy.
+    #[error("{0}: truncated MCAP file ({1}); a killed run can be read but not replayed")]
+    Truncated(String, String),
+    /// The file was not written by `ctwin run` (no setup record).
+    #[error("{0}: no {SETUP_TOPIC} record: not a ctwin run")]
+    NoSetup(String),
+    /// A record does not parse.
+    #[error("{path}: {topic} at {stamp_ns} ns: {message}")]
+    BadRecord {
+        /// The file.
+        path: String,
+        /// The topic.
+        topic: String,
+        /// The message's log time (ns).
+        stamp_ns: u64,
+        /// What is wrong.
+        message: String,
+    },
+    /// The file has no stereo images.
+    #[error(
+        "{0}: no stereo images recorded; replay needs them (run with [output] images_every = 1)"
+    )]
+    NoImages(String),
+    /// The recorded setup cannot be rebuilt.
+    #[error("{path}: recorded setup: {message}")]
+    Setup {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        message: String,
+    },
+}

@@ -1,0 +1,408 @@
+//! MCAP recording of a run with Foxglove's schemas (DESIGN.md §11), one context per run so
+//! that concurrent runs never mix. Topics (`<arm>` is each arm's name):
+//! - `/ll/image`, `/rl/image`: `CompressedImage` (PNG of the region the camera read out, every
+//!   `images_every` frames), with `/ll/calibration`, `/rl/calibration` for that region (the
+//!   principal point shifted by the region's corner, so the 3D panel projects it right);
+//! - `/tf`: `FrameTransforms` of every frame of DESIGN.md §2 each cycle: `world → ll → rl`
+//!   (the endoscope), and per arm `world → <arm>/tc` (the believed mounting, where targets are
+//!   given), `world → <arm>/tc_true` (the simulator's, with the registration error),
+//!   `<arm>/tc_true → <arm>/1b, 1e, 2b, 2e, tip` (the true shape), `<arm>/tip → <arm>/wm`,
+//!   `<arm>/tc → <arm>/tip_target`, and `<arm>/tc → <arm>/tip_vision → <arm>/wm_vision` when
+//!   the tracker saw the marker (`wm0`, the tracker's intermediate frame, never leaves it);
+//! - `/scene`: the instruments (tube, wrist, marker), the tissue and the occluder as a
+//!   `SceneUpdate` in `world`;
+//! - `/<arm>/tip/target`, `/<arm>/tip/true`, `/<arm>/tip/vision`: `PoseInFrame` in `<arm>/tc`;
+//! - `/<arm>/control/state` (errors, mode, configuration, rate) and
+//!   `/<arm>/control/mode_switch`: messages that plot in Foxglove;
+//! - `/ctwin/setup`, `/camera/frame`, `/<arm>/control/cycle`: JSON records from which
+//!   `ctwin replay` re-runs the cycle ([`crate::replay::records`]).
+//!
+//! The file is flushed (its open chunk finished) every second of run time, so a run killed
+//! midway leaves a file a reader opens up to its last second.
+
+mod schemas;
+
+use super::Sample;
+use crate::replay::records::{
+    ArmSetupRecord, CycleRecord, FRAME_TOPIC, FrameInfo, RECORD_FORMAT, RigRecord, SETUP_TOPIC,
+    SetupRecord, cycle_topic,
+};
+use crate::twin::{ArmTruth, RenderedRegion};
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::control::{ArmGoal, ArmSetup, CycleReport, ModeEvent};
+use ctwin_controller::tracker::TrackerConfig;
+use ctwin_controller::tracker::grey::Rect;
+use ctwin_render::Scene;
+use foxglove::schemas::{CameraCalibration, CompressedImage, FrameTransforms};
+use foxglove::{Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, Schema};
+use schemas::{pose_in, scene_update, stamp, transform};
+use serde::Serialize;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Errors and state of one arm's cycle, as a plottable message.
+#[derive(Debug, Serialize, foxglove::Encode)]
+struct CycleState {
+    position_error_mm: f64,
+    orientation_error_deg: f64,
+    vision_position_error_mm: f64,
+    vision_orientation_error_deg: f64,
+    /// 0 closed loop, 1 predicted, 2 open loop.
+    mode: u32,
+    configuration: Vec<f64>,
+    rate: Vec<f64>,
+}
+
+/// A mode switch or a rejected measurement.
+#[derive(Debug, Serialize, foxglove::Encode)]
+struct ModeSwitch {
+    time_s: f64,
+    from: String,
+    to: String,
+    cause: String,
+    detail: String,
+}
+
+/// One arm's channels.
+struct ArmChannels {
+    name: String,
+    poses: [Channel<foxglove::schemas::PoseInFrame>; 3],
+    state: Channel<CycleState>,
+    switches: Channel<ModeSwitch>,
+    cycle: Arc<RawChannel>,
+}
+
+/// What a run is, for the recording's setup record.
+pub struct RunSetup<'a> {
+    /// The scenario's name.
+    pub scenario: &'a str,
+    /// Nominal period (s).
+    pub dt: f64,
+    /// The rig that renders (its calibration messages).
+    pub rig: &'a StereoRig,
+    /// The calibration the tracker reads the images with.
+    pub tracker_rig: &'a StereoRig,
+    /// The tracker's settings.
+    pub tracker: &'a TrackerConfig,
+    /// The arms as the cycle was built.
+    pub arms: &'a [ArmSetup],
+}
+
+/// Everything one frame records.
+pub struct FrameRecord<'a> {
+    /// The cycle's report.
+    pub report: &'a CycleReport,
+    /// What each arm was asked.
+    pub goals: &'a [ArmGoal],
+    /// Each arm's sample.
+    pub samples: &'a [Sample],
+    /// Each arm's truth.
+    pub truths: &'a [ArmTruth],
+    /// The endoscope's pose.
+    pub world_t_ll: &'a Pose,
+    /// What was rendered.
+    pub scene: &'a Scene,
+    /// The colour pixels the camera delivered.
+    pub rendered: Option<&'a RenderedRegion>,
+}
+
+/// An open recording.
+pub struct Recorder {
+    _context: Arc<Context>,
+    writer: Option<McapWriterHandle<BufWriter<File>>>,
+    images: [Channel<CompressedImage>; 2],
+    calibrations: [Channel<CameraCalibration>; 2],
+    tf: Channel<FrameTransforms>,
+    scene: Channel<foxglove::schemas::SceneUpdate>,
+    frames: Arc<RawChannel>,
+    arms: Vec<ArmChannels>,
+    rig: StereoRig,
+    /// Images every this many frames (0: none).
+    images_every: usize,
+    /// Finish the open chunk every this many frames.
+    flush_every: usize,
+}
+
+/// Frames in one second of run time at period `dt`: how often a recording is flushed.
+pub fn flush_every(dt: f64) -> usize {
+    (1.0 / dt).round().max(1.0) as usize
+}
+
+/// A JSON channel (Foxglove plots and shows these as they are).
+fn json_channel(
+    context: &Arc<Context>,
+    topic: &str,
+    schema: &str,
+) -> anyhow::Result<Arc<RawChannel>> {
+    Ok(context
+        .channel_builder(topic)
+        .message_encoding("json")
+        .schema(Schema::new(
+            schema,
+            "jsonschema",
+            &b"{\"type\":\"object\"}"[..],
+        ))
+        .build_raw()?)
+}
+
+fn log_json(channel: &RawChannel, value: &impl Serialize, ns: u64) -> anyhow::Result<()> {
+    channel.log_with_meta(
+        &serde_json::to_vec(value)?,
+        PartialMetadata { log_time: Some(ns) },
+    );
+    Ok(())
+}
+
+/// The calibration message of `lens` for an image of `region` of its frame.
+fn region_calibration(
+    lens: &ctwin_controller::camera::LensCalibration,
+    frame: &str,
+    region: &Rect,
+    time: f64,
+) -> CameraCalibration {
+    let (x, y) = (region.x0 as f64, region.y0 as f64);
+    let mut k = lens.K;
+    k[2] -= x;
+    k[5] -= y;
+    let mut p = lens.P;
+    p[2] -= x;
+    p[6] -= y;
+    CameraCalibration {
+        timestamp: stamp(time),
+        frame_id: frame.into(),
+        width: region.width() as u32,
+        height: region.height() as u32,
+        distortion_model: lens.distortion_model.clone(),
+        d: lens.D.to_vec(),
+        k: k.to_vec(),
+        r: lens.R.to_vec(),
+        p: p.to_vec(),
+    }
+}
+
+impl Recorder {
+    /// Create `path` (it must not exist yet) for the run `setup`, recording images every
+    /// `images_every` frames (0: none) and finishing the open chunk every `flush_every` frames.
+    pub fn create(
+        path: &Path,
+        setup: &RunSetup<'_>,
+        images_every: usize,
+        flush_every: usize,
+    ) -> anyhow::Result<Self> {
+        let context = Context::new();
+        let writer = context.mcap_writer().create_new_buffered_file(path)?;
+        let ch = |topic: &str| context.channel_builder(topic);
+        let mut arms = Vec::new();
+        for a in setup.arms {
+            let n = &a.name;
+            arms.push(ArmChannels {
+                name: n.clone(),
+                poses: [
+                    ch(&format!("/{n}/tip/target")).build(),
+                    ch(&format!("/{n}/tip/true")).build(),
+                    ch(&format!("/{n}/tip/vision")).build(),
+                ],
+                state: ch(&format!("/{n}/control/state")).build(),
+                switches: ch(&format!("/{n}/control/mode_switch")).build(),
+                cycle: json_channel(&context, &cycle_topic(n), "ctwin.CycleRecord")?,
+            });
+        }
+        let recorder = Self {
+            images: [ch("/ll/image").build(), ch("/rl/image").build()],
+            calibrations: [ch("/ll/calibration").build(), ch("/rl/calibration").build()],
+            tf: ch("/tf").build(),
+            scene: ch("/scene").build(),
+            frames: json_channel(&context, FRAME_TOPIC, "ctwin.FrameInfo")?,
+            arms,
+            writer: Some(writer),
+            rig: setup.rig.clone(),
+            images_every,
+            flush_every: flush_every.max(1),
+            _context: context.clone(),
+        };
+        let record = SetupRecord {
+            format: RECORD_FORMAT,
+            scenario: setup.scenario.to_string(),
+            dt: setup.dt,
+            tracker_rig: RigRecord::of(setup.tracker_rig),
+            tracker: *setup.tracker,
+            arms: setup
+                .arms
+                .iter()
+                .map(|a| ArmSetupRecord {
+                    name: a.name.clone(),
+                    marker_id: a.marker.id,
+                    geometry: a.geometry,
+                    tc_t_ll: a.tc_t_ll,
+                    wm_t_tip: a.wm_t_tip,
+                    control: a.config,
+                })
+                .collect(),
+        };
+        let setup_channel = json_channel(&context, SETUP_TOPIC, "ctwin.SetupRecord")?;
+        log_json(&setup_channel, &record, 0)?;
+        Ok(recorder)
+    }
+
+    /// Record frame `k`.
+    pub fn frame(&mut self, k: usize, f: &FrameRecord<'_>) -> anyhow::Result<()> {
+        let t = f.report.time;
+        let ns = f.report.stamp.0;
+        let mut transforms = vec![
+            transform(t, "world", "ll", f.world_t_ll),
+            transform(t, "ll", "rl", &self.rig.ll_t_rl),
+        ];
+        for ((arm, sample), truth) in self.arms.iter().zip(f.samples).zip(f.truths) {
+            let n = &arm.name;
+            let frame = |name: &str| format!("{n}/{name}");
+            let tip_t_wm = truth.wm_t_tip.inverse();
+            transforms.push(transform(t, "world", &frame("tc"), &truth.world_t_tc));
+            transforms.push(transform(
+                t,
+                "world",
+                &frame("tc_true"),
+                &truth.true_world_t_tc,
+            ));
+            for (name, tc_t_frame) in truth.frames.named().into_iter().skip(1) {
+                transforms.push(transform(t, &frame("tc_true"), &frame(name), &tc_t_frame));
+            }
+            transforms.push(transform(t, &frame("tip"), &frame("wm"), &tip_t_wm));
+            transforms.push(transform(
+                t,
+                &frame("tc"),
+                &frame("tip_target"),
+                &sample.target,
+            ));
+            if let Some(v) = &sample.vision {
+                transforms.push(transform(t, &frame("tc"), &frame("tip_vision"), v));
+                transforms.push(transform(
+                    t,
+                    &frame("tip_vision"),
+                    &frame("wm_vision"),
+                    &tip_t_wm,
+                ));
+            }
+            let tc = frame("tc");
+            arm.poses[0].log_with_time(&pose_in(t, &tc, &sample.target), ns);
+            arm.poses[1].log_with_time(&pose_in(t, &tc, &sample.truth), ns);
+            if let Some(v) = &sample.vision {
+                arm.poses[2].log_with_time(&pose_in(t, &tc, v), ns);
+            }
+            let in_mm_deg = |(p, r): (f64, f64)| (p * 1e3, r.to_degrees());
+            let (pe, re) = in_mm_deg(sample.following_gap());
+            let (vpe, vre) = sample.vision_gap().map_or((f64::NAN, f64::NAN), in_mm_deg);
+            arm.state.log_with_time(
+                &CycleState {
+                    position_error_mm: pe,
+                    orientation_error_deg: re,
+                    vision_position_error_mm: vpe,
+                    vision_orientation_error_deg: vre,
+                    mode: sample.mode as u32,
+                    configuration: sample.configuration.as_vector().iter().copied().collect(),
+                    rate: sample.rate.to_vec(),
+                },
+                ns,
+            );
+        }
+        self.tf.log_with_time(&FrameTransforms { transforms }, ns);
+        self.scene.log_with_time(&scene_update(t, f.scene), ns);
+        // The replay's records: each arm's cycle, and the frame.
+        for ((arm, cycle), goal) in self.arms.iter().zip(&f.report.arms).zip(f.goals) {
+            let js = &cycle.measured;
+            log_json(
+                &arm.cycle,
+                &CycleRecord {
+                    stamp_ns: ns,
+                    measured: (*js.position.as_vector()).into(),
+                    measured_stamp_ns: js.stamp.0,
+                    measured_rate: js.velocity.map(|v| v.0.into()),
+                    target: goal.target,
+                    operation_transition: goal.operation_transition,
+                    ll_t_wm: cycle.estimate.as_ref().and_then(|e| e.ll_t_wm),
+                    vision: cycle.output.vision,
+                    mode: cycle.output.mode,
+                    rate: cycle.output.rate.into(),
+                },
+                ns,
+            )?;
+            for e in &cycle.output.events {
+                Self::event(arm, e);
+            }
+        }
+        let with_images = self.images_every > 0 && k.is_multiple_of(self.images_every);
+        let region = f.rendered.map(|r| Rect {
+            x0: r.roi.x as i32,
+            y0: r.roi.y as i32,
+            x1: (r.roi.x + r.roi.width) as i32,
+            y1: (r.roi.y + r.roi.height) as i32,
+        });
+        let rect = |r: &Rect| [r.x0, r.y0, r.x1, r.y1];
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        log_json(
+            &self.frames,
+            &FrameInfo {
+                stamp_ns: ns,
+                sequence: f.report.sequence.unwrap_or(k as u64),
+                frame_size: [w, h],
+                regions: [region.as_ref().map_or([0; 4], rect); 2],
+                images: with_images && f.rendered.is_some(),
+            },
+            ns,
+        )?;
+        if let (Some(rendered), Some(region)) = (f.rendered, region)
+            && with_images
+        {
+            let cal = self.rig.rectified();
+            for (lens, (img, c)) in [(&rendered.left, &cal.left), (&rendered.right, &cal.right)]
+                .into_iter()
+                .enumerate()
+            {
+                let frame = if lens == 0 { "ll" } else { "rl" };
+                let mut png = Vec::new();
+                img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+                self.images[lens].log_with_time(
+                    &CompressedImage {
+                        timestamp: stamp(t),
+                        frame_id: frame.into(),
+                        data: png.into(),
+                        format: "png".into(),
+                    },
+                    ns,
+                );
+                self.calibrations[lens]
+                    .log_with_time(&region_calibration(c, frame, &region, t), ns);
+            }
+        }
+        if (k + 1).is_multiple_of(self.flush_every)
+            && let Some(w) = &self.writer
+        {
+            w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Record a mode switch or rejected measurement of `arm`.
+    fn event(arm: &ArmChannels, e: &ModeEvent) {
+        arm.switches.log_with_time(
+            &ModeSwitch {
+                time_s: e.time,
+                from: format!("{:?}", e.from),
+                to: format!("{:?}", e.to),
+                cause: format!("{:?}", e.cause),
+                detail: e.detail.clone(),
+            },
+            (e.time * 1e9) as u64,
+        );
+    }
+
+    /// Finish the file (also done, less carefully, when dropped).
+    pub fn close(mut self) -> anyhow::Result<()> {
+        if let Some(w) = self.writer.take() {
+            w.close()?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,171 @@
+//! The tables of a scenario file as TOML gives them, every value still in the file's units and
+//! with its place in the file (`Spanned`), for the checks of [`super::file`].
+
+use serde::Deserialize;
+use toml::Spanned;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ScenarioFile {
+    pub(super) name: Spanned<String>,
+    #[serde(default)]
+    pub(super) seed: u64,
+    #[serde(default)]
+    pub(super) frame_rate_hz: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) duration_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) manipulator: Option<ManipulatorSpec>,
+    #[serde(default)]
+    pub(super) camera: Option<CameraSpec>,
+    #[serde(default)]
+    pub(super) control: Option<ControlSpec>,
+    #[serde(default)]
+    pub(super) path: Option<PathSpec>,
+    #[serde(default)]
+    pub(super) occlusion: Option<OcclusionSpec>,
+    #[serde(default)]
+    pub(super) operation_transition: Vec<WindowSpec>,
+    #[serde(default)]
+    pub(super) arm: Option<Spanned<Vec<ArmTable>>>,
+    #[serde(default)]
+    pub(super) render: Option<crate::scene_file::RenderSpec>,
+    #[serde(default)]
+    pub(super) output: Option<OutputSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ArmTable {
+    pub(super) name: Spanned<String>,
+    pub(super) manipulator: ManipulatorSpec,
+    pub(super) control: ControlSpec,
+    pub(super) path: PathSpec,
+    #[serde(default)]
+    pub(super) operation_transition: Vec<WindowSpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ManipulatorSpec {
+    pub(super) load_g: Spanned<f64>,
+    #[serde(default = "yes")]
+    pub(super) mismatch: bool,
+    #[serde(default)]
+    pub(super) marker_id: Option<Spanned<u32>>,
+    #[serde(default)]
+    pub(super) mounting_position_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) mounting_rpy_deg: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) geometry: Option<GeometrySpec>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct GeometrySpec {
+    #[serde(default)]
+    pub(super) outer_diameter_mm: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) segment1_length_mm: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) rigid_link_mm: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) segment2_length_mm: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) tip_offset_mm: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct CameraSpec {
+    #[serde(default)]
+    pub(super) rig: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) tracker_rig: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) position_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) look_at_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) down: Option<Spanned<[f64; 3]>>,
+}
+
+pub(super) fn yes() -> bool {
+    true
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ControlSpec {
+    pub(super) mode: Spanned<String>,
+    #[serde(default)]
+    pub(super) vision_timeout_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) feed_forward: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct PathSpec {
+    pub(super) kind: Spanned<String>,
+    #[serde(default)]
+    pub(super) size_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) centre_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) speed_mm_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) tilt_deg: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) position_mm: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) rpy_deg: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) duration_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) angular_speed_deg_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) waypoints: Option<Spanned<Vec<WaypointSpec>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WaypointSpec {
+    pub(super) position_mm: Spanned<[f64; 3]>,
+    #[serde(default)]
+    pub(super) rpy_deg: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) speed_mm_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) hold_s: Option<Spanned<f64>>,
+}
+
+/// A time window (s): `[[operation_transition]]`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct WindowSpec {
+    pub(super) start_s: Spanned<f64>,
+    pub(super) end_s: Spanned<f64>,
+}
+
+/// `[occlusion]`: a window and, with `[[arm]]`, whose marker.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct OcclusionSpec {
+    pub(super) start_s: Spanned<f64>,
+    pub(super) end_s: Spanned<f64>,
+    #[serde(default)]
+    pub(super) arm: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct OutputSpec {
+    #[serde(default = "yes")]
+    pub(super) mcap: bool,
+    #[serde(default)]
+    pub(super) images_every: Option<Spanned<i64>>,
+    #[serde(default = "yes")]
+    pub(super) plots: bool,
+}

@@ -1,0 +1,268 @@
+//! Scenario files: parsing, named errors, paths, and the shipped files.
+
+use super::*;
+use ctwin_controller::camera::load_rig;
+use std::path::Path;
+
+/// The first arm's targets.
+fn targets(s: &Scenario, fast: bool) -> Vec<Pose> {
+    s.arms[0].targets(s.dt, s.duration, fast)
+}
+
+const GOOD: &str = r#"
+name = "t"
+[manipulator]
+load_g = 120.0
+[control]
+mode = "closed"
+[path]
+kind = "cube"
+size_mm = [20.0, 40.0, 40.0]
+centre_mm = [25.0, 0.0, 95.0]
+speed_mm_s = 10.0
+"#;
+
+#[test]
+fn a_cube_scenario_parses_and_walks_the_edges_at_its_speed() {
+    let s = parse_scenario(GOOD, Path::new("good.toml")).unwrap();
+    assert_eq!(s.dt, 1.0 / 60.0);
+    assert!(s.arms[0].closed_loop && s.arms[0].has_mismatch());
+    let t = targets(&s, false);
+    // The settling hold, then the tour's length at 10 mm/s.
+    let length: f64 = t
+        .windows(2)
+        .map(|w| (w[1].translation - w[0].translation).norm())
+        .sum();
+    assert!((length - 0.52).abs() < 1e-3, "{length}");
+    let max_step = t
+        .windows(2)
+        .map(|w| (w[1].translation - w[0].translation).norm())
+        .fold(0.0, f64::max);
+    assert!(max_step <= 0.01 / 60.0 + 1e-12);
+    // Orientation: identity on the near face, 45° on the far one.
+    let near = t
+        .iter()
+        .find(|p| (p.translation.x - 0.015).abs() < 1e-9)
+        .unwrap();
+    let far = t
+        .iter()
+        .find(|p| (p.translation.x - 0.035).abs() < 1e-9)
+        .unwrap();
+    assert!(near.rotation.angle() < 1e-9);
+    assert!((far.rotation.angle() - std::f64::consts::FRAC_PI_4).abs() < 1e-9);
+    assert!(targets(&s, true).len() < t.len() / 2);
+}
+
+#[test]
+fn bad_fields_name_file_line_and_field() {
+    for (from, to, field, line) in [
+        ("mode = \"closed\"", "mode = \"half\"", "control.mode", 6),
+        ("load_g = 120.0", "load_g = -3.0", "manipulator.load_g", 4),
+        (
+            "speed_mm_s = 10.0",
+            "speed_mm_s = 0.0",
+            "path.speed_mm_s",
+            11,
+        ),
+        ("kind = \"cube\"", "kind = \"circle\"", "path.kind", 8),
+        (
+            "mode = \"closed\"",
+            "mode = \"closed\"\nfeed_forward = 2.0",
+            "control.feed_forward",
+            7,
+        ),
+    ] {
+        let text = GOOD.replacen(from, to, 1);
+        let e = parse_scenario(&text, Path::new("bad.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml:") && e.contains(field), "{e}");
+        assert!(e.contains(&format!(":{line}:")), "{e}");
+    }
+    let e = parse_scenario(
+        &GOOD.replace("[control]", "[control]\ngain = 3"),
+        Path::new("x.toml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("x.toml:"), "{e}");
+}
+
+#[test]
+fn waypoints_move_at_their_speed_turn_at_the_angular_speed_and_hold() {
+    let text = r#"
+name = "w"
+[manipulator]
+load_g = 20.0
+[control]
+mode = "open"
+[path]
+kind = "waypoints"
+speed_mm_s = 10.0
+angular_speed_deg_s = 45.0
+[[path.waypoints]]
+position_mm = [20.0, 0.0, 100.0]
+[[path.waypoints]]
+position_mm = [30.0, 0.0, 100.0]
+hold_s = 0.5
+[[path.waypoints]]
+position_mm = [30.0, 0.0, 100.0]
+rpy_deg = [90.0, 0.0, 0.0]
+speed_mm_s = 2.0
+"#;
+    let s = parse_scenario(text, Path::new("w.toml")).unwrap();
+    assert!(!s.arms[0].closed_loop);
+    let t = targets(&s, false);
+    let settle = s.settle_frames();
+    assert_eq!(settle, 120);
+    // 10 mm at 10 mm/s (60 frames), a 0.5 s hold (30), a 90° turn at 45°/s (120).
+    assert_eq!(t.len(), settle + 60 + 30 + 120);
+    assert!((t[settle + 29].translation.x - 0.025).abs() < 1e-9);
+    assert!(t[settle + 60 + 29].rotation.angle() < 1e-12);
+    let mid = &t[settle + 90 + 59];
+    assert!((mid.rotation.angle() - std::f64::consts::FRAC_PI_4).abs() < 1e-9);
+    assert!((t.last().unwrap().rotation.angle() - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+    // A duration cuts the path, or holds its end.
+    let cut = parse_scenario(
+        &text.replace("name = \"w\"", "name = \"w\"\nduration_s = 1.0"),
+        Path::new("w.toml"),
+    )
+    .unwrap();
+    assert_eq!(targets(&cut, false).len(), 60);
+    let long = parse_scenario(
+        &text.replace("name = \"w\"", "name = \"w\"\nduration_s = 10.0"),
+        Path::new("w.toml"),
+    )
+    .unwrap();
+    let lt = targets(&long, false);
+    assert_eq!(lt.len(), 600);
+    assert_eq!(lt[599], *t.last().unwrap());
+    // A leg without a speed where the path has none is refused.
+    let e = parse_scenario(
+        &text.replace("speed_mm_s = 10.0\n", ""),
+        Path::new("w.toml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("path.waypoints[1].speed_mm_s"), "{e}");
+}
+
+#[test]
+fn the_camera_marker_mounting_and_outputs_come_from_the_file() {
+    // No [camera]: the documented default registration.
+    let s = parse_scenario(GOOD, Path::new("good.toml")).unwrap();
+    assert_eq!(s.tc_t_ll(0).unwrap(), default_tc_t_ll());
+    assert_eq!(s.arms[0].marker_id, 3);
+    assert_eq!(s.output, OutputOptions::default());
+    assert_eq!(s.arms[0].params, ArmParameters::default());
+    let ll = default_tc_t_ll();
+    // The lens looks along +x_tc, image-down along +y_tc, 60 mm from the cube's centre.
+    assert!((ll.rotation * Vector3::z() - Vector3::x()).norm() < 1e-12);
+    assert!((ll.rotation * Vector3::y() - Vector3::y()).norm() < 1e-12);
+    assert!((ll.translation - Vector3::new(-0.035, 0.0, 0.1)).norm() < 1e-12);
+
+    let rig = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../controller/rigs/default.toml"
+    );
+    let text = GOOD.replace(
+        "[control]",
+        &format!(
+            "[camera]\nrig = \"{rig}\"\nposition_mm = [25.0, -60.0, 100.0]\nlook_at_mm = [25.0, 0.0, 100.0]\ndown = [0.0, 0.0, 1.0]\n[control]"
+        ),
+    ) + "[output]\nimages_every = 0\nplots = false\n\
+           [[operation_transition]]\nstart_s = 1.0\nend_s = 2.0\n\
+           [[operation_transition]]\nstart_s = 3.0\nend_s = 3.5\n";
+    let text = text.replace("load_g = 120.0", "load_g = 120.0\nmarker_id = 7\nmismatch = false\nmounting_rpy_deg = [0.0, 0.0, 0.0]\n[manipulator.geometry]\nsegment1_length_mm = 45.0");
+    let s = parse_scenario(&text, Path::new("c.toml")).unwrap();
+    assert_eq!(s.arms[0].marker_id, 7);
+    assert_eq!(
+        s.arms[0]
+            .operation_transitions
+            .iter()
+            .map(|w| s.frames_of(*w))
+            .collect::<Vec<_>>(),
+        vec![60..120, 180..210]
+    );
+    assert_eq!(s.arms[0].params.mismatch, Mismatch::none());
+    assert!((s.arms[0].params.geometry.segment1_length - 0.045).abs() < 1e-15);
+    assert!(s.arms[0].params.world_t_tc.rotation.angle() < 1e-12);
+    assert_eq!(s.rig, load_rig(Path::new(rig)).unwrap());
+    assert_eq!(s.tracker_rig, s.rig);
+    assert!((s.tc_t_ll(0).unwrap().rotation * Vector3::z() - Vector3::y()).norm() < 1e-12);
+    assert_eq!(
+        s.output,
+        OutputOptions {
+            mcap: true,
+            images_every: 0,
+            plots: false
+        }
+    );
+
+    for (from, to, field) in [
+        ("marker_id = 7", "marker_id = 9999", "manipulator.marker_id"),
+        (
+            "images_every = 0",
+            "images_every = -1",
+            "output.images_every",
+        ),
+        (rig, "no-such-rig.toml", "camera.rig"),
+        (
+            "look_at_mm = [25.0, 0.0, 100.0]",
+            "look_at_mm = [25.0, -60.0, 100.0]",
+            "camera.look_at_mm",
+        ),
+        (
+            "segment1_length_mm = 45.0",
+            "segment1_length_mm = -1.0",
+            "manipulator.geometry.segment1_length_mm",
+        ),
+    ] {
+        let bad = text.replacen(from, to, 1);
+        let e = parse_scenario(&bad, Path::new("c.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("c.toml:") && e.contains(field), "{e}");
+    }
+}
+
+#[test]
+fn every_shipped_cube_lies_inside_the_workspace_with_room_to_correct() {
+    use ctwin_controller::kinematics::{Configuration, IkOptions, IkStatus, solve_ik};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let Ok(s) = load_scenario(&path) else {
+            continue; // the suite file
+        };
+        if !matches!(s.arms[0].path, PathKind::Cube { .. }) {
+            continue;
+        }
+        let g = s.arms[0].params.geometry;
+        let mut q = Configuration::default_start();
+        let (mut theta, mut feed) = (0.0f64, [f64::INFINITY, f64::NEG_INFINITY]);
+        for t in targets(&s, false).iter().step_by(6) {
+            let r = solve_ik(&g, t, &q, &IkOptions::default()).unwrap();
+            assert_eq!(r.status, IkStatus::Converged, "{}", path.display());
+            let v = r.configuration.as_vector();
+            theta = theta.max(v[2].abs()).max(v[4].abs());
+            feed = [feed[0].min(v[1]), feed[1].max(v[1])];
+            q = r.configuration;
+        }
+        // Margins for the loop to bend and feed against the load: 20° of bending, 10 mm
+        // of feed on both sides.
+        assert!(
+            theta < g.limits.theta_max - 20f64.to_radians(),
+            "{}: θ {theta}",
+            path.display()
+        );
+        assert!(
+            feed[0] > g.limits.feed[0] + 0.01 && feed[1] < g.limits.feed[1] - 0.01,
+            "{}: feed {feed:?}",
+            path.display()
+        );
+        checked += 1;
+    }
+    assert!(checked >= 6, "{checked} cube scenarios");
+}

@@ -1,0 +1,40 @@
+//! The statistics of a run: pose gaps, following and vision errors (mean and standard
+//! deviation), as the paper's Table I and §V.B report them.
+
+use super::Sample;
+use ctwin_controller::Pose;
+
+/// How far pose `a` is from pose `b`: distance between origins (m), rotation angle (rad).
+pub fn pose_gap(a: &Pose, b: &Pose) -> (f64, f64) {
+    (
+        (a.translation - b.translation).norm(),
+        ctwin_controller::pose::angle_error(&a.rotation, &b.rotation).norm(),
+    )
+}
+
+/// Mean and standard deviation of the position (m) and orientation (rad) errors between the
+/// target and the true tip over `samples`.
+pub fn following_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
+    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().map(Sample::following_gap).unzip();
+    (mean_std(&p), mean_std(&r))
+}
+
+/// Mean and standard deviation of the vision errors (position m, orientation rad) between the
+/// tracker's tip pose and the truth, over the frames with vision.
+pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
+    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().filter_map(Sample::vision_gap).unzip();
+    (mean_std(&p), mean_std(&r))
+}
+
+/// Mean and (population) standard deviation; NaN for no values.
+pub fn mean_std(v: &[f64]) -> [f64; 2] {
+    if v.is_empty() {
+        return [f64::NAN; 2];
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    [
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
+    ]
+}

@@ -1,0 +1,88 @@
+//! `ctwin replay`: a run recorded with an image every frame re-runs through the identical
+//! tracker and controller to the same vision poses and commands; files that cannot be
+//! replayed are one-line errors with exit code 2.
+
+mod common;
+use common::*;
+
+#[test]
+fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
+    let dir = std::env::temp_dir().join(format!("ctwin-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("hold.toml");
+    // A hold under 120 g with a hex key over the marker for a while: closed loop, the
+    // prediction while blind, the kinematics-predicted regions, and back.
+    std::fs::write(
+        &scenario,
+        "name = \"hold\"\nseed = 3\n[manipulator]\nload_g = 120.0\n[control]\nmode = \"closed\"\n\
+         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.5\n\
+         [occlusion]\nstart_s = 0.6\nend_s = 0.9\n\
+         [render]\nsupersampling = 1\n[output]\nimages_every = 1\nplots = false\n",
+    )
+    .unwrap();
+    let run = ctwin(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{:?}", stderr_lines(&run));
+    let mcap = dir.join("hold/run.mcap");
+    let out = ctwin(&["replay", "--mcap", mcap.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{:?}", stderr_lines(&out));
+    let v = json_of(&out);
+    eprintln!("{v:#}");
+    assert_eq!(v["frames"], 90);
+    assert_eq!(v["frames_with_images"], 90);
+    let arm = &v["arms"][0];
+    assert_eq!(arm["name"], "arm");
+    assert_eq!(arm["frames_compared"], 90);
+    assert_eq!(arm["vision_presence_differs"], 0);
+    assert_eq!(arm["mode_differs"], 0);
+    let num = |a: &str, b: &str| arm[a][b].as_f64().unwrap();
+    assert!(num("vision_position_mm", "max") <= 1e-9, "{arm}");
+    assert!(num("vision_orientation_deg", "max") <= 1e-9, "{arm}");
+    assert!(num("rate", "max") <= 1e-12, "{arm}");
+    // The key hid the marker for a while: the replay went through blind frames too.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
+            .unwrap();
+    assert!(summary["modes"]["predicted_frames"].as_u64().unwrap() > 10);
+
+    // What cannot be replayed: one line, exit 2.
+    let bytes = std::fs::read(&mcap).unwrap();
+    std::fs::write(dir.join("text.mcap"), "not a recording").unwrap();
+    std::fs::write(dir.join("cut.mcap"), &bytes[..bytes.len() / 3]).unwrap();
+    let no_images = dir.join("noimg.toml");
+    std::fs::write(
+        &no_images,
+        std::fs::read_to_string(&scenario)
+            .unwrap()
+            .replace("name = \"hold\"", "name = \"noimg\"")
+            .replace("images_every = 1", "images_every = 0")
+            .replace("duration_s = 1.5", "duration_s = 0.2"),
+    )
+    .unwrap();
+    let run = ctwin(&[
+        "run",
+        "--scenario",
+        no_images.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(run.status.success());
+    for (file, says) in [
+        ("text.mcap", "not an MCAP file"),
+        ("cut.mcap", "truncated"),
+        ("noimg/run.mcap", "no stereo images"),
+        ("missing.mcap", "missing.mcap"),
+    ] {
+        let out = ctwin(&["replay", "--mcap", dir.join(file).to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2), "{file}");
+        let lines = stderr_lines(&out);
+        assert_eq!(lines.len(), 1, "{file}: {lines:?}");
+        assert!(lines[0].contains(says), "{file}: {lines:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -150,12 +150,16 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
     );
     assert!(sagged > 5e-3, "{sagged}");
     assert!(back[0] < 1e-3, "{}", back[0]);
+    // The bound is per second of the time that passed between the cycles (the frames' stamps,
+    // whole nanoseconds: 16 666 667 ns for a period of 1/60 s).
     let limits = MotionLimits::default();
     for w in rec.samples().windows(2) {
+        let elapsed = w[1].time - w[0].time;
+        assert!((elapsed - s.dt).abs() < 1e-9, "{elapsed}");
         for j in 0..6 {
             let change = (w[1].rate[j] - w[0].rate[j]).abs();
             assert!(
-                change <= limits.max_rate_change[j] * s.dt * (1.0 + 1e-9),
+                change <= limits.max_rate_change[j] * elapsed * (1.0 + 1e-9),
                 "joint {j} changed {change} at {}",
                 w[1].time
             );

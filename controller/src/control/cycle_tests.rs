@@ -162,18 +162,23 @@ fn stamp(k: u64) -> Timestamp {
     Timestamp((k as f64 * DT * 1e9).round() as u64)
 }
 
-#[test]
-fn the_cycle_closes_the_loop_through_the_traits_alone() {
-    let t = target(0.0);
-    let design = marker(3);
-    let mut arm = arm_at(&t);
-    let mut camera = SyntheticCamera::new();
-    let mut cycle = ControlCycle::new(
+/// One arm of marker 3 at the nominal IK of `t`, the camera, and their cycle.
+fn one_arm(t: &Pose) -> (InMemoryManipulator, SyntheticCamera, ControlCycle) {
+    let camera = SyntheticCamera::new();
+    let cycle = ControlCycle::new(
         camera.rig.clone(),
         vec![setup("arm", 3)],
         TrackerConfig::default(),
     )
     .unwrap();
+    (arm_at(t), camera, cycle)
+}
+
+#[test]
+fn the_cycle_closes_the_loop_through_the_traits_alone() {
+    let t = target(0.0);
+    let design = marker(3);
+    let (mut arm, mut camera, mut cycle) = one_arm(&t);
     let open_error = true_error(&mut arm, &t);
     let goal = [ArmGoal {
         target: t,
@@ -209,14 +214,7 @@ fn the_cycle_closes_the_loop_through_the_traits_alone() {
 fn stale_frames_are_dropped_and_missing_frames_are_bridged_by_the_prediction() {
     let t = target(0.0);
     let design = marker(3);
-    let mut arm = arm_at(&t);
-    let mut camera = SyntheticCamera::new();
-    let mut cycle = ControlCycle::new(
-        camera.rig.clone(),
-        vec![setup("arm", 3)],
-        TrackerConfig::default(),
-    )
-    .unwrap();
+    let (mut arm, mut camera, mut cycle) = one_arm(&t);
     let goal = [ArmGoal {
         target: t,
         operation_transition: false,

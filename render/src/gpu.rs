@@ -67,15 +67,25 @@ impl GpuContext {
         self.adapter_info.device_type == wgpu::DeviceType::Cpu
     }
 
-    /// Block until all submitted work is done.
+    /// Block until all submitted work is done, for at most a minute.
+    ///
+    /// A wait that reports a timeout before the deadline has passed is waited again: Mesa's
+    /// lavapipe (22.3) now and then returns `VK_TIMEOUT` from a timeline-semaphore wait
+    /// milliseconds after it began (seen here about once in 300–6000 frames, which ended a
+    /// whole run with "GPU did not finish").
     pub fn wait(&self) -> Result<(), RenderError> {
-        self.device
-            .poll(wgpu::PollType::Wait {
+        let deadline = std::time::Instant::now() + POLL_TIMEOUT;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.device.poll(wgpu::PollType::Wait {
                 submission_index: None,
-                timeout: Some(POLL_TIMEOUT),
-            })
-            .map(|_| ())
-            .map_err(RenderError::from)
+                timeout: Some(left),
+            }) {
+                Ok(_) => return Ok(()),
+                Err(wgpu::PollError::Timeout) if !left.is_zero() => continue,
+                Err(e) => return Err(e.into()),
+            }
+        }
     }
 
     /// Wait for the GPU and copy out a `MAP_READ` buffer's bytes.

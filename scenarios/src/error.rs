@@ -85,12 +85,13 @@ pub enum ReplayError {
         "{0}: no stereo images recorded; replay needs them (run with [output] images_every = 1)"
     )]
     NoImages(String),
-    /// The recorded setup cannot be rebuilt.
-    #[error("{path}: recorded setup: {message}")]
-    Setup {
-        /// The file.
-        path: String,
-        /// What is wrong.
-        message: String,
-    },
+    /// The recorded calibration is not a valid rig.
+    #[error("recorded calibration: {0}")]
+    Calibration(#[from] ctwin_controller::CameraError),
+    /// A recorded marker is not in the committed catalog.
+    #[error("recorded marker: {0}")]
+    Catalog(#[from] ctwin_assets::catalog::CatalogError),
+    /// The recorded cycle cannot be rebuilt or run.
+    #[error("replayed cycle: {0}")]
+    Cycle(#[from] ctwin_controller::CycleError),
 }

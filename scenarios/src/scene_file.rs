@@ -251,7 +251,7 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
                     load,
                     spec.mismatch.unwrap_or(true),
                 )
-                .map_err(|e| fail(spec.source.span(), &field("source"), e))?
+                .map_err(|e| fail(spec.source.span(), &field("source"), e.to_string()))?
             }
             other => {
                 return Err(fail(
@@ -328,7 +328,7 @@ fn sim_instrument(
     world_t_tc: &Pose,
     load_g: f64,
     mismatch: bool,
-) -> Result<(Instrument, Pose), String> {
+) -> Result<(Instrument, Pose), ctwin_sim::SimError> {
     let mut params = ArmParameters {
         world_t_tc: *world_t_tc,
         ..ArmParameters::default()
@@ -336,10 +336,8 @@ fn sim_instrument(
     if !mismatch {
         params.mismatch = Mismatch::none();
     }
-    let mut sim = ArmSim::new(params.clone()).map_err(|e| e.to_string())?;
-    let state = sim
-        .step(q, None, 0.0, &ArmLoad::grams(load_g))
-        .map_err(|e| e.to_string())?;
+    let mut sim = ArmSim::new(params.clone())?;
+    let state = sim.step(q, None, 0.0, &ArmLoad::grams(load_g))?;
     let world_t_true_tc = params.true_world_t_tc();
     let centerline = state
         .centerline

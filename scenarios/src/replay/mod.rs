@@ -94,22 +94,9 @@ fn array6(v: &Vector6<f64>) -> [f64; 6] {
 /// Replay the recording at `path`.
 pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let recorded = read_recording(path)?;
-    let name = path.display().to_string();
-    let setup_error = |message: String| ReplayError::Setup {
-        path: name.clone(),
-        message,
-    };
-    let rig = recorded
-        .setup
-        .tracker_rig
-        .rig()
-        .map_err(|e| setup_error(e.to_string()))?;
-    let setups = recorded
-        .setup
-        .arm_setups()
-        .map_err(|e| setup_error(e.to_string()))?;
-    let mut cycle = ControlCycle::new(rig.clone(), setups, recorded.setup.tracker)
-        .map_err(|e| setup_error(e.to_string()))?;
+    let rig = recorded.setup.tracker_rig.rig()?;
+    let setups = recorded.setup.arm_setups()?;
+    let mut cycle = ControlCycle::new(rig.clone(), setups, recorded.setup.tracker)?;
     let frames_with_images = recorded
         .frames
         .iter()
@@ -154,7 +141,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
         let report = match cycle.step(&mut source, &mut drivers, &goals) {
             Ok(r) => r,
             Err(CycleError::Source(ctwin_controller::DriverError::EndOfStream)) => break,
-            Err(e) => return Err(setup_error(format!("cycle at {stamp} ns: {e}"))),
+            Err(e) => return Err(e.into()),
         };
         if !matches!(
             report.outcome,

@@ -93,7 +93,7 @@ fn padded_range(values: impl Iterator<Item = f64>, min_span: f64) -> std::ops::R
 /// Write `path.png` and `errors.png` into `dir` (one pair per arm, `path-<arm>.png` and
 /// `errors-<arm>.png`, for several arms); `title` heads them. Returns the files.
 pub fn write_plots(dir: &Path, arms: &[ArmRecord], title: &str) -> Result<Vec<PathBuf>, PlotError> {
-    if arms.iter().all(|a| a.samples.is_empty()) {
+    if arms.is_empty() || arms.iter().any(|a| a.samples.is_empty()) {
         return Err(PlotError::Empty);
     }
     let mut written = Vec::new();

@@ -13,6 +13,17 @@ ctwin_require_cargo() {
   fi
 }
 
+# Without a desktop session XDG_RUNTIME_DIR is unset and the Vulkan loader's Wayland probe prints
+# "error: XDG_RUNTIME_DIR is invalid or not set" before every render (the tests render in their
+# own processes). Point it at a private folder; `ctwin` itself does the same.
+ctwin_ensure_runtime_dir() {
+  if [ -z "${XDG_RUNTIME_DIR:-}" ] || [ ! -d "${XDG_RUNTIME_DIR}" ]; then
+    XDG_RUNTIME_DIR="${TMPDIR:-/tmp}/ctwin-runtime-$(id -u)"
+    mkdir -p -m 700 "$XDG_RUNTIME_DIR"
+    export XDG_RUNTIME_DIR
+  fi
+}
+
 # A Vulkan loader and at least one installable client driver (ICD) manifest.
 ctwin_have_vulkan_driver() {
   # Read the whole cache first: `ldconfig -p | grep -q` can fail under `pipefail` when grep

@@ -9,6 +9,7 @@ mod render_cmd;
 mod replay_cmd;
 mod rig_cmd;
 mod run_cmd;
+mod runtime_dir;
 mod sim_cmd;
 mod track_cmd;
 
@@ -56,6 +57,7 @@ pub enum Command {
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
 pub fn main_entry() -> ExitCode {
+    runtime_dir::ensure();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return usage_error(e),

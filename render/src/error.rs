@@ -34,4 +34,7 @@ pub enum RenderError {
     /// A read-back buffer could not be mapped.
     #[error("reading back from the GPU failed: {0}")]
     Map(#[from] wgpu::BufferAsyncError),
+    /// A mapped read-back buffer could not be read.
+    #[error("reading back from the GPU failed: {0}")]
+    MapRange(#[from] wgpu::MapRangeError),
 }

@@ -3,7 +3,9 @@
 use crate::RenderError;
 use std::time::Duration;
 
-/// A wgpu device and queue with the description of the adapter behind them.
+/// A wgpu device and queue with the description of the adapter behind them. Clones share the
+/// device (wgpu's handles are reference-counted), so several renderers can draw on one.
+#[derive(Clone, Debug)]
 pub struct GpuContext {
     /// The device.
     pub device: wgpu::Device,
@@ -17,6 +19,9 @@ pub struct GpuContext {
 
 /// Longest wait for one submission before it counts as a failure.
 const POLL_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// One slice of a wait (see [`GpuContext::wait`]).
+const WAIT_SLICE: Duration = Duration::from_millis(50);
 
 impl GpuContext {
     /// Open the most capable Vulkan adapter wgpu finds, with no window and no display (on a
@@ -69,17 +74,19 @@ impl GpuContext {
 
     /// Block until all submitted work is done, for at most a minute.
     ///
-    /// A wait that reports a timeout before the deadline has passed is waited again: Mesa's
-    /// lavapipe (22.3) now and then returns `VK_TIMEOUT` from a timeline-semaphore wait
-    /// milliseconds after it began (seen here about once in 300–6000 frames, which ended a
-    /// whole run with "GPU did not finish").
+    /// The wait is taken in slices of [`WAIT_SLICE`] until the deadline: Mesa's lavapipe (22.3)
+    /// now and then returns `VK_TIMEOUT` from a timeline-semaphore wait milliseconds after it
+    /// began, and now and then misses the signal and sleeps out the whole timeout although the
+    /// work is done (seen here: a Table I run ended with "GPU did not finish" at frame ~300; a
+    /// run with whole views stalled 60 s at a time). A slice that times out is followed by
+    /// another, which finds the finished work at once.
     pub fn wait(&self) -> Result<(), RenderError> {
         let deadline = std::time::Instant::now() + POLL_TIMEOUT;
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             match self.device.poll(wgpu::PollType::Wait {
                 submission_index: None,
-                timeout: Some(left),
+                timeout: Some(left.min(WAIT_SLICE)),
             }) {
                 Ok(_) => return Ok(()),
                 Err(wgpu::PollError::Timeout) if !left.is_zero() => continue,
@@ -88,22 +95,32 @@ impl GpuContext {
         }
     }
 
+    /// Wait for the GPU once and copy out several `MAP_READ` buffers' bytes.
+    pub fn read_buffers(&self, buffers: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>, RenderError> {
+        let receivers: Vec<_> = buffers
+            .iter()
+            .map(|b| {
+                let (tx, rx) = std::sync::mpsc::channel();
+                b.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+                rx
+            })
+            .collect();
+        self.wait()?;
+        let mut out = Vec::with_capacity(buffers.len());
+        for (b, rx) in buffers.iter().zip(receivers) {
+            rx.recv()
+                .map_err(|e| RenderError::ReadBack(format!("the map callback never ran: {e}")))??;
+            out.push(b.slice(..).get_mapped_range()?.to_vec());
+            b.unmap();
+        }
+        Ok(out)
+    }
+
     /// Wait for the GPU and copy out a `MAP_READ` buffer's bytes.
     pub fn read_buffer(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
-        let slice = buffer.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.wait()?;
-        rx.recv()
-            .map_err(|e| RenderError::ReadBack(format!("the map callback never ran: {e}")))??;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| RenderError::ReadBack(e.to_string()))?
-            .to_vec();
-        buffer.unmap();
-        Ok(data)
+        Ok(self.read_buffers(&[buffer])?.remove(0))
     }
 
     /// Clear a `width`×`height` RGBA8 target to `rgba` on the GPU and read it back: the

@@ -80,9 +80,9 @@ pub enum ReplayError {
         /// What is wrong.
         message: String,
     },
-    /// The file has no stereo images.
+    /// The file holds none of the tracker's regions.
     #[error(
-        "{0}: no stereo images recorded; replay needs them (run with [output] images_every = 1)"
+        "{0}: no tracker regions recorded; replay needs them (run with [output] regions_every = 1)"
     )]
     NoImages(String),
     /// The recorded calibration is not a valid rig.

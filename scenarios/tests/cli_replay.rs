@@ -1,4 +1,4 @@
-//! `ctwin replay`: a run recorded with an image every frame re-runs through the identical
+//! `ctwin replay`: a run recorded with the tracker's regions every frame re-runs through the identical
 //! tracker and controller to the same vision poses and commands; files that cannot be
 //! replayed are one-line errors with exit code 2.
 
@@ -17,7 +17,7 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
         "name = \"hold\"\nseed = 3\n[manipulator]\nload_g = 120.0\n[control]\nmode = \"closed\"\n\
          [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.5\n\
          [occlusion]\nstart_s = 0.6\nend_s = 0.9\n\
-         [render]\nsupersampling = 1\n[output]\nimages_every = 1\nplots = false\n",
+         [render]\nsupersampling = 1\n[output]\nregions_every = 1\nplots = false\n",
     )
     .unwrap();
     let run = ctwin(&[
@@ -60,7 +60,7 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
         std::fs::read_to_string(&scenario)
             .unwrap()
             .replace("name = \"hold\"", "name = \"noimg\"")
-            .replace("images_every = 1", "images_every = 0")
+            .replace("regions_every = 1", "regions_every = 0")
             .replace("duration_s = 1.5", "duration_s = 0.2"),
     )
     .unwrap();
@@ -75,7 +75,7 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
     for (file, says) in [
         ("text.mcap", "not an MCAP file"),
         ("cut.mcap", "truncated"),
-        ("noimg/run.mcap", "no stereo images"),
+        ("noimg/run.mcap", "no tracker regions"),
         ("missing.mcap", "missing.mcap"),
     ] {
         let out = ctwin(&["replay", "--mcap", dir.join(file).to_str().unwrap()]);

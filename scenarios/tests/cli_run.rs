@@ -98,6 +98,7 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
     assert!(count("/arm/tip/vision") > frames / 2);
     assert_eq!(count("/scene"), frames);
     assert_eq!(count("/ll/image"), frames.div_ceil(20));
+    assert_eq!(count("/ll/region"), 0, "no tracker regions unless asked");
     assert_eq!(count("/rl/calibration"), frames.div_ceil(20));
     assert!(
         count("/arm/control/mode_switch") >= 1,
@@ -126,6 +127,23 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
             first_tf.data.windows(name.len()).any(|w| w == name),
             "frame {frame} missing from /tf"
         );
+    }
+    // The recorded images are whole views of both lenses, JPEG at half the camera's size.
+    use foxglove::Decode;
+    for topic in ["/ll/image", "/rl/image"] {
+        let m = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(Result::unwrap)
+            .find(|m| m.channel.topic == topic)
+            .unwrap();
+        let msg = foxglove::schemas::CompressedImage::decode(&m.data[..]).unwrap();
+        assert_eq!(msg.format, "jpeg");
+        let img = image::load_from_memory(&msg.data).unwrap();
+        assert_eq!((img.width(), img.height()), (960, 540), "{topic}");
+        // A view, not a black frame with a patch: most of it is lit tissue.
+        let grey = img.to_luma8();
+        let lit = grey.pixels().filter(|p| p[0] > 40).count();
+        assert!(lit * 2 > grey.len(), "{topic}: {lit} lit pixels");
     }
     // The plots are written and named in the summary.
     for plot in ["path.png", "errors.png"] {

@@ -113,6 +113,31 @@ impl CameraModel {
         })
     }
 
+    /// The same lens imaged at `scale` times its resolution (`scale` in (0, 1] for a binned or
+    /// preview read-out): focal lengths scaled, the principal point kept on the same ray
+    /// (`c' = s (c + ½) − ½`, pixel centres at integers), the size rounded, the distortion
+    /// (in normalised coordinates) unchanged.
+    pub fn scaled(&self, scale: f64) -> Result<Self, CameraError> {
+        if !(scale.is_finite() && scale > 0.0 && scale <= 1.0) {
+            return Err(CameraError::InvalidCalibration(format!(
+                "image scale must be in (0, 1], got {scale}"
+            )));
+        }
+        let k = &self.intrinsics;
+        Self::new(
+            ((self.width as f64 * scale).round() as u32).max(1),
+            ((self.height as f64 * scale).round() as u32).max(1),
+            Intrinsics {
+                fx: k.fx * scale,
+                fy: k.fy * scale,
+                cx: scale * (k.cx + 0.5) - 0.5,
+                cy: scale * (k.cy + 0.5) - 0.5,
+                skew: k.skew * scale,
+            },
+            self.distortion,
+        )
+    }
+
     /// Largest undistorted squared radius (normalised) that [`project`](Self::project) accepts.
     pub fn max_valid_r2(&self) -> f64 {
         self.max_r2
@@ -181,6 +206,28 @@ impl CameraModel {
 mod tests {
     use super::*;
     use crate::camera::StereoRig;
+
+    #[test]
+    fn a_scaled_lens_images_every_point_at_the_scaled_pixel() {
+        let rig = StereoRig::default_endoscope();
+        let half = rig.scaled(0.5).unwrap();
+        assert_eq!((half.left.width, half.left.height), (960, 540));
+        for (cam, small) in [(&rig.left, &half.left), (&rig.right, &half.right)] {
+            for p in [
+                Point3::new(0.0, 0.0, 0.05),
+                Point3::new(0.02, -0.01, 0.06),
+                Point3::new(-0.03, 0.015, 0.1),
+            ] {
+                let (a, b) = (cam.project(&p).unwrap(), small.project(&p).unwrap());
+                // Pixel centres at integers: pixel u of the full image spans u ± ½, and
+                // covers the half-size pixel (u + ½)/2 − ½.
+                assert!((b.x - ((a.x + 0.5) * 0.5 - 0.5)).abs() < 1e-9, "{a} {b}");
+                assert!((b.y - ((a.y + 0.5) * 0.5 - 0.5)).abs() < 1e-9, "{a} {b}");
+            }
+        }
+        assert!(rig.left.scaled(0.0).is_err() && rig.left.scaled(f64::NAN).is_err());
+        assert!(rig.left.scaled(2.0).is_err());
+    }
 
     #[test]
     fn round_trip_over_the_whole_image_is_below_a_micropixel() {

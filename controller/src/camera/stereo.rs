@@ -106,6 +106,16 @@ impl StereoRig {
         Self::new(left, right, ll_t_rl).expect("valid default rig")
     }
 
+    /// The same rig imaged at `scale` times its resolution (a binned or preview read-out):
+    /// each lens [`CameraModel::scaled`], the same `ll_T_rl`.
+    pub fn scaled(&self, scale: f64) -> Result<Self, CameraError> {
+        Self::new(
+            self.left.scaled(scale)?,
+            self.right.scaled(scale)?,
+            self.ll_t_rl,
+        )
+    }
+
     /// Distance between the two optical centres (m).
     pub fn baseline(&self) -> f64 {
         self.ll_t_rl.translation.norm()

@@ -114,19 +114,103 @@ impl MotionLimits {
         let per_cycle = self.max_rate_change.map(|a| a * dt);
         rate = last + change * scale_to(&change, &per_cycle);
         // Joint limits over the coming cycle: never move further out, stop at the bound.
+        // (Safety before smoothness: this stop may exceed the rate-change bound.)
         let bounds = geometry.limits.bounds();
         let psi = q.as_vector();
-        for k in 0..6 {
-            let [lo, hi] = bounds[k];
-            let next = psi[k] + rate[k] * dt;
-            // (Safety before smoothness: this stop may exceed the rate-change bound.)
-            if next > hi {
-                rate[k] = ((hi - psi[k]) / dt).max(0.0);
-            } else if next < lo {
-                rate[k] = ((lo - psi[k]) / dt).min(0.0);
+        let within_joints = |mut rate: Vector6<f64>| {
+            for k in 0..6 {
+                let [lo, hi] = bounds[k];
+                let next = psi[k] + rate[k] * dt;
+                if next > hi {
+                    rate[k] = ((hi - psi[k]) / dt).max(0.0);
+                } else if next < lo {
+                    rate[k] = ((lo - psi[k]) / dt).min(0.0);
+                }
+            }
+            rate
+        };
+        rate = within_joints(rate);
+        if cartesian(&rate) >= 1.0 {
+            return rate;
+        }
+        // The tip over its speed limits (the clamping, or J having changed since the last
+        // command, turned the twist): the step is taken from the last command scaled to fit
+        // (a change of (1 − c) times it, far inside the bound for the change of J one cycle
+        // brings) and shortened until the twist fits. Both ends keep the change bound and the limits are balls, so every point
+        // between them keeps the bound, and the longest one that fits is found by bisection;
+        // scaling the whole rate instead would break the bound when the rate is slowing.
+        let from = last * cartesian(last);
+        let step = rate - from;
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if cartesian(&(from + step * mid)) >= 1.0 {
+                lo = mid;
+            } else {
+                hi = mid;
             }
         }
-        // Whatever the clamping did, the tip stays within its speed limits.
+        rate = within_joints(from + step * lo);
+        // Whatever is left over the limits (J changed under the last command, or the joints'
+        // stops turned the twist again) is scaled down: that keeps every joint inside its
+        // stop and the tip within its speed.
         rate * cartesian(&rate)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::jacobian;
+    use rand::{Rng, SeedableRng};
+
+    /// Wanted rates that swing from full speed one way to full speed the other while the arm
+    /// moves (so J changes under the last command), with a change bound gentle enough to bind
+    /// on rates the tip speed already limits: every command keeps the tip within its speed
+    /// limits and changes each joint's rate by no more than its bound per elapsed time, away
+    /// from the joints' stops. (The closed loop's transition test in `tests/` caught the case
+    /// this guards: scaling the whole rate to the speed limit broke the change bound by 1e-4
+    /// while the rate was slowing.)
+    #[test]
+    fn commands_keep_the_speed_limits_and_the_change_bound_together() {
+        // A gentle change bound, so that it binds on rates the tip speed already limits.
+        let defaults = MotionLimits::default();
+        let limits = MotionLimits {
+            max_rate_change: defaults.max_rate.map(|r| 0.5 * r),
+            ..defaults
+        };
+        let g = ManipulatorGeometry::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let dt = 1.0 / 60.0;
+        let mut q = Configuration::new(0.2, 0.05, 0.6, 0.3, 0.7, -0.5);
+        let mut last = Vector6::zeros();
+        let mut worst = 0.0f64;
+        for i in 0..3000 {
+            // Full speed one way, then the other: the change bound binds, the rate slows.
+            let sign = if (i / 20) % 2 == 0 { 1.0 } else { -1.0 };
+            let wanted =
+                Vector6::from_fn(|k, _| sign * rng.random_range(0.5..2.0) * limits.max_rate[k]);
+            let j = jacobian(&g, &q);
+            let rate = limits.limit_rate(&wanted, &last, &q, &g, dt, &j);
+            let twist = j * rate;
+            assert!(twist.fixed_rows::<3>(0).norm() <= limits.max_tip_speed * (1.0 + 1e-9));
+            assert!(twist.fixed_rows::<3>(3).norm() <= limits.max_tip_angular_speed * (1.0 + 1e-9));
+            let next = Configuration::from_vector(q.as_vector() + rate * dt);
+            let near_a_stop = g
+                .limits
+                .bounds()
+                .iter()
+                .zip(next.as_vector().iter())
+                .any(|([lo, hi], v)| (v - lo).abs() < 1e-3 || (hi - v).abs() < 1e-3);
+            if !near_a_stop {
+                for k in 0..6 {
+                    let over = (rate[k] - last[k]).abs() / (limits.max_rate_change[k] * dt);
+                    worst = worst.max(over);
+                }
+            }
+            q = g.limits.clamp(&next);
+            last = rate;
+        }
+        assert!(worst <= 1.0 + 1e-9, "a change reached {worst} of its bound");
     }
 }

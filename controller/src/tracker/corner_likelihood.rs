@@ -24,6 +24,8 @@ pub struct CornerMaps {
     pub iy: Vec<f32>,
     /// Corner likelihood, eq. (1).
     pub cl: Vec<f32>,
+    /// The smoothing passes' buffers, kept for the next computation that reuses these maps.
+    scratch: [Vec<f32>; 2],
 }
 
 /// A corner candidate: pixel and its corner likelihood.
@@ -57,6 +59,18 @@ impl CornerMaps {
     /// As [`compute`](Self::compute) with smoothing `sigma` (px). The likelihood is
     /// scale-normalised (derivatives times σ^order), so one threshold serves every σ.
     pub fn compute_with(image: &GreyImage, want: &Rect, sigma: f32) -> Option<Self> {
+        Self::compute_reusing(image, want, sigma, None)
+    }
+
+    /// As [`compute_with`](Self::compute_with), in the memory of `spare` (earlier maps no
+    /// longer needed) when given: a tracker computing maps every frame allocates nothing once
+    /// its buffers have grown to its regions.
+    pub fn compute_reusing(
+        image: &GreyImage,
+        want: &Rect,
+        sigma: f32,
+        spare: Option<Self>,
+    ) -> Option<Self> {
         let kernel = gaussian_kernel(sigma);
         let r = (kernel.len() / 2) as i32;
         let margin = r + 2; // blur support, then two central differences
@@ -81,7 +95,13 @@ impl CornerMaps {
         let src_w = image.rect().width();
         // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
         let rows = gh + 2 * r as usize;
-        let mut horizontal = vec![0.0f32; rows * gw];
+        let mut reused = spare.unwrap_or_else(Self::empty);
+        let sized = |v: &mut Vec<f32>, n: usize| {
+            v.clear();
+            v.resize(n, 0.0);
+        };
+        let [mut horizontal, mut smooth] = std::mem::take(&mut reused.scratch);
+        sized(&mut horizontal, rows * gw);
         for j in 0..rows {
             let y = grown.y0 - r + j as i32;
             let row = &image.data()[(y - image.rect().y0) as usize * src_w..][..src_w];
@@ -91,7 +111,7 @@ impl CornerMaps {
                 horizontal[j * gw + i] = taps.iter().zip(&kernel).map(|(a, b)| a * b).sum();
             }
         }
-        let mut smooth = vec![0.0f32; gh * gw];
+        sized(&mut smooth, gh * gw);
         for j in 0..gh {
             for i in 0..gw {
                 let mut acc = 0.0;
@@ -102,9 +122,10 @@ impl CornerMaps {
             }
         }
         let (w, h) = (rect.width(), rect.height());
-        let mut ix = vec![0.0f32; w * h];
-        let mut iy = vec![0.0f32; w * h];
-        let mut cl = vec![0.0f32; w * h];
+        let (mut ix, mut iy, mut cl) = (reused.ix, reused.iy, reused.cl);
+        for v in [&mut ix, &mut iy, &mut cl] {
+            sized(v, w * h);
+        }
         let s = |i: usize, j: usize| smooth[j * gw + i];
         let e = EPSILON;
         let inv_sqrt2 = std::f32::consts::FRAC_1_SQRT_2;
@@ -131,7 +152,29 @@ impl CornerMaps {
                 cl[k] = c_xy.max(c_45).max(0.0);
             }
         }
-        Some(Self { rect, ix, iy, cl })
+        Some(Self {
+            rect,
+            ix,
+            iy,
+            cl,
+            scratch: [horizontal, smooth],
+        })
+    }
+
+    /// Maps of nothing, whose buffers the next computation grows.
+    fn empty() -> Self {
+        Self {
+            rect: Rect {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            },
+            ix: Vec::new(),
+            iy: Vec::new(),
+            cl: Vec::new(),
+            scratch: [Vec::new(), Vec::new()],
+        }
     }
 
     /// Index of full-frame pixel (`x`, `y`), if covered.

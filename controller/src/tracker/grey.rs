@@ -28,6 +28,16 @@ impl Rect {
         }
     }
 
+    /// Grown by `by` pixels on every side.
+    pub fn grown(&self, by: i32) -> Rect {
+        Rect {
+            x0: self.x0 - by,
+            y0: self.y0 - by,
+            x1: self.x1 + by,
+            y1: self.y1 + by,
+        }
+    }
+
     /// The overlap of two rectangles (possibly empty).
     pub fn intersect(&self, other: &Rect) -> Rect {
         Rect {
@@ -195,17 +205,27 @@ impl GreyImage {
 
     /// A whole frame from 8-bit grey.
     pub fn from_luma(image: &GrayImage) -> Self {
-        Self {
-            frame_width: image.width(),
-            frame_height: image.height(),
-            rect: Rect {
-                x0: 0,
-                y0: 0,
-                x1: image.width() as i32,
-                y1: image.height() as i32,
-            },
-            data: image.pixels().map(|p| p[0] as f32 / 255.0).collect(),
-        }
+        Self::region_from_luma(image, image.width(), image.height(), 0, 0)
+            .unwrap_or_else(|| Self::blank(image.width(), image.height()))
+    }
+
+    /// An 8-bit grey region read out at (`x`, `y`) of a `frame_width` × `frame_height` frame
+    /// (a mono camera's region of interest); `None` when it does not lie inside the frame.
+    pub fn region_from_luma(
+        image: &GrayImage,
+        frame_width: u32,
+        frame_height: u32,
+        x: u32,
+        y: u32,
+    ) -> Option<Self> {
+        let rect = Rect {
+            x0: i32::try_from(x).ok()?,
+            y0: i32::try_from(y).ok()?,
+            x1: i32::try_from(x.checked_add(image.width())?).ok()?,
+            y1: i32::try_from(y.checked_add(image.height())?).ok()?,
+        };
+        let data = image.pixels().map(|p| p[0] as f32 / 255.0).collect();
+        Self::new(frame_width, frame_height, rect, data).ok()
     }
 
     /// Any decoded image (16-bit, alpha, grey …), converted to grey.

@@ -145,6 +145,8 @@ pub struct Tracker {
     states: Vec<MarkerState>,
     /// Frames since the whole images were last searched.
     frames_since_full_search: u32,
+    /// Corner maps of earlier frames, per lens, whose memory the next frame's maps reuse.
+    spare_maps: [std::sync::Mutex<Vec<CornerMaps>>; 2],
 }
 
 impl Tracker {
@@ -172,6 +174,7 @@ impl Tracker {
                 .collect(),
             states: vec![MarkerState::default(); markers.len()],
             frames_since_full_search: u32::MAX,
+            spare_maps: Default::default(),
         })
     }
 
@@ -193,6 +196,61 @@ impl Tracker {
         } else {
             &self.rig.right
         }
+    }
+
+    /// The markers found in one lens's image: those with a region each in its own, then one
+    /// search of the whole image for the rest (and for those their region missed, when they
+    /// need it).
+    fn read_lens(
+        &self,
+        lens: usize,
+        image: &GreyImage,
+        hints: &[RoiHint],
+        search_whole_image: bool,
+    ) -> Vec<(usize, Identified)> {
+        // Taken from this lens's spares and given back after: the other lens runs at the same
+        // time on its own.
+        let mut spares = std::mem::take(
+            &mut *self.spare_maps[lens]
+                .lock()
+                .unwrap_or_else(|poisoned| poisoned.into_inner()),
+        );
+        let mut maps_of = |region: &Rect| {
+            corner_likelihood::CornerMaps::compute_reusing(
+                image,
+                region,
+                corner_likelihood::SMOOTHING_SIGMA,
+                spares.pop(),
+            )
+        };
+        let mut found = Vec::new();
+        let mut used = Vec::new();
+        let mut full_search: Vec<usize> = Vec::new();
+        for k in 0..self.templates.len() {
+            let Some(region) = self.region_for(k, lens, hints) else {
+                full_search.push(k);
+                continue;
+            };
+            let Some(maps) = maps_of(&region) else {
+                continue;
+            };
+            let prior = &self.states[k].prior[lens];
+            found.extend(self.detect(image, lens, &maps, &[k], prior));
+            used.push(maps);
+        }
+        if !full_search.is_empty() && search_whole_image {
+            let full = *image.rect();
+            if let Some(maps) = maps_of(&full) {
+                let none = LensPrior::default();
+                found.extend(self.detect(image, lens, &maps, &full_search, &none));
+                used.push(maps);
+            }
+        }
+        spares.extend(used);
+        *self.spare_maps[lens]
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner()) = spares;
+        found
     }
 
     /// Track every deployed marker in a stereo pair (whole frames or region read-outs of the
@@ -224,31 +282,19 @@ impl Tracker {
         } else {
             self.frames_since_full_search = self.frames_since_full_search.saturating_add(1);
         }
-        for (lens, image) in [left, right].into_iter().enumerate() {
-            // Markers with a region first, each in its own; then one search of the whole image
-            // for the rest (and for those their region missed, when they need it).
-            let mut full_search: Vec<usize> = Vec::new();
-            for k in 0..n {
-                let Some(region) = self.region_for(k, lens, hints) else {
-                    full_search.push(k);
-                    continue;
-                };
-                let Some(maps) = CornerMaps::compute(image, &region) else {
-                    continue;
-                };
-                let prior = &self.states[k].prior[lens];
-                for (m, reading) in self.detect(image, lens, &maps, &[k], prior) {
-                    readings[m][lens] = Some(reading);
-                }
-            }
-            if !full_search.is_empty() && search_whole_image {
-                let full = *image.rect();
-                if let Some(maps) = CornerMaps::compute(image, &full) {
-                    let none = LensPrior::default();
-                    for (m, reading) in self.detect(image, lens, &maps, &full_search, &none) {
-                        readings[m][lens] = Some(reading);
-                    }
-                }
+        // The two lenses are read at the same time (they share nothing until the fusion).
+        let tracker = &*self;
+        let lenses = std::thread::scope(|scope| {
+            let right_lens = scope.spawn(|| tracker.read_lens(1, right, hints, search_whole_image));
+            let left_lens = tracker.read_lens(0, left, hints, search_whole_image);
+            let right_lens = right_lens
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            [left_lens, right_lens]
+        });
+        for (lens, found) in lenses.into_iter().enumerate() {
+            for (m, reading) in found {
+                readings[m][lens] = Some(reading);
             }
         }
         let mut out = Vec::with_capacity(n);

@@ -20,7 +20,7 @@ impl Tracker {
             let mut union: Option<Rect> = None;
             for k in 0..self.templates.len() {
                 let r = match self.region_for(k, lens, hints) {
-                    Some(r) => r.intersect(&full),
+                    Some(r) => r.grown(self.read_margin(k, lens)).intersect(&full),
                     None if whole => return full,
                     None => continue,
                 };
@@ -36,6 +36,18 @@ impl Tracker {
             }
             union.unwrap_or(full)
         })
+    }
+
+    /// Pixels read around a search region (px): the corner likelihood's filter support (the
+    /// σ = 1 px blur and two differences, 5 px) and a template patch around a corner on the
+    /// region's edge (one element of the marker as last seen). A camera that sends exactly
+    /// the region asked for loses no corner near its edge.
+    fn read_margin(&self, k: usize, lens: usize) -> i32 {
+        let s = &self.states[k];
+        let element = s.last[lens]
+            .or(s.last[1 - lens])
+            .map_or(0.0, |m| m.element_px);
+        6 + element.ceil() as i32
     }
 
     /// The regions where marker `id` shows in both lenses when it sits at `ll_t_wm` (a

@@ -206,12 +206,13 @@ fn regions_follow_the_marker_grow_on_misses_and_fall_back_to_the_whole_image() {
     }
     t.track(&blank, &blank, &[]).unwrap();
     assert_eq!(t.regions_needed(&[])[0], full);
-    // A caller's hint wins over the memory.
+    // A caller's hint wins over the memory; what is read around it is the filters' support
+    // (no memory is left to add an element's template patch).
     let hint = RoiHint {
         id: 3,
         rects: [Rect::square(500.0, 500.0, 50.0); 2],
     };
-    assert_eq!(t.regions_needed(&[hint])[0], hint.rects[0]);
+    assert_eq!(t.regions_needed(&[hint])[0], hint.rects[0].grown(6));
 }
 
 #[test]
@@ -225,5 +226,52 @@ fn two_markers_side_by_side_keep_their_identities() {
         assert_eq!(e.status, TrackStatus::Tracked, "{e:?}");
         let d = (e.ll_t_wm.unwrap().translation - truth.translation).norm();
         assert!(d < 0.1e-3, "marker {}: {d}", e.id);
+    }
+}
+
+#[test]
+fn a_region_read_out_of_exactly_the_regions_needed_loses_no_corner() {
+    // The regions needed include what the filters and a corner's template read around the
+    // search region: a camera sending exactly those pixels gives the same pose as whole
+    // frames.
+    let truth = placement(0.06, 80f64.to_radians(), 0.3, [0.003, 0.001]);
+    let rig = StereoRig::default_endoscope();
+    let design = Catalog::committed().unwrap().marker(3).unwrap();
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    let l = synthetic::draw_markers(&rig.left, &[(truth, &design)]);
+    let r = synthetic::draw_markers(&rig.right, &[(rl_t_ll * truth, &design)]);
+    let mut whole = Tracker::new(
+        rig.clone(),
+        std::slice::from_ref(&design),
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let mut cropped = Tracker::new(
+        rig.clone(),
+        std::slice::from_ref(&design),
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    for frame in 0..3 {
+        let needed = cropped.regions_needed(&[]);
+        let crop = |img: &GreyImage, rect: &Rect| {
+            let data = (rect.y0..rect.y1)
+                .flat_map(|y| (rect.x0..rect.x1).map(move |x| (x, y)))
+                .map(|(x, y)| img.get(x, y).unwrap())
+                .collect();
+            GreyImage::new(img.frame_width(), img.frame_height(), *rect, data).unwrap()
+        };
+        let a = whole.track(&l, &r, &[]).unwrap().remove(0);
+        let b = cropped
+            .track(&crop(&l, &needed[0]), &crop(&r, &needed[1]), &[])
+            .unwrap()
+            .remove(0);
+        assert_eq!(b.status, TrackStatus::Tracked, "frame {frame}");
+        let (pa, pb) = (a.ll_t_wm.unwrap(), b.ll_t_wm.unwrap());
+        assert!(
+            (pa.translation - pb.translation).norm() < 1e-6,
+            "frame {frame}: {a:?} vs {b:?}"
+        );
+        assert_eq!(a.points, b.points, "frame {frame}");
     }
 }

@@ -47,12 +47,7 @@ impl SceneDraw<'_> {
             view: targets.colour,
             depth_slice: None,
             resolve_target: targets.resolve,
-            ops: clear(wgpu::Color {
-                r: 0.01,
-                g: 0.005,
-                b: 0.005,
-                a: 1.0,
-            }),
+            ops: clear(BACKGROUND),
         });
         let linear_depth = targets
             .linear_depth
@@ -123,41 +118,19 @@ impl StereoRenderer {
             return Err(RenderError::Unsupported("camera pose is not finite".into()));
         }
         self.prepare_markers(scene)?;
-        let markers = self.markers.as_ref().expect("prepared");
-        let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;
         let t0 = std::time::Instant::now();
-        let mesh = build_scene_mesh(
-            scene,
-            layer_of,
-            markers.map.v0_z_mm * 1e-3,
-            markers.map.height_mm * 1e-3,
-        );
+        let (mesh, index_count) = self.scene_mesh(scene);
         let profile = self.profile;
         if profile {
             eprintln!(
                 "  mesh {:.1} ms ({} triangles)",
                 t0.elapsed().as_secs_f64() * 1e3,
-                mesh.indices.len() / 3
+                index_count / 3
             );
         }
+        let markers = self.markers.as_ref().expect("prepared");
         let device = &self.gpu.device;
-        let (vertices, indices) = if mesh.indices.is_empty() {
-            (
-                vec![
-                    Vertex {
-                        position: [0.0; 3],
-                        normal: [0.0, 0.0, 1.0],
-                        uv: [0.0; 2],
-                        material: 0,
-                        layer: 0
-                    };
-                    3
-                ],
-                vec![0u32, 0, 0],
-            )
-        } else {
-            (mesh.vertices, mesh.indices)
-        };
+        let (vertices, indices) = (mesh.vertices, mesh.indices);
         let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("vertices"),
             contents: bytemuck::cast_slice(&vertices),
@@ -174,32 +147,10 @@ impl StereoRenderer {
             ..Default::default()
         });
         let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
-        // Metering distance for automatic exposure: the nearest marker, else instrument tip.
-        let ll_t_world = world_t_ll.inverse();
-        let metered_points: Vec<_> = if scene.markers.is_empty() {
-            scene
-                .instruments
-                .iter()
-                .map(|i| i.world_t_tip.translation)
-                .collect()
-        } else {
-            scene
-                .markers
-                .iter()
-                .map(|m| m.world_t_wm.translation)
-                .collect()
-        };
-        // A marker's label is its radius nearer than its axis.
-        let surface = if scene.markers.is_empty() {
-            0.0
-        } else {
-            ctwin_assets::geometry::RADIUS
-        };
-        let metered = metered_points
-            .iter()
-            .map(|p| ll_t_world.transform_point(&(*p).into()).coords.norm() - surface)
-            .min_by(f64::total_cmp);
-        let exposure = self.settings.light.exposure_at(metered);
+        let exposure = self
+            .settings
+            .light
+            .exposure_at(metering_distance(scene, world_t_ll));
         let output = texture(
             &self.gpu,
             "output",
@@ -242,6 +193,7 @@ impl StereoRenderer {
                     0.0,
                 ],
                 seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
+                source: [0.0; 4],
             };
             let view_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("view"),

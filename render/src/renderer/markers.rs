@@ -69,6 +69,7 @@ impl StereoRenderer {
                     image::imageops::resize(&level, nw, nh, image::imageops::FilterType::Triangle);
             }
         }
+        self.marker_uploads += 1;
         self.markers = Some(MarkerTextures {
             ids,
             texture: tex,

@@ -6,7 +6,10 @@
 
 mod frame;
 mod markers;
+mod regions;
 mod setup;
+
+pub use regions::{GreyRegion, StereoRegions};
 
 use crate::mesh::{Vertex, build_scene_mesh};
 use crate::scene::Scene;
@@ -28,6 +31,14 @@ const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const LINEAR_DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 const OUTPUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const GREY_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+/// What no surface covers (dark, slightly red, as the inside of a body cavity).
+const BACKGROUND: wgpu::Color = wgpu::Color {
+    r: 0.01,
+    g: 0.005,
+    b: 0.005,
+    a: 1.0,
+};
 
 /// A rectangle of the output image (px), as an industrial camera's region of interest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -82,6 +93,7 @@ struct RemapUniform {
     sensor: [f32; 4],
     optics: [f32; 4],
     seed: [u32; 4],
+    source: [f32; 4],
 }
 
 struct LensTargets {
@@ -125,6 +137,10 @@ pub struct StereoRenderer {
     linear_sampler: wgpu::Sampler,
     marker_sampler: wgpu::Sampler,
     markers: Option<MarkerTextures>,
+    /// Marker texture uploads so far (bind groups built with an older one are stale).
+    marker_uploads: u64,
+    /// What the region path reuses, made on its first frame.
+    regions: Option<regions::RegionResources>,
     catalog: Catalog,
     /// Print per-frame timings to stderr (`CTWIN_PROFILE` set when the renderer was made).
     profile: bool,
@@ -185,6 +201,11 @@ impl StereoRenderer {
         &self.settings
     }
 
+    /// The GPU it draws on.
+    pub fn gpu(&self) -> &GpuContext {
+        &self.gpu
+    }
+
     /// One line naming the adapter.
     pub fn adapter(&self) -> String {
         self.gpu.describe()
@@ -194,4 +215,49 @@ impl StereoRenderer {
     pub fn lens_view(&self, lens: usize) -> &LensView {
         &self.lenses[lens].view
     }
+
+    /// The scene's mesh, never empty (a degenerate triangle stands in for nothing), and its
+    /// index count.
+    fn scene_mesh(&self, scene: &Scene) -> (crate::mesh::Mesh, u32) {
+        let markers = self.markers.as_ref().expect("prepared");
+        let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;
+        let mut mesh = build_scene_mesh(
+            scene,
+            layer_of,
+            markers.map.v0_z_mm * 1e-3,
+            markers.map.height_mm * 1e-3,
+        );
+        if mesh.indices.is_empty() {
+            mesh.vertices = vec![
+                Vertex {
+                    position: [0.0; 3],
+                    normal: [0.0, 0.0, 1.0],
+                    uv: [0.0; 2],
+                    material: 0,
+                    layer: 0,
+                };
+                3
+            ];
+            mesh.indices = vec![0, 0, 0];
+        }
+        let count = mesh.indices.len() as u32;
+        (mesh, count)
+    }
+}
+
+/// The distance (m) automatic exposure meters at: the nearest marker's label (its radius
+/// nearer than its axis), else the nearest instrument tip; `None` when there is neither.
+fn metering_distance(scene: &Scene, world_t_ll: &Pose) -> Option<f64> {
+    let ll_t_world = world_t_ll.inverse();
+    let (points, surface): (Vec<_>, f64) = if scene.markers.is_empty() {
+        let tips = scene.instruments.iter().map(|i| i.world_t_tip.translation);
+        (tips.collect(), 0.0)
+    } else {
+        let markers = scene.markers.iter().map(|m| m.world_t_wm.translation);
+        (markers.collect(), ctwin_assets::geometry::RADIUS)
+    };
+    points
+        .iter()
+        .map(|p| ll_t_world.transform_point(&(*p).into()).coords.norm() - surface)
+        .min_by(f64::total_cmp)
 }

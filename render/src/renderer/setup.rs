@@ -6,6 +6,17 @@ impl StereoRenderer {
     /// Open the GPU (printing the adapter chosen on stderr), build the pipelines and the remap
     /// tables of both lenses.
     pub fn new(rig: StereoRig, settings: RenderSettings) -> Result<Self, RenderError> {
+        let gpu = GpuContext::new()?;
+        eprintln!("ctwin-render: adapter {}", gpu.describe());
+        Self::with_gpu(gpu, rig, settings)
+    }
+
+    /// As [`new`](Self::new), on a GPU already open (another renderer's, [`Self::gpu`]).
+    pub fn with_gpu(
+        gpu: GpuContext,
+        rig: StereoRig,
+        settings: RenderSettings,
+    ) -> Result<Self, RenderError> {
         if !(1..=4).contains(&settings.supersampling) {
             return Err(RenderError::Unsupported(format!(
                 "supersampling must be 1–4, got {}",
@@ -18,8 +29,6 @@ impl StereoRenderer {
                 settings.msaa_samples
             )));
         }
-        let gpu = GpuContext::new()?;
-        eprintln!("ctwin-render: adapter {}", gpu.describe());
         let device = &gpu.device;
         let scene_shader =
             device.create_shader_module(wgpu::include_wgsl!("../shaders/scene.wgsl"));
@@ -356,6 +365,8 @@ impl StereoRenderer {
             linear_sampler,
             marker_sampler,
             markers: None,
+            marker_uploads: 0,
+            regions: None,
             last_depth: [None, None],
             profile: std::env::var_os("CTWIN_PROFILE").is_some(),
         })

@@ -13,6 +13,9 @@ struct Remap {
     optics: vec4<f32>,
     // seed (two words), lens index, unused.
     seed: vec4<u32>,
+    // origin of the intermediate image held (its box in the whole intermediate image; 0 when
+    // the whole image is held), unused, unused.
+    source: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> params: Remap;
@@ -51,10 +54,10 @@ fn sample_at(q: vec2<f32>) -> vec3<f32> {
     return acc / (s * s);
 }
 
-@fragment
-fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+/// The sensor's encoded colour of output pixel `frag` (of the region).
+fn sensor_colour(frag: vec4<f32>) -> vec3<f32> {
     let pixel = vec2<i32>(frag.xy) + vec2<i32>(params.roi.xy);
-    let q = textureLoad(lut, pixel, 0).xy;
+    let q = textureLoad(lut, pixel, 0).xy - params.source.xy;
     let s = params.taps.x;
     var colour = vec3<f32>(0.0);
     let defocus = params.taps.y;
@@ -94,5 +97,18 @@ fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
         }
         colour = clamp(noisy, vec3<f32>(0.0), vec3<f32>(1.0));
     }
-    return vec4<f32>(pow(colour, vec3<f32>(1.0 / params.sensor.w)), 1.0);
+    return pow(colour, vec3<f32>(1.0 / params.sensor.w));
+}
+
+@fragment
+fn fs_main(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+    return vec4<f32>(sensor_colour(frag), 1.0);
+}
+
+// Grey output (what the tracker reads): Rec. 601 luma of the encoded colour, as a colour
+// camera's driver would convert it.
+@fragment
+fn fs_grey(@builtin(position) frag: vec4<f32>) -> @location(0) vec4<f32> {
+    let c = sensor_colour(frag);
+    return vec4<f32>(dot(c, vec3<f32>(0.299, 0.587, 0.114)), 0.0, 0.0, 1.0);
 }

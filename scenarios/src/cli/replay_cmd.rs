@@ -9,7 +9,7 @@ use std::process::ExitCode;
 /// Arguments of `ctwin replay`.
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// The recording (`run.mcap` of `ctwin run`, with `[output] images_every = 1` to replay
+    /// The recording (`run.mcap` of `ctwin run`, with `[output] regions_every = 1` to replay
     /// every frame).
     #[arg(long)]
     pub mcap: PathBuf,

@@ -255,7 +255,7 @@ fn run_one(
     }
     let record_to = scenario.output.mcap.then(|| Recording {
         path: mcap.clone(),
-        images_every: scenario.output.images_every,
+        images: scenario.output.images,
         scenario: scenario.name.clone(),
     });
     let spec = scenario.loop_spec(fast, record_to);

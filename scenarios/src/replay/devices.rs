@@ -47,14 +47,14 @@ impl StereoFrameSource for RecordedFrames {
             return Ok(None);
         };
         let [w, h] = frame.info.frame_size;
-        let grey = |img: &image::RgbImage, r: [i32; 4]| {
+        let grey = |img: &image::DynamicImage, r: [i32; 4]| {
             let rect = Rect {
                 x0: r[0],
                 y0: r[1],
                 x1: r[2],
                 y1: r[3],
             };
-            if (rect.width() as u32, rect.height() as u32) != img.dimensions()
+            if (rect.width() as u32, rect.height() as u32) != (img.width(), img.height())
                 || r[0] < 0
                 || r[1] < 0
             {
@@ -64,7 +64,14 @@ impl StereoFrameSource for RecordedFrames {
                     img.height()
                 )));
             }
-            GreyImage::region_from_rgb(img, w, h, r[0] as u32, r[1] as u32).ok_or_else(|| {
+            // Grey as the camera sent it (8 bit), or a colour recording converted as the
+            // twin's colour path does.
+            let (x, y) = (r[0] as u32, r[1] as u32);
+            match img {
+                image::DynamicImage::ImageLuma8(g) => GreyImage::region_from_luma(g, w, h, x, y),
+                other => GreyImage::region_from_rgb(&other.to_rgb8(), w, h, x, y),
+            }
+            .ok_or_else(|| {
                 DriverError::Device(format!(
                     "recorded region {r:?} is outside the {w}×{h} frame"
                 ))

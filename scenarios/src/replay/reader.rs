@@ -4,7 +4,7 @@
 use super::records::{CycleRecord, FRAME_TOPIC, FrameInfo, SETUP_TOPIC, SetupRecord, cycle_topic};
 use foxglove::Decode;
 use foxglove::schemas::CompressedImage;
-use image::RgbImage;
+use image::DynamicImage;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -15,8 +15,8 @@ pub use crate::error::ReplayError;
 pub struct RecordedFrame {
     /// Stamp, sequence and regions.
     pub info: FrameInfo,
-    /// Left and right images of the regions, when recorded.
-    pub images: Option<(RgbImage, RgbImage)>,
+    /// Left and right images of the regions (grey, or colour), when recorded.
+    pub images: Option<(DynamicImage, DynamicImage)>,
 }
 
 /// Everything a replay needs from a recording.
@@ -55,7 +55,7 @@ pub fn read_recording(path: &Path) -> Result<Recorded, ReplayError> {
     };
     let mut setup: Option<SetupRecord> = None;
     let mut infos: BTreeMap<u64, FrameInfo> = BTreeMap::new();
-    let mut images: [BTreeMap<u64, RgbImage>; 2] = Default::default();
+    let mut images: [BTreeMap<u64, DynamicImage>; 2] = Default::default();
     let mut by_topic: BTreeMap<String, BTreeMap<u64, CycleRecord>> = BTreeMap::new();
     for message in stream {
         let m = message.map_err(|e| match e {
@@ -79,13 +79,12 @@ pub fn read_recording(path: &Path) -> Result<Recorded, ReplayError> {
                     .map_err(|e| bad(topic, ns, e.to_string()))?;
                 infos.insert(info.stamp_ns, info);
             }
-            "/ll/image" | "/rl/image" => {
-                let lens = usize::from(topic == "/rl/image");
+            "/ll/region" | "/rl/region" => {
+                let lens = usize::from(topic == "/rl/region");
                 let msg = CompressedImage::decode(&m.data[..])
                     .map_err(|e| bad(topic, ns, e.to_string()))?;
                 let img = image::load_from_memory(&msg.data)
-                    .map_err(|e| bad(topic, ns, format!("image: {e}")))?
-                    .to_rgb8();
+                    .map_err(|e| bad(topic, ns, format!("image: {e}")))?;
                 images[lens].insert(ns, img);
             }
             t if t.ends_with("/control/cycle") => {
@@ -108,7 +107,7 @@ pub fn read_recording(path: &Path) -> Result<Recorded, ReplayError> {
         .into_values()
         .map(|info| {
             let pair = match (left.remove(&info.stamp_ns), right.remove(&info.stamp_ns)) {
-                (Some(l), Some(r)) if info.images => Some((l, r)),
+                (Some(l), Some(r)) if info.regions_recorded => Some((l, r)),
                 _ => None,
             };
             RecordedFrame { info, images: pair }

@@ -144,8 +144,8 @@ pub struct FrameInfo {
     pub frame_size: [u32; 2],
     /// The region the left and right images cover.
     pub regions: [RectRecord; 2],
-    /// Whether this frame's images are recorded.
-    pub images: bool,
+    /// Whether this frame's tracker regions (`/ll/region`, `/rl/region`) are recorded.
+    pub regions_recorded: bool,
 }
 
 /// One arm in one cycle.

@@ -107,9 +107,8 @@ pub struct LoopSpec {
 pub struct Recording {
     /// The MCAP file (must not exist).
     pub path: PathBuf,
-    /// Frames between recorded stereo images (0: none; 1: every frame, which `ctwin replay`
-    /// needs to re-run the tracker).
-    pub images_every: usize,
+    /// The images it keeps (whole views, tracker regions).
+    pub images: recording::ImageOptions,
     /// The scenario's name, recorded with the setup.
     pub scenario: String,
 }
@@ -354,7 +353,7 @@ impl<'a> LoopRunner<'a> {
                     tracker: &spec.tracker,
                     arms: &setups,
                 },
-                r.images_every,
+                r.images,
                 recording::flush_every(spec.dt),
             )?),
             None => None,
@@ -424,7 +423,8 @@ impl<'a> LoopRunner<'a> {
         times.track = report.timings.track;
         times.control = report.timings.control;
         let rendered = self.twin.camera().last_rendered();
-        let pixels = rendered.map_or(0, |r| 2 * r.roi.width as u64 * r.roi.height as u64);
+        let area = |r: &ctwin_render::Roi| r.width as u64 * r.height as u64;
+        let pixels = rendered.map_or(0, |r| area(&r.left.roi) + area(&r.right.roi));
         self.frame_samples.clear();
         for (a, ((arm, truth), goal)) in report.arms.iter().zip(&truths).zip(&goals).enumerate() {
             let controller = self.cycle.controller(a).context("arm index")?;
@@ -449,6 +449,15 @@ impl<'a> LoopRunner<'a> {
             self.frame_samples.push(sample);
         }
         let before_record = std::time::Instant::now();
+        let view = match &spec.record {
+            Some(r) if r.images.view_at(k) => self
+                .twin
+                .camera_mut()
+                .whole_view(r.images.scale)?
+                .map(|(left, right, rig)| (left, right, rig.clone())),
+            _ => None,
+        };
+        let rendered = self.twin.camera().last_rendered();
         if let Some(r) = &mut self.recorder {
             r.frame(
                 k,
@@ -460,6 +469,9 @@ impl<'a> LoopRunner<'a> {
                     world_t_ll: self.twin.world_t_ll(),
                     scene: self.twin.scene(),
                     rendered,
+                    view: view
+                        .as_ref()
+                        .map(|(left, right, rig)| recording::WholeView { left, right, rig }),
                 },
             )?;
         }

@@ -9,7 +9,7 @@ use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{StereoFrame, StereoFrameSource, Timestamp};
 use ctwin_controller::tracker::grey::{GreyImage, Rect};
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
-use image::RgbImage;
+use image::{DynamicImage, GrayImage, RgbImage};
 
 /// What one exposure shows.
 struct Exposure {
@@ -19,15 +19,22 @@ struct Exposure {
     seed: u64,
 }
 
-/// The colour pixels of the last frame, for recordings (not for the control cycle).
+/// One lens's pixels of the last frame, for recordings (not for the control cycle).
+#[derive(Clone, Debug)]
+pub struct LensPixels {
+    /// Where in the frame they lie.
+    pub roi: Roi,
+    /// Grey (the region path) or colour (with MSAA).
+    pub image: DynamicImage,
+}
+
+/// Both lenses' pixels of the last frame.
 #[derive(Clone, Debug)]
 pub struct RenderedRegion {
-    /// Where in the frame they lie (both lenses).
-    pub roi: Roi,
     /// Left lens.
-    pub left: RgbImage,
+    pub left: LensPixels,
     /// Right lens.
-    pub right: RgbImage,
+    pub right: LensPixels,
 }
 
 /// The rendered endoscope.
@@ -36,8 +43,12 @@ pub struct TwinCamera {
     calibration: StereoRig,
     requested: Option<[Rect; 2]>,
     pending: Option<Exposure>,
+    /// What the last frame showed (for a whole view of it).
+    shown: Option<Exposure>,
     sequence: u64,
     last: Option<RenderedRegion>,
+    /// The renderer of whole views, at a scale of the camera's resolution.
+    viewer: Option<(f64, StereoRenderer)>,
 }
 
 impl TwinCamera {
@@ -53,8 +64,10 @@ impl TwinCamera {
             calibration,
             requested: None,
             pending: None,
+            shown: None,
             sequence: 0,
             last: None,
+            viewer: None,
         })
     }
 
@@ -69,7 +82,36 @@ impl TwinCamera {
         });
     }
 
-    /// The colour pixels of the last frame delivered.
+    /// The whole view of both lenses of the last frame delivered, at `scale` of the camera's
+    /// resolution (its own renderer, without supersampling: a record for people to look at,
+    /// not for the tracker), and the rig it was imaged through. `None` before any frame.
+    pub fn whole_view(
+        &mut self,
+        scale: f64,
+    ) -> Result<Option<(RgbImage, RgbImage, &StereoRig)>, ctwin_render::RenderError> {
+        let Some(shown) = &self.shown else {
+            return Ok(None);
+        };
+        if self.viewer.as_ref().is_none_or(|(s, _)| *s != scale) {
+            let rig = self
+                .renderer
+                .rig()
+                .scaled(scale)
+                .map_err(|e| ctwin_render::RenderError::Unsupported(e.to_string()))?;
+            let settings = RenderSettings {
+                supersampling: 1,
+                msaa_samples: 1,
+                ..*self.renderer.settings()
+            };
+            let gpu = self.renderer.gpu().clone();
+            self.viewer = Some((scale, StereoRenderer::with_gpu(gpu, rig, settings)?));
+        }
+        let (_, viewer) = self.viewer.as_mut().expect("made above");
+        let images = viewer.render(&shown.scene, &shown.world_t_ll, None, shown.seed, false)?;
+        Ok(Some((images.left, images.right, viewer.rig())))
+    }
+
+    /// The pixels of the last frame delivered.
     pub fn last_rendered(&self) -> Option<&RenderedRegion> {
         self.last.as_ref()
     }
@@ -79,20 +121,35 @@ impl TwinCamera {
         self.renderer.adapter()
     }
 
-    /// The region rendered for a request: the union of both lenses' rectangles within the
-    /// frame (the renderer draws one region for both lenses).
-    fn region(&self) -> Roi {
+    /// The regions rendered for a request: each lens's rectangle within the frame (at least
+    /// one pixel), the whole frames when nothing was asked.
+    fn regions(&self) -> [Roi; 2] {
         let (w, h) = (
             self.renderer.rig().left.width,
             self.renderer.rig().left.height,
         );
-        let Some([l, r]) = self.requested else {
-            return Roi::full(w, h);
+        let Some(requested) = self.requested else {
+            return [Roi::full(w, h); 2];
         };
-        let x0 = l.x0.min(r.x0).clamp(0, w as i32 - 1) as u32;
-        let y0 = l.y0.min(r.y0).clamp(0, h as i32 - 1) as u32;
-        let x1 = l.x1.max(r.x1).clamp(x0 as i32 + 1, w as i32) as u32;
-        let y1 = l.y1.max(r.y1).clamp(y0 as i32 + 1, h as i32) as u32;
+        requested.map(|r| {
+            let x0 = r.x0.clamp(0, w as i32 - 1) as u32;
+            let y0 = r.y0.clamp(0, h as i32 - 1) as u32;
+            let x1 = r.x1.clamp(x0 as i32 + 1, w as i32) as u32;
+            let y1 = r.y1.clamp(y0 as i32 + 1, h as i32) as u32;
+            Roi {
+                x: x0,
+                y: y0,
+                width: x1 - x0,
+                height: y1 - y0,
+            }
+        })
+    }
+
+    /// The union of two regions (the colour path draws one region for both lenses).
+    fn union(a: &Roi, b: &Roi) -> Roi {
+        let (x0, y0) = (a.x.min(b.x), a.y.min(b.y));
+        let x1 = (a.x + a.width).max(b.x + b.width);
+        let y1 = (a.y + a.height).max(b.y + b.height);
         Roi {
             x: x0,
             y: y0,
@@ -115,38 +172,83 @@ impl StereoFrameSource for TwinCamera {
         let Some(exposure) = self.pending.take() else {
             return Ok(None);
         };
-        let roi = self.region();
-        let images = self
-            .renderer
-            .render(
-                &exposure.scene,
-                &exposure.world_t_ll,
-                Some(roi),
-                exposure.seed,
-                false,
-            )
-            .map_err(|e| DriverError::Device(format!("renderer: {e}")))?;
+        let regions = self.regions();
         let (w, h) = (
             self.renderer.rig().left.width,
             self.renderer.rig().left.height,
         );
-        let grey = |img: &RgbImage| {
-            GreyImage::region_from_rgb(img, w, h, roi.x, roi.y).ok_or_else(|| {
-                DriverError::Device(format!("rendered region {roi:?} outside the frame"))
-            })
+        let device = |e: ctwin_render::RenderError| DriverError::Device(format!("renderer: {e}"));
+        let outside =
+            |roi: &Roi| DriverError::Device(format!("rendered region {roi:?} outside the frame"));
+        let (left, right, pixels) = if self.renderer.settings().msaa_samples == 1 {
+            // The closed loop's path: each lens its own region, grey.
+            let r = self
+                .renderer
+                .render_regions(
+                    &exposure.scene,
+                    &exposure.world_t_ll,
+                    regions,
+                    exposure.seed,
+                )
+                .map_err(device)?;
+            let lens =
+                |g: ctwin_render::GreyRegion| -> Result<(GreyImage, LensPixels), DriverError> {
+                    let img = GrayImage::from_raw(g.roi.width, g.roi.height, g.pixels)
+                        .ok_or_else(|| outside(&g.roi))?;
+                    let grey = GreyImage::region_from_luma(&img, w, h, g.roi.x, g.roi.y)
+                        .ok_or_else(|| outside(&g.roi))?;
+                    Ok((
+                        grey,
+                        LensPixels {
+                            roi: g.roi,
+                            image: DynamicImage::ImageLuma8(img),
+                        },
+                    ))
+                };
+            let (l, lp) = lens(r.left)?;
+            let (rr, rp) = lens(r.right)?;
+            (
+                l,
+                rr,
+                RenderedRegion {
+                    left: lp,
+                    right: rp,
+                },
+            )
+        } else {
+            // MSAA: one colour region covering both lenses'.
+            let roi = Self::union(&regions[0], &regions[1]);
+            let images = self
+                .renderer
+                .render(
+                    &exposure.scene,
+                    &exposure.world_t_ll,
+                    Some(roi),
+                    exposure.seed,
+                    false,
+                )
+                .map_err(device)?;
+            let grey = |img: &RgbImage| {
+                GreyImage::region_from_rgb(img, w, h, roi.x, roi.y).ok_or_else(|| outside(&roi))
+            };
+            let (l, r) = (grey(&images.left)?, grey(&images.right)?);
+            let lens = |image: RgbImage| LensPixels {
+                roi,
+                image: DynamicImage::ImageRgb8(image),
+            };
+            (
+                l,
+                r,
+                RenderedRegion {
+                    left: lens(images.left),
+                    right: lens(images.right),
+                },
+            )
         };
-        let frame = StereoFrame::new(
-            exposure.stamp,
-            self.sequence,
-            grey(&images.left)?,
-            grey(&images.right)?,
-        )?;
+        let frame = StereoFrame::new(exposure.stamp, self.sequence, left, right)?;
         self.sequence += 1;
-        self.last = Some(RenderedRegion {
-            roi,
-            left: images.left,
-            right: images.right,
-        });
+        self.last = Some(pixels);
+        self.shown = Some(exposure);
         Ok(Some(frame))
     }
 }

@@ -13,7 +13,7 @@ mod arm;
 mod camera;
 
 pub use arm::{TwinArm, wm_t_tip};
-pub use camera::{RenderedRegion, TwinCamera};
+pub use camera::{LensPixels, RenderedRegion, TwinCamera};
 
 use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
@@ -106,6 +106,11 @@ impl Twin {
     /// The camera (its last rendered pixels, its adapter).
     pub fn camera(&self) -> &TwinCamera {
         &self.camera
+    }
+
+    /// The camera, to ask it for a whole view.
+    pub fn camera_mut(&mut self) -> &mut TwinCamera {
+        &mut self.camera
     }
 
     /// Frames exposed so far.

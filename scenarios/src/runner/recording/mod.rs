@@ -1,8 +1,11 @@
 //! MCAP recording of a run with Foxglove's schemas (DESIGN.md §11), one context per run so
 //! that concurrent runs never mix. Topics (`<arm>` is each arm's name):
-//! - `/ll/image`, `/rl/image`: `CompressedImage` (PNG of the region the camera read out, every
-//!   `images_every` frames), with `/ll/calibration`, `/rl/calibration` for that region (the
-//!   principal point shifted by the region's corner, so the 3D panel projects it right);
+//! - `/ll/image`, `/rl/image`: `CompressedImage`, the endoscope's whole view every
+//!   `images_every` frames (JPEG or PNG, at `image_scale` of the camera's resolution), with
+//!   `/ll/calibration`, `/rl/calibration` for that resolution;
+//! - `/ll/region`, `/rl/region`: the pixels the tracker read (lossless grey PNG, or colour with
+//!   MSAA) every `regions_every` frames, with `/ll/region_calibration`,
+//!   `/rl/region_calibration` (the principal point shifted by the region's corner);
 //! - `/tf`: `FrameTransforms` of every frame of DESIGN.md §2 each cycle: `world → ll → rl`
 //!   (the endoscope), and per arm `world → <arm>/tc` (the believed mounting, where targets are
 //!   given), `world → <arm>/tc_true` (the simulator's, with the registration error),
@@ -75,6 +78,66 @@ struct ArmChannels {
     cycle: Arc<RawChannel>,
 }
 
+/// How whole views are encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageEncoding {
+    /// JPEG of this quality (1–100).
+    Jpeg {
+        /// Quality.
+        quality: u8,
+    },
+    /// PNG (lossless).
+    Png,
+}
+
+/// The images a recording keeps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImageOptions {
+    /// Frames between whole views of both lenses (0: none).
+    pub every: usize,
+    /// Their encoding.
+    pub format: ImageEncoding,
+    /// Their resolution against the camera's, in (0, 1].
+    pub scale: f64,
+    /// Frames between the tracker's regions, lossless (0: none; `ctwin replay` needs 1).
+    pub regions_every: usize,
+}
+
+impl Default for ImageOptions {
+    /// A whole view every 30 frames (half a second at 60 Hz) as JPEG of quality 85 at half
+    /// resolution; no tracker regions.
+    fn default() -> Self {
+        Self {
+            every: 30,
+            format: ImageEncoding::Jpeg { quality: 85 },
+            scale: 0.5,
+            regions_every: 0,
+        }
+    }
+}
+
+impl ImageOptions {
+    /// Whether frame `k` records a whole view.
+    pub fn view_at(&self, k: usize) -> bool {
+        self.every > 0 && k.is_multiple_of(self.every)
+    }
+
+    /// Whether frame `k` records the tracker's regions.
+    pub fn regions_at(&self, k: usize) -> bool {
+        self.regions_every > 0 && k.is_multiple_of(self.regions_every)
+    }
+}
+
+/// A whole view of both lenses and the rig it was rendered through.
+pub struct WholeView<'a> {
+    /// Left lens.
+    pub left: &'a image::RgbImage,
+    /// Right lens.
+    pub right: &'a image::RgbImage,
+    /// The (scaled) rig.
+    pub rig: &'a StereoRig,
+}
+
 /// What a run is, for the recording's setup record.
 pub struct RunSetup<'a> {
     /// The scenario's name.
@@ -105,8 +168,10 @@ pub struct FrameRecord<'a> {
     pub world_t_ll: &'a Pose,
     /// What was rendered.
     pub scene: &'a Scene,
-    /// The colour pixels the camera delivered.
+    /// The pixels the camera delivered.
     pub rendered: Option<&'a RenderedRegion>,
+    /// The whole view, on the frames that record one.
+    pub view: Option<WholeView<'a>>,
 }
 
 /// An open recording.
@@ -115,13 +180,14 @@ pub struct Recorder {
     writer: Option<McapWriterHandle<BufWriter<File>>>,
     images: [Channel<CompressedImage>; 2],
     calibrations: [Channel<CameraCalibration>; 2],
+    regions: [Channel<CompressedImage>; 2],
+    region_calibrations: [Channel<CameraCalibration>; 2],
     tf: Channel<FrameTransforms>,
     scene: Channel<foxglove::schemas::SceneUpdate>,
     frames: Arc<RawChannel>,
     arms: Vec<ArmChannels>,
     rig: StereoRig,
-    /// Images every this many frames (0: none).
-    images_every: usize,
+    options: ImageOptions,
     /// Finish the open chunk every this many frames.
     flush_every: usize,
 }
@@ -129,6 +195,25 @@ pub struct Recorder {
 /// Frames in one second of run time at period `dt`: how often a recording is flushed.
 pub fn flush_every(dt: f64) -> usize {
     (1.0 / dt).round().max(1.0) as usize
+}
+
+/// `img` encoded as `format`, and the name Foxglove's `CompressedImage` gives the format.
+fn encode(img: &image::RgbImage, format: ImageEncoding) -> anyhow::Result<(Vec<u8>, &'static str)> {
+    let mut data = Vec::new();
+    match format {
+        ImageEncoding::Png => {
+            img.write_to(
+                &mut std::io::Cursor::new(&mut data),
+                image::ImageFormat::Png,
+            )?;
+            Ok((data, "png"))
+        }
+        ImageEncoding::Jpeg { quality } => {
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut data, quality)
+                .encode_image(img)?;
+            Ok((data, "jpeg"))
+        }
+    }
 }
 
 /// A JSON channel (Foxglove plots and shows these as they are).
@@ -184,12 +269,12 @@ fn region_calibration(
 }
 
 impl Recorder {
-    /// Create `path` (it must not exist yet) for the run `setup`, recording images every
-    /// `images_every` frames (0: none) and finishing the open chunk every `flush_every` frames.
+    /// Create `path` (it must not exist yet) for the run `setup`, keeping `images`, and
+    /// finishing the open chunk every `flush_every` frames.
     pub fn create(
         path: &Path,
         setup: &RunSetup<'_>,
-        images_every: usize,
+        images: ImageOptions,
         flush_every: usize,
     ) -> anyhow::Result<Self> {
         let context = Context::new();
@@ -213,13 +298,18 @@ impl Recorder {
         let recorder = Self {
             images: [ch("/ll/image").build(), ch("/rl/image").build()],
             calibrations: [ch("/ll/calibration").build(), ch("/rl/calibration").build()],
+            regions: [ch("/ll/region").build(), ch("/rl/region").build()],
+            region_calibrations: [
+                ch("/ll/region_calibration").build(),
+                ch("/rl/region_calibration").build(),
+            ],
             tf: ch("/tf").build(),
             scene: ch("/scene").build(),
             frames: json_channel(&context, FRAME_TOPIC, "ctwin.FrameInfo")?,
             arms,
             writer: Some(writer),
             rig: setup.rig.clone(),
-            images_every,
+            options: images,
             flush_every: flush_every.max(1),
             _context: context.clone(),
         };
@@ -332,13 +422,16 @@ impl Recorder {
                 Self::event(arm, e);
             }
         }
-        let with_images = self.images_every > 0 && k.is_multiple_of(self.images_every);
-        let region = f.rendered.map(|r| Rect {
-            x0: r.roi.x as i32,
-            y0: r.roi.y as i32,
-            x1: (r.roi.x + r.roi.width) as i32,
-            y1: (r.roi.y + r.roi.height) as i32,
-        });
+        let with_regions = self.options.regions_at(k);
+        let rect_of = |roi: &ctwin_render::Roi| Rect {
+            x0: roi.x as i32,
+            y0: roi.y as i32,
+            x1: (roi.x + roi.width) as i32,
+            y1: (roi.y + roi.height) as i32,
+        };
+        let regions = f
+            .rendered
+            .map(|r| [rect_of(&r.left.roi), rect_of(&r.right.roi)]);
         let rect = |r: &Rect| [r.x0, r.y0, r.x1, r.y1];
         let (w, h) = (self.rig.left.width, self.rig.left.height);
         log_json(
@@ -347,33 +440,55 @@ impl Recorder {
                 stamp_ns: ns,
                 sequence: f.report.sequence.unwrap_or(k as u64),
                 frame_size: [w, h],
-                regions: [region.as_ref().map_or([0; 4], rect); 2],
-                images: with_images && f.rendered.is_some(),
+                regions: regions
+                    .as_ref()
+                    .map_or([[0; 4]; 2], |r| r.each_ref().map(rect)),
+                regions_recorded: with_regions && f.rendered.is_some(),
             },
             ns,
         )?;
-        if let (Some(rendered), Some(region)) = (f.rendered, region)
-            && with_images
+        let lens_frame = |lens: usize| if lens == 0 { "ll" } else { "rl" };
+        let compressed = |data: Vec<u8>, format: &str, lens: usize| CompressedImage {
+            timestamp: stamp(t),
+            frame_id: lens_frame(lens).into(),
+            data: data.into(),
+            format: format.into(),
+        };
+        if let (Some(rendered), Some(regions)) = (f.rendered, regions)
+            && with_regions
         {
             let cal = self.rig.rectified();
-            for (lens, (img, c)) in [(&rendered.left, &cal.left), (&rendered.right, &cal.right)]
+            for (lens, (pixels, c)) in [(&rendered.left, &cal.left), (&rendered.right, &cal.right)]
                 .into_iter()
                 .enumerate()
             {
-                let frame = if lens == 0 { "ll" } else { "rl" };
                 let mut png = Vec::new();
-                img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-                self.images[lens].log_with_time(
-                    &CompressedImage {
-                        timestamp: stamp(t),
-                        frame_id: frame.into(),
-                        data: png.into(),
-                        format: "png".into(),
-                    },
+                pixels
+                    .image
+                    .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+                self.regions[lens].log_with_time(&compressed(png, "png", lens), ns);
+                self.region_calibrations[lens].log_with_time(
+                    &region_calibration(c, lens_frame(lens), &regions[lens], t),
                     ns,
                 );
+            }
+        }
+        if let Some(view) = &f.view {
+            let cal = view.rig.rectified();
+            for (lens, (img, c)) in [(view.left, &cal.left), (view.right, &cal.right)]
+                .into_iter()
+                .enumerate()
+            {
+                let (data, format) = encode(img, self.options.format)?;
+                self.images[lens].log_with_time(&compressed(data, format, lens), ns);
+                let whole = Rect {
+                    x0: 0,
+                    y0: 0,
+                    x1: c.width as i32,
+                    y1: c.height as i32,
+                };
                 self.calibrations[lens]
-                    .log_with_time(&region_calibration(c, frame, &region, t), ns);
+                    .log_with_time(&region_calibration(c, lens_frame(lens), &whole, t), ns);
             }
         }
         if (k + 1).is_multiple_of(self.flush_every)

@@ -3,7 +3,7 @@
 
 use super::tables::*;
 use super::{
-    ArmScenario, DEFAULT_ANGULAR_SPEED, DEFAULT_CAMERA_MM, DEFAULT_IMAGES_EVERY, Leg,
+    ArmScenario, DEFAULT_ANGULAR_SPEED, DEFAULT_CAMERA_MM, ImageEncoding, ImageOptions, Leg,
     OcclusionWindow, OutputOptions, PathKind, Scenario,
 };
 use crate::units::pose_from_mm_rpy_deg;
@@ -517,20 +517,63 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
     };
     let output = match &file.output {
         None => OutputOptions::default(),
-        Some(o) => OutputOptions {
-            mcap: o.mcap,
-            plots: o.plots,
-            images_every: match &o.images_every {
-                None => DEFAULT_IMAGES_EVERY,
+        Some(o) => {
+            let whole = |n: &Option<Spanned<i64>>, field: &str, default: usize| match n {
+                None => Ok(default),
                 Some(n) => usize::try_from(*n.get_ref()).map_err(|_| {
                     fields.error(
                         n.span(),
-                        "output.images_every",
+                        field,
                         format!("expected a whole number ≥ 0, got {}", n.get_ref()),
                     )
-                })?,
-            },
-        },
+                }),
+            };
+            let defaults = ImageOptions::default();
+            let quality = match &o.jpeg_quality {
+                None => 85,
+                Some(q) => u8::try_from(*q.get_ref())
+                    .ok()
+                    .filter(|q| (1..=100).contains(q))
+                    .ok_or_else(|| {
+                        fields.error(
+                            q.span(),
+                            "output.jpeg_quality",
+                            format!("expected 1 to 100, got {}", q.get_ref()),
+                        )
+                    })?,
+            };
+            let format = match &o.image_format {
+                None => ImageEncoding::Jpeg { quality },
+                Some(f) => match f.get_ref().as_str() {
+                    "jpeg" => ImageEncoding::Jpeg { quality },
+                    "png" => ImageEncoding::Png,
+                    other => {
+                        return Err(fields.error(
+                            f.span(),
+                            "output.image_format",
+                            format!("expected \"jpeg\" or \"png\", got \"{other}\""),
+                        ));
+                    }
+                },
+            };
+            OutputOptions {
+                mcap: o.mcap,
+                plots: o.plots,
+                images: ImageOptions {
+                    every: whole(&o.images_every, "output.images_every", defaults.every)?,
+                    format,
+                    scale: match &o.image_scale {
+                        None => defaults.scale,
+                        Some(v) => fields.within(v, "output.image_scale", 0.05, 1.0, "")?,
+                    },
+                    regions_every: whole(
+                        &o.regions_every,
+                        "output.regions_every",
+                        defaults.regions_every,
+                    )?,
+                },
+            }
+        }
     };
     let render = match &file.render {
         Some(spec) => spec.settings(path, source)?,

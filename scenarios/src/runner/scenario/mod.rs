@@ -59,8 +59,12 @@
 //! end_s = 12.0
 //! [output]
 //! mcap = true                    # write run.mcap (true)
-//! images_every = 30              # frames between recorded stereo images; 0: none; 1 for
-//!                                #   `ctwin replay` (30)
+//! images_every = 30              # frames between recorded whole views of both lenses; 0: none (30)
+//! image_format = "jpeg"          # their encoding: "jpeg" or "png" ("jpeg")
+//! jpeg_quality = 85              # 1 to 100 (85)
+//! image_scale = 0.5              # their resolution against the camera's, (0, 1] (0.5)
+//! regions_every = 0              # frames between recorded tracker regions (lossless grey);
+//!                                #   0: none; 1 for `ctwin replay` (0)
 //! plots = true                   # write path.png and errors.png (true)
 //! ```
 //!
@@ -80,6 +84,7 @@ mod tables;
 pub use file::{load_scenario, parse_scenario};
 pub use paths::{cube_path, waypoint_path};
 
+use super::recording::{ImageEncoding, ImageOptions};
 use super::{ArmSpec, LoopSpec, Occlusion, Recording};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
@@ -95,9 +100,6 @@ pub const SETTLE_S: f64 = 2.0;
 
 /// Default turning speed of a waypoint path (rad/s).
 pub const DEFAULT_ANGULAR_SPEED: f64 = 30.0 * std::f64::consts::PI / 180.0;
-
-/// Default number of frames between recorded stereo images.
-pub const DEFAULT_IMAGES_EVERY: usize = 30;
 
 /// One leg of a waypoint path.
 #[derive(Clone, Debug, PartialEq)]
@@ -148,8 +150,8 @@ pub enum PathKind {
 pub struct OutputOptions {
     /// Write `run.mcap`.
     pub mcap: bool,
-    /// Frames between recorded stereo images (0: none).
-    pub images_every: usize,
+    /// The images the recording keeps.
+    pub images: ImageOptions,
     /// Write the PNG plots.
     pub plots: bool,
 }
@@ -158,7 +160,7 @@ impl Default for OutputOptions {
     fn default() -> Self {
         Self {
             mcap: true,
-            images_every: DEFAULT_IMAGES_EVERY,
+            images: ImageOptions::default(),
             plots: true,
         }
     }

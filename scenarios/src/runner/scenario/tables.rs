@@ -166,6 +166,14 @@ pub(super) struct OutputSpec {
     pub(super) mcap: bool,
     #[serde(default)]
     pub(super) images_every: Option<Spanned<i64>>,
+    #[serde(default)]
+    pub(super) image_format: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) jpeg_quality: Option<Spanned<i64>>,
+    #[serde(default)]
+    pub(super) image_scale: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) regions_every: Option<Spanned<i64>>,
     #[serde(default = "yes")]
     pub(super) plots: bool,
 }

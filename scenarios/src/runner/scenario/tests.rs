@@ -170,7 +170,7 @@ fn the_camera_marker_mounting_and_outputs_come_from_the_file() {
         &format!(
             "[camera]\nrig = \"{rig}\"\nposition_mm = [25.0, -60.0, 100.0]\nlook_at_mm = [25.0, 0.0, 100.0]\ndown = [0.0, 0.0, 1.0]\n[control]"
         ),
-    ) + "[output]\nimages_every = 0\nplots = false\n\
+    ) + "[output]\nimages_every = 0\nplots = false\nimage_format = \"png\"\nregions_every = 1\nimage_scale = 0.25\n\
            [[operation_transition]]\nstart_s = 1.0\nend_s = 2.0\n\
            [[operation_transition]]\nstart_s = 3.0\nend_s = 3.5\n";
     let text = text.replace("load_g = 120.0", "load_g = 120.0\nmarker_id = 7\nmismatch = false\nmounting_rpy_deg = [0.0, 0.0, 0.0]\n[manipulator.geometry]\nsegment1_length_mm = 45.0");
@@ -194,7 +194,12 @@ fn the_camera_marker_mounting_and_outputs_come_from_the_file() {
         s.output,
         OutputOptions {
             mcap: true,
-            images_every: 0,
+            images: ImageOptions {
+                every: 0,
+                format: ImageEncoding::Png,
+                scale: 0.25,
+                regions_every: 1,
+            },
             plots: false
         }
     );
@@ -205,6 +210,21 @@ fn the_camera_marker_mounting_and_outputs_come_from_the_file() {
             "images_every = 0",
             "images_every = -1",
             "output.images_every",
+        ),
+        (
+            "image_format = \"png\"",
+            "image_format = \"gif\"",
+            "output.image_format",
+        ),
+        (
+            "image_scale = 0.25",
+            "image_scale = 2.0",
+            "output.image_scale",
+        ),
+        (
+            "regions_every = 1",
+            "regions_every = -2",
+            "output.regions_every",
         ),
         (rig, "no-such-rig.toml", "camera.rig"),
         (

@@ -1,0 +1,436 @@
+//! The closed loop's frame: each lens renders its own region (a camera's region read-out) as
+//! grey, with everything set up once and reused.
+//!
+//! Against [`StereoRenderer::render`] (whole frames, colour, ground truth, MSAA), this path
+//! keeps grow-only vertex, index, output and read-back buffers, its uniforms and bind groups;
+//! each lens draws only its own region (its box of the intermediate image, cleared by a
+//! scissored background pass); both lenses go in one submission with one wait, and only the
+//! regions' grey pixels come back. Lavapipe shades on the CPU, so what is left is per pixel.
+//!
+//! The scene pass draws into the whole-frame intermediate targets through the whole-frame
+//! viewport, exactly as a whole frame does (scissored to the box): a region-sized target with
+//! the viewport shrunk to it, tried first, made lavapipe's rasteriser spend seconds on (and
+//! once loop forever over) triangles that reach far outside so small a viewport.
+
+use super::*;
+
+/// One lens's region of a frame, as grey.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GreyRegion {
+    /// Where in the frame.
+    pub roi: Roi,
+    /// Row-major Rec. 601 luma of the encoded colour (8 bit), `roi.width × roi.height`.
+    pub pixels: Vec<u8>,
+}
+
+/// Both lenses' regions of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StereoRegions {
+    /// Left lens.
+    pub left: GreyRegion,
+    /// Right lens.
+    pub right: GreyRegion,
+}
+
+/// Targets, buffers and bind groups of one lens, resized when a frame needs more (or much
+/// less).
+pub(super) struct RegionLens {
+    output: wgpu::Texture,
+    output_view: wgpu::TextureView,
+    output_capacity: (u32, u32),
+    readback: wgpu::Buffer,
+    view_uniform: wgpu::Buffer,
+    remap_uniform: wgpu::Buffer,
+    groups: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
+}
+
+/// Everything the region path reuses.
+pub(super) struct RegionResources {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    lenses: [RegionLens; 2],
+    /// The marker upload the bind groups were built with.
+    markers_built: u64,
+    grey_pipeline: wgpu::RenderPipeline,
+}
+
+/// The size an output of `have` should have for `need`: kept while it holds `need` and is not
+/// more than twice as large (a frame clears its whole output, so a region after a whole-image
+/// search must not keep clearing a whole image), else `need` rounded up so that a moving region
+/// rarely changes it.
+fn grown(need: u32, have: u32) -> u32 {
+    if need <= have && 2 * need >= have {
+        have
+    } else {
+        need.div_ceil(64) * 64
+    }
+}
+
+/// Bytes per row of a read-back of `width` one-byte texels.
+fn padded_row(width: u32) -> u32 {
+    width.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
+}
+
+impl RegionLens {
+    fn new(gpu: &GpuContext) -> Self {
+        let uniform = |label, size: usize| {
+            gpu.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let (output, output_view, readback) = Self::outputs(gpu, (64, 64));
+        Self {
+            output,
+            output_view,
+            output_capacity: (64, 64),
+            readback,
+            view_uniform: uniform("view", std::mem::size_of::<ViewUniform>()),
+            remap_uniform: uniform("remap", std::mem::size_of::<RemapUniform>()),
+            groups: None,
+        }
+    }
+
+    fn outputs(
+        gpu: &GpuContext,
+        (w, h): (u32, u32),
+    ) -> (wgpu::Texture, wgpu::TextureView, wgpu::Buffer) {
+        let output = texture(
+            gpu,
+            "region-grey",
+            w,
+            h,
+            GREY_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            1,
+            1,
+        );
+        let view = output.create_view(&Default::default());
+        let readback = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("region read-back"),
+            size: (padded_row(w) * h) as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        (output, view, readback)
+    }
+
+    /// Make room for an output of `out` pixels.
+    fn reserve(&mut self, gpu: &GpuContext, out: (u32, u32)) {
+        let cap = (
+            grown(out.0, self.output_capacity.0),
+            grown(out.1, self.output_capacity.1),
+        );
+        if cap != self.output_capacity {
+            (self.output, self.output_view, self.readback) = Self::outputs(gpu, cap);
+            self.output_capacity = cap;
+        }
+    }
+}
+
+/// A grow-only buffer holding at least `bytes`.
+fn buffer_for(
+    gpu: &GpuContext,
+    buffer: &mut wgpu::Buffer,
+    bytes: u64,
+    usage: wgpu::BufferUsages,
+    label: &str,
+) {
+    if buffer.size() < bytes {
+        *buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: bytes.next_power_of_two(),
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+    }
+}
+
+impl StereoRenderer {
+    fn region_resources(&mut self) -> &mut RegionResources {
+        if self.regions.is_none() {
+            let device = &self.gpu.device;
+            let remap_shader =
+                device.create_shader_module(wgpu::include_wgsl!("../shaders/remap.wgsl"));
+            let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: None,
+                bind_group_layouts: &[Some(&self.remap_layout)],
+                immediate_size: 0,
+            });
+            let grey_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("remap-grey"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &remap_shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: Default::default(),
+                depth_stencil: None,
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &remap_shader,
+                    entry_point: Some("fs_grey"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(GREY_FORMAT.into())],
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            let buffer = |label, usage| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: 1 << 16,
+                    usage: usage | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            };
+            self.regions = Some(RegionResources {
+                vertices: buffer("region vertices", wgpu::BufferUsages::VERTEX),
+                indices: buffer("region indices", wgpu::BufferUsages::INDEX),
+                lenses: [RegionLens::new(&self.gpu), RegionLens::new(&self.gpu)],
+                markers_built: u64::MAX,
+                grey_pipeline,
+            });
+        }
+        self.regions.as_mut().expect("made above")
+    }
+
+    /// Render `scene` from the left lens at `world_t_ll` over `regions` (left, right: each
+    /// lens its own), as grey; `frame_seed` seeds the sensor noise. The pixels equal the luma
+    /// of the same pixels of [`render`](Self::render) to the rounding of one 8-bit step, but
+    /// for the rare one whose sample centre lies on a triangle edge. Without MSAA only (the
+    /// closed loop's setting); ground truth comes from `render`.
+    pub fn render_regions(
+        &mut self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        regions: [Roi; 2],
+        frame_seed: u64,
+    ) -> Result<StereoRegions, RenderError> {
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        for roi in &regions {
+            if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h
+            {
+                return Err(RenderError::Unsupported(format!(
+                    "region {roi:?} is not inside the {w}×{h} image"
+                )));
+            }
+        }
+        if self.settings.msaa_samples > 1 {
+            return Err(RenderError::Unsupported(
+                "region frames are drawn without MSAA; use render()".into(),
+            ));
+        }
+        if !world_t_ll.is_finite() {
+            return Err(RenderError::Unsupported("camera pose is not finite".into()));
+        }
+        self.prepare_markers(scene)?;
+        let t0 = std::time::Instant::now();
+        let (mesh, index_count) = self.scene_mesh(scene);
+        let exposure = self
+            .settings
+            .light
+            .exposure_at(metering_distance(scene, world_t_ll));
+        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
+        let uploads = self.marker_uploads;
+        self.region_resources();
+        let resources = self.regions.as_mut().expect("made above");
+        let gpu = &self.gpu;
+        let (vertex_bytes, index_bytes): (&[u8], &[u8]) = (
+            bytemuck::cast_slice(&mesh.vertices),
+            bytemuck::cast_slice(&mesh.indices),
+        );
+        buffer_for(
+            gpu,
+            &mut resources.vertices,
+            vertex_bytes.len() as u64,
+            wgpu::BufferUsages::VERTEX,
+            "region vertices",
+        );
+        buffer_for(
+            gpu,
+            &mut resources.indices,
+            index_bytes.len() as u64,
+            wgpu::BufferUsages::INDEX,
+            "region indices",
+        );
+        gpu.queue.write_buffer(&resources.vertices, 0, vertex_bytes);
+        gpu.queue.write_buffer(&resources.indices, 0, index_bytes);
+        if resources.markers_built != uploads {
+            resources.lenses.iter_mut().for_each(|l| l.groups = None);
+            resources.markers_built = uploads;
+        }
+        let markers = self.markers.as_ref().expect("prepared");
+        let marker_view = markers.texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let tissue_view = self.tissue.create_view(&Default::default());
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        let s = &self.settings.sensor;
+        let light = &self.settings.light;
+        for (lens, (roi, pose)) in regions.iter().zip(&world_t_lens).enumerate() {
+            let t = &self.lenses[lens];
+            let v = &t.view;
+            let (sx, sy, sw, sh) = v.source_box(roi, v.scale as f64 * s.blur_reach_px());
+            let r = &mut resources.lenses[lens];
+            r.reserve(gpu, (roi.width, roi.height));
+            let view_uniform = ViewUniform {
+                lens_from_world: pose_to_glam_mat4(&pose.inverse()).to_cols_array(),
+                intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
+                size: [v.width as f32, v.height as f32, NEAR, FAR],
+                light: [light.power, light.ambient, exposure, 0.0],
+            };
+            let cam = &v.camera;
+            let remap_uniform = RemapUniform {
+                roi: [roi.x as f32, roi.y as f32, w as f32, h as f32],
+                taps: [
+                    v.scale as f32,
+                    s.defocus_px,
+                    s.motion_blur_px[0],
+                    s.motion_blur_px[1],
+                ],
+                sensor: [s.read_noise, s.shot_noise, s.vignetting, s.gamma],
+                optics: [
+                    cam.intrinsics.cx as f32,
+                    cam.intrinsics.cy as f32,
+                    0.5 * (w as f32).hypot(h as f32),
+                    0.0,
+                ],
+                seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
+                source: [0.0; 4],
+            };
+            gpu.queue
+                .write_buffer(&r.view_uniform, 0, bytemuck::bytes_of(&view_uniform));
+            gpu.queue
+                .write_buffer(&r.remap_uniform, 0, bytemuck::bytes_of(&remap_uniform));
+            let colour = t.colour.create_view(&Default::default());
+            let depth = t.depth.create_view(&Default::default());
+            if r.groups.is_none() {
+                let lut_view = t.lut.create_view(&Default::default());
+                let entry = |binding, resource| wgpu::BindGroupEntry { binding, resource };
+                let scene_group = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("region scene"),
+                    layout: &self.scene_layout,
+                    entries: &[
+                        entry(0, r.view_uniform.as_entire_binding()),
+                        entry(1, wgpu::BindingResource::TextureView(&marker_view)),
+                        entry(2, wgpu::BindingResource::Sampler(&self.marker_sampler)),
+                        entry(3, wgpu::BindingResource::TextureView(&tissue_view)),
+                        entry(4, wgpu::BindingResource::Sampler(&self.tissue_sampler)),
+                    ],
+                });
+                let remap_group = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("region remap"),
+                    layout: &self.remap_layout,
+                    entries: &[
+                        entry(0, r.remap_uniform.as_entire_binding()),
+                        entry(1, wgpu::BindingResource::TextureView(&lut_view)),
+                        entry(2, wgpu::BindingResource::TextureView(&colour)),
+                        entry(3, wgpu::BindingResource::Sampler(&self.linear_sampler)),
+                    ],
+                });
+                r.groups = Some((scene_group, remap_group));
+            }
+            let (scene_group, remap_group) = r.groups.as_ref().expect("built above");
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("region scene"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &colour,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Load,
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &depth,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Load,
+                            store: wgpu::StoreOp::Store,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    ..Default::default()
+                });
+                // The box alone: cleared by the background pass, then the scene.
+                pass.set_scissor_rect(sx, sy, sw, sh);
+                pass.set_bind_group(0, scene_group, &[]);
+                pass.set_pipeline(&self.background_pipelines[1]);
+                pass.draw(0..3, 0..1);
+                pass.set_pipeline(&self.colour_pipeline);
+                pass.set_vertex_buffer(0, resources.vertices.slice(..vertex_bytes.len() as u64));
+                pass.set_index_buffer(
+                    resources.indices.slice(..index_bytes.len() as u64),
+                    wgpu::IndexFormat::Uint32,
+                );
+                pass.draw_indexed(0..index_count, 0, 0..1);
+            }
+            {
+                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("region remap"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view: &r.output_view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    ..Default::default()
+                });
+                pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
+                pass.set_scissor_rect(0, 0, roi.width, roi.height);
+                pass.set_pipeline(&resources.grey_pipeline);
+                pass.set_bind_group(0, remap_group, &[]);
+                pass.draw(0..3, 0..1);
+            }
+            encoder.copy_texture_to_buffer(
+                r.output.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &r.readback,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded_row(roi.width)),
+                        rows_per_image: Some(roi.height),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: roi.width,
+                    height: roi.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
+        let t1 = std::time::Instant::now();
+        gpu.queue.submit([encoder.finish()]);
+        let [left, right] = &resources.lenses;
+        let bytes = gpu.read_buffers(&[&left.readback, &right.readback])?;
+        if self.profile {
+            eprintln!(
+                "  regions: mesh and set-up {:.1} ms, GPU {:.1} ms",
+                (t1 - t0).as_secs_f64() * 1e3,
+                t1.elapsed().as_secs_f64() * 1e3
+            );
+        }
+        let unpad = |raw: &[u8], roi: &Roi| GreyRegion {
+            roi: *roi,
+            pixels: raw
+                .chunks(padded_row(roi.width) as usize)
+                .take(roi.height as usize)
+                .flat_map(|row| row[..roi.width as usize].iter().copied())
+                .collect(),
+        };
+        Ok(StereoRegions {
+            left: unpad(&bytes[0], &regions[0]),
+            right: unpad(&bytes[1], &regions[1]),
+        })
+    }
+}

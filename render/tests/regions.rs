@@ -1,0 +1,127 @@
+//! The closed loop's region frames (`StereoRenderer::render_regions`: each lens its own region,
+//! grey, region-sized targets reused) show the same pixels as whole frames of `render`: the
+//! Rec. 601 luma of their colour, to within the rounding of one 8-bit step (the region path
+//! rounds once, the colour path rounds each channel first), but for the rare pixel whose
+//! (sub-)sample centre lies on a triangle edge.
+
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_render::scene::example_scene;
+use ctwin_render::{RenderSettings, Roi, StereoRenderer};
+
+fn luma(p: &image::Rgb<u8>) -> f64 {
+    0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
+}
+
+fn check(settings: RenderSettings) {
+    let scene = example_scene(3, true);
+    let mut renderer = StereoRenderer::new(StereoRig::default_endoscope(), settings).unwrap();
+    let full = renderer
+        .render(&scene, &Pose::identity(), None, 7, false)
+        .unwrap();
+    // Each lens its own region, of sizes that grow and shrink the reused targets.
+    let cases = [
+        [
+            Roi {
+                x: 800,
+                y: 400,
+                width: 120,
+                height: 90,
+            },
+            Roi {
+                x: 700,
+                y: 410,
+                width: 100,
+                height: 80,
+            },
+        ],
+        [
+            Roi {
+                x: 600,
+                y: 300,
+                width: 400,
+                height: 380,
+            },
+            Roi {
+                x: 500,
+                y: 300,
+                width: 420,
+                height: 360,
+            },
+        ],
+        [
+            Roi {
+                x: 0,
+                y: 0,
+                width: 64,
+                height: 48,
+            },
+            Roi {
+                x: 1850,
+                y: 1030,
+                width: 70,
+                height: 50,
+            },
+        ],
+    ];
+    for regions in cases {
+        let got = renderer
+            .render_regions(&scene, &Pose::identity(), regions, 7)
+            .unwrap();
+        let again = renderer
+            .render_regions(&scene, &Pose::identity(), regions, 7)
+            .unwrap();
+        assert_eq!(got, again, "same scene and seed, same bytes");
+        for (lens, (region, image)) in [(&got.left, &full.left), (&got.right, &full.right)]
+            .into_iter()
+            .enumerate()
+        {
+            let r = region.roi;
+            assert_eq!(region.pixels.len(), (r.width * r.height) as usize);
+            let (mut worst, mut sum, mut off) = (0.0f64, 0.0, 0usize);
+            for y in 0..r.height {
+                for x in 0..r.width {
+                    let g = region.pixels[(y * r.width + x) as usize] as f64;
+                    let d = (g - luma(image.get_pixel(r.x + x, r.y + y))).abs();
+                    worst = worst.max(d);
+                    off += usize::from(d > 2.0);
+                    sum += d;
+                }
+            }
+            let n = (r.width * r.height) as usize;
+            let mean = sum / n as f64;
+            // A sample centre right on a triangle edge can fall to the other side under the
+            // shifted viewport: at most one sub-sample of a full-contrast edge, in a few pixels
+            // per 10⁵.
+            let one_sample = 255.0 / (settings.supersampling.pow(2)) as f64;
+            assert!(
+                mean <= 0.6 && off * 10_000 <= n && worst <= one_sample,
+                "lens {lens} {r:?}: mean {mean}, {off} of {n} pixels beyond 2 steps, worst {worst}"
+            );
+        }
+    }
+    let outside = Roi {
+        x: 1900,
+        y: 0,
+        width: 64,
+        height: 8,
+    };
+    assert!(
+        renderer
+            .render_regions(&scene, &Pose::identity(), [outside, cases[0][1]], 1)
+            .is_err()
+    );
+}
+
+#[test]
+fn region_frames_equal_the_luma_of_whole_frames_without_supersampling() {
+    check(RenderSettings {
+        supersampling: 1,
+        ..RenderSettings::default()
+    });
+}
+
+#[test]
+fn region_frames_equal_the_luma_of_whole_frames_with_supersampling() {
+    check(RenderSettings::default());
+}

@@ -74,7 +74,7 @@ impl GpuContext {
 
     /// Block until all submitted work is done, for at most a minute.
     ///
-    /// The wait is taken in slices of [`WAIT_SLICE`] until the deadline: Mesa's lavapipe (22.3)
+    /// The wait is taken in slices of `WAIT_SLICE` (50 ms) until the deadline: Mesa's lavapipe (22.3)
     /// now and then returns `VK_TIMEOUT` from a timeline-semaphore wait milliseconds after it
     /// began, and now and then misses the signal and sleeps out the whole timeout although the
     /// work is done (seen here: a Table I run ended with "GPU did not finish" at frame ~300; a

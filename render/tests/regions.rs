@@ -125,3 +125,63 @@ fn region_frames_equal_the_luma_of_whole_frames_without_supersampling() {
 fn region_frames_equal_the_luma_of_whole_frames_with_supersampling() {
     check(RenderSettings::default());
 }
+
+#[test]
+fn region_parts_draw_each_part_and_leave_the_space_between_black() {
+    let scene = example_scene(3, false);
+    let settings = RenderSettings {
+        supersampling: 1,
+        ..RenderSettings::default()
+    };
+    let mut renderer = StereoRenderer::new(StereoRig::default_endoscope(), settings).unwrap();
+    let full = renderer
+        .render(&scene, &Pose::identity(), None, 3, false)
+        .unwrap();
+    let a = Roi {
+        x: 700,
+        y: 400,
+        width: 90,
+        height: 80,
+    };
+    let b = Roi {
+        x: 1000,
+        y: 500,
+        width: 60,
+        height: 70,
+    };
+    let parts = [a, b];
+    let got = renderer
+        .render_region_parts(&scene, &Pose::identity(), [&parts, &parts[..1]], 3)
+        .unwrap();
+    // The left region is the parts' bounding box; the right lens drew one part.
+    assert_eq!(
+        got.left.roi,
+        Roi {
+            x: 700,
+            y: 400,
+            width: 360,
+            height: 170
+        }
+    );
+    assert_eq!(got.right.roi, a);
+    let r = got.left.roi;
+    let inside = |x: u32, y: u32| {
+        parts
+            .iter()
+            .any(|p| x >= p.x && x < p.x + p.width && y >= p.y && y < p.y + p.height)
+    };
+    let (mut drawn, mut worst) = (0, 0.0f64);
+    for y in r.y..r.y + r.height {
+        for x in r.x..r.x + r.width {
+            let g = got.left.pixels[((y - r.y) * r.width + (x - r.x)) as usize];
+            if inside(x, y) {
+                drawn += 1;
+                worst = worst.max((g as f64 - luma(full.left.get_pixel(x, y))).abs());
+            } else {
+                assert_eq!(g, 0, "({x}, {y}) lies between the parts");
+            }
+        }
+    }
+    assert_eq!(drawn, 90 * 80 + 60 * 70);
+    assert!(worst <= 2.0, "{worst}");
+}

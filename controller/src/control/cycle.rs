@@ -228,8 +228,9 @@ impl ControlCycle {
         let mut timings = CycleTimings::default();
         // 1. The regions the trackers need.
         let hints: Vec<RoiHint> = self.arms.iter().filter_map(|a| a.hint).collect();
-        let regions = self.tracker.regions_needed(&hints);
-        source.request_regions(&regions);
+        let parts = self.tracker.region_parts_needed(&hints);
+        let regions = parts.each_ref().map(|p| Rect::bounding(p));
+        source.request_region_parts(&parts);
         // 2. The frame.
         let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
         timings.frame = lap();

@@ -135,6 +135,14 @@ pub trait StereoFrameSource {
         let _ = regions;
     }
 
+    /// The same request as the rectangles it is made of (per lens, one per marker, say), for
+    /// a source that can read several out: what lies between them may then be anything (the
+    /// tracker does not read it). The default asks for their bounding boxes.
+    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
+        let bounds = parts.each_ref().map(|p| Rect::bounding(p));
+        self.request_regions(&bounds);
+    }
+
     /// The next frame. `Ok(None)` when this cycle's frame did not come (a dropped or late
     /// frame: the cycle runs without vision); [`DriverError::EndOfStream`] when no more will.
     fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError>;

@@ -28,6 +28,30 @@ impl Rect {
         }
     }
 
+    /// The smallest rectangle holding both.
+    pub fn union(&self, other: &Rect) -> Rect {
+        Rect {
+            x0: self.x0.min(other.x0),
+            y0: self.y0.min(other.y0),
+            x1: self.x1.max(other.x1),
+            y1: self.y1.max(other.y1),
+        }
+    }
+
+    /// The smallest rectangle holding all of `rects` (empty at the origin for none).
+    pub fn bounding(rects: &[Rect]) -> Rect {
+        rects
+            .iter()
+            .copied()
+            .reduce(|u, r| u.union(&r))
+            .unwrap_or(Rect {
+                x0: 0,
+                y0: 0,
+                x1: 0,
+                y1: 0,
+            })
+    }
+
     /// Grown by `by` pixels on every side.
     pub fn grown(&self, by: i32) -> Rect {
         Rect {

@@ -14,27 +14,38 @@ impl Tracker {
     /// markers' regions, or the whole image when some marker needs a full search. A camera
     /// with a region-of-interest read-out only needs these pixels.
     pub fn regions_needed(&self, hints: &[RoiHint]) -> [Rect; 2] {
+        self.region_parts_needed(hints)
+            .map(|parts| Rect::bounding(&parts))
+    }
+
+    /// The same pixels as [`regions_needed`](Self::regions_needed), as the separate
+    /// rectangles they are made of (one per marker, overlapping ones merged; the whole image
+    /// alone when a search needs it): a source that can read several rectangles out need not
+    /// read the space between two markers far apart. Never empty.
+    pub fn region_parts_needed(&self, hints: &[RoiHint]) -> [Vec<Rect>; 2] {
         let whole = self.searches_whole_image();
         std::array::from_fn(|lens| {
             let full = self.full_rect(lens);
-            let mut union: Option<Rect> = None;
+            let mut parts: Vec<Rect> = Vec::new();
             for k in 0..self.templates.len() {
-                let r = match self.region_for(k, lens, hints) {
+                let mut r = match self.region_for(k, lens, hints) {
                     Some(r) => r.grown(self.read_margin(k, lens)).intersect(&full),
-                    None if whole => return full,
+                    None if whole => return vec![full],
                     None => continue,
                 };
-                union = Some(match union {
-                    None => r,
-                    Some(u) => Rect {
-                        x0: u.x0.min(r.x0),
-                        y0: u.y0.min(r.y0),
-                        x1: u.x1.max(r.x1),
-                        y1: u.y1.max(r.y1),
-                    },
-                });
+                if r.is_empty() {
+                    continue;
+                }
+                // Merge with every part it overlaps (and those with what it has grown to).
+                while let Some(i) = parts.iter().position(|p| !p.intersect(&r).is_empty()) {
+                    r = r.union(&parts.swap_remove(i));
+                }
+                parts.push(r);
             }
-            union.unwrap_or(full)
+            if parts.is_empty() {
+                parts.push(full);
+            }
+            parts
         })
     }
 

@@ -275,3 +275,44 @@ fn a_region_read_out_of_exactly_the_regions_needed_loses_no_corner() {
         assert_eq!(a.points, b.points, "frame {frame}");
     }
 }
+
+#[test]
+fn markers_far_apart_are_read_as_separate_parts_and_near_ones_as_one() {
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let parts_for = |a: Pose, b: Pose| {
+        let designs = [catalog.marker(3).unwrap(), catalog.marker(59).unwrap()];
+        let rl_t_ll = rig.ll_t_rl.inverse();
+        let l = synthetic::draw_markers(&rig.left, &[(a, &designs[0]), (b, &designs[1])]);
+        let r = synthetic::draw_markers(
+            &rig.right,
+            &[(rl_t_ll * a, &designs[0]), (rl_t_ll * b, &designs[1])],
+        );
+        let mut t = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
+        let out = t.track(&l, &r, &[]).unwrap();
+        assert!(
+            out.iter().all(|e| e.status == TrackStatus::Tracked),
+            "{out:?}"
+        );
+        (t.region_parts_needed(&[]), t.regions_needed(&[]))
+    };
+    // 36 mm apart at 70 mm: one part each, and their bounding box is what a one-rectangle
+    // camera is asked for.
+    let (parts, bounds) = parts_for(
+        placement(0.07, 90f64.to_radians(), 0.2, [-0.018, 0.0]),
+        placement(0.07, 85f64.to_radians(), 2.0, [0.018, 0.0]),
+    );
+    for lens in 0..2 {
+        assert_eq!(parts[lens].len(), 2, "lens {lens}: {:?}", parts[lens]);
+        assert!(parts[lens][0].intersect(&parts[lens][1]).is_empty());
+        assert_eq!(Rect::bounding(&parts[lens]), bounds[lens]);
+        let area: usize = parts[lens].iter().map(|p| p.width() * p.height()).sum();
+        assert!(area * 2 < bounds[lens].width() * bounds[lens].height());
+    }
+    // 9 mm apart, their regions overlap: one part.
+    let (parts, bounds) = parts_for(
+        placement(0.07, 90f64.to_radians(), 0.2, [-0.0045, 0.0]),
+        placement(0.07, 85f64.to_radians(), 2.0, [0.0045, 0.0]),
+    );
+    assert_eq!(parts[0], vec![bounds[0]]);
+}

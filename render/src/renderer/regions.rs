@@ -211,8 +211,26 @@ impl StereoRenderer {
         regions: [Roi; 2],
         frame_seed: u64,
     ) -> Result<StereoRegions, RenderError> {
+        self.render_region_parts(
+            scene,
+            world_t_ll,
+            [&regions[..1], &regions[1..]],
+            frame_seed,
+        )
+    }
+
+    /// As [`render_regions`](Self::render_regions), each lens drawing only its `parts` (one
+    /// per marker, say): its region is their bounding box, and what lies outside every part
+    /// is black, undrawn. Two markers far apart cost their own regions, not the whole span.
+    pub fn render_region_parts(
+        &mut self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        parts: [&[Roi]; 2],
+        frame_seed: u64,
+    ) -> Result<StereoRegions, RenderError> {
         let (w, h) = (self.rig.left.width, self.rig.left.height);
-        for roi in &regions {
+        for roi in parts.iter().flat_map(|p| p.iter()) {
             if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h
             {
                 return Err(RenderError::Unsupported(format!(
@@ -220,6 +238,26 @@ impl StereoRenderer {
                 )));
             }
         }
+        let bounds = |p: &[Roi]| {
+            let first = p.first()?;
+            Some(p.iter().skip(1).fold(*first, |u, r| {
+                let (x0, y0) = (u.x.min(r.x), u.y.min(r.y));
+                let x1 = (u.x + u.width).max(r.x + r.width);
+                let y1 = (u.y + u.height).max(r.y + r.height);
+                Roi {
+                    x: x0,
+                    y: y0,
+                    width: x1 - x0,
+                    height: y1 - y0,
+                }
+            }))
+        };
+        let (Some(left_box), Some(right_box)) = (bounds(parts[0]), bounds(parts[1])) else {
+            return Err(RenderError::Unsupported(
+                "every lens needs at least one region".into(),
+            ));
+        };
+        let regions = [left_box, right_box];
         if self.settings.msaa_samples > 1 {
             return Err(RenderError::Unsupported(
                 "region frames are drawn without MSAA; use render()".into(),
@@ -276,7 +314,7 @@ impl StereoRenderer {
         for (lens, (roi, pose)) in regions.iter().zip(&world_t_lens).enumerate() {
             let t = &self.lenses[lens];
             let v = &t.view;
-            let (sx, sy, sw, sh) = v.source_box(roi, v.scale as f64 * s.blur_reach_px());
+            let grow = v.scale as f64 * s.blur_reach_px();
             let r = &mut resources.lenses[lens];
             r.reserve(gpu, (roi.width, roi.height));
             let view_uniform = ViewUniform {
@@ -359,18 +397,21 @@ impl StereoRenderer {
                     }),
                     ..Default::default()
                 });
-                // The box alone: cleared by the background pass, then the scene.
-                pass.set_scissor_rect(sx, sy, sw, sh);
+                // Each part's box alone: cleared by the background pass, then the scene.
                 pass.set_bind_group(0, scene_group, &[]);
-                pass.set_pipeline(&self.background_pipelines[1]);
-                pass.draw(0..3, 0..1);
-                pass.set_pipeline(&self.colour_pipeline);
                 pass.set_vertex_buffer(0, resources.vertices.slice(..vertex_bytes.len() as u64));
                 pass.set_index_buffer(
                     resources.indices.slice(..index_bytes.len() as u64),
                     wgpu::IndexFormat::Uint32,
                 );
-                pass.draw_indexed(0..index_count, 0, 0..1);
+                for part in parts[lens] {
+                    let (sx, sy, sw, sh) = v.source_box(part, grow);
+                    pass.set_scissor_rect(sx, sy, sw, sh);
+                    pass.set_pipeline(&self.background_pipelines[1]);
+                    pass.draw(0..3, 0..1);
+                    pass.set_pipeline(&self.colour_pipeline);
+                    pass.draw_indexed(0..index_count, 0, 0..1);
+                }
             }
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -387,10 +428,12 @@ impl StereoRenderer {
                     ..Default::default()
                 });
                 pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
-                pass.set_scissor_rect(0, 0, roi.width, roi.height);
                 pass.set_pipeline(&resources.grey_pipeline);
                 pass.set_bind_group(0, remap_group, &[]);
-                pass.draw(0..3, 0..1);
+                for part in parts[lens] {
+                    pass.set_scissor_rect(part.x - roi.x, part.y - roi.y, part.width, part.height);
+                    pass.draw(0..3, 0..1);
+                }
             }
             encoder.copy_texture_to_buffer(
                 r.output.as_image_copy(),

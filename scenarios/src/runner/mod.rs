@@ -423,8 +423,7 @@ impl<'a> LoopRunner<'a> {
         times.track = report.timings.track;
         times.control = report.timings.control;
         let rendered = self.twin.camera().last_rendered();
-        let area = |r: &ctwin_render::Roi| r.width as u64 * r.height as u64;
-        let pixels = rendered.map_or(0, |r| area(&r.left.roi) + area(&r.right.roi));
+        let pixels = rendered.map_or(0, |r| r.drawn);
         self.frame_samples.clear();
         for (a, ((arm, truth), goal)) in report.arms.iter().zip(&truths).zip(&goals).enumerate() {
             let controller = self.cycle.controller(a).context("arm index")?;

@@ -35,13 +35,17 @@ pub struct RenderedRegion {
     pub left: LensPixels,
     /// Right lens.
     pub right: LensPixels,
+    /// Pixels drawn, both lenses (the regions' parts; less than their boxes when a lens drew
+    /// several apart).
+    pub drawn: u64,
 }
 
 /// The rendered endoscope.
 pub struct TwinCamera {
     renderer: StereoRenderer,
     calibration: StereoRig,
-    requested: Option<[Rect; 2]>,
+    /// The rectangles asked for, per lens.
+    requested: Option<[Vec<Rect>; 2]>,
     pending: Option<Exposure>,
     /// What the last frame showed (for a whole view of it).
     shown: Option<Exposure>,
@@ -121,17 +125,17 @@ impl TwinCamera {
         self.renderer.adapter()
     }
 
-    /// The regions rendered for a request: each lens's rectangle within the frame (at least
-    /// one pixel), the whole frames when nothing was asked.
-    fn regions(&self) -> [Roi; 2] {
+    /// The rectangles rendered for a request, per lens: each within the frame (at least one
+    /// pixel), the whole frames when nothing was asked.
+    fn parts(&self) -> [Vec<Roi>; 2] {
         let (w, h) = (
             self.renderer.rig().left.width,
             self.renderer.rig().left.height,
         );
-        let Some(requested) = self.requested else {
-            return [Roi::full(w, h); 2];
+        let Some(requested) = &self.requested else {
+            return [vec![Roi::full(w, h)], vec![Roi::full(w, h)]];
         };
-        requested.map(|r| {
+        let roi = |r: &Rect| {
             let x0 = r.x0.clamp(0, w as i32 - 1) as u32;
             let y0 = r.y0.clamp(0, h as i32 - 1) as u32;
             let x1 = r.x1.clamp(x0 as i32 + 1, w as i32) as u32;
@@ -142,6 +146,13 @@ impl TwinCamera {
                 width: x1 - x0,
                 height: y1 - y0,
             }
+        };
+        requested.each_ref().map(|parts| {
+            let mut rois: Vec<Roi> = parts.iter().map(roi).collect();
+            if rois.is_empty() {
+                rois.push(Roi::full(w, h));
+            }
+            rois
         })
     }
 
@@ -165,14 +176,20 @@ impl StereoFrameSource for TwinCamera {
     }
 
     fn request_regions(&mut self, regions: &[Rect; 2]) {
-        self.requested = Some(*regions);
+        self.requested = Some(regions.each_ref().map(|r| vec![*r]));
+    }
+
+    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
+        self.requested = Some(parts.clone());
     }
 
     fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
         let Some(exposure) = self.pending.take() else {
             return Ok(None);
         };
-        let regions = self.regions();
+        let parts = self.parts();
+        let area = |r: &Roi| r.width as u64 * r.height as u64;
+        let drawn: u64 = parts.iter().flatten().map(area).sum();
         let (w, h) = (
             self.renderer.rig().left.width,
             self.renderer.rig().left.height,
@@ -184,10 +201,10 @@ impl StereoFrameSource for TwinCamera {
             // The closed loop's path: each lens its own region, grey.
             let r = self
                 .renderer
-                .render_regions(
+                .render_region_parts(
                     &exposure.scene,
                     &exposure.world_t_ll,
-                    regions,
+                    [&parts[0], &parts[1]],
                     exposure.seed,
                 )
                 .map_err(device)?;
@@ -213,11 +230,16 @@ impl StereoFrameSource for TwinCamera {
                 RenderedRegion {
                     left: lp,
                     right: rp,
+                    drawn,
                 },
             )
         } else {
             // MSAA: one colour region covering both lenses'.
-            let roi = Self::union(&regions[0], &regions[1]);
+            let roi = parts
+                .iter()
+                .flatten()
+                .skip(1)
+                .fold(parts[0][0], |u, r| Self::union(&u, r));
             let images = self
                 .renderer
                 .render(
@@ -242,6 +264,7 @@ impl StereoFrameSource for TwinCamera {
                 RenderedRegion {
                     left: lens(images.left),
                     right: lens(images.right),
+                    drawn: 2 * area(&roi),
                 },
             )
         };

@@ -20,7 +20,7 @@ use crate::error::CycleError;
 use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
 use crate::tracker::grey::Rect;
 use crate::tracker::roi::LostMarkerRegion;
-use crate::tracker::{MarkerEstimate, RoiHint, Tracker, TrackerConfig};
+use crate::tracker::{MarkerEstimate, RoiHint, TrackTimings, Tracker, TrackerConfig};
 use ctwin_assets::catalog::MarkerDesign;
 
 /// One arm as the cycle runs it.
@@ -99,6 +99,8 @@ pub struct CycleTimings {
     pub frame: f64,
     /// Tracking every marker.
     pub track: f64,
+    /// The tracker's own stages of that (per lens; zero when no frame was tracked).
+    pub tracker: TrackTimings,
     /// Every arm's controller and command.
     pub control: f64,
 }
@@ -258,7 +260,9 @@ impl ControlCycle {
             }
             Some(f) => {
                 // 3. Track every marker.
-                let estimates = self.tracker.track(f.left(), f.right(), &hints)?;
+                let (estimates, tracker_timings) =
+                    self.tracker.track_timed(f.left(), f.right(), &hints)?;
+                timings.tracker = tracker_timings;
                 (
                     CycleOutcome::Stepped,
                     f.stamp(),

@@ -125,6 +125,32 @@ pub struct MarkerEstimate {
     pub std: [f64; 2],
 }
 
+/// Where one lens's reading of a frame spent its time (s).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LensTimings {
+    /// Eq. (1)–(2) maps of every region read (and of the whole image on a search).
+    pub corner_maps: f64,
+    /// Candidates, templates, ray search, sub-pixel corners, IPPE and the distinctive units
+    /// (§III.A.2–B) of every marker read.
+    pub detect: f64,
+    /// Pixels the maps were computed over.
+    pub pixels: usize,
+    /// Whether this lens searched its whole image.
+    pub whole_image: bool,
+}
+
+/// Where one [`Tracker::track_timed`] call spent its time (s), as wgpu's and kornia's timed
+/// variants report: the lenses run at the same time, so `total` is less than their sum.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TrackTimings {
+    /// Left and right lens.
+    pub lens: [LensTimings; 2],
+    /// Eq. (3) over both lenses and the memory for the next frame's regions, all markers.
+    pub fuse: f64,
+    /// The whole call.
+    pub total: f64,
+}
+
 /// A region the caller predicts a marker in (e.g. from the kinematics), per lens.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RoiHint {
@@ -207,7 +233,8 @@ impl Tracker {
         image: &GreyImage,
         hints: &[RoiHint],
         search_whole_image: bool,
-    ) -> Vec<(usize, Identified)> {
+    ) -> (Vec<(usize, Identified)>, LensTimings) {
+        let mut timings = LensTimings::default();
         // Taken from this lens's spares and given back after: the other lens runs at the same
         // time on its own.
         let mut spares = std::mem::take(
@@ -215,13 +242,17 @@ impl Tracker {
                 .lock()
                 .unwrap_or_else(|poisoned| poisoned.into_inner()),
         );
-        let mut maps_of = |region: &Rect| {
-            corner_likelihood::CornerMaps::compute_reusing(
+        let mut maps_of = |region: &Rect, timings: &mut LensTimings| {
+            let started = std::time::Instant::now();
+            let maps = corner_likelihood::CornerMaps::compute_reusing(
                 image,
                 region,
                 corner_likelihood::SMOOTHING_SIGMA,
                 spares.pop(),
-            )
+            );
+            timings.corner_maps += started.elapsed().as_secs_f64();
+            timings.pixels += region.width() * region.height();
+            maps
         };
         let mut found = Vec::new();
         let mut used = Vec::new();
@@ -231,18 +262,23 @@ impl Tracker {
                 full_search.push(k);
                 continue;
             };
-            let Some(maps) = maps_of(&region) else {
+            let Some(maps) = maps_of(&region, &mut timings) else {
                 continue;
             };
             let prior = &self.states[k].prior[lens];
+            let started = std::time::Instant::now();
             found.extend(self.detect(image, lens, &maps, &[k], prior));
+            timings.detect += started.elapsed().as_secs_f64();
             used.push(maps);
         }
         if !full_search.is_empty() && search_whole_image {
             let full = *image.rect();
-            if let Some(maps) = maps_of(&full) {
+            timings.whole_image = true;
+            if let Some(maps) = maps_of(&full, &mut timings) {
                 let none = LensPrior::default();
+                let started = std::time::Instant::now();
                 found.extend(self.detect(image, lens, &maps, &full_search, &none));
+                timings.detect += started.elapsed().as_secs_f64();
                 used.push(maps);
             }
         }
@@ -250,7 +286,7 @@ impl Tracker {
         *self.spare_maps[lens]
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner()) = spares;
-        found
+        (found, timings)
     }
 
     /// Track every deployed marker in a stereo pair (whole frames or region read-outs of the
@@ -261,6 +297,18 @@ impl Tracker {
         right: &GreyImage,
         hints: &[RoiHint],
     ) -> Result<Vec<MarkerEstimate>, TrackerError> {
+        self.track_timed(left, right, hints)
+            .map(|(estimates, _)| estimates)
+    }
+
+    /// [`track`](Self::track), with where its time went.
+    pub fn track_timed(
+        &mut self,
+        left: &GreyImage,
+        right: &GreyImage,
+        hints: &[RoiHint],
+    ) -> Result<(Vec<MarkerEstimate>, TrackTimings), TrackerError> {
+        let started = std::time::Instant::now();
         for (lens, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
             let c = self.camera(lens);
             if img.frame_width() != c.width || img.frame_height() != c.height {
@@ -292,11 +340,14 @@ impl Tracker {
                 .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
             [left_lens, right_lens]
         });
-        for (lens, found) in lenses.into_iter().enumerate() {
+        let mut timings = TrackTimings::default();
+        for (lens, (found, lens_timings)) in lenses.into_iter().enumerate() {
+            timings.lens[lens] = lens_timings;
             for (m, reading) in found {
                 readings[m][lens] = Some(reading);
             }
         }
+        let fusing = std::time::Instant::now();
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {
             let estimate = self.fuse(k, &pair, [left, right]);
@@ -317,7 +368,9 @@ impl Tracker {
             }
             out.push(estimate);
         }
-        Ok(out)
+        timings.fuse = fusing.elapsed().as_secs_f64();
+        timings.total = started.elapsed().as_secs_f64();
+        Ok((out, timings))
     }
 }
 

@@ -62,6 +62,17 @@ struct FragmentOut {
     @location(1) depth: f32,
 };
 
+// The marker label's texture coordinates, finite and within a label of the label's own (the
+// fragment's are in [0, 1]; only the helper pixels of a 2×2 quad that reach past a triangle
+// seen edge-on extrapolate far beyond, towards infinity where the plane meets the lens
+// plane). The sampler's implicit derivatives come from these, so one quad's footprint stays
+// bounded: with the raw ones, Mesa's lavapipe (22.3) spent 25 s in its anisotropic filter on
+// one 250-px region of a closed-loop frame (frame 208 of the closed_loop bench's path); so
+// bounded, ~20 ms.
+fn label_uv(uv: vec2<f32>) -> vec2<f32> {
+    return select(vec2<f32>(0.0), clamp(uv, vec2<f32>(-1.0), vec2<f32>(2.0)), uv == uv);
+}
+
 fn shade(in: VertexOut) -> vec4<f32> {
     if (in.material == 4u) {
         return vec4<f32>(1.0, 1.0, 1.0, 1.0);
@@ -72,7 +83,7 @@ fn shade(in: VertexOut) -> vec4<f32> {
     switch in.material {
         case 0u: { albedo = vec3<f32>(0.42, 0.43, 0.45); specular = 0.35; shininess = 30.0; }
         case 1u: {
-            let g = textureSample(marker_texture, marker_sampler, in.uv, i32(in.layer)).r;
+            let g = textureSample(marker_texture, marker_sampler, label_uv(in.uv), i32(in.layer)).r;
             // Printed ink on white label stock (satin: a weak, broad highlight).
             albedo = vec3<f32>(mix(0.05, 0.85, g));
             specular = 0.1;

@@ -189,6 +189,8 @@ pub struct StageTimes {
     pub render: f64,
     /// Tracking.
     pub track: f64,
+    /// The tracker's stages inside `track`, per lens (the lenses run at the same time).
+    pub tracker: TrackerStageTimes,
     /// The controllers and the commands.
     pub control: f64,
     /// Recording (MCAP).
@@ -197,11 +199,49 @@ pub struct StageTimes {
     pub sim: f64,
 }
 
+/// The tracker's stages of one frame (s), from [`ctwin_controller::tracker::TrackTimings`].
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct TrackerStageTimes {
+    /// Eq. (1)–(2) maps, left and right lens.
+    pub corner_maps: [f64; 2],
+    /// §III.A.2–B detection, left and right lens.
+    pub detect: [f64; 2],
+    /// Eq. (3) and the next frame's regions.
+    pub fuse: f64,
+}
+
+impl TrackerStageTimes {
+    fn from_timings(t: &ctwin_controller::tracker::TrackTimings) -> Self {
+        Self {
+            corner_maps: t.lens.map(|l| l.corner_maps),
+            detect: t.lens.map(|l| l.detect),
+            fuse: t.fuse,
+        }
+    }
+
+    fn add(&mut self, o: &TrackerStageTimes) {
+        for lens in 0..2 {
+            self.corner_maps[lens] += o.corner_maps[lens];
+            self.detect[lens] += o.detect[lens];
+        }
+        self.fuse += o.fuse;
+    }
+
+    fn scaled(&self, s: f64) -> TrackerStageTimes {
+        TrackerStageTimes {
+            corner_maps: self.corner_maps.map(|t| t * s),
+            detect: self.detect.map(|t| t * s),
+            fuse: self.fuse * s,
+        }
+    }
+}
+
 impl StageTimes {
     fn add(&mut self, o: &StageTimes) {
         self.scene += o.scene;
         self.render += o.render;
         self.track += o.track;
+        self.tracker.add(&o.tracker);
         self.control += o.control;
         self.record += o.record;
         self.sim += o.sim;
@@ -212,6 +252,7 @@ impl StageTimes {
             scene: self.scene * s,
             render: self.render * s,
             track: self.track * s,
+            tracker: self.tracker.scaled(s),
             control: self.control * s,
             record: self.record * s,
             sim: self.sim * s,
@@ -421,6 +462,7 @@ impl<'a> LoopRunner<'a> {
         );
         times.render = report.timings.frame;
         times.track = report.timings.track;
+        times.tracker = TrackerStageTimes::from_timings(&report.timings.tracker);
         times.control = report.timings.control;
         let rendered = self.twin.camera().last_rendered();
         let pixels = rendered.map_or(0, |r| r.drawn);

@@ -75,6 +75,33 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
             .unwrap()
             .is_finite()
     );
+    // The largest vision errors, and a reason for every frame without vision.
+    let vision = &summary["vision_error"];
+    for key in ["position_mm", "orientation_deg"] {
+        let (mean, max) = (
+            vision[key]["mean"].as_f64().unwrap(),
+            vision[key]["max"].as_f64().unwrap(),
+        );
+        assert!(max >= mean && max.is_finite(), "{key}: {vision}");
+    }
+    let seen = vision["frames_with_vision"].as_u64().unwrap();
+    let losses = &summary["tracker_losses"];
+    assert_eq!(
+        losses["frames"].as_u64().unwrap(),
+        frames - seen,
+        "{losses}"
+    );
+    assert_eq!(
+        losses["per_frame"].as_array().unwrap().len() as u64,
+        frames - seen
+    );
+    let by_reason: u64 = losses["by_reason"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(by_reason, frames - seen);
     let bytes = std::fs::read(dir.join("hold/run.mcap")).unwrap();
     let mut counts: std::collections::BTreeMap<String, (String, u64)> = Default::default();
     for m in mcap::MessageStream::new(&bytes).unwrap() {

@@ -105,6 +105,66 @@ pub enum TrackStatus {
     Ambiguous,
 }
 
+/// Why a marker was not reported as tracked, by the stage that gave up (the furthest any
+/// lens reached, for a marker neither lens read).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LossReason {
+    /// Not looked for this frame: no region in either lens, and the whole images were not
+    /// searched (they are only every `full_search_interval` frames while others are tracked).
+    NotSearched,
+    /// No candidate matched a first-corner template (§III.A.2).
+    FirstCornerNotFound,
+    /// A first corner matched, but the ray search found fewer than `min_corners` (§III.A.3).
+    RaySearchShort,
+    /// A row was read, but IPPE or the distinctive units gave no identity (§III.B).
+    IdentityFailed,
+    /// Read, but its roll or identity could not be told apart from another reading.
+    Ambiguous,
+    /// The stereo fit of eq. (3) did not converge or had too few points.
+    FitFailed,
+    /// One lens should see the fitted marker but supports the pose with (almost) no points.
+    StereoDisagreement,
+    /// The fit's RMS reprojection error exceeded `max_rms_px` in a lens.
+    RmsGate,
+    /// The fit's position standard deviation exceeded `max_position_std`.
+    PositionStdGate,
+    /// The fit's orientation standard deviation exceeded `max_orientation_std`.
+    OrientationStdGate,
+}
+
+impl LossReason {
+    /// Every reason, in stage order.
+    pub const ALL: [LossReason; 10] = [
+        LossReason::NotSearched,
+        LossReason::FirstCornerNotFound,
+        LossReason::RaySearchShort,
+        LossReason::IdentityFailed,
+        LossReason::Ambiguous,
+        LossReason::FitFailed,
+        LossReason::StereoDisagreement,
+        LossReason::RmsGate,
+        LossReason::PositionStdGate,
+        LossReason::OrientationStdGate,
+    ];
+
+    /// The snake-case name used in files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            LossReason::NotSearched => "not_searched",
+            LossReason::FirstCornerNotFound => "first_corner_not_found",
+            LossReason::RaySearchShort => "ray_search_short",
+            LossReason::IdentityFailed => "identity_failed",
+            LossReason::Ambiguous => "ambiguous",
+            LossReason::FitFailed => "fit_failed",
+            LossReason::StereoDisagreement => "stereo_disagreement",
+            LossReason::RmsGate => "rms_gate",
+            LossReason::PositionStdGate => "position_std_gate",
+            LossReason::OrientationStdGate => "orientation_std_gate",
+        }
+    }
+}
+
 /// One deployed marker's result for a frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MarkerEstimate {
@@ -123,6 +183,8 @@ pub struct MarkerEstimate {
     /// Standard deviation of the position (m) and of the orientation (rad) implied by the fit
     /// (`NaN` unless tracked).
     pub std: [f64; 2],
+    /// Why it is not tracked (`None` when it is).
+    pub loss: Option<LossReason>,
 }
 
 /// Where one lens's reading of a frame spent its time (s).
@@ -158,6 +220,15 @@ pub struct RoiHint {
     pub id: u32,
     /// Regions in the left and right images.
     pub rects: [Rect; 2],
+}
+
+/// What one lens read of a frame.
+struct LensReading {
+    /// Markers found (indices) and their readings.
+    found: Vec<(usize, Identified)>,
+    /// Per marker, how far the search got (for those not found).
+    furthest: Vec<LossReason>,
+    timings: LensTimings,
 }
 
 /// A marker point's index and where it was measured (px).
@@ -233,8 +304,9 @@ impl Tracker {
         image: &GreyImage,
         hints: &[RoiHint],
         search_whole_image: bool,
-    ) -> (Vec<(usize, Identified)>, LensTimings) {
+    ) -> LensReading {
         let mut timings = LensTimings::default();
+        let mut furthest = vec![LossReason::NotSearched; self.templates.len()];
         // Taken from this lens's spares and given back after: the other lens runs at the same
         // time on its own.
         let mut spares = std::mem::take(
@@ -267,7 +339,9 @@ impl Tracker {
             };
             let prior = &self.states[k].prior[lens];
             let started = std::time::Instant::now();
-            found.extend(self.detect(image, lens, &maps, &[k], prior));
+            let (read, reached) = self.detect(image, lens, &maps, &[k], prior);
+            found.extend(read);
+            furthest[k] = reached;
             timings.detect += started.elapsed().as_secs_f64();
             used.push(maps);
         }
@@ -277,7 +351,11 @@ impl Tracker {
             if let Some(maps) = maps_of(&full, &mut timings) {
                 let none = LensPrior::default();
                 let started = std::time::Instant::now();
-                found.extend(self.detect(image, lens, &maps, &full_search, &none));
+                let (read, reached) = self.detect(image, lens, &maps, &full_search, &none);
+                found.extend(read);
+                for &k in &full_search {
+                    furthest[k] = furthest[k].max(reached);
+                }
                 timings.detect += started.elapsed().as_secs_f64();
                 used.push(maps);
             }
@@ -286,7 +364,11 @@ impl Tracker {
         *self.spare_maps[lens]
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner()) = spares;
-        (found, timings)
+        LensReading {
+            found,
+            furthest,
+            timings,
+        }
     }
 
     /// Track every deployed marker in a stereo pair (whole frames or region read-outs of the
@@ -341,16 +423,20 @@ impl Tracker {
             [left_lens, right_lens]
         });
         let mut timings = TrackTimings::default();
-        for (lens, (found, lens_timings)) in lenses.into_iter().enumerate() {
-            timings.lens[lens] = lens_timings;
-            for (m, reading) in found {
-                readings[m][lens] = Some(reading);
+        let mut furthest = vec![LossReason::NotSearched; n];
+        for (lens, reading) in lenses.into_iter().enumerate() {
+            timings.lens[lens] = reading.timings;
+            for (m, r) in reading.found {
+                readings[m][lens] = Some(r);
+            }
+            for (f, r) in furthest.iter_mut().zip(reading.furthest) {
+                *f = (*f).max(r);
             }
         }
         let fusing = std::time::Instant::now();
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {
-            let estimate = self.fuse(k, &pair, [left, right]);
+            let estimate = self.fuse(k, &pair, [left, right], furthest[k]);
             let memory = estimate.ll_t_wm.map(|p| self.project_memory(&p));
             let state = &mut self.states[k];
             if let Some((memory, priors)) = memory {

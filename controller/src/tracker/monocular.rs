@@ -2,17 +2,18 @@
 //! likelihood, the first marker corner by template matching, the ray search both ways, then
 //! IPPE and the distinctive units for roll and identity.
 
-use super::Tracker;
 use super::corner_likelihood::{self, CornerMaps};
 use super::distinctive::{self, CornerRow, Identified, identify};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;
 use super::template_match::match_first_corner;
+use super::{LossReason, Tracker};
 use nalgebra::Vector2;
 
 impl Tracker {
-    /// Find the markers `wanted` (indices) in one lens within `maps`.
+    /// Find the markers `wanted` (indices) in one lens within `maps`, and how far the search
+    /// got for those it did not find.
     pub(super) fn detect(
         &self,
         image: &GreyImage,
@@ -20,7 +21,8 @@ impl Tracker {
         maps: &CornerMaps,
         wanted: &[usize],
         prior: &LensPrior,
-    ) -> Vec<(usize, Identified)> {
+    ) -> (Vec<(usize, Identified)>, LossReason) {
+        let mut furthest = LossReason::FirstCornerNotFound;
         let camera = self.camera(lens);
         let scale_hint = prior.element_px;
         let mut wanted: Vec<usize> = wanted.to_vec();
@@ -75,6 +77,7 @@ impl Tracker {
             let backward = ray_search(image, maps, &first.corner, first.parity, &templates, -1);
             let count = 1 + forward.len() + backward.len();
             if count < self.config.min_corners {
+                furthest = furthest.max(LossReason::RaySearchShort);
                 continue;
             }
             let mut indices = Vec::with_capacity(count);
@@ -131,7 +134,10 @@ impl Tracker {
                         consumed.push(around_row);
                         continue;
                     }
-                    Err(_) => continue,
+                    Err(_) => {
+                        furthest = furthest.max(LossReason::IdentityFailed);
+                        continue;
+                    }
                 };
             consumed.push(Rect {
                 x0: (lo.x - 2.0 * spacing) as i32,
@@ -143,6 +149,6 @@ impl Tracker {
             wanted.retain(|&w| w != m);
             found.push((m, identified));
         }
-        found
+        (found, furthest)
     }
 }

@@ -8,7 +8,7 @@ use super::distinctive::Identified;
 use super::grey::GreyImage;
 use super::stereo_refine::{self, LensObservations, Observation, refine_pose};
 use super::subpixel;
-use super::{IndexedPixel, MarkerEstimate, TrackStatus, Tracker};
+use super::{IndexedPixel, LossReason, MarkerEstimate, TrackStatus, Tracker};
 use crate::Pose;
 use ctwin_assets::geometry::{corner_positions, distinctive_centres};
 use nalgebra::{Point2, Vector2};
@@ -21,17 +21,42 @@ pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f6
     -n.dot(&p.coords.normalize())
 }
 
+/// A marker point a lens should see: its `{wm}` corner index (none for a pattern centre),
+/// the point, its projection and the size of its cells there (px).
+struct VisiblePoint {
+    corner: Option<usize>,
+    wm_p: nalgebra::Point3<f64>,
+    pixel: Point2<f64>,
+    cell: f64,
+}
+
+/// One fit and the points it kept, per lens.
+struct Fitted {
+    fit: stereo_refine::Refined,
+    observations: [Vec<Observation>; 2],
+}
+
+impl Fitted {
+    /// Points kept (more is better), then the lower worst-lens RMS.
+    fn support(&self) -> (usize, std::cmp::Reverse<u64>) {
+        let worst = self
+            .fit
+            .rms_px
+            .iter()
+            .filter(|r| !r.is_nan())
+            .fold(0.0f64, |m, r| m.max(*r));
+        (
+            self.observations[0].len() + self.observations[1].len(),
+            std::cmp::Reverse((worst * 1e6) as u64),
+        )
+    }
+}
+
 impl Tracker {
-    /// The observations of one lens under `lens_t_wm`: every corner and pattern centre that
-    /// faces the lens and is resolved (cells of 1.5 px at least), at its own ray-search position
-    /// when `own` has it, else at the saddle refined from its projection.
-    pub(super) fn gather(
-        &self,
-        image: &GreyImage,
-        lens: usize,
-        lens_t_wm: &Pose,
-        own: Option<&[IndexedPixel]>,
-    ) -> Vec<Observation> {
+    /// Every corner and pattern centre that lens `lens` should see under `lens_t_wm`: facing
+    /// it, inside its image and resolved (cells of 1.5 px for corners, 3 px for pattern
+    /// centres), with its `{wm}` corner index, its point, its projection and its cell (px).
+    fn visible_points(&self, lens: usize, lens_t_wm: &Pose) -> Vec<VisiblePoint> {
         use ctwin_assets::geometry::{BETA, ELEMENT};
         let camera = self.camera(lens);
         let corners = corner_positions();
@@ -51,7 +76,6 @@ impl Tracker {
             if facing_cosine(lens_t_wm, wm_p) < self.config.min_facing_cosine {
                 continue;
             }
-            let own_px = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i).map(|p| p.1));
             let project = |p: nalgebra::Point3<f64>| camera.project(&lens_t_wm.transform_point(&p));
             let (a, z) = (angle + 0.25 * BETA, wm_p.z + 0.25 * ELEMENT);
             let r = ctwin_assets::geometry::RADIUS;
@@ -70,6 +94,35 @@ impl Tracker {
             if cell < min_cell || !camera.contains(&px) {
                 continue;
             }
+            out.push(VisiblePoint {
+                corner,
+                wm_p,
+                pixel: px,
+                cell,
+            });
+        }
+        out
+    }
+
+    /// The observations of one lens under `lens_t_wm`: every point it should see
+    /// ([`visible_points`](Self::visible_points)) at its own ray-search position when `own`
+    /// has it, else at the saddle refined from its projection.
+    pub(super) fn gather(
+        &self,
+        image: &GreyImage,
+        lens: usize,
+        lens_t_wm: &Pose,
+        own: Option<&[IndexedPixel]>,
+    ) -> Vec<Observation> {
+        let mut out = Vec::new();
+        for VisiblePoint {
+            corner,
+            wm_p,
+            pixel: px,
+            cell,
+        } in self.visible_points(lens, lens_t_wm)
+        {
+            let own_px = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i).map(|p| p.1));
             // A corner the ray search found keeps its refined position; the rest are refined
             // from their projections.
             let refined = own_px.or_else(|| {
@@ -111,9 +164,10 @@ impl Tracker {
         k: usize,
         pair: &[Option<Identified>; 2],
         images: [&GreyImage; 2],
+        furthest: LossReason,
     ) -> MarkerEstimate {
         let id = self.templates[k].id;
-        let lost = |status| MarkerEstimate {
+        let lost = |status, reason| MarkerEstimate {
             id,
             status,
             ll_t_wm: None,
@@ -121,22 +175,103 @@ impl Tracker {
             points: [0, 0],
             corners: [0, 0],
             std: [f64::NAN; 2],
+            loss: Some(reason),
         };
-        let ll_t_rl = self.rig.ll_t_rl;
-        let rl_t_ll = ll_t_rl.inverse();
-        let lens_t_ll = [Pose::identity(), rl_t_ll];
-        // Start from a confident lens, the left first.
         let confident: Vec<usize> = (0..2)
             .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
             .collect();
-        let Some(&first) = confident.first() else {
-            return lost(if pair.iter().any(|r| r.is_some()) {
-                TrackStatus::Ambiguous
+        if confident.is_empty() {
+            return if pair.iter().any(|r| r.is_some()) {
+                lost(TrackStatus::Ambiguous, LossReason::Ambiguous)
             } else {
-                TrackStatus::Lost
-            });
+                lost(TrackStatus::Lost, furthest)
+            };
+        }
+        // Each confident lens's reading starts a fit; the one the most points support wins (a
+        // lens that misread the roll by a corner spacing starts a fit its own row alone
+        // supports, while the other lens's start gathers both lenses' points).
+        let mut best: Option<Result<Fitted, LossReason>> = None;
+        for &first in &confident {
+            let fitted = self.fit_from(first, pair, images);
+            let better = match (&best, &fitted) {
+                (None, _) => true,
+                (Some(Err(_)), Ok(_)) => true,
+                (Some(Ok(b)), Ok(f)) => f.support() > b.support(),
+                _ => false,
+            };
+            if better {
+                best = Some(fitted);
+            }
+        }
+        let fitted = match best.expect("one confident lens at least") {
+            Ok(f) => f,
+            Err(reason) => return lost(TrackStatus::Lost, reason),
         };
+        let Fitted {
+            fit: f,
+            observations,
+        } = fitted;
+        let points = [observations[0].len(), observations[1].len()];
+        // Left/right agreement: a pose under which a lens should see a row's worth of points
+        // but that lens supports it with almost none is one lens's misreading (a monocular
+        // fit pins depth down poorly and passes the deviation gates at 2 mm off).
+        let lens_t_ll = [Pose::identity(), self.rig.ll_t_rl.inverse()];
+        let disagrees = (0..2).any(|l| {
+            points[l] < 3
+                && self
+                    .visible_points(l, &(lens_t_ll[l] * f.ll_t_wm))
+                    .iter()
+                    .filter(|p| p.corner.is_some())
+                    .count()
+                    >= self.config.min_corners
+        });
+        let gate = if points.iter().sum::<usize>() < self.config.min_corners {
+            Some(LossReason::FitFailed)
+        } else if disagrees {
+            Some(LossReason::StereoDisagreement)
+        } else if !f
+            .rms_px
+            .iter()
+            .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
+        {
+            Some(LossReason::RmsGate)
+        } else if f.std[0].is_nan() || f.std[0] > self.config.max_position_std {
+            Some(LossReason::PositionStdGate)
+        } else if f.std[1].is_nan() || f.std[1] > self.config.max_orientation_std {
+            Some(LossReason::OrientationStdGate)
+        } else {
+            None
+        };
+        if let Some(reason) = gate {
+            return lost(TrackStatus::Lost, reason);
+        }
+        // Corners lie on z = 0 of {wm}; pattern centres above it.
+        let corners =
+            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
+        MarkerEstimate {
+            id,
+            status: TrackStatus::Tracked,
+            ll_t_wm: Some(f.ll_t_wm),
+            rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
+            points,
+            corners,
+            std: f.std,
+            loss: None,
+        }
+    }
+
+    /// The fit of eq. (3) started from lens `first`'s reading: both lenses' points gathered at
+    /// its projections, a robust fit, outliers dropped, a plain refit, then the points that
+    /// disagree most dropped while a lens's RMS is over the gate.
+    fn fit_from(
+        &self,
+        first: usize,
+        pair: &[Option<Identified>; 2],
+        images: [&GreyImage; 2],
+    ) -> Result<Fitted, LossReason> {
         let reading = pair[first].as_ref().expect("confident");
+        let ll_t_rl = self.rig.ll_t_rl;
+        let lens_t_ll = [Pose::identity(), ll_t_rl.inverse()];
         let start = lens_t_ll[first].inverse() * reading.lens_t_wm;
         // A lens whose own reading disagrees with the start (by more than half a corner
         // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
@@ -173,7 +308,7 @@ impl Tracker {
             stereo_refine::refine_pose_robust(&lenses, &start, 0.3)
         };
         let Ok((robust_fit, errors)) = robust else {
-            return lost(TrackStatus::Lost);
+            return Err(LossReason::FitFailed);
         };
         let mut sorted = errors.clone();
         sorted.sort_by(f64::total_cmp);
@@ -191,30 +326,44 @@ impl Tracker {
             observations[l] = kept;
         }
         let lenses = self.lens_views(&lens_t_ll, &observations);
-        let Ok(f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
-            return lost(TrackStatus::Lost);
+        let Ok(mut f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
+            return Err(LossReason::FitFailed);
         };
-        let points = [observations[0].len(), observations[1].len()];
-        let supported = points.iter().sum::<usize>() >= self.config.min_corners
-            && f.rms_px
+        // Consistency: while a lens's RMS is over the gate, the one point that disagrees most
+        // with the rest goes and the pose is refitted (a corner the saddle refinement pulled
+        // onto a neighbouring edge, say), up to a quarter of the points; the gates below then
+        // judge what remains.
+        let total = observations[0].len() + observations[1].len();
+        for _ in 0..total / 4 {
+            if f.rms_px
                 .iter()
                 .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
-            && f.std[0] <= self.config.max_position_std
-            && f.std[1] <= self.config.max_orientation_std;
-        if !supported {
-            return lost(TrackStatus::Lost);
+            {
+                break;
+            }
+            let lenses = self.lens_views(&lens_t_ll, &observations);
+            let Some(errors) = stereo_refine::reprojection_errors(&lenses, &f.ll_t_wm) else {
+                break;
+            };
+            let Some((worst, _)) = errors.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))
+            else {
+                break;
+            };
+            let n_left = observations[0].len();
+            if worst < n_left {
+                observations[0].remove(worst);
+            } else {
+                observations[1].remove(worst - n_left);
+            }
+            let lenses = self.lens_views(&lens_t_ll, &observations);
+            match refine_pose(&lenses, &f.ll_t_wm) {
+                Ok(refit) => f = refit,
+                Err(_) => return Err(LossReason::FitFailed),
+            }
         }
-        // Corners lie on z = 0 of {wm}; pattern centres above it.
-        let corners =
-            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
-        MarkerEstimate {
-            id,
-            status: TrackStatus::Tracked,
-            ll_t_wm: Some(f.ll_t_wm),
-            rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
-            points,
-            corners,
-            std: f.std,
-        }
+        Ok(Fitted {
+            fit: f,
+            observations,
+        })
     }
 }

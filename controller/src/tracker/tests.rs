@@ -316,3 +316,64 @@ fn markers_far_apart_are_read_as_separate_parts_and_near_ones_as_one() {
     );
     assert_eq!(parts[0], vec![bounds[0]]);
 }
+
+#[test]
+fn every_marker_not_tracked_says_which_stage_gave_up() {
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let designs = [catalog.marker(3).unwrap(), catalog.marker(59).unwrap()];
+    let pose = placement(0.06, 90f64.to_radians(), 0.3, [0.0, 0.0]);
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    let l = synthetic::draw_markers(&rig.left, &[(pose, &designs[0])]);
+    let r = synthetic::draw_markers(&rig.right, &[(rl_t_ll * pose, &designs[0])]);
+    let blank = synthetic::draw_markers(&rig.left, &[]);
+    let mut t = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
+    // First frame: the whole images are searched; 59 is not in them, so the search gives up
+    // at a detection stage (3's corners may pass a first-corner test for 59's templates and
+    // then end in a short ray search), never at a fit.
+    let out = t.track(&l, &r, &[]).unwrap();
+    assert_eq!(out[0].status, TrackStatus::Tracked);
+    assert_eq!(out[0].loss, None);
+    assert!(
+        matches!(
+            out[1].loss,
+            Some(LossReason::FirstCornerNotFound | LossReason::RaySearchShort)
+        ),
+        "{:?}",
+        out[1].loss
+    );
+    // Next frame: 3 is tracked in its region; 59 has no region and waits for the next
+    // whole-image search.
+    let out = t.track(&l, &r, &[]).unwrap();
+    assert_eq!(out[0].loss, None);
+    assert_eq!(out[1].loss, Some(LossReason::NotSearched));
+    // 3 vanishes: its region is read and no corner matches.
+    let out = t.track(&blank, &blank, &[]).unwrap();
+    assert_eq!(out[0].status, TrackStatus::Lost);
+    assert_eq!(out[0].loss, Some(LossReason::FirstCornerNotFound));
+}
+
+#[test]
+fn a_pose_one_lens_should_see_but_does_not_is_not_reported() {
+    // The marker in the left image only, where the right lens (blank) would see it too: the
+    // left's monocular pose is not confirmed by the right and is refused, by that reason.
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let design = catalog.marker(3).unwrap();
+    let pose = placement(0.06, 90f64.to_radians(), 0.3, [0.0, 0.0]);
+    let l = synthetic::draw_markers(&rig.left, &[(pose, &design)]);
+    let blank = synthetic::draw_markers(&rig.right, &[]);
+    let mut t = Tracker::new(
+        rig.clone(),
+        std::slice::from_ref(&design),
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let out = t.track(&l, &blank, &[]).unwrap();
+    assert_eq!(out[0].status, TrackStatus::Lost, "{:?}", out[0]);
+    assert_eq!(out[0].loss, Some(LossReason::StereoDisagreement));
+    // Seen by both, it is tracked.
+    let r = synthetic::draw_markers(&rig.right, &[(rig.ll_t_rl.inverse() * pose, &design)]);
+    let out = t.track(&l, &r, &[]).unwrap();
+    assert_eq!(out[0].status, TrackStatus::Tracked);
+}

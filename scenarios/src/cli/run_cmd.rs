@@ -1,9 +1,12 @@
 //! `ctwin run`: one closed-loop (or open-loop) scenario on the twin, with its summary.
 
 use crate::runner::scenario::load_scenario;
-use crate::runner::{ArmRecord, Recording, following_error, run_with, vision_error};
+use crate::runner::{
+    ArmRecord, Recording, following_error, run_with, vision_error, vision_error_max,
+};
 use clap::Args;
 use ctwin_controller::control::Mode;
+use ctwin_controller::tracker::LossReason;
 use serde_json::json;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -193,6 +196,16 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
     let settle = settle.min(samples.len().saturating_sub(1));
     let (p, r) = following_error(&samples[settle..]);
     let (vp, vr) = vision_error(samples);
+    let vmax = vision_error_max(samples);
+    let lost: Vec<(f64, LossReason)> = samples
+        .iter()
+        .filter_map(|s| s.loss.map(|r| (s.time, r)))
+        .collect();
+    let by_reason: Vec<(LossReason, usize)> = LossReason::ALL
+        .iter()
+        .map(|r| (*r, lost.iter().filter(|(_, l)| l == r).count()))
+        .filter(|(_, n)| *n > 0)
+        .collect();
     let count = |m: Mode| samples.iter().filter(|s| s.mode == m).count();
     let switches = arm.events.iter().filter(|e| e.from != e.to).count();
     let rejected = arm.events.len() - switches;
@@ -204,9 +217,25 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
             "orientation_deg": { "mean": r[0].to_degrees(), "std": r[1].to_degrees() },
         },
         "vision_error": {
-            "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3 },
-            "orientation_deg": { "mean": vr[0].to_degrees(), "std": vr[1].to_degrees() },
+            "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3, "max": vmax[0] * 1e3 },
+            "orientation_deg": {
+                "mean": vr[0].to_degrees(),
+                "std": vr[1].to_degrees(),
+                "max": vmax[1].to_degrees(),
+            },
             "frames_with_vision": seen,
+        },
+        // Every frame the tracker did not report the marker, with the stage that gave up.
+        "tracker_losses": {
+            "frames": lost.len(),
+            "by_reason": by_reason
+                .iter()
+                .map(|(r, n)| (r.name().to_string(), json!(n)))
+                .collect::<serde_json::Map<_, _>>(),
+            "per_frame": lost
+                .iter()
+                .map(|(t, r)| json!({ "time_s": t, "reason": r.name() }))
+                .collect::<Vec<_>>(),
         },
         "modes": {
             "closed_loop_frames": count(Mode::ClosedLoop),
@@ -219,6 +248,8 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
     let figures = ArmFigures {
         following: (p, r),
         vision: (vp, vr),
+        vision_max: vmax,
+        losses: by_reason,
         seen,
         modes: [
             count(Mode::ClosedLoop),
@@ -235,6 +266,8 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
 struct ArmFigures {
     following: ([f64; 2], [f64; 2]),
     vision: ([f64; 2], [f64; 2]),
+    vision_max: [f64; 2],
+    losses: Vec<(LossReason, usize)>,
     seen: usize,
     modes: [usize; 3],
     switches: usize,
@@ -370,6 +403,7 @@ fn run_one(
             ),
             ("following_error", v["following_error"].clone()),
             ("vision_error", v["vision_error"].clone()),
+            ("tracker_losses", v["tracker_losses"].clone()),
             ("modes", v["modes"].clone()),
             ("events", json!(record.arms[0].events)),
         ];
@@ -401,12 +435,28 @@ fn run_one(
             r[1].to_degrees()
         );
         println!(
-            "{who}vision error {:.3} ± {:.3} mm, {:.3} ± {:.3}° over {} frames",
+            "{who}vision error {:.3} ± {:.3} mm (max {:.3}), {:.3} ± {:.3}° (max {:.2}) over {} frames",
             vp[0] * 1e3,
             vp[1] * 1e3,
+            f.vision_max[0] * 1e3,
             vr[0].to_degrees(),
             vr[1].to_degrees(),
+            f.vision_max[1].to_degrees(),
             f.seen
+        );
+        let lost: usize = f.losses.iter().map(|(_, n)| n).sum();
+        let reasons: Vec<String> = f
+            .losses
+            .iter()
+            .map(|(r, n)| format!("{} {n}", r.name()))
+            .collect();
+        println!(
+            "{who}tracker: {lost} frames without the marker{}",
+            if reasons.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", reasons.join(", "))
+            }
         );
         println!(
             "{who}modes: {} closed-loop, {} predicted, {} open-loop frames; {} switches, {} rejected measurements",

@@ -8,7 +8,7 @@ pub mod recording;
 pub mod scenario;
 mod stats;
 
-pub use stats::{following_error, mean_std, pose_gap, vision_error};
+pub use stats::{following_error, mean_std, pose_gap, vision_error, vision_error_max};
 
 use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, wm_t_tip};
 use anyhow::Context;
@@ -19,7 +19,7 @@ use ctwin_controller::control::{
     ArmGoal, ArmSetup, ControlCycle, ControllerConfig, CycleCounters, CycleOutcome, Mode, ModeEvent,
 };
 use ctwin_controller::kinematics::Configuration;
-use ctwin_controller::tracker::TrackerConfig;
+use ctwin_controller::tracker::{LossReason, TrackerConfig};
 use ctwin_render::RenderSettings;
 use ctwin_sim::manipulator::ArmParameters;
 use serde::Serialize;
@@ -166,6 +166,8 @@ pub struct Sample {
     pub configuration: Configuration,
     /// The configuration rate it commanded.
     pub rate: [f64; 6],
+    /// Why the tracker did not report the marker, when it did not.
+    pub loss: Option<LossReason>,
 }
 
 impl Sample {
@@ -479,6 +481,7 @@ impl<'a> LoopRunner<'a> {
                     .and_then(|e| e.ll_t_wm)
                     .map(|p| controller.tip_from_vision(&p)),
                 mode: arm.output.mode,
+                loss: arm.estimate.as_ref().and_then(|e| e.loss),
                 pixels,
                 configuration: arm.measured.position,
                 rate: arm.output.rate.into(),

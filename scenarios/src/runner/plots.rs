@@ -338,6 +338,8 @@ mod tests {
             target,
             truth: Pose::from_translation(target.translation + Vector3::new(0.0, 0.001, 0.0)),
             vision: (k % 50 > 10).then_some(target),
+            loss: (k % 50 <= 10)
+                .then_some(ctwin_controller::tracker::LossReason::FirstCornerNotFound),
             mode: if k % 50 > 10 {
                 Mode::ClosedLoop
             } else {

@@ -26,6 +26,15 @@ pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
     (mean_std(&p), mean_std(&r))
 }
 
+/// The largest vision errors (position m, orientation rad) over the frames with vision, each
+/// on its own (NaN for none).
+pub fn vision_error_max(samples: &[Sample]) -> [f64; 2] {
+    samples
+        .iter()
+        .filter_map(Sample::vision_gap)
+        .fold([f64::NAN; 2], |m, (p, r)| [m[0].max(p), m[1].max(r)])
+}
+
 /// Mean and (population) standard deviation; NaN for no values.
 pub fn mean_std(v: &[f64]) -> [f64; 2] {
     if v.is_empty() {

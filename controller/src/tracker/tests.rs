@@ -377,3 +377,47 @@ fn a_pose_one_lens_should_see_but_does_not_is_not_reported() {
     let out = t.track(&l, &r, &[]).unwrap();
     assert_eq!(out[0].status, TrackStatus::Tracked);
 }
+
+#[test]
+fn a_monocular_start_off_in_depth_finds_the_other_lens_at_the_right_depth() {
+    // The left lens alone read the marker, 4 % too far along its line of sight (what a
+    // monocular corner row gives at times); the right lens's saddles lie ~4 px from that
+    // start's projections, beyond their refinement. The fit slides the start along the line
+    // of sight until the right lens supports it, and ends at the truth.
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let design = catalog.marker(3).unwrap();
+    let truth = placement(0.06, 80f64.to_radians(), 0.3, [0.003, -0.002]);
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    let l = synthetic::draw_markers(&rig.left, &[(truth, &design)]);
+    let r = synthetic::draw_markers(&rig.right, &[(rl_t_ll * truth, &design)]);
+    let t = Tracker::new(
+        rig.clone(),
+        std::slice::from_ref(&design),
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let off = Pose::new(truth.rotation, truth.translation * 1.04);
+    let reading = Identified {
+        marker: 0,
+        lens_t_wm: off,
+        corners: Vec::new(),
+        score: 1.0,
+        units_seen: 2,
+        ambiguous: false,
+    };
+    let estimate = t.fuse(
+        0,
+        &[Some(reading), None],
+        [&l, &r],
+        LossReason::FirstCornerNotFound,
+    );
+    assert_eq!(estimate.status, TrackStatus::Tracked, "{estimate:?}");
+    assert!(estimate.points[1] >= 5, "{estimate:?}");
+    let got = estimate.ll_t_wm.unwrap();
+    assert!(
+        (got.translation - truth.translation).norm() < 0.05e-3,
+        "{} mm",
+        (got.translation - truth.translation).norm() * 1e3
+    );
+}

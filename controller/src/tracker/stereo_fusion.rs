@@ -286,44 +286,6 @@ impl Tracker {
         let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
             self.gather(images[lens], lens, &(lens_t_ll[lens] * start), own[lens])
         });
-        // A monocular start pins the depth down poorly (a few per cent at the cube's
-        // distances), and the other lens's projections then miss its saddles by more than
-        // their refinement reaches. When the other lens gathers almost nothing where it should
-        // see a row, the start slides along the first lens's line of sight (±4 % in 1 % steps)
-        // to the depth at which that lens's saddles are found.
-        let other = 1 - first;
-        let should_see = |pose: &Pose| {
-            self.visible_points(other, &(lens_t_ll[other] * *pose))
-                .iter()
-                .filter(|p| p.corner.is_some())
-                .count()
-                >= self.config.min_corners
-        };
-        let mut start = start;
-        if observations[other].len() < 3 && should_see(&start) {
-            let first_t_wm = lens_t_ll[first] * start;
-            let mut best = observations[other].len();
-            for step in [-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0] {
-                let scale = 1.0 + 0.01 * step;
-                let moved = Pose::new(first_t_wm.rotation, first_t_wm.translation * scale);
-                let candidate = lens_t_ll[first].inverse() * moved;
-                let gathered =
-                    self.gather(images[other], other, &(lens_t_ll[other] * candidate), None);
-                if gathered.len() > best {
-                    best = gathered.len();
-                    start = candidate;
-                    observations[other] = gathered;
-                }
-            }
-            if best >= 3 {
-                observations[first] = self.gather(
-                    images[first],
-                    first,
-                    &(lens_t_ll[first] * start),
-                    own[first],
-                );
-            }
-        }
         // One more association round from the stereo fit: its projections are better than the
         // monocular start's, most of all in the lens that saw nothing by itself.
         {

@@ -54,6 +54,19 @@ pub struct Roi {
 }
 
 impl Roi {
+    /// The smallest region holding both.
+    pub fn union(&self, other: &Roi) -> Roi {
+        let (x0, y0) = (self.x.min(other.x), self.y.min(other.y));
+        let x1 = (self.x + self.width).max(other.x + other.width);
+        let y1 = (self.y + self.height).max(other.y + other.height);
+        Roi {
+            x: x0,
+            y: y0,
+            width: x1 - x0,
+            height: y1 - y0,
+        }
+    }
+
     /// The whole image.
     pub fn full(width: u32, height: u32) -> Self {
         Self {

@@ -240,17 +240,7 @@ impl StereoRenderer {
         }
         let bounds = |p: &[Roi]| {
             let first = p.first()?;
-            Some(p.iter().skip(1).fold(*first, |u, r| {
-                let (x0, y0) = (u.x.min(r.x), u.y.min(r.y));
-                let x1 = (u.x + u.width).max(r.x + r.width);
-                let y1 = (u.y + u.height).max(r.y + r.height);
-                Roi {
-                    x: x0,
-                    y: y0,
-                    width: x1 - x0,
-                    height: y1 - y0,
-                }
-            }))
+            Some(p.iter().skip(1).fold(*first, |u, r| u.union(r)))
         };
         let (Some(left_box), Some(right_box)) = (bounds(parts[0]), bounds(parts[1])) else {
             return Err(RenderError::Unsupported(

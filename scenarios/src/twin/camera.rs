@@ -155,19 +155,6 @@ impl TwinCamera {
             rois
         })
     }
-
-    /// The union of two regions (the colour path draws one region for both lenses).
-    fn union(a: &Roi, b: &Roi) -> Roi {
-        let (x0, y0) = (a.x.min(b.x), a.y.min(b.y));
-        let x1 = (a.x + a.width).max(b.x + b.width);
-        let y1 = (a.y + a.height).max(b.y + b.height);
-        Roi {
-            x: x0,
-            y: y0,
-            width: x1 - x0,
-            height: y1 - y0,
-        }
-    }
 }
 
 impl StereoFrameSource for TwinCamera {
@@ -239,7 +226,7 @@ impl StereoFrameSource for TwinCamera {
                 .iter()
                 .flatten()
                 .skip(1)
-                .fold(parts[0][0], |u, r| Self::union(&u, r));
+                .fold(parts[0][0], |u, r| u.union(r));
             let images = self
                 .renderer
                 .render(

@@ -50,10 +50,26 @@ pub struct ControllerConfig {
     /// error on the motion since, while open loop drops the correction at once (centimetres
     /// under a heavy load).
     pub vision_timeout: f64,
-    /// A vision pose farther than this from the prediction is rejected (m).
+    /// A vision pose farther than this from the prediction is rejected (m), however long
+    /// vision was away.
     pub max_vision_jump_position: f64,
     /// … or turned more than this from it (rad).
     pub max_vision_jump_angle: f64,
+    /// The position gate one cycle after the last accepted vision pose (m): a tip that moves
+    /// at the limits' speed, predicted by eq. (10) from the last measurement, cannot be a
+    /// millimetre off one frame later, so a vision pose that is is the tracker's outlier.
+    /// Settings written before the gates grew (older recordings) read as the fixed 5 mm /
+    /// 10° gate they ran with.
+    #[serde(default = "legacy_jump_position")]
+    pub min_vision_jump_position: f64,
+    /// The orientation gate one cycle after the last accepted vision pose (rad).
+    #[serde(default = "legacy_jump_angle")]
+    pub min_vision_jump_angle: f64,
+    /// How fast the gates open, from their minimum towards their maximum, with the time
+    /// since the last accepted vision pose (the prediction drifts by the model's error on
+    /// the motion since): position (m/s) and orientation (rad/s).
+    #[serde(default)]
+    pub vision_jump_growth: [f64; 2],
     /// Target-velocity feed-forward, 0 to 1: the fraction of the target's own twist (its
     /// change since the last cycle, per Δt) added to the PD twist. 0 is the paper's eq. (9),
     /// whose P term lags a moving target by v/P (7.5° behind a 45°/s turn at P = 6/s); 1
@@ -65,9 +81,21 @@ pub struct ControllerConfig {
     pub ik: IkOptions,
 }
 
+/// The fixed position gate of settings written before the gates grew (m).
+fn legacy_jump_position() -> f64 {
+    5e-3
+}
+
+/// The fixed orientation gate of settings written before the gates grew (rad).
+fn legacy_jump_angle() -> f64 {
+    10f64.to_radians()
+}
+
 impl Default for ControllerConfig {
     /// 60 Hz, P = 6/s on position and orientation (P·Δt = 0.1), D = 0.5, the paper's dead-zones, open loop
-    /// after 2 s without vision, vision rejected beyond 5 mm or 10° from the prediction.
+    /// after 2 s without vision, vision rejected beyond 1 mm or 2.5° from the prediction one
+    /// cycle after the last accepted pose, the gates opening by 5 mm/s and 20°/s of blindness
+    /// up to 5 mm and 10°.
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
@@ -81,6 +109,9 @@ impl Default for ControllerConfig {
             feed_forward: 0.0,
             max_vision_jump_position: 5e-3,
             max_vision_jump_angle: 10f64.to_radians(),
+            min_vision_jump_position: 1e-3,
+            min_vision_jump_angle: 2.5f64.to_radians(),
+            vision_jump_growth: [5e-3, 20f64.to_radians()],
             limits: MotionLimits::default(),
             ik: IkOptions {
                 restarts: 0,
@@ -181,6 +212,10 @@ impl PoseController {
             (c.vision_timeout, "vision_timeout"),
             (c.max_vision_jump_position, "max_vision_jump_position"),
             (c.max_vision_jump_angle, "max_vision_jump_angle"),
+            (c.min_vision_jump_position, "min_vision_jump_position"),
+            (c.min_vision_jump_angle, "min_vision_jump_angle"),
+            (c.vision_jump_growth[0], "vision_jump_growth"),
+            (c.vision_jump_growth[1], "vision_jump_growth"),
         ] {
             check(
                 v >= 0.0 && v.is_finite(),
@@ -188,6 +223,12 @@ impl PoseController {
                 "must be finite and non-negative",
             )?;
         }
+        check(
+            c.min_vision_jump_position <= c.max_vision_jump_position
+                && c.min_vision_jump_angle <= c.max_vision_jump_angle,
+            "min_vision_jump_position",
+            "the jump gates' minimum must not exceed their maximum",
+        )?;
         check(
             (0.0..=1.0).contains(&c.feed_forward),
             "feed_forward",
@@ -232,6 +273,25 @@ impl PoseController {
     /// Eq. (7): `tc_T_tip` from the tracker's `ll_T_wm`.
     pub fn tip_from_vision(&self, ll_t_wm: &Pose) -> Pose {
         self.tc_t_ll * *ll_t_wm * self.wm_t_tip
+    }
+
+    /// The jump gates (m, rad) for a vision pose at `time`: from their minimum, opening with
+    /// the time since the last accepted vision pose, to their maximum (at once when there
+    /// was none).
+    pub fn vision_gates(&self, time: f64) -> (f64, f64) {
+        let c = &self.config;
+        match self.last_vision_time {
+            Some(last) => {
+                let blind = (time - last).max(0.0);
+                (
+                    (c.min_vision_jump_position + c.vision_jump_growth[0] * blind)
+                        .min(c.max_vision_jump_position),
+                    (c.min_vision_jump_angle + c.vision_jump_growth[1] * blind)
+                        .min(c.max_vision_jump_angle),
+                )
+            }
+            None => (c.max_vision_jump_position, c.max_vision_jump_angle),
+        }
     }
 
     /// The tip pose after the last cycle as far as vision vouches for it: the accepted vision
@@ -305,16 +365,17 @@ impl PoseController {
                     Some(pred) => {
                         let e = pose_error(&v, pred);
                         let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-                        if dp > self.config.max_vision_jump_position
-                            || dr > self.config.max_vision_jump_angle
-                        {
+                        let (gate_p, gate_r) = self.vision_gates(time);
+                        if dp > gate_p || dr > gate_r {
                             events.push(ModeEvent::rejected(
                                 time,
                                 self.mode,
                                 &format!(
-                                    "vision {:.1} mm / {:.1}° from the prediction",
+                                    "vision {:.1} mm / {:.1}° from the prediction (gate {:.1} mm / {:.1}°)",
                                     dp * 1e3,
-                                    dr.to_degrees()
+                                    dr.to_degrees(),
+                                    gate_p * 1e3,
+                                    gate_r.to_degrees()
                                 ),
                             ));
                             None

@@ -217,6 +217,48 @@ fn a_vision_jump_is_rejected_not_followed() {
 }
 
 #[test]
+fn the_jump_gate_is_tight_one_frame_after_vision_and_opens_with_blindness() {
+    let t = target();
+    let config = ControllerConfig::default();
+    let mut l = Loop::new(config);
+    for _ in 0..30 {
+        l.step(&t, true);
+    }
+    // 1.5 mm off the truth one cycle after the last measurement: an outlier (the gate is
+    // 1 mm + 5 mm/s · 1/60 s).
+    let (gate, _) = l.controller.vision_gates(l.time);
+    assert!((gate - (1e-3 + 5e-3 / 60.0)).abs() < 1e-9, "{gate}");
+    let off = l.vision() * Pose::translation_z(1.5e-3);
+    let out = l.controller.step(l.time, &l.q, Some(&off), &t).unwrap();
+    assert!(out.vision.is_none(), "accepted one frame after vision");
+    assert!(
+        out.events
+            .iter()
+            .any(|e| e.cause == ModeCause::VisionRejected && e.detail.contains("gate"))
+    );
+    l.q = Configuration::from_vector(l.q.as_vector() + out.rate * config.dt);
+    l.time += config.dt;
+    // Half a second blind: the gate has opened to 3.5 mm, and the same offset is taken.
+    for _ in 0..29 {
+        l.step(&t, false);
+    }
+    let (gate, _) = l.controller.vision_gates(l.time);
+    assert!((gate - 3.5e-3).abs() < 1e-4, "{gate}");
+    let off = l.vision() * Pose::translation_z(1.5e-3);
+    let out = l.controller.step(l.time, &l.q, Some(&off), &t).unwrap();
+    assert!(out.vision.is_some(), "{:?}", out.events);
+    // Before any vision, and after long blindness, the gate is the maximum.
+    let fresh = Loop::new(config);
+    assert_eq!(
+        fresh.controller.vision_gates(0.0),
+        (
+            config.max_vision_jump_position,
+            config.max_vision_jump_angle
+        )
+    );
+}
+
+#[test]
 fn limits_hold_whatever_the_target() {
     let config = ControllerConfig::default();
     let lim = config.limits;
@@ -272,6 +314,22 @@ fn bad_settings_and_inputs_are_errors() {
     ));
     let bad = ControllerConfig {
         p_v: 100.0,
+        ..ControllerConfig::default()
+    };
+    assert!(PoseController::new(bad, g, tc_t_ll, wm_t_tip).is_err());
+    let bad = ControllerConfig {
+        min_vision_jump_position: 6e-3,
+        ..ControllerConfig::default()
+    };
+    assert!(matches!(
+        PoseController::new(bad, g, tc_t_ll, wm_t_tip),
+        Err(ControlError::Config {
+            field: "min_vision_jump_position",
+            ..
+        })
+    ));
+    let bad = ControllerConfig {
+        vision_jump_growth: [f64::NAN, 0.0],
         ..ControllerConfig::default()
     };
     assert!(PoseController::new(bad, g, tc_t_ll, wm_t_tip).is_err());
@@ -451,4 +509,21 @@ fn a_late_cycle_predicts_over_the_time_that_really_passed() {
         late.controller.step(late.time + 2.0 * dt, &q, None, &far),
         Err(ControlError::TimeNotAfter { .. })
     ));
+}
+
+#[test]
+fn settings_written_before_the_gates_grew_read_as_the_fixed_gate() {
+    let text = toml::to_string(&ControllerConfig::default()).unwrap();
+    let mut map: toml::Table = toml::from_str(&text).unwrap();
+    for key in [
+        "min_vision_jump_position",
+        "min_vision_jump_angle",
+        "vision_jump_growth",
+    ] {
+        assert!(map.remove(key).is_some(), "{key}");
+    }
+    let old: ControllerConfig = toml::from_str(&toml::to_string(&map).unwrap()).unwrap();
+    assert_eq!(old.min_vision_jump_position, old.max_vision_jump_position);
+    assert_eq!(old.min_vision_jump_angle, old.max_vision_jump_angle);
+    assert_eq!(old.vision_jump_growth, [0.0, 0.0]);
 }

@@ -52,6 +52,16 @@ impl Rect {
             })
     }
 
+    /// A `width` × `height` read-out at (`x`, `y`); `None` beyond `i32`.
+    fn read_out(x: u32, y: u32, width: u32, height: u32) -> Option<Rect> {
+        Some(Rect {
+            x0: i32::try_from(x).ok()?,
+            y0: i32::try_from(y).ok()?,
+            x1: i32::try_from(x.checked_add(width)?).ok()?,
+            y1: i32::try_from(y.checked_add(height)?).ok()?,
+        })
+    }
+
     /// Grown by `by` pixels on every side.
     pub fn grown(&self, by: i32) -> Rect {
         Rect {
@@ -214,12 +224,7 @@ impl GreyImage {
         x: u32,
         y: u32,
     ) -> Option<Self> {
-        let rect = Rect {
-            x0: i32::try_from(x).ok()?,
-            y0: i32::try_from(y).ok()?,
-            x1: i32::try_from(x.checked_add(image.width())?).ok()?,
-            y1: i32::try_from(y.checked_add(image.height())?).ok()?,
-        };
+        let rect = Rect::read_out(x, y, image.width(), image.height())?;
         let data = image
             .pixels()
             .map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32) / 255.0)
@@ -242,12 +247,7 @@ impl GreyImage {
         x: u32,
         y: u32,
     ) -> Option<Self> {
-        let rect = Rect {
-            x0: i32::try_from(x).ok()?,
-            y0: i32::try_from(y).ok()?,
-            x1: i32::try_from(x.checked_add(image.width())?).ok()?,
-            y1: i32::try_from(y.checked_add(image.height())?).ok()?,
-        };
+        let rect = Rect::read_out(x, y, image.width(), image.height())?;
         let data = image.pixels().map(|p| p[0] as f32 / 255.0).collect();
         Self::new(frame_width, frame_height, rect, data).ok()
     }

@@ -168,33 +168,8 @@ impl StereoRenderer {
         for (lens, pose) in world_t_lens.iter().enumerate() {
             let t = &self.lenses[lens];
             let v = &t.view;
-            let light = &self.settings.light;
-            let view_uniform = ViewUniform {
-                lens_from_world: pose_to_glam_mat4(&pose.inverse()).to_cols_array(),
-                intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
-                size: [v.width as f32, v.height as f32, NEAR, FAR],
-                light: [light.power, light.ambient, exposure, 0.0],
-            };
-            let s = &self.settings.sensor;
-            let cam = &v.camera;
-            let remap_uniform = RemapUniform {
-                roi: [roi.x as f32, roi.y as f32, w as f32, h as f32],
-                taps: [
-                    v.scale as f32,
-                    s.defocus_px,
-                    s.motion_blur_px[0],
-                    s.motion_blur_px[1],
-                ],
-                sensor: [s.read_noise, s.shot_noise, s.vignetting, s.gamma],
-                optics: [
-                    cam.intrinsics.cx as f32,
-                    cam.intrinsics.cy as f32,
-                    0.5 * (w as f32).hypot(h as f32),
-                    0.0,
-                ],
-                seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
-                source: [0.0; 4],
-            };
+            let (view_uniform, remap_uniform) =
+                self.lens_uniforms(lens, pose, exposure, &roi, frame_seed);
             let view_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("view"),
                 contents: bytemuck::bytes_of(&view_uniform),
@@ -255,7 +230,7 @@ impl StereoRenderer {
                     },
                 ],
             });
-            let grow = v.scale as f64 * s.blur_reach_px();
+            let grow = v.scale as f64 * self.settings.sensor.blur_reach_px();
             let (sx, sy, sw, sh) = if roi == Roi::full(w, h) {
                 (0, 0, v.width, v.height)
             } else {

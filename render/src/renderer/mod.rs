@@ -231,6 +231,48 @@ impl StereoRenderer {
 
     /// The scene's mesh, never empty (a degenerate triangle stands in for nothing), and its
     /// index count.
+    /// Lens `lens`'s scene and remap uniforms for a frame drawn from `world_t_lens` at
+    /// `exposure`, its output being region `roi` of the frame (whole frames and regions alike).
+    fn lens_uniforms(
+        &self,
+        lens: usize,
+        world_t_lens: &Pose,
+        exposure: f32,
+        roi: &Roi,
+        frame_seed: u64,
+    ) -> (ViewUniform, RemapUniform) {
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        let v = &self.lenses[lens].view;
+        let light = &self.settings.light;
+        let s = &self.settings.sensor;
+        let cam = &v.camera;
+        let view_uniform = ViewUniform {
+            lens_from_world: pose_to_glam_mat4(&world_t_lens.inverse()).to_cols_array(),
+            intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
+            size: [v.width as f32, v.height as f32, NEAR, FAR],
+            light: [light.power, light.ambient, exposure, 0.0],
+        };
+        let remap_uniform = RemapUniform {
+            roi: [roi.x as f32, roi.y as f32, w as f32, h as f32],
+            taps: [
+                v.scale as f32,
+                s.defocus_px,
+                s.motion_blur_px[0],
+                s.motion_blur_px[1],
+            ],
+            sensor: [s.read_noise, s.shot_noise, s.vignetting, s.gamma],
+            optics: [
+                cam.intrinsics.cx as f32,
+                cam.intrinsics.cy as f32,
+                0.5 * (w as f32).hypot(h as f32),
+                0.0,
+            ],
+            seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
+            source: [0.0; 4],
+        };
+        (view_uniform, remap_uniform)
+    }
+
     fn scene_mesh(&self, scene: &Scene) -> (crate::mesh::Mesh, u32) {
         let markers = self.markers.as_ref().expect("prepared");
         let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;

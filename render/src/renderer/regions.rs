@@ -159,27 +159,14 @@ impl StereoRenderer {
                 bind_group_layouts: &[Some(&self.remap_layout)],
                 immediate_size: 0,
             });
-            let grey_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("remap-grey"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &remap_shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[],
-                },
-                primitive: Default::default(),
-                depth_stencil: None,
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &remap_shader,
-                    entry_point: Some("fs_grey"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(GREY_FORMAT.into())],
-                }),
-                multiview_mask: None,
-                cache: None,
-            });
+            let grey_pipeline = super::setup::remap_pipeline(
+                device,
+                &layout,
+                &remap_shader,
+                "remap-grey",
+                "fs_grey",
+                GREY_FORMAT,
+            );
             let buffer = |label, usage| {
                 device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some(label),
@@ -265,6 +252,15 @@ impl StereoRenderer {
             .exposure_at(metering_distance(scene, world_t_ll));
         let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
         let uploads = self.marker_uploads;
+        let uniforms: [(ViewUniform, RemapUniform); 2] = std::array::from_fn(|lens| {
+            self.lens_uniforms(
+                lens,
+                &world_t_lens[lens],
+                exposure,
+                &regions[lens],
+                frame_seed,
+            )
+        });
         self.region_resources();
         let resources = self.regions.as_mut().expect("made above");
         let gpu = &self.gpu;
@@ -300,38 +296,13 @@ impl StereoRenderer {
         let tissue_view = self.tissue.create_view(&Default::default());
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let s = &self.settings.sensor;
-        let light = &self.settings.light;
-        for (lens, (roi, pose)) in regions.iter().zip(&world_t_lens).enumerate() {
+        for (lens, roi) in regions.iter().enumerate() {
             let t = &self.lenses[lens];
             let v = &t.view;
             let grow = v.scale as f64 * s.blur_reach_px();
             let r = &mut resources.lenses[lens];
             r.reserve(gpu, (roi.width, roi.height));
-            let view_uniform = ViewUniform {
-                lens_from_world: pose_to_glam_mat4(&pose.inverse()).to_cols_array(),
-                intrinsics: [v.fx as f32, v.fy as f32, v.cx as f32, v.cy as f32],
-                size: [v.width as f32, v.height as f32, NEAR, FAR],
-                light: [light.power, light.ambient, exposure, 0.0],
-            };
-            let cam = &v.camera;
-            let remap_uniform = RemapUniform {
-                roi: [roi.x as f32, roi.y as f32, w as f32, h as f32],
-                taps: [
-                    v.scale as f32,
-                    s.defocus_px,
-                    s.motion_blur_px[0],
-                    s.motion_blur_px[1],
-                ],
-                sensor: [s.read_noise, s.shot_noise, s.vignetting, s.gamma],
-                optics: [
-                    cam.intrinsics.cx as f32,
-                    cam.intrinsics.cy as f32,
-                    0.5 * (w as f32).hypot(h as f32),
-                    0.0,
-                ],
-                seed: [frame_seed as u32, (frame_seed >> 32) as u32, lens as u32, 0],
-                source: [0.0; 4],
-            };
+            let (view_uniform, remap_uniform) = uniforms[lens];
             gpu.queue
                 .write_buffer(&r.view_uniform, 0, bytemuck::bytes_of(&view_uniform));
             gpu.queue

@@ -351,6 +351,10 @@ pub fn build_scene_mesh(
                 across_flats,
                 length,
             } => mesh.hex_key(world_t_key, *across_flats, *length),
+            Occluder::TissueFlap { world_t_flap, size } => mesh.tissue(&Tissue {
+                world_t_plane: *world_t_flap,
+                size: *size,
+            }),
         }
     }
     for s in &scene.spheres {

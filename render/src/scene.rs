@@ -42,6 +42,14 @@ pub enum Occluder {
         /// Length (m).
         length: f64,
     },
+    /// A flap of tissue (the grape's side, a fold of an organ): a square of the tissue's
+    /// texture in its frame's xy plane, centred on it, seen from both sides.
+    TissueFlap {
+        /// Pose of the flap's centre, world frame.
+        world_t_flap: Pose,
+        /// Side of the square (m).
+        size: f64,
+    },
 }
 
 /// A sphere (a grape; calibration dots when emissive).

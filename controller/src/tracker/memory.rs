@@ -32,6 +32,65 @@ pub(super) struct MarkerState {
     pub(super) last: [Option<LensMemory>; 2],
     pub(super) prior: [LensPrior; 2],
     pub(super) misses: u32,
+    /// The last reported `ll_T_wm`, and the one reported the frame before it (when that frame
+    /// was tracked too): the marker's motion per frame.
+    pub(super) poses: [Option<Pose>; 2],
+    /// Points per lens behind the last reported pose.
+    pub(super) points: [usize; 2],
+    /// Whether the last frame reported the marker hidden behind another.
+    pub(super) occluded: bool,
+}
+
+/// Share of the last frame's points (per lens) below which a follow is doubted: the marker is
+/// searched for as well, and the reading with more points wins.
+pub(super) const FOLLOW_COVERAGE: f64 = 0.75;
+
+/// Frames a marker may go unreported and still be followed from its predicted pose.
+pub(super) const FOLLOW_FRAMES: u32 = 3;
+/// The same, while it is reported hidden behind another marker (one passing in front at
+/// 10 mm/s hides a marker for about a quarter of a second).
+pub(super) const OCCLUDED_FOLLOW_FRAMES: u32 = 20;
+
+impl MarkerState {
+    /// Remember a reported pose.
+    pub(super) fn tracked(&mut self, ll_t_wm: Pose, points: [usize; 2]) {
+        self.points = points;
+        self.occluded = false;
+        self.poses = [
+            Some(ll_t_wm),
+            if self.misses == 0 {
+                self.poses[0]
+            } else {
+                None
+            },
+        ];
+        self.misses = 0;
+    }
+
+    /// Where the marker should be this frame (`ll_T_wm`), while it was reported at most
+    /// [`FOLLOW_FRAMES`] frames ago: the last pose moved on at its last motion per frame
+    /// (translation and rotation, each extrapolated on its own).
+    pub(super) fn predicted(&self) -> Option<Pose> {
+        let last = self.poses[0]?;
+        let frames = if self.occluded {
+            OCCLUDED_FOLLOW_FRAMES
+        } else {
+            FOLLOW_FRAMES
+        };
+        if self.misses > frames {
+            return None;
+        }
+        let Some(before) = self.poses[1] else {
+            return Some(last);
+        };
+        let frames = f64::from(self.misses + 1);
+        let turn = crate::pose::log_so3(&(last.rotation * before.rotation.inverse()));
+        let moved = last.translation - before.translation;
+        Some(Pose::new(
+            crate::pose::exp_so3(&(turn * frames)) * last.rotation,
+            last.translation + moved * frames,
+        ))
+    }
 }
 
 impl Tracker {

@@ -14,12 +14,15 @@
 //! - [`distinctive`]: re-projected distinctive units → roll and identity, `{wm}` (§III.B);
 //! - [`stereo_refine`]: eq. (3), both lenses, with distortion (§III.C);
 //!
-//! and the glue: `monocular` runs §III.A–B in one lens, `stereo_fusion` gathers both
+//! and the glue: [`follow`](mod@follow) refits a marker reported a moment ago from its
+//! predicted pose (the search below runs only where that does not hold), `monocular` runs
+//! §III.A–B in one lens, `stereo_fusion` gathers both
 //! lenses' points for eq. (3), `memory` keeps what the next frame's regions need.
 
 pub mod corner_likelihood;
 pub mod distinctive;
 pub mod edge_directions;
+pub mod follow;
 pub mod grey;
 pub mod ippe;
 mod memory;
@@ -88,7 +91,7 @@ impl Default for TrackerConfig {
             max_orientation_std: 1.5f64.to_radians(),
             outlier_px: 2.5,
             max_first_candidates: 600,
-            min_facing_cosine: 0.25,
+            min_facing_cosine: 0.35,
         }
     }
 }
@@ -131,11 +134,13 @@ pub enum LossReason {
     PositionStdGate,
     /// The fit's orientation standard deviation exceeded `max_orientation_std`.
     OrientationStdGate,
+    /// Where the marker should be, most of its corners are behind another deployed marker.
+    Occluded,
 }
 
 impl LossReason {
     /// Every reason, in stage order.
-    pub const ALL: [LossReason; 10] = [
+    pub const ALL: [LossReason; 11] = [
         LossReason::NotSearched,
         LossReason::FirstCornerNotFound,
         LossReason::RaySearchShort,
@@ -146,6 +151,7 @@ impl LossReason {
         LossReason::RmsGate,
         LossReason::PositionStdGate,
         LossReason::OrientationStdGate,
+        LossReason::Occluded,
     ];
 
     /// The snake-case name used in files.
@@ -161,6 +167,7 @@ impl LossReason {
             LossReason::RmsGate => "rms_gate",
             LossReason::PositionStdGate => "position_std_gate",
             LossReason::OrientationStdGate => "orientation_std_gate",
+            LossReason::Occluded => "occluded",
         }
     }
 }
@@ -205,7 +212,11 @@ pub struct LensTimings {
 /// variants report: the lenses run at the same time, so `total` is less than their sum.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TrackTimings {
-    /// Left and right lens.
+    /// Following the markers reported a moment ago from their predicted poses, all markers.
+    pub follow: f64,
+    /// Markers the follow settled (no search needed for them).
+    pub followed: usize,
+    /// Left and right lens (searching for the markers not followed).
     pub lens: [LensTimings; 2],
     /// Eq. (3) over both lenses and the memory for the next frame's regions, all markers.
     pub fuse: f64,
@@ -304,6 +315,7 @@ impl Tracker {
         image: &GreyImage,
         hints: &[RoiHint],
         search_whole_image: bool,
+        settled: &[bool],
     ) -> LensReading {
         let mut timings = LensTimings::default();
         let mut furthest = vec![LossReason::NotSearched; self.templates.len()];
@@ -329,7 +341,7 @@ impl Tracker {
         let mut found = Vec::new();
         let mut used = Vec::new();
         let mut full_search: Vec<usize> = Vec::new();
-        for k in 0..self.templates.len() {
+        for k in (0..self.templates.len()).filter(|&k| !settled[k]) {
             let Some(region) = self.region_for(k, lens, hints) else {
                 full_search.push(k);
                 continue;
@@ -404,9 +416,48 @@ impl Tracker {
             }
         }
         let n = self.templates.len();
+        let images = [left, right];
+        let mut timings = TrackTimings::default();
+        // Markers reported a moment ago are followed from their predicted poses, nearest the
+        // lens first (a near marker hides a far one, not the other way round); `this_frame`
+        // holds each marker's pose as best known so far, what hides the others' points.
+        let following = std::time::Instant::now();
+        let mut this_frame: Vec<Option<Pose>> = self.states.iter().map(|s| s.predicted()).collect();
+        let mut order: Vec<usize> = (0..n).filter(|&k| this_frame[k].is_some()).collect();
+        order.sort_by(|&a, &b| {
+            let depth = |k: usize| this_frame[k].map_or(f64::MAX, |p| p.translation.z);
+            depth(a).total_cmp(&depth(b))
+        });
+        let mut settled: Vec<Option<MarkerEstimate>> = vec![None; n];
+        // Follows with clearly fewer points than the last frame had: kept in case the search
+        // does no better.
+        let mut doubted: Vec<Option<MarkerEstimate>> = vec![None; n];
+        for k in order {
+            let predicted = this_frame[k].expect("ordered markers have a prediction");
+            let occluders: Vec<Pose> = (0..n)
+                .filter(|&j| j != k)
+                .filter_map(|j| this_frame[j])
+                .collect();
+            let before = self.states[k].points;
+            if let Some((estimate, covered)) =
+                self.follow(k, &predicted, images, &occluders, before)
+            {
+                this_frame[k] = estimate.ll_t_wm;
+                if covered {
+                    settled[k] = Some(estimate);
+                    timings.followed += 1;
+                } else {
+                    doubted[k] = Some(estimate);
+                }
+            }
+        }
+        timings.follow = following.elapsed().as_secs_f64();
+        let is_settled: Vec<bool> = settled.iter().map(|s| s.is_some()).collect();
         let mut readings: Vec<[Option<Identified>; 2]> = (0..n).map(|_| [None, None]).collect();
         let search_whole_image = self.searches_whole_image();
-        let needs_search = (0..n).any(|k| (0..2).any(|l| self.region_for(k, l, hints).is_none()));
+        let needs_search = (0..n)
+            .filter(|&k| !is_settled[k])
+            .any(|k| (0..2).any(|l| self.region_for(k, l, hints).is_none()));
         if search_whole_image && needs_search {
             self.frames_since_full_search = 0;
         } else {
@@ -414,17 +465,21 @@ impl Tracker {
         }
         // The two lenses are read at the same time (they share nothing until the fusion).
         let tracker = &*self;
-        let lenses = std::thread::scope(|scope| {
-            let right_lens = scope.spawn(|| tracker.read_lens(1, right, hints, search_whole_image));
-            let left_lens = tracker.read_lens(0, left, hints, search_whole_image);
-            let right_lens = right_lens
-                .join()
-                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-            [left_lens, right_lens]
-        });
-        let mut timings = TrackTimings::default();
+        let lenses = if is_settled.iter().all(|s| *s) {
+            None
+        } else {
+            Some(std::thread::scope(|scope| {
+                let right_lens = scope
+                    .spawn(|| tracker.read_lens(1, right, hints, search_whole_image, &is_settled));
+                let left_lens = tracker.read_lens(0, left, hints, search_whole_image, &is_settled);
+                let right_lens = right_lens
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                [left_lens, right_lens]
+            }))
+        };
         let mut furthest = vec![LossReason::NotSearched; n];
-        for (lens, reading) in lenses.into_iter().enumerate() {
+        for (lens, reading) in lenses.into_iter().flatten().enumerate() {
             timings.lens[lens] = reading.timings;
             for (m, r) in reading.found {
                 readings[m][lens] = Some(r);
@@ -436,17 +491,56 @@ impl Tracker {
         let fusing = std::time::Instant::now();
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {
-            let estimate = self.fuse(k, &pair, [left, right], furthest[k]);
+            let estimate = match settled[k].take() {
+                Some(e) => e,
+                None => {
+                    let occluders: Vec<Pose> = (0..n)
+                        .filter(|&j| j != k)
+                        .filter_map(|j| this_frame[j])
+                        .collect();
+                    let searched = self.fuse(k, &pair, images, furthest[k], &occluders);
+                    let e = match doubted[k].take() {
+                        Some(f)
+                            if searched.status != TrackStatus::Tracked
+                                || f.points.iter().sum::<usize>()
+                                    >= searched.points.iter().sum::<usize>() =>
+                        {
+                            f
+                        }
+                        _ => searched,
+                    };
+                    this_frame[k] = e.ll_t_wm.or(this_frame[k]);
+                    match this_frame[k] {
+                        Some(at) if e.ll_t_wm.is_none() && self.mostly_hidden(&at, &occluders) => {
+                            MarkerEstimate {
+                                loss: Some(LossReason::Occluded),
+                                ..e
+                            }
+                        }
+                        _ => e,
+                    }
+                }
+            };
             let memory = estimate.ll_t_wm.map(|p| self.project_memory(&p));
+            let hidden_at = this_frame[k].filter(|_| estimate.loss == Some(LossReason::Occluded));
+            let hidden_memory = hidden_at.map(|p| self.project_memory(&p));
             let state = &mut self.states[k];
-            if let Some((memory, priors)) = memory {
-                state.misses = 0;
+            if let (Some(pose), Some((memory, priors))) = (estimate.ll_t_wm, memory) {
+                state.tracked(pose, estimate.points);
                 state.prior = priors;
                 // Where the fused pose puts the corner row in each lens (a lens whose own
                 // search missed still gets its region).
                 state.last = memory;
+            } else if let Some((memory, priors)) = hidden_memory {
+                // Behind another marker: its region and its follow move on with the
+                // prediction, for a while.
+                state.misses = state.misses.saturating_add(1);
+                state.occluded = true;
+                state.prior = priors;
+                state.last = memory;
             } else {
                 state.misses = state.misses.saturating_add(1);
+                state.occluded = false;
                 if state.misses >= self.config.misses_before_full_search {
                     state.last = [None, None];
                     state.prior = Default::default();

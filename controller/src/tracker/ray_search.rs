@@ -45,44 +45,17 @@ pub fn ray_search(
         };
         let parity = (first_parity as i32 + direction * n).rem_euclid(2) as usize;
         let limit = (0.45 * spacing).min(0.5 * SEARCH_LENGTH);
-        let mut half = 1.0f64;
-        let mut accepted = None;
-        let mut tried: Vec<(i32, i32)> = Vec::new();
-        'windows: loop {
-            let h = half.min(limit);
-            // The paper's threshold selects first-corner candidates; along the ray the window's
-            // strongest response is taken whatever its level (the template decides), which
-            // keeps small, far corners.
-            for c in maps.local_maxima_near(predicted.x, predicted.y, h, 0.0) {
-                if tried.contains(&(c.x, c.y)) {
-                    continue;
-                }
-                tried.push((c.x, c.y));
-                let start = Vector2::new(c.x as f64, c.y as f64);
-                let Some(pixel) = refine_corner(image, start, &step, &last.up) else {
-                    continue;
-                };
-                let right = (pixel - last.pixel) * sign;
-                let up = local_up(maps, &pixel, &last.up);
-                let Some(samples) = sample_affine(image, pixel, right, up) else {
-                    continue;
-                };
-                let score = ncc(&samples, templates[parity]);
-                if score >= NEXT_MATCH {
-                    accepted = Some(MatchedCorner {
-                        pixel,
-                        right,
-                        up,
-                        score,
-                    });
-                    break 'windows;
-                }
-            }
-            if half >= limit {
-                break;
-            }
-            half *= 2.0;
-        }
+        let from = last.pixel;
+        let accepted = corner_near(
+            image,
+            maps,
+            predicted,
+            limit,
+            &step,
+            &last.up,
+            templates[parity],
+            |pixel| (pixel - from) * sign,
+        );
         let Some(c) = accepted else {
             break;
         };
@@ -92,6 +65,60 @@ pub fn ray_search(
         found.push(c);
     }
     found
+}
+
+/// The corner nearest `predicted` whose surroundings match `template`: the strongest
+/// corner-likelihood maxima in windows doubled from 1 px up to `limit` (px) around it, each
+/// refined to its saddle at the scale of `step` (one element along the row) and `up` (one
+/// element along the axis), the first whose template correlation reaches [`NEXT_MATCH`]
+/// taken. `right_of` gives the element vector along the row at a refined position.
+#[allow(clippy::too_many_arguments)]
+pub fn corner_near(
+    image: &GreyImage,
+    maps: &CornerMaps,
+    predicted: Vector2<f64>,
+    limit: f64,
+    step: &Vector2<f64>,
+    up: &Vector2<f64>,
+    template: Template,
+    right_of: impl Fn(Vector2<f64>) -> Vector2<f64>,
+) -> Option<MatchedCorner> {
+    let mut half = 1.0f64;
+    let mut tried: Vec<(i32, i32)> = Vec::new();
+    loop {
+        let h = half.min(limit);
+        // The paper's threshold selects first-corner candidates; here the window's strongest
+        // response is taken whatever its level (the template decides), which keeps small,
+        // far corners.
+        for c in maps.local_maxima_near(predicted.x, predicted.y, h, 0.0) {
+            if tried.contains(&(c.x, c.y)) {
+                continue;
+            }
+            tried.push((c.x, c.y));
+            let start = Vector2::new(c.x as f64, c.y as f64);
+            let Some(pixel) = refine_corner(image, start, step, up) else {
+                continue;
+            };
+            let right = right_of(pixel);
+            let up = local_up(maps, &pixel, up);
+            let Some(samples) = sample_affine(image, pixel, right, up) else {
+                continue;
+            };
+            let score = ncc(&samples, template);
+            if score >= NEXT_MATCH {
+                return Some(MatchedCorner {
+                    pixel,
+                    right,
+                    up,
+                    score,
+                });
+            }
+        }
+        if half >= limit {
+            return None;
+        }
+        half *= 2.0;
+    }
 }
 
 /// The axial unit vector at a new corner: the local edge closest to the last one, at the last

@@ -142,7 +142,7 @@ impl Tracker {
             return Some(h.rects[lens]);
         }
         let s = &self.states[k];
-        if s.misses >= self.config.misses_before_full_search {
+        if s.misses >= self.config.misses_before_full_search && !s.occluded {
             return None;
         }
         let memory = s.last[lens].or(s.last[1 - lens])?;

@@ -21,19 +21,72 @@ pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f6
     -n.dot(&p.coords.normalize())
 }
 
+/// RMS reprojection error (px, per lens) above which a fit's worst point is dropped and the
+/// pose refitted: clean frames fit to 0.05–0.3 px, and one corner off by a pixel or two lifts
+/// a lens of eight to 0.4–0.5 px while moving the pose by 0.2–0.3 mm.
+pub const CONSISTENT_RMS_PX: f64 = 0.35;
+
+/// Radius (m) of the body around another marker that hides what lies behind it: the marker
+/// sleeve and a little more (its edge, blur).
+const OCCLUDER_RADIUS: f64 = 1.1 * ctwin_assets::geometry::RADIUS;
+/// How far along its axis (m) another marker's body hides things beyond the sleeve's ends
+/// (the wrist and the stem carry on at about its radius).
+const OCCLUDER_OVERHANG: f64 = 3e-3;
+
+/// Whether the line of sight from the lens to `lens_p` passes through the body around the
+/// marker at `lens_t_other` before it gets there: a cylinder of [`OCCLUDER_RADIUS`] about
+/// that marker's axis, [`OCCLUDER_OVERHANG`] longer than the sleeve at both ends.
+pub(super) fn hidden_by(lens_p: &nalgebra::Point3<f64>, lens_t_other: &Pose) -> bool {
+    use ctwin_assets::geometry::{Z_MAX, Z_MIN};
+    let other_t_lens = lens_t_other.inverse();
+    let o = other_t_lens.translation;
+    let d = other_t_lens.transform_point(lens_p).coords - o;
+    // Parameters s ∈ (0, 1) along the ray o + s d; 1 is the point itself.
+    let (mut lo, mut hi) = (0.0f64, 1.0f64 - 1e-6);
+    // Inside the infinite cylinder: a s² + b s + c ≤ 0.
+    let a = d.x * d.x + d.y * d.y;
+    let b = 2.0 * (o.x * d.x + o.y * d.y);
+    let c = o.x * o.x + o.y * o.y - OCCLUDER_RADIUS * OCCLUDER_RADIUS;
+    if a < 1e-18 {
+        if c > 0.0 {
+            return false;
+        }
+    } else {
+        let disc = b * b - 4.0 * a * c;
+        if disc <= 0.0 {
+            return false;
+        }
+        let root = disc.sqrt();
+        lo = lo.max((-b - root) / (2.0 * a));
+        hi = hi.min((-b + root) / (2.0 * a));
+    }
+    // Between the body's end planes.
+    let (z0, z1) = (Z_MIN - OCCLUDER_OVERHANG, Z_MAX + OCCLUDER_OVERHANG);
+    if d.z.abs() < 1e-15 {
+        if o.z < z0 || o.z > z1 {
+            return false;
+        }
+    } else {
+        let (s0, s1) = ((z0 - o.z) / d.z, (z1 - o.z) / d.z);
+        lo = lo.max(s0.min(s1));
+        hi = hi.min(s0.max(s1));
+    }
+    lo < hi
+}
+
 /// A marker point a lens should see: its `{wm}` corner index (none for a pattern centre),
 /// the point, its projection and the size of its cells there (px).
-struct VisiblePoint {
-    corner: Option<usize>,
-    wm_p: nalgebra::Point3<f64>,
-    pixel: Point2<f64>,
-    cell: f64,
+pub(super) struct VisiblePoint {
+    pub(super) corner: Option<usize>,
+    pub(super) wm_p: nalgebra::Point3<f64>,
+    pub(super) pixel: Point2<f64>,
+    pub(super) cell: f64,
 }
 
 /// One fit and the points it kept, per lens.
-struct Fitted {
-    fit: stereo_refine::Refined,
-    observations: [Vec<Observation>; 2],
+pub(super) struct Fitted {
+    pub(super) fit: stereo_refine::Refined,
+    pub(super) observations: [Vec<Observation>; 2],
 }
 
 impl Fitted {
@@ -55,8 +108,14 @@ impl Fitted {
 impl Tracker {
     /// Every corner and pattern centre that lens `lens` should see under `lens_t_wm`: facing
     /// it, inside its image and resolved (cells of 1.5 px for corners, 3 px for pattern
-    /// centres), with its `{wm}` corner index, its point, its projection and its cell (px).
-    fn visible_points(&self, lens: usize, lens_t_wm: &Pose) -> Vec<VisiblePoint> {
+    /// centres), not behind another marker of `ll_occluders` (their `ll_T_wm`), with its `{wm}`
+    /// corner index, its point, its projection and its cell (px).
+    pub(super) fn visible_points(
+        &self,
+        lens: usize,
+        lens_t_wm: &Pose,
+        ll_occluders: &[Pose],
+    ) -> Vec<VisiblePoint> {
         use ctwin_assets::geometry::{BETA, ELEMENT};
         let camera = self.camera(lens);
         let corners = corner_positions();
@@ -71,9 +130,17 @@ impl Tracker {
                     .enumerate()
                     .map(|(u, p)| (None, *p, 4.0 * u as f64 * BETA)),
             );
+        let lens_t_occluders: Vec<Pose> = ll_occluders
+            .iter()
+            .map(|o| self.lens_t_ll(lens) * *o)
+            .collect();
         let mut out = Vec::new();
         for (corner, wm_p, angle) in points {
             if facing_cosine(lens_t_wm, wm_p) < self.config.min_facing_cosine {
+                continue;
+            }
+            let lens_p = lens_t_wm.transform_point(&wm_p);
+            if lens_t_occluders.iter().any(|o| hidden_by(&lens_p, o)) {
                 continue;
             }
             let project = |p: nalgebra::Point3<f64>| camera.project(&lens_t_wm.transform_point(&p));
@@ -113,6 +180,7 @@ impl Tracker {
         lens: usize,
         lens_t_wm: &Pose,
         own: Option<&[IndexedPixel]>,
+        ll_occluders: &[Pose],
     ) -> Vec<Observation> {
         let mut out = Vec::new();
         for VisiblePoint {
@@ -120,7 +188,7 @@ impl Tracker {
             wm_p,
             pixel: px,
             cell,
-        } in self.visible_points(lens, lens_t_wm)
+        } in self.visible_points(lens, lens_t_wm, ll_occluders)
         {
             let own_px = corner.and_then(|i| own?.iter().find(|(j, _)| *j == i).map(|p| p.1));
             // A corner the ray search found keeps its refined position; the rest are refined
@@ -158,33 +226,34 @@ impl Tracker {
             .collect()
     }
 
-    /// Both lenses' readings of marker `k` → one refined `ll_T_wm`.
+    /// `lens_T_ll`: identity for the left lens, `rl_T_ll` for the right.
+    pub(super) fn lens_t_ll(&self, lens: usize) -> Pose {
+        if lens == 0 {
+            Pose::identity()
+        } else {
+            self.rig.ll_t_rl.inverse()
+        }
+    }
+
+    /// Both lenses' readings of marker `k` → one refined `ll_T_wm`. `ll_occluders` are the
+    /// other markers' poses this frame (fitted or predicted): points behind them are not
+    /// looked for.
     pub(super) fn fuse(
         &self,
         k: usize,
         pair: &[Option<Identified>; 2],
         images: [&GreyImage; 2],
         furthest: LossReason,
+        ll_occluders: &[Pose],
     ) -> MarkerEstimate {
-        let id = self.templates[k].id;
-        let lost = |status, reason| MarkerEstimate {
-            id,
-            status,
-            ll_t_wm: None,
-            rms_px: [f64::NAN; 2],
-            points: [0, 0],
-            corners: [0, 0],
-            std: [f64::NAN; 2],
-            loss: Some(reason),
-        };
         let confident: Vec<usize> = (0..2)
             .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
             .collect();
         if confident.is_empty() {
             return if pair.iter().any(|r| r.is_some()) {
-                lost(TrackStatus::Ambiguous, LossReason::Ambiguous)
+                self.not_tracked(k, TrackStatus::Ambiguous, LossReason::Ambiguous)
             } else {
-                lost(TrackStatus::Lost, furthest)
+                self.not_tracked(k, TrackStatus::Lost, furthest)
             };
         }
         // Each confident lens's reading starts a fit; the one the most points support wins (a
@@ -192,7 +261,7 @@ impl Tracker {
         // supports, while the other lens's start gathers both lenses' points).
         let mut best: Option<Result<Fitted, LossReason>> = None;
         for &first in &confident {
-            let fitted = self.fit_from(first, pair, images);
+            let fitted = self.fit_from(first, pair, images, ll_occluders);
             let better = match (&best, &fitted) {
                 (None, _) => true,
                 (Some(Err(_)), Ok(_)) => true,
@@ -203,10 +272,34 @@ impl Tracker {
                 best = Some(fitted);
             }
         }
-        let fitted = match best.expect("one confident lens at least") {
-            Ok(f) => f,
-            Err(reason) => return lost(TrackStatus::Lost, reason),
-        };
+        match best.expect("one confident lens at least") {
+            Ok(f) => self.judge(k, f, ll_occluders),
+            Err(reason) => self.not_tracked(k, TrackStatus::Lost, reason),
+        }
+    }
+
+    /// Marker `k` not reported as tracked, and why.
+    pub(super) fn not_tracked(
+        &self,
+        k: usize,
+        status: TrackStatus,
+        reason: LossReason,
+    ) -> MarkerEstimate {
+        MarkerEstimate {
+            id: self.templates[k].id,
+            status,
+            ll_t_wm: None,
+            rms_px: [f64::NAN; 2],
+            points: [0, 0],
+            corners: [0, 0],
+            std: [f64::NAN; 2],
+            loss: Some(reason),
+        }
+    }
+
+    /// A fit of marker `k` through the gates: enough points, both lenses agreeing, the RMS
+    /// and the deviations within their limits.
+    pub(super) fn judge(&self, k: usize, fitted: Fitted, ll_occluders: &[Pose]) -> MarkerEstimate {
         let Fitted {
             fit: f,
             observations,
@@ -215,11 +308,10 @@ impl Tracker {
         // Left/right agreement: a pose under which a lens should see a row's worth of points
         // but that lens supports it with almost none is one lens's misreading (a monocular
         // fit pins depth down poorly and passes the deviation gates at 2 mm off).
-        let lens_t_ll = [Pose::identity(), self.rig.ll_t_rl.inverse()];
         let disagrees = (0..2).any(|l| {
             points[l] < 3
                 && self
-                    .visible_points(l, &(lens_t_ll[l] * f.ll_t_wm))
+                    .visible_points(l, &(self.lens_t_ll(l) * f.ll_t_wm), ll_occluders)
                     .iter()
                     .filter(|p| p.corner.is_some())
                     .count()
@@ -243,13 +335,13 @@ impl Tracker {
             None
         };
         if let Some(reason) = gate {
-            return lost(TrackStatus::Lost, reason);
+            return self.not_tracked(k, TrackStatus::Lost, reason);
         }
         // Corners lie on z = 0 of {wm}; pattern centres above it.
         let corners =
             std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
         MarkerEstimate {
-            id,
+            id: self.templates[k].id,
             status: TrackStatus::Tracked,
             ll_t_wm: Some(f.ll_t_wm),
             rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
@@ -260,34 +352,53 @@ impl Tracker {
         }
     }
 
-    /// The fit of eq. (3) started from lens `first`'s reading: both lenses' points gathered at
-    /// its projections, a robust fit, outliers dropped, a plain refit, then the points that
-    /// disagree most dropped while a lens's RMS is over the gate.
+    /// The fit of eq. (3) started from lens `first`'s reading ([`fit_at`](Self::fit_at)).
     fn fit_from(
         &self,
         first: usize,
         pair: &[Option<Identified>; 2],
         images: [&GreyImage; 2],
+        ll_occluders: &[Pose],
     ) -> Result<Fitted, LossReason> {
         let reading = pair[first].as_ref().expect("confident");
-        let ll_t_rl = self.rig.ll_t_rl;
-        let lens_t_ll = [Pose::identity(), ll_t_rl.inverse()];
-        let start = lens_t_ll[first].inverse() * reading.lens_t_wm;
+        let start = self.lens_t_ll(first).inverse() * reading.lens_t_wm;
         // A lens whose own reading disagrees with the start (by more than half a corner
         // spacing in roll or 3 mm) is a misreading: its points come from projection instead.
         let own: [Option<&[IndexedPixel]>; 2] = std::array::from_fn(|lens| {
             let r = pair[lens].as_ref()?;
-            let own = lens_t_ll[lens].inverse() * r.lens_t_wm;
+            let own = self.lens_t_ll(lens).inverse() * r.lens_t_wm;
             let agrees = (own.translation - start.translation).norm() < 3e-3
                 && crate::pose::angle_error(&own.rotation, &start.rotation).norm()
                     < 0.5 * ctwin_assets::geometry::BETA;
             agrees.then_some(r.corners.as_slice())
         });
+        self.fit_at(&start, own, images, ll_occluders)
+    }
+
+    /// The fit of eq. (3) from `start` (`ll_T_wm`): both lenses' points gathered at its
+    /// projections (at `own`'s ray-search positions where a lens has them), a robust fit,
+    /// outliers dropped, a plain refit, then the points that disagree most dropped while a
+    /// lens's RMS is over the gate.
+    pub(super) fn fit_at(
+        &self,
+        start: &Pose,
+        own: [Option<&[IndexedPixel]>; 2],
+        images: [&GreyImage; 2],
+        ll_occluders: &[Pose],
+    ) -> Result<Fitted, LossReason> {
+        let start = *start;
+        let lens_t_ll = [self.lens_t_ll(0), self.lens_t_ll(1)];
         let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
-            self.gather(images[lens], lens, &(lens_t_ll[lens] * start), own[lens])
+            self.gather(
+                images[lens],
+                lens,
+                &(lens_t_ll[lens] * start),
+                own[lens],
+                ll_occluders,
+            )
         });
         // One more association round from the stereo fit: its projections are better than the
-        // monocular start's, most of all in the lens that saw nothing by itself.
+        // start's, most of all in the lens that saw nothing by itself.
         {
             let lenses = self.lens_views(&lens_t_ll, &observations);
             if let Ok(f) = refine_pose(&lenses, &start) {
@@ -297,18 +408,64 @@ impl Tracker {
                         lens,
                         &(lens_t_ll[lens] * f.ll_t_wm),
                         own[lens],
+                        ll_occluders,
                     )
                 });
             }
         }
+        let mut best = self.clean_fit(observations, &start)?;
+        // Once more from the cleaned fit, kept when it is supported by more points: a start
+        // off by a pixel gathers a part of the row, and the fit of that part, one end of the
+        // row short, is off by a little in the direction that makes that end miss again.
+        let again: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
+            self.gather(
+                images[lens],
+                lens,
+                &(lens_t_ll[lens] * best.fit.ll_t_wm),
+                own[lens],
+                ll_occluders,
+            )
+        });
+        if again[0].len() + again[1].len() > best.observations[0].len() + best.observations[1].len()
+        {
+            let from = best.fit.ll_t_wm;
+            if let Ok(refit) = self.clean_fit(again, &from)
+                && refit.support() > best.support()
+            {
+                best = refit;
+            }
+        }
+        Ok(best)
+    }
+
+    /// The fit of eq. (3) to `observations` from `start`: a robust fit, outliers dropped, a
+    /// plain refit, then the points that disagree most dropped while a lens's RMS is over the
+    /// gate.
+    fn clean_fit(
+        &self,
+        mut observations: [Vec<Observation>; 2],
+        start: &Pose,
+    ) -> Result<Fitted, LossReason> {
+        let start = *start;
+        let lens_t_ll = [self.lens_t_ll(0), self.lens_t_ll(1)];
         // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
         // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
         let robust = {
             let lenses = self.lens_views(&lens_t_ll, &observations);
             stereo_refine::refine_pose_robust(&lenses, &start, 0.3)
         };
-        let Ok((robust_fit, errors)) = robust else {
-            return Err(LossReason::FitFailed);
+        let (robust_fit, errors) = match robust {
+            Ok(r) => r,
+            Err(e) => {
+                if std::env::var_os("CTWIN_DEBUG_VISION").is_some() {
+                    eprintln!(
+                        "FITAT robust {e:?} obs {} {}",
+                        observations[0].len(),
+                        observations[1].len()
+                    );
+                }
+                return Err(LossReason::FitFailed);
+            }
         };
         let mut sorted = errors.clone();
         sorted.sort_by(f64::total_cmp);
@@ -329,15 +486,15 @@ impl Tracker {
         let Ok(mut f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
             return Err(LossReason::FitFailed);
         };
-        // Consistency: while a lens's RMS is over the gate, the one point that disagrees most
-        // with the rest goes and the pose is refitted (a corner the saddle refinement pulled
-        // onto a neighbouring edge, say), up to a quarter of the points; the gates below then
-        // judge what remains.
+        // Consistency: while a lens's RMS is over [`CONSISTENT_RMS_PX`], the one point that
+        // disagrees most with the rest goes and the pose is refitted (a corner the saddle
+        // refinement pulled onto a neighbouring edge, say), up to a quarter of the points;
+        // the gates then judge what remains.
         let total = observations[0].len() + observations[1].len();
         for _ in 0..total / 4 {
             if f.rms_px
                 .iter()
-                .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
+                .all(|r| r.is_nan() || *r <= CONSISTENT_RMS_PX)
             {
                 break;
             }

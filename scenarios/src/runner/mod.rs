@@ -489,6 +489,24 @@ impl<'a> LoopRunner<'a> {
             self.arms[a]
                 .events
                 .extend(arm.output.events.iter().cloned());
+            if std::env::var_os("CTWIN_DEBUG_VISION").is_some() {
+                if sample.vision.is_none() {
+                    eprintln!("DBG {k} LOST {:?}", sample.loss);
+                }
+                if let (Some(g), Some(e)) = (sample.vision_gap(), arm.estimate.as_ref()) {
+                    eprintln!(
+                        "DBG {k} {:.3} mm {:.2} deg points {:?} corners {:?} rms {:?} std {:.3} mm {:.2} deg followed {}",
+                        g.0 * 1e3,
+                        g.1.to_degrees(),
+                        e.points,
+                        e.corners,
+                        e.rms_px,
+                        e.std[0] * 1e3,
+                        e.std[1].to_degrees(),
+                        report.timings.tracker.followed
+                    );
+                }
+            }
             self.arms[a].samples.push(sample.clone());
             self.frame_samples.push(sample);
         }

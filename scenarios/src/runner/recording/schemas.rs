@@ -156,6 +156,19 @@ pub(super) fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
             ));
             entities.push(e);
         }
+        Some(Occluder::TissueFlap { world_t_flap, size }) => {
+            let mut e = entity("occluder");
+            e.cubes.push(CubePrimitive {
+                pose: Some(fox_pose(world_t_flap)),
+                size: Some(Vector3 {
+                    x: *size,
+                    y: *size,
+                    z: 1e-3,
+                }),
+                color: colour(0.8, 0.45, 0.45, 1.0),
+            });
+            entities.push(e);
+        }
         None => deletions.push(SceneEntityDeletion {
             timestamp: stamp(time),
             r#type: foxglove::schemas::scene_entity_deletion::Type::MatchingId as i32,

@@ -2,6 +2,8 @@
 //! axis to the optical axis, roll), a renderer with chosen sensor effects, and the errors of
 //! the tracker's `ll_T_wm` against the renderer's truth.
 
+pub mod sequences;
+
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;

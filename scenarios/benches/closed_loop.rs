@@ -63,10 +63,12 @@ fn closed_loop(c: &mut Criterion) {
             let t = s.tracker;
             eprintln!(
                 "{name}ss{supersampling}: mean over {} frames (incl. the first detection): render {:.1} ms, track {:.1} ms \
-                 (corner maps {:.1} / {:.1} ms, detect {:.1} / {:.1} ms left / right, fuse {:.2} ms), sim {:.2} ms, control {:.3} ms",
+                 (follow {:.2} ms, {:.1} % of markers followed; corner maps {:.1} / {:.1} ms, detect {:.1} / {:.1} ms left / right, fuse {:.2} ms), sim {:.2} ms, control {:.3} ms",
                 record.arms[0].samples.len(),
                 s.render * 1e3,
                 s.track * 1e3,
+                t.follow * 1e3,
+                100.0 * t.followed_share,
                 t.corner_maps[0] * 1e3,
                 t.corner_maps[1] * 1e3,
                 t.detect[0] * 1e3,

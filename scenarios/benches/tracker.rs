@@ -1,5 +1,6 @@
 //! Tracker cost per 1920×1080 stereo pair (frames rendered once on the adapter found, then
-//! tracked repeatedly; default noise, blur on for one marker): one marker in ROI mode, fifteen markers in ROI mode, the first
+//! tracked repeatedly; default noise, blur on for one marker): one marker in ROI mode (followed
+//! from its last pose, and searched for as the paper does), fifteen markers in ROI mode, the first
 //! full-image detection of one and of fifteen markers, and the stages that dominate.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -81,6 +82,20 @@ fn tracker(c: &mut Criterion) {
     assert!(t1.track(&l1, &r1, &[]).unwrap()[0].ll_t_wm.is_some());
     group.bench_function("one_marker_roi", |b| {
         b.iter(|| t1.track(&l1, &r1, &[]).unwrap())
+    });
+    // The same with every frame read by the paper's search (no follow).
+    let mut searching = Tracker::new(
+        rig.clone(),
+        &[catalog.marker(3).unwrap()],
+        TrackerConfig {
+            follow: false,
+            ..TrackerConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(searching.track(&l1, &r1, &[]).unwrap()[0].ll_t_wm.is_some());
+    group.bench_function("one_marker_roi_search_only", |b| {
+        b.iter(|| searching.track(&l1, &r1, &[]).unwrap())
     });
 
     let mut t15 = Tracker::new(rig.clone(), &designs15, TrackerConfig::default()).unwrap();

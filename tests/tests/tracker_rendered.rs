@@ -210,3 +210,67 @@ fn the_region_of_interest_loop_keeps_a_moving_marker() {
         "{regions_used:?}"
     );
 }
+
+#[test]
+fn a_tracked_marker_half_behind_a_tissue_flap_or_a_shaft_is_still_tracked() {
+    use ctwin_scenarios::tracker_eval::sequences::{OcclusionSpec, Shape, run_occlusion};
+    let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
+    for shape in [Shape::Tissue, Shape::Cylinder] {
+        let spec = OcclusionSpec {
+            shape,
+            target_pct: 50,
+            depth_mm: 60.0,
+            tilt_deg: 80.0,
+            frames: 10,
+        };
+        let r = run_occlusion(&mut bench, &spec, 3, 11).unwrap();
+        eprintln!(
+            "{shape:?} at 50 %: hidden {:.0} % (max {:.0}), tracked {}/{}, wrong {}, {:.3} mm / {:.3}° mean",
+            r.hidden_pct[0],
+            r.hidden_pct[1],
+            r.tracked,
+            r.identifiable,
+            r.wrong,
+            r.position_mm[0],
+            r.orientation_deg[0]
+        );
+        // About half the visible face is hidden, and enough is left to identify it.
+        assert!(
+            (35.0..65.0).contains(&r.hidden_pct[0]),
+            "{shape:?}: {:?}",
+            r.hidden_pct
+        );
+        assert!(r.identifiable >= 8, "{shape:?}: {}", r.identifiable);
+        assert_eq!(r.wrong, 0, "{shape:?}");
+        assert!(
+            r.tracked as f64 >= 0.95 * r.identifiable as f64,
+            "{shape:?}: tracked {} of {}",
+            r.tracked,
+            r.identifiable
+        );
+        assert!(r.position_mm[2] < 0.3, "{shape:?}: {:?}", r.position_mm);
+    }
+}
+
+#[test]
+fn two_markers_crossing_on_their_instruments_are_never_swapped() {
+    use ctwin_scenarios::tracker_eval::sequences::{CrossingSpec, run_crossing};
+    let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
+    let spec = CrossingSpec {
+        depth_mm: 55.0,
+        separation_mm: 12.0,
+        frames: 24,
+    };
+    // 3 and 4 share their cycled unit: only the distinctive units tell them apart.
+    let r = run_crossing(&mut bench, &spec, [3, 4], 5).unwrap();
+    eprintln!(
+        "crossing: tracked {:?}, occluded {:?}, lost {:?}, wrong {}, max {:.3} mm",
+        r.tracked, r.occluded, r.lost, r.wrong, r.max_position_mm
+    );
+    assert_eq!(r.wrong, 0);
+    assert_eq!(r.tracked[0], spec.frames, "the near marker is never hidden");
+    assert!(
+        (r.tracked[1] + r.occluded[1]) * 10 >= spec.frames * 9,
+        "the far one is tracked or said to be behind the other: {r:?}"
+    );
+}

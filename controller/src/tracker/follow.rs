@@ -35,7 +35,61 @@ pub const FOLLOW_MAX_TURN: f64 = 0.4 * BETA;
 /// (within 60° of facing the lens: the templates hold up to about there).
 const UNIT_FACING_COSINE: f64 = 0.5;
 
+/// What following the reported markers gave, per marker.
+pub(super) struct Follows {
+    /// Follows that hold with enough points: no search needed.
+    pub(super) settled: Vec<Option<MarkerEstimate>>,
+    /// Follows with clearly fewer points than the last frame had: kept in case the search
+    /// does no better.
+    pub(super) doubted: Vec<Option<MarkerEstimate>>,
+}
+
 impl Tracker {
+    /// Follow every marker that has a prediction in `this_frame` (`ll_T_wm` per marker),
+    /// nearest the lens first (a near marker hides a far one, not the other way round);
+    /// `this_frame` is updated with each follow's pose as it comes, since it is what hides
+    /// the other markers' points.
+    pub(super) fn follow_reported(
+        &self,
+        images: [&GreyImage; 2],
+        this_frame: &mut [Option<Pose>],
+    ) -> Follows {
+        let n = self.templates.len();
+        let mut out = Follows {
+            settled: vec![None; n],
+            doubted: vec![None; n],
+        };
+        if !self.config.follow {
+            return out;
+        }
+        let mut order: Vec<usize> = (0..n).filter(|&k| this_frame[k].is_some()).collect();
+        order.sort_by(|&a, &b| {
+            let depth = |k: usize| this_frame[k].map_or(f64::MAX, |p| p.translation.z);
+            depth(a).total_cmp(&depth(b))
+        });
+        for k in order {
+            let Some(predicted) = this_frame[k] else {
+                continue;
+            };
+            let occluders: Vec<Pose> = (0..n)
+                .filter(|&j| j != k)
+                .filter_map(|j| this_frame[j])
+                .collect();
+            let before = self.states[k].points;
+            if let Some((estimate, covered)) =
+                self.follow(k, &predicted, images, &occluders, before)
+            {
+                this_frame[k] = estimate.ll_t_wm;
+                if covered {
+                    out.settled[k] = Some(estimate);
+                } else {
+                    out.doubted[k] = Some(estimate);
+                }
+            }
+        }
+        out
+    }
+
     /// Marker `k` followed from `predicted` (`ll_T_wm`) in both images, `ll_occluders` being
     /// the other markers' poses this frame, and whether it kept [`FOLLOW_COVERAGE`] of
     /// `before` (the points per lens of the last report). `None` when the follow does not
@@ -166,78 +220,19 @@ impl Tracker {
         images: [&GreyImage; 2],
         ll_occluders: &[Pose],
     ) -> Option<MarkerEstimate> {
-        let dbg = std::env::var_os("CTWIN_DEBUG_VISION").is_some();
-        let fitted = match self.fit_at(predicted, own, images, ll_occluders) {
-            Ok(f) => f,
-            Err(e) => {
-                if dbg {
-                    eprintln!("FOLLOW fit {e:?}");
-                }
-                return None;
-            }
-        };
-        let n0 = [fitted.observations[0].len(), fitted.observations[1].len()];
-        let Some(fitted) = self.verified(k, images, fitted) else {
-            if dbg {
-                eprintln!("FOLLOW verify refit failed");
-            }
-            return None;
-        };
-        let n1 = [fitted.observations[0].len(), fitted.observations[1].len()];
-        if dbg {
-            for lens in 0..2 {
-                let lens_t_wm = self.lens_t_ll(lens) * fitted.fit.ll_t_wm;
-                let vis = self.visible_points(lens, &lens_t_wm, ll_occluders);
-                let missing: Vec<String> = vis
-                    .iter()
-                    .filter(|v| {
-                        !fitted.observations[lens]
-                            .iter()
-                            .any(|o| (o.wm_p - v.wm_p).norm() < 1e-9)
-                    })
-                    .map(|v| {
-                        format!(
-                            "{:?}@({:.0},{:.0}) cell {:.1} cos {:.2}",
-                            v.corner,
-                            v.pixel.x,
-                            v.pixel.y,
-                            v.cell,
-                            super::stereo_fusion::facing_cosine(&lens_t_wm, v.wm_p)
-                        )
-                    })
-                    .collect();
-                eprintln!(
-                    "FOLLOWVIS lens {lens} gathered {} verified {} visible {} rect {:?} missing {missing:?}",
-                    n0[lens],
-                    n1[lens],
-                    vis.len(),
-                    images[lens].rect()
-                );
-            }
-        }
-        let estimate = self.judge(k, fitted, ll_occluders);
+        let fitted = self.fit_at(predicted, own, images, ll_occluders).ok()?;
+        let fitted = self.verified(k, images, fitted)?;
+        let estimate = self.judge(k, fitted, ll_occluders, false);
         if estimate.status != TrackStatus::Tracked {
-            if dbg {
-                eprintln!(
-                    "FOLLOW judge {:?} gathered {n0:?} verified {n1:?}",
-                    estimate.loss
-                );
-            }
             return None;
         }
         let pose = estimate.ll_t_wm?;
         let jump = (pose.translation - predicted.translation).norm();
         let turn = crate::pose::angle_error(&pose.rotation, &predicted.rotation).norm();
         if jump > FOLLOW_MAX_JUMP || turn > FOLLOW_MAX_TURN {
-            if dbg {
-                eprintln!("FOLLOW jump {jump} {turn}");
-            }
             return None;
         }
         if self.identity_contradicted(k, images, &pose, ll_occluders) {
-            if dbg {
-                eprintln!("FOLLOW identity");
-            }
             return None;
         }
         Some(estimate)
@@ -531,7 +526,7 @@ mod tests {
                         tracked[k] += 1;
                     }
                     None if e.loss == Some(LossReason::Occluded) => occluded[k] += 1,
-                    None => eprintln!("frame {f}: marker {} {:?} {:?}", e.id, e.loss, e.points),
+                    None => {}
                 }
             }
         }

@@ -42,6 +42,7 @@ use corner_likelihood::CornerMaps;
 use ctwin_assets::catalog::MarkerDesign;
 use ctwin_assets::element::elements;
 use distinctive::Identified;
+use follow::Follows;
 use grey::{GreyImage, Rect};
 use memory::{LensPrior, MarkerState};
 use nalgebra::Vector2;
@@ -74,8 +75,18 @@ pub struct TrackerConfig {
     /// How many corner candidates a search tries as first corners, at most.
     pub max_first_candidates: usize,
     /// Points whose surface normal makes a cosine below this with the line of sight are not
-    /// used in the pose fit (0.25: beyond ~75°).
+    /// used in the pose fit (0.35: beyond ~70°; corners further round are foreshortened
+    /// enough that their saddles lean towards the silhouette).
     pub min_facing_cosine: f64,
+    /// Follow markers reported a moment ago from their predicted poses ([`follow`](mod@follow))
+    /// before searching for them; off, every frame is read as the paper does (§III.A–C).
+    /// Recordings made before it existed read as on.
+    #[serde(default = "follow_by_default")]
+    pub follow: bool,
+}
+
+fn follow_by_default() -> bool {
+    true
 }
 
 impl Default for TrackerConfig {
@@ -92,6 +103,7 @@ impl Default for TrackerConfig {
             outlier_px: 2.5,
             max_first_candidates: 600,
             min_facing_cosine: 0.35,
+            follow: true,
         }
     }
 }
@@ -418,39 +430,13 @@ impl Tracker {
         let n = self.templates.len();
         let images = [left, right];
         let mut timings = TrackTimings::default();
-        // Markers reported a moment ago are followed from their predicted poses, nearest the
-        // lens first (a near marker hides a far one, not the other way round); `this_frame`
-        // holds each marker's pose as best known so far, what hides the others' points.
         let following = std::time::Instant::now();
         let mut this_frame: Vec<Option<Pose>> = self.states.iter().map(|s| s.predicted()).collect();
-        let mut order: Vec<usize> = (0..n).filter(|&k| this_frame[k].is_some()).collect();
-        order.sort_by(|&a, &b| {
-            let depth = |k: usize| this_frame[k].map_or(f64::MAX, |p| p.translation.z);
-            depth(a).total_cmp(&depth(b))
-        });
-        let mut settled: Vec<Option<MarkerEstimate>> = vec![None; n];
-        // Follows with clearly fewer points than the last frame had: kept in case the search
-        // does no better.
-        let mut doubted: Vec<Option<MarkerEstimate>> = vec![None; n];
-        for k in order {
-            let predicted = this_frame[k].expect("ordered markers have a prediction");
-            let occluders: Vec<Pose> = (0..n)
-                .filter(|&j| j != k)
-                .filter_map(|j| this_frame[j])
-                .collect();
-            let before = self.states[k].points;
-            if let Some((estimate, covered)) =
-                self.follow(k, &predicted, images, &occluders, before)
-            {
-                this_frame[k] = estimate.ll_t_wm;
-                if covered {
-                    settled[k] = Some(estimate);
-                    timings.followed += 1;
-                } else {
-                    doubted[k] = Some(estimate);
-                }
-            }
-        }
+        let Follows {
+            mut settled,
+            mut doubted,
+        } = self.follow_reported(images, &mut this_frame);
+        timings.followed = settled.iter().filter(|s| s.is_some()).count();
         timings.follow = following.elapsed().as_secs_f64();
         let is_settled: Vec<bool> = settled.iter().map(|s| s.is_some()).collect();
         let mut readings: Vec<[Option<Identified>; 2]> = (0..n).map(|_| [None, None]).collect();

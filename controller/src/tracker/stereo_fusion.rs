@@ -78,9 +78,9 @@ pub(super) fn hidden_by(lens_p: &nalgebra::Point3<f64>, lens_t_other: &Pose) -> 
 /// the point, its projection and the size of its cells there (px).
 pub(super) struct VisiblePoint {
     pub(super) corner: Option<usize>,
-    pub(super) wm_p: nalgebra::Point3<f64>,
-    pub(super) pixel: Point2<f64>,
-    pub(super) cell: f64,
+    wm_p: nalgebra::Point3<f64>,
+    pixel: Point2<f64>,
+    cell: f64,
 }
 
 /// One fit and the points it kept, per lens.
@@ -273,7 +273,7 @@ impl Tracker {
             }
         }
         match best.expect("one confident lens at least") {
-            Ok(f) => self.judge(k, f, ll_occluders),
+            Ok(f) => self.judge(k, f, ll_occluders, true),
             Err(reason) => self.not_tracked(k, TrackStatus::Lost, reason),
         }
     }
@@ -298,26 +298,41 @@ impl Tracker {
     }
 
     /// A fit of marker `k` through the gates: enough points, both lenses agreeing, the RMS
-    /// and the deviations within their limits.
-    pub(super) fn judge(&self, k: usize, fitted: Fitted, ll_occluders: &[Pose]) -> MarkerEstimate {
+    /// and the deviations within their limits. A `searched` fit (a reading found without a
+    /// prediction) needs twice `min_corners` points and both lenses' support; a followed one
+    /// `min_corners`, whatever the lenses' shares (something the tracker does not know of
+    /// may hide a part of the row from one lens only).
+    pub(super) fn judge(
+        &self,
+        k: usize,
+        fitted: Fitted,
+        ll_occluders: &[Pose],
+        searched: bool,
+    ) -> MarkerEstimate {
         let Fitted {
             fit: f,
             observations,
         } = fitted;
         let points = [observations[0].len(), observations[1].len()];
+        let min_points = if searched {
+            2 * self.config.min_corners
+        } else {
+            self.config.min_corners
+        };
         // Left/right agreement: a pose under which a lens should see a row's worth of points
         // but that lens supports it with almost none is one lens's misreading (a monocular
         // fit pins depth down poorly and passes the deviation gates at 2 mm off).
-        let disagrees = (0..2).any(|l| {
-            points[l] < 3
-                && self
-                    .visible_points(l, &(self.lens_t_ll(l) * f.ll_t_wm), ll_occluders)
-                    .iter()
-                    .filter(|p| p.corner.is_some())
-                    .count()
-                    >= self.config.min_corners
-        });
-        let gate = if points.iter().sum::<usize>() < self.config.min_corners {
+        let disagrees = searched
+            && (0..2).any(|l| {
+                points[l] < 3
+                    && self
+                        .visible_points(l, &(self.lens_t_ll(l) * f.ll_t_wm), ll_occluders)
+                        .iter()
+                        .filter(|p| p.corner.is_some())
+                        .count()
+                        >= self.config.min_corners
+            });
+        let gate = if points.iter().sum::<usize>() < min_points {
             Some(LossReason::FitFailed)
         } else if disagrees {
             Some(LossReason::StereoDisagreement)
@@ -454,18 +469,8 @@ impl Tracker {
             let lenses = self.lens_views(&lens_t_ll, &observations);
             stereo_refine::refine_pose_robust(&lenses, &start, 0.3)
         };
-        let (robust_fit, errors) = match robust {
-            Ok(r) => r,
-            Err(e) => {
-                if std::env::var_os("CTWIN_DEBUG_VISION").is_some() {
-                    eprintln!(
-                        "FITAT robust {e:?} obs {} {}",
-                        observations[0].len(),
-                        observations[1].len()
-                    );
-                }
-                return Err(LossReason::FitFailed);
-            }
+        let Ok((robust_fit, errors)) = robust else {
+            return Err(LossReason::FitFailed);
         };
         let mut sorted = errors.clone();
         sorted.sort_by(f64::total_cmp);

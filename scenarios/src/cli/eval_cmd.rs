@@ -1,5 +1,9 @@
 //! `ctwin eval tracker`: the tracker's accuracy on a seeded sweep of rendered frames.
 
+use crate::tracker_eval::sequences::{
+    crossing_markdown, crossing_specs, occlusion_markdown, occlusion_specs, run_crossing,
+    run_occlusion,
+};
 use crate::tracker_eval::{Benches, CellResult, markdown, run_cell, sweep_cells};
 use clap::{Args, Subcommand};
 use serde_json::json;
@@ -35,6 +39,22 @@ pub struct TrackerEvalArgs {
     /// Folder for tracker_eval.json and tracker_eval.md.
     #[arg(long, default_value = "runs/tracker-eval")]
     pub out: PathBuf,
+    /// Which parts to run (comma-separated).
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [Part::Sweep, Part::Occlusion, Part::Crossing])]
+    pub parts: Vec<Part>,
+}
+
+/// Parts of the tracker evaluation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Part {
+    /// Single frames over depth × tilt × roll, noise × blur, and a hex key (a first
+    /// detection each).
+    Sweep,
+    /// Tracked sequences with a needle, the other instrument's shaft or a tissue flap in
+    /// front of the marker, hiding 0–60 % of its visible face.
+    Occlusion,
+    /// Two instruments' markers crossing in the image.
+    Crossing,
 }
 
 /// Run `ctwin eval`.
@@ -45,7 +65,11 @@ pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
-    let cells = sweep_cells(args.quick);
+    let cells = if args.parts.contains(&Part::Sweep) {
+        sweep_cells(args.quick)
+    } else {
+        Vec::new()
+    };
     let frames: usize = cells.iter().map(|c| c.rolls).sum();
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(cells.len() as u64)
@@ -81,6 +105,39 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
         results.push(r);
     }
     bar.finish_and_clear();
+    // Sequences: marker 3 (as the sweep), and 3 crossing 4 (same cycled unit: only the
+    // distinctive units tell them apart).
+    let mut occlusion = Vec::new();
+    if args.parts.contains(&Part::Occlusion) {
+        let bench = benches.bench(crate::tracker_eval::Noise::Default, true)?;
+        // CTWIN_EVAL_SEQUENCE=k runs occlusion sequence k alone.
+        let only: Option<usize> = std::env::var("CTWIN_EVAL_SEQUENCE")
+            .ok()
+            .and_then(|v| v.parse().ok());
+        for (k, spec) in occlusion_specs(args.quick).iter().enumerate() {
+            if only.is_some_and(|o| o != k) {
+                continue;
+            }
+            occlusion.push(run_occlusion(
+                bench,
+                spec,
+                crate::tracker_eval::SWEEP_MARKER,
+                args.seed.wrapping_mul(1000).wrapping_add(500 + k as u64),
+            )?);
+        }
+    }
+    let mut crossing = Vec::new();
+    if args.parts.contains(&Part::Crossing) {
+        let bench = benches.bench(crate::tracker_eval::Noise::Default, true)?;
+        for (k, spec) in crossing_specs(args.quick).iter().enumerate() {
+            crossing.push(run_crossing(
+                bench,
+                spec,
+                [crate::tracker_eval::SWEEP_MARKER, 4],
+                args.seed.wrapping_mul(1000).wrapping_add(900 + k as u64),
+            )?);
+        }
+    }
     let range: Vec<&CellResult> = results.iter().filter(|r| r.spec.group == "range").collect();
     let (mut p, mut o, mut n, mut found, mut in_range) = (0.0, 0.0, 0usize, 0usize, 0usize);
     for r in &range {
@@ -99,9 +156,30 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
         "full sweep"
     };
     let md = format!(
-        "# Tracker evaluation ({label}, seed {})\n\n{frames} frames, 1920×1080 stereo, distortion on.\n\nWorking range (30–120 mm, 30–90°, default noise, blur on): detected {found}/{in_range}, mean position error {mean_p:.3} mm, mean orientation error {mean_o:.3}° (goal ≤ 0.20 mm, ≤ 0.40°; the paper measured 0.65 mm / 1.05° on real images).\n\n{}",
+        "# Tracker evaluation ({label}, seed {})\n\n{frames} frames, 1920×1080 stereo, distortion on.\n\nWorking range (30–120 mm, 30–90°, default noise, blur on): detected {found}/{in_range}, mean position error {mean_p:.3} mm, mean orientation error {mean_o:.3}° (goal ≤ 0.20 mm, ≤ 0.40°; the paper measured 0.65 mm / 1.05° on real images).\n\n{}{}{}",
         args.seed,
-        markdown(&results)
+        if results.is_empty() {
+            String::new()
+        } else {
+            markdown(&results)
+        },
+        if occlusion.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "\n## Occluded while tracked (60 mm, 80°, default noise, blur on; {} clear frames, then the occluder fixed while the marker moves at ~2 mm/s and 15°/s)\n\nIdentifiable: at least four corners and one distinctive unit in view in each lens. Wrong: reported more than 2 mm or 7.5° off.\n\n{}",
+                crate::tracker_eval::sequences::CLEAR_FRAMES,
+                occlusion_markdown(&occlusion)
+            )
+        },
+        if crossing.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "\n## Two markers crossing (3 in front of 4: the same cycled unit)\n\n{}",
+                crossing_markdown(&crossing)
+            )
+        }
     );
     std::fs::create_dir_all(&args.out)?;
     std::fs::write(args.out.join("tracker_eval.md"), &md)?;
@@ -118,6 +196,8 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
                 "mean_orientation_deg": mean_o,
             },
             "cells": results,
+            "occlusion": occlusion,
+            "crossing": crossing,
         }))?,
     )?;
     println!("{md}");

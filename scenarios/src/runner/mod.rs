@@ -204,6 +204,10 @@ pub struct StageTimes {
 /// The tracker's stages of one frame (s), from [`ctwin_controller::tracker::TrackTimings`].
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct TrackerStageTimes {
+    /// Following the markers reported a moment ago from their predicted poses.
+    pub follow: f64,
+    /// Share of markers the follow settled without a search (mean over frames).
+    pub followed_share: f64,
     /// Eq. (1)–(2) maps, left and right lens.
     pub corner_maps: [f64; 2],
     /// §III.A.2–B detection, left and right lens.
@@ -213,8 +217,10 @@ pub struct TrackerStageTimes {
 }
 
 impl TrackerStageTimes {
-    fn from_timings(t: &ctwin_controller::tracker::TrackTimings) -> Self {
+    fn from_timings(t: &ctwin_controller::tracker::TrackTimings, markers: usize) -> Self {
         Self {
+            follow: t.follow,
+            followed_share: t.followed as f64 / markers.max(1) as f64,
             corner_maps: t.lens.map(|l| l.corner_maps),
             detect: t.lens.map(|l| l.detect),
             fuse: t.fuse,
@@ -222,6 +228,8 @@ impl TrackerStageTimes {
     }
 
     fn add(&mut self, o: &TrackerStageTimes) {
+        self.follow += o.follow;
+        self.followed_share += o.followed_share;
         for lens in 0..2 {
             self.corner_maps[lens] += o.corner_maps[lens];
             self.detect[lens] += o.detect[lens];
@@ -231,6 +239,8 @@ impl TrackerStageTimes {
 
     fn scaled(&self, s: f64) -> TrackerStageTimes {
         TrackerStageTimes {
+            follow: self.follow * s,
+            followed_share: self.followed_share * s,
             corner_maps: self.corner_maps.map(|t| t * s),
             detect: self.detect.map(|t| t * s),
             fuse: self.fuse * s,
@@ -464,7 +474,7 @@ impl<'a> LoopRunner<'a> {
         );
         times.render = report.timings.frame;
         times.track = report.timings.track;
-        times.tracker = TrackerStageTimes::from_timings(&report.timings.tracker);
+        times.tracker = TrackerStageTimes::from_timings(&report.timings.tracker, report.arms.len());
         times.control = report.timings.control;
         let rendered = self.twin.camera().last_rendered();
         let pixels = rendered.map_or(0, |r| r.drawn);
@@ -489,24 +499,6 @@ impl<'a> LoopRunner<'a> {
             self.arms[a]
                 .events
                 .extend(arm.output.events.iter().cloned());
-            if std::env::var_os("CTWIN_DEBUG_VISION").is_some() {
-                if sample.vision.is_none() {
-                    eprintln!("DBG {k} LOST {:?}", sample.loss);
-                }
-                if let (Some(g), Some(e)) = (sample.vision_gap(), arm.estimate.as_ref()) {
-                    eprintln!(
-                        "DBG {k} {:.3} mm {:.2} deg points {:?} corners {:?} rms {:?} std {:.3} mm {:.2} deg followed {}",
-                        g.0 * 1e3,
-                        g.1.to_degrees(),
-                        e.points,
-                        e.corners,
-                        e.rms_px,
-                        e.std[0] * 1e3,
-                        e.std[1].to_degrees(),
-                        report.timings.tracker.followed
-                    );
-                }
-            }
             self.arms[a].samples.push(sample.clone());
             self.frame_samples.push(sample);
         }

@@ -388,6 +388,11 @@ pub struct Benches {
 }
 
 impl Benches {
+    /// The bench of a sensor setting.
+    pub fn bench(&mut self, noise: Noise, blur: bool) -> anyhow::Result<&mut Bench> {
+        self.get(noise, blur)
+    }
+
     fn get(&mut self, noise: Noise, blur: bool) -> anyhow::Result<&mut Bench> {
         if let Some(i) = self.benches.iter().position(|(k, _)| *k == (noise, blur)) {
             return Ok(&mut self.benches[i].1);
@@ -516,7 +521,16 @@ fn account(
             pos.push(e.position * 1e3);
             rot.push(e.orientation.to_degrees());
         }
-        (true, None) => *in_range += 1,
+        (true, None) => {
+            if std::env::var("CTWIN_EVAL_DEBUG").is_ok() {
+                eprintln!(
+                    "  not tracked ({} / {visible_right} corners visible): {:?}",
+                    visible_corners(&r.truth, SWEEP_MARKER),
+                    r.estimates
+                );
+            }
+            *in_range += 1
+        }
         (false, Some(_)) => *tracked_out += 1,
         (false, None) => {}
     }

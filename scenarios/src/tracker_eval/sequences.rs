@@ -98,6 +98,11 @@ fn render(
     let frame = bench
         .renderer
         .render(scene, &Pose::identity(), None, seed, true)?;
+    if let Some(dir) = std::env::var_os("CTWIN_EVAL_SAVE") {
+        frame
+            .left
+            .save(std::path::Path::new(&dir).join(format!("seq-{seed}.png")))?;
+    }
     let truth = bench.renderer.truth(scene, &Pose::identity());
     Ok((
         GreyImage::from_rgb(&frame.left),
@@ -207,19 +212,21 @@ fn place(
             scene.instruments.push(straight_shaft(axis_at, along));
         }
         Shape::Needle => {
-            // A half circle of 6 mm in the plane facing the lens, 5 mm in front, crossing the
-            // row at the cut and bulging towards the hidden side.
+            // A half circle of 6 mm in a plane facing the lens, 5 mm in front, its apex on the
+            // cut and crossing the row there at 45° (the wire hides a corner or two; its
+            // bright edges are what the corners must not be confused with).
             let gap = 5e-3;
             let radius = 6e-3;
-            let centre_of_arc = at_depth(gap) - across * radius;
+            let u = (across + along).normalize();
+            let v = Vector3::z().cross(&u);
+            let centre_of_arc = at_depth(gap) - v * radius;
             let frames: Vec<Pose> = (0..=24)
                 .map(|k| {
                     let a = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / 24.0;
-                    let radial = across * a.cos() + along * a.sin();
-                    let tangent = -across * a.sin() + along * a.cos();
-                    let x = radial;
+                    let radial = v * a.cos() + u * a.sin();
+                    let tangent = -v * a.sin() + u * a.cos();
                     let rotation =
-                        Rotation3::from_basis_unchecked(&[x, tangent.cross(&x), tangent]);
+                        Rotation3::from_basis_unchecked(&[radial, tangent.cross(&radial), tangent]);
                     Pose::new(rotation, centre_of_arc + radial * radius)
                 })
                 .collect();
@@ -317,6 +324,19 @@ pub fn run_occlusion(
         let (seen_r, units_r) = visible_in(&truth, 1, id);
         hidden.push(100.0 * facing.saturating_sub(seen_l) as f64 / facing.max(1) as f64);
         let ok = seen_l >= 4 && seen_r >= 4 && units_l >= 1 && units_r >= 1;
+        if std::env::var_os("CTWIN_EVAL_DEBUG").is_some() {
+            let err = estimate.ll_t_wm.map(|p| pose_error(&p, &truth_pose));
+            eprintln!(
+                "frame {f}: seen {seen_l}/{seen_r} corners, {units_l}/{units_r} units; {:?} {:?} points {:?} rms {:.2?} std {:.2e} {:.2e} error {:?}",
+                estimate.status,
+                estimate.loss,
+                estimate.points,
+                estimate.rms_px,
+                estimate.std[0],
+                estimate.std[1],
+                err.map(|e| (e.position * 1e3, e.orientation.to_degrees()))
+            );
+        }
         match estimate
             .ll_t_wm
             .filter(|_| estimate.status == TrackStatus::Tracked)

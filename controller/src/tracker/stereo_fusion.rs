@@ -332,10 +332,12 @@ impl Tracker {
                         .count()
                         >= self.config.min_corners
             });
-        let gate = if points.iter().sum::<usize>() < min_points {
-            Some(LossReason::FitFailed)
-        } else if disagrees {
+        // A lens that should see the row and does not is named first: it says more than the
+        // count of points it left.
+        let gate = if disagrees {
             Some(LossReason::StereoDisagreement)
+        } else if points.iter().sum::<usize>() < min_points {
+            Some(LossReason::FitFailed)
         } else if !f
             .rms_px
             .iter()

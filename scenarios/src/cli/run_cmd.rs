@@ -374,6 +374,15 @@ fn run_one(
             "record": st.record * 1e3,
             "sim": st.sim * 1e3,
         },
+        // Inside `track`: the follow, then per lens (at the same time) the search's corner
+        // maps and detection, then the fusion.
+        "tracker_ms_per_frame": {
+            "follow": st.tracker.follow * 1e3,
+            "followed_share": st.tracker.followed_share,
+            "corner_maps": st.tracker.corner_maps.map(|t| t * 1e3),
+            "detect": st.tracker.detect.map(|t| t * 1e3),
+            "fuse": st.tracker.fuse * 1e3,
+        },
         "mean_pixels_rendered_per_frame": pixels,
     });
     if !scenario.multi_arm {

@@ -44,6 +44,16 @@ pub(super) struct Follows {
     pub(super) doubted: Vec<Option<MarkerEstimate>>,
 }
 
+/// The poses known this frame of every marker but `k`: what may hide `k`'s points.
+pub(super) fn others(this_frame: &[Option<Pose>], k: usize) -> Vec<Pose> {
+    this_frame
+        .iter()
+        .enumerate()
+        .filter(|&(j, _)| j != k)
+        .filter_map(|(_, p)| *p)
+        .collect()
+}
+
 impl Tracker {
     /// Follow every marker that has a prediction in `this_frame` (`ll_T_wm` per marker),
     /// nearest the lens first (a near marker hides a far one, not the other way round);
@@ -71,10 +81,7 @@ impl Tracker {
             let Some(predicted) = this_frame[k] else {
                 continue;
             };
-            let occluders: Vec<Pose> = (0..n)
-                .filter(|&j| j != k)
-                .filter_map(|j| this_frame[j])
-                .collect();
+            let occluders = others(this_frame, k);
             let before = self.states[k].points;
             if let Some((estimate, covered)) =
                 self.follow(k, &predicted, images, &occluders, before)
@@ -111,10 +118,8 @@ impl Tracker {
             (0..2).all(|l| e.points[l] as f64 >= FOLLOW_COVERAGE * before[l] as f64)
         };
         let near = self.attempt(k, predicted, [None, None], images, ll_occluders);
-        if let Some(e) = &near
-            && covered(e)
-        {
-            return Some((e.clone(), true));
+        if near.as_ref().is_some_and(covered) {
+            return near.map(|e| (e, true));
         }
         let found = self.corners_near_prediction(k, predicted, images, ll_occluders);
         let own = [Some(found[0].as_slice()), Some(found[1].as_slice())];
@@ -257,8 +262,7 @@ impl Tracker {
                 observations,
             });
         }
-        let lens_t_ll = [self.lens_t_ll(0), self.lens_t_ll(1)];
-        let lenses = self.lens_views(&lens_t_ll, &observations);
+        let lenses = self.lens_views(&observations);
         let fit = refine_pose(&lenses, &pose).ok()?;
         Some(Fitted { fit, observations })
     }

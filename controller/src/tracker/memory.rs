@@ -52,8 +52,16 @@ pub(super) const FOLLOW_FRAMES: u32 = 3;
 pub(super) const OCCLUDED_FOLLOW_FRAMES: u32 = 20;
 
 impl MarkerState {
-    /// Remember a reported pose.
-    pub(super) fn tracked(&mut self, ll_t_wm: Pose, points: [usize; 2]) {
+    /// Remember a reported pose, the points behind it and where it puts the row in each
+    /// lens (a lens whose own search missed still gets its region).
+    pub(super) fn tracked(
+        &mut self,
+        ll_t_wm: Pose,
+        points: [usize; 2],
+        (last, prior): ([Option<LensMemory>; 2], [LensPrior; 2]),
+    ) {
+        self.last = last;
+        self.prior = prior;
         self.points = points;
         self.occluded = false;
         self.poses = [
@@ -65,6 +73,26 @@ impl MarkerState {
             },
         ];
         self.misses = 0;
+    }
+
+    /// Not reported, but behind another marker where its prediction puts it: its region and
+    /// its follow move on with the prediction (`memory` of the predicted pose), for a while.
+    pub(super) fn hidden(&mut self, (last, prior): ([Option<LensMemory>; 2], [LensPrior; 2])) {
+        self.misses = self.misses.saturating_add(1);
+        self.occluded = true;
+        self.last = last;
+        self.prior = prior;
+    }
+
+    /// Not reported: after `misses_before_full_search` misses its region is forgotten (the
+    /// whole images are searched).
+    pub(super) fn missed(&mut self, misses_before_full_search: u32) {
+        self.misses = self.misses.saturating_add(1);
+        self.occluded = false;
+        if self.misses >= misses_before_full_search {
+            self.last = [None, None];
+            self.prior = Default::default();
+        }
     }
 
     /// Where the marker should be this frame (`ll_T_wm`), while it was reported at most
@@ -100,9 +128,8 @@ impl Tracker {
         &self,
         ll_t_wm: &Pose,
     ) -> ([Option<LensMemory>; 2], [LensPrior; 2]) {
-        let lens_t_ll = [Pose::identity(), self.rig.ll_t_rl.inverse()];
         let memory: [Option<LensMemory>; 2] = std::array::from_fn(|lens| {
-            let lens_t_wm = lens_t_ll[lens] * *ll_t_wm;
+            let lens_t_wm = self.lens_t_ll(lens) * *ll_t_wm;
             let camera = self.camera(lens);
             let corners = corner_positions();
             let px: Vec<Option<Vector2<f64>>> = corners
@@ -131,7 +158,7 @@ impl Tracker {
             })
         });
         let priors = std::array::from_fn(|lens| {
-            let lens_t_wm = lens_t_ll[lens] * *ll_t_wm;
+            let lens_t_wm = self.lens_t_ll(lens) * *ll_t_wm;
             LensPrior {
                 corners: corner_positions()
                     .iter()

@@ -480,10 +480,7 @@ impl Tracker {
             let estimate = match settled[k].take() {
                 Some(e) => e,
                 None => {
-                    let occluders: Vec<Pose> = (0..n)
-                        .filter(|&j| j != k)
-                        .filter_map(|j| this_frame[j])
-                        .collect();
+                    let occluders = follow::others(&this_frame, k);
                     let searched = self.fuse(k, &pair, images, furthest[k], &occluders);
                     let e = match doubted[k].take() {
                         Some(f)
@@ -507,30 +504,17 @@ impl Tracker {
                     }
                 }
             };
-            let memory = estimate.ll_t_wm.map(|p| self.project_memory(&p));
+            // Behind another marker, its region and its follow move on with the prediction.
             let hidden_at = this_frame[k].filter(|_| estimate.loss == Some(LossReason::Occluded));
-            let hidden_memory = hidden_at.map(|p| self.project_memory(&p));
+            let memory = estimate
+                .ll_t_wm
+                .or(hidden_at)
+                .map(|p| self.project_memory(&p));
             let state = &mut self.states[k];
-            if let (Some(pose), Some((memory, priors))) = (estimate.ll_t_wm, memory) {
-                state.tracked(pose, estimate.points);
-                state.prior = priors;
-                // Where the fused pose puts the corner row in each lens (a lens whose own
-                // search missed still gets its region).
-                state.last = memory;
-            } else if let Some((memory, priors)) = hidden_memory {
-                // Behind another marker: its region and its follow move on with the
-                // prediction, for a while.
-                state.misses = state.misses.saturating_add(1);
-                state.occluded = true;
-                state.prior = priors;
-                state.last = memory;
-            } else {
-                state.misses = state.misses.saturating_add(1);
-                state.occluded = false;
-                if state.misses >= self.config.misses_before_full_search {
-                    state.last = [None, None];
-                    state.prior = Default::default();
-                }
+            match (estimate.ll_t_wm, memory) {
+                (Some(pose), Some(memory)) => state.tracked(pose, estimate.points, memory),
+                (None, Some(memory)) => state.hidden(memory),
+                _ => state.missed(self.config.misses_before_full_search),
             }
             out.push(estimate);
         }

@@ -214,13 +214,12 @@ impl Tracker {
     /// Both lenses' observations as the fit takes them.
     pub(super) fn lens_views<'a>(
         &'a self,
-        lens_t_ll: &[Pose; 2],
         observations: &'a [Vec<Observation>; 2],
     ) -> Vec<LensObservations<'a>> {
         (0..2)
             .map(|l| LensObservations {
                 camera: self.camera(l),
-                lens_t_ll: lens_t_ll[l],
+                lens_t_ll: self.lens_t_ll(l),
                 points: &observations[l],
             })
             .collect()
@@ -404,45 +403,29 @@ impl Tracker {
         ll_occluders: &[Pose],
     ) -> Result<Fitted, LossReason> {
         let start = *start;
-        let lens_t_ll = [self.lens_t_ll(0), self.lens_t_ll(1)];
-        let mut observations: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
-            self.gather(
-                images[lens],
-                lens,
-                &(lens_t_ll[lens] * start),
-                own[lens],
-                ll_occluders,
-            )
-        });
+        // Both lenses' points where `ll_t_wm` projects them.
+        let gather_at = |ll_t_wm: &Pose| -> [Vec<Observation>; 2] {
+            std::array::from_fn(|lens| {
+                self.gather(
+                    images[lens],
+                    lens,
+                    &(self.lens_t_ll(lens) * *ll_t_wm),
+                    own[lens],
+                    ll_occluders,
+                )
+            })
+        };
+        let mut observations = gather_at(&start);
         // One more association round from the stereo fit: its projections are better than the
         // start's, most of all in the lens that saw nothing by itself.
-        {
-            let lenses = self.lens_views(&lens_t_ll, &observations);
-            if let Ok(f) = refine_pose(&lenses, &start) {
-                observations = std::array::from_fn(|lens| {
-                    self.gather(
-                        images[lens],
-                        lens,
-                        &(lens_t_ll[lens] * f.ll_t_wm),
-                        own[lens],
-                        ll_occluders,
-                    )
-                });
-            }
+        if let Ok(f) = refine_pose(&self.lens_views(&observations), &start) {
+            observations = gather_at(&f.ll_t_wm);
         }
         let mut best = self.clean_fit(observations, &start)?;
         // Once more from the cleaned fit, kept when it is supported by more points: a start
         // off by a pixel gathers a part of the row, and the fit of that part, one end of the
         // row short, is off by a little in the direction that makes that end miss again.
-        let again: [Vec<Observation>; 2] = std::array::from_fn(|lens| {
-            self.gather(
-                images[lens],
-                lens,
-                &(lens_t_ll[lens] * best.fit.ll_t_wm),
-                own[lens],
-                ll_occluders,
-            )
-        });
+        let again = gather_at(&best.fit.ll_t_wm);
         if again[0].len() + again[1].len() > best.observations[0].len() + best.observations[1].len()
         {
             let from = best.fit.ll_t_wm;
@@ -464,11 +447,10 @@ impl Tracker {
         start: &Pose,
     ) -> Result<Fitted, LossReason> {
         let start = *start;
-        let lens_t_ll = [self.lens_t_ll(0), self.lens_t_ll(1)];
         // Robust fit (Cauchy, 0.3 px), then the points beyond three robust deviations (0.5 px
         // at least, `outlier_px` at most) are dropped and the pose refitted plainly.
         let robust = {
-            let lenses = self.lens_views(&lens_t_ll, &observations);
+            let lenses = self.lens_views(&observations);
             stereo_refine::refine_pose_robust(&lenses, &start, 0.3)
         };
         let Ok((robust_fit, errors)) = robust else {
@@ -489,7 +471,7 @@ impl Tracker {
                 .collect();
             observations[l] = kept;
         }
-        let lenses = self.lens_views(&lens_t_ll, &observations);
+        let lenses = self.lens_views(&observations);
         let Ok(mut f) = refine_pose(&lenses, &robust_fit.ll_t_wm) else {
             return Err(LossReason::FitFailed);
         };
@@ -505,7 +487,7 @@ impl Tracker {
             {
                 break;
             }
-            let lenses = self.lens_views(&lens_t_ll, &observations);
+            let lenses = self.lens_views(&observations);
             let Some(errors) = stereo_refine::reprojection_errors(&lenses, &f.ll_t_wm) else {
                 break;
             };
@@ -519,7 +501,7 @@ impl Tracker {
             } else {
                 observations[1].remove(worst - n_left);
             }
-            let lenses = self.lens_views(&lens_t_ll, &observations);
+            let lenses = self.lens_views(&observations);
             match refine_pose(&lenses, &f.ll_t_wm) {
                 Ok(refit) => f = refit,
                 Err(_) => return Err(LossReason::FitFailed),

@@ -224,23 +224,38 @@ impl Bench {
         })
     }
 
-    /// Render `scene` (world = `{ll}`) and track `ids` in it with a fresh tracker (a first
-    /// detection over the whole images).
-    pub fn track(&mut self, scene: &Scene, ids: &[u32], seed: u64) -> anyhow::Result<FrameResult> {
+    /// Render `scene` (world = `{ll}`) with noise seed `seed`: both lenses' grey images and
+    /// the truth; the left colour image is also written to `save_left` when given.
+    pub fn render_grey(
+        &mut self,
+        scene: &Scene,
+        seed: u64,
+        save_left: Option<&std::path::Path>,
+    ) -> anyhow::Result<(GreyImage, GreyImage, FrameTruth)> {
         let frame = self
             .renderer
             .render(scene, &Pose::identity(), None, seed, true)?;
+        if let Some(path) = save_left {
+            frame.left.save(path)?;
+        }
         let truth = self.renderer.truth(scene, &Pose::identity());
+        Ok((
+            GreyImage::from_rgb(&frame.left),
+            GreyImage::from_rgb(&frame.right),
+            truth,
+        ))
+    }
+
+    /// Render `scene` (world = `{ll}`) and track `ids` in it with a fresh tracker (a first
+    /// detection over the whole images).
+    pub fn track(&mut self, scene: &Scene, ids: &[u32], seed: u64) -> anyhow::Result<FrameResult> {
+        let (left, right, truth) = self.render_grey(scene, seed, None)?;
         let designs = ids
             .iter()
             .map(|&id| self.catalog.marker(id))
             .collect::<Result<Vec<_>, _>>()?;
         let mut tracker = Tracker::new(self.rig.clone(), &designs, TrackerConfig::default())?;
-        let estimates = tracker.track(
-            &GreyImage::from_rgb(&frame.left),
-            &GreyImage::from_rgb(&frame.right),
-            &[],
-        )?;
+        let estimates = tracker.track(&left, &right, &[])?;
         Ok(FrameResult { estimates, truth })
     }
 }

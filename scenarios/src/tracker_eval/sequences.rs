@@ -89,26 +89,16 @@ pub fn occlusion_specs(quick: bool) -> Vec<OcclusionSpec> {
     out
 }
 
-/// Rendered left and right grey images and the truth of one frame.
+/// Rendered left and right grey images and the truth of one frame (its left image written
+/// into `CTWIN_EVAL_SAVE` when that names a folder).
 fn render(
     bench: &mut Bench,
     scene: &Scene,
     seed: u64,
 ) -> anyhow::Result<(GreyImage, GreyImage, FrameTruth)> {
-    let frame = bench
-        .renderer
-        .render(scene, &Pose::identity(), None, seed, true)?;
-    if let Some(dir) = std::env::var_os("CTWIN_EVAL_SAVE") {
-        frame
-            .left
-            .save(std::path::Path::new(&dir).join(format!("seq-{seed}.png")))?;
-    }
-    let truth = bench.renderer.truth(scene, &Pose::identity());
-    Ok((
-        GreyImage::from_rgb(&frame.left),
-        GreyImage::from_rgb(&frame.right),
-        truth,
-    ))
+    let save = std::env::var_os("CTWIN_EVAL_SAVE")
+        .map(|dir| std::path::Path::new(&dir).join(format!("seq-{seed}.png")));
+    bench.render_grey(scene, seed, save.as_deref())
 }
 
 /// Visible corners and pattern centres of marker `id` in lens `lens` by the truth.

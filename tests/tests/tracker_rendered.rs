@@ -5,7 +5,7 @@
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{TrackStatus, Tracker, TrackerConfig};
+use ctwin_controller::tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
 use ctwin_render::Roi;
 use ctwin_scenarios::tracker_eval::{
     Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, occluder_over, pose_error,
@@ -63,6 +63,37 @@ fn clean_frames_are_tracked_with_the_right_id_and_small_error() {
         "worst orientation error {}°",
         worst.1.to_degrees()
     );
+}
+
+#[test]
+fn a_far_blurred_marker_is_read_without_a_prediction() {
+    // At 120 mm a corner is ~10 px from the next, its elements' cell junctions 2–3 px from
+    // it: the 9×9 cells keep the junctions, the corner's small edge window reads their edges,
+    // and the next corner has no likelihood maximum of its own, so the search stopped at the
+    // first corner or a short row. Now it reads the row and its identity, and the gates judge
+    // the fit: the corner ring alone often leaves the orientation's deviation over its
+    // 1.5° gate at this range, which is an honest refusal, not a search failure.
+    let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
+    let (mut read, mut tracked) = (0, 0);
+    for k in 0..6 {
+        let truth = ll_t_wm(&placement(120.0, 60.0, 60.0 * k as f64 + 10.0));
+        let scene = marker_scene(&[(3, truth)]);
+        let result = bench.track(&scene, &[3], 11 + k).unwrap();
+        let e = &result.estimates[0];
+        eprintln!("roll {}°: {:?} {:?}", 60 * k + 10, e.status, e.loss);
+        let searched_out = matches!(
+            e.loss,
+            Some(LossReason::FirstCornerNotFound | LossReason::RaySearchShort)
+        );
+        read += usize::from(!searched_out);
+        if e.status == TrackStatus::Tracked {
+            let err = pose_error(&e.ll_t_wm.unwrap(), &truth);
+            assert!(err.position < 1e-3, "{} mm", err.position * 1e3);
+            tracked += 1;
+        }
+    }
+    eprintln!("read {read} of 6, tracked {tracked}");
+    assert!(read >= 5, "the search gave up on {} of 6", 6 - read);
 }
 
 #[test]

@@ -162,6 +162,21 @@ impl CameraModel {
         Ok(self.normalized_to_pixel(self.distortion.distort(xy)))
     }
 
+    /// [`project`](Self::project) and its 2×3 Jacobian `∂pixel/∂lens_p` (distortion included).
+    pub fn project_with_jacobian(
+        &self,
+        lens_p: &Point3<f64>,
+    ) -> Result<(Point2<f64>, nalgebra::Matrix2x3<f64>), CameraError> {
+        let px = self.project(lens_p)?;
+        let iz = 1.0 / lens_p.z;
+        let xy = Vector2::new(lens_p.x * iz, lens_p.y * iz);
+        let (_, d) = self.distortion.distort_with_jacobian(xy);
+        let k = &self.intrinsics;
+        let kd = nalgebra::Matrix2::new(k.fx, k.skew, 0.0, k.fy) * d;
+        let dn = nalgebra::Matrix2x3::new(iz, 0.0, -xy.x * iz, 0.0, iz, -xy.y * iz);
+        Ok((px, kd * dn))
+    }
+
     /// Pixel of distorted normalised coordinates.
     pub fn normalized_to_pixel(&self, xy_d: Vector2<f64>) -> Point2<f64> {
         let k = &self.intrinsics;

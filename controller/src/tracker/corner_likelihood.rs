@@ -225,6 +225,17 @@ impl CornerMaps {
         out
     }
 
+    /// Every local maximum (3×3) of `within` above the threshold, strongest first: the
+    /// candidates the 9×9 cells of [`candidates`](Self::candidates) leave out. A far marker's
+    /// corners lie about an element (≈ 10 px at 120 mm) apart, with its elements' own cell
+    /// junctions between them, so a 9×9 cell often holds a corner and a stronger junction and
+    /// keeps only the junction.
+    pub fn local_maxima(&self, within: &Rect) -> Vec<Candidate> {
+        let mut out = self.maxima_in(&within.intersect(&self.rect), THRESHOLD);
+        out.sort_by(|a, b| b.cl.total_cmp(&a.cl));
+        out
+    }
+
     /// Local maxima (3×3) above `min_cl` in the square of half-side `half` around (`x`, `y`),
     /// nearest first.
     pub fn local_maxima_near(&self, x: f64, y: f64, half: f64, min_cl: f32) -> Vec<Candidate> {
@@ -235,6 +246,15 @@ impl CornerMaps {
             y1: (y + half).round() as i32 + 1,
         }
         .intersect(&self.rect);
+        let mut out = self.maxima_in(&window, min_cl);
+        let d = |c: &Candidate| (c.x as f64 - x).powi(2) + (c.y as f64 - y).powi(2);
+        out.sort_by(|a, b| d(a).total_cmp(&d(b)));
+        out
+    }
+
+    /// Local maxima (3×3, ties to the later pixel) above `min_cl` in `window` (within the
+    /// maps), in raster order.
+    fn maxima_in(&self, window: &Rect, min_cl: f32) -> Vec<Candidate> {
         let mut out = Vec::new();
         for yy in window.y0..window.y1 {
             for xx in window.x0..window.x1 {
@@ -259,8 +279,6 @@ impl CornerMaps {
                 }
             }
         }
-        let d = |c: &Candidate| (c.x as f64 - x).powi(2) + (c.y as f64 - y).powi(2);
-        out.sort_by(|a, b| d(a).total_cmp(&d(b)));
         out
     }
 }
@@ -331,5 +349,46 @@ pub(crate) mod tests {
         img.data_mut().iter_mut().for_each(|v| *v = 0.5);
         let maps = CornerMaps::compute(&img, img.rect()).unwrap();
         assert!(maps.candidates(&maps.rect).is_empty());
+    }
+
+    #[test]
+    fn local_maxima_keep_the_corner_a_stronger_neighbour_takes_the_cell_of() {
+        // Two X-corners 5 px apart in one 9×9 cell: the cells keep one, the maxima both.
+        let (w, h) = (48u32, 48u32);
+        let mut data = vec![0.0f32; (w * h) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let (fx, fy) = (x as f64 + 0.5, y as f64 + 0.5);
+                let checker = |cx: f64, cy: f64| ((fx - cx) * (fy - cy)).signum();
+                // Corners at (20, 22) and (25, 22), contrast 0.4 and 0.3.
+                let v = 0.5
+                    + 0.2 * checker(20.0, 22.0) * (fx < 22.5) as i32 as f64
+                    + 0.15 * checker(25.0, 22.0) * (fx >= 22.5) as i32 as f64;
+                data[(y * w + x) as usize] = v as f32;
+            }
+        }
+        let img = GreyImage::new(
+            w,
+            h,
+            Rect {
+                x0: 0,
+                y0: 0,
+                x1: w as i32,
+                y1: h as i32,
+            },
+            data,
+        )
+        .unwrap();
+        let maps = CornerMaps::compute(&img, img.rect()).unwrap();
+        let near = |cands: &[Candidate], x: f64| {
+            cands.iter().any(|c| {
+                (c.x as f64 + 0.5 - x).abs() < 1.5 && (c.y as f64 + 0.5 - 22.0).abs() < 1.5
+            })
+        };
+        let cells = maps.candidates(&maps.rect);
+        let maxima = maps.local_maxima(&maps.rect);
+        assert!(near(&maxima, 20.0) && near(&maxima, 25.0), "{maxima:?}");
+        assert!(!(near(&cells, 20.0) && near(&cells, 25.0)), "{cells:?}");
+        assert!(maxima.windows(2).all(|p| p[0].cl >= p[1].cl));
     }
 }

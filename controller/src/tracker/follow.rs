@@ -227,7 +227,7 @@ impl Tracker {
     ) -> Option<MarkerEstimate> {
         let fitted = self.fit_at(predicted, own, images, ll_occluders).ok()?;
         let fitted = self.verified(k, images, fitted)?;
-        let estimate = self.judge(k, fitted, ll_occluders, false);
+        let estimate = self.judge(k, fitted, images, ll_occluders, false);
         if estimate.status != TrackStatus::Tracked {
             return None;
         }

@@ -21,6 +21,7 @@
 
 pub mod corner_likelihood;
 pub mod distinctive;
+pub mod edge_align;
 pub mod edge_directions;
 pub mod follow;
 pub mod grey;
@@ -83,6 +84,11 @@ pub struct TrackerConfig {
     /// Recordings made before it existed read as on.
     #[serde(default = "follow_by_default")]
     pub follow: bool,
+    /// Polish each reported pose on the marker's cell edges ([`edge_align`](mod@edge_align))
+    /// when its corners leave the orientation loose; off, the corner fit of eq. (3) is
+    /// reported as it is. Recordings made before it existed read as on.
+    #[serde(default = "follow_by_default")]
+    pub polish: bool,
 }
 
 fn follow_by_default() -> bool {
@@ -104,6 +110,7 @@ impl Default for TrackerConfig {
             max_first_candidates: 600,
             min_facing_cosine: 0.35,
             follow: true,
+            polish: true,
         }
     }
 }
@@ -262,6 +269,8 @@ pub struct Tracker {
     rig: StereoRig,
     config: TrackerConfig,
     templates: Vec<MarkerTemplates>,
+    /// Each marker's cell edges, for the polish.
+    edge_models: Vec<edge_align::EdgeModel>,
     states: Vec<MarkerState>,
     /// Frames since the whole images were last searched.
     frames_since_full_search: u32,
@@ -291,6 +300,10 @@ impl Tracker {
             templates: markers
                 .iter()
                 .map(|m| MarkerTemplates::new(m, &e))
+                .collect(),
+            edge_models: markers
+                .iter()
+                .map(|m| edge_align::EdgeModel::new(m, &e))
                 .collect(),
             states: vec![MarkerState::default(); markers.len()],
             frames_since_full_search: u32::MAX,

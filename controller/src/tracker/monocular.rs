@@ -7,7 +7,7 @@ use super::distinctive::{self, CornerRow, Identified, identify};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;
-use super::template_match::match_first_corner;
+use super::template_match::{EDGE_WINDOWS, match_first_corner};
 use super::{LossReason, Tracker};
 use nalgebra::Vector2;
 
@@ -39,10 +39,23 @@ impl Tracker {
             };
             candidates.sort_by_key(|c| !near(c));
         }
+        // Then, for what is still wanted, every local maximum (a far marker's corners lose
+        // their 9×9 cells to its elements' own junctions) with the far marker's edge window
+        // too (the cells' candidates with that window alone), on a budget of its own.
+        let coarse = candidates.len();
+        let in_coarse: std::collections::HashSet<(i32, i32)> =
+            candidates.iter().map(|c| (c.x, c.y)).collect();
+        candidates.extend(maps.local_maxima(&maps.rect));
         let mut tried = 0;
-        for cand in &candidates {
-            if wanted.is_empty() || tried >= self.config.max_first_candidates {
+        for (n, cand) in candidates.iter().enumerate() {
+            if wanted.is_empty() {
                 break;
+            }
+            if n == coarse {
+                tried = 0;
+            }
+            if tried >= self.config.max_first_candidates {
+                continue;
             }
             // Candidates on rows already read do not count against the budget.
             if consumed
@@ -69,7 +82,15 @@ impl Tracker {
                     self.templates[*m].cycled
                 })
                 .collect();
-            let Some(first) = match_first_corner(image, maps, cand, &pairs, scale_hint) else {
+            let windows = if n < coarse {
+                &EDGE_WINDOWS[..1]
+            } else if in_coarse.contains(&(cand.x, cand.y)) {
+                &EDGE_WINDOWS[1..]
+            } else {
+                &EDGE_WINDOWS[..]
+            };
+            let Some(first) = match_first_corner(image, maps, cand, &pairs, scale_hint, windows)
+            else {
                 continue;
             };
             let templates = pairs[first.unit];

@@ -83,6 +83,19 @@ pub fn corner_near(
     template: Template,
     right_of: impl Fn(Vector2<f64>) -> Vector2<f64>,
 ) -> Option<MatchedCorner> {
+    let try_from = |start: Vector2<f64>| -> Option<MatchedCorner> {
+        let pixel = refine_corner(image, start, step, up)?;
+        let right = right_of(pixel);
+        let up = local_up(maps, &pixel, up);
+        let samples = sample_affine(image, pixel, right, up)?;
+        let score = ncc(&samples, template);
+        (score >= NEXT_MATCH).then_some(MatchedCorner {
+            pixel,
+            right,
+            up,
+            score,
+        })
+    };
     let mut half = 1.0f64;
     let mut tried: Vec<(i32, i32)> = Vec::new();
     loop {
@@ -95,30 +108,19 @@ pub fn corner_near(
                 continue;
             }
             tried.push((c.x, c.y));
-            let start = Vector2::new(c.x as f64, c.y as f64);
-            let Some(pixel) = refine_corner(image, start, step, up) else {
-                continue;
-            };
-            let right = right_of(pixel);
-            let up = local_up(maps, &pixel, up);
-            let Some(samples) = sample_affine(image, pixel, right, up) else {
-                continue;
-            };
-            let score = ncc(&samples, template);
-            if score >= NEXT_MATCH {
-                return Some(MatchedCorner {
-                    pixel,
-                    right,
-                    up,
-                    score,
-                });
+            if let Some(found) = try_from(Vector2::new(c.x as f64, c.y as f64)) {
+                return Some(found);
             }
         }
         if half >= limit {
-            return None;
+            break;
         }
         half *= 2.0;
     }
+    // A far marker's corner often has no likelihood maximum of its own within reach of the
+    // refinement (its elements' cell junctions, 2–3 px away, are stronger): the prediction
+    // itself is the last start.
+    try_from(predicted)
 }
 
 /// The axial unit vector at a new corner: the local edge closest to the last one, at the last
@@ -145,7 +147,7 @@ mod tests {
     use super::*;
     use crate::camera::StereoRig;
     use crate::tracker::synthetic::draw_markers;
-    use crate::tracker::template_match::{MarkerTemplates, match_first_corner};
+    use crate::tracker::template_match::{EDGE_WINDOWS, MarkerTemplates, match_first_corner};
     use crate::tracker::tests::placement;
     use ctwin_assets::catalog::Catalog;
     use ctwin_assets::element::elements;
@@ -174,7 +176,8 @@ mod tests {
         };
         let start = px(2);
         let cand = maps.local_maxima_near(start.x, start.y, 2.0, 0.0)[0];
-        let first = match_first_corner(&img, &maps, &cand, &[t.cycled], None).unwrap();
+        let first =
+            match_first_corner(&img, &maps, &cand, &[t.cycled], None, &EDGE_WINDOWS[..1]).unwrap();
         assert_eq!(first.parity, 0, "corner 2 is even");
         assert!((first.corner.pixel - start).norm() < 0.1);
         // `right` points towards corner 3.

@@ -5,6 +5,7 @@
 //! pins it down.
 
 use super::distinctive::Identified;
+use super::edge_align::{EdgeLens, PolishSettings, polish};
 use super::grey::GreyImage;
 use super::stereo_refine::{self, LensObservations, Observation, refine_pose};
 use super::subpixel;
@@ -272,7 +273,7 @@ impl Tracker {
             }
         }
         match best.expect("one confident lens at least") {
-            Ok(f) => self.judge(k, f, ll_occluders, true),
+            Ok(f) => self.judge(k, f, images, ll_occluders, true),
             Err(reason) => self.not_tracked(k, TrackStatus::Lost, reason),
         }
     }
@@ -305,9 +306,11 @@ impl Tracker {
         &self,
         k: usize,
         fitted: Fitted,
+        images: [&GreyImage; 2],
         ll_occluders: &[Pose],
         searched: bool,
     ) -> MarkerEstimate {
+        let fitted = self.polished(k, fitted, images, ll_occluders);
         let Fitted {
             fit: f,
             observations,
@@ -365,6 +368,83 @@ impl Tracker {
             corners,
             std: f.std,
             loss: None,
+        }
+    }
+
+    /// `fitted` polished on the marker's cell edges ([`edge_align`](super::edge_align)): the
+    /// pose and its deviations become the polish's, the RMS that of the corners at the
+    /// polished pose (the RMS gate still judges the corners). A polish that fails, or moves
+    /// the pose further than its own corners allow (their RMS over the gate), leaves the fit
+    /// as it was.
+    fn polished(
+        &self,
+        k: usize,
+        fitted: Fitted,
+        images: [&GreyImage; 2],
+        ll_occluders: &[Pose],
+    ) -> Fitted {
+        if !self.config.polish {
+            return fitted;
+        }
+        let lens_t_occluders: [Vec<Pose>; 2] = std::array::from_fn(|l| {
+            ll_occluders
+                .iter()
+                .map(|o| self.lens_t_ll(l) * *o)
+                .collect()
+        });
+        let hidden = |l: usize, p: &nalgebra::Point3<f64>| {
+            lens_t_occluders[l].iter().any(|o| hidden_by(p, o))
+        };
+        let lenses: [EdgeLens; 2] = std::array::from_fn(|l| EdgeLens {
+            camera: self.camera(l),
+            lens_t_ll: self.lens_t_ll(l),
+            image: images[l],
+            points: &fitted.observations[l],
+        });
+        let settings = PolishSettings {
+            min_facing_cosine: self.config.min_facing_cosine,
+            ..PolishSettings::default()
+        };
+        let Some(p) = polish(
+            &lenses,
+            &self.edge_models[k],
+            &fitted.fit.ll_t_wm,
+            &settings,
+            &hidden,
+        ) else {
+            return fitted;
+        };
+        let views = self.lens_views(&fitted.observations);
+        let Some(errors) = stereo_refine::reprojection_errors(&views, &p.ll_t_wm) else {
+            return fitted;
+        };
+        let n_left = fitted.observations[0].len();
+        let rms_px: [f64; 2] = std::array::from_fn(|l| {
+            let e = if l == 0 {
+                &errors[..n_left]
+            } else {
+                &errors[n_left..]
+            };
+            if e.is_empty() {
+                f64::NAN
+            } else {
+                (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
+            }
+        });
+        if !rms_px
+            .iter()
+            .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
+        {
+            return fitted;
+        }
+        Fitted {
+            fit: stereo_refine::Refined {
+                ll_t_wm: p.ll_t_wm,
+                rms_px,
+                iterations: fitted.fit.iterations,
+                std: p.std,
+            },
+            observations: fitted.observations,
         }
     }
 

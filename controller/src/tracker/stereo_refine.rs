@@ -255,7 +255,12 @@ fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], Refine
     let Some(inv) = jtj.try_inverse() else {
         return Ok([f64::INFINITY; 2]);
     };
-    let cov = inv * sigma2;
+    Ok(std_of(pose, &(inv * sigma2)))
+}
+
+/// Standard deviations of position and orientation (root traces, m and rad) of a pose whose
+/// left perturbation `δ = (ω, v)` has covariance `cov`.
+pub(super) fn std_of(pose: &Pose, cov: &Matrix6<f64>) -> [f64; 2] {
     // δ = (ω, v) on the left: ll_T_wm ← exp(δ) ll_T_wm, so the translation's variance is that
     // of v plus the lever of ω about the lens origin; the plain v block is what moves the
     // marker origin once ω is fixed, and ω is small. Both are reported as root traces.
@@ -268,7 +273,7 @@ fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], Refine
         .copy_from(&nalgebra::Matrix3::identity());
     let pos = a * cov * a.transpose();
     let rot = cov.fixed_view::<3, 3>(0, 0);
-    Ok([pos.trace().max(0.0).sqrt(), rot.trace().max(0.0).sqrt()])
+    [pos.trace().max(0.0).sqrt(), rot.trace().max(0.0).sqrt()]
 }
 
 #[cfg(test)]

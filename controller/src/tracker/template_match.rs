@@ -5,7 +5,7 @@
 //! orientations their edge lines allow, over a scan of scales and axial ratios.
 
 use super::corner_likelihood::{Candidate, CornerMaps};
-use super::edge_directions::{EdgePair, edge_directions};
+use super::edge_directions::{EdgePair, edge_directions_within};
 use super::grey::GreyImage;
 use super::subpixel::{refine_corner, refine_saddle};
 use crate::Pose;
@@ -165,18 +165,39 @@ fn frames(edges: &EdgePair) -> [(Vector2<f64>, Vector2<f64>); 4] {
     ]
 }
 
+/// Half-sides (px) of the windows whose gradients give a candidate's edge lines: the paper's
+/// 9×9, then 17×17 for a far marker, whose elements' own cell edges (2–3 px apart at 120 mm,
+/// blurred) swamp the corner's circumferential line in the small window while the longer
+/// element borders dominate the large one.
+pub const EDGE_WINDOWS: [i32; 2] = [super::edge_directions::HALF, 8];
+
 /// Try a candidate as a first marker corner against `units` (each `[even, odd]` template pair).
-/// `scale_hint` (px per element) narrows the scales tried.
+/// `scale_hint` (px per element) narrows the scales tried; `windows` are the half-sides of
+/// the edge-direction windows whose frames are tried (in turn, the first good match ends it).
 pub fn match_first_corner(
     image: &GreyImage,
     maps: &CornerMaps,
     candidate: &Candidate,
     units: &[[Template; 2]],
     scale_hint: Option<f64>,
+    windows: &[i32],
 ) -> Option<FirstMatch> {
     let start = Vector2::new(candidate.x as f64, candidate.y as f64);
     let pixel = refine_saddle(maps, start, 1.5).unwrap_or(start);
-    let edges = edge_directions(maps, pixel.x, pixel.y)?;
+    windows.iter().find_map(|&half| {
+        let edges = edge_directions_within(maps, pixel.x, pixel.y, half)?;
+        match_with_edges(image, pixel, &edges, units, scale_hint)
+    })
+}
+
+/// [`match_first_corner`] at `pixel` with the frames one pair of edge lines allows.
+fn match_with_edges(
+    image: &GreyImage,
+    pixel: Vector2<f64>,
+    edges: &EdgePair,
+    units: &[[Template; 2]],
+    scale_hint: Option<f64>,
+) -> Option<FirstMatch> {
     let (lo, hi) = match scale_hint {
         Some(s) => (0.85 * s, 1.2 * s),
         None => SCALES,
@@ -186,7 +207,7 @@ pub fn match_first_corner(
     // (score, unit, parity, right, up) of the best match so far.
     type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
     let mut best: Option<Best> = None;
-    'scan: for (r, u) in frames(&edges) {
+    'scan: for (r, u) in frames(edges) {
         let mut s = lo;
         while s <= hi {
             for ratio in RATIOS {

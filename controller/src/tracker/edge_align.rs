@@ -1,0 +1,422 @@
+//! Pose polish on the marker's own pattern: every boundary between a black and a white cell of
+//! the printed design is an edge whose image position the pose predicts, and the fit moves the
+//! pose until the image's mid-grey crossings sit on those predictions, in both lenses at once.
+//!
+//! Why: the corner row lies on one circle (z = 0), so a fit to the corners alone leaves the
+//! axis' tilt poorly pinned down when the marker is small (1–2.5° at 120 mm); the pattern
+//! centres 2.6 mm above it add a lever but their saddles are pulled by their surroundings once
+//! cells shrink below 3 px. The cell edges, a thousand or so in view from −1.5 to 4 elements
+//! along the axis, pin the tilt with the whole height of the band and do not need a resolved
+//! saddle: the crossing of a blurred step stays where the step is.
+
+use super::grey::GreyImage;
+use super::stereo_refine::{Observation, std_of};
+use crate::Pose;
+use crate::camera::CameraModel;
+use crate::pose::exp_so3;
+use ctwin_assets::catalog::MarkerDesign;
+use ctwin_assets::element::{CELLS, Element};
+use ctwin_assets::geometry::{BETA, CORNERS, ELEMENT, RADIUS, Z_MAX, Z_MIN};
+use ctwin_assets::texture::is_black;
+use nalgebra::{Matrix3, Matrix6, Point3, SMatrix, Vector2, Vector3, Vector6};
+
+/// One boundary between a black and a white cell: its midpoint and the centres of the cells on
+/// either side, in `{wm}`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ModelEdge {
+    mid: Point3<f64>,
+    dark: Point3<f64>,
+    light: Point3<f64>,
+}
+
+/// Every black/white cell boundary of one marker design inside the band (the band's own top and
+/// bottom are left out: what lies beyond them is the instrument, not the print).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EdgeModel {
+    edges: Vec<ModelEdge>,
+}
+
+fn surface(angle: f64, z: f64) -> Point3<f64> {
+    Point3::new(RADIUS * angle.cos(), RADIUS * angle.sin(), z)
+}
+
+impl EdgeModel {
+    /// The edges of `design`.
+    pub fn new(design: &MarkerDesign, elements: &[Element]) -> Self {
+        let columns = CORNERS * CELLS;
+        let rows = ((Z_MAX - Z_MIN) / ELEMENT * CELLS as f64).round() as usize;
+        let (da, dz) = (BETA / CELLS as f64, ELEMENT / CELLS as f64);
+        // Cell (c, r): angle (c + ½) da, z = Z_MIN + (r + ½) dz.
+        let centre = |c: usize, r: usize| ((c as f64 + 0.5) * da, Z_MIN + (r as f64 + 0.5) * dz);
+        let black = |c: usize, r: usize| -> bool {
+            let (a, z) = centre(c, r);
+            is_black(elements, design, a, z)
+        };
+        let mut edges = Vec::new();
+        let mut push = |a: (usize, usize), b: (usize, usize), mid: Point3<f64>| {
+            let (ba, bb) = (black(a.0, a.1), black(b.0, b.1));
+            if ba == bb {
+                return;
+            }
+            let at = |(c, r): (usize, usize)| {
+                let (ang, z) = centre(c, r);
+                surface(ang, z)
+            };
+            let (dark, light) = if ba { (at(a), at(b)) } else { (at(b), at(a)) };
+            edges.push(ModelEdge { mid, dark, light });
+        };
+        for r in 0..rows {
+            for c in 0..columns {
+                let (_, z) = centre(c, r);
+                // Towards increasing angle (the column boundary at (c + 1) da).
+                push(
+                    (c, r),
+                    ((c + 1) % columns, r),
+                    surface((c + 1) as f64 * da, z),
+                );
+                // Towards increasing z.
+                if r + 1 < rows {
+                    let (a, _) = centre(c, r);
+                    push((c, r), (c, r + 1), surface(a, Z_MIN + (r + 1) as f64 * dz));
+                }
+            }
+        }
+        Self { edges }
+    }
+
+    /// Number of edges.
+    pub fn len(&self) -> usize {
+        self.edges.len()
+    }
+
+    /// Whether the design has no edge at all.
+    pub fn is_empty(&self) -> bool {
+        self.edges.is_empty()
+    }
+}
+
+/// One lens as the polish sees it.
+pub struct EdgeLens<'a> {
+    /// Its camera.
+    pub camera: &'a CameraModel,
+    /// `lens_T_ll`.
+    pub lens_t_ll: Pose,
+    /// Its image.
+    pub image: &'a GreyImage,
+    /// The corner-fit observations kept in this lens (fitted beside the edges).
+    pub points: &'a [Observation],
+}
+
+/// The polished pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Polished {
+    /// `ll_T_wm`.
+    pub ll_t_wm: Pose,
+    /// Position and orientation standard deviations (m, rad), as [`Refined::std`](super::stereo_refine::Refined::std).
+    pub std: [f64; 2],
+    /// Edges used per lens in the last iteration.
+    pub edges: [usize; 2],
+    /// RMS of the edges' normal offsets at the end (px).
+    pub edge_rms_px: f64,
+}
+
+/// Settings of the polish.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolishSettings {
+    /// Least facing cosine of an edge used (as the corners').
+    pub min_facing_cosine: f64,
+    /// Least distance (px) between the two cell centres across an edge: closer, the step is
+    /// blurred flat.
+    pub min_cell_px: f64,
+    /// Least contrast across an edge, as a fraction of the median contrast (less: hidden or
+    /// washed out).
+    pub min_relative_contrast: f64,
+    /// Huber threshold of the edge offsets (px).
+    pub huber_px: f64,
+    /// Outer iterations (each measures the edges anew at the current pose).
+    pub iterations: usize,
+}
+
+impl Default for PolishSettings {
+    fn default() -> Self {
+        Self {
+            min_facing_cosine: 0.35,
+            min_cell_px: 1.2,
+            min_relative_contrast: 0.3,
+            huber_px: 0.5,
+            iterations: 4,
+        }
+    }
+}
+
+/// One measured edge: its `{wm}` midpoint, its image normal and the offset of the image's
+/// crossing from the predicted position along it (px).
+struct Measured {
+    lens: usize,
+    /// ∂(offset of the prediction along the normal)/∂δ at the pose measured at.
+    row: SMatrix<f64, 1, 6>,
+    offset: f64,
+}
+
+/// d(lens point)/dδ for δ = (ω, v) applied on the left of `ll_T_wm`: `R_lens_ll [−[P_ll]× | I]`.
+fn point_jacobian(lens_t_ll: &Pose, ll_p: &Point3<f64>) -> SMatrix<f64, 3, 6> {
+    let p = ll_p.coords;
+    let skew = Matrix3::new(0.0, -p.z, p.y, p.z, 0.0, -p.x, -p.y, p.x, 0.0);
+    let r = *lens_t_ll.rotation.matrix();
+    let mut j = SMatrix::<f64, 3, 6>::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r * -skew));
+    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&r);
+    j
+}
+
+fn facing(lens_t_wm: &Pose, p: &Point3<f64>) -> f64 {
+    let lp = lens_t_wm.transform_point(p);
+    let n = lens_t_wm.transform_vector(&Vector3::new(p.x, p.y, 0.0).normalize());
+    -n.dot(&lp.coords.normalize())
+}
+
+fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
+    let r = exp_so3(&Vector3::new(delta[0], delta[1], delta[2]));
+    Pose::new(
+        r * pose.rotation,
+        r * pose.translation + Vector3::new(delta[3], delta[4], delta[5]),
+    )
+}
+
+/// Measure every usable edge of `model` in every lens under `ll_t_wm`. `hidden(lens, lens_p)`
+/// says whether a point is behind something the caller knows of.
+fn measure(
+    lenses: &[EdgeLens; 2],
+    model: &EdgeModel,
+    ll_t_wm: &Pose,
+    settings: &PolishSettings,
+    hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
+) -> Vec<Measured> {
+    let mut out = Vec::new();
+    let mut contrasts = Vec::new();
+    for (l, lens) in lenses.iter().enumerate() {
+        let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
+        let sample = |q: Vector2<f64>| lens.image.sample(q.x, q.y).map(f64::from);
+        for e in &model.edges {
+            if facing(&lens_t_wm, &e.mid) < settings.min_facing_cosine {
+                continue;
+            }
+            let lens_p = lens_t_wm.transform_point(&e.mid);
+            if hidden(l, &lens_p) {
+                continue;
+            }
+            let Ok((q, jp)) = lens.camera.project_with_jacobian(&lens_p) else {
+                continue;
+            };
+            let q = Vector2::new(q.x, q.y);
+            // The cell centres either side, through the projection's Jacobian (a cell is a
+            // few pixels: the linearisation is exact to far below a pixel).
+            let across = jp * lens_t_wm.transform_vector(&(e.light - e.dark));
+            let (qd, ql) = (q - 0.5 * across, q + 0.5 * across);
+            let s = across.norm();
+            if s < settings.min_cell_px {
+                continue;
+            }
+            let n = across / s;
+            let (Some(id), Some(il), Some(ie)) = (sample(qd), sample(ql), sample(q)) else {
+                continue;
+            };
+            let c = il - id;
+            if c <= 0.0 {
+                continue;
+            }
+            // The mid-grey crossing, from the slope at the prediction: the steeper of the
+            // image's own (over ±½ px) and the ramp from the dark centre to the light one
+            // (c / s), so that a sharp edge is not overshot and a flat stretch not run off;
+            // at most half a cell away.
+            let (Some(ip), Some(im)) = (sample(q + 0.5 * n), sample(q - 0.5 * n)) else {
+                continue;
+            };
+            let slope = (ip - im).max(c / s);
+            let offset = ((0.5 * (id + il) - ie) / slope).clamp(-0.5 * s, 0.5 * s);
+            contrasts.push(c);
+            let ll_p = ll_t_wm.transform_point(&e.mid);
+            let row = n.transpose() * jp * point_jacobian(&lens.lens_t_ll, &ll_p);
+            out.push((
+                c,
+                Measured {
+                    lens: l,
+                    row,
+                    offset,
+                },
+            ));
+        }
+    }
+    if contrasts.is_empty() {
+        return Vec::new();
+    }
+    contrasts.sort_by(f64::total_cmp);
+    let median = contrasts[contrasts.len() / 2];
+    out.into_iter()
+        .filter(|(c, _)| *c >= settings.min_relative_contrast * median)
+        .map(|(_, m)| m)
+        .collect()
+}
+
+/// Polish `start` (`ll_T_wm`) on the edges of `model` and the lenses' corner observations.
+/// `None` when too few edges are in view or a step leaves the lenses.
+pub fn polish(
+    lenses: &[EdgeLens; 2],
+    model: &EdgeModel,
+    start: &Pose,
+    settings: &PolishSettings,
+    hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
+) -> Option<Polished> {
+    let mut pose = *start;
+    let mut last: Option<(Matrix6<f64>, f64, usize, [usize; 2])> = None;
+    for _ in 0..settings.iterations {
+        let measured = measure(lenses, model, &pose, settings, hidden);
+        if measured.len() < 24 {
+            return None;
+        }
+        let mut jtj = Matrix6::zeros();
+        let mut jtr = Vector6::zeros();
+        let (mut cost, mut m) = (0.0, 0);
+        let mut counts = [0usize; 2];
+        for e in &measured {
+            let j = e.row;
+            // The prediction should move by `offset` along the normal.
+            let r = -e.offset;
+            let w = if r.abs() <= settings.huber_px {
+                1.0
+            } else {
+                settings.huber_px / r.abs()
+            };
+            jtj += w * j.transpose() * j;
+            jtr += w * j.transpose() * r;
+            cost += w * r * r;
+            m += 1;
+            counts[e.lens] += 1;
+        }
+        // The corner observations, at their measured pixels.
+        for lens in lenses {
+            for o in lens.points {
+                let ll_p = pose.transform_point(&o.wm_p);
+                let lens_p = lens.lens_t_ll.transform_point(&ll_p);
+                let (q, jp) = lens.camera.project_with_jacobian(&lens_p).ok()?;
+                let r = Vector2::new(q.x - o.pixel.x, q.y - o.pixel.y);
+                let j = jp * point_jacobian(&lens.lens_t_ll, &ll_p);
+                jtj += j.transpose() * j;
+                jtr += j.transpose() * r;
+                cost += r.norm_squared();
+                m += 2;
+            }
+        }
+        let step = jtj.cholesky()?.solve(&(-jtr));
+        if !step.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        pose = perturbed(&pose, &step);
+        last = Some((jtj, cost, m, counts));
+        // Once the marker moves by less than a micrometre and a hundredth of a degree the
+        // edges are measured as well as they can be. (The step turns about the {ll} origin:
+        // the marker's own motion is v + ω × t.)
+        let w = Vector3::new(step[0], step[1], step[2]);
+        let moved = Vector3::new(step[3], step[4], step[5]) + w.cross(&pose.translation);
+        if w.norm() < 2e-4 && moved.norm() < 1e-6 {
+            break;
+        }
+    }
+    let (jtj, cost, m, counts) = last?;
+    if !pose.is_finite() {
+        return None;
+    }
+    let dof = (m as f64 - 6.0).max(1.0);
+    let sigma2 = (cost / dof).max(0.05 * 0.05);
+    let cov = jtj.try_inverse()? * sigma2;
+    let edges = counts[0] + counts[1];
+    Some(Polished {
+        ll_t_wm: pose,
+        std: std_of(&pose, &cov),
+        edges: counts,
+        edge_rms_px: (cost / m.max(1) as f64).sqrt() * (m as f64 / edges.max(1) as f64).min(1.0),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::StereoRig;
+    use crate::tracker::synthetic::draw_markers;
+    use ctwin_assets::catalog::Catalog;
+    use ctwin_assets::element::elements;
+
+    #[test]
+    fn a_design_has_edges_in_both_directions_and_none_on_the_band_limits() {
+        let catalog = Catalog::committed().unwrap();
+        let design = catalog.marker(3).unwrap();
+        let model = EdgeModel::new(&design, &elements());
+        assert!(model.len() > 500, "{} edges", model.len());
+        assert!(
+            model
+                .edges
+                .iter()
+                .all(|e| e.mid.z > Z_MIN + 1e-9 && e.mid.z < Z_MAX - 1e-9)
+        );
+        // Each edge's two cells straddle its midpoint.
+        for e in &model.edges {
+            let d = (e.dark - e.mid).norm() + (e.light - e.mid).norm();
+            assert!(d < 1.01 * ELEMENT / CELLS as f64 * 1.0 + 1e-9, "{d}");
+        }
+    }
+
+    #[test]
+    fn a_tilted_start_is_pulled_back_onto_the_pattern() {
+        // A far marker drawn by ray casting; the start is tilted by 2° about an axis across
+        // the marker and shifted 0.2 mm: the polish brings it back within a tenth of that.
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let design = catalog.marker(3).unwrap();
+        let truth = crate::tracker::tests::placement(0.12, 1.0, 0.7, [0.003, -0.002]);
+        let rl_t_ll = rig.ll_t_rl.inverse();
+        let left = draw_markers(&rig.left, &[(truth, &design)]);
+        let right = draw_markers(&rig.right, &[(rl_t_ll * truth, &design)]);
+        let model = EdgeModel::new(&design, &elements());
+        let lenses = [
+            EdgeLens {
+                camera: &rig.left,
+                lens_t_ll: Pose::identity(),
+                image: &left,
+                points: &[],
+            },
+            EdgeLens {
+                camera: &rig.right,
+                lens_t_ll: rl_t_ll,
+                image: &right,
+                points: &[],
+            },
+        ];
+        let tilt = nalgebra::Rotation3::from_scaled_axis(
+            truth.rotation * Vector3::new(2f64.to_radians(), 0.0, 0.0),
+        );
+        let start = Pose::new(
+            tilt * truth.rotation,
+            truth.translation + Vector3::new(0.0002, 0.0, 0.0),
+        );
+        let settings = PolishSettings {
+            iterations: 12,
+            ..PolishSettings::default()
+        };
+        let p = polish(&lenses, &model, &start, &settings, &|_, _| false).expect("polished");
+        let e = crate::pose::angle_error(&p.ll_t_wm.rotation, &truth.rotation).norm();
+        let d = (p.ll_t_wm.translation - truth.translation).norm();
+        eprintln!(
+            "polish: {:.3}° {:.4} mm, edges {:?}, std {:.3}° {:.4} mm, rms {:.3} px",
+            e.to_degrees(),
+            d * 1e3,
+            p.edges,
+            p.std[1].to_degrees(),
+            p.std[0] * 1e3,
+            p.edge_rms_px
+        );
+        // The corner ring alone reads 1–2.5° at this range; the edges bring a 2° error to
+        // below a tenth of a degree and 0.2 mm to below 0.05 mm.
+        assert!(e < 0.1f64.to_radians(), "{}°", e.to_degrees());
+        assert!(d < 0.05e-3, "{} mm", d * 1e3);
+    }
+}

@@ -66,13 +66,13 @@ fn clean_frames_are_tracked_with_the_right_id_and_small_error() {
 }
 
 #[test]
-fn a_far_blurred_marker_is_read_without_a_prediction() {
+fn a_far_blurred_marker_is_read_and_reported_without_a_prediction() {
     // At 120 mm a corner is ~10 px from the next, its elements' cell junctions 2–3 px from
     // it: the 9×9 cells keep the junctions, the corner's small edge window reads their edges,
     // and the next corner has no likelihood maximum of its own, so the search stopped at the
-    // first corner or a short row. Now it reads the row and its identity, and the gates judge
-    // the fit: the corner ring alone often leaves the orientation's deviation over its
-    // 1.5° gate at this range, which is an honest refusal, not a search failure.
+    // first corner or a short row (0 of these 6 were read). The corner ring alone then left
+    // the orientation's deviation over its 1.5° gate (1–2.5° off); polished on the cell
+    // edges the pose is reported, within half a degree.
     let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
     let (mut read, mut tracked) = (0, 0);
     for k in 0..6 {
@@ -88,12 +88,23 @@ fn a_far_blurred_marker_is_read_without_a_prediction() {
         read += usize::from(!searched_out);
         if e.status == TrackStatus::Tracked {
             let err = pose_error(&e.ll_t_wm.unwrap(), &truth);
-            assert!(err.position < 1e-3, "{} mm", err.position * 1e3);
+            eprintln!(
+                "  {:.3} mm, {:.3}°",
+                err.position * 1e3,
+                err.orientation.to_degrees()
+            );
+            assert!(err.position < 0.3e-3, "{} mm", err.position * 1e3);
+            assert!(
+                err.orientation < 0.6f64.to_radians(),
+                "{}°",
+                err.orientation.to_degrees()
+            );
             tracked += 1;
         }
     }
     eprintln!("read {read} of 6, tracked {tracked}");
     assert!(read >= 5, "the search gave up on {} of 6", 6 - read);
+    assert!(tracked >= 4, "tracked {tracked} of 6");
 }
 
 #[test]

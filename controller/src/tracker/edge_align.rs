@@ -95,6 +95,20 @@ impl EdgeModel {
     }
 }
 
+/// Share of a lens's edges that must read with the print's polarity for that lens to confirm
+/// a pose: the right pose reads 0.99–1 on rendered and ray-cast frames, one rolled by a corner
+/// spacing ≈ 0.45, by two (the cycled row then agrees) ≈ 0.7, another design ≈ 0.9.
+pub const CONFIRMING_POLARITY: f64 = 0.95;
+/// Fewest edges a lens must show to confirm a pose.
+pub const CONFIRMING_EDGES: usize = 150;
+
+impl Polished {
+    /// Whether lens `l`'s edges confirm the pose ([`CONFIRMING_POLARITY`], [`CONFIRMING_EDGES`]).
+    pub fn confirms(&self, l: usize) -> bool {
+        self.edges[l] >= CONFIRMING_EDGES && self.polarity[l] >= CONFIRMING_POLARITY
+    }
+}
+
 /// One lens as the polish sees it.
 pub struct EdgeLens<'a> {
     /// Its camera.
@@ -116,8 +130,12 @@ pub struct Polished {
     pub std: [f64; 2],
     /// Edges used per lens in the last iteration.
     pub edges: [usize; 2],
-    /// RMS of the edges' normal offsets at the end (px).
+    /// RMS of the edges' normal offsets measured at the last iteration's start (px).
     pub edge_rms_px: f64,
+    /// Per lens, the share of the edges it should show that read dark and light the way the
+    /// print has them there (at the last iteration's start): near 1 when the pose, identity
+    /// and roll are right, about ½ for a pose that is not the marker's.
+    pub polarity: [f64; 2],
 }
 
 /// Settings of the polish.
@@ -191,9 +209,13 @@ fn measure(
     ll_t_wm: &Pose,
     settings: &PolishSettings,
     hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
-) -> Vec<Measured> {
+) -> (Vec<Measured>, [f64; 2]) {
     let mut out = Vec::new();
     let mut contrasts = Vec::new();
+    // Per lens: edges that should show (facing, in the image, resolved) and those whose two
+    // sides read dark and light as the print has them.
+    let mut considered = [0usize; 2];
+    let mut polarity = [0usize; 2];
     for (l, lens) in lenses.iter().enumerate() {
         let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
         let sample = |q: Vector2<f64>| lens.image.sample(q.x, q.y).map(f64::from);
@@ -221,10 +243,12 @@ fn measure(
             let (Some(id), Some(il), Some(ie)) = (sample(qd), sample(ql), sample(q)) else {
                 continue;
             };
+            considered[l] += 1;
             let c = il - id;
             if c <= 0.0 {
                 continue;
             }
+            polarity[l] += 1;
             // The mid-grey crossing, from the slope at the prediction: the steeper of the
             // image's own (over ±½ px) and the ramp from the dark centre to the light one
             // (c / s), so that a sharp edge is not overshot and a flat stretch not run off;
@@ -247,15 +271,31 @@ fn measure(
             ));
         }
     }
+    let agreement = std::array::from_fn(|l| polarity[l] as f64 / considered[l].max(1) as f64);
     if contrasts.is_empty() {
-        return Vec::new();
+        return (Vec::new(), agreement);
     }
     contrasts.sort_by(f64::total_cmp);
     let median = contrasts[contrasts.len() / 2];
-    out.into_iter()
+    let kept = out
+        .into_iter()
         .filter(|(c, _)| *c >= settings.min_relative_contrast * median)
         .map(|(_, m)| m)
-        .collect()
+        .collect();
+    (kept, agreement)
+}
+
+/// The normal equations of one round of the polish and what went into them.
+struct Round {
+    jtj: Matrix6<f64>,
+    /// Weighted squared residuals, edges and corners.
+    cost: f64,
+    /// Residual rows (one per edge, two per corner).
+    rows: usize,
+    /// Edges per lens.
+    counts: [usize; 2],
+    /// Unweighted squared edge offsets.
+    edge_cost: f64,
 }
 
 /// Polish `start` (`ll_T_wm`) on the edges of `model` and the lenses' corner observations.
@@ -268,15 +308,18 @@ pub fn polish(
     hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
 ) -> Option<Polished> {
     let mut pose = *start;
-    let mut last: Option<(Matrix6<f64>, f64, usize, [usize; 2])> = None;
+    let mut last_agreement = [f64::NAN; 2];
+    let mut last: Option<Round> = None;
     for _ in 0..settings.iterations {
-        let measured = measure(lenses, model, &pose, settings, hidden);
+        let (measured, agreement) = measure(lenses, model, &pose, settings, hidden);
+        last_agreement = agreement;
         if measured.len() < 24 {
             return None;
         }
         let mut jtj = Matrix6::zeros();
         let mut jtr = Vector6::zeros();
         let (mut cost, mut m) = (0.0, 0);
+        let mut edge_cost = 0.0;
         let mut counts = [0usize; 2];
         for e in &measured {
             let j = e.row;
@@ -290,6 +333,7 @@ pub fn polish(
             jtj += w * j.transpose() * j;
             jtr += w * j.transpose() * r;
             cost += w * r * r;
+            edge_cost += r * r;
             m += 1;
             counts[e.lens] += 1;
         }
@@ -312,7 +356,13 @@ pub fn polish(
             return None;
         }
         pose = perturbed(&pose, &step);
-        last = Some((jtj, cost, m, counts));
+        last = Some(Round {
+            jtj,
+            cost,
+            rows: m,
+            counts,
+            edge_cost,
+        });
         // Once the marker moves by less than a micrometre and a hundredth of a degree the
         // edges are measured as well as they can be. (The step turns about the {ll} origin:
         // the marker's own motion is v + ω × t.)
@@ -322,7 +372,13 @@ pub fn polish(
             break;
         }
     }
-    let (jtj, cost, m, counts) = last?;
+    let Round {
+        jtj,
+        cost,
+        rows: m,
+        counts,
+        edge_cost,
+    } = last?;
     if !pose.is_finite() {
         return None;
     }
@@ -334,7 +390,8 @@ pub fn polish(
         ll_t_wm: pose,
         std: std_of(&pose, &cov),
         edges: counts,
-        edge_rms_px: (cost / m.max(1) as f64).sqrt() * (m as f64 / edges.max(1) as f64).min(1.0),
+        edge_rms_px: (edge_cost / edges.max(1) as f64).sqrt(),
+        polarity: last_agreement,
     })
 }
 
@@ -414,6 +471,45 @@ mod tests {
             p.std[0] * 1e3,
             p.edge_rms_px
         );
+        assert!(p.polarity.iter().all(|&a| a > 0.97), "{:?}", p.polarity);
+        // Readings that are not this marker's: rolled by one and by two corner spacings (the
+        // cycled row repeats every two: only the distinctive row tells), and another design.
+        let other = catalog.marker(7).unwrap();
+        let other_model = EdgeModel::new(&other, &elements());
+        for (what, pose, model) in [
+            (
+                "rolled by β",
+                truth
+                    * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
+                        &Vector3::z_axis(),
+                        BETA,
+                    )),
+                &model,
+            ),
+            (
+                "rolled by 2β",
+                truth
+                    * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
+                        &Vector3::z_axis(),
+                        2.0 * BETA,
+                    )),
+                &model,
+            ),
+            ("marker 7", truth, &other_model),
+        ] {
+            let q = polish(&lenses, model, &pose, &settings, &|_, _| false);
+            eprintln!(
+                "{what}: {:?}",
+                q.map(|q| (q.polarity, q.edge_rms_px, q.edges))
+            );
+            if let Some(q) = q {
+                assert!(
+                    q.polarity.iter().all(|&a| a < CONFIRMING_POLARITY),
+                    "{what}: {:?}",
+                    q.polarity
+                );
+            }
+        }
         // The corner ring alone reads 1–2.5° at this range; the edges bring a 2° error to
         // below a tenth of a degree and 0.2 mm to below 0.05 mm.
         assert!(e < 0.1f64.to_radians(), "{}°", e.to_degrees());

@@ -5,7 +5,7 @@
 //! pins it down.
 
 use super::distinctive::Identified;
-use super::edge_align::{EdgeLens, PolishSettings, polish};
+use super::edge_align::{EdgeLens, PolishSettings, Polished, polish};
 use super::grey::GreyImage;
 use super::stereo_refine::{self, LensObservations, Observation, refine_pose};
 use super::subpixel;
@@ -310,23 +310,30 @@ impl Tracker {
         ll_occluders: &[Pose],
         searched: bool,
     ) -> MarkerEstimate {
-        let fitted = self.polished(k, fitted, images, ll_occluders);
+        let (fitted, polished) = self.polished(k, fitted, images, ll_occluders);
         let Fitted {
             fit: f,
             observations,
         } = fitted;
         let points = [observations[0].len(), observations[1].len()];
-        let min_points = if searched {
+        // A lens whose cell edges read as the print has them under the pose confirms it
+        // (edge_align::CONFIRMING_POLARITY): the pattern itself, not the count of corners,
+        // says the reading is the marker's.
+        let confirmed: [bool; 2] =
+            std::array::from_fn(|l| polished.as_ref().is_some_and(|p| p.confirms(l)));
+        let min_points = if searched && !(confirmed[0] && confirmed[1]) {
             2 * self.config.min_corners
         } else {
             self.config.min_corners
         };
         // Left/right agreement: a pose under which a lens should see a row's worth of points
-        // but that lens supports it with almost none is one lens's misreading (a monocular
-        // fit pins depth down poorly and passes the deviation gates at 2 mm off).
+        // but that lens supports it with almost none, nor with its edges, is one lens's
+        // misreading (a monocular fit pins depth down poorly and passes the deviation gates
+        // at 2 mm off).
         let disagrees = searched
             && (0..2).any(|l| {
                 points[l] < 3
+                    && !confirmed[l]
                     && self
                         .visible_points(l, &(self.lens_t_ll(l) * f.ll_t_wm), ll_occluders)
                         .iter()
@@ -382,9 +389,9 @@ impl Tracker {
         fitted: Fitted,
         images: [&GreyImage; 2],
         ll_occluders: &[Pose],
-    ) -> Fitted {
+    ) -> (Fitted, Option<Polished>) {
         if !self.config.polish {
-            return fitted;
+            return (fitted, None);
         }
         let lens_t_occluders: [Vec<Pose>; 2] = std::array::from_fn(|l| {
             ll_occluders
@@ -412,11 +419,11 @@ impl Tracker {
             &settings,
             &hidden,
         ) else {
-            return fitted;
+            return (fitted, None);
         };
         let views = self.lens_views(&fitted.observations);
         let Some(errors) = stereo_refine::reprojection_errors(&views, &p.ll_t_wm) else {
-            return fitted;
+            return (fitted, None);
         };
         let n_left = fitted.observations[0].len();
         let rms_px: [f64; 2] = std::array::from_fn(|l| {
@@ -435,17 +442,20 @@ impl Tracker {
             .iter()
             .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
         {
-            return fitted;
+            return (fitted, None);
         }
-        Fitted {
-            fit: stereo_refine::Refined {
-                ll_t_wm: p.ll_t_wm,
-                rms_px,
-                iterations: fitted.fit.iterations,
-                std: p.std,
+        (
+            Fitted {
+                fit: stereo_refine::Refined {
+                    ll_t_wm: p.ll_t_wm,
+                    rms_px,
+                    iterations: fitted.fit.iterations,
+                    std: p.std,
+                },
+                observations: fitted.observations,
             },
-            observations: fitted.observations,
-        }
+            Some(p),
+        )
     }
 
     /// The fit of eq. (3) started from lens `first`'s reading ([`fit_at`](Self::fit_at)).

@@ -17,4 +17,7 @@ pub enum SimError {
         /// Last scaled end-wrench residual.
         residual: f64,
     },
+    /// A task-physics setting (needle, phantom, grasp) is out of its domain.
+    #[error("task physics: {0}")]
+    Task(String),
 }

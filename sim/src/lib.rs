@@ -10,5 +10,6 @@ mod error;
 pub mod manipulator;
 mod pose_math;
 pub mod rod;
+pub mod task;
 
 pub use error::SimError;

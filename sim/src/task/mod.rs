@@ -1,0 +1,12 @@
+//! Task physics of the suture (paper §V.C, DESIGN.md §10) in rapier3d: the needle, the grape
+//! phantom, the instruments' jaws and their grasps. The arms stay Cosserat rods
+//! ([`crate::manipulator`]); a grasp's wrench is the tip load of its arm's rod in the next step.
+
+pub mod needle;
+pub mod world;
+
+pub use needle::NeedleSpec;
+pub use world::{GraspSpec, JawInput, PhantomSpec, TaskEvent, TaskSpec, TaskWorld};
+
+#[cfg(test)]
+mod tests;

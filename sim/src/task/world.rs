@@ -1,0 +1,496 @@
+//! The task's rigid-body world in rapier3d: the needle (a compound of capsules along its arc),
+//! the grape phantom (a fixed sphere on its base), one kinematic jaw per instrument following
+//! that instrument's simulated tip, and the grasps (compliant joints between a jaw and the
+//! needle, made when the jaw closes on it, broken when it opens or the held force exceeds the
+//! slip limit).
+//!
+//! rapier3d computes in `f32`; ctwin's poses are `f64` in metres. A 6 mm needle held to a
+//! tenth of a millimetre is far inside `f32`'s precision at the ~0.1 m scale of the scene, and
+//! the solver's tolerances are scaled to millimetres (`IntegrationParameters::length_unit`).
+
+use super::needle::NeedleSpec;
+use crate::SimError;
+use crate::rod::Wrench;
+use ctwin_controller::Pose;
+use nalgebra::{Point3, Quaternion, Rotation3, UnitQuaternion, Vector3};
+use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
+use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The grasp: a six-axis spring between the jaw and the needle at the pose they had when the
+/// jaw closed. Defaults: 2000 N/m and 0.05 N m/rad (a needle driver's jaws hold a needle
+/// within a few hundredths of a millimetre under the ~0.1–1 N of a suture; the continuum
+/// arm's own tip stiffness is ~0.1 N/mm, so the grasp is twenty times stiffer than the arm),
+/// damping near critical for the needle's mass, a jaw closing within 1 mm of the wire grasps
+/// it, and a held force over 3 N slips.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraspSpec {
+    /// Translational stiffness (N/m).
+    pub stiffness: f64,
+    /// Rotational stiffness (N m/rad).
+    pub angular_stiffness: f64,
+    /// Translational damping (N s/m).
+    pub damping: f64,
+    /// Rotational damping (N m s/rad).
+    pub angular_damping: f64,
+    /// Largest distance from the jaw's grasp point to the wire's centre line at which a
+    /// closing jaw takes the needle (m).
+    pub reach: f64,
+    /// Held force beyond which the needle slips out of the jaw (N).
+    pub slip_force: f64,
+}
+
+impl Default for GraspSpec {
+    fn default() -> Self {
+        Self {
+            stiffness: 2000.0,
+            angular_stiffness: 0.05,
+            damping: 0.4,
+            angular_damping: 1e-5,
+            reach: 1e-3,
+            slip_force: 3.0,
+        }
+    }
+}
+
+/// The grape: a sphere fixed on its base.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhantomSpec {
+    /// Centre in `{world}` (m).
+    pub centre: [f64; 3],
+    /// Radius (m): a table grape is 18–25 mm across.
+    pub radius: f64,
+}
+
+impl Default for PhantomSpec {
+    fn default() -> Self {
+        Self {
+            centre: [0.0, 0.0, 0.0],
+            radius: 11e-3,
+        }
+    }
+}
+
+/// What the task world is made of.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// The needle.
+    pub needle: NeedleSpec,
+    /// The grasps.
+    pub grasp: GraspSpec,
+    /// The grape.
+    pub phantom: PhantomSpec,
+    /// Gravity in `{world}` (m/s²).
+    pub gravity: [f64; 3],
+    /// Physics steps per [`TaskWorld::step`] (a control cycle).
+    pub substeps: usize,
+}
+
+impl Default for TaskSpec {
+    fn default() -> Self {
+        Self {
+            needle: NeedleSpec::default(),
+            grasp: GraspSpec::default(),
+            phantom: PhantomSpec::default(),
+            gravity: [0.0, 0.0, -9.81],
+            substeps: 8,
+        }
+    }
+}
+
+impl TaskSpec {
+    /// Checks every number.
+    pub fn validate(&self) -> Result<(), SimError> {
+        self.needle.validate()?;
+        let g = &self.grasp;
+        for (what, v) in [
+            ("grasp stiffness", g.stiffness),
+            ("grasp angular_stiffness", g.angular_stiffness),
+            ("grasp reach", g.reach),
+            ("grasp slip_force", g.slip_force),
+            ("phantom radius", self.phantom.radius),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::Task(format!(
+                    "{what}: must be finite and positive"
+                )));
+            }
+        }
+        for (what, v) in [
+            ("grasp damping", g.damping),
+            ("grasp angular_damping", g.angular_damping),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::Task(format!(
+                    "{what}: must be finite, not negative"
+                )));
+            }
+        }
+        if !self
+            .phantom
+            .centre
+            .iter()
+            .chain(&self.gravity)
+            .all(|v| v.is_finite())
+        {
+            return Err(SimError::Task(
+                "phantom centre and gravity must be finite".into(),
+            ));
+        }
+        if !(1..=1000).contains(&self.substeps) {
+            return Err(SimError::Task("substeps: 1 to 1000".into()));
+        }
+        Ok(())
+    }
+}
+
+/// One jaw's input for a step: where the instrument's tip is and whether the jaw is closed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JawInput {
+    /// `world_T_jaw`: the jaw's grasp point and orientation (the instrument's tip).
+    pub world_t_jaw: Pose,
+    /// Closed (holding or trying to).
+    pub closed: bool,
+}
+
+/// What happened to the grasps in a step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum TaskEvent {
+    /// Jaw `jaw` closed on the needle at `at` (rad along the arc from the tail).
+    Grasped {
+        /// Which jaw.
+        jaw: usize,
+        /// Where along the arc (rad).
+        at: f64,
+    },
+    /// Jaw `jaw` closed on nothing (the wire was beyond its reach).
+    Missed {
+        /// Which jaw.
+        jaw: usize,
+        /// Distance from the jaw to the wire (m).
+        distance: f64,
+    },
+    /// Jaw `jaw` opened and let go.
+    Released {
+        /// Which jaw.
+        jaw: usize,
+    },
+    /// The held force exceeded the slip limit: jaw `jaw` lost the needle.
+    Slipped {
+        /// Which jaw.
+        jaw: usize,
+        /// The force it held (N).
+        force: f64,
+    },
+    /// Nothing holds the needle any more: it falls.
+    Dropped,
+}
+
+struct Jaw {
+    body: RigidBodyHandle,
+    was_closed: bool,
+    grasp: Option<Grasp>,
+}
+
+#[derive(Clone, Copy)]
+struct Grasp {
+    joint: ImpulseJointHandle,
+    at: f64,
+}
+
+/// The task's rigid bodies and grasps.
+pub struct TaskWorld {
+    spec: TaskSpec,
+    world: PhysicsWorld,
+    needle: RigidBodyHandle,
+    jaws: Vec<Jaw>,
+    /// Time of one physics step (s) of the last [`step`](Self::step).
+    substep_dt: f64,
+}
+
+fn to_rapier(p: &Pose) -> RPose {
+    let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
+    RPose::from_parts(
+        RVector::new(
+            p.translation.x as f32,
+            p.translation.y as f32,
+            p.translation.z as f32,
+        ),
+        RRotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+    )
+}
+
+fn from_rapier(p: &RPose) -> Pose {
+    let r = p.rotation;
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(
+        r.w as f64, r.x as f64, r.y as f64, r.z as f64,
+    ));
+    Pose::new(
+        Rotation3::from(q),
+        Vector3::new(
+            p.translation.x as f64,
+            p.translation.y as f64,
+            p.translation.z as f64,
+        ),
+    )
+}
+
+fn vector(v: &[f64; 3]) -> RVector {
+    RVector::new(v[0] as f32, v[1] as f32, v[2] as f32)
+}
+
+fn point(p: &Point3<f64>) -> RVector {
+    RVector::new(p.x as f32, p.y as f32, p.z as f32)
+}
+
+const AXES: [JointAxis; 6] = [
+    JointAxis::LinX,
+    JointAxis::LinY,
+    JointAxis::LinZ,
+    JointAxis::AngX,
+    JointAxis::AngY,
+    JointAxis::AngZ,
+];
+
+impl TaskWorld {
+    /// A world with the needle at `world_t_nd` (at rest) and `jaws` open jaws at the origin.
+    pub fn new(spec: TaskSpec, world_t_nd: &Pose, jaws: usize) -> Result<Self, SimError> {
+        spec.validate()?;
+        if !world_t_nd.is_finite() {
+            return Err(SimError::Task("needle pose must be finite".into()));
+        }
+        let mut world = PhysicsWorld::new();
+        world.gravity = vector(&spec.gravity);
+        // Tolerances (allowed penetration, prediction distance, …) in millimetres; the speed
+        // cap scales with them (400 length units per second, 0.4 m/s here, which a falling
+        // needle passes in 40 ms), so it is set back to 10 m/s.
+        world.integration_parameters.length_unit = 1e-3;
+        world.integration_parameters.normalized_max_linear_velocity = 1e4;
+        let n = &spec.needle;
+        let radius = (0.5 * n.wire_diameter) as f32;
+        let needle_body = RigidBodyBuilder::dynamic()
+            .pose(to_rapier(world_t_nd))
+            .ccd_enabled(true)
+            .build();
+        let needle = world.bodies.insert(needle_body);
+        // Each capsule carries its share of the wire's mass (by density the capsules' end caps,
+        // overlapping at the joints, would add 17 %).
+        let share = (n.mass() / n.segments as f64) as f32;
+        for (a, b) in n.segment_ends() {
+            let c = ColliderBuilder::capsule_from_endpoints(point(&a), point(&b), radius)
+                .mass(share)
+                .build();
+            world
+                .colliders
+                .insert_with_parent(c, needle, &mut world.bodies);
+        }
+        let ph = &spec.phantom;
+        let phantom = world.bodies.insert(
+            RigidBodyBuilder::fixed()
+                .translation(vector(&ph.centre))
+                .build(),
+        );
+        world.colliders.insert_with_parent(
+            ColliderBuilder::ball(ph.radius as f32).build(),
+            phantom,
+            &mut world.bodies,
+        );
+        let jaws = (0..jaws)
+            .map(|_| Jaw {
+                body: world
+                    .bodies
+                    .insert(RigidBodyBuilder::kinematic_position_based().build()),
+                was_closed: false,
+                grasp: None,
+            })
+            .collect();
+        Ok(Self {
+            spec,
+            world,
+            needle,
+            jaws,
+            substep_dt: 0.0,
+        })
+    }
+
+    /// The settings.
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    /// `world_T_nd`.
+    pub fn needle_pose(&self) -> Pose {
+        from_rapier(self.world.bodies[self.needle].position())
+    }
+
+    /// Where along the arc jaw `jaw` holds the needle (rad from the tail), if it does.
+    pub fn held_at(&self, jaw: usize) -> Option<f64> {
+        self.jaws.get(jaw)?.grasp.map(|g| g.at)
+    }
+
+    /// Whether any jaw holds the needle.
+    pub fn held(&self) -> bool {
+        self.jaws.iter().any(|j| j.grasp.is_some())
+    }
+
+    /// The wrench the needle puts on jaw `jaw` through its grasp (in `{world}`, about the jaw's
+    /// grasp point), from the grasp joint's motor impulses of the last physics step; `None`
+    /// when the jaw holds nothing.
+    pub fn grasp_wrench(&self, jaw: usize) -> Option<Wrench> {
+        let grasp = self.jaws.get(jaw)?.grasp?;
+        let joint = self.world.impulse_joints.get(grasp.joint)?;
+        if self.substep_dt <= 0.0 {
+            return Some(Wrench::default());
+        }
+        // The impulses written back are those of the solver's last internal substep (a
+        // physics step is `num_solver_iterations` of them).
+        let internal =
+            self.substep_dt / self.world.integration_parameters.num_solver_iterations as f64;
+        let per_axis: [f64; 6] = std::array::from_fn(|k| {
+            joint
+                .data
+                .motor(AXES[k])
+                .map_or(0.0, |m| m.impulse as f64 / internal)
+        });
+        // Per axis of the joint's frame on the jaw (body 1), the motor's impulse is what the
+        // needle's side of the spring puts on the jaw (a hanging needle pulls it down).
+        let world_t_jaw = from_rapier(self.world.bodies[self.jaws[jaw].body].position());
+        let r = world_t_jaw.rotation;
+        Some(Wrench {
+            force: r * Vector3::new(per_axis[0], per_axis[1], per_axis[2]),
+            moment: r * Vector3::new(per_axis[3], per_axis[4], per_axis[5]),
+        })
+    }
+
+    /// Advance by `dt` (s) with the jaws where `jaws` says (one per jaw; kinematic, they move
+    /// linearly to their new poses over the step). Returns the grasp events of the step.
+    pub fn step(&mut self, dt: f64, jaws: &[JawInput]) -> Result<Vec<TaskEvent>, SimError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimError::Task(format!("step of {dt} s")));
+        }
+        if jaws.len() != self.jaws.len() {
+            return Err(SimError::Task(format!(
+                "{} jaw inputs for {} jaws",
+                jaws.len(),
+                self.jaws.len()
+            )));
+        }
+        if !jaws.iter().all(|j| j.world_t_jaw.is_finite()) {
+            return Err(SimError::Task("jaw pose must be finite".into()));
+        }
+        let mut events = Vec::new();
+        let was_held = self.held();
+        // Openings first (a jaw that opens lets go before anything moves), then closings.
+        for (k, input) in jaws.iter().enumerate() {
+            if !input.closed && self.jaws[k].grasp.is_some() {
+                self.release(k);
+                events.push(TaskEvent::Released { jaw: k });
+            }
+        }
+        for (k, input) in jaws.iter().enumerate() {
+            let jaw = &self.jaws[k];
+            if input.closed && !jaw.was_closed && jaw.grasp.is_none() {
+                events.push(self.try_grasp(k, &input.world_t_jaw));
+            }
+            self.jaws[k].was_closed = input.closed;
+        }
+        // Held at any moment of the step (a grasp made now and slipped at once counts).
+        let was_held = was_held || self.held();
+        let substeps = self.spec.substeps;
+        let h = dt / substeps as f64;
+        self.world.integration_parameters.dt = h as f32;
+        self.substep_dt = h;
+        let starts: Vec<Pose> = self
+            .jaws
+            .iter()
+            .map(|j| from_rapier(self.world.bodies[j.body].position()))
+            .collect();
+        for s in 1..=substeps {
+            let f = s as f64 / substeps as f64;
+            for (k, input) in jaws.iter().enumerate() {
+                let pose = interpolate(&starts[k], &input.world_t_jaw, f);
+                if let Some(b) = self.world.bodies.get_mut(self.jaws[k].body) {
+                    b.set_next_kinematic_position(to_rapier(&pose));
+                }
+            }
+            self.world.step();
+            // Slips: a grasp holding more than its limit lets the needle go.
+            for k in 0..self.jaws.len() {
+                if let Some(w) = self.grasp_wrench(k)
+                    && w.force.norm() > self.spec.grasp.slip_force
+                {
+                    let force = w.force.norm();
+                    self.release(k);
+                    events.push(TaskEvent::Slipped { jaw: k, force });
+                }
+            }
+        }
+        if !self.needle_pose().is_finite() {
+            return Err(SimError::Task("the needle's motion diverged".into()));
+        }
+        if was_held && !self.held() {
+            events.push(TaskEvent::Dropped);
+        }
+        Ok(events)
+    }
+
+    fn release(&mut self, jaw: usize) {
+        if let Some(g) = self.jaws[jaw].grasp.take() {
+            self.world.impulse_joints.remove(g.joint, true);
+        }
+    }
+
+    /// Close jaw `jaw` at `world_t_jaw`: a grasp if the wire is within reach.
+    fn try_grasp(&mut self, jaw: usize, world_t_jaw: &Pose) -> TaskEvent {
+        let world_t_nd = self.needle_pose();
+        let nd_t_jaw = world_t_nd.inverse() * *world_t_jaw;
+        let (at, distance) = self
+            .spec
+            .needle
+            .nearest(&Point3::from(nd_t_jaw.translation));
+        if distance > self.spec.grasp.reach {
+            return TaskEvent::Missed { jaw, distance };
+        }
+        // The jaw is put where its input says before the joint is made, so that the joint's
+        // rest pose is the relative pose of this instant (no snap).
+        let body = self.jaws[jaw].body;
+        if let Some(b) = self.world.bodies.get_mut(body) {
+            b.set_position(to_rapier(world_t_jaw), true);
+        }
+        let g = &self.spec.grasp;
+        let mut builder = GenericJointBuilder::new(JointAxesMask::empty())
+            .local_frame1(RPose::IDENTITY)
+            .local_frame2(to_rapier(&nd_t_jaw));
+        for (k, axis) in AXES.iter().enumerate() {
+            let (stiffness, damping) = if k < 3 {
+                (g.stiffness, g.damping)
+            } else {
+                (g.angular_stiffness, g.angular_damping)
+            };
+            builder = builder
+                .motor_model(*axis, MotorModel::ForceBased)
+                .set_motor(*axis, 0.0, 0.0, stiffness as f32, damping as f32);
+        }
+        let joint = self
+            .world
+            .impulse_joints
+            .insert(body, self.needle, builder.build(), true);
+        self.jaws[jaw].grasp = Some(Grasp { joint, at });
+        TaskEvent::Grasped { jaw, at }
+    }
+}
+
+/// The pose `f` of the way from `a` to `b` (translation linear, rotation by slerp).
+fn interpolate(a: &Pose, b: &Pose, f: f64) -> Pose {
+    let qa = UnitQuaternion::from_rotation_matrix(&a.rotation);
+    let qb = UnitQuaternion::from_rotation_matrix(&b.rotation);
+    let q = qa.try_slerp(&qb, f, 1e-12).unwrap_or(qb);
+    Pose::new(
+        Rotation3::from(q),
+        a.translation + (b.translation - a.translation) * f,
+    )
+}

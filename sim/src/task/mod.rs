@@ -3,9 +3,11 @@
 //! ([`crate::manipulator`]); a grasp's wrench is the tip load of its arm's rod in the next step.
 
 pub mod needle;
+pub mod tissue;
 pub mod world;
 
 pub use needle::NeedleSpec;
+pub use tissue::{SpringKind, Tissue, TissueEvent, TissueSpec, TissueSpring, TissueState};
 pub use world::{GraspSpec, JawInput, PhantomSpec, TaskEvent, TaskSpec, TaskWorld};
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! The task world on its own: grasps hold, miss, slip and let go; a free needle falls.
 
+use super::tissue::TissueEvent;
 use super::*;
 use ctwin_controller::Pose;
 use nalgebra::{Rotation3, Vector3};
@@ -166,4 +167,76 @@ fn a_moving_jaw_carries_the_needle_and_bad_inputs_are_errors() {
         ..TaskSpec::default()
     };
     assert!(TaskWorld::new(bad_spec, &Pose::identity(), 1).is_err());
+}
+
+#[test]
+fn a_needle_turned_about_its_centre_punctures_the_grape_and_comes_out_on_its_own_track() {
+    // The grape at the origin (11 mm radius); the needle upright in the x–z plane, its centre
+    // 3 mm above the grape's top, tip to the left and level with the centre; a jaw holding it
+    // near the tail turns it about its centre by 170° in 2 s, as the insertion phase does.
+    let spec = TaskSpec::default();
+    let n = spec.needle;
+    let centre = Vector3::new(0.0, 0.0, 14e-3);
+    let world_t_nd0 = Pose::new(
+        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        centre,
+    );
+    let mut w = TaskWorld::new(spec, &world_t_nd0, 1).unwrap();
+    let grip = 0.35;
+    let nd_t_jaw = Pose::new(Rotation3::identity(), n.point(grip).coords);
+    let turned = |theta: f64| {
+        world_t_nd0 * Pose::from_rotation(Rotation3::from_axis_angle(&Vector3::z_axis(), theta))
+    };
+    let mut events = Vec::new();
+    let steps = 120;
+    let mut peak: f64 = 0.0;
+    for k in 0..=steps {
+        let theta = 170f64.to_radians() * k as f64 / steps as f64;
+        let jaw = turned(theta) * nd_t_jaw;
+        events.extend(
+            w.step(
+                DT,
+                &[JawInput {
+                    world_t_jaw: jaw,
+                    closed: true,
+                }],
+            )
+            .unwrap(),
+        );
+        if let Some(f) = w.grasp_wrench(0) {
+            peak = peak.max(f.force.norm());
+        }
+    }
+    eprintln!(
+        "{events:?}\npeak grasp force {peak:.3} N, tear {:.4} mm, tissue peak {:.3} N",
+        w.tissue().tear() * 1e3,
+        w.tissue().peak_force()
+    );
+    assert!(matches!(events[0], TaskEvent::Grasped { .. }));
+    let punctured = events
+        .iter()
+        .position(|e| matches!(e, TaskEvent::Tissue(TissueEvent::Punctured { .. })));
+    let exited = events
+        .iter()
+        .position(|e| matches!(e, TaskEvent::Tissue(TissueEvent::Exited { .. })));
+    assert!(punctured.is_some() && exited > punctured, "{events:?}");
+    // Both points on the grape's surface, either side of the needle's plane's top.
+    let at = |i: usize| match events[i] {
+        TaskEvent::Tissue(TissueEvent::Punctured { at, .. } | TissueEvent::Exited { at }) => {
+            Vector3::from(at)
+        }
+        _ => unreachable!(),
+    };
+    let (entry, exit) = (at(punctured.unwrap()), at(exited.unwrap()));
+    assert!((entry.norm() - 11e-3).abs() < 1e-6 && (exit.norm() - 11e-3).abs() < 1e-6);
+    assert!(entry.x < 0.0 && exit.x > 0.0, "{entry:?} {exit:?}");
+    // Driven along its own arc the needle barely tears the tissue, and the jaw feels the
+    // skin's resistance (the puncture force) and the drag, not more than a newton.
+    assert!(
+        w.tissue().tear() < 0.1e-3,
+        "tear {} mm",
+        w.tissue().tear() * 1e3
+    );
+    assert!(peak > 0.25 && peak < 1.0, "peak {peak} N");
+    assert!(!events.contains(&TaskEvent::Dropped));
 }

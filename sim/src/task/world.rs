@@ -9,6 +9,7 @@
 //! the solver's tolerances are scaled to millimetres (`IntegrationParameters::length_unit`).
 
 use super::needle::NeedleSpec;
+use super::tissue::{SpringKind, Tissue, TissueEvent, TissueSpec};
 use crate::SimError;
 use crate::rod::Wrench;
 use ctwin_controller::Pose;
@@ -17,23 +18,16 @@ use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// The grasp: a six-axis spring between the jaw and the needle at the pose they had when the
-/// jaw closed. Defaults: 2000 N/m and 0.05 N m/rad (a needle driver's jaws hold a needle
-/// within a few hundredths of a millimetre under the ~0.1–1 N of a suture; the continuum
-/// arm's own tip stiffness is ~0.1 N/mm, so the grasp is twenty times stiffer than the arm),
-/// damping near critical for the needle's mass, a jaw closing within 1 mm of the wire grasps
-/// it, and a held force over 3 N slips.
+/// The grasp: a fixed joint between the jaw and the needle at the pose they had when the jaw
+/// closed, compliant as rapier's joints are (its constraint softness). A needle driver's
+/// jaws hold a needle within a few hundredths of a millimetre under the ~0.1–1 N of a suture
+/// (~2000 N/m): on a 19 mg needle that is a 1.6 kHz spring, far stiffer than a 2 ms physics
+/// step resolves, so the grasp is rigid in effect and the compliance that matters is the arm's
+/// own (~0.1 N/mm at the tip), which the Cosserat rod carries. Defaults: a jaw closing within
+/// 1 mm of the wire grasps it; a held force over 3 N slips.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspSpec {
-    /// Translational stiffness (N/m).
-    pub stiffness: f64,
-    /// Rotational stiffness (N m/rad).
-    pub angular_stiffness: f64,
-    /// Translational damping (N s/m).
-    pub damping: f64,
-    /// Rotational damping (N m s/rad).
-    pub angular_damping: f64,
     /// Largest distance from the jaw's grasp point to the wire's centre line at which a
     /// closing jaw takes the needle (m).
     pub reach: f64,
@@ -44,10 +38,6 @@ pub struct GraspSpec {
 impl Default for GraspSpec {
     fn default() -> Self {
         Self {
-            stiffness: 2000.0,
-            angular_stiffness: 0.05,
-            damping: 0.4,
-            angular_damping: 1e-5,
             reach: 1e-3,
             slip_force: 3.0,
         }
@@ -83,6 +73,8 @@ pub struct TaskSpec {
     pub grasp: GraspSpec,
     /// The grape.
     pub phantom: PhantomSpec,
+    /// The grape's tissue.
+    pub tissue: TissueSpec,
     /// Gravity in `{world}` (m/s²).
     pub gravity: [f64; 3],
     /// Physics steps per [`TaskWorld::step`] (a control cycle).
@@ -95,6 +87,7 @@ impl Default for TaskSpec {
             needle: NeedleSpec::default(),
             grasp: GraspSpec::default(),
             phantom: PhantomSpec::default(),
+            tissue: TissueSpec::default(),
             gravity: [0.0, 0.0, -9.81],
             substeps: 8,
         }
@@ -105,10 +98,9 @@ impl TaskSpec {
     /// Checks every number.
     pub fn validate(&self) -> Result<(), SimError> {
         self.needle.validate()?;
+        self.tissue.validate()?;
         let g = &self.grasp;
         for (what, v) in [
-            ("grasp stiffness", g.stiffness),
-            ("grasp angular_stiffness", g.angular_stiffness),
             ("grasp reach", g.reach),
             ("grasp slip_force", g.slip_force),
             ("phantom radius", self.phantom.radius),
@@ -116,16 +108,6 @@ impl TaskSpec {
             if !(v.is_finite() && v > 0.0) {
                 return Err(SimError::Task(format!(
                     "{what}: must be finite and positive"
-                )));
-            }
-        }
-        for (what, v) in [
-            ("grasp damping", g.damping),
-            ("grasp angular_damping", g.angular_damping),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::Task(format!(
-                    "{what}: must be finite, not negative"
                 )));
             }
         }
@@ -186,8 +168,10 @@ pub enum TaskEvent {
         /// The force it held (N).
         force: f64,
     },
-    /// Nothing holds the needle any more: it falls.
+    /// Nothing holds the needle any more, neither a jaw nor the tissue: it falls.
     Dropped,
+    /// The tissue: a puncture, an exit, the needle pulled through.
+    Tissue(TissueEvent),
 }
 
 struct Jaw {
@@ -207,6 +191,10 @@ pub struct TaskWorld {
     spec: TaskSpec,
     world: PhysicsWorld,
     needle: RigidBodyHandle,
+    phantom: RigidBodyHandle,
+    tissue: Tissue,
+    /// This step's tissue springs, as joints.
+    tissue_joints: Vec<ImpulseJointHandle>,
     jaws: Vec<Jaw>,
     /// Time of one physics step (s) of the last [`step`](Self::step).
     substep_dt: f64,
@@ -247,15 +235,6 @@ fn point(p: &Point3<f64>) -> RVector {
     RVector::new(p.x as f32, p.y as f32, p.z as f32)
 }
 
-const AXES: [JointAxis; 6] = [
-    JointAxis::LinX,
-    JointAxis::LinY,
-    JointAxis::LinZ,
-    JointAxis::AngX,
-    JointAxis::AngY,
-    JointAxis::AngZ,
-];
-
 impl TaskWorld {
     /// A world with the needle at `world_t_nd` (at rest) and `jaws` open jaws at the origin.
     pub fn new(spec: TaskSpec, world_t_nd: &Pose, jaws: usize) -> Result<Self, SimError> {
@@ -270,6 +249,11 @@ impl TaskWorld {
         // needle passes in 40 ms), so it is set back to 10 m/s.
         world.integration_parameters.length_unit = 1e-3;
         world.integration_parameters.normalized_max_linear_velocity = 1e4;
+        // So is the cap on the speed of position corrections (3 length units per second,
+        // 3 mm/s here), which kept a grasp from pulling the needle back.
+        world
+            .integration_parameters
+            .normalized_max_corrective_velocity = 1e4;
         let n = &spec.needle;
         let radius = (0.5 * n.wire_diameter) as f32;
         let needle_body = RigidBodyBuilder::dynamic()
@@ -294,11 +278,13 @@ impl TaskWorld {
                 .translation(vector(&ph.centre))
                 .build(),
         );
+        // A sensor: the tissue model, not rapier's contacts, gives the grape's forces.
         world.colliders.insert_with_parent(
-            ColliderBuilder::ball(ph.radius as f32).build(),
+            ColliderBuilder::ball(ph.radius as f32).sensor(true).build(),
             phantom,
             &mut world.bodies,
         );
+        let tissue = Tissue::new(spec.tissue, Point3::from(ph.centre), ph.radius)?;
         let jaws = (0..jaws)
             .map(|_| Jaw {
                 body: world
@@ -312,6 +298,9 @@ impl TaskWorld {
             spec,
             world,
             needle,
+            phantom,
+            tissue,
+            tissue_joints: Vec::new(),
             jaws,
             substep_dt: 0.0,
         })
@@ -332,14 +321,19 @@ impl TaskWorld {
         self.jaws.get(jaw)?.grasp.map(|g| g.at)
     }
 
+    /// The grape's tissue and the needle's state in it.
+    pub fn tissue(&self) -> &Tissue {
+        &self.tissue
+    }
+
     /// Whether any jaw holds the needle.
     pub fn held(&self) -> bool {
         self.jaws.iter().any(|j| j.grasp.is_some())
     }
 
     /// The wrench the needle puts on jaw `jaw` through its grasp (in `{world}`, about the jaw's
-    /// grasp point), from the grasp joint's motor impulses of the last physics step; `None`
-    /// when the jaw holds nothing.
+    /// grasp point), from the grasp joint's impulses of the last physics step; `None` when the
+    /// jaw holds nothing.
     pub fn grasp_wrench(&self, jaw: usize) -> Option<Wrench> {
         let grasp = self.jaws.get(jaw)?.grasp?;
         let joint = self.world.impulse_joints.get(grasp.joint)?;
@@ -350,14 +344,9 @@ impl TaskWorld {
         // physics step is `num_solver_iterations` of them).
         let internal =
             self.substep_dt / self.world.integration_parameters.num_solver_iterations as f64;
-        let per_axis: [f64; 6] = std::array::from_fn(|k| {
-            joint
-                .data
-                .motor(AXES[k])
-                .map_or(0.0, |m| m.impulse as f64 / internal)
-        });
-        // Per axis of the joint's frame on the jaw (body 1), the motor's impulse is what the
-        // needle's side of the spring puts on the jaw (a hanging needle pulls it down).
+        let per_axis: [f64; 6] = std::array::from_fn(|k| joint.impulses[k] as f64 / internal);
+        // Per axis of the joint's frame on the jaw (body 1), the impulse is what the needle's
+        // side puts on the jaw (a hanging needle pulls it down).
         let world_t_jaw = from_rapier(self.world.bodies[self.jaws[jaw].body].position());
         let r = world_t_jaw.rotation;
         Some(Wrench {
@@ -383,7 +372,7 @@ impl TaskWorld {
             return Err(SimError::Task("jaw pose must be finite".into()));
         }
         let mut events = Vec::new();
-        let was_held = self.held();
+        let was_held = self.held() || self.tissue.holds_needle();
         // Openings first (a jaw that opens lets go before anything moves), then closings.
         for (k, input) in jaws.iter().enumerate() {
             if !input.closed && self.jaws[k].grasp.is_some() {
@@ -398,8 +387,9 @@ impl TaskWorld {
             }
             self.jaws[k].was_closed = input.closed;
         }
-        // Held at any moment of the step (a grasp made now and slipped at once counts).
-        let was_held = was_held || self.held();
+        // Held at any moment of the step (a grasp made now and slipped at once counts), by a
+        // jaw or by the tissue.
+        let was_held = was_held || self.held() || self.tissue.holds_needle();
         let substeps = self.spec.substeps;
         let h = dt / substeps as f64;
         self.world.integration_parameters.dt = h as f32;
@@ -417,6 +407,7 @@ impl TaskWorld {
                     b.set_next_kinematic_position(to_rapier(&pose));
                 }
             }
+            self.apply_tissue(&mut events);
             self.world.step();
             // Slips: a grasp holding more than its limit lets the needle go.
             for k in 0..self.jaws.len() {
@@ -432,10 +423,73 @@ impl TaskWorld {
         if !self.needle_pose().is_finite() {
             return Err(SimError::Task("the needle's motion diverged".into()));
         }
-        if was_held && !self.held() {
+        if was_held && !self.held() && !self.tissue.holds_needle() {
             events.push(TaskEvent::Dropped);
         }
         Ok(events)
+    }
+
+    /// The tissue's springs on the needle for the coming physics step. While a jaw holds the
+    /// needle they are forces on it (the grasp carries them to the jaw, the arm feels them);
+    /// a needle in the tissue that no jaw holds is pinned at its track points (fixed joints to
+    /// the grape), as tissue holds a needle let go in it.
+    fn apply_tissue(&mut self, events: &mut Vec<TaskEvent>) {
+        for j in self.tissue_joints.drain(..) {
+            self.world.impulse_joints.remove(j, false);
+        }
+        let world_t_nd = self.needle_pose();
+        let needle = self.spec.needle;
+        let mut tissue_events = Vec::new();
+        let springs = self
+            .tissue
+            .springs(&needle, &world_t_nd, &mut tissue_events);
+        events.extend(tissue_events.into_iter().map(TaskEvent::Tissue));
+        let held = self.held();
+        let body = &self.world.bodies[self.needle];
+        let (v, w, com) = (body.linvel(), body.angvel(), body.center_of_mass());
+        let velocity_at = |p: &Point3<f64>| {
+            let u = v + w.cross(point(p) - com);
+            Vector3::new(u.x as f64, u.y as f64, u.z as f64)
+        };
+        let mut forces = Vec::new();
+        let mut pins = Vec::new();
+        for sp in &springs {
+            let at = world_t_nd.transform_point(&sp.at_nd);
+            if held {
+                // The drag (and the skin's damping) opposes the motion along the axis.
+                let along = velocity_at(&at).dot(&sp.axis);
+                let damping = match sp.kind {
+                    SpringKind::Skin => -sp.axis * (sp.damping * along).max(-sp.force.norm()),
+                    SpringKind::Track => -sp.axis * (sp.damping * along),
+                };
+                forces.push((at, sp.force + damping));
+            } else if sp.kind == SpringKind::Track {
+                pins.push(sp.at_nd);
+            }
+        }
+        let body = &mut self.world.bodies[self.needle];
+        body.reset_forces(false);
+        for (at, f) in forces {
+            body.add_force_at_point(
+                RVector::new(f.x as f32, f.y as f32, f.z as f32),
+                point(&at),
+                true,
+            );
+        }
+        let world_t_phantom = from_rapier(self.world.bodies[self.phantom].position());
+        for at_nd in pins {
+            let world_t_pin = world_t_nd * Pose::new(Rotation3::identity(), at_nd.coords);
+            let joint = GenericJointBuilder::new(JointAxesMask::LIN_AXES)
+                .local_frame1(to_rapier(&(world_t_phantom.inverse() * world_t_pin)))
+                .local_frame2(to_rapier(&Pose::new(Rotation3::identity(), at_nd.coords)))
+                .contacts_enabled(false)
+                .build();
+            let handle = self
+                .world
+                .impulse_joints
+                .insert(self.phantom, self.needle, joint, true);
+            self.tissue_joints.push(handle);
+        }
     }
 
     fn release(&mut self, jaw: usize) {
@@ -461,20 +515,9 @@ impl TaskWorld {
         if let Some(b) = self.world.bodies.get_mut(body) {
             b.set_position(to_rapier(world_t_jaw), true);
         }
-        let g = &self.spec.grasp;
-        let mut builder = GenericJointBuilder::new(JointAxesMask::empty())
+        let builder = GenericJointBuilder::new(JointAxesMask::all())
             .local_frame1(RPose::IDENTITY)
             .local_frame2(to_rapier(&nd_t_jaw));
-        for (k, axis) in AXES.iter().enumerate() {
-            let (stiffness, damping) = if k < 3 {
-                (g.stiffness, g.damping)
-            } else {
-                (g.angular_stiffness, g.angular_damping)
-            };
-            builder = builder
-                .motor_model(*axis, MotorModel::ForceBased)
-                .set_motor(*axis, 0.0, 0.0, stiffness as f32, damping as f32);
-        }
         let joint = self
             .world
             .impulse_joints
@@ -484,13 +527,12 @@ impl TaskWorld {
     }
 }
 
-/// The pose `f` of the way from `a` to `b` (translation linear, rotation by slerp).
+/// The pose `f` of the way from `a` to `b` (translation linear, rotation along the shortest
+/// turn from `a`'s to `b`'s).
 fn interpolate(a: &Pose, b: &Pose, f: f64) -> Pose {
-    let qa = UnitQuaternion::from_rotation_matrix(&a.rotation);
-    let qb = UnitQuaternion::from_rotation_matrix(&b.rotation);
-    let q = qa.try_slerp(&qb, f, 1e-12).unwrap_or(qb);
+    let turn = (a.rotation.inverse() * b.rotation).scaled_axis();
     Pose::new(
-        Rotation3::from(q),
+        a.rotation * Rotation3::from_scaled_axis(turn * f),
         a.translation + (b.translation - a.translation) * f,
     )
 }

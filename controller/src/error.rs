@@ -87,6 +87,9 @@ pub enum DriverError {
     /// The device or transport failed.
     #[error("device error: {0}")]
     Device(String),
+    /// The device has no such part (an instrument without a jaw, say).
+    #[error("{0} is not supported by this device")]
+    Unsupported(&'static str),
 }
 
 /// Why a tracker could not be built.

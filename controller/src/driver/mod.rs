@@ -1,8 +1,9 @@
 //! Driver traits: the only way the controller talks to a robot and its camera (DESIGN.md §9).
 //!
 //! Named after the CRTK conventions used by the dVRK: `measured_js` (measured joint state),
-//! `servo_jp` (joint position set-point), `servo_jv` (joint velocity set-point) and the
-//! optional `measured_cp` (measured Cartesian pose). The simulator and renderer implement them
+//! `servo_jp` (joint position set-point), `servo_jv` (joint velocity set-point), the
+//! optional `measured_cp` (measured Cartesian pose) and the gripper's `jaw/measured_js` and
+//! `jaw/servo_jp`. The simulator and renderer implement them
 //! in `ctwin-scenarios`; a hardware transport or a recorded MCAP can replace them without a
 //! change to the controller.
 
@@ -10,4 +11,6 @@ mod memory;
 mod traits;
 
 pub use memory::{InMemoryManipulator, InMemoryStereoSource, check_position_command};
-pub use traits::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
+pub use traits::{
+    JawState, JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
+};

@@ -36,6 +36,17 @@ pub struct JointState {
     pub velocity: Option<ConfigurationRate>,
 }
 
+/// CRTK `jaw/measured_js`: the gripper's opening as the instrument measures it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JawState {
+    /// When it was measured.
+    pub stamp: Timestamp,
+    /// Opening angle between the jaws (rad; 0 closed).
+    pub position: f64,
+    /// Its rate, if known (rad/s).
+    pub velocity: Option<f64>,
+}
+
 /// A continuum manipulator as the controller sees it.
 ///
 /// Commands are set-points for the device's own low-level loop; they return once accepted,
@@ -58,6 +69,20 @@ pub trait ManipulatorDriver {
     /// simulator can give its ground truth here; most hardware gives `None`).
     fn measured_cp(&mut self) -> Result<Option<Pose>, DriverError> {
         Ok(None)
+    }
+
+    /// CRTK `jaw/measured_js`: the gripper's opening; `None` for an instrument without a jaw
+    /// (the default).
+    fn jaw_measured_js(&mut self) -> Result<Option<JawState>, DriverError> {
+        Ok(None)
+    }
+
+    /// CRTK `jaw/servo_jp`: open the gripper to `angle` (rad; 0 closed), as fast as it goes.
+    /// A non-finite or out-of-range angle is refused; an instrument without a jaw refuses
+    /// every command ([`DriverError::Unsupported`], the default).
+    fn jaw_servo_jp(&mut self, angle: f64) -> Result<(), DriverError> {
+        let _ = angle;
+        Err(DriverError::Unsupported("jaw/servo_jp"))
     }
 }
 

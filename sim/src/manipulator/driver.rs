@@ -4,9 +4,55 @@
 use super::arm::{ArmLoad, ArmSim, ArmState};
 use super::params::ArmParameters;
 use crate::SimError;
-use ctwin_controller::driver::{JointState, ManipulatorDriver, Timestamp, check_position_command};
+use ctwin_controller::driver::{
+    JawState, JointState, ManipulatorDriver, Timestamp, check_position_command,
+};
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate};
 use ctwin_controller::{DriverError, Pose};
+
+/// The gripper of a simulated instrument: its opening moves towards the commanded one at a
+/// bounded rate. Defaults: 0–60° of opening, 180°/s (a needle driver closes in a third of a
+/// second), open at the start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimulatedJaw {
+    /// Largest opening (rad).
+    pub max_opening: f64,
+    /// Fastest opening or closing (rad/s).
+    pub max_rate: f64,
+    /// Opening now (rad).
+    pub opening: f64,
+    /// Commanded opening (rad).
+    pub command: f64,
+}
+
+impl Default for SimulatedJaw {
+    fn default() -> Self {
+        let open = 60f64.to_radians();
+        Self {
+            max_opening: open,
+            max_rate: 180f64.to_radians(),
+            opening: open,
+            command: open,
+        }
+    }
+}
+
+impl SimulatedJaw {
+    /// Opening below which the jaws hold what is between them (rad): a 0.4 mm wire 1 mm
+    /// inside the jaws closes them to about 2°.
+    pub const HOLDING: f64 = 0.035;
+
+    /// Whether the jaws are closed enough to hold a needle.
+    pub fn closed(&self) -> bool {
+        self.opening <= Self::HOLDING
+    }
+
+    fn advance(&mut self, dt: f64) -> f64 {
+        let step = (self.command - self.opening).clamp(-self.max_rate * dt, self.max_rate * dt);
+        self.opening += step;
+        if dt > 0.0 { step / dt } else { 0.0 }
+    }
+}
 
 /// A simulated arm with a clock: commands are set-points, [`advance`](Self::advance) lets time
 /// pass and solves the new shape.
@@ -18,6 +64,8 @@ pub struct SimulatedArm {
     rate: ConfigurationRate,
     load: ArmLoad,
     clock: Timestamp,
+    jaw: Option<SimulatedJaw>,
+    jaw_rate: f64,
 }
 
 impl SimulatedArm {
@@ -42,7 +90,20 @@ impl SimulatedArm {
             rate: ConfigurationRate::default(),
             load,
             clock: Timestamp(0),
+            jaw: None,
+            jaw_rate: 0.0,
         })
+    }
+
+    /// The instrument with a gripper.
+    pub fn with_jaw(mut self, jaw: SimulatedJaw) -> Self {
+        self.jaw = Some(jaw);
+        self
+    }
+
+    /// The gripper, if the instrument has one (ground truth).
+    pub fn jaw(&self) -> Option<&SimulatedJaw> {
+        self.jaw.as_ref()
     }
 
     /// Change the external load from the next step on.
@@ -63,6 +124,9 @@ impl SimulatedArm {
         ));
         self.sim.step(&next, None, dt, &self.load)?;
         self.command = next;
+        if let Some(jaw) = self.jaw.as_mut() {
+            self.jaw_rate = jaw.advance(dt);
+        }
         self.clock = Timestamp(self.clock.0 + (dt * 1e9).round() as u64);
         Ok(self.sim.state().expect("stepped"))
     }
@@ -105,5 +169,84 @@ impl ManipulatorDriver for SimulatedArm {
     /// Ground truth `tc_T_tip` of the simulation (true trocar frame).
     fn measured_cp(&mut self) -> Result<Option<Pose>, DriverError> {
         Ok(self.sim.state().map(|s| s.tc_t_tip()))
+    }
+
+    fn jaw_measured_js(&mut self) -> Result<Option<JawState>, DriverError> {
+        Ok(self.jaw.map(|j| JawState {
+            stamp: self.clock,
+            position: j.opening,
+            velocity: Some(self.jaw_rate),
+        }))
+    }
+
+    fn jaw_servo_jp(&mut self, angle: f64) -> Result<(), DriverError> {
+        let Some(jaw) = self.jaw.as_mut() else {
+            return Err(DriverError::Unsupported("jaw/servo_jp"));
+        };
+        if !angle.is_finite() {
+            return Err(DriverError::NonFinite {
+                what: "jaw/servo_jp",
+            });
+        }
+        if !(0.0..=jaw.max_opening).contains(&angle) {
+            return Err(DriverError::OutOfLimits(format!(
+                "jaw/servo_jp {:.1}° outside 0–{:.1}°",
+                angle.to_degrees(),
+                jaw.max_opening.to_degrees()
+            )));
+        }
+        jaw.command = angle;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod jaw_tests {
+    use super::*;
+    use crate::manipulator::params::ArmParameters;
+
+    #[test]
+    fn the_jaw_closes_at_its_rate_refuses_bad_commands_and_is_absent_by_default() {
+        let start = Configuration::new(0.0, 0.03, 0.3, 0.0, 0.2, 0.0);
+        let params = ArmParameters::default();
+        let mut bare =
+            SimulatedArm::new("bare", params.clone(), start, ArmLoad::default()).unwrap();
+        assert_eq!(bare.jaw_measured_js().unwrap(), None);
+        assert_eq!(
+            bare.jaw_servo_jp(0.0),
+            Err(DriverError::Unsupported("jaw/servo_jp"))
+        );
+        let mut arm = SimulatedArm::new("arm", params, start, ArmLoad::default())
+            .unwrap()
+            .with_jaw(SimulatedJaw::default());
+        arm.jaw_servo_jp(0.0).unwrap();
+        // 60° at 180°/s: a third of a second.
+        for _ in 0..10 {
+            arm.advance(1.0 / 60.0).unwrap();
+        }
+        let j = arm.jaw_measured_js().unwrap().unwrap();
+        assert!(
+            (j.position - 30f64.to_radians()).abs() < 1e-9,
+            "{}",
+            j.position.to_degrees()
+        );
+        assert!((j.velocity.unwrap() + 180f64.to_radians()).abs() < 1e-9);
+        assert!(!arm.jaw().unwrap().closed());
+        for _ in 0..11 {
+            arm.advance(1.0 / 60.0).unwrap();
+        }
+        assert!(arm.jaw().unwrap().closed());
+        assert!(matches!(
+            arm.jaw_servo_jp(f64::NAN),
+            Err(DriverError::NonFinite { .. })
+        ));
+        assert!(matches!(
+            arm.jaw_servo_jp(2.0),
+            Err(DriverError::OutOfLimits(_))
+        ));
+        assert!(matches!(
+            arm.jaw_servo_jp(-0.1),
+            Err(DriverError::OutOfLimits(_))
+        ));
     }
 }

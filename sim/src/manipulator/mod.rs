@@ -9,7 +9,7 @@ mod hysteresis;
 pub mod params;
 
 pub use arm::{Actuation, ArmLoad, ArmSim, ArmState};
-pub use driver::SimulatedArm;
+pub use driver::{SimulatedArm, SimulatedJaw};
 pub use hysteresis::Backlash;
 pub use params::{
     ArmParameters, BacklashWidths, Mismatch, StemCompliance, reference_configuration,

@@ -12,6 +12,7 @@ pub mod driver;
 pub mod error;
 pub mod kinematics;
 pub mod pose;
+pub mod task;
 pub mod toml_location;
 pub mod tracker;
 

@@ -1,10 +1,9 @@
-//! The circular suture needle: a rigid arc of wire, its frame and its mass.
-//!
-//! Frame `{nd}`: origin at the arc's centre, the arc in the x–y plane, from the tail at angle 0
-//! round +z to the tip at angle `arc`. A point at angle `a` is `radius (cos a, sin a, 0)`; the
-//! needle's direction of travel there (tail to tip) is `(−sin a, cos a, 0)`.
+//! The circular suture needle: a rigid arc of wire, its mass and the capsules the physics
+//! makes it of. Its frame `{nd}` and arc geometry are the controller's
+//! ([`NeedleGeometry`]).
 
 use crate::SimError;
+use ctwin_controller::task::NeedleGeometry;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -65,19 +64,27 @@ impl NeedleSpec {
         Ok(())
     }
 
+    /// The arc alone, as the controller's task plans with it.
+    pub fn geometry(&self) -> NeedleGeometry {
+        NeedleGeometry {
+            radius: self.radius,
+            arc: self.arc,
+        }
+    }
+
     /// The point at angle `a` along the arc, in `{nd}`.
     pub fn point(&self, a: f64) -> Point3<f64> {
-        Point3::new(self.radius * a.cos(), self.radius * a.sin(), 0.0)
+        self.geometry().point(a)
     }
 
     /// The direction of travel (tail to tip) at angle `a`, in `{nd}`.
     pub fn tangent(&self, a: f64) -> Vector3<f64> {
-        Vector3::new(-a.sin(), a.cos(), 0.0)
+        self.geometry().tangent(a)
     }
 
     /// The tip, in `{nd}`.
     pub fn tip(&self) -> Point3<f64> {
-        self.point(self.arc)
+        self.geometry().tip()
     }
 
     /// The ends of each capsule, in `{nd}`.
@@ -106,16 +113,7 @@ impl NeedleSpec {
     /// The angle along the arc (clamped to it) of the point nearest `p` (in `{nd}`), and its
     /// distance from `p` (m).
     pub fn nearest(&self, p: &Point3<f64>) -> (f64, f64) {
-        let a = p.y.atan2(p.x).rem_euclid(std::f64::consts::TAU);
-        // Beyond the tip, the nearer end.
-        let a = if a <= self.arc {
-            a
-        } else if (a - self.arc) < (std::f64::consts::TAU - a) {
-            self.arc
-        } else {
-            0.0
-        };
-        (a, (self.point(a) - p).norm())
+        self.geometry().nearest(p)
     }
 }
 

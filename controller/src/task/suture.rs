@@ -1,0 +1,543 @@
+//! The dual-arm suture of the paper's §V.C as a state machine that runs on the robot: it reads
+//! each arm's tip pose (as the control cycle estimates it) and gripper, and gives each arm its
+//! goal, its jaw command and whether it is to follow open loop (the paper's operation
+//! transition while both hold the needle).
+//!
+//! Phases: arm 1 approaches the needle where it waits, grasps it near the tail, brings its tip
+//! to the entry point, and inserts it by turning it about its centre (closed loop) until the
+//! tip is out past the exit point; arm 2 grasps the needle near the tip; both hold it — arm 1
+//! closed loop, arm 2 open loop, following through its compliance — ; arm 1 lets go and backs
+//! off; arm 2, closed loop again, pulls the needle through along its arc. A missed grasp, a
+//! needle lost from a jaw, an entry beyond tolerance or a phase that does not finish in time
+//! ends the task with its reason.
+//!
+//! Frames: everything is planned in `{ph}`, the phantom's frame (the grape's centre, z up); the
+//! caller turns goals into each arm's `tc_T_tip` through its registration. The jaw's frame
+//! `{jaw}` is the instrument's tip frame at the grasp point; at a grasp it has `{nd}`'s axes.
+
+use super::needle::NeedleGeometry;
+use crate::Pose;
+use crate::pose::angle_error;
+use nalgebra::{Point3, Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// What the task plans with. Defaults: the ½-circle 6 mm needle, arm 1 grasping 0.35 rad from
+/// the tail and arm 2 0.35 rad from the tip, approaches from 5 mm above, 3 mm/s and 15°/s along
+/// the paths, 0.4 mm / 3° to call a goal reached, entry within 1 mm, each phase within 8 s.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuturePlan {
+    /// The needle.
+    pub needle: NeedleGeometry,
+    /// `ph_T_nd` where the needle waits to be picked up.
+    pub ph_t_nd_start: Pose,
+    /// Planned entry point in `{ph}` (m), on the grape.
+    pub entry: [f64; 3],
+    /// Planned exit point in `{ph}` (m), on the grape.
+    pub exit: [f64; 3],
+    /// Where along the arc each arm grasps (rad from the tail).
+    pub grasp_at: [f64; 2],
+    /// How far above (along `{ph}` z) a grasp the approach ends (m).
+    pub approach_height: f64,
+    /// Speed along the paths (m/s).
+    pub speed: f64,
+    /// Turning speed along the paths and of the insertion (rad/s).
+    pub turn_speed: f64,
+    /// Distance to a goal within which it counts as reached (m).
+    pub reach_tolerance: f64,
+    /// Angle to a goal within which it counts as reached (rad).
+    pub turn_tolerance: f64,
+    /// Largest distance of the needle's tip from the entry point when insertion starts (m).
+    pub entry_tolerance: f64,
+    /// How far past the exit the tip is driven before arm 2 takes it (rad along the arc).
+    pub overshoot: f64,
+    /// Longest a phase may take (s).
+    pub phase_timeout: f64,
+    /// How long both arms hold the needle before arm 1 lets go (s).
+    pub handoff_dwell: f64,
+    /// Jaw opening when open (rad).
+    pub jaw_open: f64,
+}
+
+impl Default for SuturePlan {
+    fn default() -> Self {
+        Self {
+            needle: NeedleGeometry::default(),
+            ph_t_nd_start: Pose::new(
+                Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                Vector3::new(0.0, 0.0, 30e-3),
+            ),
+            entry: [-4.5e-3, 0.0, 10.04e-3],
+            exit: [4.5e-3, 0.0, 10.04e-3],
+            grasp_at: [0.35, std::f64::consts::PI - 0.35],
+            approach_height: 5e-3,
+            speed: 3e-3,
+            turn_speed: 15f64.to_radians(),
+            reach_tolerance: 0.4e-3,
+            turn_tolerance: 3f64.to_radians(),
+            entry_tolerance: 1e-3,
+            overshoot: 0.5,
+            phase_timeout: 8.0,
+            handoff_dwell: 0.5,
+            jaw_open: 60f64.to_radians(),
+        }
+    }
+}
+
+/// The phases, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SuturePhase {
+    /// Arm 1 to above its grasp point.
+    Approach1,
+    /// Arm 1 down to the grasp point, jaw open.
+    Descend1,
+    /// Arm 1 closes its jaw.
+    Grasp1,
+    /// Arm 1 carries the needle until its tip is at the entry point.
+    ToEntry,
+    /// Arm 1 turns the needle about its centre through the tissue, closed loop.
+    Insert,
+    /// Arm 2 to above its grasp point near the needle's tip.
+    Approach2,
+    /// Arm 2 down to the grasp point.
+    Descend2,
+    /// Arm 2 closes its jaw.
+    Grasp2,
+    /// Both hold: arm 1 closed loop, arm 2 open loop.
+    BothHold,
+    /// Arm 1 opens its jaw (arm 2 still open loop).
+    Release1,
+    /// Arm 1 backs off; arm 2 back to closed loop.
+    Retreat1,
+    /// Arm 2, closed loop again, pulls the needle through along its arc.
+    PullThrough,
+    /// The needle is through.
+    Done,
+}
+
+/// Why the task ended early.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum SutureFailure {
+    /// Arm `arm` (0 or 1) closed its jaw and holds nothing.
+    MissedGrasp {
+        /// Which arm.
+        arm: usize,
+    },
+    /// Arm `arm` lost the needle while it was to hold it.
+    Dropped {
+        /// Which arm.
+        arm: usize,
+    },
+    /// The tip was `error` (m) from the entry point when insertion was to start.
+    EntryBeyondTolerance {
+        /// Distance (m).
+        error: f64,
+    },
+    /// `phase` did not finish within the timeout.
+    Timeout {
+        /// The phase.
+        phase: SuturePhase,
+    },
+    /// An arm's tip pose was not known when the phase needed it.
+    NoTipPose {
+        /// Which arm.
+        arm: usize,
+    },
+}
+
+/// One arm as the task sees it this cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmView {
+    /// `ph_T_tip` as the control cycle estimates it (vision, or the prediction), if known.
+    pub ph_t_tip: Option<Pose>,
+    /// Jaw opening (rad), as `jaw/measured_js` gives it.
+    pub jaw_opening: f64,
+    /// Whether the jaw holds something (a grasp sensor, or a jaw stopped on the wire).
+    pub holding: bool,
+}
+
+/// What the task asks of the arms this cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SutureCommand {
+    /// The phase it is in.
+    pub phase: SuturePhase,
+    /// Each arm's goal `ph_T_tip`; `None`: hold where it is.
+    pub goals: [Option<Pose>; 2],
+    /// Each arm's jaw command (rad).
+    pub jaw: [f64; 2],
+    /// Each arm to follow open loop (the operation transition).
+    pub open_loop: [bool; 2],
+}
+
+/// A path from one pose to another at the plan's speeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Segment {
+    from: Pose,
+    to: Pose,
+    duration: f64,
+}
+
+impl Segment {
+    fn new(from: Pose, to: Pose, plan: &SuturePlan) -> Self {
+        let d = (to.translation - from.translation).norm() / plan.speed;
+        let r = angle_error(&to.rotation, &from.rotation).norm() / plan.turn_speed;
+        Self {
+            from,
+            to,
+            duration: d.max(r).max(1e-3),
+        }
+    }
+
+    fn at(&self, t: f64) -> Pose {
+        let f = (t / self.duration).clamp(0.0, 1.0);
+        let turn = (self.from.rotation.inverse() * self.to.rotation).scaled_axis();
+        Pose::new(
+            self.from.rotation * Rotation3::from_scaled_axis(turn * f),
+            self.from.translation + (self.to.translation - self.from.translation) * f,
+        )
+    }
+}
+
+/// The suture task.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SutureTask {
+    plan: SuturePlan,
+    phase: SuturePhase,
+    /// Time the phase started (s).
+    since: Option<f64>,
+    /// The phase's path for the arm that moves, and which arm.
+    path: Option<(usize, Segment)>,
+    /// `ph_T_nd` with the tip at the entry point, the arc through the exit.
+    ph_t_nd_entry: Pose,
+    /// The insertion's turn (rad) to bring the tip past the exit.
+    insert_turn: f64,
+    /// The turn of the pull-through (rad).
+    pull_turn: f64,
+    /// Phases with the times they started (s).
+    timeline: Vec<(SuturePhase, f64)>,
+}
+
+/// `ph_T_nd` of a needle of `needle` whose tip is at `entry` and whose arc, turned about its
+/// centre, passes through `exit` below its centre (the arc's plane vertical, the centre above
+/// the chord); and the turn from entry to exit (rad). `None` when the chord is longer than the
+/// needle's diameter.
+pub fn entry_pose(
+    needle: &NeedleGeometry,
+    entry: &Point3<f64>,
+    exit: &Point3<f64>,
+) -> Option<(Pose, f64)> {
+    let chord = exit - entry;
+    let half = 0.5 * chord.norm();
+    if !(half > 1e-9 && half < needle.radius) {
+        return None;
+    }
+    let up = Vector3::z();
+    let along = chord / chord.norm();
+    // The plane's upward direction across the chord.
+    let lift = (up - along * up.dot(&along)).try_normalize(1e-9)?;
+    let centre = entry + chord * 0.5 + lift * (needle.radius * needle.radius - half * half).sqrt();
+    // {nd}: the tip (angle `arc`) at the entry, travel towards the exit below the centre.
+    let arc = needle.arc;
+    let to_entry = (entry - centre) / needle.radius;
+    // point(arc) = r (cos arc, sin arc, 0) must be to_entry: x_nd, y_nd from the plane's basis.
+    let normal = to_entry.cross(&(exit - centre)).normalize();
+    // Travel direction at the tip, in {ph}: from the entry round towards the exit (the short
+    // way, below the centre) is normal × to_entry.
+    let travel = normal.cross(&to_entry);
+    // tangent(arc) = (−sin arc, cos arc, 0) is travel; point(arc)/r = (cos arc, sin arc, 0) is
+    // to_entry: so x_nd = cos arc · to_entry − sin arc · travel, y_nd = sin arc · to_entry +
+    // cos arc · travel, z_nd = x_nd × y_nd (= normal).
+    let (s, c) = arc.sin_cos();
+    let x = to_entry * c - travel * s;
+    let y = to_entry * s + travel * c;
+    let z = x.cross(&y);
+    let pose = Pose::new(Rotation3::from_basis_unchecked(&[x, y, z]), centre.coords);
+    let turn = to_entry.angle(&((exit - centre) / needle.radius));
+    Some((pose, turn))
+}
+
+impl SutureTask {
+    /// A task for `plan`; `None` when its entry and exit cannot be joined by the needle.
+    pub fn new(plan: SuturePlan) -> Option<Self> {
+        let (ph_t_nd_entry, turn) = entry_pose(
+            &plan.needle,
+            &Point3::from(plan.entry),
+            &Point3::from(plan.exit),
+        )?;
+        // Past the exit by the overshoot, keeping arm 1's grasp outside (it must not enter).
+        let insert_turn = turn + plan.overshoot;
+        // Pull until the tail has passed the entry by the overshoot.
+        let pull_turn = plan.needle.arc - insert_turn + turn + plan.overshoot;
+        Some(Self {
+            plan,
+            phase: SuturePhase::Approach1,
+            since: None,
+            path: None,
+            ph_t_nd_entry,
+            insert_turn,
+            pull_turn,
+            timeline: Vec::new(),
+        })
+    }
+
+    /// The plan.
+    pub fn plan(&self) -> &SuturePlan {
+        &self.plan
+    }
+
+    /// The phase it is in.
+    pub fn phase(&self) -> SuturePhase {
+        self.phase
+    }
+
+    /// Phases with the times they started (s).
+    pub fn timeline(&self) -> &[(SuturePhase, f64)] {
+        &self.timeline
+    }
+
+    /// `ph_T_nd` with the tip at the entry (the insertion turns it about its z).
+    pub fn ph_t_nd_entry(&self) -> Pose {
+        self.ph_t_nd_entry
+    }
+
+    /// `ph_T_jaw` of arm `arm`'s grasp on a needle at `ph_t_nd`.
+    pub fn grasp_pose(&self, arm: usize, ph_t_nd: &Pose) -> Pose {
+        let a = self.plan.grasp_at[arm];
+        *ph_t_nd * Pose::new(Rotation3::identity(), self.plan.needle.point(a).coords)
+    }
+
+    fn above(&self, p: &Pose) -> Pose {
+        Pose::new(
+            p.rotation,
+            p.translation + Vector3::z() * self.plan.approach_height,
+        )
+    }
+
+    /// The needle turned by `theta` about its centre from the entry pose.
+    fn turned(&self, theta: f64) -> Pose {
+        self.ph_t_nd_entry
+            * Pose::from_rotation(Rotation3::from_axis_angle(&Vector3::z_axis(), theta))
+    }
+
+    fn reached(&self, tip: &Pose, goal: &Pose) -> bool {
+        (tip.translation - goal.translation).norm() <= self.plan.reach_tolerance
+            && angle_error(&tip.rotation, &goal.rotation).norm() <= self.plan.turn_tolerance
+    }
+
+    /// The goal along this phase's path of arm `arm` (from `from`, where its tip was when the
+    /// phase started, to `to`) at `elapsed` s into the phase, and whether the path is done and
+    /// its end reached.
+    fn follow(
+        &mut self,
+        arm: usize,
+        from: &Pose,
+        to: &Pose,
+        elapsed: f64,
+    ) -> Result<(Pose, bool), SutureFailure> {
+        let seg = match self.path {
+            Some((a, s)) if a == arm => s,
+            _ => {
+                let s = Segment::new(*from, *to, &self.plan);
+                self.path = Some((arm, s));
+                s
+            }
+        };
+        self.timed_out(elapsed, seg.duration)?;
+        Ok((
+            seg.at(elapsed),
+            elapsed >= seg.duration && self.reached(from, to),
+        ))
+    }
+
+    /// A timeout when the phase has run past its planned `duration` by the plan's timeout.
+    fn timed_out(&self, elapsed: f64, duration: f64) -> Result<(), SutureFailure> {
+        if elapsed > duration + self.plan.phase_timeout {
+            Err(SutureFailure::Timeout { phase: self.phase })
+        } else {
+            Ok(())
+        }
+    }
+
+    fn enter(&mut self, phase: SuturePhase, t: f64) {
+        self.phase = phase;
+        self.since = Some(t);
+        self.path = None;
+        self.timeline.push((phase, t));
+    }
+
+    /// One cycle at time `t` (s) with the arms as `arms` shows them: the commands, or why the
+    /// task ended.
+    pub fn step(&mut self, t: f64, arms: &[ArmView; 2]) -> Result<SutureCommand, SutureFailure> {
+        if self.since.is_none() {
+            self.enter(SuturePhase::Approach1, t);
+        }
+        // The command is the phase's that made it, even when it ends the phase.
+        let phase = self.phase;
+        let since = self.since.unwrap_or(t);
+        let elapsed = t - since;
+        let open = self.plan.jaw_open;
+        let tip = |arm: usize| arms[arm].ph_t_tip.ok_or(SutureFailure::NoTipPose { arm });
+        // Which arms must hold the needle in this phase.
+        let must_hold = match self.phase {
+            SuturePhase::ToEntry
+            | SuturePhase::Insert
+            | SuturePhase::Approach2
+            | SuturePhase::Descend2
+            | SuturePhase::Grasp2 => [true, false],
+            SuturePhase::BothHold => [true, true],
+            SuturePhase::Release1 | SuturePhase::Retreat1 | SuturePhase::PullThrough => {
+                [false, true]
+            }
+            _ => [false, false],
+        };
+        for arm in 0..2 {
+            if must_hold[arm] && !arms[arm].holding {
+                return Err(SutureFailure::Dropped { arm });
+            }
+        }
+        let mut goals = [None, None];
+        let mut jaw = [open, open];
+        let mut open_loop = [false, false];
+        match self.phase {
+            SuturePhase::Approach1 => {
+                let to = self.above(&self.grasp_pose(0, &self.plan.ph_t_nd_start));
+                let (goal, done) = self.follow(0, &tip(0)?, &to, elapsed)?;
+                goals[0] = Some(goal);
+                if done {
+                    self.enter(SuturePhase::Descend1, t);
+                }
+            }
+            SuturePhase::Descend1 => {
+                let to = self.grasp_pose(0, &self.plan.ph_t_nd_start);
+                let (goal, done) = self.follow(0, &tip(0)?, &to, elapsed)?;
+                goals[0] = Some(goal);
+                if done {
+                    self.enter(SuturePhase::Grasp1, t);
+                }
+            }
+            SuturePhase::Grasp1 | SuturePhase::Grasp2 => {
+                let arm = if self.phase == SuturePhase::Grasp1 {
+                    0
+                } else {
+                    1
+                };
+                jaw[arm] = 0.0;
+                if arm == 1 {
+                    jaw[0] = 0.0;
+                    goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                }
+                goals[arm] = Some(tip(arm)?);
+                self.timed_out(elapsed, 0.0)?;
+                // Closed as far as it goes: holding, or a miss.
+                if arms[arm].holding {
+                    let next = if arm == 0 {
+                        SuturePhase::ToEntry
+                    } else {
+                        SuturePhase::BothHold
+                    };
+                    self.enter(next, t);
+                } else if arms[arm].jaw_opening <= 1e-3 {
+                    return Err(SutureFailure::MissedGrasp { arm });
+                }
+            }
+            SuturePhase::ToEntry => {
+                jaw[0] = 0.0;
+                let to = self.grasp_pose(0, &self.ph_t_nd_entry);
+                let (goal, done) = self.follow(0, &tip(0)?, &to, elapsed)?;
+                goals[0] = Some(goal);
+                if done {
+                    // The needle's tip, as arm 1's tip and its grasp put it.
+                    let jaw_t_nd = self.grasp_pose(0, &Pose::identity()).inverse();
+                    let tip_p = (tip(0)? * jaw_t_nd).transform_point(&self.plan.needle.tip());
+                    let error = (tip_p - Point3::from(self.plan.entry)).norm();
+                    if error > self.plan.entry_tolerance {
+                        return Err(SutureFailure::EntryBeyondTolerance { error });
+                    }
+                    self.enter(SuturePhase::Insert, t);
+                }
+            }
+            SuturePhase::Insert | SuturePhase::PullThrough => {
+                let (arm, from, turn) = if self.phase == SuturePhase::Insert {
+                    (0, 0.0, self.insert_turn)
+                } else {
+                    (1, self.insert_turn, self.pull_turn)
+                };
+                jaw[arm] = 0.0;
+                let duration = turn / self.plan.turn_speed;
+                self.timed_out(elapsed, duration)?;
+                let theta = from + turn * (elapsed / duration).min(1.0);
+                let goal = self.grasp_pose(arm, &self.turned(theta));
+                goals[arm] = Some(goal);
+                let end = self.grasp_pose(arm, &self.turned(from + turn));
+                if elapsed >= duration && self.reached(&tip(arm)?, &end) {
+                    let next = if arm == 0 {
+                        SuturePhase::Approach2
+                    } else {
+                        SuturePhase::Done
+                    };
+                    self.enter(next, t);
+                }
+            }
+            SuturePhase::Approach2 | SuturePhase::Descend2 => {
+                jaw[0] = 0.0;
+                goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                let grasp = self.grasp_pose(1, &self.turned(self.insert_turn));
+                let to = if self.phase == SuturePhase::Approach2 {
+                    self.above(&grasp)
+                } else {
+                    grasp
+                };
+                let (goal, done) = self.follow(1, &tip(1)?, &to, elapsed)?;
+                goals[1] = Some(goal);
+                if done {
+                    let next = if self.phase == SuturePhase::Approach2 {
+                        SuturePhase::Descend2
+                    } else {
+                        SuturePhase::Grasp2
+                    };
+                    self.enter(next, t);
+                }
+            }
+            SuturePhase::BothHold => {
+                jaw = [0.0, 0.0];
+                goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                open_loop[1] = true;
+                if elapsed >= self.plan.handoff_dwell {
+                    self.enter(SuturePhase::Release1, t);
+                }
+            }
+            SuturePhase::Release1 => {
+                jaw[1] = 0.0;
+                open_loop[1] = true;
+                goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                self.timed_out(elapsed, 0.0)?;
+                if arms[0].jaw_opening >= 0.9 * open {
+                    self.enter(SuturePhase::Retreat1, t);
+                }
+            }
+            SuturePhase::Retreat1 => {
+                jaw[1] = 0.0;
+                let to = self.above(&self.grasp_pose(0, &self.turned(self.insert_turn)));
+                let (goal, done) = self.follow(0, &tip(0)?, &to, elapsed)?;
+                goals[0] = Some(goal);
+                if done {
+                    self.enter(SuturePhase::PullThrough, t);
+                }
+            }
+            SuturePhase::Done => {
+                goals = [None, None];
+            }
+        }
+        Ok(SutureCommand {
+            phase,
+            goals,
+            jaw,
+            open_loop,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

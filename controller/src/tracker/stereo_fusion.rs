@@ -27,6 +27,13 @@ pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f6
 /// a lens of eight to 0.4–0.5 px while moving the pose by 0.2–0.3 mm.
 pub const CONSISTENT_RMS_PX: f64 = 0.35;
 
+/// What the edge polish may move a pose beyond three of its corner fit's deviations (m, rad).
+/// The corner fit's deviations count its noise, not its bias: at 120 mm the polish rightly
+/// moves a pose by up to ~0.5 mm (depth) where the fit's position deviation says 0.05 mm,
+/// while a polish that turned a near marker 2.6° from its corners (once in 6364 frames of the
+/// full cube, every edge reading right) is caught by the turn.
+pub const POLISH_MARGIN: [f64; 2] = [0.5e-3, 0.003];
+
 /// Radius (m) of the body around another marker that hides what lies behind it: the marker
 /// sleeve and a little more (its edge, blur).
 const OCCLUDER_RADIUS: f64 = 1.1 * ctwin_assets::geometry::RADIUS;
@@ -421,6 +428,16 @@ impl Tracker {
         ) else {
             return (fitted, None);
         };
+        // The polish refines within what the corners allow: a pose it moves further than
+        // three of the corner fit's deviations (and a margin) from it disagrees with them,
+        // and the corners' fit stands.
+        let moved = p.ll_t_wm.translation - fitted.fit.ll_t_wm.translation;
+        let turned = crate::pose::angle_error(&p.ll_t_wm.rotation, &fitted.fit.ll_t_wm.rotation);
+        if moved.norm() > 3.0 * fitted.fit.std[0] + POLISH_MARGIN[0]
+            || turned.norm() > 3.0 * fitted.fit.std[1] + POLISH_MARGIN[1]
+        {
+            return (fitted, None);
+        }
         let views = self.lens_views(&fitted.observations);
         let Some(errors) = stereo_refine::reprojection_errors(&views, &p.ll_t_wm) else {
             return (fitted, None);

@@ -287,6 +287,17 @@ impl CornerMaps {
 pub(crate) mod tests {
     use super::*;
 
+    /// A whole `w` × `h` frame of `data`.
+    fn whole_frame(w: u32, h: u32, data: Vec<f32>) -> GreyImage {
+        let rect = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w as i32,
+            y1: h as i32,
+        };
+        GreyImage::new(w, h, rect, data).expect("a whole frame")
+    }
+
     /// A checkerboard X-corner at (cx, cy), turned by `angle`.
     pub(crate) fn x_corner(cx: f64, cy: f64, angle: f64) -> GreyImage {
         let (w, h) = (64u32, 64u32);
@@ -306,18 +317,7 @@ pub(crate) mod tests {
                 data.push(acc as f32 / 256.0);
             }
         }
-        GreyImage::new(
-            w,
-            h,
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: w as i32,
-                y1: h as i32,
-            },
-            data,
-        )
-        .expect("a whole frame")
+        whole_frame(w, h, data)
     }
 
     #[test]
@@ -367,18 +367,7 @@ pub(crate) mod tests {
                 data[(y * w + x) as usize] = v as f32;
             }
         }
-        let img = GreyImage::new(
-            w,
-            h,
-            Rect {
-                x0: 0,
-                y0: 0,
-                x1: w as i32,
-                y1: h as i32,
-            },
-            data,
-        )
-        .unwrap();
+        let img = whole_frame(w, h, data);
         let maps = CornerMaps::compute(&img, img.rect()).unwrap();
         let near = |cands: &[Candidate], x: f64| {
             cands.iter().any(|c| {

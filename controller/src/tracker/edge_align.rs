@@ -201,14 +201,31 @@ fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
     )
 }
 
-/// Measure every usable edge of `model` in every lens under `ll_t_wm`. `hidden(lens, lens_p)`
-/// says whether a point is behind something the caller knows of.
+/// Per edge and lens, whether the edge lies behind something the caller knows of under
+/// `ll_t_wm` (`hidden(lens, lens_p)`): asked once per polish, the pose moves too little in it
+/// to change the answer.
+fn hidden_mask(
+    lenses: &[EdgeLens; 2],
+    model: &EdgeModel,
+    ll_t_wm: &Pose,
+    hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
+) -> Vec<[bool; 2]> {
+    let lens_t_wm: [Pose; 2] = std::array::from_fn(|l| lenses[l].lens_t_ll * *ll_t_wm);
+    model
+        .edges
+        .iter()
+        .map(|e| std::array::from_fn(|l| hidden(l, &lens_t_wm[l].transform_point(&e.mid))))
+        .collect()
+}
+
+/// Measure every usable edge of `model` in every lens under `ll_t_wm`, leaving out those
+/// `hidden` marks.
 fn measure(
     lenses: &[EdgeLens; 2],
     model: &EdgeModel,
     ll_t_wm: &Pose,
     settings: &PolishSettings,
-    hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
+    hidden: &[[bool; 2]],
 ) -> (Vec<Measured>, [f64; 2]) {
     let mut out = Vec::new();
     let mut contrasts = Vec::new();
@@ -219,14 +236,11 @@ fn measure(
     for (l, lens) in lenses.iter().enumerate() {
         let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
         let sample = |q: Vector2<f64>| lens.image.sample(q.x, q.y).map(f64::from);
-        for e in &model.edges {
-            if facing(&lens_t_wm, &e.mid) < settings.min_facing_cosine {
+        for (e, hidden) in model.edges.iter().zip(hidden) {
+            if hidden[l] || facing(&lens_t_wm, &e.mid) < settings.min_facing_cosine {
                 continue;
             }
             let lens_p = lens_t_wm.transform_point(&e.mid);
-            if hidden(l, &lens_p) {
-                continue;
-            }
             let Ok((q, jp)) = lens.camera.project_with_jacobian(&lens_p) else {
                 continue;
             };
@@ -308,10 +322,11 @@ pub fn polish(
     hidden: &dyn Fn(usize, &Point3<f64>) -> bool,
 ) -> Option<Polished> {
     let mut pose = *start;
+    let mask = hidden_mask(lenses, model, start, hidden);
     let mut last_agreement = [f64::NAN; 2];
     let mut last: Option<Round> = None;
     for _ in 0..settings.iterations {
-        let (measured, agreement) = measure(lenses, model, &pose, settings, hidden);
+        let (measured, agreement) = measure(lenses, model, &pose, settings, &mask);
         last_agreement = agreement;
         if measured.len() < 24 {
             return None;

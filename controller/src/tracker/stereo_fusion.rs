@@ -400,10 +400,21 @@ impl Tracker {
         if !self.config.polish {
             return (fitted, None);
         }
+        // Only the other markers that can stand between this one and the lens: nearer than
+        // its far side, and within the two bodies' reach of its line of sight.
         let lens_t_occluders: [Vec<Pose>; 2] = std::array::from_fn(|l| {
+            let lens_t_wm = self.lens_t_ll(l) * fitted.fit.ll_t_wm;
+            let to_marker = lens_t_wm.translation;
             ll_occluders
                 .iter()
                 .map(|o| self.lens_t_ll(l) * *o)
+                .filter(|o| {
+                    const REACH: f64 = 15e-3;
+                    let to_other = o.translation;
+                    let d = to_other.norm();
+                    d < to_marker.norm() + REACH
+                        && to_other.angle(&to_marker) < (2.0 * REACH / d.max(REACH)).atan()
+                })
                 .collect()
         });
         let hidden = |l: usize, p: &nalgebra::Point3<f64>| {

@@ -116,6 +116,16 @@ impl Pose {
         self.rotation * b_v
     }
 
+    /// The pose `f` (0–1) of the way from `self` to `to`: the translation linear, the rotation
+    /// along the shortest turn from one to the other.
+    pub fn interpolate(&self, to: &Pose, f: f64) -> Pose {
+        let turn = (self.rotation.inverse() * to.rotation).scaled_axis();
+        Pose::new(
+            self.rotation * Rotation3::from_scaled_axis(turn * f),
+            self.translation + (to.translation - self.translation) * f,
+        )
+    }
+
     /// Whether every entry is a finite number; the boundary check for poses read from outside.
     pub fn is_finite(&self) -> bool {
         self.rotation.matrix().iter().all(|x| x.is_finite())

@@ -191,12 +191,8 @@ impl Segment {
     }
 
     fn at(&self, t: f64) -> Pose {
-        let f = (t / self.duration).clamp(0.0, 1.0);
-        let turn = (self.from.rotation.inverse() * self.to.rotation).scaled_axis();
-        Pose::new(
-            self.from.rotation * Rotation3::from_scaled_axis(turn * f),
-            self.from.translation + (self.to.translation - self.from.translation) * f,
-        )
+        self.from
+            .interpolate(&self.to, (t / self.duration).clamp(0.0, 1.0))
     }
 }
 

@@ -10,10 +10,10 @@
 //! saddle: the crossing of a blurred step stays where the step is.
 
 use super::grey::GreyImage;
-use super::stereo_refine::{Observation, std_of};
+use super::stereo_fusion::facing_cosine;
+use super::stereo_refine::{Observation, perturbed, std_of};
 use crate::Pose;
 use crate::camera::CameraModel;
-use crate::pose::exp_so3;
 use ctwin_assets::catalog::MarkerDesign;
 use ctwin_assets::element::{CELLS, Element};
 use ctwin_assets::geometry::{BETA, CORNERS, ELEMENT, RADIUS, Z_MAX, Z_MIN};
@@ -130,8 +130,6 @@ pub struct Polished {
     pub std: [f64; 2],
     /// Edges used per lens in the last iteration.
     pub edges: [usize; 2],
-    /// RMS of the edges' normal offsets measured at the last iteration's start (px).
-    pub edge_rms_px: f64,
     /// Per lens, the share of the edges it should show that read dark and light the way the
     /// print has them there (at the last iteration's start): near 1 when the pose, identity
     /// and roll are right, about ½ for a pose that is not the marker's.
@@ -187,20 +185,6 @@ fn point_jacobian(lens_t_ll: &Pose, ll_p: &Point3<f64>) -> SMatrix<f64, 3, 6> {
     j
 }
 
-fn facing(lens_t_wm: &Pose, p: &Point3<f64>) -> f64 {
-    let lp = lens_t_wm.transform_point(p);
-    let n = lens_t_wm.transform_vector(&Vector3::new(p.x, p.y, 0.0).normalize());
-    -n.dot(&lp.coords.normalize())
-}
-
-fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
-    let r = exp_so3(&Vector3::new(delta[0], delta[1], delta[2]));
-    Pose::new(
-        r * pose.rotation,
-        r * pose.translation + Vector3::new(delta[3], delta[4], delta[5]),
-    )
-}
-
 /// Per edge and lens, whether the edge lies behind something the caller knows of under
 /// `ll_t_wm` (`hidden(lens, lens_p)`): asked once per polish, the pose moves too little in it
 /// to change the answer.
@@ -227,8 +211,8 @@ fn measure(
     settings: &PolishSettings,
     hidden: &[[bool; 2]],
 ) -> (Vec<Measured>, [f64; 2]) {
-    let mut out = Vec::new();
-    let mut contrasts = Vec::new();
+    // (contrast, edge) of every edge read with the print's polarity.
+    let mut out: Vec<(f64, Measured)> = Vec::new();
     // Per lens: edges that should show (facing, in the image, resolved) and those whose two
     // sides read dark and light as the print has them.
     let mut considered = [0usize; 2];
@@ -237,7 +221,7 @@ fn measure(
         let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
         let sample = |q: Vector2<f64>| lens.image.sample(q.x, q.y).map(f64::from);
         for (e, hidden) in model.edges.iter().zip(hidden) {
-            if hidden[l] || facing(&lens_t_wm, &e.mid) < settings.min_facing_cosine {
+            if hidden[l] || facing_cosine(&lens_t_wm, e.mid) < settings.min_facing_cosine {
                 continue;
             }
             let lens_p = lens_t_wm.transform_point(&e.mid);
@@ -272,7 +256,6 @@ fn measure(
             };
             let slope = (ip - im).max(c / s);
             let offset = ((0.5 * (id + il) - ie) / slope).clamp(-0.5 * s, 0.5 * s);
-            contrasts.push(c);
             let ll_p = ll_t_wm.transform_point(&e.mid);
             let row = n.transpose() * jp * point_jacobian(&lens.lens_t_ll, &ll_p);
             out.push((
@@ -286,9 +269,10 @@ fn measure(
         }
     }
     let agreement = std::array::from_fn(|l| polarity[l] as f64 / considered[l].max(1) as f64);
-    if contrasts.is_empty() {
+    if out.is_empty() {
         return (Vec::new(), agreement);
     }
+    let mut contrasts: Vec<f64> = out.iter().map(|(c, _)| *c).collect();
     contrasts.sort_by(f64::total_cmp);
     let median = contrasts[contrasts.len() / 2];
     let kept = out
@@ -308,8 +292,6 @@ struct Round {
     rows: usize,
     /// Edges per lens.
     counts: [usize; 2],
-    /// Unweighted squared edge offsets.
-    edge_cost: f64,
 }
 
 /// Polish `start` (`ll_T_wm`) on the edges of `model` and the lenses' corner observations.
@@ -334,7 +316,6 @@ pub fn polish(
         let mut jtj = Matrix6::zeros();
         let mut jtr = Vector6::zeros();
         let (mut cost, mut m) = (0.0, 0);
-        let mut edge_cost = 0.0;
         let mut counts = [0usize; 2];
         for e in &measured {
             let j = e.row;
@@ -348,7 +329,6 @@ pub fn polish(
             jtj += w * j.transpose() * j;
             jtr += w * j.transpose() * r;
             cost += w * r * r;
-            edge_cost += r * r;
             m += 1;
             counts[e.lens] += 1;
         }
@@ -376,7 +356,6 @@ pub fn polish(
             cost,
             rows: m,
             counts,
-            edge_cost,
         });
         // Once the marker moves by less than a micrometre and a hundredth of a degree the
         // edges are measured as well as they can be. (The step turns about the {ll} origin:
@@ -392,7 +371,6 @@ pub fn polish(
         cost,
         rows: m,
         counts,
-        edge_cost,
     } = last?;
     if !pose.is_finite() {
         return None;
@@ -400,12 +378,10 @@ pub fn polish(
     let dof = (m as f64 - 6.0).max(1.0);
     let sigma2 = (cost / dof).max(0.05 * 0.05);
     let cov = jtj.try_inverse()? * sigma2;
-    let edges = counts[0] + counts[1];
     Some(Polished {
         ll_t_wm: pose,
         std: std_of(&pose, &cov),
         edges: counts,
-        edge_rms_px: (edge_cost / edges.max(1) as f64).sqrt(),
         polarity: last_agreement,
     })
 }
@@ -478,13 +454,12 @@ mod tests {
         let e = crate::pose::angle_error(&p.ll_t_wm.rotation, &truth.rotation).norm();
         let d = (p.ll_t_wm.translation - truth.translation).norm();
         eprintln!(
-            "polish: {:.3}° {:.4} mm, edges {:?}, std {:.3}° {:.4} mm, rms {:.3} px",
+            "polish: {:.3}° {:.4} mm, edges {:?}, std {:.3}° {:.4} mm",
             e.to_degrees(),
             d * 1e3,
             p.edges,
             p.std[1].to_degrees(),
             p.std[0] * 1e3,
-            p.edge_rms_px
         );
         assert!(p.polarity.iter().all(|&a| a > 0.97), "{:?}", p.polarity);
         // Readings that are not this marker's: rolled by one and by two corner spacings (the
@@ -513,10 +488,7 @@ mod tests {
             ("marker 7", truth, &other_model),
         ] {
             let q = polish(&lenses, model, &pose, &settings, &|_, _| false);
-            eprintln!(
-                "{what}: {:?}",
-                q.map(|q| (q.polarity, q.edge_rms_px, q.edges))
-            );
+            eprintln!("{what}: {:?}", q.map(|q| (q.polarity, q.edges)));
             if let Some(q) = q {
                 assert!(
                     q.polarity.iter().all(|&a| a < CONFIRMING_POLARITY),

@@ -39,136 +39,140 @@ impl Tracker {
             };
             candidates.sort_by_key(|c| !near(c));
         }
-        // Then, for what is still wanted, every local maximum (a far marker's corners lose
+        // Then, only for what is still wanted, every local maximum (a far marker's corners lose
         // their 9×9 cells to its elements' own junctions) with the far marker's edge window
         // too (the cells' candidates with that window alone), on a budget of its own.
         let coarse = candidates.len();
-        let in_coarse: std::collections::HashSet<(i32, i32)> =
-            candidates.iter().map(|c| (c.x, c.y)).collect();
-        candidates.extend(maps.local_maxima(&maps.rect));
-        let mut tried = 0;
-        for (n, cand) in candidates.iter().enumerate() {
-            if wanted.is_empty() {
-                break;
-            }
-            if n == coarse {
-                tried = 0;
-            }
-            if tried >= self.config.max_first_candidates {
-                continue;
-            }
-            // Candidates on rows already read do not count against the budget.
-            if consumed
-                .iter()
-                .any(|r| r.contains(cand.x as f64, cand.y as f64))
-            {
-                continue;
-            }
-            tried += 1;
-            // The distinct cycled units among the markers still wanted.
-            let mut units: Vec<[u8; 4]> = Vec::new();
-            for &m in &wanted {
-                if !units.contains(&self.templates[m].cycled_unit) {
-                    units.push(self.templates[m].cycled_unit);
+        let mut in_coarse = std::collections::HashSet::new();
+        for fine in [false, true] {
+            if fine {
+                if wanted.is_empty() {
+                    break;
                 }
+                in_coarse = candidates.iter().map(|c| (c.x, c.y)).collect();
+                candidates.extend(maps.local_maxima(&maps.rect));
             }
-            let pairs: Vec<_> = units
-                .iter()
-                .map(|u| {
-                    let m = wanted
-                        .iter()
-                        .find(|&&m| self.templates[m].cycled_unit == *u)
-                        .expect("unit of a wanted marker");
-                    self.templates[*m].cycled
-                })
-                .collect();
-            let windows = if n < coarse {
-                &EDGE_WINDOWS[..1]
-            } else if in_coarse.contains(&(cand.x, cand.y)) {
-                &EDGE_WINDOWS[1..]
-            } else {
-                &EDGE_WINDOWS[..]
-            };
-            let Some(first) = match_first_corner(image, maps, cand, &pairs, scale_hint, windows)
-            else {
-                continue;
-            };
-            let templates = pairs[first.unit];
-            let forward = ray_search(image, maps, &first.corner, first.parity, &templates, 1);
-            let backward = ray_search(image, maps, &first.corner, first.parity, &templates, -1);
-            let count = 1 + forward.len() + backward.len();
-            if count < self.config.min_corners {
-                furthest = furthest.max(LossReason::RaySearchShort);
-                continue;
-            }
-            let mut indices = Vec::with_capacity(count);
-            let mut pixels = Vec::with_capacity(count);
-            for (j, c) in backward.iter().enumerate().rev() {
-                indices.push(-(j as i32) - 1);
-                pixels.push(c.pixel);
-            }
-            indices.push(0);
-            pixels.push(first.corner.pixel);
-            for (j, c) in forward.iter().enumerate() {
-                indices.push(j as i32 + 1);
-                pixels.push(c.pixel);
-            }
-            let row = CornerRow {
-                indices,
-                pixels,
-                parity: first.parity,
-            };
-            let candidates: Vec<usize> = wanted
-                .iter()
-                .copied()
-                .filter(|&m| self.templates[m].cycled_unit == units[first.unit])
-                .collect();
-            let spacing = row
-                .pixels
-                .windows(2)
-                .map(|w| (w[1] - w[0]).norm())
-                .sum::<f64>()
-                / (row.pixels.len() - 1) as f64;
-            let (mut lo, mut hi) = (row.pixels[0], row.pixels[0]);
-            for p in &row.pixels {
-                lo = lo.inf(p);
-                hi = hi.sup(p);
-            }
-            let around_row = Rect {
-                x0: (lo.x - 0.5 * spacing) as i32,
-                y0: (lo.y - 0.5 * spacing) as i32,
-                x1: (hi.x + 0.5 * spacing) as i32 + 1,
-                y1: (hi.y + 0.5 * spacing) as i32 + 1,
-            };
-            // Deployed markers with this cycled unit that are not looked for: a row of theirs
-            // is recognised as theirs rather than misread as a wanted one.
-            let others: Vec<usize> = (0..self.templates.len())
-                .filter(|m| {
-                    !candidates.contains(m) && self.templates[*m].cycled_unit == units[first.unit]
-                })
-                .collect();
-            let identified =
-                match identify(image, camera, &row, &self.templates, &candidates, &others) {
-                    Ok(i) => i,
-                    Err(distinctive::IdentifyError::OtherMarker(_)) => {
-                        // Another marker's row: none of its corners need trying again.
-                        consumed.push(around_row);
-                        continue;
+            let mut tried = 0;
+            for n in if fine { coarse } else { 0 }..candidates.len() {
+                let cand = &candidates[n];
+                if wanted.is_empty() || tried >= self.config.max_first_candidates {
+                    break;
+                }
+                // Candidates on rows already read do not count against the budget.
+                if consumed
+                    .iter()
+                    .any(|r| r.contains(cand.x as f64, cand.y as f64))
+                {
+                    continue;
+                }
+                tried += 1;
+                // The distinct cycled units among the markers still wanted.
+                let mut units: Vec<[u8; 4]> = Vec::new();
+                for &m in &wanted {
+                    if !units.contains(&self.templates[m].cycled_unit) {
+                        units.push(self.templates[m].cycled_unit);
                     }
-                    Err(_) => {
-                        furthest = furthest.max(LossReason::IdentityFailed);
-                        continue;
-                    }
+                }
+                let pairs: Vec<_> = units
+                    .iter()
+                    .map(|u| {
+                        let m = wanted
+                            .iter()
+                            .find(|&&m| self.templates[m].cycled_unit == *u)
+                            .expect("unit of a wanted marker");
+                        self.templates[*m].cycled
+                    })
+                    .collect();
+                let windows = if n < coarse {
+                    &EDGE_WINDOWS[..1]
+                } else if in_coarse.contains(&(cand.x, cand.y)) {
+                    &EDGE_WINDOWS[1..]
+                } else {
+                    &EDGE_WINDOWS[..]
                 };
-            consumed.push(Rect {
-                x0: (lo.x - 2.0 * spacing) as i32,
-                y0: (lo.y - 4.0 * spacing) as i32,
-                x1: (hi.x + 2.0 * spacing) as i32,
-                y1: (hi.y + 4.0 * spacing) as i32,
-            });
-            let m = identified.marker;
-            wanted.retain(|&w| w != m);
-            found.push((m, identified));
+                let Some(first) =
+                    match_first_corner(image, maps, cand, &pairs, scale_hint, windows)
+                else {
+                    continue;
+                };
+                let templates = pairs[first.unit];
+                let forward = ray_search(image, maps, &first.corner, first.parity, &templates, 1);
+                let backward = ray_search(image, maps, &first.corner, first.parity, &templates, -1);
+                let count = 1 + forward.len() + backward.len();
+                if count < self.config.min_corners {
+                    furthest = furthest.max(LossReason::RaySearchShort);
+                    continue;
+                }
+                let mut indices = Vec::with_capacity(count);
+                let mut pixels = Vec::with_capacity(count);
+                for (j, c) in backward.iter().enumerate().rev() {
+                    indices.push(-(j as i32) - 1);
+                    pixels.push(c.pixel);
+                }
+                indices.push(0);
+                pixels.push(first.corner.pixel);
+                for (j, c) in forward.iter().enumerate() {
+                    indices.push(j as i32 + 1);
+                    pixels.push(c.pixel);
+                }
+                let row = CornerRow {
+                    indices,
+                    pixels,
+                    parity: first.parity,
+                };
+                let candidates: Vec<usize> = wanted
+                    .iter()
+                    .copied()
+                    .filter(|&m| self.templates[m].cycled_unit == units[first.unit])
+                    .collect();
+                let spacing = row
+                    .pixels
+                    .windows(2)
+                    .map(|w| (w[1] - w[0]).norm())
+                    .sum::<f64>()
+                    / (row.pixels.len() - 1) as f64;
+                let (mut lo, mut hi) = (row.pixels[0], row.pixels[0]);
+                for p in &row.pixels {
+                    lo = lo.inf(p);
+                    hi = hi.sup(p);
+                }
+                let around_row = Rect {
+                    x0: (lo.x - 0.5 * spacing) as i32,
+                    y0: (lo.y - 0.5 * spacing) as i32,
+                    x1: (hi.x + 0.5 * spacing) as i32 + 1,
+                    y1: (hi.y + 0.5 * spacing) as i32 + 1,
+                };
+                // Deployed markers with this cycled unit that are not looked for: a row of theirs
+                // is recognised as theirs rather than misread as a wanted one.
+                let others: Vec<usize> = (0..self.templates.len())
+                    .filter(|m| {
+                        !candidates.contains(m)
+                            && self.templates[*m].cycled_unit == units[first.unit]
+                    })
+                    .collect();
+                let identified =
+                    match identify(image, camera, &row, &self.templates, &candidates, &others) {
+                        Ok(i) => i,
+                        Err(distinctive::IdentifyError::OtherMarker(_)) => {
+                            // Another marker's row: none of its corners need trying again.
+                            consumed.push(around_row);
+                            continue;
+                        }
+                        Err(_) => {
+                            furthest = furthest.max(LossReason::IdentityFailed);
+                            continue;
+                        }
+                    };
+                consumed.push(Rect {
+                    x0: (lo.x - 2.0 * spacing) as i32,
+                    y0: (lo.y - 4.0 * spacing) as i32,
+                    x1: (hi.x + 2.0 * spacing) as i32,
+                    y1: (hi.y + 4.0 * spacing) as i32,
+                });
+                let m = identified.marker;
+                wanted.retain(|&w| w != m);
+                found.push((m, identified));
+            }
         }
         (found, furthest)
     }

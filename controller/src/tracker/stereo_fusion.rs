@@ -387,9 +387,9 @@ impl Tracker {
 
     /// `fitted` polished on the marker's cell edges ([`edge_align`](super::edge_align)): the
     /// pose and its deviations become the polish's, the RMS that of the corners at the
-    /// polished pose (the RMS gate still judges the corners). A polish that fails, or moves
-    /// the pose further than its own corners allow (their RMS over the gate), leaves the fit
-    /// as it was.
+    /// polished pose (the RMS gate still judges the corners). A polish that fails, moves the
+    /// pose beyond three of the corner fit's deviations ([`POLISH_MARGIN`]), or leaves the
+    /// corners' RMS over the gate, leaves the fit as it was.
     fn polished(
         &self,
         k: usize,
@@ -450,22 +450,9 @@ impl Tracker {
             return (fitted, None);
         }
         let views = self.lens_views(&fitted.observations);
-        let Some(errors) = stereo_refine::reprojection_errors(&views, &p.ll_t_wm) else {
+        let Some(rms_px) = stereo_refine::rms_per_lens(&views, &p.ll_t_wm) else {
             return (fitted, None);
         };
-        let n_left = fitted.observations[0].len();
-        let rms_px: [f64; 2] = std::array::from_fn(|l| {
-            let e = if l == 0 {
-                &errors[..n_left]
-            } else {
-                &errors[n_left..]
-            };
-            if e.is_empty() {
-                f64::NAN
-            } else {
-                (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
-            }
-        });
         if !rms_px
             .iter()
             .all(|r| r.is_nan() || *r <= self.config.max_rms_px)

@@ -104,7 +104,7 @@ pub fn refine_pose_robust(
 }
 
 /// Perturb a pose on the left by `δ = (ω, v)` (rotation vector, translation; m and rad).
-fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
+pub(super) fn perturbed(pose: &Pose, delta: &Vector6<f64>) -> Pose {
     let r = exp_so3(&Vector3::new(delta[0], delta[1], delta[2]));
     Pose::new(
         r * pose.rotation,
@@ -204,23 +204,30 @@ fn finish(
     if !pose.is_finite() {
         return Err(RefineError::Diverged);
     }
-    let mut rms = [f64::NAN; 2];
-    let mut r = Vec::new();
-    for (k, lens) in lenses.iter().enumerate().take(2) {
-        if lens.points.is_empty() {
-            continue;
-        }
-        if !residuals(std::slice::from_ref(lens), &pose, &[], &mut r) {
-            return Err(RefineError::Diverged);
-        }
-        rms[k] = (r.iter().map(|v| v * v).sum::<f64>() / lens.points.len() as f64).sqrt();
-    }
+    let rms = rms_per_lens(lenses, &pose).ok_or(RefineError::Diverged)?;
     Ok(Refined {
         ll_t_wm: pose,
         rms_px: rms,
         iterations,
         std: pose_std(lenses, &pose)?,
     })
+}
+
+/// RMS reprojection error (px) of each of the first two lenses' points at `ll_t_wm`, `NaN`
+/// for a lens without points; `None` when a point does not project.
+pub(super) fn rms_per_lens(lenses: &[LensObservations], ll_t_wm: &Pose) -> Option<[f64; 2]> {
+    let mut rms = [f64::NAN; 2];
+    let mut r = Vec::new();
+    for (k, lens) in lenses.iter().enumerate().take(2) {
+        if lens.points.is_empty() {
+            continue;
+        }
+        if !residuals(std::slice::from_ref(lens), ll_t_wm, &[], &mut r) {
+            return None;
+        }
+        rms[k] = (r.iter().map(|v| v * v).sum::<f64>() / lens.points.len() as f64).sqrt();
+    }
+    Some(rms)
 }
 
 /// Standard deviations of position and orientation at `pose` (see [`Refined::std`]).

@@ -402,7 +402,7 @@ impl TaskWorld {
         for s in 1..=substeps {
             let f = s as f64 / substeps as f64;
             for (k, input) in jaws.iter().enumerate() {
-                let pose = interpolate(&starts[k], &input.world_t_jaw, f);
+                let pose = starts[k].interpolate(&input.world_t_jaw, f);
                 if let Some(b) = self.world.bodies.get_mut(self.jaws[k].body) {
                     b.set_next_kinematic_position(to_rapier(&pose));
                 }
@@ -525,14 +525,4 @@ impl TaskWorld {
         self.jaws[jaw].grasp = Some(Grasp { joint, at });
         TaskEvent::Grasped { jaw, at }
     }
-}
-
-/// The pose `f` of the way from `a` to `b` (translation linear, rotation along the shortest
-/// turn from `a`'s to `b`'s).
-fn interpolate(a: &Pose, b: &Pose, f: f64) -> Pose {
-    let turn = (a.rotation.inverse() * b.rotation).scaled_axis();
-    Pose::new(
-        a.rotation * Rotation3::from_scaled_axis(turn * f),
-        a.translation + (b.translation - a.translation) * f,
-    )
 }

@@ -37,6 +37,11 @@ pub struct SuturePlan {
     pub exit: [f64; 3],
     /// Where along the arc each arm grasps (rad from the tail).
     pub grasp_at: [f64; 2],
+    /// Each arm's jaw `{jaw}` against the needle's axes at its grasp point: roll, pitch, yaw
+    /// (rad, [`Pose::from_rpy`]). With `{nd}`'s z (the arc's normal) along an instrument's
+    /// axis the insertion is a roll about that axis, as a surgeon drives a needle; the
+    /// defaults put arm 1's tip along −z_nd and arm 2's along +z_nd.
+    pub jaw_rpy: [[f64; 3]; 2],
     /// How far above (along `{ph}` z) a grasp the approach ends (m).
     pub approach_height: f64,
     /// Speed along the paths (m/s).
@@ -70,6 +75,7 @@ impl Default for SuturePlan {
             entry: [-4.5e-3, 0.0, 10.04e-3],
             exit: [4.5e-3, 0.0, 10.04e-3],
             grasp_at: [0.35, std::f64::consts::PI - 0.35],
+            jaw_rpy: [[std::f64::consts::PI, 0.0, 0.0], [0.0, 0.0, 0.0]],
             approach_height: 5e-3,
             speed: 3e-3,
             turn_speed: 15f64.to_radians(),
@@ -301,7 +307,8 @@ impl SutureTask {
     /// `ph_T_jaw` of arm `arm`'s grasp on a needle at `ph_t_nd`.
     pub fn grasp_pose(&self, arm: usize, ph_t_nd: &Pose) -> Pose {
         let a = self.plan.grasp_at[arm];
-        *ph_t_nd * Pose::new(Rotation3::identity(), self.plan.needle.point(a).coords)
+        let [roll, pitch, yaw] = self.plan.jaw_rpy[arm];
+        *ph_t_nd * Pose::from_rpy(roll, pitch, yaw, self.plan.needle.point(a).coords)
     }
 
     fn above(&self, p: &Pose) -> Pose {

@@ -240,3 +240,85 @@ fn a_needle_turned_about_its_centre_punctures_the_grape_and_comes_out_on_its_own
     assert!(peak > 0.25 && peak < 1.0, "peak {peak} N");
     assert!(!events.contains(&TaskEvent::Dropped));
 }
+
+#[test]
+fn two_jaws_that_disagree_hold_the_needle_with_the_grasp_stiffness_and_the_stand_lets_go() {
+    let spec = TaskSpec {
+        phantom: PhantomSpec {
+            centre: [0.0, 0.0, -0.5],
+            radius: 11e-3,
+        },
+        ..TaskSpec::default()
+    };
+    let world_t_nd = Pose::new(
+        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        Vector3::new(0.0, 0.0, 0.05),
+    );
+    let mut w = TaskWorld::new(spec, &world_t_nd, 2).unwrap().with_stand();
+    let on_wire = |a: f64| {
+        Pose::new(
+            world_t_nd.rotation,
+            world_t_nd.transform_point(&spec.needle.point(a)).coords,
+        )
+    };
+    let (jaw1, mut jaw2) = (on_wire(0.4), on_wire(2.7));
+    let input = |j1: &Pose, c1: bool, j2: &Pose, c2: bool| {
+        [
+            JawInput {
+                world_t_jaw: *j1,
+                closed: c1,
+            },
+            JawInput {
+                world_t_jaw: *j2,
+                closed: c2,
+            },
+        ]
+    };
+    // In its stand the needle does not fall.
+    for _ in 0..30 {
+        assert!(
+            w.step(DT, &input(&jaw1, false, &jaw2, false))
+                .unwrap()
+                .is_empty()
+        );
+    }
+    assert!(w.in_stand());
+    assert!((w.needle_pose().translation - world_t_nd.translation).norm() < 1e-6);
+    // Jaw 1 takes it out of the stand; jaw 2 grasps too, then moves 1 mm along x.
+    let events = w.step(DT, &input(&jaw1, true, &jaw2, false)).unwrap();
+    assert!(
+        matches!(events[..], [TaskEvent::Grasped { jaw: 0, .. }]),
+        "{events:?}"
+    );
+    assert!(!w.in_stand());
+    w.step(DT, &input(&jaw1, true, &jaw2, true)).unwrap();
+    let delta = 1e-3;
+    jaw2.translation.x += delta;
+    for _ in 0..30 {
+        let events = w.step(DT, &input(&jaw1, true, &jaw2, true)).unwrap();
+        assert!(events.is_empty(), "{events:?}");
+    }
+    let f2 = w.grasp_wrench(1).unwrap().force;
+    let k = spec.grasp.stiffness;
+    // The compliant grasp pulls jaw 2 back towards the needle with k δ (its weight rests on
+    // the firm grasp of jaw 1); jaw 1 feels the same pull the other way.
+    assert!((f2.x + k * delta).abs() < 0.05 * k * delta, "{f2:?}");
+    let f1 = w.grasp_wrench(0).unwrap().force;
+    assert!((f1.x - k * delta).abs() < 0.05 * k * delta, "{f1:?}");
+    // The needle stayed with the firm jaw.
+    assert!((w.needle_pose().translation - world_t_nd.translation).norm() < 1e-5);
+    // Jaw 1 lets go: jaw 2 holds the needle where it is now, without snapping it over.
+    let before = w.needle_pose();
+    let events = w.step(DT, &input(&jaw1, false, &jaw2, true)).unwrap();
+    assert_eq!(events, vec![TaskEvent::Released { jaw: 0 }]);
+    for _ in 0..10 {
+        w.step(DT, &input(&jaw1, false, &jaw2, true)).unwrap();
+    }
+    assert!((w.needle_pose().translation - before.translation).norm() < 2e-5);
+    let f2 = w.grasp_wrench(1).unwrap().force;
+    let weight = spec.needle.mass() * 9.81;
+    assert!(
+        (f2.z + weight).abs() < 0.05 * weight && f2.x.abs() < 0.05 * weight,
+        "{f2:?}"
+    );
+}

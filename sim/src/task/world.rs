@@ -19,12 +19,19 @@ use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// The grasp: a fixed joint between the jaw and the needle at the pose they had when the jaw
-/// closed, compliant as rapier's joints are (its constraint softness). A needle driver's
-/// jaws hold a needle within a few hundredths of a millimetre under the ~0.1–1 N of a suture
-/// (~2000 N/m): on a 19 mg needle that is a 1.6 kHz spring, far stiffer than a 2 ms physics
-/// step resolves, so the grasp is rigid in effect and the compliance that matters is the arm's
-/// own (~0.1 N/mm at the tip), which the Cosserat rod carries. Defaults: a jaw closing within
-/// 1 mm of the wire grasps it; a held force over 3 N slips.
+/// closed. A needle held by one jaw is held rigidly (a 1.6 kHz spring on a 19 mg needle, far
+/// beyond what a 2 ms step resolves, and the tissue's explicit forces on a needle that is free
+/// to lag its jaw would be as stiff); while two jaws hold it, the later grasp is a spring of
+/// translational stiffness `stiffness` and rotational stiffness `torsional_stiffness` between
+/// the jaw and the needle (forces on a needle the firm grasp carries, so they are exact and
+/// stable), and becomes the rigid one, at the pose it has then, when the other lets go.
+/// The needle here is rigid; the compliance of the chain jaw–wire–jaw is the wire's own
+/// bending (a 0.4 mm steel wire, EI ≈ 2.5·10⁻⁴ N m², is 200–750 N/m over the 10–15 mm
+/// between two grips) and the jaws' inserts, folded into the grasp: two grasps that disagree
+/// by δ hold the needle between them with the force k δ — the internal force of a hand-over. The constraint's
+/// frequency is that of the stiffness on the needle's mass (√(k/m), ~640 Hz for the default
+/// needle). Defaults: a jaw closing within 1 mm of the wire grasps it; 300 N/m and
+/// 10⁻³ N m/rad (the wire turning in the jaws' serrations); a held force over 3 N slips.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspSpec {
@@ -33,6 +40,10 @@ pub struct GraspSpec {
     pub reach: f64,
     /// Held force beyond which the needle slips out of the jaw (N).
     pub slip_force: f64,
+    /// Translational stiffness of a compliant grasp (N/m).
+    pub stiffness: f64,
+    /// Rotational stiffness of a compliant grasp (N m/rad).
+    pub torsional_stiffness: f64,
 }
 
 impl Default for GraspSpec {
@@ -40,6 +51,8 @@ impl Default for GraspSpec {
         Self {
             reach: 1e-3,
             slip_force: 3.0,
+            stiffness: 300.0,
+            torsional_stiffness: 1e-3,
         }
     }
 }
@@ -103,6 +116,8 @@ impl TaskSpec {
         for (what, v) in [
             ("grasp reach", g.reach),
             ("grasp slip_force", g.slip_force),
+            ("grasp stiffness", g.stiffness),
+            ("grasp torsional_stiffness", g.torsional_stiffness),
             ("phantom radius", self.phantom.radius),
         ] {
             if !(v.is_finite() && v > 0.0) {
@@ -182,8 +197,16 @@ struct Jaw {
 
 #[derive(Clone, Copy)]
 struct Grasp {
-    joint: ImpulseJointHandle,
+    /// The rigid joint of the firm grasp; `None` for a compliant one (a spring).
+    joint: Option<ImpulseJointHandle>,
+    /// `nd_T_jaw` at rest (where the jaw closed, or where a compliant grasp turned firm).
+    nd_t_jaw: Pose,
     at: f64,
+    /// Order in which grasps were made: the earliest of those held is the firm one.
+    made: u64,
+    /// A compliant grasp's spring wrench on the jaw of the last physics step ({world}, about
+    /// the jaw).
+    spring: Wrench,
 }
 
 /// The task's rigid bodies and grasps.
@@ -196,6 +219,10 @@ pub struct TaskWorld {
     /// This step's tissue springs, as joints.
     tissue_joints: Vec<ImpulseJointHandle>,
     jaws: Vec<Jaw>,
+    /// The stand the needle waits in until a jaw takes it (a fixed joint to the base).
+    stand: Option<ImpulseJointHandle>,
+    /// Grasps made so far.
+    grasps_made: u64,
     /// Time of one physics step (s) of the last [`step`](Self::step).
     substep_dt: f64,
 }
@@ -302,8 +329,33 @@ impl TaskWorld {
             tissue,
             tissue_joints: Vec::new(),
             jaws,
+            stand: None,
+            grasps_made: 0,
             substep_dt: 0.0,
         })
+    }
+
+    /// The needle waits in a stand on the grape's base (a clip holding it where it is) until a
+    /// jaw grasps it; then the stand lets go.
+    pub fn with_stand(mut self) -> Self {
+        let world_t_phantom = from_rapier(self.world.bodies[self.phantom].position());
+        let phantom_t_nd = world_t_phantom.inverse() * self.needle_pose();
+        let joint = GenericJointBuilder::new(JointAxesMask::all())
+            .local_frame1(to_rapier(&phantom_t_nd))
+            .local_frame2(RPose::IDENTITY)
+            .contacts_enabled(false)
+            .build();
+        self.stand = Some(
+            self.world
+                .impulse_joints
+                .insert(self.phantom, self.needle, joint, true),
+        );
+        self
+    }
+
+    /// Whether the needle still waits in its stand.
+    pub fn in_stand(&self) -> bool {
+        self.stand.is_some()
     }
 
     /// The settings.
@@ -336,7 +388,10 @@ impl TaskWorld {
     /// jaw holds nothing.
     pub fn grasp_wrench(&self, jaw: usize) -> Option<Wrench> {
         let grasp = self.jaws.get(jaw)?.grasp?;
-        let joint = self.world.impulse_joints.get(grasp.joint)?;
+        let Some(handle) = grasp.joint else {
+            return Some(grasp.spring);
+        };
+        let joint = self.world.impulse_joints.get(handle)?;
         if self.substep_dt <= 0.0 {
             return Some(Wrench::default());
         }
@@ -372,7 +427,7 @@ impl TaskWorld {
             return Err(SimError::Task("jaw pose must be finite".into()));
         }
         let mut events = Vec::new();
-        let was_held = self.held() || self.tissue.holds_needle();
+        let was_held = self.held() || self.tissue.holds_needle() || self.in_stand();
         // Openings first (a jaw that opens lets go before anything moves), then closings.
         for (k, input) in jaws.iter().enumerate() {
             if !input.closed && self.jaws[k].grasp.is_some() {
@@ -390,6 +445,12 @@ impl TaskWorld {
         // Held at any moment of the step (a grasp made now and slipped at once counts), by a
         // jaw or by the tissue.
         let was_held = was_held || self.held() || self.tissue.holds_needle();
+        // A jaw that holds the needle takes it out of its stand.
+        if self.held()
+            && let Some(stand) = self.stand.take()
+        {
+            self.world.impulse_joints.remove(stand, true);
+        }
         let substeps = self.spec.substeps;
         let h = dt / substeps as f64;
         self.world.integration_parameters.dt = h as f32;
@@ -408,6 +469,7 @@ impl TaskWorld {
                 }
             }
             self.apply_tissue(&mut events);
+            self.apply_compliant_grasps();
             self.world.step();
             // Slips: a grasp holding more than its limit lets the needle go.
             for k in 0..self.jaws.len() {
@@ -423,7 +485,7 @@ impl TaskWorld {
         if !self.needle_pose().is_finite() {
             return Err(SimError::Task("the needle's motion diverged".into()));
         }
-        if was_held && !self.held() && !self.tissue.holds_needle() {
+        if was_held && !self.held() && !self.tissue.holds_needle() && !self.in_stand() {
             events.push(TaskEvent::Dropped);
         }
         Ok(events)
@@ -493,8 +555,99 @@ impl TaskWorld {
     }
 
     fn release(&mut self, jaw: usize) {
-        if let Some(g) = self.jaws[jaw].grasp.take() {
-            self.world.impulse_joints.remove(g.joint, true);
+        if let Some(g) = self.jaws[jaw].grasp.take()
+            && let Some(joint) = g.joint
+        {
+            self.world.impulse_joints.remove(joint, true);
+        }
+        self.reseat();
+    }
+
+    /// The earliest grasp held is rigid, every later one a spring (see [`GraspSpec`]). A
+    /// spring that turns rigid is made a joint at the relative pose it has now (no snap back
+    /// over the compliance it had taken up).
+    fn reseat(&mut self) {
+        let firm = self
+            .jaws
+            .iter()
+            .filter_map(|j| j.grasp.map(|g| g.made))
+            .min();
+        let world_t_nd = self.needle_pose();
+        for k in 0..self.jaws.len() {
+            let Some(mut g) = self.jaws[k].grasp else {
+                continue;
+            };
+            let body = self.jaws[k].body;
+            let rigid = Some(g.made) == firm;
+            match (rigid, g.joint) {
+                (true, None) => {
+                    let world_t_jaw = from_rapier(self.world.bodies[body].position());
+                    g.nd_t_jaw = world_t_nd.inverse() * world_t_jaw;
+                    g.joint = Some(self.rigid_grasp(body, &g.nd_t_jaw));
+                    g.spring = Wrench::default();
+                }
+                (false, Some(joint)) => {
+                    self.world.impulse_joints.remove(joint, true);
+                    g.joint = None;
+                }
+                _ => {}
+            }
+            self.jaws[k].grasp = Some(g);
+        }
+    }
+
+    fn rigid_grasp(&mut self, jaw_body: RigidBodyHandle, nd_t_jaw: &Pose) -> ImpulseJointHandle {
+        let builder = GenericJointBuilder::new(JointAxesMask::all())
+            .local_frame1(RPose::IDENTITY)
+            .local_frame2(to_rapier(nd_t_jaw));
+        self.world
+            .impulse_joints
+            .insert(jaw_body, self.needle, builder.build(), true)
+    }
+
+    /// The compliant grasps' springs for the coming physics step: on the needle at the jaw's
+    /// rest point, and their reaction kept as the jaw's wrench.
+    fn apply_compliant_grasps(&mut self) {
+        let world_t_nd = self.needle_pose();
+        let (k_t, k_r) = (
+            self.spec.grasp.stiffness,
+            self.spec.grasp.torsional_stiffness,
+        );
+        let mut loads = Vec::new();
+        for k in 0..self.jaws.len() {
+            let Some(mut g) = self.jaws[k].grasp else {
+                continue;
+            };
+            if g.joint.is_some() {
+                continue;
+            }
+            let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
+            // Where the needle's grasped point is, against where the jaw holds it.
+            let world_t_held = world_t_nd * g.nd_t_jaw;
+            let stretch = world_t_jaw.translation - world_t_held.translation;
+            let twist =
+                ctwin_controller::pose::angle_error(&world_t_jaw.rotation, &world_t_held.rotation);
+            let on_needle = Wrench {
+                force: stretch * k_t,
+                moment: twist * k_r,
+            };
+            g.spring = Wrench {
+                force: -on_needle.force,
+                moment: -on_needle.moment,
+            };
+            self.jaws[k].grasp = Some(g);
+            loads.push((world_t_held.translation, on_needle));
+        }
+        let body = &mut self.world.bodies[self.needle];
+        for (at, w) in loads {
+            let f = w.force;
+            body.add_force_at_point(
+                RVector::new(f.x as f32, f.y as f32, f.z as f32),
+                point(&Point3::from(at)),
+                true,
+            );
+            let m = w.moment;
+            body.add_torque(RVector::new(m.x as f32, m.y as f32, m.z as f32), true);
         }
     }
 
@@ -515,14 +668,16 @@ impl TaskWorld {
         if let Some(b) = self.world.bodies.get_mut(body) {
             b.set_position(to_rapier(world_t_jaw), true);
         }
-        let builder = GenericJointBuilder::new(JointAxesMask::all())
-            .local_frame1(RPose::IDENTITY)
-            .local_frame2(to_rapier(&nd_t_jaw));
-        let joint = self
-            .world
-            .impulse_joints
-            .insert(body, self.needle, builder.build(), true);
-        self.jaws[jaw].grasp = Some(Grasp { joint, at });
+        let joint = self.rigid_grasp(body, &nd_t_jaw);
+        self.grasps_made += 1;
+        self.jaws[jaw].grasp = Some(Grasp {
+            joint: Some(joint),
+            nd_t_jaw,
+            at,
+            made: self.grasps_made,
+            spring: Wrench::default(),
+        });
+        self.reseat();
         TaskEvent::Grasped { jaw, at }
     }
 }

@@ -200,12 +200,15 @@ impl Mesh {
         );
         let jaw_len = inst.wrist_length - jaw_start;
         for side in [-1.0, 1.0] {
-            let f = w0
-                * Pose::from_translation(Vector3::new(
-                    0.0,
-                    side * inst.radius * 0.45,
-                    jaw_start + jaw_len / 2.0,
+            // Each jaw turns about its hinge (the wrist's x at the jaw's base) by half the
+            // opening, away from the other.
+            let hinge = w0
+                * Pose::from_translation(Vector3::new(0.0, side * inst.radius * 0.45, jaw_start))
+                * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
+                    &Vector3::x_axis(),
+                    -side * 0.5 * inst.jaw_opening,
                 ));
+            let f = hinge * Pose::from_translation(Vector3::new(0.0, 0.0, jaw_len / 2.0));
             self.cuboid(
                 &f,
                 Vector3::new(inst.radius * 0.6, inst.radius * 0.35, jaw_len / 2.0),

@@ -19,6 +19,8 @@ pub struct Instrument {
     pub wrist_length: f64,
     /// The tip frame `{tip}`, world frame.
     pub world_t_tip: Pose,
+    /// Opening of the gripper's jaws (rad): each turns by half of it about the wrist's x.
+    pub jaw_opening: f64,
 }
 
 /// A wrist marker: catalog id and its frame `{wm}` in the world.
@@ -156,6 +158,7 @@ impl Instrument {
             world_t_wrist: world_t_2e,
             wrist_length: geometry.tip_offset,
             world_t_tip,
+            jaw_opening: 0.0,
         };
         (instrument, world_t_2e * Pose::translation_z(MARKER_OFFSET))
     }

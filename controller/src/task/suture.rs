@@ -56,6 +56,8 @@ pub struct SuturePlan {
     pub entry_tolerance: f64,
     /// How far past the exit the tip is driven before arm 2 takes it (rad along the arc).
     pub overshoot: f64,
+    /// How far past the exit the tail is pulled to end the suture (rad along the arc).
+    pub pull_overshoot: f64,
     /// Longest a phase may take (s).
     pub phase_timeout: f64,
     /// How long both arms hold the needle before arm 1 lets go (s).
@@ -68,25 +70,51 @@ impl Default for SuturePlan {
     fn default() -> Self {
         Self {
             needle: NeedleGeometry::default(),
-            ph_t_nd_start: Pose::new(
-                Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
-                Vector3::new(0.0, 0.0, 30e-3),
+            ph_t_nd_start: Self::raised_entry_pose(
+                &NeedleGeometry::default(),
+                &ENTRY,
+                &EXIT,
+                START_HEIGHT,
             ),
-            entry: [-4.5e-3, 0.0, 10.04e-3],
-            exit: [4.5e-3, 0.0, 10.04e-3],
+            entry: ENTRY,
+            exit: EXIT,
             grasp_at: [0.35, std::f64::consts::PI - 0.35],
             jaw_rpy: [[std::f64::consts::PI, 0.0, 0.0], [0.0, 0.0, 0.0]],
             approach_height: 5e-3,
             speed: 3e-3,
             turn_speed: 15f64.to_radians(),
             reach_tolerance: 0.4e-3,
-            turn_tolerance: 3f64.to_radians(),
+            turn_tolerance: 2f64.to_radians(),
             entry_tolerance: 1e-3,
-            overshoot: 0.5,
+            overshoot: 0.8,
+            pull_overshoot: 0.2,
             phase_timeout: 8.0,
             handoff_dwell: 0.5,
             jaw_open: 60f64.to_radians(),
         }
+    }
+}
+
+/// Default entry point in `{ph}` (m): on an 11 mm grape, 4.5 mm before its top (towards −y).
+const ENTRY: [f64; 3] = [0.0, -4.5e-3, 10.04e-3];
+/// Default exit point: 4.5 mm behind the top.
+const EXIT: [f64; 3] = [0.0, 4.5e-3, 10.04e-3];
+/// Default height of the needle's stand above the entry pose (m).
+const START_HEIGHT: f64 = 12e-3;
+
+impl SuturePlan {
+    /// `ph_T_nd` of the entry pose of `needle` for `entry` and `exit`, raised by `height`
+    /// along `{ph}` z: where a stand holds the needle ready, so that carrying it to the
+    /// entry is a straight descent. The default plan's chord has a valid entry pose.
+    pub fn raised_entry_pose(
+        needle: &NeedleGeometry,
+        entry: &[f64; 3],
+        exit: &[f64; 3],
+        height: f64,
+    ) -> Pose {
+        let (pose, _) = entry_pose(needle, &Point3::from(*entry), &Point3::from(*exit))
+            .unwrap_or((Pose::identity(), 0.0));
+        Pose::new(pose.rotation, pose.translation + Vector3::z() * height)
     }
 }
 
@@ -153,6 +181,10 @@ pub enum SutureFailure {
     },
 }
 
+/// The band of a closed jaw's opening (rad) in which it holds something: stopped on a wire
+/// (about 2° for a 0.4 mm wire), neither fully shut on nothing nor still open.
+pub const HOLDING_OPENING: [f64; 2] = [0.01, 0.08];
+
 /// One arm as the task sees it this cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmView {
@@ -162,6 +194,19 @@ pub struct ArmView {
     pub jaw_opening: f64,
     /// Whether the jaw holds something (a grasp sensor, or a jaw stopped on the wire).
     pub holding: bool,
+}
+
+impl ArmView {
+    /// An arm whose jaw, commanded to `commanded` (rad), measures `opening` (rad): it holds
+    /// something when commanded shut and stopped in [`HOLDING_OPENING`].
+    pub fn from_jaw(ph_t_tip: Option<Pose>, opening: f64, commanded: f64) -> Self {
+        Self {
+            ph_t_tip,
+            jaw_opening: opening,
+            holding: commanded <= HOLDING_OPENING[0]
+                && (HOLDING_OPENING[0]..=HOLDING_OPENING[1]).contains(&opening),
+        }
+    }
 }
 
 /// What the task asks of the arms this cycle.
@@ -215,10 +260,17 @@ pub struct SutureTask {
     ph_t_nd_entry: Pose,
     /// The insertion's turn (rad) to bring the tip past the exit.
     insert_turn: f64,
+    /// The turn (rad) from the entry pose to the exit.
+    bite_turn: f64,
     /// The turn of the pull-through (rad).
     pull_turn: f64,
     /// Phases with the times they started (s).
     timeline: Vec<(SuturePhase, f64)>,
+    /// `jaw_T_nd` of each arm's grasp as it was made: from the tip's estimate when the jaw
+    /// closed and where the needle was then (in its stand, or in the other jaw). The paths
+    /// after a grasp plan with it, so that where the jaw happened to close on the wire (within
+    /// the reach tolerance of the plan) does not carry into the entry and exit.
+    held: [Option<Pose>; 2],
 }
 
 /// `ph_T_nd` of a needle of `needle` whose tip is at `entry` and whose arc, turned about its
@@ -270,8 +322,9 @@ impl SutureTask {
         )?;
         // Past the exit by the overshoot, keeping arm 1's grasp outside (it must not enter).
         let insert_turn = turn + plan.overshoot;
-        // Pull until the tail has passed the entry by the overshoot.
-        let pull_turn = plan.needle.arc - insert_turn + turn + plan.overshoot;
+        // Pull until the tail has passed the exit by its overshoot: the tail reaches the entry
+        // at a turn of `arc`, the exit at `arc + turn`.
+        let pull_turn = plan.needle.arc + turn + plan.pull_overshoot - insert_turn;
         Some(Self {
             plan,
             phase: SuturePhase::Approach1,
@@ -279,8 +332,10 @@ impl SutureTask {
             path: None,
             ph_t_nd_entry,
             insert_turn,
+            bite_turn: turn,
             pull_turn,
             timeline: Vec::new(),
+            held: [None, None],
         })
     }
 
@@ -304,11 +359,46 @@ impl SutureTask {
         self.ph_t_nd_entry
     }
 
-    /// `ph_T_jaw` of arm `arm`'s grasp on a needle at `ph_t_nd`.
+    /// The insertion's turn, from the entry pose (rad).
+    pub fn insert_turn(&self) -> f64 {
+        self.insert_turn
+    }
+
+    /// The turn from the entry pose to the tip at the exit (rad).
+    pub fn bite_turn(&self) -> f64 {
+        self.bite_turn
+    }
+
+    /// The pull-through's turn, after the insertion's (rad).
+    pub fn pull_turn(&self) -> f64 {
+        self.pull_turn
+    }
+
+    /// `ph_T_nd` turned by `theta` (rad) about its centre from the entry pose, as the plan
+    /// drives it.
+    pub fn planned_needle(&self, theta: f64) -> Pose {
+        self.turned(theta)
+    }
+
+    /// `ph_T_jaw` of arm `arm`'s grasp on a needle at `ph_t_nd`: as the grasp was made once
+    /// it is, as planned before.
     pub fn grasp_pose(&self, arm: usize, ph_t_nd: &Pose) -> Pose {
+        match self.held[arm] {
+            Some(jaw_t_nd) => *ph_t_nd * jaw_t_nd.inverse(),
+            None => self.planned_grasp(arm, ph_t_nd),
+        }
+    }
+
+    /// `ph_T_jaw` of arm `arm`'s grasp on a needle at `ph_t_nd` as the plan puts it.
+    pub fn planned_grasp(&self, arm: usize, ph_t_nd: &Pose) -> Pose {
         let a = self.plan.grasp_at[arm];
         let [roll, pitch, yaw] = self.plan.jaw_rpy[arm];
         *ph_t_nd * Pose::from_rpy(roll, pitch, yaw, self.plan.needle.point(a).coords)
+    }
+
+    /// `jaw_T_nd` of arm `arm`'s grasp as it was made, once it is.
+    pub fn held(&self, arm: usize) -> Option<Pose> {
+        self.held[arm]
     }
 
     fn above(&self, p: &Pose) -> Pose {
@@ -435,6 +525,16 @@ impl SutureTask {
                 self.timed_out(elapsed, 0.0)?;
                 // Closed as far as it goes: holding, or a miss.
                 if arms[arm].holding {
+                    // Where the needle is now: in its stand, or in arm 1's jaw.
+                    let ph_t_nd = if arm == 0 {
+                        self.plan.ph_t_nd_start
+                    } else {
+                        tip(0)?
+                            * self.held[0].unwrap_or_else(|| {
+                                self.planned_grasp(0, &Pose::identity()).inverse()
+                            })
+                    };
+                    self.held[arm] = Some(tip(arm)?.inverse() * ph_t_nd);
                     let next = if arm == 0 {
                         SuturePhase::ToEntry
                     } else {

@@ -262,6 +262,58 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
     (value, figures)
 }
 
+/// `summary.json`'s `suture`.
+fn suture_summary(
+    o: &crate::runner::suture::SutureOutcome,
+    scenario: &crate::runner::scenario::Scenario,
+) -> serde_json::Value {
+    let mut v = serde_json::to_value(o).unwrap_or(serde_json::Value::Null);
+    v["reason"] = o
+        .reason
+        .map_or(serde_json::Value::Null, |r| json!(failure_text(&r)));
+    v["reason_detail"] = json!(o.reason);
+    v["switch"] = json!(scenario.suture.as_ref().is_some_and(|s| s.switch));
+    v
+}
+
+/// A failure in words.
+fn failure_text(f: &ctwin_controller::task::SutureFailure) -> String {
+    use ctwin_controller::task::SutureFailure as F;
+    match f {
+        F::MissedGrasp { arm } => format!("missed grasp (arm {})", arm + 1),
+        F::Dropped { arm } => format!("dropped (arm {} lost the needle)", arm + 1),
+        F::EntryBeyondTolerance { error } => {
+            format!("entry beyond tolerance ({:.2} mm)", error * 1e3)
+        }
+        F::Timeout { phase } => format!("timeout in {phase:?}"),
+        F::NoTipPose { arm } => format!("no tip pose (arm {})", arm + 1),
+    }
+}
+
+/// One line of a suture's figures.
+fn suture_line(o: &crate::runner::suture::SutureOutcome) -> String {
+    let mm = |v: Option<f64>| v.map_or("—".into(), |v| format!("{v:.2} mm"));
+    format!(
+        "{}; entry {}, exit {}, tear {:.3} mm, peak hand-off force {}, {}, {} drops",
+        if o.success {
+            "success".to_string()
+        } else {
+            format!(
+                "FAILED: {}",
+                o.reason.as_ref().map_or("?".into(), failure_text)
+            )
+        },
+        mm(o.entry_error_mm),
+        mm(o.exit_error_mm),
+        o.tissue_tear_mm,
+        o.handoff_peak_force_n
+            .map_or("—".into(), |f| format!("{f:.3} N")),
+        o.completion_s
+            .map_or("not completed".into(), |t| format!("done in {t:.1} s")),
+        o.drops
+    )
+}
+
 /// What the printed summary needs of one arm.
 struct ArmFigures {
     following: ([f64; 2], [f64; 2]),
@@ -420,15 +472,22 @@ fn run_one(
             summary[k] = value;
         }
     }
+    if let Some(s) = &record.suture {
+        summary["suture"] = suture_summary(&s.outcome, scenario);
+    }
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!(
-        "{} ({label}, {frames} frames at {:.0} Hz)",
+        "{} ({label}, {} frames at {:.0} Hz)",
         scenario.name,
+        record.samples().len(),
         1.0 / scenario.dt
     );
+    if let Some(s) = &record.suture {
+        println!("  suture: {}", suture_line(&s.outcome));
+    }
     for ((_, f), arm) in per_arm.iter().zip(&scenario.arms) {
         let ((p, r), (vp, vr)) = (f.following, f.vision);
         let who = if scenario.multi_arm {

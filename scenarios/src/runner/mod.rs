@@ -7,10 +7,11 @@ pub mod plots;
 pub mod recording;
 pub mod scenario;
 mod stats;
+pub mod suture;
 
 pub use stats::{following_error, mean_std, pose_gap, vision_error, vision_error_max};
 
-use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, wm_t_tip};
+use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, TwinTask, wm_t_tip};
 use anyhow::Context;
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
@@ -25,6 +26,7 @@ use ctwin_sim::manipulator::ArmParameters;
 use serde::Serialize;
 use std::ops::Range;
 use std::path::PathBuf;
+use suture::{SutureFrame, SutureOutcome, SutureRecord, SutureSession, SutureSpec};
 
 /// One arm of a run. [`ArmSpec::default`] is the documented default arm (default plant with
 /// its mismatch, marker 3, no load, closed loop); set `targets` at least.
@@ -100,6 +102,9 @@ pub struct LoopSpec {
     /// Write an MCAP file here, with images every this many frames (0: none), naming the
     /// scenario.
     pub record: Option<Recording>,
+    /// The dual-arm suture: its task gives the two arms' goals (their `targets` hold only
+    /// where each waits at the start).
+    pub suture: Option<SutureSpec>,
 }
 
 /// Where and what to record.
@@ -130,12 +135,16 @@ impl LoopSpec {
             tracker: TrackerConfig::default(),
             occlusion: None,
             record: None,
+            suture: None,
         }
     }
 
-    /// Frames in the run: the longest arm's targets.
+    /// Frames in the run: the longest arm's targets, or at most the suture's duration.
     pub fn frames(&self) -> usize {
-        self.arms.iter().map(|a| a.targets.len()).max().unwrap_or(0)
+        match &self.suture {
+            Some(s) => (s.duration / self.dt).round() as usize,
+            None => self.arms.iter().map(|a| a.targets.len()).max().unwrap_or(0),
+        }
     }
 
     /// `tc_T_ll` that arm `k`'s controller believes.
@@ -295,6 +304,8 @@ pub struct LoopRecord {
     /// The cycle's counts (stepped, missing and stale frames).
     #[serde(skip)]
     pub counters: CycleCounters,
+    /// The suture's record, for a suture run.
+    pub suture: Option<SutureRecord>,
 }
 
 impl LoopRecord {
@@ -359,7 +370,13 @@ pub struct LoopRunner<'a> {
     frame: usize,
     stages: StageTimes,
     started: std::time::Instant,
+    suture: Option<SutureSession>,
+    /// The frame after which the run stops (a suture that has ended).
+    end_frame: Option<usize>,
 }
+
+/// Seconds a suture run goes on after its task ended (a dropped needle is seen falling).
+pub const SUTURE_TAIL_S: f64 = 0.25;
 
 impl<'a> LoopRunner<'a> {
     /// Build the twin and the cycle for `spec`, each arm settled at the IK of its first target.
@@ -373,13 +390,12 @@ impl<'a> LoopRunner<'a> {
                 .targets
                 .first()
                 .with_context(|| format!("arm \"{}\" needs at least one target", a.name))?;
-            twin_arms.push(TwinArm::new(
-                &a.name,
-                &a.params,
-                a.marker_id,
-                a.load_kg,
-                first,
-            )?);
+            let arm = TwinArm::new(&a.name, &a.params, a.marker_id, a.load_kg, first)?;
+            twin_arms.push(if spec.suture.is_some() {
+                arm.with_gripper()
+            } else {
+                arm
+            });
             setups.push(ArmSetup {
                 name: a.name.clone(),
                 marker: catalog.marker(a.marker_id)?,
@@ -394,7 +410,22 @@ impl<'a> LoopRunner<'a> {
         }
         let camera = TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?;
         let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
-        let twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
+        let mut twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
+        let mut suture = None;
+        if let Some(s) = &spec.suture {
+            anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
+            let world =
+                ctwin_sim::task::TaskWorld::new(s.physics, &s.world_t_nd_start(), 2)?.with_stand();
+            twin = twin.with_task(TwinTask::new(world, s.load_lag));
+            suture = Some(SutureSession::new(
+                s,
+                [
+                    spec.arms[0].params.world_t_tc,
+                    spec.arms[1].params.world_t_tc,
+                ],
+                [spec.arms[0].params.geometry, spec.arms[1].params.geometry],
+            )?);
+        }
         let recorder = match &spec.record {
             Some(r) => Some(recording::Recorder::create(
                 &r.path,
@@ -430,6 +461,8 @@ impl<'a> LoopRunner<'a> {
             frame: 0,
             stages: StageTimes::default(),
             started: std::time::Instant::now(),
+            suture,
+            end_frame: None,
         })
     }
 
@@ -442,7 +475,7 @@ impl<'a> LoopRunner<'a> {
     pub fn step(&mut self) -> anyhow::Result<Option<&[Sample]>> {
         let k = self.frame;
         let spec = self.spec;
-        if k >= spec.frames() {
+        if k >= spec.frames() || self.end_frame.is_some_and(|e| k > e) {
             return Ok(None);
         }
         let mut times = StageTimes::default();
@@ -456,22 +489,54 @@ impl<'a> LoopRunner<'a> {
         let truths = (0..spec.arms.len())
             .map(|a| self.twin.arm_truth(a))
             .collect::<Result<Vec<_>, _>>()?;
-        let goals: Vec<ArmGoal> = spec
-            .arms
-            .iter()
-            .map(|a| ArmGoal {
-                target: a.targets[k.min(a.targets.len() - 1)],
-                operation_transition: !a.closed_loop
-                    || a.operation_transitions.iter().any(|w| w.contains(&k)),
-            })
-            .collect();
         let (camera, mut drivers) = self.twin.devices();
+        let mut jaws = None;
+        let goals: Vec<ArmGoal> = match &mut self.suture {
+            Some(session) => {
+                let mut openings = [0.0; 2];
+                let mut measured =
+                    [ctwin_controller::kinematics::Configuration::default_start(); 2];
+                for (a, d) in drivers.iter_mut().enumerate().take(2) {
+                    openings[a] = d.jaw_measured_js()?.map_or(0.0, |j| j.position);
+                    measured[a] = d.measured_js()?.position;
+                }
+                let first = [spec.arms[0].targets[0], spec.arms[1].targets[0]];
+                let time = k as f64 * spec.dt;
+                let (targets, open_loop, jaw) =
+                    session.command(time, openings, [&measured[0], &measured[1]], first);
+                jaws = Some(jaw);
+                if session.ended.is_some() && self.end_frame.is_none() {
+                    self.end_frame = Some(k + (SUTURE_TAIL_S / spec.dt).round() as usize);
+                }
+                (0..2)
+                    .map(|a| ArmGoal {
+                        target: targets[a],
+                        operation_transition: open_loop[a] || !spec.arms[a].closed_loop,
+                    })
+                    .collect()
+            }
+            None => spec
+                .arms
+                .iter()
+                .map(|a| ArmGoal {
+                    target: a.targets[k.min(a.targets.len() - 1)],
+                    operation_transition: !a.closed_loop
+                        || a.operation_transitions.iter().any(|w| w.contains(&k)),
+                })
+                .collect(),
+        };
         let report = self.cycle.step(camera, &mut drivers, &goals)?;
         anyhow::ensure!(
             report.outcome == CycleOutcome::Stepped,
             "the twin's frame {k} was not stepped: {:?}",
             report.outcome
         );
+        if let (Some(jaw), Some(session)) = (jaws, &mut self.suture) {
+            for (a, d) in drivers.iter_mut().enumerate().take(2) {
+                d.jaw_servo_jp(jaw[a])?;
+                session.fed_back(a, report.arms[a].output.current);
+            }
+        }
         times.render = report.timings.frame;
         times.track = report.timings.track;
         times.tracker = TrackerStageTimes::from_timings(&report.timings.tracker, report.arms.len());
@@ -533,6 +598,23 @@ impl<'a> LoopRunner<'a> {
         let before_sim = std::time::Instant::now();
         self.twin.advance()?;
         times.sim = before_sim.elapsed().as_secs_f64();
+        if let (Some(session), Some(task)) = (&mut self.suture, self.twin.task()) {
+            let world = task.world();
+            let force = |a: usize| task.grasp_wrench(a).map_or(0.0, |w| w.force.norm());
+            let both = world.held_at(0).is_some() && world.held_at(1).is_some();
+            let handoff = (0..2)
+                .find(|&a| both && world.holds_compliantly(a))
+                .map(force);
+            session.frames.push(SutureFrame {
+                time: report.time,
+                phase: session.task().phase(),
+                modes: [report.arms[0].output.mode, report.arms[1].output.mode],
+                jaw: [0, 1].map(|a| self.twin.arms()[a].sim().jaw().map_or(0.0, |j| j.opening)),
+                grasp_force: [force(0), force(1)],
+                handoff_force: handoff,
+                world_t_nd: world.needle_pose(),
+            });
+        }
         self.stages.add(&times);
         self.frame += 1;
         Ok(Some(&self.frame_samples))
@@ -544,7 +626,22 @@ impl<'a> LoopRunner<'a> {
             r.close()?;
         }
         let n = self.frame.max(1) as f64;
+        let suture = match (&self.suture, &self.spec.suture, self.twin.task()) {
+            (Some(session), Some(spec), Some(task)) => Some(SutureRecord {
+                outcome: SutureOutcome::new(
+                    spec,
+                    session.ended,
+                    task.events(),
+                    task.world().tissue().tear(),
+                    &session.frames,
+                    session.task().timeline(),
+                ),
+                frames: session.frames.clone(),
+            }),
+            _ => None,
+        };
         Ok(LoopRecord {
+            suture,
             wall_per_frame: self.started.elapsed().as_secs_f64() / n,
             stages: self.stages.scaled(1.0 / n),
             arms: self.arms,

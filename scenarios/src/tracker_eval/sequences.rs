@@ -134,6 +134,7 @@ fn straight_shaft(centre: Vector3<f64>, axis: Vector3<f64>) -> Instrument {
         world_t_wrist: end,
         wrist_length: 0.0,
         world_t_tip: end,
+        jaw_opening: 0.0,
     }
 }
 

@@ -5,7 +5,8 @@ use crate::twin::TwinError;
 use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, IkOptions, solve_ik};
 use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance};
-use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm};
+use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm, SimulatedJaw};
+use ctwin_sim::rod::Wrench;
 
 /// `wm_T_tip` of the instrument the renderer draws (the marker 4.5 mm past `2e`).
 pub fn wm_t_tip(params: &ArmParameters) -> Pose {
@@ -53,6 +54,32 @@ impl TwinArm {
     /// The arm's name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// The instrument with a gripper (the default [`SimulatedJaw`], open).
+    pub fn with_gripper(mut self) -> Self {
+        self.sim = self.sim.with_jaw(SimulatedJaw::default());
+        self
+    }
+
+    /// The simulated arm (ground truth: its jaw, its load).
+    pub fn sim(&self) -> &SimulatedArm {
+        &self.sim
+    }
+
+    /// The wrench of a grasp at the tip (true trocar frame, about the tip), beside the tip
+    /// mass, from the next step on.
+    pub fn set_grasp_load(&mut self, wrench: Wrench) {
+        let load = ArmLoad {
+            tip_wrench: wrench,
+            ..*self.sim.load()
+        };
+        self.sim.set_load(load);
+    }
+
+    /// What the jaws hold between them from now on (see [`SimulatedJaw::stop`]).
+    pub fn set_jaw_stop(&mut self, stop: Option<f64>) {
+        self.sim.set_jaw_stop(stop);
     }
 
     /// The simulated arm: the driver the controller commands.
@@ -119,12 +146,13 @@ impl TwinArm {
             .map(|p| to_world * *p)
             .collect();
         centerline.push(to_world * state.frames.tc_t_2e);
-        let (instrument, world_t_wm) = Instrument::with_marker(
+        let (mut instrument, world_t_wm) = Instrument::with_marker(
             &self.sim.sim().params().geometry,
             centerline,
             to_world * state.frames.tc_t_2e,
             to_world * state.frames.tc_t_tip,
         );
+        instrument.jaw_opening = self.sim.jaw().map_or(0.0, |j| j.opening);
         Ok((
             instrument,
             MarkerInstance {

@@ -11,9 +11,11 @@
 
 mod arm;
 mod camera;
+mod task;
 
 pub use arm::{TwinArm, wm_t_tip};
 pub use camera::{LensPixels, RenderedRegion, TwinCamera};
+pub use task::{DEFAULT_LOAD_LAG_S, TimedEvent, TwinTask};
 
 use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
@@ -69,6 +71,7 @@ pub struct Twin {
     frame: u64,
     seed: u64,
     scene: Scene,
+    task: Option<TwinTask>,
 }
 
 impl Twin {
@@ -95,7 +98,24 @@ impl Twin {
             frame: 0,
             seed,
             scene: Scene::default(),
+            task: None,
         }
+    }
+
+    /// The twin with the suture's task physics (needle, grape, grasps) beside the arms.
+    pub fn with_task(mut self, task: TwinTask) -> Self {
+        self.task = Some(task);
+        self
+    }
+
+    /// The task physics, if any (ground truth).
+    pub fn task(&self) -> Option<&TwinTask> {
+        self.task.as_ref()
+    }
+
+    /// Replace the tissue background (`None`: none).
+    pub fn set_tissue(&mut self, tissue: Option<Tissue>) {
+        self.tissue = tissue;
     }
 
     /// The arms.
@@ -135,6 +155,11 @@ impl Twin {
             scene.instruments.push(instrument);
             scene.markers.push(marker);
         }
+        if let Some(task) = &self.task {
+            let (needle, grape) = task.scene_parts();
+            scene.needles.push(needle);
+            scene.spheres.push(grape);
+        }
         if let Some(key) = key {
             let marker = scene
                 .markers
@@ -171,6 +196,10 @@ impl Twin {
     pub fn advance(&mut self) -> Result<(), TwinError> {
         for arm in &mut self.arms {
             arm.advance(self.dt)?;
+        }
+        if let Some(task) = &mut self.task {
+            let time = (self.frame + 1) as f64 * self.dt;
+            task.advance(&mut self.arms, time, self.dt)?;
         }
         self.frame += 1;
         Ok(())

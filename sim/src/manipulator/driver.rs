@@ -23,6 +23,9 @@ pub struct SimulatedJaw {
     pub opening: f64,
     /// Commanded opening (rad).
     pub command: f64,
+    /// Something held between the jaws stops them closing below this opening (rad): a wire
+    /// in the jaws stops them at [`HOLDING`](Self::HOLDING), and the encoder shows it.
+    pub stop: Option<f64>,
 }
 
 impl Default for SimulatedJaw {
@@ -33,6 +36,7 @@ impl Default for SimulatedJaw {
             max_rate: 180f64.to_radians(),
             opening: open,
             command: open,
+            stop: None,
         }
     }
 }
@@ -48,7 +52,8 @@ impl SimulatedJaw {
     }
 
     fn advance(&mut self, dt: f64) -> f64 {
-        let step = (self.command - self.opening).clamp(-self.max_rate * dt, self.max_rate * dt);
+        let goal = self.command.max(self.stop.unwrap_or(0.0));
+        let step = (goal - self.opening).clamp(-self.max_rate * dt, self.max_rate * dt);
         self.opening += step;
         if dt > 0.0 { step / dt } else { 0.0 }
     }
@@ -104,6 +109,23 @@ impl SimulatedArm {
     /// The gripper, if the instrument has one (ground truth).
     pub fn jaw(&self) -> Option<&SimulatedJaw> {
         self.jaw.as_ref()
+    }
+
+    /// What is held between the jaws from now on (see [`SimulatedJaw::stop`]); nothing
+    /// without a gripper.
+    pub fn set_jaw_stop(&mut self, stop: Option<f64>) {
+        if let Some(jaw) = self.jaw.as_mut() {
+            jaw.stop = stop;
+            // The jaws cannot close through the wire: a step that took them past it ends on it.
+            if let Some(stop) = stop {
+                jaw.opening = jaw.opening.max(stop);
+            }
+        }
+    }
+
+    /// The external load.
+    pub fn load(&self) -> &ArmLoad {
+        &self.load
     }
 
     /// Change the external load from the next step on.
@@ -235,6 +257,20 @@ mod jaw_tests {
         for _ in 0..11 {
             arm.advance(1.0 / 60.0).unwrap();
         }
+        assert!(arm.jaw().unwrap().closed());
+        assert_eq!(arm.jaw().unwrap().opening, 0.0);
+        // A wire between the jaws stops them at the holding opening; the encoder shows it.
+        arm.jaw_servo_jp(0.2).unwrap();
+        for _ in 0..10 {
+            arm.advance(1.0 / 60.0).unwrap();
+        }
+        arm.set_jaw_stop(Some(SimulatedJaw::HOLDING));
+        arm.jaw_servo_jp(0.0).unwrap();
+        for _ in 0..10 {
+            arm.advance(1.0 / 60.0).unwrap();
+        }
+        let j = arm.jaw_measured_js().unwrap().unwrap();
+        assert!((j.position - SimulatedJaw::HOLDING).abs() < 1e-12);
         assert!(arm.jaw().unwrap().closed());
         assert!(matches!(
             arm.jaw_servo_jp(f64::NAN),

@@ -239,6 +239,19 @@ fn to_rapier(p: &Pose) -> RPose {
     )
 }
 
+/// `p` for a body now at `now`: the quaternion's sign chosen next to `now`'s. rapier takes a
+/// kinematic body's angular velocity from the quaternion step to its next pose, and a sign
+/// flip between two poses a hair apart reads as a full turn in one step (a jaw turned ~180°
+/// from the world's axes, as the suture's are, flips often).
+fn to_rapier_near(p: &Pose, now: &RPose) -> RPose {
+    let mut r = to_rapier(p);
+    let (a, b) = (r.rotation, now.rotation);
+    if a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w < 0.0 {
+        r.rotation = RRotation::from_xyzw(-a.x, -a.y, -a.z, -a.w);
+    }
+    r
+}
+
 fn from_rapier(p: &RPose) -> Pose {
     let r = p.rotation;
     let q = UnitQuaternion::from_quaternion(Quaternion::new(
@@ -373,6 +386,14 @@ impl TaskWorld {
         self.jaws.get(jaw)?.grasp.map(|g| g.at)
     }
 
+    /// Whether jaw `jaw` holds the needle by the compliant grasp (the later of two).
+    pub fn holds_compliantly(&self, jaw: usize) -> bool {
+        self.jaws
+            .get(jaw)
+            .and_then(|j| j.grasp)
+            .is_some_and(|g| g.joint.is_none())
+    }
+
     /// The grape's tissue and the needle's state in it.
     pub fn tissue(&self) -> &Tissue {
         &self.tissue
@@ -465,7 +486,8 @@ impl TaskWorld {
             for (k, input) in jaws.iter().enumerate() {
                 let pose = starts[k].interpolate(&input.world_t_jaw, f);
                 if let Some(b) = self.world.bodies.get_mut(self.jaws[k].body) {
-                    b.set_next_kinematic_position(to_rapier(&pose));
+                    let next = to_rapier_near(&pose, b.position());
+                    b.set_next_kinematic_position(next);
                 }
             }
             self.apply_tissue(&mut events);
@@ -664,10 +686,18 @@ impl TaskWorld {
         }
         // The jaw is put where its input says before the joint is made, so that the joint's
         // rest pose is the relative pose of this instant (no snap).
-        let body = self.jaws[jaw].body;
-        if let Some(b) = self.world.bodies.get_mut(body) {
-            b.set_position(to_rapier(world_t_jaw), true);
-        }
+        // The grasp is made on a fresh kinematic body at the jaw's pose: a body that has
+        // followed the tip for a while carried something of its motion into the first step of
+        // the joint (a needle flung out of the jaw at 10 N on the frame it was taken), which a
+        // body made where the jaw is does not.
+        let reference = *self.world.bodies[self.needle].position() * to_rapier(&nd_t_jaw);
+        self.world.remove_body(self.jaws[jaw].body);
+        let body = self.world.bodies.insert(
+            RigidBodyBuilder::kinematic_position_based()
+                .pose(to_rapier_near(world_t_jaw, &reference))
+                .build(),
+        );
+        self.jaws[jaw].body = body;
         let joint = self.rigid_grasp(body, &nd_t_jaw);
         self.grasps_made += 1;
         self.jaws[jaw].grasp = Some(Grasp {

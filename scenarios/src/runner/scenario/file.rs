@@ -11,6 +11,7 @@ use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::{StereoRig, load_rig};
 use ctwin_controller::control::ControllerConfig;
+use ctwin_controller::task::SutureTask;
 use ctwin_controller::toml_location::{Fields, FileError, read_file};
 use ctwin_render::RenderSettings;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
@@ -299,7 +300,7 @@ impl Reader<'_> {
         at: &str,
         m: &ManipulatorSpec,
         c: &ControlSpec,
-        p: &PathSpec,
+        p: Option<&PathSpec>,
         transitions: &[WindowSpec],
         rate: f64,
     ) -> Result<ArmScenario, FileError> {
@@ -312,7 +313,14 @@ impl Reader<'_> {
         };
         let (load_kg, params, marker_id) = self.manipulator(m, &prefix("manipulator"))?;
         let (closed_loop, control) = self.control(c, &prefix("control"), rate)?;
-        let path = self.path_kind(p, &prefix("path"))?;
+        // A suture's arms have no path: the task plans theirs (filled in after the table).
+        let path = match p {
+            Some(p) => self.path_kind(p, &prefix("path"))?,
+            None => PathKind::Hold {
+                target: Pose::identity(),
+                duration: 1.0,
+            },
+        };
         let operation_transitions = transitions
             .iter()
             .map(|o| self.window(&o.start_s, &o.end_s, &prefix("operation_transition.end_s")))
@@ -412,7 +420,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         None => None,
     };
     let multi_arm = file.arm.is_some();
-    let arms = match (&file.arm, &file.manipulator, &file.control, &file.path) {
+    let mut arms = match (&file.arm, &file.manipulator, &file.control, &file.path) {
         (Some(tables), None, None, None) if file.operation_transition.is_empty() => {
             if tables.get_ref().is_empty() {
                 return Err(fields.error(tables.span(), "arm", "expected at least one [[arm]]"));
@@ -437,12 +445,29 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
                         format!("two arms are named {name:?}"),
                     ));
                 }
+                match (&t.path, &file.suture) {
+                    (None, None) => {
+                        return Err(fields.error(
+                            t.name.span(),
+                            &format!("{at}.path"),
+                            "missing (each arm needs a path, unless a [suture] plans them)",
+                        ));
+                    }
+                    (Some(_), Some(_)) => {
+                        return Err(fields.error(
+                            t.name.span(),
+                            &format!("{at}.path"),
+                            "a [suture] plans its arms' motion: give them no path",
+                        ));
+                    }
+                    _ => {}
+                }
                 let arm = r.arm(
                     name,
                     &at,
                     &t.manipulator,
                     &t.control,
-                    &t.path,
+                    t.path.as_ref(),
                     &t.operation_transition,
                     rate,
                 )?;
@@ -466,7 +491,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
             arms
         }
         (None, Some(m), Some(c), Some(p)) => {
-            vec![r.arm("arm", "", m, c, p, &file.operation_transition, rate)?]
+            vec![r.arm("arm", "", m, c, Some(p), &file.operation_transition, rate)?]
         }
         (Some(tables), ..) => {
             return Err(fields.error(
@@ -579,6 +604,38 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         Some(spec) => spec.settings(path, source)?,
         None => RenderSettings::default(),
     };
+    let suture = match &file.suture {
+        None => None,
+        Some(table) => {
+            if arms.len() != 2 || !multi_arm {
+                return Err(fields.error(
+                    table.span(),
+                    "suture",
+                    format!(
+                        "a suture needs exactly two [[arm]] tables, got {}",
+                        arms.len()
+                    ),
+                ));
+            }
+            let spec = table.get_ref().spec(&fields)?;
+            let task = SutureTask::new(spec.plan).ok_or_else(|| {
+                fields.error(
+                    table.span(),
+                    "suture",
+                    "the needle cannot join entry and exit",
+                )
+            })?;
+            // Each arm waits where the task starts it, in its own trocar frame.
+            for (k, arm) in arms.iter_mut().enumerate() {
+                let world_t_tip = spec.world_t_ph() * spec.home(&task, k);
+                arm.path = PathKind::Hold {
+                    target: arm.params.world_t_tc.inverse() * world_t_tip,
+                    duration: spec.duration,
+                };
+            }
+            Some(spec)
+        }
+    };
     Ok(Scenario {
         name: file.name.get_ref().clone(),
         seed: file.seed,
@@ -592,5 +649,6 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         occlusion,
         render,
         output,
+        suture,
     })
 }

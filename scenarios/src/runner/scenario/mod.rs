@@ -75,11 +75,17 @@
 //! `manipulator.mounting_*`. The camera is then placed in `{world}`, and each arm's controller
 //! believes the registration `tc_T_ll = world_T_tc⁻¹ · world_T_ll`. Marker ids must differ.
 //!
+//! The dual-arm suture: a `[suture]` table (see [`suture_file`]'s documentation for its keys)
+//! with exactly two `[[arm]]`s and no `path` under them: the task plans each arm's motion.
+//!
 //! Bad files are reported as `file:line: field: what was expected`.
 
 mod file;
 mod paths;
+mod suture_file;
 mod tables;
+
+pub use suture_file::DEFAULT_JAW_RPY_DEG;
 
 pub use file::{load_scenario, parse_scenario};
 pub use paths::{cube_path, waypoint_path};
@@ -225,6 +231,9 @@ pub struct Scenario {
     pub render: RenderSettings,
     /// Outputs.
     pub output: OutputOptions,
+    /// The dual-arm suture (`[suture]`): its task drives the two arms, which wait at their
+    /// `path`s' hold targets (where the task starts them).
+    pub suture: Option<crate::runner::suture::SutureSpec>,
 }
 
 /// Default `camera.position_mm`, `look_at_mm` and `down`: 60 mm to the −x side of
@@ -350,6 +359,7 @@ impl Scenario {
                 frames: self.frames_of((o.start, o.end)),
             }),
             record,
+            suture: self.suture.clone(),
         }
     }
 }

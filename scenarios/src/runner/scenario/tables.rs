@@ -32,6 +32,8 @@ pub(super) struct ScenarioFile {
     pub(super) render: Option<crate::scene_file::RenderSpec>,
     #[serde(default)]
     pub(super) output: Option<OutputSpec>,
+    #[serde(default)]
+    pub(super) suture: Option<Spanned<super::suture_file::SutureTable>>,
 }
 
 #[derive(Deserialize)]
@@ -40,7 +42,8 @@ pub(super) struct ArmTable {
     pub(super) name: Spanned<String>,
     pub(super) manipulator: ManipulatorSpec,
     pub(super) control: ControlSpec,
-    pub(super) path: PathSpec,
+    #[serde(default)]
+    pub(super) path: Option<PathSpec>,
     #[serde(default)]
     pub(super) operation_transition: Vec<WindowSpec>,
 }

@@ -450,3 +450,86 @@ fn bad_arm_tables_name_file_line_and_field() {
         .to_string();
     assert!(e.starts_with("x.toml:1: manipulator: missing"), "{e}");
 }
+
+const SUTURE: &str = include_str!("../../../scenarios/suture-grape.toml");
+
+#[test]
+fn the_suture_table_plans_both_arms_and_its_bad_keys_name_file_line_and_field() {
+    let s = parse_scenario(SUTURE, Path::new("suture.toml")).unwrap();
+    let spec = s.suture.as_ref().expect("a suture");
+    assert!(spec.switch);
+    assert_eq!(spec.physics.phantom.centre, [-0.14, 0.0, -0.02]);
+    assert!((spec.plan.needle.radius - 6e-3).abs() < 1e-12);
+    // Each arm waits at a hold target in its own trocar frame, 15 mm above its first grasp.
+    let task = ctwin_controller::task::SutureTask::new(spec.plan).unwrap();
+    for (k, arm) in s.arms.iter().enumerate() {
+        let PathKind::Hold { target, .. } = arm.path else {
+            panic!("arm {k}: {:?}", arm.path);
+        };
+        let world = arm.params.world_t_tc * target;
+        let home = spec.world_t_ph() * spec.home(&task, k);
+        assert!((world.translation - home.translation).norm() < 1e-12);
+    }
+    for (from, to, field, needle) in [
+        (
+            "phantom_centre_mm = [-140.0, 0.0, -20.0]",
+            "phantom_centre_mm = [-140.0, 0.0, nan]",
+            "suture.phantom_centre_mm",
+            "phantom_centre_mm",
+        ),
+        (
+            "switch = true",
+            "switch = true\nslip_force_n = -1.0",
+            "suture.slip_force_n",
+            "slip_force_n",
+        ),
+        (
+            "switch = true",
+            "switch = true\nexit_mm = [0.0, 40.0, 10.0]",
+            "suture.exit_mm",
+            "exit_mm",
+        ),
+        (
+            "switch = true",
+            "switch = true\ngrasp_at_deg = [170.0, 20.0]",
+            "suture.grasp_at_deg",
+            "grasp_at_deg",
+        ),
+        (
+            "switch = true",
+            "switch = true\nneedle_colour = \"gold\"",
+            "needle_colour",
+            "needle_colour",
+        ),
+        (
+            "mode = \"closed\"\n\n[[arm]]",
+            "mode = \"closed\"\n[arm.path]\nkind = \"hold\"\n\n[[arm]]",
+            "arm[0].path",
+            "name = \"left\"",
+        ),
+    ] {
+        let text = SUTURE.replacen(from, to, 1);
+        assert_ne!(text, SUTURE, "{from}");
+        let e = parse_scenario(&text, Path::new("suture.toml"))
+            .unwrap_err()
+            .to_string();
+        let line = text
+            .lines()
+            .position(|l| l.contains(needle))
+            .map(|i| i + 1)
+            .unwrap();
+        assert!(
+            e.starts_with(&format!("suture.toml:{line}: ")) && e.contains(field),
+            "{field}: {e}"
+        );
+    }
+    // A suture needs two arms.
+    let one = SUTURE[..SUTURE.rfind("[[arm]]").unwrap()].to_string();
+    let e = parse_scenario(&one, Path::new("suture.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("suture: a suture needs exactly two [[arm]]"),
+        "{e}"
+    );
+}

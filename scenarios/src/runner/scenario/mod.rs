@@ -75,7 +75,7 @@
 //! `manipulator.mounting_*`. The camera is then placed in `{world}`, and each arm's controller
 //! believes the registration `tc_T_ll = world_T_tc⁻¹ · world_T_ll`. Marker ids must differ.
 //!
-//! The dual-arm suture: a `[suture]` table (see [`suture_file`]'s documentation for its keys)
+//! The dual-arm suture: a `[suture]` table (its keys are documented in `suture_file.rs`)
 //! with exactly two `[[arm]]`s and no `path` under them: the task plans each arm's motion.
 //!
 //! Bad files are reported as `file:line: field: what was expected`.

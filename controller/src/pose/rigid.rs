@@ -119,7 +119,12 @@ impl Pose {
     /// The pose `f` (0–1) of the way from `self` to `to`: the translation linear, the rotation
     /// along the shortest turn from one to the other.
     pub fn interpolate(&self, to: &Pose, f: f64) -> Pose {
-        let turn = (self.rotation.inverse() * to.rotation).scaled_axis();
+        // Through the quaternion: a rotation matrix a rounding away from orthonormal has a
+        // trace over 3 near the identity, and its axis–angle would be NaN.
+        let turn = nalgebra::UnitQuaternion::from_rotation_matrix(
+            &(self.rotation.inverse() * to.rotation),
+        )
+        .scaled_axis();
         Pose::new(
             self.rotation * Rotation3::from_scaled_axis(turn * f),
             self.translation + (to.translation - self.translation) * f,
@@ -182,6 +187,24 @@ mod tests {
     use super::*;
     use crate::pose::so3::exp_so3;
     use proptest::prelude::*;
+
+    #[test]
+    fn interpolating_between_nearly_equal_rotations_a_rounding_off_orthonormal_stays_finite() {
+        // A tip frame from a long chain of products: trace a hair over 3. Its axis–angle
+        // through the matrix is NaN; the suture's jaws were driven by such a NaN once.
+        let mut m = nalgebra::Matrix3::identity() * (1.0 + 1e-12);
+        m[(0, 1)] = -1e-9;
+        m[(1, 0)] = 1e-9;
+        let r = Rotation3::from_matrix_unchecked(m);
+        let a = Pose::new(r, Vector3::new(0.1, 0.0, 0.0));
+        let b = Pose::new(Rotation3::identity(), Vector3::new(0.2, 0.0, 0.0));
+        for f in [0.0, 0.125, 0.5, 1.0] {
+            let p = a.interpolate(&b, f);
+            assert!(p.is_finite(), "{f}: {p:?}");
+            assert!((p.translation.x - (0.1 + 0.1 * f)).abs() < 1e-15);
+        }
+        assert!(b.interpolate(&a, 0.5).is_finite());
+    }
 
     fn pose_strategy() -> impl Strategy<Value = Pose> {
         let w = prop::array::uniform3(-3.0f64..3.0);

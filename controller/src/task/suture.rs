@@ -60,8 +60,12 @@ pub struct SuturePlan {
     pub pull_overshoot: f64,
     /// Longest a phase may take (s).
     pub phase_timeout: f64,
-    /// How long both arms hold the needle before arm 1 lets go (s).
+    /// How long both arms hold the needle before arm 1 lets go, at least (s).
     pub handoff_dwell: f64,
+    /// How far arm 1 turns the needle on while both hold it (rad): arm 2 follows — through its
+    /// compliance when switched to open loop (the paper's "follow the motion of manipulator
+    /// #1 passively"), against its own closed loop when not.
+    pub handoff_turn: f64,
     /// Jaw opening when open (rad).
     pub jaw_open: f64,
 }
@@ -86,10 +90,11 @@ impl Default for SuturePlan {
             reach_tolerance: 0.4e-3,
             turn_tolerance: 2f64.to_radians(),
             entry_tolerance: 1e-3,
-            overshoot: 0.8,
+            overshoot: 0.7,
             pull_overshoot: 0.2,
             phase_timeout: 8.0,
-            handoff_dwell: 0.5,
+            handoff_dwell: 1.5,
+            handoff_turn: 0.2,
             jaw_open: 60f64.to_radians(),
         }
     }
@@ -185,6 +190,9 @@ pub enum SutureFailure {
 /// (about 2° for a 0.4 mm wire), neither fully shut on nothing nor still open.
 pub const HOLDING_OPENING: [f64; 2] = [0.01, 0.08];
 
+/// A jaw moving slower than this (rad/s) has stopped.
+pub const STOPPED_JAW: f64 = 0.05;
+
 /// One arm as the task sees it this cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmView {
@@ -197,13 +205,16 @@ pub struct ArmView {
 }
 
 impl ArmView {
-    /// An arm whose jaw, commanded to `commanded` (rad), measures `opening` (rad): it holds
-    /// something when commanded shut and stopped in [`HOLDING_OPENING`].
-    pub fn from_jaw(ph_t_tip: Option<Pose>, opening: f64, commanded: f64) -> Self {
+    /// An arm whose jaw, commanded to `commanded` (rad), measures `opening` (rad) moving at
+    /// `velocity` (rad/s): it holds something when commanded shut and stopped (under
+    /// [`STOPPED_JAW`]) in [`HOLDING_OPENING`] — a jaw closing on nothing passes through the
+    /// band on its way to shut.
+    pub fn from_jaw(ph_t_tip: Option<Pose>, opening: f64, velocity: f64, commanded: f64) -> Self {
         Self {
             ph_t_tip,
             jaw_opening: opening,
             holding: commanded <= HOLDING_OPENING[0]
+                && velocity.abs() < STOPPED_JAW
                 && (HOLDING_OPENING[0]..=HOLDING_OPENING[1]).contains(&opening),
         }
     }
@@ -324,7 +335,8 @@ impl SutureTask {
         let insert_turn = turn + plan.overshoot;
         // Pull until the tail has passed the exit by its overshoot: the tail reaches the entry
         // at a turn of `arc`, the exit at `arc + turn`.
-        let pull_turn = plan.needle.arc + turn + plan.pull_overshoot - insert_turn;
+        let pull_turn =
+            plan.needle.arc + turn + plan.pull_overshoot - insert_turn - plan.handoff_turn;
         Some(Self {
             plan,
             phase: SuturePhase::Approach1,
@@ -369,7 +381,12 @@ impl SutureTask {
         self.bite_turn
     }
 
-    /// The pull-through's turn, after the insertion's (rad).
+    /// Where the needle is turned to when arm 1 lets go (rad from the entry pose).
+    pub fn handed_over(&self) -> f64 {
+        self.insert_turn + self.plan.handoff_turn
+    }
+
+    /// The pull-through's turn, after the hand-over (rad).
     pub fn pull_turn(&self) -> f64 {
         self.pull_turn
     }
@@ -565,7 +582,7 @@ impl SutureTask {
                 let (arm, from, turn) = if self.phase == SuturePhase::Insert {
                     (0, 0.0, self.insert_turn)
                 } else {
-                    (1, self.insert_turn, self.pull_turn)
+                    (1, self.handed_over(), self.pull_turn)
                 };
                 jaw[arm] = 0.0;
                 let duration = turn / self.plan.turn_speed;
@@ -605,16 +622,27 @@ impl SutureTask {
             }
             SuturePhase::BothHold => {
                 jaw = [0.0, 0.0];
-                goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                let duration = self
+                    .plan
+                    .handoff_dwell
+                    .max(self.plan.handoff_turn / self.plan.turn_speed);
+                let theta =
+                    self.insert_turn + self.plan.handoff_turn * (elapsed / duration).min(1.0);
+                goals[0] = Some(self.grasp_pose(0, &self.turned(theta)));
                 open_loop[1] = true;
-                if elapsed >= self.plan.handoff_dwell {
+                if elapsed >= duration {
+                    // Where the needle sits in arm 2's jaw now (it has followed through its
+                    // compliance): from both tips, with the needle where arm 1 holds it.
+                    if let Some(held0) = self.held[0] {
+                        self.held[1] = Some(tip(1)?.inverse() * tip(0)? * held0);
+                    }
                     self.enter(SuturePhase::Release1, t);
                 }
             }
             SuturePhase::Release1 => {
                 jaw[1] = 0.0;
                 open_loop[1] = true;
-                goals[0] = Some(self.grasp_pose(0, &self.turned(self.insert_turn)));
+                goals[0] = Some(self.grasp_pose(0, &self.turned(self.handed_over())));
                 self.timed_out(elapsed, 0.0)?;
                 if arms[0].jaw_opening >= 0.9 * open {
                     self.enter(SuturePhase::Retreat1, t);
@@ -622,7 +650,7 @@ impl SutureTask {
             }
             SuturePhase::Retreat1 => {
                 jaw[1] = 0.0;
-                let to = self.above(&self.grasp_pose(0, &self.turned(self.insert_turn)));
+                let to = self.above(&self.grasp_pose(0, &self.turned(self.handed_over())));
                 let (goal, done) = self.follow(0, &tip(0)?, &to, elapsed)?;
                 goals[0] = Some(goal);
                 if done {

@@ -87,6 +87,9 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
     } else {
         "full runs"
     };
+    if summaries.iter().any(|v| !v["suture"].is_null()) {
+        return write_suture_table(&out, suite, &summaries, label);
+    }
     // A run of the paper's kind: no occluder, the paper's control law.
     let paper_row = |v: &serde_json::Value| {
         v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
@@ -262,6 +265,54 @@ fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures
     (value, figures)
 }
 
+/// The side-by-side table of a suite of suture runs (printed, and `suture.md` with the suite's
+/// `summary.json`).
+fn write_suture_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\nDual-arm grape suture ({label})\n\n| run | switch | result | entry mm | exit mm | tear mm | peak hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for v in summaries {
+        let s = &v["suture"];
+        let num = |k: &str, digits: usize| {
+            s[k].as_f64()
+                .map_or("—".to_string(), |x| format!("{x:.digits$}"))
+        };
+        let result = if s["success"] == true {
+            "success".to_string()
+        } else {
+            s["reason"].as_str().unwrap_or("failed").to_string()
+        };
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            if s["switch"] == true { "yes" } else { "no" },
+            result,
+            num("entry_error_mm", 2),
+            num("exit_error_mm", 2),
+            num("tissue_tear_mm", 3),
+            num("handoff_peak_force_n", 3),
+            num("completion_s", 1),
+            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+        ));
+    }
+    println!("{table}");
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("suture.md"), &table)?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(
+            &json!({ "suite": suite.name, "run": label, "runs": summaries }),
+        )?,
+    )?;
+    println!("wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `summary.json`'s `suture`.
 fn suture_summary(
     o: &crate::runner::suture::SutureOutcome,
@@ -374,11 +425,17 @@ fn run_one(
     let per_arm: Vec<(serde_json::Value, ArmFigures)> =
         record.arms.iter().map(|a| arm_summary(a, settle)).collect();
     let plots = if scenario.output.plots {
-        crate::runner::plots::write_plots(
-            &dir,
-            &record.arms,
-            &format!("{} ({label})", scenario.name),
-        )?
+        let title = format!("{} ({label})", scenario.name);
+        let mut plots = crate::runner::plots::write_plots(&dir, &record.arms, &title)?;
+        if let Some(s) = &record.suture {
+            plots.push(crate::runner::plots::write_suture_plot(
+                &dir,
+                &record.arms,
+                &s.frames,
+                &title,
+            )?);
+        }
+        plots
     } else {
         Vec::new()
     };
@@ -474,6 +531,9 @@ fn run_one(
     }
     if let Some(s) = &record.suture {
         summary["suture"] = suture_summary(&s.outcome, scenario);
+        let csv = dir.join("suture.csv");
+        std::fs::write(&csv, crate::runner::suture::frames_csv(&s.frames))?;
+        summary["suture"]["frames_csv"] = json!(csv.display().to_string());
     }
     std::fs::write(
         dir.join("summary.json"),

@@ -493,11 +493,13 @@ impl<'a> LoopRunner<'a> {
         let mut jaws = None;
         let goals: Vec<ArmGoal> = match &mut self.suture {
             Some(session) => {
-                let mut openings = [0.0; 2];
+                let mut openings = [(0.0, 0.0); 2];
                 let mut measured =
                     [ctwin_controller::kinematics::Configuration::default_start(); 2];
                 for (a, d) in drivers.iter_mut().enumerate().take(2) {
-                    openings[a] = d.jaw_measured_js()?.map_or(0.0, |j| j.position);
+                    openings[a] = d
+                        .jaw_measured_js()?
+                        .map_or((0.0, 0.0), |j| (j.position, j.velocity.unwrap_or(0.0)));
                     measured[a] = d.measured_js()?.position;
                 }
                 let first = [spec.arms[0].targets[0], spec.arms[1].targets[0]];
@@ -534,7 +536,12 @@ impl<'a> LoopRunner<'a> {
         if let (Some(jaw), Some(session)) = (jaws, &mut self.suture) {
             for (a, d) in drivers.iter_mut().enumerate().take(2) {
                 d.jaw_servo_jp(jaw[a])?;
-                session.fed_back(a, report.arms[a].output.current);
+                // Vision whenever the tracker has it (a forced open loop still sees the
+                // marker), else what the controller fed back; an arm run open loop has no
+                // vision feedback at all, only its kinematics.
+                let out = &report.arms[a].output;
+                let seen = out.vision.filter(|_| spec.arms[a].closed_loop);
+                session.fed_back(a, seen.unwrap_or(out.current));
             }
         }
         times.render = report.timings.frame;
@@ -613,6 +620,7 @@ impl<'a> LoopRunner<'a> {
                 grasp_force: [force(0), force(1)],
                 handoff_force: handoff,
                 world_t_nd: world.needle_pose(),
+                tear: world.tissue().tear(),
             });
         }
         self.stages.add(&times);

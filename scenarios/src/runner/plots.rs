@@ -324,6 +324,174 @@ fn draw_error_panel(
     Ok(())
 }
 
+/// `suture.png`: the grasp forces and the force between the grips (top) and each arm's
+/// position error, target against the true tip (bottom), over time, the suture's phases shaded
+/// and named along the top.
+pub fn write_suture_plot(
+    dir: &Path,
+    arms: &[ArmRecord],
+    frames: &[super::suture::SutureFrame],
+    title: &str,
+) -> Result<PathBuf, PlotError> {
+    if frames.is_empty() || arms.iter().any(|a| a.samples.is_empty()) {
+        return Err(PlotError::Empty);
+    }
+    let path = dir.join("suture.png");
+    render_png(&path, |root| draw_suture(root, arms, frames, title))?;
+    Ok(path)
+}
+
+/// The phases as (start, end, name) spans.
+fn phase_spans(frames: &[super::suture::SutureFrame]) -> Vec<(f64, f64, String)> {
+    let mut spans: Vec<(f64, f64, String)> = Vec::new();
+    for f in frames {
+        let name = format!("{:?}", f.phase);
+        match spans.last_mut() {
+            Some(last) if last.2 == name => last.1 = f.time,
+            _ => spans.push((f.time, f.time, name)),
+        }
+    }
+    spans
+}
+
+fn draw_suture(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    arms: &[ArmRecord],
+    frames: &[super::suture::SutureFrame],
+    title: &str,
+) -> Result<(), String> {
+    let root = root
+        .titled(
+            &format!("{title}: forces and errors by phase"),
+            ("sans-serif", 26),
+        )
+        .map_err(|e| e.to_string())?;
+    let (top, bottom) = root.split_vertically(HEIGHT as i32 / 2 - 20);
+    let t_end = frames.last().map_or(1.0, |f| f.time).max(1e-3);
+    let spans = phase_spans(frames);
+    let shade = |i: usize| {
+        if i.is_multiple_of(2) {
+            RGBColor(235, 235, 245)
+        } else {
+            RGBColor(250, 245, 225)
+        }
+    };
+    // Forces.
+    let f_top = frames
+        .iter()
+        .flat_map(|f| {
+            [
+                f.grasp_force[0],
+                f.grasp_force[1],
+                f.handoff_force.unwrap_or(0.0),
+            ]
+        })
+        .fold(0.0, f64::max)
+        .max(0.05)
+        * 1.25;
+    let mut chart = ChartBuilder::on(&top)
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, 0.0..f_top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("force (N)")
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(
+            spans
+                .iter()
+                .enumerate()
+                .map(|(i, (a, b, _))| Rectangle::new([(*a, 0.0), (*b, f_top)], shade(i).filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(spans.iter().enumerate().map(|(i, (a, _, name))| {
+            let y = f_top * if i.is_multiple_of(2) { 0.97 } else { 0.9 };
+            Text::new(name.clone(), (*a, y), ("sans-serif", 12))
+        }))
+        .map_err(|e| e.to_string())?;
+    for (k, colour, name) in [(0usize, TRUE, "arm 1 grasp"), (1, VISION, "arm 2 grasp")] {
+        chart
+            .draw_series(LineSeries::new(
+                frames.iter().map(|f| (f.time, f.grasp_force[k])),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(name)
+            .legend(line_key(colour));
+    }
+    chart
+        .draw_series(frames.iter().filter_map(|f| {
+            f.handoff_force
+                .map(|h| Circle::new((f.time, h), 2, TARGET.filled()))
+        }))
+        .map_err(|e| e.to_string())?
+        .label("between the grips (both hold)")
+        .legend(|(x, y)| Circle::new((x + 12, y), 3, TARGET.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    // Errors.
+    let e_top = arms
+        .iter()
+        .flat_map(|a| a.samples.iter().map(|s| s.following_gap().0 * 1e3))
+        .fold(0.0, f64::max)
+        .max(0.5)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&bottom)
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, 0.0..e_top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("position error, target − true (mm)")
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(
+            spans
+                .iter()
+                .enumerate()
+                .map(|(i, (a, b, _))| Rectangle::new([(*a, 0.0), (*b, e_top)], shade(i).filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    for (arm, colour) in arms.iter().zip([TRUE, VISION]) {
+        chart
+            .draw_series(LineSeries::new(
+                arm.samples
+                    .iter()
+                    .map(|s| (s.time, s.following_gap().0 * 1e3)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("arm {}", arm.name))
+            .legend(line_key(colour));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -99,6 +99,8 @@ pub struct SutureFrame {
     pub handoff_force: Option<f64>,
     /// `world_T_nd`.
     pub world_t_nd: Pose,
+    /// The tissue's tear so far (m).
+    pub tear: f64,
 }
 
 impl SutureSession {
@@ -136,12 +138,12 @@ impl SutureSession {
     }
 
     /// This frame's goals (`tc_T_tip`), operation transitions and jaw commands, from the
-    /// jaws' openings and what the controllers fed back last frame. `first` is each arm's
+    /// jaws' openings and rates and what the controllers fed back last frame. `first` is each arm's
     /// first target (where it settled).
     pub(super) fn command(
         &mut self,
         time: f64,
-        openings: [f64; 2],
+        openings: [(f64, f64); 2],
         measured: [&ctwin_controller::kinematics::Configuration; 2],
         first: [Pose; 2],
     ) -> ([Pose; 2], [bool; 2], [f64; 2]) {
@@ -149,7 +151,8 @@ impl SutureSession {
             let tc_t_tip = self.current[k].unwrap_or(first[k]);
             ArmView::from_jaw(
                 Some(self.tc_t_ph(k).inverse() * tc_t_tip),
-                openings[k],
+                openings[k].0,
+                openings[k].1,
                 self.jaw_command[k],
             )
         });
@@ -221,6 +224,38 @@ impl SutureSession {
     }
 }
 
+/// The frames as CSV (SI; one row per frame): time, phase, each arm's mode, jaw opening and
+/// grasp force, the hand-off force, the tear and the needle's centre.
+pub fn frames_csv(frames: &[SutureFrame]) -> String {
+    let mut out = String::from(
+        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,needle_x_m,needle_y_m,needle_z_m\n",
+    );
+    for f in frames {
+        let mode = |m: &Mode| format!("{m:?}");
+        let phase = serde_json::to_value(f.phase)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        let p = f.world_t_nd.translation;
+        out.push_str(&format!(
+            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.6}\n",
+            f.time,
+            mode(&f.modes[0]),
+            mode(&f.modes[1]),
+            f.jaw[0],
+            f.jaw[1],
+            f.grasp_force[0],
+            f.grasp_force[1],
+            f.handoff_force.map_or(String::new(), |v| format!("{v:.6}")),
+            f.tear,
+            p.x,
+            p.y,
+            p.z
+        ));
+    }
+    out
+}
+
 /// How a suture run went: the figures of `summary.json`'s `suture`.
 #[derive(Clone, Debug, Serialize)]
 pub struct SutureOutcome {
@@ -240,7 +275,7 @@ pub struct SutureOutcome {
     pub completion_s: Option<f64>,
     /// Times the needle was lost: slips out of a jaw, and falls.
     pub drops: usize,
-    /// Each phase: when it started and each arm's mode in its first frame.
+    /// Each phase: when it started and each arm's mode in most of its frames.
     pub phases: Vec<PhaseRecord>,
     /// Every event of the task physics, timed.
     pub events: Vec<TimedEvent>,
@@ -253,7 +288,7 @@ pub struct PhaseRecord {
     pub phase: SuturePhase,
     /// When it started (s).
     pub start_s: f64,
-    /// Each arm's mode then.
+    /// Each arm's mode in most of its frames.
     pub modes: [Mode; 2],
 }
 
@@ -307,13 +342,25 @@ impl SutureOutcome {
             .fold(None, |m: Option<f64>, f| Some(m.map_or(f, |m| m.max(f))));
         let phases = timeline
             .iter()
-            .map(|(phase, start)| PhaseRecord {
-                phase: *phase,
-                start_s: *start,
-                modes: frames
+            .enumerate()
+            .map(|(i, (phase, start))| {
+                let end = timeline.get(i + 1).map_or(f64::INFINITY, |p| p.1);
+                let inside: Vec<&SutureFrame> = frames
                     .iter()
-                    .find(|f| f.time >= *start - 1e-9)
-                    .map_or([Mode::OpenLoop; 2], |f| f.modes),
+                    .filter(|f| f.time >= *start - 1e-9 && f.time < end - 1e-9)
+                    .collect();
+                // Each arm's mode in most of the phase's frames.
+                let modes = [0, 1].map(|a| {
+                    [Mode::ClosedLoop, Mode::Predicted, Mode::OpenLoop]
+                        .into_iter()
+                        .max_by_key(|m| inside.iter().filter(|f| f.modes[a] == *m).count())
+                        .unwrap_or(Mode::OpenLoop)
+                });
+                PhaseRecord {
+                    phase: *phase,
+                    start_s: *start,
+                    modes,
+                }
             })
             .collect();
         let (success, reason, completion) = match ended {

@@ -15,7 +15,7 @@ use nalgebra::Point3;
 /// held rigidly in the tissue (the track's 400 N/m against the arm's ~100 N/m) that would
 /// ring; the tip load follows the grasp's wrench with this first-order lag instead (s), the
 /// order of the arm's own structural response.
-pub const DEFAULT_LOAD_LAG_S: f64 = 0.08;
+pub const DEFAULT_LOAD_LAG_S: f64 = 0.2;
 
 /// One task event with the time it happened (s).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]

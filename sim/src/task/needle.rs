@@ -110,6 +110,12 @@ impl NeedleSpec {
         std::f64::consts::PI * r * r * self.length() * self.density
     }
 
+    /// The centre of mass of the wire, in `{nd}`: `r (sin α, 1 − cos α, 0) / α` for an arc α.
+    pub fn centroid(&self) -> Point3<f64> {
+        let (a, r) = (self.arc, self.radius);
+        Point3::new(r * a.sin() / a, r * (1.0 - a.cos()) / a, 0.0)
+    }
+
     /// The angle along the arc (clamped to it) of the point nearest `p` (in `{nd}`), and its
     /// distance from `p` (m).
     pub fn nearest(&self, p: &Point3<f64>) -> (f64, f64) {

@@ -197,16 +197,15 @@ struct Jaw {
 
 #[derive(Clone, Copy)]
 struct Grasp {
-    /// The rigid joint of the firm grasp; `None` for a compliant one (a spring).
-    joint: Option<ImpulseJointHandle>,
+    /// The firm grasp (the needle follows the jaw); else a compliant one (a spring).
+    firm: bool,
     /// `nd_T_jaw` at rest (where the jaw closed, or where a compliant grasp turned firm).
     nd_t_jaw: Pose,
     at: f64,
     /// Order in which grasps were made: the earliest of those held is the firm one.
     made: u64,
-    /// A compliant grasp's spring wrench on the jaw of the last physics step ({world}, about
-    /// the jaw).
-    spring: Wrench,
+    /// The wrench on the jaw in the last physics step ({world}, about the jaw).
+    wrench: Wrench,
 }
 
 /// The task's rigid bodies and grasps.
@@ -299,6 +298,8 @@ impl TaskWorld {
         let needle_body = RigidBodyBuilder::dynamic()
             .pose(to_rapier(world_t_nd))
             .ccd_enabled(true)
+            // A sleeping needle would not follow its jaw once it is made kinematic.
+            .can_sleep(false)
             .build();
         let needle = world.bodies.insert(needle_body);
         // Each capsule carries its share of the wire's mass (by density the capsules' end caps,
@@ -391,7 +392,7 @@ impl TaskWorld {
         self.jaws
             .get(jaw)
             .and_then(|j| j.grasp)
-            .is_some_and(|g| g.joint.is_none())
+            .is_some_and(|g| !g.firm)
     }
 
     /// The grape's tissue and the needle's state in it.
@@ -408,27 +409,7 @@ impl TaskWorld {
     /// grasp point), from the grasp joint's impulses of the last physics step; `None` when the
     /// jaw holds nothing.
     pub fn grasp_wrench(&self, jaw: usize) -> Option<Wrench> {
-        let grasp = self.jaws.get(jaw)?.grasp?;
-        let Some(handle) = grasp.joint else {
-            return Some(grasp.spring);
-        };
-        let joint = self.world.impulse_joints.get(handle)?;
-        if self.substep_dt <= 0.0 {
-            return Some(Wrench::default());
-        }
-        // The impulses written back are those of the solver's last internal substep (a
-        // physics step is `num_solver_iterations` of them).
-        let internal =
-            self.substep_dt / self.world.integration_parameters.num_solver_iterations as f64;
-        let per_axis: [f64; 6] = std::array::from_fn(|k| joint.impulses[k] as f64 / internal);
-        // Per axis of the joint's frame on the jaw (body 1), the impulse is what the needle's
-        // side puts on the jaw (a hanging needle pulls it down).
-        let world_t_jaw = from_rapier(self.world.bodies[self.jaws[jaw].body].position());
-        let r = world_t_jaw.rotation;
-        Some(Wrench {
-            force: r * Vector3::new(per_axis[0], per_axis[1], per_axis[2]),
-            moment: r * Vector3::new(per_axis[3], per_axis[4], per_axis[5]),
-        })
+        Some(self.jaws.get(jaw)?.grasp?.wrench)
     }
 
     /// Advance by `dt` (s) with the jaws where `jaws` says (one per jaw; kinematic, they move
@@ -483,15 +464,31 @@ impl TaskWorld {
             .collect();
         for s in 1..=substeps {
             let f = s as f64 / substeps as f64;
+            let mut firm_next = None;
             for (k, input) in jaws.iter().enumerate() {
                 let pose = starts[k].interpolate(&input.world_t_jaw, f);
+                if !pose.is_finite() {
+                    return Err(SimError::Task(format!("jaw {k}'s motion is not finite")));
+                }
                 if let Some(b) = self.world.bodies.get_mut(self.jaws[k].body) {
                     let next = to_rapier_near(&pose, b.position());
                     b.set_next_kinematic_position(next);
                 }
+                if let Some(g) = self.jaws[k].grasp
+                    && g.firm
+                {
+                    firm_next = Some(pose * g.nd_t_jaw.inverse());
+                }
             }
-            self.apply_tissue(&mut events);
-            self.apply_compliant_grasps();
+            let mut loads = self.apply_tissue(&mut events);
+            loads.extend(self.apply_compliant_grasps());
+            self.firm_grasp_wrench(&loads);
+            if let Some(world_t_nd) = firm_next
+                && let Some(b) = self.world.bodies.get_mut(self.needle)
+            {
+                let next = to_rapier_near(&world_t_nd, b.position());
+                b.set_next_kinematic_position(next);
+            }
             self.world.step();
             // Slips: a grasp holding more than its limit lets the needle go.
             for k in 0..self.jaws.len() {
@@ -517,7 +514,7 @@ impl TaskWorld {
     /// needle they are forces on it (the grasp carries them to the jaw, the arm feels them);
     /// a needle in the tissue that no jaw holds is pinned at its track points (fixed joints to
     /// the grape), as tissue holds a needle let go in it.
-    fn apply_tissue(&mut self, events: &mut Vec<TaskEvent>) {
+    fn apply_tissue(&mut self, events: &mut Vec<TaskEvent>) -> Vec<(Point3<f64>, Vector3<f64>)> {
         for j in self.tissue_joints.drain(..) {
             self.world.impulse_joints.remove(j, false);
         }
@@ -551,15 +548,6 @@ impl TaskWorld {
                 pins.push(sp.at_nd);
             }
         }
-        let body = &mut self.world.bodies[self.needle];
-        body.reset_forces(false);
-        for (at, f) in forces {
-            body.add_force_at_point(
-                RVector::new(f.x as f32, f.y as f32, f.z as f32),
-                point(&at),
-                true,
-            );
-        }
         let world_t_phantom = from_rapier(self.world.bodies[self.phantom].position());
         for at_nd in pins {
             let world_t_pin = world_t_nd * Pose::new(Rotation3::identity(), at_nd.coords);
@@ -574,20 +562,19 @@ impl TaskWorld {
                 .insert(self.phantom, self.needle, joint, true);
             self.tissue_joints.push(handle);
         }
+        forces
     }
 
     fn release(&mut self, jaw: usize) {
-        if let Some(g) = self.jaws[jaw].grasp.take()
-            && let Some(joint) = g.joint
-        {
-            self.world.impulse_joints.remove(joint, true);
-        }
+        self.jaws[jaw].grasp.take();
         self.reseat();
     }
 
-    /// The earliest grasp held is rigid, every later one a spring (see [`GraspSpec`]). A
-    /// spring that turns rigid is made a joint at the relative pose it has now (no snap back
-    /// over the compliance it had taken up).
+    /// The earliest grasp held is firm, every later one a spring (see [`GraspSpec`]). The
+    /// needle follows a firm jaw as a kinematic body (a 19 mg needle on a jaw's ~2000 N/m
+    /// would need microsecond steps), is a dynamic body again when no jaw holds it (with the
+    /// motion it had), and a spring that turns firm keeps the relative pose it has now (no
+    /// snap back over the compliance it had taken up).
     fn reseat(&mut self) {
         let firm = self
             .jaws
@@ -599,37 +586,60 @@ impl TaskWorld {
             let Some(mut g) = self.jaws[k].grasp else {
                 continue;
             };
-            let body = self.jaws[k].body;
-            let rigid = Some(g.made) == firm;
-            match (rigid, g.joint) {
-                (true, None) => {
-                    let world_t_jaw = from_rapier(self.world.bodies[body].position());
-                    g.nd_t_jaw = world_t_nd.inverse() * world_t_jaw;
-                    g.joint = Some(self.rigid_grasp(body, &g.nd_t_jaw));
-                    g.spring = Wrench::default();
-                }
-                (false, Some(joint)) => {
-                    self.world.impulse_joints.remove(joint, true);
-                    g.joint = None;
-                }
-                _ => {}
+            let now_firm = Some(g.made) == firm;
+            if now_firm && !g.firm {
+                let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
+                g.nd_t_jaw = world_t_nd.inverse() * world_t_jaw;
             }
+            g.firm = now_firm;
             self.jaws[k].grasp = Some(g);
+        }
+        let body = &mut self.world.bodies[self.needle];
+        let wanted = if firm.is_some() {
+            RigidBodyType::KinematicPositionBased
+        } else {
+            RigidBodyType::Dynamic
+        };
+        if body.body_type() != wanted {
+            let (v, w) = (body.linvel(), body.angvel());
+            body.set_body_type(wanted, true);
+            body.set_linvel(v, true);
+            body.set_angvel(w, true);
         }
     }
 
-    fn rigid_grasp(&mut self, jaw_body: RigidBodyHandle, nd_t_jaw: &Pose) -> ImpulseJointHandle {
-        let builder = GenericJointBuilder::new(JointAxesMask::all())
-            .local_frame1(RPose::IDENTITY)
-            .local_frame2(to_rapier(nd_t_jaw));
-        self.world
-            .impulse_joints
-            .insert(jaw_body, self.needle, builder.build(), true)
+    /// The firm grasp's wrench on its jaw: everything else that acts on the needle (its weight,
+    /// `loads` of the tissue and the compliant grasp), which the jaw holds it against.
+    fn firm_grasp_wrench(&mut self, loads: &[(Point3<f64>, Vector3<f64>)]) {
+        let Some(k) = self
+            .jaws
+            .iter()
+            .position(|j| j.grasp.is_some_and(|g| g.firm))
+        else {
+            return;
+        };
+        let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
+        let world_t_nd = self.needle_pose();
+        let com = world_t_nd.transform_point(&self.spec.needle.centroid());
+        let weight = Vector3::from(self.spec.gravity) * self.spec.needle.mass();
+        let jaw = Point3::from(world_t_jaw.translation);
+        let mut wrench = Wrench {
+            force: weight,
+            moment: (com - jaw).cross(&weight),
+        };
+        for (at, f) in loads {
+            wrench.force += f;
+            wrench.moment += (at - jaw).cross(f);
+        }
+        if let Some(g) = self.jaws[k].grasp.as_mut() {
+            g.wrench = wrench;
+        }
     }
 
-    /// The compliant grasps' springs for the coming physics step: on the needle at the jaw's
-    /// rest point, and their reaction kept as the jaw's wrench.
-    fn apply_compliant_grasps(&mut self) {
+    /// The compliant grasps' springs for the coming physics step: their forces on the needle
+    /// at the jaw's rest point (returned; the firm grasp carries them), their reaction kept as
+    /// each jaw's wrench.
+    fn apply_compliant_grasps(&mut self) -> Vec<(Point3<f64>, Vector3<f64>)> {
         let world_t_nd = self.needle_pose();
         let (k_t, k_r) = (
             self.spec.grasp.stiffness,
@@ -640,7 +650,7 @@ impl TaskWorld {
             let Some(mut g) = self.jaws[k].grasp else {
                 continue;
             };
-            if g.joint.is_some() {
+            if g.firm {
                 continue;
             }
             let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
@@ -649,28 +659,29 @@ impl TaskWorld {
             let stretch = world_t_jaw.translation - world_t_held.translation;
             let twist =
                 ctwin_controller::pose::angle_error(&world_t_jaw.rotation, &world_t_held.rotation);
-            let on_needle = Wrench {
-                force: stretch * k_t,
-                moment: twist * k_r,
-            };
-            g.spring = Wrench {
-                force: -on_needle.force,
-                moment: -on_needle.moment,
+            let (force, moment) = (stretch * k_t, twist * k_r);
+            g.wrench = Wrench {
+                force: -force,
+                moment: -moment,
             };
             self.jaws[k].grasp = Some(g);
-            loads.push((world_t_held.translation, on_needle));
+            let at = Point3::from(world_t_held.translation);
+            loads.push((at, force));
+            // The spring's moment as a couple of two opposite forces 1 mm either side.
+            if moment.norm() > 0.0 {
+                let axis = moment.normalize();
+                let other = if axis.x.abs() < 0.9 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
+                let across = axis.cross(&other).normalize() * 1e-3;
+                let f = axis.cross(&across).normalize() * (moment.norm() / 2e-3);
+                loads.push((at + across, f));
+                loads.push((at - across, -f));
+            }
         }
-        let body = &mut self.world.bodies[self.needle];
-        for (at, w) in loads {
-            let f = w.force;
-            body.add_force_at_point(
-                RVector::new(f.x as f32, f.y as f32, f.z as f32),
-                point(&Point3::from(at)),
-                true,
-            );
-            let m = w.moment;
-            body.add_torque(RVector::new(m.x as f32, m.y as f32, m.z as f32), true);
-        }
+        loads
     }
 
     /// Close jaw `jaw` at `world_t_jaw`: a grasp if the wire is within reach.
@@ -684,28 +695,19 @@ impl TaskWorld {
         if distance > self.spec.grasp.reach {
             return TaskEvent::Missed { jaw, distance };
         }
-        // The jaw is put where its input says before the joint is made, so that the joint's
-        // rest pose is the relative pose of this instant (no snap).
-        // The grasp is made on a fresh kinematic body at the jaw's pose: a body that has
-        // followed the tip for a while carried something of its motion into the first step of
-        // the joint (a needle flung out of the jaw at 10 N on the frame it was taken), which a
-        // body made where the jaw is does not.
-        let reference = *self.world.bodies[self.needle].position() * to_rapier(&nd_t_jaw);
-        self.world.remove_body(self.jaws[jaw].body);
-        let body = self.world.bodies.insert(
-            RigidBodyBuilder::kinematic_position_based()
-                .pose(to_rapier_near(world_t_jaw, &reference))
-                .build(),
-        );
-        self.jaws[jaw].body = body;
-        let joint = self.rigid_grasp(body, &nd_t_jaw);
+        // The jaw is put where its input says, so that the grasp's rest pose is the relative
+        // pose of this instant (no snap).
+        if let Some(b) = self.world.bodies.get_mut(self.jaws[jaw].body) {
+            let at = to_rapier_near(world_t_jaw, b.position());
+            b.set_position(at, true);
+        }
         self.grasps_made += 1;
         self.jaws[jaw].grasp = Some(Grasp {
-            joint: Some(joint),
+            firm: false,
             nd_t_jaw,
             at,
             made: self.grasps_made,
-            spring: Wrench::default(),
+            wrench: Wrench::default(),
         });
         self.reseat();
         TaskEvent::Grasped { jaw, at }

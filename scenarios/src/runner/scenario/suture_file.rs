@@ -22,10 +22,11 @@
 //! reach_tolerance_mm = 0.25      # a goal is reached within this (0.25)
 //! turn_tolerance_deg = 2.0       #   and this (2)
 //! entry_tolerance_mm = 1.0       # the tip this near the entry, or the task fails (1)
-//! overshoot_deg = 45.84          # the insertion drives the tip this far past the exit (0.8 rad)
+//! overshoot_deg = 40.11          # the insertion drives the tip this far past the exit (0.7 rad)
 //! pull_overshoot_deg = 11.46     # the pull drives the tail this far past the exit (0.2 rad)
 //! phase_timeout_s = 8.0          # a phase may overrun its plan by this (8)
-//! handoff_dwell_s = 0.5          # both hold this long before arm 1 lets go (0.5)
+//! handoff_dwell_s = 0.5          # both hold at least this long before arm 1 lets go (0.5)
+//! handoff_turn_deg = 11.46       # arm 1 turns the needle on this far while both hold (0.2 rad)
 //! grasp_reach_mm = 1.0           # a jaw closing this near the wire takes it (1)
 //! slip_force_n = 3.0             # a grasp holding more lets go (3)
 //! grasp_stiffness_n_mm = 0.3     # the compliant grasp of two (0.3)
@@ -86,6 +87,8 @@ pub(super) struct SutureTable {
     phase_timeout_s: Option<Spanned<f64>>,
     #[serde(default)]
     handoff_dwell_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    handoff_turn_deg: Option<Spanned<f64>>,
     #[serde(default)]
     grasp_reach_mm: Option<Spanned<f64>>,
     #[serde(default)]
@@ -364,6 +367,15 @@ impl SutureTable {
                 " s",
                 defaults.handoff_dwell,
                 1.0,
+            )?,
+            handoff_turn: num(
+                &self.handoff_turn_deg,
+                "handoff_turn_deg",
+                0.0,
+                45.0,
+                "°",
+                defaults.handoff_turn,
+                deg,
             )?,
             approach_height: defaults.approach_height,
             jaw_open: defaults.jaw_open,

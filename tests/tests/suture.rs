@@ -1,0 +1,133 @@
+//! The dual-arm grape suture of the paper's §V.C on the twin (`scenarios/scenarios/suture-*.toml`):
+//! closed loop with the paper's switch it succeeds with entry and exit within 1 mm; without the
+//! switch the force between the grips is larger; open loop it fails with its reason; a needle
+//! let go in mid-air falls and the run reports the drop.
+
+use ctwin_controller::control::Mode;
+use ctwin_controller::task::{SutureFailure, SuturePhase};
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::runner::scenario::{load_scenario, parse_scenario};
+use ctwin_scenarios::runner::suture::SutureRecord;
+use std::path::PathBuf;
+
+fn scenario_path(name: &str) -> PathBuf {
+    ctwin_tests::workspace_root()
+        .join("scenarios/scenarios")
+        .join(name)
+}
+
+fn suture_of(scenario: &ctwin_scenarios::runner::scenario::Scenario) -> SutureRecord {
+    let record = run(&scenario.loop_spec(true, None)).unwrap();
+    let suture = record.suture.expect("a suture run has a suture record");
+    let o = &suture.outcome;
+    eprintln!(
+        "{}: success {} ({:?}), entry {:?} mm, exit {:?} mm, tear {:.3} mm, hand-off peak {:?} N, done {:?} s, drops {}",
+        scenario.name,
+        o.success,
+        o.reason,
+        o.entry_error_mm,
+        o.exit_error_mm,
+        o.tissue_tear_mm,
+        o.handoff_peak_force_n,
+        o.completion_s,
+        o.drops
+    );
+    suture
+}
+
+#[test]
+fn the_closed_loop_suture_succeeds_within_a_millimetre_and_the_switch_lowers_the_handoff_force() {
+    let switched = suture_of(&load_scenario(&scenario_path("suture-grape.toml")).unwrap());
+    let o = &switched.outcome;
+    assert!(o.success, "{:?}", o.reason);
+    assert!(o.entry_error_mm.unwrap() < 1.0, "{:?}", o.entry_error_mm);
+    assert!(o.exit_error_mm.unwrap() < 1.0, "{:?}", o.exit_error_mm);
+    assert_eq!(o.drops, 0);
+    assert!(o.tissue_tear_mm < 0.5, "tear {} mm", o.tissue_tear_mm);
+    // Every phase, in order, and arm 2 open loop exactly while both hold and arm 1 lets go.
+    let phases: Vec<SuturePhase> = o.phases.iter().map(|p| p.phase).collect();
+    assert_eq!(phases.first(), Some(&SuturePhase::Approach1));
+    assert_eq!(phases.last(), Some(&SuturePhase::Done));
+    assert_eq!(phases.len(), 13, "{phases:?}");
+    for f in &switched.frames {
+        let open = f.modes[1] == Mode::OpenLoop;
+        let handing_over = matches!(f.phase, SuturePhase::BothHold | SuturePhase::Release1);
+        // The cycle takes the transition one frame after the task asks for it.
+        if open {
+            assert!(
+                handing_over || f.phase == SuturePhase::Retreat1,
+                "arm 2 open loop in {:?} at {:.3} s",
+                f.phase,
+                f.time
+            );
+        }
+        assert_eq!(f.modes[0], Mode::ClosedLoop, "arm 1 at {:.3} s", f.time);
+    }
+    assert!(switched.frames.iter().any(|f| f.modes[1] == Mode::OpenLoop));
+    let switched_force = o.handoff_peak_force_n.expect("both held the needle");
+    // Without the switch both arms stay closed loop and pull against each other.
+    let fighting =
+        suture_of(&load_scenario(&scenario_path("suture-grape-no-switch.toml")).unwrap());
+    let fighting_force = fighting
+        .outcome
+        .handoff_peak_force_n
+        .expect("both held the needle");
+    assert!(
+        fighting
+            .frames
+            .iter()
+            .all(|f| f.modes[1] == Mode::ClosedLoop),
+        "no switch: arm 2 stays closed loop"
+    );
+    assert!(
+        fighting_force > 1.2 * switched_force,
+        "hand-off force {fighting_force} N without the switch, {switched_force} N with it"
+    );
+}
+
+#[test]
+fn the_open_loop_suture_fails_with_its_reason() {
+    let open = suture_of(&load_scenario(&scenario_path("suture-grape-open.toml")).unwrap());
+    let o = &open.outcome;
+    assert!(!o.success);
+    assert!(
+        matches!(
+            o.reason,
+            Some(
+                SutureFailure::MissedGrasp { .. }
+                    | SutureFailure::EntryBeyondTolerance { .. }
+                    | SutureFailure::Dropped { .. }
+            )
+        ),
+        "{:?}",
+        o.reason
+    );
+    assert!(open.frames.iter().all(|f| f.modes == [Mode::OpenLoop; 2]));
+}
+
+#[test]
+fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
+    let path = scenario_path("suture-grape.toml");
+    let text = std::fs::read_to_string(&path).unwrap().replacen(
+        "switch = true",
+        "switch = true\ndrop_at_s = 6.0",
+        1,
+    );
+    let scenario = parse_scenario(&text, &path).unwrap();
+    let suture = suture_of(&scenario);
+    let o = &suture.outcome;
+    assert!(!o.success);
+    assert_eq!(o.reason, Some(SutureFailure::Dropped { arm: 0 }));
+    assert!(o.drops >= 1);
+    // Carried 10 mm above the grape when let go, it falls under gravity.
+    let at = |t: f64| {
+        suture
+            .frames
+            .iter()
+            .find(|f| f.time >= t)
+            .map(|f| f.world_t_nd.translation.z)
+            .unwrap()
+    };
+    let fell = at(5.95) - at(6.05);
+    assert!(fell > 5e-3, "fell {} mm in 0.1 s", fell * 1e3);
+}

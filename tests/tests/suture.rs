@@ -114,7 +114,24 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
         1,
     );
     let scenario = parse_scenario(&text, &path).unwrap();
-    let suture = suture_of(&scenario);
+    // Recorded: the MCAP gets the suture's state and the needle and grape in the scene.
+    let dir = std::env::temp_dir().join(format!("ctwin-suture-drop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mcap = dir.join("run.mcap");
+    let _ = std::fs::remove_file(&mcap);
+    let record = run(&scenario.loop_spec(
+        true,
+        Some(ctwin_scenarios::runner::Recording {
+            path: mcap.clone(),
+            images: ctwin_scenarios::runner::recording::ImageOptions {
+                every: 0,
+                ..Default::default()
+            },
+            scenario: scenario.name.clone(),
+        }),
+    ))
+    .unwrap();
+    let suture = record.suture.unwrap();
     let o = &suture.outcome;
     assert!(!o.success);
     assert_eq!(o.reason, Some(SutureFailure::Dropped { arm: 0 }));
@@ -130,4 +147,31 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
     };
     let fell = at(5.95) - at(6.05);
     assert!(fell > 5e-3, "fell {} mm in 0.1 s", fell * 1e3);
+    let bytes = std::fs::read(&mcap).unwrap();
+    let (mut states, mut needles, mut grapes) = (0, 0, 0);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/suture/state" => states += 1,
+            "/scene" => {
+                use foxglove::Decode;
+                let update = foxglove::schemas::SceneUpdate::decode(&m.data[..]).unwrap();
+                for e in &update.entities {
+                    if e.id.starts_with("needle")
+                        && e.lines.first().is_some_and(|l| l.points.len() > 10)
+                    {
+                        needles += 1;
+                    }
+                    if e.id.starts_with("sphere") && !e.spheres.is_empty() {
+                        grapes += 1;
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let frames = suture.frames.len();
+    assert_eq!(states, frames, "one suture state per frame");
+    assert_eq!((needles, grapes), (frames, frames));
+    std::fs::remove_dir_all(&dir).ok();
 }

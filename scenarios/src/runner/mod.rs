@@ -574,6 +574,25 @@ impl<'a> LoopRunner<'a> {
             self.arms[a].samples.push(sample.clone());
             self.frame_samples.push(sample);
         }
+        // The suture's state at this exposure (forces of the last physics step).
+        if let (Some(session), Some(task)) = (&mut self.suture, self.twin.task()) {
+            let world = task.world();
+            let force = |a: usize| task.grasp_wrench(a).map_or(0.0, |w| w.force.norm());
+            let both = world.held_at(0).is_some() && world.held_at(1).is_some();
+            let handoff = (0..2)
+                .find(|&a| both && world.holds_compliantly(a))
+                .map(force);
+            session.frames.push(SutureFrame {
+                time: report.time,
+                phase: session.task().phase(),
+                modes: [report.arms[0].output.mode, report.arms[1].output.mode],
+                jaw: [0, 1].map(|a| self.twin.arms()[a].sim().jaw().map_or(0.0, |j| j.opening)),
+                grasp_force: [force(0), force(1)],
+                handoff_force: handoff,
+                world_t_nd: world.needle_pose(),
+                tear: world.tissue().tear(),
+            });
+        }
         let before_record = std::time::Instant::now();
         let view = match &spec.record {
             Some(r) if r.images.view_at(k) => self
@@ -598,6 +617,7 @@ impl<'a> LoopRunner<'a> {
                     view: view
                         .as_ref()
                         .map(|(left, right, rig)| recording::WholeView { left, right, rig }),
+                    suture: self.suture.as_ref().and_then(|s| s.frames.last()),
                 },
             )?;
         }
@@ -605,24 +625,7 @@ impl<'a> LoopRunner<'a> {
         let before_sim = std::time::Instant::now();
         self.twin.advance()?;
         times.sim = before_sim.elapsed().as_secs_f64();
-        if let (Some(session), Some(task)) = (&mut self.suture, self.twin.task()) {
-            let world = task.world();
-            let force = |a: usize| task.grasp_wrench(a).map_or(0.0, |w| w.force.norm());
-            let both = world.held_at(0).is_some() && world.held_at(1).is_some();
-            let handoff = (0..2)
-                .find(|&a| both && world.holds_compliantly(a))
-                .map(force);
-            session.frames.push(SutureFrame {
-                time: report.time,
-                phase: session.task().phase(),
-                modes: [report.arms[0].output.mode, report.arms[1].output.mode],
-                jaw: [0, 1].map(|a| self.twin.arms()[a].sim().jaw().map_or(0.0, |j| j.opening)),
-                grasp_force: [force(0), force(1)],
-                handoff_force: handoff,
-                world_t_nd: world.needle_pose(),
-                tear: world.tissue().tear(),
-            });
-        }
+
         self.stages.add(&times);
         self.frame += 1;
         Ok(Some(&self.frame_samples))

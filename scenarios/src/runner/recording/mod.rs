@@ -15,6 +15,8 @@
 //! - `/scene`: the instruments (tube, wrist, marker), the tissue and the occluder as a
 //!   `SceneUpdate` in `world`;
 //! - `/<arm>/tip/target`, `/<arm>/tip/true`, `/<arm>/tip/vision`: `PoseInFrame` in `<arm>/tc`;
+//! - `/suture/state` (a suture run: phase, grasp forces, the force between the grips, jaws,
+//!   tear), with the needle and the grape in `/scene`;
 //! - `/<arm>/control/state` (errors, mode, configuration, rate) and
 //!   `/<arm>/control/mode_switch`: messages that plot in Foxglove;
 //! - `/ctwin/setup`, `/camera/frame`, `/<arm>/control/cycle`: JSON records from which
@@ -57,6 +59,22 @@ struct CycleState {
     mode: u32,
     configuration: Vec<f64>,
     rate: Vec<f64>,
+}
+
+/// The suture's state in a frame, as a plottable message.
+#[derive(Debug, Serialize, foxglove::Encode)]
+struct SutureState {
+    phase: String,
+    /// The phase's number in the task's order (0 approach 1 … 12 done).
+    phase_index: u32,
+    /// Each arm's grasp force (N), 0 when its jaw holds nothing.
+    grasp_force_n: Vec<f64>,
+    /// The force between the grips while both hold (N), else 0.
+    handoff_force_n: f64,
+    /// Each arm's jaw opening (°).
+    jaw_deg: Vec<f64>,
+    /// The tissue's tear so far (mm).
+    tear_mm: f64,
 }
 
 /// A mode switch or a rejected measurement.
@@ -172,6 +190,8 @@ pub struct FrameRecord<'a> {
     pub rendered: Option<&'a RenderedRegion>,
     /// The whole view, on the frames that record one.
     pub view: Option<WholeView<'a>>,
+    /// The suture's state, in a suture run.
+    pub suture: Option<&'a super::suture::SutureFrame>,
 }
 
 /// An open recording.
@@ -184,6 +204,7 @@ pub struct Recorder {
     region_calibrations: [Channel<CameraCalibration>; 2],
     tf: Channel<FrameTransforms>,
     scene: Channel<foxglove::schemas::SceneUpdate>,
+    suture: Channel<SutureState>,
     frames: Arc<RawChannel>,
     arms: Vec<ArmChannels>,
     rig: StereoRig,
@@ -305,6 +326,7 @@ impl Recorder {
             ],
             tf: ch("/tf").build(),
             scene: ch("/scene").build(),
+            suture: ch("/suture/state").build(),
             frames: json_channel(&context, FRAME_TOPIC, "ctwin.FrameInfo")?,
             arms,
             writer: Some(writer),
@@ -399,6 +421,23 @@ impl Recorder {
         }
         self.tf.log_with_time(&FrameTransforms { transforms }, ns);
         self.scene.log_with_time(&scene_update(t, f.scene), ns);
+        if let Some(sf) = f.suture {
+            let phase = serde_json::to_value(sf.phase)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default();
+            self.suture.log_with_time(
+                &SutureState {
+                    phase,
+                    phase_index: sf.phase as u32,
+                    grasp_force_n: sf.grasp_force.to_vec(),
+                    handoff_force_n: sf.handoff_force.unwrap_or(0.0),
+                    jaw_deg: sf.jaw.iter().map(|j| j.to_degrees()).collect(),
+                    tear_mm: sf.tear * 1e3,
+                },
+                ns,
+            );
+        }
         // The replay's records: each arm's cycle, and the frame.
         for ((arm, cycle), goal) in self.arms.iter().zip(&f.report.arms).zip(f.goals) {
             let js = &cycle.measured;

@@ -78,7 +78,8 @@ fn cylinder_along_z(
 }
 
 /// The scene's shapes as Foxglove entities in `world` (the instrument's tube as a thick line
-/// strip, wrist and marker as cylinders, the tissue as a thin box, the key as a cylinder), and
+/// strip, wrist and marker as cylinders, a needle as a line strip of its wire's thickness, the
+/// grape as a sphere, the tissue as a thin box, the key as a cylinder), and
 /// the deletion of the occluder when there is none.
 pub(super) fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
     let entity = |id: &str| SceneEntity {
@@ -125,6 +126,37 @@ pub(super) fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
             length,
             colour(0.1, 0.1, 0.1, 1.0),
         ));
+        entities.push(e);
+    }
+    for (i, needle) in scene.needles.iter().enumerate() {
+        let mut e = entity(&format!("needle{i}"));
+        e.lines.push(LinePrimitive {
+            r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
+            pose: Some(fox_pose(&Pose::identity())),
+            thickness: 2.0 * needle.radius,
+            scale_invariant: false,
+            points: needle
+                .frames
+                .iter()
+                .map(|p| Point3 {
+                    x: p.translation.x,
+                    y: p.translation.y,
+                    z: p.translation.z,
+                })
+                .collect(),
+            color: colour(0.85, 0.87, 0.9, 1.0),
+            ..LinePrimitive::default()
+        });
+        entities.push(e);
+    }
+    for (i, sphere) in scene.spheres.iter().enumerate() {
+        let mut e = entity(&format!("sphere{i}"));
+        let d = 2.0 * sphere.radius;
+        e.spheres.push(foxglove::schemas::SpherePrimitive {
+            pose: Some(fox_pose(&Pose::from_translation(sphere.centre.coords))),
+            size: Some(Vector3 { x: d, y: d, z: d }),
+            color: colour(0.45, 0.6, 0.25, 0.8),
+        });
         entities.push(e);
     }
     if let Some(t) = &scene.tissue {

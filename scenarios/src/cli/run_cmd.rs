@@ -180,9 +180,22 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
         "Frames per wall second: {} (goal 60)\n",
         fps.join(", ")
     ));
+    write_suite(&out, suite, &summaries, label, "table1.md", &table)
+}
+
+/// Print a suite's `table` and write it (`table_file`) with the suite's `summary.json` into
+/// `out`.
+fn write_suite(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+    table_file: &str,
+    table: &str,
+) -> anyhow::Result<ExitCode> {
     println!("{table}");
-    std::fs::create_dir_all(&out)?;
-    std::fs::write(out.join("table1.md"), &table)?;
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join(table_file), table)?;
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(
@@ -300,17 +313,7 @@ fn write_suture_table(
             v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
         ));
     }
-    println!("{table}");
-    std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("suture.md"), &table)?;
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(
-            &json!({ "suite": suite.name, "run": label, "runs": summaries }),
-        )?,
-    )?;
-    println!("wrote {}", out.display());
-    Ok(ExitCode::SUCCESS)
+    write_suite(out, suite, summaries, label, "suture.md", &table)
 }
 
 /// `summary.json`'s `suture`.

@@ -8,6 +8,7 @@
 use super::{ArmRecord, Sample};
 use ctwin_controller::control::Mode;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -259,19 +260,7 @@ fn draw_error_panel(
         .fold(0.0, f64::max)
         .max(0.5)
         * 1.1;
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, 0.0..top)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc(label)
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    let mut chart = time_chart(area, t_end, top, label)?;
     for (mode, colour, name) in [
         (
             Mode::Predicted,
@@ -354,6 +343,67 @@ fn phase_spans(frames: &[super::suture::SutureFrame]) -> Vec<(f64, f64, String)>
     spans
 }
 
+/// A chart of time (`0..t_end`) against `0..top` on `area`, its mesh drawn.
+fn time_chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    t_end: f64,
+    top: f64,
+    y_desc: &str,
+) -> Result<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String>
+{
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, 0.0..top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// A chart over `0..t_end` × `0..top` on `area` with the phases shaded in turn.
+fn phase_chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    t_end: f64,
+    top: f64,
+    y_desc: &str,
+    spans: &[(f64, f64, String)],
+) -> Result<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String>
+{
+    let mut chart = time_chart(area, t_end, top, y_desc)?;
+    chart
+        .draw_series(spans.iter().enumerate().map(|(i, (a, b, _))| {
+            let shade = if i.is_multiple_of(2) {
+                RGBColor(235, 235, 245)
+            } else {
+                RGBColor(250, 245, 225)
+            };
+            Rectangle::new([(*a, 0.0), (*b, top)], shade.filled())
+        }))
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// The series' legend in the upper right corner.
+fn legend_box<'a, 'b: 'a>(
+    chart: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 fn draw_suture(
     root: &DrawingArea<BitMapBackend<'_>, Shift>,
     arms: &[ArmRecord],
@@ -369,13 +419,6 @@ fn draw_suture(
     let (top, bottom) = root.split_vertically(HEIGHT as i32 / 2 - 20);
     let t_end = frames.last().map_or(1.0, |f| f.time).max(1e-3);
     let spans = phase_spans(frames);
-    let shade = |i: usize| {
-        if i.is_multiple_of(2) {
-            RGBColor(235, 235, 245)
-        } else {
-            RGBColor(250, 245, 225)
-        }
-    };
     // Forces.
     let f_top = frames
         .iter()
@@ -389,27 +432,7 @@ fn draw_suture(
         .fold(0.0, f64::max)
         .max(0.05)
         * 1.25;
-    let mut chart = ChartBuilder::on(&top)
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, 0.0..f_top)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("force (N)")
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    chart
-        .draw_series(
-            spans
-                .iter()
-                .enumerate()
-                .map(|(i, (a, b, _))| Rectangle::new([(*a, 0.0), (*b, f_top)], shade(i).filled())),
-        )
-        .map_err(|e| e.to_string())?;
+    let mut chart = phase_chart(&top, t_end, f_top, "force (N)", &spans)?;
     chart
         .draw_series(spans.iter().enumerate().map(|(i, (a, _, name))| {
             let y = f_top * if i.is_multiple_of(2) { 0.97 } else { 0.9 };
@@ -434,14 +457,7 @@ fn draw_suture(
         .map_err(|e| e.to_string())?
         .label("between the grips (both hold)")
         .legend(|(x, y)| Circle::new((x + 12, y), 3, TARGET.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
+    legend_box(&mut chart)?;
     // Errors.
     let e_top = arms
         .iter()
@@ -449,27 +465,13 @@ fn draw_suture(
         .fold(0.0, f64::max)
         .max(0.5)
         * 1.1;
-    let mut chart = ChartBuilder::on(&bottom)
-        .margin(15)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, 0.0..e_top)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("position error, target − true (mm)")
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| e.to_string())?;
-    chart
-        .draw_series(
-            spans
-                .iter()
-                .enumerate()
-                .map(|(i, (a, b, _))| Rectangle::new([(*a, 0.0), (*b, e_top)], shade(i).filled())),
-        )
-        .map_err(|e| e.to_string())?;
+    let mut chart = phase_chart(
+        &bottom,
+        t_end,
+        e_top,
+        "position error, target − true (mm)",
+        &spans,
+    )?;
     for (arm, colour) in arms.iter().zip([TRUE, VISION]) {
         chart
             .draw_series(LineSeries::new(
@@ -482,14 +484,7 @@ fn draw_suture(
             .label(format!("arm {}", arm.name))
             .legend(line_key(colour));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font(("sans-serif", 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())
+    legend_box(&mut chart)
 }
 
 #[cfg(test)]

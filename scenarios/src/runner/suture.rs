@@ -203,6 +203,12 @@ impl SutureSession {
                         self.held_goal[k] =
                             Some(forward_kinematics(&self.geometry[k], measured[k]).tc_t_tip);
                     }
+                    // Back to closed loop with no goal: hold where the tip is now (it has
+                    // followed the other arm; the kinematics' pose is off by the plant's
+                    // mismatch, and pulling the tip back onto it would drag the needle).
+                    if !open_loop[k] && self.was_open[k] {
+                        self.held_goal[k] = self.current[k];
+                    }
                     self.held_goal[k].or(self.current[k]).unwrap_or(first[k])
                 }
             };

@@ -57,6 +57,26 @@ fn colour(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
     Some(Color { r, g, b, a })
 }
 
+/// A tube of `thickness` through the origins of `frames`.
+fn line_strip(frames: &[Pose], thickness: f64, c: Option<Color>) -> LinePrimitive {
+    LinePrimitive {
+        r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
+        pose: Some(fox_pose(&Pose::identity())),
+        thickness,
+        scale_invariant: false,
+        points: frames
+            .iter()
+            .map(|p| Point3 {
+                x: p.translation.x,
+                y: p.translation.y,
+                z: p.translation.z,
+            })
+            .collect(),
+        color: c,
+        ..LinePrimitive::default()
+    }
+}
+
 /// A cylinder of `diameter` from `a_t_base` along its z axis for `length`.
 fn cylinder_along_z(
     a_t_base: &Pose,
@@ -92,23 +112,11 @@ pub(super) fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
     let mut entities = Vec::new();
     for (i, instrument) in scene.instruments.iter().enumerate() {
         let mut e = entity(&format!("instrument{i}"));
-        e.lines.push(LinePrimitive {
-            r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
-            pose: Some(fox_pose(&Pose::identity())),
-            thickness: 2.0 * instrument.radius,
-            scale_invariant: false,
-            points: instrument
-                .centerline
-                .iter()
-                .map(|p| Point3 {
-                    x: p.translation.x,
-                    y: p.translation.y,
-                    z: p.translation.z,
-                })
-                .collect(),
-            color: colour(0.75, 0.77, 0.8, 1.0),
-            ..LinePrimitive::default()
-        });
+        e.lines.push(line_strip(
+            &instrument.centerline,
+            2.0 * instrument.radius,
+            colour(0.75, 0.77, 0.8, 1.0),
+        ));
         e.cylinders.push(cylinder_along_z(
             &instrument.world_t_wrist,
             2.0 * instrument.radius,
@@ -130,23 +138,11 @@ pub(super) fn scene_update(time: f64, scene: &Scene) -> SceneUpdate {
     }
     for (i, needle) in scene.needles.iter().enumerate() {
         let mut e = entity(&format!("needle{i}"));
-        e.lines.push(LinePrimitive {
-            r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
-            pose: Some(fox_pose(&Pose::identity())),
-            thickness: 2.0 * needle.radius,
-            scale_invariant: false,
-            points: needle
-                .frames
-                .iter()
-                .map(|p| Point3 {
-                    x: p.translation.x,
-                    y: p.translation.y,
-                    z: p.translation.z,
-                })
-                .collect(),
-            color: colour(0.85, 0.87, 0.9, 1.0),
-            ..LinePrimitive::default()
-        });
+        e.lines.push(line_strip(
+            &needle.frames,
+            2.0 * needle.radius,
+            colour(0.85, 0.87, 0.9, 1.0),
+        ));
         entities.push(e);
     }
     for (i, sphere) in scene.spheres.iter().enumerate() {

@@ -1,8 +1,8 @@
 //! The task's rigid-body world in rapier3d: the needle (a compound of capsules along its arc),
 //! the grape phantom (a fixed sphere on its base), one kinematic jaw per instrument following
-//! that instrument's simulated tip, and the grasps (compliant joints between a jaw and the
-//! needle, made when the jaw closes on it, broken when it opens or the held force exceeds the
-//! slip limit).
+//! that instrument's simulated tip, and the grasps (the needle carried by the first jaw that
+//! holds it, a spring to a second; made when a jaw closes on it, broken when it opens or the
+//! held force exceeds the slip limit).
 //!
 //! rapier3d computes in `f32`; ctwin's poses are `f64` in metres. A 6 mm needle held to a
 //! tenth of a millimetre is far inside `f32`'s precision at the ~0.1 m scale of the scene, and
@@ -18,19 +18,18 @@ use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// The grasp: a fixed joint between the jaw and the needle at the pose they had when the jaw
-/// closed. A needle held by one jaw is held rigidly (a 1.6 kHz spring on a 19 mg needle, far
-/// beyond what a 2 ms step resolves, and the tissue's explicit forces on a needle that is free
-/// to lag its jaw would be as stiff); while two jaws hold it, the later grasp is a spring of
+/// The grasps. The first jaw to close on the needle holds it firmly: the needle follows that
+/// jaw as a kinematic body at the relative pose of the closing instant (a needle driver's
+/// ~2000 N/m on a 19 mg needle is a 1.6 kHz spring, far beyond what a 2 ms step resolves), and
+/// the grasp's wrench is everything else that acts on the needle (its weight, the tissue, the
+/// other grasp) about the jaw. While a second jaw holds it too, that grasp is a spring of
 /// translational stiffness `stiffness` and rotational stiffness `torsional_stiffness` between
-/// the jaw and the needle (forces on a needle the firm grasp carries, so they are exact and
-/// stable), and becomes the rigid one, at the pose it has then, when the other lets go.
-/// The needle here is rigid; the compliance of the chain jaw–wire–jaw is the wire's own
-/// bending (a 0.4 mm steel wire, EI ≈ 2.5·10⁻⁴ N m², is 200–750 N/m over the 10–15 mm
-/// between two grips) and the jaws' inserts, folded into the grasp: two grasps that disagree
-/// by δ hold the needle between them with the force k δ — the internal force of a hand-over. The constraint's
-/// frequency is that of the stiffness on the needle's mass (√(k/m), ~640 Hz for the default
-/// needle). Defaults: a jaw closing within 1 mm of the wire grasps it; 300 N/m and
+/// the jaw and its point on the needle, and it becomes the firm one, at the pose it has then,
+/// when the other lets go. The needle is rigid; the compliance of the chain jaw–wire–jaw is
+/// the wire's own bending (a 0.4 mm steel wire, EI ≈ 2.5·10⁻⁴ N m², is 200–750 N/m over the
+/// 10–15 mm between two grips) and the jaws' inserts, folded into the spring: two grasps that
+/// disagree by δ hold the needle between them with the force k δ — the internal force of a
+/// hand-over. Defaults: a jaw closing within 1 mm of the wire grasps it; 300 N/m and
 /// 10⁻³ N m/rad (the wire turning in the jaws' serrations); a held force over 3 N slips.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -238,10 +237,9 @@ fn to_rapier(p: &Pose) -> RPose {
     )
 }
 
-/// `p` for a body now at `now`: the quaternion's sign chosen next to `now`'s. rapier takes a
-/// kinematic body's angular velocity from the quaternion step to its next pose, and a sign
-/// flip between two poses a hair apart reads as a full turn in one step (a jaw turned ~180°
-/// from the world's axes, as the suture's are, flips often).
+/// `p` for a body now at `now`: the quaternion's sign chosen next to `now`'s, so that the step
+/// rapier takes from one kinematic pose to the next is the short one whichever sign the
+/// conversion from a matrix happens to give.
 fn to_rapier_near(p: &Pose, now: &RPose) -> RPose {
     let mut r = to_rapier(p);
     let (a, b) = (r.rotation, now.rotation);

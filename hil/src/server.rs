@@ -1,0 +1,597 @@
+//! The robot process's side: serve a [`RobotProcess`] (the twin, or a hardware driver behind
+//! the same traits) over Zenoh, with the safety a real controller box has.
+//!
+//! **Pacing.** The robot runs in lock-step with its controller: each period it publishes its
+//! state (stamped on its own clock), waits for the controller's region request, renders and
+//! publishes that stereo frame, waits for a command for every arm answering it, then lets one
+//! period pass. So a run over the transport follows the same simulated time as an in-process
+//! run, however long rendering or tracking take in wall time. Before its first command the
+//! robot's clock does not run (it waits for its controller at time 0).
+//!
+//! **Watchdog.** If the controller leaves a request or a command unanswered for
+//! [`ServerConfig::watchdog`] (100 ms) while the robot waits for it, every arm is held
+//! (`servo_jv` zero) and `operating_state` turns `PAUSED` at once; the robot's clock then runs
+//! in wall time, one period per watchdog interval, until commands come again (`ENABLED`).
+//! While nobody asks for frames the camera sends whole frames every
+//! [`ServerConfig::idle_frame_period`].
+//!
+//! **Limits.** Commands that do not decode are dropped and logged; commands beyond the
+//! robot's limits (rates beyond [`ServerConfig::max_rate`], positions outside the joint
+//! limits, non-finite values) are refused, logged and counted, and the arm holds.
+//!
+//! **Shutdown.** On stop (Ctrl-C) every arm is held and `operating_state` is `DISABLED`; a
+//! failure of the robot itself is `FAULT`.
+
+use crate::HilError;
+use crate::convert;
+use crate::layout::{RobotLayout, arm, camera};
+use crate::msgs::{
+    CameraInfo, Image, JointState, OperatingState, PoseStamped, RegionRequest, RosMessage,
+};
+use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session};
+use ctwin_controller::Pose;
+use ctwin_controller::camera::RectifiedCalibration;
+use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
+use ctwin_controller::kinematics::ConfigurationRate;
+use ctwin_controller::tracker::grey::Rect;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::time::{Duration, Instant};
+
+/// What a robot process serves: its arms, its endoscope, its clock.
+pub trait RobotProcess {
+    /// Arms, in the layout's order.
+    fn arm_count(&self) -> usize;
+    /// Show the world as it is now to the camera: its next frame (the twin renders lazily, on
+    /// the request that follows; a camera need do nothing).
+    fn expose(&mut self) -> Result<(), String>;
+    /// Arm `k`'s driver.
+    fn arm(&mut self, k: usize) -> &mut dyn ManipulatorDriver;
+    /// The endoscope.
+    fn camera(&mut self) -> &mut dyn StereoFrameSource;
+    /// The time of the state now, on the robot's clock.
+    fn stamp(&self) -> Timestamp;
+    /// Let one period pass.
+    fn advance(&mut self) -> Result<(), String>;
+    /// Arm `k`'s true `tc_T_tip` (twin only; hardware has none).
+    fn truth_cp(&self, k: usize) -> Option<Pose> {
+        let _ = k;
+        None
+    }
+}
+
+/// The robot side's settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ServerConfig {
+    /// ROS domain.
+    pub domain: u32,
+    /// How long the robot waits for its controller before it holds (100 ms).
+    pub watchdog: Duration,
+    /// The largest configuration rate the robot accepts, per joint (rad/s, m/s).
+    pub max_rate: [f64; 6],
+    /// With nobody asking for frames, a whole frame this often.
+    pub idle_frame_period: Duration,
+}
+
+impl Default for ServerConfig {
+    /// Domain 0, a 100 ms watchdog, twice the controller's default rate limits
+    /// (180°/s for φ and the bending angles, 40 mm/s feed, 720°/s for the bending
+    /// directions), a whole frame every 0.5 s when idle.
+    fn default() -> Self {
+        let a = 180f64.to_radians();
+        let d = 720f64.to_radians();
+        Self {
+            domain: 0,
+            watchdog: Duration::from_millis(100),
+            max_rate: [a, 0.04, a, d, a, d],
+            idle_frame_period: Duration::from_millis(500),
+        }
+    }
+}
+
+/// CRTK's operating states.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OperatingMode {
+    /// Following commands.
+    Enabled,
+    /// Holding: no commands yet, or they stopped.
+    Paused,
+    /// Shut down.
+    Disabled,
+    /// The robot failed.
+    Fault,
+}
+
+impl OperatingMode {
+    /// As CRTK spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Enabled => "ENABLED",
+            Self::Paused => "PAUSED",
+            Self::Disabled => "DISABLED",
+            Self::Fault => "FAULT",
+        }
+    }
+}
+
+/// Counts over a serve.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ServeReport {
+    /// Periods the robot's clock advanced.
+    pub periods: u64,
+    /// Stereo frames published.
+    pub frames: u64,
+    /// Of those, whole frames.
+    pub whole_frames: u64,
+    /// Commands applied.
+    pub commands: u64,
+    /// Commands refused (limits, non-finite).
+    pub refused: u64,
+    /// Payloads dropped (did not decode).
+    pub dropped: u64,
+    /// Times the watchdog held the arms.
+    pub holds: u64,
+    /// Image and camera-info bytes published.
+    pub frame_bytes: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Command {
+    ServoJp,
+    ServoJv,
+    JawServoJp,
+}
+
+enum Inbound {
+    Command(usize, Command, Vec<u8>),
+    Region(Vec<u8>),
+}
+
+struct ArmTopics {
+    measured_js: RosPublisher<JointState>,
+    measured_cp: RosPublisher<PoseStamped>,
+    operating_state: RosPublisher<OperatingState>,
+    jaw: RosPublisher<JointState>,
+    truth: RosPublisher<PoseStamped>,
+}
+
+/// A robot process on the network.
+pub struct RobotServer {
+    node: RosNode,
+    layout: RobotLayout,
+    config: ServerConfig,
+    arms: Vec<ArmTopics>,
+    images: [RosPublisher<Image>; 2],
+    infos: [RosPublisher<CameraInfo>; 2],
+    inbox: Receiver<Inbound>,
+    drops: Arc<DropLog>,
+    _subscriptions: Vec<RosSubscription>,
+    mode: OperatingMode,
+    pending_region: Option<RegionRequest>,
+    report: ServeReport,
+    refusals_logged: u64,
+}
+
+/// One refusal in words, for the log.
+fn refuse(server: &mut RobotServer, arm: usize, what: &str, why: &dyn std::fmt::Display) {
+    server.report.refused += 1;
+    server.refusals_logged += 1;
+    let n = server.refusals_logged;
+    if n <= 10 || n.is_multiple_of(100) {
+        eprintln!(
+            "robot: refused {what} for {} ({n} so far): {why}; the arm holds",
+            server.layout.arms()[arm]
+        );
+    }
+}
+
+impl RobotServer {
+    /// Open the robot's node on `endpoints` and declare every topic of `layout`.
+    pub fn new(
+        endpoints: &Endpoints,
+        layout: RobotLayout,
+        config: ServerConfig,
+    ) -> Result<Self, HilError> {
+        let session = open_session(endpoints)?;
+        let node = RosNode::new(session, config.domain, layout.robot_node())?;
+        let (tx, inbox) = channel();
+        let mut subscriptions = Vec::new();
+        let mut arms = Vec::new();
+        for k in 0..layout.arms().len() {
+            arms.push(ArmTopics {
+                measured_js: node.publisher(&layout.arm_topic(k, arm::MEASURED_JS))?,
+                measured_cp: node.publisher(&layout.arm_topic(k, arm::MEASURED_CP))?,
+                operating_state: node.publisher(&layout.arm_topic(k, arm::OPERATING_STATE))?,
+                jaw: node.publisher(&layout.arm_topic(k, arm::JAW_MEASURED_JS))?,
+                truth: node.publisher(&layout.truth_topic(k))?,
+            });
+            for (leaf, command) in [
+                (arm::SERVO_JP, Command::ServoJp),
+                (arm::SERVO_JV, Command::ServoJv),
+                (arm::JAW_SERVO_JP, Command::JawServoJp),
+            ] {
+                let tx: Sender<Inbound> = tx.clone();
+                subscriptions.push(node.subscribe::<JointState>(
+                    &layout.arm_topic(k, leaf),
+                    move |payload| {
+                        let _ = tx.send(Inbound::Command(k, command, payload));
+                    },
+                )?);
+            }
+        }
+        let region_tx = tx.clone();
+        subscriptions.push(node.subscribe::<RegionRequest>(
+            &layout.camera_topic(camera::REGION_REQUEST),
+            move |payload| {
+                let _ = region_tx.send(Inbound::Region(payload));
+            },
+        )?);
+        let images = [
+            node.publisher(&layout.camera_topic(camera::IMAGE[0]))?,
+            node.publisher(&layout.camera_topic(camera::IMAGE[1]))?,
+        ];
+        let infos = [
+            node.publisher(&layout.camera_topic(camera::INFO[0]))?,
+            node.publisher(&layout.camera_topic(camera::INFO[1]))?,
+        ];
+        Ok(Self {
+            node,
+            layout,
+            config,
+            arms,
+            images,
+            infos,
+            inbox,
+            drops: DropLog::new(),
+            _subscriptions: subscriptions,
+            mode: OperatingMode::Paused,
+            pending_region: None,
+            report: ServeReport::default(),
+            refusals_logged: 0,
+        })
+    }
+
+    /// The layout served.
+    pub fn layout(&self) -> &RobotLayout {
+        &self.layout
+    }
+
+    /// The Zenoh session id (for logs).
+    pub fn zid(&self) -> String {
+        self.node.session().zid().to_string()
+    }
+
+    /// Counts so far.
+    pub fn report(&self) -> ServeReport {
+        ServeReport {
+            dropped: self.drops.dropped(),
+            ..self.report.clone()
+        }
+    }
+
+    /// Serve `robot` until `stop` is set (then `DISABLED`) or the robot fails (then `FAULT`,
+    /// and the error).
+    pub fn run(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stop: &AtomicBool,
+    ) -> Result<ServeReport, HilError> {
+        if robot.arm_count() != self.layout.arms().len() {
+            return Err(HilError::Config(format!(
+                "the robot has {} arms, the layout {}",
+                robot.arm_count(),
+                self.layout.arms().len()
+            )));
+        }
+        let calibration = robot.camera().rig().rectified();
+        let result = self.serve(robot, &calibration, stop);
+        let end = if result.is_ok() {
+            OperatingMode::Disabled
+        } else {
+            OperatingMode::Fault
+        };
+        self.hold_all(robot);
+        self.mode = end;
+        let stamp = robot.stamp();
+        for k in 0..self.arms.len() {
+            let _ = self.publish_operating_state(k, stamp);
+        }
+        result.map(|()| self.report())
+    }
+
+    fn serve(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        calibration: &RectifiedCalibration,
+        stop: &AtomicBool,
+    ) -> Result<(), HilError> {
+        let mut started = false;
+        let mut last_whole: Option<Instant> = None;
+        while !stop.load(Ordering::Relaxed) {
+            robot.expose().map_err(HilError::Robot)?;
+            let stamp = robot.stamp();
+            self.publish_state(robot, stamp)?;
+            let asked = Instant::now();
+            match self.wait_region(robot, asked + self.config.watchdog, stop)? {
+                Some(request) => {
+                    self.publish_frame(robot, calibration, Some(&request))?;
+                    let deadline = Instant::now() + self.config.watchdog;
+                    if self.wait_commands(robot, stamp, deadline, stop)? {
+                        started = true;
+                        self.set_mode(OperatingMode::Enabled, stamp)?;
+                    } else if !stop.load(Ordering::Relaxed) {
+                        self.watchdog_hold(robot, stamp)?;
+                    }
+                }
+                None => {
+                    if self.mode == OperatingMode::Enabled {
+                        self.watchdog_hold(robot, stamp)?;
+                    }
+                    if last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period) {
+                        self.publish_frame(robot, calibration, None)?;
+                        last_whole = Some(Instant::now());
+                    }
+                }
+            }
+            if started {
+                robot.advance().map_err(HilError::Robot)?;
+                self.report.periods += 1;
+            }
+        }
+        Ok(())
+    }
+
+    fn watchdog_hold(&mut self, robot: &mut dyn RobotProcess, stamp: Timestamp) -> Result<(), HilError> {
+        self.hold_all(robot);
+        self.report.holds += 1;
+        eprintln!(
+            "robot: no command for {} ms — holding every arm (PAUSED)",
+            self.config.watchdog.as_millis()
+        );
+        self.set_mode(OperatingMode::Paused, stamp)
+    }
+
+    fn hold_all(&mut self, robot: &mut dyn RobotProcess) {
+        for k in 0..robot.arm_count() {
+            let _ = robot.arm(k).servo_jv(&ConfigurationRate::default());
+        }
+    }
+
+    fn set_mode(&mut self, mode: OperatingMode, stamp: Timestamp) -> Result<(), HilError> {
+        if mode != self.mode {
+            self.mode = mode;
+            for k in 0..self.arms.len() {
+                self.publish_operating_state(k, stamp)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn publish_operating_state(&self, k: usize, stamp: Timestamp) -> Result<(), HilError> {
+        self.arms[k].operating_state.send(&OperatingState {
+            header: convert::header(stamp, ""),
+            state: self.mode.as_str().into(),
+            is_homed: true,
+            is_busy: self.mode == OperatingMode::Enabled,
+        })
+    }
+
+    fn publish_state(&mut self, robot: &mut dyn RobotProcess, stamp: Timestamp) -> Result<(), HilError> {
+        for k in 0..self.arms.len() {
+            let truth = robot.truth_cp(k);
+            let driver = robot.arm(k);
+            let js = driver
+                .measured_js()
+                .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
+            let topics = &self.arms[k];
+            topics.measured_js.send(&convert::joint_state(
+                stamp,
+                Some(js.position.as_vector()),
+                js.velocity.as_ref().map(|v| &v.0),
+            ))?;
+            if let Ok(Some(jaw)) = driver.jaw_measured_js() {
+                topics
+                    .jaw
+                    .send(&convert::jaw_state(stamp, jaw.position, jaw.velocity))?;
+            }
+            if let Ok(Some(cp)) = driver.measured_cp() {
+                topics
+                    .measured_cp
+                    .send(&convert::pose_stamped(stamp, "tc", &cp))?;
+            }
+            if let Some(t) = truth {
+                topics.truth.send(&convert::pose_stamped(stamp, "tc", &t))?;
+            }
+            self.publish_operating_state(k, stamp)?;
+        }
+        Ok(())
+    }
+
+    /// Wait for the region request of the next frame, applying commands that come meanwhile.
+    fn wait_region(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        deadline: Instant,
+        stop: &AtomicBool,
+    ) -> Result<Option<RegionRequest>, HilError> {
+        if let Some(r) = self.pending_region.take() {
+            return Ok(Some(r));
+        }
+        while let Some(message) = self.next_inbound(deadline, stop) {
+            match message {
+                Inbound::Region(payload) => match RegionRequest::decode(&payload) {
+                    Ok(r) => return Ok(Some(r)),
+                    Err(e) => self.drops.drop_payload("robot", "region_request", &e),
+                },
+                Inbound::Command(k, command, payload) => {
+                    self.handle_command(robot, k, command, &payload);
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    /// Wait until every arm has a position or velocity command answering the state of
+    /// `stamp`; `false` when the deadline passed first.
+    fn wait_commands(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stamp: Timestamp,
+        deadline: Instant,
+        stop: &AtomicBool,
+    ) -> Result<bool, HilError> {
+        let mut answered = vec![false; self.arms.len()];
+        while !answered.iter().all(|a| *a) {
+            let Some(message) = self.next_inbound(deadline, stop) else {
+                return Ok(false);
+            };
+            match message {
+                Inbound::Region(payload) => match RegionRequest::decode(&payload) {
+                    Ok(r) => self.pending_region = Some(r),
+                    Err(e) => self.drops.drop_payload("robot", "region_request", &e),
+                },
+                Inbound::Command(k, command, payload) => {
+                    if let Some(t) = self.handle_command(robot, k, command, &payload)
+                        && t >= stamp
+                        && command != Command::JawServoJp
+                    {
+                        answered[k] = true;
+                    }
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    fn next_inbound(&self, deadline: Instant, stop: &AtomicBool) -> Option<Inbound> {
+        loop {
+            let now = Instant::now();
+            if now >= deadline || stop.load(Ordering::Relaxed) {
+                return None;
+            }
+            let slice = (deadline - now).min(Duration::from_millis(20));
+            match self.inbox.recv_timeout(slice) {
+                Ok(m) => return Some(m),
+                Err(RecvTimeoutError::Timeout) => continue,
+                Err(RecvTimeoutError::Disconnected) => return None,
+            }
+        }
+    }
+
+    /// Decode, check and apply one command; the stamp it answers when it was a command at all
+    /// (applied or refused), `None` when it did not decode.
+    fn handle_command(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        k: usize,
+        command: Command,
+        payload: &[u8],
+    ) -> Option<Timestamp> {
+        let leaf = match command {
+            Command::ServoJp => arm::SERVO_JP,
+            Command::ServoJv => arm::SERVO_JV,
+            Command::JawServoJp => arm::JAW_SERVO_JP,
+        };
+        let message = match JointState::decode(payload) {
+            Ok(m) => m,
+            Err(e) => {
+                self.drops
+                    .drop_payload("robot", &self.layout.arm_topic(k, leaf), &e);
+                return None;
+            }
+        };
+        let stamp = match convert::timestamp(&message.header) {
+            Ok(s) => s,
+            Err(e) => {
+                self.drops
+                    .drop_payload("robot", &self.layout.arm_topic(k, leaf), &e);
+                return None;
+            }
+        };
+        let driver = robot.arm(k);
+        let applied: Result<(), String> = match command {
+            Command::ServoJv => convert::configuration_rate(&message)
+                .map_err(|e| e.to_string())
+                .and_then(|rate| {
+                    let beyond = (0..6).find(|&i| rate.0[i].abs() > self.config.max_rate[i]);
+                    match beyond {
+                        Some(i) => Err(format!(
+                            "{} rate {:.4} beyond the robot's limit {:.4}",
+                            convert::JOINT_NAMES[i],
+                            rate.0[i],
+                            self.config.max_rate[i]
+                        )),
+                        None => driver.servo_jv(&rate).map_err(|e| e.to_string()),
+                    }
+                }),
+            Command::ServoJp => convert::configuration(&message)
+                .map_err(|e| e.to_string())
+                .and_then(|q| driver.servo_jp(&q).map_err(|e| e.to_string())),
+            Command::JawServoJp => convert::jaw_opening(&message)
+                .map_err(|e| e.to_string())
+                .and_then(|(angle, _)| driver.jaw_servo_jp(angle).map_err(|e| e.to_string())),
+        };
+        match applied {
+            Ok(()) => self.report.commands += 1,
+            Err(why) => {
+                if command != Command::JawServoJp {
+                    let _ = robot.arm(k).servo_jv(&ConfigurationRate::default());
+                }
+                refuse(self, k, leaf, &why);
+            }
+        }
+        Some(stamp)
+    }
+
+    /// Render and publish one stereo frame: the request's regions, or whole frames.
+    fn publish_frame(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        calibration: &RectifiedCalibration,
+        request: Option<&RegionRequest>,
+    ) -> Result<(), HilError> {
+        let camera = robot.camera();
+        let (w, h) = (calibration.left.width as i32, calibration.left.height as i32);
+        let whole = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        let parts = |lens: &[crate::msgs::RegionOfInterest]| -> Vec<Rect> {
+            let rects: Vec<Rect> = lens.iter().filter_map(convert::rect_of).collect();
+            if rects.is_empty() { vec![whole] } else { rects }
+        };
+        let regions = match request {
+            Some(r) => [parts(&r.left), parts(&r.right)],
+            None => [vec![whole], vec![whole]],
+        };
+        let is_whole = regions.iter().all(|p| p.len() == 1 && p[0] == whole);
+        camera.request_region_parts(&regions);
+        let frame = match camera.next_stereo_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => return Ok(()),
+            Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
+        };
+        let stamp = frame.stamp();
+        for (lens, (grey, frame_id, cal)) in [
+            (frame.left(), "ll", &calibration.left),
+            (frame.right(), "rl", &calibration.right),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let before = self.infos[lens].bytes_sent() + self.images[lens].bytes_sent();
+            self.infos[lens].send(&convert::camera_info(stamp, frame_id, cal, grey.rect()))?;
+            self.images[lens].send(&convert::image(stamp, frame_id, grey))?;
+            self.report.frame_bytes +=
+                self.infos[lens].bytes_sent() + self.images[lens].bytes_sent() - before;
+        }
+        self.report.frames += 1;
+        if is_whole {
+            self.report.whole_frames += 1;
+        }
+        Ok(())
+    }
+}

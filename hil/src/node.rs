@@ -53,8 +53,11 @@ pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
     set(&mut config, "connect/exit_on_failure", "false".into())?;
     // Keep knocking at a robot that is not there yet, often: a client started beside its
     // robot finds it within a tenth of a second of the robot coming up.
-    set(&mut config, "connect/retry/period_init_ms", "100".into())?;
-    set(&mut config, "connect/retry/period_max_ms", "500".into())?;
+    set(
+        &mut config,
+        "connect/retry",
+        "{ period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2 }".into(),
+    )?;
     zenoh::open(config)
         .wait()
         .map_err(|e| HilError::Transport(format!("cannot open a session on {endpoints:?}: {e}")))

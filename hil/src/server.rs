@@ -12,8 +12,9 @@
 //! [`ServerConfig::watchdog`] (100 ms) while the robot waits for it, every arm is held
 //! (`servo_jv` zero) and `operating_state` turns `PAUSED` at once; the robot's clock then runs
 //! in wall time, one period per watchdog interval, until commands come again (`ENABLED`).
-//! While nobody asks for frames the camera sends whole frames every
-//! [`ServerConfig::idle_frame_period`].
+//! While nobody asks for frames after that, the camera sends whole frames every
+//! [`ServerConfig::idle_frame_period`]; before any controller spoke, frames come only on
+//! request (a region request with no rectangles asks for whole frames).
 //!
 //! **Limits.** Commands that do not decode are dropped and logged; commands beyond the
 //! robot's limits (rates beyond [`ServerConfig::max_rate`], positions outside the joint
@@ -328,7 +329,11 @@ impl RobotServer {
                     if self.mode == OperatingMode::Enabled {
                         self.watchdog_hold(robot, stamp)?;
                     }
-                    if last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period) {
+                    // Before any controller spoke, frames come only on request: a frame
+                    // nobody asked for must not answer a first request on its way.
+                    if started
+                        && last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period)
+                    {
                         self.publish_frame(robot, calibration, None)?;
                         last_whole = Some(Instant::now());
                     }

@@ -1,0 +1,444 @@
+//! The transport end to end over loopback, in one process: a robot server on a thread (ideal
+//! arms, a camera that paints a known pattern into the regions asked for) and the client
+//! drivers, through a real Zenoh session on an explicit TCP endpoint.
+
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::driver::{
+    InMemoryManipulator, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
+};
+use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
+use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_controller::DriverError;
+use ctwin_hil::client::{ClientConfig, RobotClient};
+use ctwin_hil::layout::{RobotLayout, arm};
+use ctwin_hil::msgs::{JointState, RegionRequest, RosMessage};
+use ctwin_hil::node::{Endpoints, RosNode, open_session};
+use ctwin_hil::server::{RobotProcess, RobotServer, ServeReport, ServerConfig};
+use ctwin_hil::{HilError, keys::NodeName};
+use nalgebra::Vector6;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+const DT: f64 = 0.01;
+
+fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn small_rig() -> StereoRig {
+    StereoRig::default_endoscope().scaled(0.1).unwrap()
+}
+
+/// The grey value the camera paints at pixel (x, y) of the frame of `stamp`.
+fn pattern(x: i32, y: i32, stamp: Timestamp) -> f32 {
+    ((x * 3 + y * 7 + (stamp.0 / 1_000_000) as i32) % 256) as f32 / 255.0
+}
+
+struct PatternCamera {
+    rig: StereoRig,
+    parts: [Vec<Rect>; 2],
+    exposed: Option<Timestamp>,
+}
+
+impl StereoFrameSource for PatternCamera {
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
+        self.parts = parts.clone();
+    }
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
+        let Some(stamp) = self.exposed.take() else {
+            return Ok(None);
+        };
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        let lens = |parts: &[Rect]| {
+            let r = Rect::bounding(parts);
+            let data = (r.y0..r.y1)
+                .flat_map(|y| (r.x0..r.x1).map(move |x| pattern(x, y, stamp)))
+                .collect();
+            GreyImage::new(w, h, r, data).unwrap()
+        };
+        Ok(Some(StereoFrame::new(stamp, 0, lens(&self.parts[0]), lens(&self.parts[1]))?))
+    }
+}
+
+struct FakeRobot {
+    arms: Vec<InMemoryManipulator>,
+    camera: PatternCamera,
+    period: u64,
+}
+
+impl RobotProcess for FakeRobot {
+    fn arm_count(&self) -> usize {
+        self.arms.len()
+    }
+    fn expose(&mut self) -> Result<(), String> {
+        self.camera.exposed = Some(self.stamp());
+        Ok(())
+    }
+    fn arm(&mut self, k: usize) -> &mut dyn ManipulatorDriver {
+        &mut self.arms[k]
+    }
+    fn camera(&mut self) -> &mut dyn StereoFrameSource {
+        &mut self.camera
+    }
+    fn stamp(&self) -> Timestamp {
+        Timestamp((self.period as f64 * DT * 1e9).round() as u64)
+    }
+    fn advance(&mut self) -> Result<(), String> {
+        for a in &mut self.arms {
+            a.advance(DT);
+        }
+        self.period += 1;
+        Ok(())
+    }
+    fn truth_cp(&self, k: usize) -> Option<Pose> {
+        Some(Pose::translation_z(0.01 * (k + 1) as f64))
+    }
+}
+
+struct Served {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<Result<ServeReport, HilError>>,
+}
+
+impl Served {
+    fn finish(self) -> ServeReport {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap().unwrap()
+    }
+}
+
+fn layout() -> RobotLayout {
+    RobotLayout::new("test_robot", vec!["left".into(), "right".into()]).unwrap()
+}
+
+fn serve(endpoint: &str) -> Served {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let endpoint = endpoint.to_string();
+    let (ready_tx, ready) = std::sync::mpsc::channel();
+    let handle = std::thread::spawn(move || {
+        let mut server = RobotServer::new(
+            &Endpoints {
+                listen: vec![endpoint],
+                connect: vec![],
+            },
+            layout(),
+            ServerConfig::default(),
+        )?;
+        let start = Configuration::default_start();
+        let mut robot = FakeRobot {
+            arms: (0..2)
+                .map(|k| InMemoryManipulator::new(&format!("a{k}"), JointLimits::default(), start).unwrap())
+                .collect(),
+            camera: PatternCamera {
+                rig: small_rig(),
+                parts: [Vec::new(), Vec::new()],
+                exposed: None,
+            },
+            period: 0,
+        };
+        ready_tx.send(()).unwrap();
+        server.run(&mut robot, &flag)
+    });
+    ready.recv_timeout(Duration::from_secs(10)).unwrap();
+    Served { stop, handle }
+}
+
+fn connect(endpoint: &str) -> RobotClient {
+    RobotClient::connect(endpoint, layout(), ClientConfig::default()).unwrap()
+}
+
+#[test]
+fn the_lock_step_delivers_the_regions_asked_for_and_applies_every_command() {
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let rate = ConfigurationRate(Vector6::new(0.5, 0.01, 0.0, 0.0, 0.0, 0.0));
+    let region = Rect {
+        x0: 20,
+        y0: 10,
+        x1: 60,
+        y1: 40,
+    };
+    let mut first = None;
+    for k in 0..20u64 {
+        source.request_regions(&[region, region]);
+        let frame = source.next_stereo_frame().unwrap().unwrap();
+        assert_eq!(frame.stamp(), Timestamp((k as f64 * DT * 1e9).round() as u64));
+        assert_eq!(*frame.left().rect(), region);
+        // The pixels are the camera's, exactly (8-bit values survive mono8).
+        let stamp = frame.stamp();
+        let expect: Vec<f32> = (10..40)
+            .flat_map(|y| (20..60).map(move |x| pattern(x, y, stamp)))
+            .collect();
+        assert_eq!(frame.right().data(), &expect[..]);
+        for a in &mut arms {
+            let js = a.measured_js().unwrap();
+            assert_eq!(js.stamp, frame.stamp());
+            let start = *first.get_or_insert(js.position);
+            // Each period integrated the last command exactly once.
+            let expected = start.as_vector() + rate.0 * (k as f64 * DT);
+            assert!((js.position.as_vector() - expected).norm() < 1e-12, "period {k}");
+            a.servo_jv(&rate).unwrap();
+        }
+    }
+    // The next frame comes only once the last commands were applied.
+    source.request_regions(&[region, region]);
+    source.next_stereo_frame().unwrap().unwrap();
+    assert_eq!(client.operating_state(0).as_deref(), Some("ENABLED"));
+    assert_eq!(client.truth(1).unwrap().1, Pose::translation_z(0.02));
+    assert_eq!(client.dropped(), 0);
+    let report = served.finish();
+    assert!(report.frames >= 20);
+    assert_eq!(report.refused, 0);
+    assert_eq!(report.dropped, 0);
+    assert!(report.commands >= 40);
+}
+
+#[test]
+fn a_silent_controller_is_held_within_the_watchdog() {
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let rate = ConfigurationRate(Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0));
+    for _ in 0..5 {
+        source.request_regions(&[Rect::square(50.0, 30.0, 20.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        for a in &mut arms {
+            a.measured_js().unwrap();
+            a.servo_jv(&rate).unwrap();
+        }
+    }
+    let silent = Instant::now();
+    while client.operating_state(0).as_deref() != Some("PAUSED") {
+        assert!(silent.elapsed() < Duration::from_secs(2), "never held");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let held_after = silent.elapsed();
+    assert!(held_after < Duration::from_millis(150), "held after {held_after:?}");
+    // Held: the arm no longer moves.
+    let a = arms[0].measured_js().unwrap().position;
+    std::thread::sleep(Duration::from_millis(300));
+    let b = client.manipulator(0, None).unwrap().measured_js().unwrap().position;
+    assert!((a.as_vector() - b.as_vector()).norm() < 1e-12);
+    assert!(served.finish().holds >= 1);
+}
+
+/// Payloads that are not messages of their key's type: empty, short, a bad header, a forged
+/// length, a cut message.
+fn garbage() -> Vec<Vec<u8>> {
+    vec![
+        vec![],
+        vec![0, 1],
+        vec![0, 1, 0, 0],
+        vec![0, 1, 0, 0, 0xff, 0xff, 0xff, 0xff],
+        vec![9, 9, 9, 9, 1, 2, 3],
+        JointState::default().encode()[..10].to_vec(),
+    ]
+}
+
+/// A publisher of raw payloads on `topic`, declared as the type the layout gives it.
+fn raw_publisher(node: &RosNode, l: &RobotLayout, topic: &str) -> Box<dyn Fn(Vec<u8>)> {
+    use ctwin_hil::msgs::{CameraInfo, Image, OperatingState, PoseStamped};
+    let row = l.table().into_iter().find(|r| r.0 == topic).unwrap();
+    macro_rules! raw {
+        ($t:ty) => {{
+            let p = node.publisher::<$t>(topic).unwrap();
+            Box::new(move |b| p.send_payload(b).unwrap())
+        }};
+    }
+    match row.1 {
+        "sensor_msgs/msg/JointState" => raw!(JointState),
+        "geometry_msgs/msg/PoseStamped" => raw!(PoseStamped),
+        "crtk_msgs/msg/OperatingState" => raw!(OperatingState),
+        "sensor_msgs/msg/Image" => raw!(Image),
+        "sensor_msgs/msg/CameraInfo" => raw!(CameraInfo),
+        "ctwin_msgs/msg/RegionRequest" => raw!(RegionRequest),
+        other => panic!("no publisher for {other}"),
+    }
+}
+
+fn session_to(endpoint: &str, listen: bool) -> zenoh::Session {
+    let (listen, connect) = if listen {
+        (vec![endpoint.to_string()], vec![])
+    } else {
+        (vec![], vec![endpoint.to_string()])
+    };
+    open_session(&Endpoints { listen, connect }).unwrap()
+}
+
+#[test]
+fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let rogue = RosNode::new(
+        session_to(&endpoint, false),
+        0,
+        NodeName {
+            namespace: "/".into(),
+            name: "rogue".into(),
+        },
+    )
+    .unwrap();
+    let l = layout();
+    let to_robot: Vec<String> = l
+        .table()
+        .into_iter()
+        .filter(|r| r.3 == "controller")
+        .map(|r| r.0)
+        .collect();
+    let publishers: Vec<_> = to_robot.iter().map(|t| raw_publisher(&rogue, &l, t)).collect();
+    std::thread::sleep(Duration::from_millis(300));
+    for p in &publishers {
+        for g in garbage() {
+            p(g);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    // The robot still serves: a normal cycle goes through.
+    let mut source = client.stereo_source(small_rig());
+    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    for _ in 0..2 {
+        source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        for a in &mut arms {
+            a.measured_js().unwrap();
+            a.servo_jv(&ConfigurationRate::default()).unwrap();
+        }
+    }
+    let report = served.finish();
+    assert_eq!(to_robot.len(), 7);
+    assert_eq!(report.dropped, (to_robot.len() * garbage().len()) as u64);
+    assert_eq!(report.refused, 0);
+}
+
+#[test]
+fn malformed_payloads_on_every_controller_key_are_dropped() {
+    let endpoint = free_endpoint();
+    let l = layout();
+    // A rogue robot: its node token and valid states, so the controller connects, then
+    // garbage on every key the controller reads.
+    let rogue = Arc::new(RosNode::new(session_to(&endpoint, true), 0, l.robot_node()).unwrap());
+    let states: Vec<_> = (0..2)
+        .map(|k| rogue.publisher::<JointState>(&l.arm_topic(k, arm::MEASURED_JS)).unwrap())
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (flag, q) = (stop.clone(), Configuration::default_start());
+    let heartbeat = std::thread::spawn(move || {
+        while !flag.load(Ordering::Relaxed) {
+            for s in &states {
+                s.send(&ctwin_hil::convert::joint_state(Timestamp(0), Some(q.as_vector()), None))
+                    .unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    });
+    let client = connect(&endpoint);
+    let to_controller: Vec<String> = l
+        .table()
+        .into_iter()
+        .filter(|r| r.3 != "controller")
+        .map(|r| r.0)
+        .collect();
+    let publishers: Vec<_> = to_controller
+        .iter()
+        .map(|t| raw_publisher(&rogue, &l, t))
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    for p in &publishers {
+        for g in garbage() {
+            p(g);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    stop.store(true, Ordering::Relaxed);
+    heartbeat.join().unwrap();
+    assert_eq!(to_controller.len(), 14);
+    assert_eq!(client.dropped(), (to_controller.len() * garbage().len()) as u64);
+    assert!(client.lost().is_none());
+}
+
+#[test]
+fn commands_beyond_the_robots_limits_are_refused_and_counted() {
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let too_fast = ConfigurationRate(Vector6::new(10.0, 0.0, 0.0, 0.0, 0.0, 0.0));
+    let outside = Configuration::new(0.0, 0.5, 0.1, 0.0, 0.1, 0.0);
+    for _ in 0..3 {
+        source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        let before = arms[0].measured_js().unwrap().position;
+        arms[0].servo_jv(&too_fast).unwrap();
+        arms[1].servo_jp(&outside).unwrap();
+        source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        // Refused: the arm held instead.
+        assert_eq!(arms[0].measured_js().unwrap().position, before);
+        arms[0].servo_jv(&ConfigurationRate::default()).unwrap();
+        arms[1].servo_jv(&ConfigurationRate::default()).unwrap();
+    }
+    // The client refuses what it can check itself.
+    let mut limited = client.manipulator(1, Some(JointLimits::default())).unwrap();
+    assert!(matches!(limited.servo_jp(&outside), Err(DriverError::OutOfLimits(_))));
+    assert!(arms[0]
+        .servo_jv(&ConfigurationRate(Vector6::repeat(f64::NAN)))
+        .is_err());
+    let report = served.finish();
+    assert_eq!(report.refused, 6);
+}
+
+#[test]
+fn no_robot_is_a_clear_error_within_two_seconds() {
+    let endpoint = free_endpoint();
+    let started = Instant::now();
+    let e = RobotClient::connect(&endpoint, layout(), ClientConfig::default()).err().unwrap();
+    assert!(started.elapsed() < Duration::from_secs(2), "{:?}", started.elapsed());
+    assert!(matches!(e, HilError::NoRobot { .. }), "{e}");
+    assert!(e.to_string().contains(&endpoint));
+}
+
+#[test]
+fn a_robot_that_goes_away_is_reported_within_half_a_second() {
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut a = client.manipulator(0, None).unwrap();
+    let mut b = client.manipulator(1, None).unwrap();
+    for _ in 0..3 {
+        source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        for d in [&mut a, &mut b] {
+            d.measured_js().unwrap();
+            d.servo_jv(&ConfigurationRate::default()).unwrap();
+        }
+    }
+    served.finish();
+    let gone = Instant::now();
+    source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+    let e = source.next_stereo_frame().unwrap_err();
+    assert!(gone.elapsed() < Duration::from_millis(500), "{:?}", gone.elapsed());
+    assert!(e.to_string().contains("robot lost"), "{e}");
+    assert!(client.lost().is_some());
+    // After that, nothing is commanded.
+    assert!(a.servo_jv(&ConfigurationRate::default()).is_err());
+}

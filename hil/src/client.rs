@@ -67,7 +67,8 @@ struct ArmState {
     js: Option<MeasuredJoints>,
     jaw: Option<JawState>,
     cp: Option<Pose>,
-    truth: Option<(Timestamp, Pose)>,
+    /// The last few truths, oldest first.
+    truth: std::collections::VecDeque<(Timestamp, Pose)>,
     operating_state: Option<String>,
 }
 
@@ -81,6 +82,7 @@ struct Shared {
     /// The stamp of the last frame delivered to the cycle.
     last_frame: Option<Timestamp>,
     bytes_received: u64,
+    frame_bytes_received: u64,
 }
 
 /// Frames being assembled that are kept at most: a lens whose parts never all come must not
@@ -165,6 +167,7 @@ fn decode_into<M: RosMessage>(
     link: &Arc<Link>,
     drops: &Arc<DropLog>,
     topic: String,
+    camera: bool,
     apply: impl Fn(&mut Shared, M) -> Result<(), crate::cdr::CdrError> + Send + Sync + 'static,
 ) -> impl Fn(Vec<u8>) + Send + Sync + 'static {
     let (link, drops) = (link.clone(), drops.clone());
@@ -173,6 +176,9 @@ fn decode_into<M: RosMessage>(
         let result = M::decode(&payload).and_then(|m| {
             let mut s = link.lock();
             s.bytes_received += n;
+            if camera {
+                s.frame_bytes_received += n;
+            }
             apply(&mut s, m)
         });
         match result {
@@ -211,7 +217,7 @@ impl RobotClient {
             let t = layout.arm_topic(k, arm::MEASURED_JS);
             subs.push(node.subscribe::<JointState>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: JointState| {
+                decode_into(&link, &drops, t.clone(), false, move |s, m: JointState| {
                     s.arms[k].js = Some(MeasuredJoints {
                         stamp: convert::timestamp(&m.header)?,
                         position: convert::configuration(&m)?,
@@ -223,7 +229,7 @@ impl RobotClient {
             let t = layout.arm_topic(k, arm::JAW_MEASURED_JS);
             subs.push(node.subscribe::<JointState>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: JointState| {
+                decode_into(&link, &drops, t.clone(), false, move |s, m: JointState| {
                     let (position, velocity) = convert::jaw_opening(&m)?;
                     s.arms[k].jaw = Some(JawState {
                         stamp: convert::timestamp(&m.header)?,
@@ -236,7 +242,7 @@ impl RobotClient {
             let t = layout.arm_topic(k, arm::MEASURED_CP);
             subs.push(node.subscribe::<PoseStamped>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: PoseStamped| {
+                decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
                     s.arms[k].cp = Some(convert::pose(&m)?);
                     Ok(())
                 }),
@@ -244,15 +250,19 @@ impl RobotClient {
             let t = layout.truth_topic(k);
             subs.push(node.subscribe::<PoseStamped>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: PoseStamped| {
-                    s.arms[k].truth = Some((convert::timestamp(&m.header)?, convert::pose(&m)?));
+                decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
+                    let truths = &mut s.arms[k].truth;
+                    truths.push_back((convert::timestamp(&m.header)?, convert::pose(&m)?));
+                    while truths.len() > FRAMES_KEPT {
+                        truths.pop_front();
+                    }
                     Ok(())
                 }),
             )?);
             let t = layout.arm_topic(k, arm::OPERATING_STATE);
             subs.push(node.subscribe::<OperatingState>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: OperatingState| {
+                decode_into(&link, &drops, t.clone(), false, move |s, m: OperatingState| {
                     s.arms[k].operating_state = Some(m.state);
                     Ok(())
                 }),
@@ -262,7 +272,7 @@ impl RobotClient {
             let t = layout.camera_topic(camera::IMAGE[lens]);
             subs.push(node.subscribe::<Image>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: Image| {
+                decode_into(&link, &drops, t.clone(), true, move |s, m: Image| {
                     let stamp = convert::timestamp(&m.header)?.0;
                     if s.last_frame.is_none_or(|l| stamp > l.0) {
                         s.frames.entry(stamp).or_default()[lens].image = Some(m);
@@ -274,7 +284,7 @@ impl RobotClient {
             let t = layout.camera_topic(camera::INFO[lens]);
             subs.push(node.subscribe::<CameraInfo>(
                 &t,
-                decode_into(&link, &drops, t.clone(), move |s, m: CameraInfo| {
+                decode_into(&link, &drops, t.clone(), true, move |s, m: CameraInfo| {
                     let stamp = convert::timestamp(&m.header)?.0;
                     if s.last_frame.is_none_or(|l| stamp > l.0) {
                         s.frames.entry(stamp).or_default()[lens].info = Some(m);
@@ -363,10 +373,21 @@ impl RobotClient {
         }
     }
 
-    /// Arm `k`'s true `tc_T_tip` from the twin-only topic, with its stamp (a robot that is
-    /// not a twin never sends one).
-    pub fn truth(&self, k: usize) -> Option<(Timestamp, Pose)> {
-        self.link.lock().arms.get(k)?.truth
+    /// Arm `k`'s true `tc_T_tip` at `stamp` from the twin-only topic (a robot that is not a
+    /// twin never sends one; the last few are kept).
+    pub fn truth_at(&self, k: usize, stamp: Timestamp) -> Option<Pose> {
+        let s = self.link.lock();
+        s.arms
+            .get(k)?
+            .truth
+            .iter()
+            .find(|(t, _)| *t == stamp)
+            .map(|(_, p)| *p)
+    }
+
+    /// Whether the robot has sent any ground truth (it is a twin).
+    pub fn has_truth(&self) -> bool {
+        self.link.lock().arms.iter().any(|a| !a.truth.is_empty())
     }
 
     /// Arm `k`'s last `operating_state`.
@@ -387,6 +408,11 @@ impl RobotClient {
     /// Payload bytes received that decoded.
     pub fn bytes_received(&self) -> u64 {
         self.link.lock().bytes_received
+    }
+
+    /// Of those, images and camera infos.
+    pub fn frame_bytes_received(&self) -> u64 {
+        self.link.lock().frame_bytes_received
     }
 
     /// The layout.

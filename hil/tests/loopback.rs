@@ -199,7 +199,8 @@ fn the_lock_step_delivers_the_regions_asked_for_and_applies_every_command() {
     source.request_regions(&[region, region]);
     source.next_stereo_frame().unwrap().unwrap();
     assert_eq!(client.operating_state(0).as_deref(), Some("ENABLED"));
-    assert_eq!(client.truth(1).unwrap().1, Pose::translation_z(0.02));
+    let last = Timestamp((19.0 * DT * 1e9_f64).round() as u64);
+    assert_eq!(client.truth_at(1, last), Some(Pose::translation_z(0.02)));
     assert_eq!(client.dropped(), 0);
     let report = served.finish();
     assert!(report.frames >= 20);

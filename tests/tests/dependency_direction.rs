@@ -125,9 +125,29 @@ fn controller_depends_on_no_simulator_renderer_or_gpu() {
             "wgpu",
             "rapier3d",
             "egui",
+            "ctwin-hil",
+            "zenoh",
         ],
     );
     assert!(g.closure("ctwin-controller").contains("ctwin-assets"));
+}
+
+#[test]
+fn the_transport_depends_on_the_controller_and_never_on_the_twin() {
+    let g = graph();
+    assert_free_of(
+        &g,
+        "ctwin-hil",
+        &[
+            "ctwin-sim",
+            "ctwin-render",
+            "ctwin-scenarios",
+            "wgpu",
+            "rapier3d",
+        ],
+    );
+    let deps = g.closure("ctwin-hil");
+    assert!(deps.contains("ctwin-controller") && deps.contains("zenoh"));
 }
 
 #[test]

@@ -10,6 +10,7 @@ mod replay_cmd;
 mod rig_cmd;
 mod run_cmd;
 mod runtime_dir;
+mod serve_cmd;
 mod sim_cmd;
 mod track_cmd;
 
@@ -47,6 +48,9 @@ pub enum Command {
     Render(render_cmd::RenderArgs),
     /// Run a closed-loop (or open-loop) scenario on the twin and print its summary.
     Run(run_cmd::RunArgs),
+    /// Serve a scenario's twin as a robot process over Zenoh (ROS 2 rmw_zenoh keys, CDR
+    /// messages, CRTK topic names) until Ctrl-C.
+    Serve(serve_cmd::ServeArgs),
     /// Re-run the identical tracker and controllers on a recorded run (MCAP) and compare.
     Replay(replay_cmd::ReplayArgs),
     /// Track wrist markers in one stereo pair of images (`ll_T_wm` per marker).
@@ -115,5 +119,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Track(args) => track_cmd::track(&args),
         Command::Run(args) => run_cmd::run(&args),
         Command::Replay(args) => replay_cmd::run(&args),
+        Command::Serve(args) => serve_cmd::run(&args),
     }
 }

@@ -1,5 +1,6 @@
 //! `ctwin run`: one closed-loop (or open-loop) scenario on the twin, with its summary.
 
+use crate::runner::robot::{RobotTarget, TruthSource, is_no_robot, run_robot};
 use crate::runner::scenario::load_scenario;
 use crate::runner::{
     ArmRecord, Recording, following_error, run_with, vision_error, vision_error_max,
@@ -25,7 +26,21 @@ pub struct RunArgs {
     /// as such in the output.
     #[arg(long)]
     pub fast: bool,
+    /// Run the identical control cycle on a robot process over Zenoh at this endpoint
+    /// (`tcp/127.0.0.1:7447`, e.g. a `ctwin serve` of the same scenario) instead of the
+    /// in-process twin. No robot there, or a robot lost mid-run, exits with 3.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub robot: Option<String>,
+    /// The robot's ROS namespace (with `--robot`).
+    #[arg(long, default_value = crate::cli::serve_cmd::DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// The ROS domain (with `--robot`).
+    #[arg(long, default_value_t = 0)]
+    pub domain: u32,
 }
+
+/// Exit status of a run whose robot was not found or was lost.
+pub const EXIT_ROBOT: u8 = 3;
 
 /// A suite file: `name` and the scenario files it runs (relative to itself).
 #[derive(serde::Deserialize)]
@@ -52,6 +67,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         .as_deref()
         .and_then(|t| toml::from_str::<Suite>(t).ok())
     {
+        if args.robot.is_some() {
+            eprintln!("error: --robot runs one scenario, not a suite");
+            return Ok(ExitCode::from(2));
+        }
         return run_suite(args, &suite);
     }
     let scenario = match load_scenario(&args.scenario) {
@@ -61,8 +80,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(2));
         }
     };
-    run_one(&scenario, args.fast, &args.out)?;
-    Ok(ExitCode::SUCCESS)
+    let robot = args.robot.as_ref().map(|endpoint| RobotTarget {
+        endpoint: endpoint.clone(),
+        namespace: args.namespace.clone(),
+        domain: args.domain,
+    });
+    match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
+        Ok((_, None)) => Ok(ExitCode::SUCCESS),
+        Ok((_, Some(why))) => {
+            eprintln!("error: robot lost: {why} (outputs written up to there)");
+            Ok(ExitCode::from(EXIT_ROBOT))
+        }
+        Err(e) if is_no_robot(&e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(EXIT_ROBOT))
+        }
+        Err(e) => Err(e),
+    }
 }
 
 fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
@@ -380,12 +414,25 @@ struct ArmFigures {
     rejected: usize,
 }
 
-/// Run one scenario, print its summary and write `OUT/NAME/summary.json`; returns the summary.
+/// Run one scenario in process, print its summary and write `OUT/NAME/summary.json`; returns
+/// the summary.
 fn run_one(
     scenario: &crate::runner::scenario::Scenario,
     fast: bool,
     out: &std::path::Path,
 ) -> anyhow::Result<serde_json::Value> {
+    Ok(run_one_on(scenario, fast, out, None)?.0)
+}
+
+/// Run one scenario in process, or on `robot` over the transport; print its summary and write
+/// `OUT/NAME/summary.json` (also when the robot was lost mid-run: then with what came, and why
+/// it ended). Returns the summary and, when the robot was lost, why.
+fn run_one_on(
+    scenario: &crate::runner::scenario::Scenario,
+    fast: bool,
+    out: &std::path::Path,
+    robot: Option<&RobotTarget>,
+) -> anyhow::Result<(serde_json::Value, Option<String>)> {
     let dir = out.join(&scenario.name);
     std::fs::create_dir_all(&dir)?;
     let mcap = dir.join("run.mcap");
@@ -408,14 +455,21 @@ fn run_one(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, ETA {eta} {msg}")
             .expect("valid template"),
     );
-    let record = run_with(&spec, &mut |_, samples| {
+    let mut progress = |_, samples: &[crate::runner::Sample]| {
         let msg: Vec<String> = samples
             .iter()
             .map(|s| format!("ε_P {:.2} mm ({:?})", s.following_gap().0 * 1e3, s.mode))
             .collect();
         bar.set_message(msg.join(", "));
         bar.inc(1);
-    })?;
+    };
+    let (record, link, lost) = match robot {
+        None => (run_with(&spec, &mut progress)?, None, None),
+        Some(target) => {
+            let run = run_robot(&spec, target, &mut progress)?;
+            (run.record, Some(run.link), run.lost)
+        }
+    };
     bar.finish_and_clear();
     let label = if fast {
         "FAST (CI-sized) run"
@@ -532,6 +586,10 @@ fn run_one(
             summary[k] = value;
         }
     }
+    if let Some(link) = &link {
+        summary["robot"] = json!(link);
+        summary["robot"]["lost"] = json!(lost);
+    }
     if let Some(s) = &record.suture {
         summary["suture"] = suture_summary(&s.outcome, scenario);
         let csv = dir.join("suture.csv");
@@ -543,10 +601,19 @@ fn run_one(
         serde_json::to_string_pretty(&summary)?,
     )?;
     println!(
-        "{} ({label}, {} frames at {:.0} Hz)",
+        "{} ({label}, {} frames at {:.0} Hz{})",
         scenario.name,
         record.samples().len(),
-        1.0 / scenario.dt
+        1.0 / scenario.dt,
+        link.as_ref().map_or(String::new(), |l| format!(
+            ", on the robot at {} {}, truth from {}",
+            l.endpoint,
+            l.namespace,
+            match l.truth_source {
+                TruthSource::Twin => "the twin's topic",
+                TruthSource::Vision => "vision (no ground truth)",
+            }
+        ))
     );
     if let Some(s) = &record.suture {
         println!("  suture: {}", suture_line(&s.outcome));
@@ -608,6 +675,12 @@ fn run_one(
     let mut written = vec![dir.join("summary.json").display().to_string()];
     written.extend(mcap_written);
     written.extend(plots.iter().map(|p| p.display().to_string()));
+    if let Some(l) = &link {
+        println!(
+            "  transport: {} frames, {:.0} bytes of image and camera info per frame, {} payloads dropped, first frame after {:.2} s",
+            l.frames, l.frame_bytes_per_frame, l.dropped, l.first_frame_s
+        );
+    }
     println!("  wrote {}", written.join(", "));
-    Ok(summary)
+    Ok((summary, lost))
 }

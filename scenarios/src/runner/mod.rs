@@ -5,6 +5,7 @@
 
 pub mod plots;
 pub mod recording;
+pub mod robot;
 pub mod scenario;
 mod stats;
 pub mod suture;
@@ -357,6 +358,66 @@ pub fn run_with(
     runner.finish()
 }
 
+/// The controller's view of each arm of `spec`: marker, model, registration, settings (its
+/// period the run's).
+pub fn arm_setups(spec: &LoopSpec) -> anyhow::Result<Vec<ArmSetup>> {
+    let catalog = Catalog::committed()?;
+    spec.arms
+        .iter()
+        .enumerate()
+        .map(|(k, a)| {
+            Ok(ArmSetup {
+                name: a.name.clone(),
+                marker: catalog.marker(a.marker_id)?,
+                geometry: a.params.geometry,
+                tc_t_ll: spec.registration(k).context("arm index")?,
+                wm_t_tip: wm_t_tip(&a.params),
+                config: ControllerConfig {
+                    dt: spec.dt,
+                    ..a.control
+                },
+            })
+        })
+        .collect()
+}
+
+/// The twin of `spec` (each arm settled at the IK of its first target, the suture's task
+/// world when there is one) and the controller's setups of its arms.
+pub fn build_twin(spec: &LoopSpec) -> anyhow::Result<(Twin, Vec<ArmSetup>)> {
+    anyhow::ensure!(!spec.arms.is_empty(), "a run needs at least one arm");
+    let mut twin_arms = Vec::with_capacity(spec.arms.len());
+    for a in &spec.arms {
+        let first = a
+            .targets
+            .first()
+            .with_context(|| format!("arm \"{}\" needs at least one target", a.name))?;
+        let arm = TwinArm::new(&a.name, &a.params, a.marker_id, a.load_kg, first)?;
+        twin_arms.push(if spec.suture.is_some() {
+            arm.with_gripper()
+        } else {
+            arm
+        });
+    }
+    let setups = arm_setups(spec)?;
+    let camera = TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?;
+    let mut twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
+    if let Some(s) = &spec.suture {
+        anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
+        let world =
+            ctwin_sim::task::TaskWorld::new(s.physics, &s.world_t_nd_start(), 2)?.with_stand();
+        twin = twin.with_task(TwinTask::new(world, s.load_lag));
+    }
+    Ok((twin, setups))
+}
+
+/// The hex key over a marker in frame `k` of `spec`, if any.
+pub fn occluder_in_frame(spec: &LoopSpec, k: usize) -> Option<KeyOverMarker> {
+    let transit = (OCCLUDER_TRANSIT_S / spec.dt).round() as usize;
+    spec.occlusion.as_ref().and_then(|o| {
+        occluder_offset(&o.frames, transit, k).map(|offset| KeyOverMarker { arm: o.arm, offset })
+    })
+}
+
 /// A loop in progress, one frame per [`LoopRunner::step`]: the twin on one side, the
 /// controller's cycle on the other, meeting only at the driver traits.
 pub struct LoopRunner<'a> {
@@ -364,7 +425,6 @@ pub struct LoopRunner<'a> {
     twin: Twin,
     cycle: ControlCycle,
     recorder: Option<recording::Recorder>,
-    transit: usize,
     arms: Vec<ArmRecord>,
     frame_samples: Vec<Sample>,
     frame: usize,
@@ -381,42 +441,10 @@ pub const SUTURE_TAIL_S: f64 = 0.25;
 impl<'a> LoopRunner<'a> {
     /// Build the twin and the cycle for `spec`, each arm settled at the IK of its first target.
     pub fn new(spec: &'a LoopSpec) -> anyhow::Result<Self> {
-        anyhow::ensure!(!spec.arms.is_empty(), "a run needs at least one arm");
-        let catalog = Catalog::committed()?;
-        let mut twin_arms = Vec::with_capacity(spec.arms.len());
-        let mut setups = Vec::with_capacity(spec.arms.len());
-        for (k, a) in spec.arms.iter().enumerate() {
-            let first = a
-                .targets
-                .first()
-                .with_context(|| format!("arm \"{}\" needs at least one target", a.name))?;
-            let arm = TwinArm::new(&a.name, &a.params, a.marker_id, a.load_kg, first)?;
-            twin_arms.push(if spec.suture.is_some() {
-                arm.with_gripper()
-            } else {
-                arm
-            });
-            setups.push(ArmSetup {
-                name: a.name.clone(),
-                marker: catalog.marker(a.marker_id)?,
-                geometry: a.params.geometry,
-                tc_t_ll: spec.registration(k).context("arm index")?,
-                wm_t_tip: wm_t_tip(&a.params),
-                config: ControllerConfig {
-                    dt: spec.dt,
-                    ..a.control
-                },
-            });
-        }
-        let camera = TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?;
+        let (twin, setups) = build_twin(spec)?;
         let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
-        let mut twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
         let mut suture = None;
         if let Some(s) = &spec.suture {
-            anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
-            let world =
-                ctwin_sim::task::TaskWorld::new(s.physics, &s.world_t_nd_start(), 2)?.with_stand();
-            twin = twin.with_task(TwinTask::new(world, s.load_lag));
             suture = Some(SutureSession::new(
                 s,
                 [
@@ -447,7 +475,6 @@ impl<'a> LoopRunner<'a> {
             twin,
             cycle,
             recorder,
-            transit: (OCCLUDER_TRANSIT_S / spec.dt).round() as usize,
             arms: spec
                 .arms
                 .iter()
@@ -480,11 +507,7 @@ impl<'a> LoopRunner<'a> {
         }
         let mut times = StageTimes::default();
         let clock = std::time::Instant::now();
-        let key = spec.occlusion.as_ref().and_then(|o| {
-            occluder_offset(&o.frames, self.transit, k)
-                .map(|offset| KeyOverMarker { arm: o.arm, offset })
-        });
-        self.twin.expose(key)?;
+        self.twin.expose(occluder_in_frame(spec, k))?;
         times.scene = clock.elapsed().as_secs_f64();
         let truths = (0..spec.arms.len())
             .map(|a| self.twin.arm_truth(a))
@@ -612,7 +635,7 @@ impl<'a> LoopRunner<'a> {
                     samples: &self.frame_samples,
                     truths: &truths,
                     world_t_ll: self.twin.world_t_ll(),
-                    scene: self.twin.scene(),
+                    scene: Some(self.twin.scene()),
                     rendered,
                     view: view
                         .as_ref()

@@ -11,10 +11,12 @@
 
 mod arm;
 mod camera;
+mod robot;
 mod task;
 
 pub use arm::{TwinArm, wm_t_tip};
 pub use camera::{LensPixels, RenderedRegion, TwinCamera};
+pub use robot::TwinRobot;
 pub use task::{DEFAULT_LOAD_LAG_S, TimedEvent, TwinTask};
 
 use ctwin_controller::Pose;
@@ -190,6 +192,13 @@ impl Twin {
             .map(|a| a.driver() as &mut dyn ManipulatorDriver)
             .collect();
         (&mut self.camera, drivers)
+    }
+
+    /// Arm `k`'s driver.
+    pub fn arm_driver(&mut self, k: usize) -> Option<&mut dyn ManipulatorDriver> {
+        self.arms
+            .get_mut(k)
+            .map(|a| a.driver() as &mut dyn ManipulatorDriver)
     }
 
     /// Let one period pass: every arm integrates its command and is solved again.

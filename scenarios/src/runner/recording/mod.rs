@@ -90,6 +90,10 @@ struct ModeSwitch {
 /// One arm's channels.
 struct ArmChannels {
     name: String,
+    /// `tc_T_ll` the controller believes.
+    tc_t_ll: Pose,
+    /// `wm_T_tip` of its instrument.
+    wm_t_tip: Pose,
     poses: [Channel<foxglove::schemas::PoseInFrame>; 3],
     state: Channel<CycleState>,
     switches: Channel<ModeSwitch>,
@@ -180,12 +184,12 @@ pub struct FrameRecord<'a> {
     pub goals: &'a [ArmGoal],
     /// Each arm's sample.
     pub samples: &'a [Sample],
-    /// Each arm's truth.
+    /// Each arm's truth (none over a robot that is not the twin).
     pub truths: &'a [ArmTruth],
     /// The endoscope's pose.
     pub world_t_ll: &'a Pose,
-    /// What was rendered.
-    pub scene: &'a Scene,
+    /// What was rendered (the twin's scene; none over a robot).
+    pub scene: Option<&'a Scene>,
     /// The pixels the camera delivered.
     pub rendered: Option<&'a RenderedRegion>,
     /// The whole view, on the frames that record one.
@@ -306,6 +310,8 @@ impl Recorder {
             let n = &a.name;
             arms.push(ArmChannels {
                 name: n.clone(),
+                tc_t_ll: a.tc_t_ll,
+                wm_t_tip: a.wm_t_tip,
                 poses: [
                     ch(&format!("/{n}/tip/target")).build(),
                     ch(&format!("/{n}/tip/true")).build(),
@@ -367,21 +373,24 @@ impl Recorder {
             transform(t, "world", "ll", f.world_t_ll),
             transform(t, "ll", "rl", &self.rig.ll_t_rl),
         ];
-        for ((arm, sample), truth) in self.arms.iter().zip(f.samples).zip(f.truths) {
+        for (i, (arm, sample)) in self.arms.iter().zip(f.samples).enumerate() {
             let n = &arm.name;
             let frame = |name: &str| format!("{n}/{name}");
-            let tip_t_wm = truth.wm_t_tip.inverse();
-            transforms.push(transform(t, "world", &frame("tc"), &truth.world_t_tc));
-            transforms.push(transform(
-                t,
-                "world",
-                &frame("tc_true"),
-                &truth.true_world_t_tc,
-            ));
-            for (name, tc_t_frame) in truth.frames.named().into_iter().skip(1) {
-                transforms.push(transform(t, &frame("tc_true"), &frame(name), &tc_t_frame));
+            let tip_t_wm = arm.wm_t_tip.inverse();
+            let world_t_tc = *f.world_t_ll * arm.tc_t_ll.inverse();
+            transforms.push(transform(t, "world", &frame("tc"), &world_t_tc));
+            if let Some(truth) = f.truths.get(i) {
+                transforms.push(transform(
+                    t,
+                    "world",
+                    &frame("tc_true"),
+                    &truth.true_world_t_tc,
+                ));
+                for (name, tc_t_frame) in truth.frames.named().into_iter().skip(1) {
+                    transforms.push(transform(t, &frame("tc_true"), &frame(name), &tc_t_frame));
+                }
+                transforms.push(transform(t, &frame("tip"), &frame("wm"), &tip_t_wm));
             }
-            transforms.push(transform(t, &frame("tip"), &frame("wm"), &tip_t_wm));
             transforms.push(transform(
                 t,
                 &frame("tc"),
@@ -420,7 +429,9 @@ impl Recorder {
             );
         }
         self.tf.log_with_time(&FrameTransforms { transforms }, ns);
-        self.scene.log_with_time(&scene_update(t, f.scene), ns);
+        if let Some(scene) = f.scene {
+            self.scene.log_with_time(&scene_update(t, scene), ns);
+        }
         if let Some(sf) = f.suture {
             let phase = serde_json::to_value(sf.phase)
                 .ok()

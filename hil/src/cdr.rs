@@ -174,15 +174,16 @@ pub struct CdrReader<'a> {
 impl<'a> CdrReader<'a> {
     /// A reader over `payload` (header included).
     pub fn new(payload: &'a [u8]) -> Result<Self, CdrError> {
-        let header: [u8; 4] = payload
-            .get(..4)
-            .and_then(|h| h.try_into().ok())
-            .ok_or(CdrError::Truncated {
-                what: "encapsulation header",
-                at: 0,
-                need: 4,
-                left: payload.len(),
-            })?;
+        let header: [u8; 4] =
+            payload
+                .get(..4)
+                .and_then(|h| h.try_into().ok())
+                .ok_or(CdrError::Truncated {
+                    what: "encapsulation header",
+                    at: 0,
+                    need: 4,
+                    left: payload.len(),
+                })?;
         let big_endian = match header {
             CDR_LE => false,
             CDR_BE => true,
@@ -195,7 +196,12 @@ impl<'a> CdrReader<'a> {
         })
     }
 
-    fn take(&mut self, what: &'static str, align: usize, need: usize) -> Result<&'a [u8], CdrError> {
+    fn take(
+        &mut self,
+        what: &'static str,
+        align: usize,
+        need: usize,
+    ) -> Result<&'a [u8], CdrError> {
         let pad = (align - self.at % align) % align;
         let start = self.at + pad;
         let left = self.body.len().saturating_sub(start);

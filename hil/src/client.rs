@@ -5,7 +5,8 @@
 //! does not decode is logged and dropped); the drivers read it. Each command is stamped with
 //! the stamp of the last frame delivered to the cycle (the state it answers: see the server's
 //! lock-step). The robot is watched through its node's liveliness token: when it goes (the
-//! process ended, the link broke), or when no frame comes within
+//! process ended, the link broke, or it went silent for the link lease of
+//! [`LINK_LEASE_MS`](crate::node::LINK_LEASE_MS)), or when no frame comes within
 //! [`ClientConfig::frame_timeout`], the robot is lost: every driver call then fails, so the
 //! cycle stops commanding, and [`RobotClient::lost`] says why.
 
@@ -40,8 +41,9 @@ pub struct ClientConfig {
     pub find_timeout: Duration,
     /// How long the first frame may take (the robot's renderer warms up; 30 s).
     pub first_frame_timeout: Duration,
-    /// How long any later frame, or a state, may take before the robot counts as lost
-    /// (400 ms).
+    /// How long any later frame, or a state, may take before the robot counts as lost while
+    /// its link is alive (a robot whose link dies is lost within the link lease, 400 ms; this
+    /// catches a robot that answers keep-alives but sends nothing: 2 s).
     pub frame_timeout: Duration,
 }
 
@@ -51,7 +53,7 @@ impl Default for ClientConfig {
             domain: 0,
             find_timeout: Duration::from_millis(1500),
             first_frame_timeout: Duration::from_secs(30),
-            frame_timeout: Duration::from_millis(400),
+            frame_timeout: Duration::from_secs(2),
         }
     }
 }
@@ -262,10 +264,16 @@ impl RobotClient {
             let t = layout.arm_topic(k, arm::OPERATING_STATE);
             subs.push(node.subscribe::<OperatingState>(
                 &t,
-                decode_into(&link, &drops, t.clone(), false, move |s, m: OperatingState| {
-                    s.arms[k].operating_state = Some(m.state);
-                    Ok(())
-                }),
+                decode_into(
+                    &link,
+                    &drops,
+                    t.clone(),
+                    false,
+                    move |s, m: OperatingState| {
+                        s.arms[k].operating_state = Some(m.state);
+                        Ok(())
+                    },
+                ),
             )?);
         }
         for lens in 0..2 {
@@ -455,7 +463,11 @@ impl RemoteManipulator {
         Ok(s.last_frame.unwrap_or_default())
     }
 
-    fn send(&self, publisher: &RosPublisher<JointState>, m: &JointState) -> Result<(), DriverError> {
+    fn send(
+        &self,
+        publisher: &RosPublisher<JointState>,
+        m: &JointState,
+    ) -> Result<(), DriverError> {
         publisher.send(m).map_err(|e| {
             self.link.lose(e.to_string());
             lost_error(e.to_string())
@@ -480,7 +492,10 @@ impl ManipulatorDriver for RemoteManipulator {
             })
             .map_err(|why| {
                 let why = if why.is_empty() {
-                    format!("no measured_js from {} within {:?}", self.name, self.timeout)
+                    format!(
+                        "no measured_js from {} within {:?}",
+                        self.name, self.timeout
+                    )
                 } else {
                     why
                 };
@@ -562,14 +577,15 @@ impl RemoteStereoSource {
     }
 
     fn ask(&mut self, parts: &[Vec<Rect>; 2]) {
-        let stamp = self.link.lock().last_frame.unwrap_or_default();
+        let last = self.link.lock().last_frame;
         let lens = |p: &Vec<Rect>| {
             p.iter()
                 .map(|r| convert::region_of(&self.clamp(r)))
                 .collect::<Vec<_>>()
         };
         let request = RegionRequest {
-            header: convert::header(stamp, ""),
+            header: convert::header(last.unwrap_or_default(), ""),
+            first: last.is_none(),
             left: lens(&parts[0]),
             right: lens(&parts[1]),
         };
@@ -602,7 +618,11 @@ impl StereoFrameSource for RemoteStereoSource {
         }
         self.asked = false;
         let first = self.link.lock().last_frame.is_none();
-        let timeout = if first { self.first_timeout } else { self.timeout };
+        let timeout = if first {
+            self.first_timeout
+        } else {
+            self.timeout
+        };
         let parts = self
             .link
             .wait_for(Instant::now() + timeout, |s| {
@@ -639,7 +659,10 @@ impl StereoFrameSource for RemoteStereoSource {
         };
         let frame = StereoFrame::new(Timestamp(stamp), self.sequence, left, right)?;
         self.sequence += 1;
-        self.last_pixels = Some([(*frame.left().rect(), li.data), (*frame.right().rect(), ri.data)]);
+        self.last_pixels = Some([
+            (*frame.left().rect(), li.data),
+            (*frame.right().rect(), ri.data),
+        ]);
         Ok(Some(frame))
     }
 }

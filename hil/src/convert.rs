@@ -54,7 +54,11 @@ fn names() -> Vec<String> {
 }
 
 /// `measured_js` / `servo_jp` / `servo_jv`: positions and, if given, velocities of `ψ`.
-pub fn joint_state(stamp: Timestamp, position: Option<&Vector6<f64>>, velocity: Option<&Vector6<f64>>) -> JointState {
+pub fn joint_state(
+    stamp: Timestamp,
+    position: Option<&Vector6<f64>>,
+    velocity: Option<&Vector6<f64>>,
+) -> JointState {
     JointState {
         header: header(stamp, "tc"),
         name: names(),
@@ -68,7 +72,10 @@ pub fn joint_state(stamp: Timestamp, position: Option<&Vector6<f64>>, velocity: 
 /// message names them in (a message without names must list them in that order).
 fn six(m: &JointState, values: &[f64], field: &'static str) -> Result<Vector6<f64>, CdrError> {
     if values.len() != 6 {
-        return Err(invalid(field, format!("{} values, 6 joints expected", values.len())));
+        return Err(invalid(
+            field,
+            format!("{} values, 6 joints expected", values.len()),
+        ));
     }
     let mut out = Vector6::zeros();
     for (k, name) in JOINT_NAMES.iter().enumerate() {
@@ -152,7 +159,12 @@ pub fn pose_stamped(stamp: Timestamp, frame: &str, pose: &Pose) -> PoseStamped {
 
 /// A pose from a `PoseStamped` (its quaternion normalised; one of zero length refused).
 pub fn pose(m: &PoseStamped) -> Result<Pose, CdrError> {
-    if !m.position.iter().chain(&m.orientation).all(|v| v.is_finite()) {
+    if !m
+        .position
+        .iter()
+        .chain(&m.orientation)
+        .all(|v| v.is_finite())
+    {
         return Err(invalid("pose", "not finite"));
     }
     let [x, y, z, w] = m.orientation;
@@ -185,7 +197,12 @@ pub fn image(stamp: Timestamp, frame: &str, grey: &GreyImage) -> Image {
 }
 
 /// The calibration message of one lens, with the region its image of `stamp` covers.
-pub fn camera_info(stamp: Timestamp, frame: &str, lens: &LensCalibration, region: &Rect) -> CameraInfo {
+pub fn camera_info(
+    stamp: Timestamp,
+    frame: &str,
+    lens: &LensCalibration,
+    region: &Rect,
+) -> CameraInfo {
     let whole = region.x0 == 0
         && region.y0 == 0
         && region.width() == lens.width as usize
@@ -219,16 +236,26 @@ pub fn camera_info(stamp: Timestamp, frame: &str, lens: &LensCalibration, region
 /// the region inside the frame, `step · height` bytes.
 pub fn grey_image(image: &Image, info: &CameraInfo) -> Result<GreyImage, CdrError> {
     if image.encoding != "mono8" {
-        return Err(invalid("encoding", format!("\"{}\", mono8 expected", image.encoding)));
+        return Err(invalid(
+            "encoding",
+            format!("\"{}\", mono8 expected", image.encoding),
+        ));
     }
     if image.header.stamp != info.header.stamp {
-        return Err(invalid("header.stamp", "image and camera_info stamps differ"));
+        return Err(invalid(
+            "header.stamp",
+            "image and camera_info stamps differ",
+        ));
     }
     let (w, h) = (image.width as usize, image.height as usize);
     if (image.step as usize) < w || image.data.len() != image.step as usize * h {
         return Err(invalid(
             "data",
-            format!("{} bytes for {w}×{h} at step {}", image.data.len(), image.step),
+            format!(
+                "{} bytes for {w}×{h} at step {}",
+                image.data.len(),
+                image.step
+            ),
         ));
     }
     if w == 0 || h == 0 {
@@ -253,7 +280,11 @@ pub fn grey_image(image: &Image, info: &CameraInfo) -> Result<GreyImage, CdrErro
     if rect.width() != w || rect.height() != h {
         return Err(invalid(
             "roi",
-            format!("{}×{} region for a {w}×{h} image", rect.width(), rect.height()),
+            format!(
+                "{}×{} region for a {w}×{h} image",
+                rect.width(),
+                rect.height()
+            ),
         ));
     }
     let step = image.step as usize;
@@ -315,19 +346,30 @@ mod tests {
         let q = Configuration::default_start();
         let mut m = joint_state(Timestamp(0), Some(q.as_vector()), None);
         m.position[2] = f64::NAN;
-        assert!(configuration(&m).unwrap_err().to_string().contains("segment1_bend"));
+        assert!(
+            configuration(&m)
+                .unwrap_err()
+                .to_string()
+                .contains("segment1_bend")
+        );
         m.position.pop();
         assert!(configuration(&m).is_err());
         let mut m = joint_state(Timestamp(0), Some(q.as_vector()), None);
         m.name[0] = "elbow".into();
-        assert!(configuration(&m).unwrap_err().to_string().contains("stem_rotation"));
+        assert!(
+            configuration(&m)
+                .unwrap_err()
+                .to_string()
+                .contains("stem_rotation")
+        );
     }
 
     #[test]
     fn poses_round_trip() {
         let p = Pose::from_rpy(0.3, -0.2, 1.0, Vector3::new(0.01, -0.02, 0.05));
-        let back = pose(&PoseStamped::decode(&pose_stamped(Timestamp(1), "tc", &p).encode()).unwrap())
-            .unwrap();
+        let back =
+            pose(&PoseStamped::decode(&pose_stamped(Timestamp(1), "tc", &p).encode()).unwrap())
+                .unwrap();
         assert!((back.translation - p.translation).norm() < 1e-15);
         assert!((back.rotation.matrix() - p.rotation.matrix()).norm() < 1e-12);
         let mut zero = pose_stamped(Timestamp(1), "tc", &p);

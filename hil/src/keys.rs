@@ -196,7 +196,13 @@ mod tests {
         };
         let topic = Topic::of::<StdString>("/chatter");
         assert_eq!(
-            liveliness_token(0, &entity, EntityKind::Publisher, &talker, Some((&topic, "::,7:,:,:,,"))),
+            liveliness_token(
+                0,
+                &entity,
+                EntityKind::Publisher,
+                &talker,
+                Some((&topic, "::,7:,:,:,,"))
+            ),
             "@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18/::,7:,:,:,,"
         );
         let listener = NodeName {
@@ -221,8 +227,8 @@ mod tests {
         assert_eq!(
             gid_of(token),
             [
-                0xeb, 0x85, 0xfa, 0x88, 0x3b, 0x78, 0x46, 0xdc, 0x44, 0x8a, 0x45, 0x01, 0x89,
-                0x0a, 0xd0, 0x62
+                0xeb, 0x85, 0xfa, 0x88, 0x3b, 0x78, 0x46, 0xdc, 0x44, 0x8a, 0x45, 0x01, 0x89, 0x0a,
+                0xd0, 0x62
             ]
         );
     }
@@ -233,7 +239,10 @@ mod tests {
         let a = attachment(1, 1_700_000_000_000_000_000, &gid);
         assert_eq!(&a[..8], &[1, 0, 0, 0, 0, 0, 0, 0]);
         assert_eq!(a[16], 0x10);
-        assert_eq!(parse_attachment(&a), Some((1, 1_700_000_000_000_000_000, gid)));
+        assert_eq!(
+            parse_attachment(&a),
+            Some((1, 1_700_000_000_000_000_000, gid))
+        );
         assert_eq!(parse_attachment(&a[..32]), None);
     }
 }

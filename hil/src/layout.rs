@@ -156,21 +156,45 @@ impl RobotLayout {
         }
         let mut rows = Vec::new();
         for k in 0..self.arms.len() {
-            rows.push(row::<JointState>(self.arm_topic(k, arm::MEASURED_JS), "robot"));
-            rows.push(row::<PoseStamped>(self.arm_topic(k, arm::MEASURED_CP), "robot"));
+            rows.push(row::<JointState>(
+                self.arm_topic(k, arm::MEASURED_JS),
+                "robot",
+            ));
+            rows.push(row::<PoseStamped>(
+                self.arm_topic(k, arm::MEASURED_CP),
+                "robot",
+            ));
             rows.push(row::<OperatingState>(
                 self.arm_topic(k, arm::OPERATING_STATE),
                 "robot",
             ));
-            rows.push(row::<JointState>(self.arm_topic(k, arm::JAW_MEASURED_JS), "robot"));
-            rows.push(row::<JointState>(self.arm_topic(k, arm::SERVO_JP), "controller"));
-            rows.push(row::<JointState>(self.arm_topic(k, arm::SERVO_JV), "controller"));
-            rows.push(row::<JointState>(self.arm_topic(k, arm::JAW_SERVO_JP), "controller"));
+            rows.push(row::<JointState>(
+                self.arm_topic(k, arm::JAW_MEASURED_JS),
+                "robot",
+            ));
+            rows.push(row::<JointState>(
+                self.arm_topic(k, arm::SERVO_JP),
+                "controller",
+            ));
+            rows.push(row::<JointState>(
+                self.arm_topic(k, arm::SERVO_JV),
+                "controller",
+            ));
+            rows.push(row::<JointState>(
+                self.arm_topic(k, arm::JAW_SERVO_JP),
+                "controller",
+            ));
             rows.push(row::<PoseStamped>(self.truth_topic(k), "twin only"));
         }
         for lens in 0..2 {
-            rows.push(row::<Image>(self.camera_topic(camera::IMAGE[lens]), "robot"));
-            rows.push(row::<CameraInfo>(self.camera_topic(camera::INFO[lens]), "robot"));
+            rows.push(row::<Image>(
+                self.camera_topic(camera::IMAGE[lens]),
+                "robot",
+            ));
+            rows.push(row::<CameraInfo>(
+                self.camera_topic(camera::INFO[lens]),
+                "robot",
+            ));
         }
         rows.push(row::<RegionRequest>(
             self.camera_topic(camera::REGION_REQUEST),
@@ -189,7 +213,10 @@ mod tests {
         let l = RobotLayout::new("PSM1", vec!["arm".into()]).unwrap();
         assert_eq!(l.arm_topic(0, arm::MEASURED_JS), "/PSM1/measured_js");
         assert_eq!(l.arm_topic(0, arm::JAW_SERVO_JP), "/PSM1/jaw/servo_jp");
-        assert_eq!(l.camera_topic(camera::IMAGE[1]), "/PSM1/camera/right/image_raw");
+        assert_eq!(
+            l.camera_topic(camera::IMAGE[1]),
+            "/PSM1/camera/right/image_raw"
+        );
         assert_eq!(l.truth_topic(0), "/PSM1/twin/truth_cp");
         let two = RobotLayout::new("/ctwin/", vec!["left".into(), "right".into()]).unwrap();
         assert_eq!(two.arm_topic(1, arm::SERVO_JV), "/ctwin/right/servo_jv");

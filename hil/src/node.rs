@@ -25,6 +25,9 @@ pub struct Endpoints {
     pub connect: Vec<String>,
 }
 
+/// The link lease (ms): a peer silent this long is gone.
+pub const LINK_LEASE_MS: u64 = 400;
+
 /// Open a Zenoh session on `endpoints`. A listen endpoint that cannot be bound is an error; a
 /// connect endpoint with nobody there is not (the peer keeps trying): callers that need a
 /// robot wait for it with their own deadline.
@@ -58,6 +61,16 @@ pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
         "connect/retry",
         "{ period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2 }".into(),
     )?;
+    // A robot that stops answering at all (frozen, unplugged) must be noticed within half a
+    // second: a 400 ms link lease with a keep-alive every 100 ms (Zenoh's own threads send
+    // them, so a long render does not starve them). A process that ends closes its link and
+    // is noticed at once.
+    set(
+        &mut config,
+        "transport/link/tx/lease",
+        LINK_LEASE_MS.to_string(),
+    )?;
+    set(&mut config, "transport/link/tx/keep_alive", "4".into())?;
     zenoh::open(config)
         .wait()
         .map_err(|e| HilError::Transport(format!("cannot open a session on {endpoints:?}: {e}")))
@@ -217,7 +230,8 @@ impl<M: RosMessage> RosPublisher<M> {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as i64);
         let sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
-        self.bytes.fetch_add(payload.len() as u64, Ordering::Relaxed);
+        self.bytes
+            .fetch_add(payload.len() as u64, Ordering::Relaxed);
         let attachment = keys::attachment(sequence, now, &self.gid);
         self.publisher
             .put(payload)

@@ -3,15 +3,17 @@
 //!
 //! **Pacing.** The robot runs in lock-step with its controller: each period it publishes its
 //! state (stamped on its own clock), waits for the controller's region request, renders and
-//! publishes that stereo frame, waits for a command for every arm answering it, then lets one
-//! period pass. So a run over the transport follows the same simulated time as an in-process
-//! run, however long rendering or tracking take in wall time. Before its first command the
-//! robot's clock does not run (it waits for its controller at time 0).
+//! publishes that stereo frame, waits for a command for every arm answering it (stamped with
+//! that frame's stamp), then lets one period pass. So a run over the transport follows the
+//! same simulated time as an in-process run, however long rendering or tracking take in wall
+//! time, and gives the same commands bit for bit. The robot's clock runs only with its
+//! controller: before the first command, and while held, it waits at its current stamp (a
+//! request from a client that has not seen that frame gets it again).
 //!
-//! **Watchdog.** If the controller leaves a request or a command unanswered for
-//! [`ServerConfig::watchdog`] (100 ms) while the robot waits for it, every arm is held
-//! (`servo_jv` zero) and `operating_state` turns `PAUSED` at once; the robot's clock then runs
-//! in wall time, one period per watchdog interval, until commands come again (`ENABLED`).
+//! **Watchdog.** If the controller sends nothing for [`ServerConfig::watchdog`] (100 ms)
+//! after its last commands, or leaves a frame unanswered that long, every arm is held
+//! (`servo_jv` zero) and `operating_state` turns `PAUSED` at once (announced at most one
+//! frame's rendering later than that), and stays so until commands come again (`ENABLED`).
 //! While nobody asks for frames after that, the camera sends whole frames every
 //! [`ServerConfig::idle_frame_period`]; before any controller spoke, frames come only on
 //! request (a region request with no rectangles asks for whole frames).
@@ -307,47 +309,91 @@ impl RobotServer {
         calibration: &RectifiedCalibration,
         stop: &AtomicBool,
     ) -> Result<(), HilError> {
-        let mut started = false;
+        let n = self.arms.len();
+        // When the controller last completed a period: its next region request follows its
+        // commands at once, so the watchdog counts from there; the commands answering a frame
+        // are counted from the frame.
+        let mut answered_at: Option<Instant> = None;
         let mut last_whole: Option<Instant> = None;
         while !stop.load(Ordering::Relaxed) {
             robot.expose().map_err(HilError::Robot)?;
+            let mut exposed = true;
             let stamp = robot.stamp();
             self.publish_state(robot, stamp)?;
-            let asked = Instant::now();
-            match self.wait_region(robot, asked + self.config.watchdog, stop)? {
-                Some(request) => {
-                    self.publish_frame(robot, calibration, Some(&request))?;
-                    let deadline = Instant::now() + self.config.watchdog;
-                    if self.wait_commands(robot, stamp, deadline, stop)? {
-                        started = true;
-                        self.set_mode(OperatingMode::Enabled, stamp)?;
-                    } else if !stop.load(Ordering::Relaxed) {
-                        self.watchdog_hold(robot, stamp)?;
+            let mut frame_sent = false;
+            let mut answered = vec![false; n];
+            let since = match (self.mode, answered_at) {
+                (OperatingMode::Enabled, Some(at)) => at,
+                _ => Instant::now(),
+            };
+            let mut deadline = since + self.config.watchdog;
+            let mut request = self.pending_region.take();
+            while !answered.iter().all(|a| *a) {
+                if let Some(r) = request.take() {
+                    let has_it =
+                        !r.first && convert::timestamp(&r.header).is_ok_and(|t| t >= stamp);
+                    if frame_sent && has_it {
+                        // The client has this frame: the request is for the next one.
+                        self.pending_region = Some(r);
+                    } else {
+                        if !exposed {
+                            robot.expose().map_err(HilError::Robot)?;
+                        }
+                        self.publish_frame(robot, calibration, Some(&r))?;
+                        exposed = false;
+                        frame_sent = true;
+                        deadline = Instant::now() + self.config.watchdog;
                     }
                 }
-                None => {
-                    if self.mode == OperatingMode::Enabled {
-                        self.watchdog_hold(robot, stamp)?;
+                match self.next_inbound(deadline, stop) {
+                    None if stop.load(Ordering::Relaxed) => return Ok(()),
+                    None => {
+                        // The controller is silent: hold, and wait on at this stamp (the
+                        // twin's clock runs only with its controller), telling the world.
+                        if self.mode == OperatingMode::Enabled {
+                            self.watchdog_hold(robot, stamp)?;
+                        }
+                        self.publish_state(robot, stamp)?;
+                        let due =
+                            last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period);
+                        if answered_at.is_some() && due {
+                            if !exposed {
+                                robot.expose().map_err(HilError::Robot)?;
+                            }
+                            self.publish_frame(robot, calibration, None)?;
+                            exposed = false;
+                            frame_sent = true;
+                            last_whole = Some(Instant::now());
+                        }
+                        deadline = Instant::now() + self.config.watchdog;
                     }
-                    // Before any controller spoke, frames come only on request: a frame
-                    // nobody asked for must not answer a first request on its way.
-                    if started
-                        && last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period)
-                    {
-                        self.publish_frame(robot, calibration, None)?;
-                        last_whole = Some(Instant::now());
+                    Some(Inbound::Region(payload)) => match RegionRequest::decode(&payload) {
+                        Ok(r) => request = Some(r),
+                        Err(e) => self.drops.drop_payload("robot", "region_request", &e),
+                    },
+                    Some(Inbound::Command(k, command, payload)) => {
+                        if let Some(t) = self.handle_command(robot, k, command, &payload)
+                            && t >= stamp
+                            && command != Command::JawServoJp
+                        {
+                            answered[k] = true;
+                        }
                     }
                 }
             }
-            if started {
-                robot.advance().map_err(HilError::Robot)?;
-                self.report.periods += 1;
-            }
+            answered_at = Some(Instant::now());
+            self.set_mode(OperatingMode::Enabled, stamp)?;
+            robot.advance().map_err(HilError::Robot)?;
+            self.report.periods += 1;
         }
         Ok(())
     }
 
-    fn watchdog_hold(&mut self, robot: &mut dyn RobotProcess, stamp: Timestamp) -> Result<(), HilError> {
+    fn watchdog_hold(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stamp: Timestamp,
+    ) -> Result<(), HilError> {
         self.hold_all(robot);
         self.report.holds += 1;
         eprintln!(
@@ -382,7 +428,11 @@ impl RobotServer {
         })
     }
 
-    fn publish_state(&mut self, robot: &mut dyn RobotProcess, stamp: Timestamp) -> Result<(), HilError> {
+    fn publish_state(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stamp: Timestamp,
+    ) -> Result<(), HilError> {
         for k in 0..self.arms.len() {
             let truth = robot.truth_cp(k);
             let driver = robot.arm(k);
@@ -413,63 +463,12 @@ impl RobotServer {
         Ok(())
     }
 
-    /// Wait for the region request of the next frame, applying commands that come meanwhile.
-    fn wait_region(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        deadline: Instant,
-        stop: &AtomicBool,
-    ) -> Result<Option<RegionRequest>, HilError> {
-        if let Some(r) = self.pending_region.take() {
-            return Ok(Some(r));
-        }
-        while let Some(message) = self.next_inbound(deadline, stop) {
-            match message {
-                Inbound::Region(payload) => match RegionRequest::decode(&payload) {
-                    Ok(r) => return Ok(Some(r)),
-                    Err(e) => self.drops.drop_payload("robot", "region_request", &e),
-                },
-                Inbound::Command(k, command, payload) => {
-                    self.handle_command(robot, k, command, &payload);
-                }
-            }
-        }
-        Ok(None)
-    }
-
-    /// Wait until every arm has a position or velocity command answering the state of
-    /// `stamp`; `false` when the deadline passed first.
-    fn wait_commands(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        stamp: Timestamp,
-        deadline: Instant,
-        stop: &AtomicBool,
-    ) -> Result<bool, HilError> {
-        let mut answered = vec![false; self.arms.len()];
-        while !answered.iter().all(|a| *a) {
-            let Some(message) = self.next_inbound(deadline, stop) else {
-                return Ok(false);
-            };
-            match message {
-                Inbound::Region(payload) => match RegionRequest::decode(&payload) {
-                    Ok(r) => self.pending_region = Some(r),
-                    Err(e) => self.drops.drop_payload("robot", "region_request", &e),
-                },
-                Inbound::Command(k, command, payload) => {
-                    if let Some(t) = self.handle_command(robot, k, command, &payload)
-                        && t >= stamp
-                        && command != Command::JawServoJp
-                    {
-                        answered[k] = true;
-                    }
-                }
-            }
-        }
-        Ok(true)
-    }
-
+    /// The next message, or `None` at the deadline; one already waiting is taken even when
+    /// the deadline has passed.
     fn next_inbound(&self, deadline: Instant, stop: &AtomicBool) -> Option<Inbound> {
+        if let Ok(m) = self.inbox.try_recv() {
+            return Some(m);
+        }
         loop {
             let now = Instant::now();
             if now >= deadline || stop.load(Ordering::Relaxed) {
@@ -557,7 +556,10 @@ impl RobotServer {
         request: Option<&RegionRequest>,
     ) -> Result<(), HilError> {
         let camera = robot.camera();
-        let (w, h) = (calibration.left.width as i32, calibration.left.height as i32);
+        let (w, h) = (
+            calibration.left.width as i32,
+            calibration.left.height as i32,
+        );
         let whole = Rect {
             x0: 0,
             y0: 0,

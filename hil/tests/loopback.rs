@@ -2,6 +2,7 @@
 //! arms, a camera that paints a known pattern into the regions asked for) and the client
 //! drivers, through a real Zenoh session on an explicit TCP endpoint.
 
+use ctwin_controller::DriverError;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{
@@ -9,7 +10,6 @@ use ctwin_controller::driver::{
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
 use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::DriverError;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::{RobotLayout, arm};
 use ctwin_hil::msgs::{JointState, RegionRequest, RosMessage};
@@ -67,7 +67,12 @@ impl StereoFrameSource for PatternCamera {
                 .collect();
             GreyImage::new(w, h, r, data).unwrap()
         };
-        Ok(Some(StereoFrame::new(stamp, 0, lens(&self.parts[0]), lens(&self.parts[1]))?))
+        Ok(Some(StereoFrame::new(
+            stamp,
+            0,
+            lens(&self.parts[0]),
+            lens(&self.parts[1]),
+        )?))
     }
 }
 
@@ -139,7 +144,10 @@ fn serve(endpoint: &str) -> Served {
         let start = Configuration::default_start();
         let mut robot = FakeRobot {
             arms: (0..2)
-                .map(|k| InMemoryManipulator::new(&format!("a{k}"), JointLimits::default(), start).unwrap())
+                .map(|k| {
+                    InMemoryManipulator::new(&format!("a{k}"), JointLimits::default(), start)
+                        .unwrap()
+                })
                 .collect(),
             camera: PatternCamera {
                 rig: small_rig(),
@@ -165,7 +173,9 @@ fn the_lock_step_delivers_the_regions_asked_for_and_applies_every_command() {
     let served = serve(&endpoint);
     let client = connect(&endpoint);
     let mut source = client.stereo_source(small_rig());
-    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
     let rate = ConfigurationRate(Vector6::new(0.5, 0.01, 0.0, 0.0, 0.0, 0.0));
     let region = Rect {
         x0: 20,
@@ -177,7 +187,10 @@ fn the_lock_step_delivers_the_regions_asked_for_and_applies_every_command() {
     for k in 0..20u64 {
         source.request_regions(&[region, region]);
         let frame = source.next_stereo_frame().unwrap().unwrap();
-        assert_eq!(frame.stamp(), Timestamp((k as f64 * DT * 1e9).round() as u64));
+        assert_eq!(
+            frame.stamp(),
+            Timestamp((k as f64 * DT * 1e9).round() as u64)
+        );
         assert_eq!(*frame.left().rect(), region);
         // The pixels are the camera's, exactly (8-bit values survive mono8).
         let stamp = frame.stamp();
@@ -191,7 +204,10 @@ fn the_lock_step_delivers_the_regions_asked_for_and_applies_every_command() {
             let start = *first.get_or_insert(js.position);
             // Each period integrated the last command exactly once.
             let expected = start.as_vector() + rate.0 * (k as f64 * DT);
-            assert!((js.position.as_vector() - expected).norm() < 1e-12, "period {k}");
+            assert!(
+                (js.position.as_vector() - expected).norm() < 1e-12,
+                "period {k}"
+            );
             a.servo_jv(&rate).unwrap();
         }
     }
@@ -215,7 +231,9 @@ fn a_silent_controller_is_held_within_the_watchdog() {
     let served = serve(&endpoint);
     let client = connect(&endpoint);
     let mut source = client.stereo_source(small_rig());
-    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
     let rate = ConfigurationRate(Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0));
     for _ in 0..5 {
         source.request_regions(&[Rect::square(50.0, 30.0, 20.0); 2]);
@@ -231,11 +249,19 @@ fn a_silent_controller_is_held_within_the_watchdog() {
         std::thread::sleep(Duration::from_millis(1));
     }
     let held_after = silent.elapsed();
-    assert!(held_after < Duration::from_millis(150), "held after {held_after:?}");
+    assert!(
+        held_after < Duration::from_millis(150),
+        "held after {held_after:?}"
+    );
     // Held: the arm no longer moves.
     let a = arms[0].measured_js().unwrap().position;
     std::thread::sleep(Duration::from_millis(300));
-    let b = client.manipulator(0, None).unwrap().measured_js().unwrap().position;
+    let b = client
+        .manipulator(0, None)
+        .unwrap()
+        .measured_js()
+        .unwrap()
+        .position;
     assert!((a.as_vector() - b.as_vector()).norm() < 1e-12);
     assert!(served.finish().holds >= 1);
 }
@@ -304,7 +330,10 @@ fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
         .filter(|r| r.3 == "controller")
         .map(|r| r.0)
         .collect();
-    let publishers: Vec<_> = to_robot.iter().map(|t| raw_publisher(&rogue, &l, t)).collect();
+    let publishers: Vec<_> = to_robot
+        .iter()
+        .map(|t| raw_publisher(&rogue, &l, t))
+        .collect();
     std::thread::sleep(Duration::from_millis(300));
     for p in &publishers {
         for g in garbage() {
@@ -314,7 +343,9 @@ fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
     std::thread::sleep(Duration::from_millis(300));
     // The robot still serves: a normal cycle goes through.
     let mut source = client.stereo_source(small_rig());
-    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
     for _ in 0..2 {
         source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
         source.next_stereo_frame().unwrap().unwrap();
@@ -337,15 +368,23 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
     // garbage on every key the controller reads.
     let rogue = Arc::new(RosNode::new(session_to(&endpoint, true), 0, l.robot_node()).unwrap());
     let states: Vec<_> = (0..2)
-        .map(|k| rogue.publisher::<JointState>(&l.arm_topic(k, arm::MEASURED_JS)).unwrap())
+        .map(|k| {
+            rogue
+                .publisher::<JointState>(&l.arm_topic(k, arm::MEASURED_JS))
+                .unwrap()
+        })
         .collect();
     let stop = Arc::new(AtomicBool::new(false));
     let (flag, q) = (stop.clone(), Configuration::default_start());
     let heartbeat = std::thread::spawn(move || {
         while !flag.load(Ordering::Relaxed) {
             for s in &states {
-                s.send(&ctwin_hil::convert::joint_state(Timestamp(0), Some(q.as_vector()), None))
-                    .unwrap();
+                s.send(&ctwin_hil::convert::joint_state(
+                    Timestamp(0),
+                    Some(q.as_vector()),
+                    None,
+                ))
+                .unwrap();
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -371,7 +410,10 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
     stop.store(true, Ordering::Relaxed);
     heartbeat.join().unwrap();
     assert_eq!(to_controller.len(), 14);
-    assert_eq!(client.dropped(), (to_controller.len() * garbage().len()) as u64);
+    assert_eq!(
+        client.dropped(),
+        (to_controller.len() * garbage().len()) as u64
+    );
     assert!(client.lost().is_none());
 }
 
@@ -381,7 +423,9 @@ fn commands_beyond_the_robots_limits_are_refused_and_counted() {
     let served = serve(&endpoint);
     let client = connect(&endpoint);
     let mut source = client.stereo_source(small_rig());
-    let mut arms: Vec<_> = (0..2).map(|k| client.manipulator(k, None).unwrap()).collect();
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
     let too_fast = ConfigurationRate(Vector6::new(10.0, 0.0, 0.0, 0.0, 0.0, 0.0));
     let outside = Configuration::new(0.0, 0.5, 0.1, 0.0, 0.1, 0.0);
     for _ in 0..3 {
@@ -399,10 +443,15 @@ fn commands_beyond_the_robots_limits_are_refused_and_counted() {
     }
     // The client refuses what it can check itself.
     let mut limited = client.manipulator(1, Some(JointLimits::default())).unwrap();
-    assert!(matches!(limited.servo_jp(&outside), Err(DriverError::OutOfLimits(_))));
-    assert!(arms[0]
-        .servo_jv(&ConfigurationRate(Vector6::repeat(f64::NAN)))
-        .is_err());
+    assert!(matches!(
+        limited.servo_jp(&outside),
+        Err(DriverError::OutOfLimits(_))
+    ));
+    assert!(
+        arms[0]
+            .servo_jv(&ConfigurationRate(Vector6::repeat(f64::NAN)))
+            .is_err()
+    );
     let report = served.finish();
     assert_eq!(report.refused, 6);
 }
@@ -411,8 +460,14 @@ fn commands_beyond_the_robots_limits_are_refused_and_counted() {
 fn no_robot_is_a_clear_error_within_two_seconds() {
     let endpoint = free_endpoint();
     let started = Instant::now();
-    let e = RobotClient::connect(&endpoint, layout(), ClientConfig::default()).err().unwrap();
-    assert!(started.elapsed() < Duration::from_secs(2), "{:?}", started.elapsed());
+    let e = RobotClient::connect(&endpoint, layout(), ClientConfig::default())
+        .err()
+        .unwrap();
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        started.elapsed()
+    );
     assert!(matches!(e, HilError::NoRobot { .. }), "{e}");
     assert!(e.to_string().contains(&endpoint));
 }
@@ -437,7 +492,11 @@ fn a_robot_that_goes_away_is_reported_within_half_a_second() {
     let gone = Instant::now();
     source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
     let e = source.next_stereo_frame().unwrap_err();
-    assert!(gone.elapsed() < Duration::from_millis(500), "{:?}", gone.elapsed());
+    assert!(
+        gone.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        gone.elapsed()
+    );
     assert!(e.to_string().contains("robot lost"), "{e}");
     assert!(client.lost().is_some());
     // After that, nothing is commanded.

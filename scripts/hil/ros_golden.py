@@ -43,7 +43,7 @@ samples = {
         p=np.array([500.0, 0, 320, -2.5, 0, 500, 240, 0, 0, 0, 1, 0]), binning_x=0, binning_y=0,
         roi=roi(10, 20, 30, 40, False)),
     'OPERATING_STATE': T['crtk_msgs/msg/OperatingState'](header=header(5, 6, ''), state='PAUSED', is_homed=True, is_busy=False),
-    'REGION_REQUEST': T['ctwin_msgs/msg/RegionRequest'](header=header(7, 8, ''), left=[roi(1, 2, 3, 4, False), roi(9, 10, 11, 12, True)], right=[]),
+    'REGION_REQUEST': T['ctwin_msgs/msg/RegionRequest'](header=header(7, 8, ''), first=True, left=[roi(1, 2, 3, 4, False), roi(9, 10, 11, 12, True)], right=[]),
 }
 for name, msg in samples.items():
     b = bytes(store.serialize_cdr(msg, msg.__msgtype__))

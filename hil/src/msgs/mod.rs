@@ -389,6 +389,8 @@ impl RosMessage for OperatingState {
 pub struct RegionRequest {
     /// `stamp`: the last frame the client received (0 before the first).
     pub header: Header,
+    /// No frame received yet.
+    pub first: bool,
     /// Left lens's rectangles (none: the whole frame).
     pub left: Vec<RegionOfInterest>,
     /// Right lens's rectangles.
@@ -398,10 +400,11 @@ pub struct RegionRequest {
 impl RosMessage for RegionRequest {
     const TYPE: &'static str = "ctwin_msgs/msg/RegionRequest";
     const HASH: &'static str =
-        "RIHS01_88cd9f198b77aa58b51fcb6dfe862670790463baacb96755e01f8c10d67451fe";
+        "RIHS01_bc2a1e911f27f945d0734612ee24fc01251e165dc6cb1ef6d2ec55e044c4b090";
 
     fn write(&self, w: &mut CdrWriter) {
         self.header.write(w);
+        w.bool(self.first);
         for lens in [&self.left, &self.right] {
             w.u32(lens.len() as u32);
             for r in lens {
@@ -412,6 +415,7 @@ impl RosMessage for RegionRequest {
 
     fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
         let header = Header::read(r)?;
+        let first = r.bool("first")?;
         let mut lens = || -> Result<Vec<RegionOfInterest>, CdrError> {
             // Each element is 17 bytes at least.
             let n = r.count("regions", 17)?;
@@ -421,6 +425,7 @@ impl RosMessage for RegionRequest {
         let right = lens()?;
         Ok(Self {
             header,
+            first,
             left,
             right,
         })

@@ -80,6 +80,7 @@ fn operating_state() -> OperatingState {
 fn region_request() -> RegionRequest {
     RegionRequest {
         header: header(7, 8, ""),
+        first: true,
         left: vec![
             roi(1, 2, 3, 4),
             RegionOfInterest {
@@ -140,7 +141,11 @@ fn type_names_and_hashes_are_those_of_rmw_zenoh() {
     ] {
         assert_eq!(hash.len(), 71, "{hash}");
         assert!(hash.starts_with("RIHS01_"));
-        assert!(hash[7..].bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)));
+        assert!(
+            hash[7..]
+                .bytes()
+                .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+        );
     }
 }
 

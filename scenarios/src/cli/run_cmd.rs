@@ -88,7 +88,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
         Ok((_, None)) => Ok(ExitCode::SUCCESS),
         Ok((_, Some(why))) => {
-            eprintln!("error: robot lost: {why} (outputs written up to there)");
+            eprintln!("error: robot lost: {why} (the outputs hold the run up to there)");
             Ok(ExitCode::from(EXIT_ROBOT))
         }
         Err(e) if is_no_robot(&e) => {

@@ -5,8 +5,8 @@
 //! controller's own estimate), and the record says which.
 
 use super::{
-    ArmRecord, LoopRecord, LoopSpec, Recording, Sample, StageTimes, TrackerStageTimes,
-    arm_setups, recording,
+    ArmRecord, LoopRecord, LoopSpec, Recording, Sample, StageTimes, TrackerStageTimes, arm_setups,
+    recording,
 };
 use crate::twin::{LensPixels, RenderedRegion};
 use anyhow::Context;
@@ -173,6 +173,9 @@ pub fn run_robot(
             Ok(r) => r,
             Err(e) => match client.lost() {
                 Some(why) => {
+                    eprintln!(
+                        "robot lost at frame {k}: {why}; stopped commanding, writing the outputs"
+                    );
                     lost = Some(why);
                     break;
                 }
@@ -200,9 +203,7 @@ pub fn run_robot(
             ]
         });
         let drawn = source.last_pixels().map_or(0, |p| {
-            p.iter()
-                .map(|(r, _)| (r.width() * r.height()) as u64)
-                .sum()
+            p.iter().map(|(r, _)| (r.width() * r.height()) as u64).sum()
         });
         if report.outcome == CycleOutcome::Stepped {
             frames += 1;
@@ -243,11 +244,7 @@ pub fn run_robot(
         let before_record = Instant::now();
         if let Some(r) = &mut recorder {
             let rendered = match pixels {
-                Some([Some(left), Some(right)]) => Some(RenderedRegion {
-                    left,
-                    right,
-                    drawn,
-                }),
+                Some([Some(left), Some(right)]) => Some(RenderedRegion { left, right, drawn }),
                 _ => None,
             };
             r.frame(

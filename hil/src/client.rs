@@ -398,6 +398,27 @@ impl RobotClient {
         self.link.lock().arms.iter().any(|a| !a.truth.is_empty())
     }
 
+    /// Wait until arm `k` reports a state stamped after `after` (the robot moved on), at most
+    /// `timeout`.
+    pub fn wait_measured_after(
+        &self,
+        k: usize,
+        after: Timestamp,
+        timeout: Duration,
+    ) -> Result<MeasuredJoints, HilError> {
+        self.link
+            .wait_for(Instant::now() + timeout, |s| {
+                s.arms.get(k)?.js.filter(|js| js.stamp > after)
+            })
+            .map_err(|why| {
+                HilError::RobotLost(if why.is_empty() {
+                    format!("no state after {} ns within {timeout:?}", after.0)
+                } else {
+                    why
+                })
+            })
+    }
+
     /// Arm `k`'s last `operating_state`.
     pub fn operating_state(&self, k: usize) -> Option<String> {
         self.link.lock().arms.get(k)?.operating_state.clone()

@@ -8,6 +8,9 @@ pub enum HilError {
     /// A Zenoh configuration value was refused.
     #[error("zenoh configuration: {0}")]
     Config(String),
+    /// A namespace or arm name that ROS does not allow.
+    #[error("{0}")]
+    Name(String),
     /// The session, a publisher or a subscriber failed.
     #[error("transport: {0}")]
     Transport(String),

@@ -70,21 +70,21 @@ impl RobotLayout {
     pub fn new(namespace: &str, arms: Vec<String>) -> Result<Self, HilError> {
         let trimmed = namespace.trim_matches('/');
         if !trimmed.split('/').all(valid_name) {
-            return Err(HilError::Config(format!(
+            return Err(HilError::Name(format!(
                 "namespace \"{namespace}\" is not a ROS namespace (letters, digits, '_', parts split by '/')"
             )));
         }
         if arms.is_empty() {
-            return Err(HilError::Config("a robot needs at least one arm".into()));
+            return Err(HilError::Name("a robot needs at least one arm".into()));
         }
         for (k, a) in arms.iter().enumerate() {
             if !valid_name(a) {
-                return Err(HilError::Config(format!(
+                return Err(HilError::Name(format!(
                     "arm name \"{a}\" is not a ROS name (letters, digits, '_')"
                 )));
             }
             if arms[..k].contains(a) {
-                return Err(HilError::Config(format!("arm \"{a}\" named twice")));
+                return Err(HilError::Name(format!("arm \"{a}\" named twice")));
             }
         }
         Ok(Self {

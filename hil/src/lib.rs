@@ -18,6 +18,7 @@ pub mod convert;
 mod error;
 pub mod keys;
 pub mod layout;
+pub mod memory;
 pub mod msgs;
 pub mod node;
 pub mod server;

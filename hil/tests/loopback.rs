@@ -5,16 +5,15 @@
 use ctwin_controller::DriverError;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
-use ctwin_controller::driver::{
-    InMemoryManipulator, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
-};
+use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_controller::tracker::grey::Rect;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::{RobotLayout, arm};
+use ctwin_hil::memory::{InMemoryRobot, pattern};
 use ctwin_hil::msgs::{JointState, RegionRequest, RosMessage};
 use ctwin_hil::node::{Endpoints, RosNode, open_session};
-use ctwin_hil::server::{RobotProcess, RobotServer, ServeReport, ServerConfig};
+use ctwin_hil::server::{RobotServer, ServeReport, ServerConfig};
 use ctwin_hil::{HilError, keys::NodeName};
 use nalgebra::Vector6;
 use std::sync::Arc;
@@ -35,80 +34,6 @@ fn free_endpoint() -> String {
 
 fn small_rig() -> StereoRig {
     StereoRig::default_endoscope().scaled(0.1).unwrap()
-}
-
-/// The grey value the camera paints at pixel (x, y) of the frame of `stamp`.
-fn pattern(x: i32, y: i32, stamp: Timestamp) -> f32 {
-    ((x * 3 + y * 7 + (stamp.0 / 1_000_000) as i32) % 256) as f32 / 255.0
-}
-
-struct PatternCamera {
-    rig: StereoRig,
-    parts: [Vec<Rect>; 2],
-    exposed: Option<Timestamp>,
-}
-
-impl StereoFrameSource for PatternCamera {
-    fn rig(&self) -> &StereoRig {
-        &self.rig
-    }
-    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
-        self.parts = parts.clone();
-    }
-    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
-        let Some(stamp) = self.exposed.take() else {
-            return Ok(None);
-        };
-        let (w, h) = (self.rig.left.width, self.rig.left.height);
-        let lens = |parts: &[Rect]| {
-            let r = Rect::bounding(parts);
-            let data = (r.y0..r.y1)
-                .flat_map(|y| (r.x0..r.x1).map(move |x| pattern(x, y, stamp)))
-                .collect();
-            GreyImage::new(w, h, r, data).unwrap()
-        };
-        Ok(Some(StereoFrame::new(
-            stamp,
-            0,
-            lens(&self.parts[0]),
-            lens(&self.parts[1]),
-        )?))
-    }
-}
-
-struct FakeRobot {
-    arms: Vec<InMemoryManipulator>,
-    camera: PatternCamera,
-    period: u64,
-}
-
-impl RobotProcess for FakeRobot {
-    fn arm_count(&self) -> usize {
-        self.arms.len()
-    }
-    fn expose(&mut self) -> Result<(), String> {
-        self.camera.exposed = Some(self.stamp());
-        Ok(())
-    }
-    fn arm(&mut self, k: usize) -> &mut dyn ManipulatorDriver {
-        &mut self.arms[k]
-    }
-    fn camera(&mut self) -> &mut dyn StereoFrameSource {
-        &mut self.camera
-    }
-    fn stamp(&self) -> Timestamp {
-        Timestamp((self.period as f64 * DT * 1e9).round() as u64)
-    }
-    fn advance(&mut self) -> Result<(), String> {
-        for a in &mut self.arms {
-            a.advance(DT);
-        }
-        self.period += 1;
-        Ok(())
-    }
-    fn truth_cp(&self, k: usize) -> Option<Pose> {
-        Some(Pose::translation_z(0.01 * (k + 1) as f64))
-    }
 }
 
 struct Served {
@@ -141,21 +66,7 @@ fn serve(endpoint: &str) -> Served {
             layout(),
             ServerConfig::default(),
         )?;
-        let start = Configuration::default_start();
-        let mut robot = FakeRobot {
-            arms: (0..2)
-                .map(|k| {
-                    InMemoryManipulator::new(&format!("a{k}"), JointLimits::default(), start)
-                        .unwrap()
-                })
-                .collect(),
-            camera: PatternCamera {
-                rig: small_rig(),
-                parts: [Vec::new(), Vec::new()],
-                exposed: None,
-            },
-            period: 0,
-        };
+        let mut robot = InMemoryRobot::new(2, small_rig(), DT).unwrap();
         ready_tx.send(()).unwrap();
         server.run(&mut robot, &flag)
     });

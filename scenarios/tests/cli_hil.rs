@@ -166,6 +166,17 @@ fn mcap_messages(path: &Path, topic: &str) -> usize {
 #[test]
 fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    // The in-process run beside the one over Zenoh (the lock-step makes the latter's result
+    // independent of how fast either goes).
+    let local = out_dir("local");
+    let mut in_process = Watched::spawn(&[
+        "run",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--out",
+        local.to_str().unwrap(),
+    ]);
     let endpoint = free_endpoint();
     let mut server = serve(&endpoint);
     let remote = out_dir("remote");
@@ -177,19 +188,11 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
         client.seen
     );
     server.kill();
-    let local = out_dir("local");
-    let out = ctwin(&[
-        "run",
-        "--scenario",
-        &scenario(),
-        "--fast",
-        "--out",
-        local.to_str().unwrap(),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    assert_eq!(
+        in_process.wait_exit(Duration::from_secs(600)),
+        Some(0),
+        "{:#?}",
+        in_process.seen
     );
     let (r, l) = (summary(&remote), summary(&local));
     let (er, el) = (mean_position_error_mm(&r), mean_position_error_mm(&l));

@@ -80,6 +80,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(2));
         }
     };
+    if args.robot.is_some() && scenario.suture.is_some() {
+        eprintln!(
+            "error: {}: the suture runs in process only for now (its needle, grasps and grape live in the twin's task world)",
+            args.scenario.display()
+        );
+        return Ok(ExitCode::from(2));
+    }
     let robot = args.robot.as_ref().map(|endpoint| RobotTarget {
         endpoint: endpoint.clone(),
         namespace: args.namespace.clone(),

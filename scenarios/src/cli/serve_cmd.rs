@@ -34,7 +34,7 @@ pub struct ServeArgs {
     /// The CI-sized variant of the scenario (as `ctwin run --fast`).
     #[arg(long)]
     pub fast: bool,
-    /// Print the topics (name, type, RIHS01 hash) and exit.
+    /// Print the topics (name, type, who publishes, Zenoh key expression) and exit.
     #[arg(long)]
     pub topics: bool,
 }
@@ -61,14 +61,19 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     };
     if args.topics {
         for (name, ty, hash, from) in layout.table() {
-            println!("{name}\t{ty}\t{hash}\t{from}");
+            let key = ctwin_hil::keys::Topic {
+                name: name.clone(),
+                ros_type: ty,
+                hash,
+            }
+            .key_expr(args.domain);
+            println!("{name}\t{ty}\t{from}\t{key}");
         }
         return Ok(ExitCode::SUCCESS);
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
-    let mut robot = TwinRobot::new(&spec)?;
     let config = ServerConfig {
         domain: args.domain,
         ..ServerConfig::default()
@@ -87,6 +92,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(crate::cli::run_cmd::EXIT_ROBOT));
         }
     };
+    let mut robot = TwinRobot::new(&spec)?;
     eprintln!(
         "serving the twin of {} ({} arm{}) on {} as {} (domain {}, zid {}); Ctrl-C to stop",
         scenario.name,

@@ -135,7 +135,16 @@ pub fn run_robot(
                 tracker: &spec.tracker,
                 arms: &setups,
             },
-            *images,
+            // No whole views come over the transport (the robot renders only what the tracker
+            // asks for): the frames the scenario would show whole carry the regions received.
+            recording::ImageOptions {
+                regions_every: if images.regions_every == 0 {
+                    images.every
+                } else {
+                    images.regions_every
+                },
+                ..*images
+            },
             recording::flush_every(spec.dt),
         )?),
         None => None,

@@ -207,11 +207,19 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     assert_eq!(r["robot"]["truth_source"], "twin");
     assert_eq!(r["robot"]["dropped"], 0);
     assert!(r["robot"]["lost"].is_null());
-    let mcap = remote.join("cube-120g-closed/run.mcap");
-    assert_eq!(
-        mcap_messages(&mcap, "/arm/control/cycle"),
-        r["frames"].as_u64().unwrap() as usize
-    );
+    // The lock-step: every frame's commanded rate is the in-process run's, bit for bit.
+    let rates = |dir: &Path| -> Vec<serde_json::Value> {
+        let bytes = std::fs::read(dir.join("cube-120g-closed/run.mcap")).unwrap();
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == "/arm/control/cycle")
+            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["rate"].clone())
+            .collect()
+    };
+    let (rr, rl) = (rates(&remote), rates(&local));
+    assert_eq!(rr.len(), r["frames"].as_u64().unwrap() as usize);
+    assert_eq!(rr, rl);
 }
 
 #[test]

@@ -19,12 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 fn period(c: &mut Criterion) {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = ctwin_hil::node::free_loopback_endpoint().unwrap();
     let layout = RobotLayout::new("bench", vec!["arm".into()]).unwrap();
     let rig = StereoRig::default_endoscope();
     let stop = Arc::new(AtomicBool::new(false));

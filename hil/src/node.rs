@@ -76,6 +76,23 @@ pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
         .map_err(|e| HilError::Transport(format!("cannot open a session on {endpoints:?}: {e}")))
 }
 
+fn declare_token(session: &zenoh::Session, token: String) -> Result<LivelinessToken, HilError> {
+    session
+        .liveliness()
+        .declare_token(token.clone())
+        .wait()
+        .map_err(|e| HilError::Transport(format!("token {token}: {e}")))
+}
+
+/// A TCP endpoint on the loopback interface whose port is free now (for tests, examples and
+/// benchmarks that start a robot beside its controller).
+pub fn free_loopback_endpoint() -> std::io::Result<String> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
 /// A ROS node: its session, its token, a counter for its entities' ids.
 pub struct RosNode {
     session: zenoh::Session,
@@ -97,11 +114,7 @@ impl RosNode {
             id: 0,
         };
         let token = liveliness_token(domain, &entity, EntityKind::Node, &name, None);
-        let _token = session
-            .liveliness()
-            .declare_token(token.clone())
-            .wait()
-            .map_err(|e| HilError::Transport(format!("token {token}: {e}")))?;
+        let _token = declare_token(&session, token)?;
         Ok(Self {
             session,
             domain,
@@ -130,6 +143,10 @@ impl RosNode {
             keys::mangle(&name.namespace),
             keys::mangle(&name.name)
         )
+    }
+
+    fn declare_token(&self, token: String) -> Result<LivelinessToken, HilError> {
+        declare_token(&self.session, token)
     }
 
     fn entity_token(&self, kind: EntityKind, topic: &Topic) -> String {
@@ -161,12 +178,7 @@ impl RosNode {
             .express(true)
             .wait()
             .map_err(|e| HilError::Transport(format!("publisher {key}: {e}")))?;
-        let token = self
-            .session
-            .liveliness()
-            .declare_token(token.clone())
-            .wait()
-            .map_err(|e| HilError::Transport(format!("token {token}: {e}")))?;
+        let token = self.declare_token(token)?;
         Ok(RosPublisher {
             publisher,
             gid,
@@ -194,12 +206,7 @@ impl RosNode {
             .callback(move |sample| on_payload(sample.payload().to_bytes().into_owned()))
             .wait()
             .map_err(|e| HilError::Transport(format!("subscriber {key}: {e}")))?;
-        let token = self
-            .session
-            .liveliness()
-            .declare_token(token.clone())
-            .wait()
-            .map_err(|e| HilError::Transport(format!("token {token}: {e}")))?;
+        let token = self.declare_token(token)?;
         Ok(RosSubscription {
             _subscriber: subscriber,
             _token: token,

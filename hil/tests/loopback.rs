@@ -24,12 +24,7 @@ use std::time::{Duration, Instant};
 const DT: f64 = 0.01;
 
 fn free_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    format!("tcp/127.0.0.1:{port}")
+    ctwin_hil::node::free_loopback_endpoint().unwrap()
 }
 
 fn small_rig() -> StereoRig {
@@ -211,6 +206,18 @@ fn raw_publisher(node: &RosNode, l: &RobotLayout, topic: &str) -> Box<dyn Fn(Vec
     }
 }
 
+/// Every kind of garbage on every publisher, with time for the subscriptions to match before
+/// and for the payloads to arrive after.
+fn flood(publishers: &[Box<dyn Fn(Vec<u8>)>]) {
+    std::thread::sleep(Duration::from_millis(300));
+    for p in publishers {
+        for g in garbage() {
+            p(g);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+}
+
 fn session_to(endpoint: &str, listen: bool) -> zenoh::Session {
     let (listen, connect) = if listen {
         (vec![endpoint.to_string()], vec![])
@@ -245,13 +252,7 @@ fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
         .iter()
         .map(|t| raw_publisher(&rogue, &l, t))
         .collect();
-    std::thread::sleep(Duration::from_millis(300));
-    for p in &publishers {
-        for g in garbage() {
-            p(g);
-        }
-    }
-    std::thread::sleep(Duration::from_millis(300));
+    flood(&publishers);
     // The robot still serves: a normal cycle goes through.
     let mut source = client.stereo_source(small_rig());
     let mut arms: Vec<_> = (0..2)
@@ -311,13 +312,7 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
         .iter()
         .map(|t| raw_publisher(&rogue, &l, t))
         .collect();
-    std::thread::sleep(Duration::from_millis(300));
-    for p in &publishers {
-        for g in garbage() {
-            p(g);
-        }
-    }
-    std::thread::sleep(Duration::from_millis(300));
+    flood(&publishers);
     stop.store(true, Ordering::Relaxed);
     heartbeat.join().unwrap();
     assert_eq!(to_controller.len(), 14);

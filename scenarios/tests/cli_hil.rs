@@ -28,12 +28,7 @@ fn scenario() -> String {
 }
 
 fn free_endpoint() -> String {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    format!("tcp/127.0.0.1:{port}")
+    ctwin_hil::node::free_loopback_endpoint().unwrap()
 }
 
 fn out_dir(name: &str) -> PathBuf {

@@ -148,6 +148,32 @@ impl LoopSpec {
         }
     }
 
+    /// Each arm's goal in frame `k` of a run without a task: its target then (the last one
+    /// held after the path), open loop where the arm runs open loop or an operation transition
+    /// covers the frame.
+    pub fn path_goals(&self, k: usize) -> Vec<ArmGoal> {
+        self.arms
+            .iter()
+            .map(|a| ArmGoal {
+                target: a.targets[k.min(a.targets.len().saturating_sub(1))],
+                operation_transition: !a.closed_loop
+                    || a.operation_transitions.iter().any(|w| w.contains(&k)),
+            })
+            .collect()
+    }
+
+    /// An empty record per arm, with room for the run's frames.
+    pub fn empty_records(&self) -> Vec<ArmRecord> {
+        self.arms
+            .iter()
+            .map(|a| ArmRecord {
+                name: a.name.clone(),
+                samples: Vec::with_capacity(self.frames()),
+                events: Vec::new(),
+            })
+            .collect()
+    }
+
     /// `tc_T_ll` that arm `k`'s controller believes.
     pub fn registration(&self, k: usize) -> Option<Pose> {
         Some(self.arms.get(k)?.params.world_t_tc.inverse() * self.world_t_ll)
@@ -475,15 +501,7 @@ impl<'a> LoopRunner<'a> {
             twin,
             cycle,
             recorder,
-            arms: spec
-                .arms
-                .iter()
-                .map(|a| ArmRecord {
-                    name: a.name.clone(),
-                    samples: Vec::with_capacity(spec.frames()),
-                    events: Vec::new(),
-                })
-                .collect(),
+            arms: spec.empty_records(),
             frame_samples: Vec::new(),
             frame: 0,
             stages: StageTimes::default(),
@@ -540,15 +558,7 @@ impl<'a> LoopRunner<'a> {
                     })
                     .collect()
             }
-            None => spec
-                .arms
-                .iter()
-                .map(|a| ArmGoal {
-                    target: a.targets[k.min(a.targets.len() - 1)],
-                    operation_transition: !a.closed_loop
-                        || a.operation_transitions.iter().any(|w| w.contains(&k)),
-                })
-                .collect(),
+            None => spec.path_goals(k),
         };
         let report = self.cycle.step(camera, &mut drivers, &goals)?;
         anyhow::ensure!(

@@ -97,6 +97,9 @@ pub fn run_robot(
         spec.suture.is_none(),
         "the suture runs in process only for now: its task world (needle, grasps, grape) lives in the twin"
     );
+    if let Some(a) = spec.arms.iter().find(|a| a.targets.is_empty()) {
+        anyhow::bail!("arm \"{}\" needs at least one target", a.name);
+    }
     let layout = RobotLayout::new(
         &target.namespace,
         spec.arms.iter().map(|a| a.name.clone()).collect(),
@@ -149,15 +152,7 @@ pub fn run_robot(
         )?),
         None => None,
     };
-    let mut records: Vec<ArmRecord> = spec
-        .arms
-        .iter()
-        .map(|a| ArmRecord {
-            name: a.name.clone(),
-            samples: Vec::with_capacity(spec.frames()),
-            events: Vec::new(),
-        })
-        .collect();
+    let mut records: Vec<ArmRecord> = spec.empty_records();
     let mut stages = StageTimes::default();
     let started = Instant::now();
     let mut first_frame_s = None;
@@ -165,15 +160,7 @@ pub fn run_robot(
     let mut truth_source = TruthSource::Twin;
     let mut frames = 0usize;
     for k in 0..spec.frames() {
-        let goals: Vec<ArmGoal> = spec
-            .arms
-            .iter()
-            .map(|a| ArmGoal {
-                target: a.targets[k.min(a.targets.len() - 1)],
-                operation_transition: !a.closed_loop
-                    || a.operation_transitions.iter().any(|w| w.contains(&k)),
-            })
-            .collect();
+        let goals: Vec<ArmGoal> = spec.path_goals(k);
         let mut drivers: Vec<&mut dyn ManipulatorDriver> = arms
             .iter_mut()
             .map(|a| a as &mut dyn ManipulatorDriver)

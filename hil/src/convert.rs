@@ -68,6 +68,18 @@ pub fn joint_state(
     }
 }
 
+/// Where joint `name` is in `m`'s lists: by its name, or at `default` in a message without
+/// names.
+fn joint_index(m: &JointState, name: &str, default: usize) -> Result<usize, CdrError> {
+    if m.name.is_empty() {
+        return Ok(default);
+    }
+    m.name
+        .iter()
+        .position(|n| n == name)
+        .ok_or_else(|| invalid("name", format!("no joint \"{name}\" in {:?}", m.name)))
+}
+
 /// Six finite values of the configuration's joints, in [`JOINT_NAMES`] order whatever order the
 /// message names them in (a message without names must list them in that order).
 fn six(m: &JointState, values: &[f64], field: &'static str) -> Result<Vector6<f64>, CdrError> {
@@ -79,14 +91,7 @@ fn six(m: &JointState, values: &[f64], field: &'static str) -> Result<Vector6<f6
     }
     let mut out = Vector6::zeros();
     for (k, name) in JOINT_NAMES.iter().enumerate() {
-        let i = if m.name.is_empty() {
-            k
-        } else {
-            m.name
-                .iter()
-                .position(|n| n == name)
-                .ok_or_else(|| invalid("name", format!("no joint \"{name}\" in {:?}", m.name)))?
-        };
+        let i = joint_index(m, name, k)?;
         out[k] = *values
             .get(i)
             .ok_or_else(|| invalid(field, format!("joint \"{name}\" has no value")))?;
@@ -128,14 +133,7 @@ pub fn jaw_state(stamp: Timestamp, opening: f64, velocity: Option<f64>) -> Joint
 
 /// The jaw's opening (and its rate, if given).
 pub fn jaw_opening(m: &JointState) -> Result<(f64, Option<f64>), CdrError> {
-    let i = if m.name.is_empty() {
-        0
-    } else {
-        m.name
-            .iter()
-            .position(|n| n == JAW_JOINT)
-            .ok_or_else(|| invalid("name", format!("no joint \"{JAW_JOINT}\" in {:?}", m.name)))?
-    };
+    let i = joint_index(m, JAW_JOINT, 0)?;
     let p = *m
         .position
         .get(i)

@@ -267,8 +267,12 @@ impl RobotServer {
 
     /// Counts so far.
     pub fn report(&self) -> ServeReport {
+        let frame_bytes = (0..2)
+            .map(|lens| self.infos[lens].bytes_sent() + self.images[lens].bytes_sent())
+            .sum();
         ServeReport {
             dropped: self.drops.dropped(),
+            frame_bytes,
             ..self.report.clone()
         }
     }
@@ -589,11 +593,8 @@ impl RobotServer {
         .into_iter()
         .enumerate()
         {
-            let before = self.infos[lens].bytes_sent() + self.images[lens].bytes_sent();
             self.infos[lens].send(&convert::camera_info(stamp, frame_id, cal, grey.rect()))?;
             self.images[lens].send(&convert::image(stamp, frame_id, grey))?;
-            self.report.frame_bytes +=
-                self.infos[lens].bytes_sent() + self.images[lens].bytes_sent() - before;
         }
         self.report.frames += 1;
         if is_whole {

@@ -192,12 +192,6 @@ pub fn run_robot(
             control: report.timings.control,
             ..StageTimes::default()
         };
-        let pixels = source.last_pixels().map(|p| {
-            [
-                region_pixels(&p[0].0, &p[0].1),
-                region_pixels(&p[1].0, &p[1].1),
-            ]
-        });
         let drawn = source.last_pixels().map_or(0, |p| {
             p.iter().map(|(r, _)| (r.width() * r.height()) as u64).sum()
         });
@@ -239,10 +233,14 @@ pub fn run_robot(
         }
         let before_record = Instant::now();
         if let Some(r) = &mut recorder {
-            let rendered = match pixels {
-                Some([Some(left), Some(right)]) => Some(RenderedRegion { left, right, drawn }),
-                _ => None,
-            };
+            // The received pixels as images only for a recording.
+            let rendered = source.last_pixels().and_then(|[(lr, lb), (rr, rb)]| {
+                Some(RenderedRegion {
+                    left: region_pixels(lr, lb)?,
+                    right: region_pixels(rr, rb)?,
+                    drawn,
+                })
+            });
             r.frame(
                 k,
                 &recording::FrameRecord {

@@ -6,6 +6,7 @@
 
 pub mod cli;
 pub mod error;
+pub mod identify;
 pub mod replay;
 pub mod runner;
 pub mod scene_file;

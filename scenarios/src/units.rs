@@ -42,6 +42,16 @@ pub fn pose_from_mm_rpy_deg(position_mm: [f64; 3], rpy_deg: [f64; 3]) -> Pose {
     )
 }
 
+/// A pose as a position in mm and roll, pitch, yaw in degrees (`R = Rz Ry Rx`), the inverse
+/// of [`pose_from_mm_rpy_deg`].
+pub fn pose_to_mm_rpy_deg(pose: &Pose) -> ([f64; 3], [f64; 3]) {
+    let (roll, pitch, yaw) = pose.rpy();
+    (
+        (pose.translation * MM_PER_M).into(),
+        [roll, pitch, yaw].map(f64::to_degrees),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

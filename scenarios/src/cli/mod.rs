@@ -2,6 +2,7 @@
 
 mod args;
 mod eval_cmd;
+mod identify_cmd;
 mod json;
 mod kinematics_cmd;
 mod markers_cmd;
@@ -53,6 +54,9 @@ pub enum Command {
     Serve(serve_cmd::ServeArgs),
     /// Re-run the identical tracker and controllers on a recorded run (MCAP) and compare.
     Replay(replay_cmd::ReplayArgs),
+    /// Estimate the camera registration and the plant's parameters from recorded runs (MCAP),
+    /// and write them as a plant file scenarios can run.
+    Identify(identify_cmd::IdentifyArgs),
     /// Track wrist markers in one stereo pair of images (`ll_T_wm` per marker).
     Track(track_cmd::TrackArgs),
     /// Evaluate a component on rendered frames (`ctwin eval tracker`).
@@ -119,6 +123,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Track(args) => track_cmd::track(&args),
         Command::Run(args) => run_cmd::run(&args),
         Command::Replay(args) => replay_cmd::run(&args),
+        Command::Identify(args) => identify_cmd::run(&args),
         Command::Serve(args) => serve_cmd::run(&args),
     }
 }

@@ -91,6 +91,21 @@ pub struct ArmSetupRecord {
     pub wm_t_tip: Pose,
     /// The controller's settings.
     pub control: ControllerConfig,
+    /// The load the arm carried, when it is known (the twin's runs; `ctwin identify` needs
+    /// it). Recordings from before it was written read as `None`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load: Option<KnownLoad>,
+}
+
+/// The load on an arm as the experimenter knows it: what hangs at the tip, and which way
+/// gravity points in the camera (the left lens), so that its direction in the trocar frame
+/// follows from whatever registration is being estimated.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KnownLoad {
+    /// Mass hanging at the tip (kg).
+    pub tip_mass_kg: f64,
+    /// Gravity in `{ll}` (m/s²).
+    pub gravity_ll: [f64; 3],
 }
 
 /// The setup of a recorded run.

@@ -51,6 +51,9 @@ pub struct ArmSpec {
     /// Frames (half-open ranges) in which an operation transition forces open loop (the
     /// paper's dual-arm hand-over), closed loop again after each.
     pub operation_transitions: Vec<Range<usize>>,
+    /// The registration `tc_T_ll` the controller believes, when it is not the one the
+    /// mountings imply (`world_T_tc⁻¹ · world_T_ll`): e.g. one `ctwin identify` estimated.
+    pub believed_tc_t_ll: Option<Pose>,
 }
 
 impl Default for ArmSpec {
@@ -64,6 +67,7 @@ impl Default for ArmSpec {
             control: ControllerConfig::default(),
             targets: Vec::new(),
             operation_transitions: Vec::new(),
+            believed_tc_t_ll: None,
         }
     }
 }
@@ -174,9 +178,26 @@ impl LoopSpec {
             .collect()
     }
 
-    /// `tc_T_ll` that arm `k`'s controller believes.
+    /// `tc_T_ll` that arm `k`'s controller believes: its own when given, else the one its
+    /// believed mounting implies.
     pub fn registration(&self, k: usize) -> Option<Pose> {
-        Some(self.arms.get(k)?.params.world_t_tc.inverse() * self.world_t_ll)
+        let arm = self.arms.get(k)?;
+        Some(
+            arm.believed_tc_t_ll
+                .unwrap_or_else(|| arm.params.world_t_tc.inverse() * self.world_t_ll),
+        )
+    }
+
+    /// Each arm's load as an experimenter knows it: the tip mass and gravity in the left lens.
+    pub fn known_loads(&self) -> Vec<recording::KnownLoad> {
+        let ll_r_world = self.world_t_ll.rotation.inverse();
+        self.arms
+            .iter()
+            .map(|a| recording::KnownLoad {
+                tip_mass_kg: a.load_kg,
+                gravity_ll: (ll_r_world * a.params.gravity).into(),
+            })
+            .collect()
     }
 }
 
@@ -490,6 +511,7 @@ impl<'a> LoopRunner<'a> {
                     tracker_rig: &spec.tracker_rig,
                     tracker: &spec.tracker,
                     arms: &setups,
+                    loads: &spec.known_loads(),
                 },
                 r.images,
                 recording::flush_every(spec.dt),

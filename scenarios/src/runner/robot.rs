@@ -137,6 +137,8 @@ pub fn run_robot(
                 tracker_rig: &spec.tracker_rig,
                 tracker: &spec.tracker,
                 arms: &setups,
+                // The load the scenario hangs on the robot, as the experimenter knows it.
+                loads: &spec.known_loads(),
             },
             // No whole views come over the transport (the robot renders only what the tracker
             // asks for): the frames the scenario would show whole carry the regions received.

@@ -65,7 +65,8 @@ pub struct ActuatorState {
 }
 
 impl ActuatorState {
-    fn new(params: &ArmParameters) -> Self {
+    /// Fresh actuators of `params` (each backlash centred on its first input).
+    pub fn new(params: &ArmParameters) -> Self {
         let b = &params.mismatch.backlash;
         Self {
             phi: Backlash::new(b.phi),
@@ -78,7 +79,7 @@ impl ActuatorState {
     }
 
     /// Feed the commanded configuration through gain, offset and backlash.
-    fn update(&mut self, command: &Configuration, params: &ArmParameters) -> Actuation {
+    pub fn update(&mut self, command: &Configuration, params: &ArmParameters) -> Actuation {
         let m = &params.mismatch;
         let mut bending = [[0.0; 2]; 2];
         let cmd = [
@@ -232,6 +233,21 @@ impl ArmSim {
             solution,
         });
         Ok(self.state.as_ref().expect("just set"))
+    }
+
+    /// The true `tc_T_tip` of one actuation under `load`, solved from `warm` (the solve's own
+    /// warm start returned beside it), without touching the simulator's state. Identification
+    /// evaluates a recorded run's shapes this way, only at the frames it compares, while
+    /// [`ActuatorState`] replays the whole command history.
+    pub fn tip_of(
+        &self,
+        actuation: &Actuation,
+        load: &ArmLoad,
+        warm: Option<&WarmStart>,
+    ) -> Result<(Pose, WarmStart), SimError> {
+        let (chain, layout) = self.chain(actuation, load)?;
+        let (solution, warm) = solve(&chain, &self.params.solver, warm)?;
+        Ok((solution.element_ends[layout.tip], warm))
     }
 
     /// The rod chain this simulator solves for an actuation and load (true trocar frame).

@@ -8,7 +8,7 @@ mod driver;
 mod hysteresis;
 pub mod params;
 
-pub use arm::{Actuation, ArmLoad, ArmSim, ArmState};
+pub use arm::{Actuation, ActuatorState, ArmLoad, ArmSim, ArmState};
 pub use driver::{SimulatedArm, SimulatedJaw};
 pub use hysteresis::Backlash;
 pub use params::{

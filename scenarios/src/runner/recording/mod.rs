@@ -28,6 +28,7 @@
 mod schemas;
 
 use super::Sample;
+pub use crate::replay::records::KnownLoad;
 use crate::replay::records::{
     ArmSetupRecord, CycleRecord, FRAME_TOPIC, FrameInfo, RECORD_FORMAT, RigRecord, SETUP_TOPIC,
     SetupRecord, cycle_topic,
@@ -174,6 +175,8 @@ pub struct RunSetup<'a> {
     pub tracker: &'a TrackerConfig,
     /// The arms as the cycle was built.
     pub arms: &'a [ArmSetup],
+    /// Each arm's known load, in the arms' order (empty: none known, e.g. over a robot).
+    pub loads: &'a [KnownLoad],
 }
 
 /// Everything one frame records.
@@ -350,13 +353,15 @@ impl Recorder {
             arms: setup
                 .arms
                 .iter()
-                .map(|a| ArmSetupRecord {
+                .enumerate()
+                .map(|(k, a)| ArmSetupRecord {
                     name: a.name.clone(),
                     marker_id: a.marker.id,
                     geometry: a.geometry,
                     tc_t_ll: a.tc_t_ll,
                     wm_t_tip: a.wm_t_tip,
                     control: a.config,
+                    load: setup.loads.get(k).copied(),
                 })
                 .collect(),
         };

@@ -6,6 +6,7 @@ use super::{
     ArmScenario, DEFAULT_ANGULAR_SPEED, DEFAULT_CAMERA_MM, ImageEncoding, ImageOptions, Leg,
     OcclusionWindow, OutputOptions, PathKind, Scenario,
 };
+use crate::identify::plant_file::load_plant_file;
 use crate::units::pose_from_mm_rpy_deg;
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
@@ -117,6 +118,24 @@ impl Reader<'_> {
                     *target = self.fields.positive(v, &f(&format!("geometry.{field}")))? * 1e-3;
                 }
             }
+        }
+        if let Some(file) = &m.plant {
+            if !m.mismatch {
+                return Err(self.fields.error(
+                    file.span(),
+                    &f("plant"),
+                    "a plant file gives the plant's mismatch: leave mismatch = true",
+                ));
+            }
+            let base = self.path.parent().unwrap_or(Path::new("."));
+            let plant = load_plant_file(&base.join(file.get_ref()))
+                .map_err(|e| self.fields.error(file.span(), &f("plant"), e.to_string()))?
+                .plant
+                .ok_or_else(|| {
+                    self.fields
+                        .error(file.span(), &f("plant"), "the file has no [plant] table")
+                })?;
+            arm = plant.apply(&arm);
         }
         arm.validate()
             .map_err(|e| self.fields.error(m.load_g.span(), at, e.to_string()))?;
@@ -334,6 +353,7 @@ impl Reader<'_> {
             control,
             path,
             operation_transitions,
+            believed_tc_t_ll: None,
         })
     }
 
@@ -520,6 +540,27 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
     } else {
         r.camera(file.camera.as_ref(), &arms[0].params.world_t_tc, false)?
     };
+    if let Some(reg) = file.camera.as_ref().and_then(|c| c.registration.as_ref()) {
+        if multi_arm {
+            return Err(fields.error(
+                reg.span(),
+                "camera.registration",
+                "a registration file is for the single-arm form (with [[arm]] tables each controller's registration follows from the mountings)",
+            ));
+        }
+        let base = path.parent().unwrap_or(Path::new("."));
+        let ll_t_tc = load_plant_file(&base.join(reg.get_ref()))
+            .map_err(|e| fields.error(reg.span(), "camera.registration", e.to_string()))?
+            .ll_t_tc
+            .ok_or_else(|| {
+                fields.error(
+                    reg.span(),
+                    "camera.registration",
+                    "the file has no [registration] table",
+                )
+            })?;
+        arms[0].believed_tc_t_ll = Some(ll_t_tc.inverse());
+    }
     let occlusion = match &file.occlusion {
         None => None,
         Some(o) => {

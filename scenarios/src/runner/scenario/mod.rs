@@ -13,6 +13,8 @@
 //! load_g = 120.0                 # tip load
 //! mismatch = true                # the simulator's documented plant mismatch (true)
 //! marker_id = 3                  # catalog marker on the wrist (3)
+//! plant = "plant.toml"           # the plant's parameters from a plant file (`ctwin identify`
+//!                                #   writes one), over the default plant; with mismatch = true
 //! mounting_position_mm = [0.0, 0.0, 0.0]   # world_T_tc (stem along world −x, gravity
 //! mounting_rpy_deg = [-90.0, 0.0, 90.0]    #   along +y_tc: the simulator's default)
 //! [manipulator.geometry]         # the nominal geometry (DESIGN.md §3), shared by plant and model
@@ -27,6 +29,9 @@
 //! position_mm = [-35.0, 0.0, 100.0]  # left lens in {tc} (in {world} with [[arm]])
 //! look_at_mm = [25.0, 0.0, 100.0]    # where its optical axis points
 //! down = [0.0, 1.0, 0.0]             # image-down direction
+//! registration = "plant.toml"        # the registration the controller believes: a plant
+//!                                    #   file's [registration] ll_T_tc (single-arm form; the
+//!                                    #   lens pose above still places the camera)
 //! [control]
 //! mode = "closed"                # "closed" (vision feedback) or "open"
 //! vision_timeout_s = 2.0         # predicted (eq. 10) this long without vision, then open (2)
@@ -191,6 +196,9 @@ pub struct ArmScenario {
     pub path: PathKind,
     /// Windows (s) in which an operation transition forces open loop.
     pub operation_transitions: Vec<(f64, f64)>,
+    /// The registration `tc_T_ll` the controller believes, when the scenario gives one
+    /// (`camera.registration`), instead of the one the mountings imply.
+    pub believed_tc_t_ll: Option<Pose>,
 }
 
 /// A hex key over one arm's marker from `start` to `end` (s).
@@ -312,7 +320,11 @@ impl Scenario {
 
     /// `tc_T_ll` that arm `k`'s controller believes.
     pub fn tc_t_ll(&self, k: usize) -> Option<Pose> {
-        Some(self.arms.get(k)?.params.world_t_tc.inverse() * self.world_t_ll)
+        let arm = self.arms.get(k)?;
+        Some(
+            arm.believed_tc_t_ll
+                .unwrap_or_else(|| arm.params.world_t_tc.inverse() * self.world_t_ll),
+        )
     }
 
     /// Frames of settling at the start: the longest of the arms' (see
@@ -343,6 +355,7 @@ impl Scenario {
                     .iter()
                     .map(|w| self.frames_of(*w))
                     .collect(),
+                believed_tc_t_ll: a.believed_tc_t_ll,
             })
             .collect();
         LoopSpec {

@@ -62,6 +62,8 @@ pub(super) struct ManipulatorSpec {
     pub(super) mounting_rpy_deg: Option<Spanned<[f64; 3]>>,
     #[serde(default)]
     pub(super) geometry: Option<GeometrySpec>,
+    #[serde(default)]
+    pub(super) plant: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -92,6 +94,8 @@ pub(super) struct CameraSpec {
     pub(super) look_at_mm: Option<Spanned<[f64; 3]>>,
     #[serde(default)]
     pub(super) down: Option<Spanned<[f64; 3]>>,
+    #[serde(default)]
+    pub(super) registration: Option<Spanned<String>>,
 }
 
 pub(super) fn yes() -> bool {

@@ -1,0 +1,168 @@
+//! Identification on the twin's own recordings, where the truth is known: the shipped
+//! excitation (`scenarios/scenarios/identify-excitation*.toml`, fast form) run on a plant
+//! that is not the default one, recorded, read back from the MCAP files and identified from
+//! the default plant. The registration must land within 0.3 mm / 0.2° of the true one,
+//! every parameter the fit calls identified within 10 % of its true value (and the ones that
+//! matter must be among them), and the identified twin's open-loop error on another path (the
+//! paper's cube under 120 g) within 15 % of the true plant's.
+
+use ctwin_scenarios::identify::data::read_runs;
+use ctwin_scenarios::identify::model::PARAMETERS;
+use ctwin_scenarios::identify::open_loop::open_loop_figures;
+use ctwin_scenarios::identify::plant_file::PlantValues;
+use ctwin_scenarios::identify::{Identification, IdentifyOptions, identify};
+use ctwin_scenarios::runner::scenario::load_scenario;
+use ctwin_scenarios::runner::{Recording, pose_gap, recording::ImageOptions, run};
+use ctwin_sim::manipulator::{ArmParameters, StemCompliance};
+use std::sync::OnceLock;
+
+/// The plant the recordings are made on: every identified value away from the default.
+fn true_plant() -> PlantValues {
+    let mut v = PlantValues::of(&ArmParameters::default());
+    v.bending_stiffness = [0.0195, 0.0082];
+    v.torsional_stiffness = v.bending_stiffness.map(|e| 0.8 * e);
+    v.theta_gain = [0.905, 0.98];
+    v.delta_offset = [3.0f64.to_radians(), -1.2f64.to_radians()];
+    v.backlash.phi = 0.5f64.to_radians();
+    v.backlash.feed = 0.15e-3;
+    v.backlash.bending = [1.5f64.to_radians(), 0.7f64.to_radians()];
+    v.stem_compliance = Some(StemCompliance {
+        bending: 17.0,
+        torsion: 55.0,
+        length: 5e-3,
+    });
+    v
+}
+
+struct Fixture {
+    result: Identification,
+    true_ll_t_tc: ctwin_controller::Pose,
+}
+
+fn fixture() -> &'static Fixture {
+    static FIXTURE: OnceLock<Fixture> = OnceLock::new();
+    FIXTURE.get_or_init(|| {
+        let root = ctwin_tests::workspace_root().join("scenarios/scenarios");
+        let dir = std::env::temp_dir().join(format!("ctwin-identify-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut runs = Vec::new();
+        let mut true_ll_t_tc = None;
+        for name in ["identify-excitation-0g", "identify-excitation-100g"] {
+            let scenario = load_scenario(&root.join(format!("{name}.toml"))).unwrap();
+            let mcap = dir.join(format!("{name}.mcap"));
+            let _ = std::fs::remove_file(&mcap);
+            let mut spec = scenario.loop_spec(
+                true,
+                Some(Recording {
+                    path: mcap.clone(),
+                    images: ImageOptions {
+                        every: 0,
+                        ..ImageOptions::default()
+                    },
+                    scenario: name.into(),
+                }),
+            );
+            let arm = &mut spec.arms[0];
+            arm.params = true_plant().apply(&arm.params);
+            let truth = spec.world_t_ll.inverse() * arm.params.true_world_t_tc();
+            true_ll_t_tc = Some(truth);
+            let record = run(&spec).unwrap();
+            let seen = record.samples().iter().filter(|s| s.vision.is_some()).count();
+            assert!(seen * 10 > record.samples().len() * 9, "{name}: vision in {seen} frames");
+            runs.extend(read_runs(&mcap).unwrap());
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        let result = identify(&runs, &IdentifyOptions::default()).unwrap();
+        eprintln!("{}", result.report());
+        Fixture {
+            result,
+            true_ll_t_tc: true_ll_t_tc.unwrap(),
+        }
+    })
+}
+
+#[test]
+fn the_registration_is_found_within_a_third_of_a_millimetre_and_a_fifth_of_a_degree() {
+    let f = fixture();
+    let (dp, dr) = pose_gap(&f.result.ll_t_tc, &f.true_ll_t_tc);
+    let (bp, br) = pose_gap(&f.result.believed_ll_t_tc, &f.true_ll_t_tc);
+    eprintln!(
+        "registration error {:.3} mm / {:.3}° (the believed one: {:.3} mm / {:.3}°)",
+        dp * 1e3,
+        dr.to_degrees(),
+        bp * 1e3,
+        br.to_degrees()
+    );
+    assert!(dp < 0.3e-3, "{} mm", dp * 1e3);
+    assert!(dr < 0.2f64.to_radians(), "{}°", dr.to_degrees());
+}
+
+#[test]
+fn every_identified_plant_parameter_is_within_ten_percent() {
+    let f = fixture();
+    let truth = ctwin_scenarios::identify::model::to_vector(&true_plant());
+    let mut checked = Vec::new();
+    for k in 0..12 {
+        let (estimate, std) = f.result.fit.si(k);
+        let true_value = ctwin_scenarios::identify::model::si_value(k, truth[k]);
+        let relative = (estimate - true_value).abs() / true_value.abs();
+        eprintln!(
+            "{:<24} truth {:>10.5e} estimate {:>10.5e} std {:>9.2e} ({:+.2} %) {}",
+            PARAMETERS[k].name,
+            true_value,
+            estimate,
+            std,
+            100.0 * (estimate - true_value) / true_value,
+            if f.result.fit.identified(k) { "identified" } else { "not identified" }
+        );
+        if f.result.fit.identified(k) {
+            assert!(relative < 0.10, "{}: {estimate} against {true_value}", PARAMETERS[k].name);
+            checked.push(PARAMETERS[k].name);
+        }
+    }
+    // What the excitation is designed to excite must be among them.
+    for must in [
+        "EI segment 1",
+        "EI segment 2",
+        "θ gain segment 1",
+        "θ gain segment 2",
+        "δ offset segment 1",
+        "δ offset segment 2",
+        "backlash bending 1",
+        "stem bending stiffness",
+    ] {
+        assert!(checked.contains(&must), "{must} was not identified");
+    }
+}
+
+#[test]
+fn the_identified_twin_predicts_the_open_loop_error_on_another_path() {
+    let f = fixture();
+    let path = ctwin_tests::workspace_root().join("scenarios/scenarios/cube-120g-open.toml");
+    let scenario = load_scenario(&path).unwrap();
+    let spec = scenario.loop_spec(false, None);
+    let settle = scenario.settle_frames();
+    let mut arm = spec.arms[0].clone();
+    arm.params = true_plant().apply(&arm.params);
+    let truth = open_loop_figures(&arm, spec.dt, settle).unwrap();
+    arm.params = f.result.plant.apply(&arm.params);
+    let identified = open_loop_figures(&arm, spec.dt, settle).unwrap();
+    let start = open_loop_figures(&spec.arms[0], spec.dt, settle).unwrap();
+    let pct = |a: f64, b: f64| 100.0 * (a - b) / b;
+    eprintln!(
+        "cube 120 g open loop: true plant ε_P {:.3} mm ε_R {:.3}°, identified {:.3} mm ({:+.1} %) {:.3}° ({:+.1} %), default plant {:.3} mm ({:+.1} %) {:.3}°",
+        truth.position[0] * 1e3,
+        truth.orientation[0].to_degrees(),
+        identified.position[0] * 1e3,
+        pct(identified.position[0], truth.position[0]),
+        identified.orientation[0].to_degrees(),
+        pct(identified.orientation[0], truth.orientation[0]),
+        start.position[0] * 1e3,
+        pct(start.position[0], truth.position[0]),
+        start.orientation[0].to_degrees(),
+    );
+    assert!((identified.position[0] - truth.position[0]).abs() < 0.15 * truth.position[0]);
+    assert!(
+        (identified.orientation[0] - truth.orientation[0]).abs() < 0.15 * truth.orientation[0]
+    );
+}

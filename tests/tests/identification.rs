@@ -16,20 +16,26 @@ use ctwin_scenarios::runner::{Recording, pose_gap, recording::ImageOptions, run}
 use ctwin_sim::manipulator::{ArmParameters, StemCompliance};
 use std::sync::OnceLock;
 
-/// The plant the recordings are made on: every identified value away from the default.
+/// The plant the recordings are made on: every identified value 10–40 % away from the
+/// default plant's (the fit's start), the stem's pivot and length as the default's.
 fn true_plant() -> PlantValues {
-    let mut v = PlantValues::of(&ArmParameters::default());
-    v.bending_stiffness = [0.0195, 0.0082];
-    v.torsional_stiffness = v.bending_stiffness.map(|e| 0.8 * e);
+    let d = PlantValues::of(&ArmParameters::default());
+    let mut v = d;
+    v.bending_stiffness = [1.3 * d.bending_stiffness[0], 0.8 * d.bending_stiffness[1]];
+    v.torsional_stiffness = [
+        1.3 * d.torsional_stiffness[0],
+        0.8 * d.torsional_stiffness[1],
+    ];
     v.theta_gain = [0.905, 0.98];
     v.delta_offset = [3.0f64.to_radians(), -1.2f64.to_radians()];
     v.backlash.phi = 0.5f64.to_radians();
     v.backlash.feed = 0.15e-3;
     v.backlash.bending = [1.5f64.to_radians(), 0.7f64.to_radians()];
+    let stem = d.stem_compliance.expect("the default stem is compliant");
     v.stem_compliance = Some(StemCompliance {
-        bending: 17.0,
-        torsion: 55.0,
-        length: 5e-3,
+        bending: 0.7 * stem.bending,
+        torsion: 1.4 * stem.torsion,
+        ..stem
     });
     v
 }
@@ -67,8 +73,15 @@ fn fixture() -> &'static Fixture {
             let truth = spec.world_t_ll.inverse() * arm.params.true_world_t_tc();
             true_ll_t_tc = Some(truth);
             let record = run(&spec).unwrap();
-            let seen = record.samples().iter().filter(|s| s.vision.is_some()).count();
-            assert!(seen * 10 > record.samples().len() * 9, "{name}: vision in {seen} frames");
+            let seen = record
+                .samples()
+                .iter()
+                .filter(|s| s.vision.is_some())
+                .count();
+            assert!(
+                seen * 10 > record.samples().len() * 9,
+                "{name}: vision in {seen} frames"
+            );
             runs.extend(read_runs(&mcap).unwrap());
         }
         let _ = std::fs::remove_dir_all(&dir);
@@ -113,22 +126,33 @@ fn every_identified_plant_parameter_is_within_ten_percent() {
             estimate,
             std,
             100.0 * (estimate - true_value) / true_value,
-            if f.result.fit.identified(k) { "identified" } else { "not identified" }
+            if f.result.fit.identified(k) {
+                "identified"
+            } else {
+                "not identified"
+            }
         );
         if f.result.fit.identified(k) {
-            assert!(relative < 0.10, "{}: {estimate} against {true_value}", PARAMETERS[k].name);
+            assert!(
+                relative < 0.10,
+                "{}: {estimate} against {true_value}",
+                PARAMETERS[k].name
+            );
             checked.push(PARAMETERS[k].name);
         }
     }
-    // What the excitation is designed to excite must be among them.
+    // What the excitation is designed to excite must be among them. (The segments' EI is
+    // not: with the calibrated default plant most of the sag is the stem's, and the
+    // segments' own share under 100 g — a fraction of a millimetre and of a degree — is
+    // within the tracker's slowly varying errors; the fit says so.)
     for must in [
-        "EI segment 1",
-        "EI segment 2",
         "θ gain segment 1",
         "θ gain segment 2",
         "δ offset segment 1",
         "δ offset segment 2",
+        "backlash φ",
         "backlash bending 1",
+        "backlash bending 2",
         "stem bending stiffness",
     ] {
         assert!(checked.contains(&must), "{must} was not identified");
@@ -162,7 +186,5 @@ fn the_identified_twin_predicts_the_open_loop_error_on_another_path() {
         start.orientation[0].to_degrees(),
     );
     assert!((identified.position[0] - truth.position[0]).abs() < 0.15 * truth.position[0]);
-    assert!(
-        (identified.orientation[0] - truth.orientation[0]).abs() < 0.15 * truth.orientation[0]
-    );
+    assert!((identified.orientation[0] - truth.orientation[0]).abs() < 0.15 * truth.orientation[0]);
 }

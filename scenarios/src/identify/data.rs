@@ -67,8 +67,7 @@ pub fn read_runs(path: &Path) -> Result<Vec<ArmRun>, IdentifyError> {
         let topic = m.channel.topic.as_str();
         if topic == SETUP_TOPIC {
             setup = Some(
-                serde_json::from_slice(&m.data)
-                    .map_err(|e| bad(format!("{SETUP_TOPIC}: {e}")))?,
+                serde_json::from_slice(&m.data).map_err(|e| bad(format!("{SETUP_TOPIC}: {e}")))?,
             );
         } else if topic.ends_with("/control/cycle") {
             let r: CycleRecord =
@@ -162,7 +161,10 @@ pub fn check_run(run: &ArmRun) -> Result<(), IdentifyError> {
         });
     }
     let l = &run.load;
-    if !(l.tip_mass_kg.is_finite() && l.tip_mass_kg >= 0.0 && l.gravity_ll.iter().all(|g| g.is_finite())) {
+    if !(l.tip_mass_kg.is_finite()
+        && l.tip_mass_kg >= 0.0
+        && l.gravity_ll.iter().all(|g| g.is_finite()))
+    {
         return Err(IdentifyError::Unusable {
             source_name: run.source.clone(),
             why: "known load not finite".into(),

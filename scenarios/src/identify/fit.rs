@@ -11,10 +11,12 @@ use nalgebra::{DMatrix, DVector};
 /// Settings of a fit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitOptions {
-    /// Most Levenberg–Marquardt iterations (25).
+    /// Most Levenberg–Marquardt iterations (50).
     pub max_iterations: usize,
-    /// Converged when an accepted step lowers the cost by less than this fraction (1e-7).
+    /// Converged when an accepted step lowers the cost by less than this fraction (1e-7)...
     pub relative_tolerance: f64,
+    /// ...or moves no parameter by more than this many of its scales (1e-3).
+    pub step_tolerance: f64,
     /// Which parameters are estimated (the rest stay at their start); all by default.
     pub free: [bool; PARAMETERS.len()],
 }
@@ -22,8 +24,9 @@ pub struct FitOptions {
 impl Default for FitOptions {
     fn default() -> Self {
         Self {
-            max_iterations: 25,
+            max_iterations: 50,
             relative_tolerance: 1e-7,
+            step_tolerance: 1e-3,
             free: [true; PARAMETERS.len()],
         }
     }
@@ -41,9 +44,12 @@ pub const CORRELATION_LIMIT: f64 = 0.95;
 pub struct Fit {
     /// The estimate (internal coordinates).
     pub x: DVector<f64>,
-    /// Standard deviation of each internal coordinate (`NaN`-free: unestimated ones are 0,
-    /// unobservable ones infinite).
+    /// Standard deviation of each internal coordinate (unestimated ones 0; ones the data say
+    /// nothing about about [`PRIOR_SCALES`] of their scales).
     pub std: Vec<f64>,
+    /// The factor the covariance was inflated by for residuals correlated from frame to
+    /// frame (1 for independent ones).
+    pub inflation: f64,
     /// Correlations between the estimated parameters (row-major, full size; 0 off the free set).
     pub correlation: DMatrix<f64>,
     /// Weighted residual sum of squares at the start and at the end.
@@ -88,6 +94,34 @@ impl Fit {
         };
         (v, s)
     }
+}
+
+/// `(1 + ρ)/(1 − ρ)` for the mean lag-1 autocorrelation ρ (clamped to [0, 0.98]) of the six
+/// residual components along each run's compared frames.
+fn autocorrelation_inflation(problem: &Problem, r: &DVector<f64>) -> f64 {
+    let (mut num, mut den) = (0.0, 0.0);
+    let mut row = 0;
+    for run in &problem.runs {
+        let n = run.frames.len();
+        for c in 0..6 {
+            let values: Vec<f64> = (0..n).map(|f| r[row + 6 * f + c]).collect();
+            let mean = values.iter().sum::<f64>() / n.max(1) as f64;
+            for f in 0..n {
+                let d = values[f] - mean;
+                den += d * d;
+                if f + 1 < n {
+                    num += d * (values[f + 1] - mean);
+                }
+            }
+        }
+        row += 6 * n;
+    }
+    let rho = if den > 0.0 {
+        (num / den).clamp(0.0, 0.98)
+    } else {
+        0.0
+    };
+    (1.0 + rho) / (1.0 - rho)
 }
 
 fn rms_of(r: &DVector<f64>) -> (f64, f64) {
@@ -171,6 +205,14 @@ fn jacobian(
     Ok(j)
 }
 
+/// Width of the weak prior that holds every parameter near its start, in its scales: 20
+/// scales (a factor e for a stiffness, 0.1 on a gain, 5.7° on an offset, 1 mm of feed
+/// backlash, 2.3° / 4 mm of registration). Where the data say something it is negligible
+/// (an identified parameter's deviation is under one scale); where they say nothing it keeps
+/// the fit from sliding along a flat valley to absurd values, and the deviation then reads
+/// about 20 scales: "not identified".
+pub const PRIOR_SCALES: f64 = 20.0;
+
 /// Fit `problem` from `x0`.
 pub fn fit(
     problem: &Problem,
@@ -178,18 +220,29 @@ pub fn fit(
     options: &FitOptions,
 ) -> Result<Fit, IdentifyError> {
     let free: Vec<usize> = (0..PARAMETERS.len()).filter(|&k| options.free[k]).collect();
+    let nf = free.len();
     let m = 6 * problem.frames();
-    if m <= free.len() {
+    if m <= nf {
         return Err(IdentifyError::Unobservable(format!(
-            "{} compared frames give {m} residuals for {} unknowns",
+            "{} compared frames give {m} residuals for {nf} unknowns",
             problem.frames(),
-            free.len()
         )));
     }
     let scale = DVector::from_iterator(PARAMETERS.len(), PARAMETERS.iter().map(|p| p.scale));
+    // The prior's residuals: the free parameters' distance from the start, in prior widths.
+    let prior = |x: &DVector<f64>| -> DVector<f64> {
+        DVector::from_iterator(
+            nf,
+            free.iter()
+                .map(|&k| (x[k] - x0[k]) / (scale[k] * PRIOR_SCALES)),
+        )
+    };
+    let trace = std::env::var_os("CTWIN_FIT_TRACE").is_some();
     let mut x = x0.clone();
     let (mut r, mut prediction) = evaluate(problem, &x, None).ok_or_else(|| {
-        IdentifyError::Model("the starting plant cannot be solved at the recorded configurations".into())
+        IdentifyError::Model(
+            "the starting plant cannot be solved at the recorded configurations".into(),
+        )
     })?;
     let cost0 = r.norm_squared();
     let rms_start = rms_of(&r);
@@ -197,17 +250,23 @@ pub fn fit(
     let mut lambda = 1e-3;
     let mut converged = false;
     let mut iterations = 0;
+    let prior_information = 1.0 / (PRIOR_SCALES * PRIOR_SCALES);
     let mut jac = jacobian(problem, &x, &r, &prediction, &free)?;
     while iterations < options.max_iterations {
         iterations += 1;
         let jf = jac.select_columns(&free);
-        let a = jf.transpose() * &jf;
-        let g = jf.transpose() * &r;
+        let mut a = jf.transpose() * &jf;
+        let p = prior(&x);
+        let mut g = jf.transpose() * &r;
+        for i in 0..nf {
+            a[(i, i)] += prior_information;
+            g[i] += p[i] / PRIOR_SCALES;
+        }
         let mut accepted = false;
         while lambda < 1e10 {
             let mut damped = a.clone();
-            for i in 0..free.len() {
-                damped[(i, i)] += lambda * a[(i, i)].max(1e-9);
+            for i in 0..nf {
+                damped[(i, i)] += lambda * a[(i, i)];
             }
             let Some(step) = damped.cholesky().map(|c| c.solve(&(-&g))) else {
                 lambda *= 10.0;
@@ -217,17 +276,28 @@ pub fn fit(
             for (i, &k) in free.iter().enumerate() {
                 trial[k] += step[i] * scale[k];
             }
+            let total =
+                |r: &DVector<f64>, x: &DVector<f64>| r.norm_squared() + prior(x).norm_squared();
+            let before = total(&r, &x);
             match evaluate(problem, &trial, Some(&prediction)) {
-                Some((rt, pt)) if rt.norm_squared() < cost => {
-                    let new_cost = rt.norm_squared();
-                    let decrease = (cost - new_cost) / cost.max(f64::MIN_POSITIVE);
+                Some((rt, pt)) if total(&rt, &trial) < before => {
+                    let after = total(&rt, &trial);
+                    let decrease = (before - after) / before.max(f64::MIN_POSITIVE);
+                    if trace {
+                        eprintln!(
+                            "identify: iteration {iterations}: cost {after:.6e} (−{decrease:.2e}), λ {lambda:.1e}, largest step {:.2e} scales ({})",
+                            step.amax(),
+                            PARAMETERS[free[step.iamax()]].name
+                        );
+                    }
                     x = trial;
                     r = rt;
                     prediction = pt;
-                    cost = new_cost;
+                    cost = r.norm_squared();
                     lambda = (lambda / 3.0).max(1e-9);
                     accepted = true;
-                    if decrease < options.relative_tolerance {
+                    if decrease < options.relative_tolerance || step.amax() < options.step_tolerance
+                    {
                         converged = true;
                     }
                     break;
@@ -251,51 +321,35 @@ pub fn fit(
             rms_deg: rms_of(&r).1.to_degrees(),
         });
     }
-    // Covariance in scaled coordinates: s² (JᵀJ)⁻¹ over the free set, by SVD so that an
-    // unobservable direction shows as an infinite deviation instead of a NaN.
+    // Covariance in scaled coordinates: the inverse of the data's information — JᵀJ over
+    // s² (the residual variance) times the inflation for correlated residuals — plus the
+    // prior's. Tracker errors change slowly with the pose, so neighbouring compared frames
+    // are not independent: the inflation is the AR(1) factor (1 + ρ)/(1 − ρ) of the
+    // residuals' mean lag-1 autocorrelation ρ (the variance of a mean of correlated samples).
     let jf = jac.select_columns(&free);
-    let dof = (m - free.len()) as f64;
-    let s2 = cost / dof;
-    let svd = jf.clone().svd(false, true);
-    let v_t = svd.v_t.as_ref().expect("asked for V");
-    let sigma_max = svd.singular_values.max();
-    let nf = free.len();
-    let mut cov = DMatrix::zeros(nf, nf);
-    let mut unobservable = vec![false; nf];
-    for (i, &sv) in svd.singular_values.iter().enumerate() {
-        let row = v_t.row(i);
-        if sv > 1e-9 * sigma_max {
-            cov += row.transpose() * row / (sv * sv);
-        } else {
-            for c in 0..nf {
-                if row[c].abs() > 1e-3 {
-                    unobservable[c] = true;
-                }
-            }
-        }
+    let s2 = cost / (m - nf) as f64;
+    let inflation = autocorrelation_inflation(problem, &r);
+    let mut information = jf.transpose() * &jf / (s2 * inflation);
+    for i in 0..nf {
+        information[(i, i)] += prior_information;
     }
-    cov *= s2;
+    let cov = information.cholesky().map(|c| c.inverse()).ok_or_else(|| {
+        IdentifyError::Model("the information matrix is not positive definite".into())
+    })?;
     let n = PARAMETERS.len();
     let mut std = vec![0.0; n];
     let mut correlation = DMatrix::zeros(n, n);
     for (i, &k) in free.iter().enumerate() {
-        std[k] = if unobservable[i] {
-            f64::INFINITY
-        } else {
-            cov[(i, i)].max(0.0).sqrt() * scale[k]
-        };
+        std[k] = cov[(i, i)].max(0.0).sqrt() * scale[k];
         for (jj, &l) in free.iter().enumerate() {
             let d = (cov[(i, i)] * cov[(jj, jj)]).sqrt();
-            correlation[(k, l)] = if d > 0.0 && !unobservable[i] && !unobservable[jj] {
-                cov[(i, jj)] / d
-            } else {
-                0.0
-            };
+            correlation[(k, l)] = if d > 0.0 { cov[(i, jj)] / d } else { 0.0 };
         }
     }
     Ok(Fit {
         x,
         std,
+        inflation,
         correlation,
         cost: (cost0, cost),
         rms: rms_of(&r),

@@ -22,9 +22,10 @@
 //!
 //! # What the uncertainties mean
 //!
-//! Standard deviations are `s² (JᵀJ)⁻¹` with `s²` the residual variance: they assume
-//! independent residuals, and a tracker's errors are correlated from frame to frame, so they
-//! are optimistic by roughly the square root of the correlation length in frames. A parameter
+//! Standard deviations are `s² (JᵀJ)⁻¹` with `s²` the residual variance, inflated by
+//! `(1 + ρ)/(1 − ρ)` for the residuals' lag-1 autocorrelation ρ along each run: a tracker's
+//! errors change slowly with the pose, so neighbouring frames are not independent evidence.
+//! They remain first-order (linearised) deviations and cannot see a model error. A parameter
 //! counts as identified when its deviation is under its resolution (the [`model::PARAMETERS`]
 //! scale); pairs whose correlation exceeds [`fit::CORRELATION_LIMIT`] are reported as not
 //! separated by the data.
@@ -145,7 +146,10 @@ pub struct Identification {
 const SAME_SETUP: (f64, f64) = (1e-3, 0.02);
 
 /// Identify from `runs` (all under one camera setup).
-pub fn identify(runs: &[ArmRun], options: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+pub fn identify(
+    runs: &[ArmRun],
+    options: &IdentifyOptions,
+) -> Result<Identification, IdentifyError> {
     let first = runs
         .first()
         .ok_or_else(|| IdentifyError::Unobservable("no runs".into()))?;
@@ -245,13 +249,14 @@ impl Identification {
         }
         let f = &self.fit;
         s.push_str(&format!(
-            "fit: {} iterations over {} cycles; residual RMS {:.3} mm / {:.3}° (from {:.3} mm / {:.3}° at the start)\n\n",
+            "fit: {} iterations over {} cycles; residual RMS {:.3} mm / {:.3}° (from {:.3} mm / {:.3}° at the start); deviations inflated ×{:.2} for correlated residuals\n\n",
             f.iterations,
             f.frames,
             f.rms.0 * 1e3,
             f.rms.1.to_degrees(),
             f.rms_start.0 * 1e3,
-            f.rms_start.1.to_degrees()
+            f.rms_start.1.to_degrees(),
+            f.inflation.sqrt()
         ));
         s.push_str(&format!(
             "{:<26} {:>12} {:>12} {:>11}  {}\n",
@@ -337,6 +342,7 @@ impl Identification {
             })).collect::<Vec<_>>(),
             "iterations": f.iterations,
             "compared_cycles": f.frames,
+            "covariance_inflation": f.inflation,
             "residual_rms_m": f.rms.0,
             "residual_rms_rad": f.rms.1,
             "start_residual_rms_m": f.rms_start.0,
@@ -370,9 +376,19 @@ impl Identification {
             let key: String = p
                 .name
                 .chars()
-                .map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '_' })
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() {
+                        c.to_ascii_lowercase()
+                    } else {
+                        '_'
+                    }
+                })
                 .collect();
-            let sd = if sd.is_finite() { format!("{sd:.3e}") } else { "inf".into() };
+            let sd = if sd.is_finite() {
+                format!("{sd:.3e}")
+            } else {
+                "inf".into()
+            };
             extra.push_str(&format!(
                 "{key} = {{ value = {v:?}, std = {sd}, unit = \"{}\", identified = {} }}\n",
                 p.unit,

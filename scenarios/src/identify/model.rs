@@ -54,10 +54,34 @@ pub const PARAMETERS: [Parameter; 18] = [
     p("δ offset segment 2", "°", DEG, Coordinate::Linear, 0.005),
     p("backlash φ", "°", DEG, Coordinate::NonNegative, 0.002),
     p("backlash feed", "mm", 1e3, Coordinate::NonNegative, 0.05e-3),
-    p("backlash bending 1", "°", DEG, Coordinate::NonNegative, 0.003),
-    p("backlash bending 2", "°", DEG, Coordinate::NonNegative, 0.003),
-    p("stem bending stiffness", "N m/rad", 1.0, Coordinate::Log, 0.05),
-    p("stem torsion stiffness", "N m/rad", 1.0, Coordinate::Log, 0.05),
+    p(
+        "backlash bending 1",
+        "°",
+        DEG,
+        Coordinate::NonNegative,
+        0.003,
+    ),
+    p(
+        "backlash bending 2",
+        "°",
+        DEG,
+        Coordinate::NonNegative,
+        0.003,
+    ),
+    p(
+        "stem bending stiffness",
+        "N m/rad",
+        1.0,
+        Coordinate::Log,
+        0.05,
+    ),
+    p(
+        "stem torsion stiffness",
+        "N m/rad",
+        1.0,
+        Coordinate::Log,
+        0.05,
+    ),
     p("registration rot x", "°", DEG, Coordinate::Linear, 0.002),
     p("registration rot y", "°", DEG, Coordinate::Linear, 0.002),
     p("registration rot z", "°", DEG, Coordinate::Linear, 0.002),
@@ -100,6 +124,7 @@ pub fn to_vector(plant: &PlantValues) -> DVector<f64> {
         bending: 1e4,
         torsion: 1e4,
         length: 5e-3,
+        pivot_behind: 0.0,
     });
     let b = &plant.backlash;
     DVector::from_vec(vec![
@@ -128,7 +153,9 @@ pub fn to_vector(plant: &PlantValues) -> DVector<f64> {
 pub fn plant_of(x: &DVector<f64>, template: &PlantValues) -> PlantValues {
     let ei = [x[0].exp(), x[1].exp()];
     let ratio = [0, 1].map(|t| template.torsional_stiffness[t] / template.bending_stiffness[t]);
-    let length = template.stem_compliance.map_or(5e-3, |c| c.length);
+    let (length, pivot_behind) = template
+        .stem_compliance
+        .map_or((5e-3, 0.0), |c| (c.length, c.pivot_behind));
     let mut v = *template;
     v.bending_stiffness = ei;
     v.torsional_stiffness = [ei[0] * ratio[0], ei[1] * ratio[1]];
@@ -141,6 +168,7 @@ pub fn plant_of(x: &DVector<f64>, template: &PlantValues) -> PlantValues {
         bending: x[10].exp(),
         torsion: x[11].exp(),
         length,
+        pivot_behind,
     });
     v
 }

@@ -25,12 +25,11 @@ pub struct OpenLoopFigures {
 }
 
 /// Run `arm` open loop at period `dt` over its targets; statistics from frame `settle` on.
-pub fn open_loop_figures(
-    arm: &ArmSpec,
-    dt: f64,
-    settle: usize,
-) -> anyhow::Result<OpenLoopFigures> {
-    let first = arm.targets.first().context("the arm needs at least one target")?;
+pub fn open_loop_figures(arm: &ArmSpec, dt: f64, settle: usize) -> anyhow::Result<OpenLoopFigures> {
+    let first = arm
+        .targets
+        .first()
+        .context("the arm needs at least one target")?;
     let mut twin_arm = TwinArm::new(&arm.name, &arm.params, arm.marker_id, arm.load_kg, first)?;
     // Open loop ignores the registration; any pose does.
     let mut controller = PoseController::new(
@@ -63,7 +62,10 @@ pub fn open_loop_figures(
             loss: None,
         });
     }
-    let after = samples.get(settle..).filter(|s| !s.is_empty()).unwrap_or(&samples);
+    let after = samples
+        .get(settle..)
+        .filter(|s| !s.is_empty())
+        .unwrap_or(&samples);
     let (position, orientation) = following_error(after);
     let max_position = after
         .iter()

@@ -13,6 +13,7 @@
 //! stem_bending_n_m_rad = 25.0          # stem compliance at the trocar; both stem keys
 //! stem_torsion_n_m_rad = 40.0          #   absent and rigid_stem = true: a rigid stem
 //! stem_length_mm = 5.0                 # over which it is spread
+//! stem_pivot_behind_mm = 0.0           # where it starts, behind the trocar
 //! rigid_stem = false
 //! [registration]                       # ll_T_tc: the trocar in the left lens
 //! position_mm = [...]
@@ -106,6 +107,7 @@ struct PlantTable {
     stem_bending_n_m_rad: Option<Spanned<f64>>,
     stem_torsion_n_m_rad: Option<Spanned<f64>>,
     stem_length_mm: Option<Spanned<f64>>,
+    stem_pivot_behind_mm: Option<Spanned<f64>>,
     #[serde(default)]
     rigid_stem: bool,
 }
@@ -143,33 +145,42 @@ pub fn parse_plant_file(source: &str, path: &Path) -> Result<PlantFile, FileErro
 
 fn plant_values(t: &PlantTable, fields: &Fields) -> Result<PlantValues, FileError> {
     let mut v = PlantValues::of(&ArmParameters::default());
-    let positive2 = |o: &Option<Spanned<[f64; 2]>>, field: &str| -> Result<Option<[f64; 2]>, FileError> {
-        match o {
-            None => Ok(None),
-            Some(s) if s.get_ref().iter().all(|x| x.is_finite() && *x > 0.0) => Ok(Some(*s.get_ref())),
-            Some(s) => Err(fields.error(
-                s.span(),
-                field,
-                format!("expected two positive numbers, got {:?}", s.get_ref()),
-            )),
-        }
-    };
-    let non_negative2 = |o: &Option<Spanned<[f64; 2]>>, field: &str| -> Result<Option<[f64; 2]>, FileError> {
-        match o {
-            None => Ok(None),
-            Some(s) if s.get_ref().iter().all(|x| x.is_finite() && *x >= 0.0) => Ok(Some(*s.get_ref())),
-            Some(s) => Err(fields.error(
-                s.span(),
-                field,
-                format!("expected two numbers ≥ 0, got {:?}", s.get_ref()),
-            )),
-        }
-    };
+    let positive2 =
+        |o: &Option<Spanned<[f64; 2]>>, field: &str| -> Result<Option<[f64; 2]>, FileError> {
+            match o {
+                None => Ok(None),
+                Some(s) if s.get_ref().iter().all(|x| x.is_finite() && *x > 0.0) => {
+                    Ok(Some(*s.get_ref()))
+                }
+                Some(s) => Err(fields.error(
+                    s.span(),
+                    field,
+                    format!("expected two positive numbers, got {:?}", s.get_ref()),
+                )),
+            }
+        };
+    let non_negative2 =
+        |o: &Option<Spanned<[f64; 2]>>, field: &str| -> Result<Option<[f64; 2]>, FileError> {
+            match o {
+                None => Ok(None),
+                Some(s) if s.get_ref().iter().all(|x| x.is_finite() && *x >= 0.0) => {
+                    Ok(Some(*s.get_ref()))
+                }
+                Some(s) => Err(fields.error(
+                    s.span(),
+                    field,
+                    format!("expected two numbers ≥ 0, got {:?}", s.get_ref()),
+                )),
+            }
+        };
     if let Some(ei) = positive2(&t.bending_stiffness_n_m2, "plant.bending_stiffness_n_m2")? {
         v.bending_stiffness = ei;
         v.torsional_stiffness = ei.map(|e| e * TORSION_OVER_BENDING);
     }
-    if let Some(gj) = positive2(&t.torsional_stiffness_n_m2, "plant.torsional_stiffness_n_m2")? {
+    if let Some(gj) = positive2(
+        &t.torsional_stiffness_n_m2,
+        "plant.torsional_stiffness_n_m2",
+    )? {
         v.torsional_stiffness = gj;
     }
     if let Some(g) = &t.theta_gain {
@@ -195,7 +206,9 @@ fn plant_values(t: &PlantTable, fields: &Fields) -> Result<PlantValues, FileErro
         v.delta_offset = d2.map(f64::to_radians);
     }
     if let Some(b) = &t.backlash_phi_deg {
-        v.backlash.phi = fields.within(b, "plant.backlash_phi_deg", 0.0, 20.0, "°")?.to_radians();
+        v.backlash.phi = fields
+            .within(b, "plant.backlash_phi_deg", 0.0, 20.0, "°")?
+            .to_radians();
     }
     if let Some(b) = &t.backlash_feed_mm {
         v.backlash.feed = fields.within(b, "plant.backlash_feed_mm", 0.0, 10.0, " mm")? * 1e-3;
@@ -223,6 +236,7 @@ fn plant_values(t: &PlantTable, fields: &Fields) -> Result<PlantValues, FileErro
             bending: 25.0,
             torsion: 40.0,
             length: 5e-3,
+            pivot_behind: 0.0,
         });
         if let Some(s) = &t.stem_bending_n_m_rad {
             c.bending = fields.positive(s, "plant.stem_bending_n_m_rad")?;
@@ -232,6 +246,10 @@ fn plant_values(t: &PlantTable, fields: &Fields) -> Result<PlantValues, FileErro
         }
         if let Some(s) = &t.stem_length_mm {
             c.length = fields.positive(s, "plant.stem_length_mm")? * 1e-3;
+        }
+        if let Some(s) = &t.stem_pivot_behind_mm {
+            c.pivot_behind =
+                fields.within(s, "plant.stem_pivot_behind_mm", 0.0, 1000.0, " mm")? * 1e-3;
         }
         v.stem_compliance = Some(c);
     }
@@ -284,6 +302,10 @@ pub fn plant_file_text(
             s.push_str(&format!("stem_bending_n_m_rad = {:?}\n", c.bending));
             s.push_str(&format!("stem_torsion_n_m_rad = {:?}\n", c.torsion));
             s.push_str(&format!("stem_length_mm = {:?}\n", c.length * 1e3));
+            s.push_str(&format!(
+                "stem_pivot_behind_mm = {:?}\n",
+                c.pivot_behind * 1e3
+            ));
         }
         None => s.push_str("rigid_stem = true\n"),
     }
@@ -335,23 +357,37 @@ mod tests {
     #[test]
     fn bad_values_name_their_line_and_field() {
         let text = "[plant]\ntheta_gain = [0.9, 0.95]\nbending_stiffness_n_m2 = [0.01, -1.0]\n";
-        let e = parse_plant_file(text, Path::new("p.toml")).unwrap_err().to_string();
-        assert!(e.contains("p.toml:3") && e.contains("bending_stiffness_n_m2"), "{e}");
+        let e = parse_plant_file(text, Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("p.toml:3") && e.contains("bending_stiffness_n_m2"),
+            "{e}"
+        );
         let text = "[plant]\nstem_bending = 3.0\n";
-        let e = parse_plant_file(text, Path::new("p.toml")).unwrap_err().to_string();
+        let e = parse_plant_file(text, Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("stem_bending"), "{e}");
         let text = "[plant]\nrigid_stem = true\nstem_bending_n_m_rad = 3.0\n";
-        let e = parse_plant_file(text, Path::new("p.toml")).unwrap_err().to_string();
+        let e = parse_plant_file(text, Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("rigid_stem"), "{e}");
         let text = "[registration]\nposition_mm = [0.0, 0.0, nan]\nrpy_deg = [0.0, 0.0, 0.0]\n";
-        let e = parse_plant_file(text, Path::new("p.toml")).unwrap_err().to_string();
+        let e = parse_plant_file(text, Path::new("p.toml"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("p.toml:2") && e.contains("position_mm"), "{e}");
     }
 
     #[test]
     fn only_ei_keeps_the_default_torsion_ratio() {
         let text = "[plant]\nbending_stiffness_n_m2 = [0.02, 0.01]\n";
-        let p = parse_plant_file(text, Path::new("p.toml")).unwrap().plant.unwrap();
+        let p = parse_plant_file(text, Path::new("p.toml"))
+            .unwrap()
+            .plant
+            .unwrap();
         assert_eq!(p.torsional_stiffness, [0.02 * 0.8, 0.01 * 0.8]);
         let d = PlantValues::of(&ArmParameters::default());
         assert_eq!(p.theta_gain, d.theta_gain);

@@ -261,12 +261,14 @@ impl ArmSim {
         let g = &p.geometry;
         let gravity = p.gravity_in_tc();
         let mut elements = Vec::new();
-        // Stem: an optional compliant stretch at the trocar, then rigid.
-        let mut stem_left = a.feed;
+        // Stem: an optional compliant stretch (at the trocar, or `pivot_behind` it, where the
+        // chain then starts), then rigid to `1b`.
+        let behind = p.mismatch.stem_compliance.map_or(0.0, |c| c.pivot_behind);
+        let mut stem_left = a.feed + behind;
         if let Some(c) = p.mismatch.stem_compliance
-            && a.feed > 0.0
+            && stem_left > 0.0
         {
-            let len = c.length.min(a.feed);
+            let len = c.length.min(stem_left);
             let stiff = Stiffness {
                 bending: [c.bending * len; 2],
                 torsion: c.torsion * len,
@@ -317,7 +319,7 @@ impl ArmSim {
         }));
         let tip = elements.len() - 1;
         let chain = Chain {
-            base: Pose::rotation_z(a.phi),
+            base: Pose::rotation_z(a.phi) * Pose::translation_z(-behind),
             elements,
             gravity,
             tip_load: Wrench {

@@ -6,15 +6,26 @@
 //! L2 = 25 mm, tip 15 mm past `2e`). Each segment is one effective Kirchhoff rod standing for
 //! its backbone bundle:
 //!
-//! - **bending stiffness** EI = 0.015 N m² (segment 1) and 0.010 N m² (segment 2), torsion
-//!   GJ = 0.8 EI. A bundle of NiTi backbones bends about each backbone's own axis, so the
-//!   effective EI is the sum of the backbones' (plus the constraint disks), far below the
-//!   solid-tube value. These values make a 120 g tip load on the reference configuration
-//!   `REFERENCE_CONFIGURATION` (φ 0°, d 40 mm, θ1 45°, δ1 0°, θ2 60°, δ2 180°, stem
-//!   horizontal, gravity across it) sag by 16.2 mm (2.8 mm at 20 g), stem compliance
-//!   included, inside the 10–20 mm the paper's open-loop figures imply (Table I: 14.8 mm at
-//!   120 g);
-//! - **masses**: 0.08 kg/m along the segments (≈ 3 g and 2 g), 1 g rigid link, 6 g wrist with
+//! - **bending stiffness** EI = 0.0989 N m² (segment 1) and 0.0659 N m² (segment 2), torsion
+//!   GJ = 0.8 EI, and the **stem** yielding 200 mm behind the trocar with 12.3 N m/rad
+//!   (below). These are identified from published data: the paper's OC-120g row (Table I:
+//!   ε_P 14.81 mm, ε_R 7.48°, the cube path open loop under 120 g), and nothing else —
+//!   `cargo run --release -p ctwin-scenarios --example calibrate_to_paper` repeats it. Two
+//!   numbers identify two parameters: one factor on both segments' EI and GJ, and the stem's
+//!   bending stiffness; the stem's pivot and every other value were fixed beforehand. The
+//!   physical reading: the earlier defaults (EI 0.015 / 0.010 N m², stem 25 N m/rad at the
+//!   trocar), which took all of the sag from the segments' own bending, turned the tip by
+//!   about 1°/mm of sag (OC-120g 19.2 mm / 20.1°); the paper's robot turns it by ≈ 0.5°/mm,
+//!   which is a tip swinging about a point far behind it — a long stem cantilevered from its
+//!   actuation unit, flexing there, with segments ≈ 6.6× stiffer than the bundle of
+//!   backbones alone (the actuators hold every backbone's length, so a loaded segment
+//!   resists bending through backbone tension, not only their own EI). The pivot's place
+//!   (200 mm) is an assumption; fitting with it at 100 or 300 mm gives the same OC-120g and
+//!   OC-20g figures to 0.1 mm with other stiffnesses (see the example's output). A 120 g tip
+//!   load on the reference configuration `REFERENCE_CONFIGURATION` (φ 0°, d 40 mm, θ1 45°,
+//!   δ1 0°, θ2 60°, δ2 180°, stem horizontal, gravity across it) sags it by 12.2 mm beyond
+//!   its unloaded shape (2.0 mm at 20 g), inside the 10–20 mm the paper's figures imply;
+////! - **masses**: 0.08 kg/m along the segments (≈ 3 g and 2 g), 1 g rigid link, 6 g wrist with
 //!   marker carrier and gripper, its centre of mass mid-wrist.
 //!
 //! The mismatch defaults (all off with [`Mismatch::none`]) are what a real arm of this kind
@@ -28,16 +39,17 @@
 //! - **backlash** 0.3° on φ, 0.1 mm on the feed, 1.0° on each bending-vector component
 //!   `θ (cos δ, sin δ)` of each segment (the push–pull backbone pairs), so that up- and
 //!   down-going commands end about 1 mm apart at the tip (1.04 mm at the reference);
-//! - **stem compliance** 25 N m/rad in bending and 40 N m/rad in torsion at the trocar
-//!   (actuation unit and trocar mount), concentrated in the first 5 mm of the stem: about
-//!   1–2 mm more sag at 120 g;
+//! - **stem compliance** 12.3 N m/rad in bending (identified, above) and 40 N m/rad in
+//!   torsion, concentrated in 5 mm of the stem 200 mm behind the trocar (where it leaves
+//!   its actuation unit): most of the sag under a tip load. The trocar does not hold the stem
+//!   (the paper's bench has no body wall): it swings through it;
 //! - **registration error** of the mounting: the true `world_T_tc` is the believed one times
 //!   0.8 mm and 0.4° of error (it tilts gravity and moves the arm in the world; it does not
 //!   change the shape in `tc`).
 //!
-//! With these defaults and no load at all, the reference configuration lands 2.9 mm from its
-//! constant-curvature tip (gain, offsets and backlash; the registration error adds its 0.8 mm
-//! in the world frame).
+//! With these defaults and no load at all, the reference configuration lands 3.7 mm and 3.3°
+//! from its constant-curvature tip (gain, offsets, backlash and the arm's own 11 g on the
+//! stem's pivot; the registration error adds its 0.8 mm in the world frame).
 
 use super::super::rod::{ConstitutiveModel, SolverOptions};
 use crate::SimError;
@@ -82,6 +94,11 @@ pub struct StemCompliance {
     pub torsion: f64,
     /// Length of stem over which it is spread (m).
     pub length: f64,
+    /// How far behind the trocar the compliant stretch starts (m): 0 puts it at the trocar;
+    /// a stem cantilevered from an actuation unit behind the trocar yields about a point
+    /// there, and sags at the tip with less rotation per millimetre.
+    #[serde(default)]
+    pub pivot_behind: f64,
 }
 
 /// Everything in which the real arm differs from the constant-curvature model.
@@ -128,9 +145,10 @@ impl Default for Mismatch {
                 bending: [1.0f64.to_radians(), 1.0f64.to_radians()],
             },
             stem_compliance: Some(StemCompliance {
-                bending: 25.0,
+                bending: 12.32,
                 torsion: 40.0,
                 length: 5e-3,
+                pivot_behind: 0.2,
             }),
             registration: Pose::from_rpy(
                 0.4f64.to_radians(),
@@ -186,8 +204,9 @@ impl Default for ArmParameters {
         Self {
             geometry: ManipulatorGeometry::default(),
             model: ConstitutiveModel::Kirchhoff,
-            bending_stiffness: [0.015, 0.010],
-            torsional_stiffness: [0.012, 0.008],
+            // Identified from the paper's OC-120g row: see the module's documentation.
+            bending_stiffness: [0.09889, 0.06593],
+            torsional_stiffness: [0.07911, 0.05274],
             shear_axial_stiffness: [2.0e4, 6.0e4],
             segment_mass_per_length: [0.08, 0.08],
             link_mass: 1e-3,
@@ -249,6 +268,8 @@ impl ArmParameters {
             [c.bending, c.torsion, c.length]
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0)
+                && c.pivot_behind.is_finite()
+                && c.pivot_behind >= 0.0
         });
         let finite = self.world_t_tc.is_finite()
             && self.mismatch.registration.is_finite()

@@ -58,6 +58,43 @@ const PAPER_TABLE_I: [(&str, f64, f64, f64, f64); 4] = [
     ("CC-120g", 0.78, 0.41, 1.46, 0.93),
 ];
 
+/// The Table I row the default plant is identified from.
+const FITTED_ROW: &str = "OC-120g";
+
+/// A suite that is not Table I: one line per run (load, mode, errors, frame rate).
+fn write_runs_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\n{} ({label})\n\n| run | load g | loop | ε_P mm | ε_R ° | vision mm | vision ° | frames/s |\n|---|---|---|---|---|---|---|---|\n",
+        suite.name
+    );
+    for v in summaries {
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        table.push_str(&format!(
+            "| {} | {:.0} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.3} | {:.2} | {:.1} |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            v["load_g"].as_f64().unwrap_or(f64::NAN),
+            if v["closed_loop"] == true {
+                "closed"
+            } else {
+                "open"
+            },
+            num("following_error", "position_mm", "mean"),
+            num("following_error", "position_mm", "std"),
+            num("following_error", "orientation_deg", "mean"),
+            num("following_error", "orientation_deg", "std"),
+            num("vision_error", "position_mm", "mean"),
+            num("vision_error", "orientation_deg", "mean"),
+            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+        ));
+    }
+    write_suite(out, suite, summaries, label, "suite.md", &table)
+}
+
 /// Run `ctwin run`. A bad scenario file is a usage error (exit 2) naming file, line, field.
 /// A suite file (`name` and `runs = [...]`, e.g. `table1.toml`) runs each scenario and, for
 /// the Table I suite, prints the paper's table beside ours.
@@ -135,19 +172,25 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
     let paper_row = |v: &serde_json::Value| {
         v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
     };
-    let mut table = format!(
-        "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
-    );
-    for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
+    let ours_of = |row: &str| {
         let (closed, grams) = (
             row.starts_with("CC"),
             if row.ends_with("120g") { 120.0 } else { 20.0 },
         );
-        let ours = summaries.iter().find(|v| {
+        summaries.iter().find(|v| {
             v["closed_loop"] == closed
                 && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
                 && paper_row(v)
-        });
+        })
+    };
+    if PAPER_TABLE_I.iter().all(|row| ours_of(row.0).is_none()) {
+        return write_runs_table(&out, suite, &summaries, label);
+    }
+    let mut table = format!(
+        "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
+    );
+    for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
+        let ours = ours_of(row);
         let cell = |v: Option<&serde_json::Value>, k: &str| {
             v.map_or("—".to_string(), |v| {
                 format!(
@@ -157,12 +200,18 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
                 )
             })
         };
+        // The default plant is identified from the paper's OC-120g means: that row is a fit,
+        // the others are predictions.
+        let mark = if row == FITTED_ROW { " (fitted)" } else { "" };
         table.push_str(&format!(
-            "| {row} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
+            "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
             cell(ours, "position_mm"),
             cell(ours, "orientation_deg")
         ));
     }
+    table.push_str(&format!(
+        "\n{FITTED_ROW} (fitted): the default plant's segment stiffness and stem compliance are identified from this row's two means (sim/src/manipulator/params.rs); every other row is a prediction.\n"
+    ));
     for v in summaries.iter().filter(|v| !paper_row(v)) {
         let mut what = Vec::new();
         if !v["occlusion"].is_null() {

@@ -172,3 +172,55 @@ pub fn check_run(run: &ArmRun) -> Result<(), IdentifyError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ctwin_controller::kinematics::ManipulatorGeometry;
+
+    /// A run of `n` cycles, bending `θ1` by `sweep` rad over them, seen in the first `seen`.
+    fn run(n: usize, sweep: f64, seen: usize) -> ArmRun {
+        ArmRun {
+            source: "test".into(),
+            geometry: ManipulatorGeometry::default(),
+            wm_t_tip: Pose::identity(),
+            believed_tc_t_ll: Pose::identity(),
+            load: KnownLoad {
+                tip_mass_kg: 0.02,
+                gravity_ll: [0.0, 9.81, 0.0],
+            },
+            observations: (0..n)
+                .map(|k| Observation {
+                    measured: Configuration::new(
+                        0.0,
+                        0.04,
+                        0.3 + sweep * k as f64 / n.max(1) as f64,
+                        0.0,
+                        0.5,
+                        0.0,
+                    ),
+                    ll_t_wm: (k < seen).then(|| Pose::translation_z(0.06)),
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_run_that_moves_and_is_seen_is_usable() {
+        assert!(check_run(&run(100, 0.5, 100)).is_ok());
+    }
+
+    #[test]
+    fn no_vision_one_pose_and_no_motion_are_refused_with_their_reason() {
+        let e = check_run(&run(100, 0.5, 3)).unwrap_err().to_string();
+        assert!(e.contains("vision in 3 of 100 cycles"), "{e}");
+        let e = check_run(&run(1, 0.0, 1)).unwrap_err().to_string();
+        assert!(e.contains("vision in 1 of 1 cycles"), "{e}");
+        let e = check_run(&run(100, 0.01, 100)).unwrap_err().to_string();
+        assert!(e.contains("no motion"), "{e}");
+        let mut bad = run(100, 0.5, 100);
+        bad.load.gravity_ll[1] = f64::NAN;
+        let e = check_run(&bad).unwrap_err().to_string();
+        assert!(e.contains("not finite"), "{e}");
+    }
+}

@@ -398,3 +398,43 @@ impl Identification {
         plant_file::plant_file_text(&self.plant, Some(&self.ll_t_tc), &comment, &extra)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::records::KnownLoad;
+    use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
+    use data::Observation;
+
+    fn run(believed: Pose) -> ArmRun {
+        ArmRun {
+            source: "test".into(),
+            geometry: ManipulatorGeometry::default(),
+            wm_t_tip: Pose::identity(),
+            believed_tc_t_ll: believed,
+            load: KnownLoad {
+                tip_mass_kg: 0.0,
+                gravity_ll: [0.0, 9.81, 0.0],
+            },
+            observations: (0..50)
+                .map(|k| Observation {
+                    measured: Configuration::new(0.0, 0.04, 0.01 * k as f64, 0.0, 0.5, 0.0),
+                    ll_t_wm: Some(Pose::translation_z(0.06)),
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn runs_under_different_cameras_are_refused() {
+        let runs = [run(Pose::identity()), run(Pose::translation_z(0.01))];
+        let e = identify(&runs, &IdentifyOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("different camera registrations"), "{e}");
+        assert!(matches!(
+            identify(&[], &IdentifyOptions::default()),
+            Err(IdentifyError::Unobservable(_))
+        ));
+    }
+}

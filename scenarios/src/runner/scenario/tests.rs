@@ -533,3 +533,70 @@ fn the_suture_table_plans_both_arms_and_its_bad_keys_name_file_line_and_field() 
         "{e}"
     );
 }
+
+#[test]
+fn a_plant_file_sets_the_plant_and_the_believed_registration() {
+    let dir = std::env::temp_dir().join(format!("ctwin-plant-scenario-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("plant.toml"),
+        "[plant]\nbending_stiffness_n_m2 = [0.05, 0.04]\ntheta_gain = [0.9, 0.99]\n\
+         stem_bending_n_m_rad = 9.0\n[registration]\nposition_mm = [1.0, 2.0, 60.0]\n\
+         rpy_deg = [0.0, 0.0, 90.0]\n",
+    )
+    .unwrap();
+    let text = GOOD
+        .replace("load_g = 120.0", "load_g = 120.0\nplant = \"plant.toml\"")
+        .replace(
+            "[control]",
+            "[camera]\nregistration = \"plant.toml\"\n[control]",
+        );
+    let s = parse_scenario(&text, &dir.join("s.toml")).unwrap();
+    let p = &s.arms[0].params;
+    assert_eq!(p.bending_stiffness, [0.05, 0.04]);
+    assert_eq!(p.torsional_stiffness, [0.05 * 0.8, 0.04 * 0.8]);
+    assert_eq!(p.mismatch.theta_gain, [0.9, 0.99]);
+    assert_eq!(p.mismatch.stem_compliance.unwrap().bending, 9.0);
+    // Unnamed values stay the default plant's.
+    let d = ArmParameters::default();
+    assert_eq!(p.mismatch.delta_offset, d.mismatch.delta_offset);
+    assert_eq!(p.mismatch.registration, d.mismatch.registration);
+    // The controller believes the file's registration, tc_T_ll = ll_T_tc⁻¹.
+    let believed = s.tc_t_ll(0).unwrap();
+    let ll_t_tc = crate::units::pose_from_mm_rpy_deg([1.0, 2.0, 60.0], [0.0, 0.0, 90.0]);
+    assert!((believed * ll_t_tc).translation.norm() < 1e-12);
+    assert_eq!(s.loop_spec(true, None).registration(0), Some(believed));
+    // Errors name the scenario's field and the plant file's.
+    let missing = GOOD.replace("load_g = 120.0", "load_g = 120.0\nplant = \"none.toml\"");
+    let e = parse_scenario(&missing, &dir.join("s.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("s.toml:5") && e.contains("manipulator.plant") && e.contains("none.toml"),
+        "{e}"
+    );
+    std::fs::write(dir.join("bad.toml"), "[plant]\ntheta_gain = [0.1, 1.0]\n").unwrap();
+    let bad = GOOD.replace("load_g = 120.0", "load_g = 120.0\nplant = \"bad.toml\"");
+    let e = parse_scenario(&bad, &dir.join("s.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.toml:2") && e.contains("theta_gain"), "{e}");
+    let off = GOOD.replace(
+        "load_g = 120.0",
+        "load_g = 120.0\nmismatch = false\nplant = \"plant.toml\"",
+    );
+    let e = parse_scenario(&off, &dir.join("s.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mismatch = true"), "{e}");
+    std::fs::write(dir.join("only.toml"), "[plant]\ntheta_gain = [0.9, 1.0]\n").unwrap();
+    let no_reg = GOOD.replace(
+        "[control]",
+        "[camera]\nregistration = \"only.toml\"\n[control]",
+    );
+    let e = parse_scenario(&no_reg, &dir.join("s.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no [registration]"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

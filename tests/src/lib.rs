@@ -1,4 +1,4 @@
-//! Headless end-to-end tests of ctwin; the tests live in `tests/tests/`. This library holds
+//! Headless end-to-end tests of ctwin; the tests live in `tests/tests/e2e/` (one binary). This library holds
 //! helpers they share.
 #![deny(missing_docs)]
 

@@ -1,8 +1,7 @@
 //! `ctwin fk`, `ik` and `rig` as a user calls them: JSON on stdout, one-line errors and exit
 //! code 2 for bad input.
 
-mod common;
-use common::*;
+use super::common::*;
 use std::process::Output;
 
 #[test]

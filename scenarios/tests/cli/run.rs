@@ -1,8 +1,7 @@
 //! `ctwin run`: summaries, plots and MCAP recordings a reader opens (also after a kill), and
 //! malformed scenarios refused with file, line and field.
 
-mod common;
-use common::*;
+use super::common::*;
 use std::process::Command;
 
 #[test]

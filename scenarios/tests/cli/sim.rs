@@ -1,8 +1,7 @@
 //! `ctwin rod` and `ctwin sim-arm`: the documented keys, and errors that name file, line and
 //! field.
 
-mod common;
-use common::*;
+use super::common::*;
 
 fn example(name: &str) -> String {
     format!("{}/../examples/{name}", env!("CARGO_MANIFEST_DIR"))

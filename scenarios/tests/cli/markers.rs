@@ -1,7 +1,6 @@
 //! `ctwin markers`: the catalog, textures and printable sheets.
 
-mod common;
-use common::*;
+use super::common::*;
 
 #[test]
 fn markers_commands_generate_texture_and_sheet() {

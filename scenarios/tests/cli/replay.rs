@@ -2,8 +2,7 @@
 //! tracker and controller to the same vision poses and commands; files that cannot be
 //! replayed are one-line errors with exit code 2.
 
-mod common;
-use common::*;
+use super::common::*;
 
 #[test]
 fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {

@@ -1,8 +1,7 @@
 //! `ctwin render` and `ctwin track`: images and truth of a scene file, the tracker on them, and
 //! any image (or catalog) a user may hand it without a panic.
 
-mod common;
-use common::*;
+use super::common::*;
 
 #[test]
 fn render_writes_images_and_truth_for_the_example_scene() {

@@ -2,8 +2,7 @@
 //! file that a scenario runs with; recordings that cannot identify anything (not MCAP, no
 //! motion, the marker never seen, a single cycle) are one-line errors with exit code 2.
 
-mod common;
-use common::*;
+use super::common::*;
 use std::path::{Path, PathBuf};
 
 fn temp_dir(name: &str) -> PathBuf {

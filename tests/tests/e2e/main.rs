@@ -1,0 +1,11 @@
+//! The headless end-to-end tests, one test binary (one link of the whole twin) holding them
+//! all; each module is one scenario family.
+
+mod closed_loop;
+mod dependency_direction;
+mod identification;
+mod kinematics_round_trip;
+mod suture;
+mod tracker_never_blinks;
+mod tracker_rendered;
+mod two_arms;

@@ -188,3 +188,20 @@ fn the_identified_twin_predicts_the_open_loop_error_on_another_path() {
     assert!((identified.position[0] - truth.position[0]).abs() < 0.15 * truth.position[0]);
     assert!((identified.orientation[0] - truth.orientation[0]).abs() < 0.15 * truth.orientation[0]);
 }
+
+/// The default plant is identified from the paper's OC-120g row (ε_P 14.81 mm, ε_R 7.48°;
+/// `scenarios/examples/calibrate_to_paper.rs`): its open loop on that run reproduces both
+/// means. A change to the plant's physics or defaults that loses the calibration fails here.
+#[test]
+fn the_default_plant_reproduces_the_papers_oc_120g_row() {
+    let path = ctwin_tests::workspace_root().join("scenarios/scenarios/cube-120g-open.toml");
+    let scenario = load_scenario(&path).unwrap();
+    let spec = scenario.loop_spec(false, None);
+    let f = open_loop_figures(&spec.arms[0], spec.dt, scenario.settle_frames()).unwrap();
+    let (p, r) = (f.position[0] * 1e3, f.orientation[0].to_degrees());
+    eprintln!(
+        "default plant, full cube-120g-open: ε_P {p:.3} mm, ε_R {r:.3}° (paper 14.81 mm, 7.48°)"
+    );
+    assert!((p - 14.81).abs() < 0.01 * 14.81, "{p} mm");
+    assert!((r - 7.48).abs() < 0.01 * 7.48, "{r}°");
+}

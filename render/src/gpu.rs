@@ -58,6 +58,21 @@ impl GpuContext {
         })
     }
 
+    /// A context on a device someone else opened (a window's: the sandbox draws on egui's
+    /// device so that one process holds one). The device must have been asked for at least
+    /// wgpu's downlevel limits.
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, adapter: &wgpu::Adapter) -> Self {
+        Self {
+            device,
+            queue,
+            adapter_info: adapter.get_info(),
+            adapter_downlevel_anisotropic: adapter
+                .get_downlevel_capabilities()
+                .flags
+                .contains(wgpu::DownlevelFlags::ANISOTROPIC_FILTERING),
+        }
+    }
+
     /// One line naming the adapter, its backend and kind (what the renderer prints at start).
     pub fn describe(&self) -> String {
         let i = &self.adapter_info;

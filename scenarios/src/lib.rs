@@ -9,6 +9,7 @@ pub mod error;
 pub mod identify;
 pub mod replay;
 pub mod runner;
+pub mod sandbox;
 pub mod scene_file;
 pub mod tracker_eval;
 pub mod twin;

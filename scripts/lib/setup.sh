@@ -82,3 +82,38 @@ ctwin_ensure_vulkan_driver() {
   fi
   ctwin_note "Vulkan driver installed."
 }
+
+# The window's toolkit (the sandbox, and the kittest harness that tests it) builds wgpu's GL
+# backend, whose Wayland bindings find libwayland-client through pkg-config at build time
+# (Debian/Ubuntu: libwayland-dev). Installed when missing and we may.
+ctwin_ensure_build_deps() {
+  if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists wayland-client 2>/dev/null; then
+    return 0
+  fi
+  local sudo=""
+  if [ "$(id -u)" -ne 0 ]; then
+    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+      sudo="sudo -n"
+    else
+      ctwin_note "building needs libwayland-client's development files. Please run:"
+      ctwin_note "    sudo apt-get install libwayland-dev pkg-config"
+      exit 1
+    fi
+  fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    ctwin_note "building needs libwayland-client's development files and pkg-config"
+    ctwin_note "(Fedora: wayland-devel pkgconf; Arch: wayland pkgconf); install them and run this again."
+    exit 1
+  fi
+  ctwin_note "installing the build's system libraries (libwayland-dev pkg-config)..."
+  export DEBIAN_FRONTEND=noninteractive
+  local log
+  log=$(mktemp -t ctwin-apt.XXXXXX)
+  if ! { $sudo apt-get update -qq && $sudo apt-get install -y -qq --no-install-recommends \
+           libwayland-dev pkg-config; } >"$log" 2>&1; then
+    tail -n 20 "$log" >&2
+    ctwin_note "installing libwayland-dev pkg-config failed (log above, in full at $log)"
+    exit 1
+  fi
+  rm -f "$log"
+}

@@ -211,6 +211,9 @@ pub struct MarkerEstimate {
     pub std: [f64; 2],
     /// Why it is not tracked (`None` when it is).
     pub loss: Option<LossReason>,
+    /// Where the points of the fit were measured, per lens (px, the frame's pixel
+    /// coordinates; empty unless tracked): what a display overlays on the image.
+    pub measured_px: [Vec<[f64; 2]>; 2],
 }
 
 /// Where one lens's reading of a frame spent its time (s).

@@ -301,6 +301,7 @@ impl Tracker {
             corners: [0, 0],
             std: [f64::NAN; 2],
             loss: Some(reason),
+            measured_px: [Vec::new(), Vec::new()],
         }
     }
 
@@ -382,6 +383,9 @@ impl Tracker {
             corners,
             std: f.std,
             loss: None,
+            measured_px: observations
+                .each_ref()
+                .map(|o| o.iter().map(|o| [o.pixel.x, o.pixel.y]).collect()),
         }
     }
 

@@ -157,6 +157,8 @@ pub struct StereoRenderer {
     catalog: Catalog,
     /// Print per-frame timings to stderr (`CTWIN_PROFILE` set when the renderer was made).
     profile: bool,
+    /// The blur reach (px) the intermediate images were sized for.
+    built_blur_reach_px: f64,
     /// The linear depth (m) of the last frame's intermediate images, when kept for truth.
     pub(crate) last_depth: [Option<Vec<f32>>; 2],
 }
@@ -212,6 +214,25 @@ impl StereoRenderer {
     /// The settings.
     pub fn settings(&self) -> &RenderSettings {
         &self.settings
+    }
+
+    /// Change the sensor's effects (noise, blur) from the next frame on. A blur that reaches
+    /// further than the one the renderer was built with needs wider intermediate images: that
+    /// is refused (build a new renderer).
+    pub fn set_sensor(&mut self, sensor: crate::SensorSettings) -> Result<(), RenderError> {
+        let built_for = self
+            .settings
+            .sensor
+            .blur_reach_px()
+            .max(self.built_blur_reach_px);
+        if sensor.blur_reach_px() > built_for {
+            return Err(RenderError::Unsupported(format!(
+                "a blur reaching {:.1} px; this renderer was built for {built_for:.1} px",
+                sensor.blur_reach_px()
+            )));
+        }
+        self.settings.sensor = sensor;
+        Ok(())
     }
 
     /// The GPU it draws on.

@@ -335,6 +335,7 @@ impl StereoRenderer {
             ..Default::default()
         });
         Ok(Self {
+            built_blur_reach_px: settings.sensor.blur_reach_px(),
             background_pipelines,
             colour_pipeline,
             msaa_pipelines,

@@ -11,6 +11,7 @@ mod replay_cmd;
 mod rig_cmd;
 mod run_cmd;
 mod runtime_dir;
+mod sandbox_cmd;
 mod serve_cmd;
 mod sim_cmd;
 mod track_cmd;
@@ -61,6 +62,9 @@ pub enum Command {
     Track(track_cmd::TrackArgs),
     /// Evaluate a component on rendered frames (`ctwin eval tracker`).
     Eval(eval_cmd::EvalArgs),
+    /// An interactive window onto the live twin: drag the target, hang a load, hide the
+    /// marker, flip to open loop, watch the tracker and the errors, record to MCAP.
+    Sandbox(sandbox_cmd::SandboxArgs),
 }
 
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
@@ -125,5 +129,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Replay(args) => replay_cmd::run(&args),
         Command::Identify(args) => identify_cmd::run(&args),
         Command::Serve(args) => serve_cmd::run(&args),
+        Command::Sandbox(args) => sandbox_cmd::run(&args),
     }
 }

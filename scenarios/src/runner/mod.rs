@@ -431,6 +431,14 @@ pub fn arm_setups(spec: &LoopSpec) -> anyhow::Result<Vec<ArmSetup>> {
 /// The twin of `spec` (each arm settled at the IK of its first target, the suture's task
 /// world when there is one) and the controller's setups of its arms.
 pub fn build_twin(spec: &LoopSpec) -> anyhow::Result<(Twin, Vec<ArmSetup>)> {
+    build_twin_on(spec, None)
+}
+
+/// [`build_twin`], its camera rendering on `gpu` when given (a window's device).
+pub fn build_twin_on(
+    spec: &LoopSpec,
+    gpu: Option<ctwin_render::GpuContext>,
+) -> anyhow::Result<(Twin, Vec<ArmSetup>)> {
     anyhow::ensure!(!spec.arms.is_empty(), "a run needs at least one arm");
     let mut twin_arms = Vec::with_capacity(spec.arms.len());
     for a in &spec.arms {
@@ -446,7 +454,12 @@ pub fn build_twin(spec: &LoopSpec) -> anyhow::Result<(Twin, Vec<ArmSetup>)> {
         });
     }
     let setups = arm_setups(spec)?;
-    let camera = TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?;
+    let camera = match gpu {
+        Some(gpu) => {
+            TwinCamera::with_gpu(gpu, spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?
+        }
+        None => TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?,
+    };
     let mut twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
     if let Some(s) = &spec.suture {
         anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
@@ -467,10 +480,11 @@ pub fn occluder_in_frame(spec: &LoopSpec, k: usize) -> Option<KeyOverMarker> {
 
 /// A loop in progress, one frame per [`LoopRunner::step`]: the twin on one side, the
 /// controller's cycle on the other, meeting only at the driver traits.
-pub struct LoopRunner<'a> {
-    spec: &'a LoopSpec,
+pub struct LoopRunner {
+    spec: std::sync::Arc<LoopSpec>,
     twin: Twin,
     cycle: ControlCycle,
+    setups: Vec<ArmSetup>,
     recorder: Option<recording::Recorder>,
     arms: Vec<ArmRecord>,
     frame_samples: Vec<Sample>,
@@ -480,15 +494,61 @@ pub struct LoopRunner<'a> {
     suture: Option<SutureSession>,
     /// The frame after which the run stops (a suture that has ended).
     end_frame: Option<usize>,
+    live: LiveControls,
+    last_report: Option<ctwin_controller::control::CycleReport>,
+}
+
+/// What an interactive session changes while the loop runs (the sandbox); the defaults
+/// leave the scenario as it is written.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LiveControls {
+    /// Run on after the path (the last target held) instead of ending.
+    pub endless: bool,
+    /// Per arm: a target that replaces the scenario's (`tc_T_tip`, believed trocar frame).
+    pub targets: Vec<Option<Pose>>,
+    /// Per arm: open loop (`Some(true)`) or closed loop (`Some(false)`) over the scenario's.
+    pub open_loop: Vec<Option<bool>>,
+    /// The hex key: `Some` replaces the scenario's occlusion by this one (`Some(None)`: none).
+    pub key: Option<Option<KeyOverMarker>>,
 }
 
 /// Seconds a suture run goes on after its task ended (a dropped needle is seen falling).
 pub const SUTURE_TAIL_S: f64 = 0.25;
 
-impl<'a> LoopRunner<'a> {
+impl LiveControls {
+    /// `goals` with the targets and loop modes these controls replace.
+    pub fn applied_to(&self, mut goals: Vec<ArmGoal>) -> Vec<ArmGoal> {
+        for (a, goal) in goals.iter_mut().enumerate() {
+            if let Some(Some(target)) = self.targets.get(a) {
+                goal.target = *target;
+            }
+            match self.open_loop.get(a) {
+                Some(Some(true)) => goal.operation_transition = true,
+                Some(Some(false)) => goal.operation_transition = false,
+                _ => {}
+            }
+        }
+        goals
+    }
+}
+
+impl LoopRunner {
     /// Build the twin and the cycle for `spec`, each arm settled at the IK of its first target.
-    pub fn new(spec: &'a LoopSpec) -> anyhow::Result<Self> {
-        let (twin, setups) = build_twin(spec)?;
+    pub fn new(spec: &LoopSpec) -> anyhow::Result<Self> {
+        Self::shared(std::sync::Arc::new(spec.clone()))
+    }
+
+    /// [`new`](Self::new) for a spec the caller shares (an interactive session keeps it).
+    pub fn shared(spec: std::sync::Arc<LoopSpec>) -> anyhow::Result<Self> {
+        Self::shared_on(spec, None)
+    }
+
+    /// [`shared`](Self::shared), rendering on `gpu` when given.
+    pub fn shared_on(
+        spec: std::sync::Arc<LoopSpec>,
+        gpu: Option<ctwin_render::GpuContext>,
+    ) -> anyhow::Result<Self> {
+        let (twin, setups) = build_twin_on(&spec, gpu)?;
         let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
         let mut suture = None;
         if let Some(s) = &spec.suture {
@@ -519,18 +579,107 @@ impl<'a> LoopRunner<'a> {
             None => None,
         };
         Ok(Self {
+            arms: spec.empty_records(),
             spec,
             twin,
             cycle,
+            setups,
             recorder,
-            arms: spec.empty_records(),
             frame_samples: Vec::new(),
             frame: 0,
             stages: StageTimes::default(),
             started: std::time::Instant::now(),
             suture,
             end_frame: None,
+            live: LiveControls::default(),
+            last_report: None,
         })
+    }
+
+    /// The spec it runs.
+    pub fn spec(&self) -> &LoopSpec {
+        &self.spec
+    }
+
+    /// The twin (ground truth, and what an interactive session changes: loads, the camera).
+    pub fn twin(&self) -> &Twin {
+        &self.twin
+    }
+
+    /// The twin, to change it between frames.
+    pub fn twin_mut(&mut self) -> &mut Twin {
+        &mut self.twin
+    }
+
+    /// The control cycle (each arm's controller and mode, the tracker).
+    pub fn cycle(&self) -> &ControlCycle {
+        &self.cycle
+    }
+
+    /// What the last frame's cycle reported.
+    pub fn last_report(&self) -> Option<&ctwin_controller::control::CycleReport> {
+        self.last_report.as_ref()
+    }
+
+    /// The live controls in force.
+    pub fn live(&self) -> &LiveControls {
+        &self.live
+    }
+
+    /// Change the live controls from the next frame on.
+    pub fn set_live(&mut self, live: LiveControls) {
+        self.live = live;
+    }
+
+    /// The record so far, per arm.
+    pub fn records(&self) -> &[ArmRecord] {
+        &self.arms
+    }
+
+    /// Whether a recording is being written.
+    pub fn recording(&self) -> bool {
+        self.recorder.is_some()
+    }
+
+    /// Start writing `recording` from the next frame on (after closing any other), each arm's
+    /// load as the twin carries it now.
+    pub fn start_recording(&mut self, recording: &Recording) -> anyhow::Result<()> {
+        self.stop_recording()?;
+        let ll_r_world = self.twin.world_t_ll().rotation.inverse();
+        let loads: Vec<recording::KnownLoad> = self
+            .twin
+            .arms()
+            .iter()
+            .zip(&self.spec.arms)
+            .map(|(arm, a)| recording::KnownLoad {
+                tip_mass_kg: arm.sim().load().tip_mass,
+                gravity_ll: (ll_r_world * a.params.gravity).into(),
+            })
+            .collect();
+        let spec = &*self.spec;
+        self.recorder = Some(recording::Recorder::create(
+            &recording.path,
+            &recording::RunSetup {
+                scenario: &recording.scenario,
+                dt: spec.dt,
+                rig: &spec.rig,
+                tracker_rig: &spec.tracker_rig,
+                tracker: &spec.tracker,
+                arms: &self.setups,
+                loads: &loads,
+            },
+            recording.images,
+            recording::flush_every(spec.dt),
+        )?);
+        Ok(())
+    }
+
+    /// Close the recording being written, if any.
+    pub fn stop_recording(&mut self) -> anyhow::Result<()> {
+        if let Some(r) = self.recorder.take() {
+            r.close()?;
+        }
+        Ok(())
     }
 
     /// Frames run so far.
@@ -541,13 +690,19 @@ impl<'a> LoopRunner<'a> {
     /// Run the next frame; each arm's sample, or `None` once every target has had its frame.
     pub fn step(&mut self) -> anyhow::Result<Option<&[Sample]>> {
         let k = self.frame;
-        let spec = self.spec;
-        if k >= spec.frames() || self.end_frame.is_some_and(|e| k > e) {
+        let spec = std::sync::Arc::clone(&self.spec);
+        let spec = &*spec;
+        let path_over = k >= spec.frames() && !(self.live.endless && spec.suture.is_none());
+        if path_over || self.end_frame.is_some_and(|e| k > e) {
             return Ok(None);
         }
         let mut times = StageTimes::default();
         let clock = std::time::Instant::now();
-        self.twin.expose(occluder_in_frame(spec, k))?;
+        let key = match self.live.key {
+            Some(key) => key,
+            None => occluder_in_frame(spec, k),
+        };
+        self.twin.expose(key)?;
         times.scene = clock.elapsed().as_secs_f64();
         let truths = (0..spec.arms.len())
             .map(|a| self.twin.arm_truth(a))
@@ -582,9 +737,16 @@ impl<'a> LoopRunner<'a> {
             }
             None => spec.path_goals(k),
         };
+        let goals = self.live.applied_to(goals);
+        let dropped = camera.dropping();
         let report = self.cycle.step(camera, &mut drivers, &goals)?;
         anyhow::ensure!(
-            report.outcome == CycleOutcome::Stepped,
+            report.outcome == CycleOutcome::Stepped
+                || (dropped
+                    && matches!(
+                        report.outcome,
+                        CycleOutcome::FrameMissing | CycleOutcome::NotStarted
+                    )),
             "the twin's frame {k} was not stepped: {:?}",
             report.outcome
         );
@@ -683,6 +845,7 @@ impl<'a> LoopRunner<'a> {
 
         self.stages.add(&times);
         self.frame += 1;
+        self.last_report = Some(report);
         Ok(Some(&self.frame_samples))
     }
 

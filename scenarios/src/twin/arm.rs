@@ -77,6 +77,23 @@ impl TwinArm {
         self.sim.set_load(load);
     }
 
+    /// The tip mass (kg) from the next step on.
+    pub fn set_tip_mass(&mut self, kg: f64) {
+        let load = ArmLoad {
+            tip_mass: kg,
+            ..*self.sim.load()
+        };
+        self.sim.set_load(load);
+    }
+
+    /// Swap the plant (stiffness, mismatch, the true mounting) where the arm stands; the
+    /// believed mounting stays the controller's.
+    pub fn set_params(&mut self, params: &ArmParameters) -> Result<(), TwinError> {
+        self.sim.set_params(params.clone())?;
+        self.true_world_t_tc = params.true_world_t_tc();
+        Ok(())
+    }
+
     /// What the jaws hold between them from now on (see [`SimulatedJaw::stop`]).
     pub fn set_jaw_stop(&mut self, stop: Option<f64>) {
         self.sim.set_jaw_stop(stop);

@@ -53,6 +53,8 @@ pub struct TwinCamera {
     last: Option<RenderedRegion>,
     /// The renderer of whole views, at a scale of the camera's resolution.
     viewer: Option<(f64, StereoRenderer)>,
+    /// Frames still to be lost (a vision dropout).
+    dropping: u32,
 }
 
 impl TwinCamera {
@@ -63,8 +65,28 @@ impl TwinCamera {
         calibration: StereoRig,
         settings: RenderSettings,
     ) -> Result<Self, ctwin_render::RenderError> {
-        Ok(Self {
-            renderer: StereoRenderer::new(rig, settings)?,
+        Ok(Self::with_renderer(
+            StereoRenderer::new(rig, settings)?,
+            calibration,
+        ))
+    }
+
+    /// [`new`](Self::new) on a GPU already open (a window's).
+    pub fn with_gpu(
+        gpu: ctwin_render::GpuContext,
+        rig: StereoRig,
+        calibration: StereoRig,
+        settings: RenderSettings,
+    ) -> Result<Self, ctwin_render::RenderError> {
+        Ok(Self::with_renderer(
+            StereoRenderer::with_gpu(gpu, rig, settings)?,
+            calibration,
+        ))
+    }
+
+    fn with_renderer(renderer: StereoRenderer, calibration: StereoRig) -> Self {
+        Self {
+            renderer,
             calibration,
             requested: None,
             pending: None,
@@ -72,7 +94,51 @@ impl TwinCamera {
             sequence: 0,
             last: None,
             viewer: None,
-        })
+            dropping: 0,
+        }
+    }
+
+    /// Lose the next `frames` frames (a vision dropout: the cycle gets no frame and predicts).
+    pub fn drop_frames(&mut self, frames: u32) {
+        self.dropping = frames;
+    }
+
+    /// Whether the next frame will be lost.
+    pub fn dropping(&self) -> bool {
+        self.dropping > 0
+    }
+
+    /// The settings it renders with.
+    pub fn settings(&self) -> &RenderSettings {
+        self.renderer.settings()
+    }
+
+    /// Change the sensor's noise and blur from the next frame on (a new renderer on the same
+    /// GPU when the blur reaches further than the renderer was built for).
+    pub fn set_sensor(
+        &mut self,
+        sensor: ctwin_render::SensorSettings,
+    ) -> Result<(), ctwin_render::RenderError> {
+        if self.renderer.set_sensor(sensor).is_err() {
+            let settings = RenderSettings {
+                sensor,
+                ..*self.renderer.settings()
+            };
+            let gpu = self.renderer.gpu().clone();
+            let rig = self.renderer.rig().clone();
+            self.renderer = StereoRenderer::with_gpu(gpu, rig, settings)?;
+        }
+        if let Some((_, viewer)) = &mut self.viewer
+            && viewer.set_sensor(sensor).is_err()
+        {
+            self.viewer = None;
+        }
+        Ok(())
+    }
+
+    /// The renderer's GPU.
+    pub fn gpu(&self) -> &ctwin_render::GpuContext {
+        self.renderer.gpu()
     }
 
     /// The next frame shows `scene` from `world_t_ll` at `stamp`, its sensor noise seeded by
@@ -174,6 +240,10 @@ impl StereoFrameSource for TwinCamera {
         let Some(exposure) = self.pending.take() else {
             return Ok(None);
         };
+        if self.dropping > 0 {
+            self.dropping -= 1;
+            return Ok(None);
+        }
         let parts = self.parts();
         let area = |r: &Roi| r.width as u64 * r.height as u64;
         let drawn: u64 = parts.iter().flatten().map(area).sum();

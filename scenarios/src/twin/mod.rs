@@ -125,6 +125,11 @@ impl Twin {
         &self.arms
     }
 
+    /// The arms, to change their loads or plants between frames.
+    pub fn arms_mut(&mut self) -> &mut [TwinArm] {
+        &mut self.arms
+    }
+
     /// The camera (its last rendered pixels, its adapter).
     pub fn camera(&self) -> &TwinCamera {
         &self.camera

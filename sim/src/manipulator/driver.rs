@@ -153,6 +153,15 @@ impl SimulatedArm {
         Ok(self.sim.state().expect("stepped"))
     }
 
+    /// Swap the plant for `params` (another stiffness, no mismatch…) where the arm stands:
+    /// the actuators start again without backlash memory and the shape is solved at once.
+    pub fn set_params(&mut self, params: ArmParameters) -> Result<(), SimError> {
+        let mut sim = ArmSim::new(params)?;
+        sim.step(&self.command, None, 0.0, &self.load)?;
+        self.sim = sim;
+        Ok(())
+    }
+
     /// The simulator (ground truth).
     pub fn sim(&self) -> &ArmSim {
         &self.sim

@@ -107,6 +107,36 @@ impl StereoRenderer {
         frame_seed: u64,
         keep_depth: bool,
     ) -> Result<StereoImages, RenderError> {
+        self.render_frame(scene, world_t_ll, roi, frame_seed, keep_depth, None)
+            .map(|images| images.expect("read back without targets"))
+    }
+
+    /// The whole frame of both lenses drawn into `targets` (left, right) on the GPU and not
+    /// read back: for a window that shows the frames as textures of the same device. Each
+    /// target must be a view of an `Rgba8Unorm` texture of the rig's size made with
+    /// `RENDER_ATTACHMENT` (and whatever use the caller makes of it).
+    pub fn render_into(
+        &mut self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        frame_seed: u64,
+        targets: [&wgpu::TextureView; 2],
+    ) -> Result<(), RenderError> {
+        self.render_frame(scene, world_t_ll, None, frame_seed, false, Some(targets))
+            .map(|_| ())
+    }
+
+    /// [`render`](Self::render), or [`render_into`](Self::render_into) when `targets` are
+    /// given (then `None` comes back).
+    fn render_frame(
+        &mut self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        roi: Option<Roi>,
+        frame_seed: u64,
+        keep_depth: bool,
+        into: Option<[&wgpu::TextureView; 2]>,
+    ) -> Result<Option<StereoImages>, RenderError> {
         let (w, h) = (self.rig.left.width, self.rig.left.height);
         let roi = roi.unwrap_or(Roi::full(w, h));
         if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h {
@@ -286,7 +316,7 @@ impl StereoRenderer {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("remap"),
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &output_view,
+                        view: into.map_or(&output_view, |t| t[lens]),
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -299,6 +329,11 @@ impl StereoRenderer {
                 pass.set_pipeline(&self.remap_pipeline);
                 pass.set_bind_group(0, &remap_group, &[]);
                 pass.draw(0..3, 0..1);
+            }
+            if into.is_some() {
+                // Drawn where the caller shows it: nothing to read back.
+                self.gpu.queue.submit([encoder.finish()]);
+                continue;
             }
             let readback = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("read-back"),
@@ -396,8 +431,11 @@ impl StereoRenderer {
                 None => None,
             };
         }
+        if into.is_some() {
+            return Ok(None);
+        }
         let right = images.pop().expect("two lenses");
         let left = images.pop().expect("two lenses");
-        Ok(StereoImages { roi, left, right })
+        Ok(Some(StereoImages { roi, left, right }))
     }
 }

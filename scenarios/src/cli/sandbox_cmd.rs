@@ -1,5 +1,6 @@
 //! `ctwin sandbox`: the interactive window onto the live twin.
 
+use crate::sandbox::session::NativeViews;
 use crate::sandbox::{Engine, SandboxApp, ScreenshotPlan, Session};
 use clap::Args;
 use std::path::PathBuf;
@@ -67,7 +68,9 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
         .clone()
         .zip(args.frames)
         .map(|(path, frames)| ScreenshotPlan::new(path, frames));
-    let (exit_app, failed_app) = (Arc::clone(&exit), Arc::clone(&failed));
+    let figures: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
+    let (exit_app, failed_app, figures_app) =
+        (Arc::clone(&exit), Arc::clone(&failed), Arc::clone(&figures));
     let result = eframe::run_native(
         "ctwin sandbox",
         options,
@@ -80,22 +83,63 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
                     &rs.adapter,
                 )
             });
-            let session = match Session::open(&scenario, gpu) {
+            let mut session = match Session::open(&scenario, gpu) {
                 Ok(s) => s,
                 Err(e) => {
                     *failed_app.lock().unwrap_or_else(|p| p.into_inner()) = Some(format!("{e:#}"));
                     return Err(e.into());
                 }
             };
+            // The endoscope views are drawn into textures of the window's device and shown
+            // from there: no copy through the CPU.
+            let native = match (cc.wgpu_render_state.as_ref(), session.view_size()) {
+                (Some(rs), Ok((w, h))) => {
+                    let make = |label: &str| {
+                        rs.device
+                            .create_texture(&wgpu::TextureDescriptor {
+                                label: Some(label),
+                                size: wgpu::Extent3d {
+                                    width: w,
+                                    height: h,
+                                    depth_or_array_layers: 1,
+                                },
+                                mip_level_count: 1,
+                                sample_count: 1,
+                                dimension: wgpu::TextureDimension::D2,
+                                format: wgpu::TextureFormat::Rgba8Unorm,
+                                usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                                    | wgpu::TextureUsages::TEXTURE_BINDING,
+                                view_formats: &[],
+                            })
+                            .create_view(&Default::default())
+                    };
+                    let views = [make("left view"), make("right view")];
+                    let mut renderer = rs.renderer.write();
+                    let ids = [0, 1].map(|k| {
+                        renderer.register_native_texture(
+                            &rs.device,
+                            &views[k],
+                            wgpu::FilterMode::Linear,
+                        )
+                    });
+                    session.set_native_views(NativeViews { views });
+                    Some(ids)
+                }
+                _ => None,
+            };
             let ctx = cc.egui_ctx.clone();
             let engine = Engine::threaded(session, Box::new(move || ctx.request_repaint()));
             let mut app = SandboxApp::new(engine);
+            if let Some(ids) = native {
+                app = app.with_native_views(ids);
+            }
             if let Some(plan) = plan {
                 app = app.with_screenshot(plan);
             }
             Ok(Box::new(Window {
                 app,
                 exit: exit_app,
+                figures: figures_app,
             }))
         }),
     );
@@ -113,6 +157,9 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(1))
         }
         Some(Ok(())) => {
+            if let Some(f) = figures.lock().unwrap_or_else(|p| p.into_inner()).take() {
+                println!("{f}");
+            }
             if let Some(p) = &args.screenshot {
                 println!("wrote {}", p.display());
             }
@@ -129,11 +176,19 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
 struct Window {
     app: SandboxApp,
     exit: Arc<Mutex<Option<Result<(), String>>>>,
+    figures: Arc<Mutex<Option<String>>>,
 }
 
 impl eframe::App for Window {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.app.show(ui);
+        if let Some(s) = self.app.snapshot() {
+            let (update, interval) = self.app.ui_times_ms();
+            *self.figures.lock().unwrap_or_else(|p| p.into_inner()) = Some(format!(
+                "{} frames of {}: loop {:.1} frames per wall second, window update {:.1} ms every {:.0} ms",
+                s.frame, s.scenario, s.loop_fps, update, interval
+            ));
+        }
         if let Some(exit) = self.app.exit.take() {
             *self.exit.lock().unwrap_or_else(|p| p.into_inner()) = Some(exit);
         }

@@ -41,6 +41,8 @@ pub struct SandboxApp {
 
 #[derive(Default)]
 struct Textures {
+    /// The window's own textures the session draws the views into, when it does.
+    native: Option<[egui::TextureId; 2]>,
     left: Option<(u64, egui::TextureHandle)>,
     right: Option<(u64, egui::TextureHandle)>,
     orbit: Option<(usize, Orbit, egui::TextureHandle)>,
@@ -106,6 +108,13 @@ impl SandboxApp {
         self
     }
 
+    /// Show the endoscope views from these textures, which the session draws into on the
+    /// window's device (see [`NativeViews`](super::session::NativeViews)).
+    pub fn with_native_views(mut self, ids: [egui::TextureId; 2]) -> Self {
+        self.textures.native = Some(ids);
+        self
+    }
+
     /// Take a screenshot once `plan.frames` frames have run (and start running).
     pub fn with_screenshot(mut self, plan: ScreenshotPlan) -> Self {
         self.engine.send(Command::Run);
@@ -167,9 +176,12 @@ impl SandboxApp {
         self.screenshot_step(ui.ctx(), &snapshot);
         let took = started.elapsed().as_secs_f64() * 1e3;
         self.ui_times.update_ms = 0.9 * self.ui_times.update_ms + 0.1 * took;
-        if snapshot.running || self.screenshot.is_some() {
+        // Running on a worker, the loop wakes the window with each frame it publishes; the
+        // window repaints on its own only inline, or to take a screenshot.
+        let inline = self.engine.session().is_some();
+        if self.screenshot.is_some() || (snapshot.running && inline) {
             ui.ctx().request_repaint();
-        } else {
+        } else if !snapshot.running {
             ui.ctx()
                 .request_repaint_after(std::time::Duration::from_millis(250));
         }
@@ -179,10 +191,12 @@ impl SandboxApp {
         let colour = |img: &image::RgbImage| {
             egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw())
         };
-        if let Some(v) = &s.views {
+        if let Some((v, [left, right])) =
+            s.views.as_ref().and_then(|v| Some((v, v.images.as_ref()?)))
+        {
             for (slot, img, name) in [
-                (&mut self.textures.left, &v.left, "left lens"),
-                (&mut self.textures.right, &v.right, "right lens"),
+                (&mut self.textures.left, left, "left lens"),
+                (&mut self.textures.right, right, "right lens"),
             ] {
                 match slot {
                     Some((version, handle)) if *version != v.version => {
@@ -493,16 +507,16 @@ impl SandboxApp {
             for lens in 0..2 {
                 let (rect, response) =
                     ui.allocate_exact_size(Vec2::new(lens_w, lens_h), Sense::click_and_drag());
-                let texture = if lens == 0 {
-                    &self.textures.left
-                } else {
-                    &self.textures.right
+                let texture = match (self.textures.native, s.views.as_ref()) {
+                    (Some(ids), Some(v)) if v.images.is_none() => Some(ids[lens]),
+                    _ if lens == 0 => self.textures.left.as_ref().map(|(_, t)| t.id()),
+                    _ => self.textures.right.as_ref().map(|(_, t)| t.id()),
                 };
                 let painter = ui.painter_at(rect);
                 painter.rect_filled(rect, 0.0, Color32::from_gray(20));
-                if let Some((_, t)) = texture {
+                if let Some(id) = texture {
                     painter.image(
-                        t.id(),
+                        id,
                         rect,
                         Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0)),
                         Color32::WHITE,

@@ -180,12 +180,19 @@ pub struct ArmView {
 /// The endoscope's two views.
 #[derive(Clone, Debug)]
 pub struct StereoView {
-    /// Left lens (at [`VIEW_SCALE`]).
-    pub left: Arc<RgbImage>,
-    /// Right lens.
-    pub right: Arc<RgbImage>,
-    /// Increases whenever the images change.
+    /// Left and right lens (at [`VIEW_SCALE`]), with the tracker's regions pasted in; `None`
+    /// when they were drawn into the window's own textures ([`NativeViews`]).
+    pub images: Option<[Arc<RgbImage>; 2]>,
+    /// Increases whenever the views change.
     pub version: u64,
+}
+
+/// Textures on the window's device that the whole views are drawn into, so that they reach
+/// the screen without a copy through the CPU (`Rgba8Unorm`, the size of
+/// [`Session::view_size`]).
+pub struct NativeViews {
+    /// Left and right lens.
+    pub views: [wgpu::TextureView; 2],
 }
 
 /// Everything the window shows of one moment of the session.
@@ -270,6 +277,7 @@ pub struct Session {
     ended: bool,
     fps: FpsMeter,
     view_every: usize,
+    native: Option<NativeViews>,
 }
 
 /// Frames between whole views while running (the tracker's regions are pasted in each frame).
@@ -313,6 +321,7 @@ impl Session {
             ended: false,
             fps: FpsMeter::default(),
             view_every: VIEW_EVERY,
+            native: None,
         };
         session.orbit = orbit;
         session.orbit_centre = orbit_centre;
@@ -335,6 +344,16 @@ impl Session {
     /// The runner (the twin, the cycle, their records): what tests assert on.
     pub fn runner(&self) -> &LoopRunner {
         &self.runner
+    }
+
+    /// The size (px) of the endoscope views.
+    pub fn view_size(&self) -> anyhow::Result<(u32, u32)> {
+        Ok(self.runner.twin().camera().whole_view_size(VIEW_SCALE)?)
+    }
+
+    /// Draw the endoscope views into `native` from now on (the window's textures).
+    pub fn set_native_views(&mut self, native: NativeViews) {
+        self.native = Some(native);
     }
 
     /// Frames between whole views while running.
@@ -462,7 +481,12 @@ impl Session {
                 }
                 self.runner.start_recording(&Recording {
                     path: path.clone(),
-                    images: Default::default(),
+                    // The tracker's regions of every frame (lossless), so that `ctwin replay`
+                    // can re-run the tracker and controllers on what the sandbox saw.
+                    images: crate::runner::recording::ImageOptions {
+                        regions_every: 1,
+                        ..Default::default()
+                    },
                     scenario: self.scenario.name.clone(),
                 })?;
                 self.message = Some(format!("recording to {}", path.display()));
@@ -472,13 +496,16 @@ impl Session {
                 let running = self.running;
                 let speed = self.speed;
                 self.apply(Command::Record(None))?;
+                let native = self.native.take();
                 *self = Self::new(self.scenario.clone(), self.source.clone(), self.gpu.clone())?;
+                self.native = native;
                 self.running = running;
                 self.speed = speed;
             }
             Command::Load(path) => {
                 self.apply(Command::Record(None))?;
-                let next = Self::open(&path, self.gpu.clone())?;
+                let mut next = Self::open(&path, self.gpu.clone())?;
+                next.native = self.native.take();
                 *self = next;
                 self.message = Some(format!("loaded {}", path.display()));
             }
@@ -651,6 +678,22 @@ impl Session {
     /// The whole views of the last frame with the tracker's regions of it pasted in (what
     /// the tracker saw, grey, in place).
     fn render_views(&mut self) -> anyhow::Result<()> {
+        let version = self.views.as_ref().map_or(0, |v| v.version + 1);
+        if let Some(native) = &self.native {
+            let [left, right] = &native.views;
+            let drawn = self
+                .runner
+                .twin_mut()
+                .camera_mut()
+                .whole_view_into(VIEW_SCALE, [left, right])?;
+            if drawn {
+                self.views = Some(StereoView {
+                    images: None,
+                    version,
+                });
+            }
+            return Ok(());
+        }
         let rendered = self.runner.twin().camera().last_rendered().cloned();
         let Some((mut left, mut right, _)) = self
             .runner
@@ -665,10 +708,8 @@ impl Session {
             paste_region(&mut left, &r.left);
             paste_region(&mut right, &r.right);
         }
-        let version = self.views.as_ref().map_or(0, |v| v.version + 1);
         self.views = Some(StereoView {
-            left: Arc::new(left),
-            right: Arc::new(right),
+            images: Some([Arc::new(left), Arc::new(right)]),
             version,
         });
         Ok(())

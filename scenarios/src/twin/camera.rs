@@ -159,9 +159,46 @@ impl TwinCamera {
         &mut self,
         scale: f64,
     ) -> Result<Option<(RgbImage, RgbImage, &StereoRig)>, ctwin_render::RenderError> {
-        let Some(shown) = &self.shown else {
+        if self.shown.is_none() {
             return Ok(None);
-        };
+        }
+        self.viewer(scale)?;
+        let shown = self.shown.as_ref().expect("checked");
+        let (_, viewer) = self.viewer.as_mut().expect("made above");
+        let images = viewer.render(&shown.scene, &shown.world_t_ll, None, shown.seed, false)?;
+        Ok(Some((images.left, images.right, viewer.rig())))
+    }
+
+    /// The size (px) of a whole view at `scale`.
+    pub fn whole_view_size(&self, scale: f64) -> Result<(u32, u32), ctwin_render::RenderError> {
+        let rig = self
+            .renderer
+            .rig()
+            .scaled(scale)
+            .map_err(|e| ctwin_render::RenderError::Unsupported(e.to_string()))?;
+        Ok((rig.left.width, rig.left.height))
+    }
+
+    /// [`whole_view`](Self::whole_view) drawn into `targets` (left, right; `Rgba8Unorm`
+    /// textures of [`whole_view_size`](Self::whole_view_size) on this camera's GPU) and not
+    /// read back. `false` before any frame.
+    pub fn whole_view_into(
+        &mut self,
+        scale: f64,
+        targets: [&wgpu::TextureView; 2],
+    ) -> Result<bool, ctwin_render::RenderError> {
+        if self.shown.is_none() {
+            return Ok(false);
+        }
+        self.viewer(scale)?;
+        let shown = self.shown.as_ref().expect("checked");
+        let (_, viewer) = self.viewer.as_mut().expect("made above");
+        viewer.render_into(&shown.scene, &shown.world_t_ll, shown.seed, targets)?;
+        Ok(true)
+    }
+
+    /// The renderer of whole views at `scale`, made when missing.
+    fn viewer(&mut self, scale: f64) -> Result<(), ctwin_render::RenderError> {
         if self.viewer.as_ref().is_none_or(|(s, _)| *s != scale) {
             let rig = self
                 .renderer
@@ -176,9 +213,7 @@ impl TwinCamera {
             let gpu = self.renderer.gpu().clone();
             self.viewer = Some((scale, StereoRenderer::with_gpu(gpu, rig, settings)?));
         }
-        let (_, viewer) = self.viewer.as_mut().expect("made above");
-        let images = viewer.render(&shown.scene, &shown.world_t_ll, None, shown.seed, false)?;
-        Ok(Some((images.left, images.right, viewer.rig())))
+        Ok(())
     }
 
     /// The pixels of the last frame delivered.

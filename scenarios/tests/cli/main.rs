@@ -11,4 +11,5 @@ mod markers;
 mod render_track;
 mod replay;
 mod run;
+mod sandbox;
 mod sim;

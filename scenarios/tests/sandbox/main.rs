@@ -172,3 +172,110 @@ fn the_main_layout_matches_its_snapshot() {
     ));
     h.snapshot_options("main_layout", &options);
 }
+
+#[test]
+fn a_recording_started_in_the_sandbox_reads_back_with_the_load_it_was_started_under() {
+    use ctwin_scenarios::sandbox::Command;
+    let dir = std::env::temp_dir().join(format!("ctwin-sandbox-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let path = dir.join("sandbox.mcap");
+    let mut session = Session::open(std::path::Path::new(SCENARIO), None).unwrap();
+    session.apply(Command::Step).unwrap();
+    session
+        .apply(Command::LoadGrams {
+            arm: 0,
+            grams: 50.0,
+        })
+        .unwrap();
+    session.apply(Command::Record(Some(path.clone()))).unwrap();
+    for _ in 0..5 {
+        session.apply(Command::Step).unwrap();
+    }
+    session.apply(Command::Record(None)).unwrap();
+    // Frames after the recording closed are not in it.
+    session.apply(Command::Step).unwrap();
+    let recorded = ctwin_scenarios::replay::reader::read_recording(&path).expect("it reads back");
+    assert_eq!(recorded.setup.scenario, "cube-120g-closed");
+    let load = recorded.setup.arms[0]
+        .load
+        .as_ref()
+        .expect("the load is recorded");
+    assert!(
+        (load.tip_mass_kg - 0.05).abs() < 1e-12,
+        "{} kg",
+        load.tip_mass_kg
+    );
+    assert_eq!(recorded.frames.len(), 5);
+    assert_eq!(recorded.cycles[0].len(), 5);
+    // A second recording onto the same file is refused, not overwritten.
+    let err = session
+        .apply(Command::Record(Some(path.clone())))
+        .unwrap_err();
+    assert!(err.to_string().contains("exists"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_commands_are_refused_with_a_reason_and_change_nothing() {
+    use ctwin_scenarios::sandbox::Command;
+    let mut session = Session::open(std::path::Path::new(SCENARIO), None).unwrap();
+    session.apply(Command::Step).unwrap();
+    let before = session.runner().twin().arms()[0].sim().load().tip_mass;
+    for (command, why) in [
+        (
+            Command::LoadGrams {
+                arm: 0,
+                grams: f64::NAN,
+            },
+            "0–1000 g",
+        ),
+        (
+            Command::LoadGrams {
+                arm: 0,
+                grams: -5.0,
+            },
+            "0–1000 g",
+        ),
+        (
+            Command::LoadGrams {
+                arm: 3,
+                grams: 10.0,
+            },
+            "no arm 3",
+        ),
+        (Command::Speed(-1.0), "speed"),
+        (Command::Noise(1.0), "read noise"),
+        (Command::Blur(f64::INFINITY), "defocus"),
+        (
+            Command::Load("no/such/scenario.toml".into()),
+            "no/such/scenario.toml",
+        ),
+    ] {
+        let err = session.apply(command.clone()).unwrap_err();
+        assert!(format!("{err:#}").contains(why), "{command:?}: {err:#}");
+    }
+    assert_eq!(
+        session.runner().twin().arms()[0].sim().load().tip_mass,
+        before
+    );
+    assert_eq!(session.runner().frame(), 1);
+}
+
+#[test]
+fn the_suture_and_two_arm_scenarios_run_in_the_sandbox() {
+    use ctwin_scenarios::sandbox::Command;
+    for file in [
+        "scenarios/suture-grape.toml",
+        "scenarios/two-arm-cube-closed.toml",
+    ] {
+        let mut session = Session::open(std::path::Path::new(file), None).unwrap();
+        for _ in 0..3 {
+            session.apply(Command::Step).unwrap();
+        }
+        let s = session.snapshot(true).unwrap();
+        assert_eq!(s.frame, 3, "{file}");
+        assert_eq!(s.arms.len(), 2, "{file}");
+        assert!(s.views.is_some(), "{file}: no views");
+        assert_eq!(s.history.iter().map(Vec::len).collect::<Vec<_>>(), [3, 3]);
+    }
+}

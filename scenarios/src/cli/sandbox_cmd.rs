@@ -75,8 +75,21 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
         "ctwin sandbox",
         options,
         Box::new(move |cc| {
-            // The twin renders on the window's own device: one GPU context in the process.
-            let gpu = cc.wgpu_render_state.as_ref().map(|rs| {
+            // The twin renders on the window's own device, and the endoscope's views are
+            // drawn into the window's textures, when the adapter is a GPU. On a software
+            // adapter (lavapipe) one device means one queue for the twin and the window, and
+            // the loop then ran at half the rate (6 against 13 frames/s on two cores): there
+            // the twin opens its own device and the views come through the CPU.
+            // CTWIN_SANDBOX_SHARE_GPU=1 or 0 overrides.
+            let share = match std::env::var("CTWIN_SANDBOX_SHARE_GPU").as_deref() {
+                Ok("1") => true,
+                Ok("0") => false,
+                _ => cc
+                    .wgpu_render_state
+                    .as_ref()
+                    .is_some_and(|rs| rs.adapter.get_info().device_type != wgpu::DeviceType::Cpu),
+            };
+            let gpu = cc.wgpu_render_state.as_ref().filter(|_| share).map(|rs| {
                 ctwin_render::GpuContext::from_device(
                     rs.device.clone(),
                     rs.queue.clone(),
@@ -92,7 +105,10 @@ pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
             };
             // The endoscope views are drawn into textures of the window's device and shown
             // from there: no copy through the CPU.
-            let native = match (cc.wgpu_render_state.as_ref(), session.view_size()) {
+            let native = match (
+                cc.wgpu_render_state.as_ref().filter(|_| share),
+                session.view_size(),
+            ) {
                 (Some(rs), Ok((w, h))) => {
                     let make = |label: &str| {
                         rs.device
@@ -185,8 +201,15 @@ impl eframe::App for Window {
         if let Some(s) = self.app.snapshot() {
             let (update, interval) = self.app.ui_times_ms();
             *self.figures.lock().unwrap_or_else(|p| p.into_inner()) = Some(format!(
-                "{} frames of {}: loop {:.1} frames per wall second, window update {:.1} ms every {:.0} ms",
-                s.frame, s.scenario, s.loop_fps, update, interval
+                "{} frames of {}: loop {:.1} frames per wall second (a frame {:.1} ms, the endoscope's views {:.1} ms and the 3-D view {:.1} ms each time they are drawn), window update {:.1} ms every {:.0} ms",
+                s.frame,
+                s.scenario,
+                s.loop_fps,
+                s.stage_ms[0],
+                s.stage_ms[1],
+                s.stage_ms[2],
+                update,
+                interval
             ));
         }
         if let Some(exit) = self.app.exit.take() {

@@ -3,7 +3,7 @@
 //! [`Command`]s; the same code runs in the real window and in the kittest harness.
 
 use super::engine::Engine;
-use super::session::{Command, ORBIT_SIZE, Orbit, Snapshot, VIEW_SCALE};
+use super::session::{Command, ORBIT_SIZE, Orbit, Snapshot};
 use crate::twin::KeyOverMarker;
 use ctwin_controller::Pose;
 use ctwin_controller::control::Mode;
@@ -306,8 +306,8 @@ impl SandboxApp {
             let (update, interval) = self.ui_times_ms();
             let timings = if self.show_timings {
                 format!(
-                    " · loop {:.1} frames/s · UI {:.1} ms (every {:.0} ms)",
-                    s.loop_fps, update, interval
+                    " · loop {:.1} frames/s (frame {:.0} ms, views {:.0} ms, 3-D {:.0} ms) · UI {:.1} ms (every {:.0} ms)",
+                    s.loop_fps, s.stage_ms[0], s.stage_ms[1], s.stage_ms[2], update, interval
                 )
             } else {
                 String::new()
@@ -813,7 +813,6 @@ fn tracker_overlay(
             Color32::from_rgb(255, 120, 80),
         );
     }
-    let _ = VIEW_SCALE;
 }
 
 /// Each arm's mode and errors, and what the tracker made of its marker in the last frame.

@@ -252,6 +252,9 @@ pub struct Snapshot {
     pub message: Option<String>,
     /// The path ended (a suture that finished): nothing more runs.
     pub ended: bool,
+    /// Wall time (ms, running means) of a frame of the loop, of the endoscope's whole views
+    /// and of the 3-D view, each when it is drawn.
+    pub stage_ms: [f64; 3],
 }
 
 /// The live twin and what has been done to it.
@@ -278,10 +281,11 @@ pub struct Session {
     fps: FpsMeter,
     view_every: usize,
     native: Option<NativeViews>,
+    stage_ms: [f64; 3],
 }
 
 /// Frames between whole views while running (the tracker's regions are pasted in each frame).
-pub const VIEW_EVERY: usize = 6;
+pub const VIEW_EVERY: usize = 10;
 
 impl Session {
     /// The session of a scenario file, in the CI-sized (`fast`) form when asked, rendering on
@@ -322,6 +326,7 @@ impl Session {
             fps: FpsMeter::default(),
             view_every: VIEW_EVERY,
             native: None,
+            stage_ms: [0.0; 3],
         };
         session.orbit = orbit;
         session.orbit_centre = orbit_centre;
@@ -532,7 +537,10 @@ impl Session {
         if self.ended {
             return Ok(());
         }
-        let Some(samples) = self.runner.step()? else {
+        let started = std::time::Instant::now();
+        let stepped = self.runner.step()?;
+        let took = started.elapsed().as_secs_f64() * 1e3;
+        let Some(samples) = stepped else {
             self.ended = true;
             self.running = false;
             self.message = Some("the scenario has ended: Reset runs it again".into());
@@ -552,6 +560,7 @@ impl Session {
             });
         }
         self.fps.tick();
+        mean_into(&mut self.stage_ms[0], took);
         Ok(())
     }
 
@@ -563,9 +572,13 @@ impl Session {
             .views_frame
             .is_none_or(|f| f != frame && (fresh_views || frame >= f + self.view_every));
         if frame > 0 && (stale || self.views.is_none()) {
+            let started = std::time::Instant::now();
             self.render_views()?;
+            mean_into(&mut self.stage_ms[1], started.elapsed().as_secs_f64() * 1e3);
             self.views_frame = Some(frame);
+            let started = std::time::Instant::now();
             self.render_orbit()?;
+            mean_into(&mut self.stage_ms[2], started.elapsed().as_secs_f64() * 1e3);
         } else if self
             .orbit_view
             .as_ref()
@@ -667,6 +680,7 @@ impl Session {
             recording: self.recording.clone(),
             message: self.message.clone(),
             ended: self.ended,
+            stage_ms: self.stage_ms,
         })
     }
 
@@ -903,12 +917,25 @@ fn paste_region(view: &mut RgbImage, region: &crate::twin::LensPixels) {
                 continue;
             }
             let (lx, ly) = (sx - region.roi.x, sy - region.roi.y);
+            // A box of several parts leaves what lies between them undrawn (0): the whole
+            // view shows there.
             if lx < luma.width() && ly < luma.height() {
                 let g = luma.get_pixel(lx, ly)[0];
-                view.put_pixel(x, y, image::Rgb([g, g, g]));
+                if g > 0 {
+                    view.put_pixel(x, y, image::Rgb([g, g, g]));
+                }
             }
         }
     }
+}
+
+/// A running mean that forgets slowly (a tenth of each new value).
+fn mean_into(mean: &mut f64, value: f64) {
+    *mean = if *mean == 0.0 {
+        value
+    } else {
+        0.9 * *mean + 0.1 * value
+    };
 }
 
 /// Frames per wall second over the last second or so.

@@ -207,6 +207,17 @@ fn a_recording_started_in_the_sandbox_reads_back_with_the_load_it_was_started_un
     );
     assert_eq!(recorded.frames.len(), 5);
     assert_eq!(recorded.cycles[0].len(), 5);
+    // What the sandbox saw replays through the identical tracker and controllers.
+    let replayed = ctwin_scenarios::replay::replay(&path).expect("it replays");
+    assert_eq!(replayed.frames, 5);
+    assert_eq!(replayed.frames_with_images, 5);
+    println!("replay of the sandbox's recording: {:?}", replayed.arms[0]);
+    // The recording starts a frame into the run, so the replayed tracker starts without the
+    // live one's memory of the marker: the same decisions, poses within a few µm.
+    assert_eq!(replayed.arms[0].frames_compared, 5);
+    assert_eq!(replayed.arms[0].vision_presence_differs, 0);
+    assert_eq!(replayed.arms[0].mode_differs, 0);
+    assert!(replayed.arms[0].vision_position_mm.max < 0.01);
     // A second recording onto the same file is refused, not overwritten.
     let err = session
         .apply(Command::Record(Some(path.clone())))

@@ -48,16 +48,12 @@ ctwin_ensure_vulkan_driver() {
     ctwin_note "no Vulkan driver found; CTWIN_SKIP_VULKAN_SETUP is set, so not installing one (rendering will fail)."
     return 0
   fi
-  local sudo=""
-  if [ "$(id -u)" -ne 0 ]; then
-    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
-      sudo="sudo -n"
-    else
-      ctwin_note "no Vulkan driver found, and installing one needs root. Please run:"
-      ctwin_note "    sudo apt-get install libvulkan1 mesa-vulkan-drivers"
-      ctwin_note "(or install your GPU's Vulkan driver), then run this command again."
-      exit 1
-    fi
+  local sudo
+  if ! sudo=$(ctwin_root_prefix); then
+    ctwin_note "no Vulkan driver found, and installing one needs root. Please run:"
+    ctwin_note "    sudo apt-get install libvulkan1 mesa-vulkan-drivers"
+    ctwin_note "(or install your GPU's Vulkan driver), then run this command again."
+    exit 1
   fi
   if ! command -v apt-get >/dev/null 2>&1; then
     ctwin_note "no Vulkan driver found and no apt-get here. Install the Vulkan loader and Mesa's"
@@ -66,16 +62,7 @@ ctwin_ensure_vulkan_driver() {
     exit 1
   fi
   ctwin_note "no Vulkan driver found: installing Mesa's software driver (libvulkan1 mesa-vulkan-drivers)..."
-  export DEBIAN_FRONTEND=noninteractive
-  local log
-  log=$(mktemp -t ctwin-apt.XXXXXX)
-  if ! { $sudo apt-get update -qq && $sudo apt-get install -y -qq --no-install-recommends \
-           libvulkan1 mesa-vulkan-drivers; } >"$log" 2>&1; then
-    tail -n 20 "$log" >&2
-    ctwin_note "installing libvulkan1 mesa-vulkan-drivers failed (log above, in full at $log)"
-    exit 1
-  fi
-  rm -f "$log"
+  ctwin_apt_install "$sudo" libvulkan1 mesa-vulkan-drivers
   if ! ctwin_have_vulkan_driver; then
     ctwin_note "installed libvulkan1 and mesa-vulkan-drivers, but still no Vulkan driver is visible."
     exit 1
@@ -90,15 +77,11 @@ ctwin_ensure_build_deps() {
   if command -v pkg-config >/dev/null 2>&1 && pkg-config --exists wayland-client 2>/dev/null; then
     return 0
   fi
-  local sudo=""
-  if [ "$(id -u)" -ne 0 ]; then
-    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
-      sudo="sudo -n"
-    else
-      ctwin_note "building needs libwayland-client's development files. Please run:"
-      ctwin_note "    sudo apt-get install libwayland-dev pkg-config"
-      exit 1
-    fi
+  local sudo
+  if ! sudo=$(ctwin_root_prefix); then
+    ctwin_note "building needs libwayland-client's development files. Please run:"
+    ctwin_note "    sudo apt-get install libwayland-dev pkg-config"
+    exit 1
   fi
   if ! command -v apt-get >/dev/null 2>&1; then
     ctwin_note "building needs libwayland-client's development files and pkg-config"
@@ -106,13 +89,33 @@ ctwin_ensure_build_deps() {
     exit 1
   fi
   ctwin_note "installing the build's system libraries (libwayland-dev pkg-config)..."
+  ctwin_apt_install "$sudo" libwayland-dev pkg-config
+}
+
+# The prefix that runs apt-get as root here: nothing as root, "sudo -n" with password-less
+# sudo; fails when neither.
+ctwin_root_prefix() {
+  if [ "$(id -u)" -eq 0 ]; then
+    echo ""
+  elif command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+    echo "sudo -n"
+  else
+    return 1
+  fi
+}
+
+# Install Debian packages quietly with the root prefix $1; on failure show the log's end and
+# exit.
+ctwin_apt_install() {
+  local sudo="$1"
+  shift
   export DEBIAN_FRONTEND=noninteractive
   local log
   log=$(mktemp -t ctwin-apt.XXXXXX)
-  if ! { $sudo apt-get update -qq && $sudo apt-get install -y -qq --no-install-recommends \
-           libwayland-dev pkg-config; } >"$log" 2>&1; then
+  if ! { $sudo apt-get update -qq && $sudo apt-get install -y -qq --no-install-recommends "$@"; } \
+         >"$log" 2>&1; then
     tail -n 20 "$log" >&2
-    ctwin_note "installing libwayland-dev pkg-config failed (log above, in full at $log)"
+    ctwin_note "installing $* failed (log above, in full at $log)"
     exit 1
   fi
   rm -f "$log"

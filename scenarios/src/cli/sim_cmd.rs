@@ -84,7 +84,14 @@ pub fn rod(args: &RodArgs) -> anyhow::Result<ExitCode> {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {}: {e}", args.spec.display());
-            return Ok(ExitCode::from(1));
+            // A spec the solver refuses (a curvature no rod has) is bad input; one it could
+            // not solve is a failure.
+            let code = if matches!(e, ctwin_sim::SimError::InvalidInput(_)) {
+                2
+            } else {
+                1
+            };
+            return Ok(ExitCode::from(code));
         }
     };
     let tip = solution.tip();

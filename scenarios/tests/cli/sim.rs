@@ -60,6 +60,25 @@ fn rod_spec_errors_name_file_line_and_field() {
 }
 
 #[test]
+fn an_absurd_finite_curvature_is_refused_in_one_line_with_exit_2() {
+    let dir = std::env::temp_dir().join(format!("ctwin-rod-absurd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("absurd.toml");
+    let good = std::fs::read_to_string(example("rod-quarter-arc.toml")).unwrap();
+    std::fs::write(
+        &path,
+        good.replacen("u = [0.0, 31.4159, 0.0]", "u = [1e300, 1e300, 1e300]", 1),
+    )
+    .unwrap();
+    let out = ctwin(&["rod", path.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("integration steps"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn sim_arm_sags_under_load_and_matches_the_model_without() {
     let run = |load: &str, mismatch: &str| {
         let out = ctwin(&[

@@ -6,6 +6,7 @@ use super::chain::{Chain, Element};
 use super::material::ConstitutiveModel;
 use super::ode::{self, Node};
 use super::shooting::SolverOptions;
+use crate::SimError;
 use crate::pose_math::Mat3;
 use ctwin_controller::Pose;
 use nalgebra::{Vector3, Vector6};
@@ -42,8 +43,14 @@ pub(super) struct Plan {
     pub(super) moment_scale: f64,
 }
 
-pub(super) fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
+/// Most integration steps one solve may plan: a metre of rod at the default 1 mm step is
+/// 1000; a curvature that asks for more than this (`|u*|` beyond ~10⁵ /m over a 0.2 m rod) is
+/// refused instead of allocating without bound.
+pub(super) const MAX_PLANNED_STEPS: usize = 1_000_000;
+
+pub(super) fn plan(chain: &Chain, options: &SolverOptions) -> Result<Plan, SimError> {
     let mut steps = Vec::new();
+    let mut planned: usize = 0;
     let mut max_ei: f64 = 0.0;
     for element in &chain.elements {
         match element {
@@ -81,7 +88,15 @@ pub(super) fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
                             .unwrap_or_else(Vector3::zeros);
                         let turn_limited = options.max_turn / u.norm().max(1e-300);
                         let h_max = options.max_step.min(turn_limited);
-                        let count = ((len / h_max).ceil() as usize).max(1);
+                        let wanted = (len / h_max).ceil();
+                        if !(wanted.is_finite() && wanted <= (MAX_PLANNED_STEPS - planned) as f64) {
+                            return Err(SimError::InvalidInput(format!(
+                                "a rod piece of {len} m with curvature u* = [{:e}, {:e}, {:e}] /m needs {wanted:e} integration steps; at most {MAX_PLANNED_STEPS} are planned (is the curvature in 1/m?)",
+                                u.x, u.y, u.z
+                            )));
+                        }
+                        let count = (wanted as usize).max(1);
+                        planned += count;
                         let h = len / count as f64;
                         let (nodes, frames) =
                             ode::piece_nodes([u.x, u.y, u.z], inv_kbt, inv_kse, h, count);
@@ -121,7 +136,7 @@ pub(super) fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
         .max(chain.tip_load.moment.norm() / reach)
         .max(max_ei / (reach * reach));
     let t = &chain.tip_load;
-    Plan {
+    Ok(Plan {
         steps,
         base: chain.base,
         tip: Vector6::new(
@@ -129,5 +144,5 @@ pub(super) fn plan(chain: &Chain, options: &SolverOptions) -> Plan {
         ),
         force_scale,
         moment_scale: force_scale * reach,
-    }
+    })
 }

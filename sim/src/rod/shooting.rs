@@ -334,7 +334,7 @@ pub fn solve(
             "solver step, turn and tolerance must be positive".into(),
         ));
     }
-    let plan = plan(chain, options);
+    let plan = plan(chain, options)?;
     let mut work = Workspace::default();
     let mut found: Option<(Vector6<f64>, Option<Matrix6<f64>>)> = None;
     // Warm start: quasi-Newton steps from the previous solution, with its inverse Jacobian

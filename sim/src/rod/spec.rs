@@ -142,6 +142,21 @@ u = [0.0, 31.4159, 0.0]
 "#;
 
     #[test]
+    fn an_absurd_finite_curvature_is_refused_not_a_panic() {
+        // A mutated spec as a new user might write it: finite, but no rod bends so.
+        for u in [
+            "[1e300, 1e300, 1e300]",
+            "[1e308, 1e308, 1e308]",
+            "[1e9, 0.0, 0.0]",
+        ] {
+            let text = EXAMPLE.replace("[0.0, 31.4159, 0.0]", u);
+            let chain = parse_rod_spec(&text, Path::new("rod.toml")).unwrap();
+            let err = crate::rod::solve(&chain, &Default::default(), None).unwrap_err();
+            assert!(err.to_string().contains("integration steps"), "{u}: {err}");
+        }
+    }
+
+    #[test]
     fn reads_the_documented_form() {
         let chain = parse_rod_spec(EXAMPLE, Path::new("rod.toml")).unwrap();
         let Element::Rod(rod) = &chain.elements[0] else {

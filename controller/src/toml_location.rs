@@ -146,8 +146,31 @@ impl<'a> Fields<'a> {
     }
 }
 
-/// Read a whole file, as a [`FileError`] on failure.
+/// The largest text file ctwin reads (16 MiB): far above any real rig, scene, scenario or
+/// spec, and a bound on what a mistyped path (a device, a recording) makes it read.
+pub const MAX_TEXT_FILE_BYTES: u64 = 16 << 20;
+
+/// Read a whole text file, as a [`FileError`] on failure. Only regular files of at most
+/// [`MAX_TEXT_FILE_BYTES`] are read, so a path to `/dev/zero` or a FIFO is refused instead of
+/// read forever.
 pub fn read_file(path: &Path) -> Result<String, FileError> {
+    let refuse = |message: String| FileError {
+        path: path.to_path_buf(),
+        line: 0,
+        field: "file".into(),
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| FileError::io(path, &e))?;
+    if !meta.is_file() {
+        return Err(refuse("not a regular file".into()));
+    }
+    if meta.len() > MAX_TEXT_FILE_BYTES {
+        return Err(refuse(format!(
+            "{} bytes, more than the {} a ctwin text file may have",
+            meta.len(),
+            MAX_TEXT_FILE_BYTES
+        )));
+    }
     std::fs::read_to_string(path).map_err(|e| FileError::io(path, &e))
 }
 

@@ -178,6 +178,11 @@ pub struct RenderJob {
 /// Read a scene file.
 pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
     let source = read_file(path)?;
+    parse_scene(&source, path)
+}
+
+/// A scene file's text; `path` names it in errors and places a relative rig file.
+pub fn parse_scene(source: &str, path: &Path) -> Result<RenderJob, FileError> {
     let file: SceneFile =
         toml::from_str(&source).map_err(|e| FileError::toml(path, &source, &e))?;
     let fields = Fields::new(path, &source);

@@ -2,6 +2,8 @@
 //! helpers they share.
 #![deny(missing_docs)]
 
+pub mod fuzz_targets;
+
 use std::path::PathBuf;
 
 /// The workspace root (the folder holding the top-level `Cargo.toml`).

@@ -10,7 +10,7 @@ pub mod reader;
 pub mod records;
 
 pub use devices::{RecordedArm, RecordedFrames};
-pub use reader::{ReplayError, read_recording};
+pub use reader::{ReplayError, read_recording, read_recording_bytes};
 
 use ctwin_controller::CycleError;
 use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome};

@@ -37,13 +37,19 @@ pub fn read_recording(path: &Path) -> Result<Recorded, ReplayError> {
         path: name.clone(),
         source,
     })?;
+    read_recording_bytes(&bytes, &name)
+}
+
+/// A recording's bytes; `name` names it in errors.
+pub fn read_recording_bytes(bytes: &[u8], name: &str) -> Result<Recorded, ReplayError> {
+    let name = name.to_string();
     if !bytes.starts_with(mcap::MAGIC) {
         return Err(ReplayError::NotMcap(
             name,
             "no MCAP magic at its start".into(),
         ));
     }
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| match e {
+    let stream = mcap::MessageStream::new(bytes).map_err(|e| match e {
         mcap::McapError::BadMagic => ReplayError::NotMcap(name.clone(), e.to_string()),
         other => ReplayError::Truncated(name.clone(), other.to_string()),
     })?;

@@ -3,8 +3,10 @@
 
 mod closed_loop;
 mod dependency_direction;
+mod fuzz_corpus;
 mod identification;
 mod kinematics_round_trip;
+mod parser_properties;
 mod suture;
 mod tracker_never_blinks;
 mod tracker_rendered;

@@ -87,6 +87,11 @@ pub enum DriverError {
     /// The device or transport failed.
     #[error("device error: {0}")]
     Device(String),
+    /// This one call failed but the device is still there (a read that timed out, a command
+    /// the device refused this cycle): the control cycle rides it out (holds, brakes within
+    /// the limits) instead of stopping.
+    #[error("transient device error: {0}")]
+    Transient(String),
     /// The device has no such part (an instrument without a jaw, say).
     #[error("{0} is not supported by this device")]
     Unsupported(&'static str),

@@ -4,6 +4,7 @@
 //! model. The runner, MCAP recorder and plots arrive with the closed loop.
 #![deny(missing_docs)]
 
+pub mod campaign;
 pub mod cli;
 pub mod error;
 pub mod identify;

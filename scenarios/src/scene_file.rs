@@ -183,9 +183,8 @@ pub fn load_scene(path: &Path) -> Result<RenderJob, FileError> {
 
 /// A scene file's text; `path` names it in errors and places a relative rig file.
 pub fn parse_scene(source: &str, path: &Path) -> Result<RenderJob, FileError> {
-    let file: SceneFile =
-        toml::from_str(&source).map_err(|e| FileError::toml(path, &source, &e))?;
-    let fields = Fields::new(path, &source);
+    let file: SceneFile = toml::from_str(source).map_err(|e| FileError::toml(path, source, &e))?;
+    let fields = Fields::new(path, source);
     let fail = |span: std::ops::Range<usize>, field: &str, message: String| {
         fields.error(span, field, message)
     };
@@ -203,7 +202,7 @@ pub fn parse_scene(source: &str, path: &Path) -> Result<RenderJob, FileError> {
         finite3(&file.camera.rpy_deg, "camera.rpy_deg")?,
     );
     let settings = match &file.render {
-        Some(r) => r.settings(path, &source)?,
+        Some(r) => r.settings(path, source)?,
         None => RenderSettings::default(),
     };
     let mut scene = Scene::default();

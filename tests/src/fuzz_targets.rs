@@ -25,8 +25,11 @@ use ctwin_sim::rod::spec::parse_rod_spec;
 use ctwin_sim::rod::{SolverOptions, solve};
 use std::path::Path;
 
+/// A fuzz target's body.
+pub type Body = fn(&[u8]);
+
 /// Every fuzz target, by the name of its `fuzz/fuzz_targets/<name>.rs` and corpus folder.
-pub const TARGETS: &[(&str, fn(&[u8]))] = &[
+pub const TARGETS: &[(&str, Body)] = &[
     ("scenario", scenario),
     ("scene", scene),
     ("rig", rig),

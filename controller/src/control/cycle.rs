@@ -16,7 +16,7 @@ use super::{ControlOutput, ControllerConfig, PoseController};
 use crate::Pose;
 use crate::camera::StereoRig;
 use crate::driver::{JointState, ManipulatorDriver, StereoFrameSource, Timestamp};
-use crate::error::CycleError;
+use crate::error::{CycleError, DriverError};
 use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
 use crate::tracker::grey::Rect;
 use crate::tracker::roi::LostMarkerRegion;
@@ -71,6 +71,8 @@ pub struct ArmCycle {
     pub measured: JointState,
     /// What the controller decided and commanded.
     pub output: ControlOutput,
+    /// A driver call of this arm that failed this cycle (the cycle rode it out).
+    pub driver_fault: Option<String>,
 }
 
 /// A cycle's record.
@@ -114,6 +116,11 @@ pub struct CycleCounters {
     pub missing_frames: u64,
     /// Frames dropped for being older than (or as old as) the last.
     pub stale_frames: u64,
+    /// Frames whose pixels repeat the last frame's exactly while an arm moved: a frozen camera
+    /// (sensor noise makes two real exposures differ); their poses are not used.
+    pub frozen_frames: u64,
+    /// Driver calls that failed and were ridden out (`measured_js` held, `servo_jv` refused).
+    pub driver_faults: u64,
 }
 
 struct ArmLoop {
@@ -123,6 +130,10 @@ struct ArmLoop {
     region: LostMarkerRegion,
     /// The lost marker's predicted region for the next frame.
     hint: Option<RoiHint>,
+    /// The last joint state read (what a failed read is held at).
+    last_measured: Option<JointState>,
+    /// The rate the device runs: the last command it accepted.
+    running: ConfigurationRate,
 }
 
 /// The control cycle of every arm under one endoscope.
@@ -132,6 +143,8 @@ pub struct ControlCycle {
     nominal_dt: f64,
     first_stamp: Option<Timestamp>,
     last_stamp: Option<Timestamp>,
+    /// A digest of the last tracked frame's pixels (frozen-camera check).
+    last_frame_digest: Option<u64>,
     counters: CycleCounters,
 }
 
@@ -172,6 +185,8 @@ impl ControlCycle {
                     name: a.name,
                     region: LostMarkerRegion::default(),
                     hint: None,
+                    last_measured: None,
+                    running: ConfigurationRate(nalgebra::Vector6::zeros()),
                 })
             })
             .collect::<Result<_, CycleError>>()?;
@@ -181,6 +196,7 @@ impl ControlCycle {
             nominal_dt,
             first_stamp: None,
             last_stamp: None,
+            last_frame_digest: None,
             counters: CycleCounters::default(),
         })
     }
@@ -245,6 +261,7 @@ impl ControlCycle {
             arms,
             timings,
         };
+        let mut repeated = false;
         let (outcome, stamp, sequence, estimates) = match frame {
             Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
                 self.counters.stale_frames += 1;
@@ -259,6 +276,9 @@ impl ControlCycle {
                 ));
             }
             Some(f) => {
+                let digest = frame_digest(&f);
+                repeated = self.last_frame_digest == Some(digest);
+                self.last_frame_digest = Some(digest);
                 // 3. Track every marker.
                 let (estimates, tracker_timings) =
                     self.tracker.track_timed(f.left(), f.right(), &hints)?;
@@ -295,33 +315,80 @@ impl ControlCycle {
         // 4–5. Each arm's controller and command.
         let mut arms = Vec::with_capacity(n);
         for (k, (arm, driver)) in self.arms.iter_mut().zip(drivers.iter_mut()).enumerate() {
-            let estimate = estimates
+            let mut estimate = estimates
                 .as_ref()
                 .and_then(|e| e.iter().find(|e| e.id == arm.marker_id).cloned());
-            let measured = driver.measured_js().map_err(|error| CycleError::Driver {
-                arm: arm.name.clone(),
-                error,
-            })?;
             arm.controller
                 .set_operation_transition(goals[k].operation_transition);
-            let output = arm
-                .controller
-                .step(
-                    time,
-                    &measured.position,
-                    estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
-                    &goals[k].target,
-                )
-                .map_err(|error| CycleError::Controller {
-                    arm: arm.name.clone(),
-                    error,
-                })?;
-            driver
-                .servo_jv(&ConfigurationRate(output.rate))
-                .map_err(|error| CycleError::Driver {
-                    arm: arm.name.clone(),
-                    error,
-                })?;
+            let controller_error = |error| CycleError::Controller {
+                arm: arm.name.clone(),
+                error,
+            };
+            let mut driver_fault = None;
+            let (measured, output) = match driver.measured_js() {
+                Ok(measured) => {
+                    // The same pixels again while this arm moved: the camera is frozen.
+                    let moved = arm
+                        .last_measured
+                        .is_some_and(|m| m.position != measured.position);
+                    if repeated && moved {
+                        if estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some()) {
+                            self.counters.frozen_frames += 1;
+                        }
+                        estimate = None;
+                    }
+                    arm.last_measured = Some(measured);
+                    let output = arm
+                        .controller
+                        .step(
+                            time,
+                            &measured.position,
+                            estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
+                            &goals[k].target,
+                        )
+                        .map_err(controller_error)?;
+                    (measured, output)
+                }
+                // No joint state this cycle: hold (brake within the limits) from the last
+                // one; with none ever read there is nothing to hold from.
+                Err(error @ DriverError::Transient(_)) => match arm.last_measured {
+                    Some(last) => {
+                        self.counters.driver_faults += 1;
+                        driver_fault = Some(format!("measured_js: {error}"));
+                        estimate = None;
+                        (last, arm.controller.hold(time).map_err(controller_error)?)
+                    }
+                    None => {
+                        return Err(CycleError::Driver {
+                            arm: arm.name.clone(),
+                            error,
+                        });
+                    }
+                },
+                Err(error) => {
+                    return Err(CycleError::Driver {
+                        arm: arm.name.clone(),
+                        error,
+                    });
+                }
+            };
+            match driver.servo_jv(&ConfigurationRate(output.rate)) {
+                Ok(()) => arm.running = ConfigurationRate(output.rate),
+                // A refused command leaves the device at its last rate; the controller is
+                // told, and the next command is bounded from that one. Any other failure (a
+                // device gone, a command refused as non-finite) still ends the cycle.
+                Err(error @ DriverError::Transient(_)) => {
+                    self.counters.driver_faults += 1;
+                    driver_fault = Some(format!("servo_jv: {error}"));
+                    arm.controller.command_refused(arm.running.0);
+                }
+                Err(error) => {
+                    return Err(CycleError::Driver {
+                        arm: arm.name.clone(),
+                        error,
+                    });
+                }
+            }
             // The lost marker's region for the next frame, from the vision-anchored pose, or
             // from the nominal kinematics once vision vouches for none.
             let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
@@ -340,6 +407,7 @@ impl ControlCycle {
                 estimate,
                 measured,
                 output,
+                driver_fault,
             });
         }
         self.counters.stepped += 1;
@@ -352,4 +420,24 @@ impl ControlCycle {
         let first = self.first_stamp.unwrap_or(stamp);
         (stamp.0 as i128 - first.0 as i128) as f64 * 1e-9
     }
+}
+
+/// A 64-bit digest of a frame's pixels and regions (FNV-1a over the samples' bits): equal for
+/// a repeated frame, different for two real exposures, whose sensor noise differs.
+fn frame_digest(frame: &crate::driver::StereoFrame) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: u64| {
+        h ^= v;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    };
+    for img in [frame.left(), frame.right()] {
+        let r = img.rect();
+        for v in [r.x0, r.y0, r.x1, r.y1] {
+            eat(v as u64);
+        }
+        for v in img.data() {
+            eat(v.to_bits() as u64);
+        }
+    }
+    h
 }

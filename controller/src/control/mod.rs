@@ -157,6 +157,8 @@ pub struct PoseController {
     last_error: Option<Vector6<f64>>,
     last_rate: Vector6<f64>,
     last_target: Option<Pose>,
+    /// The pose fed back last cycle (what a cycle without a joint state reports).
+    last_current: Option<Pose>,
     /// Time vision was last accepted (s).
     last_vision_time: Option<f64>,
     /// Time of the last cycle (s): the elapsed time to the next one is the Δt of its
@@ -249,6 +251,7 @@ impl PoseController {
             anchor: None,
             last_error: None,
             last_rate: Vector6::zeros(),
+            last_current: None,
             last_target: None,
             last_vision_time: None,
             last_time: None,
@@ -478,6 +481,7 @@ impl PoseController {
             _ => None,
         };
         self.last_target = Some(*target);
+        self.last_current = Some(current);
         Ok(ControlOutput {
             rate,
             mode,
@@ -486,6 +490,47 @@ impl PoseController {
             error,
             events,
         })
+    }
+
+    /// A cycle without a joint state (the driver's `measured_js` failed): nothing to feed back
+    /// or solve with, so the last command is ramped towards rest at the rate-change limit
+    /// (never a jump), the vision anchor is dropped (it cannot be carried forward without the
+    /// joints) and the PD history restarts. Returns what to command.
+    pub fn hold(&mut self, time: f64) -> Result<ControlOutput, ControlError> {
+        if !time.is_finite() {
+            return Err(ControlError::NonFinite("time"));
+        }
+        let dt = match self.last_time {
+            Some(last) if time > last => time - last,
+            Some(last) => return Err(ControlError::TimeNotAfter { time, last }),
+            None => self.config.dt,
+        };
+        let current = self.last_current.ok_or(ControlError::NonFinite(
+            "joint state (none has come yet to hold from)",
+        ))?;
+        let mut rate = self.last_rate;
+        for k in 0..6 {
+            let step = self.config.limits.max_rate_change[k] * dt;
+            rate[k] -= rate[k].clamp(-step, step);
+        }
+        self.last_rate = rate;
+        self.last_time = Some(time);
+        self.anchor = None;
+        self.last_error = None;
+        Ok(ControlOutput {
+            rate,
+            mode: self.mode,
+            current,
+            vision: None,
+            error: Vector6::zeros(),
+            events: Vec::new(),
+        })
+    }
+
+    /// The driver refused the last command: the device still runs `running`, so the next
+    /// command's rate-change bound and prediction start from it.
+    pub fn command_refused(&mut self, running: Vector6<f64>) {
+        self.last_rate = running;
     }
 
     /// Eq. (6) on the task-scaled Jacobian: the configuration rate that produces `twist`.

@@ -1,6 +1,7 @@
 //! The `ctwin` command line: argument parsing and the subcommands.
 
 mod args;
+mod campaign_cmd;
 mod eval_cmd;
 mod identify_cmd;
 mod json;
@@ -50,6 +51,9 @@ pub enum Command {
     Render(render_cmd::RenderArgs),
     /// Run a closed-loop (or open-loop) scenario on the twin and print its summary.
     Run(run_cmd::RunArgs),
+    /// Run a scenario N times with what its `[randomize]` declares drawn afresh per run (on
+    /// every core, or one shard of a batch job); `campaign merge` combines shards.
+    Campaign(campaign_cmd::CampaignArgs),
     /// Serve a scenario's twin as a robot process over Zenoh (ROS 2 rmw_zenoh keys, CDR
     /// messages, CRTK topic names) until Ctrl-C.
     Serve(serve_cmd::ServeArgs),
@@ -123,6 +127,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::SimArm(args) => sim_cmd::sim_arm(&args),
         Command::Markers(args) => markers_cmd::markers(&args),
         Command::Render(args) => render_cmd::render(&args),
+        Command::Campaign(args) => campaign_cmd::campaign(&args),
         Command::Eval(args) => eval_cmd::run(args),
         Command::Track(args) => track_cmd::track(&args),
         Command::Run(args) => run_cmd::run(&args),

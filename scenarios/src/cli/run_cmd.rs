@@ -168,6 +168,9 @@ fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
     if summaries.iter().any(|v| !v["suture"].is_null()) {
         return write_suture_table(&out, suite, &summaries, label);
     }
+    if summaries.iter().any(|v| !v["faults"].is_null()) {
+        return write_faults_table(&out, suite, &summaries, label);
+    }
     // A run of the paper's kind: no occluder, the paper's control law.
     let paper_row = |v: &serde_json::Value| {
         v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
@@ -406,6 +409,75 @@ fn write_suture_table(
     write_suite(out, suite, summaries, label, "suture.md", &table)
 }
 
+/// The table of a suite of fault runs: per fault, what happened, the worst error, the
+/// longest recovery to closed loop and the limit violations (`faults.md`).
+fn write_faults_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\n{} ({label})\n\n| run | injected | ε_P mean / worst mm | ε_R mean / worst ° | predicted / open-loop frames | longest recovery s | unrecovered | limit violations |\n|---|---|---|---|---|---|---|---|\n",
+        suite.name
+    );
+    let mut violations = 0;
+    for v in summaries {
+        let f = &v["faults"];
+        let n = |k: &str| f[k].as_u64().unwrap_or(0);
+        let x = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+        let mut what = Vec::new();
+        for (k, label) in [
+            ("frames_dropped", "dropped"),
+            ("frames_late", "late"),
+            ("frames_late_missed_cycle", "missed cycle"),
+            ("frames_frozen", "frozen"),
+            ("frozen_frames_detected", "frozen detected"),
+            ("frames_rows_lost", "rows lost"),
+            ("frames_flashed", "flashed"),
+            ("offset_reads", "offset reads"),
+            ("servo_refused", "servo_jv refused"),
+            ("measured_timeouts", "measured_js timeouts"),
+        ] {
+            if n(k) > 0 {
+                what.push(format!("{} {label}", n(k)));
+            }
+        }
+        if x("drift_final_mm") > 0.0 || x("drift_final_deg") > 0.0 {
+            what.push(format!(
+                "drift {:.2} mm / {:.2}°",
+                x("drift_final_mm"),
+                x("drift_final_deg")
+            ));
+        }
+        let v_all = n("rate_violations")
+            + n("acceleration_violations")
+            + n("joint_limit_violations")
+            + n("non_finite_commands");
+        violations += v_all;
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        table.push_str(&format!(
+            "| {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {} / {} | {:.2} | {} | {} of {} commands |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            if what.is_empty() { "—".to_string() } else { what.join(", ") },
+            num("following_error", "position_mm", "mean"),
+            x("worst_position_mm"),
+            num("following_error", "orientation_deg", "mean"),
+            x("worst_rotation_deg"),
+            v["modes"]["predicted_frames"],
+            v["modes"]["open_loop_frames"],
+            x("worst_recovery_s"),
+            n("unrecovered"),
+            v_all,
+            n("commands_checked"),
+        ));
+    }
+    table.push_str(&format!(
+        "\nLimit violations over the suite: {violations} (rates, rate changes, joint limits, non-finite commands; must be 0).\n"
+    ));
+    write_suite(out, suite, summaries, label, "faults.md", &table)
+}
+
 /// `summary.json`'s `suture`.
 fn suture_summary(
     o: &crate::runner::suture::SutureOutcome,
@@ -642,6 +714,21 @@ fn run_one_on(
             summary[k] = value;
         }
     }
+    if let Some(f) = &record.faults {
+        summary["faults"] = json!(f);
+        let worst = record
+            .arms
+            .iter()
+            .map(|a| {
+                a.samples[settle.min(a.samples.len().saturating_sub(1))..]
+                    .iter()
+                    .map(|s| s.following_gap())
+                    .fold((0.0f64, 0.0f64), |(p, r), (a, b)| (p.max(a), r.max(b)))
+            })
+            .fold((0.0f64, 0.0f64), |(p, r), (a, b)| (p.max(a), r.max(b)));
+        summary["faults"]["worst_position_mm"] = json!(worst.0 * 1e3);
+        summary["faults"]["worst_rotation_deg"] = json!(worst.1.to_degrees());
+    }
     if let Some(link) = &link {
         summary["robot"] = json!(link);
         summary["robot"]["lost"] = json!(lost);
@@ -673,6 +760,34 @@ fn run_one_on(
     );
     if let Some(s) = &record.suture {
         println!("  suture: {}", suture_line(&s.outcome));
+    }
+    if let Some(f) = &record.faults {
+        println!(
+            "  faults: {} dropped, {} late ({} missed their cycle), {} frozen ({} detected), {} rows lost, {} flashed, {} offset reads, {} servo_jv refused, {} measured_js timeouts, drift {:.2} mm / {:.2}°",
+            f.frames_dropped,
+            f.frames_late,
+            f.frames_late_missed_cycle,
+            f.frames_frozen,
+            f.frozen_frames_detected,
+            f.frames_rows_lost,
+            f.frames_flashed,
+            f.offset_reads,
+            f.servo_refused,
+            f.measured_timeouts,
+            f.drift_final_mm,
+            f.drift_final_deg
+        );
+        println!(
+            "  limits over {} commands: {} rate, {} rate-change, {} joint-limit, {} non-finite violations; {} recoveries to closed loop (longest {:.2} s), {} unrecovered",
+            f.commands_checked,
+            f.rate_violations,
+            f.acceleration_violations,
+            f.joint_limit_violations,
+            f.non_finite_commands,
+            f.recoveries,
+            f.worst_recovery_s,
+            f.unrecovered
+        );
     }
     for ((_, f), arm) in per_arm.iter().zip(&scenario.arms) {
         let ((p, r), (vp, vr)) = (f.following, f.vision);

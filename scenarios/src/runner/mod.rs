@@ -3,6 +3,7 @@
 //! through the driver traits, record, advance. The runner holds no control logic of its own;
 //! it only reads the twin's ground truth for the statistics and the recording.
 
+pub mod faults;
 pub mod plots;
 pub mod recording;
 pub mod robot;
@@ -10,6 +11,7 @@ pub mod scenario;
 mod stats;
 pub mod suture;
 
+pub use faults::FaultCounts;
 pub use stats::{following_error, mean_std, pose_gap, vision_error, vision_error_max};
 
 use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, TwinTask, wm_t_tip};
@@ -110,6 +112,8 @@ pub struct LoopSpec {
     /// The dual-arm suture: its task gives the two arms' goals (their `targets` hold only
     /// where each waits at the start).
     pub suture: Option<SutureSpec>,
+    /// Injected faults (none by default).
+    pub faults: scenario::Faults,
 }
 
 /// Where and what to record.
@@ -141,6 +145,7 @@ impl LoopSpec {
             occlusion: None,
             record: None,
             suture: None,
+            faults: scenario::Faults::default(),
         }
     }
 
@@ -354,6 +359,8 @@ pub struct LoopRecord {
     pub counters: CycleCounters,
     /// The suture's record, for a suture run.
     pub suture: Option<SutureRecord>,
+    /// What the injected faults did and what the limit checks found (with faults).
+    pub faults: Option<faults::FaultCounts>,
 }
 
 impl LoopRecord {
@@ -496,6 +503,8 @@ pub struct LoopRunner {
     end_frame: Option<usize>,
     live: LiveControls,
     last_report: Option<ctwin_controller::control::CycleReport>,
+    /// The injected faults, when the spec has any.
+    faults: Option<std::cell::RefCell<faults::FaultInjector>>,
 }
 
 /// What an interactive session changes while the loop runs (the sandbox); the defaults
@@ -578,6 +587,13 @@ impl LoopRunner {
             )?),
             None => None,
         };
+        let faults = spec.faults.any().then(|| {
+            let arms: Vec<_> = setups
+                .iter()
+                .map(|a| (a.config.limits, a.geometry))
+                .collect();
+            std::cell::RefCell::new(faults::FaultInjector::new(&spec.faults, spec.dt, &arms))
+        });
         Ok(Self {
             arms: spec.empty_records(),
             spec,
@@ -593,6 +609,7 @@ impl LoopRunner {
             end_frame: None,
             live: LiveControls::default(),
             last_report: None,
+            faults,
         })
     }
 
@@ -702,6 +719,15 @@ impl LoopRunner {
             Some(key) => key,
             None => occluder_in_frame(spec, k),
         };
+        if let Some(f) = &self.faults {
+            let time = k as f64 * spec.dt;
+            let mut f = f.borrow_mut();
+            f.begin_cycle(time);
+            f.note_drift(time);
+            if spec.faults.drift_m_per_s > 0.0 || spec.faults.drift_rad_per_s > 0.0 {
+                self.twin.set_world_t_ll(spec.world_t_ll * f.drift(time));
+            }
+        }
         self.twin.expose(key)?;
         times.scene = clock.elapsed().as_secs_f64();
         let truths = (0..spec.arms.len())
@@ -739,14 +765,34 @@ impl LoopRunner {
         };
         let goals = self.live.applied_to(goals);
         let dropped = camera.dropping();
-        let report = self.cycle.step(camera, &mut drivers, &goals)?;
+        let report = match &self.faults {
+            None => self.cycle.step(camera, &mut drivers, &goals)?,
+            Some(f) => {
+                let mut faulty_camera = faults::FaultInjector::camera(f, camera);
+                let mut faulty: Vec<faults::FaultyDriver<'_>> = drivers
+                    .iter_mut()
+                    .enumerate()
+                    .map(|(a, d)| faults::FaultInjector::driver(f, a, &mut **d))
+                    .collect();
+                let mut faulty_dyn: Vec<&mut dyn ctwin_controller::driver::ManipulatorDriver> =
+                    faulty
+                        .iter_mut()
+                        .map(|d| d as &mut dyn ctwin_controller::driver::ManipulatorDriver)
+                        .collect();
+                self.cycle
+                    .step(&mut faulty_camera, &mut faulty_dyn, &goals)?
+            }
+        };
+        // Without faults the twin's camera gives every frame (unless told to drop some);
+        // with them, missing and stale frames are what the faults are for.
         anyhow::ensure!(
             report.outcome == CycleOutcome::Stepped
-                || (dropped
+                || ((dropped || self.faults.is_some())
                     && matches!(
                         report.outcome,
                         CycleOutcome::FrameMissing | CycleOutcome::NotStarted
-                    )),
+                    ))
+                || (self.faults.is_some() && report.outcome == CycleOutcome::FrameStale),
             "the twin's frame {k} was not stepped: {:?}",
             report.outcome
         );
@@ -869,7 +915,13 @@ impl LoopRunner {
             }),
             _ => None,
         };
+        let closed: Vec<bool> = self.spec.arms.iter().map(|a| a.closed_loop).collect();
+        let counters = self.cycle.counters();
+        let faults = self
+            .faults
+            .map(|f| f.into_inner().finish(&counters, &self.arms, &closed));
         Ok(LoopRecord {
+            faults,
             suture,
             wall_per_frame: self.started.elapsed().as_secs_f64() / n,
             stages: self.stages.scaled(1.0 / n),

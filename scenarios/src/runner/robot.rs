@@ -282,6 +282,7 @@ pub fn run_robot(
             stages: stages.scaled(1.0 / n),
             arms: records,
             counters: cycle.counters(),
+            faults: None,
             suture: None,
         },
         lost,

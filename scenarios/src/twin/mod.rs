@@ -150,6 +150,12 @@ impl Twin {
         Timestamp((k as f64 * self.dt * 1e9).round() as u64)
     }
 
+    /// Move the endoscope to `world_t_ll` (a camera drifting off its registration): the
+    /// next exposure is taken from there; the tissue stays where it was.
+    pub fn set_world_t_ll(&mut self, world_t_ll: Pose) {
+        self.world_t_ll = world_t_ll;
+    }
+
     /// Show the world as it is now to the camera (its next frame), with a hex key over a
     /// marker when `key` says so.
     pub fn expose(&mut self, key: Option<KeyOverMarker>) -> Result<(), TwinError> {

@@ -6,6 +6,7 @@ use super::{
     ArmScenario, DEFAULT_ANGULAR_SPEED, DEFAULT_CAMERA_MM, ImageEncoding, ImageOptions, Leg,
     OcclusionWindow, OutputOptions, PathKind, Scenario,
 };
+use super::{campaign_file, faults_file};
 use crate::identify::plant_file::load_plant_file;
 use crate::units::pose_from_mm_rpy_deg;
 use ctwin_assets::catalog::Catalog;
@@ -677,9 +678,41 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
             Some(spec)
         }
     };
+    let randomize = file
+        .randomize
+        .as_ref()
+        .map(|t| {
+            campaign_file::randomize(
+                &r.fields,
+                t,
+                &|id| r.catalog.marker(id).is_ok(),
+                arms.len(),
+                occlusion.is_some(),
+            )
+        })
+        .transpose()?;
+    let success = file
+        .campaign
+        .as_ref()
+        .map(|t| campaign_file::success(&r.fields, t))
+        .transpose()?
+        .unwrap_or_default();
+    let faults = file
+        .faults
+        .as_ref()
+        .map(|t| {
+            faults_file::faults(&r.fields, t, file.seed, &|w, field| {
+                r.window(&w.start_s, &w.end_s, field)
+            })
+        })
+        .transpose()?
+        .unwrap_or_default();
     Ok(Scenario {
         name: file.name.get_ref().clone(),
         seed: file.seed,
+        randomize,
+        success,
+        faults,
         dt: 1.0 / rate,
         arms,
         multi_arm,

@@ -85,6 +85,8 @@
 //!
 //! Bad files are reported as `file:line: field: what was expected`.
 
+mod campaign_file;
+mod faults_file;
 mod file;
 mod paths;
 mod suture_file;
@@ -92,6 +94,8 @@ mod tables;
 
 pub use suture_file::DEFAULT_JAW_RPY_DEG;
 
+pub use campaign_file::{Randomize, SuccessCriterion};
+pub use faults_file::Faults;
 pub use file::{load_scenario, parse_scenario};
 pub use paths::{cube_path, waypoint_path};
 
@@ -219,6 +223,12 @@ pub struct Scenario {
     pub name: String,
     /// Seed.
     pub seed: u64,
+    /// What `ctwin campaign` draws afresh per run (`[randomize]`).
+    pub randomize: Option<Randomize>,
+    /// When a campaign's run succeeds (`[campaign]`).
+    pub success: SuccessCriterion,
+    /// The devices' injected faults (`[faults]`; none by default).
+    pub faults: Faults,
     /// Control and camera period (s).
     pub dt: f64,
     /// The arms (one in the single-arm form).
@@ -373,6 +383,7 @@ impl Scenario {
             }),
             record,
             suture: self.suture.clone(),
+            faults: self.faults.clone(),
         }
     }
 }

@@ -34,6 +34,58 @@ pub(super) struct ScenarioFile {
     pub(super) output: Option<OutputSpec>,
     #[serde(default)]
     pub(super) suture: Option<Spanned<super::suture_file::SutureTable>>,
+    #[serde(default)]
+    pub(super) randomize: Option<RandomizeTable>,
+    #[serde(default)]
+    pub(super) campaign: Option<CampaignTable>,
+    #[serde(default)]
+    pub(super) faults: Option<FaultsTable>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RandomizeTable {
+    pub(super) load_g: Option<Spanned<[f64; 2]>>,
+    pub(super) mismatch_scale: Option<Spanned<[f64; 2]>>,
+    pub(super) registration_mm: Option<Spanned<f64>>,
+    pub(super) registration_deg: Option<Spanned<f64>>,
+    pub(super) calibration_px: Option<Spanned<f64>>,
+    pub(super) light_scale: Option<Spanned<[f64; 2]>>,
+    pub(super) noise_scale: Option<Spanned<[f64; 2]>>,
+    pub(super) blur_px: Option<Spanned<[f64; 2]>>,
+    pub(super) marker_ids: Option<Spanned<Vec<u32>>>,
+    pub(super) occlusion_start_s: Option<Spanned<[f64; 2]>>,
+    pub(super) seed: Option<bool>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct FaultsTable {
+    pub(super) seed: Option<u64>,
+    pub(super) drop_probability: Option<Spanned<f64>>,
+    pub(super) late_probability: Option<Spanned<f64>>,
+    pub(super) late_ms: Option<Spanned<[f64; 2]>>,
+    #[serde(default)]
+    pub(super) frozen: Vec<WindowSpec>,
+    pub(super) rows_lost_probability: Option<Spanned<f64>>,
+    pub(super) rows_lost: Option<Spanned<i64>>,
+    pub(super) flash_probability: Option<Spanned<f64>>,
+    pub(super) encoder_noise_deg: Option<Spanned<f64>>,
+    pub(super) encoder_noise_mm: Option<Spanned<f64>>,
+    pub(super) encoder_offset_at_s: Option<Spanned<f64>>,
+    pub(super) encoder_offset_deg: Option<Spanned<f64>>,
+    pub(super) encoder_offset_mm: Option<Spanned<f64>>,
+    pub(super) servo_refused_probability: Option<Spanned<f64>>,
+    pub(super) measured_timeout_probability: Option<Spanned<f64>>,
+    pub(super) drift_mm_per_s: Option<Spanned<f64>>,
+    pub(super) drift_deg_per_s: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct CampaignTable {
+    pub(super) max_position_mm: Option<Spanned<f64>>,
+    pub(super) max_rotation_deg: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

@@ -1,0 +1,258 @@
+//! Monte-Carlo campaigns (`ctwin campaign`): a scenario run N times with what its
+//! `[randomize]` declares drawn afresh per run, on every local core, one summary per run and a
+//! `campaign.json` of success rate and percentiles.
+//!
+//! A campaign scales to a batch scheduler unchanged: run `i`'s draws depend only on the
+//! scenario's seed and `i` ([`draw`]), so `--shard I/K` runs the indices `i ≡ I (mod K)` on one
+//! machine, and [`report::merge`] combines the shards' folders into the campaign.json one
+//! machine would have written (everything but the `timing` section, which is wall clock).
+
+pub mod draw;
+pub mod report;
+
+use crate::runner::scenario::Scenario;
+use crate::runner::{LoopRecord, following_error, vision_error};
+use ctwin_controller::control::Mode;
+use report::{ArmResult, CampaignId, RunResult, RunTiming, SutureResult};
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Which part of a campaign one machine runs: the runs `i` with `i mod count == index`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// This shard (0-based, below `count`).
+    pub index: u64,
+    /// How many shards the campaign is cut into.
+    pub count: u64,
+}
+
+impl Shard {
+    /// The whole campaign.
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// `"I/K"`, 0 ≤ I < K (a Slurm array's `SLURM_ARRAY_TASK_ID`, a Kubernetes Indexed Job's
+    /// `JOB_COMPLETION_INDEX`).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (i, k) = text
+            .split_once('/')
+            .ok_or_else(|| format!("expected I/K (e.g. 0/4), got {text:?}"))?;
+        let index: u64 = i
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard index {i:?} is not a whole number"))?;
+        let count: u64 = k
+            .trim()
+            .parse()
+            .map_err(|_| format!("shard count {k:?} is not a whole number"))?;
+        if count == 0 || index >= count {
+            return Err(format!(
+                "expected 0 ≤ I < K, got {index}/{count} (shards count from 0)"
+            ));
+        }
+        Ok(Self { index, count })
+    }
+
+    /// This shard's run indices of a campaign of `runs`.
+    pub fn runs(&self, runs: u64) -> Vec<u64> {
+        (self.index..runs).step_by(self.count as usize).collect()
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// How to run a campaign.
+#[derive(Clone, Copy, Debug)]
+pub struct CampaignPlan {
+    /// Runs in the whole campaign.
+    pub runs: u64,
+    /// This machine's part.
+    pub shard: Shard,
+    /// Runs at the same time.
+    pub jobs: usize,
+    /// CI-sized runs (`ctwin run --fast`).
+    pub fast: bool,
+}
+
+/// Run one drawn scenario and reduce it to its result.
+fn run_one(scenario: &Scenario, run: u64, drawn: draw::Drawn, fast: bool) -> RunResult {
+    let started = std::time::Instant::now();
+    let mut s = scenario.clone();
+    // A campaign keeps summaries only: no recording, no plots.
+    s.output.mcap = false;
+    s.output.plots = false;
+    let spec = s.loop_spec(fast, None);
+    let outcome = crate::runner::run(&spec);
+    let wall = started.elapsed().as_secs_f64();
+    match outcome {
+        Ok(record) => result_of(&s, run, drawn, &record, wall),
+        Err(e) => RunResult {
+            run,
+            drawn,
+            arms: Vec::new(),
+            suture: None,
+            faults: None,
+            success: false,
+            failure: Some(format!("the run failed: {e:#}")),
+            timing: RunTiming {
+                wall_s: wall,
+                frames_per_wall_second: None,
+            },
+        },
+    }
+}
+
+/// A finished run's figures and whether it meets the scenario's criterion.
+fn result_of(
+    s: &Scenario,
+    run: u64,
+    drawn: draw::Drawn,
+    record: &LoopRecord,
+    wall: f64,
+) -> RunResult {
+    let settle = s.settle_frames();
+    let arms: Vec<ArmResult> = record
+        .arms
+        .iter()
+        .map(|a| {
+            let path = &a.samples[settle.min(a.samples.len().saturating_sub(1))..];
+            let (p, r) = following_error(path);
+            let (vp, vr) = vision_error(&a.samples);
+            let (pmax, rmax) = path
+                .iter()
+                .map(|x| x.following_gap())
+                .fold((0.0f64, 0.0f64), |(a, b), (p, r)| (a.max(p), b.max(r)));
+            let count = |m: Mode| a.samples.iter().filter(|x| x.mode == m).count();
+            ArmResult {
+                name: a.name.clone(),
+                position_mm_mean: p[0] * 1e3,
+                position_mm_max: pmax * 1e3,
+                rotation_deg_mean: r[0].to_degrees(),
+                rotation_deg_max: rmax.to_degrees(),
+                vision_mm_mean: vp[0].is_finite().then_some(vp[0] * 1e3),
+                vision_deg_mean: vr[0].is_finite().then_some(vr[0].to_degrees()),
+                frames_with_vision: a.samples.iter().filter(|x| x.vision.is_some()).count(),
+                predicted_frames: count(Mode::Predicted),
+                open_loop_frames: count(Mode::OpenLoop),
+            }
+        })
+        .collect();
+    let c = &s.success;
+    let mut failure = arms
+        .iter()
+        .find(|a| {
+            !(a.position_mm_mean <= c.max_position * 1e3
+                && a.rotation_deg_mean <= c.max_rotation.to_degrees())
+        })
+        .map(|a| {
+            format!(
+                "arm {}: mean ε_P {:.3} mm / ε_R {:.3}° beyond {:.3} mm / {:.3}°",
+                a.name,
+                a.position_mm_mean,
+                a.rotation_deg_mean,
+                c.max_position * 1e3,
+                c.max_rotation.to_degrees()
+            )
+        });
+    let suture = record.suture.as_ref().map(|r| SutureResult {
+        success: r.outcome.success,
+        reason: r.outcome.reason.map(|f| format!("{f:?}")),
+        completion_s: r.outcome.completion_s,
+    });
+    if let Some(st) = suture.as_ref().filter(|st| !st.success) {
+        failure = Some(format!(
+            "suture failed: {}",
+            st.reason.as_deref().unwrap_or("not completed")
+        ));
+    }
+    RunResult {
+        run,
+        drawn,
+        arms,
+        suture,
+        faults: record.faults.clone(),
+        success: failure.is_none(),
+        failure,
+        timing: RunTiming {
+            wall_s: wall,
+            frames_per_wall_second: Some(1.0 / record.wall_per_frame),
+        },
+    }
+}
+
+/// Run this shard of a campaign into `out` (`runs/run-NNNNNN.json` per run, then
+/// `campaign.json`), calling `on_run` as each run ends. Returns the shard's report.
+pub fn run_campaign(
+    scenario: &Scenario,
+    source: &str,
+    plan: &CampaignPlan,
+    out: &Path,
+    on_run: &(dyn Fn(&RunResult, usize, usize) + Sync),
+) -> anyhow::Result<report::CampaignReport> {
+    let randomize = scenario.randomize.clone().unwrap_or_default();
+    let id = CampaignId::new(scenario, source, plan.runs, plan.fast);
+    let runs_dir = out.join("runs");
+    std::fs::create_dir_all(&runs_dir)?;
+    let todo = plan.shard.runs(plan.runs);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results = Mutex::new(Vec::with_capacity(todo.len()));
+    let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..plan.jobs.max(1).min(todo.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&run) = todo.get(k) else { break };
+                    let result = match draw::draw(scenario, &randomize, run) {
+                        Ok((s, drawn)) => run_one(&s, run, drawn, plan.fast),
+                        Err(e) => RunResult::failed(run, format!("the draw failed: {e:#}")),
+                    };
+                    if let Err(e) = report::write_run(&runs_dir, &result) {
+                        first_error
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .get_or_insert(e);
+                        break;
+                    }
+                    let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+                    on_run(&result, n, todo.len());
+                    results
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .push(result);
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    let results = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    let report = report::CampaignReport::new(id, vec![plan.shard.to_string()], results);
+    report.write(out)?;
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_partition_the_runs() {
+        assert_eq!(Shard::parse("2/4"), Ok(Shard { index: 2, count: 4 }));
+        for bad in ["4/4", "1", "a/2", "0/0", "-1/3", "1/x"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        let mut all: Vec<u64> = (0..3)
+            .flat_map(|i| Shard { index: i, count: 3 }.runs(10))
+            .collect();
+        all.sort();
+        assert_eq!(all, (0..10).collect::<Vec<_>>());
+        assert_eq!(Shard { index: 1, count: 3 }.runs(10), vec![1, 4, 7]);
+    }
+}

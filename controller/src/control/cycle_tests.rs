@@ -367,3 +367,206 @@ fn bad_cycles_are_errors() {
         Some(CycleError::Source(DriverError::EndOfStream))
     );
 }
+
+/// A driver whose next `measured_js` or `servo_jv` fails once, as the faults say.
+struct Flaky<'a> {
+    arm: &'a mut InMemoryManipulator,
+    fail_measured: Option<DriverError>,
+    fail_servo: Option<DriverError>,
+    sent: Vec<nalgebra::Vector6<f64>>,
+}
+
+impl ManipulatorDriver for Flaky<'_> {
+    fn name(&self) -> &str {
+        "flaky"
+    }
+    fn measured_js(&mut self) -> Result<JointState, DriverError> {
+        match self.fail_measured.take() {
+            Some(e) => Err(e),
+            None => self.arm.measured_js(),
+        }
+    }
+    fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError> {
+        self.arm.servo_jp(goal)
+    }
+    fn servo_jv(&mut self, rate: &crate::kinematics::ConfigurationRate) -> Result<(), DriverError> {
+        self.sent.push(rate.0);
+        match self.fail_servo.take() {
+            Some(e) => Err(e),
+            None => self.arm.servo_jv(rate),
+        }
+    }
+}
+
+/// Every command's change from the one before it within the rate-change limit over `cycles`
+/// periods (the stamps are whole nanoseconds, so a period is DT to 3e-8).
+fn within_rate_change_over(rates: &[nalgebra::Vector6<f64>], cycles: &[f64]) -> bool {
+    let limit = ControllerConfig::default().limits.max_rate_change;
+    rates.windows(2).enumerate().all(|(i, w)| {
+        let dt = DT * cycles.get(i).copied().unwrap_or(1.0);
+        let ok = (0..6).all(|k| (w[1][k] - w[0][k]).abs() <= limit[k] * dt * (1.0 + 1e-6));
+        if !ok {
+            eprintln!("command {i} → {}: {:?} → {:?}", i + 1, w[0], w[1]);
+        }
+        ok
+    })
+}
+
+/// [`within_rate_change_over`] one period apart.
+fn within_rate_change(rates: &[nalgebra::Vector6<f64>]) -> bool {
+    within_rate_change_over(rates, &[])
+}
+
+#[test]
+fn a_transient_read_failure_is_held_within_the_limits_and_a_device_failure_stops() {
+    let t = target(0.0);
+    let design = marker(3);
+    let (mut arm, mut camera, mut cycle) = one_arm(&t);
+    // A target 8 mm away, so that the arm is moving when its read fails.
+    let goal = [ArmGoal {
+        target: target(0.008),
+        operation_transition: false,
+    }];
+    let mut rates = Vec::new();
+    for k in 0..40u64 {
+        let q = position(&arm.measured_js().unwrap());
+        camera.expose(stamp(k), k, &[(&q, &design)]);
+        let mut flaky = Flaky {
+            arm: &mut arm,
+            fail_measured: (k == 20 || k == 21)
+                .then(|| DriverError::Transient("measured_js timed out".into())),
+            fail_servo: None,
+            sent: Vec::new(),
+        };
+        let report = cycle.step(&mut camera, &mut [&mut flaky], &goal).unwrap();
+        rates.extend(flaky.sent);
+        let fault = report.arms[0].driver_fault.clone();
+        assert_eq!(fault.is_some(), k == 20 || k == 21, "cycle {k}: {fault:?}");
+        arm.advance(DT);
+    }
+    assert!(rates[19].norm() > 0.0, "the arm was moving");
+    assert!(within_rate_change(&rates), "a held cycle jumped");
+    // Held: slowing down, not sped up.
+    assert!(rates[21].norm() < rates[19].norm());
+    assert_eq!(cycle.counters().driver_faults, 2);
+    assert!(true_error(&mut arm, &target(0.008)) < 1e-3);
+    // A device that is gone still ends the cycle.
+    let q = position(&arm.measured_js().unwrap());
+    camera.expose(stamp(40), 40, &[(&q, &design)]);
+    let mut gone = Flaky {
+        arm: &mut arm,
+        fail_measured: Some(DriverError::Device("robot lost".into())),
+        fail_servo: None,
+        sent: Vec::new(),
+    };
+    assert!(matches!(
+        cycle.step(&mut camera, &mut [&mut gone], &goal),
+        Err(CycleError::Driver { .. })
+    ));
+}
+
+#[test]
+fn a_refused_command_bounds_the_next_from_the_rate_the_device_runs() {
+    let t = target(0.0);
+    let design = marker(3);
+    let (mut arm, mut camera, mut cycle) = one_arm(&t);
+    let goal = [ArmGoal {
+        target: target(0.008),
+        operation_transition: false,
+    }];
+    let mut running: Vec<(u64, nalgebra::Vector6<f64>)> = Vec::new();
+    for k in 0..30u64 {
+        let q = position(&arm.measured_js().unwrap());
+        camera.expose(stamp(k), k, &[(&q, &design)]);
+        let refused = (3..8).contains(&k);
+        let mut flaky = Flaky {
+            arm: &mut arm,
+            fail_measured: None,
+            fail_servo: refused.then(|| DriverError::Transient("servo_jv refused".into())),
+            sent: Vec::new(),
+        };
+        let report = cycle.step(&mut camera, &mut [&mut flaky], &goal).unwrap();
+        assert_eq!(report.arms[0].driver_fault.is_some(), refused);
+        let sent = flaky.sent[0];
+        // Every command, refused or not, is bounded from what the device runs: the last
+        // accepted command, however many periods ago.
+        let (at, last) = running
+            .last()
+            .copied()
+            .unwrap_or((0, nalgebra::Vector6::zeros()));
+        let periods = (k - at).max(1) as f64;
+        assert!(
+            within_rate_change_over(&[last, sent], &[periods]),
+            "cycle {k}"
+        );
+        if !refused {
+            running.push((k, sent));
+        }
+        arm.advance(DT);
+    }
+    assert_eq!(cycle.counters().driver_faults, 5);
+}
+
+#[test]
+fn a_frozen_camera_is_recognised_and_its_repeated_frames_not_fed_back() {
+    let t = target(0.0);
+    let design = marker(3);
+    let (mut arm, mut camera, mut cycle) = one_arm(&t);
+    let goal = [ArmGoal {
+        target: target(0.006),
+        operation_transition: false,
+    }];
+    let mut held: Option<StereoFrame> = None;
+    let mut modes = Vec::new();
+    for k in 0..60u64 {
+        let q = position(&arm.measured_js().unwrap());
+        camera.expose(stamp(k), k, &[(&q, &design)]);
+        let frozen = (20..35).contains(&k);
+        let report = if frozen {
+            // The camera repeats the frame it had at cycle 20, with new stamps.
+            struct Repeat<'a>(&'a mut SyntheticCamera, &'a mut Option<StereoFrame>, u64);
+            impl StereoFrameSource for Repeat<'_> {
+                fn rig(&self) -> &StereoRig {
+                    self.0.rig()
+                }
+                fn request_regions(&mut self, regions: &[Rect; 2]) {
+                    self.0.request_regions(regions)
+                }
+                fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
+                    let fresh = self.0.next_stereo_frame()?.expect("exposed");
+                    let first = self.1.get_or_insert(fresh).clone();
+                    StereoFrame::new(
+                        stamp(self.2),
+                        self.2,
+                        first.left().clone(),
+                        first.right().clone(),
+                    )
+                    .map(Some)
+                }
+            }
+            let mut source = Repeat(&mut camera, &mut held, k);
+            cycle.step(&mut source, &mut [&mut arm], &goal).unwrap()
+        } else {
+            cycle.step(&mut camera, &mut [&mut arm], &goal).unwrap()
+        };
+        modes.push(report.arms[0].output.mode);
+        if frozen && k > 20 {
+            assert!(
+                report.arms[0].output.vision.is_none(),
+                "cycle {k} fed a frozen frame back"
+            );
+        }
+        arm.advance(DT);
+    }
+    assert!(cycle.counters().frozen_frames > 0);
+    assert!(
+        modes[21..35].iter().all(|m| *m == Mode::Predicted),
+        "{modes:?}"
+    );
+    assert_eq!(
+        modes[59],
+        Mode::ClosedLoop,
+        "back in closed loop after the freeze"
+    );
+    assert!(true_error(&mut arm, &target(0.006)) < 1e-3);
+}

@@ -322,9 +322,10 @@ impl PoseController {
     /// One control cycle at time `time` (s, the frame's time stamp): `q` the measured
     /// configuration, `ll_t_wm` the tracker's pose of the marker when it reported one, `target`
     /// the wanted `tc_T_tip`. The time since the last cycle (the nominal `dt` for the first) is
-    /// the Δt of the prediction (eq. 10), of the derivative (eq. 9) and of the rate-change
-    /// bound, so a late frame is handled with the time that really passed. `time` must be later
-    /// than the last cycle's.
+    /// the Δt of the prediction (eq. 10) and of the derivative (eq. 9), so a late frame is
+    /// handled with the time that really passed; the rate-change bound takes at most one
+    /// nominal period (commands go out once a period, however old the frame). `time` must be
+    /// later than the last cycle's.
     pub fn step(
         &mut self,
         time: f64,
@@ -459,12 +460,16 @@ impl PoseController {
                 (kinematic, e, step / self.config.dt)
             }
         };
+        // The change from the last command is bounded over at most one nominal period: a late
+        // frame stretches the time between frames, not between commands (a cycle commands
+        // once a period, whatever the frame's age), so it must not widen the step.
+        let command_dt = dt.min(self.config.dt);
         let rate = self.config.limits.limit_rate(
             &wanted,
             &self.last_rate,
             q,
             &self.geometry,
-            dt,
+            command_dt,
             &jacobian(&self.geometry, q),
         );
         self.last_rate = rate;
@@ -510,7 +515,7 @@ impl PoseController {
         ))?;
         let mut rate = self.last_rate;
         for k in 0..6 {
-            let step = self.config.limits.max_rate_change[k] * dt;
+            let step = self.config.limits.max_rate_change[k] * dt.min(self.config.dt);
             rate[k] -= rate[k].clamp(-step, step);
         }
         self.last_rate = rate;

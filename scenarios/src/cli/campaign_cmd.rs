@@ -60,7 +60,7 @@ fn usage(message: String) -> anyhow::Result<ExitCode> {
 fn print_report(report: &CampaignReport, out: &std::path::Path) {
     let c = &report.campaign;
     println!(
-        "campaign {} ({} runs{}; shards {}): {} of {} completed, success {} ({:.1} %; mean ε_P ≤ {} mm and ε_R ≤ {}°{})",
+        "campaign {} ({} runs{}; shards {}): {} of {} completed, success {} ({:.1} %; mean ε_P ≤ {:.3} mm and ε_R ≤ {:.3}°{})",
         c.scenario,
         c.runs,
         if c.fast { ", FAST (CI-sized)" } else { "" },

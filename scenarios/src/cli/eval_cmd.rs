@@ -25,6 +25,29 @@ pub enum EvalWhat {
     /// Render a seeded sweep (depth, tilt, roll, noise, blur, occlusion; distortion on) and
     /// print the tracker's detection rate and pose errors per cell.
     Tracker(TrackerEvalArgs),
+    /// Marker-free frames (rendered instruments without markers, tissue, checkerboards,
+    /// stripes, scattered corners) through the tracker: it must report no identity in any.
+    FalsePositives(FalsePositiveArgs),
+}
+
+/// Arguments of `ctwin eval false-positives`.
+#[derive(Debug, Args)]
+pub struct FalsePositiveArgs {
+    /// Frames to track (the kinds cycle).
+    #[arg(long, default_value_t = 10_000)]
+    pub frames: usize,
+    /// Seed of the scenes and patterns.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The endoscope's resolution scale (1: 1920×1080 per lens; 0.5: 960×540).
+    #[arg(long, default_value_t = 0.5)]
+    pub scale: f64,
+    /// Threads (default: this machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Folder for false_positives.json and false_positives.md.
+    #[arg(long, default_value = "runs/false-positives")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `ctwin eval tracker`.
@@ -61,7 +84,45 @@ pub enum Part {
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     match args.what {
         EvalWhat::Tracker(a) => tracker(a),
+        EvalWhat::FalsePositives(a) => false_positives(a),
     }
+}
+
+/// `ctwin eval false-positives`: exit 0 when no frame yields an identity, 1 otherwise.
+fn false_positives(args: FalsePositiveArgs) -> anyhow::Result<ExitCode> {
+    use crate::tracker_eval::false_positives as fp;
+    if args.frames == 0 || !(args.scale > 0.0 && args.scale <= 1.0) {
+        eprintln!("error: --frames must be ≥ 1 and --scale in (0, 1]");
+        return Ok(ExitCode::from(2));
+    }
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(args.frames as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let report = fp::run(args.frames, args.seed, args.scale, jobs, &|_| bar.inc(1))?;
+    bar.finish_and_clear();
+    let table = fp::markdown(&report);
+    println!("{table}");
+    for i in report.identities.iter().take(20) {
+        println!("  frame {} ({}): reported marker {}", i.frame, i.kind, i.id);
+    }
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(
+        args.out.join("false_positives.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    std::fs::write(args.out.join("false_positives.md"), &table)?;
+    println!("wrote {}", args.out.display());
+    Ok(if report.frames_with_identity == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {

@@ -2,6 +2,7 @@
 //! axis to the optical axis, roll), a renderer with chosen sensor effects, and the errors of
 //! the tracker's `ll_T_wm` against the renderer's truth.
 
+pub mod false_positives;
 pub mod sequences;
 
 use ctwin_assets::catalog::Catalog;

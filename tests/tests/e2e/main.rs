@@ -3,6 +3,8 @@
 
 mod closed_loop;
 mod dependency_direction;
+mod false_positives;
+mod faults;
 mod fuzz_corpus;
 mod identification;
 mod kinematics_round_trip;

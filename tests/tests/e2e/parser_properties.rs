@@ -39,6 +39,8 @@ fn shipped() -> Vec<(PathBuf, Parser)> {
         "two-arm-cube-closed.toml",
         "suture-grape.toml",
         "identify-excitation-100g.toml",
+        "cube-120g-campaign.toml",
+        "faults-all.toml",
     ] {
         files.push((root.join("scenarios/scenarios").join(name), |s, p| {
             parse_scenario(s, p).map(drop)
@@ -113,11 +115,17 @@ fn names_a_line(e: &FileError, source: &str) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 384, ..ProptestConfig::default() })]
+    // A fixed seed: CI explores the same cases every run (the same result bit for bit); raise
+    // the cases or change the seed to explore further.
+    #![proptest_config(ProptestConfig {
+        cases: 512,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(18),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn one_number_changed_in_a_shipped_file_is_parsed_or_refused_at_a_line(
-        file in 0usize..9,
+        file in 0usize..11,
         pick in any::<proptest::sample::Index>(),
         value in replacement(),
     ) {
@@ -144,7 +152,7 @@ proptest! {
     }
 
     #[test]
-    fn arbitrary_text_never_panics_a_parser(text in "\\PC{0,200}", file in 0usize..9) {
+    fn arbitrary_text_never_panics_a_parser(text in "\\PC{0,200}", file in 0usize..11) {
         let files = shipped();
         let (path, parse) = &files[file % files.len()];
         if let Err(e) = parse(&text, path) {

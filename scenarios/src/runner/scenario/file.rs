@@ -52,7 +52,14 @@ impl Reader<'_> {
         field: &str,
     ) -> Result<(f64, f64), FileError> {
         let (a, b) = (*start.get_ref(), *end.get_ref());
-        if a.is_finite() && b.is_finite() && 0.0 <= a && a < b {
+        if !(a.is_finite() && 0.0 <= a) {
+            // The start itself is wrong: point at it, not at the end.
+            Err(self.fields.error(
+                start.span(),
+                &field.replace("end_s", "start_s"),
+                format!("expected a finite start_s ≥ 0, got {a}"),
+            ))
+        } else if b.is_finite() && a < b {
             Ok((a, b))
         } else {
             Err(self.fields.error(

@@ -83,6 +83,11 @@
 //! The dual-arm suture: a `[suture]` table (its keys are documented in `suture_file.rs`)
 //! with exactly two `[[arm]]`s and no `path` under them: the task plans each arm's motion.
 //!
+//! A `[randomize]` and a `[campaign]` table say what `ctwin campaign` draws afresh for each
+//! run and what a run's success is (`campaign_file.rs`); a `[faults]` table injects seeded
+//! faults into the twin's devices (`faults_file.rs`). `ctwin run` runs a scenario's faults;
+//! its randomisation is drawn only by a campaign.
+//!
 //! Bad files are reported as `file:line: field: what was expected`.
 
 mod campaign_file;

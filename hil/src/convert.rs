@@ -268,6 +268,18 @@ pub fn grey_image(image: &Image, info: &CameraInfo) -> Result<GreyImage, CdrErro
             y1: info.height as i32,
         }
     } else {
+        // A region must lie inside the frame (this also keeps its corners inside i32).
+        if roi.x_offset as u64 + roi.width as u64 > info.width as u64
+            || roi.y_offset as u64 + roi.height as u64 > info.height as u64
+        {
+            return Err(invalid(
+                "roi",
+                format!(
+                    "{}×{} region at ({}, {}) outside the {}×{} frame",
+                    roi.width, roi.height, roi.x_offset, roi.y_offset, info.width, info.height
+                ),
+            ));
+        }
         Rect {
             x0: roi.x_offset as i32,
             y0: roi.y_offset as i32,
@@ -403,6 +415,10 @@ mod tests {
         let mut outside = info.clone();
         outside.roi.x_offset = 63;
         assert!(grey_image(&img, &outside).is_err());
+        // An offset past i32 (the fuzzer's find: it overflowed the region's width).
+        let mut far = info.clone();
+        far.roi.x_offset = u32::MAX - 1;
+        assert!(grey_image(&img, &far).is_err());
         let mut short = img.clone();
         short.data.pop();
         assert!(grey_image(&short, &info).is_err());

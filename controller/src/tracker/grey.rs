@@ -84,12 +84,12 @@ impl Rect {
 
     /// Width (0 when empty).
     pub fn width(&self) -> usize {
-        (self.x1 - self.x0).max(0) as usize
+        (self.x1 as i64 - self.x0 as i64).max(0) as usize
     }
 
     /// Height (0 when empty).
     pub fn height(&self) -> usize {
-        (self.y1 - self.y0).max(0) as usize
+        (self.y1 as i64 - self.y0 as i64).max(0) as usize
     }
 
     /// Whether the rectangle holds no pixel.
@@ -290,6 +290,19 @@ impl GreyImage {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_rectangle_of_extreme_corners_has_a_size_not_an_overflow() {
+        let r = Rect {
+            x0: i32::MIN,
+            y0: 5,
+            x1: i32::MAX,
+            y1: -5,
+        };
+        assert_eq!(r.width(), u32::MAX as usize);
+        assert_eq!(r.height(), 0);
+        assert!(r.is_empty());
+    }
 
     #[test]
     fn regions_keep_their_frame_coordinates() {

@@ -198,6 +198,10 @@ pub fn run_campaign(
     let runs_dir = out.join("runs");
     std::fs::create_dir_all(&runs_dir)?;
     let todo = plan.shard.runs(plan.runs);
+    let shards = vec![plan.shard.to_string()];
+    // campaign.json from the start and after every run: a shard stopped part-way (a
+    // preempted batch job) still merges, its missing runs listed.
+    report::CampaignReport::new(id.clone(), shards.clone(), Vec::new()).write(out)?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results = Mutex::new(Vec::with_capacity(todo.len()));
@@ -221,10 +225,17 @@ pub fn run_campaign(
                     }
                     let n = done.fetch_add(1, Ordering::SeqCst) + 1;
                     on_run(&result, n, todo.len());
-                    results
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .push(result);
+                    let mut all = results.lock().unwrap_or_else(|p| p.into_inner());
+                    all.push(result);
+                    let so_far =
+                        report::CampaignReport::new(id.clone(), shards.clone(), all.clone());
+                    if let Err(e) = so_far.write(out) {
+                        first_error
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .get_or_insert(e);
+                        break;
+                    }
                 }
             });
         }
@@ -233,7 +244,7 @@ pub fn run_campaign(
         return Err(e);
     }
     let results = results.into_inner().unwrap_or_else(|p| p.into_inner());
-    let report = report::CampaignReport::new(id, vec![plan.shard.to_string()], results);
+    let report = report::CampaignReport::new(id, shards, results);
     report.write(out)?;
     Ok(report)
 }

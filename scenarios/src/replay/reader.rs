@@ -40,6 +40,36 @@ pub fn read_recording(path: &Path) -> Result<Recorded, ReplayError> {
     read_recording_bytes(&bytes, &name)
 }
 
+/// Every top-level record's length fits in the bytes after it. The mcap crate (0.26) adds
+/// a record's claimed length to its header size unchecked, so a forged length near 2⁶⁴
+/// overflows inside it (found by the `recording` fuzz target); this walk refuses such a file
+/// first. Records are an opcode byte and a little-endian u64 length, after the 8-byte magic;
+/// the walk stops at the footer (opcode 0x02), whose end magic follows.
+fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
+    const MAGIC_LEN: usize = 8;
+    const FOOTER: u8 = 0x02;
+    let mut at = MAGIC_LEN;
+    while at < bytes.len() {
+        let Some(header) = bytes.get(at..at + 9) else {
+            // A cut-off record header: the reader reports the truncation itself.
+            return Ok(());
+        };
+        let opcode = header[0];
+        let len = u64::from_le_bytes(header[1..9].try_into().expect("eight bytes"));
+        let left = (bytes.len() - at - 9) as u64;
+        if len > left {
+            return Err(format!(
+                "record 0x{opcode:02x} at byte {at} claims {len} bytes, the file has {left} after it"
+            ));
+        }
+        if opcode == FOOTER {
+            return Ok(());
+        }
+        at += 9 + len as usize;
+    }
+    Ok(())
+}
+
 /// A recording's bytes; `name` names it in errors.
 pub fn read_recording_bytes(bytes: &[u8], name: &str) -> Result<Recorded, ReplayError> {
     let name = name.to_string();
@@ -49,6 +79,7 @@ pub fn read_recording_bytes(bytes: &[u8], name: &str) -> Result<Recorded, Replay
             "no MCAP magic at its start".into(),
         ));
     }
+    check_record_lengths(bytes).map_err(|why| ReplayError::Truncated(name.clone(), why))?;
     let stream = mcap::MessageStream::new(bytes).map_err(|e| match e {
         mcap::McapError::BadMagic => ReplayError::NotMcap(name.clone(), e.to_string()),
         other => ReplayError::Truncated(name.clone(), other.to_string()),
@@ -129,4 +160,27 @@ pub fn read_recording_bytes(bytes: &[u8], name: &str) -> Result<Recorded, Replay
         frames,
         cycles,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_claiming_more_bytes_than_the_file_has_is_refused_before_the_mcap_reader() {
+        let mut bytes = mcap::MAGIC.to_vec();
+        bytes.push(0x01); // a header record …
+        bytes.extend_from_slice(&u64::MAX.to_le_bytes()); // … of 2⁶⁴ − 1 bytes
+        bytes.extend_from_slice(&[0; 32]);
+        let err = read_recording_bytes(&bytes, "forged.mcap").unwrap_err();
+        assert!(matches!(err, ReplayError::Truncated(..)), "{err}");
+        assert!(err.to_string().contains("claims"), "{err}");
+        // The fuzzer's own find, kept as a regression input.
+        let found = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/regressions/recording/record-length-overflows-mcap-reader"
+        ))
+        .unwrap();
+        assert!(read_recording_bytes(&found, "found.mcap").is_err());
+    }
 }

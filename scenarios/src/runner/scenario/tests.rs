@@ -600,3 +600,24 @@ fn a_plant_file_sets_the_plant_and_the_believed_registration() {
     assert!(e.contains("no [registration]"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn every_shipped_scenario_parses_and_every_suite_names_shipped_scenarios() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut scenarios = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        if let Some(runs) = table.get("runs").and_then(|r| r.as_array()) {
+            for r in runs {
+                let name = r.as_str().unwrap();
+                assert!(dir.join(name).is_file(), "{}: {name}", path.display());
+            }
+        } else {
+            load_scenario(&path).unwrap_or_else(|e| panic!("{e}"));
+            scenarios += 1;
+        }
+    }
+    assert!(scenarios >= 25, "{scenarios}");
+}

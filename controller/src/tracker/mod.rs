@@ -64,8 +64,16 @@ pub struct TrackerConfig {
     pub full_search_interval: u32,
     /// Fewest corners of a row in one lens to estimate a pose from it.
     pub min_corners: usize,
-    /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked.
+    /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked. A lens with
+    /// three points or more is judged on its RMS about its residuals' mean, that mean being
+    /// bounded by `max_lens_shift_px` instead.
     pub max_rms_px: f64,
+    /// Largest shift common to a lens's residuals (px) of a pose reported as tracked: a stereo
+    /// calibration whose lenses' rows disagree by `d` px leaves each lens about `d / 2` that
+    /// no pose explains, on every reading; the corners still scatter tightly about it. A
+    /// misreading scatters. 0 judges the plain RMS (recordings made before it existed).
+    #[serde(default)]
+    pub max_lens_shift_px: f64,
     /// Largest standard deviation of the fitted position (m) for a pose to be reported: the
     /// points must pin the pose down, not merely fit it.
     pub max_position_std: f64,
@@ -104,6 +112,7 @@ impl Default for TrackerConfig {
             full_search_interval: 10,
             min_corners: 5,
             max_rms_px: 0.6,
+            max_lens_shift_px: 2.0,
             max_position_std: 0.25e-3,
             max_orientation_std: 1.5f64.to_radians(),
             outlier_px: 2.5,

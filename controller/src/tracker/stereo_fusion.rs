@@ -14,6 +14,10 @@ use crate::Pose;
 use ctwin_assets::geometry::{corner_positions, distinctive_centres};
 use nalgebra::{Point2, Vector2};
 
+/// Fewest points of a lens whose residuals' common shift is set apart from their scatter:
+/// with three, four of their six numbers are left to show a misfit.
+const SHIFT_MIN_POINTS: usize = 3;
+
 /// Cosine between the outward normal at a marker point (in `{wm}`) and the direction from the
 /// point to the lens.
 pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f64 {
@@ -233,6 +237,29 @@ impl Tracker {
             .collect()
     }
 
+    /// Whether the observations fit `ll_t_wm` within the RMS gate in both lenses: a lens with
+    /// [`SHIFT_MIN_POINTS`] points or more on its scatter about its residuals' mean (the mean
+    /// within `max_lens_shift_px`), a lens with fewer on its plain RMS (too few points to tell
+    /// a shift from a misfit). `max_lens_shift_px = 0` judges the plain RMS everywhere.
+    pub(super) fn within_rms_gate(
+        &self,
+        observations: &[Vec<Observation>; 2],
+        ll_t_wm: &Pose,
+    ) -> bool {
+        let views = self.lens_views(observations);
+        let Some(lenses) = stereo_refine::residuals_per_lens(&views, ll_t_wm) else {
+            return false;
+        };
+        let c = &self.config;
+        lenses.iter().flatten().all(|l| {
+            if c.max_lens_shift_px > 0.0 && l.points >= SHIFT_MIN_POINTS {
+                l.scatter <= c.max_rms_px && l.shift <= c.max_lens_shift_px
+            } else {
+                l.rms <= c.max_rms_px
+            }
+        })
+    }
+
     /// `lens_T_ll`: identity for the left lens, `rl_T_ll` for the right.
     pub(super) fn lens_t_ll(&self, lens: usize) -> Pose {
         if lens == 0 {
@@ -355,11 +382,7 @@ impl Tracker {
             Some(LossReason::StereoDisagreement)
         } else if points.iter().sum::<usize>() < min_points {
             Some(LossReason::FitFailed)
-        } else if !f
-            .rms_px
-            .iter()
-            .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
-        {
+        } else if !self.within_rms_gate(&observations, &f.ll_t_wm) {
             Some(LossReason::RmsGate)
         } else if f.std[0].is_nan() || f.std[0] > self.config.max_position_std {
             Some(LossReason::PositionStdGate)
@@ -457,10 +480,7 @@ impl Tracker {
         let Some(rms_px) = stereo_refine::rms_per_lens(&views, &p.ll_t_wm) else {
             return (fitted, None);
         };
-        if !rms_px
-            .iter()
-            .all(|r| r.is_nan() || *r <= self.config.max_rms_px)
-        {
+        if !self.within_rms_gate(&fitted.observations, &p.ll_t_wm) {
             return (fitted, None);
         }
         (

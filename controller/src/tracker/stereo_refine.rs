@@ -230,6 +230,58 @@ pub(super) fn rms_per_lens(lenses: &[LensObservations], ll_t_wm: &Pose) -> Optio
     Some(rms)
 }
 
+/// How one lens's observations sit around a pose (px): their RMS reprojection error, the
+/// mean of their residuals (one shift common to them all) and their RMS about that mean.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct LensResiduals {
+    /// Observations of the lens.
+    pub points: usize,
+    /// RMS reprojection error.
+    pub rms: f64,
+    /// Length of the residuals' mean: a calibration whose lenses' rows disagree leaves each
+    /// lens one such shift that no pose explains.
+    pub shift: f64,
+    /// RMS of the residuals about their mean, over the points less one (the mean used one
+    /// point's worth of them); 0 for a single point.
+    pub scatter: f64,
+}
+
+/// [`LensResiduals`] of each lens at `ll_t_wm` (`None` for a lens without observations);
+/// `None` when a point does not project.
+pub(super) fn residuals_per_lens(
+    lenses: &[LensObservations],
+    ll_t_wm: &Pose,
+) -> Option<[Option<LensResiduals>; 2]> {
+    let mut out = [None; 2];
+    let mut r = Vec::new();
+    for (k, lens) in lenses.iter().enumerate().take(2) {
+        if lens.points.is_empty() {
+            continue;
+        }
+        if !residuals(std::slice::from_ref(lens), ll_t_wm, &[], &mut r) {
+            return None;
+        }
+        let n = lens.points.len() as f64;
+        let mean = r
+            .chunks(2)
+            .fold([0.0; 2], |m, c| [m[0] + c[0], m[1] + c[1]]);
+        let mean = [mean[0] / n, mean[1] / n];
+        let squares = r.iter().map(|v| v * v).sum::<f64>() / n;
+        let shift_sq = mean[0] * mean[0] + mean[1] * mean[1];
+        out[k] = Some(LensResiduals {
+            points: lens.points.len(),
+            rms: squares.sqrt(),
+            shift: shift_sq.sqrt(),
+            scatter: if n > 1.0 {
+                ((squares - shift_sq).max(0.0) * n / (n - 1.0)).sqrt()
+            } else {
+                0.0
+            },
+        });
+    }
+    Some(out)
+}
+
 /// Standard deviations of position and orientation at `pose` (see [`Refined::std`]).
 fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], RefineError> {
     let mut r0 = Vec::new();

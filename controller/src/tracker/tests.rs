@@ -70,6 +70,15 @@ fn a_hint_from_a_pose_covers_the_marker_in_both_lenses_and_its_margin() {
 }
 
 fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {
+    track_synthetic_believing(poses, |rig| rig)
+}
+
+/// Markers drawn through the default endoscope and tracked by a tracker that believes the rig
+/// `believed` makes of it (a calibration error).
+fn track_synthetic_believing(
+    poses: &[(u32, Pose)],
+    believed: impl Fn(StereoRig) -> StereoRig,
+) -> (Vec<MarkerEstimate>, StereoRig) {
     let rig = StereoRig::default_endoscope();
     let catalog = Catalog::committed().unwrap();
     let designs: Vec<_> = poses
@@ -89,8 +98,73 @@ fn track_synthetic(poses: &[(u32, Pose)]) -> (Vec<MarkerEstimate>, StereoRig) {
         .collect();
     let l = synthetic::draw_markers(&rig.left, &left);
     let r = synthetic::draw_markers(&rig.right, &right);
-    let mut tracker = Tracker::new(rig.clone(), &designs, TrackerConfig::default()).unwrap();
+    let mut tracker =
+        Tracker::new(believed(rig.clone()), &designs, TrackerConfig::default()).unwrap();
     (tracker.track(&l, &r, &[]).unwrap(), rig)
+}
+
+/// A calibration whose principal points are off vertically in opposite directions: the two
+/// lenses' rows disagree by `dy` px, which no pose explains, so a correct reading keeps a
+/// common shift per lens in its residuals.
+fn rows_disagreeing(rig: StereoRig, dy: f64) -> StereoRig {
+    let shifted = |lens: &crate::camera::CameraModel, d: f64| {
+        let mut k = lens.intrinsics;
+        k.cy += d;
+        crate::camera::CameraModel::new(lens.width, lens.height, k, lens.distortion).unwrap()
+    };
+    StereoRig::new(
+        shifted(&rig.left, -dy / 2.0),
+        shifted(&rig.right, dy / 2.0),
+        rig.ll_t_rl,
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_calibration_whose_rows_disagree_by_two_pixels_still_tracks_the_marker() {
+    // Calibration errors of σ 0.5 px on each lens's cy make rows disagree by more than 1.2 px
+    // in one rig of ten; a gate on the plain RMS lost such a marker for good.
+    let f = StereoRig::default_endoscope().left.intrinsics.fy;
+    for dy in [0.0, 1.0, 1.7, 2.0] {
+        for (depth, tilt, roll) in [
+            (0.06, 90f64.to_radians(), 0.0),
+            (0.05, 60f64.to_radians(), 5.0 * BETA),
+        ] {
+            let truth = placement(depth, tilt, roll, [0.002, -0.001]);
+            let (out, _) = track_synthetic_believing(&[(3, truth)], |r| rows_disagreeing(r, dy));
+            let e = &out[0];
+            assert_eq!(
+                e.status,
+                TrackStatus::Tracked,
+                "dy {dy} px, {depth} m: {e:?}"
+            );
+            let p = e.ll_t_wm.unwrap();
+            let dp = (p.translation - truth.translation).norm();
+            // The disagreement seen at the marker's depth, twice (the fit shares it between
+            // position and tilt), or the perfect calibration's 0.05 mm.
+            let bound = (2.0 * depth * dy / f).max(0.05e-3);
+            eprintln!(
+                "dy {dy} px, {depth} m: {:.3} mm (bound {:.3}), rms {:?}",
+                dp * 1e3,
+                bound * 1e3,
+                e.rms_px
+            );
+            assert!(dp < bound, "dy {dy} px, {depth} m: {dp} m");
+        }
+    }
+    // Rows 6 px apart are a broken calibration (or one lens misreading): still refused, by
+    // the lens that cannot find its points where the other lens's pose puts them.
+    let truth = placement(0.06, 90f64.to_radians(), 0.0, [0.002, -0.001]);
+    let (out, _) = track_synthetic_believing(&[(3, truth)], |r| rows_disagreeing(r, 6.0));
+    assert_eq!(out[0].status, TrackStatus::Lost, "{:?}", out[0]);
+    assert!(
+        matches!(
+            out[0].loss,
+            Some(LossReason::RmsGate | LossReason::StereoDisagreement)
+        ),
+        "{:?}",
+        out[0].loss
+    );
 }
 
 #[test]

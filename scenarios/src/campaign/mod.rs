@@ -11,7 +11,7 @@ pub mod draw;
 pub mod report;
 
 use crate::runner::scenario::Scenario;
-use crate::runner::{LoopRecord, following_error, vision_error};
+use crate::runner::{LoopRecord, following_error, following_error_max, vision_error};
 use ctwin_controller::control::Mode;
 use report::{ArmResult, CampaignId, RunResult, RunTiming, SutureResult};
 use std::path::Path;
@@ -122,10 +122,7 @@ fn result_of(
             let path = &a.samples[settle.min(a.samples.len().saturating_sub(1))..];
             let (p, r) = following_error(path);
             let (vp, vr) = vision_error(&a.samples);
-            let (pmax, rmax) = path
-                .iter()
-                .map(|x| x.following_gap())
-                .fold((0.0f64, 0.0f64), |(a, b), (p, r)| (a.max(p), b.max(r)));
+            let [pmax, rmax] = following_error_max(path);
             let count = |m: Mode| a.samples.iter().filter(|x| x.mode == m).count();
             ArmResult {
                 name: a.name.clone(),

@@ -3,7 +3,8 @@
 use crate::runner::robot::{RobotTarget, TruthSource, is_no_robot, run_robot};
 use crate::runner::scenario::load_scenario;
 use crate::runner::{
-    ArmRecord, Recording, following_error, run_with, vision_error, vision_error_max,
+    ArmRecord, Recording, following_error, following_error_max, run_with, vision_error,
+    vision_error_max,
 };
 use clap::Args;
 use ctwin_controller::control::Mode;
@@ -720,14 +721,11 @@ fn run_one_on(
             .arms
             .iter()
             .map(|a| {
-                a.samples[settle.min(a.samples.len().saturating_sub(1))..]
-                    .iter()
-                    .map(|s| s.following_gap())
-                    .fold((0.0f64, 0.0f64), |(p, r), (a, b)| (p.max(a), r.max(b)))
+                following_error_max(&a.samples[settle.min(a.samples.len().saturating_sub(1))..])
             })
-            .fold((0.0f64, 0.0f64), |(p, r), (a, b)| (p.max(a), r.max(b)));
-        summary["faults"]["worst_position_mm"] = json!(worst.0 * 1e3);
-        summary["faults"]["worst_rotation_deg"] = json!(worst.1.to_degrees());
+            .fold([0.0f64; 2], |w, [p, r]| [w[0].max(p), w[1].max(r)]);
+        summary["faults"]["worst_position_mm"] = json!(worst[0] * 1e3);
+        summary["faults"]["worst_rotation_deg"] = json!(worst[1].to_degrees());
     }
     if let Some(link) = &link {
         summary["robot"] = json!(link);

@@ -4,8 +4,8 @@
 //! wrappers also watch every command that reaches a driver: its rates, their change since the
 //! last accepted command, the joints against their limits, and finiteness.
 
-use crate::campaign::draw::Stream;
 use crate::runner::scenario::Faults;
+use crate::seeded::Stream;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::MotionLimits;
 use ctwin_controller::driver::{
@@ -19,84 +19,90 @@ use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 use std::collections::VecDeque;
 
-/// What a run's faults did, and what the limit checks found (summed over arms).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct FaultCounts {
-    /// Frames the camera dropped.
-    pub frames_dropped: u64,
-    /// Frames that came late.
-    pub frames_late: u64,
-    /// Of those, frames that missed their cycle.
-    pub frames_late_missed_cycle: u64,
-    /// Frames replaced by a frozen one.
-    pub frames_frozen: u64,
-    /// Frames with a band of rows lost.
-    pub frames_rows_lost: u64,
-    /// Saturated frames.
-    pub frames_flashed: u64,
-    /// Cycles the cycle ran without a frame.
-    pub cycles_without_frame: u64,
-    /// Frames the cycle dropped as stale.
-    pub stale_frames: u64,
-    /// Frames the cycle recognised as frozen.
-    pub frozen_frames_detected: u64,
-    /// `measured_js` reads with the encoder offset on.
-    pub offset_reads: u64,
-    /// `servo_jv` commands refused.
-    pub servo_refused: u64,
-    /// `measured_js` timeouts.
-    pub measured_timeouts: u64,
-    /// The endoscope's drift from its registration at the end (mm, °).
-    pub drift_final_mm: f64,
-    /// See `drift_final_mm`.
-    pub drift_final_deg: f64,
-    /// Commands checked.
-    pub commands_checked: u64,
-    /// Commands with a rate beyond its limit.
-    pub rate_violations: u64,
-    /// Commands whose change from the last accepted one exceeds the rate-change limit.
-    pub acceleration_violations: u64,
-    /// Reads with a joint beyond its limit.
-    pub joint_limit_violations: u64,
-    /// Non-finite commands.
-    pub non_finite_commands: u64,
-    /// Stretches out of closed loop that ended in closed loop again.
-    pub recoveries: u64,
-    /// The longest of them (s).
-    pub worst_recovery_s: f64,
-    /// Stretches out of closed loop still open at the end.
-    pub unrecovered: u64,
+/// How two runs' (or arms') values of one count combine: counts add, extremes (the
+/// `f64`s: final drift, longest recovery) keep the larger.
+trait Combine {
+    fn combine(self, other: Self) -> Self;
 }
 
-impl FaultCounts {
-    /// Counts added, extremes kept.
-    pub fn plus(&self, o: &Self) -> Self {
-        Self {
-            frames_dropped: self.frames_dropped + o.frames_dropped,
-            frames_late: self.frames_late + o.frames_late,
-            frames_late_missed_cycle: self.frames_late_missed_cycle + o.frames_late_missed_cycle,
-            frames_frozen: self.frames_frozen + o.frames_frozen,
-            frames_rows_lost: self.frames_rows_lost + o.frames_rows_lost,
-            frames_flashed: self.frames_flashed + o.frames_flashed,
-            cycles_without_frame: self.cycles_without_frame + o.cycles_without_frame,
-            stale_frames: self.stale_frames + o.stale_frames,
-            frozen_frames_detected: self.frozen_frames_detected + o.frozen_frames_detected,
-            offset_reads: self.offset_reads + o.offset_reads,
-            servo_refused: self.servo_refused + o.servo_refused,
-            measured_timeouts: self.measured_timeouts + o.measured_timeouts,
-            drift_final_mm: self.drift_final_mm.max(o.drift_final_mm),
-            drift_final_deg: self.drift_final_deg.max(o.drift_final_deg),
-            commands_checked: self.commands_checked + o.commands_checked,
-            rate_violations: self.rate_violations + o.rate_violations,
-            acceleration_violations: self.acceleration_violations + o.acceleration_violations,
-            joint_limit_violations: self.joint_limit_violations + o.joint_limit_violations,
-            non_finite_commands: self.non_finite_commands + o.non_finite_commands,
-            recoveries: self.recoveries + o.recoveries,
-            worst_recovery_s: self.worst_recovery_s.max(o.worst_recovery_s),
-            unrecovered: self.unrecovered + o.unrecovered,
-        }
+impl Combine for u64 {
+    fn combine(self, other: Self) -> Self {
+        self + other
     }
+}
 
+impl Combine for f64 {
+    fn combine(self, other: Self) -> Self {
+        self.max(other)
+    }
+}
+
+/// Declares [`FaultCounts`] and its `plus` from one field list, so a new counter cannot be
+/// left out of the sum.
+macro_rules! fault_counts {
+    ($($(#[doc = $doc:literal])* $field:ident: $ty:ty,)*) => {
+        /// What a run's faults did, and what the limit checks found (summed over arms).
+        #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+        pub struct FaultCounts {
+            $($(#[doc = $doc])* pub $field: $ty,)*
+        }
+
+        impl FaultCounts {
+            /// Counts added, extremes kept.
+            pub fn plus(&self, o: &Self) -> Self {
+                Self { $($field: Combine::combine(self.$field, o.$field),)* }
+            }
+        }
+    };
+}
+
+fault_counts! {
+/// Frames the camera dropped.
+frames_dropped: u64,
+/// Frames that came late.
+frames_late: u64,
+/// Of those, frames that missed their cycle.
+frames_late_missed_cycle: u64,
+/// Frames replaced by a frozen one.
+frames_frozen: u64,
+/// Frames with a band of rows lost.
+frames_rows_lost: u64,
+/// Saturated frames.
+frames_flashed: u64,
+/// Cycles the cycle ran without a frame.
+cycles_without_frame: u64,
+/// Frames the cycle dropped as stale.
+stale_frames: u64,
+/// Frames the cycle recognised as frozen.
+frozen_frames_detected: u64,
+/// `measured_js` reads with the encoder offset on.
+offset_reads: u64,
+/// `servo_jv` commands refused.
+servo_refused: u64,
+/// `measured_js` timeouts.
+measured_timeouts: u64,
+/// The endoscope's drift from its registration at the end (mm, °).
+drift_final_mm: f64,
+/// See `drift_final_mm`.
+drift_final_deg: f64,
+/// Commands checked.
+commands_checked: u64,
+/// Commands with a rate beyond its limit.
+rate_violations: u64,
+/// Commands whose change from the last accepted one exceeds the rate-change limit.
+acceleration_violations: u64,
+/// Reads with a joint beyond its limit.
+joint_limit_violations: u64,
+/// Non-finite commands.
+non_finite_commands: u64,
+/// Stretches out of closed loop that ended in closed loop again.
+recoveries: u64,
+/// The longest of them (s).
+worst_recovery_s: f64,
+/// Stretches out of closed loop still open at the end.
+unrecovered: u64,}
+
+impl FaultCounts {
     /// Limit violations of every kind.
     pub fn violations(&self) -> u64 {
         self.rate_violations
@@ -130,7 +136,7 @@ pub struct FaultInjector {
     /// The time of the cycle being run (s).
     now: f64,
     /// The counts so far.
-    pub counts: FaultCounts,
+    counts: FaultCounts,
 }
 
 impl FaultInjector {
@@ -476,5 +482,35 @@ impl ManipulatorDriver for FaultyDriver<'_> {
 
     fn jaw_servo_jp(&mut self, angle: f64) -> Result<(), DriverError> {
         self.inner.jaw_servo_jp(angle)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plus_adds_counts_and_keeps_the_larger_extreme() {
+        let a = FaultCounts {
+            frames_dropped: 3,
+            unrecovered: 1,
+            worst_recovery_s: 0.5,
+            drift_final_mm: 1.0,
+            ..Default::default()
+        };
+        let b = FaultCounts {
+            frames_dropped: 4,
+            servo_refused: 2,
+            worst_recovery_s: 0.25,
+            drift_final_mm: 2.0,
+            ..Default::default()
+        };
+        let c = a.plus(&b);
+        assert_eq!(
+            (c.frames_dropped, c.servo_refused, c.unrecovered),
+            (7, 2, 1)
+        );
+        assert_eq!((c.worst_recovery_s, c.drift_final_mm), (0.5, 2.0));
+        assert_eq!(c, b.plus(&a));
     }
 }

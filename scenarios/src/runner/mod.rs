@@ -12,7 +12,9 @@ mod stats;
 pub mod suture;
 
 pub use faults::FaultCounts;
-pub use stats::{following_error, mean_std, pose_gap, vision_error, vision_error_max};
+pub use stats::{
+    following_error, following_error_max, mean_std, pose_gap, vision_error, vision_error_max,
+};
 
 use crate::twin::{GroundTruth, KeyOverMarker, Twin, TwinArm, TwinCamera, TwinTask, wm_t_tip};
 use anyhow::Context;

@@ -26,6 +26,15 @@ pub fn vision_error(samples: &[Sample]) -> ([f64; 2], [f64; 2]) {
     (mean_std(&p), mean_std(&r))
 }
 
+/// The largest following errors (position m, orientation rad) over `samples`, each on its own
+/// (0 for none: a worst error, not a statistic).
+pub fn following_error_max(samples: &[Sample]) -> [f64; 2] {
+    samples
+        .iter()
+        .map(Sample::following_gap)
+        .fold([0.0; 2], |m, (p, r)| [m[0].max(p), m[1].max(r)])
+}
+
 /// The largest vision errors (position m, orientation rad) over the frames with vision, each
 /// on its own (NaN for none).
 pub fn vision_error_max(samples: &[Sample]) -> [f64; 2] {

@@ -15,7 +15,7 @@
 //! depth), so a pattern is stereo-consistent and the tracker's stereo checks do not reject it
 //! for free.
 
-use crate::campaign::draw::Stream;
+use crate::seeded::Stream;
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;

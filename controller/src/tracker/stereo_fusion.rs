@@ -246,18 +246,28 @@ impl Tracker {
         observations: &[Vec<Observation>; 2],
         ll_t_wm: &Pose,
     ) -> bool {
+        self.rms_within_gate(observations, ll_t_wm).is_some()
+    }
+
+    /// Each lens's RMS reprojection error (px, `NaN` for a lens without points) at `ll_t_wm`
+    /// when the observations pass [`within_rms_gate`](Self::within_rms_gate), else `None`:
+    /// one pass over the residuals serves both the gate and the figure reported.
+    pub(super) fn rms_within_gate(
+        &self,
+        observations: &[Vec<Observation>; 2],
+        ll_t_wm: &Pose,
+    ) -> Option<[f64; 2]> {
         let views = self.lens_views(observations);
-        let Some(lenses) = stereo_refine::residuals_per_lens(&views, ll_t_wm) else {
-            return false;
-        };
+        let lenses = stereo_refine::residuals_per_lens(&views, ll_t_wm)?;
         let c = &self.config;
-        lenses.iter().flatten().all(|l| {
+        let passes = lenses.iter().flatten().all(|l| {
             if c.max_lens_shift_px > 0.0 && l.points >= SHIFT_MIN_POINTS {
                 l.scatter <= c.max_rms_px && l.shift <= c.max_lens_shift_px
             } else {
                 l.rms <= c.max_rms_px
             }
-        })
+        });
+        passes.then(|| stereo_refine::rms_of(&lenses))
     }
 
     /// `lens_T_ll`: identity for the left lens, `rl_T_ll` for the right.
@@ -476,13 +486,9 @@ impl Tracker {
         {
             return (fitted, None);
         }
-        let views = self.lens_views(&fitted.observations);
-        let Some(rms_px) = stereo_refine::rms_per_lens(&views, &p.ll_t_wm) else {
+        let Some(rms_px) = self.rms_within_gate(&fitted.observations, &p.ll_t_wm) else {
             return (fitted, None);
         };
-        if !self.within_rms_gate(&fitted.observations, &p.ll_t_wm) {
-            return (fitted, None);
-        }
         (
             Fitted {
                 fit: stereo_refine::Refined {

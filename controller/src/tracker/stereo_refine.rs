@@ -216,18 +216,12 @@ fn finish(
 /// RMS reprojection error (px) of each of the first two lenses' points at `ll_t_wm`, `NaN`
 /// for a lens without points; `None` when a point does not project.
 pub(super) fn rms_per_lens(lenses: &[LensObservations], ll_t_wm: &Pose) -> Option<[f64; 2]> {
-    let mut rms = [f64::NAN; 2];
-    let mut r = Vec::new();
-    for (k, lens) in lenses.iter().enumerate().take(2) {
-        if lens.points.is_empty() {
-            continue;
-        }
-        if !residuals(std::slice::from_ref(lens), ll_t_wm, &[], &mut r) {
-            return None;
-        }
-        rms[k] = (r.iter().map(|v| v * v).sum::<f64>() / lens.points.len() as f64).sqrt();
-    }
-    Some(rms)
+    residuals_per_lens(lenses, ll_t_wm).map(|lenses| rms_of(&lenses))
+}
+
+/// The RMS of each lens in `lenses`, `NaN` for a lens without points.
+pub(super) fn rms_of(lenses: &[Option<LensResiduals>; 2]) -> [f64; 2] {
+    lenses.map(|l| l.map_or(f64::NAN, |l| l.rms))
 }
 
 /// How one lens's observations sit around a pose (px): their RMS reprojection error, the

@@ -65,9 +65,87 @@ fn check_record_lengths(bytes: &[u8]) -> Result<(), String> {
         if opcode == FOOTER {
             return Ok(());
         }
+        let body = &bytes[at + 9..at + 9 + len as usize];
+        if opcode == ATTACHMENT && !attachment_fits(body) {
+            return Err(format!(
+                "attachment record at byte {at} is shorter ({len} bytes) than its own header"
+            ));
+        }
+        if opcode == CHUNK {
+            check_uncompressed_chunk(body).map_err(|why| format!("chunk at byte {at}: {why}"))?;
+        }
         at += 9 + len as usize;
     }
     Ok(())
+}
+
+/// Attachment records' opcode.
+const ATTACHMENT: u8 = 0x09;
+/// Chunk records' opcode.
+const CHUNK: u8 = 0x06;
+
+/// The u32-prefixed string at `at` of `body`: where it ends.
+fn string_end(body: &[u8], at: usize) -> Option<usize> {
+    let n = u32::from_le_bytes(body.get(at..at.checked_add(4)?)?.try_into().ok()?) as usize;
+    at.checked_add(4)?.checked_add(n)
+}
+
+/// An uncompressed chunk's records each fit in the chunk: the mcap crate (0.26) subtracts an
+/// inner record's length from what is left of the chunk unchecked (found by the `recording`
+/// fuzz target). A chunk is two u64 times, the u64 uncompressed size, a u32 CRC, the
+/// compression (a u32-prefixed string, empty for none), the u64 size of the records, and the
+/// records. Compressed chunks are left to the crate, which checks what it decompresses.
+fn check_uncompressed_chunk(body: &[u8]) -> Result<(), String> {
+    const COMPRESSION_AT: usize = 28;
+    let Some(compression_end) = string_end(body, COMPRESSION_AT) else {
+        return Err("shorter than its own header".into());
+    };
+    if compression_end != COMPRESSION_AT + 4 {
+        return Ok(());
+    }
+    let Some(size) = body.get(compression_end..compression_end + 8) else {
+        return Err("shorter than its own header".into());
+    };
+    let size = u64::from_le_bytes(size.try_into().expect("eight bytes"));
+    let records = &body[compression_end + 8..];
+    if size > records.len() as u64 {
+        return Err(format!(
+            "claims {size} bytes of records, holds {}",
+            records.len()
+        ));
+    }
+    let records = &records[..size as usize];
+    let mut at = 0;
+    while at < records.len() {
+        let Some(header) = records.get(at..at + 9) else {
+            return Err(format!(
+                "a record header cut off at byte {at} of its records"
+            ));
+        };
+        let len = u64::from_le_bytes(header[1..9].try_into().expect("eight bytes"));
+        let left = (records.len() - at - 9) as u64;
+        if len > left {
+            return Err(format!(
+                "record 0x{:02x} at byte {at} of its records claims {len} bytes, {left} are left",
+                header[0]
+            ));
+        }
+        at += 9 + len as usize;
+    }
+    Ok(())
+}
+
+/// Whether an attachment record's body holds its header (two u64 times, two u32-prefixed
+/// strings, the u64 data length) and its u32 CRC: the mcap crate (0.26) slices
+/// `body[header..len − 4]` unchecked, which panics on a shorter body (found by the
+/// `recording` fuzz target).
+fn attachment_fits(body: &[u8]) -> bool {
+    let header = string_end(body, 16)
+        .and_then(|at| string_end(body, at))
+        .and_then(|at| at.checked_add(8));
+    header
+        .and_then(|h| h.checked_add(4))
+        .is_some_and(|need| need <= body.len())
 }
 
 /// A recording's bytes; `name` names it in errors.
@@ -182,5 +260,65 @@ mod tests {
         ))
         .unwrap();
         assert!(read_recording_bytes(&found, "found.mcap").is_err());
+    }
+
+    #[test]
+    fn an_attachment_shorter_than_its_header_is_refused_before_the_mcap_reader() {
+        let attachment = |body: &[u8]| {
+            let mut bytes = mcap::MAGIC.to_vec();
+            bytes.push(ATTACHMENT);
+            bytes.extend_from_slice(&(body.len() as u64).to_le_bytes());
+            bytes.extend_from_slice(body);
+            bytes
+        };
+        // Times, an empty name and media type, a zero data length: 36 bytes, and the CRC.
+        let mut whole = vec![0u8; 16];
+        whole.extend_from_slice(&0u32.to_le_bytes());
+        whole.extend_from_slice(&0u32.to_le_bytes());
+        whole.extend_from_slice(&0u64.to_le_bytes());
+        assert!(!attachment_fits(&whole));
+        whole.extend_from_slice(&0u32.to_le_bytes());
+        assert!(attachment_fits(&whole));
+        // A name claiming 2³² − 1 bytes.
+        let mut long_name = vec![0u8; 16];
+        long_name.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert!(!attachment_fits(&long_name));
+        let err = read_recording_bytes(&attachment(&whole[..31]), "short.mcap").unwrap_err();
+        assert!(err.to_string().contains("attachment"), "{err}");
+        // The fuzzer's find, kept as a regression input.
+        let found = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/regressions/recording/attachment-shorter-than-its-header"
+        ))
+        .unwrap();
+        let err = read_recording_bytes(&found, "found.mcap").unwrap_err();
+        assert!(err.to_string().contains("attachment"), "{err}");
+    }
+
+    #[test]
+    fn an_uncompressed_chunk_whose_record_overruns_it_is_refused_before_the_mcap_reader() {
+        let chunk = |inner_len: u64| {
+            let mut records = vec![0x05u8];
+            records.extend_from_slice(&inner_len.to_le_bytes());
+            records.extend_from_slice(&[0; 4]);
+            let mut body = vec![0u8; 28];
+            body.extend_from_slice(&0u32.to_le_bytes()); // no compression
+            body.extend_from_slice(&(records.len() as u64).to_le_bytes());
+            body.extend_from_slice(&records);
+            body
+        };
+        assert_eq!(check_uncompressed_chunk(&chunk(4)), Ok(()));
+        let err = check_uncompressed_chunk(&chunk(5)).unwrap_err();
+        assert!(err.contains("claims 5 bytes, 4 are left"), "{err}");
+        assert!(check_uncompressed_chunk(&chunk(u64::MAX)).is_err());
+        assert!(check_uncompressed_chunk(&[0; 20]).is_err());
+        // The fuzzer's find, kept as a regression input.
+        let found = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/regressions/recording/chunk-record-overruns-its-chunk"
+        ))
+        .unwrap();
+        let err = read_recording_bytes(&found, "found.mcap").unwrap_err();
+        assert!(err.to_string().contains("chunk"), "{err}");
     }
 }

@@ -136,7 +136,11 @@ impl Catalog {
             criteria: Criteria {
                 max_correlation: MAX_CORRELATION,
                 min_centre_edges: 4,
-                cycled_orientations: "quarter turns that keep the X-corner polarity".into(),
+                cycled_orientations: format!(
+                    "units 0-{}: quarter turns that keep the X-corner polarity; the rest: in place, and below {} half a turn apart, against every unit (quarter turns are told by the row)",
+                    crate::selection::KEPT_FIRST_WAVE - 1,
+                    crate::unit::MAX_HALF_TURN_CORRELATION
+                ),
                 distinctive_orientations: "in place (orientation known from the marker pose)".into(),
             },
             elements: e

@@ -11,6 +11,7 @@ pub mod catalog;
 pub mod element;
 pub mod error;
 pub mod geometry;
+pub mod independent_set;
 pub mod selection;
 pub mod sheet;
 pub mod template;

@@ -1,15 +1,24 @@
-//! Deterministic greedy selection of cycled and distinctive units (paper §II.C).
+//! Deterministic selection of cycled and distinctive units (paper §II.C).
 //!
 //! As in the paper the two sets are selected separately, each against the orientations the
 //! tracker cannot tell apart when it matches that kind of unit:
 //!
-//! - **cycled units** are matched in the first-corner search, where only the corner's edge
-//!   lines and polarity are known, so both arrangements `a-b-c-d` and `b-a-d-c` of every
-//!   cycled unit must meet both criteria, against each other and against both arrangements of
-//!   every other cycled unit, over the polarity-preserving quarter turns
-//!   ([`distinguishable`]). Candidates (criterion (i) in both arrangements) are taken
-//!   greedily by centre edge strength, ties by a fixed hash with seed [`CYCLED_SEED`] (the best
-//!   of seeds 0..200, picked once);
+//! - **cycled units** are read as a row: the first corner's template picks a unit, the ray
+//!   search walks along the row, and the distinctive row names the marker. They were chosen
+//!   in two waves, the first kept as it was so that every marker id it gave still names the
+//!   same marker:
+//!   - *first wave* ([`select_first_wave`], 27 units, of which the first
+//!     [`KEPT_FIRST_WAVE`] are kept): both arrangements `a-b-c-d` and
+//!     `b-a-d-c` of every unit meet both criteria against each other and against both
+//!     arrangements of every other unit over the polarity-preserving quarter turns
+//!     ([`distinguishable`]), the rule for a first-corner search that knows only the corner's
+//!     edge lines and polarity; greedy by centre edge strength, ties by a fixed hash with seed
+//!     [`CYCLED_SEED`] (the best of seeds 0..200, picked once);
+//!   - *second wave* ([`select_second_wave`]): further units under the rule the tracker
+//!     resolves once a row is read ([`distinguishable_along_row`]: in place below 0.3, the
+//!     paper's criterion; half a turn apart below 0.6; quarter turns are told by the row
+//!     itself), against every unit already taken, as many as an iterated local search finds
+//!     ([`independent_set`](crate::independent_set)): a greedy pass stops far short of it;
 //! - **distinctive units** are matched only at regions re-projected from the marker pose
 //!   (paper §III.B), where their in-image orientation is known, so they are compared in that
 //!   orientation alone ([`distinguishable_in_place`]). Taken first: the codewords
@@ -21,10 +30,21 @@
 //! finding its neighbours along the cycled row.
 
 use crate::element::Element;
-use crate::unit::{Template, Unit, distinguishable, distinguishable_in_place};
+use crate::independent_set::{ConflictGraph, large_independent_set};
+use crate::unit::{
+    Template, Unit, distinguishable, distinguishable_along_row, distinguishable_in_place,
+};
 
 /// Tie-break seed of the cycled pool.
 pub const CYCLED_SEED: u64 = 11;
+/// First-wave units kept: the default set's (catalog `DEFAULT_CYCLED`), so the default
+/// markers, and every scenario and recording that names them, are unchanged. Keeping all 27
+/// would leave room for 39 more (66 in all); keeping 3, for 70 (73).
+pub const KEPT_FIRST_WAVE: usize = crate::catalog::DEFAULT_CYCLED;
+/// Perturbations of the second wave's local search.
+pub const SECOND_WAVE_ITERATIONS: usize = 30_000;
+/// Seed of the second wave's local search.
+pub const SECOND_WAVE_SEED: u64 = 1;
 
 /// The result of a selection.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -85,9 +105,9 @@ impl Pool {
     }
 }
 
-/// Greedy cycled units: both arrangements must be distinguishable from each other and from
-/// everything accepted.
-pub fn select_cycled(elements: &[Element]) -> Vec<Unit> {
+/// First-wave cycled units, greedy: both arrangements must be distinguishable from each other
+/// and from everything accepted over the polarity-preserving quarter turns.
+pub fn select_first_wave(elements: &[Element]) -> Vec<Unit> {
     let mut pool = Pool::default();
     let mut out = Vec::new();
     for (unit, t) in candidates(elements, CYCLED_SEED) {
@@ -102,6 +122,63 @@ pub fn select_cycled(elements: &[Element]) -> Vec<Unit> {
             out.push(unit);
         }
     }
+    out
+}
+
+/// Whether cycled units `u` and `v` may both be taken under the second-wave rule: every
+/// arrangement of one distinguishable along a row from every arrangement of the other, both
+/// ways round.
+pub fn cycled_along_row(u: &Unit, v: &Unit, elements: &[Element]) -> bool {
+    let (a, b) = (arrangements(u, elements), arrangements(v, elements));
+    a.iter().all(|x| {
+        b.iter()
+            .all(|y| distinguishable_along_row(*x, *y) && distinguishable_along_row(*y, *x))
+    })
+}
+
+fn arrangements(u: &Unit, elements: &[Element]) -> [Template; 2] {
+    [u.template(elements), u.swapped().template(elements)]
+}
+
+/// Second-wave cycled units beyond `taken`: candidates whose two arrangements meet criterion
+/// (i) and differ in place, one of each pair `u` / `u.swapped()` (the same row, one corner
+/// on), none conflicting with `taken`; the largest set the local search finds, in candidate
+/// order (strongest centre first).
+pub fn select_second_wave(elements: &[Element], taken: &[Unit]) -> Vec<Unit> {
+    let mut seen = std::collections::HashSet::new();
+    let pool: Vec<Unit> = candidates(elements, CYCLED_SEED)
+        .into_iter()
+        .map(|(u, _)| u)
+        .filter(|u| {
+            let [t, partner] = arrangements(u, elements);
+            partner.centre_edges() >= 4
+                && distinguishable_in_place(t, partner)
+                && distinguishable_in_place(partner, t)
+                && seen.insert(*u.min(&u.swapped()))
+                && taken.iter().all(|v| cycled_along_row(u, v, elements))
+        })
+        .collect();
+    let templates: Vec<[Template; 2]> = pool.iter().map(|u| arrangements(u, elements)).collect();
+    let graph = ConflictGraph::new(pool.len(), |i, j| {
+        !templates[i].iter().all(|x| {
+            templates[j]
+                .iter()
+                .all(|y| distinguishable_along_row(*x, *y) && distinguishable_along_row(*y, *x))
+        })
+    });
+    let order: Vec<usize> = (0..pool.len()).collect();
+    large_independent_set(&graph, &order, SECOND_WAVE_ITERATIONS, SECOND_WAVE_SEED)
+        .into_iter()
+        .map(|i| pool[i])
+        .collect()
+}
+
+/// Cycled units: the kept first-wave units, then the second wave.
+pub fn select_cycled(elements: &[Element]) -> Vec<Unit> {
+    let mut out = select_first_wave(elements);
+    out.truncate(KEPT_FIRST_WAVE);
+    let second = select_second_wave(elements, &out);
+    out.extend(second);
     out
 }
 

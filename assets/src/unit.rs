@@ -150,6 +150,24 @@ pub fn distinguishable(x: Template, y: Template) -> bool {
     max_ambiguous_correlation(x, y) < MAX_CORRELATION
 }
 
+/// Correlation a cycled template must stay below with the half turn of another cycled unit's
+/// template (second-wave rule, [`distinguishable_along_row`]): at most two of the four
+/// quadrants agree, net, so a real corner matches a half-turned stranger at about half the
+/// correlation the first-corner search needs (0.7).
+pub const MAX_HALF_TURN_CORRELATION: f64 = 0.6;
+
+/// Criterion (ii) for the cycled units added in the second wave, under the orientation rule
+/// the tracker resolves when it reads a whole row: the ray search walks only along the
+/// circumferential edge line (a quarter-turned reading finds no next corner one element on,
+/// so quarter turns never need telling apart by the template), and the half turn is told by
+/// the template itself (below [`MAX_HALF_TURN_CORRELATION`]) and, for a row that reads the
+/// same both ways up, by the distinctive row, which a half-turned pose looks for on the
+/// wrong side of the cycled row. In place, the paper's threshold.
+pub fn distinguishable_along_row(x: Template, y: Template) -> bool {
+    correlation(x, y) < MAX_CORRELATION
+        && correlation(x, y.rotated().rotated()) < MAX_HALF_TURN_CORRELATION
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,6 +3,7 @@
 
 use ctwin_assets::catalog::{COMMITTED_JSON, Catalog};
 use ctwin_assets::geometry;
+use ctwin_assets::selection::{KEPT_FIRST_WAVE, cycled_along_row, select_first_wave};
 use ctwin_assets::texture::{TextureMap, render_texture};
 use ctwin_assets::unit::{Unit, correlation, distinguishable, distinguishable_in_place};
 use std::collections::HashSet;
@@ -26,24 +27,62 @@ fn regenerating_reproduces_the_committed_file_byte_for_byte() {
 fn every_cycled_unit_meets_both_criteria_in_both_arrangements() {
     let c = committed();
     let e = c.element_set();
-    let templates: Vec<_> = c
-        .cycled_units
-        .iter()
-        .flat_map(|u| [Unit(*u).template(&e), Unit(*u).swapped().template(&e)])
-        .collect();
-    for (i, t) in templates.iter().enumerate() {
+    let units: Vec<Unit> = c.cycled_units.iter().map(|u| Unit(*u)).collect();
+    let arrangements = |u: &Unit| [u.template(&e), u.swapped().template(&e)];
+    for (i, u) in units.iter().enumerate() {
+        let [t, partner] = arrangements(u);
         assert!(
-            t.centre_edges() >= 4,
-            "cycled template {i} fails criterion (i)"
+            t.centre_edges() >= 4 && partner.centre_edges() >= 4,
+            "cycled unit {i} fails criterion (i)"
         );
-        for (j, other) in templates.iter().enumerate().take(i) {
+        assert!(
+            distinguishable_in_place(t, partner) && distinguishable_in_place(partner, t),
+            "cycled unit {i}'s two arrangements fail criterion (ii)"
+        );
+        for (j, v) in units.iter().enumerate().take(i) {
+            assert!(
+                cycled_along_row(u, v, &e),
+                "cycled units {i} and {j} fail criterion (ii) along a row"
+            );
+        }
+    }
+    // The kept first-wave units also meet the stricter first-wave rule among themselves.
+    let first: Vec<_> = units[..KEPT_FIRST_WAVE]
+        .iter()
+        .flat_map(arrangements)
+        .collect();
+    for (i, t) in first.iter().enumerate() {
+        for (j, other) in first.iter().enumerate().take(i) {
             assert!(
                 distinguishable(*t, *other),
-                "cycled templates {i} and {j} fail criterion (ii)"
+                "first-wave templates {i} and {j} fail criterion (ii)"
             );
         }
     }
     assert_eq!(c.counts.cycled, c.cycled_units.len());
+}
+
+#[test]
+fn the_catalog_has_at_least_the_papers_counts() {
+    // Paper §II.C: 69 cycled and 166 distinctive units, 1862 markers.
+    let c = committed();
+    assert!(c.counts.cycled >= 69, "{} cycled units", c.counts.cycled);
+    assert!(
+        c.counts.distinctive >= 166,
+        "{} distinctive",
+        c.counts.distinctive
+    );
+    assert!(c.counts.markers >= 1862, "{} markers", c.counts.markers);
+    // And the greedy first wave alone falls short of it: the local search is what gets there.
+    let first = select_first_wave(&c.element_set());
+    assert!(first.len() < 69, "{}", first.len());
+    assert_eq!(
+        &c.cycled_units[..KEPT_FIRST_WAVE],
+        &first[..KEPT_FIRST_WAVE]
+            .iter()
+            .map(|u| u.0)
+            .collect::<Vec<_>>()[..]
+    );
 }
 
 #[test]

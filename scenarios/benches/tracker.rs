@@ -1,7 +1,8 @@
 //! Tracker cost per 1920×1080 stereo pair (frames rendered once on the adapter found, then
 //! tracked repeatedly; default noise, blur on for one marker): one marker in ROI mode (followed
 //! from its last pose, and searched for as the paper does), fifteen markers in ROI mode, the first
-//! full-image detection of one and of fifteen markers, and the stages that dominate.
+//! full-image detection of one and of fifteen markers, of one with the whole catalog deployed,
+//! and the stages that dominate.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ctwin_assets::catalog::Catalog;
@@ -118,6 +119,20 @@ fn tracker(c: &mut Criterion) {
         b.iter(|| {
             t15.reset();
             t15.track(&l15, &r15, &[]).unwrap()
+        })
+    });
+
+    // The same first detection with every marker of the catalog deployed (4088 candidates,
+    // 73 cycled units matched at every first-corner candidate).
+    let all: Vec<_> = (0..catalog.counts.markers as u32)
+        .map(|id| catalog.marker(id).unwrap())
+        .collect();
+    let mut whole = Tracker::new(rig.clone(), &all, TrackerConfig::default()).unwrap();
+    assert!(whole.track(&l1, &r1, &[]).unwrap()[3].ll_t_wm.is_some());
+    group.bench_function("first_detection_one_marker_whole_catalog", |b| {
+        b.iter(|| {
+            whole.reset();
+            whole.track(&l1, &r1, &[]).unwrap()
         })
     });
 

@@ -177,7 +177,7 @@ mod tests {
         let start = px(2);
         let cand = maps.local_maxima_near(start.x, start.y, 2.0, 0.0)[0];
         let first =
-            match_first_corner(&img, &maps, &cand, &[t.cycled], None, &EDGE_WINDOWS[..1]).unwrap();
+            match_first_corner(&img, &maps, &cand, &[t.cycled], None, &EDGE_WINDOWS[..1])[0];
         assert_eq!(first.parity, 0, "corner 2 is even");
         assert!((first.corner.pixel - start).norm() < 0.1);
         // `right` points towards corner 3.

@@ -11,7 +11,7 @@ use super::subpixel::{refine_corner, refine_saddle};
 use crate::Pose;
 use crate::camera::CameraModel;
 use ctwin_assets::catalog::MarkerDesign;
-use ctwin_assets::element::{CELLS, Element};
+use ctwin_assets::element::{CELLS, Element, walsh};
 use ctwin_assets::geometry::{BETA, ELEMENT, RADIUS};
 use ctwin_assets::unit::{SIDE, Template};
 use nalgebra::{Point3, Vector2};
@@ -173,7 +173,14 @@ pub const EDGE_WINDOWS: [i32; 2] = [super::edge_directions::HALF, 8];
 
 /// Try a candidate as a first marker corner against `units` (each `[even, odd]` template pair).
 /// `scale_hint` (px per element) narrows the scales tried; `windows` are the half-sides of
-/// the edge-direction windows whose frames are tried (in turn, the first good match ends it).
+/// the edge-direction windows whose frames are tried (in turn, the first window that gives a
+/// match ends it).
+///
+/// Returns every frame's best match that reaches [`FIRST_MATCH`], best first: the edge lines
+/// leave four frames, and a catalog chosen to be told apart along a row (the second-wave
+/// cycled units) may have a unit whose quarter turn reads like another unit. Which reading is
+/// the marker is left to the ray search (a quarter-turned reading walks along the marker axis
+/// and finds no next corner) and to the distinctive row.
 pub fn match_first_corner(
     image: &GreyImage,
     maps: &CornerMaps,
@@ -181,13 +188,176 @@ pub fn match_first_corner(
     units: &[[Template; 2]],
     scale_hint: Option<f64>,
     windows: &[i32],
-) -> Option<FirstMatch> {
+) -> Vec<FirstMatch> {
     let start = Vector2::new(candidate.x as f64, candidate.y as f64);
     let pixel = refine_saddle(maps, start, 1.5).unwrap_or(start);
-    windows.iter().find_map(|&half| {
-        let edges = edge_directions_within(maps, pixel.x, pixel.y, half)?;
-        match_with_edges(image, pixel, &edges, units, scale_hint)
-    })
+    for &half in windows {
+        let Some(edges) = edge_directions_within(maps, pixel.x, pixel.y, half) else {
+            continue;
+        };
+        let found = match_with_edges(image, pixel, &edges, units, scale_hint);
+        if !found.is_empty() {
+            return found;
+        }
+    }
+    Vec::new()
+}
+
+/// A template as its four quadrants' Walsh patterns: per quadrant (top-left, top-right,
+/// bottom-left, bottom-right) the index `4 i + j` of `walsh(i, j)` and whether the element
+/// is its negative. Every catalog unit is four Walsh elements, so its correlation with a
+/// sampling is four look-ups into the quadrants' Walsh–Hadamard transforms instead of 64
+/// products; a template of other cells (none in the catalog) is scored cell by cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct WalshTemplate {
+    quadrants: [(usize, bool); 4],
+    /// `N (1 − t̄²)`: the template's sum of squares about its mean.
+    squares: f64,
+    /// Its mean (black −1, white +1).
+    mean: f64,
+}
+
+impl WalshTemplate {
+    fn new(t: Template) -> Option<Self> {
+        let mut quadrants = [(0, false); 4];
+        for (k, q) in quadrants.iter_mut().enumerate() {
+            let (r0, c0) = ((k / 2) * CELLS, (k % 2) * CELLS);
+            let mut bits = 0u16;
+            for r in 0..CELLS {
+                for c in 0..CELLS {
+                    if t.black(r0 + r, c0 + c) {
+                        bits |= 1 << (CELLS * r + c);
+                    }
+                }
+            }
+            *q = (0..CELLS * CELLS).find_map(|w| {
+                let e = walsh(w / CELLS, w % CELLS).0;
+                if bits == e {
+                    Some((w, false))
+                } else if bits == !e {
+                    Some((w, true))
+                } else {
+                    None
+                }
+            })?;
+        }
+        let mean = (N as f64 - 2.0 * t.0.count_ones() as f64) / N as f64;
+        Some(Self {
+            quadrants,
+            squares: N as f64 * (1.0 - mean * mean),
+            mean,
+        })
+    }
+}
+
+/// One sampling prepared for many templates: the samples about their mean, their sum of
+/// squares, and each quadrant's 4×4 Walsh–Hadamard transform (`4 i + j` ↦ Σ s · w_ij).
+struct Prepared {
+    values: [f64; N],
+    sum: f64,
+    squares: f64,
+    walsh: [[f64; CELLS * CELLS]; 4],
+}
+
+/// The 4-point Walsh–Hadamard transform in natural order (`i` ↦ Σ_r (−1)^|i∧r| x_r).
+fn wht4(x: [f64; 4]) -> [f64; 4] {
+    let (s0, s1, s2, s3) = (x[0] + x[1], x[0] - x[1], x[2] + x[3], x[2] - x[3]);
+    [s0 + s2, s1 + s3, s0 - s2, s1 - s3]
+}
+
+impl Prepared {
+    fn new(samples: &[f32; N]) -> Self {
+        let mean = samples.iter().map(|&v| v as f64).sum::<f64>() / N as f64;
+        let values = samples.map(|v| v as f64 - mean);
+        let walsh = std::array::from_fn(|k| {
+            let (r0, c0) = ((k / 2) * CELLS, (k % 2) * CELLS);
+            // Rows first (over the columns c), then columns (over the rows r).
+            let rows: [[f64; 4]; 4] = std::array::from_fn(|r| {
+                wht4(std::array::from_fn(|c| values[(r0 + r) * SIDE + c0 + c]))
+            });
+            let mut out = [0.0; CELLS * CELLS];
+            for j in 0..CELLS {
+                let col = wht4(std::array::from_fn(|r| rows[r][j]));
+                for i in 0..CELLS {
+                    out[CELLS * i + j] = col[i];
+                }
+            }
+            out
+        });
+        Self {
+            values,
+            sum: values.iter().sum(),
+            squares: values.iter().map(|v| v * v).sum(),
+            walsh,
+        }
+    }
+
+    /// Whether the samples are flat (σ below 2 % of full scale): no pattern, as [`ncc`].
+    fn flat(&self) -> bool {
+        self.squares < N as f64 * 4e-4
+    }
+
+    /// [`ncc`] with a template given as its Walsh quadrants.
+    fn ncc_walsh(&self, t: &WalshTemplate) -> f64 {
+        if self.flat() || t.squares <= 0.0 {
+            return 0.0;
+        }
+        // A quadrant of walsh(i, j) is black (−1) where w_ij = +1: it adds −W_ij; its
+        // negative adds +W_ij.
+        let dot: f64 = t
+            .quadrants
+            .iter()
+            .zip(&self.walsh)
+            .map(|(&(w, negative), coefficients)| {
+                if negative {
+                    coefficients[w]
+                } else {
+                    -coefficients[w]
+                }
+            })
+            .sum();
+        (dot - t.mean * self.sum) / (self.squares * t.squares).sqrt()
+    }
+
+    /// [`ncc`] with any template, cell by cell.
+    fn ncc_cells(&self, template: Template) -> f64 {
+        let blacks = template.0.count_ones() as f64;
+        let t_mean = (N as f64 - 2.0 * blacks) / N as f64;
+        let tt = N as f64 * (1.0 - t_mean * t_mean);
+        if self.flat() || tt <= 0.0 {
+            return 0.0;
+        }
+        let dot: f64 = self
+            .values
+            .iter()
+            .enumerate()
+            .map(|(k, v)| if template.0 >> k & 1 == 1 { -v } else { *v })
+            .sum();
+        (dot - t_mean * self.sum) / (self.squares * tt).sqrt()
+    }
+}
+
+/// A template to score against many samplings: its Walsh form when it has one.
+#[derive(Clone, Copy, Debug)]
+struct Scorer {
+    template: Template,
+    walsh: Option<WalshTemplate>,
+}
+
+impl Scorer {
+    fn new(template: Template) -> Self {
+        Self {
+            template,
+            walsh: WalshTemplate::new(template),
+        }
+    }
+
+    fn ncc(&self, samples: &Prepared) -> f64 {
+        match &self.walsh {
+            Some(w) => samples.ncc_walsh(w),
+            None => samples.ncc_cells(self.template),
+        }
+    }
 }
 
 /// [`match_first_corner`] at `pixel` with the frames one pair of edge lines allows.
@@ -197,54 +367,60 @@ fn match_with_edges(
     edges: &EdgePair,
     units: &[[Template; 2]],
     scale_hint: Option<f64>,
-) -> Option<FirstMatch> {
+) -> Vec<FirstMatch> {
     let (lo, hi) = match scale_hint {
         Some(s) => (0.85 * s, 1.2 * s),
         None => SCALES,
     };
-    // A match this good ends the scan (the rest can only tie).
+    // A match this good ends the frame's scan (the rest of it can only tie).
     const SURE: f64 = 0.92;
-    // (score, unit, parity, right, up) of the best match so far.
+    // (score, unit, parity, right, up) of each frame's best match.
     type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
-    let mut best: Option<Best> = None;
-    'scan: for (r, u) in frames(edges) {
+    let scorers: Vec<[Scorer; 2]> = units.iter().map(|pair| pair.map(Scorer::new)).collect();
+    let mut bests: Vec<Best> = Vec::with_capacity(4);
+    for (r, u) in frames(edges) {
+        let mut best: Option<Best> = None;
         let mut s = lo;
-        while s <= hi {
+        'frame: while s <= hi {
             for ratio in RATIOS {
                 let (right, up) = (r * s, u * s * ratio);
                 let Some(samples) = sample_affine(image, pixel, right, up) else {
                     continue;
                 };
-                for (k, pair) in units.iter().enumerate() {
+                let prepared = Prepared::new(&samples);
+                for (k, pair) in scorers.iter().enumerate() {
                     for (parity, t) in pair.iter().enumerate() {
-                        let score = ncc(&samples, *t);
+                        let score = t.ncc(&prepared);
                         if best.is_none_or(|b| score > b.0) {
                             best = Some((score, k, parity, right, up));
                         }
                     }
                 }
                 if best.is_some_and(|b| b.0 >= SURE) {
-                    break 'scan;
+                    break 'frame;
                 }
             }
             s *= 1.12;
         }
+        bests.extend(best.filter(|b| b.0 >= FIRST_MATCH));
     }
-    let (score, unit, parity, right, up) = best?;
-    if score < FIRST_MATCH {
-        return None;
-    }
-    let pixel = refine_corner(image, pixel, &right, &up)?;
-    Some(FirstMatch {
-        unit,
-        parity,
-        corner: MatchedCorner {
-            pixel,
-            right,
-            up,
-            score,
-        },
-    })
+    bests.sort_by(|a, b| b.0.total_cmp(&a.0));
+    bests
+        .into_iter()
+        .filter_map(|(score, unit, parity, right, up)| {
+            let pixel = refine_corner(image, pixel, &right, &up)?;
+            Some(FirstMatch {
+                unit,
+                parity,
+                corner: MatchedCorner {
+                    pixel,
+                    right,
+                    up,
+                    score,
+                },
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -285,5 +461,22 @@ mod tests {
         let turned = ncc(&s, t.rotated().rotated());
         assert!(turned < 0.5, "{turned}");
         assert_eq!(ncc(&[0.5; N], t), 0.0);
+        // The Walsh and cell-by-cell forms agree with the plain one, on the drawn unit and on
+        // samples of anything.
+        let noise: [f32; N] = std::array::from_fn(|k| ((k * 37 % 64) as f32 / 64.0).powi(2));
+        let lopsided = Template(0xFFFF_0000_0000_00FF);
+        for samples in [s, noise] {
+            let p = Prepared::new(&samples);
+            for template in [t, t.rotated(), Unit([1, 2, 3, 4]).template(&e), lopsided] {
+                let scorer = Scorer::new(template);
+                let d = (scorer.ncc(&p) - ncc(&samples, template)).abs();
+                assert!(d < 1e-9, "{d}");
+                let d = (p.ncc_cells(template) - ncc(&samples, template)).abs();
+                assert!(d < 1e-9, "{d}");
+            }
+        }
+        assert!(WalshTemplate::new(t).is_some());
+        assert!(WalshTemplate::new(lopsided).is_none());
+        assert_eq!(Scorer::new(t).ncc(&Prepared::new(&[0.5; N])), 0.0);
     }
 }

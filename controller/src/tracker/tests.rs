@@ -451,3 +451,62 @@ fn a_pose_one_lens_should_see_but_does_not_is_not_reported() {
     let out = t.track(&l, &r, &[]).unwrap();
     assert_eq!(out[0].status, TrackStatus::Tracked);
 }
+
+#[test]
+fn every_cycled_unit_reads_as_itself_with_the_whole_catalog_deployed() {
+    // Cycled units after the first three are told apart along a row (in place, and half a
+    // turn apart), not over quarter turns: a corner whose quarter turn reads like another unit
+    // must still end as its own marker once the ray search and the distinctive row have had
+    // their say. One marker per cycled unit, each with another distinctive group, half of
+    // them turned half a turn in the image, every id of the catalog a candidate.
+    let rig = StereoRig::default_endoscope();
+    let catalog = Catalog::committed().unwrap();
+    let all: Vec<_> = (0..catalog.counts.markers as u32)
+        .map(|id| catalog.marker(id).unwrap())
+        .collect();
+    let mut tracker = Tracker::new(rig.clone(), &all, TrackerConfig::default()).unwrap();
+    let groups = catalog.counts.groups as u32;
+    let rl_t_ll = rig.ll_t_rl.inverse();
+    let half_turn = Pose::from_rotation(Rotation3::from_axis_angle(
+        &Vector3::z_axis(),
+        std::f64::consts::PI,
+    ));
+    let (mut wrong, mut missed) = (Vec::new(), Vec::new());
+    for c in 0..catalog.counts.cycled as u32 {
+        let id = c * groups + (7 * c) % groups;
+        let upright = placement(0.06, 75f64.to_radians(), 0.7 * c as f64, [0.001, -0.001]);
+        let truth = if c % 2 == 0 {
+            upright
+        } else {
+            half_turn * upright
+        };
+        let design = &all[id as usize];
+        let l = synthetic::draw_markers(&rig.left, &[(truth, design)]);
+        let r = synthetic::draw_markers(&rig.right, &[(rl_t_ll * truth, design)]);
+        tracker.reset();
+        let out = tracker.track(&l, &r, &[]).unwrap();
+        wrong.extend(
+            out.iter()
+                .filter(|e| e.id != id && e.ll_t_wm.is_some())
+                .map(|e| (id, e.id)),
+        );
+        let own = &out[id as usize];
+        assert_eq!(own.id, id);
+        let close = own
+            .ll_t_wm
+            .filter(|_| own.status == TrackStatus::Tracked)
+            .is_some_and(|p| {
+                (p.translation - truth.translation).norm() < 0.5e-3
+                    && crate::pose::angle_error(&p.rotation, &truth.rotation).norm()
+                        < 2f64.to_radians()
+            });
+        if !close {
+            missed.push((id, own.status, own.loss));
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "read as other markers (drawn, reported): {wrong:?}"
+    );
+    assert!(missed.is_empty(), "not read as themselves: {missed:?}");
+}

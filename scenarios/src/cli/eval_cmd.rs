@@ -28,6 +28,31 @@ pub enum EvalWhat {
     /// Marker-free frames (rendered instruments without markers, tissue, checkerboards,
     /// stripes, scattered corners) through the tracker: it must report no identity in any.
     FalsePositives(FalsePositiveArgs),
+    /// Markers of the catalog (all, or a seeded sample) rendered at seeded poses, noise, blur
+    /// and occlusion, tracked with the whole catalog deployed: each must read as itself and
+    /// never as another marker.
+    Identity(IdentityArgs),
+}
+
+/// Arguments of `ctwin eval identity`.
+#[derive(Debug, Args)]
+pub struct IdentityArgs {
+    /// Which markers to draw: `all` (every id, each once before any twice) or a count (a
+    /// seeded sample of the catalog).
+    #[arg(long, default_value = "all")]
+    pub markers: crate::tracker_eval::identity::MarkerChoice,
+    /// Frames to render (one marker each); default: one per marker drawn, at least 5000.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Seed of the markers drawn, the poses and the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads (default: this machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Folder for identity.json and identity.md.
+    #[arg(long, default_value = "runs/identity")]
+    pub out: PathBuf,
 }
 
 /// Arguments of `ctwin eval false-positives`.
@@ -80,12 +105,67 @@ pub enum Part {
     Crossing,
 }
 
+/// `--jobs`, or every core of this machine; at least 1.
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1)
+}
+
+/// A progress bar of `n` steps on a terminal, a hidden one otherwise (logs stay clean).
+fn progress(n: u64) -> indicatif::ProgressBar {
+    if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(n)
+    } else {
+        indicatif::ProgressBar::hidden()
+    }
+}
+
 /// Run `ctwin eval`.
 pub fn run(args: EvalArgs) -> anyhow::Result<ExitCode> {
     match args.what {
         EvalWhat::Tracker(a) => tracker(a),
         EvalWhat::FalsePositives(a) => false_positives(a),
+        EvalWhat::Identity(a) => identity(a),
     }
+}
+
+/// `ctwin eval identity`: exit 0 when no frame reads as another marker, 1 otherwise.
+fn identity(args: IdentityArgs) -> anyhow::Result<ExitCode> {
+    use crate::tracker_eval::identity::{self as id, MarkerChoice};
+    let catalog = ctwin_assets::catalog::Catalog::committed()?;
+    let drawn = match args.markers {
+        MarkerChoice::All => catalog.counts.markers,
+        MarkerChoice::Sample(n) => n.min(catalog.counts.markers),
+    };
+    let frames = args.frames.unwrap_or(drawn.max(5000));
+    if frames == 0 {
+        eprintln!("error: --frames must be ≥ 1");
+        return Ok(ExitCode::from(2));
+    }
+    let jobs = jobs_or_cores(args.jobs);
+    let bar = progress(frames as u64);
+    let report = id::run(frames, args.markers, args.seed, jobs, &|_| bar.inc(1))?;
+    bar.finish_and_clear();
+    let table = id::markdown(&report);
+    println!("{table}");
+    for w in report.wrong.iter().take(20) {
+        println!(
+            "  frame {}: marker {} drawn at {:.0} mm, {:.0}°; reported {:?}",
+            w.frame, w.draw.id, w.draw.depth_mm, w.draw.tilt_deg, w.reported
+        );
+    }
+    std::fs::create_dir_all(&args.out)?;
+    std::fs::write(
+        args.out.join("identity.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    std::fs::write(args.out.join("identity.md"), &table)?;
+    println!("wrote {}", args.out.display());
+    Ok(if report.total.wrong == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// `ctwin eval false-positives`: exit 0 when no frame yields an identity, 1 otherwise.
@@ -95,15 +175,8 @@ fn false_positives(args: FalsePositiveArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: --frames must be ≥ 1 and --scale in (0, 1]");
         return Ok(ExitCode::from(2));
     }
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(args.frames as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let jobs = jobs_or_cores(args.jobs);
+    let bar = progress(args.frames as u64);
     let report = fp::run(args.frames, args.seed, args.scale, jobs, &|_| bar.inc(1))?;
     bar.finish_and_clear();
     let table = fp::markdown(&report);
@@ -132,11 +205,7 @@ fn tracker(args: TrackerEvalArgs) -> anyhow::Result<ExitCode> {
         Vec::new()
     };
     let frames: usize = cells.iter().map(|c| c.rolls).sum();
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(cells.len() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let bar = progress(cells.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} cells, ETA {eta} {msg}")
             .expect("valid template"),

@@ -279,74 +279,47 @@ pub fn run(
     let markers = catalog.default_set()?;
     let candidates: Vec<u32> = markers.iter().map(|m| m.id).collect();
     let (w, h) = (rig.left.width, rig.left.height);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done = std::sync::atomic::AtomicUsize::new(0);
     type Outcome = (usize, usize, Vec<u32>, f64);
-    let results: std::sync::Mutex<Vec<Outcome>> = std::sync::Mutex::new(Vec::new());
-    let first_error: std::sync::Mutex<Option<anyhow::Error>> = std::sync::Mutex::new(None);
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.max(1) {
-            scope.spawn(|| {
-                let work = || -> anyhow::Result<()> {
-                    let mut renderer: Option<StereoRenderer> = None;
-                    // One tracker per thread, forgetting every frame (each is a first search).
-                    let mut tracker =
-                        Tracker::new(rig.clone(), &markers, TrackerConfig::default())?;
-                    loop {
-                        let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                        if k >= frames {
-                            return Ok(());
-                        }
-                        let mut rng = Stream::for_run(seed, k as u64);
-                        let kind = k % KINDS.len();
-                        let (left, right) = if kind == 0 {
-                            let r = match &mut renderer {
-                                Some(r) => r,
-                                None => renderer.insert(StereoRenderer::new(
-                                    rig.clone(),
-                                    RenderSettings::default(),
-                                )?),
-                            };
-                            let scene = rendered_scene(&mut rng);
-                            let frame =
-                                r.render(&scene, &Pose::identity(), None, rng.next_u64(), true)?;
-                            (
-                                GreyImage::from_rgb(&frame.left),
-                                GreyImage::from_rgb(&frame.right),
-                            )
-                        } else {
-                            synthetic(kind, &mut rng, w, h)
-                        };
-                        tracker.reset();
-                        let started = std::time::Instant::now();
-                        let estimates = tracker.track(&left, &right, &[])?;
-                        let ms = started.elapsed().as_secs_f64() * 1e3;
-                        let ids: Vec<u32> = estimates
-                            .iter()
-                            .filter(|e| e.ll_t_wm.is_some())
-                            .map(|e| e.id)
-                            .collect();
-                        results
-                            .lock()
-                            .unwrap_or_else(|p| p.into_inner())
-                            .push((k, kind, ids, ms));
-                        on_frame(done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1);
-                    }
+    // One tracker per thread, forgetting every frame (each is a first search); a renderer
+    // made when the thread first needs one.
+    let init = || -> anyhow::Result<(Option<StereoRenderer>, Tracker)> {
+        Ok((
+            None,
+            Tracker::new(rig.clone(), &markers, TrackerConfig::default())?,
+        ))
+    };
+    let frame =
+        |state: &mut (Option<StereoRenderer>, Tracker), k: usize| -> anyhow::Result<Outcome> {
+            let (renderer, tracker) = state;
+            let mut rng = Stream::for_run(seed, k as u64);
+            let kind = k % KINDS.len();
+            let (left, right) = if kind == 0 {
+                let r = match renderer {
+                    Some(r) => r,
+                    None => renderer
+                        .insert(StereoRenderer::new(rig.clone(), RenderSettings::default())?),
                 };
-                if let Err(e) = work() {
-                    first_error
-                        .lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .get_or_insert(e);
-                }
-            });
-        }
-    });
-    if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(e);
-    }
-    let mut results = results.into_inner().unwrap_or_else(|p| p.into_inner());
-    results.sort_by_key(|r| r.0);
+                let scene = rendered_scene(&mut rng);
+                let frame = r.render(&scene, &Pose::identity(), None, rng.next_u64(), true)?;
+                (
+                    GreyImage::from_rgb(&frame.left),
+                    GreyImage::from_rgb(&frame.right),
+                )
+            } else {
+                synthetic(kind, &mut rng, w, h)
+            };
+            tracker.reset();
+            let started = std::time::Instant::now();
+            let estimates = tracker.track(&left, &right, &[])?;
+            let ms = started.elapsed().as_secs_f64() * 1e3;
+            let ids: Vec<u32> = estimates
+                .iter()
+                .filter(|e| e.ll_t_wm.is_some())
+                .map(|e| e.id)
+                .collect();
+            Ok((k, kind, ids, ms))
+        };
+    let results = super::over_frames(frames, jobs, &init, &frame, on_frame)?;
     let mut by_kind: BTreeMap<String, KindCounts> = BTreeMap::new();
     let mut identities = Vec::new();
     for (k, kind, ids, _) in &results {

@@ -49,17 +49,34 @@ fn markers_commands_generate_texture_and_sheet() {
     assert_eq!(map["pattern_centres"].as_array().unwrap().len(), 6);
     assert!(std::fs::metadata(&png).unwrap().len() > 100);
     let svg = dir.join("sheet.svg");
+    // The first ids and the last: every id of the catalog has its strip.
+    let last = ctwin_assets::Catalog::committed().unwrap().counts.markers - 1;
+    let ids = format!("0,1,2,{last}");
     let out = ctwin(&[
         "markers",
         "sheet",
         "--ids",
-        "0,1,2",
+        &ids,
         "--out",
         svg.to_str().unwrap(),
     ]);
     assert!(out.status.success());
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(text.contains("mm\" height=") && text.contains("10 mm") && text.contains("id 2"));
+    assert!(
+        text.contains(&format!("id {last}<")),
+        "no strip of marker {last}"
+    );
+    let past = (last + 1).to_string();
+    let out = ctwin(&[
+        "markers",
+        "sheet",
+        "--ids",
+        &past,
+        "--out",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
     for bad in [
         vec![
             "markers",

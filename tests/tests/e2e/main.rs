@@ -8,6 +8,7 @@ mod faults;
 mod fuzz_corpus;
 mod identification;
 mod kinematics_round_trip;
+mod marker_identity;
 mod parser_properties;
 mod suture;
 mod tracker_never_blinks;

@@ -36,11 +36,12 @@ use ctwin_controller::Pose;
 use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
 use ctwin_controller::kinematics::ConfigurationRate;
-use ctwin_controller::tracker::grey::Rect;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
+
+mod publish;
 
 /// What a robot process serves: its arms, its endoscope, its clock.
 pub trait RobotProcess {
@@ -423,50 +424,6 @@ impl RobotServer {
         Ok(())
     }
 
-    fn publish_operating_state(&self, k: usize, stamp: Timestamp) -> Result<(), HilError> {
-        self.arms[k].operating_state.send(&OperatingState {
-            header: convert::header(stamp, ""),
-            state: self.mode.as_str().into(),
-            is_homed: true,
-            is_busy: self.mode == OperatingMode::Enabled,
-        })
-    }
-
-    fn publish_state(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        stamp: Timestamp,
-    ) -> Result<(), HilError> {
-        for k in 0..self.arms.len() {
-            let truth = robot.truth_cp(k);
-            let driver = robot.arm(k);
-            let js = driver
-                .measured_js()
-                .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
-            let topics = &self.arms[k];
-            topics.measured_js.send(&convert::joint_state(
-                stamp,
-                Some(js.position.as_vector()),
-                js.velocity.as_ref().map(|v| &v.0),
-            ))?;
-            if let Ok(Some(jaw)) = driver.jaw_measured_js() {
-                topics
-                    .jaw
-                    .send(&convert::jaw_state(stamp, jaw.position, jaw.velocity))?;
-            }
-            if let Ok(Some(cp)) = driver.measured_cp() {
-                topics
-                    .measured_cp
-                    .send(&convert::pose_stamped(stamp, "tc", &cp))?;
-            }
-            if let Some(t) = truth {
-                topics.truth.send(&convert::pose_stamped(stamp, "tc", &t))?;
-            }
-            self.publish_operating_state(k, stamp)?;
-        }
-        Ok(())
-    }
-
     /// The next message, or `None` at the deadline; one already waiting is taken even when
     /// the deadline has passed.
     fn next_inbound(&self, deadline: Instant, stop: &AtomicBool) -> Option<Inbound> {
@@ -550,56 +507,5 @@ impl RobotServer {
             }
         }
         Some(stamp)
-    }
-
-    /// Render and publish one stereo frame: the request's regions, or whole frames.
-    fn publish_frame(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        calibration: &RectifiedCalibration,
-        request: Option<&RegionRequest>,
-    ) -> Result<(), HilError> {
-        let camera = robot.camera();
-        let (w, h) = (
-            calibration.left.width as i32,
-            calibration.left.height as i32,
-        );
-        let whole = Rect {
-            x0: 0,
-            y0: 0,
-            x1: w,
-            y1: h,
-        };
-        let parts = |lens: &[crate::msgs::RegionOfInterest]| -> Vec<Rect> {
-            let rects: Vec<Rect> = lens.iter().filter_map(convert::rect_of).collect();
-            if rects.is_empty() { vec![whole] } else { rects }
-        };
-        let regions = match request {
-            Some(r) => [parts(&r.left), parts(&r.right)],
-            None => [vec![whole], vec![whole]],
-        };
-        let is_whole = regions.iter().all(|p| p.len() == 1 && p[0] == whole);
-        camera.request_region_parts(&regions);
-        let frame = match camera.next_stereo_frame() {
-            Ok(Some(f)) => f,
-            Ok(None) => return Ok(()),
-            Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
-        };
-        let stamp = frame.stamp();
-        for (lens, (grey, frame_id, cal)) in [
-            (frame.left(), "ll", &calibration.left),
-            (frame.right(), "rl", &calibration.right),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            self.infos[lens].send(&convert::camera_info(stamp, frame_id, cal, grey.rect()))?;
-            self.images[lens].send(&convert::image(stamp, frame_id, grey))?;
-        }
-        self.report.frames += 1;
-        if is_whole {
-            self.report.whole_frames += 1;
-        }
-        Ok(())
     }
 }

@@ -7,8 +7,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ctwin_render::RenderSettings;
-use ctwin_scenarios::runner::scenario::{cube_path, load_scenario};
-use ctwin_scenarios::runner::{ArmSpec, LoopRunner, LoopSpec};
+use ctwin_scenarios::runner::LoopRunner;
+use ctwin_scenarios::scenario::{cube_path, load_scenario};
+use ctwin_scenarios::spec::{ArmSpec, LoopSpec};
 
 fn one_arm(supersampling: u32) -> LoopSpec {
     LoopSpec {

@@ -1,52 +1,7 @@
-//! Error types of the scenarios library (the twin, plots, replay), each variant carrying
+//! Error types of the scenarios library (replay), each variant carrying
 //! what a user needs to act on it. The `ctwin` binary turns them into one-line messages.
 
-use crate::replay::records::SETUP_TOPIC;
-use std::path::PathBuf;
-
-/// What can go wrong in the twin.
-#[derive(Debug, thiserror::Error)]
-pub enum TwinError {
-    /// The simulator failed (or was given something it refuses).
-    #[error(transparent)]
-    Sim(#[from] ctwin_sim::SimError),
-    /// The renderer could not be made.
-    #[error(transparent)]
-    Render(#[from] ctwin_render::RenderError),
-    /// The inverse kinematics of an arm's first target failed.
-    #[error(transparent)]
-    Kinematics(#[from] ctwin_controller::KinematicsError),
-    /// An arm has no solved shape.
-    #[error("arm \"{0}\" has no solved shape")]
-    Unsolved(String),
-    /// No arm with that index.
-    #[error("no arm {0}")]
-    NoArm(usize),
-}
-
-/// A plot could not be drawn or written.
-#[derive(Debug, thiserror::Error)]
-pub enum PlotError {
-    /// Drawing failed.
-    #[error("drawing {file}: {message}")]
-    Draw {
-        /// The plot.
-        file: String,
-        /// What the backend said.
-        message: String,
-    },
-    /// Writing the PNG failed.
-    #[error("writing {}: {source}", path.display())]
-    Write {
-        /// The file.
-        path: PathBuf,
-        /// The error.
-        source: image::ImageError,
-    },
-    /// There is nothing to plot.
-    #[error("no samples to plot")]
-    Empty,
-}
+use crate::recording::records::SETUP_TOPIC;
 
 /// Why a file cannot be replayed.
 #[derive(Debug, thiserror::Error)]

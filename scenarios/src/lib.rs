@@ -1,19 +1,28 @@
-//! Scenario files, the closed-loop runner and the `ctwin` command-line tool.
+//! Scenario files and one run of them: on the twin or on a robot over the transport, with
+//! injected faults, MCAP recording and replay, and campaigns of many runs.
 //!
-//! The twin (the simulator and renderer behind the controller's driver traits), scenario files,
-//! the closed-loop runner with its MCAP recording, replay and plots, campaigns, identification,
-//! the tracker's evaluations, the egui sandbox and the `ctwin` CLI over all of them.
+//! The modules in layers, each looking only down:
+//! - [`units`], [`seeded`], [`error`]: the edges' unit conversions, seeded random streams and
+//!   error types;
+//! - [`spec`] (what a run does) and [`record`] (what it gives), with [`stats`] over records;
+//! - the file formats: [`scenario`] (scenario files → [`spec`]), [`scene_file`], [`plant_file`];
+//! - [`recording`] (the MCAP writer and its record format) and [`replay`] (its reader and the
+//!   recorded devices);
+//! - [`runner`]: one run on the twin ([`runner::LoopRunner`]), on a robot
+//!   ([`runner::robot`]), or the twin served as a robot ([`runner::serve`]);
+//! - [`campaign`]: many seeded runs of one scenario.
 #![deny(missing_docs)]
 
 pub mod campaign;
-pub mod cli;
 pub mod error;
-pub mod identify;
+pub mod plant_file;
+pub mod record;
+pub mod recording;
 pub mod replay;
 pub mod runner;
-pub mod sandbox;
+pub mod scenario;
 pub mod scene_file;
 pub mod seeded;
-pub mod tracker_eval;
-pub mod twin;
+pub mod spec;
+pub mod stats;
 pub mod units;

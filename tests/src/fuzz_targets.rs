@@ -17,9 +17,9 @@ use ctwin_hil::msgs::{
     RosMessage,
 };
 use ctwin_hil::{convert, keys};
-use ctwin_scenarios::identify::plant_file::parse_plant_file;
+use ctwin_scenarios::plant_file::parse_plant_file;
 use ctwin_scenarios::replay::read_recording_bytes;
-use ctwin_scenarios::runner::scenario::parse_scenario;
+use ctwin_scenarios::scenario::parse_scenario;
 use ctwin_scenarios::scene_file::parse_scene;
 use ctwin_sim::rod::spec::parse_rod_spec;
 use ctwin_sim::rod::{SolverOptions, solve};

@@ -12,10 +12,11 @@
 //!    predicted and rate-limited over the time that really passed;
 //! 5. command each arm's driver (`servo_jv`).
 
-use super::{ControlOutput, ControllerConfig, PoseController};
+use super::config::ControllerConfig;
+use super::pose_controller::{ControlOutput, PoseController};
 use crate::Pose;
 use crate::camera::StereoRig;
-use crate::driver::{JointState, ManipulatorDriver, StereoFrameSource, Timestamp};
+use crate::driver::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
 use crate::error::{CycleError, DriverError};
 use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
 use crate::tracker::grey::Rect;
@@ -136,6 +137,192 @@ struct ArmLoop {
     running: ConfigurationRate,
 }
 
+/// What steps 2–3 made of the source's answer.
+enum Tracked {
+    /// Nothing to command on: a stale frame, or none yet.
+    NotStepped {
+        outcome: CycleOutcome,
+        stamp: Timestamp,
+        time: f64,
+        sequence: Option<u64>,
+    },
+    /// A frame was tracked, or is missing with time running on: the arms are stepped.
+    Frame {
+        outcome: CycleOutcome,
+        stamp: Timestamp,
+        sequence: Option<u64>,
+        /// Every marker's estimate (`None`: no frame came).
+        estimates: Option<Vec<MarkerEstimate>>,
+        /// The frame's pixels repeat the last frame's exactly.
+        repeated: bool,
+    },
+}
+
+/// What one arm's share of a cycle starts from.
+struct ArmStep<'a> {
+    goal: &'a ArmGoal,
+    /// The tracker's result for its marker (`None` when no frame came).
+    estimate: Option<MarkerEstimate>,
+    /// The frame repeats the last one (a frozen camera if the arm moved).
+    repeated: bool,
+    /// The cycle's time (s).
+    time: f64,
+}
+
+impl ArmLoop {
+    /// Steps 4–5 for this arm: read the joint state, step the controller, command the
+    /// driver, and predict the lost marker's region for the next frame.
+    fn step(
+        &mut self,
+        tracker: &Tracker,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        step: ArmStep<'_>,
+    ) -> Result<ArmCycle, CycleError> {
+        let mut step = step;
+        self.controller
+            .set_operation_transition(step.goal.operation_transition);
+        let mut driver_fault = None;
+        let (measured, output) =
+            self.measure_and_control(counters, driver, &mut step, &mut driver_fault)?;
+        self.command(counters, driver, &output, &mut driver_fault)?;
+        self.predict_region(tracker, &step.estimate, &output, step.time);
+        Ok(ArmCycle {
+            estimate: step.estimate,
+            measured,
+            output,
+            driver_fault,
+        })
+    }
+
+    /// Step 4: the joint state and the controller's step on it. A frame that repeats the last
+    /// one while the arm moved is a frozen camera, and its pose is not used. A failed read
+    /// holds (brakes within the limits) from the last joint state; with none ever read there
+    /// is nothing to hold from.
+    fn measure_and_control(
+        &mut self,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        step: &mut ArmStep<'_>,
+        driver_fault: &mut Option<String>,
+    ) -> Result<(JointState, ControlOutput), CycleError> {
+        let time = step.time;
+        let estimate = &mut step.estimate;
+        let controller_error = |error| CycleError::Controller {
+            arm: self.name.clone(),
+            error,
+        };
+        match driver.measured_js() {
+            Ok(measured) => {
+                // The same pixels again while this arm moved: the camera is frozen.
+                let moved = self
+                    .last_measured
+                    .is_some_and(|m| m.position != measured.position);
+                if step.repeated && moved {
+                    if estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some()) {
+                        counters.frozen_frames += 1;
+                    }
+                    *estimate = None;
+                }
+                self.last_measured = Some(measured);
+                let output = self
+                    .controller
+                    .step(
+                        time,
+                        &measured.position,
+                        estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
+                        &step.goal.target,
+                    )
+                    .map_err(controller_error)?;
+                Ok((measured, output))
+            }
+            Err(error @ DriverError::Transient(_)) => match self.last_measured {
+                Some(last) => {
+                    counters.driver_faults += 1;
+                    *driver_fault = Some(format!("measured_js: {error}"));
+                    *estimate = None;
+                    Ok((last, self.controller.hold(time).map_err(controller_error)?))
+                }
+                None => Err(CycleError::Driver {
+                    arm: self.name.clone(),
+                    error,
+                }),
+            },
+            Err(error) => Err(CycleError::Driver {
+                arm: self.name.clone(),
+                error,
+            }),
+        }
+    }
+
+    /// Step 5: command the rate. A refused command leaves the device at its last rate; the
+    /// controller is told, and the next command is bounded from that one. Any other failure (a
+    /// device gone, a command refused as non-finite) still ends the cycle.
+    fn command(
+        &mut self,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        output: &ControlOutput,
+        driver_fault: &mut Option<String>,
+    ) -> Result<(), CycleError> {
+        match driver.servo_jv(&ConfigurationRate(output.rate)) {
+            Ok(()) => self.running = ConfigurationRate(output.rate),
+            Err(error @ DriverError::Transient(_)) => {
+                counters.driver_faults += 1;
+                *driver_fault = Some(format!("servo_jv: {error}"));
+                self.controller.command_refused(self.running.0);
+            }
+            Err(error) => {
+                return Err(CycleError::Driver {
+                    arm: self.name.clone(),
+                    error,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The lost marker's region for the next frame (step 1 of the next cycle), from the
+    /// vision-anchored pose, or from the nominal kinematics once vision vouches for none.
+    fn predict_region(
+        &mut self,
+        tracker: &Tracker,
+        estimate: &Option<MarkerEstimate>,
+        output: &ControlOutput,
+        time: f64,
+    ) {
+        let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
+        self.region.update(seen, time);
+        let (tip, anchored) = match self.controller.anchor() {
+            Some(tip) => (*tip, true),
+            None => (output.current, false),
+        };
+        self.hint = self.region.hint(
+            tracker,
+            self.marker_id,
+            &self.controller.marker_from_tip(&tip),
+            self.region.margin(time, anchored),
+        );
+    }
+}
+
+/// Wall-clock laps of a cycle's stages.
+struct Laps(std::time::Instant);
+
+impl Laps {
+    fn start() -> Self {
+        Self(std::time::Instant::now())
+    }
+
+    /// Seconds since the last lap (or the start).
+    fn lap(&mut self) -> f64 {
+        let now = std::time::Instant::now();
+        let s = (now - self.0).as_secs_f64();
+        self.0 = now;
+        s
+    }
+}
+
 /// The control cycle of every arm under one endoscope.
 pub struct ControlCycle {
     tracker: Tracker,
@@ -236,13 +423,7 @@ impl ControlCycle {
                 goals: goals.len(),
             });
         }
-        let mut clock = std::time::Instant::now();
-        let mut lap = || {
-            let now = std::time::Instant::now();
-            let s = (now - clock).as_secs_f64();
-            clock = now;
-            s
-        };
+        let mut laps = Laps::start();
         let mut timings = CycleTimings::default();
         // 1. The regions the trackers need.
         let hints: Vec<RoiHint> = self.arms.iter().filter_map(|a| a.hint).collect();
@@ -251,7 +432,9 @@ impl ControlCycle {
         source.request_region_parts(&parts);
         // 2. The frame.
         let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
-        timings.frame = lap();
+        timings.frame = laps.lap();
+        // 3. Track every marker in it.
+        let tracked = self.track_frame(frame, &hints, &mut timings)?;
         let report = |outcome, stamp, time, sequence, arms, timings| CycleReport {
             outcome,
             stamp,
@@ -261,158 +444,96 @@ impl ControlCycle {
             arms,
             timings,
         };
-        let mut repeated = false;
-        let (outcome, stamp, sequence, estimates) = match frame {
-            Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
-                self.counters.stale_frames += 1;
-                let time = self.seconds(f.stamp());
-                return Ok(report(
-                    CycleOutcome::FrameStale,
-                    f.stamp(),
-                    time,
-                    Some(f.sequence()),
-                    Vec::new(),
-                    timings,
-                ));
-            }
-            Some(f) => {
-                let digest = frame_digest(&f);
-                repeated = self.last_frame_digest == Some(digest);
-                self.last_frame_digest = Some(digest);
-                // 3. Track every marker.
-                let (estimates, tracker_timings) =
-                    self.tracker.track_timed(f.left(), f.right(), &hints)?;
-                timings.tracker = tracker_timings;
-                (
-                    CycleOutcome::Stepped,
-                    f.stamp(),
-                    Some(f.sequence()),
-                    Some(estimates),
-                )
-            }
-            None => match self.last_stamp {
-                Some(last) => {
-                    self.counters.missing_frames += 1;
-                    let stamp = Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64);
-                    (CycleOutcome::FrameMissing, stamp, None, None)
-                }
-                None => {
-                    return Ok(report(
-                        CycleOutcome::NotStarted,
-                        Timestamp(0),
-                        0.0,
-                        None,
-                        Vec::new(),
-                        timings,
-                    ));
-                }
-            },
+        let (outcome, stamp, sequence, estimates, repeated) = match tracked {
+            Tracked::Frame {
+                outcome,
+                stamp,
+                sequence,
+                estimates,
+                repeated,
+            } => (outcome, stamp, sequence, estimates, repeated),
+            Tracked::NotStepped {
+                outcome,
+                stamp,
+                time,
+                sequence,
+            } => return Ok(report(outcome, stamp, time, sequence, Vec::new(), timings)),
         };
-        timings.track = lap();
+        timings.track = laps.lap();
         self.first_stamp.get_or_insert(stamp);
         self.last_stamp = Some(stamp);
         let time = self.seconds(stamp);
         // 4–5. Each arm's controller and command.
         let mut arms = Vec::with_capacity(n);
         for (k, (arm, driver)) in self.arms.iter_mut().zip(drivers.iter_mut()).enumerate() {
-            let mut estimate = estimates
+            let estimate = estimates
                 .as_ref()
                 .and_then(|e| e.iter().find(|e| e.id == arm.marker_id).cloned());
-            arm.controller
-                .set_operation_transition(goals[k].operation_transition);
-            let controller_error = |error| CycleError::Controller {
-                arm: arm.name.clone(),
-                error,
-            };
-            let mut driver_fault = None;
-            let (measured, output) = match driver.measured_js() {
-                Ok(measured) => {
-                    // The same pixels again while this arm moved: the camera is frozen.
-                    let moved = arm
-                        .last_measured
-                        .is_some_and(|m| m.position != measured.position);
-                    if repeated && moved {
-                        if estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some()) {
-                            self.counters.frozen_frames += 1;
-                        }
-                        estimate = None;
-                    }
-                    arm.last_measured = Some(measured);
-                    let output = arm
-                        .controller
-                        .step(
-                            time,
-                            &measured.position,
-                            estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
-                            &goals[k].target,
-                        )
-                        .map_err(controller_error)?;
-                    (measured, output)
-                }
-                // No joint state this cycle: hold (brake within the limits) from the last
-                // one; with none ever read there is nothing to hold from.
-                Err(error @ DriverError::Transient(_)) => match arm.last_measured {
-                    Some(last) => {
-                        self.counters.driver_faults += 1;
-                        driver_fault = Some(format!("measured_js: {error}"));
-                        estimate = None;
-                        (last, arm.controller.hold(time).map_err(controller_error)?)
-                    }
-                    None => {
-                        return Err(CycleError::Driver {
-                            arm: arm.name.clone(),
-                            error,
-                        });
-                    }
-                },
-                Err(error) => {
-                    return Err(CycleError::Driver {
-                        arm: arm.name.clone(),
-                        error,
-                    });
-                }
-            };
-            match driver.servo_jv(&ConfigurationRate(output.rate)) {
-                Ok(()) => arm.running = ConfigurationRate(output.rate),
-                // A refused command leaves the device at its last rate; the controller is
-                // told, and the next command is bounded from that one. Any other failure (a
-                // device gone, a command refused as non-finite) still ends the cycle.
-                Err(error @ DriverError::Transient(_)) => {
-                    self.counters.driver_faults += 1;
-                    driver_fault = Some(format!("servo_jv: {error}"));
-                    arm.controller.command_refused(arm.running.0);
-                }
-                Err(error) => {
-                    return Err(CycleError::Driver {
-                        arm: arm.name.clone(),
-                        error,
-                    });
-                }
-            }
-            // The lost marker's region for the next frame, from the vision-anchored pose, or
-            // from the nominal kinematics once vision vouches for none.
-            let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
-            arm.region.update(seen, time);
-            let (tip, anchored) = match arm.controller.anchor() {
-                Some(tip) => (*tip, true),
-                None => (output.current, false),
-            };
-            arm.hint = arm.region.hint(
-                &self.tracker,
-                arm.marker_id,
-                &arm.controller.marker_from_tip(&tip),
-                arm.region.margin(time, anchored),
-            );
-            arms.push(ArmCycle {
+            let step = ArmStep {
+                goal: &goals[k],
                 estimate,
-                measured,
-                output,
-                driver_fault,
-            });
+                repeated,
+                time,
+            };
+            arms.push(arm.step(&self.tracker, &mut self.counters, &mut **driver, step)?);
         }
         self.counters.stepped += 1;
-        timings.control = lap();
+        timings.control = laps.lap();
         Ok(report(outcome, stamp, time, sequence, arms, timings))
+    }
+
+    /// Steps 2–3 on what the source gave: a stale frame is dropped and counted, a new one
+    /// tracked (and checked for a frozen camera), a missing one stamped a nominal period on.
+    fn track_frame(
+        &mut self,
+        frame: Option<StereoFrame>,
+        hints: &[RoiHint],
+        timings: &mut CycleTimings,
+    ) -> Result<Tracked, CycleError> {
+        Ok(match frame {
+            Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
+                self.counters.stale_frames += 1;
+                Tracked::NotStepped {
+                    outcome: CycleOutcome::FrameStale,
+                    stamp: f.stamp(),
+                    time: self.seconds(f.stamp()),
+                    sequence: Some(f.sequence()),
+                }
+            }
+            Some(f) => {
+                let digest = frame_digest(&f);
+                let repeated = self.last_frame_digest == Some(digest);
+                self.last_frame_digest = Some(digest);
+                let (estimates, tracker_timings) =
+                    self.tracker.track_timed(f.left(), f.right(), hints)?;
+                timings.tracker = tracker_timings;
+                Tracked::Frame {
+                    outcome: CycleOutcome::Stepped,
+                    stamp: f.stamp(),
+                    sequence: Some(f.sequence()),
+                    estimates: Some(estimates),
+                    repeated,
+                }
+            }
+            None => match self.last_stamp {
+                Some(last) => {
+                    self.counters.missing_frames += 1;
+                    Tracked::Frame {
+                        outcome: CycleOutcome::FrameMissing,
+                        stamp: Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
+                        sequence: None,
+                        estimates: None,
+                        repeated: false,
+                    }
+                }
+                None => Tracked::NotStepped {
+                    outcome: CycleOutcome::NotStarted,
+                    stamp: Timestamp(0),
+                    time: 0.0,
+                    sequence: None,
+                },
+            },
+        })
     }
 
     /// Seconds from the first frame's stamp to `stamp` (negative before it).

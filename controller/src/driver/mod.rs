@@ -4,7 +4,7 @@
 //! `servo_jp` (joint position set-point), `servo_jv` (joint velocity set-point), the
 //! optional `measured_cp` (measured Cartesian pose) and the gripper's `jaw/measured_js` and
 //! `jaw/servo_jp`. The simulator and renderer implement them
-//! in `ctwin-scenarios`; a hardware transport or a recorded MCAP can replace them without a
+//! in `ctwin-twin`; a hardware transport or a recorded MCAP can replace them without a
 //! change to the controller.
 
 mod memory;

@@ -19,13 +19,16 @@
 //! §III.A–B in one lens, `stereo_fusion` gathers both
 //! lenses' points for eq. (3), `memory` keeps what the next frame's regions need.
 
+mod config;
 pub mod corner_likelihood;
 pub mod distinctive;
 pub mod edge_align;
 pub mod edge_directions;
+mod estimate;
 pub mod follow;
 pub mod grey;
 pub mod ippe;
+mod judge;
 mod memory;
 mod monocular;
 pub mod ray_search;
@@ -36,6 +39,8 @@ pub mod subpixel;
 pub mod template_match;
 
 pub use crate::error::TrackerError;
+pub use config::TrackerConfig;
+pub use estimate::{LensTimings, LossReason, MarkerEstimate, RoiHint, TrackStatus, TrackTimings};
 
 use crate::Pose;
 use crate::camera::{CameraModel, StereoRig};
@@ -47,222 +52,7 @@ use follow::Follows;
 use grey::{GreyImage, Rect};
 use memory::{LensPrior, MarkerState};
 use nalgebra::Vector2;
-use serde::{Deserialize, Serialize};
 use template_match::MarkerTemplates;
-
-/// Tunable behaviour; the defaults follow the paper where it gives a number.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrackerConfig {
-    /// ROI side in mean corner spacings (paper: 10).
-    pub roi_spacings: f64,
-    /// ROI growth per missed frame (paper: 1.05).
-    pub roi_growth: f64,
-    /// Consecutive misses after which a marker is searched in the whole image.
-    pub misses_before_full_search: u32,
-    /// While at least one marker is tracked, search the whole images for lost markers only
-    /// every this many frames (1: every frame).
-    pub full_search_interval: u32,
-    /// Fewest corners of a row in one lens to estimate a pose from it.
-    pub min_corners: usize,
-    /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked. A lens with
-    /// three points or more is judged on its RMS about its residuals' mean, that mean being
-    /// bounded by `max_lens_shift_px` instead.
-    pub max_rms_px: f64,
-    /// Largest shift common to a lens's residuals (px) of a pose reported as tracked: a stereo
-    /// calibration whose lenses' rows disagree by `d` px leaves each lens about `d / 2` that
-    /// no pose explains, on every reading; the corners still scatter tightly about it. A
-    /// misreading scatters. 0 judges the plain RMS (recordings made before it existed).
-    #[serde(default)]
-    pub max_lens_shift_px: f64,
-    /// Largest standard deviation of the fitted position (m) for a pose to be reported: the
-    /// points must pin the pose down, not merely fit it.
-    pub max_position_std: f64,
-    /// Largest standard deviation of the fitted orientation (rad).
-    pub max_orientation_std: f64,
-    /// Residual (px) beyond which an observation is dropped and the pose refitted.
-    pub outlier_px: f64,
-    /// How many corner candidates a search tries as first corners, at most.
-    pub max_first_candidates: usize,
-    /// Points whose surface normal makes a cosine below this with the line of sight are not
-    /// used in the pose fit (0.35: beyond ~70°; corners further round are foreshortened
-    /// enough that their saddles lean towards the silhouette).
-    pub min_facing_cosine: f64,
-    /// Follow markers reported a moment ago from their predicted poses ([`follow`](mod@follow))
-    /// before searching for them; off, every frame is read as the paper does (§III.A–C).
-    /// Recordings made before it existed read as on.
-    #[serde(default = "follow_by_default")]
-    pub follow: bool,
-    /// Polish each reported pose on the marker's cell edges ([`edge_align`](mod@edge_align))
-    /// when its corners leave the orientation loose; off, the corner fit of eq. (3) is
-    /// reported as it is. Recordings made before it existed read as on.
-    #[serde(default = "follow_by_default")]
-    pub polish: bool,
-}
-
-fn follow_by_default() -> bool {
-    true
-}
-
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        Self {
-            roi_spacings: 10.0,
-            roi_growth: 1.05,
-            misses_before_full_search: 10,
-            full_search_interval: 10,
-            min_corners: 5,
-            max_rms_px: 0.6,
-            max_lens_shift_px: 2.0,
-            max_position_std: 0.25e-3,
-            max_orientation_std: 1.5f64.to_radians(),
-            outlier_px: 2.5,
-            max_first_candidates: 600,
-            min_facing_cosine: 0.35,
-            follow: true,
-            polish: true,
-        }
-    }
-}
-
-/// What the tracker can say about a marker.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TrackStatus {
-    /// Pose estimated and supported by the data.
-    Tracked,
-    /// Not found (out of view, occluded, or the fit did not support a pose).
-    Lost,
-    /// Found, but its roll or identity could not be told apart from another reading.
-    Ambiguous,
-}
-
-/// Why a marker was not reported as tracked, by the stage that gave up (the furthest any
-/// lens reached, for a marker neither lens read).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LossReason {
-    /// Not looked for this frame: no region in either lens, and the whole images were not
-    /// searched (they are only every `full_search_interval` frames while others are tracked).
-    NotSearched,
-    /// No candidate matched a first-corner template (§III.A.2).
-    FirstCornerNotFound,
-    /// A first corner matched, but the ray search found fewer than `min_corners` (§III.A.3).
-    RaySearchShort,
-    /// A row was read, but IPPE or the distinctive units gave no identity (§III.B).
-    IdentityFailed,
-    /// Read, but its roll or identity could not be told apart from another reading.
-    Ambiguous,
-    /// The stereo fit of eq. (3) did not converge or had too few points.
-    FitFailed,
-    /// One lens should see the fitted marker but supports the pose with (almost) no points.
-    StereoDisagreement,
-    /// The fit's RMS reprojection error exceeded `max_rms_px` in a lens.
-    RmsGate,
-    /// The fit's position standard deviation exceeded `max_position_std`.
-    PositionStdGate,
-    /// The fit's orientation standard deviation exceeded `max_orientation_std`.
-    OrientationStdGate,
-    /// Where the marker should be, most of its corners are behind another deployed marker.
-    Occluded,
-}
-
-impl LossReason {
-    /// Every reason, in stage order.
-    pub const ALL: [LossReason; 11] = [
-        LossReason::NotSearched,
-        LossReason::FirstCornerNotFound,
-        LossReason::RaySearchShort,
-        LossReason::IdentityFailed,
-        LossReason::Ambiguous,
-        LossReason::FitFailed,
-        LossReason::StereoDisagreement,
-        LossReason::RmsGate,
-        LossReason::PositionStdGate,
-        LossReason::OrientationStdGate,
-        LossReason::Occluded,
-    ];
-
-    /// The snake-case name used in files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            LossReason::NotSearched => "not_searched",
-            LossReason::FirstCornerNotFound => "first_corner_not_found",
-            LossReason::RaySearchShort => "ray_search_short",
-            LossReason::IdentityFailed => "identity_failed",
-            LossReason::Ambiguous => "ambiguous",
-            LossReason::FitFailed => "fit_failed",
-            LossReason::StereoDisagreement => "stereo_disagreement",
-            LossReason::RmsGate => "rms_gate",
-            LossReason::PositionStdGate => "position_std_gate",
-            LossReason::OrientationStdGate => "orientation_std_gate",
-            LossReason::Occluded => "occluded",
-        }
-    }
-}
-
-/// One deployed marker's result for a frame.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MarkerEstimate {
-    /// Marker id.
-    pub id: u32,
-    /// Status; `ll_t_wm` is `Some` only when tracked.
-    pub status: TrackStatus,
-    /// `ll_T_wm`.
-    pub ll_t_wm: Option<Pose>,
-    /// RMS reprojection error per lens (px); `NaN` for a lens that did not contribute.
-    pub rms_px: [f64; 2],
-    /// Points (corners and pattern centres) used per lens.
-    pub points: [usize; 2],
-    /// Corners of those, per lens.
-    pub corners: [usize; 2],
-    /// Standard deviation of the position (m) and of the orientation (rad) implied by the fit
-    /// (`NaN` unless tracked).
-    pub std: [f64; 2],
-    /// Why it is not tracked (`None` when it is).
-    pub loss: Option<LossReason>,
-    /// Where the points of the fit were measured, per lens (px, the frame's pixel
-    /// coordinates; empty unless tracked): what a display overlays on the image.
-    pub measured_px: [Vec<[f64; 2]>; 2],
-}
-
-/// Where one lens's reading of a frame spent its time (s).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct LensTimings {
-    /// Eq. (1)–(2) maps of every region read (and of the whole image on a search).
-    pub corner_maps: f64,
-    /// Candidates, templates, ray search, sub-pixel corners, IPPE and the distinctive units
-    /// (§III.A.2–B) of every marker read.
-    pub detect: f64,
-    /// Pixels the maps were computed over.
-    pub pixels: usize,
-    /// Whether this lens searched its whole image.
-    pub whole_image: bool,
-}
-
-/// Where one [`Tracker::track_timed`] call spent its time (s), as wgpu's and kornia's timed
-/// variants report: the lenses run at the same time, so `total` is less than their sum.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct TrackTimings {
-    /// Following the markers reported a moment ago from their predicted poses, all markers.
-    pub follow: f64,
-    /// Markers the follow settled (no search needed for them).
-    pub followed: usize,
-    /// Left and right lens (searching for the markers not followed).
-    pub lens: [LensTimings; 2],
-    /// Eq. (3) over both lenses and the memory for the next frame's regions, all markers.
-    pub fuse: f64,
-    /// The whole call.
-    pub total: f64,
-}
-
-/// A region the caller predicts a marker in (e.g. from the kinematics), per lens.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RoiHint {
-    /// Marker id.
-    pub id: u32,
-    /// Regions in the left and right images.
-    pub rects: [Rect; 2],
-}
 
 /// What one lens read of a frame.
 struct LensReading {
@@ -275,6 +65,14 @@ struct LensReading {
 
 /// A marker point's index and where it was measured (px).
 pub(crate) type IndexedPixel = (usize, Vector2<f64>);
+
+/// A marker the follow did not settle: its searched readings per lens, how far the search
+/// got, and the follow's doubted reading, if any.
+struct SearchedMarker<'a> {
+    pair: &'a [Option<Identified>; 2],
+    furthest: LossReason,
+    followed: Option<MarkerEstimate>,
+}
 
 /// The stereo marker tracker.
 pub struct Tracker {
@@ -440,18 +238,7 @@ impl Tracker {
         hints: &[RoiHint],
     ) -> Result<(Vec<MarkerEstimate>, TrackTimings), TrackerError> {
         let started = std::time::Instant::now();
-        for (lens, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
-            let c = self.camera(lens);
-            if img.frame_width() != c.width || img.frame_height() != c.height {
-                return Err(TrackerError::ImageSize {
-                    lens: name,
-                    got_w: img.frame_width(),
-                    got_h: img.frame_height(),
-                    want_w: c.width,
-                    want_h: c.height,
-                });
-            }
-        }
+        self.check_image_sizes(left, right)?;
         let n = self.templates.len();
         let images = [left, right];
         let mut timings = TrackTimings::default();
@@ -464,6 +251,56 @@ impl Tracker {
         timings.followed = settled.iter().filter(|s| s.is_some()).count();
         timings.follow = following.elapsed().as_secs_f64();
         let is_settled: Vec<bool> = settled.iter().map(|s| s.is_some()).collect();
+        let (readings, furthest) = self.search_lenses(images, hints, &is_settled, &mut timings);
+        let fusing = std::time::Instant::now();
+        let mut out = Vec::with_capacity(n);
+        for (k, pair) in readings.into_iter().enumerate() {
+            let estimate = match settled[k].take() {
+                Some(e) => e,
+                None => {
+                    let searched = SearchedMarker {
+                        pair: &pair,
+                        furthest: furthest[k],
+                        followed: doubted[k].take(),
+                    };
+                    self.settle_searched(k, searched, images, &mut this_frame)
+                }
+            };
+            self.remember(k, &estimate, this_frame[k]);
+            out.push(estimate);
+        }
+        timings.fuse = fusing.elapsed().as_secs_f64();
+        timings.total = started.elapsed().as_secs_f64();
+        Ok((out, timings))
+    }
+
+    /// Both images must have the rig's sizes.
+    fn check_image_sizes(&self, left: &GreyImage, right: &GreyImage) -> Result<(), TrackerError> {
+        for (lens, (img, name)) in [(left, "left"), (right, "right")].into_iter().enumerate() {
+            let c = self.camera(lens);
+            if img.frame_width() != c.width || img.frame_height() != c.height {
+                return Err(TrackerError::ImageSize {
+                    lens: name,
+                    got_w: img.frame_width(),
+                    got_h: img.frame_height(),
+                    want_w: c.width,
+                    want_h: c.height,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The paper's search (§III.A–B) in both lenses at once for every marker the follow did
+    /// not settle: each marker's reading per lens, and how far each lens's search got for it.
+    fn search_lenses(
+        &mut self,
+        images: [&GreyImage; 2],
+        hints: &[RoiHint],
+        is_settled: &[bool],
+        timings: &mut TrackTimings,
+    ) -> (Vec<[Option<Identified>; 2]>, Vec<LossReason>) {
+        let n = self.templates.len();
         let mut readings: Vec<[Option<Identified>; 2]> = (0..n).map(|_| [None, None]).collect();
         let search_whole_image = self.searches_whole_image();
         let needs_search = (0..n)
@@ -476,13 +313,14 @@ impl Tracker {
         }
         // The two lenses are read at the same time (they share nothing until the fusion).
         let tracker = &*self;
+        let [left, right] = images;
         let lenses = if is_settled.iter().all(|s| *s) {
             None
         } else {
             Some(std::thread::scope(|scope| {
                 let right_lens = scope
-                    .spawn(|| tracker.read_lens(1, right, hints, search_whole_image, &is_settled));
-                let left_lens = tracker.read_lens(0, left, hints, search_whole_image, &is_settled);
+                    .spawn(|| tracker.read_lens(1, right, hints, search_whole_image, is_settled));
+                let left_lens = tracker.read_lens(0, left, hints, search_whole_image, is_settled);
                 let right_lens = right_lens
                     .join()
                     .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
@@ -499,53 +337,56 @@ impl Tracker {
                 *f = (*f).max(r);
             }
         }
-        let fusing = std::time::Instant::now();
-        let mut out = Vec::with_capacity(n);
-        for (k, pair) in readings.into_iter().enumerate() {
-            let estimate = match settled[k].take() {
-                Some(e) => e,
-                None => {
-                    let occluders = follow::others(&this_frame, k);
-                    let searched = self.fuse(k, &pair, images, furthest[k], &occluders);
-                    let e = match doubted[k].take() {
-                        Some(f)
-                            if searched.status != TrackStatus::Tracked
-                                || f.points.iter().sum::<usize>()
-                                    >= searched.points.iter().sum::<usize>() =>
-                        {
-                            f
-                        }
-                        _ => searched,
-                    };
-                    this_frame[k] = e.ll_t_wm.or(this_frame[k]);
-                    match this_frame[k] {
-                        Some(at) if e.ll_t_wm.is_none() && self.mostly_hidden(&at, &occluders) => {
-                            MarkerEstimate {
-                                loss: Some(LossReason::Occluded),
-                                ..e
-                            }
-                        }
-                        _ => e,
-                    }
-                }
-            };
-            // Behind another marker, its region and its follow move on with the prediction.
-            let hidden_at = this_frame[k].filter(|_| estimate.loss == Some(LossReason::Occluded));
-            let memory = estimate
-                .ll_t_wm
-                .or(hidden_at)
-                .map(|p| self.project_memory(&p));
-            let state = &mut self.states[k];
-            match (estimate.ll_t_wm, memory) {
-                (Some(pose), Some(memory)) => state.tracked(pose, estimate.points, memory),
-                (None, Some(memory)) => state.hidden(memory),
-                _ => state.missed(self.config.misses_before_full_search),
+        (readings, furthest)
+    }
+
+    /// Marker `k`'s estimate when the follow did not settle it: the searched readings fused
+    /// (eq. 3), or the doubted follow when it has as many points or the search failed; a
+    /// marker lost where it is mostly behind another is reported occluded.
+    fn settle_searched(
+        &self,
+        k: usize,
+        searched: SearchedMarker<'_>,
+        images: [&GreyImage; 2],
+        this_frame: &mut [Option<Pose>],
+    ) -> MarkerEstimate {
+        let occluders = follow::others(this_frame, k);
+        let fused = self.fuse(k, searched.pair, images, searched.furthest, &occluders);
+        let e = match searched.followed {
+            Some(f)
+                if fused.status != TrackStatus::Tracked
+                    || f.points.iter().sum::<usize>() >= fused.points.iter().sum::<usize>() =>
+            {
+                f
             }
-            out.push(estimate);
+            _ => fused,
+        };
+        this_frame[k] = e.ll_t_wm.or(this_frame[k]);
+        match this_frame[k] {
+            Some(at) if e.ll_t_wm.is_none() && self.mostly_hidden(&at, &occluders) => {
+                MarkerEstimate {
+                    loss: Some(LossReason::Occluded),
+                    ..e
+                }
+            }
+            _ => e,
         }
-        timings.fuse = fusing.elapsed().as_secs_f64();
-        timings.total = started.elapsed().as_secs_f64();
-        Ok((out, timings))
+    }
+
+    /// Marker `k`'s memory for the next frame: where it was reported, or, behind another
+    /// marker, where it is predicted (its region and its follow move on with the prediction).
+    fn remember(&mut self, k: usize, estimate: &MarkerEstimate, this_frame: Option<Pose>) {
+        let hidden_at = this_frame.filter(|_| estimate.loss == Some(LossReason::Occluded));
+        let memory = estimate
+            .ll_t_wm
+            .or(hidden_at)
+            .map(|p| self.project_memory(&p));
+        let state = &mut self.states[k];
+        match (estimate.ll_t_wm, memory) {
+            (Some(pose), Some(memory)) => state.tracked(pose, estimate.points, memory),
+            (None, Some(memory)) => state.hidden(memory),
+            _ => state.missed(self.config.misses_before_full_search),
+        }
     }
 }
 

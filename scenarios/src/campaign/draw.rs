@@ -2,7 +2,7 @@
 //! afresh, from a stream seeded by the scenario's seed and the run's index alone, so that run
 //! `i` is the same run whichever machine, shard or thread runs it.
 
-use crate::runner::scenario::{Randomize, Scenario};
+use crate::scenario::{Randomize, Scenario};
 use crate::seeded::Stream;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::{CameraModel, Intrinsics, StereoRig};

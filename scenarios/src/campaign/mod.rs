@@ -10,8 +10,9 @@
 pub mod draw;
 pub mod report;
 
-use crate::runner::scenario::Scenario;
-use crate::runner::{LoopRecord, following_error, following_error_max, vision_error};
+use crate::record::LoopRecord;
+use crate::scenario::Scenario;
+use crate::stats::{following_error, following_error_max, vision_error};
 use ctwin_controller::control::Mode;
 use report::{ArmResult, CampaignId, RunResult, RunTiming, SutureResult};
 use std::path::Path;

@@ -2,8 +2,8 @@
 //! percentiles), and the merge of shards' folders into one campaign.
 
 use super::draw::Drawn;
-use crate::runner::FaultCounts;
-use crate::runner::scenario::{Scenario, SuccessCriterion};
+use crate::record::FaultCounts;
+use crate::scenario::{Scenario, SuccessCriterion};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -7,7 +7,6 @@
 
 mod devices;
 pub mod reader;
-pub mod records;
 
 pub use devices::{RecordedArm, RecordedFrames};
 pub use reader::{ReplayError, read_recording, read_recording_bytes};
@@ -156,7 +155,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             }
             match (&out.output.vision, &r.vision) {
                 (Some(a), Some(b)) => {
-                    let (dp, dr) = crate::runner::pose_gap(a, b);
+                    let (dp, dr) = crate::stats::pose_gap(a, b);
                     acc[k][0].add(dp * 1e3);
                     acc[k][1].add(dr.to_degrees());
                 }

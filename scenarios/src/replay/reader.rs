@@ -1,7 +1,9 @@
 //! Reading what a recording holds for a replay: the setup, every frame's region and images,
 //! and every arm's cycle records, checked for completeness.
 
-use super::records::{CycleRecord, FRAME_TOPIC, FrameInfo, SETUP_TOPIC, SetupRecord, cycle_topic};
+use crate::recording::records::{
+    CycleRecord, FRAME_TOPIC, FrameInfo, SETUP_TOPIC, SetupRecord, cycle_topic,
+};
 use foxglove::Decode;
 use foxglove::schemas::CompressedImage;
 use image::DynamicImage;

@@ -4,18 +4,18 @@
 //! the robot is the twin; a robot without one is measured against vision (then the
 //! controller's own estimate), and the record says which.
 
-use super::{
-    ArmRecord, LoopRecord, LoopSpec, Recording, Sample, StageTimes, TrackerStageTimes, arm_setups,
-    recording,
-};
-use crate::twin::{LensPixels, RenderedRegion};
+use super::arm_setups;
+use crate::record::{ArmRecord, LoopRecord, Sample, StageTimes, TrackerStageTimes};
+use crate::recording;
+use crate::spec::{ImageOptions, LoopSpec, Recording};
 use anyhow::Context;
-use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome};
+use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome, CycleReport};
 use ctwin_controller::driver::ManipulatorDriver;
 use ctwin_controller::tracker::grey::Rect;
 use ctwin_hil::HilError;
 use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
 use ctwin_hil::layout::RobotLayout;
+use ctwin_twin::{LensPixels, RenderedRegion};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -100,92 +100,122 @@ pub fn run_robot(
     if let Some(a) = spec.arms.iter().find(|a| a.targets.is_empty()) {
         anyhow::bail!("arm \"{}\" needs at least one target", a.name);
     }
-    let layout = RobotLayout::new(
-        &target.namespace,
-        spec.arms.iter().map(|a| a.name.clone()).collect(),
-    )?;
-    let setups = arm_setups(spec)?;
-    let connected = Instant::now();
-    let client = RobotClient::connect(
-        &target.endpoint,
-        layout,
-        ClientConfig {
-            domain: target.domain,
-            ..ClientConfig::default()
-        },
-    )?;
-    let mut cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
-    let mut source = client.stereo_source(spec.tracker_rig.clone());
-    let mut arms: Vec<RemoteManipulator> = (0..spec.arms.len())
-        .map(|k| {
-            client
-                .manipulator(k, Some(spec.arms[k].params.geometry.limits))
-                .context("arm index")
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let mut recorder = match &spec.record {
-        Some(Recording {
-            path,
-            images,
-            scenario,
-        }) => Some(recording::Recorder::create(
-            path,
-            &recording::RunSetup {
-                scenario,
-                dt: spec.dt,
-                rig: &spec.tracker_rig,
-                tracker_rig: &spec.tracker_rig,
-                tracker: &spec.tracker,
-                arms: &setups,
-                // The load the scenario hangs on the robot, as the experimenter knows it.
-                loads: &spec.known_loads(),
-            },
-            // No whole views come over the transport (the robot renders only what the tracker
-            // asks for): the frames the scenario would show whole carry the regions received.
-            recording::ImageOptions {
-                regions_every: if images.regions_every == 0 {
-                    images.every
-                } else {
-                    images.regions_every
-                },
-                ..*images
-            },
-            recording::flush_every(spec.dt),
-        )?),
-        None => None,
-    };
-    let mut records: Vec<ArmRecord> = spec.empty_records();
-    let mut stages = StageTimes::default();
-    let started = Instant::now();
-    let mut first_frame_s = None;
+    let mut run = RobotLoop::connect(spec, target)?;
     let mut lost = None;
-    let mut truth_source = TruthSource::Twin;
-    let mut frames = 0usize;
     for k in 0..spec.frames() {
-        let goals: Vec<ArmGoal> = spec.path_goals(k);
-        let mut drivers: Vec<&mut dyn ManipulatorDriver> = arms
+        match run.step(k)? {
+            RobotStep::Lost(why) => {
+                eprintln!(
+                    "robot lost at frame {k}: {why}; stopped commanding, writing the outputs"
+                );
+                lost = Some(why);
+                break;
+            }
+            RobotStep::NotStepped => {}
+            RobotStep::Stepped(samples) => on_frame(k, &samples),
+        }
+    }
+    run.finish(target, lost)
+}
+
+/// A run on a robot in progress: the transport's client and drivers, the cycle, the record.
+struct RobotLoop<'a> {
+    spec: &'a LoopSpec,
+    client: RobotClient,
+    cycle: ControlCycle,
+    source: ctwin_hil::client::RemoteStereoSource,
+    arms: Vec<RemoteManipulator>,
+    recorder: Option<recording::Recorder>,
+    records: Vec<ArmRecord>,
+    stages: StageTimes,
+    connected: Instant,
+    started: Instant,
+    first_frame_s: Option<f64>,
+    truth_source: TruthSource,
+    /// Frames that came.
+    frames: usize,
+}
+
+/// How one frame on the robot went.
+enum RobotStep {
+    /// The robot is gone: why.
+    Lost(String),
+    /// Nothing commanded (a stale frame, or none yet).
+    NotStepped,
+    /// Each arm's sample.
+    Stepped(Vec<Sample>),
+}
+
+impl<'a> RobotLoop<'a> {
+    /// Connect to the robot at `target` and build the cycle and the recording for `spec`.
+    fn connect(spec: &'a LoopSpec, target: &RobotTarget) -> anyhow::Result<Self> {
+        let layout = RobotLayout::new(
+            &target.namespace,
+            spec.arms.iter().map(|a| a.name.clone()).collect(),
+        )?;
+        let setups = arm_setups(spec)?;
+        let connected = Instant::now();
+        let client = RobotClient::connect(
+            &target.endpoint,
+            layout,
+            ClientConfig {
+                domain: target.domain,
+                ..ClientConfig::default()
+            },
+        )?;
+        let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
+        let source = client.stereo_source(spec.tracker_rig.clone());
+        let arms: Vec<RemoteManipulator> = (0..spec.arms.len())
+            .map(|k| {
+                client
+                    .manipulator(k, Some(spec.arms[k].params.geometry.limits))
+                    .context("arm index")
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let recorder = match &spec.record {
+            Some(r) => Some(robot_recorder(spec, r, &setups)?),
+            None => None,
+        };
+        Ok(Self {
+            spec,
+            client,
+            cycle,
+            source,
+            arms,
+            recorder,
+            records: ArmRecord::empty_for(spec),
+            stages: StageTimes::default(),
+            connected,
+            started: Instant::now(),
+            first_frame_s: None,
+            truth_source: TruthSource::Twin,
+            frames: 0,
+        })
+    }
+
+    /// Frame `k`: step the cycle on the robot's drivers, take the samples, record.
+    fn step(&mut self, k: usize) -> anyhow::Result<RobotStep> {
+        let goals: Vec<ArmGoal> = self.spec.path_goals(k);
+        let mut drivers: Vec<&mut dyn ManipulatorDriver> = self
+            .arms
             .iter_mut()
             .map(|a| a as &mut dyn ManipulatorDriver)
             .collect();
-        let report = match cycle.step(&mut source, &mut drivers, &goals) {
+        let report = match self.cycle.step(&mut self.source, &mut drivers, &goals) {
             Ok(r) => r,
-            Err(e) => match client.lost() {
-                Some(why) => {
-                    eprintln!(
-                        "robot lost at frame {k}: {why}; stopped commanding, writing the outputs"
-                    );
-                    lost = Some(why);
-                    break;
-                }
+            Err(e) => match self.client.lost() {
+                Some(why) => return Ok(RobotStep::Lost(why)),
                 None => return Err(e.into()),
             },
         };
-        first_frame_s.get_or_insert_with(|| connected.elapsed().as_secs_f64());
+        let connected = self.connected;
+        self.first_frame_s
+            .get_or_insert_with(|| connected.elapsed().as_secs_f64());
         if !matches!(
             report.outcome,
             CycleOutcome::Stepped | CycleOutcome::FrameMissing
         ) {
-            continue;
+            return Ok(RobotStep::NotStepped);
         }
         let mut times = StageTimes {
             render: report.timings.frame,
@@ -194,27 +224,44 @@ pub fn run_robot(
             control: report.timings.control,
             ..StageTimes::default()
         };
-        let drawn = source.last_pixels().map_or(0, |p| {
+        let drawn = self.source.last_pixels().map_or(0, |p| {
             p.iter().map(|(r, _)| (r.width() * r.height()) as u64).sum()
         });
         if report.outcome == CycleOutcome::Stepped {
-            frames += 1;
+            self.frames += 1;
         }
+        let samples = self.samples(k, &report, &goals, drawn)?;
+        let before_record = Instant::now();
+        self.record(k, &report, &goals, &samples, drawn)?;
+        times.record = before_record.elapsed().as_secs_f64();
+        self.stages.add(&times);
+        Ok(RobotStep::Stepped(samples))
+    }
+
+    /// Each arm's sample of frame `k`, the truth from the twin's topic when the robot sends
+    /// one, else vision (then the controller's estimate).
+    fn samples(
+        &mut self,
+        k: usize,
+        report: &CycleReport,
+        goals: &[ArmGoal],
+        drawn: u64,
+    ) -> anyhow::Result<Vec<Sample>> {
         let mut samples = Vec::with_capacity(report.arms.len());
-        for (a, (arm, goal)) in report.arms.iter().zip(&goals).enumerate() {
-            let controller = cycle.controller(a).context("arm index")?;
+        for (a, (arm, goal)) in report.arms.iter().zip(goals).enumerate() {
+            let controller = self.cycle.controller(a).context("arm index")?;
             let vision = arm
                 .estimate
                 .as_ref()
                 .and_then(|e| e.ll_t_wm)
                 .map(|p| controller.tip_from_vision(&p));
-            let truth = match client.truth_at(a, report.stamp) {
+            let truth = match self.client.truth_at(a, report.stamp) {
                 Some(t) => t,
-                None if client.has_truth() => {
+                None if self.client.has_truth() => {
                     anyhow::bail!("the twin sent no truth for frame {k} of arm {a}")
                 }
                 None => {
-                    truth_source = TruthSource::Vision;
+                    self.truth_source = TruthSource::Vision;
                     vision.unwrap_or(arm.output.current)
                 }
             };
@@ -229,65 +276,114 @@ pub fn run_robot(
                 configuration: arm.measured.position,
                 rate: arm.output.rate.into(),
             };
-            records[a].events.extend(arm.output.events.iter().cloned());
-            records[a].samples.push(sample.clone());
+            self.records[a]
+                .events
+                .extend(arm.output.events.iter().cloned());
+            self.records[a].samples.push(sample.clone());
             samples.push(sample);
         }
-        let before_record = Instant::now();
-        if let Some(r) = &mut recorder {
-            // The received pixels as images only for a recording.
-            let rendered = source.last_pixels().and_then(|[(lr, lb), (rr, rb)]| {
-                Some(RenderedRegion {
-                    left: region_pixels(lr, lb)?,
-                    right: region_pixels(rr, rb)?,
-                    drawn,
-                })
-            });
-            r.frame(
-                k,
-                &recording::FrameRecord {
-                    report: &report,
-                    goals: &goals,
-                    samples: &samples,
-                    truths: &[],
-                    world_t_ll: &spec.world_t_ll,
-                    scene: None,
-                    rendered: rendered.as_ref(),
-                    view: None,
-                    suture: None,
-                },
-            )?;
+        Ok(samples)
+    }
+
+    /// Frame `k` into the recording, if one is written, with the pixels received.
+    fn record(
+        &mut self,
+        k: usize,
+        report: &CycleReport,
+        goals: &[ArmGoal],
+        samples: &[Sample],
+        drawn: u64,
+    ) -> anyhow::Result<()> {
+        let Some(r) = &mut self.recorder else {
+            return Ok(());
+        };
+        // The received pixels as images only for a recording.
+        let rendered = self.source.last_pixels().and_then(|[(lr, lb), (rr, rb)]| {
+            Some(RenderedRegion {
+                left: region_pixels(lr, lb)?,
+                right: region_pixels(rr, rb)?,
+                drawn,
+            })
+        });
+        r.frame(
+            k,
+            &recording::FrameRecord {
+                report,
+                goals,
+                samples,
+                truths: &[],
+                world_t_ll: &self.spec.world_t_ll,
+                scene: None,
+                rendered: rendered.as_ref(),
+                view: None,
+                suture: None,
+            },
+        )
+    }
+
+    /// Close the recording; the record and the transport's figures.
+    fn finish(self, target: &RobotTarget, lost: Option<String>) -> anyhow::Result<RobotRun> {
+        if let Some(r) = self.recorder {
+            r.close()?;
         }
-        times.record = before_record.elapsed().as_secs_f64();
-        stages.add(&times);
-        on_frame(k, &samples);
+        let n = self.records.first().map_or(0, |a| a.samples.len()).max(1) as f64;
+        let link = LinkFigures {
+            endpoint: target.endpoint.clone(),
+            namespace: self.client.layout().namespace().to_string(),
+            truth_source: self.truth_source,
+            frames: self.frames,
+            bytes_received: self.client.bytes_received(),
+            frame_bytes_per_frame: self.client.frame_bytes_received() as f64
+                / self.frames.max(1) as f64,
+            dropped: self.client.dropped(),
+            first_frame_s: self.first_frame_s.unwrap_or(f64::NAN),
+        };
+        Ok(RobotRun {
+            record: LoopRecord {
+                wall_per_frame: self.started.elapsed().as_secs_f64() / n,
+                stages: self.stages.scaled(1.0 / n),
+                arms: self.records,
+                counters: self.cycle.counters(),
+                faults: None,
+                suture: None,
+            },
+            lost,
+            link,
+        })
     }
-    if let Some(r) = recorder {
-        r.close()?;
-    }
-    let n = records.first().map_or(0, |a| a.samples.len()).max(1) as f64;
-    let link = LinkFigures {
-        endpoint: target.endpoint.clone(),
-        namespace: client.layout().namespace().to_string(),
-        truth_source,
-        frames,
-        bytes_received: client.bytes_received(),
-        frame_bytes_per_frame: client.frame_bytes_received() as f64 / frames.max(1) as f64,
-        dropped: client.dropped(),
-        first_frame_s: first_frame_s.unwrap_or(f64::NAN),
-    };
-    Ok(RobotRun {
-        record: LoopRecord {
-            wall_per_frame: started.elapsed().as_secs_f64() / n,
-            stages: stages.scaled(1.0 / n),
-            arms: records,
-            counters: cycle.counters(),
-            faults: None,
-            suture: None,
+}
+
+/// The recording of a robot run. No whole views come over the transport (the robot renders
+/// only what the tracker asks for): the frames the scenario would show whole carry the
+/// regions received.
+fn robot_recorder(
+    spec: &LoopSpec,
+    r: &Recording,
+    setups: &[ctwin_controller::control::ArmSetup],
+) -> anyhow::Result<recording::Recorder> {
+    let images = &r.images;
+    recording::Recorder::create(
+        &r.path,
+        &recording::RunSetup {
+            scenario: &r.scenario,
+            dt: spec.dt,
+            rig: &spec.tracker_rig,
+            tracker_rig: &spec.tracker_rig,
+            tracker: &spec.tracker,
+            arms: setups,
+            // The load the scenario hangs on the robot, as the experimenter knows it.
+            loads: &spec.known_loads(),
         },
-        lost,
-        link,
-    })
+        ImageOptions {
+            regions_every: if images.regions_every == 0 {
+                images.every
+            } else {
+                images.regions_every
+            },
+            ..*images
+        },
+        recording::flush_every(spec.dt),
+    )
 }
 
 /// Whether `e` is "no robot there".

@@ -10,7 +10,7 @@
 //!   GJ = 0.8 EI, and the **stem** yielding 200 mm behind the trocar with 12.3 N m/rad
 //!   (below). These are identified from published data: the paper's OC-120g row (Table I:
 //!   ε_P 14.81 mm, ε_R 7.48°, the cube path open loop under 120 g), and nothing else —
-//!   `cargo run --release -p ctwin-scenarios --example calibrate_to_paper` repeats it. Two
+//!   `cargo run --release -p ctwin-identify --example calibrate_to_paper` repeats it. Two
 //!   numbers identify two parameters: one factor on both segments' EI and GJ, and the stem's
 //!   bending stiffness; the stem's pivot and every other value were fixed beforehand. The
 //!   physical reading: the earlier defaults (EI 0.015 / 0.010 N m², stem 25 N m/rad at the

@@ -3,12 +3,14 @@
 //! ([`crate::manipulator`]); a grasp's wrench is the tip load of its arm's rod in the next step.
 
 pub mod needle;
+pub mod spec;
 pub mod tissue;
 pub mod world;
 
 pub use needle::NeedleSpec;
+pub use spec::{GraspSpec, PhantomSpec, TaskSpec};
 pub use tissue::{SpringKind, Tissue, TissueEvent, TissueSpec, TissueSpring, TissueState};
-pub use world::{GraspSpec, JawInput, PhantomSpec, TaskEvent, TaskSpec, TaskWorld};
+pub use world::{JawInput, TaskEvent, TaskWorld};
 
 #[cfg(test)]
 mod tests;

@@ -6,7 +6,9 @@ use ctwin_controller::Pose;
 use ctwin_controller::control::{Mode, ModeCause};
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics};
 use ctwin_render::RenderSettings;
-use ctwin_scenarios::runner::{ArmSpec, LoopSpec, Occlusion, following_error, run};
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::spec::{ArmSpec, LoopSpec, Occlusion};
+use ctwin_scenarios::stats::following_error;
 
 fn target() -> Pose {
     let q = Configuration::new(0.0, 0.03, 0.4, 0.0, 0.4, std::f64::consts::PI);
@@ -140,7 +142,7 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
     // Under 120 g the open-loop tip sags away; back in closed loop it returns, and no cycle
     // changes the command faster than the rate-change bound.
     let error =
-        |x: &ctwin_scenarios::runner::Sample| (x.target.translation - x.truth.translation).norm();
+        |x: &ctwin_scenarios::record::Sample| (x.target.translation - x.truth.translation).norm();
     let sagged = error(&rec.samples()[99]);
     let (back, _) = following_error(&rec.samples()[190..]);
     eprintln!(

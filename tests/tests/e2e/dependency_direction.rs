@@ -1,6 +1,10 @@
-//! DESIGN.md §1 as a test: the controller runs on the real robot, so its dependency tree must
-//! not contain the simulator, the renderer, wgpu or rapier; `sim` and `render` never depend
-//! on each other.
+//! DESIGN.md §1 as a test. Every arrow between ctwin's crates points down its layers (assets;
+//! controller; sim, render, hil; twin; scenarios; identify, eval, sandbox; cli and tests), so
+//! the graph has no cycle and each crate builds without anything above it. The controller runs
+//! on the real robot: its tree holds no simulator, renderer, wgpu, rapier or transport. `sim`
+//! and `render` never depend on each other; only the twin wires them. The GUI stack (eframe,
+//! winit, egui) lives in the sandbox and the command-line stack (clap, indicatif, plotters) in
+//! the CLI: what the end-to-end tests and the fuzz targets link holds neither.
 //!
 //! Reads the resolved graph from `cargo metadata` (the same resolution cargo builds with) and
 //! walks each crate's normal (non-dev, non-build) dependencies transitively.
@@ -112,6 +116,63 @@ fn assert_free_of(g: &Graph, krate: &str, forbidden: &[&str]) {
     }
 }
 
+/// ctwin's crates by layer: a crate may depend only on crates of lower layers.
+const LAYERS: &[(&str, u32)] = &[
+    ("ctwin-assets", 0),
+    ("ctwin-controller", 1),
+    ("ctwin-sim", 2),
+    ("ctwin-render", 2),
+    ("ctwin-hil", 2),
+    ("ctwin-twin", 3),
+    ("ctwin-scenarios", 4),
+    ("ctwin-identify", 5),
+    ("ctwin-eval", 5),
+    ("ctwin-sandbox", 5),
+    ("ctwin-cli", 6),
+    ("ctwin-tests", 6),
+];
+
+/// The window toolkit and its GUI stack: only the sandbox (and the CLI above it) may hold them.
+const GUI: &[&str] = &[
+    "eframe",
+    "winit",
+    "egui",
+    "egui_plot",
+    "egui-winit",
+    "egui-wgpu",
+];
+
+/// The command line's stack: only the CLI may hold it.
+const CLI: &[&str] = &["clap", "indicatif", "plotters"];
+
+#[test]
+fn every_arrow_between_ctwin_crates_points_to_a_lower_layer() {
+    let g = graph();
+    let layer: HashMap<&str, u32> = LAYERS.iter().copied().collect();
+    let members: BTreeSet<String> = g
+        .nodes
+        .values()
+        .map(|(n, _)| n.clone())
+        .filter(|n| n.starts_with("ctwin-"))
+        .collect();
+    let listed: BTreeSet<String> = LAYERS.iter().map(|(n, _)| n.to_string()).collect();
+    assert_eq!(members, listed, "every ctwin crate has a layer here");
+    for (name, deps) in g.nodes.values() {
+        let Some(&from) = layer.get(name.as_str()) else {
+            continue;
+        };
+        for d in deps {
+            let to_name = &g.nodes[d].0;
+            if let Some(&to) = layer.get(to_name.as_str()) {
+                assert!(
+                    to < from,
+                    "{name} (layer {from}) depends on {to_name} (layer {to}): arrows point down"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn controller_depends_on_no_simulator_renderer_or_gpu() {
     let g = graph();
@@ -121,6 +182,7 @@ fn controller_depends_on_no_simulator_renderer_or_gpu() {
         &[
             "ctwin-sim",
             "ctwin-render",
+            "ctwin-twin",
             "ctwin-scenarios",
             "wgpu",
             "rapier3d",
@@ -141,6 +203,7 @@ fn the_transport_depends_on_the_controller_and_never_on_the_twin() {
         &[
             "ctwin-sim",
             "ctwin-render",
+            "ctwin-twin",
             "ctwin-scenarios",
             "wgpu",
             "rapier3d",
@@ -151,27 +214,76 @@ fn the_transport_depends_on_the_controller_and_never_on_the_twin() {
 }
 
 #[test]
-fn sim_and_render_do_not_depend_on_each_other() {
+fn sim_and_render_do_not_depend_on_each_other_and_the_twin_wires_them() {
     let g = graph();
-    assert_free_of(
-        &g,
-        "ctwin-sim",
-        &["ctwin-render", "ctwin-scenarios", "wgpu"],
-    );
-    assert_free_of(
-        &g,
-        "ctwin-render",
-        &["ctwin-sim", "ctwin-scenarios", "rapier3d"],
-    );
+    assert_free_of(&g, "ctwin-sim", &["ctwin-render", "ctwin-twin", "wgpu"]);
+    assert_free_of(&g, "ctwin-render", &["ctwin-sim", "ctwin-twin", "rapier3d"]);
     assert_free_of(
         &g,
         "ctwin-assets",
         &["ctwin-controller", "ctwin-sim", "ctwin-render"],
     );
+    let twin = g.closure("ctwin-twin");
+    for needed in ["ctwin-controller", "ctwin-sim", "ctwin-render"] {
+        assert!(
+            twin.contains(needed),
+            "ctwin-twin should depend on {needed}"
+        );
+    }
+    assert_free_of(
+        &g,
+        "ctwin-twin",
+        &["ctwin-hil", "zenoh", "mcap", "foxglove"],
+    );
 }
 
 #[test]
-fn scenarios_wire_everything() {
+fn only_the_sandbox_holds_the_gui_and_only_the_cli_the_command_line_stack() {
+    let g = graph();
+    for krate in [
+        "ctwin-assets",
+        "ctwin-controller",
+        "ctwin-sim",
+        "ctwin-render",
+        "ctwin-hil",
+        "ctwin-twin",
+        "ctwin-scenarios",
+        "ctwin-identify",
+        "ctwin-eval",
+        "ctwin-tests",
+    ] {
+        assert_free_of(&g, krate, GUI);
+        assert_free_of(&g, krate, CLI);
+    }
+    assert_free_of(&g, "ctwin-sandbox", CLI);
+    assert!(g.closure("ctwin-sandbox").contains("eframe"));
+    let cli = g.closure("ctwin-cli");
+    assert!(cli.contains("clap") && cli.contains("ctwin-sandbox"));
+}
+
+/// The fuzz workspace links the `tests` crate's bodies and libFuzzer, nothing else; the test
+/// above keeps the GUI and the command line out of `tests`, so out of the fuzz targets too.
+#[test]
+fn the_fuzz_targets_depend_only_on_the_tests_crate_and_libfuzzer() {
+    let manifest = std::fs::read_to_string(ctwin_tests::workspace_root().join("fuzz/Cargo.toml"))
+        .expect("fuzz/Cargo.toml is readable");
+    let mut deps = BTreeSet::new();
+    let mut in_deps = false;
+    for line in manifest.lines().map(str::trim) {
+        if line.starts_with('[') {
+            in_deps = line == "[dependencies]";
+        } else if in_deps && let Some((name, _)) = line.split_once('=') {
+            deps.insert(name.trim().to_string());
+        }
+    }
+    assert_eq!(
+        deps,
+        BTreeSet::from(["ctwin-tests".to_string(), "libfuzzer-sys".to_string()])
+    );
+}
+
+#[test]
+fn scenarios_run_the_twin_and_the_tests_reach_every_library() {
     let g = graph();
     let deps = g.closure("ctwin-scenarios");
     for needed in [
@@ -179,10 +291,19 @@ fn scenarios_wire_everything() {
         "ctwin-controller",
         "ctwin-sim",
         "ctwin-render",
+        "ctwin-twin",
+        "ctwin-hil",
     ] {
         assert!(
             deps.contains(needed),
             "ctwin-scenarios should depend on {needed}"
+        );
+    }
+    let tests = g.closure("ctwin-tests");
+    for needed in ["ctwin-scenarios", "ctwin-identify", "ctwin-eval"] {
+        assert!(
+            tests.contains(needed),
+            "ctwin-tests should depend on {needed}"
         );
     }
 }

@@ -2,7 +2,7 @@
 //! round a cylinder, stripes, tissue-like noise, scattered X-corners) never yield an identity
 //! (`ctwin eval false-positives` runs the same sweep at 10 000 frames).
 
-use ctwin_scenarios::tracker_eval::false_positives::{KINDS, run};
+use ctwin_eval::false_positives::{KINDS, run};
 
 #[test]
 fn marker_free_frames_never_yield_an_identity() {

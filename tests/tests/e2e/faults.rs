@@ -3,8 +3,10 @@
 //! the limits on every cycle, nothing non-finite is commanded, the fault is counted, and the
 //! loop keeps the tip near its path and comes back to closed loop.
 
-use ctwin_scenarios::runner::scenario::load_scenario;
-use ctwin_scenarios::runner::{FaultCounts, LoopRecord, following_error, run};
+use ctwin_scenarios::record::{FaultCounts, LoopRecord};
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::scenario::load_scenario;
+use ctwin_scenarios::stats::following_error;
 use ctwin_tests::workspace_root;
 
 /// Frames of each run: 2 s settling, 4 s of the path (the freeze, the offset and the frozen

@@ -6,13 +6,15 @@
 //! matter must be among them), and the identified twin's open-loop error on another path (the
 //! paper's cube under 120 g) within 15 % of the true plant's.
 
-use ctwin_scenarios::identify::data::read_runs;
-use ctwin_scenarios::identify::model::PARAMETERS;
-use ctwin_scenarios::identify::open_loop::open_loop_figures;
-use ctwin_scenarios::identify::plant_file::PlantValues;
-use ctwin_scenarios::identify::{Identification, IdentifyOptions, identify};
-use ctwin_scenarios::runner::scenario::load_scenario;
-use ctwin_scenarios::runner::{Recording, pose_gap, recording::ImageOptions, run};
+use ctwin_identify::data::read_runs;
+use ctwin_identify::model::PARAMETERS;
+use ctwin_identify::open_loop::open_loop_figures;
+use ctwin_identify::{Identification, IdentifyOptions, identify};
+use ctwin_scenarios::plant_file::PlantValues;
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::scenario::load_scenario;
+use ctwin_scenarios::spec::{ImageOptions, Recording};
+use ctwin_scenarios::stats::pose_gap;
 use ctwin_sim::manipulator::{ArmParameters, StemCompliance};
 use std::sync::OnceLock;
 
@@ -113,11 +115,11 @@ fn the_registration_is_found_within_a_third_of_a_millimetre_and_a_fifth_of_a_deg
 #[test]
 fn every_identified_plant_parameter_is_within_ten_percent() {
     let f = fixture();
-    let truth = ctwin_scenarios::identify::model::to_vector(&true_plant());
+    let truth = ctwin_identify::model::to_vector(&true_plant());
     let mut checked = Vec::new();
     for k in 0..12 {
         let (estimate, std) = f.result.fit.si(k);
-        let true_value = ctwin_scenarios::identify::model::si_value(k, truth[k]);
+        let true_value = ctwin_identify::model::si_value(k, truth[k]);
         let relative = (estimate - true_value).abs() / true_value.abs();
         eprintln!(
             "{:<24} truth {:>10.5e} estimate {:>10.5e} std {:>9.2e} ({:+.2} %) {}",

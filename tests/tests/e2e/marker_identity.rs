@@ -2,7 +2,7 @@
 //! themselves and never as another marker (`ctwin eval identity` runs the same sweep over
 //! every marker, at least 5000 frames).
 
-use ctwin_scenarios::tracker_eval::identity::{MarkerChoice, run};
+use ctwin_eval::identity::{MarkerChoice, run};
 
 #[test]
 fn rendered_markers_of_the_whole_catalog_read_as_themselves_and_never_as_others() {

@@ -6,8 +6,8 @@
 use ctwin_controller::camera::parse_rig;
 use ctwin_controller::toml_location::FileError;
 use ctwin_hil::msgs::{Header, JointState, RosMessage, Time};
-use ctwin_scenarios::identify::plant_file::parse_plant_file;
-use ctwin_scenarios::runner::scenario::parse_scenario;
+use ctwin_scenarios::plant_file::parse_plant_file;
+use ctwin_scenarios::scenario::parse_scenario;
 use ctwin_scenarios::scene_file::parse_scene;
 use ctwin_sim::rod::spec::parse_rod_spec;
 use ctwin_tests::workspace_root;

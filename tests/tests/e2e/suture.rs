@@ -5,9 +5,9 @@
 
 use ctwin_controller::control::Mode;
 use ctwin_controller::task::{SutureFailure, SuturePhase};
+use ctwin_scenarios::record::SutureRecord;
 use ctwin_scenarios::runner::run;
-use ctwin_scenarios::runner::scenario::{load_scenario, parse_scenario};
-use ctwin_scenarios::runner::suture::SutureRecord;
+use ctwin_scenarios::scenario::{load_scenario, parse_scenario};
 use std::path::PathBuf;
 
 fn scenario_path(name: &str) -> PathBuf {
@@ -16,7 +16,7 @@ fn scenario_path(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn suture_of(scenario: &ctwin_scenarios::runner::scenario::Scenario) -> SutureRecord {
+fn suture_of(scenario: &ctwin_scenarios::scenario::Scenario) -> SutureRecord {
     let record = run(&scenario.loop_spec(true, None)).unwrap();
     let suture = record.suture.expect("a suture run has a suture record");
     let o = &suture.outcome;
@@ -121,9 +121,9 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
     let _ = std::fs::remove_file(&mcap);
     let record = run(&scenario.loop_spec(
         true,
-        Some(ctwin_scenarios::runner::Recording {
+        Some(ctwin_scenarios::spec::Recording {
             path: mcap.clone(),
-            images: ctwin_scenarios::runner::recording::ImageOptions {
+            images: ctwin_scenarios::spec::ImageOptions {
                 every: 0,
                 ..Default::default()
             },

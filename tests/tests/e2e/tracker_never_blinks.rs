@@ -2,8 +2,9 @@
 //! (`scenarios/scenarios/cube-120g-closed.toml`, the README's demo) reports the marker in
 //! every frame but at most one in a thousand, and no vision pose is more than 0.3 mm off.
 
-use ctwin_scenarios::runner::scenario::load_scenario;
-use ctwin_scenarios::runner::{run, vision_error, vision_error_max};
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::scenario::load_scenario;
+use ctwin_scenarios::stats::{vision_error, vision_error_max};
 
 #[test]
 fn the_fast_cube_closed_loop_sees_the_marker_in_every_frame_within_a_third_of_a_millimetre() {

@@ -6,11 +6,11 @@ use ctwin_assets::catalog::Catalog;
 use ctwin_controller::Pose;
 use ctwin_controller::tracker::grey::GreyImage;
 use ctwin_controller::tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
-use ctwin_render::Roi;
-use ctwin_scenarios::tracker_eval::{
+use ctwin_eval::{
     Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, occluder_over, pose_error,
     settings, visible_corners,
 };
+use ctwin_render::Roi;
 
 fn placement(depth_mm: f64, tilt_deg: f64, roll_deg: f64) -> Placement {
     Placement {
@@ -255,7 +255,7 @@ fn the_region_of_interest_loop_keeps_a_moving_marker() {
 
 #[test]
 fn a_tracked_marker_half_behind_a_tissue_flap_or_a_shaft_is_still_tracked() {
-    use ctwin_scenarios::tracker_eval::sequences::{OcclusionSpec, Shape, run_occlusion};
+    use ctwin_eval::sequences::{OcclusionSpec, Shape, run_occlusion};
     let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
     for shape in [Shape::Tissue, Shape::Cylinder] {
         let spec = OcclusionSpec {
@@ -296,7 +296,7 @@ fn a_tracked_marker_half_behind_a_tissue_flap_or_a_shaft_is_still_tracked() {
 
 #[test]
 fn two_markers_crossing_on_their_instruments_are_never_swapped() {
-    use ctwin_scenarios::tracker_eval::sequences::{CrossingSpec, run_crossing};
+    use ctwin_eval::sequences::{CrossingSpec, run_crossing};
     let mut bench = Bench::new(settings(Noise::Default, true)).unwrap();
     let spec = CrossingSpec {
         depth_mm: 55.0,

@@ -2,8 +2,9 @@
 //! one control cycle tracks both markers in every frame, each arm's controller converges on
 //! its own cube under 120 g, and no frame gives one arm the other's marker.
 
-use ctwin_scenarios::runner::scenario::load_scenario;
-use ctwin_scenarios::runner::{following_error, run, vision_error};
+use ctwin_scenarios::runner::run;
+use ctwin_scenarios::scenario::load_scenario;
+use ctwin_scenarios::stats::{following_error, vision_error};
 
 #[test]
 fn both_arms_converge_and_no_frame_swaps_their_markers() {

@@ -1,0 +1,223 @@
+//! `ctwin run`: one closed-loop (or open-loop) scenario on the twin, or on a robot over the
+//! transport, with its summary, MCAP and plots; a suite file runs several (`suite_cmd`).
+
+use crate::run_summary::{RunFigures, arm_summary, print_run, summary_json};
+use crate::suite_cmd::{Suite, run_suite};
+use clap::Args;
+use ctwin_scenarios::record::{LoopRecord, Sample};
+use ctwin_scenarios::runner::robot::{LinkFigures, RobotTarget, is_no_robot, run_robot};
+use ctwin_scenarios::runner::run_with;
+use ctwin_scenarios::scenario::{Scenario, load_scenario};
+use ctwin_scenarios::spec::{LoopSpec, Recording};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Arguments of `ctwin run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The scenario file (TOML; see `scenarios/scenarios/`).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Output folder (summary.json).
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// A CI-sized run: the cube at a quarter of its size, a hold at half its length. Labelled
+    /// as such in the output.
+    #[arg(long)]
+    pub fast: bool,
+    /// Run the identical control cycle on a robot process over Zenoh at this endpoint
+    /// (`tcp/127.0.0.1:7447`, e.g. a `ctwin serve` of the same scenario) instead of the
+    /// in-process twin. No robot there, or a robot lost mid-run, exits with 3.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub robot: Option<String>,
+    /// The robot's ROS namespace (with `--robot`).
+    #[arg(long, default_value = crate::serve_cmd::DEFAULT_NAMESPACE)]
+    pub namespace: String,
+    /// The ROS domain (with `--robot`).
+    #[arg(long, default_value_t = 0)]
+    pub domain: u32,
+}
+
+/// Exit status of a run whose robot was not found or was lost.
+pub const EXIT_ROBOT: u8 = 3;
+
+/// Run `ctwin run`. A bad scenario file is a usage error (exit 2) naming file, line, field.
+/// A suite file (`name` and `runs = [...]`, e.g. `table1.toml`) runs each scenario and, for
+/// the Table I suite, prints the paper's table beside ours.
+pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.scenario).ok();
+    if let Some(suite) = text
+        .as_deref()
+        .and_then(|t| toml::from_str::<Suite>(t).ok())
+    {
+        if args.robot.is_some() {
+            eprintln!("error: --robot runs one scenario, not a suite");
+            return Ok(ExitCode::from(2));
+        }
+        return run_suite(args, &suite);
+    }
+    let scenario = match load_scenario(&args.scenario) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if args.robot.is_some() && scenario.suture.is_some() {
+        eprintln!(
+            "error: {}: the suture runs in process only for now (its needle, grasps and grape live in the twin's task world)",
+            args.scenario.display()
+        );
+        return Ok(ExitCode::from(2));
+    }
+    let robot = args.robot.as_ref().map(|endpoint| RobotTarget {
+        endpoint: endpoint.clone(),
+        namespace: args.namespace.clone(),
+        domain: args.domain,
+    });
+    match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
+        Ok((_, None)) => Ok(ExitCode::SUCCESS),
+        Ok((_, Some(why))) => {
+            eprintln!("error: robot lost: {why} (the outputs hold the run up to there)");
+            Ok(ExitCode::from(EXIT_ROBOT))
+        }
+        Err(e) if is_no_robot(&e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(EXIT_ROBOT))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// Run one scenario in process, print its summary and write `OUT/NAME/summary.json`; returns
+/// the summary.
+pub(crate) fn run_one(
+    scenario: &ctwin_scenarios::scenario::Scenario,
+    fast: bool,
+    out: &std::path::Path,
+) -> anyhow::Result<serde_json::Value> {
+    Ok(run_one_on(scenario, fast, out, None)?.0)
+}
+
+/// Run one scenario in process, or on `robot` over the transport; print its summary and write
+/// `OUT/NAME/summary.json` (also when the robot was lost mid-run: then with what came, and why
+/// it ended). Returns the summary and, when the robot was lost, why.
+fn run_one_on(
+    scenario: &Scenario,
+    fast: bool,
+    out: &Path,
+    robot: Option<&RobotTarget>,
+) -> anyhow::Result<(serde_json::Value, Option<String>)> {
+    let dir = out.join(&scenario.name);
+    std::fs::create_dir_all(&dir)?;
+    let mcap = dir.join("run.mcap");
+    if mcap.exists() {
+        std::fs::remove_file(&mcap)?;
+    }
+    let record_to = scenario.output.mcap.then(|| Recording {
+        path: mcap.clone(),
+        images: scenario.output.images,
+        scenario: scenario.name.clone(),
+    });
+    let spec = scenario.loop_spec(fast, record_to);
+    let (record, link, lost) = execute(&spec, robot)?;
+    let label = if fast {
+        "FAST (CI-sized) run"
+    } else {
+        "full run"
+    };
+    // Following errors over the path proper (after the settling hold); vision errors over
+    // every frame with vision.
+    let settle = scenario.settle_frames();
+    let per_arm: Vec<_> = record.arms.iter().map(|a| arm_summary(a, settle)).collect();
+    let plots = write_plots(scenario, &record, &dir, label)?;
+    let run = RunFigures {
+        scenario,
+        record: &record,
+        per_arm: &per_arm,
+        label,
+        frames: spec.frames(),
+        settle,
+        link: link.as_ref(),
+        lost: lost.as_deref(),
+    };
+    let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
+    let summary = summary_json(&run, &dir, mcap_written.as_deref(), &plots)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    print_run(&run);
+    let mut written = vec![dir.join("summary.json").display().to_string()];
+    written.extend(mcap_written);
+    written.extend(plots.iter().map(|p| p.display().to_string()));
+    if let Some(l) = &link {
+        println!(
+            "  transport: {} frames, {:.0} bytes of image and camera info per frame, {} payloads dropped, first frame after {:.2} s",
+            l.frames, l.frame_bytes_per_frame, l.dropped, l.first_frame_s
+        );
+    }
+    println!("  wrote {}", written.join(", "));
+    Ok((summary, lost))
+}
+
+/// Run `spec` in process, or on `robot`, with a progress bar on a terminal: the record, the
+/// transport's figures and why the robot was lost (on a robot).
+fn execute(
+    spec: &LoopSpec,
+    robot: Option<&RobotTarget>,
+) -> anyhow::Result<(LoopRecord, Option<LinkFigures>, Option<String>)> {
+    let frames = spec.frames();
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(frames as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, ETA {eta} {msg}")
+            .expect("valid template"),
+    );
+    let mut progress = |_, samples: &[Sample]| {
+        let msg: Vec<String> = samples
+            .iter()
+            .map(|s| format!("ε_P {:.2} mm ({:?})", s.following_gap().0 * 1e3, s.mode))
+            .collect();
+        bar.set_message(msg.join(", "));
+        bar.inc(1);
+    };
+    let (record, link, lost) = match robot {
+        None => (run_with(spec, &mut progress)?, None, None),
+        Some(target) => {
+            let run = run_robot(spec, target, &mut progress)?;
+            (run.record, Some(run.link), run.lost)
+        }
+    };
+    bar.finish_and_clear();
+    Ok((record, link, lost))
+}
+
+/// `path.png` and `errors.png` (per arm with several), and `suture.png` for a suture, when
+/// the scenario's outputs ask for plots.
+fn write_plots(
+    scenario: &Scenario,
+    record: &LoopRecord,
+    dir: &Path,
+    label: &str,
+) -> anyhow::Result<Vec<PathBuf>> {
+    Ok(if scenario.output.plots {
+        let title = format!("{} ({label})", scenario.name);
+        let mut plots = crate::plots::write_plots(dir, &record.arms, &title)?;
+        if let Some(s) = &record.suture {
+            plots.push(crate::plots::write_suture_plot(
+                dir,
+                &record.arms,
+                &s.frames,
+                &title,
+            )?);
+        }
+        plots
+    } else {
+        Vec::new()
+    })
+}

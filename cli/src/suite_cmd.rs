@@ -1,0 +1,323 @@
+//! `ctwin run` on a suite file: each of its scenarios in turn, their table (Table I beside the
+//! paper's, the suture's, the faults') and the suite's summary.
+
+use crate::run_cmd::{RunArgs, run_one};
+use ctwin_scenarios::scenario::load_scenario;
+use serde_json::json;
+use std::process::ExitCode;
+
+/// A suite file: `name` and the scenario files it runs (relative to itself).
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct Suite {
+    name: String,
+    runs: Vec<String>,
+}
+
+/// The paper's Table I: (row, mean ε_P mm, σ mm, mean ε_R deg, σ deg).
+const PAPER_TABLE_I: [(&str, f64, f64, f64, f64); 4] = [
+    ("OC-20g", 7.58, 3.27, 5.36, 2.28),
+    ("CC-20g", 0.73, 0.38, 1.30, 0.83),
+    ("OC-120g", 14.81, 5.21, 7.48, 2.59),
+    ("CC-120g", 0.78, 0.41, 1.46, 0.93),
+];
+
+/// The Table I row the default plant is identified from.
+const FITTED_ROW: &str = "OC-120g";
+
+/// A suite that is not Table I: one line per run (load, mode, errors, frame rate).
+fn write_runs_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\n{} ({label})\n\n| run | load g | loop | ε_P mm | ε_R ° | vision mm | vision ° | frames/s |\n|---|---|---|---|---|---|---|---|\n",
+        suite.name
+    );
+    for v in summaries {
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        table.push_str(&format!(
+            "| {} | {:.0} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.3} | {:.2} | {:.1} |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            v["load_g"].as_f64().unwrap_or(f64::NAN),
+            if v["closed_loop"] == true {
+                "closed"
+            } else {
+                "open"
+            },
+            num("following_error", "position_mm", "mean"),
+            num("following_error", "position_mm", "std"),
+            num("following_error", "orientation_deg", "mean"),
+            num("following_error", "orientation_deg", "std"),
+            num("vision_error", "position_mm", "mean"),
+            num("vision_error", "orientation_deg", "mean"),
+            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+        ));
+    }
+    write_suite(out, suite, summaries, label, "suite.md", &table)
+}
+
+pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCode> {
+    let base = args.scenario.parent().unwrap_or(std::path::Path::new("."));
+    let mut scenarios = Vec::new();
+    for r in &suite.runs {
+        match load_scenario(&base.join(r)) {
+            Ok(s) => scenarios.push(s),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return Ok(ExitCode::from(2));
+            }
+        }
+    }
+    let out = args.out.join(&suite.name);
+    let mut summaries = Vec::new();
+    for s in &scenarios {
+        summaries.push(run_one(s, args.fast, &out)?);
+    }
+    let label = if args.fast {
+        "FAST (CI-sized) runs"
+    } else {
+        "full runs"
+    };
+    if summaries.iter().any(|v| !v["suture"].is_null()) {
+        return write_suture_table(&out, suite, &summaries, label);
+    }
+    if summaries.iter().any(|v| !v["faults"].is_null()) {
+        return write_faults_table(&out, suite, &summaries, label);
+    }
+    // A run of the paper's kind: no occluder, the paper's control law.
+    let paper_row = |v: &serde_json::Value| {
+        v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+    };
+    let ours_of = |row: &str| {
+        let (closed, grams) = (
+            row.starts_with("CC"),
+            if row.ends_with("120g") { 120.0 } else { 20.0 },
+        );
+        summaries.iter().find(|v| {
+            v["closed_loop"] == closed
+                && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
+                && paper_row(v)
+        })
+    };
+    if PAPER_TABLE_I.iter().all(|row| ours_of(row.0).is_none()) {
+        return write_runs_table(&out, suite, &summaries, label);
+    }
+    let mut table = format!(
+        "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
+    );
+    for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
+        let ours = ours_of(row);
+        let cell = |v: Option<&serde_json::Value>, k: &str| {
+            v.map_or("—".to_string(), |v| {
+                format!(
+                    "{:.2} ± {:.2}",
+                    v["following_error"][k]["mean"].as_f64().unwrap_or(f64::NAN),
+                    v["following_error"][k]["std"].as_f64().unwrap_or(f64::NAN)
+                )
+            })
+        };
+        // The default plant is identified from the paper's OC-120g means: that row is a fit,
+        // the others are predictions.
+        let mark = if row == FITTED_ROW { " (fitted)" } else { "" };
+        table.push_str(&format!(
+            "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
+            cell(ours, "position_mm"),
+            cell(ours, "orientation_deg")
+        ));
+    }
+    table.push_str(&format!(
+        "\n{FITTED_ROW} (fitted): the default plant's segment stiffness and stem compliance are identified from this row's two means (sim/src/manipulator/params.rs); every other row is a prediction.\n"
+    ));
+    for v in summaries.iter().filter(|v| !paper_row(v)) {
+        let mut what = Vec::new();
+        if !v["occlusion"].is_null() {
+            what.push(format!(
+                "key over the marker {}–{} s",
+                v["occlusion"]["start_s"], v["occlusion"]["end_s"]
+            ));
+        }
+        let ff = v["controller"]["feed_forward"].as_f64().unwrap_or(0.0);
+        if ff > 0.0 {
+            what.push(format!("feed-forward {ff}"));
+        }
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        table.push_str(&format!(
+            "\n{} ({}): ε_P {:.2} ± {:.2} mm, ε_R {:.2} ± {:.2}°, {} switches, {} predicted frames\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            what.join(", "),
+            num("following_error", "position_mm", "mean"),
+            num("following_error", "position_mm", "std"),
+            num("following_error", "orientation_deg", "mean"),
+            num("following_error", "orientation_deg", "std"),
+            v["modes"]["switches"],
+            v["modes"]["predicted_frames"],
+        ));
+    }
+    let vision: Vec<String> = summaries
+        .iter()
+        .filter(|v| v["closed_loop"] == true)
+        .map(|v| {
+            format!(
+                "{} {:.3} mm / {:.2}°",
+                v["scenario"].as_str().unwrap_or("?"),
+                v["vision_error"]["position_mm"]["mean"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN),
+                v["vision_error"]["orientation_deg"]["mean"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    table.push_str(&format!(
+        "\nVision error (tracker vs truth; paper 0.65 mm / 1.05°): {}\n",
+        vision.join(", ")
+    ));
+    let fps: Vec<String> = summaries
+        .iter()
+        .map(|v| {
+            format!(
+                "{:.1}",
+                v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    table.push_str(&format!(
+        "Frames per wall second: {} (goal 60)\n",
+        fps.join(", ")
+    ));
+    write_suite(&out, suite, &summaries, label, "table1.md", &table)
+}
+
+/// Print a suite's `table` and write it (`table_file`) with the suite's `summary.json` into
+/// `out`.
+fn write_suite(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+    table_file: &str,
+    table: &str,
+) -> anyhow::Result<ExitCode> {
+    println!("{table}");
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join(table_file), table)?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(
+            &json!({ "suite": suite.name, "run": label, "runs": summaries }),
+        )?,
+    )?;
+    println!("wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The side-by-side table of a suite of suture runs (printed, and `suture.md` with the suite's
+/// `summary.json`).
+fn write_suture_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\nDual-arm grape suture ({label})\n\n| run | switch | result | entry mm | exit mm | tear mm | peak hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for v in summaries {
+        let s = &v["suture"];
+        let num = |k: &str, digits: usize| {
+            s[k].as_f64()
+                .map_or("—".to_string(), |x| format!("{x:.digits$}"))
+        };
+        let result = if s["success"] == true {
+            "success".to_string()
+        } else {
+            s["reason"].as_str().unwrap_or("failed").to_string()
+        };
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            if s["switch"] == true { "yes" } else { "no" },
+            result,
+            num("entry_error_mm", 2),
+            num("exit_error_mm", 2),
+            num("tissue_tear_mm", 3),
+            num("handoff_peak_force_n", 3),
+            num("completion_s", 1),
+            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+        ));
+    }
+    write_suite(out, suite, summaries, label, "suture.md", &table)
+}
+
+/// The table of a suite of fault runs: per fault, what happened, the worst error, the
+/// longest recovery to closed loop and the limit violations (`faults.md`).
+fn write_faults_table(
+    out: &std::path::Path,
+    suite: &Suite,
+    summaries: &[serde_json::Value],
+    label: &str,
+) -> anyhow::Result<ExitCode> {
+    let mut table = format!(
+        "\n{} ({label})\n\n| run | injected | ε_P mean / worst mm | ε_R mean / worst ° | predicted / open-loop frames | longest recovery s | unrecovered | limit violations |\n|---|---|---|---|---|---|---|---|\n",
+        suite.name
+    );
+    let mut violations = 0;
+    for v in summaries {
+        let f = &v["faults"];
+        let n = |k: &str| f[k].as_u64().unwrap_or(0);
+        let x = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+        let mut what = Vec::new();
+        for (k, label) in [
+            ("frames_dropped", "dropped"),
+            ("frames_late", "late"),
+            ("frames_late_missed_cycle", "missed cycle"),
+            ("frames_frozen", "frozen"),
+            ("frozen_frames_detected", "frozen detected"),
+            ("frames_rows_lost", "rows lost"),
+            ("frames_flashed", "flashed"),
+            ("offset_reads", "offset reads"),
+            ("servo_refused", "servo_jv refused"),
+            ("measured_timeouts", "measured_js timeouts"),
+        ] {
+            if n(k) > 0 {
+                what.push(format!("{} {label}", n(k)));
+            }
+        }
+        if x("drift_final_mm") > 0.0 || x("drift_final_deg") > 0.0 {
+            what.push(format!(
+                "drift {:.2} mm / {:.2}°",
+                x("drift_final_mm"),
+                x("drift_final_deg")
+            ));
+        }
+        let v_all = n("rate_violations")
+            + n("acceleration_violations")
+            + n("joint_limit_violations")
+            + n("non_finite_commands");
+        violations += v_all;
+        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        table.push_str(&format!(
+            "| {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {} / {} | {:.2} | {} | {} of {} commands |\n",
+            v["scenario"].as_str().unwrap_or("?"),
+            if what.is_empty() { "—".to_string() } else { what.join(", ") },
+            num("following_error", "position_mm", "mean"),
+            x("worst_position_mm"),
+            num("following_error", "orientation_deg", "mean"),
+            x("worst_rotation_deg"),
+            v["modes"]["predicted_frames"],
+            v["modes"]["open_loop_frames"],
+            x("worst_recovery_s"),
+            n("unrecovered"),
+            v_all,
+            n("commands_checked"),
+        ));
+    }
+    table.push_str(&format!(
+        "\nLimit violations over the suite: {violations} (rates, rate changes, joint limits, non-finite commands; must be 0).\n"
+    ));
+    write_suite(out, suite, summaries, label, "faults.md", &table)
+}

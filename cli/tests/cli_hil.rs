@@ -1,0 +1,361 @@
+//! The identical control cycle over Zenoh, two processes on loopback (peer mode, multicast
+//! scouting off, explicit endpoints): `ctwin serve` is the robot, `ctwin run --robot` the
+//! controller. The fast `cube-120g-closed` gives the in-process run's ε_P; killing the robot
+//! mid-run ends the controller with 3, its message and a readable MCAP; killing the
+//! controller holds the robot within 150 ms.
+
+mod common;
+use common::*;
+use ctwin_hil::keys::NodeName;
+use ctwin_hil::layout::{RobotLayout, arm};
+use ctwin_hil::msgs::{OperatingState, RosMessage};
+use ctwin_hil::node::{Endpoints, RosNode, open_session};
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One robot at a time: the timing checks must not share two cores with a second renderer.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn scenario() -> String {
+    format!(
+        "{}/../scenarios/scenarios/cube-120g-closed.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+fn free_endpoint() -> String {
+    ctwin_hil::node::free_loopback_endpoint().unwrap()
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ctwin-hil-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A child process whose stderr lines arrive with the instant they were read.
+struct Watched {
+    child: Child,
+    lines: Receiver<(Instant, String)>,
+    seen: Vec<String>,
+}
+
+impl Watched {
+    fn spawn(args: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_ctwin"))
+            .args(args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("ctwin starts");
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let _ = tx.send((Instant::now(), line));
+            }
+        });
+        Self {
+            child,
+            lines,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Wait for a stderr line containing `text`; when it was read.
+    fn wait_for(&mut self, text: &str, timeout: Duration) -> Instant {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok((at, line)) => {
+                    let hit = line.contains(text);
+                    self.seen.push(line);
+                    if hit {
+                        return at;
+                    }
+                }
+                Err(_) => panic!("no \"{text}\" within {timeout:?}; stderr: {:#?}", self.seen),
+            }
+        }
+    }
+
+    fn kill(&mut self) -> Instant {
+        let at = Instant::now();
+        self.child.kill().unwrap();
+        self.child.wait().unwrap();
+        at
+    }
+
+    fn wait_exit(&mut self, timeout: Duration) -> Option<i32> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                return status.code();
+            }
+            assert!(Instant::now() < deadline, "did not exit within {timeout:?}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+impl Drop for Watched {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn serve(endpoint: &str) -> Watched {
+    let mut server = Watched::spawn(&[
+        "serve",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--listen",
+        endpoint,
+    ]);
+    server.wait_for("serving the twin", Duration::from_secs(60));
+    server
+}
+
+fn run_robot(endpoint: &str, out: &Path) -> Watched {
+    Watched::spawn(&[
+        "run",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--robot",
+        endpoint,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("cube-120g-closed/summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn mean_position_error_mm(v: &serde_json::Value) -> f64 {
+    v["following_error"]["position_mm"]["mean"]
+        .as_f64()
+        .unwrap()
+}
+
+/// Messages on `topic` in a recording (it opens and its summary reads).
+fn mcap_messages(path: &Path, topic: &str) -> usize {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == topic)
+        .count()
+}
+
+#[test]
+fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    // The in-process run beside the one over Zenoh (the lock-step makes the latter's result
+    // independent of how fast either goes).
+    let local = out_dir("local");
+    let mut in_process = Watched::spawn(&[
+        "run",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--out",
+        local.to_str().unwrap(),
+    ]);
+    let endpoint = free_endpoint();
+    let mut server = serve(&endpoint);
+    let remote = out_dir("remote");
+    let mut client = run_robot(&endpoint, &remote);
+    assert_eq!(
+        client.wait_exit(Duration::from_secs(600)),
+        Some(0),
+        "{:#?}",
+        client.seen
+    );
+    server.kill();
+    assert_eq!(
+        in_process.wait_exit(Duration::from_secs(600)),
+        Some(0),
+        "{:#?}",
+        in_process.seen
+    );
+    let (r, l) = (summary(&remote), summary(&local));
+    let (er, el) = (mean_position_error_mm(&r), mean_position_error_mm(&l));
+    eprintln!(
+        "ε_P over Zenoh {er:.4} mm, in process {el:.4} mm; {:.1} against {:.1} frames per wall second; {:.0} bytes per frame",
+        r["frames_per_wall_second"].as_f64().unwrap(),
+        l["frames_per_wall_second"].as_f64().unwrap(),
+        r["robot"]["frame_bytes_per_frame"].as_f64().unwrap()
+    );
+    assert!((er - el).abs() <= 0.1 * el, "{er} against {el}");
+    assert_eq!(r["frames"], l["frames"]);
+    assert_eq!(r["robot"]["truth_source"], "twin");
+    assert_eq!(r["robot"]["dropped"], 0);
+    assert!(r["robot"]["lost"].is_null());
+    // The lock-step: every frame's commanded rate is the in-process run's, bit for bit.
+    let rates = |dir: &Path| -> Vec<serde_json::Value> {
+        let bytes = std::fs::read(dir.join("cube-120g-closed/run.mcap")).unwrap();
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == "/arm/control/cycle")
+            .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["rate"].clone())
+            .collect()
+    };
+    let (rr, rl) = (rates(&remote), rates(&local));
+    assert_eq!(rr.len(), r["frames"].as_u64().unwrap() as usize);
+    assert_eq!(rr, rl);
+}
+
+#[test]
+fn killing_the_robot_mid_run_exits_3_with_its_message_and_a_readable_mcap() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let endpoint = free_endpoint();
+    let mut server = serve(&endpoint);
+    let out = out_dir("lost");
+    let mut client = run_robot(&endpoint, &out);
+    // Let it run a while: the server's watchdog line would come only if the client stalled.
+    std::thread::sleep(Duration::from_secs(4));
+    let killed = server.kill();
+    let reported = client.wait_for("robot lost at frame", Duration::from_secs(5));
+    let after = reported.saturating_duration_since(killed);
+    eprintln!("robot loss reported {after:?} after the kill");
+    assert!(after < Duration::from_millis(500), "{after:?}");
+    assert_eq!(client.wait_exit(Duration::from_secs(60)), Some(3));
+    let v = summary(&out);
+    let why = v["robot"]["lost"].as_str().unwrap_or_default();
+    assert!(!why.is_empty(), "{v}");
+    let frames = v["frames"].as_u64().unwrap();
+    let recorded = v["arms"][0]["following_error"]["position_mm"]["mean"].as_f64();
+    assert!(recorded.is_some_and(f64::is_finite));
+    let cycles = mcap_messages(&out.join("cube-120g-closed/run.mcap"), "/arm/control/cycle");
+    assert!(
+        cycles > 30 && (cycles as u64) < frames,
+        "{cycles} of {frames}"
+    );
+}
+
+#[test]
+fn killing_the_controller_holds_the_robot_within_150_ms() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let endpoint = free_endpoint();
+    let mut server = serve(&endpoint);
+    // A third node watches the robot's operating state.
+    let layout = RobotLayout::new("ctwin", vec!["arm".into()]).unwrap();
+    let watcher = RosNode::new(
+        open_session(&Endpoints {
+            listen: vec![],
+            connect: vec![endpoint.clone()],
+        })
+        .unwrap(),
+        0,
+        NodeName {
+            namespace: "/".into(),
+            name: "watcher".into(),
+        },
+    )
+    .unwrap();
+    let states: Arc<Mutex<Vec<(Instant, String)>>> = Arc::default();
+    let sink = states.clone();
+    let _sub = watcher
+        .subscribe::<OperatingState>(&layout.arm_topic(0, arm::OPERATING_STATE), move |p| {
+            if let Ok(m) = OperatingState::decode(&p) {
+                sink.lock().unwrap().push((Instant::now(), m.state));
+            }
+        })
+        .unwrap();
+    let out = out_dir("hold");
+    let mut client = run_robot(&endpoint, &out);
+    let enabled = Instant::now();
+    while !states.lock().unwrap().iter().any(|(_, s)| s == "ENABLED") {
+        assert!(enabled.elapsed() < Duration::from_secs(60), "never ENABLED");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let killed = client.kill();
+    let deadline = killed + Duration::from_secs(2);
+    let held = loop {
+        if let Some((at, _)) = states
+            .lock()
+            .unwrap()
+            .iter()
+            .find(|(at, s)| *at >= killed && s == "PAUSED")
+        {
+            break *at;
+        }
+        assert!(Instant::now() < deadline, "never PAUSED after the kill");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    let after = held - killed;
+    eprintln!("robot held {after:?} after the controller was killed");
+    assert!(after < Duration::from_millis(150), "{after:?}");
+    server.wait_for("holding every arm", Duration::from_secs(2));
+    // A clean stop on SIGINT: DISABLED.
+    let pid = server.child.id().to_string();
+    let stopped = Command::new("kill").args(["-INT", &pid]).status().unwrap();
+    assert!(stopped.success());
+    server.wait_for("robot DISABLED", Duration::from_secs(5));
+    assert_eq!(server.wait_exit(Duration::from_secs(5)), Some(0));
+    assert!(states.lock().unwrap().iter().any(|(_, s)| s == "DISABLED"));
+}
+
+#[test]
+fn no_robot_is_a_clear_error_within_two_seconds_and_exit_3() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let started = Instant::now();
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--robot",
+        &free_endpoint(),
+        "--out",
+        out_dir("none").to_str().unwrap(),
+    ]);
+    let took = started.elapsed();
+    assert_eq!(out.status.code(), Some(3));
+    let err = stderr_lines(&out).join("\n");
+    assert!(err.contains("no robot found on tcp/127.0.0.1:"), "{err}");
+    assert!(took < Duration::from_secs(2), "{took:?}");
+}
+
+#[test]
+fn a_frozen_robot_is_lost_within_half_a_second() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let endpoint = free_endpoint();
+    let mut server = serve(&endpoint);
+    let out = out_dir("frozen");
+    let mut client = run_robot(&endpoint, &out);
+    std::thread::sleep(Duration::from_secs(3));
+    // SIGSTOP: the process stays, its link goes silent.
+    let pid = server.child.id().to_string();
+    let frozen = Instant::now();
+    assert!(
+        Command::new("kill")
+            .args(["-STOP", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let reported = client.wait_for("robot lost at frame", Duration::from_secs(5));
+    let after = reported.saturating_duration_since(frozen);
+    eprintln!(
+        "frozen robot reported lost {after:?} after SIGSTOP: {:#?}",
+        client.seen
+    );
+    assert!(after < Duration::from_millis(500), "{after:?}");
+    assert_eq!(client.wait_exit(Duration::from_secs(60)), Some(3));
+    let _ = Command::new("kill").args(["-CONT", &pid]).status();
+    server.kill();
+}

@@ -1,0 +1,77 @@
+//! The tracker's settings.
+
+use serde::{Deserialize, Serialize};
+
+/// Tunable behaviour; the defaults follow the paper where it gives a number.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackerConfig {
+    /// ROI side in mean corner spacings (paper: 10).
+    pub roi_spacings: f64,
+    /// ROI growth per missed frame (paper: 1.05).
+    pub roi_growth: f64,
+    /// Consecutive misses after which a marker is searched in the whole image.
+    pub misses_before_full_search: u32,
+    /// While at least one marker is tracked, search the whole images for lost markers only
+    /// every this many frames (1: every frame).
+    pub full_search_interval: u32,
+    /// Fewest corners of a row in one lens to estimate a pose from it.
+    pub min_corners: usize,
+    /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked. A lens with
+    /// three points or more is judged on its RMS about its residuals' mean, that mean being
+    /// bounded by `max_lens_shift_px` instead.
+    pub max_rms_px: f64,
+    /// Largest shift common to a lens's residuals (px) of a pose reported as tracked: a stereo
+    /// calibration whose lenses' rows disagree by `d` px leaves each lens about `d / 2` that
+    /// no pose explains, on every reading; the corners still scatter tightly about it. A
+    /// misreading scatters. 0 judges the plain RMS (recordings made before it existed).
+    #[serde(default)]
+    pub max_lens_shift_px: f64,
+    /// Largest standard deviation of the fitted position (m) for a pose to be reported: the
+    /// points must pin the pose down, not merely fit it.
+    pub max_position_std: f64,
+    /// Largest standard deviation of the fitted orientation (rad).
+    pub max_orientation_std: f64,
+    /// Residual (px) beyond which an observation is dropped and the pose refitted.
+    pub outlier_px: f64,
+    /// How many corner candidates a search tries as first corners, at most.
+    pub max_first_candidates: usize,
+    /// Points whose surface normal makes a cosine below this with the line of sight are not
+    /// used in the pose fit (0.35: beyond ~70°; corners further round are foreshortened
+    /// enough that their saddles lean towards the silhouette).
+    pub min_facing_cosine: f64,
+    /// Follow markers reported a moment ago from their predicted poses ([`follow`](mod@follow))
+    /// before searching for them; off, every frame is read as the paper does (§III.A–C).
+    /// Recordings made before it existed read as on.
+    #[serde(default = "follow_by_default")]
+    pub follow: bool,
+    /// Polish each reported pose on the marker's cell edges ([`edge_align`](mod@edge_align))
+    /// when its corners leave the orientation loose; off, the corner fit of eq. (3) is
+    /// reported as it is. Recordings made before it existed read as on.
+    #[serde(default = "follow_by_default")]
+    pub polish: bool,
+}
+
+fn follow_by_default() -> bool {
+    true
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            roi_spacings: 10.0,
+            roi_growth: 1.05,
+            misses_before_full_search: 10,
+            full_search_interval: 10,
+            min_corners: 5,
+            max_rms_px: 0.6,
+            max_lens_shift_px: 2.0,
+            max_position_std: 0.25e-3,
+            max_orientation_std: 1.5f64.to_radians(),
+            outlier_px: 2.5,
+            max_first_candidates: 600,
+            min_facing_cosine: 0.35,
+            follow: true,
+            polish: true,
+        }
+    }
+}

@@ -1,0 +1,172 @@
+//! The gates a fitted pose passes before it is reported (points, both lenses' support, RMS,
+//! deviations) and the polish on the print's cell edges.
+
+use super::edge_align::{EdgeLens, PolishSettings, Polished, polish};
+use super::grey::GreyImage;
+use super::stereo_fusion::{Fitted, POLISH_MARGIN, hidden_by};
+use super::stereo_refine::{self};
+use super::{LossReason, MarkerEstimate, TrackStatus, Tracker};
+use crate::Pose;
+
+impl Tracker {
+    /// A fit of marker `k` through the gates: enough points, both lenses agreeing, the RMS
+    /// and the deviations within their limits. A `searched` fit (a reading found without a
+    /// prediction) needs twice `min_corners` points and both lenses' support; a followed one
+    /// `min_corners`, whatever the lenses' shares (something the tracker does not know of
+    /// may hide a part of the row from one lens only).
+    pub(super) fn judge(
+        &self,
+        k: usize,
+        fitted: Fitted,
+        images: [&GreyImage; 2],
+        ll_occluders: &[Pose],
+        searched: bool,
+    ) -> MarkerEstimate {
+        let (fitted, polished) = self.polished(k, fitted, images, ll_occluders);
+        let Fitted {
+            fit: f,
+            observations,
+        } = fitted;
+        let points = [observations[0].len(), observations[1].len()];
+        // A lens whose cell edges read as the print has them under the pose confirms it
+        // (edge_align::CONFIRMING_POLARITY): the pattern itself, not the count of corners,
+        // says the reading is the marker's.
+        let confirmed: [bool; 2] =
+            std::array::from_fn(|l| polished.as_ref().is_some_and(|p| p.confirms(l)));
+        let min_points = if searched && !(confirmed[0] && confirmed[1]) {
+            2 * self.config.min_corners
+        } else {
+            self.config.min_corners
+        };
+        // Left/right agreement: a pose under which a lens should see a row's worth of points
+        // but that lens supports it with almost none, nor with its edges, is one lens's
+        // misreading (a monocular fit pins depth down poorly and passes the deviation gates
+        // at 2 mm off).
+        let disagrees = searched
+            && (0..2).any(|l| {
+                points[l] < 3
+                    && !confirmed[l]
+                    && self
+                        .visible_points(l, &(self.lens_t_ll(l) * f.ll_t_wm), ll_occluders)
+                        .iter()
+                        .filter(|p| p.corner.is_some())
+                        .count()
+                        >= self.config.min_corners
+            });
+        // A lens that should see the row and does not is named first: it says more than the
+        // count of points it left.
+        let gate = if disagrees {
+            Some(LossReason::StereoDisagreement)
+        } else if points.iter().sum::<usize>() < min_points {
+            Some(LossReason::FitFailed)
+        } else if !self.within_rms_gate(&observations, &f.ll_t_wm) {
+            Some(LossReason::RmsGate)
+        } else if f.std[0].is_nan() || f.std[0] > self.config.max_position_std {
+            Some(LossReason::PositionStdGate)
+        } else if f.std[1].is_nan() || f.std[1] > self.config.max_orientation_std {
+            Some(LossReason::OrientationStdGate)
+        } else {
+            None
+        };
+        if let Some(reason) = gate {
+            return self.not_tracked(k, TrackStatus::Lost, reason);
+        }
+        // Corners lie on z = 0 of {wm}; pattern centres above it.
+        let corners =
+            std::array::from_fn(|l| observations[l].iter().filter(|o| o.wm_p.z == 0.0).count());
+        MarkerEstimate {
+            id: self.templates[k].id,
+            status: TrackStatus::Tracked,
+            ll_t_wm: Some(f.ll_t_wm),
+            rms_px: std::array::from_fn(|l| if points[l] > 0 { f.rms_px[l] } else { f64::NAN }),
+            points,
+            corners,
+            std: f.std,
+            loss: None,
+            measured_px: observations
+                .each_ref()
+                .map(|o| o.iter().map(|o| [o.pixel.x, o.pixel.y]).collect()),
+        }
+    }
+
+    /// `fitted` polished on the marker's cell edges ([`edge_align`](super::edge_align)): the
+    /// pose and its deviations become the polish's, the RMS that of the corners at the
+    /// polished pose (the RMS gate still judges the corners). A polish that fails, moves the
+    /// pose beyond three of the corner fit's deviations ([`POLISH_MARGIN`]), or leaves the
+    /// corners' RMS over the gate, leaves the fit as it was.
+    fn polished(
+        &self,
+        k: usize,
+        fitted: Fitted,
+        images: [&GreyImage; 2],
+        ll_occluders: &[Pose],
+    ) -> (Fitted, Option<Polished>) {
+        if !self.config.polish {
+            return (fitted, None);
+        }
+        // Only the other markers that can stand between this one and the lens: nearer than
+        // its far side, and within the two bodies' reach of its line of sight.
+        let lens_t_occluders: [Vec<Pose>; 2] = std::array::from_fn(|l| {
+            let lens_t_wm = self.lens_t_ll(l) * fitted.fit.ll_t_wm;
+            let to_marker = lens_t_wm.translation;
+            ll_occluders
+                .iter()
+                .map(|o| self.lens_t_ll(l) * *o)
+                .filter(|o| {
+                    const REACH: f64 = 15e-3;
+                    let to_other = o.translation;
+                    let d = to_other.norm();
+                    d < to_marker.norm() + REACH
+                        && to_other.angle(&to_marker) < (2.0 * REACH / d.max(REACH)).atan()
+                })
+                .collect()
+        });
+        let hidden = |l: usize, p: &nalgebra::Point3<f64>| {
+            lens_t_occluders[l].iter().any(|o| hidden_by(p, o))
+        };
+        let lenses: [EdgeLens; 2] = std::array::from_fn(|l| EdgeLens {
+            camera: self.camera(l),
+            lens_t_ll: self.lens_t_ll(l),
+            image: images[l],
+            points: &fitted.observations[l],
+        });
+        let settings = PolishSettings {
+            min_facing_cosine: self.config.min_facing_cosine,
+            ..PolishSettings::default()
+        };
+        let Some(p) = polish(
+            &lenses,
+            &self.edge_models[k],
+            &fitted.fit.ll_t_wm,
+            &settings,
+            &hidden,
+        ) else {
+            return (fitted, None);
+        };
+        // The polish refines within what the corners allow: a pose it moves further than
+        // three of the corner fit's deviations (and a margin) from it disagrees with them,
+        // and the corners' fit stands.
+        let moved = p.ll_t_wm.translation - fitted.fit.ll_t_wm.translation;
+        let turned = crate::pose::angle_error(&p.ll_t_wm.rotation, &fitted.fit.ll_t_wm.rotation);
+        if moved.norm() > 3.0 * fitted.fit.std[0] + POLISH_MARGIN[0]
+            || turned.norm() > 3.0 * fitted.fit.std[1] + POLISH_MARGIN[1]
+        {
+            return (fitted, None);
+        }
+        let Some(rms_px) = self.rms_within_gate(&fitted.observations, &p.ll_t_wm) else {
+            return (fitted, None);
+        };
+        (
+            Fitted {
+                fit: stereo_refine::Refined {
+                    ll_t_wm: p.ll_t_wm,
+                    rms_px,
+                    iterations: fitted.fit.iterations,
+                    std: p.std,
+                },
+                observations: fitted.observations,
+            },
+            Some(p),
+        )
+    }
+}

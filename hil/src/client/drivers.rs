@@ -1,0 +1,246 @@
+//! The controller's drivers over the transport: each arm's [`ManipulatorDriver`] and the
+//! endoscope's [`StereoFrameSource`], on the client's shared link.
+
+use super::{ArmCommands, Lens, Link};
+use crate::convert;
+use crate::msgs::{CameraInfo, Image, JointState, RegionRequest};
+use crate::node::RosPublisher;
+use ctwin_controller::DriverError;
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::driver::{
+    JawState, JointState as MeasuredJoints, ManipulatorDriver, StereoFrame, StereoFrameSource,
+    Timestamp, check_position_command,
+};
+use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
+use ctwin_controller::tracker::grey::Rect;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn lost_error(why: String) -> DriverError {
+    DriverError::Device(format!("robot lost: {why}"))
+}
+
+/// One arm over the transport.
+pub struct RemoteManipulator {
+    pub(super) name: String,
+    pub(super) k: usize,
+    pub(super) link: Arc<Link>,
+    pub(super) commands: Arc<ArmCommands>,
+    pub(super) limits: Option<JointLimits>,
+    pub(super) timeout: Duration,
+}
+
+impl RemoteManipulator {
+    /// The stamp commands carry: that of the last frame delivered (the state they answer).
+    fn command_stamp(&self) -> Result<Timestamp, DriverError> {
+        let s = self.link.lock();
+        if let Some(why) = &s.lost {
+            return Err(lost_error(why.clone()));
+        }
+        Ok(s.last_frame.unwrap_or_default())
+    }
+
+    fn send(
+        &self,
+        publisher: &RosPublisher<JointState>,
+        m: &JointState,
+    ) -> Result<(), DriverError> {
+        publisher.send(m).map_err(|e| {
+            self.link.lose(e.to_string());
+            lost_error(e.to_string())
+        })
+    }
+}
+
+impl ManipulatorDriver for RemoteManipulator {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The state published with the last frame delivered (waited for, at most the frame
+    /// timeout).
+    fn measured_js(&mut self) -> Result<MeasuredJoints, DriverError> {
+        let k = self.k;
+        let deadline = Instant::now() + self.timeout;
+        self.link
+            .wait_for(deadline, |s| {
+                let js = s.arms[k].js?;
+                (s.last_frame.is_none_or(|f| js.stamp >= f)).then_some(js)
+            })
+            .map_err(|why| {
+                let why = if why.is_empty() {
+                    format!(
+                        "no measured_js from {} within {:?}",
+                        self.name, self.timeout
+                    )
+                } else {
+                    why
+                };
+                self.link.lose(why.clone());
+                lost_error(why)
+            })
+    }
+
+    fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError> {
+        match &self.limits {
+            Some(l) => check_position_command(l, goal)?,
+            None if !goal.is_finite() => return Err(DriverError::NonFinite { what: "servo_jp" }),
+            None => {}
+        }
+        let stamp = self.command_stamp()?;
+        let m = convert::joint_state(stamp, Some(goal.as_vector()), None);
+        self.send(&self.commands.servo_jp, &m)
+    }
+
+    fn servo_jv(&mut self, rate: &ConfigurationRate) -> Result<(), DriverError> {
+        if !rate.0.iter().all(|v| v.is_finite()) {
+            return Err(DriverError::NonFinite { what: "servo_jv" });
+        }
+        let stamp = self.command_stamp()?;
+        let m = convert::joint_state(stamp, None, Some(&rate.0));
+        self.send(&self.commands.servo_jv, &m)
+    }
+
+    fn measured_cp(&mut self) -> Result<Option<Pose>, DriverError> {
+        Ok(self.link.lock().arms[self.k].cp)
+    }
+
+    fn jaw_measured_js(&mut self) -> Result<Option<JawState>, DriverError> {
+        Ok(self.link.lock().arms[self.k].jaw)
+    }
+
+    fn jaw_servo_jp(&mut self, angle: f64) -> Result<(), DriverError> {
+        if !angle.is_finite() {
+            return Err(DriverError::NonFinite {
+                what: "jaw/servo_jp",
+            });
+        }
+        let stamp = self.command_stamp()?;
+        let m = convert::jaw_state(stamp, angle, None);
+        self.send(&self.commands.jaw_servo_jp, &m)
+    }
+}
+
+/// The endoscope over the transport.
+pub struct RemoteStereoSource {
+    pub(super) rig: StereoRig,
+    pub(super) link: Arc<Link>,
+    pub(super) region: Arc<RosPublisher<RegionRequest>>,
+    pub(super) asked: bool,
+    pub(super) sequence: u64,
+    pub(super) first_timeout: Duration,
+    pub(super) timeout: Duration,
+    pub(super) last_pixels: Option<[(Rect, Vec<u8>); 2]>,
+}
+
+impl RemoteStereoSource {
+    /// Both lenses' pixels of the last frame delivered (region, `mono8` bytes), for
+    /// recordings.
+    pub fn last_pixels(&self) -> Option<&[(Rect, Vec<u8>); 2]> {
+        self.last_pixels.as_ref()
+    }
+
+    /// Clamp a rectangle into the frame as the robot's camera does (at least one pixel).
+    fn clamp(&self, r: &Rect) -> Rect {
+        let (w, h) = (self.rig.left.width as i32, self.rig.left.height as i32);
+        let x0 = r.x0.clamp(0, w - 1);
+        let y0 = r.y0.clamp(0, h - 1);
+        Rect {
+            x0,
+            y0,
+            x1: r.x1.clamp(x0 + 1, w),
+            y1: r.y1.clamp(y0 + 1, h),
+        }
+    }
+
+    fn ask(&mut self, parts: &[Vec<Rect>; 2]) {
+        let last = self.link.lock().last_frame;
+        let lens = |p: &Vec<Rect>| {
+            p.iter()
+                .map(|r| convert::region_of(&self.clamp(r)))
+                .collect::<Vec<_>>()
+        };
+        let request = RegionRequest {
+            header: convert::header(last.unwrap_or_default(), ""),
+            first: last.is_none(),
+            left: lens(&parts[0]),
+            right: lens(&parts[1]),
+        };
+        if let Err(e) = self.region.send(&request) {
+            self.link.lose(e.to_string());
+        }
+        self.asked = true;
+    }
+}
+
+impl StereoFrameSource for RemoteStereoSource {
+    fn rig(&self) -> &StereoRig {
+        &self.rig
+    }
+
+    fn request_regions(&mut self, regions: &[Rect; 2]) {
+        self.ask(&regions.each_ref().map(|r| vec![*r]));
+    }
+
+    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
+        self.ask(parts);
+    }
+
+    /// The next frame newer than the last: both lenses' image and camera info of one stamp.
+    /// None within the timeout, or the robot gone: [`DriverError::Device`] ("robot lost").
+    /// A frame whose parts disagree (sizes, encodings) is dropped and logged: `Ok(None)`.
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
+        if !self.asked {
+            self.ask(&[Vec::new(), Vec::new()]);
+        }
+        self.asked = false;
+        let first = self.link.lock().last_frame.is_none();
+        let timeout = if first {
+            self.first_timeout
+        } else {
+            self.timeout
+        };
+        let parts = self
+            .link
+            .wait_for(Instant::now() + timeout, |s| {
+                let stamp = s
+                    .frames
+                    .iter()
+                    .find(|(_, l)| l.iter().all(|l| l.image.is_some() && l.info.is_some()))
+                    .map(|(t, _)| *t)?;
+                let mut lenses = s.frames.remove(&stamp)?;
+                s.frames.retain(|t, _| *t > stamp);
+                s.last_frame = Some(Timestamp(stamp));
+                let take = |l: &mut Lens| (l.image.take(), l.info.take());
+                Some((stamp, take(&mut lenses[0]), take(&mut lenses[1])))
+            })
+            .map_err(|why| {
+                let why = if why.is_empty() {
+                    format!("no frame within {timeout:?}")
+                } else {
+                    why
+                };
+                self.link.lose(why.clone());
+                lost_error(why)
+            })?;
+        let (stamp, (Some(li), Some(lc)), (Some(ri), Some(rc))) = parts else {
+            return Ok(None);
+        };
+        let grey = |i: &Image, c: &CameraInfo| convert::grey_image(i, c);
+        let (left, right) = match (grey(&li, &lc), grey(&ri, &rc)) {
+            (Ok(l), Ok(r)) => (l, r),
+            (Err(e), _) | (_, Err(e)) => {
+                eprintln!("controller: dropped the frame of {stamp} ns: {e}");
+                return Ok(None);
+            }
+        };
+        let frame = StereoFrame::new(Timestamp(stamp), self.sequence, left, right)?;
+        self.sequence += 1;
+        self.last_pixels = Some([
+            (*frame.left().rect(), li.data),
+            (*frame.right().rect(), ri.data),
+        ]);
+        Ok(Some(frame))
+    }
+}

@@ -1,0 +1,111 @@
+//! What the robot publishes: each arm's state and operating state, and the stereo frames
+//! the controller asked for.
+
+use super::{OperatingMode, RobotProcess, RobotServer};
+use crate::HilError;
+use crate::convert;
+use crate::msgs::{OperatingState, RegionRequest};
+use ctwin_controller::camera::RectifiedCalibration;
+use ctwin_controller::driver::Timestamp;
+use ctwin_controller::tracker::grey::Rect;
+
+impl RobotServer {
+    pub(super) fn publish_operating_state(
+        &self,
+        k: usize,
+        stamp: Timestamp,
+    ) -> Result<(), HilError> {
+        self.arms[k].operating_state.send(&OperatingState {
+            header: convert::header(stamp, ""),
+            state: self.mode.as_str().into(),
+            is_homed: true,
+            is_busy: self.mode == OperatingMode::Enabled,
+        })
+    }
+
+    pub(super) fn publish_state(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stamp: Timestamp,
+    ) -> Result<(), HilError> {
+        for k in 0..self.arms.len() {
+            let truth = robot.truth_cp(k);
+            let driver = robot.arm(k);
+            let js = driver
+                .measured_js()
+                .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
+            let topics = &self.arms[k];
+            topics.measured_js.send(&convert::joint_state(
+                stamp,
+                Some(js.position.as_vector()),
+                js.velocity.as_ref().map(|v| &v.0),
+            ))?;
+            if let Ok(Some(jaw)) = driver.jaw_measured_js() {
+                topics
+                    .jaw
+                    .send(&convert::jaw_state(stamp, jaw.position, jaw.velocity))?;
+            }
+            if let Ok(Some(cp)) = driver.measured_cp() {
+                topics
+                    .measured_cp
+                    .send(&convert::pose_stamped(stamp, "tc", &cp))?;
+            }
+            if let Some(t) = truth {
+                topics.truth.send(&convert::pose_stamped(stamp, "tc", &t))?;
+            }
+            self.publish_operating_state(k, stamp)?;
+        }
+        Ok(())
+    }
+
+    /// Render and publish one stereo frame: the request's regions, or whole frames.
+    pub(super) fn publish_frame(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        calibration: &RectifiedCalibration,
+        request: Option<&RegionRequest>,
+    ) -> Result<(), HilError> {
+        let camera = robot.camera();
+        let (w, h) = (
+            calibration.left.width as i32,
+            calibration.left.height as i32,
+        );
+        let whole = Rect {
+            x0: 0,
+            y0: 0,
+            x1: w,
+            y1: h,
+        };
+        let parts = |lens: &[crate::msgs::RegionOfInterest]| -> Vec<Rect> {
+            let rects: Vec<Rect> = lens.iter().filter_map(convert::rect_of).collect();
+            if rects.is_empty() { vec![whole] } else { rects }
+        };
+        let regions = match request {
+            Some(r) => [parts(&r.left), parts(&r.right)],
+            None => [vec![whole], vec![whole]],
+        };
+        let is_whole = regions.iter().all(|p| p.len() == 1 && p[0] == whole);
+        camera.request_region_parts(&regions);
+        let frame = match camera.next_stereo_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => return Ok(()),
+            Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
+        };
+        let stamp = frame.stamp();
+        for (lens, (grey, frame_id, cal)) in [
+            (frame.left(), "ll", &calibration.left),
+            (frame.right(), "rl", &calibration.right),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            self.infos[lens].send(&convert::camera_info(stamp, frame_id, cal, grey.rect()))?;
+            self.images[lens].send(&convert::image(stamp, frame_id, grey))?;
+        }
+        self.report.frames += 1;
+        if is_whole {
+            self.report.whole_frames += 1;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,247 @@
+//! The endoscope's whole views (every few frames, the tracker's regions pasted in) and the
+//! 3-D view from the free orbit camera.
+
+use super::snapshot::{ArmView, StereoView, axes_in};
+use super::{ORBIT_SIZE, Session, VIEW_SCALE};
+use ctwin_controller::Pose;
+use ctwin_controller::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
+use ctwin_render::{RenderSettings, StereoRenderer};
+use ctwin_scenarios::spec::LoopSpec;
+use ctwin_twin::GroundTruth;
+use image::RgbImage;
+use nalgebra::Vector3;
+use std::sync::Arc;
+
+/// The free camera of the 3-D view: on a sphere about the workspace, looking at its centre.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Orbit {
+    /// Azimuth about the world's vertical (rad).
+    pub yaw: f64,
+    /// Elevation (rad).
+    pub pitch: f64,
+    /// Distance from the centre (m).
+    pub distance: f64,
+}
+
+impl Default for Orbit {
+    /// From the side and a little above, 180 mm away.
+    fn default() -> Self {
+        Self {
+            yaw: -2.2,
+            pitch: 0.45,
+            distance: 0.18,
+        }
+    }
+}
+
+/// Textures on the window's device that the whole views are drawn into, so that they reach
+/// the screen without a copy through the CPU (`Rgba8Unorm`, the size of
+/// [`Session::view_size`]).
+pub struct NativeViews {
+    /// Left and right lens.
+    pub views: [wgpu::TextureView; 2],
+}
+
+/// The free camera's centre (the middle of the trocars, the arms' first targets and the
+/// lens) and its first orbit: from beside the endoscope, turned 35° and raised 20°, a little
+/// further out than the lens, so that the tissue is behind what it shows.
+pub(super) fn default_orbit(spec: &LoopSpec) -> (Vector3<f64>, Orbit) {
+    let lens = spec.world_t_ll.translation;
+    let mut points = vec![lens];
+    for a in &spec.arms {
+        points.push(a.params.world_t_tc.translation);
+        if let Some(t) = a.targets.first() {
+            points.push((a.params.world_t_tc * *t).translation);
+        }
+    }
+    let centre = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    let back = lens - centre;
+    let distance = (1.8 * back.norm()).clamp(0.12, 0.5);
+    let yaw = back.y.atan2(back.x) + 35f64.to_radians();
+    let pitch = (back.z / back.norm().max(1e-9)).asin() + 20f64.to_radians();
+    (
+        centre,
+        Orbit {
+            yaw,
+            pitch: pitch.clamp(-1.4, 1.4),
+            distance,
+        },
+    )
+}
+
+/// A lens's rendered region (full-resolution pixels, grey) pasted into a whole view at
+/// [`VIEW_SCALE`], nearest pixel.
+pub(super) fn paste_region(view: &mut RgbImage, region: &ctwin_twin::LensPixels) {
+    let luma = region.image.to_luma8();
+    let (w, h) = view.dimensions();
+    let s = VIEW_SCALE;
+    let x0 = (region.roi.x as f64 * s).floor() as u32;
+    let y0 = (region.roi.y as f64 * s).floor() as u32;
+    let x1 = (((region.roi.x + region.roi.width) as f64) * s).ceil() as u32;
+    let y1 = (((region.roi.y + region.roi.height) as f64) * s).ceil() as u32;
+    for y in y0..y1.min(h) {
+        for x in x0..x1.min(w) {
+            let sx = ((x as f64 + 0.5) / s) as u32;
+            let sy = ((y as f64 + 0.5) / s) as u32;
+            if sx < region.roi.x || sy < region.roi.y {
+                continue;
+            }
+            let (lx, ly) = (sx - region.roi.x, sy - region.roi.y);
+            // A box of several parts leaves what lies between them undrawn (0): the whole
+            // view shows there.
+            if lx < luma.width() && ly < luma.height() {
+                let g = luma.get_pixel(lx, ly)[0];
+                if g > 0 {
+                    view.put_pixel(x, y, image::Rgb([g, g, g]));
+                }
+            }
+        }
+    }
+}
+
+impl Session {
+    /// The whole views of the last frame with the tracker's regions of it pasted in (what
+    /// the tracker saw, grey, in place).
+    pub(super) fn render_views(&mut self) -> anyhow::Result<()> {
+        let version = self.views.as_ref().map_or(0, |v| v.version + 1);
+        if let Some(native) = &self.native {
+            let [left, right] = &native.views;
+            let drawn = self
+                .runner
+                .twin_mut()
+                .camera_mut()
+                .whole_view_into(VIEW_SCALE, [left, right])?;
+            if drawn {
+                self.views = Some(StereoView {
+                    images: None,
+                    version,
+                });
+            }
+            return Ok(());
+        }
+        let rendered = self.runner.twin().camera().last_rendered().cloned();
+        let Some((mut left, mut right, _)) = self
+            .runner
+            .twin_mut()
+            .camera_mut()
+            .whole_view(VIEW_SCALE)?
+            .map(|(l, r, rig)| (l, r, rig.clone()))
+        else {
+            return Ok(());
+        };
+        if let Some(r) = rendered {
+            paste_region(&mut left, &r.left);
+            paste_region(&mut right, &r.right);
+        }
+        self.views = Some(StereoView {
+            images: Some([Arc::new(left), Arc::new(right)]),
+            version,
+        });
+        Ok(())
+    }
+
+    /// The free camera's pose in the world and the rig it renders through.
+    pub(super) fn orbit_camera(&self) -> Option<(Pose, StereoRig)> {
+        let centre = self.orbit_centre;
+        let o = self.orbit;
+        let eye = centre
+            + o.distance
+                * Vector3::new(
+                    o.pitch.cos() * o.yaw.cos(),
+                    o.pitch.cos() * o.yaw.sin(),
+                    o.pitch.sin(),
+                );
+        let world_t_cam = Pose::looking_at(eye, centre, -Vector3::z())?;
+        let [w, h] = ORBIT_SIZE;
+        let f = 0.9 * w as f64;
+        let camera = CameraModel::new(
+            w,
+            h,
+            Intrinsics {
+                fx: f,
+                fy: f,
+                cx: w as f64 / 2.0,
+                cy: h as f64 / 2.0,
+                skew: 0.0,
+            },
+            Distortion::none(),
+        )
+        .ok()?;
+        let rig = StereoRig::new(
+            camera.clone(),
+            camera,
+            Pose::from_translation(Vector3::new(0.004, 0.0, 0.0)),
+        )
+        .ok()?;
+        Some((world_t_cam, rig))
+    }
+
+    pub(super) fn render_orbit(&mut self) -> anyhow::Result<()> {
+        let frame = self.runner.frame();
+        if self
+            .orbit_view
+            .as_ref()
+            .is_some_and(|(f, o, _)| *f == frame && *o == self.orbit)
+        {
+            return Ok(());
+        }
+        let Some((world_t_cam, rig)) = self.orbit_camera() else {
+            return Ok(());
+        };
+        if self.orbit_renderer.is_none() {
+            let gpu = self.runner.twin().camera().gpu().clone();
+            let settings = RenderSettings {
+                supersampling: 1,
+                msaa_samples: 1,
+                sensor: ctwin_render::SensorSettings::ideal(),
+                ..RenderSettings::default()
+            };
+            self.orbit_renderer = Some(StereoRenderer::with_gpu(gpu, rig, settings)?);
+        }
+        let renderer = self.orbit_renderer.as_mut().expect("made above");
+        let scene = self.runner.twin().scene().clone();
+        let images = renderer.render(&scene, &world_t_cam, None, 0, false)?;
+        self.orbit_view = Some((frame, self.orbit, Arc::new(images.left)));
+        Ok(())
+    }
+
+    /// Each arm's target, true and vision frames projected into the 3-D view, and the drag
+    /// axes at the first arm's target.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn orbit_overlay(
+        &self,
+        arms: &[ArmView],
+    ) -> (Vec<[Option<[[f64; 2]; 4]>; 3]>, Option<[Vector3<f64>; 2]>) {
+        let Some((world_t_cam, rig)) = self.orbit_camera() else {
+            return (Vec::new(), None);
+        };
+        let cam_t_world = world_t_cam.inverse();
+        let spec = self.runner.spec();
+        let frames = arms
+            .iter()
+            .zip(&spec.arms)
+            .map(|(arm, a)| {
+                let cam_t_tc = cam_t_world * a.params.world_t_tc;
+                let project = |p: &Pose| axes_in(&rig.left, &(cam_t_tc * *p), 0.008);
+                [
+                    project(&arm.target),
+                    project(&arm.truth),
+                    arm.vision.as_ref().and_then(project),
+                ]
+            })
+            .collect();
+        let drag = arms.first().zip(spec.arms.first()).and_then(|(arm, a)| {
+            let cam_t_tc = cam_t_world * a.params.world_t_tc;
+            let depth = (cam_t_tc * arm.target).translation.z;
+            (depth > 1e-3).then(|| {
+                let tc_r_cam = cam_t_tc.rotation.inverse();
+                let per_px = depth / rig.left.intrinsics.fx;
+                [
+                    tc_r_cam * Vector3::x() * per_px,
+                    tc_r_cam * Vector3::y() * per_px,
+                ]
+            })
+        });
+        (frames, drag)
+    }
+}

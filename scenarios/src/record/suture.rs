@@ -1,0 +1,196 @@
+//! The record and figures of a suture run.
+
+use crate::spec::SutureSpec;
+use ctwin_controller::Pose;
+use ctwin_controller::control::Mode;
+use ctwin_controller::task::{SutureFailure, SuturePhase};
+use ctwin_sim::task::{TaskEvent, TissueEvent};
+use ctwin_twin::TimedEvent;
+use nalgebra::Point3;
+use serde::Serialize;
+
+/// One frame of a suture run.
+#[derive(Clone, Debug, Serialize)]
+pub struct SutureFrame {
+    /// Time (s).
+    pub time: f64,
+    /// The task's phase.
+    pub phase: SuturePhase,
+    /// Each arm's mode.
+    pub modes: [Mode; 2],
+    /// Each arm's jaw opening (rad).
+    pub jaw: [f64; 2],
+    /// Magnitude of each grasp's force (N), 0 when the jaw holds nothing.
+    pub grasp_force: [f64; 2],
+    /// The force between the two grips while both hold (N): the later grasp's.
+    pub handoff_force: Option<f64>,
+    /// `world_T_nd`.
+    pub world_t_nd: Pose,
+    /// The tissue's tear so far (m).
+    pub tear: f64,
+}
+
+/// The frames as CSV (SI; one row per frame): time, phase, each arm's mode, jaw opening and
+/// grasp force, the hand-off force, the tear and the needle's centre.
+pub fn frames_csv(frames: &[SutureFrame]) -> String {
+    let mut out = String::from(
+        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,needle_x_m,needle_y_m,needle_z_m\n",
+    );
+    for f in frames {
+        let mode = |m: &Mode| format!("{m:?}");
+        let phase = serde_json::to_value(f.phase)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        let p = f.world_t_nd.translation;
+        out.push_str(&format!(
+            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.6}\n",
+            f.time,
+            mode(&f.modes[0]),
+            mode(&f.modes[1]),
+            f.jaw[0],
+            f.jaw[1],
+            f.grasp_force[0],
+            f.grasp_force[1],
+            f.handoff_force.map_or(String::new(), |v| format!("{v:.6}")),
+            f.tear,
+            p.x,
+            p.y,
+            p.z
+        ));
+    }
+    out
+}
+
+/// How a suture run went: the figures of `summary.json`'s `suture`.
+#[derive(Clone, Debug, Serialize)]
+pub struct SutureOutcome {
+    /// The needle is through.
+    pub success: bool,
+    /// Why not, when it is not.
+    pub reason: Option<SutureFailure>,
+    /// Distance of the puncture from the planned entry (mm), when the skin was punctured.
+    pub entry_error_mm: Option<f64>,
+    /// Distance of the exit from the planned exit (mm), when the tip came out.
+    pub exit_error_mm: Option<f64>,
+    /// The track's lateral slip at entry and exit, summed (mm).
+    pub tissue_tear_mm: f64,
+    /// Largest force between the two grips while both held the needle (N).
+    pub handoff_peak_force_n: Option<f64>,
+    /// Time from the start to the needle through (s).
+    pub completion_s: Option<f64>,
+    /// Times the needle was lost: slips out of a jaw, and falls.
+    pub drops: usize,
+    /// Each phase: when it started and each arm's mode in most of its frames.
+    pub phases: Vec<PhaseRecord>,
+    /// Every event of the task physics, timed.
+    pub events: Vec<TimedEvent>,
+}
+
+/// One phase of the timeline.
+#[derive(Clone, Debug, Serialize)]
+pub struct PhaseRecord {
+    /// The phase.
+    pub phase: SuturePhase,
+    /// When it started (s).
+    pub start_s: f64,
+    /// Each arm's mode in most of its frames.
+    pub modes: [Mode; 2],
+}
+
+/// A finished suture run's record.
+#[derive(Clone, Debug, Serialize)]
+pub struct SutureRecord {
+    /// Every frame.
+    pub frames: Vec<SutureFrame>,
+    /// The figures.
+    pub outcome: SutureOutcome,
+}
+
+impl SutureOutcome {
+    /// The figures of a run whose task ended with `ended`, whose physics logged `events`
+    /// and tore the tissue by `tear` (m), over `frames`.
+    pub fn new(
+        spec: &SutureSpec,
+        ended: Option<(f64, Result<(), SutureFailure>)>,
+        events: &[TimedEvent],
+        tear: f64,
+        frames: &[SutureFrame],
+        timeline: &[(SuturePhase, f64)],
+    ) -> Self {
+        let world_t_ph = spec.world_t_ph();
+        let planned = |p: &[f64; 3]| world_t_ph.transform_point(&Point3::from(*p));
+        let first =
+            |f: &dyn Fn(&TaskEvent) -> Option<[f64; 3]>| events.iter().find_map(|e| f(&e.event));
+        let entry = first(&|e| match e {
+            TaskEvent::Tissue(TissueEvent::Punctured { at, .. }) => Some(*at),
+            _ => None,
+        });
+        let exit = first(&|e| match e {
+            TaskEvent::Tissue(TissueEvent::Exited { at }) => Some(*at),
+            _ => None,
+        });
+        let mm = |at: Option<[f64; 3]>, p: &[f64; 3]| {
+            at.map(|a| (Point3::from(a) - planned(p)).norm() * 1e3)
+        };
+        let slipped_at: Vec<f64> = events
+            .iter()
+            .filter(|e| matches!(e.event, TaskEvent::Slipped { .. }))
+            .map(|e| e.time)
+            .collect();
+        let falls_not_from_slips = events
+            .iter()
+            .filter(|e| matches!(e.event, TaskEvent::Dropped) && !slipped_at.contains(&e.time))
+            .count();
+        let handoff = frames
+            .iter()
+            .filter_map(|f| f.handoff_force)
+            .fold(None, |m: Option<f64>, f| Some(m.map_or(f, |m| m.max(f))));
+        let phases = timeline
+            .iter()
+            .enumerate()
+            .map(|(i, (phase, start))| {
+                let end = timeline.get(i + 1).map_or(f64::INFINITY, |p| p.1);
+                let inside: Vec<&SutureFrame> = frames
+                    .iter()
+                    .filter(|f| f.time >= *start - 1e-9 && f.time < end - 1e-9)
+                    .collect();
+                // Each arm's mode in most of the phase's frames.
+                let modes = [0, 1].map(|a| {
+                    [Mode::ClosedLoop, Mode::Predicted, Mode::OpenLoop]
+                        .into_iter()
+                        .max_by_key(|m| inside.iter().filter(|f| f.modes[a] == *m).count())
+                        .unwrap_or(Mode::OpenLoop)
+                });
+                PhaseRecord {
+                    phase: *phase,
+                    start_s: *start,
+                    modes,
+                }
+            })
+            .collect();
+        let (success, reason, completion) = match ended {
+            Some((t, Ok(()))) => (true, None, Some(t)),
+            Some((_, Err(failure))) => (false, Some(failure), None),
+            None => (
+                false,
+                Some(SutureFailure::Timeout {
+                    phase: timeline.last().map_or(SuturePhase::Approach1, |p| p.0),
+                }),
+                None,
+            ),
+        };
+        Self {
+            success,
+            reason,
+            entry_error_mm: mm(entry, &spec.plan.entry),
+            exit_error_mm: mm(exit, &spec.plan.exit),
+            tissue_tear_mm: tear * 1e3,
+            handoff_peak_force_n: handoff,
+            completion_s: completion,
+            drops: slipped_at.len() + falls_not_from_slips,
+            phases,
+            events: events.to_vec(),
+        }
+    }
+}

@@ -1,0 +1,303 @@
+//! A scenario's arms: the single-arm form's `manipulator`, `control`, `path` and
+//! `operation_transition`, or one `[[arm]]` table per arm with a unique name and marker.
+
+use super::reader::Reader;
+use super::tables::*;
+use super::{ArmScenario, PathKind};
+use crate::plant_file::load_plant_file;
+use crate::units::pose_from_mm_rpy_deg;
+use ctwin_controller::Pose;
+use ctwin_controller::control::ControllerConfig;
+use ctwin_controller::toml_location::FileError;
+use ctwin_sim::manipulator::{ArmParameters, Mismatch};
+use std::path::Path;
+
+impl Reader<'_> {
+    /// Every arm of `file` at `rate` (Hz): its `[[arm]]` tables, or the single-arm form.
+    pub(super) fn arms(
+        &self,
+        file: &ScenarioFile,
+        rate: f64,
+    ) -> Result<Vec<ArmScenario>, FileError> {
+        let fields = &self.fields;
+        let r = self;
+        Ok(
+            match (&file.arm, &file.manipulator, &file.control, &file.path) {
+                (Some(tables), None, None, None) if file.operation_transition.is_empty() => {
+                    if tables.get_ref().is_empty() {
+                        return Err(fields.error(
+                            tables.span(),
+                            "arm",
+                            "expected at least one [[arm]]",
+                        ));
+                    }
+                    let mut arms: Vec<ArmScenario> = Vec::new();
+                    for (i, t) in tables.get_ref().iter().enumerate() {
+                        let at = format!("arm[{i}]");
+                        let name = t.name.get_ref();
+                        if !valid_arm_name(name) {
+                            return Err(fields.error(
+                            t.name.span(),
+                            &format!("{at}.name"),
+                            format!(
+                                "expected letters, digits and _ starting with a letter, got {name:?}"
+                            ),
+                        ));
+                        }
+                        if arms.iter().any(|a| &a.name == name) {
+                            return Err(fields.error(
+                                t.name.span(),
+                                &format!("{at}.name"),
+                                format!("two arms are named {name:?}"),
+                            ));
+                        }
+                        match (&t.path, &file.suture) {
+                            (None, None) => {
+                                return Err(fields.error(
+                                    t.name.span(),
+                                    &format!("{at}.path"),
+                                    "missing (each arm needs a path, unless a [suture] plans them)",
+                                ));
+                            }
+                            (Some(_), Some(_)) => {
+                                return Err(fields.error(
+                                    t.name.span(),
+                                    &format!("{at}.path"),
+                                    "a [suture] plans its arms' motion: give them no path",
+                                ));
+                            }
+                            _ => {}
+                        }
+                        let arm = r.arm(
+                            name,
+                            &at,
+                            &t.manipulator,
+                            &t.control,
+                            t.path.as_ref(),
+                            &t.operation_transition,
+                            rate,
+                        )?;
+                        if let Some(other) = arms.iter().find(|a| a.marker_id == arm.marker_id) {
+                            let span = t
+                                .manipulator
+                                .marker_id
+                                .as_ref()
+                                .map_or(t.name.span(), |m| m.span());
+                            return Err(fields.error(
+                                span,
+                                &format!("{at}.manipulator.marker_id"),
+                                format!(
+                                    "marker {} is on arm {:?} already",
+                                    arm.marker_id, other.name
+                                ),
+                            ));
+                        }
+                        arms.push(arm);
+                    }
+                    arms
+                }
+                (None, Some(m), Some(c), Some(p)) => {
+                    vec![r.arm("arm", "", m, c, Some(p), &file.operation_transition, rate)?]
+                }
+                (Some(tables), ..) => {
+                    return Err(fields.error(
+                    tables.span(),
+                    "arm",
+                    "with [[arm]] tables, manipulator, control, path and operation_transition go under each arm",
+                ));
+                }
+                (None, m, c, _) => {
+                    let missing = if m.is_none() {
+                        "manipulator"
+                    } else if c.is_none() {
+                        "control"
+                    } else {
+                        "path"
+                    };
+                    return Err(fields.error(
+                        file.name.span(),
+                        missing,
+                        "missing (or give [[arm]] tables)",
+                    ));
+                }
+            },
+        )
+    }
+
+    /// The `manipulator` table (fields named after `at`, e.g. `manipulator` or
+    /// `arm[1].manipulator`): load (kg), plant and marker.
+    pub(super) fn manipulator(
+        &self,
+        m: &ManipulatorSpec,
+        at: &str,
+    ) -> Result<(f64, ArmParameters, u32), FileError> {
+        let f = |name: &str| format!("{at}.{name}");
+        let load_g = self
+            .fields
+            .within(&m.load_g, &f("load_g"), 0.0, 500.0, " g")?;
+        let mut arm = ArmParameters::default();
+        if !m.mismatch {
+            arm.mismatch = Mismatch::none();
+        }
+        if m.mounting_position_mm.is_some() || m.mounting_rpy_deg.is_some() {
+            let (roll, pitch, yaw) = arm.world_t_tc.rpy();
+            let default_rpy = [roll, pitch, yaw].map(f64::to_degrees);
+            arm.world_t_tc = pose_from_mm_rpy_deg(
+                self.or3(
+                    &m.mounting_position_mm,
+                    &f("mounting_position_mm"),
+                    [0.0; 3],
+                )?,
+                self.or3(&m.mounting_rpy_deg, &f("mounting_rpy_deg"), default_rpy)?,
+            );
+        }
+        if let Some(g) = &m.geometry {
+            let geometry = &mut arm.geometry;
+            for (value, field, target) in [
+                (
+                    &g.outer_diameter_mm,
+                    "outer_diameter_mm",
+                    &mut geometry.outer_diameter,
+                ),
+                (
+                    &g.segment1_length_mm,
+                    "segment1_length_mm",
+                    &mut geometry.segment1_length,
+                ),
+                (
+                    &g.rigid_link_mm,
+                    "rigid_link_mm",
+                    &mut geometry.rigid_link_length,
+                ),
+                (
+                    &g.segment2_length_mm,
+                    "segment2_length_mm",
+                    &mut geometry.segment2_length,
+                ),
+                (&g.tip_offset_mm, "tip_offset_mm", &mut geometry.tip_offset),
+            ] {
+                if let Some(v) = value {
+                    *target = self.fields.positive(v, &f(&format!("geometry.{field}")))? * 1e-3;
+                }
+            }
+        }
+        if let Some(file) = &m.plant {
+            if !m.mismatch {
+                return Err(self.fields.error(
+                    file.span(),
+                    &f("plant"),
+                    "a plant file gives the plant's mismatch: leave mismatch = true",
+                ));
+            }
+            let base = self.path.parent().unwrap_or(Path::new("."));
+            let plant = load_plant_file(&base.join(file.get_ref()))
+                .map_err(|e| self.fields.error(file.span(), &f("plant"), e.to_string()))?
+                .plant
+                .ok_or_else(|| {
+                    self.fields
+                        .error(file.span(), &f("plant"), "the file has no [plant] table")
+                })?;
+            arm = plant.apply(&arm);
+        }
+        arm.validate()
+            .map_err(|e| self.fields.error(m.load_g.span(), at, e.to_string()))?;
+        let marker_id = match &m.marker_id {
+            Some(id) => {
+                self.catalog.marker(*id.get_ref()).map_err(|e| {
+                    self.fields.error(
+                        id.span(),
+                        &f("marker_id"),
+                        format!("expected a marker of the committed catalog: {e}"),
+                    )
+                })?;
+                *id.get_ref()
+            }
+            None => 3,
+        };
+        Ok((load_g * 1e-3, arm, marker_id))
+    }
+
+    /// The `control` table: closed loop?, and the controller's settings at `rate` (Hz).
+    pub(super) fn control(
+        &self,
+        c: &ControlSpec,
+        at: &str,
+        rate: f64,
+    ) -> Result<(bool, ControllerConfig), FileError> {
+        let f = |name: &str| format!("{at}.{name}");
+        let closed_loop = match c.mode.get_ref().as_str() {
+            "closed" => true,
+            "open" => false,
+            other => {
+                return Err(self.fields.error(
+                    c.mode.span(),
+                    &f("mode"),
+                    format!("expected \"closed\" or \"open\", got \"{other}\""),
+                ));
+            }
+        };
+        let mut control = ControllerConfig {
+            dt: 1.0 / rate,
+            ..ControllerConfig::default()
+        };
+        if let Some(v) = &c.vision_timeout_s {
+            control.vision_timeout = self.fields.non_negative(v, &f("vision_timeout_s"))?;
+        }
+        if let Some(v) = &c.feed_forward {
+            control.feed_forward = self.fields.within(v, &f("feed_forward"), 0.0, 1.0, "")?;
+        }
+        Ok((closed_loop, control))
+    }
+
+    /// One arm from its four tables.
+    #[allow(clippy::too_many_arguments)] // the four tables of one arm, named where they are
+    pub(super) fn arm(
+        &self,
+        name: &str,
+        at: &str,
+        m: &ManipulatorSpec,
+        c: &ControlSpec,
+        p: Option<&PathSpec>,
+        transitions: &[WindowSpec],
+        rate: f64,
+    ) -> Result<ArmScenario, FileError> {
+        let prefix = |t: &str| {
+            if at.is_empty() {
+                t.to_string()
+            } else {
+                format!("{at}.{t}")
+            }
+        };
+        let (load_kg, params, marker_id) = self.manipulator(m, &prefix("manipulator"))?;
+        let (closed_loop, control) = self.control(c, &prefix("control"), rate)?;
+        // A suture's arms have no path: the task plans theirs (filled in after the table).
+        let path = match p {
+            Some(p) => self.path_kind(p, &prefix("path"))?,
+            None => PathKind::Hold {
+                target: Pose::identity(),
+                duration: 1.0,
+            },
+        };
+        let operation_transitions = transitions
+            .iter()
+            .map(|o| self.window(&o.start_s, &o.end_s, &prefix("operation_transition.end_s")))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(ArmScenario {
+            name: name.to_string(),
+            load_kg,
+            params,
+            marker_id,
+            closed_loop,
+            control,
+            path,
+            operation_transitions,
+            believed_tc_t_ll: None,
+        })
+    }
+}
+
+/// Arm names become topic and frame names: letters, digits and `_`, starting with a letter.
+fn valid_arm_name(name: &str) -> bool {
+    name.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+}

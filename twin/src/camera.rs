@@ -1,0 +1,399 @@
+//! The twin's stereo endoscope as a [`StereoFrameSource`]: it renders what the world shows at
+//! each exposure, only over the regions the cycle asks for (as an industrial camera's region
+//! read-out would), and hands the tracker grey images with the calibration it is told to
+//! believe.
+
+use ctwin_controller::DriverError;
+use ctwin_controller::Pose;
+use ctwin_controller::camera::StereoRig;
+use ctwin_controller::driver::{StereoFrame, StereoFrameSource, Timestamp};
+use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
+use image::{DynamicImage, GrayImage, RgbImage};
+
+/// What one exposure shows.
+struct Exposure {
+    scene: Scene,
+    world_t_ll: Pose,
+    stamp: Timestamp,
+    seed: u64,
+}
+
+/// One lens's pixels of the last frame, for recordings (not for the control cycle).
+#[derive(Clone, Debug)]
+pub struct LensPixels {
+    /// Where in the frame they lie.
+    pub roi: Roi,
+    /// Grey (the region path) or colour (with MSAA).
+    pub image: DynamicImage,
+}
+
+/// Both lenses' pixels of the last frame.
+#[derive(Clone, Debug)]
+pub struct RenderedRegion {
+    /// Left lens.
+    pub left: LensPixels,
+    /// Right lens.
+    pub right: LensPixels,
+    /// Pixels drawn, both lenses (the regions' parts; less than their boxes when a lens drew
+    /// several apart).
+    pub drawn: u64,
+}
+
+/// The rendered endoscope.
+pub struct TwinCamera {
+    renderer: StereoRenderer,
+    calibration: StereoRig,
+    /// The rectangles asked for, per lens.
+    requested: Option<[Vec<Rect>; 2]>,
+    pending: Option<Exposure>,
+    /// What the last frame showed (for a whole view of it).
+    shown: Option<Exposure>,
+    sequence: u64,
+    last: Option<RenderedRegion>,
+    /// The renderer of whole views, at a scale of the camera's resolution.
+    viewer: Option<(f64, StereoRenderer)>,
+    /// Frames still to be lost (a vision dropout).
+    dropping: u32,
+}
+
+impl TwinCamera {
+    /// A camera whose optics are `rig`, rendering with `settings`, whose images are to be read
+    /// with `calibration` (the rig, or a deliberately wrong calibration).
+    pub fn new(
+        rig: StereoRig,
+        calibration: StereoRig,
+        settings: RenderSettings,
+    ) -> Result<Self, ctwin_render::RenderError> {
+        Ok(Self::with_renderer(
+            StereoRenderer::new(rig, settings)?,
+            calibration,
+        ))
+    }
+
+    /// [`new`](Self::new) on a GPU already open (a window's).
+    pub fn with_gpu(
+        gpu: ctwin_render::GpuContext,
+        rig: StereoRig,
+        calibration: StereoRig,
+        settings: RenderSettings,
+    ) -> Result<Self, ctwin_render::RenderError> {
+        Ok(Self::with_renderer(
+            StereoRenderer::with_gpu(gpu, rig, settings)?,
+            calibration,
+        ))
+    }
+
+    fn with_renderer(renderer: StereoRenderer, calibration: StereoRig) -> Self {
+        Self {
+            renderer,
+            calibration,
+            requested: None,
+            pending: None,
+            shown: None,
+            sequence: 0,
+            last: None,
+            viewer: None,
+            dropping: 0,
+        }
+    }
+
+    /// Lose the next `frames` frames (a vision dropout: the cycle gets no frame and predicts).
+    pub fn drop_frames(&mut self, frames: u32) {
+        self.dropping = frames;
+    }
+
+    /// Whether the next frame will be lost.
+    pub fn dropping(&self) -> bool {
+        self.dropping > 0
+    }
+
+    /// The settings it renders with.
+    pub fn settings(&self) -> &RenderSettings {
+        self.renderer.settings()
+    }
+
+    /// Change the sensor's noise and blur from the next frame on (a new renderer on the same
+    /// GPU when the blur reaches further than the renderer was built for).
+    pub fn set_sensor(
+        &mut self,
+        sensor: ctwin_render::SensorSettings,
+    ) -> Result<(), ctwin_render::RenderError> {
+        if self.renderer.set_sensor(sensor).is_err() {
+            let settings = RenderSettings {
+                sensor,
+                ..*self.renderer.settings()
+            };
+            let gpu = self.renderer.gpu().clone();
+            let rig = self.renderer.rig().clone();
+            self.renderer = StereoRenderer::with_gpu(gpu, rig, settings)?;
+        }
+        if let Some((_, viewer)) = &mut self.viewer
+            && viewer.set_sensor(sensor).is_err()
+        {
+            self.viewer = None;
+        }
+        Ok(())
+    }
+
+    /// The renderer's GPU.
+    pub fn gpu(&self) -> &ctwin_render::GpuContext {
+        self.renderer.gpu()
+    }
+
+    /// The next frame shows `scene` from `world_t_ll` at `stamp`, its sensor noise seeded by
+    /// `seed`. Without a new exposure the next frame does not come.
+    pub fn expose(&mut self, scene: Scene, world_t_ll: Pose, stamp: Timestamp, seed: u64) {
+        self.pending = Some(Exposure {
+            scene,
+            world_t_ll,
+            stamp,
+            seed,
+        });
+    }
+
+    /// The whole view of both lenses of the last frame delivered, at `scale` of the camera's
+    /// resolution (its own renderer, without supersampling: a record for people to look at,
+    /// not for the tracker), and the rig it was imaged through. `None` before any frame.
+    pub fn whole_view(
+        &mut self,
+        scale: f64,
+    ) -> Result<Option<(RgbImage, RgbImage, &StereoRig)>, ctwin_render::RenderError> {
+        if self.shown.is_none() {
+            return Ok(None);
+        }
+        self.viewer(scale)?;
+        let shown = self.shown.as_ref().expect("checked");
+        let (_, viewer) = self.viewer.as_mut().expect("made above");
+        let images = viewer.render(&shown.scene, &shown.world_t_ll, None, shown.seed, false)?;
+        Ok(Some((images.left, images.right, viewer.rig())))
+    }
+
+    /// The size (px) of a whole view at `scale`.
+    pub fn whole_view_size(&self, scale: f64) -> Result<(u32, u32), ctwin_render::RenderError> {
+        let rig = self
+            .renderer
+            .rig()
+            .scaled(scale)
+            .map_err(|e| ctwin_render::RenderError::Unsupported(e.to_string()))?;
+        Ok((rig.left.width, rig.left.height))
+    }
+
+    /// [`whole_view`](Self::whole_view) drawn into `targets` (left, right; `Rgba8Unorm`
+    /// textures of [`whole_view_size`](Self::whole_view_size) on this camera's GPU) and not
+    /// read back. `false` before any frame.
+    pub fn whole_view_into(
+        &mut self,
+        scale: f64,
+        targets: [&wgpu::TextureView; 2],
+    ) -> Result<bool, ctwin_render::RenderError> {
+        if self.shown.is_none() {
+            return Ok(false);
+        }
+        self.viewer(scale)?;
+        let shown = self.shown.as_ref().expect("checked");
+        let (_, viewer) = self.viewer.as_mut().expect("made above");
+        viewer.render_into(&shown.scene, &shown.world_t_ll, shown.seed, targets)?;
+        Ok(true)
+    }
+
+    /// The renderer of whole views at `scale`, made when missing.
+    fn viewer(&mut self, scale: f64) -> Result<(), ctwin_render::RenderError> {
+        if self.viewer.as_ref().is_none_or(|(s, _)| *s != scale) {
+            let rig = self
+                .renderer
+                .rig()
+                .scaled(scale)
+                .map_err(|e| ctwin_render::RenderError::Unsupported(e.to_string()))?;
+            let settings = RenderSettings {
+                supersampling: 1,
+                msaa_samples: 1,
+                ..*self.renderer.settings()
+            };
+            let gpu = self.renderer.gpu().clone();
+            self.viewer = Some((scale, StereoRenderer::with_gpu(gpu, rig, settings)?));
+        }
+        Ok(())
+    }
+
+    /// The pixels of the last frame delivered.
+    pub fn last_rendered(&self) -> Option<&RenderedRegion> {
+        self.last.as_ref()
+    }
+
+    /// The renderer's adapter (for logs).
+    pub fn adapter(&self) -> String {
+        self.renderer.adapter()
+    }
+
+    /// The rectangles rendered for a request, per lens: each within the frame (at least one
+    /// pixel), the whole frames when nothing was asked.
+    fn parts(&self) -> [Vec<Roi>; 2] {
+        let (w, h) = (
+            self.renderer.rig().left.width,
+            self.renderer.rig().left.height,
+        );
+        let Some(requested) = &self.requested else {
+            return [vec![Roi::full(w, h)], vec![Roi::full(w, h)]];
+        };
+        let roi = |r: &Rect| {
+            let x0 = r.x0.clamp(0, w as i32 - 1) as u32;
+            let y0 = r.y0.clamp(0, h as i32 - 1) as u32;
+            let x1 = r.x1.clamp(x0 as i32 + 1, w as i32) as u32;
+            let y1 = r.y1.clamp(y0 as i32 + 1, h as i32) as u32;
+            Roi {
+                x: x0,
+                y: y0,
+                width: x1 - x0,
+                height: y1 - y0,
+            }
+        };
+        requested.each_ref().map(|parts| {
+            let mut rois: Vec<Roi> = parts.iter().map(roi).collect();
+            if rois.is_empty() {
+                rois.push(Roi::full(w, h));
+            }
+            rois
+        })
+    }
+}
+
+impl StereoFrameSource for TwinCamera {
+    fn rig(&self) -> &StereoRig {
+        &self.calibration
+    }
+
+    fn request_regions(&mut self, regions: &[Rect; 2]) {
+        self.requested = Some(regions.each_ref().map(|r| vec![*r]));
+    }
+
+    fn request_region_parts(&mut self, parts: &[Vec<Rect>; 2]) {
+        self.requested = Some(parts.clone());
+    }
+
+    fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
+        let Some(exposure) = self.pending.take() else {
+            return Ok(None);
+        };
+        if self.dropping > 0 {
+            self.dropping -= 1;
+            return Ok(None);
+        }
+        let parts = self.parts();
+        let (left, right, pixels) = if self.renderer.settings().msaa_samples == 1 {
+            self.render_grey_parts(&exposure, &parts)?
+        } else {
+            self.render_colour_union(&exposure, &parts)?
+        };
+        let frame = StereoFrame::new(exposure.stamp, self.sequence, left, right)?;
+        self.sequence += 1;
+        self.last = Some(pixels);
+        self.shown = Some(exposure);
+        Ok(Some(frame))
+    }
+}
+
+/// Both lenses' grey images of a frame, and their pixels as rendered (for recordings).
+type LensFrame = (GreyImage, GreyImage, RenderedRegion);
+
+fn render_failed(e: ctwin_render::RenderError) -> DriverError {
+    DriverError::Device(format!("renderer: {e}"))
+}
+
+fn outside(roi: &Roi) -> DriverError {
+    DriverError::Device(format!("rendered region {roi:?} outside the frame"))
+}
+
+impl TwinCamera {
+    /// The closed loop's path: each lens renders its own regions, grey.
+    fn render_grey_parts(
+        &mut self,
+        exposure: &Exposure,
+        parts: &[Vec<Roi>; 2],
+    ) -> Result<LensFrame, DriverError> {
+        let area = |r: &Roi| r.width as u64 * r.height as u64;
+        let drawn: u64 = parts.iter().flatten().map(area).sum();
+        let (w, h) = (
+            self.renderer.rig().left.width,
+            self.renderer.rig().left.height,
+        );
+        let r = self
+            .renderer
+            .render_region_parts(
+                &exposure.scene,
+                &exposure.world_t_ll,
+                [&parts[0], &parts[1]],
+                exposure.seed,
+            )
+            .map_err(render_failed)?;
+        let lens = |g: ctwin_render::GreyRegion| -> Result<(GreyImage, LensPixels), DriverError> {
+            let img = GrayImage::from_raw(g.roi.width, g.roi.height, g.pixels)
+                .ok_or_else(|| outside(&g.roi))?;
+            let grey = GreyImage::region_from_luma(&img, w, h, g.roi.x, g.roi.y)
+                .ok_or_else(|| outside(&g.roi))?;
+            Ok((
+                grey,
+                LensPixels {
+                    roi: g.roi,
+                    image: DynamicImage::ImageLuma8(img),
+                },
+            ))
+        };
+        let (l, lp) = lens(r.left)?;
+        let (rr, rp) = lens(r.right)?;
+        Ok((
+            l,
+            rr,
+            RenderedRegion {
+                left: lp,
+                right: rp,
+                drawn,
+            },
+        ))
+    }
+
+    /// With MSAA: one colour region covering both lenses' parts, turned grey.
+    fn render_colour_union(
+        &mut self,
+        exposure: &Exposure,
+        parts: &[Vec<Roi>; 2],
+    ) -> Result<LensFrame, DriverError> {
+        let area = |r: &Roi| r.width as u64 * r.height as u64;
+        let (w, h) = (
+            self.renderer.rig().left.width,
+            self.renderer.rig().left.height,
+        );
+        let roi = parts
+            .iter()
+            .flatten()
+            .skip(1)
+            .fold(parts[0][0], |u, r| u.union(r));
+        let images = self
+            .renderer
+            .render(
+                &exposure.scene,
+                &exposure.world_t_ll,
+                Some(roi),
+                exposure.seed,
+                false,
+            )
+            .map_err(render_failed)?;
+        let grey = |img: &RgbImage| {
+            GreyImage::region_from_rgb(img, w, h, roi.x, roi.y).ok_or_else(|| outside(&roi))
+        };
+        let (l, r) = (grey(&images.left)?, grey(&images.right)?);
+        let lens = |image: RgbImage| LensPixels {
+            roi,
+            image: DynamicImage::ImageRgb8(image),
+        };
+        Ok((
+            l,
+            r,
+            RenderedRegion {
+                left: lens(images.left),
+                right: lens(images.right),
+                drawn: 2 * area(&roi),
+            },
+        ))
+    }
+}

@@ -1,0 +1,270 @@
+//! The twin: simulated arms and a rendered endoscope behind the controller's driver traits.
+//!
+//! - each arm's [`SimulatedArm`](ctwin_sim::manipulator::SimulatedArm) is its
+//!   [`ManipulatorDriver`];
+//! - the [`TwinCamera`] is the [`StereoFrameSource`](ctwin_controller::driver::StereoFrameSource);
+//! - the ground truth (true shapes, mounting, the scene) is the separate [`GroundTruth`]
+//!   interface, read only by recordings and statistics, never by the control cycle.
+//!
+//! A frame of the twin: [`Twin::expose`] shows the world as it is to the camera,
+//! the control cycle runs on [`Twin::devices`], then [`Twin::advance`] lets the period pass.
+#![deny(missing_docs)]
+
+mod arm;
+mod camera;
+mod error;
+mod task;
+
+pub use arm::{TwinArm, wm_t_tip};
+pub use camera::{LensPixels, RenderedRegion, TwinCamera};
+pub use task::{DEFAULT_LOAD_LAG_S, TimedEvent, TwinTask};
+
+use ctwin_controller::Pose;
+use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
+use ctwin_controller::kinematics::Frames;
+use ctwin_render::scene::Occluder;
+use ctwin_render::{Scene, Tissue};
+use nalgebra::{Rotation3, Vector3};
+
+pub use error::TwinError;
+
+/// A hex key in front of one arm's marker: `offset` (m) to the side of the line of sight (0:
+/// right over it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KeyOverMarker {
+    /// Which arm's marker.
+    pub arm: usize,
+    /// Lateral offset (m).
+    pub offset: f64,
+}
+
+/// The truth of one arm at the last exposure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmTruth {
+    /// True `tc_T_tip`, in the believed trocar frame (where targets are given).
+    pub tc_t_tip: Pose,
+    /// Every frame of the arm, in the true trocar frame.
+    pub frames: Frames,
+    /// `world_T_tc` as the controller believes it.
+    pub world_t_tc: Pose,
+    /// `world_T_tc` as it is.
+    pub true_world_t_tc: Pose,
+    /// `wm_T_tip`.
+    pub wm_t_tip: Pose,
+}
+
+/// What only a simulation knows: for recordings and statistics, never for the control cycle.
+pub trait GroundTruth {
+    /// Arm `k`'s truth.
+    fn arm_truth(&self, k: usize) -> Result<ArmTruth, TwinError>;
+    /// The true pose of the endoscope's left lens, `world_T_ll`.
+    fn world_t_ll(&self) -> &Pose;
+    /// What the last exposure showed.
+    fn scene(&self) -> &Scene;
+}
+
+/// Simulated arms and one rendered endoscope.
+pub struct Twin {
+    arms: Vec<TwinArm>,
+    camera: TwinCamera,
+    world_t_ll: Pose,
+    tissue: Option<Tissue>,
+    dt: f64,
+    frame: u64,
+    seed: u64,
+    scene: Scene,
+    task: Option<TwinTask>,
+}
+
+impl Twin {
+    /// `arms` seen by `camera` from `world_t_ll`, stepped every `dt` seconds, sensor noise
+    /// seeded from `seed` (frame `k` uses `seed + k`); tissue 140 mm in front of the lens.
+    pub fn new(
+        arms: Vec<TwinArm>,
+        camera: TwinCamera,
+        world_t_ll: Pose,
+        dt: f64,
+        seed: u64,
+    ) -> Self {
+        let tissue = Some(Tissue {
+            world_t_plane: world_t_ll
+                * Pose::from_rpy(std::f64::consts::PI, 0.0, 0.0, Vector3::new(0.0, 0.0, 0.14)),
+            size: 0.4,
+        });
+        Self {
+            arms,
+            camera,
+            world_t_ll,
+            tissue,
+            dt,
+            frame: 0,
+            seed,
+            scene: Scene::default(),
+            task: None,
+        }
+    }
+
+    /// The twin with the suture's task physics (needle, grape, grasps) beside the arms.
+    pub fn with_task(mut self, task: TwinTask) -> Self {
+        self.task = Some(task);
+        self
+    }
+
+    /// The task physics, if any (ground truth).
+    pub fn task(&self) -> Option<&TwinTask> {
+        self.task.as_ref()
+    }
+
+    /// Replace the tissue background (`None`: none).
+    pub fn set_tissue(&mut self, tissue: Option<Tissue>) {
+        self.tissue = tissue;
+    }
+
+    /// The arms.
+    pub fn arms(&self) -> &[TwinArm] {
+        &self.arms
+    }
+
+    /// The arms, to change their loads or plants between frames.
+    pub fn arms_mut(&mut self) -> &mut [TwinArm] {
+        &mut self.arms
+    }
+
+    /// The camera (its last rendered pixels, its adapter).
+    pub fn camera(&self) -> &TwinCamera {
+        &self.camera
+    }
+
+    /// The camera, to ask it for a whole view.
+    pub fn camera_mut(&mut self) -> &mut TwinCamera {
+        &mut self.camera
+    }
+
+    /// Frames exposed so far.
+    pub fn frame(&self) -> u64 {
+        self.frame
+    }
+
+    /// The stamp of frame `k`: `k · dt` on the twin's clock (ns).
+    pub fn stamp_of(&self, k: u64) -> Timestamp {
+        Timestamp((k as f64 * self.dt * 1e9).round() as u64)
+    }
+
+    /// Move the endoscope to `world_t_ll` (a camera drifting off its registration): the
+    /// next exposure is taken from there; the tissue stays where it was.
+    pub fn set_world_t_ll(&mut self, world_t_ll: Pose) {
+        self.world_t_ll = world_t_ll;
+    }
+
+    /// Show the world as it is now to the camera (its next frame), with a hex key over a
+    /// marker when `key` says so.
+    pub fn expose(&mut self, key: Option<KeyOverMarker>) -> Result<(), TwinError> {
+        let mut scene = Scene {
+            tissue: self.tissue,
+            ..Scene::default()
+        };
+        for arm in &self.arms {
+            let (instrument, marker) = arm.instrument()?;
+            scene.instruments.push(instrument);
+            scene.markers.push(marker);
+        }
+        if let Some(task) = &self.task {
+            let (needle, grape) = task.scene_parts();
+            scene.needles.push(needle);
+            scene.spheres.push(grape);
+        }
+        if let Some(key) = key {
+            let marker = scene
+                .markers
+                .get(key.arm)
+                .ok_or(TwinError::NoArm(key.arm))?;
+            scene.occluders.push(hex_key_over(
+                &self.world_t_ll,
+                &marker.world_t_wm,
+                key.offset,
+            ));
+        }
+        let stamp = self.stamp_of(self.frame);
+        self.camera.expose(
+            scene.clone(),
+            self.world_t_ll,
+            stamp,
+            self.seed.wrapping_add(self.frame),
+        );
+        self.scene = scene;
+        Ok(())
+    }
+
+    /// The devices the control cycle talks to: the camera and each arm's driver, in order.
+    pub fn devices(&mut self) -> (&mut TwinCamera, Vec<&mut dyn ManipulatorDriver>) {
+        let drivers = self
+            .arms
+            .iter_mut()
+            .map(|a| a.driver() as &mut dyn ManipulatorDriver)
+            .collect();
+        (&mut self.camera, drivers)
+    }
+
+    /// Arm `k`'s driver.
+    pub fn arm_driver(&mut self, k: usize) -> Option<&mut dyn ManipulatorDriver> {
+        self.arms
+            .get_mut(k)
+            .map(|a| a.driver() as &mut dyn ManipulatorDriver)
+    }
+
+    /// Let one period pass: every arm integrates its command and is solved again.
+    pub fn advance(&mut self) -> Result<(), TwinError> {
+        for arm in &mut self.arms {
+            arm.advance(self.dt)?;
+        }
+        if let Some(task) = &mut self.task {
+            let time = (self.frame + 1) as f64 * self.dt;
+            task.advance(&mut self.arms, time, self.dt)?;
+        }
+        self.frame += 1;
+        Ok(())
+    }
+}
+
+impl GroundTruth for Twin {
+    fn arm_truth(&self, k: usize) -> Result<ArmTruth, TwinError> {
+        let arm = self.arms.get(k).ok_or(TwinError::NoArm(k))?;
+        Ok(ArmTruth {
+            tc_t_tip: arm.true_tip()?,
+            frames: arm.state()?.frames,
+            world_t_tc: *arm.world_t_tc(),
+            true_world_t_tc: *arm.true_world_t_tc(),
+            wm_t_tip: *arm.wm_t_tip(),
+        })
+    }
+
+    fn world_t_ll(&self) -> &Pose {
+        &self.world_t_ll
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+}
+
+/// A hex key 12 mm in front of the marker at `world_t_wm`, across the image's vertical,
+/// `offset` (m) to the side of the line of sight.
+fn hex_key_over(world_t_ll: &Pose, world_t_wm: &Pose, offset: f64) -> Occluder {
+    let ll_p = world_t_ll
+        .inverse()
+        .transform_point(&world_t_wm.translation.into());
+    let at = world_t_ll.transform_point(&nalgebra::Point3::new(
+        ll_p.x + offset,
+        ll_p.y,
+        ll_p.z - 0.012,
+    ));
+    Occluder::HexKey {
+        world_t_key: Pose::new(
+            world_t_ll.rotation
+                * Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            at.coords,
+        ),
+        across_flats: 8e-3,
+        length: 0.08,
+    }
+}

@@ -39,12 +39,12 @@ pub struct TrackerConfig {
     /// used in the pose fit (0.35: beyond ~70°; corners further round are foreshortened
     /// enough that their saddles lean towards the silhouette).
     pub min_facing_cosine: f64,
-    /// Follow markers reported a moment ago from their predicted poses ([`follow`](mod@follow))
+    /// Follow markers reported a moment ago from their predicted poses ([`follow`](mod@super::follow))
     /// before searching for them; off, every frame is read as the paper does (§III.A–C).
     /// Recordings made before it existed read as on.
     #[serde(default = "follow_by_default")]
     pub follow: bool,
-    /// Polish each reported pose on the marker's cell edges ([`edge_align`](mod@edge_align))
+    /// Polish each reported pose on the marker's cell edges ([`edge_align`](mod@super::edge_align))
     /// when its corners leave the orientation loose; off, the corner fit of eq. (3) is
     /// reported as it is. Recordings made before it existed read as on.
     #[serde(default = "follow_by_default")]

@@ -120,7 +120,7 @@ pub struct LensTimings {
     pub whole_image: bool,
 }
 
-/// Where one [`Tracker::track_timed`] call spent its time (s), as wgpu's and kornia's timed
+/// Where one [`Tracker::track_timed`](super::Tracker::track_timed) call spent its time (s), as wgpu's and kornia's timed
 /// variants report: the lenses run at the same time, so `total` is less than their sum.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TrackTimings {

@@ -12,7 +12,7 @@ use serde::Serialize;
 pub struct Counts {
     /// Frames.
     pub frames: usize,
-    /// Frames where a lens saw at least [`MIN_VISIBLE_CORNERS`] corners.
+    /// Frames where a lens saw at least [`MIN_VISIBLE_CORNERS`](super::MIN_VISIBLE_CORNERS) corners.
     pub in_view: usize,
     /// The drawn id tracked.
     pub identified: usize,

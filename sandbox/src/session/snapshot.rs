@@ -80,8 +80,8 @@ pub struct ArmView {
 /// The endoscope's two views.
 #[derive(Clone, Debug)]
 pub struct StereoView {
-    /// Left and right lens (at [`VIEW_SCALE`]), with the tracker's regions pasted in; `None`
-    /// when they were drawn into the window's own textures ([`NativeViews`]).
+    /// Left and right lens (at [`VIEW_SCALE`](super::VIEW_SCALE)), with the tracker's regions pasted in; `None`
+    /// when they were drawn into the window's own textures ([`NativeViews`](super::NativeViews)).
     pub images: Option<[Arc<RgbImage>; 2]>,
     /// Increases whenever the views change.
     pub version: u64,
@@ -122,7 +122,7 @@ pub struct Snapshot {
     pub orbit_view: Option<Arc<RgbImage>>,
     /// Its orbit.
     pub orbit: Orbit,
-    /// Per arm, in the 3-D view (px of [`ORBIT_SIZE`]): target, true and vision tip frames,
+    /// Per arm, in the 3-D view (px of [`ORBIT_SIZE`](super::ORBIT_SIZE)): target, true and vision tip frames,
     /// each origin then x, y, z ends.
     pub orbit_frames: Vec<[Option<[[f64; 2]; 4]>; 3]>,
     /// `px → m` at the first arm's target in the 3-D view, along its image x and y: the
@@ -201,7 +201,7 @@ pub(super) fn mean_into(mean: &mut f64, value: f64) {
 
 impl Session {
     /// Everything to show now. The whole views are rendered again when `fresh_views` or when
-    /// [`VIEW_EVERY`] frames have passed; the 3-D view when the frame or the orbit changed.
+    /// [`VIEW_EVERY`](super::VIEW_EVERY) frames have passed; the 3-D view when the frame or the orbit changed.
     pub fn snapshot(&mut self, fresh_views: bool) -> anyhow::Result<Snapshot> {
         let frame = self.runner.frame();
         let stale = self

@@ -77,7 +77,7 @@ pub struct TaskSpec {
     pub tissue: TissueSpec,
     /// Gravity in `{world}` (m/s²).
     pub gravity: [f64; 3],
-    /// Physics steps per [`TaskWorld::step`] (a control cycle).
+    /// Physics steps per [`TaskWorld::step`](super::TaskWorld::step) (a control cycle).
     pub substeps: usize,
 }
 

@@ -87,7 +87,7 @@ impl SutureTask {
             }
             SuturePhase::Grasp1 => self.grasp(&now, 0, &mut c)?,
             SuturePhase::Grasp2 => self.grasp(&now, 1, &mut c)?,
-            SuturePhase::ToEntry => self.to_entry(&now, &mut c)?,
+            SuturePhase::ToEntry => self.bring_to_entry(&now, &mut c)?,
             SuturePhase::Insert => {
                 let next = SuturePhase::Approach2;
                 self.turn(&now, 0, 0.0, self.insert_turn, next, &mut c)?;
@@ -175,7 +175,7 @@ impl SutureTask {
 
     /// Arm 1 brings the needle's tip to the entry point; the task ends when it lands beyond
     /// the plan's tolerance.
-    fn to_entry(&mut self, now: &Now<'_>, c: &mut Commanded) -> Result<(), SutureFailure> {
+    fn bring_to_entry(&mut self, now: &Now<'_>, c: &mut Commanded) -> Result<(), SutureFailure> {
         c.jaw[0] = 0.0;
         let to = self.grasp_pose(0, &self.ph_t_nd_entry);
         let (goal, done) = self.follow(0, &now.tip(0)?, &to, now.elapsed)?;

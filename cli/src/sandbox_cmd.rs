@@ -1,8 +1,8 @@
 //! `ctwin sandbox`: the interactive window onto the live twin.
 
 use clap::Args;
-use ctwin_sandbox::ScreenshotPlan;
-use ctwin_sandbox::window::run_window;
+#[cfg(feature = "sandbox")]
+use ctwin_sandbox::{ScreenshotPlan, window::run_window};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -38,9 +38,21 @@ fn window_size(text: &str) -> Result<[f32; 2], String> {
 }
 
 /// Exit code when there is no display to open the window on.
+#[cfg(feature = "sandbox")]
 pub const EXIT_NO_DISPLAY: u8 = 2;
 
+/// `ctwin sandbox` in a build without the window (`--no-default-features`, as the main job
+/// builds): say how to get one.
+#[cfg(not(feature = "sandbox"))]
+pub fn run(_: &SandboxArgs) -> anyhow::Result<ExitCode> {
+    eprintln!(
+        "error: this ctwin was built without the sandbox window; build it with the default features (cargo run --release --bin ctwin -- sandbox)"
+    );
+    Ok(ExitCode::from(2))
+}
+
 /// Run `ctwin sandbox`.
+#[cfg(feature = "sandbox")]
 pub fn run(args: &SandboxArgs) -> anyhow::Result<ExitCode> {
     if std::env::var_os("DISPLAY").is_none_or(|d| d.is_empty()) {
         eprintln!(

@@ -39,6 +39,75 @@ pub struct Candidate {
     pub cl: f32,
 }
 
+/// Empty `v`, then `n` zeros.
+fn sized(v: &mut Vec<f32>, n: usize) {
+    v.clear();
+    v.resize(n, 0.0);
+}
+
+/// The separable Gaussian `kernel` over `grown` (reading its half-width more around it):
+/// the horizontal pass into `horizontal`, the vertical into `smooth` (`grown`'s size).
+fn gaussian_smooth(
+    image: &GreyImage,
+    grown: &Rect,
+    kernel: &[f32],
+    horizontal: &mut Vec<f32>,
+    smooth: &mut Vec<f32>,
+) {
+    let r = (kernel.len() / 2) as i32;
+    let (gw, gh) = (grown.width(), grown.height());
+    let src_w = image.rect().width();
+    // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
+    let rows = gh + 2 * r as usize;
+    sized(horizontal, rows * gw);
+    for j in 0..rows {
+        let y = grown.y0 - r + j as i32;
+        let row = &image.data()[(y - image.rect().y0) as usize * src_w..][..src_w];
+        for i in 0..gw {
+            let x = grown.x0 + i as i32 - r - image.rect().x0;
+            let taps = &row[x as usize..x as usize + kernel.len()];
+            horizontal[j * gw + i] = taps.iter().zip(kernel).map(|(a, b)| a * b).sum();
+        }
+    }
+    sized(smooth, gh * gw);
+    for j in 0..gh {
+        for i in 0..gw {
+            let mut acc = 0.0;
+            for (k, w) in kernel.iter().enumerate() {
+                acc += w * horizontal[(j + k) * gw + i];
+            }
+            smooth[j * gw + i] = acc;
+        }
+    }
+}
+
+/// Eq. (1) at smoothed pixel `(gi, gj)` of `s`: the first derivatives and the corner
+/// likelihood `max(c_xy, c_45, 0)`, its first derivatives weighted by `sigma` and its second
+/// by `sigma²`.
+fn likelihood_at(
+    s: &impl Fn(usize, usize) -> f32,
+    gi: usize,
+    gj: usize,
+    sigma: f32,
+) -> (f32, f32, f32) {
+    let e = EPSILON;
+    let inv_sqrt2 = std::f32::consts::FRAC_1_SQRT_2;
+    let dx = 0.5 * (s(gi + 1, gj) - s(gi - 1, gj));
+    let dy = 0.5 * (s(gi, gj + 1) - s(gi, gj - 1));
+    let dxx = s(gi + 1, gj) - 2.0 * s(gi, gj) + s(gi - 1, gj);
+    let dyy = s(gi, gj + 1) - 2.0 * s(gi, gj) + s(gi, gj - 1);
+    let dxy =
+        0.25 * (s(gi + 1, gj + 1) - s(gi - 1, gj + 1) - s(gi + 1, gj - 1) + s(gi - 1, gj - 1));
+    let d45 = (dx + dy) * inv_sqrt2;
+    let dn45 = (dx - dy) * inv_sqrt2;
+    // Mixed second derivative along π/4 and −π/4.
+    let d45_45 = 0.5 * (dxx - dyy);
+    let (n1, n2) = (sigma, sigma * sigma);
+    let c_xy = e * e * n2 * dxy.abs() - 1.5 * e * n1 * (d45.abs() + dn45.abs());
+    let c_45 = e * e * n2 * d45_45.abs() - 1.5 * e * n1 * (dx.abs() + dy.abs());
+    (dx, dy, c_xy.max(c_45).max(0.0))
+}
+
 fn gaussian_kernel(sigma: f32) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as i32;
     let mut k: Vec<f32> = (-r..=r)
@@ -91,65 +160,23 @@ impl CornerMaps {
             x1: rect.x1 + 2,
             y1: rect.y1 + 2,
         };
-        let (gw, gh) = (grown.width(), grown.height());
-        let src_w = image.rect().width();
-        // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
-        let rows = gh + 2 * r as usize;
+        let gw = grown.width();
         let mut reused = spare.unwrap_or_else(Self::empty);
-        let sized = |v: &mut Vec<f32>, n: usize| {
-            v.clear();
-            v.resize(n, 0.0);
-        };
         let [mut horizontal, mut smooth] = std::mem::take(&mut reused.scratch);
-        sized(&mut horizontal, rows * gw);
-        for j in 0..rows {
-            let y = grown.y0 - r + j as i32;
-            let row = &image.data()[(y - image.rect().y0) as usize * src_w..][..src_w];
-            for i in 0..gw {
-                let x = grown.x0 + i as i32 - r - image.rect().x0;
-                let taps = &row[x as usize..x as usize + kernel.len()];
-                horizontal[j * gw + i] = taps.iter().zip(&kernel).map(|(a, b)| a * b).sum();
-            }
-        }
-        sized(&mut smooth, gh * gw);
-        for j in 0..gh {
-            for i in 0..gw {
-                let mut acc = 0.0;
-                for (k, w) in kernel.iter().enumerate() {
-                    acc += w * horizontal[(j + k) * gw + i];
-                }
-                smooth[j * gw + i] = acc;
-            }
-        }
+        gaussian_smooth(image, &grown, &kernel, &mut horizontal, &mut smooth);
         let (w, h) = (rect.width(), rect.height());
         let (mut ix, mut iy, mut cl) = (reused.ix, reused.iy, reused.cl);
         for v in [&mut ix, &mut iy, &mut cl] {
             sized(v, w * h);
         }
         let s = |i: usize, j: usize| smooth[j * gw + i];
-        let e = EPSILON;
-        let inv_sqrt2 = std::f32::consts::FRAC_1_SQRT_2;
         for j in 0..h {
             for i in 0..w {
-                let (gi, gj) = (i + 2, j + 2);
-                let dx = 0.5 * (s(gi + 1, gj) - s(gi - 1, gj));
-                let dy = 0.5 * (s(gi, gj + 1) - s(gi, gj - 1));
-                let dxx = s(gi + 1, gj) - 2.0 * s(gi, gj) + s(gi - 1, gj);
-                let dyy = s(gi, gj + 1) - 2.0 * s(gi, gj) + s(gi, gj - 1);
-                let dxy = 0.25
-                    * (s(gi + 1, gj + 1) - s(gi - 1, gj + 1) - s(gi + 1, gj - 1)
-                        + s(gi - 1, gj - 1));
-                let d45 = (dx + dy) * inv_sqrt2;
-                let dn45 = (dx - dy) * inv_sqrt2;
-                // Mixed second derivative along π/4 and −π/4.
-                let d45_45 = 0.5 * (dxx - dyy);
-                let (n1, n2) = (sigma, sigma * sigma);
-                let c_xy = e * e * n2 * dxy.abs() - 1.5 * e * n1 * (d45.abs() + dn45.abs());
-                let c_45 = e * e * n2 * d45_45.abs() - 1.5 * e * n1 * (dx.abs() + dy.abs());
+                let (dx, dy, likelihood) = likelihood_at(&s, i + 2, j + 2, sigma);
                 let k = j * w + i;
                 ix[k] = dx;
                 iy[k] = dy;
-                cl[k] = c_xy.max(c_45).max(0.0);
+                cl[k] = likelihood;
             }
         }
         Some(Self {

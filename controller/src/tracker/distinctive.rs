@@ -62,6 +62,50 @@ pub fn identify(
     candidates: &[usize],
     others: &[usize],
 ) -> Result<Identified, IdentifyError> {
+    let poses = row_poses(camera, row)?;
+    let cycled = candidates
+        .first()
+        .map(|&m| templates[m].cycled)
+        .ok_or(IdentifyError::NoDistinctiveUnit)?;
+    let mut readings = Vec::new();
+    for (p, lens_t_wma) in poses.iter().enumerate() {
+        if !faces_camera(lens_t_wma, &row.indices) {
+            continue;
+        }
+        // The row must read as the cycled row under this pose: a distinctive unit can look
+        // like a cycled corner, and a row started there re-projects the cycled units wrongly.
+        if row_agreement(image, camera, lens_t_wma, row, &cycled) < CYCLED_AGREEMENT {
+            continue;
+        }
+        let under = Under {
+            image,
+            camera,
+            pose: p,
+            lens_t_wma,
+        };
+        let markers = candidates.iter().chain(others).copied();
+        read_distinctive_row(&under, row, templates, markers, &mut readings);
+    }
+    best_reading(readings, &poses, row, others)
+}
+
+/// One reading of the distinctive row: its summed correlation, under which IPPE pose, as
+/// which marker, at which roll (corners), and how many units matched.
+#[derive(Clone, Copy)]
+struct Reading {
+    score: f64,
+    pose: usize,
+    marker: usize,
+    roll: usize,
+    seen: usize,
+}
+
+/// §III.B: `{wm0}` of the row by IPPE (both solutions), each polished by the monocular
+/// reprojection fit of the corners. IPPE is exact only for a homography well away from
+/// degenerate; a corner circle seen nearly edge-on (marker axis across the view) is close to
+/// degenerate, and the row alone fixes the circle's plane even edge-on (it contains the lens
+/// centre and the row's image).
+fn row_poses(camera: &CameraModel, row: &CornerRow) -> Result<[Pose; 2], IdentifyError> {
     let plane: Vec<Vector2<f64>> = row
         .indices
         .iter()
@@ -81,10 +125,6 @@ pub fn identify(
         })
         .collect::<Result<Vec<_>, _>>()?;
     let poses = ippe(&plane, &normalised)?;
-    // IPPE is exact only for a homography well away from degenerate; a corner circle seen
-    // nearly edge-on (marker axis across the view) is close to degenerate, so each solution is
-    // polished by the monocular reprojection fit of the corners (the row alone fixes the
-    // circle's plane even edge-on: it contains the lens centre and the row's image).
     let observations: Vec<Observation> = plane
         .iter()
         .zip(&row.pixels)
@@ -93,76 +133,105 @@ pub fn identify(
             pixel: nalgebra::Point2::new(px.x, px.y),
         })
         .collect();
-    let poses = poses.map(|p| {
+    Ok(poses.map(|p| {
         let lens = [LensObservations {
             camera,
             lens_t_ll: Pose::identity(),
             points: &observations,
         }];
         refine_pose(&lens, &p).map_or(p, |f| f.ll_t_wm)
-    });
+    }))
+}
+
+/// One lens's image under one of the row's IPPE poses (`pose`, its index).
+struct Under<'a> {
+    image: &'a GreyImage,
+    camera: &'a CameraModel,
+    pose: usize,
+    lens_t_wma: &'a Pose,
+}
+
+/// Every reading of the distinctive row under one pose, into `readings`: each of `markers` at
+/// each roll of the row's parity, scored on the units above every fourth corner of the row's
+/// span (and one beyond each end) that faces the lens.
+fn read_distinctive_row(
+    under: &Under<'_>,
+    row: &CornerRow,
+    templates: &[MarkerTemplates],
+    markers: impl Iterator<Item = usize>,
+    readings: &mut Vec<Reading>,
+) {
+    let Under {
+        image,
+        camera,
+        pose,
+        lens_t_wma,
+    } = *under;
     let (jmin, jmax) = (
         *row.indices.iter().min().expect("non-empty"),
         *row.indices.iter().max().expect("non-empty"),
     );
-    // Every (score, pose index, marker, roll) reading.
-    let mut readings: Vec<(f64, usize, usize, usize, usize)> = Vec::new();
-
-    let cycled = candidates
-        .first()
-        .map(|&m| templates[m].cycled)
-        .ok_or(IdentifyError::NoDistinctiveUnit)?;
-    for (p, lens_t_wma) in poses.iter().enumerate() {
-        if !faces_camera(lens_t_wma, &row.indices) {
-            continue;
-        }
-        // The row must read as the cycled row under this pose: a distinctive unit can look
-        // like a cycled corner, and a row started there re-projects the cycled units wrongly.
-        if row_agreement(image, camera, lens_t_wma, row, &cycled) < CYCLED_AGREEMENT {
-            continue;
-        }
-
-        // Samples above each corner of the row's span (and one beyond each end).
-        let samples: Vec<(i32, Option<[f32; 64]>)> = (jmin - 1..=jmax + 1)
-            .map(|j| {
-                let a = j as f64 * BETA;
-                let facing = facing_at(lens_t_wma, a);
-                (
-                    j,
-                    facing
-                        .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
-                        .flatten(),
-                )
-            })
-            .collect();
-        for &m in candidates.iter().chain(others) {
-            for roll in (row.parity..CORNERS).step_by(2) {
-                let (mut sum, mut seen) = (0.0, 0);
-                for (j, s) in &samples {
-                    let i = (roll as i32 + j).rem_euclid(CORNERS as i32) as usize;
-                    if !i.is_multiple_of(4) {
-                        continue;
-                    }
-                    if let Some(s) = s {
-                        let score = ncc(s, templates[m].distinctive[i / 4 % DISTINCTIVE]);
-                        sum += score;
-                        if score >= DISTINCTIVE_MATCH {
-                            seen += 1;
-                        }
+    let samples: Vec<(i32, Option<[f32; 64]>)> = (jmin - 1..=jmax + 1)
+        .map(|j| {
+            let a = j as f64 * BETA;
+            let facing = facing_at(lens_t_wma, a);
+            (
+                j,
+                facing
+                    .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
+                    .flatten(),
+            )
+        })
+        .collect();
+    for m in markers {
+        for roll in (row.parity..CORNERS).step_by(2) {
+            let (mut sum, mut seen) = (0.0, 0);
+            for (j, s) in &samples {
+                let i = (roll as i32 + j).rem_euclid(CORNERS as i32) as usize;
+                if !i.is_multiple_of(4) {
+                    continue;
+                }
+                if let Some(s) = s {
+                    let score = ncc(s, templates[m].distinctive[i / 4 % DISTINCTIVE]);
+                    sum += score;
+                    if score >= DISTINCTIVE_MATCH {
+                        seen += 1;
                     }
                 }
-                readings.push((sum, p, m, roll, seen));
             }
+            readings.push(Reading {
+                score: sum,
+                pose,
+                marker: m,
+                roll,
+                seen,
+            });
         }
     }
-    readings.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let &(score, p, m, roll, seen) = readings.first().ok_or(IdentifyError::NoDistinctiveUnit)?;
+}
+
+/// The best reading as the marker's identity, roll and `lens_T_wm`; ambiguous when the next
+/// comes within [`IDENTITY_MARGIN`], refused when it is one of `others` or no unit matched.
+fn best_reading(
+    mut readings: Vec<Reading>,
+    poses: &[Pose; 2],
+    row: &CornerRow,
+    others: &[usize],
+) -> Result<Identified, IdentifyError> {
+    readings.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let &Reading {
+        score,
+        pose: p,
+        marker: m,
+        roll,
+        seen,
+    } = readings.first().ok_or(IdentifyError::NoDistinctiveUnit)?;
     if seen == 0 {
         return Err(IdentifyError::NoDistinctiveUnit);
     }
     let ambiguous = readings
         .get(1)
-        .is_some_and(|r| r.0 > score - IDENTITY_MARGIN);
+        .is_some_and(|r| r.score > score - IDENTITY_MARGIN);
     if others.contains(&m) {
         return Err(IdentifyError::OtherMarker(m));
     }

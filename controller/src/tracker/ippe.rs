@@ -76,7 +76,27 @@ pub fn ippe(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Result<[Pose; 2],
     // Centre the plane points; IPPE works at the centroid.
     let centroid = plane.iter().sum::<Vector2<f64>>() / plane.len() as f64;
     let centred: Vec<_> = plane.iter().map(|p| p - centroid).collect();
-    let mut h = homography(&centred, image).ok_or(IppeError::Degenerate)?;
+    let mut poses = Vec::with_capacity(2);
+    for rot in candidate_rotations(&centred, image)? {
+        let pose = with_translation(rot, &centred, image, &centroid)?;
+        if pose.is_finite() {
+            poses.push((reprojection_error(&pose, plane, image), pose));
+        }
+    }
+    if poses.len() < 2 {
+        return Err(IppeError::Degenerate);
+    }
+    poses.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok([poses[0].1, poses[1].1])
+}
+
+/// The two rotations IPPE allows: from the homography's Jacobian at the centroid, turned onto
+/// the ray through the centroid's image (`R_v`), the plane's normal tilted either way.
+fn candidate_rotations(
+    centred: &[Vector2<f64>],
+    image: &[Vector2<f64>],
+) -> Result<[Rotation3<f64>; 2], IppeError> {
+    let mut h = homography(centred, image).ok_or(IppeError::Degenerate)?;
     if h[(2, 2)].abs() < 1e-15 {
         return Err(IppeError::Degenerate);
     }
@@ -116,62 +136,68 @@ pub fn ippe(plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> Result<[Pose; 2],
     if r[(0, 0)] * r[(0, 1)] + r[(1, 0)] * r[(1, 1)] > 0.0 {
         b1 = -b1;
     }
-    let mut poses = Vec::with_capacity(2);
-    for sign in [1.0, -1.0] {
+    Ok([1.0, -1.0].map(|sign| {
         let c1 = Vector3::new(r[(0, 0)], r[(1, 0)], sign * b0);
         let c2 = Vector3::new(r[(0, 1)], r[(1, 1)], sign * b1);
         let c3 = c1.cross(&c2);
         let local = Matrix3::from_columns(&[c1, c2, c3]);
-        let rot = Rotation3::from_matrix(&(rvm * local));
-        // Translation by linear least squares given the rotation: x (r₃·P + t_z) = r₁·P + t_x …
-        let mut m = Matrix3::zeros();
-        let mut rhs = Vector3::zeros();
-        for (pp, q) in centred.iter().zip(image) {
-            let rp = rot * Vector3::new(pp.x, pp.y, 0.0);
-            let rows = [
-                (Vector3::new(1.0, 0.0, -q.x), q.x * rp.z - rp.x),
-                (Vector3::new(0.0, 1.0, -q.y), q.y * rp.z - rp.y),
-            ];
-            for (row, value) in rows {
-                m += row * row.transpose();
-                rhs += row * value;
+        Rotation3::from_matrix(&(rvm * local))
+    }))
+}
+
+/// The pose with rotation `rot` whose translation fits the centred points to the image by
+/// linear least squares (`x (r₃·P + t_z) = r₁·P + t_x` …), in front of the lens, with the
+/// centring undone.
+fn with_translation(
+    rot: Rotation3<f64>,
+    centred: &[Vector2<f64>],
+    image: &[Vector2<f64>],
+    centroid: &Vector2<f64>,
+) -> Result<Pose, IppeError> {
+    let mut m = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    for (pp, q) in centred.iter().zip(image) {
+        let rp = rot * Vector3::new(pp.x, pp.y, 0.0);
+        let rows = [
+            (Vector3::new(1.0, 0.0, -q.x), q.x * rp.z - rp.x),
+            (Vector3::new(0.0, 1.0, -q.y), q.y * rp.z - rp.y),
+        ];
+        for (row, value) in rows {
+            m += row * row.transpose();
+            rhs += row * value;
+        }
+    }
+    let mut t = m.try_inverse().ok_or(IppeError::Degenerate)? * rhs;
+    // The linear system fixes the translation only up to the sign of the depths: a
+    // solution with the plane behind the lens projects the same points as its point
+    // reflection through the lens centre, (−R·diag(1, 1, −1), −t), which is in front.
+    let rot = if t.z < 0.0 {
+        t = -t;
+        Rotation3::from_matrix_unchecked(
+            -(rot.matrix() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0))),
+        )
+    } else {
+        rot
+    };
+    // Undo the centring: lens_T_plane = lens_T_centred · centred_T_plane.
+    let t = t - rot * Vector3::new(centroid.x, centroid.y, 0.0);
+    Ok(Pose::new(rot, t))
+}
+
+/// Summed squared reprojection error of the plane points (normalised image units); a point
+/// behind the lens costs 10⁶.
+fn reprojection_error(pose: &Pose, plane: &[Vector2<f64>], image: &[Vector2<f64>]) -> f64 {
+    plane
+        .iter()
+        .zip(image)
+        .map(|(pp, q)| {
+            let x = pose.transform_point(&nalgebra::Point3::new(pp.x, pp.y, 0.0));
+            if x.z <= 0.0 {
+                return 1e6;
             }
-        }
-        let mut t = m.try_inverse().ok_or(IppeError::Degenerate)? * rhs;
-        // The linear system fixes the translation only up to the sign of the depths: a
-        // solution with the plane behind the lens projects the same points as its point
-        // reflection through the lens centre, (−R·diag(1, 1, −1), −t), which is in front.
-        let rot = if t.z < 0.0 {
-            t = -t;
-            Rotation3::from_matrix_unchecked(
-                -(rot.matrix() * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0))),
-            )
-        } else {
-            rot
-        };
-        // Undo the centring: lens_T_plane = lens_T_centred · centred_T_plane.
-        let t = t - rot * Vector3::new(centroid.x, centroid.y, 0.0);
-        let pose = Pose::new(rot, t);
-        let error: f64 = plane
-            .iter()
-            .zip(image)
-            .map(|(pp, q)| {
-                let x = pose.transform_point(&nalgebra::Point3::new(pp.x, pp.y, 0.0));
-                if x.z <= 0.0 {
-                    return 1e6;
-                }
-                (Vector2::new(x.x / x.z, x.y / x.z) - q).norm_squared()
-            })
-            .sum();
-        if pose.is_finite() {
-            poses.push((error, pose));
-        }
-    }
-    if poses.len() < 2 {
-        return Err(IppeError::Degenerate);
-    }
-    poses.sort_by(|a, b| a.0.total_cmp(&b.0));
-    Ok([poses[0].1, poses[1].1])
+            (Vector2::new(x.x / x.z, x.y / x.z) - q).norm_squared()
+        })
+        .sum()
 }
 
 #[cfg(test)]

@@ -20,108 +20,122 @@ impl Reader<'_> {
         rate: f64,
     ) -> Result<Vec<ArmScenario>, FileError> {
         let fields = &self.fields;
-        let r = self;
-        Ok(
-            match (&file.arm, &file.manipulator, &file.control, &file.path) {
-                (Some(tables), None, None, None) if file.operation_transition.is_empty() => {
-                    if tables.get_ref().is_empty() {
-                        return Err(fields.error(
-                            tables.span(),
-                            "arm",
-                            "expected at least one [[arm]]",
-                        ));
-                    }
-                    let mut arms: Vec<ArmScenario> = Vec::new();
-                    for (i, t) in tables.get_ref().iter().enumerate() {
-                        let at = format!("arm[{i}]");
-                        let name = t.name.get_ref();
-                        if !valid_arm_name(name) {
-                            return Err(fields.error(
-                            t.name.span(),
-                            &format!("{at}.name"),
-                            format!(
-                                "expected letters, digits and _ starting with a letter, got {name:?}"
-                            ),
-                        ));
-                        }
-                        if arms.iter().any(|a| &a.name == name) {
-                            return Err(fields.error(
-                                t.name.span(),
-                                &format!("{at}.name"),
-                                format!("two arms are named {name:?}"),
-                            ));
-                        }
-                        match (&t.path, &file.suture) {
-                            (None, None) => {
-                                return Err(fields.error(
-                                    t.name.span(),
-                                    &format!("{at}.path"),
-                                    "missing (each arm needs a path, unless a [suture] plans them)",
-                                ));
-                            }
-                            (Some(_), Some(_)) => {
-                                return Err(fields.error(
-                                    t.name.span(),
-                                    &format!("{at}.path"),
-                                    "a [suture] plans its arms' motion: give them no path",
-                                ));
-                            }
-                            _ => {}
-                        }
-                        let arm = r.arm(
-                            name,
-                            &at,
-                            &t.manipulator,
-                            &t.control,
-                            t.path.as_ref(),
-                            &t.operation_transition,
-                            rate,
-                        )?;
-                        if let Some(other) = arms.iter().find(|a| a.marker_id == arm.marker_id) {
-                            let span = t
-                                .manipulator
-                                .marker_id
-                                .as_ref()
-                                .map_or(t.name.span(), |m| m.span());
-                            return Err(fields.error(
-                                span,
-                                &format!("{at}.manipulator.marker_id"),
-                                format!(
-                                    "marker {} is on arm {:?} already",
-                                    arm.marker_id, other.name
-                                ),
-                            ));
-                        }
-                        arms.push(arm);
-                    }
-                    arms
-                }
-                (None, Some(m), Some(c), Some(p)) => {
-                    vec![r.arm("arm", "", m, c, Some(p), &file.operation_transition, rate)?]
-                }
-                (Some(tables), ..) => {
+        match (&file.arm, &file.manipulator, &file.control, &file.path) {
+            (Some(tables), None, None, None) if file.operation_transition.is_empty() => {
+                if tables.get_ref().is_empty() {
                     return Err(fields.error(
-                    tables.span(),
-                    "arm",
-                    "with [[arm]] tables, manipulator, control, path and operation_transition go under each arm",
-                ));
-                }
-                (None, m, c, _) => {
-                    let missing = if m.is_none() {
-                        "manipulator"
-                    } else if c.is_none() {
-                        "control"
-                    } else {
-                        "path"
-                    };
-                    return Err(fields.error(
-                        file.name.span(),
-                        missing,
-                        "missing (or give [[arm]] tables)",
+                        tables.span(),
+                        "arm",
+                        "expected at least one [[arm]]",
                     ));
                 }
-            },
-        )
+                let mut arms: Vec<ArmScenario> = Vec::new();
+                for (i, t) in tables.get_ref().iter().enumerate() {
+                    let arm = self.arm_table(file, i, t, &arms, rate)?;
+                    arms.push(arm);
+                }
+                Ok(arms)
+            }
+            (None, Some(m), Some(c), Some(p)) => Ok(vec![self.arm(
+                "arm",
+                "",
+                m,
+                c,
+                Some(p),
+                &file.operation_transition,
+                rate,
+            )?]),
+            (Some(tables), ..) => Err(fields.error(
+                tables.span(),
+                "arm",
+                "with [[arm]] tables, manipulator, control, path and operation_transition go under each arm",
+            )),
+            (None, m, c, _) => {
+                let missing = if m.is_none() {
+                    "manipulator"
+                } else if c.is_none() {
+                    "control"
+                } else {
+                    "path"
+                };
+                Err(fields.error(
+                    file.name.span(),
+                    missing,
+                    "missing (or give [[arm]] tables)",
+                ))
+            }
+        }
+    }
+
+    /// `[[arm]]` table `i`, `t`: a unique, valid name, a path unless a `[suture]` plans it, and
+    /// a marker no arm before it (`earlier`) carries.
+    fn arm_table(
+        &self,
+        file: &ScenarioFile,
+        i: usize,
+        t: &ArmTable,
+        earlier: &[ArmScenario],
+        rate: f64,
+    ) -> Result<ArmScenario, FileError> {
+        let fields = &self.fields;
+        let at = format!("arm[{i}]");
+        let name = t.name.get_ref();
+        if !valid_arm_name(name) {
+            return Err(fields.error(
+                t.name.span(),
+                &format!("{at}.name"),
+                format!("expected letters, digits and _ starting with a letter, got {name:?}"),
+            ));
+        }
+        if earlier.iter().any(|a| &a.name == name) {
+            return Err(fields.error(
+                t.name.span(),
+                &format!("{at}.name"),
+                format!("two arms are named {name:?}"),
+            ));
+        }
+        match (&t.path, &file.suture) {
+            (None, None) => {
+                return Err(fields.error(
+                    t.name.span(),
+                    &format!("{at}.path"),
+                    "missing (each arm needs a path, unless a [suture] plans them)",
+                ));
+            }
+            (Some(_), Some(_)) => {
+                return Err(fields.error(
+                    t.name.span(),
+                    &format!("{at}.path"),
+                    "a [suture] plans its arms' motion: give them no path",
+                ));
+            }
+            _ => {}
+        }
+        let arm = self.arm(
+            name,
+            &at,
+            &t.manipulator,
+            &t.control,
+            t.path.as_ref(),
+            &t.operation_transition,
+            rate,
+        )?;
+        if let Some(other) = earlier.iter().find(|a| a.marker_id == arm.marker_id) {
+            let span = t
+                .manipulator
+                .marker_id
+                .as_ref()
+                .map_or(t.name.span(), |m| m.span());
+            return Err(fields.error(
+                span,
+                &format!("{at}.manipulator.marker_id"),
+                format!(
+                    "marker {} is on arm {:?} already",
+                    arm.marker_id, other.name
+                ),
+            ));
+        }
+        Ok(arm)
     }
 
     /// The `manipulator` table (fields named after `at`, e.g. `manipulator` or

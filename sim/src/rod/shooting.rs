@@ -336,71 +336,12 @@ pub fn solve(
     }
     let plan = plan(chain, options)?;
     let mut work = Workspace::default();
-    let mut found: Option<(Vector6<f64>, Option<Matrix6<f64>>)> = None;
-    // Warm start: quasi-Newton steps from the previous solution, with its inverse Jacobian
-    // kept current by Broyden's ("good") update, while they contract fast.
-    if let Some(w) = warm {
-        let mut x = w.x;
-        if let (Some(mut h), Some(mut r)) = (
-            w.jacobian_inverse,
-            residual(&plan, &w.x, 1.0, &mut work.current),
-        ) {
-            for _ in 0..8 {
-                if r.amax() <= options.tolerance {
-                    found = Some((x, Some(h)));
-                    break;
-                }
-                let dx = -(h * r);
-                let trial = x + dx;
-                work.iterations += 1;
-                match residual(&plan, &trial, 1.0, &mut work.trial) {
-                    Some(rt) if rt.amax() < 0.5 * r.amax() => {
-                        let dr = rt - r;
-                        let h_dr = h * dr;
-                        let denominator = dx.dot(&h_dr);
-                        if denominator.abs() > 1e-300 {
-                            h += (dx - h_dr) * (dx.transpose() * h) / denominator;
-                        }
-                        x = trial;
-                        r = rt;
-                        std::mem::swap(&mut work.current, &mut work.trial);
-                    }
-                    _ => break,
-                }
-            }
-            if found.is_none() && r.amax() <= options.tolerance {
-                found = Some((x, Some(h)));
-            }
-        }
-        if found.is_none() {
-            found = newton(&plan, x, 1.0, options, &mut work).ok();
-        }
-    }
+    let mut found = warm.and_then(|w| warm_solve(&plan, w, options, &mut work));
     let mut last = f64::NAN;
     if found.is_none() {
-        let guess = unloaded_guess(chain, &plan, &mut work.trial);
-        match newton(&plan, guess, 1.0, options, &mut work) {
+        match cold_solve(chain, &plan, options, &mut work) {
             Ok(v) => found = Some(v),
-            Err(norm) => {
-                last = norm;
-                // Continuation: apply the loads in increments.
-                let stages = 16;
-                let mut x = Vector6::zeros();
-                for k in 1..=stages {
-                    match newton(&plan, x, k as f64 / stages as f64, options, &mut work) {
-                        Ok((xk, j)) => {
-                            x = xk;
-                            if k == stages {
-                                found = Some((xk, j));
-                            }
-                        }
-                        Err(norm) => {
-                            last = norm;
-                            break;
-                        }
-                    }
-                }
-            }
+            Err(norm) => last = norm,
         }
     }
     let Some((x, jacobian_inverse)) = found else {
@@ -429,6 +370,90 @@ pub fn solve(
             jacobian_inverse,
         },
     ))
+}
+
+/// A converged shot: the scaled base wrench and, when known, the inverse Jacobian there.
+type Shot = (Vector6<f64>, Option<Matrix6<f64>>);
+
+/// Warm start: quasi-Newton steps from the previous solution, with its inverse Jacobian kept
+/// current by Broyden's ("good") update while they contract fast, then Newton from where they
+/// stopped.
+fn warm_solve(
+    plan: &Plan,
+    w: &WarmStart,
+    options: &SolverOptions,
+    work: &mut Workspace,
+) -> Option<Shot> {
+    let mut found: Option<Shot> = None;
+    let mut x = w.x;
+    if let (Some(mut h), Some(mut r)) = (
+        w.jacobian_inverse,
+        residual(plan, &w.x, 1.0, &mut work.current),
+    ) {
+        for _ in 0..8 {
+            if r.amax() <= options.tolerance {
+                found = Some((x, Some(h)));
+                break;
+            }
+            let dx = -(h * r);
+            let trial = x + dx;
+            work.iterations += 1;
+            match residual(plan, &trial, 1.0, &mut work.trial) {
+                Some(rt) if rt.amax() < 0.5 * r.amax() => {
+                    let dr = rt - r;
+                    let h_dr = h * dr;
+                    let denominator = dx.dot(&h_dr);
+                    if denominator.abs() > 1e-300 {
+                        h += (dx - h_dr) * (dx.transpose() * h) / denominator;
+                    }
+                    x = trial;
+                    r = rt;
+                    std::mem::swap(&mut work.current, &mut work.trial);
+                }
+                _ => break,
+            }
+        }
+        if found.is_none() && r.amax() <= options.tolerance {
+            found = Some((x, Some(h)));
+        }
+    }
+    if found.is_none() {
+        found = newton(plan, x, 1.0, options, work).ok();
+    }
+    found
+}
+
+/// A cold solve: Newton from the unloaded guess, else load continuation (the loads applied in
+/// 16 increments); the last residual norm when both fail.
+fn cold_solve(
+    chain: &Chain,
+    plan: &Plan,
+    options: &SolverOptions,
+    work: &mut Workspace,
+) -> Result<Shot, f64> {
+    let guess = unloaded_guess(chain, plan, &mut work.trial);
+    let mut last = match newton(plan, guess, 1.0, options, work) {
+        Ok(v) => return Ok(v),
+        Err(norm) => norm,
+    };
+    // Continuation: apply the loads in increments.
+    let stages = 16;
+    let mut x = Vector6::zeros();
+    for k in 1..=stages {
+        match newton(plan, x, k as f64 / stages as f64, options, work) {
+            Ok((xk, j)) => {
+                x = xk;
+                if k == stages {
+                    return Ok((xk, j));
+                }
+            }
+            Err(norm) => {
+                last = norm;
+                break;
+            }
+        }
+    }
+    Err(last)
 }
 
 /// The scaled end-wrench mismatch of a recorded integration at full load.

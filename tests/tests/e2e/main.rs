@@ -11,6 +11,7 @@ mod kinematics_round_trip;
 mod marker_identity;
 mod parser_properties;
 mod suture;
+mod test_targets;
 mod tracker_never_blinks;
 mod tracker_rendered;
 mod two_arms;

@@ -4,6 +4,7 @@
 use crate::run_summary::{RunFigures, arm_summary, print_run, summary_json};
 use crate::suite_cmd::{Suite, run_suite};
 use clap::Args;
+use ctwin_hil::robot_config::load_robot_config;
 use ctwin_scenarios::record::{LoopRecord, Sample};
 use ctwin_scenarios::runner::robot::{LinkFigures, RobotTarget, is_no_robot, run_robot};
 use ctwin_scenarios::runner::run_with;
@@ -37,6 +38,11 @@ pub struct RunArgs {
     /// The ROS domain (with `--robot`).
     #[arg(long, default_value_t = 0)]
     pub domain: u32,
+    /// The robot-connection file (with `--robot`; TOML, see docs/robot.md): peer or client
+    /// mode, the arms' namespaces, joint names and commands, the cameras' topics, pairing and
+    /// calibration. It replaces `--namespace` and `--domain`.
+    #[arg(long, value_name = "FILE", requires = "robot", conflicts_with_all = ["namespace", "domain"])]
+    pub robot_config: Option<PathBuf>,
 }
 
 /// Exit status of a run whose robot was not found or was lost.
@@ -71,10 +77,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         );
         return Ok(ExitCode::from(2));
     }
+    let config = match args
+        .robot_config
+        .as_deref()
+        .map(load_robot_config)
+        .transpose()
+    {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
     let robot = args.robot.as_ref().map(|endpoint| RobotTarget {
         endpoint: endpoint.clone(),
         namespace: args.namespace.clone(),
         domain: args.domain,
+        config: config.clone(),
     });
     match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
         Ok((_, None)) => Ok(ExitCode::SUCCESS),
@@ -205,7 +224,9 @@ fn write_plots(
     dir: &Path,
     label: &str,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    Ok(if scenario.output.plots {
+    // A robot lost before its first frame leaves nothing to draw; the summary says why.
+    let nothing = record.arms.iter().all(|a| a.samples.is_empty());
+    Ok(if scenario.output.plots && !nothing {
         let title = format!("{} ({label})", scenario.name);
         let mut plots = crate::plots::write_plots(dir, &record.arms, &title)?;
         if let Some(s) = &record.suture {

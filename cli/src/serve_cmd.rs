@@ -2,8 +2,10 @@
 //! names), until Ctrl-C.
 
 use clap::Args;
+use ctwin_hil::encoding::Encoding;
 use ctwin_hil::layout::RobotLayout;
 use ctwin_hil::node::Endpoints;
+use ctwin_hil::robot_config::{TransportMode, load_robot_config};
 use ctwin_hil::server::{RobotServer, ServerConfig};
 use ctwin_scenarios::runner::serve::TwinRobot;
 use ctwin_scenarios::scenario::load_scenario;
@@ -37,6 +39,23 @@ pub struct ServeArgs {
     /// Print the topics (name, type, who publishes, Zenoh key expression) and exit.
     #[arg(long)]
     pub topics: bool,
+    /// Play the robot a robot-connection file describes (namespaces, joint names, topics,
+    /// encoding, lens offset, CRTK enable/home, client mode). It replaces `--namespace` and
+    /// `--domain`.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["namespace", "domain"])]
+    pub robot_config: Option<PathBuf>,
+    /// In client mode (`[transport] mode = "client"`): the router to connect to, instead of
+    /// listening.
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// The raw images' encoding: mono8, mono16, rgb8, bgr8, rgba8, bgra8, yuv422 (UYVY),
+    /// yuv422_yuy2 (YUYV). Default: the file's `[camera] encoding`, else mono8.
+    #[arg(long)]
+    pub encoding: Option<String>,
+    /// Publish JPEG `CompressedImage`s on `…/image_raw/compressed` (when the file does not
+    /// name compressed topics itself).
+    #[arg(long)]
+    pub compressed: bool,
 }
 
 /// Run `ctwin serve`: a bad scenario exits 2; a listen endpoint that cannot be opened, 3.
@@ -49,15 +68,67 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let spec = scenario.loop_spec(args.fast, None);
-    let layout = match RobotLayout::new(
-        &args.namespace,
-        spec.arms.iter().map(|a| a.name.clone()).collect(),
-    ) {
+    let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
+    let usage = |e: &dyn std::fmt::Display| {
+        eprintln!("error: {e}");
+        Ok(ExitCode::from(2))
+    };
+    let file = match args
+        .robot_config
+        .as_deref()
+        .map(load_robot_config)
+        .transpose()
+    {
+        Ok(f) => f,
+        Err(e) => return usage(&e),
+    };
+    let layout = match &file {
+        Some(c) => c.layout(&arm_names),
+        None => RobotLayout::new(&args.namespace, arm_names.clone()),
+    };
+    let layout = match layout {
+        Ok(l) if args.compressed => l.with_compressed_images(),
         Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Ok(ExitCode::from(2));
+        Err(e) => return usage(&e),
+    };
+    let config = file.clone().unwrap_or_default();
+    let encoding = match args.encoding.as_deref().map(Encoding::parse).transpose() {
+        Ok(e) => e.unwrap_or(config.camera.encoding),
+        Err(e) => return usage(&e),
+    };
+    let domain = if file.is_some() {
+        config.transport.domain
+    } else {
+        args.domain
+    };
+    if !config.camera.lock_step {
+        return usage(
+            &"a free-running robot (lock_step = false) is not served yet: ctwin serve answers region requests in lock-step",
+        );
+    }
+    let (endpoints, where_) = match (config.transport.mode, &args.connect) {
+        (TransportMode::Client, Some(router)) => (
+            Endpoints {
+                listen: Vec::new(),
+                connect: vec![router.clone()],
+            },
+            format!("through the router at {router}"),
+        ),
+        (TransportMode::Client, None) => {
+            return usage(&"client mode connects to a router: give --connect ENDPOINT");
         }
+        (TransportMode::Peer, Some(_)) => {
+            return usage(
+                &"--connect is for client mode ([transport] mode = \"client\"); a peer robot --listen s",
+            );
+        }
+        (TransportMode::Peer, None) => (
+            Endpoints {
+                listen: vec![args.listen.clone()],
+                connect: Vec::new(),
+            },
+            format!("on {}", args.listen),
+        ),
     };
     if args.topics {
         for (name, ty, hash, from) in layout.table() {
@@ -66,7 +137,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
                 ros_type: ty,
                 hash,
             }
-            .key_expr(args.domain);
+            .key_expr(domain);
             println!("{name}\t{ty}\t{from}\t{key}");
         }
         return Ok(ExitCode::SUCCESS);
@@ -74,18 +145,15 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
-    let config = ServerConfig {
-        domain: args.domain,
+    let server_config = ServerConfig {
+        domain,
+        mode: config.transport.mode,
+        encoding,
+        lens_offset: config.camera.lens_offset,
+        crtk_enable: config.arms.iter().any(|a| a.enable),
         ..ServerConfig::default()
     };
-    let mut server = match RobotServer::new(
-        &Endpoints {
-            listen: vec![args.listen.clone()],
-            connect: Vec::new(),
-        },
-        layout,
-        config,
-    ) {
+    let mut server = match RobotServer::new(&endpoints, layout, server_config) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -94,13 +162,11 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     };
     let mut robot = TwinRobot::new(&spec)?;
     eprintln!(
-        "serving the twin of {} ({} arm{}) on {} as {} (domain {}, zid {}); Ctrl-C to stop",
+        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, zid {}); Ctrl-C to stop",
         scenario.name,
         spec.arms.len(),
         if spec.arms.len() == 1 { "" } else { "s" },
-        args.listen,
         server.layout().namespace(),
-        args.domain,
         server.zid()
     );
     let result = server.run(&mut robot, &stop);

@@ -124,6 +124,54 @@ fn serve(endpoint: &str) -> Watched {
     server
 }
 
+/// The twin playing a lab's rig (`scenarios/robots/twin-as-rig.toml`: CRTK enable/home,
+/// servo_jp, its own joint names, rgb8 on two free cameras' topics stamped 3 ms apart).
+fn rig_config() -> String {
+    format!(
+        "{}/../scenarios/robots/twin-as-rig.toml",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// The rig file with `from` replaced by `to`, written beside the outputs.
+fn rig_config_with(from: &str, to: &str, out: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(rig_config()).unwrap();
+    assert!(text.contains(from), "{from}");
+    let path = out.join("robot.toml");
+    std::fs::write(&path, text.replace(from, to)).unwrap();
+    path
+}
+
+fn serve_rig(endpoint: &str) -> Watched {
+    let mut server = Watched::spawn(&[
+        "serve",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--listen",
+        endpoint,
+        "--robot-config",
+        &rig_config(),
+    ]);
+    server.wait_for("serving the twin", Duration::from_secs(60));
+    server
+}
+
+fn run_rig(endpoint: &str, config: &str, out: &Path) -> Watched {
+    Watched::spawn(&[
+        "run",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--robot",
+        endpoint,
+        "--robot-config",
+        config,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 fn run_robot(endpoint: &str, out: &Path) -> Watched {
     Watched::spawn(&[
         "run",
@@ -215,6 +263,71 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     let (rr, rl) = (rates(&remote), rates(&local));
     assert_eq!(rr.len(), r["frames"].as_u64().unwrap() as usize);
     assert_eq!(rr, rl);
+
+    // The same cube on the twin playing a lab's rig (one robot-connection file for both
+    // sides): enabled and homed over state_command, commanded with servo_jp under the rig's
+    // joint names, rgb8 lenses stamped 3 ms apart and paired within 10 ms.
+    let endpoint = free_endpoint();
+    let mut rig = serve_rig(&endpoint);
+    let lab = out_dir("lab-rig");
+    let mut client = run_rig(&endpoint, &rig_config(), &lab);
+    assert_eq!(
+        client.wait_exit(Duration::from_secs(600)),
+        Some(0),
+        "{:#?}",
+        client.seen
+    );
+    rig.kill();
+    let v = summary(&lab);
+    let e = mean_position_error_mm(&v);
+    eprintln!(
+        "lab rig: ε_P {e:.4} mm against {el:.4} in process; {:.0} bytes per frame",
+        v["robot"]["frame_bytes_per_frame"].as_f64().unwrap()
+    );
+    assert!((e - el).abs() <= 0.25 * el, "{e} against {el}");
+    assert_eq!(v["frames"], l["frames"]);
+    assert_eq!(v["robot"]["frames_refused"], 0);
+    // Three bytes a pixel against mono8's one (the camera info is the same on both).
+    let (rgb, mono) = (
+        v["robot"]["frame_bytes_per_frame"].as_f64().unwrap(),
+        r["robot"]["frame_bytes_per_frame"].as_f64().unwrap(),
+    );
+    assert!(rgb > 2.5 * mono && rgb < 3.1 * mono, "{rgb} against {mono}");
+}
+
+#[test]
+fn a_rigs_joint_names_must_match_and_an_arm_not_enabled_takes_no_command() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let endpoint = free_endpoint();
+    let mut rig = serve_rig(&endpoint);
+    // ctwin's own joint names for a robot that has others: refused in one line, exit 3.
+    let out = out_dir("names");
+    let config = rig_config_with(
+        "joint_names = [\"outer_roll\", \"insertion\", \"bend_1\", \"bend_plane_1\", \"bend_2\", \"bend_plane_2\"]",
+        "",
+        &out,
+    );
+    let mut names = run_rig(&endpoint, config.to_str().unwrap(), &out);
+    assert_eq!(names.wait_exit(Duration::from_secs(60)), Some(3));
+    names.wait_for(
+        "does not fit the robot's joint names",
+        Duration::from_secs(5),
+    );
+    // A controller that does not enable the arm: the arm says DISABLED, and the run stops
+    // before its first command with that reason and exit 3.
+    let out = out_dir("disabled");
+    let config = rig_config_with("enable = true", "enable = false", &out);
+    let mut disabled = run_rig(&endpoint, config.to_str().unwrap(), &out);
+    assert_eq!(
+        disabled.wait_exit(Duration::from_secs(120)),
+        Some(3),
+        "{:#?}",
+        disabled.seen
+    );
+    let v = summary(&out);
+    let why = v["robot"]["lost"].as_str().unwrap_or_default();
+    assert!(why.contains("DISABLED"), "{v}");
+    rig.child.kill().unwrap();
 }
 
 #[test]

@@ -4,19 +4,23 @@
 //! What arrives is decoded on Zenoh's threads into the latest state per topic (a payload that
 //! does not decode is logged and dropped); the drivers read it. Each command is stamped with
 //! the stamp of the last frame delivered to the cycle (the state it answers: see the server's
-//! lock-step). The robot is watched through its node's liveliness token: when it goes (the
+//! lock-step). The robot is found by its arms' `measured_js` (a lab's arm need not be a node
+//! named as ctwin's), and lost when its data stop: no frame or state within
+//! [`ClientConfig::frame_timeout`] (through a router, Zenoh's own lease is the router's, a
+//! minute, so only the data tell). When the robot announces ctwin's node token, its going (the
 //! process ended, the link broke, or it went silent for the link lease of
-//! [`LINK_LEASE_MS`](crate::node::LINK_LEASE_MS)), or when no frame comes within
-//! [`ClientConfig::frame_timeout`], the robot is lost: every driver call then fails, so the
-//! cycle stops commanding, and [`RobotClient::lost`] says why.
+//! [`LINK_LEASE_MS`](crate::node::LINK_LEASE_MS)) loses it at once. Once lost, every driver
+//! call fails, so the cycle stops commanding, and [`RobotClient::lost`] says why.
 
 use crate::HilError;
 use crate::convert;
-use crate::layout::{RobotLayout, arm, camera};
+use crate::layout::{RobotLayout, arm};
 use crate::msgs::{
-    CameraInfo, Image, JointState, OperatingState, PoseStamped, RegionRequest, RosMessage,
+    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
+    RosMessage, StringStamped,
 };
-use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session};
+use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
+use crate::robot_config::{CommandKind, TransportMode};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{JawState, JointState as MeasuredJoints, Timestamp};
@@ -28,6 +32,7 @@ use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
 mod drivers;
+pub mod pairing;
 
 pub use drivers::{RemoteManipulator, RemoteStereoSource};
 /// The controller side's settings.
@@ -35,6 +40,9 @@ pub use drivers::{RemoteManipulator, RemoteStereoSource};
 pub struct ClientConfig {
     /// ROS domain.
     pub domain: u32,
+    /// Peer to peer with the robot, or a client of a router (the endpoint is then the
+    /// router's).
+    pub mode: TransportMode,
     /// How long to look for the robot before giving up (1.5 s).
     pub find_timeout: Duration,
     /// How long the first frame may take (the robot's renderer warms up; 30 s).
@@ -43,23 +51,47 @@ pub struct ClientConfig {
     /// its link is alive (a robot whose link dies is lost within the link lease, 400 ms; this
     /// catches a robot that answers keep-alives but sends nothing: 2 s).
     pub frame_timeout: Duration,
+    /// How far apart a stereo pair's stamps may be: zero, as one stereo head stamps both
+    /// lenses; a few ms for two free-running camera nodes (the closest within it is taken).
+    pub sync_slop: Duration,
+    /// Lock-step (ask for each frame's regions, take frames in order) or free-running (ask
+    /// for nothing, take the newest complete pair and drop older ones).
+    pub lock_step: bool,
+    /// Per arm, how the controller's rates are sent (`servo_jv` for an arm not listed).
+    pub commands: Vec<CommandKind>,
 }
 
 impl Default for ClientConfig {
     fn default() -> Self {
         Self {
             domain: 0,
+            mode: TransportMode::Peer,
             find_timeout: Duration::from_millis(1500),
             first_frame_timeout: Duration::from_secs(30),
             frame_timeout: Duration::from_secs(2),
+            sync_slop: Duration::ZERO,
+            lock_step: true,
+            commands: Vec::new(),
         }
     }
 }
 
+/// One lens's image as it came: raw in some encoding, or compressed.
+enum LensImage {
+    Raw(Image),
+    Compressed(CompressedImage),
+}
+
 #[derive(Default)]
 struct Lens {
-    image: Option<Image>,
+    image: Option<LensImage>,
     info: Option<CameraInfo>,
+}
+
+impl Lens {
+    fn complete(&self) -> bool {
+        self.image.is_some() && self.info.is_some()
+    }
 }
 
 #[derive(Default)]
@@ -70,14 +102,23 @@ struct ArmState {
     /// The last few truths, oldest first.
     truth: std::collections::VecDeque<(Timestamp, Pose)>,
     operating_state: Option<String>,
+    /// Whether the arm says it is homed.
+    homed: bool,
+    /// Why the last `measured_js` was refused, while none was taken.
+    js_refused: Option<String>,
 }
 
 #[derive(Default)]
 struct Shared {
     arms: Vec<ArmState>,
-    /// Frames being assembled, by stamp (ns): both lenses' image and camera info.
-    frames: BTreeMap<u64, [Lens; 2]>,
-    robot_seen: bool,
+    /// Each lens's images being assembled, by its own stamp (ns): image and camera info.
+    lenses: [BTreeMap<u64, Lens>; 2],
+    /// Complete frames passed over for a newer one (free-running).
+    frames_dropped: u64,
+    /// Frames refused for their pixels (an unknown encoding, sizes that disagree).
+    frames_refused: u64,
+    /// Each lens's last `camera_info` (the calibration on the wire).
+    latest_info: [Option<CameraInfo>; 2],
     lost: Option<String>,
     /// The stamp of the last frame delivered to the cycle.
     last_frame: Option<Timestamp>,
@@ -89,7 +130,7 @@ struct Shared {
 /// grow the map.
 const FRAMES_KEPT: usize = 8;
 
-fn trim_frames(frames: &mut BTreeMap<u64, [Lens; 2]>) {
+fn trim_frames(frames: &mut BTreeMap<u64, Lens>) {
     while frames.len() > FRAMES_KEPT {
         frames.pop_first();
     }
@@ -144,6 +185,7 @@ impl Link {
 }
 
 struct ArmCommands {
+    state_command: RosPublisher<StringStamped>,
     servo_jp: RosPublisher<JointState>,
     servo_jv: RosPublisher<JointState>,
     jaw_servo_jp: RosPublisher<JointState>,
@@ -198,10 +240,13 @@ impl RobotClient {
         config: ClientConfig,
     ) -> Result<Self, HilError> {
         let started = Instant::now();
-        let session = open_session(&Endpoints {
-            listen: Vec::new(),
-            connect: vec![endpoint.to_string()],
-        })?;
+        let session = open_session_as(
+            &Endpoints {
+                listen: Vec::new(),
+                connect: vec![endpoint.to_string()],
+            },
+            config.mode,
+        )?;
         let node = RosNode::new(session, config.domain, layout.controller_node())?;
         let n = layout.arms().len();
         let link = Arc::new(Link {
@@ -215,15 +260,30 @@ impl RobotClient {
         let mut subs = Vec::new();
         for k in 0..n {
             let t = layout.arm_topic(k, arm::MEASURED_JS);
+            let names = layout.joint_names(k).clone();
             subs.push(node.subscribe::<JointState>(
                 &t,
                 decode_into(&link, &drops, t.clone(), false, move |s, m: JointState| {
-                    s.arms[k].js = Some(MeasuredJoints {
-                        stamp: convert::timestamp(&m.header)?,
-                        position: convert::configuration(&m)?,
-                        velocity: convert::optional_rate(&m)?,
-                    });
-                    Ok(())
+                    let read = || -> Result<MeasuredJoints, crate::cdr::CdrError> {
+                        Ok(MeasuredJoints {
+                            stamp: convert::timestamp(&m.header)?,
+                            position: convert::configuration_as(&names, &m)?,
+                            velocity: convert::optional_rate_as(&names, &m)?,
+                        })
+                    };
+                    match read() {
+                        Ok(js) => {
+                            s.arms[k].js = Some(js);
+                            s.arms[k].js_refused = None;
+                            Ok(())
+                        }
+                        Err(e) => {
+                            if s.arms[k].js.is_none() {
+                                s.arms[k].js_refused = Some(e.to_string());
+                            }
+                            Err(e)
+                        }
+                    }
                 }),
             )?);
             let t = layout.arm_topic(k, arm::JAW_MEASURED_JS);
@@ -269,32 +329,54 @@ impl RobotClient {
                     false,
                     move |s, m: OperatingState| {
                         s.arms[k].operating_state = Some(m.state);
+                        s.arms[k].homed = m.is_homed;
                         Ok(())
                     },
                 ),
             )?);
         }
         for lens in 0..2 {
-            let t = layout.camera_topic(camera::IMAGE[lens]);
-            subs.push(node.subscribe::<Image>(
-                &t,
-                decode_into(&link, &drops, t.clone(), true, move |s, m: Image| {
-                    let stamp = convert::timestamp(&m.header)?.0;
-                    if s.last_frame.is_none_or(|l| stamp > l.0) {
-                        s.frames.entry(stamp).or_default()[lens].image = Some(m);
-                        trim_frames(&mut s.frames);
-                    }
-                    Ok(())
-                }),
-            )?);
-            let t = layout.camera_topic(camera::INFO[lens]);
+            let t = layout.image_topic(lens).to_string();
+            let keep = move |s: &mut Shared, stamp: u64, image: LensImage| {
+                if s.last_frame.is_none_or(|l| stamp > l.0) {
+                    s.lenses[lens].entry(stamp).or_default().image = Some(image);
+                    trim_frames(&mut s.lenses[lens]);
+                }
+            };
+            subs.push(if layout.image_compressed(lens) {
+                node.subscribe::<CompressedImage>(
+                    &t,
+                    decode_into(
+                        &link,
+                        &drops,
+                        t.clone(),
+                        true,
+                        move |s, m: CompressedImage| {
+                            let stamp = convert::timestamp(&m.header)?.0;
+                            keep(s, stamp, LensImage::Compressed(m));
+                            Ok(())
+                        },
+                    ),
+                )?
+            } else {
+                node.subscribe::<Image>(
+                    &t,
+                    decode_into(&link, &drops, t.clone(), true, move |s, m: Image| {
+                        let stamp = convert::timestamp(&m.header)?.0;
+                        keep(s, stamp, LensImage::Raw(m));
+                        Ok(())
+                    }),
+                )?
+            });
+            let t = layout.info_topic(lens).to_string();
             subs.push(node.subscribe::<CameraInfo>(
                 &t,
                 decode_into(&link, &drops, t.clone(), true, move |s, m: CameraInfo| {
                     let stamp = convert::timestamp(&m.header)?.0;
+                    s.latest_info[lens] = Some(m.clone());
                     if s.last_frame.is_none_or(|l| stamp > l.0) {
-                        s.frames.entry(stamp).or_default()[lens].info = Some(m);
-                        trim_frames(&mut s.frames);
+                        s.lenses[lens].entry(stamp).or_default().info = Some(m);
+                        trim_frames(&mut s.lenses[lens]);
                     }
                     Ok(())
                 }),
@@ -308,7 +390,7 @@ impl RobotClient {
             .declare_subscriber(token.clone())
             .history(true)
             .callback(move |sample| match sample.kind() {
-                SampleKind::Put => watch.update(|s| s.robot_seen = true),
+                SampleKind::Put => {}
                 SampleKind::Delete => watch.update(|s| {
                     s.lost.get_or_insert_with(|| {
                         "the robot's node left the network (its process ended or the link broke)"
@@ -321,16 +403,34 @@ impl RobotClient {
         let mut commands = Vec::new();
         for k in 0..n {
             commands.push(Arc::new(ArmCommands {
+                state_command: node.publisher(&layout.arm_topic(k, arm::STATE_COMMAND))?,
                 servo_jp: node.publisher(&layout.arm_topic(k, arm::SERVO_JP))?,
                 servo_jv: node.publisher(&layout.arm_topic(k, arm::SERVO_JV))?,
                 jaw_servo_jp: node.publisher(&layout.arm_topic(k, arm::JAW_SERVO_JP))?,
             }));
         }
-        let region = Arc::new(node.publisher(&layout.camera_topic(camera::REGION_REQUEST))?);
+        let region = Arc::new(node.publisher(layout.region_request_topic())?);
+        // The robot is found by its state, not by a node name: a lab's arm is whatever node
+        // publishes its measured_js (its node token, when it has ctwin's, only speeds up
+        // noticing that it left).
         let found = link.wait_for(started + config.find_timeout, |s| {
-            (s.robot_seen && s.arms.iter().all(|a| a.js.is_some())).then_some(())
+            s.arms.iter().all(|a| a.js.is_some()).then_some(())
         });
         if found.is_err() {
+            let s = link.lock();
+            if let Some((k, why)) = s
+                .arms
+                .iter()
+                .enumerate()
+                .find_map(|(k, a)| a.js_refused.as_ref().map(|w| (k, w)))
+            {
+                return Err(HilError::Refused(format!(
+                    "{}'s measured_js on {} does not fit the robot's joint names {:?}: {why} (set [arm] joint_names in the robot-config file)",
+                    layout.arms()[k],
+                    layout.arm_topic(k, arm::MEASURED_JS),
+                    layout.joint_names(k)
+                )));
+            }
             return Err(HilError::NoRobot {
                 endpoint: endpoint.to_string(),
                 namespace: layout.namespace().to_string(),
@@ -356,11 +456,19 @@ impl RobotClient {
     pub fn manipulator(&self, k: usize, limits: Option<JointLimits>) -> Option<RemoteManipulator> {
         Some(RemoteManipulator {
             name: self.layout.arms().get(k)?.clone(),
+            joint_names: self.layout.joint_names(k).clone(),
             k,
             link: self.link.clone(),
             commands: self.commands[k].clone(),
             limits,
             timeout: self.config.frame_timeout,
+            command: self
+                .config
+                .commands
+                .get(k)
+                .copied()
+                .unwrap_or(CommandKind::ServoJv),
+            reference: None,
         })
     }
 
@@ -375,6 +483,8 @@ impl RobotClient {
             sequence: 0,
             first_timeout: self.config.first_frame_timeout,
             timeout: self.config.frame_timeout,
+            sync_slop_ns: self.config.sync_slop.as_nanos() as u64,
+            lock_step: self.config.lock_step,
             last_pixels: None,
         }
     }
@@ -417,6 +527,91 @@ impl RobotClient {
             })
     }
 
+    /// The rig of the robot's `camera_info` messages (the first pair within `timeout`; a
+    /// lock-step robot sends them with its first frame, so one is asked for).
+    pub fn camera_info_rig(&self, timeout: Duration) -> Result<StereoRig, HilError> {
+        if self.config.lock_step {
+            // A whole frame, as the first request of a run asks.
+            let _ = self.region.send(&RegionRequest {
+                header: convert::header(Timestamp::default(), ""),
+                first: true,
+                left: Vec::new(),
+                right: Vec::new(),
+            });
+        }
+        let infos = self
+            .link
+            .wait_for(Instant::now() + timeout, |s| {
+                Some((s.latest_info[0].clone()?, s.latest_info[1].clone()?))
+            })
+            .map_err(|why| {
+                HilError::RobotLost(if why.is_empty() {
+                    format!("no camera_info on both lenses within {timeout:?}")
+                } else {
+                    why
+                })
+            })?;
+        let topics = [self.layout.info_topic(0), self.layout.info_topic(1)];
+        crate::ros_calibration::rig_of_camera_infos(&infos.0, &infos.1, topics)
+            .map_err(|e| HilError::Refused(format!("the robot's camera_info: {e}")))
+    }
+
+    /// Bring arm `k` up as a CRTK arm wants: `state_command` `enable`, wait for `ENABLED` (or
+    /// `PAUSED`: enabled, holding until commands come), then `home`, wait until it says it is
+    /// homed; each within `timeout`. An arm that does not get there is
+    /// [`HilError::Refused`], naming the state it reached.
+    pub fn enable_and_home(&self, k: usize, timeout: Duration) -> Result<(), HilError> {
+        let arm_name = self.layout.arms()[k].clone();
+        let send = |command: &str| {
+            let stamp = self
+                .link
+                .lock()
+                .arms
+                .get(k)
+                .and_then(|a| a.js.map(|js| js.stamp))
+                .unwrap_or_default();
+            self.commands[k].state_command.send(&StringStamped {
+                header: convert::header(stamp, ""),
+                string: command.into(),
+            })
+        };
+        let enabled = |s: &Shared| {
+            matches!(
+                s.arms[k].operating_state.as_deref(),
+                Some("ENABLED") | Some("PAUSED")
+            )
+        };
+        let reached = |what: &str| {
+            let s = self.link.lock();
+            let a = &s.arms[k];
+            HilError::Refused(format!(
+                "{arm_name} did not {what} within {timeout:?}: it reached {} and {} (state_command on {})",
+                a.operating_state.as_deref().unwrap_or("no operating_state"),
+                if a.homed { "homed" } else { "not homed" },
+                self.layout.arm_topic(k, arm::STATE_COMMAND)
+            ))
+        };
+        // Commands are repeated every 100 ms while waiting: a robot that subscribes late
+        // (through a router, discovery takes a moment) still hears one.
+        for (command, what, done) in [
+            ("enable", "enable", &enabled as &dyn Fn(&Shared) -> bool),
+            ("home", "home", &|s: &Shared| enabled(s) && s.arms[k].homed),
+        ] {
+            let deadline = Instant::now() + timeout;
+            loop {
+                send(command)?;
+                let slice = (Instant::now() + Duration::from_millis(100)).min(deadline);
+                match self.link.wait_for(slice, |s| done(s).then_some(())) {
+                    Ok(()) => break,
+                    Err(why) if !why.is_empty() => return Err(HilError::RobotLost(why)),
+                    Err(_) if Instant::now() >= deadline => return Err(reached(what)),
+                    Err(_) => {}
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Arm `k`'s last `operating_state`.
     pub fn operating_state(&self, k: usize) -> Option<String> {
         self.link.lock().arms.get(k)?.operating_state.clone()
@@ -430,6 +625,16 @@ impl RobotClient {
     /// Payloads that did not decode.
     pub fn dropped(&self) -> u64 {
         self.drops.dropped()
+    }
+
+    /// Complete stereo frames passed over for a newer one (free-running).
+    pub fn frames_dropped(&self) -> u64 {
+        self.link.lock().frames_dropped
+    }
+
+    /// Frames refused for their pixels (an unknown encoding, sizes that disagree).
+    pub fn frames_refused(&self) -> u64 {
+        self.link.lock().frames_refused
     }
 
     /// Payload bytes received that decoded.

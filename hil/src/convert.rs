@@ -3,7 +3,13 @@
 //! sees it, and every refusal says which field.
 
 use crate::cdr::CdrError;
-use crate::msgs::{CameraInfo, Header, Image, JointState, PoseStamped, RegionOfInterest, Time};
+use crate::encoding::{
+    Compression, Encoding, EncodingError, RawImage, compressed_to_grey, grey_to_compressed,
+    grey_to_raw, raw_to_grey,
+};
+use crate::msgs::{
+    CameraInfo, CompressedImage, Header, Image, JointState, PoseStamped, RegionOfInterest, Time,
+};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::LensCalibration;
 use ctwin_controller::driver::Timestamp;
@@ -49,19 +55,26 @@ pub fn header(stamp: Timestamp, frame: &str) -> Header {
     }
 }
 
-fn names() -> Vec<String> {
-    JOINT_NAMES.iter().map(|n| n.to_string()).collect()
+/// `measured_js` / `servo_jp` / `servo_jv`: positions and, if given, velocities of `ψ`, under
+/// ctwin's joint names.
+pub fn joint_state(
+    stamp: Timestamp,
+    position: Option<&Vector6<f64>>,
+    velocity: Option<&Vector6<f64>>,
+) -> JointState {
+    joint_state_as(&JOINT_NAMES, stamp, position, velocity)
 }
 
-/// `measured_js` / `servo_jp` / `servo_jv`: positions and, if given, velocities of `ψ`.
-pub fn joint_state(
+/// The same under a robot's own joint names (`names[k]` is `ψ[k]`).
+pub fn joint_state_as<S: AsRef<str>>(
+    names: &[S; 6],
     stamp: Timestamp,
     position: Option<&Vector6<f64>>,
     velocity: Option<&Vector6<f64>>,
 ) -> JointState {
     JointState {
         header: header(stamp, "tc"),
-        name: names(),
+        name: names.iter().map(|n| n.as_ref().to_string()).collect(),
         position: position.map_or_else(Vec::new, |p| p.iter().copied().collect()),
         velocity: velocity.map_or_else(Vec::new, |v| v.iter().copied().collect()),
         effort: Vec::new(),
@@ -80,9 +93,14 @@ fn joint_index(m: &JointState, name: &str, default: usize) -> Result<usize, CdrE
         .ok_or_else(|| invalid("name", format!("no joint \"{name}\" in {:?}", m.name)))
 }
 
-/// Six finite values of the configuration's joints, in [`JOINT_NAMES`] order whatever order the
+/// Six finite values of the configuration's joints, in `names` order whatever order the
 /// message names them in (a message without names must list them in that order).
-fn six(m: &JointState, values: &[f64], field: &'static str) -> Result<Vector6<f64>, CdrError> {
+fn six<S: AsRef<str>>(
+    m: &JointState,
+    names: &[S; 6],
+    values: &[f64],
+    field: &'static str,
+) -> Result<Vector6<f64>, CdrError> {
     if values.len() != 6 {
         return Err(invalid(
             field,
@@ -90,34 +108,67 @@ fn six(m: &JointState, values: &[f64], field: &'static str) -> Result<Vector6<f6
         ));
     }
     let mut out = Vector6::zeros();
-    for (k, name) in JOINT_NAMES.iter().enumerate() {
+    for (k, name) in names.iter().enumerate() {
+        let name = name.as_ref();
         let i = joint_index(m, name, k)?;
         out[k] = *values
             .get(i)
             .ok_or_else(|| invalid(field, format!("joint \"{name}\" has no value")))?;
     }
     if let Some(i) = out.iter().position(|v| !v.is_finite()) {
-        return Err(invalid(field, format!("{} is not finite", JOINT_NAMES[i])));
+        return Err(invalid(
+            field,
+            format!("{} is not finite", names[i].as_ref()),
+        ));
     }
     Ok(out)
 }
 
-/// A configuration from a `JointState`'s positions.
+/// A configuration from a `JointState`'s positions, under ctwin's joint names.
 pub fn configuration(m: &JointState) -> Result<Configuration, CdrError> {
-    Ok(Configuration::from_vector(six(m, &m.position, "position")?))
+    configuration_as(&JOINT_NAMES, m)
 }
 
-/// A configuration rate from a `JointState`'s velocities.
+/// A configuration from a `JointState`'s positions, under a robot's joint names.
+pub fn configuration_as<S: AsRef<str>>(
+    names: &[S; 6],
+    m: &JointState,
+) -> Result<Configuration, CdrError> {
+    Ok(Configuration::from_vector(six(
+        m,
+        names,
+        &m.position,
+        "position",
+    )?))
+}
+
+/// A configuration rate from a `JointState`'s velocities, under ctwin's joint names.
 pub fn configuration_rate(m: &JointState) -> Result<ConfigurationRate, CdrError> {
-    Ok(ConfigurationRate(six(m, &m.velocity, "velocity")?))
+    configuration_rate_as(&JOINT_NAMES, m)
 }
 
-/// The velocities, when the message has them.
-pub fn optional_rate(m: &JointState) -> Result<Option<ConfigurationRate>, CdrError> {
+/// A configuration rate from a `JointState`'s velocities, under a robot's joint names.
+pub fn configuration_rate_as<S: AsRef<str>>(
+    names: &[S; 6],
+    m: &JointState,
+) -> Result<ConfigurationRate, CdrError> {
+    Ok(ConfigurationRate(six(m, names, &m.velocity, "velocity")?))
+}
+
+/// The velocities, when the message has them, under a robot's joint names.
+pub fn optional_rate_as<S: AsRef<str>>(
+    names: &[S; 6],
+    m: &JointState,
+) -> Result<Option<ConfigurationRate>, CdrError> {
     if m.velocity.is_empty() {
         return Ok(None);
     }
-    configuration_rate(m).map(Some)
+    configuration_rate_as(names, m).map(Some)
+}
+
+/// The velocities, when the message has them, under ctwin's joint names.
+pub fn optional_rate(m: &JointState) -> Result<Option<ConfigurationRate>, CdrError> {
+    optional_rate_as(&JOINT_NAMES, m)
 }
 
 /// `jaw/measured_js` / `jaw/servo_jp`.
@@ -178,20 +229,41 @@ pub fn pose(m: &PoseStamped) -> Result<Pose, CdrError> {
 /// round trip for images that came from 8-bit sensors or renderers. The region lies in the
 /// [`CameraInfo::roi`] that goes with it.
 pub fn image(stamp: Timestamp, frame: &str, grey: &GreyImage) -> Image {
+    encoded_image(stamp, frame, grey, Encoding::Mono8).expect("mono8 encodes any width")
+}
+
+/// One lens's image in `encoding` (as a camera of that encoding would send the same grey).
+pub fn encoded_image(
+    stamp: Timestamp,
+    frame: &str,
+    grey: &GreyImage,
+    encoding: Encoding,
+) -> Result<Image, EncodingError> {
     let r = grey.rect();
-    Image {
+    let width = r.width() as u32;
+    Ok(Image {
         header: header(stamp, frame),
         height: r.height() as u32,
-        width: r.width() as u32,
-        encoding: "mono8".into(),
+        width,
+        encoding: encoding.as_str().into(),
         is_bigendian: 0,
-        step: r.width() as u32,
-        data: grey
-            .data()
-            .iter()
-            .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-            .collect(),
-    }
+        step: width * encoding.bytes_per_pixel() as u32,
+        data: grey_to_raw(encoding, width, grey.data())?,
+    })
+}
+
+/// One lens's image compressed (JPEG or PNG), for a `…/compressed` topic.
+pub fn compressed_image(
+    stamp: Timestamp,
+    frame: &str,
+    grey: &GreyImage,
+    compression: Compression,
+) -> Result<CompressedImage, EncodingError> {
+    Ok(CompressedImage {
+        header: header(stamp, frame),
+        format: compression.format().into(),
+        data: grey_to_compressed(compression, grey.rect().width() as u32, grey.data())?,
+    })
 }
 
 /// The calibration message of one lens, with the region its image of `stamp` covers.
@@ -230,32 +302,46 @@ pub fn camera_info(
     }
 }
 
-/// The grey image of one lens from its `Image` and `CameraInfo` (same stamp): `mono8` only,
-/// the region inside the frame, `step · height` bytes.
+/// The grey image of one lens from its `Image` and `CameraInfo` (same stamp): any encoding of
+/// [`crate::encoding`], converted by the renderer's luma rule, the region inside the frame,
+/// `step · height` bytes. An encoding ctwin does not read is refused in field `encoding`.
 pub fn grey_image(image: &Image, info: &CameraInfo) -> Result<GreyImage, CdrError> {
-    if image.encoding != "mono8" {
-        return Err(invalid(
-            "encoding",
-            format!("\"{}\", mono8 expected", image.encoding),
-        ));
-    }
-    if image.header.stamp != info.header.stamp {
+    let encoding =
+        Encoding::parse(&image.encoding).map_err(|e| invalid("encoding", e.to_string()))?;
+    same_stamp(&image.header, info)?;
+    let samples = raw_to_grey(&RawImage {
+        encoding,
+        width: image.width,
+        height: image.height,
+        step: image.step,
+        big_endian: image.is_bigendian != 0,
+        data: &image.data,
+    })
+    .map_err(|e| invalid("data", e.to_string()))?;
+    place(image.width, image.height, samples, info)
+}
+
+/// The grey image of one lens from its `CompressedImage` (JPEG or PNG) and `CameraInfo`.
+pub fn grey_compressed(image: &CompressedImage, info: &CameraInfo) -> Result<GreyImage, CdrError> {
+    same_stamp(&image.header, info)?;
+    let (w, h, samples) = compressed_to_grey(&image.format, &image.data)
+        .map_err(|e| invalid("data", e.to_string()))?;
+    place(w, h, samples, info)
+}
+
+fn same_stamp(image: &Header, info: &CameraInfo) -> Result<(), CdrError> {
+    if image.stamp != info.header.stamp {
         return Err(invalid(
             "header.stamp",
             "image and camera_info stamps differ",
         ));
     }
-    let (w, h) = (image.width as usize, image.height as usize);
-    if (image.step as usize) < w || image.data.len() != image.step as usize * h {
-        return Err(invalid(
-            "data",
-            format!(
-                "{} bytes for {w}×{h} at step {}",
-                image.data.len(),
-                image.step
-            ),
-        ));
-    }
+    Ok(())
+}
+
+/// `w × h` grey samples placed where `info`'s region says in its frame.
+fn place(w: u32, h: u32, data: Vec<f32>, info: &CameraInfo) -> Result<GreyImage, CdrError> {
+    let (w, h) = (w as usize, h as usize);
     if w == 0 || h == 0 {
         return Ok(GreyImage::blank(info.width, info.height));
     }
@@ -297,11 +383,6 @@ pub fn grey_image(image: &Image, info: &CameraInfo) -> Result<GreyImage, CdrErro
             ),
         ));
     }
-    let step = image.step as usize;
-    let data = (0..h)
-        .flat_map(|y| image.data[y * step..y * step + w].iter())
-        .map(|&b| b as f32 / 255.0)
-        .collect();
     GreyImage::new(info.width, info.height, rect, data).map_err(|e| invalid("roi", e.to_string()))
 }
 

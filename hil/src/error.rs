@@ -27,6 +27,10 @@ pub enum HilError {
     /// The robot went away mid-run.
     #[error("robot lost: {0}")]
     RobotLost(String),
+    /// The robot answered, but not as the robot-config file says it would (joint names,
+    /// states).
+    #[error("robot refused: {0}")]
+    Refused(String),
     /// The robot process itself failed (its plant, its camera).
     #[error("robot: {0}")]
     Robot(String),

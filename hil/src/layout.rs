@@ -7,10 +7,25 @@
 //! cycle never reads.
 
 use crate::HilError;
+use crate::convert::JOINT_NAMES;
 use crate::keys::NodeName;
 use crate::msgs::{
-    CameraInfo, Image, JointState, OperatingState, PoseStamped, RegionRequest, RosMessage,
+    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
+    RosMessage, StringStamped,
 };
+use crate::robot_config::{ArmConnection, CameraConnection};
+
+/// The twin-only truth topics: `/<ns>/twin/truth_cp` for one arm, `/<ns>/twin/<arm>/truth_cp`
+/// for several.
+fn truth_topics(namespace: &str, arms: &[String]) -> Vec<String> {
+    if arms.len() == 1 {
+        vec![format!("{namespace}/twin/{TRUTH_CP}")]
+    } else {
+        arms.iter()
+            .map(|a| format!("{namespace}/twin/{a}/{TRUTH_CP}"))
+            .collect()
+    }
+}
 
 /// The robot process's node name (in its namespace).
 pub const ROBOT_NODE: &str = "ctwin_robot";
@@ -34,6 +49,8 @@ pub mod arm {
     pub const JAW_MEASURED_JS: &str = "jaw/measured_js";
     /// `sensor_msgs/JointState`, controller → robot: the jaw's set-point.
     pub const JAW_SERVO_JP: &str = "jaw/servo_jp";
+    /// `crtk_msgs/StringStamped`, controller → robot: `enable`, `disable`, `home`, `unhome`.
+    pub const STATE_COMMAND: &str = "state_command";
 }
 
 /// Topic leaves of the endoscope.
@@ -56,6 +73,12 @@ pub const TRUTH_CP: &str = "truth_cp";
 pub struct RobotLayout {
     namespace: String,
     arms: Vec<String>,
+    arm_prefixes: Vec<String>,
+    truth_topics: Vec<String>,
+    joint_names: Vec<[String; 6]>,
+    image: [String; 2],
+    info: [String; 2],
+    region_request: String,
 }
 
 fn valid_name(s: &str) -> bool {
@@ -64,9 +87,28 @@ fn valid_name(s: &str) -> bool {
         && !s.as_bytes()[0].is_ascii_digit()
 }
 
+fn check_arm_names(arms: &[String]) -> Result<(), HilError> {
+    if arms.is_empty() {
+        return Err(HilError::Name("a robot needs at least one arm".into()));
+    }
+    for (k, a) in arms.iter().enumerate() {
+        if !valid_name(a) {
+            return Err(HilError::Name(format!(
+                "arm name \"{a}\" is not a ROS name (letters, digits, '_')"
+            )));
+        }
+        if arms[..k].contains(a) {
+            return Err(HilError::Name(format!("arm \"{a}\" named twice")));
+        }
+    }
+    Ok(())
+}
+
 impl RobotLayout {
     /// The robot in namespace `namespace` (`PSM1` or `/PSM1`; ROS name rules: letters, digits,
-    /// `_`, `/` between parts) with `arms` (names by the same rules, unique).
+    /// `_`, `/` between parts) with `arms` (names by the same rules, unique), as `ctwin serve`
+    /// lays it out: ctwin's joint names, the arms' topics at the namespace (one arm) or under
+    /// `/<ns>/<arm>`, the endoscope's under `/<ns>/camera`.
     pub fn new(namespace: &str, arms: Vec<String>) -> Result<Self, HilError> {
         let trimmed = namespace.trim_matches('/');
         if !trimmed.split('/').all(valid_name) {
@@ -74,23 +116,72 @@ impl RobotLayout {
                 "namespace \"{namespace}\" is not a ROS namespace (letters, digits, '_', parts split by '/')"
             )));
         }
-        if arms.is_empty() {
-            return Err(HilError::Name("a robot needs at least one arm".into()));
-        }
-        for (k, a) in arms.iter().enumerate() {
-            if !valid_name(a) {
-                return Err(HilError::Name(format!(
-                    "arm name \"{a}\" is not a ROS name (letters, digits, '_')"
-                )));
-            }
-            if arms[..k].contains(a) {
-                return Err(HilError::Name(format!("arm \"{a}\" named twice")));
-            }
+        check_arm_names(&arms)?;
+        let namespace = format!("/{trimmed}");
+        let one = arms.len() == 1;
+        let arm_prefixes = arms
+            .iter()
+            .map(|a| {
+                if one {
+                    namespace.clone()
+                } else {
+                    format!("{namespace}/{a}")
+                }
+            })
+            .collect();
+        let truth_topics = truth_topics(&namespace, &arms);
+        let cam = |leaf: &str| format!("{namespace}/camera/{leaf}");
+        Ok(Self {
+            image: [cam(camera::IMAGE[0]), cam(camera::IMAGE[1])],
+            info: [cam(camera::INFO[0]), cam(camera::INFO[1])],
+            region_request: cam(camera::REGION_REQUEST),
+            joint_names: vec![JOINT_NAMES.map(String::from); arms.len()],
+            namespace,
+            arms,
+            arm_prefixes,
+            truth_topics,
+        })
+    }
+
+    /// The robot of a robot-connection file: `namespace` is its own (node, truth topics),
+    /// `connections[k]` arm `arms[k]`'s namespace and joint names, `camera` the endoscope's
+    /// topics (the region requests, which only a lock-step robot reads, at
+    /// `/<namespace>/camera/region_request`).
+    pub fn configured(
+        namespace: &str,
+        arms: Vec<String>,
+        connections: &[ArmConnection],
+        camera: &CameraConnection,
+    ) -> Result<Self, HilError> {
+        check_arm_names(&arms)?;
+        if connections.len() != arms.len() {
+            return Err(HilError::Name(format!(
+                "{} arm connections for {} arms",
+                connections.len(),
+                arms.len()
+            )));
         }
         Ok(Self {
-            namespace: format!("/{trimmed}"),
+            truth_topics: truth_topics(namespace, &arms),
+            namespace: namespace.to_string(),
+            arm_prefixes: connections.iter().map(|c| c.namespace.clone()).collect(),
+            joint_names: connections.iter().map(|c| c.joint_names.clone()).collect(),
             arms,
+            image: camera.image.clone(),
+            info: camera.info.clone(),
+            region_request: format!("{namespace}/camera/{}", camera::REGION_REQUEST),
         })
+    }
+
+    /// The same robot sending `CompressedImage`s on `<image topic>/compressed`, as
+    /// `image_transport`'s compressed plugin names them.
+    pub fn with_compressed_images(mut self) -> Self {
+        for topic in &mut self.image {
+            if !topic.ends_with("/compressed") {
+                topic.push_str("/compressed");
+            }
+        }
+        self
     }
 
     /// The namespace, with its leading `/`.
@@ -101,6 +192,11 @@ impl RobotLayout {
     /// The arms' names.
     pub fn arms(&self) -> &[String] {
         &self.arms
+    }
+
+    /// Arm `k`'s joint names, in `ψ`'s order.
+    pub fn joint_names(&self, k: usize) -> &[String; 6] {
+        &self.joint_names[k]
     }
 
     /// The robot process's node.
@@ -119,31 +215,34 @@ impl RobotLayout {
         }
     }
 
-    fn arm_prefix(&self, k: usize) -> String {
-        if self.arms.len() == 1 {
-            self.namespace.clone()
-        } else {
-            format!("{}/{}", self.namespace, self.arms[k])
-        }
-    }
-
     /// Arm `k`'s topic `leaf` ([`arm`]).
     pub fn arm_topic(&self, k: usize, leaf: &str) -> String {
-        format!("{}/{leaf}", self.arm_prefix(k))
+        format!("{}/{leaf}", self.arm_prefixes[k])
     }
 
-    /// The endoscope's topic `leaf` ([`camera`]).
-    pub fn camera_topic(&self, leaf: &str) -> String {
-        format!("{}/camera/{leaf}", self.namespace)
+    /// Lens `lens`'s image topic (0 left, 1 right).
+    pub fn image_topic(&self, lens: usize) -> &str {
+        &self.image[lens]
+    }
+
+    /// Whether lens `lens`'s images come as `sensor_msgs/CompressedImage`.
+    pub fn image_compressed(&self, lens: usize) -> bool {
+        self.image[lens].ends_with("/compressed")
+    }
+
+    /// Lens `lens`'s `camera_info` topic.
+    pub fn info_topic(&self, lens: usize) -> &str {
+        &self.info[lens]
+    }
+
+    /// The region requests' topic.
+    pub fn region_request_topic(&self) -> &str {
+        &self.region_request
     }
 
     /// Arm `k`'s twin-only truth topic.
     pub fn truth_topic(&self, k: usize) -> String {
-        if self.arms.len() == 1 {
-            format!("{}/twin/{TRUTH_CP}", self.namespace)
-        } else {
-            format!("{}/twin/{}/{TRUTH_CP}", self.namespace, self.arms[k])
-        }
+        self.truth_topics[k].clone()
     }
 
     /// Every topic: (name, ROS type, RIHS01 hash, who publishes it).
@@ -184,20 +283,23 @@ impl RobotLayout {
                 self.arm_topic(k, arm::JAW_SERVO_JP),
                 "controller",
             ));
+            rows.push(row::<StringStamped>(
+                self.arm_topic(k, arm::STATE_COMMAND),
+                "controller",
+            ));
             rows.push(row::<PoseStamped>(self.truth_topic(k), "twin only"));
         }
         for lens in 0..2 {
-            rows.push(row::<Image>(
-                self.camera_topic(camera::IMAGE[lens]),
-                "robot",
-            ));
-            rows.push(row::<CameraInfo>(
-                self.camera_topic(camera::INFO[lens]),
-                "robot",
-            ));
+            let image = self.image[lens].clone();
+            rows.push(if self.image_compressed(lens) {
+                row::<CompressedImage>(image, "robot")
+            } else {
+                row::<Image>(image, "robot")
+            });
+            rows.push(row::<CameraInfo>(self.info[lens].clone(), "robot"));
         }
         rows.push(row::<RegionRequest>(
-            self.camera_topic(camera::REGION_REQUEST),
+            self.region_request.clone(),
             "controller",
         ));
         rows
@@ -213,10 +315,8 @@ mod tests {
         let l = RobotLayout::new("PSM1", vec!["arm".into()]).unwrap();
         assert_eq!(l.arm_topic(0, arm::MEASURED_JS), "/PSM1/measured_js");
         assert_eq!(l.arm_topic(0, arm::JAW_SERVO_JP), "/PSM1/jaw/servo_jp");
-        assert_eq!(
-            l.camera_topic(camera::IMAGE[1]),
-            "/PSM1/camera/right/image_raw"
-        );
+        assert_eq!(l.image_topic(1), "/PSM1/camera/right/image_raw");
+        assert_eq!(l.region_request_topic(), "/PSM1/camera/region_request");
         assert_eq!(l.truth_topic(0), "/PSM1/twin/truth_cp");
         let two = RobotLayout::new("/ctwin/", vec!["left".into(), "right".into()]).unwrap();
         assert_eq!(two.arm_topic(1, arm::SERVO_JV), "/ctwin/right/servo_jv");

@@ -15,12 +15,15 @@
 pub mod cdr;
 pub mod client;
 pub mod convert;
+pub mod encoding;
 mod error;
 pub mod keys;
 pub mod layout;
 pub mod memory;
 pub mod msgs;
 pub mod node;
+pub mod robot_config;
+pub mod ros_calibration;
 pub mod server;
 
 pub use error::HilError;

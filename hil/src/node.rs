@@ -7,6 +7,7 @@ use crate::keys::{
     self, EntityId, EntityKind, NodeName, QOS_RELIABLE_KEEP_LAST_10, Topic, liveliness_token,
 };
 use crate::msgs::RosMessage;
+use crate::robot_config::TransportMode;
 use std::marker::PhantomData;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
@@ -28,10 +29,30 @@ pub struct Endpoints {
 /// The link lease (ms): a peer silent this long is gone.
 pub const LINK_LEASE_MS: u64 = 400;
 
-/// Open a Zenoh session on `endpoints`. A listen endpoint that cannot be bound is an error; a
-/// connect endpoint with nobody there is not (the peer keeps trying): callers that need a
-/// robot wait for it with their own deadline.
+/// Open a Zenoh peer session on `endpoints`. A listen endpoint that cannot be bound is an
+/// error; a connect endpoint with nobody there is not (the peer keeps trying): callers that
+/// need a robot wait for it with their own deadline.
 pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
+    open_session_as(endpoints, TransportMode::Peer)
+}
+
+/// Open a Zenoh session on `endpoints` as a peer or as a client of a router (ROS 2's
+/// `rmw_zenohd`: a client listens nowhere and reaches everyone through the router it connects
+/// to).
+pub fn open_session_as(
+    endpoints: &Endpoints,
+    mode: TransportMode,
+) -> Result<zenoh::Session, HilError> {
+    if mode == TransportMode::Client && !endpoints.listen.is_empty() {
+        return Err(HilError::Config(
+            "a client listens nowhere: it connects to its router".into(),
+        ));
+    }
+    if mode == TransportMode::Client && endpoints.connect.is_empty() {
+        return Err(HilError::Config(
+            "a client needs its router's endpoint to connect to".into(),
+        ));
+    }
     let mut config = zenoh::Config::default();
     let set = |config: &mut zenoh::Config, key: &str, value: String| {
         config
@@ -47,7 +68,11 @@ pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
                 .join(",")
         )
     };
-    set(&mut config, "mode", "\"peer\"".into())?;
+    let mode_name = match mode {
+        TransportMode::Peer => "\"peer\"",
+        TransportMode::Client => "\"client\"",
+    };
+    set(&mut config, "mode", mode_name.into())?;
     set(&mut config, "scouting/multicast/enabled", "false".into())?;
     set(&mut config, "listen/endpoints", list(&endpoints.listen))?;
     set(&mut config, "connect/endpoints", list(&endpoints.connect))?;

@@ -27,11 +27,14 @@
 
 use crate::HilError;
 use crate::convert;
-use crate::layout::{RobotLayout, arm, camera};
+use crate::encoding::{Compression, Encoding};
+use crate::layout::{RobotLayout, arm};
 use crate::msgs::{
-    CameraInfo, Image, JointState, OperatingState, PoseStamped, RegionRequest, RosMessage,
+    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
+    RosMessage, StringStamped,
 };
-use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session};
+use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
+use crate::robot_config::TransportMode;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
@@ -70,12 +73,25 @@ pub trait RobotProcess {
 pub struct ServerConfig {
     /// ROS domain.
     pub domain: u32,
+    /// Peer (listening) or client of a router (connecting).
+    pub mode: TransportMode,
     /// How long the robot waits for its controller before it holds (100 ms).
     pub watchdog: Duration,
     /// The largest configuration rate the robot accepts, per joint (rad/s, m/s).
     pub max_rate: [f64; 6],
     /// With nobody asking for frames, a whole frame this often.
     pub idle_frame_period: Duration,
+    /// The encoding of raw images (`mono8`; a lens on a `…/compressed` topic sends JPEG).
+    pub encoding: Encoding,
+    /// The quality of JPEG frames (1–100).
+    pub jpeg_quality: u8,
+    /// The right lens is stamped this much after the left (two free cameras never stamp a
+    /// pair alike; 0 as one synchronised stereo head does).
+    pub lens_offset: Duration,
+    /// Play a CRTK arm that must be told: `DISABLED` and not homed until its controller sends
+    /// `state_command` `enable` and `home`; motion commands before that are refused and
+    /// counted. Off: ready at once, as ctwin's own robot.
+    pub crtk_enable: bool,
 }
 
 impl Default for ServerConfig {
@@ -87,9 +103,14 @@ impl Default for ServerConfig {
         let d = 720f64.to_radians();
         Self {
             domain: 0,
+            mode: TransportMode::Peer,
             watchdog: Duration::from_millis(100),
             max_rate: [a, 0.04, a, d, a, d],
             idle_frame_period: Duration::from_millis(500),
+            encoding: Encoding::Mono8,
+            jpeg_quality: 90,
+            lens_offset: Duration::ZERO,
+            crtk_enable: false,
         }
     }
 }
@@ -150,6 +171,14 @@ enum Command {
 enum Inbound {
     Command(usize, Command, Vec<u8>),
     Region(Vec<u8>),
+    StateCommand(usize, Vec<u8>),
+}
+
+/// Where a CRTK arm stands on its controller's `state_command`s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct CrtkState {
+    enabled: bool,
+    homed: bool,
 }
 
 struct ArmTopics {
@@ -160,13 +189,28 @@ struct ArmTopics {
     truth: RosPublisher<PoseStamped>,
 }
 
+/// One lens's image topic: raw in an encoding, or compressed.
+enum ImagePublisher {
+    Raw(RosPublisher<Image>, Encoding),
+    Compressed(RosPublisher<CompressedImage>, Compression),
+}
+
+impl ImagePublisher {
+    fn bytes_sent(&self) -> u64 {
+        match self {
+            Self::Raw(p, _) => p.bytes_sent(),
+            Self::Compressed(p, _) => p.bytes_sent(),
+        }
+    }
+}
+
 /// A robot process on the network.
 pub struct RobotServer {
     node: RosNode,
     layout: RobotLayout,
     config: ServerConfig,
     arms: Vec<ArmTopics>,
-    images: [RosPublisher<Image>; 2],
+    images: [ImagePublisher; 2],
     infos: [RosPublisher<CameraInfo>; 2],
     inbox: Receiver<Inbound>,
     drops: Arc<DropLog>,
@@ -175,6 +219,8 @@ pub struct RobotServer {
     pending_region: Option<RegionRequest>,
     report: ServeReport,
     refusals_logged: u64,
+    /// Per arm; every arm is enabled and homed when the robot needs no telling.
+    crtk: Vec<CrtkState>,
 }
 
 /// One refusal in words, for the log.
@@ -197,7 +243,7 @@ impl RobotServer {
         layout: RobotLayout,
         config: ServerConfig,
     ) -> Result<Self, HilError> {
-        let session = open_session(endpoints)?;
+        let session = open_session_as(endpoints, config.mode)?;
         let node = RosNode::new(session, config.domain, layout.robot_node())?;
         let (tx, inbox) = channel();
         let mut subscriptions = Vec::new();
@@ -210,6 +256,13 @@ impl RobotServer {
                 jaw: node.publisher(&layout.arm_topic(k, arm::JAW_MEASURED_JS))?,
                 truth: node.publisher(&layout.truth_topic(k))?,
             });
+            let state_tx: Sender<Inbound> = tx.clone();
+            subscriptions.push(node.subscribe::<StringStamped>(
+                &layout.arm_topic(k, arm::STATE_COMMAND),
+                move |payload| {
+                    let _ = state_tx.send(Inbound::StateCommand(k, payload));
+                },
+            )?);
             for (leaf, command) in [
                 (arm::SERVO_JP, Command::ServoJp),
                 (arm::SERVO_JV, Command::ServoJv),
@@ -226,18 +279,34 @@ impl RobotServer {
         }
         let region_tx = tx.clone();
         subscriptions.push(node.subscribe::<RegionRequest>(
-            &layout.camera_topic(camera::REGION_REQUEST),
+            layout.region_request_topic(),
             move |payload| {
                 let _ = region_tx.send(Inbound::Region(payload));
             },
         )?);
-        let images = [
-            node.publisher(&layout.camera_topic(camera::IMAGE[0]))?,
-            node.publisher(&layout.camera_topic(camera::IMAGE[1]))?,
-        ];
+        let image = |lens: usize| -> Result<ImagePublisher, HilError> {
+            let topic = layout.image_topic(lens);
+            Ok(if layout.image_compressed(lens) {
+                ImagePublisher::Compressed(
+                    node.publisher(topic)?,
+                    Compression::Jpeg(config.jpeg_quality),
+                )
+            } else {
+                ImagePublisher::Raw(node.publisher(topic)?, config.encoding)
+            })
+        };
+        let images = [image(0)?, image(1)?];
         let infos = [
-            node.publisher(&layout.camera_topic(camera::INFO[0]))?,
-            node.publisher(&layout.camera_topic(camera::INFO[1]))?,
+            node.publisher(layout.info_topic(0))?,
+            node.publisher(layout.info_topic(1))?,
+        ];
+        let ready = !config.crtk_enable;
+        let crtk = vec![
+            CrtkState {
+                enabled: ready,
+                homed: ready,
+            };
+            layout.arms().len()
         ];
         Ok(Self {
             node,
@@ -253,6 +322,7 @@ impl RobotServer {
             pending_region: None,
             report: ServeReport::default(),
             refusals_logged: 0,
+            crtk,
         })
     }
 
@@ -372,6 +442,9 @@ impl RobotServer {
                         }
                         deadline = Instant::now() + self.config.watchdog;
                     }
+                    Some(Inbound::StateCommand(k, payload)) => {
+                        self.handle_state_command(k, &payload, stamp)?;
+                    }
                     Some(Inbound::Region(payload)) => match RegionRequest::decode(&payload) {
                         Ok(r) => request = Some(r),
                         Err(e) => self.drops.drop_payload("robot", "region_request", &e),
@@ -474,25 +547,49 @@ impl RobotServer {
                 return None;
             }
         };
+        let names = self.layout.joint_names(k);
+        let ready = self.crtk[k];
+        let max_rate = self.config.max_rate;
+        let within_limits = |rate: &ConfigurationRate| -> Result<(), String> {
+            match (0..6).find(|&i| rate.0[i].abs() > max_rate[i]) {
+                Some(i) => Err(format!(
+                    "{} rate {:.4} beyond the robot's limit {:.4}",
+                    names[i], rate.0[i], max_rate[i]
+                )),
+                None => Ok(()),
+            }
+        };
         let driver = robot.arm(k);
         let applied: Result<(), String> = match command {
-            Command::ServoJv => convert::configuration_rate(&message)
+            _ if !(ready.enabled && ready.homed) => Err(format!(
+                "the arm is {} (send state_command \"enable\" and \"home\" first)",
+                if ready.enabled {
+                    "enabled but not homed"
+                } else {
+                    "DISABLED"
+                }
+            )),
+            Command::ServoJv => convert::configuration_rate_as(names, &message)
                 .map_err(|e| e.to_string())
                 .and_then(|rate| {
-                    let beyond = (0..6).find(|&i| rate.0[i].abs() > self.config.max_rate[i]);
-                    match beyond {
-                        Some(i) => Err(format!(
-                            "{} rate {:.4} beyond the robot's limit {:.4}",
-                            convert::JOINT_NAMES[i],
-                            rate.0[i],
-                            self.config.max_rate[i]
-                        )),
-                        None => driver.servo_jv(&rate).map_err(|e| e.to_string()),
+                    within_limits(&rate)?;
+                    driver.servo_jv(&rate).map_err(|e| e.to_string())
+                }),
+            // A position, and with velocities the rate to move on at from there (CRTK's
+            // feed-forward).
+            Command::ServoJp => convert::configuration_as(names, &message)
+                .and_then(|q| Ok((q, convert::optional_rate_as(names, &message)?)))
+                .map_err(|e| e.to_string())
+                .and_then(|(q, rate)| {
+                    if let Some(rate) = &rate {
+                        within_limits(rate)?;
+                    }
+                    driver.servo_jp(&q).map_err(|e| e.to_string())?;
+                    match rate {
+                        Some(rate) => driver.servo_jv(&rate).map_err(|e| e.to_string()),
+                        None => Ok(()),
                     }
                 }),
-            Command::ServoJp => convert::configuration(&message)
-                .map_err(|e| e.to_string())
-                .and_then(|q| driver.servo_jp(&q).map_err(|e| e.to_string())),
             Command::JawServoJp => convert::jaw_opening(&message)
                 .map_err(|e| e.to_string())
                 .and_then(|(angle, _)| driver.jaw_servo_jp(angle).map_err(|e| e.to_string())),
@@ -507,5 +604,40 @@ impl RobotServer {
             }
         }
         Some(stamp)
+    }
+
+    /// A CRTK `state_command`: `enable`, `disable`, `home`, `unhome` (others are logged and
+    /// ignored). The new state is published at once.
+    fn handle_state_command(
+        &mut self,
+        k: usize,
+        payload: &[u8],
+        stamp: Timestamp,
+    ) -> Result<(), HilError> {
+        let command = match StringStamped::decode(payload) {
+            Ok(m) => m.string,
+            Err(e) => {
+                self.drops
+                    .drop_payload("robot", &self.layout.arm_topic(k, arm::STATE_COMMAND), &e);
+                return Ok(());
+            }
+        };
+        let state = &mut self.crtk[k];
+        match command.as_str() {
+            "enable" => state.enabled = true,
+            "disable" => *state = CrtkState::default(),
+            // Homing the twin is instant: its encoders are absolute.
+            "home" if state.enabled => state.homed = true,
+            "home" => eprintln!(
+                "robot: state_command \"home\" for {} while DISABLED: ignored (enable first)",
+                self.layout.arms()[k]
+            ),
+            "unhome" => state.homed = false,
+            other => eprintln!(
+                "robot: state_command \"{other}\" for {}: not one ctwin plays (enable, disable, home, unhome)",
+                self.layout.arms()[k]
+            ),
+        }
+        self.publish_operating_state(k, stamp)
     }
 }

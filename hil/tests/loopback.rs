@@ -48,6 +48,10 @@ fn layout() -> RobotLayout {
 }
 
 fn serve(endpoint: &str) -> Served {
+    serve_with(endpoint, ServerConfig::default())
+}
+
+fn serve_with(endpoint: &str, config: ServerConfig) -> Served {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let endpoint = endpoint.to_string();
@@ -59,7 +63,7 @@ fn serve(endpoint: &str) -> Served {
                 connect: vec![],
             },
             layout(),
-            ServerConfig::default(),
+            config,
         )?;
         let mut robot = InMemoryRobot::new(2, small_rig(), DT).unwrap();
         ready_tx.send(()).unwrap();
@@ -187,7 +191,9 @@ fn garbage() -> Vec<Vec<u8>> {
 
 /// A publisher of raw payloads on `topic`, declared as the type the layout gives it.
 fn raw_publisher(node: &RosNode, l: &RobotLayout, topic: &str) -> Box<dyn Fn(Vec<u8>)> {
-    use ctwin_hil::msgs::{CameraInfo, Image, OperatingState, PoseStamped};
+    use ctwin_hil::msgs::{
+        CameraInfo, CompressedImage, Image, OperatingState, PoseStamped, StringStamped,
+    };
     let row = l.table().into_iter().find(|r| r.0 == topic).unwrap();
     macro_rules! raw {
         ($t:ty) => {{
@@ -202,6 +208,8 @@ fn raw_publisher(node: &RosNode, l: &RobotLayout, topic: &str) -> Box<dyn Fn(Vec
         "sensor_msgs/msg/Image" => raw!(Image),
         "sensor_msgs/msg/CameraInfo" => raw!(CameraInfo),
         "ctwin_msgs/msg/RegionRequest" => raw!(RegionRequest),
+        "crtk_msgs/msg/StringStamped" => raw!(StringStamped),
+        "sensor_msgs/msg/CompressedImage" => raw!(CompressedImage),
         other => panic!("no publisher for {other}"),
     }
 }
@@ -267,7 +275,7 @@ fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
         }
     }
     let report = served.finish();
-    assert_eq!(to_robot.len(), 7);
+    assert_eq!(to_robot.len(), 9);
     assert_eq!(report.dropped, (to_robot.len() * garbage().len()) as u64);
     assert_eq!(report.refused, 0);
 }
@@ -407,4 +415,98 @@ fn a_robot_that_goes_away_is_reported_within_half_a_second() {
     assert!(client.lost().is_some());
     // After that, nothing is commanded.
     assert!(a.servo_jv(&ConfigurationRate::default()).is_err());
+}
+
+#[test]
+fn a_crtk_arm_takes_commands_only_once_enabled_and_homed() {
+    let endpoint = free_endpoint();
+    let served = serve_with(
+        &endpoint,
+        ServerConfig {
+            crtk_enable: true,
+            ..ServerConfig::default()
+        },
+    );
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
+    let rate = ConfigurationRate(Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0));
+    // Before enable: the arm says DISABLED and not homed.
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while client.operating_state(0).as_deref() != Some("DISABLED") {
+        assert!(Instant::now() < deadline, "{:?}", client.operating_state(0));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    client.enable_and_home(0, Duration::from_secs(2)).unwrap();
+    client.enable_and_home(1, Duration::from_secs(2)).unwrap();
+    for _ in 0..3 {
+        source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+        source.next_stereo_frame().unwrap().unwrap();
+        for a in &mut arms {
+            a.measured_js().unwrap();
+            a.servo_jv(&rate).unwrap();
+        }
+    }
+    let report = served.finish();
+    assert_eq!(report.refused, 0);
+    assert_eq!(report.commands, 6);
+}
+
+#[test]
+fn an_arm_that_never_enables_is_refused_naming_the_state_it_reached() {
+    let endpoint = free_endpoint();
+    let l = layout();
+    // A robot that publishes its state but ignores state_command.
+    let rogue = Arc::new(RosNode::new(session_to(&endpoint, true), 0, l.robot_node()).unwrap());
+    let states: Vec<_> = (0..2)
+        .map(|k| {
+            (
+                rogue
+                    .publisher::<JointState>(&l.arm_topic(k, arm::MEASURED_JS))
+                    .unwrap(),
+                rogue
+                    .publisher::<ctwin_hil::msgs::OperatingState>(
+                        &l.arm_topic(k, arm::OPERATING_STATE),
+                    )
+                    .unwrap(),
+            )
+        })
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (flag, q) = (stop.clone(), Configuration::default_start());
+    let heartbeat = std::thread::spawn(move || {
+        while !flag.load(Ordering::Relaxed) {
+            for (js, state) in &states {
+                js.send(&ctwin_hil::convert::joint_state(
+                    Timestamp(0),
+                    Some(q.as_vector()),
+                    None,
+                ))
+                .unwrap();
+                state
+                    .send(&ctwin_hil::msgs::OperatingState {
+                        header: ctwin_hil::convert::header(Timestamp(0), ""),
+                        state: "DISABLED".into(),
+                        is_homed: false,
+                        is_busy: false,
+                    })
+                    .unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    });
+    let client = connect(&endpoint);
+    let started = Instant::now();
+    let e = client
+        .enable_and_home(0, Duration::from_millis(500))
+        .unwrap_err();
+    stop.store(true, Ordering::Relaxed);
+    heartbeat.join().unwrap();
+    let why = e.to_string();
+    assert!(matches!(e, ctwin_hil::HilError::Refused(_)), "{why}");
+    assert!(why.contains("did not enable"), "{why}");
+    assert!(why.contains("DISABLED and not homed"), "{why}");
+    assert!(started.elapsed() < Duration::from_secs(2));
 }

@@ -11,13 +11,16 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 store = get_typestore(Stores.ROS2_JAZZY)
 crtk = open(__file__.rsplit('/', 3)[0] + '/hil/msg/OperatingState.msg').read()
 region = open(__file__.rsplit('/', 3)[0] + '/hil/msg/RegionRequest.msg').read()
+string_stamped = open(__file__.rsplit('/', 3)[0] + '/hil/msg/StringStamped.msg').read()
 store.register(get_types_from_msg(crtk, 'crtk_msgs/msg/OperatingState'))
 store.register(get_types_from_msg(region, 'ctwin_msgs/msg/RegionRequest'))
+store.register(get_types_from_msg(string_stamped, 'crtk_msgs/msg/StringStamped'))
 T = store.types
 
 TYPES = ['sensor_msgs/msg/JointState', 'geometry_msgs/msg/PoseStamped', 'sensor_msgs/msg/Image',
          'sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/RegionOfInterest',
-         'crtk_msgs/msg/OperatingState', 'ctwin_msgs/msg/RegionRequest', 'std_msgs/msg/String']
+         'crtk_msgs/msg/OperatingState', 'ctwin_msgs/msg/RegionRequest', 'std_msgs/msg/String',
+         'sensor_msgs/msg/CompressedImage', 'crtk_msgs/msg/StringStamped']
 for t in TYPES:
     print(f'// {t}: {store.hash_rihs01(t)}')
 
@@ -43,6 +46,9 @@ samples = {
         p=np.array([500.0, 0, 320, -2.5, 0, 500, 240, 0, 0, 0, 1, 0]), binning_x=0, binning_y=0,
         roi=roi(10, 20, 30, 40, False)),
     'OPERATING_STATE': T['crtk_msgs/msg/OperatingState'](header=header(5, 6, ''), state='PAUSED', is_homed=True, is_busy=False),
+    'COMPRESSED_IMAGE': T['sensor_msgs/msg/CompressedImage'](header=header(9, 10, 'll'), format='jpeg',
+                                                              data=np.array([255, 216, 255, 217], dtype=np.uint8)),
+    'STRING_STAMPED': T['crtk_msgs/msg/StringStamped'](header=header(11, 12, ''), string='enable'),
     'REGION_REQUEST': T['ctwin_msgs/msg/RegionRequest'](header=header(7, 8, ''), first=True, left=[roi(1, 2, 3, 4, False), roi(9, 10, 11, 12, True)], right=[]),
 }
 for name, msg in samples.items():

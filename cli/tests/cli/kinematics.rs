@@ -72,6 +72,12 @@ fn bad_input_is_one_line_and_exit_code_2() {
         &["ik", "--target-mm", "1,2,3", "--target-rpy-deg", "0,nan,0"],
         &["frobnicate"],
         &["rig", "--rig", "/nonexistent/rig.toml"],
+        &[
+            "rig",
+            "--from-ros",
+            "/nonexistent/l.yaml",
+            "/nonexistent/r.yaml",
+        ],
     ];
     for args in cases {
         let out = ctwin(args);
@@ -136,5 +142,65 @@ fn rig_prints_a_file_it_can_read_back() {
         stderr.contains("rig.toml:5:") && stderr.contains("left.width"),
         "{stderr}"
     );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A ROS `camera_calibration` pair, written in that format from the calibration messages
+/// `ctwin rig --calibration` prints, imports to the default rig and agrees with it; another
+/// lens model is refused by name.
+#[test]
+fn rig_imports_a_ros_calibration_pair() {
+    let cal = json_of(&ctwin(&["rig", "--calibration"]));
+    let dir = std::env::temp_dir().join(format!("ctwin-ros-rig-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let yaml = |lens: &serde_json::Value, model: &str| {
+        let list = |key: &str| {
+            lens[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!(
+            "image_width: {}\nimage_height: {}\ncamera_name: narrow_stereo\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\ndistortion_model: {model}\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
+            lens["width"],
+            lens["height"],
+            list("K"),
+            list("D"),
+            list("R"),
+            list("P")
+        )
+    };
+    let (l, r) = (dir.join("left.yaml"), dir.join("right.yaml"));
+    std::fs::write(&l, yaml(&cal["left"], "plumb_bob")).unwrap();
+    std::fs::write(&r, yaml(&cal["right"], "plumb_bob")).unwrap();
+    let known = dir.join("known.toml");
+    std::fs::write(&known, &ctwin(&["rig"]).stdout).unwrap();
+    let out = dir.join("imported.toml");
+    let args = [
+        "rig",
+        "--from-ros",
+        l.to_str().unwrap(),
+        r.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--rig",
+        known.to_str().unwrap(),
+    ];
+    let imported = ctwin(&args);
+    let stderr = String::from_utf8_lossy(&imported.stderr);
+    assert!(imported.status.success(), "{stderr}");
+    assert!(stderr.contains("agrees with"), "{stderr}");
+    assert!(
+        ctwin(&["rig", "--rig", out.to_str().unwrap()])
+            .status
+            .success()
+    );
+    std::fs::write(&r, yaml(&cal["right"], "equidistant")).unwrap();
+    let refused = ctwin(&args);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("equidistant"));
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -182,6 +182,136 @@ impl StereoRig {
     }
 }
 
+impl StereoRig {
+    /// The rig a pair of ROS calibrations describes (`camera_calibration`'s YAML files or the
+    /// `CameraInfo` messages of a stereo pair): each lens from its `K` and `D` (`plumb_bob`),
+    /// `ll_R_rl = R_leftᵀ · R_right` from the rectifying rotations, and the baseline from the
+    /// right projection's `Tx = −f·B` along the rectified x axis. The inverse of
+    /// [`rectified`](Self::rectified).
+    pub fn from_rectified(calibration: &RectifiedCalibration) -> Result<Self, CameraError> {
+        let (l, r) = (&calibration.left, &calibration.right);
+        let invalid = |why: String| CameraError::InvalidCalibration(why);
+        let rotation =
+            |lens: &LensCalibration, name: &str| -> Result<Rotation3<f64>, CameraError> {
+                let m = Matrix3::from_row_slice(&lens.R);
+                if !m.iter().all(|v| v.is_finite()) {
+                    return Err(CameraError::NonFinite { what: "R" });
+                }
+                let off = (m.transpose() * m - Matrix3::identity()).abs().max();
+                if off > 1e-6 || m.determinant() < 0.0 {
+                    return Err(invalid(format!(
+                        "{name} R is not a rotation (‖RᵀR − I‖ = {off:.1e}, det {:.6})",
+                        m.determinant()
+                    )));
+                }
+                Ok(Rotation3::from_matrix_unchecked(m))
+            };
+        let rect_r_ll = rotation(l, "left")?;
+        let rect_r_rl = rotation(r, "right")?;
+        if !l.P.iter().chain(&r.P).all(|v| v.is_finite()) {
+            return Err(CameraError::NonFinite { what: "P" });
+        }
+        if l.P[3] != 0.0 {
+            return Err(invalid(format!(
+                "the left lens's P has Tx = {} (≠ 0): are the lenses swapped?",
+                l.P[3]
+            )));
+        }
+        let f = r.P[0];
+        if f <= 0.0 {
+            return Err(invalid(format!("the right lens's P has f = {f}")));
+        }
+        let baseline = -r.P[3] / f;
+        if baseline <= 0.0 {
+            return Err(invalid(format!(
+                "the right lens's P has Tx = {} (a right lens has Tx = −f·B < 0)",
+                r.P[3]
+            )));
+        }
+        let lens = |c: &LensCalibration, name: &str| -> Result<CameraModel, CameraError> {
+            if c.distortion_model != "plumb_bob" {
+                return Err(invalid(format!(
+                    "{name} lens: distortion model \"{}\" (ctwin reads plumb_bob)",
+                    c.distortion_model
+                )));
+            }
+            let d: [f64; 5] = match c.D.len() {
+                // ROS writes an empty D for an undistorted camera.
+                0 => [0.0; 5],
+                5 => [c.D[0], c.D[1], c.D[2], c.D[3], c.D[4]],
+                n => {
+                    return Err(invalid(format!(
+                        "{name} lens: {n} distortion coefficients, plumb_bob has 5"
+                    )));
+                }
+            };
+            CameraModel::new(
+                c.width,
+                c.height,
+                Intrinsics::from_k_row_major(c.K)?,
+                Distortion::from_array(d),
+            )
+        };
+        let ll_r_rl = rect_r_ll.inverse() * rect_r_rl;
+        let ll_p_rl = rect_r_ll.inverse() * Vector3::new(baseline, 0.0, 0.0);
+        Self::new(
+            lens(l, "left")?,
+            lens(r, "right")?,
+            Pose::new(ll_r_rl, ll_p_rl),
+        )
+    }
+
+    /// How `other` differs from this rig, beyond what a recalibration of the same endoscope
+    /// moves (0.5 px in focal length or principal point, 1e-3 in a distortion coefficient,
+    /// 0.05 mm of baseline, 0.05° of relative rotation): one line each, empty when they agree.
+    pub fn disagreements(&self, other: &StereoRig) -> Vec<String> {
+        let mut out = Vec::new();
+        for (name, a, b) in [
+            ("left", &self.left, &other.left),
+            ("right", &self.right, &other.right),
+        ] {
+            if (a.width, a.height) != (b.width, b.height) {
+                out.push(format!(
+                    "{name} lens: {}×{} against {}×{} px",
+                    a.width, a.height, b.width, b.height
+                ));
+            }
+            let (ia, ib) = (&a.intrinsics, &b.intrinsics);
+            for (what, x, y) in [
+                ("fx", ia.fx, ib.fx),
+                ("fy", ia.fy, ib.fy),
+                ("cx", ia.cx, ib.cx),
+                ("cy", ia.cy, ib.cy),
+            ] {
+                if (x - y).abs() > 0.5 {
+                    out.push(format!("{name} lens: {what} {x:.2} against {y:.2} px"));
+                }
+            }
+            let (da, db) = (a.distortion.to_array(), b.distortion.to_array());
+            if da.iter().zip(&db).any(|(x, y)| (x - y).abs() > 1e-3) {
+                out.push(format!("{name} lens: distortion {da:?} against {db:?}"));
+            }
+        }
+        let (ta, tb) = (self.ll_t_rl.translation, other.ll_t_rl.translation);
+        if (ta - tb).norm() > 0.05e-3 {
+            out.push(format!(
+                "ll_T_rl translation differs by {:.3} mm (baseline {:.3} against {:.3} mm)",
+                (ta - tb).norm() * 1e3,
+                ta.norm() * 1e3,
+                tb.norm() * 1e3
+            ));
+        }
+        let angle = (self.ll_t_rl.rotation.inverse() * other.ll_t_rl.rotation).angle();
+        if angle.to_degrees() > 0.05 {
+            out.push(format!(
+                "ll_T_rl rotation differs by {:.3}°",
+                angle.to_degrees()
+            ));
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,5 +368,47 @@ mod tests {
     fn zero_baseline_is_refused() {
         let rig = StereoRig::default_endoscope();
         assert!(StereoRig::new(rig.left.clone(), rig.right.clone(), Pose::identity()).is_err());
+    }
+
+    #[test]
+    fn the_rectified_calibration_gives_the_rig_back() {
+        let rig = StereoRig::default_endoscope();
+        let back = StereoRig::from_rectified(&rig.rectified()).unwrap();
+        let (a, b) = (&rig.ll_t_rl, &back.ll_t_rl);
+        assert!((a.translation - b.translation).norm() < 1e-12);
+        assert!((a.rotation.matrix() - b.rotation.matrix()).abs().max() < 1e-12);
+        assert_eq!(rig.left, back.left);
+        assert_eq!(rig.right, back.right);
+        assert!(rig.disagreements(&back).is_empty());
+    }
+
+    #[test]
+    fn a_calibration_that_is_not_a_stereo_pair_is_refused() {
+        let good = StereoRig::default_endoscope().rectified();
+        let mut swapped = good.clone();
+        std::mem::swap(&mut swapped.left, &mut swapped.right);
+        assert!(StereoRig::from_rectified(&swapped).is_err());
+        let mut model = good.clone();
+        model.left.distortion_model = "rational_polynomial".into();
+        let e = StereoRig::from_rectified(&model).unwrap_err();
+        assert!(e.to_string().contains("rational_polynomial"), "{e}");
+        let mut skewed = good.clone();
+        skewed.right.R[0] = 2.0;
+        assert!(StereoRig::from_rectified(&skewed).is_err());
+        let mut eight = good;
+        eight.right.D = vec![0.0; 8];
+        assert!(StereoRig::from_rectified(&eight).is_err());
+    }
+
+    #[test]
+    fn disagreements_name_what_differs() {
+        let rig = StereoRig::default_endoscope();
+        let mut other = rig.clone();
+        other.left.intrinsics.fx += 2.0;
+        other.ll_t_rl.translation.x += 0.2e-3;
+        let d = rig.disagreements(&other);
+        assert_eq!(d.len(), 2, "{d:?}");
+        assert!(d[0].contains("left lens: fx"), "{d:?}");
+        assert!(d[1].contains("translation"), "{d:?}");
     }
 }

@@ -1,10 +1,12 @@
 //! The controller's drivers over the transport: each arm's [`ManipulatorDriver`] and the
 //! endoscope's [`StereoFrameSource`], on the client's shared link.
 
-use super::{ArmCommands, Lens, Link};
+use super::pairing::pick_pair;
+use super::{ArmCommands, LensImage, Link};
 use crate::convert;
-use crate::msgs::{CameraInfo, Image, JointState, RegionRequest};
+use crate::msgs::{CameraInfo, JointState, RegionRequest};
 use crate::node::RosPublisher;
+use crate::robot_config::CommandKind;
 use ctwin_controller::DriverError;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
@@ -13,7 +15,7 @@ use ctwin_controller::driver::{
     Timestamp, check_position_command,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_controller::tracker::grey::{GreyImage, Rect};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -24,19 +26,50 @@ fn lost_error(why: String) -> DriverError {
 /// One arm over the transport.
 pub struct RemoteManipulator {
     pub(super) name: String,
+    pub(super) joint_names: [String; 6],
     pub(super) k: usize,
     pub(super) link: Arc<Link>,
     pub(super) commands: Arc<ArmCommands>,
     pub(super) limits: Option<JointLimits>,
     pub(super) timeout: Duration,
+    pub(super) command: CommandKind,
+    /// With `servo_jp`: the reference the rates have integrated, at its stamp, and the rate
+    /// commanded then.
+    pub(super) reference: Option<(Timestamp, Configuration, ConfigurationRate)>,
 }
 
 impl RemoteManipulator {
+    /// The position reference at `stamp`: the last one moved on at its rate, or (the first
+    /// command, or after a position command) the measured position.
+    fn reference_at(&self, stamp: Timestamp) -> Result<Configuration, DriverError> {
+        match self.reference {
+            Some((t, q, rate)) if stamp >= t => {
+                let dt = (stamp.0 - t.0) as f64 * 1e-9;
+                Ok(Configuration::from_vector(q.as_vector() + rate.0 * dt))
+            }
+            _ => {
+                let s = self.link.lock();
+                s.arms[self.k]
+                    .js
+                    .map(|js| js.position)
+                    .ok_or_else(|| lost_error("no measured_js to start servo_jp from".into()))
+            }
+        }
+    }
+
     /// The stamp commands carry: that of the last frame delivered (the state they answer).
+    /// An arm that says it is `DISABLED` or in `FAULT` takes no command: the robot counts as
+    /// lost, with its state as the reason.
     fn command_stamp(&self) -> Result<Timestamp, DriverError> {
         let s = self.link.lock();
         if let Some(why) = &s.lost {
             return Err(lost_error(why.clone()));
+        }
+        if let Some(state @ ("DISABLED" | "FAULT")) = s.arms[self.k].operating_state.as_deref() {
+            let why = format!("{} is {state}", self.name);
+            drop(s);
+            self.link.lose(why.clone());
+            return Err(lost_error(why));
         }
         Ok(s.last_frame.unwrap_or_default())
     }
@@ -89,17 +122,35 @@ impl ManipulatorDriver for RemoteManipulator {
             None => {}
         }
         let stamp = self.command_stamp()?;
-        let m = convert::joint_state(stamp, Some(goal.as_vector()), None);
+        self.reference = None;
+        let m = convert::joint_state_as(&self.joint_names, stamp, Some(goal.as_vector()), None);
         self.send(&self.commands.servo_jp, &m)
     }
 
+    /// The controller's rate as the robot takes it: `servo_jv`, or (a robot with position
+    /// servoing only) `servo_jp` with the position the rates reach at the command's stamp and
+    /// the rate as its velocity feed-forward.
     fn servo_jv(&mut self, rate: &ConfigurationRate) -> Result<(), DriverError> {
         if !rate.0.iter().all(|v| v.is_finite()) {
             return Err(DriverError::NonFinite { what: "servo_jv" });
         }
         let stamp = self.command_stamp()?;
-        let m = convert::joint_state(stamp, None, Some(&rate.0));
-        self.send(&self.commands.servo_jv, &m)
+        if self.command == CommandKind::ServoJv {
+            let m = convert::joint_state_as(&self.joint_names, stamp, None, Some(&rate.0));
+            return self.send(&self.commands.servo_jv, &m);
+        }
+        let position = self.reference_at(stamp)?;
+        if let Some(l) = &self.limits {
+            check_position_command(l, &position)?;
+        }
+        self.reference = Some((stamp, position, *rate));
+        let m = convert::joint_state_as(
+            &self.joint_names,
+            stamp,
+            Some(position.as_vector()),
+            Some(&rate.0),
+        );
+        self.send(&self.commands.servo_jp, &m)
     }
 
     fn measured_cp(&mut self) -> Result<Option<Pose>, DriverError> {
@@ -131,6 +182,8 @@ pub struct RemoteStereoSource {
     pub(super) sequence: u64,
     pub(super) first_timeout: Duration,
     pub(super) timeout: Duration,
+    pub(super) sync_slop_ns: u64,
+    pub(super) lock_step: bool,
     pub(super) last_pixels: Option<[(Rect, Vec<u8>); 2]>,
 }
 
@@ -155,6 +208,11 @@ impl RemoteStereoSource {
     }
 
     fn ask(&mut self, parts: &[Vec<Rect>; 2]) {
+        if !self.lock_step {
+            // A free-running camera sends whole frames on its own; nobody reads requests.
+            self.asked = true;
+            return;
+        }
         let last = self.link.lock().last_frame;
         let lens = |p: &Vec<Rect>| {
             p.iter()
@@ -201,19 +259,26 @@ impl StereoFrameSource for RemoteStereoSource {
         } else {
             self.timeout
         };
+        let (slop, newest) = (self.sync_slop_ns, !self.lock_step);
         let parts = self
             .link
             .wait_for(Instant::now() + timeout, |s| {
-                let stamp = s
-                    .frames
-                    .iter()
-                    .find(|(_, l)| l.iter().all(|l| l.image.is_some() && l.info.is_some()))
-                    .map(|(t, _)| *t)?;
-                let mut lenses = s.frames.remove(&stamp)?;
-                s.frames.retain(|t, _| *t > stamp);
-                s.last_frame = Some(Timestamp(stamp));
-                let take = |l: &mut Lens| (l.image.take(), l.info.take());
-                Some((stamp, take(&mut lenses[0]), take(&mut lenses[1])))
+                let complete = |lens: usize| -> Vec<u64> {
+                    s.lenses[lens]
+                        .iter()
+                        .filter(|(_, l)| l.complete())
+                        .map(|(t, _)| *t)
+                        .collect()
+                };
+                let (l, r) = pick_pair(&complete(0), &complete(1), slop, newest)?;
+                let left = s.lenses[0].remove(&l)?;
+                let right = s.lenses[1].remove(&r)?;
+                let older = s.lenses[0].range(..l).filter(|(_, x)| x.complete()).count();
+                s.frames_dropped += older as u64;
+                s.lenses[0].retain(|t, _| *t > l);
+                s.lenses[1].retain(|t, _| *t > r);
+                s.last_frame = Some(Timestamp(l));
+                Some((l, left, right))
             })
             .map_err(|why| {
                 let why = if why.is_empty() {
@@ -224,22 +289,37 @@ impl StereoFrameSource for RemoteStereoSource {
                 self.link.lose(why.clone());
                 lost_error(why)
             })?;
-        let (stamp, (Some(li), Some(lc)), (Some(ri), Some(rc))) = parts else {
+        let (stamp, left, right) = parts;
+        let (Some(li), Some(lc), Some(ri), Some(rc)) =
+            (left.image, left.info, right.image, right.info)
+        else {
             return Ok(None);
         };
-        let grey = |i: &Image, c: &CameraInfo| convert::grey_image(i, c);
+        let grey = |i: &LensImage, c: &CameraInfo| match i {
+            LensImage::Raw(m) => convert::grey_image(m, c),
+            LensImage::Compressed(m) => convert::grey_compressed(m, c),
+        };
         let (left, right) = match (grey(&li, &lc), grey(&ri, &rc)) {
             (Ok(l), Ok(r)) => (l, r),
             (Err(e), _) | (_, Err(e)) => {
+                self.link.lock().frames_refused += 1;
                 eprintln!("controller: dropped the frame of {stamp} ns: {e}");
                 return Ok(None);
             }
         };
         let frame = StereoFrame::new(Timestamp(stamp), self.sequence, left, right)?;
         self.sequence += 1;
+        let bytes = |i: LensImage, g: &GreyImage| match i {
+            LensImage::Raw(m) if m.encoding == "mono8" && m.step == m.width => m.data,
+            _ => g
+                .data()
+                .iter()
+                .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+                .collect(),
+        };
         self.last_pixels = Some([
-            (*frame.left().rect(), li.data),
-            (*frame.right().rect(), ri.data),
+            (*frame.left().rect(), bytes(li, frame.left())),
+            (*frame.right().rect(), bytes(ri, frame.right())),
         ]);
         Ok(Some(frame))
     }

@@ -1,6 +1,6 @@
 //! The ROS 2 messages hil speaks, field for field as their `.msg` definitions (ROS 2 Jazzy:
 //! `builtin_interfaces`, `std_msgs`, `sensor_msgs`, `geometry_msgs`; `crtk_msgs` from
-//! collaborative-robotics/crtk_msgs; `ctwin_msgs/RegionRequest` is ctwin's own, defined in
+//! collaborative-robotics/crtk_msgs (`OperatingState`, `StringStamped`); `ctwin_msgs/RegionRequest` is ctwin's own, defined in
 //! `hil/msg/RegionRequest.msg`). Each knows its ROS type name and its RIHS01 type hash (REP
 //! 2011), which rmw_zenoh puts in every key expression.
 //!
@@ -428,6 +428,66 @@ impl RosMessage for RegionRequest {
             first,
             left,
             right,
+        })
+    }
+}
+
+/// `sensor_msgs/msg/CompressedImage`: one lens's frame as JPEG or PNG bytes (`image_transport`'s
+/// `compressed` plugin; `format` is `jpeg`, `png`, or `<encoding>; jpeg compressed <encoding>`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CompressedImage {
+    /// Stamp, the lens's frame.
+    pub header: Header,
+    /// The compression format.
+    pub format: String,
+    /// The compressed bytes.
+    pub data: Vec<u8>,
+}
+
+impl RosMessage for CompressedImage {
+    const TYPE: &'static str = "sensor_msgs/msg/CompressedImage";
+    const HASH: &'static str =
+        "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a";
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.string(&self.format);
+        w.bytes(&self.data);
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            header: Header::read(r)?,
+            format: r.string("format")?,
+            data: r.bytes("data")?,
+        })
+    }
+}
+
+/// `crtk_msgs/msg/StringStamped`: a CRTK `state_command` (`enable`, `disable`, `home`,
+/// `unhome`, `pause`, `resume`).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct StringStamped {
+    /// Stamp.
+    pub header: Header,
+    /// The command.
+    pub string: String,
+}
+
+impl RosMessage for StringStamped {
+    const TYPE: &'static str = "crtk_msgs/msg/StringStamped";
+    const HASH: &'static str =
+        "RIHS01_83efb802e6596e03f69ac322e3231037329946f2bd13ed48874d97f5b8f5db1d";
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.string(&self.string);
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            header: Header::read(r)?,
+            string: r.string("string")?,
         })
     }
 }

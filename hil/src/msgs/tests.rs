@@ -92,6 +92,21 @@ fn region_request() -> RegionRequest {
     }
 }
 
+fn compressed_image() -> CompressedImage {
+    CompressedImage {
+        header: header(9, 10, "ll"),
+        format: "jpeg".into(),
+        data: vec![255, 216, 255, 217],
+    }
+}
+
+fn string_stamped() -> StringStamped {
+    StringStamped {
+        header: header(11, 12, ""),
+        string: "enable".into(),
+    }
+}
+
 fn matches_golden<M: RosMessage + PartialEq + std::fmt::Debug>(m: &M, golden: &[u8]) {
     assert_eq!(m.encode(), golden, "{} encoding", M::TYPE);
     assert_eq!(&M::decode(golden).unwrap(), m, "{} decoding", M::TYPE);
@@ -105,6 +120,8 @@ fn every_message_matches_the_reference_bytes() {
     matches_golden(&camera_info(), golden::CAMERA_INFO);
     matches_golden(&operating_state(), golden::OPERATING_STATE);
     matches_golden(&region_request(), golden::REGION_REQUEST);
+    matches_golden(&compressed_image(), golden::COMPRESSED_IMAGE);
+    matches_golden(&string_stamped(), golden::STRING_STAMPED);
 }
 
 #[test]
@@ -138,6 +155,8 @@ fn type_names_and_hashes_are_those_of_rmw_zenoh() {
         RegionOfInterest::HASH,
         OperatingState::HASH,
         RegionRequest::HASH,
+        CompressedImage::HASH,
+        StringStamped::HASH,
     ] {
         assert_eq!(hash.len(), 71, "{hash}");
         assert!(hash.starts_with("RIHS01_"));
@@ -170,6 +189,8 @@ fn every_truncation_is_an_error() {
     all::<CameraInfo>(golden::CAMERA_INFO);
     all::<OperatingState>(golden::OPERATING_STATE);
     all::<RegionRequest>(golden::REGION_REQUEST);
+    all::<CompressedImage>(golden::COMPRESSED_IMAGE);
+    all::<StringStamped>(golden::STRING_STAMPED);
 }
 
 proptest! {

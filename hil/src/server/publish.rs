@@ -1,7 +1,7 @@
 //! What the robot publishes: each arm's state and operating state, and the stereo frames
 //! the controller asked for.
 
-use super::{OperatingMode, RobotProcess, RobotServer};
+use super::{ImagePublisher, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::convert;
 use crate::msgs::{OperatingState, RegionRequest};
@@ -15,11 +15,19 @@ impl RobotServer {
         k: usize,
         stamp: Timestamp,
     ) -> Result<(), HilError> {
+        let crtk = self.crtk[k];
+        // A CRTK arm not yet enabled is DISABLED whatever the server's own mode; once enabled
+        // it follows that mode (PAUSED until commands come, ENABLED while they do).
+        let state = if crtk.enabled {
+            self.mode
+        } else {
+            OperatingMode::Disabled
+        };
         self.arms[k].operating_state.send(&OperatingState {
             header: convert::header(stamp, ""),
-            state: self.mode.as_str().into(),
-            is_homed: true,
-            is_busy: self.mode == OperatingMode::Enabled,
+            state: state.as_str().into(),
+            is_homed: crtk.homed,
+            is_busy: state == OperatingMode::Enabled,
         })
     }
 
@@ -35,7 +43,8 @@ impl RobotServer {
                 .measured_js()
                 .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
             let topics = &self.arms[k];
-            topics.measured_js.send(&convert::joint_state(
+            topics.measured_js.send(&convert::joint_state_as(
+                self.layout.joint_names(k),
                 stamp,
                 Some(js.position.as_vector()),
                 js.velocity.as_ref().map(|v| &v.0),
@@ -91,16 +100,28 @@ impl RobotServer {
             Ok(None) => return Ok(()),
             Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
         };
-        let stamp = frame.stamp();
-        for (lens, (grey, frame_id, cal)) in [
-            (frame.left(), "ll", &calibration.left),
-            (frame.right(), "rl", &calibration.right),
+        let left_stamp = frame.stamp();
+        let right_stamp = Timestamp(left_stamp.0 + self.config.lens_offset.as_nanos() as u64);
+        for (lens, (grey, frame_id, cal, stamp)) in [
+            (frame.left(), "ll", &calibration.left, left_stamp),
+            (frame.right(), "rl", &calibration.right, right_stamp),
         ]
         .into_iter()
         .enumerate()
         {
             self.infos[lens].send(&convert::camera_info(stamp, frame_id, cal, grey.rect()))?;
-            self.images[lens].send(&convert::image(stamp, frame_id, grey))?;
+            let encoding_failed =
+                |e: crate::encoding::EncodingError| HilError::Robot(e.to_string());
+            match &self.images[lens] {
+                ImagePublisher::Raw(p, encoding) => p.send(
+                    &convert::encoded_image(stamp, frame_id, grey, *encoding)
+                        .map_err(encoding_failed)?,
+                )?,
+                ImagePublisher::Compressed(p, compression) => p.send(
+                    &convert::compressed_image(stamp, frame_id, grey, *compression)
+                        .map_err(encoding_failed)?,
+                )?,
+            }
         }
         self.report.frames += 1;
         if is_whole {

@@ -15,20 +15,27 @@ use ctwin_controller::tracker::grey::Rect;
 use ctwin_hil::HilError;
 use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
 use ctwin_hil::layout::RobotLayout;
+use ctwin_hil::robot_config::{CalibrationSource, RobotConfig};
 use ctwin_twin::{LensPixels, RenderedRegion};
 use serde::Serialize;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Where the robot is.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RobotTarget {
-    /// Its Zenoh endpoint (`tcp/127.0.0.1:7447`).
+    /// Its Zenoh endpoint (`tcp/127.0.0.1:7447`), or its router's in client mode.
     pub endpoint: String,
-    /// Its ROS namespace.
+    /// Its ROS namespace (without a robot-connection file).
     pub namespace: String,
-    /// Its ROS domain.
+    /// Its ROS domain (without a robot-connection file).
     pub domain: u32,
+    /// The robot-connection file, when one is given: it then says the namespaces, the
+    /// domain, the topics, the joint names, the commands, the pairing and the calibration.
+    pub config: Option<RobotConfig>,
 }
+
+/// How long a CRTK arm may take to enable, and then to home.
+const ENABLE_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Where the statistics' truth came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -59,6 +66,15 @@ pub struct LinkFigures {
     pub dropped: u64,
     /// Wall seconds from connecting to the first frame (the robot's renderer warming up).
     pub first_frame_s: f64,
+    /// Complete stereo frames passed over for a newer one (free-running cameras).
+    pub frames_dropped: u64,
+    /// Frames refused for their pixels (an unknown encoding, sizes that disagree).
+    pub frames_refused: u64,
+    /// Where the tracker's rig came from: `scenario` or `camera_info`.
+    pub calibration: &'static str,
+    /// How the wire's `camera_info` rig differs from the scenario's (empty when they agree or
+    /// when the wire's was not read).
+    pub calibration_disagreements: Vec<String>,
 }
 
 /// A run over the transport.
@@ -134,6 +150,8 @@ struct RobotLoop<'a> {
     truth_source: TruthSource,
     /// Frames that came.
     frames: usize,
+    calibration: &'static str,
+    calibration_disagreements: Vec<String>,
 }
 
 /// How one frame on the robot went.
@@ -149,22 +167,60 @@ enum RobotStep {
 impl<'a> RobotLoop<'a> {
     /// Connect to the robot at `target` and build the cycle and the recording for `spec`.
     fn connect(spec: &'a LoopSpec, target: &RobotTarget) -> anyhow::Result<Self> {
-        let layout = RobotLayout::new(
-            &target.namespace,
-            spec.arms.iter().map(|a| a.name.clone()).collect(),
-        )?;
+        let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
+        let (layout, client_config, enable) = match &target.config {
+            None => (
+                RobotLayout::new(&target.namespace, arm_names)?,
+                ClientConfig {
+                    domain: target.domain,
+                    ..ClientConfig::default()
+                },
+                vec![false; spec.arms.len()],
+            ),
+            Some(c) => {
+                let arms = c.for_arms(&arm_names).map_err(anyhow::Error::msg)?;
+                (
+                    c.layout(&arm_names)?,
+                    ClientConfig {
+                        domain: c.transport.domain,
+                        mode: c.transport.mode,
+                        frame_timeout: c.transport.lost_after,
+                        sync_slop: c.camera.sync_slop,
+                        lock_step: c.camera.lock_step,
+                        commands: arms.iter().map(|a| a.command).collect(),
+                        ..ClientConfig::default()
+                    },
+                    arms.iter().map(|a| a.enable).collect(),
+                )
+            }
+        };
         let setups = arm_setups(spec)?;
         let connected = Instant::now();
-        let client = RobotClient::connect(
-            &target.endpoint,
-            layout,
-            ClientConfig {
-                domain: target.domain,
-                ..ClientConfig::default()
-            },
-        )?;
-        let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
-        let source = client.stereo_source(spec.tracker_rig.clone());
+        let first_frame_timeout = client_config.first_frame_timeout;
+        let client = RobotClient::connect(&target.endpoint, layout, client_config)?;
+        for (k, enable) in enable.iter().enumerate() {
+            if *enable {
+                client.enable_and_home(k, ENABLE_TIMEOUT)?;
+            }
+        }
+        let wire_calibration = target
+            .config
+            .as_ref()
+            .is_some_and(|c| c.camera.calibration == CalibrationSource::CameraInfo);
+        let (rig, calibration_disagreements) = if wire_calibration {
+            let wire = client.camera_info_rig(first_frame_timeout)?;
+            let differ = spec.tracker_rig.disagreements(&wire);
+            for d in &differ {
+                eprintln!(
+                    "calibration: the robot's camera_info and the scenario's rig differ: {d}"
+                );
+            }
+            (wire, differ)
+        } else {
+            (spec.tracker_rig.clone(), Vec::new())
+        };
+        let cycle = ControlCycle::new(rig.clone(), setups.clone(), spec.tracker)?;
+        let source = client.stereo_source(rig);
         let arms: Vec<RemoteManipulator> = (0..spec.arms.len())
             .map(|k| {
                 client
@@ -190,6 +246,12 @@ impl<'a> RobotLoop<'a> {
             first_frame_s: None,
             truth_source: TruthSource::Twin,
             frames: 0,
+            calibration: if wire_calibration {
+                "camera_info"
+            } else {
+                "scenario"
+            },
+            calibration_disagreements,
         })
     }
 
@@ -337,6 +399,10 @@ impl<'a> RobotLoop<'a> {
                 / self.frames.max(1) as f64,
             dropped: self.client.dropped(),
             first_frame_s: self.first_frame_s.unwrap_or(f64::NAN),
+            frames_dropped: self.client.frames_dropped(),
+            frames_refused: self.client.frames_refused(),
+            calibration: self.calibration,
+            calibration_disagreements: self.calibration_disagreements,
         };
         Ok(RobotRun {
             record: LoopRecord {
@@ -386,7 +452,11 @@ fn robot_recorder(
     )
 }
 
-/// Whether `e` is "no robot there".
+/// Whether `e` is "no robot there", or a robot that would not come up as its
+/// robot-connection file says (joint names, enable and home): exit 3 either way.
 pub fn is_no_robot(e: &anyhow::Error) -> bool {
-    matches!(e.downcast_ref::<HilError>(), Some(HilError::NoRobot { .. }))
+    matches!(
+        e.downcast_ref::<HilError>(),
+        Some(HilError::NoRobot { .. } | HilError::Refused(_))
+    )
 }

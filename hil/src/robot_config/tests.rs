@@ -1,0 +1,191 @@
+use super::*;
+
+fn parse(source: &str) -> Result<RobotConfig, FileError> {
+    parse_robot_config(source, Path::new("rig.toml"))
+}
+
+#[test]
+fn the_empty_file_is_ctwins_own_robot() {
+    let c = RobotConfig::default();
+    assert_eq!(c.transport.mode, TransportMode::Peer);
+    assert_eq!(c.transport.domain, 0);
+    assert_eq!(c.transport.lost_after, Duration::from_millis(500));
+    assert!(c.transport.tls.is_none());
+    assert_eq!(c.arms.len(), 1);
+    assert_eq!(c.arms[0].namespace, "/ctwin");
+    assert_eq!(c.arms[0].joint_names, JOINT_NAMES.map(String::from));
+    assert_eq!(c.arms[0].command, CommandKind::ServoJv);
+    assert!(!c.arms[0].enable);
+    assert!(c.camera.lock_step);
+    assert_eq!(c.camera.sync_slop, Duration::ZERO);
+    assert_eq!(c.camera.calibration, CalibrationSource::Scenario);
+    assert_eq!(c.camera.encoding, Encoding::Mono8);
+    // The same topics as ctwin serve's own layout, for one arm and for two.
+    let arm = vec!["arm".to_string()];
+    assert_eq!(
+        c.layout(&arm).unwrap(),
+        RobotLayout::new("ctwin", arm).unwrap()
+    );
+    let two = vec!["left".to_string(), "right".to_string()];
+    assert_eq!(
+        c.layout(&two).unwrap(),
+        RobotLayout::new("ctwin", two).unwrap()
+    );
+}
+
+#[test]
+fn the_issues_example_file_reads_as_written() {
+    let c = parse(
+        r#"
+[transport]
+mode = "client"
+domain = 7
+
+[arm]
+namespace = "/PSM1"
+joint_names = ["outer_yaw", "insertion", "bend1", "dir1", "bend2", "dir2"]
+command = "servo_jp"
+enable = true
+
+[camera]
+left_image = "/jhu_daVinci/left/image_raw/compressed"
+right_image = "/jhu_daVinci/right/image_raw"
+left_info = "/jhu_daVinci/left/camera_info"
+right_info = "/jhu_daVinci/right/camera_info"
+sync_slop_ms = 10.0
+lock_step = false
+calibration = "camera_info"
+"#,
+    )
+    .unwrap();
+    assert_eq!(c.transport.mode, TransportMode::Client);
+    assert_eq!(c.transport.domain, 7);
+    assert_eq!(c.arms[0].namespace, "/PSM1");
+    assert_eq!(c.arms[0].joint_names[1], "insertion");
+    assert_eq!(c.arms[0].command, CommandKind::ServoJp);
+    assert!(c.arms[0].enable);
+    assert!(c.camera.compressed(0) && !c.camera.compressed(1));
+    assert_eq!(c.camera.sync_slop, Duration::from_millis(10));
+    assert!(!c.camera.lock_step);
+    assert_eq!(c.camera.calibration, CalibrationSource::CameraInfo);
+    let l = c.layout(&["arm".to_string()]).unwrap();
+    assert_eq!(l.arm_topic(0, "measured_js"), "/PSM1/measured_js");
+    assert_eq!(l.image_topic(0), "/jhu_daVinci/left/image_raw/compressed");
+    assert!(l.image_compressed(0));
+    assert_eq!(l.joint_names(0)[0], "outer_yaw");
+}
+
+#[test]
+fn named_arms_fit_the_scenarios_arms_by_name() {
+    let c = parse(
+        r#"
+[[arm]]
+name = "right"
+namespace = "/PSM2"
+[[arm]]
+name = "left"
+namespace = "/PSM1"
+"#,
+    )
+    .unwrap();
+    let arms = vec!["left".to_string(), "right".to_string()];
+    let fitted = c.for_arms(&arms).unwrap();
+    assert_eq!(fitted[0].namespace, "/PSM1");
+    assert_eq!(fitted[1].namespace, "/PSM2");
+    // The camera and the truth topics stay in ctwin's namespace.
+    let l = c.layout(&arms).unwrap();
+    assert_eq!(l.image_topic(0), "/ctwin/camera/left/image_raw");
+    assert_eq!(l.truth_topic(1), "/ctwin/twin/right/truth_cp");
+    let missing = c.for_arms(&["left".to_string(), "third".to_string()]);
+    assert!(missing.unwrap_err().contains("\"third\""));
+    let extra = c.for_arms(&["left".to_string()]);
+    assert!(extra.unwrap_err().contains("\"right\""));
+}
+
+#[test]
+fn one_foreign_arm_for_a_two_arm_scenario_is_refused() {
+    let c = parse("[arm]\nnamespace = \"/PSM1\"\n").unwrap();
+    let e = c
+        .for_arms(&["left".to_string(), "right".to_string()])
+        .unwrap_err();
+    assert!(e.contains("[[arm]]"), "{e}");
+}
+
+/// Each bad value is refused at its line, naming its field.
+#[test]
+fn bad_values_name_the_line_and_the_field() {
+    let cases: &[(&str, &str, usize)] = &[
+        ("[transport]\nmode = \"router\"\n", "transport.mode", 2),
+        ("[transport]\n\ndomain = 300\n", "transport.domain", 3),
+        ("[transport]\ndomain = -1\n", "transport.domain", 2),
+        (
+            "[transport]\nlost_after_ms = 0.0\n",
+            "transport.lost_after_ms",
+            2,
+        ),
+        ("[transport]\ntls_ca = \"ca.pem\"\n", "transport.tls_ca", 2),
+        ("[arm]\nnamespace = \"PSM1\"\n", "arm.namespace", 2),
+        ("[arm]\nnamespace = \"/PSM 1\"\n", "arm.namespace", 2),
+        (
+            "[arm]\njoint_names = [\"a\", \"b\"]\n",
+            "arm.joint_names",
+            2,
+        ),
+        (
+            "[arm]\njoint_names = [\"a\", \"b\", \"c\", \"d\", \"e\", \"a\"]\n",
+            "arm.joint_names",
+            2,
+        ),
+        ("[arm]\ncommand = \"servo_cp\"\n", "arm.command", 2),
+        ("[arm]\nname = \"left\"\n", "arm.name", 2),
+        ("[arm]\nstate_rate_hz = 0.0\n", "arm.state_rate_hz", 2),
+        ("[camera]\nsync_slop_ms = -1.0\n", "camera.sync_slop_ms", 2),
+        (
+            "[camera]\ncalibration = \"yaml\"\n",
+            "camera.calibration",
+            2,
+        ),
+        (
+            "[camera]\nencoding = \"bayer_rggb8\"\n",
+            "camera.encoding",
+            2,
+        ),
+        (
+            "[camera]\nleft_image = \"left/image_raw\"\n",
+            "camera.left_image",
+            2,
+        ),
+        ("[camera]\nrate_hz = 0.0\n", "camera.rate_hz", 2),
+        ("[robot]\nallow = [\"not-hex\"]\n", "robot.allow", 2),
+        ("[transport]\nmod = \"peer\"\n", "transport.mod", 2),
+    ];
+    for (source, field, line) in cases {
+        let e = parse(source).expect_err(source);
+        assert_eq!(e.path, Path::new("rig.toml"), "{source}");
+        assert_eq!(&e.field, field, "{source}: {e}");
+        assert_eq!(e.line, *line, "{source}: {e}");
+    }
+}
+
+#[test]
+fn a_named_arm_list_needs_names_and_unique_ones() {
+    assert_eq!(
+        parse("[[arm]]\nnamespace = \"/PSM1\"\n").unwrap_err().field,
+        "arm.name"
+    );
+    assert_eq!(
+        parse("[[arm]]\nname = \"a\"\n[[arm]]\nname = \"a\"\n")
+            .unwrap_err()
+            .field,
+        "arm.name"
+    );
+}
+
+#[test]
+fn tls_takes_all_three_files() {
+    let c = parse("[transport]\ntls_ca = \"ca.pem\"\ntls_cert = \"c.pem\"\ntls_key = \"c.key\"\n")
+        .unwrap();
+    let tls = c.transport.tls.unwrap();
+    assert_eq!(tls.ca, PathBuf::from("ca.pem"));
+    assert_eq!(tls.key, PathBuf::from("c.key"));
+}

@@ -149,6 +149,21 @@ fn run_one_on(
     // Following errors over the path proper (after the settling hold); vision errors over
     // every frame with vision.
     let settle = scenario.settle_frames();
+    // A free-running robot's frames come at its camera's rate, not the path's: the settling
+    // hold is then the samples of its first seconds.
+    let settle = match &link {
+        Some(l) if l.free_running => {
+            let hold_s = settle as f64 * spec.dt - 1e-9;
+            record.arms.first().map_or(0, |a| {
+                let t0 = a.samples.first().map_or(0.0, |s| s.time);
+                a.samples
+                    .iter()
+                    .take_while(|s| s.time - t0 < hold_s)
+                    .count()
+            })
+        }
+        _ => settle,
+    };
     let per_arm: Vec<_> = record.arms.iter().map(|a| arm_summary(a, settle)).collect();
     let plots = write_plots(scenario, &record, &dir, label)?;
     let run = RunFigures {

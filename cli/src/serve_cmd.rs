@@ -101,11 +101,6 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     } else {
         args.domain
     };
-    if !config.camera.lock_step {
-        return usage(
-            &"a free-running robot (lock_step = false) is not served yet: ctwin serve answers region requests in lock-step",
-        );
-    }
     let (endpoints, where_) = match (config.transport.mode, &args.connect) {
         (TransportMode::Client, Some(router)) => (
             Endpoints {
@@ -151,6 +146,9 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         encoding,
         lens_offset: config.camera.lens_offset,
         crtk_enable: config.arms.iter().any(|a| a.enable),
+        free_running: !config.camera.lock_step,
+        state_rate_hz: config.arms[0].state_rate_hz,
+        frame_rate_hz: config.camera.rate_hz,
         ..ServerConfig::default()
     };
     let mut server = match RobotServer::new(&endpoints, layout, server_config) {
@@ -162,11 +160,16 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     };
     let mut robot = TwinRobot::new(&spec)?;
     eprintln!(
-        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, zid {}); Ctrl-C to stop",
+        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {}, zid {}); Ctrl-C to stop",
         scenario.name,
         spec.arms.len(),
         if spec.arms.len() == 1 { "" } else { "s" },
         server.layout().namespace(),
+        if config.camera.lock_step {
+            "lock-step"
+        } else {
+            "free-running"
+        },
         server.zid()
     );
     let result = server.run(&mut robot, &stop);
@@ -183,6 +186,17 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         r.holds,
         r.frame_bytes as f64 / r.frames.max(1) as f64
     );
+    if !r.command_latency_s.is_empty() {
+        let mut l = r.command_latency_s.clone();
+        l.sort_by(f64::total_cmp);
+        let at = |q: f64| l[((l.len() - 1) as f64 * q).round() as usize] * 1e3;
+        eprintln!(
+            "robot: from a frame's stamp to its command's arrival p50 {:.1} ms, p99 {:.1} ms over {} commands",
+            at(0.5),
+            at(0.99),
+            l.len()
+        );
+    }
     result?;
     Ok(ExitCode::SUCCESS)
 }

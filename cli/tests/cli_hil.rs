@@ -85,6 +85,14 @@ impl Watched {
         }
     }
 
+    /// Every stderr line read so far (for a failure's message).
+    fn drained(&mut self) -> Vec<String> {
+        while let Ok((_, line)) = self.lines.try_recv() {
+            self.seen.push(line);
+        }
+        self.seen.clone()
+    }
+
     fn kill(&mut self) -> Instant {
         let at = Instant::now();
         self.child.kill().unwrap();
@@ -293,6 +301,44 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
         r["robot"]["frame_bytes_per_frame"].as_f64().unwrap(),
     );
     assert!(rgb > 2.5 * mono && rgb < 3.1 * mono, "{rgb} against {mono}");
+
+    // And free-running through a Zenoh router configured as rmw_zenohd's default, both
+    // processes its clients: the camera at 30 Hz, nothing in lock-step, the path by the
+    // robot's clock.
+    let router_endpoint = free_endpoint();
+    let _router = ctwin_hil::node::open_router(&router_endpoint).unwrap();
+    let free_config = format!(
+        "{}/../scenarios/robots/twin-as-free-rig.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut free_rig = Watched::spawn(&[
+        "serve",
+        "--scenario",
+        &scenario(),
+        "--fast",
+        "--robot-config",
+        &free_config,
+        "--connect",
+        &router_endpoint,
+    ]);
+    free_rig.wait_for("serving the twin", Duration::from_secs(60));
+    let free = out_dir("free-rig");
+    let mut client = run_rig(&router_endpoint, &free_config, &free);
+    let exit = client.wait_exit(Duration::from_secs(600));
+    assert_eq!(exit, Some(0), "{:#?}", client.drained());
+    free_rig.kill();
+    let v = summary(&free);
+    let e = mean_position_error_mm(&v);
+    let frames = v["robot"]["frames"].as_f64().unwrap();
+    let path_s = l["frames"].as_f64().unwrap() / 60.0;
+    eprintln!(
+        "free-running through a router: ε_P {e:.4} mm against {el:.4} in process; {frames} frames over the {path_s:.1} s path ({:.1} Hz), {} dropped",
+        frames / path_s,
+        v["robot"]["frames_dropped"]
+    );
+    assert!((e - el).abs() <= 0.25 * el, "{e} against {el}");
+    assert_eq!(v["robot"]["free_running"], true);
+    assert!(frames / path_s >= 25.0, "{frames} frames in {path_s} s");
 }
 
 #[test]

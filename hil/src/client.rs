@@ -104,6 +104,8 @@ struct ArmState {
     operating_state: Option<String>,
     /// Whether the arm says it is homed.
     homed: bool,
+    /// The last few states, oldest first (a free-running robot's state at a frame's stamp).
+    js_history: std::collections::VecDeque<MeasuredJoints>,
     /// Why the last `measured_js` was refused, while none was taken.
     js_refused: Option<String>,
 }
@@ -125,6 +127,13 @@ struct Shared {
     bytes_received: u64,
     frame_bytes_received: u64,
 }
+
+/// States kept per arm: 0.3 s at 200 Hz.
+const STATES_KEPT: usize = 64;
+
+/// How far a free-running robot's state may lie from the frame it is taken for: ten periods
+/// of a 200 Hz arm. A state further off means the arm's states are late or stopped.
+pub const STATE_TOLERANCE: Duration = Duration::from_millis(50);
 
 /// Frames being assembled that are kept at most: a lens whose parts never all come must not
 /// grow the map.
@@ -274,6 +283,11 @@ impl RobotClient {
                     match read() {
                         Ok(js) => {
                             s.arms[k].js = Some(js);
+                            let history = &mut s.arms[k].js_history;
+                            history.push_back(js);
+                            while history.len() > STATES_KEPT {
+                                history.pop_front();
+                            }
                             s.arms[k].js_refused = None;
                             Ok(())
                         }
@@ -313,7 +327,7 @@ impl RobotClient {
                 decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
                     let truths = &mut s.arms[k].truth;
                     truths.push_back((convert::timestamp(&m.header)?, convert::pose(&m)?));
-                    while truths.len() > FRAMES_KEPT {
+                    while truths.len() > STATES_KEPT {
                         truths.pop_front();
                     }
                     Ok(())
@@ -462,6 +476,9 @@ impl RobotClient {
             commands: self.commands[k].clone(),
             limits,
             timeout: self.config.frame_timeout,
+            first_timeout: self.config.first_frame_timeout,
+            commanded: false,
+            lock_step: self.config.lock_step,
             command: self
                 .config
                 .commands

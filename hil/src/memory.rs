@@ -128,6 +128,10 @@ impl RobotProcess for InMemoryRobot {
         Timestamp((self.period as f64 * self.dt * 1e9).round() as u64)
     }
 
+    fn period(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.dt)
+    }
+
     fn advance(&mut self) -> Result<(), String> {
         for a in &mut self.arms {
             a.advance(self.dt);

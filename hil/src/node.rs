@@ -101,6 +101,44 @@ pub fn open_session_as(
         .map_err(|e| HilError::Transport(format!("cannot open a session on {endpoints:?}: {e}")))
 }
 
+/// A Zenoh router configured as ROS 2's `rmw_zenohd` is by default (its
+/// `DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5`: router mode, multicast scouting off, gossip to
+/// routers and peers, time-stamping on, no failover brokering between peers), listening on
+/// `listen` instead of `tcp/[::]:7447`, with a 60 s link lease. For tests and demos that
+/// need the router a rig has; a lab runs `ros2 run rmw_zenoh_cpp rmw_zenohd`.
+pub fn open_router(listen: &str) -> Result<zenoh::Session, HilError> {
+    let mut config = zenoh::Config::default();
+    let set = |config: &mut zenoh::Config, key: &str, value: &str| {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| HilError::Config(format!("{key} = {value}: {e}")))
+    };
+    set(&mut config, "mode", "\"router\"")?;
+    set(&mut config, "listen/endpoints", &format!("[\"{listen}\"]"))?;
+    set(&mut config, "listen/exit_on_failure", "true")?;
+    set(&mut config, "scouting/multicast/enabled", "false")?;
+    set(&mut config, "scouting/gossip/enabled", "true")?;
+    set(
+        &mut config,
+        "scouting/gossip/target",
+        "{ router: [\"router\", \"peer\"], peer: [\"router\"] }",
+    )?;
+    set(
+        &mut config,
+        "timestamping/enabled",
+        "{ router: true, peer: true, client: true }",
+    )?;
+    set(
+        &mut config,
+        "routing/router/peers_failover_brokering",
+        "false",
+    )?;
+    set(&mut config, "transport/link/tx/lease", "60000")?;
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| HilError::Transport(format!("cannot open a router on {listen}: {e}")))
+}
+
 fn declare_token(session: &zenoh::Session, token: String) -> Result<LivelinessToken, HilError> {
     session
         .liveliness()

@@ -44,6 +44,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
 
+mod free;
 mod publish;
 
 /// What a robot process serves: its arms, its endoscope, its clock.
@@ -61,6 +62,9 @@ pub trait RobotProcess {
     fn stamp(&self) -> Timestamp;
     /// Let one period pass.
     fn advance(&mut self) -> Result<(), String>;
+    /// How long one period is (a free-running serve advances its clock in these steps to
+    /// keep up with the wall clock).
+    fn period(&self) -> Duration;
     /// Arm `k`'s true `tc_T_tip` (twin only; hardware has none).
     fn truth_cp(&self, k: usize) -> Option<Pose> {
         let _ = k;
@@ -92,6 +96,15 @@ pub struct ServerConfig {
     /// `state_command` `enable` and `home`; motion commands before that are refused and
     /// counted. Off: ready at once, as ctwin's own robot.
     pub crtk_enable: bool,
+    /// Free-running (a lab's rig): the clock follows the wall clock, states go out at
+    /// [`state_rate_hz`](Self::state_rate_hz), frames as fast as they render (or at
+    /// [`frame_rate_hz`](Self::frame_rate_hz)), and nothing waits for the controller.
+    /// Off: lock-step (see the module's docs).
+    pub free_running: bool,
+    /// Free-running: `measured_js` per second.
+    pub state_rate_hz: f64,
+    /// Free-running: frames per second (`None`: as fast as they render).
+    pub frame_rate_hz: Option<f64>,
 }
 
 impl Default for ServerConfig {
@@ -111,6 +124,9 @@ impl Default for ServerConfig {
             jpeg_quality: 90,
             lens_offset: Duration::ZERO,
             crtk_enable: false,
+            free_running: false,
+            state_rate_hz: 200.0,
+            frame_rate_hz: None,
         }
     }
 }
@@ -159,6 +175,9 @@ pub struct ServeReport {
     pub holds: u64,
     /// Image and camera-info bytes published.
     pub frame_bytes: u64,
+    /// Free-running: for each command, from the stamp of the frame it answers to its arrival,
+    /// on the robot's clock (s).
+    pub command_latency_s: Vec<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -363,7 +382,11 @@ impl RobotServer {
             )));
         }
         let calibration = robot.camera().rig().rectified();
-        let result = self.serve(robot, &calibration, stop);
+        let result = if self.config.free_running {
+            self.serve_free(robot, &calibration, stop)
+        } else {
+            self.serve(robot, &calibration, stop)
+        };
         let end = if result.is_ok() {
             OperatingMode::Disabled
         } else {

@@ -32,6 +32,11 @@ pub struct RemoteManipulator {
     pub(super) commands: Arc<ArmCommands>,
     pub(super) limits: Option<JointLimits>,
     pub(super) timeout: Duration,
+    /// Until the first command: how long a state may take (the first frames are whole, and
+    /// behind a router a whole frame takes a while).
+    pub(super) first_timeout: Duration,
+    pub(super) commanded: bool,
+    pub(super) lock_step: bool,
     pub(super) command: CommandKind,
     /// With `servo_jp`: the reference the rates have integrated, at its stamp, and the rate
     /// commanded then.
@@ -75,15 +80,32 @@ impl RemoteManipulator {
     }
 
     fn send(
-        &self,
+        &mut self,
         publisher: &RosPublisher<JointState>,
         m: &JointState,
     ) -> Result<(), DriverError> {
+        self.commanded = true;
         publisher.send(m).map_err(|e| {
             self.link.lose(e.to_string());
             lost_error(e.to_string())
         })
     }
+}
+
+/// A free-running arm's state for the frame of `frame`: the newest stamped at or before it,
+/// else the first after it, within [`STATE_TOLERANCE`](super::STATE_TOLERANCE) of it.
+fn state_at(
+    history: &std::collections::VecDeque<MeasuredJoints>,
+    frame: Timestamp,
+) -> Option<MeasuredJoints> {
+    let tolerance = super::STATE_TOLERANCE.as_nanos() as u64;
+    let before = history.iter().rev().find(|js| js.stamp <= frame);
+    let after = history.iter().find(|js| js.stamp > frame);
+    [before, after]
+        .into_iter()
+        .flatten()
+        .find(|js| js.stamp.0.abs_diff(frame.0) <= tolerance)
+        .copied()
 }
 
 impl ManipulatorDriver for RemoteManipulator {
@@ -95,18 +117,27 @@ impl ManipulatorDriver for RemoteManipulator {
     /// timeout).
     fn measured_js(&mut self) -> Result<MeasuredJoints, DriverError> {
         let k = self.k;
-        let deadline = Instant::now() + self.timeout;
+        let timeout = if self.commanded {
+            self.timeout
+        } else {
+            self.first_timeout
+        };
+        let deadline = Instant::now() + timeout;
+        let lock_step = self.lock_step;
         self.link
             .wait_for(deadline, |s| {
-                let js = s.arms[k].js?;
-                (s.last_frame.is_none_or(|f| js.stamp >= f)).then_some(js)
+                if lock_step {
+                    let js = s.arms[k].js?;
+                    return s.last_frame.is_none_or(|f| js.stamp >= f).then_some(js);
+                }
+                let Some(frame) = s.last_frame else {
+                    return s.arms[k].js;
+                };
+                state_at(&s.arms[k].js_history, frame)
             })
             .map_err(|why| {
                 let why = if why.is_empty() {
-                    format!(
-                        "no measured_js from {} within {:?}",
-                        self.name, self.timeout
-                    )
+                    format!("no measured_js from {} within {timeout:?}", self.name)
                 } else {
                     why
                 };
@@ -124,7 +155,8 @@ impl ManipulatorDriver for RemoteManipulator {
         let stamp = self.command_stamp()?;
         self.reference = None;
         let m = convert::joint_state_as(&self.joint_names, stamp, Some(goal.as_vector()), None);
-        self.send(&self.commands.servo_jp, &m)
+        let commands = self.commands.clone();
+        self.send(&commands.servo_jp, &m)
     }
 
     /// The controller's rate as the robot takes it: `servo_jv`, or (a robot with position
@@ -137,7 +169,8 @@ impl ManipulatorDriver for RemoteManipulator {
         let stamp = self.command_stamp()?;
         if self.command == CommandKind::ServoJv {
             let m = convert::joint_state_as(&self.joint_names, stamp, None, Some(&rate.0));
-            return self.send(&self.commands.servo_jv, &m);
+            let commands = self.commands.clone();
+            return self.send(&commands.servo_jv, &m);
         }
         let position = self.reference_at(stamp)?;
         if let Some(l) = &self.limits {
@@ -150,7 +183,8 @@ impl ManipulatorDriver for RemoteManipulator {
             Some(position.as_vector()),
             Some(&rate.0),
         );
-        self.send(&self.commands.servo_jp, &m)
+        let commands = self.commands.clone();
+        self.send(&commands.servo_jp, &m)
     }
 
     fn measured_cp(&mut self) -> Result<Option<Pose>, DriverError> {
@@ -169,7 +203,8 @@ impl ManipulatorDriver for RemoteManipulator {
         }
         let stamp = self.command_stamp()?;
         let m = convert::jaw_state(stamp, angle, None);
-        self.send(&self.commands.jaw_servo_jp, &m)
+        let commands = self.commands.clone();
+        self.send(&commands.jaw_servo_jp, &m)
     }
 }
 
@@ -208,11 +243,9 @@ impl RemoteStereoSource {
     }
 
     fn ask(&mut self, parts: &[Vec<Rect>; 2]) {
-        if !self.lock_step {
-            // A free-running camera sends whole frames on its own; nobody reads requests.
-            self.asked = true;
-            return;
-        }
+        // Free-running, the request is only a hint (a lab's camera sends whole frames and
+        // nobody reads the topic; a free-running twin draws the regions asked for last): no
+        // frame waits for it.
         let last = self.link.lock().last_frame;
         let lens = |p: &Vec<Rect>| {
             p.iter()

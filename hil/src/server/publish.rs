@@ -36,6 +36,17 @@ impl RobotServer {
         robot: &mut dyn RobotProcess,
         stamp: Timestamp,
     ) -> Result<(), HilError> {
+        self.publish_measured(robot, stamp, true)
+    }
+
+    /// Each arm's measured state (joints, jaw, `measured_cp`, the twin's truth) at `stamp`,
+    /// and its operating state when `with_status`.
+    pub(super) fn publish_measured(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        stamp: Timestamp,
+        with_status: bool,
+    ) -> Result<(), HilError> {
         for k in 0..self.arms.len() {
             let truth = robot.truth_cp(k);
             let driver = robot.arm(k);
@@ -62,7 +73,9 @@ impl RobotServer {
             if let Some(t) = truth {
                 topics.truth.send(&convert::pose_stamped(stamp, "tc", &t))?;
             }
-            self.publish_operating_state(k, stamp)?;
+            if with_status {
+                self.publish_operating_state(k, stamp)?;
+            }
         }
         Ok(())
     }

@@ -10,7 +10,7 @@ use crate::recording;
 use crate::spec::{ImageOptions, LoopSpec, Recording};
 use anyhow::Context;
 use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome, CycleReport};
-use ctwin_controller::driver::ManipulatorDriver;
+use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
 use ctwin_controller::tracker::grey::Rect;
 use ctwin_hil::HilError;
 use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
@@ -72,6 +72,8 @@ pub struct LinkFigures {
     pub frames_refused: u64,
     /// Where the tracker's rig came from: `scenario` or `camera_info`.
     pub calibration: &'static str,
+    /// Whether the robot ran free (the path followed by its clock) rather than in lock-step.
+    pub free_running: bool,
     /// How the wire's `camera_info` rig differs from the scenario's (empty when they agree or
     /// when the wire's was not read).
     pub calibration_disagreements: Vec<String>,
@@ -118,7 +120,11 @@ pub fn run_robot(
     }
     let mut run = RobotLoop::connect(spec, target)?;
     let mut lost = None;
-    for k in 0..spec.frames() {
+    let mut frame = 0;
+    // Lock-step, frame k is the path's k-th; free-running, the path is followed by the
+    // robot's clock: each frame takes the goal of the time of the last frame's stamp.
+    while let Some(k) = run.goal_index(frame) {
+        frame += 1;
         match run.step(k)? {
             RobotStep::Lost(why) => {
                 eprintln!(
@@ -152,6 +158,10 @@ struct RobotLoop<'a> {
     frames: usize,
     calibration: &'static str,
     calibration_disagreements: Vec<String>,
+    /// Free-running: the path by the robot's clock.
+    free_running: bool,
+    /// The first and the last frame's stamps.
+    stamps: Option<(Timestamp, Timestamp)>,
 }
 
 /// How one frame on the robot went.
@@ -168,6 +178,7 @@ impl<'a> RobotLoop<'a> {
     /// Connect to the robot at `target` and build the cycle and the recording for `spec`.
     fn connect(spec: &'a LoopSpec, target: &RobotTarget) -> anyhow::Result<Self> {
         let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
+        let lock_step = target.config.as_ref().is_none_or(|c| c.camera.lock_step);
         let (layout, client_config, enable) = match &target.config {
             None => (
                 RobotLayout::new(&target.namespace, arm_names)?,
@@ -252,7 +263,20 @@ impl<'a> RobotLoop<'a> {
                 "scenario"
             },
             calibration_disagreements,
+            free_running: !lock_step,
+            stamps: None,
         })
+    }
+
+    /// The path's frame that the `frame`-th frame follows, `None` past the path's end.
+    fn goal_index(&self, frame: usize) -> Option<usize> {
+        let k = match (self.free_running, self.stamps) {
+            (false, _) | (true, None) => frame,
+            (true, Some((first, last))) => {
+                ((last.0 - first.0) as f64 * 1e-9 / self.spec.dt).round() as usize + 1
+            }
+        };
+        (k < self.spec.frames()).then_some(k)
     }
 
     /// Frame `k`: step the cycle on the robot's drivers, take the samples, record.
@@ -273,6 +297,10 @@ impl<'a> RobotLoop<'a> {
         let connected = self.connected;
         self.first_frame_s
             .get_or_insert_with(|| connected.elapsed().as_secs_f64());
+        if matches!(report.outcome, CycleOutcome::Stepped) {
+            let first = self.stamps.map_or(report.stamp, |(f, _)| f);
+            self.stamps = Some((first, report.stamp));
+        }
         if !matches!(
             report.outcome,
             CycleOutcome::Stepped | CycleOutcome::FrameMissing
@@ -402,6 +430,7 @@ impl<'a> RobotLoop<'a> {
             frames_dropped: self.client.frames_dropped(),
             frames_refused: self.client.frames_refused(),
             calibration: self.calibration,
+            free_running: self.free_running,
             calibration_disagreements: self.calibration_disagreements,
         };
         Ok(RobotRun {

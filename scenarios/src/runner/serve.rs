@@ -59,6 +59,10 @@ impl RobotProcess for TwinRobot<'_> {
         self.twin.advance().map_err(|e| e.to_string())
     }
 
+    fn period(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.spec.dt)
+    }
+
     fn truth_cp(&self, k: usize) -> Option<Pose> {
         self.twin.arm_truth(k).ok().map(|t| t.tc_t_tip)
     }

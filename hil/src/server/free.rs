@@ -1,0 +1,133 @@
+//! The robot running free, as a lab's rig does: its clock follows the wall clock, its arms'
+//! states go out at their own rate, its cameras send frames as fast as they render (or at a
+//! set rate), and nothing waits for the controller. Commands take effect when they arrive;
+//! the watchdog still holds the arms when they stop.
+//!
+//! The twin's simulation and its renderer share this thread: the clock catches up with the
+//! wall clock between frames, so while a frame renders (tens of ms on lavapipe) no state goes
+//! out, and the states that follow jump by the periods the render took. A region request, when
+//! one comes, is a hint: later frames cover those regions (a lab's camera ignores the topic and
+//! sends whole frames; so does this one until a request comes).
+
+use super::{Command, Inbound, OperatingMode, RobotProcess, RobotServer};
+use crate::HilError;
+use crate::msgs::{RegionRequest, RosMessage};
+use ctwin_controller::camera::RectifiedCalibration;
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::time::{Duration, Instant};
+
+/// How often the operating state goes out while nothing changes it.
+const STATUS_EVERY: Duration = Duration::from_millis(100);
+
+/// The next time a thing due every `every` is due after `now`, on its own grid from `last`
+/// (a late loop skips the beats it missed instead of bunching them).
+fn next_beat(last: Instant, every: Duration, now: Instant) -> Instant {
+    let mut next = last + every;
+    if next <= now {
+        let behind = (now - next).as_nanos() / every.as_nanos().max(1) + 1;
+        next += every * behind as u32;
+    }
+    next
+}
+
+impl RobotServer {
+    pub(super) fn serve_free(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        calibration: &RectifiedCalibration,
+        stop: &AtomicBool,
+    ) -> Result<(), HilError> {
+        let period_ns = robot.period().as_nanos().max(1) as u64;
+        let started = Instant::now();
+        let start_stamp = robot.stamp();
+        let state_every = Duration::from_secs_f64(1.0 / self.config.state_rate_hz.max(1e-3));
+        let frame_every = self
+            .config
+            .frame_rate_hz
+            .map(|hz| Duration::from_secs_f64(1.0 / hz.max(1e-3)));
+        let (mut next_state, mut next_frame, mut next_status) = (started, started, started);
+        let mut last_command: Option<Instant> = None;
+        let mut hint: Option<RegionRequest> = None;
+        let mut early: VecDeque<Inbound> = VecDeque::new();
+        let mut state_sent = None;
+        while !stop.load(Ordering::Relaxed) {
+            let stamp = robot.stamp();
+            while let Some(m) = early.pop_front().or_else(|| self.inbox.try_recv().ok()) {
+                match m {
+                    Inbound::Command(k, command, payload) => {
+                        let answered = self.handle_command(robot, k, command, &payload);
+                        if let Some(t) = answered.filter(|_| command != Command::JawServoJp) {
+                            // The frame's stamp on the robot's clock, which is the wall clock.
+                            let now = start_stamp.0 + started.elapsed().as_nanos() as u64;
+                            self.report
+                                .command_latency_s
+                                .push(now.saturating_sub(t.0) as f64 * 1e-9);
+                        }
+                        if answered.is_some() && command != Command::JawServoJp {
+                            last_command = Some(Instant::now());
+                            if self.mode != OperatingMode::Enabled {
+                                self.set_mode(OperatingMode::Enabled, stamp)?;
+                            }
+                        }
+                    }
+                    Inbound::Region(payload) => match RegionRequest::decode(&payload) {
+                        Ok(r) => hint = Some(r),
+                        Err(e) => self.drops.drop_payload("robot", "region_request", &e),
+                    },
+                    Inbound::StateCommand(k, payload) => {
+                        self.handle_state_command(k, &payload, stamp)?;
+                    }
+                }
+            }
+            let silent = last_command.is_some_and(|t| t.elapsed() > self.config.watchdog);
+            if self.mode == OperatingMode::Enabled && silent {
+                self.watchdog_hold(robot, stamp)?;
+            }
+            // The clock to the wall clock, one period at a time.
+            let due = start_stamp.0 + started.elapsed().as_nanos() as u64;
+            while robot.stamp().0 + period_ns <= due {
+                robot.advance().map_err(HilError::Robot)?;
+                self.report.periods += 1;
+            }
+            let now = Instant::now();
+            let stamp = robot.stamp();
+            if now >= next_state {
+                self.publish_measured(robot, stamp, false)?;
+                state_sent = Some(stamp);
+                next_state = next_beat(next_state, state_every, now);
+            }
+            if now >= next_status {
+                for k in 0..self.arms.len() {
+                    self.publish_operating_state(k, stamp)?;
+                }
+                next_status = now + STATUS_EVERY;
+            }
+            if frame_every.is_none_or(|_| now >= next_frame) {
+                // The state at the frame's own stamp goes out with it (a rig's state stream
+                // has one within a period of any frame; the twin's truth must match a frame).
+                if state_sent != Some(stamp) {
+                    self.publish_measured(robot, stamp, false)?;
+                    state_sent = Some(stamp);
+                }
+                robot.expose().map_err(HilError::Robot)?;
+                self.publish_frame(robot, calibration, hint.as_ref())?;
+                if let Some(every) = frame_every {
+                    next_frame = next_beat(next_frame, every, Instant::now());
+                }
+                continue;
+            }
+            let wake = next_state.min(next_frame).min(next_status);
+            let wait = wake
+                .saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(20));
+            match self.inbox.recv_timeout(wait) {
+                Ok(m) => early.push_back(m),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            }
+        }
+        Ok(())
+    }
+}

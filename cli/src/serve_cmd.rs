@@ -149,6 +149,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         free_running: !config.camera.lock_step,
         state_rate_hz: config.arms[0].state_rate_hz,
         frame_rate_hz: config.camera.rate_hz,
+        allow: config.robot.allow.clone(),
         ..ServerConfig::default()
     };
     let mut server = match RobotServer::new(&endpoints, layout, server_config) {

@@ -260,13 +260,28 @@ impl RosNode {
         name: &str,
         on_payload: impl Fn(Vec<u8>) + Send + Sync + 'static,
     ) -> Result<RosSubscription, HilError> {
+        self.subscribe_with_sender::<M>(name, move |payload, _| on_payload(payload))
+    }
+
+    /// The same, with the publisher's GID from the sample's rmw_zenoh attachment (`None`
+    /// without one), so that a robot can tell who sent a command.
+    pub fn subscribe_with_sender<M: RosMessage>(
+        &self,
+        name: &str,
+        on_payload: impl Fn(Vec<u8>, Option<[u8; 16]>) + Send + Sync + 'static,
+    ) -> Result<RosSubscription, HilError> {
         let topic = Topic::of::<M>(name);
         let token = self.entity_token(EntityKind::Subscription, &topic);
         let key = topic.key_expr(self.domain);
         let subscriber = self
             .session
             .declare_subscriber(key.clone())
-            .callback(move |sample| on_payload(sample.payload().to_bytes().into_owned()))
+            .callback(move |sample| {
+                let gid = sample
+                    .attachment()
+                    .and_then(|a| keys::parse_attachment(&a.to_bytes()).map(|(_, _, gid)| gid));
+                on_payload(sample.payload().to_bytes().into_owned(), gid)
+            })
             .wait()
             .map_err(|e| HilError::Transport(format!("subscriber {key}: {e}")))?;
         let token = self.declare_token(token)?;

@@ -44,6 +44,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::{Duration, Instant};
 
+mod allow;
 mod free;
 mod publish;
 
@@ -105,6 +106,10 @@ pub struct ServerConfig {
     pub state_rate_hz: f64,
     /// Free-running: frames per second (`None`: as fast as they render).
     pub frame_rate_hz: Option<f64>,
+    /// The Zenoh ids (as they print) that may command the robot; empty: anyone who reaches
+    /// it. A command from anyone else is refused, counted in [`ServeReport::unauthorized`]
+    /// and logged, never applied (see the `allow` module's docs for what this does not stop).
+    pub allow: Vec<String>,
 }
 
 impl Default for ServerConfig {
@@ -127,6 +132,7 @@ impl Default for ServerConfig {
             free_running: false,
             state_rate_hz: 200.0,
             frame_rate_hz: None,
+            allow: Vec::new(),
         }
     }
 }
@@ -175,6 +181,8 @@ pub struct ServeReport {
     pub holds: u64,
     /// Image and camera-info bytes published.
     pub frame_bytes: u64,
+    /// Of the refused commands, those from a sender not on the allow-list.
+    pub unauthorized: u64,
     /// Free-running: for each command, from the stamp of the frame it answers to its arrival,
     /// on the robot's clock (s).
     pub command_latency_s: Vec<f64>,
@@ -188,7 +196,7 @@ enum Command {
 }
 
 enum Inbound {
-    Command(usize, Command, Vec<u8>),
+    Command(usize, Command, Vec<u8>, Option<[u8; 16]>),
     Region(Vec<u8>),
     StateCommand(usize, Vec<u8>),
 }
@@ -240,6 +248,9 @@ pub struct RobotServer {
     refusals_logged: u64,
     /// Per arm; every arm is enabled and homed when the robot needs no telling.
     crtk: Vec<CrtkState>,
+    /// Who sent what, for the allow-list.
+    senders: allow::Senders,
+    _senders_watch: Option<zenoh::pubsub::Subscriber<()>>,
 }
 
 /// One refusal in words, for the log.
@@ -288,10 +299,10 @@ impl RobotServer {
                 (arm::JAW_SERVO_JP, Command::JawServoJp),
             ] {
                 let tx: Sender<Inbound> = tx.clone();
-                subscriptions.push(node.subscribe::<JointState>(
+                subscriptions.push(node.subscribe_with_sender::<JointState>(
                     &layout.arm_topic(k, leaf),
-                    move |payload| {
-                        let _ = tx.send(Inbound::Command(k, command, payload));
+                    move |payload, gid| {
+                        let _ = tx.send(Inbound::Command(k, command, payload, gid));
                     },
                 )?);
             }
@@ -319,6 +330,12 @@ impl RobotServer {
             node.publisher(layout.info_topic(0))?,
             node.publisher(layout.info_topic(1))?,
         ];
+        let senders = allow::Senders::default();
+        let senders_watch = if config.allow.is_empty() {
+            None
+        } else {
+            Some(senders.watch(node.session(), config.domain)?)
+        };
         let ready = !config.crtk_enable;
         let crtk = vec![
             CrtkState {
@@ -342,6 +359,8 @@ impl RobotServer {
             report: ServeReport::default(),
             refusals_logged: 0,
             crtk,
+            senders,
+            _senders_watch: senders_watch,
         })
     }
 
@@ -472,8 +491,11 @@ impl RobotServer {
                         Ok(r) => request = Some(r),
                         Err(e) => self.drops.drop_payload("robot", "region_request", &e),
                     },
-                    Some(Inbound::Command(k, command, payload)) => {
-                        if let Some(t) = self.handle_command(robot, k, command, &payload)
+                    Some(Inbound::Command(k, command, payload, gid)) => {
+                        if let Some(t) = self
+                            .admit(k, command, gid)
+                            .then(|| self.handle_command(robot, k, command, &payload))
+                            .flatten()
                             && t >= stamp
                             && command != Command::JawServoJp
                         {
@@ -627,6 +649,34 @@ impl RobotServer {
             }
         }
         Some(stamp)
+    }
+
+    /// Whether a command from the publisher `gid` may be applied: anyone's when there is no
+    /// allow-list, else only its zids'. A refusal is counted and logged; the arm holds.
+    fn admit(&mut self, k: usize, command: Command, gid: Option<[u8; 16]>) -> bool {
+        if self.config.allow.is_empty() {
+            return true;
+        }
+        let zid = gid.and_then(|g| self.senders.zid_of(&g));
+        if zid.as_ref().is_some_and(|z| self.config.allow.contains(z)) {
+            return true;
+        }
+        self.report.unauthorized += 1;
+        let leaf = match command {
+            Command::ServoJp => arm::SERVO_JP,
+            Command::ServoJv => arm::SERVO_JV,
+            Command::JawServoJp => arm::JAW_SERVO_JP,
+        };
+        let who = zid.unwrap_or_else(|| "an unknown sender".into());
+        self.report.refused += 1;
+        let n = self.report.unauthorized;
+        if n <= 10 || n.is_multiple_of(100) {
+            eprintln!(
+                "robot: refused {leaf} for {} from {who}: not on the allow-list ({n} so far); not applied",
+                self.layout.arms()[k]
+            );
+        }
+        false
     }
 
     /// A CRTK `state_command`: `enable`, `disable`, `home`, `unhome` (others are logged and

@@ -510,3 +510,136 @@ fn an_arm_that_never_enables_is_refused_naming_the_state_it_reached() {
     assert!(why.contains("DISABLED and not homed"), "{why}");
     assert!(started.elapsed() < Duration::from_secs(2));
 }
+
+/// A session with a chosen Zenoh id, connecting to `endpoint`.
+fn session_with_id(endpoint: &str, zid: &str) -> zenoh::Session {
+    use zenoh::Wait;
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("id", format!("\"{zid}\"")),
+        ("mode", "\"peer\"".into()),
+        ("scouting/multicast/enabled", "false".into()),
+        ("connect/endpoints", format!("[\"{endpoint}\"]")),
+    ] {
+        config.insert_json5(key, &value).unwrap();
+    }
+    zenoh::open(config).wait().unwrap()
+}
+
+#[test]
+fn only_the_allowed_controller_moves_the_arm() {
+    let endpoint = free_endpoint();
+    let allowed = "a11cef";
+    let served = serve_with(
+        &endpoint,
+        ServerConfig {
+            allow: vec![allowed.into()],
+            ..ServerConfig::default()
+        },
+    );
+    // A controller not on the list: its commands are refused, counted, not applied.
+    let client = connect(&endpoint);
+    let mut source = client.stereo_source(small_rig());
+    let mut arm = client.manipulator(0, None).unwrap();
+    let rate = ConfigurationRate(Vector6::new(0.5, 0.0, 0.0, 0.0, 0.0, 0.0));
+    source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+    source.next_stereo_frame().unwrap().unwrap();
+    let before = arm.measured_js().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    arm.servo_jv(&rate).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    // The allowed one (the same kind of node, its session's id on the list).
+    let trusted = RosNode::new(
+        session_with_id(&endpoint, allowed),
+        0,
+        layout().controller_node(),
+    )
+    .unwrap();
+    let l = layout();
+    let jv = trusted
+        .publisher::<JointState>(&l.arm_topic(0, arm::SERVO_JV))
+        .unwrap();
+    let jv_right = trusted
+        .publisher::<JointState>(&l.arm_topic(1, arm::SERVO_JV))
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    for p in [&jv, &jv_right] {
+        p.send(&ctwin_hil::convert::joint_state(
+            before.stamp,
+            None,
+            Some(&rate.0),
+        ))
+        .unwrap();
+    }
+    let after = client
+        .wait_measured_after(0, before.stamp, Duration::from_secs(2))
+        .unwrap();
+    let report = served.finish();
+    assert_eq!(report.unauthorized, 1, "{report:?}");
+    assert_eq!(report.commands, 2, "{report:?}");
+    // The arm moved at the trusted rate for one period, nothing more.
+    let moved = after.position.as_vector()[0] - before.position.as_vector()[0];
+    assert!((moved - 0.5 * DT).abs() < 1e-12, "{moved}");
+}
+
+#[test]
+fn jpeg_frames_and_the_wires_calibration_reach_the_controller() {
+    let endpoint = free_endpoint();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let served_endpoint = endpoint.clone();
+    let compressed = layout().with_compressed_images();
+    let served_layout = compressed.clone();
+    let handle = std::thread::spawn(move || {
+        let mut server = RobotServer::new(
+            &Endpoints {
+                listen: vec![served_endpoint],
+                connect: vec![],
+            },
+            served_layout,
+            ServerConfig::default(),
+        )?;
+        let mut robot = InMemoryRobot::new(2, small_rig(), DT).unwrap();
+        server.run(&mut robot, &flag)
+    });
+    let client = RobotClient::connect(&endpoint, compressed, ClientConfig::default()).unwrap();
+    let rig = client.camera_info_rig(Duration::from_secs(5)).unwrap();
+    assert!(small_rig().disagreements(&rig).is_empty());
+    let d = (rig.ll_t_rl.translation - small_rig().ll_t_rl.translation).norm();
+    assert!(d < 1e-9, "{d}");
+    let mut source = client.stereo_source(rig);
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
+    // The calibration came with a whole frame; answer it, then ask for a region.
+    let whole = source.next_stereo_frame().unwrap().unwrap();
+    assert_eq!(whole.left().rect().width(), 192);
+    for a in &mut arms {
+        a.measured_js().unwrap();
+        a.servo_jv(&ConfigurationRate::default()).unwrap();
+    }
+    let region = Rect {
+        x0: 20,
+        y0: 10,
+        x1: 60,
+        y1: 40,
+    };
+    source.request_regions(&[region, region]);
+    let frame = source.next_stereo_frame().unwrap().unwrap();
+    assert_eq!(*frame.left().rect(), region);
+    let stamp = frame.stamp();
+    let expect: Vec<f32> = (10..40)
+        .flat_map(|y| (20..60).map(move |x| pattern(x, y, stamp)))
+        .collect();
+    // JPEG at quality 90: within its loss.
+    let worst = frame
+        .left()
+        .data()
+        .iter()
+        .zip(&expect)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 0.1, "{worst}");
+    stop.store(true, Ordering::Relaxed);
+    handle.join().unwrap().unwrap();
+}

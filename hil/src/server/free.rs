@@ -56,8 +56,11 @@ impl RobotServer {
             let stamp = robot.stamp();
             while let Some(m) = early.pop_front().or_else(|| self.inbox.try_recv().ok()) {
                 match m {
-                    Inbound::Command(k, command, payload) => {
-                        let answered = self.handle_command(robot, k, command, &payload);
+                    Inbound::Command(k, command, payload, gid) => {
+                        let answered = self
+                            .admit(k, command, gid)
+                            .then(|| self.handle_command(robot, k, command, &payload))
+                            .flatten();
                         if let Some(t) = answered.filter(|_| command != Command::JawServoJp) {
                             // The frame's stamp on the robot's clock, which is the wall clock.
                             let now = start_stamp.0 + started.elapsed().as_nanos() as u64;

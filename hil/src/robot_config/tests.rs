@@ -1,4 +1,6 @@
 use super::*;
+use ctwin_controller::toml_location::FileError;
+use std::path::Path;
 
 fn parse(source: &str) -> Result<RobotConfig, FileError> {
     parse_robot_config(source, Path::new("rig.toml"))

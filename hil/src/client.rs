@@ -100,12 +100,13 @@ struct ArmState {
     js: Option<MeasuredJoints>,
     jaw: Option<JawState>,
     cp: Option<Pose>,
-    /// The last few truths, oldest first.
+    /// The last two seconds of truths, oldest first.
     truth: std::collections::VecDeque<(Timestamp, Pose)>,
     operating_state: Option<String>,
     /// Whether the arm says it is homed.
     homed: bool,
-    /// The last few states, oldest first (a free-running robot's state at a frame's stamp).
+    /// The last two seconds of states, oldest first (a free-running robot's state at a frame's
+    /// stamp).
     js_history: std::collections::VecDeque<MeasuredJoints>,
     /// Why the last `measured_js` was refused, while none was taken.
     js_refused: Option<String>,
@@ -129,8 +130,25 @@ struct Shared {
     frame_bytes_received: u64,
 }
 
-/// States kept per arm: 0.3 s at 200 Hz.
-const STATES_KEPT: usize = 64;
+/// How much of each arm's state (and the twin's truth) is kept, by stamp: a frame is taken
+/// after it has crossed the wire whole (a whole rgb8 stereo pair is 12 MB; through a router on
+/// a busy machine that takes hundreds of ms), and its state must still be there, however many
+/// states came meanwhile.
+const STATE_HISTORY_NS: u64 = 2_000_000_000;
+
+/// Drop what is older than [`STATE_HISTORY_NS`] before the newest (always keeping the newest).
+fn keep_recent<T>(history: &mut std::collections::VecDeque<T>, stamp: impl Fn(&T) -> u64) {
+    let Some(newest) = history.back().map(&stamp) else {
+        return;
+    };
+    while history.len() > 1
+        && history
+            .front()
+            .is_some_and(|t| newest.saturating_sub(stamp(t)) > STATE_HISTORY_NS)
+    {
+        history.pop_front();
+    }
+}
 
 /// How far a free-running robot's state may lie from the frame it is taken for: ten periods
 /// of a 200 Hz arm. A state further off means the arm's states are late or stopped.
@@ -286,9 +304,7 @@ impl RobotClient {
                             s.arms[k].js = Some(js);
                             let history = &mut s.arms[k].js_history;
                             history.push_back(js);
-                            while history.len() > STATES_KEPT {
-                                history.pop_front();
-                            }
+                            keep_recent(history, |js| js.stamp.0);
                             s.arms[k].js_refused = None;
                             Ok(())
                         }
@@ -328,9 +344,7 @@ impl RobotClient {
                 decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
                     let truths = &mut s.arms[k].truth;
                     truths.push_back((convert::timestamp(&m.header)?, convert::pose(&m)?));
-                    while truths.len() > STATES_KEPT {
-                        truths.pop_front();
-                    }
+                    keep_recent(truths, |(t, _)| t.0);
                     Ok(())
                 }),
             )?);
@@ -515,6 +529,7 @@ impl RobotClient {
             .get(k)?
             .truth
             .iter()
+            .rev()
             .find(|(t, _)| *t == stamp)
             .map(|(_, p)| *p)
     }

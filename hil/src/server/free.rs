@@ -51,7 +51,6 @@ impl RobotServer {
         let mut last_command: Option<Instant> = None;
         let mut hint: Option<RegionRequest> = None;
         let mut early: VecDeque<Inbound> = VecDeque::new();
-        let mut state_sent = None;
         while !stop.load(Ordering::Relaxed) {
             let stamp = robot.stamp();
             while let Some(m) = early.pop_front().or_else(|| self.inbox.try_recv().ok()) {
@@ -98,7 +97,6 @@ impl RobotServer {
             let stamp = robot.stamp();
             if now >= next_state {
                 self.publish_measured(robot, stamp, false)?;
-                state_sent = Some(stamp);
                 next_state = next_beat(next_state, state_every, now);
             }
             if now >= next_status {
@@ -108,14 +106,11 @@ impl RobotServer {
                 next_status = now + STATUS_EVERY;
             }
             if frame_every.is_none_or(|_| now >= next_frame) {
-                // The state at the frame's own stamp goes out with it (a rig's state stream
-                // has one within a period of any frame; the twin's truth must match a frame).
-                if state_sent != Some(stamp) {
-                    self.publish_measured(robot, stamp, false)?;
-                    state_sent = Some(stamp);
-                }
+                // The state at the frame's own stamp goes out with it, once it has rendered (a
+                // rig's state stream has one within a period of any frame; the twin's truth
+                // must match a frame, also for a controller that joined while it rendered).
                 robot.expose().map_err(HilError::Robot)?;
-                self.publish_frame(robot, calibration, hint.as_ref())?;
+                self.publish_frame_with(robot, calibration, hint.as_ref(), true)?;
                 if let Some(every) = frame_every {
                     next_frame = next_beat(next_frame, every, Instant::now());
                 }

@@ -87,6 +87,19 @@ impl RobotServer {
         calibration: &RectifiedCalibration,
         request: Option<&RegionRequest>,
     ) -> Result<(), HilError> {
+        self.publish_frame_with(robot, calibration, request, false)
+    }
+
+    /// The same; with `with_state`, each arm's state at the frame's stamp goes out after the
+    /// frame rendered and before its images (free-running: the state of the frame's instant,
+    /// which a controller that joined while it rendered has not heard yet).
+    pub(super) fn publish_frame_with(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        calibration: &RectifiedCalibration,
+        request: Option<&RegionRequest>,
+        with_state: bool,
+    ) -> Result<(), HilError> {
         let camera = robot.camera();
         let (w, h) = (
             calibration.left.width as i32,
@@ -114,6 +127,9 @@ impl RobotServer {
             Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
         };
         let left_stamp = frame.stamp();
+        if with_state {
+            self.publish_measured(robot, left_stamp, false)?;
+        }
         let right_stamp = Timestamp(left_stamp.0 + self.config.lens_offset.as_nanos() as u64);
         for (lens, (grey, frame_id, cal, stamp)) in [
             (frame.left(), "ll", &calibration.left, left_stamp),

@@ -26,13 +26,16 @@ use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{JawState, JointState as MeasuredJoints, Timestamp};
 use ctwin_controller::kinematics::JointLimits;
 use std::collections::BTreeMap;
-use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
 mod bring_up;
 mod drivers;
+mod link;
+
+use link::Link;
 pub mod pairing;
 
 pub use drivers::{RemoteManipulator, RemoteStereoSource};
@@ -161,54 +164,6 @@ const FRAMES_KEPT: usize = 8;
 fn trim_frames(frames: &mut BTreeMap<u64, Lens>) {
     while frames.len() > FRAMES_KEPT {
         frames.pop_first();
-    }
-}
-
-struct Link {
-    shared: Mutex<Shared>,
-    changed: Condvar,
-}
-
-impl Link {
-    fn lock(&self) -> MutexGuard<'_, Shared> {
-        self.shared.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    fn update(&self, f: impl FnOnce(&mut Shared)) {
-        f(&mut self.lock());
-        self.changed.notify_all();
-    }
-
-    /// Wait until `ready` gives a value, the robot is lost, or `deadline`.
-    fn wait_for<T>(
-        &self,
-        deadline: Instant,
-        mut ready: impl FnMut(&mut Shared) -> Option<T>,
-    ) -> Result<T, String> {
-        let mut s = self.lock();
-        loop {
-            if let Some(why) = &s.lost {
-                return Err(why.clone());
-            }
-            if let Some(v) = ready(&mut s) {
-                return Ok(v);
-            }
-            let now = Instant::now();
-            if now >= deadline {
-                return Err(String::new());
-            }
-            s = self
-                .changed
-                .wait_timeout(s, deadline - now)
-                .unwrap_or_else(|p| p.into_inner())
-                .0;
-        }
-    }
-
-    fn lose(&self, why: String) {
-        self.update(|s| {
-            s.lost.get_or_insert(why);
-        });
     }
 }
 

@@ -441,14 +441,20 @@ fn a_crtk_arm_takes_commands_only_once_enabled_and_homed() {
     }
     client.enable_and_home(0, Duration::from_secs(2)).unwrap();
     client.enable_and_home(1, Duration::from_secs(2)).unwrap();
+    let mut last = Timestamp::default();
     for _ in 0..3 {
         source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
-        source.next_stereo_frame().unwrap().unwrap();
+        last = source.next_stereo_frame().unwrap().unwrap().stamp();
         for a in &mut arms {
             a.measured_js().unwrap();
             a.servo_jv(&rate).unwrap();
         }
     }
+    // The robot moves on only once it has both arms' commands for the last frame: wait for
+    // that, so that stopping it does not race them.
+    client
+        .wait_measured_after(0, last, Duration::from_secs(2))
+        .unwrap();
     let report = served.finish();
     assert_eq!(report.refused, 0);
     assert_eq!(report.commands, 6);

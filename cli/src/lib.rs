@@ -80,6 +80,7 @@ pub enum Command {
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
 pub fn main_entry() -> ExitCode {
     runtime_dir::ensure();
+    ctwin_hil::node::log_from_env();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return usage_error(e),

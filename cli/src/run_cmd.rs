@@ -6,7 +6,9 @@ use crate::suite_cmd::{Suite, run_suite};
 use clap::Args;
 use ctwin_hil::robot_config::load_robot_config;
 use ctwin_scenarios::record::{LoopRecord, Sample};
-use ctwin_scenarios::runner::robot::{LinkFigures, RobotTarget, is_no_robot, run_robot};
+use ctwin_scenarios::runner::robot::{
+    LinkFigures, RobotTarget, is_no_robot, is_transport_config_error, run_robot,
+};
 use ctwin_scenarios::runner::run_with;
 use ctwin_scenarios::scenario::{Scenario, load_scenario};
 use ctwin_scenarios::spec::{LoopSpec, Recording};
@@ -104,6 +106,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         Err(e) if is_no_robot(&e) => {
             eprintln!("error: {e}");
             Ok(ExitCode::from(EXIT_ROBOT))
+        }
+        Err(e) if is_transport_config_error(&e) => {
+            eprintln!("error: {e}");
+            Ok(ExitCode::from(2))
         }
         Err(e) => Err(e),
     }

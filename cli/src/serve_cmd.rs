@@ -150,10 +150,13 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         state_rate_hz: config.arms[0].state_rate_hz,
         frame_rate_hz: config.camera.rate_hz,
         allow: config.robot.allow.clone(),
+        tls: config.transport.tls.clone(),
         ..ServerConfig::default()
     };
     let mut server = match RobotServer::new(&endpoints, layout, server_config) {
         Ok(s) => s,
+        // An endpoint or TLS file the transport refuses is bad input.
+        Err(e @ ctwin_hil::HilError::Config(_)) => return usage(&e),
         Err(e) => {
             eprintln!("error: {e}");
             return Ok(ExitCode::from(crate::run_cmd::EXIT_ROBOT));

@@ -306,7 +306,7 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     // processes its clients: the camera at 30 Hz, nothing in lock-step, the path by the
     // robot's clock.
     let router_endpoint = free_endpoint();
-    let _router = ctwin_hil::node::open_router(&router_endpoint).unwrap();
+    let _router = ctwin_hil::node::open_router(&router_endpoint, None).unwrap();
     let free_config = format!(
         "{}/../scenarios/robots/twin-as-free-rig.toml",
         env!("CARGO_MANIFEST_DIR")

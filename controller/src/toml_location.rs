@@ -61,6 +61,12 @@ impl<'a> Fields<'a> {
         Self { path, source }
     }
 
+    /// A path the file names: relative ones are taken from the file's folder, as its
+    /// reader expects, not from wherever the program runs.
+    pub fn beside_file(&self, named: &str) -> std::path::PathBuf {
+        self.path.parent().unwrap_or(Path::new(".")).join(named)
+    }
+
     /// The error for the value at `span` of `field`.
     pub fn error(&self, span: Range<usize>, field: &str, message: impl Into<String>) -> FileError {
         FileError::at(self.path, self.source, span, field, message)

@@ -20,7 +20,7 @@ use crate::msgs::{
     RosMessage, StringStamped,
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
-use crate::robot_config::{CommandKind, TransportMode};
+use crate::robot_config::{CommandKind, TlsFiles, TransportMode};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{JawState, JointState as MeasuredJoints, Timestamp};
@@ -63,6 +63,8 @@ pub struct ClientConfig {
     pub lock_step: bool,
     /// Per arm, how the controller's rates are sent (`servo_jv` for an arm not listed).
     pub commands: Vec<CommandKind>,
+    /// Mutual TLS (the endpoint is then a `quic/` or `tls/` one).
+    pub tls: Option<TlsFiles>,
 }
 
 impl Default for ClientConfig {
@@ -76,6 +78,7 @@ impl Default for ClientConfig {
             sync_slop: Duration::ZERO,
             lock_step: true,
             commands: Vec::new(),
+            tls: None,
         }
     }
 }
@@ -229,6 +232,7 @@ impl RobotClient {
                 connect: vec![endpoint.to_string()],
             },
             config.mode,
+            config.tls.as_ref(),
         )?;
         let node = RosNode::new(session, config.domain, layout.controller_node())?;
         let n = layout.arms().len();

@@ -25,5 +25,6 @@ pub mod node;
 pub mod robot_config;
 pub mod ros_calibration;
 pub mod server;
+pub mod tls;
 
 pub use error::HilError;

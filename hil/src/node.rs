@@ -7,7 +7,7 @@ use crate::keys::{
     self, EntityId, EntityKind, NodeName, QOS_RELIABLE_KEEP_LAST_10, Topic, liveliness_token,
 };
 use crate::msgs::RosMessage;
-use crate::robot_config::TransportMode;
+use crate::robot_config::{TlsFiles, TransportMode};
 use std::marker::PhantomData;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
@@ -26,6 +26,12 @@ pub struct Endpoints {
     pub connect: Vec<String>,
 }
 
+/// Zenoh's own log on stderr when `RUST_LOG` asks for it (`RUST_LOG=zenoh=debug`): why a
+/// link broke or a TLS handshake was refused. Nothing without `RUST_LOG`.
+pub fn log_from_env() {
+    zenoh::try_init_log_from_env();
+}
+
 /// The link lease (ms): a peer silent this long is gone.
 pub const LINK_LEASE_MS: u64 = 400;
 
@@ -33,15 +39,17 @@ pub const LINK_LEASE_MS: u64 = 400;
 /// error; a connect endpoint with nobody there is not (the peer keeps trying): callers that
 /// need a robot wait for it with their own deadline.
 pub fn open_session(endpoints: &Endpoints) -> Result<zenoh::Session, HilError> {
-    open_session_as(endpoints, TransportMode::Peer)
+    open_session_as(endpoints, TransportMode::Peer, None)
 }
 
 /// Open a Zenoh session on `endpoints` as a peer or as a client of a router (ROS 2's
 /// `rmw_zenohd`: a client listens nowhere and reaches everyone through the router it connects
-/// to).
+/// to). With `tls`, every endpoint is a `quic/` or `tls/` one and both ends of every link show a
+/// certificate signed by the same authority (see [`tls`](crate::tls)).
 pub fn open_session_as(
     endpoints: &Endpoints,
     mode: TransportMode,
+    tls: Option<&TlsFiles>,
 ) -> Result<zenoh::Session, HilError> {
     if mode == TransportMode::Client && !endpoints.listen.is_empty() {
         return Err(HilError::Config(
@@ -96,6 +104,8 @@ pub fn open_session_as(
         LINK_LEASE_MS.to_string(),
     )?;
     set(&mut config, "transport/link/tx/keep_alive", "4".into())?;
+    let all: Vec<&String> = endpoints.listen.iter().chain(&endpoints.connect).collect();
+    crate::tls::configure(&mut config, tls, &all)?;
     zenoh::open(config)
         .wait()
         .map_err(|e| HilError::Transport(format!("cannot open a session on {endpoints:?}: {e}")))
@@ -105,8 +115,9 @@ pub fn open_session_as(
 /// `DEFAULT_RMW_ZENOH_ROUTER_CONFIG.json5`: router mode, multicast scouting off, gossip to
 /// routers and peers, time-stamping on, no failover brokering between peers), listening on
 /// `listen` instead of `tcp/[::]:7447`, with a 60 s link lease. For tests and demos that
-/// need the router a rig has; a lab runs `ros2 run rmw_zenoh_cpp rmw_zenohd`.
-pub fn open_router(listen: &str) -> Result<zenoh::Session, HilError> {
+/// need the router a rig has; a lab runs `ros2 run rmw_zenoh_cpp rmw_zenohd`. With `tls` it
+/// accepts only peers whose certificate its authority signed.
+pub fn open_router(listen: &str, tls: Option<&TlsFiles>) -> Result<zenoh::Session, HilError> {
     let mut config = zenoh::Config::default();
     let set = |config: &mut zenoh::Config, key: &str, value: &str| {
         config
@@ -134,6 +145,7 @@ pub fn open_router(listen: &str) -> Result<zenoh::Session, HilError> {
         "false",
     )?;
     set(&mut config, "transport/link/tx/lease", "60000")?;
+    crate::tls::configure(&mut config, tls, &[&listen.to_string()])?;
     zenoh::open(config)
         .wait()
         .map_err(|e| HilError::Transport(format!("cannot open a router on {listen}: {e}")))

@@ -34,7 +34,7 @@ use crate::msgs::{
     RosMessage, StringStamped,
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
-use crate::robot_config::TransportMode;
+use crate::robot_config::{TlsFiles, TransportMode};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
@@ -111,6 +111,9 @@ pub struct ServerConfig {
     /// it. A command from anyone else is refused, counted in [`ServeReport::unauthorized`]
     /// and logged, never applied (see the `allow` module's docs for what this does not stop).
     pub allow: Vec<String>,
+    /// Mutual TLS (every endpoint is then a `quic/` or `tls/` one): only holders of a certificate the
+    /// authority signed reach the robot at all.
+    pub tls: Option<TlsFiles>,
 }
 
 impl Default for ServerConfig {
@@ -134,6 +137,7 @@ impl Default for ServerConfig {
             state_rate_hz: 200.0,
             frame_rate_hz: None,
             allow: Vec::new(),
+            tls: None,
         }
     }
 }
@@ -274,7 +278,7 @@ impl RobotServer {
         layout: RobotLayout,
         config: ServerConfig,
     ) -> Result<Self, HilError> {
-        let session = open_session_as(endpoints, config.mode)?;
+        let session = open_session_as(endpoints, config.mode, config.tls.as_ref())?;
         let node = RosNode::new(session, config.domain, layout.robot_node())?;
         let (tx, inbox) = channel();
         let mut subscriptions = Vec::new();

@@ -11,7 +11,8 @@
 //! mode = "peer"              # or "client": through a router; ENDPOINT is then the router's
 //! domain = 0                 # ROS_DOMAIN_ID
 //! lost_after_ms = 500        # the robot is lost when measured_js or frames stop this long
-//! # tls_ca = "ca.pem"        # mutual TLS (tls/ endpoints): all three or none
+//! # tls_ca = "ca.pem"        # mutual TLS (quic/ or tls/ endpoints): all three or none, paths from
+//! #                          # this file's folder
 //! # tls_cert = "me.pem"
 //! # tls_key = "me.key"
 //!

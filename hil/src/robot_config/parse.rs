@@ -224,9 +224,9 @@ fn transport(spec: &TransportSpec, fields: &Fields<'_>) -> Result<TransportConfi
     let tls = match (&spec.tls_ca, &spec.tls_cert, &spec.tls_key) {
         (None, None, None) => None,
         (Some(ca), Some(cert), Some(key)) => Some(TlsFiles {
-            ca: ca.get_ref().into(),
-            cert: cert.get_ref().into(),
-            key: key.get_ref().into(),
+            ca: fields.beside_file(ca.get_ref()),
+            cert: fields.beside_file(cert.get_ref()),
+            key: fields.beside_file(key.get_ref()),
         }),
         (ca, cert, key) => {
             let span = [ca, cert, key]

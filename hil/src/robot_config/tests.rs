@@ -191,3 +191,14 @@ fn tls_takes_all_three_files() {
     assert_eq!(tls.ca, PathBuf::from("ca.pem"));
     assert_eq!(tls.key, PathBuf::from("c.key"));
 }
+
+#[test]
+fn tls_files_are_found_beside_the_file_unless_absolute() {
+    let source = "[transport]\ntls_ca = \"certs/ca.pem\"\ntls_cert = \"/etc/lab/me.pem\"\n\
+                  tls_key = \"me.key\"\n";
+    let c = parse_robot_config(source, Path::new("/lab/rigs/psm1.toml")).unwrap();
+    let tls = c.transport.tls.unwrap();
+    assert_eq!(tls.ca, PathBuf::from("/lab/rigs/certs/ca.pem"));
+    assert_eq!(tls.cert, PathBuf::from("/etc/lab/me.pem"));
+    assert_eq!(tls.key, PathBuf::from("/lab/rigs/me.key"));
+}

@@ -199,6 +199,7 @@ impl<'a> RobotLoop<'a> {
                         sync_slop: c.camera.sync_slop,
                         lock_step: c.camera.lock_step,
                         commands: arms.iter().map(|a| a.command).collect(),
+                        tls: c.transport.tls.clone(),
                         ..ClientConfig::default()
                     },
                     arms.iter().map(|a| a.enable).collect(),
@@ -488,4 +489,10 @@ pub fn is_no_robot(e: &anyhow::Error) -> bool {
         e.downcast_ref::<HilError>(),
         Some(HilError::NoRobot { .. } | HilError::Refused(_))
     )
+}
+
+/// Whether `e` is the transport refusing its settings (an endpoint or a TLS file): bad input,
+/// found before any robot is looked for.
+pub fn is_transport_config_error(e: &anyhow::Error) -> bool {
+    matches!(e.downcast_ref::<HilError>(), Some(HilError::Config(_)))
 }

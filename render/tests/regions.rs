@@ -13,6 +13,21 @@ fn luma(p: &image::Rgb<u8>) -> f64 {
     0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
 }
 
+/// Whether grey `g` at `(x, y)` is what a sample falling to the other side of an edge gives:
+/// within two steps of the range the whole frame's lumas span around it (its 3×3
+/// neighbourhood). A wrong value that no edge explains fails.
+fn explained_by_an_edge(full: &image::RgbImage, x: u32, y: u32, g: f64) -> bool {
+    let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+    for v in y.saturating_sub(1)..=(y + 1).min(full.height() - 1) {
+        for u in x.saturating_sub(1)..=(x + 1).min(full.width() - 1) {
+            let l = luma(full.get_pixel(u, v));
+            lo = lo.min(l);
+            hi = hi.max(l);
+        }
+    }
+    hi - lo > 2.0 && g >= lo - 2.0 && g <= hi + 2.0
+}
+
 fn check(settings: RenderSettings) {
     let scene = example_scene(3, true);
     let mut renderer = StereoRenderer::new(StereoRig::default_endoscope(), settings).unwrap();
@@ -85,14 +100,20 @@ fn check(settings: RenderSettings) {
                     let d = (g - luma(image.get_pixel(r.x + x, r.y + y))).abs();
                     worst = worst.max(d);
                     off += usize::from(d > 2.0);
+                    assert!(
+                        d <= 2.0 || explained_by_an_edge(image, r.x + x, r.y + y, g),
+                        "lens {lens} ({}, {}): {g} is no edge's value",
+                        r.x + x,
+                        r.y + y
+                    );
                     sum += d;
                 }
             }
             let n = (r.width * r.height) as usize;
             let mean = sum / n as f64;
-            // A sample centre right on a triangle edge can fall to the other side under the
-            // shifted viewport: at most one sub-sample of a full-contrast edge, in a few pixels
-            // per 10⁵.
+            // A sample centre right on a triangle edge can fall to the other side in a part's
+            // own target (its vertices snap in its own coordinates): at most one sub-sample of
+            // a full-contrast edge, in a few pixels per 10⁵.
             let one_sample = 255.0 / (settings.supersampling.pow(2)) as f64;
             assert!(
                 mean <= 0.6 && off * 10_000 <= n && worst <= one_sample,
@@ -170,18 +191,30 @@ fn region_parts_draw_each_part_and_leave_the_space_between_black() {
             .iter()
             .any(|p| x >= p.x && x < p.x + p.width && y >= p.y && y < p.y + p.height)
     };
-    let (mut drawn, mut worst) = (0, 0.0f64);
+    let (mut drawn, mut at_edges) = (0, 0);
     for y in r.y..r.y + r.height {
         for x in r.x..r.x + r.width {
             let g = got.left.pixels[((y - r.y) * r.width + (x - r.x)) as usize];
             if inside(x, y) {
                 drawn += 1;
-                worst = worst.max((g as f64 - luma(full.left.get_pixel(x, y))).abs());
+                let g = g as f64;
+                if (g - luma(full.left.get_pixel(x, y))).abs() > 2.0 {
+                    // A part's own target snaps vertices in its own coordinates: a sample
+                    // centre within a sub-pixel step of an edge may fall the other way.
+                    assert!(
+                        explained_by_an_edge(&full.left, x, y, g),
+                        "({x}, {y}): {g} is no edge's value"
+                    );
+                    at_edges += 1;
+                }
             } else {
                 assert_eq!(g, 0, "({x}, {y}) lies between the parts");
             }
         }
     }
     assert_eq!(drawn, 90 * 80 + 60 * 70);
-    assert!(worst <= 2.0, "{worst}");
+    assert!(
+        at_edges * 1000 <= drawn,
+        "{at_edges} of {drawn} pixels off at edges"
+    );
 }

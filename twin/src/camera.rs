@@ -19,6 +19,33 @@ struct Exposure {
     seed: u64,
 }
 
+/// Everything a whole view is drawn from: the frame's scene, pose and noise seed, and the
+/// (scaled) rig and settings of the view's renderer.
+#[derive(Clone, Debug)]
+pub struct WholeViewRequest {
+    /// The scene as the frame showed it.
+    pub scene: Scene,
+    /// The left lens's pose.
+    pub world_t_ll: Pose,
+    /// The frame's noise seed.
+    pub seed: u64,
+    /// The rig at the view's scale.
+    pub rig: StereoRig,
+    /// The view renderer's settings (no supersampling, no MSAA).
+    pub settings: RenderSettings,
+}
+
+impl WholeViewRequest {
+    /// Draw it with `renderer` (one built for `rig` and `settings`).
+    pub fn render(
+        &self,
+        renderer: &mut StereoRenderer,
+    ) -> Result<(RgbImage, RgbImage), ctwin_render::RenderError> {
+        let images = renderer.render(&self.scene, &self.world_t_ll, None, self.seed, false)?;
+        Ok((images.left, images.right))
+    }
+}
+
 /// One lens's pixels of the last frame, for recordings (not for the control cycle).
 #[derive(Clone, Debug)]
 pub struct LensPixels {
@@ -167,6 +194,34 @@ impl TwinCamera {
         let (_, viewer) = self.viewer.as_mut().expect("made above");
         let images = viewer.render(&shown.scene, &shown.world_t_ll, None, shown.seed, false)?;
         Ok(Some((images.left, images.right, viewer.rig())))
+    }
+
+    /// What a whole view of the last frame delivered is drawn from, at `scale`, for a renderer
+    /// of its own elsewhere (a recording's thread): `None` before any frame. The view it
+    /// draws equals [`whole_view`](Self::whole_view)'s.
+    pub fn whole_view_request(
+        &self,
+        scale: f64,
+    ) -> Result<Option<WholeViewRequest>, ctwin_render::RenderError> {
+        let Some(shown) = &self.shown else {
+            return Ok(None);
+        };
+        let rig = self
+            .renderer
+            .rig()
+            .scaled(scale)
+            .map_err(|e| ctwin_render::RenderError::Unsupported(e.to_string()))?;
+        Ok(Some(WholeViewRequest {
+            scene: shown.scene.clone(),
+            world_t_ll: shown.world_t_ll,
+            seed: shown.seed,
+            rig,
+            settings: RenderSettings {
+                supersampling: 1,
+                msaa_samples: 1,
+                ..*self.renderer.settings()
+            },
+        }))
     }
 
     /// The size (px) of a whole view at `scale`.

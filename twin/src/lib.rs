@@ -16,7 +16,7 @@ mod error;
 mod task;
 
 pub use arm::{TwinArm, wm_t_tip};
-pub use camera::{LensPixels, RenderedRegion, TwinCamera};
+pub use camera::{LensPixels, RenderedRegion, TwinCamera, WholeViewRequest};
 pub use task::{DEFAULT_LOAD_LAG_S, TimedEvent, TwinTask};
 
 use ctwin_controller::Pose;

@@ -6,6 +6,7 @@
 
 mod frame;
 mod markers;
+mod parts;
 mod regions;
 mod setup;
 

@@ -2,16 +2,12 @@
 //! grey, with everything set up once and reused.
 //!
 //! Against [`StereoRenderer::render`] (whole frames, colour, ground truth, MSAA), this path
-//! keeps grow-only vertex, index, output and read-back buffers, its uniforms and bind groups;
-//! each lens draws only its own region (its box of the intermediate image, cleared by a
-//! scissored background pass); both lenses go in one submission with one wait, and only the
-//! regions' grey pixels come back. Lavapipe shades on the CPU, so what is left is per pixel.
-//!
-//! The scene pass draws into the whole-frame intermediate targets through the whole-frame
-//! viewport, exactly as a whole frame does (scissored to the box): a region-sized target with
-//! the viewport shrunk to it, tried first, made lavapipe's rasteriser spend seconds on (and
-//! once loop forever over) triangles that reach far outside so small a viewport.
+//! keeps grow-only vertex, index, output and read-back buffers, and per part (one marker's
+//! region) an intermediate target the size of its box with its uniforms and bind groups
+//! ([`parts`](super::parts)); both lenses and every part go in one submission with one wait,
+//! and only the regions' grey pixels come back. No pass touches a whole-frame target.
 
+use super::parts::{PartBindings, PartTarget, grown};
 use super::*;
 
 /// One lens's region of a frame, as grey.
@@ -32,16 +28,14 @@ pub struct StereoRegions {
     pub right: GreyRegion,
 }
 
-/// Targets, buffers and bind groups of one lens, resized when a frame needs more (or much
-/// less).
+/// The output and read-back of one lens, resized when a frame needs more (or much less), and
+/// its parts' intermediate targets.
 pub(super) struct RegionLens {
     output: wgpu::Texture,
     output_view: wgpu::TextureView,
     output_capacity: (u32, u32),
     readback: wgpu::Buffer,
-    view_uniform: wgpu::Buffer,
-    remap_uniform: wgpu::Buffer,
-    groups: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
+    parts: Vec<PartTarget>,
 }
 
 /// Everything the region path reuses.
@@ -54,16 +48,11 @@ pub(super) struct RegionResources {
     grey_pipeline: wgpu::RenderPipeline,
 }
 
-/// The size an output of `have` should have for `need`: kept while it holds `need` and is not
-/// more than twice as large (a frame clears its whole output, so a region after a whole-image
-/// search must not keep clearing a whole image), else `need` rounded up so that a moving region
-/// rarely changes it.
-fn grown(need: u32, have: u32) -> u32 {
-    if need <= have && 2 * need >= have {
-        have
-    } else {
-        need.div_ceil(64) * 64
-    }
+/// `source` grown to start on even texels: fragments shade in 2×2 quads, whose texture
+/// derivatives (and so the label's filtering) must be those of the whole image.
+fn quad_aligned((x, y, w, h): (u32, u32, u32, u32)) -> (u32, u32, u32, u32) {
+    let (ax, ay) = (x & !1, y & !1);
+    (ax, ay, w + (x - ax), h + (y - ay))
 }
 
 /// Bytes per row of a read-back of `width` one-byte texels.
@@ -73,23 +62,13 @@ fn padded_row(width: u32) -> u32 {
 
 impl RegionLens {
     fn new(gpu: &GpuContext) -> Self {
-        let uniform = |label, size: usize| {
-            gpu.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: size as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
         let (output, output_view, readback) = Self::outputs(gpu, (64, 64));
         Self {
             output,
             output_view,
             output_capacity: (64, 64),
             readback,
-            view_uniform: uniform("view", std::mem::size_of::<ViewUniform>()),
-            remap_uniform: uniform("remap", std::mem::size_of::<RemapUniform>()),
-            groups: None,
+            parts: Vec::new(),
         }
     }
 
@@ -285,7 +264,11 @@ impl StereoRenderer {
         gpu.queue.write_buffer(&resources.vertices, 0, vertex_bytes);
         gpu.queue.write_buffer(&resources.indices, 0, index_bytes);
         if resources.markers_built != uploads {
-            resources.lenses.iter_mut().for_each(|l| l.groups = None);
+            resources
+                .lenses
+                .iter_mut()
+                .flat_map(|l| l.parts.iter_mut())
+                .for_each(PartTarget::forget_groups);
             resources.markers_built = uploads;
         }
         let markers = self.markers.as_ref().expect("prepared");
@@ -294,85 +277,43 @@ impl StereoRenderer {
             ..Default::default()
         });
         let tissue_view = self.tissue.create_view(&Default::default());
+        let bindings = PartBindings {
+            gpu,
+            scene_layout: &self.scene_layout,
+            remap_layout: &self.remap_layout,
+            markers: &marker_view,
+            marker_sampler: &self.marker_sampler,
+            tissue: &tissue_view,
+            tissue_sampler: &self.tissue_sampler,
+            linear_sampler: &self.linear_sampler,
+        };
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let s = &self.settings.sensor;
+        let vertices = resources.vertices.slice(..vertex_bytes.len() as u64);
+        let indices = resources.indices.slice(..index_bytes.len() as u64);
         for (lens, roi) in regions.iter().enumerate() {
             let t = &self.lenses[lens];
             let v = &t.view;
-            let grow = v.scale as f64 * s.blur_reach_px();
+            // The box holds the blur's taps and the supersampling filter's (half a sample
+            // each side, and the bilinear neighbour).
+            let grow = v.scale as f64 * s.blur_reach_px() + 0.5 * v.scale as f64 + 1.0;
             let r = &mut resources.lenses[lens];
             r.reserve(gpu, (roi.width, roi.height));
-            let (view_uniform, remap_uniform) = uniforms[lens];
-            gpu.queue
-                .write_buffer(&r.view_uniform, 0, bytemuck::bytes_of(&view_uniform));
-            gpu.queue
-                .write_buffer(&r.remap_uniform, 0, bytemuck::bytes_of(&remap_uniform));
-            let colour = t.colour.create_view(&Default::default());
-            let depth = t.depth.create_view(&Default::default());
-            if r.groups.is_none() {
-                let lut_view = t.lut.create_view(&Default::default());
-                let entry = |binding, resource| wgpu::BindGroupEntry { binding, resource };
-                let scene_group = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("region scene"),
-                    layout: &self.scene_layout,
-                    entries: &[
-                        entry(0, r.view_uniform.as_entire_binding()),
-                        entry(1, wgpu::BindingResource::TextureView(&marker_view)),
-                        entry(2, wgpu::BindingResource::Sampler(&self.marker_sampler)),
-                        entry(3, wgpu::BindingResource::TextureView(&tissue_view)),
-                        entry(4, wgpu::BindingResource::Sampler(&self.tissue_sampler)),
-                    ],
-                });
-                let remap_group = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("region remap"),
-                    layout: &self.remap_layout,
-                    entries: &[
-                        entry(0, r.remap_uniform.as_entire_binding()),
-                        entry(1, wgpu::BindingResource::TextureView(&lut_view)),
-                        entry(2, wgpu::BindingResource::TextureView(&colour)),
-                        entry(3, wgpu::BindingResource::Sampler(&self.linear_sampler)),
-                    ],
-                });
-                r.groups = Some((scene_group, remap_group));
+            while r.parts.len() < parts[lens].len() {
+                r.parts.push(PartTarget::new(gpu));
             }
-            let (scene_group, remap_group) = r.groups.as_ref().expect("built above");
-            {
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("region scene"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &colour,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                        view: &depth,
-                        depth_ops: Some(wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: wgpu::StoreOp::Store,
-                        }),
-                        stencil_ops: None,
-                    }),
-                    ..Default::default()
-                });
-                // Each part's box alone: cleared by the background pass, then the scene.
-                pass.set_bind_group(0, scene_group, &[]);
-                pass.set_vertex_buffer(0, resources.vertices.slice(..vertex_bytes.len() as u64));
-                pass.set_index_buffer(
-                    resources.indices.slice(..index_bytes.len() as u64),
-                    wgpu::IndexFormat::Uint32,
+            let lut_view = t.lut.create_view(&Default::default());
+            for (part, target) in parts[lens].iter().zip(&mut r.parts) {
+                let source = quad_aligned(v.source_box(part, grow));
+                target.reserve(gpu, (source.2, source.3));
+                target.write_uniforms(gpu, v, uniforms[lens], source);
+                target.groups(&bindings, &lut_view);
+                target.encode_scene(
+                    &mut encoder,
+                    &self.colour_pipeline,
+                    (&vertices, &indices, index_count),
+                    source,
                 );
-                for part in parts[lens] {
-                    let (sx, sy, sw, sh) = v.source_box(part, grow);
-                    pass.set_scissor_rect(sx, sy, sw, sh);
-                    pass.set_pipeline(&self.background_pipelines[1]);
-                    pass.draw(0..3, 0..1);
-                    pass.set_pipeline(&self.colour_pipeline);
-                    pass.draw_indexed(0..index_count, 0, 0..1);
-                }
             }
             {
                 let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -390,8 +331,8 @@ impl StereoRenderer {
                 });
                 pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
                 pass.set_pipeline(&resources.grey_pipeline);
-                pass.set_bind_group(0, remap_group, &[]);
-                for part in parts[lens] {
+                for (part, target) in parts[lens].iter().zip(&r.parts) {
+                    pass.set_bind_group(0, target.remap_group(), &[]);
                     pass.set_scissor_rect(part.x - roi.x, part.y - roi.y, part.width, part.height);
                     pass.draw(0..3, 0..1);
                 }
@@ -419,9 +360,16 @@ impl StereoRenderer {
         let bytes = gpu.read_buffers(&[&left.readback, &right.readback])?;
         if self.profile {
             eprintln!(
-                "  regions: mesh and set-up {:.1} ms, GPU {:.1} ms",
+                "  regions: mesh and set-up {:.1} ms, GPU {:.1} ms, {} triangles, regions {}×{} and {}×{} px in {} and {} parts",
                 (t1 - t0).as_secs_f64() * 1e3,
-                t1.elapsed().as_secs_f64() * 1e3
+                t1.elapsed().as_secs_f64() * 1e3,
+                index_count / 3,
+                regions[0].width,
+                regions[0].height,
+                regions[1].width,
+                regions[1].height,
+                parts[0].len(),
+                parts[1].len(),
             );
         }
         let unpad = |raw: &[u8], roi: &Roi| GreyRegion {

@@ -25,8 +25,11 @@
 //! The file is flushed (its open chunk finished) every second of run time, so a run killed
 //! midway leaves a file a reader opens up to its last second.
 
+mod background;
 mod frame;
 mod schemas;
+
+pub use background::{BackgroundRecorder, OwnedFrame};
 
 pub mod records;
 

@@ -51,7 +51,7 @@ pub struct LoopRunner {
     twin: Twin,
     cycle: ControlCycle,
     setups: Vec<ArmSetup>,
-    recorder: Option<recording::Recorder>,
+    recorder: Option<recording::BackgroundRecorder>,
     arms: Vec<ArmRecord>,
     frame_samples: Vec<Sample>,
     frame: usize,
@@ -99,19 +99,21 @@ impl LoopRunner {
             )?);
         }
         let recorder = match &spec.record {
-            Some(r) => Some(recording::Recorder::create(
-                &r.path,
-                &recording::RunSetup {
-                    scenario: &r.scenario,
-                    dt: spec.dt,
-                    rig: &spec.rig,
-                    tracker_rig: &spec.tracker_rig,
-                    tracker: &spec.tracker,
-                    arms: &setups,
-                    loads: &spec.known_loads(),
-                },
-                r.images,
-                recording::flush_every(spec.dt),
+            Some(r) => Some(recording::BackgroundRecorder::spawn(
+                recording::Recorder::create(
+                    &r.path,
+                    &recording::RunSetup {
+                        scenario: &r.scenario,
+                        dt: spec.dt,
+                        rig: &spec.rig,
+                        tracker_rig: &spec.tracker_rig,
+                        tracker: &spec.tracker,
+                        arms: &setups,
+                        loads: &spec.known_loads(),
+                    },
+                    r.images,
+                    recording::flush_every(spec.dt),
+                )?,
             )?),
             None => None,
         };
@@ -202,19 +204,21 @@ impl LoopRunner {
             })
             .collect();
         let spec = &*self.spec;
-        self.recorder = Some(recording::Recorder::create(
-            &recording.path,
-            &recording::RunSetup {
-                scenario: &recording.scenario,
-                dt: spec.dt,
-                rig: &spec.rig,
-                tracker_rig: &spec.tracker_rig,
-                tracker: &spec.tracker,
-                arms: &self.setups,
-                loads: &loads,
-            },
-            recording.images,
-            recording::flush_every(spec.dt),
+        self.recorder = Some(recording::BackgroundRecorder::spawn(
+            recording::Recorder::create(
+                &recording.path,
+                &recording::RunSetup {
+                    scenario: &recording.scenario,
+                    dt: spec.dt,
+                    rig: &spec.rig,
+                    tracker_rig: &spec.tracker_rig,
+                    tracker: &spec.tracker,
+                    arms: &self.setups,
+                    loads: &loads,
+                },
+                recording.images,
+                recording::flush_every(spec.dt),
+            )?,
         )?);
         Ok(())
     }
@@ -369,7 +373,8 @@ impl LoopRunner {
     }
 
     /// Frame `k` into the recording, if one is written (with a whole view when its
-    /// options ask for one this frame).
+    /// options ask for one this frame): handed to the recording's thread, which encodes,
+    /// draws the view with its own renderer and writes.
     fn record(
         &mut self,
         k: usize,
@@ -377,33 +382,28 @@ impl LoopRunner {
         goals: &[ArmGoal],
         truths: &[ArmTruth],
     ) -> anyhow::Result<()> {
-        let view = match &self.spec.record {
-            Some(r) if r.images.view_at(k) => self
-                .twin
-                .camera_mut()
-                .whole_view(r.images.scale)?
-                .map(|(left, right, rig)| (left, right, rig.clone())),
-            _ => None,
-        };
         let Some(r) = &mut self.recorder else {
             return Ok(());
         };
-        r.frame(
+        let view = match &self.spec.record {
+            Some(options) if options.images.view_at(k) => self
+                .twin
+                .camera()
+                .whole_view_request(options.images.scale)?,
+            _ => None,
+        };
+        r.frame(recording::OwnedFrame {
             k,
-            &recording::FrameRecord {
-                report,
-                goals,
-                samples: &self.frame_samples,
-                truths,
-                world_t_ll: self.twin.world_t_ll(),
-                scene: Some(self.twin.scene()),
-                rendered: self.twin.camera().last_rendered(),
-                view: view
-                    .as_ref()
-                    .map(|(left, right, rig)| recording::WholeView { left, right, rig }),
-                suture: self.suture.as_ref().and_then(|s| s.frames.last()),
-            },
-        )
+            report: report.clone(),
+            goals: goals.to_vec(),
+            samples: self.frame_samples.clone(),
+            truths: truths.to_vec(),
+            world_t_ll: *self.twin.world_t_ll(),
+            scene: Some(self.twin.scene().clone()),
+            rendered: self.twin.camera().last_rendered().cloned(),
+            view,
+            suture: self.suture.as_ref().and_then(|s| s.frames.last()).cloned(),
+        })
     }
 
     /// Close the recording and hand over the record.

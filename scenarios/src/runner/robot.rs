@@ -147,7 +147,7 @@ struct RobotLoop<'a> {
     cycle: ControlCycle,
     source: ctwin_hil::client::RemoteStereoSource,
     arms: Vec<RemoteManipulator>,
-    recorder: Option<recording::Recorder>,
+    recorder: Option<recording::BackgroundRecorder>,
     records: Vec<ArmRecord>,
     stages: StageTimes,
     connected: Instant,
@@ -241,7 +241,9 @@ impl<'a> RobotLoop<'a> {
             })
             .collect::<anyhow::Result<_>>()?;
         let recorder = match &spec.record {
-            Some(r) => Some(robot_recorder(spec, r, &setups)?),
+            Some(r) => Some(recording::BackgroundRecorder::spawn(robot_recorder(
+                spec, r, &setups,
+            )?)?),
             None => None,
         };
         Ok(Self {
@@ -396,20 +398,18 @@ impl<'a> RobotLoop<'a> {
                 drawn,
             })
         });
-        r.frame(
+        r.frame(recording::OwnedFrame {
             k,
-            &recording::FrameRecord {
-                report,
-                goals,
-                samples,
-                truths: &[],
-                world_t_ll: &self.spec.world_t_ll,
-                scene: None,
-                rendered: rendered.as_ref(),
-                view: None,
-                suture: None,
-            },
-        )
+            report: report.clone(),
+            goals: goals.to_vec(),
+            samples: samples.to_vec(),
+            truths: Vec::new(),
+            world_t_ll: self.spec.world_t_ll,
+            scene: None,
+            rendered,
+            view: None,
+            suture: None,
+        })
     }
 
     /// Close the recording; the record and the transport's figures.

@@ -63,14 +63,18 @@ impl BackgroundRecorder {
 
     /// Queue `frame` (waits only while the queue is full). The thread's error, if it stopped.
     pub fn frame(&mut self, frame: OwnedFrame) -> anyhow::Result<()> {
-        let sent = self.frames.as_ref().is_some_and(|tx| tx.send(frame).is_ok());
-        match sent {
-            true => Ok(()),
-            // The thread ended early: its error says why.
-            _ => Err(self.join().err().unwrap_or_else(|| {
-                anyhow::anyhow!("the recording's thread stopped without an error")
-            })),
+        if self
+            .frames
+            .as_ref()
+            .is_some_and(|tx| tx.send(frame).is_ok())
+        {
+            return Ok(());
         }
+        // The thread ended early: its error says why.
+        Err(self
+            .join()
+            .err()
+            .unwrap_or_else(|| anyhow::anyhow!("the recording's thread stopped without an error")))
     }
 
     /// Write what is queued and finish the file.

@@ -38,7 +38,12 @@ impl Engine {
 
     /// The session on a worker thread; `repaint` is called after every published snapshot
     /// (to wake the window).
-    pub fn threaded(session: Session, repaint: Box<dyn Fn() + Send>) -> Self {
+    pub fn threaded(mut session: Session, repaint: Box<dyn Fn() + Send>) -> Self {
+        // Behind a window the views never hold the loop up (`CTWIN_SANDBOX_VIEWS_INLINE=1`:
+        // drawn on the loop's thread, as tests draw them).
+        if std::env::var_os("CTWIN_SANDBOX_VIEWS_INLINE").is_none_or(|v| v != "1") {
+            session.draw_views_apart();
+        }
         let (commands, inbox) = channel();
         let latest = Arc::new(Mutex::new(None));
         let shared = Arc::clone(&latest);
@@ -165,6 +170,8 @@ fn work(
             publish(&mut session, false);
         } else if changed {
             publish(&mut session, true);
+        } else if session.views_drawn() {
+            publish(&mut session, false);
         }
     }
 }

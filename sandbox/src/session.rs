@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 mod snapshot;
+mod view_worker;
 mod views;
 
 use snapshot::mean_into;
@@ -123,6 +124,10 @@ pub struct Session {
     view_every: usize,
     native: Option<NativeViews>,
     stage_ms: [f64; 3],
+    /// The views' own thread, when they are drawn apart from the loop.
+    view_worker: Option<view_worker::ViewWorker>,
+    /// The orbit of the last 3-D view asked of the views' thread.
+    orbit_requested: Option<Orbit>,
 }
 
 /// Frames between whole views while running (the tracker's regions are pasted in each frame).
@@ -168,6 +173,8 @@ impl Session {
             view_every: VIEW_EVERY,
             native: None,
             stage_ms: [0.0; 3],
+            view_worker: None,
+            orbit_requested: None,
         };
         session.orbit = orbit;
         session.orbit_centre = orbit_centre;
@@ -200,6 +207,26 @@ impl Session {
     /// Draw the endoscope views into `native` from now on (the window's textures).
     pub fn set_native_views(&mut self, native: NativeViews) {
         self.native = Some(native);
+    }
+
+    /// Draw the endoscope's and the 3-D views on a thread of their own, with their own
+    /// device, so that the loop never waits for them (a loop behind a window on a software
+    /// adapter). Views drawn into the window's textures ([`set_native_views`](Self::set_native_views),
+    /// a GPU adapter) stay on the loop's device. `false` when the thread could not start (the
+    /// views are then drawn in line).
+    pub fn draw_views_apart(&mut self) -> bool {
+        if self.native.is_some() {
+            return false;
+        }
+        self.view_worker = view_worker::ViewWorker::spawn().ok();
+        self.view_worker.is_some()
+    }
+
+    /// Whether views drawn apart wait to be shown (a new snapshot shows them).
+    pub fn views_drawn(&self) -> bool {
+        self.view_worker
+            .as_ref()
+            .is_some_and(view_worker::ViewWorker::has_drawn)
     }
 
     /// Frames between whole views while running.

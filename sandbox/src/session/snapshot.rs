@@ -207,7 +207,15 @@ impl Session {
         let stale = self
             .views_frame
             .is_none_or(|f| f != frame && (fresh_views || frame >= f + self.view_every));
-        if frame > 0 && (stale || self.views.is_none()) {
+        if self.view_worker.is_some() {
+            self.collect_drawn_views();
+            if frame > 0 && stale {
+                self.request_views()?;
+                self.views_frame = Some(frame);
+            } else if frame > 0 && self.orbit_requested != Some(self.orbit) {
+                self.request_orbit();
+            }
+        } else if frame > 0 && (stale || self.views.is_none()) {
             let started = std::time::Instant::now();
             self.render_views()?;
             mean_into(&mut self.stage_ms[1], started.elapsed().as_secs_f64() * 1e3);

@@ -1,7 +1,8 @@
 //! The endoscope's whole views (every few frames, the tracker's regions pasted in) and the
 //! 3-D view from the free orbit camera.
 
-use super::snapshot::{ArmView, StereoView, axes_in};
+use super::snapshot::{ArmView, StereoView, axes_in, mean_into};
+use super::view_worker::OrbitRequest;
 use super::{ORBIT_SIZE, Session, VIEW_SCALE};
 use ctwin_controller::Pose;
 use ctwin_controller::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
@@ -11,6 +12,16 @@ use ctwin_twin::GroundTruth;
 use image::RgbImage;
 use nalgebra::Vector3;
 use std::sync::Arc;
+
+/// The 3-D view's renderer: no supersampling, no MSAA, an ideal sensor.
+fn orbit_settings() -> RenderSettings {
+    RenderSettings {
+        supersampling: 1,
+        msaa_samples: 1,
+        sensor: ctwin_render::SensorSettings::ideal(),
+        ..RenderSettings::default()
+    }
+}
 
 /// The free camera of the 3-D view: on a sphere about the workspace, looking at its centre.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -176,6 +187,59 @@ impl Session {
         Some((world_t_cam, rig))
     }
 
+    /// Pick up what the views' thread drew.
+    pub(super) fn collect_drawn_views(&mut self) {
+        let Some(worker) = &self.view_worker else {
+            return;
+        };
+        let drawn = worker.take();
+        if let Some((images, ms)) = drawn.endoscope {
+            let version = self.views.as_ref().map_or(0, |v| v.version + 1);
+            self.views = Some(StereoView {
+                images: Some(images),
+                version,
+            });
+            mean_into(&mut self.stage_ms[1], ms);
+        }
+        if let Some((frame, orbit, image, ms)) = drawn.orbit {
+            self.orbit_view = Some((frame, orbit, image));
+            mean_into(&mut self.stage_ms[2], ms);
+        }
+        if let Some(e) = drawn.error {
+            self.message = Some(e);
+        }
+    }
+
+    /// Ask the views' thread for the endoscope's views of the last frame (the tracker's
+    /// regions pasted in) and the 3-D view.
+    pub(super) fn request_views(&mut self) -> anyhow::Result<()> {
+        let camera = self.runner.twin().camera();
+        if let (Some(worker), Some(request)) =
+            (&self.view_worker, camera.whole_view_request(VIEW_SCALE)?)
+        {
+            worker.endoscope(request, camera.last_rendered().cloned());
+        }
+        self.request_orbit();
+        Ok(())
+    }
+
+    /// Ask the views' thread for the 3-D view from the orbit as it is now.
+    pub(super) fn request_orbit(&mut self) {
+        let (Some(worker), Some((world_t_cam, rig))) = (&self.view_worker, self.orbit_camera())
+        else {
+            return;
+        };
+        worker.orbit(OrbitRequest {
+            scene: self.runner.twin().scene().clone(),
+            world_t_cam,
+            rig,
+            settings: orbit_settings(),
+            frame: self.runner.frame(),
+            orbit: self.orbit,
+        });
+        self.orbit_requested = Some(self.orbit);
+    }
+
     pub(super) fn render_orbit(&mut self) -> anyhow::Result<()> {
         let frame = self.runner.frame();
         if self
@@ -190,13 +254,7 @@ impl Session {
         };
         if self.orbit_renderer.is_none() {
             let gpu = self.runner.twin().camera().gpu().clone();
-            let settings = RenderSettings {
-                supersampling: 1,
-                msaa_samples: 1,
-                sensor: ctwin_render::SensorSettings::ideal(),
-                ..RenderSettings::default()
-            };
-            self.orbit_renderer = Some(StereoRenderer::with_gpu(gpu, rig, settings)?);
+            self.orbit_renderer = Some(StereoRenderer::with_gpu(gpu, rig, orbit_settings())?);
         }
         let renderer = self.orbit_renderer.as_mut().expect("made above");
         let scene = self.runner.twin().scene().clone();

@@ -290,3 +290,47 @@ fn the_suture_and_two_arm_scenarios_run_in_the_sandbox() {
         assert_eq!(s.history.iter().map(Vec::len).collect::<Vec<_>>(), [3, 3]);
     }
 }
+
+/// Views drawn on their own thread (as behind a window on a software adapter) are the views
+/// drawn in line, pixel for pixel (on their own device, from the frame's scene, pose and
+/// seed), and the session picks them up when they are done.
+#[test]
+fn views_drawn_apart_equal_the_views_drawn_in_line() {
+    use ctwin_sandbox::Command;
+    let open = || Session::open(std::path::Path::new(SCENARIO), None).unwrap();
+    let (mut inline, mut apart) = (open(), open());
+    assert!(apart.draw_views_apart());
+    for s in [&mut inline, &mut apart] {
+        for _ in 0..3 {
+            s.apply(Command::Step).unwrap();
+        }
+    }
+    let expected = inline.snapshot(true).unwrap();
+    apart.snapshot(true).unwrap();
+    let started = std::time::Instant::now();
+    while !apart.views_drawn() {
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(60),
+            "no views"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // Both pictures, possibly in two pick-ups.
+    let mut got = apart.snapshot(false).unwrap();
+    while got.orbit_view.is_none() {
+        assert!(started.elapsed() < std::time::Duration::from_secs(60));
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        got = apart.snapshot(false).unwrap();
+    }
+    assert_eq!(got.frame, 3);
+    let images = |s: &ctwin_sandbox::Snapshot| s.views.as_ref().unwrap().images.clone().unwrap();
+    let (want, have) = (images(&expected), images(&got));
+    assert!(
+        *want[0] == *have[0] && *want[1] == *have[1],
+        "endoscope views differ"
+    );
+    assert!(
+        **expected.orbit_view.as_ref().unwrap() == **got.orbit_view.as_ref().unwrap(),
+        "3-D views differ"
+    );
+}

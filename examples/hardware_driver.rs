@@ -152,6 +152,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .ok_or("degenerate camera pose")?,
         wm_t_tip: Pose::translation_z(0.0105),
         config: ControllerConfig::default(),
+        controller: None,
     };
     let mut cycle = ControlCycle::new(camera.rig.clone(), vec![setup], TrackerConfig::default())?;
     let goal = [ArmGoal {

@@ -45,6 +45,11 @@ pub struct RunArgs {
     /// calibration. It replaces `--namespace` and `--domain`.
     #[arg(long, value_name = "FILE", requires = "robot", conflicts_with_all = ["namespace", "domain"])]
     pub robot_config: Option<PathBuf>,
+    /// The control law of every arm, over the scenario's `[control] law`: `paper_pd` (eq. 9),
+    /// `tracking`, or a registered controller's name. On the Table I suite, `tracking` adds
+    /// ctwin's tracking law as a column beside the paper's law.
+    #[arg(long, value_name = "NAME")]
+    pub law: Option<String>,
 }
 
 /// Exit status of a run whose robot was not found or was lost.
@@ -65,13 +70,19 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         }
         return run_suite(args, &suite);
     }
-    let scenario = match load_scenario(&args.scenario) {
+    let mut scenario = match load_scenario(&args.scenario) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
             return Ok(ExitCode::from(2));
         }
     };
+    if let Some(law) = &args.law
+        && let Err(why) = scenario.set_law(law)
+    {
+        eprintln!("error: --law: {why}");
+        return Ok(ExitCode::from(2));
+    }
     if args.robot.is_some() && scenario.suture.is_some() {
         eprintln!(
             "error: {}: the suture runs in process only for now (its needle, grasps and grape live in the twin's task world)",

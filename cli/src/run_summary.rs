@@ -8,7 +8,7 @@ use ctwin_scenarios::runner::robot::LinkFigures;
 use ctwin_scenarios::runner::robot::TruthSource;
 use ctwin_scenarios::scenario::Scenario;
 use ctwin_scenarios::stats::{
-    following_error, following_error_max, vision_error, vision_error_max,
+    following_error, following_error_max, following_error_quantile, vision_error, vision_error_max,
 };
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -55,6 +55,7 @@ pub(crate) fn summary_json(
     let mut summary = json!({
         "scenario": scenario.name,
         "run": label,
+        "law": scenario.law(),
         "frames": frames,
         "frame_rate_hz": 1.0 / scenario.dt,
         "render": {
@@ -72,6 +73,7 @@ pub(crate) fn summary_json(
             v["marker_id"] = json!(a.marker_id);
             v["load_g"] = json!(a.load_kg * 1e3);
             v["closed_loop"] = json!(a.closed_loop);
+            v["law"] = json!(law_name(a));
             v
         }).collect::<Vec<_>>(),
         "frames_missing": record.counters.missing_frames,
@@ -111,6 +113,7 @@ pub(crate) fn summary_json(
             (
                 "controller",
                 json!({
+                    "law": law_name(arm),
                     "vision_timeout_s": arm.control.vision_timeout,
                     "feed_forward": arm.control.feed_forward,
                 }),
@@ -224,11 +227,16 @@ pub(crate) fn print_run(run: &RunFigures<'_>) {
             "  ".to_string()
         };
         println!(
-            "{who}following error ε_P {:.3} ± {:.3} mm, ε_R {:.3} ± {:.3}°",
+            "{who}following error ({}) ε_P {:.3} ± {:.3} mm (p99 {:.3}, max {:.3}), ε_R {:.3} ± {:.3}° (p99 {:.2}, max {:.2})",
+            law_name(arm),
             p[0] * 1e3,
             p[1] * 1e3,
+            f.following_p99[0] * 1e3,
+            f.following_max[0] * 1e3,
             r[0].to_degrees(),
-            r[1].to_degrees()
+            r[1].to_degrees(),
+            f.following_p99[1].to_degrees(),
+            f.following_max[1].to_degrees()
         );
         println!(
             "{who}vision error {:.3} ± {:.3} mm (max {:.3}), {:.3} ± {:.3}° (max {:.2}) over {} frames",
@@ -277,6 +285,8 @@ pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value,
     let samples = &arm.samples;
     let settle = settle.min(samples.len().saturating_sub(1));
     let (p, r) = following_error(&samples[settle..]);
+    let fmax = following_error_max(&samples[settle..]);
+    let f99 = following_error_quantile(&samples[settle..], 0.99);
     let (vp, vr) = vision_error(samples);
     let vmax = vision_error_max(samples);
     let lost: Vec<(f64, LossReason)> = samples
@@ -295,8 +305,18 @@ pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value,
     let value = json!({
         "name": arm.name,
         "following_error": {
-            "position_mm": { "mean": p[0] * 1e3, "std": p[1] * 1e3 },
-            "orientation_deg": { "mean": r[0].to_degrees(), "std": r[1].to_degrees() },
+            "position_mm": {
+                "mean": p[0] * 1e3,
+                "std": p[1] * 1e3,
+                "p99": f99[0] * 1e3,
+                "max": fmax[0] * 1e3,
+            },
+            "orientation_deg": {
+                "mean": r[0].to_degrees(),
+                "std": r[1].to_degrees(),
+                "p99": f99[1].to_degrees(),
+                "max": fmax[1].to_degrees(),
+            },
         },
         "vision_error": {
             "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3, "max": vmax[0] * 1e3 },
@@ -329,6 +349,8 @@ pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value,
     });
     let figures = ArmFigures {
         following: (p, r),
+        following_max: fmax,
+        following_p99: f99,
         vision: (vp, vr),
         vision_max: vmax,
         losses: by_reason,
@@ -399,6 +421,10 @@ pub(crate) fn suture_line(o: &ctwin_scenarios::record::SutureOutcome) -> String 
 /// What the printed summary needs of one arm.
 pub(crate) struct ArmFigures {
     following: ([f64; 2], [f64; 2]),
+    /// Largest following errors after the settling hold (m, rad).
+    following_max: [f64; 2],
+    /// Their 99th percentiles (m, rad).
+    following_p99: [f64; 2],
     vision: ([f64; 2], [f64; 2]),
     vision_max: [f64; 2],
     losses: Vec<(LossReason, usize)>,
@@ -406,4 +432,11 @@ pub(crate) struct ArmFigures {
     modes: [usize; 3],
     switches: usize,
     rejected: usize,
+}
+
+/// The law an arm runs under, by name (a registered controller's, or the built-in one's).
+pub(crate) fn law_name(arm: &ctwin_scenarios::scenario::ArmScenario) -> String {
+    arm.controller
+        .clone()
+        .unwrap_or_else(|| arm.control.law.name().to_string())
 }

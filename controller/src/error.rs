@@ -120,6 +120,12 @@ pub enum TrackerError {
         /// Expected.
         want_h: u32,
     },
+    /// A registered marker source could not be found.
+    #[error(transparent)]
+    Plugin(#[from] crate::plugin::PluginError),
+    /// A plug-in marker source failed: its own words.
+    #[error("marker source: {0}")]
+    Source(String),
 }
 
 /// Why the controller could not be built or stepped.
@@ -147,6 +153,12 @@ pub enum ControlError {
     /// The kinematics failed.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
+    /// A registered controller could not be found.
+    #[error(transparent)]
+    Plugin(#[from] crate::plugin::PluginError),
+    /// A plug-in controller failed: its own words.
+    #[error("controller: {0}")]
+    Law(String),
 }
 
 /// Why a control cycle could not be built or run.

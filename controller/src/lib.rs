@@ -11,6 +11,7 @@ pub mod control;
 pub mod driver;
 pub mod error;
 pub mod kinematics;
+pub mod plugin;
 pub mod pose;
 pub mod task;
 pub mod toml_location;

@@ -35,6 +35,23 @@ pub fn following_error_max(samples: &[Sample]) -> [f64; 2] {
         .fold([0.0; 2], |m, (p, r)| [m[0].max(p), m[1].max(r)])
 }
 
+/// The `q`-quantile (0 to 1, nearest rank) of the following errors (position m, orientation
+/// rad) over `samples`, each on its own (NaN for none).
+pub fn following_error_quantile(samples: &[Sample], q: f64) -> [f64; 2] {
+    let (p, r): (Vec<f64>, Vec<f64>) = samples.iter().map(Sample::following_gap).unzip();
+    [quantile(p, q), quantile(r, q)]
+}
+
+/// The `q`-quantile of `v` by nearest rank (NaN for none).
+pub fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (q.clamp(0.0, 1.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
 /// The largest vision errors (position m, orientation rad) over the frames with vision, each
 /// on its own (NaN for none).
 pub fn vision_error_max(samples: &[Sample]) -> [f64; 2] {
@@ -55,4 +72,19 @@ pub fn mean_std(v: &[f64]) -> [f64; 2] {
         m,
         (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantile;
+
+    #[test]
+    fn quantiles_are_by_nearest_rank() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(v.clone(), 0.99), 99.0);
+        assert_eq!(quantile(v.clone(), 1.0), 100.0);
+        assert_eq!(quantile(v.clone(), 0.5), 50.0);
+        assert_eq!(quantile(v, 0.0), 1.0);
+        assert!(quantile(Vec::new(), 0.5).is_nan());
+    }
 }

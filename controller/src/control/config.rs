@@ -1,6 +1,6 @@
 //! The controller's settings: gains, dead-zones, switching thresholds and limits.
 
-use super::MotionLimits;
+use super::{ControlError, MotionLimits};
 use crate::kinematics::IkOptions;
 use serde::{Deserialize, Serialize};
 
@@ -53,10 +53,116 @@ pub struct ControllerConfig {
     /// whose P term lags a moving target by v/P (7.5° behind a 45°/s turn at P = 6/s); 1
     /// removes that lag. Default 0.
     pub feed_forward: f64,
+    /// The control law. Settings written before there was a choice read as the paper's.
+    #[serde(default)]
+    pub law: ControlLaw,
+    /// The `tracking` law's own settings (unused by the paper's law).
+    #[serde(default)]
+    pub tracking: TrackingConfig,
     /// Motion limits (Cartesian speed, configuration rate and its change).
     pub limits: MotionLimits,
     /// Eq. (6) and the open-loop IK.
     pub ik: IkOptions,
+}
+
+impl ControllerConfig {
+    /// Every setting within its range (a [`ControlError::Config`] naming the first that is
+    /// not).
+    pub fn validate(&self) -> Result<(), ControlError> {
+        let check = |ok: bool, field: &'static str, message: &str| {
+            if ok {
+                Ok(())
+            } else {
+                Err(ControlError::Config {
+                    field,
+                    message: message.into(),
+                })
+            }
+        };
+        let c = self;
+        check(
+            c.dt > 0.0 && c.dt.is_finite(),
+            "dt",
+            "must be a positive time",
+        )?;
+        for (v, f) in [
+            (c.p_v, "p_v"),
+            (c.d_v, "d_v"),
+            (c.p_w, "p_w"),
+            (c.d_w, "d_w"),
+        ] {
+            check(
+                v >= 0.0 && v.is_finite(),
+                f,
+                "gains must be finite and non-negative",
+            )?;
+        }
+        check(
+            c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
+            "p_v",
+            "P·dt must stay below 1 or the loop overshoots every cycle",
+        )?;
+        for (v, f) in [
+            (c.dead_zone_position, "dead_zone_position"),
+            (c.dead_zone_angle, "dead_zone_angle"),
+            (c.vision_timeout, "vision_timeout"),
+            (c.max_vision_jump_position, "max_vision_jump_position"),
+            (c.max_vision_jump_angle, "max_vision_jump_angle"),
+            (c.min_vision_jump_position, "min_vision_jump_position"),
+            (c.min_vision_jump_angle, "min_vision_jump_angle"),
+            (c.vision_jump_growth[0], "vision_jump_growth"),
+            (c.vision_jump_growth[1], "vision_jump_growth"),
+        ] {
+            check(
+                v >= 0.0 && v.is_finite(),
+                f,
+                "must be finite and non-negative",
+            )?;
+        }
+        check(
+            c.min_vision_jump_position <= c.max_vision_jump_position
+                && c.min_vision_jump_angle <= c.max_vision_jump_angle,
+            "min_vision_jump_position",
+            "the jump gates' minimum must not exceed their maximum",
+        )?;
+        check(
+            (0.0..=1.0).contains(&c.feed_forward),
+            "feed_forward",
+            "must be between 0 and 1",
+        )?;
+        c.limits.validate()?;
+        let t = &self.tracking;
+        check(
+            (0.0..=1.0).contains(&t.feed_forward),
+            "tracking.feed_forward",
+            "must be between 0 and 1",
+        )?;
+        check(
+            t.p_v >= 0.0 && t.p_w >= 0.0 && t.p_v * c.dt < 1.0 && t.p_w * c.dt < 1.0,
+            "tracking.p_v",
+            "gains must be non-negative with P·dt below 1",
+        )?;
+        for (v, f) in [
+            (t.dead_zone_position, "tracking.dead_zone_position"),
+            (t.dead_zone_angle, "tracking.dead_zone_angle"),
+            (t.actuation_delay, "tracking.actuation_delay"),
+        ] {
+            check(
+                v >= 0.0 && v.is_finite(),
+                f,
+                "must be finite and non-negative",
+            )?;
+        }
+        for (v, f) in [
+            (t.offset_walk[0], "tracking.offset_walk"),
+            (t.offset_walk[1], "tracking.offset_walk"),
+            (t.vision_std[0], "tracking.vision_std"),
+            (t.vision_std[1], "tracking.vision_std"),
+        ] {
+            check(v > 0.0 && v.is_finite(), f, "must be finite and positive")?;
+        }
+        Ok(())
+    }
 }
 
 /// The fixed position gate of settings written before the gates grew (m).
@@ -85,6 +191,8 @@ impl Default for ControllerConfig {
             dead_zone_angle: 0.5f64.to_radians(),
             vision_timeout: 2.0,
             feed_forward: 0.0,
+            law: ControlLaw::PaperPd,
+            tracking: TrackingConfig::default(),
             max_vision_jump_position: 5e-3,
             max_vision_jump_angle: 10f64.to_radians(),
             min_vision_jump_position: 1e-3,
@@ -95,6 +203,86 @@ impl Default for ControllerConfig {
                 restarts: 0,
                 ..IkOptions::default()
             },
+        }
+    }
+}
+
+/// Which law turns the fed-back pose into a rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlLaw {
+    /// The paper's PD law of eq. (9) on the vision pose of the frame (with the optional
+    /// `feed_forward`): Table I's law.
+    #[default]
+    PaperPd,
+    /// ctwin's tracking law: the target's velocity as feed-forward, the pose fed back
+    /// compensated for the frame-to-command latency, and an online estimate of the offset
+    /// between vision and the nominal kinematics (a Kalman filter per axis in `{tc}`) that
+    /// predicted frames and open loop inherit. The safety of the paper's law is kept whole:
+    /// the same rate limits, rate-change bound, jump gate, switching and hold.
+    Tracking,
+}
+
+impl ControlLaw {
+    /// Every built-in law, as files name them.
+    pub const ALL: [ControlLaw; 2] = [ControlLaw::PaperPd, ControlLaw::Tracking];
+
+    /// The name in scenario files, summaries and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ControlLaw::PaperPd => "paper_pd",
+            ControlLaw::Tracking => "tracking",
+        }
+    }
+
+    /// The law named `name`, if it is a built-in one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == name)
+    }
+}
+
+/// The `tracking` law's settings. Its gains and dead-zones are its own: with the target's
+/// velocity fed forward and the offset filtered, the feedback only has to remove what the
+/// offset filter has not yet learnt, and a dead-zone of the paper's size (0.35 mm) would
+/// leave that much error standing.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackingConfig {
+    /// Fraction of the target's velocity fed forward, 0 to 1 (1).
+    pub feed_forward: f64,
+    /// P on position and orientation (1/s); D is the paper's law's `d_v`, `d_w`.
+    pub p_v: f64,
+    /// P on orientation (1/s).
+    pub p_w: f64,
+    /// Position dead-zone (m).
+    pub dead_zone_position: f64,
+    /// Orientation dead-zone (rad).
+    pub dead_zone_angle: f64,
+    /// How fast the vision–kinematics offset may wander, as the standard deviation of its
+    /// random walk over one second: position (m/√s) and orientation (rad/√s).
+    pub offset_walk: [f64; 2],
+    /// The standard deviation of one vision pose when the tracker gives none (m, rad).
+    pub vision_std: [f64; 2],
+    /// A fixed actuation delay to compensate beside the stamps' latency (s): the time from a
+    /// command to the device starting to follow it (0: the device acts at once).
+    pub actuation_delay: f64,
+}
+
+impl Default for TrackingConfig {
+    /// Full feed-forward; P 12/s (P·Δt = 0.2 at 60 Hz: the filtered feedback is quiet enough
+    /// for twice the paper's law's gain); dead-zones 0.05 mm
+    /// and 0.1°; the offset wandering by 2 mm and 1° a √s; vision σ 0.1 mm and 0.3°; no
+    /// actuation delay.
+    fn default() -> Self {
+        Self {
+            feed_forward: 1.0,
+            p_v: 12.0,
+            p_w: 12.0,
+            dead_zone_position: 0.05e-3,
+            dead_zone_angle: 0.1f64.to_radians(),
+            offset_walk: [2e-3, 1f64.to_radians()],
+            vision_std: [0.1e-3, 0.3f64.to_radians()],
+            actuation_delay: 0.0,
         }
     }
 }

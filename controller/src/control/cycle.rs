@@ -13,7 +13,8 @@
 //! 5. command each arm's driver (`servo_jv`).
 
 use super::config::ControllerConfig;
-use super::pose_controller::{ControlOutput, PoseController};
+use super::law::{ArmController, ControlInput, VisionPose};
+use super::pose_controller::ControlOutput;
 use crate::Pose;
 use crate::camera::StereoRig;
 use crate::driver::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
@@ -21,8 +22,13 @@ use crate::error::{CycleError, DriverError};
 use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
 use crate::tracker::grey::Rect;
 use crate::tracker::roi::LostMarkerRegion;
-use crate::tracker::{MarkerEstimate, RoiHint, TrackTimings, Tracker, TrackerConfig};
+use crate::tracker::{MarkerEstimate, MarkerPoseSource, RoiHint, TrackTimings, TrackerConfig};
 use ctwin_assets::catalog::MarkerDesign;
+
+/// The most frame-to-command latency the cycle passes on to a controller (s). A joint state
+/// stamped further after its frame is on another clock (a robot's and a camera's clock not
+/// synchronised), and its difference no latency.
+pub const MAX_LATENCY_S: f64 = 0.25;
 
 /// One arm as the cycle runs it.
 #[derive(Clone, Debug)]
@@ -39,6 +45,9 @@ pub struct ArmSetup {
     pub wm_t_tip: Pose,
     /// Gains, dead-zones, switching and limits; its `dt` is the nominal period.
     pub config: ControllerConfig,
+    /// A controller registered by this name ([`crate::plugin::register_controller`]) in
+    /// place of the built-in law of `config.law`; `None` for the built-in one.
+    pub controller: Option<String>,
 }
 
 /// What an arm is asked to do this cycle.
@@ -127,7 +136,11 @@ pub struct CycleCounters {
 struct ArmLoop {
     name: String,
     marker_id: u32,
-    controller: PoseController,
+    controller: Box<dyn ArmController>,
+    /// `tc_T_ll`, the endoscope's registration (eq. 7).
+    tc_t_ll: Pose,
+    /// `wm_T_tip`, the marker's installation (eq. 7).
+    wm_t_tip: Pose,
     region: LostMarkerRegion,
     /// The lost marker's predicted region for the next frame.
     hint: Option<RoiHint>,
@@ -167,6 +180,8 @@ struct ArmStep<'a> {
     repeated: bool,
     /// The cycle's time (s).
     time: f64,
+    /// The frame's stamp (for a missing frame, a nominal period on).
+    stamp: Timestamp,
 }
 
 impl ArmLoop {
@@ -174,19 +189,17 @@ impl ArmLoop {
     /// driver, and predict the lost marker's region for the next frame.
     fn step(
         &mut self,
-        tracker: &Tracker,
+        source: &dyn MarkerPoseSource,
         counters: &mut CycleCounters,
         driver: &mut dyn ManipulatorDriver,
         step: ArmStep<'_>,
     ) -> Result<ArmCycle, CycleError> {
         let mut step = step;
-        self.controller
-            .set_operation_transition(step.goal.operation_transition);
         let mut driver_fault = None;
         let (measured, output) =
             self.measure_and_control(counters, driver, &mut step, &mut driver_fault)?;
         self.command(counters, driver, &output, &mut driver_fault)?;
-        self.predict_region(tracker, &step.estimate, &output, step.time);
+        self.predict_region(source, &step.estimate, &output, step.time);
         Ok(ArmCycle {
             estimate: step.estimate,
             measured,
@@ -225,15 +238,24 @@ impl ArmLoop {
                     *estimate = None;
                 }
                 self.last_measured = Some(measured);
-                let output = self
-                    .controller
-                    .step(
-                        time,
-                        &measured.position,
-                        estimate.as_ref().and_then(|e| e.ll_t_wm.as_ref()),
-                        &step.goal.target,
-                    )
-                    .map_err(controller_error)?;
+                let vision = estimate.as_ref().and_then(|e| {
+                    e.ll_t_wm.map(|ll_t_wm| VisionPose {
+                        stamp: step.stamp,
+                        ll_t_wm,
+                        tc_t_tip: self.tip_from_vision(&ll_t_wm),
+                        std: e.std,
+                    })
+                });
+                let latency = (measured.stamp.0.saturating_sub(step.stamp.0) as f64 * 1e-9)
+                    .min(MAX_LATENCY_S);
+                let input = ControlInput {
+                    time,
+                    latency,
+                    measured: &measured,
+                    vision,
+                    goal: step.goal,
+                };
+                let output = self.controller.step(&input).map_err(controller_error)?;
                 Ok((measured, output))
             }
             Err(error @ DriverError::Transient(_)) => match self.last_measured {
@@ -286,7 +308,7 @@ impl ArmLoop {
     /// vision-anchored pose, or from the nominal kinematics once vision vouches for none.
     fn predict_region(
         &mut self,
-        tracker: &Tracker,
+        source: &dyn MarkerPoseSource,
         estimate: &Option<MarkerEstimate>,
         output: &ControlOutput,
         time: f64,
@@ -294,15 +316,25 @@ impl ArmLoop {
         let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
         self.region.update(seen, time);
         let (tip, anchored) = match self.controller.anchor() {
-            Some(tip) => (*tip, true),
+            Some(tip) => (tip, true),
             None => (output.current, false),
         };
         self.hint = self.region.hint(
-            tracker,
+            source,
             self.marker_id,
-            &self.controller.marker_from_tip(&tip),
+            &self.marker_from_tip(&tip),
             self.region.margin(time, anchored),
         );
+    }
+
+    /// Eq. (7): `tc_T_tip` from the tracker's `ll_T_wm`.
+    fn tip_from_vision(&self, ll_t_wm: &Pose) -> Pose {
+        self.tc_t_ll * *ll_t_wm * self.wm_t_tip
+    }
+
+    /// The inverse of eq. (7): `ll_T_wm` of the tip at `tc_t_tip`.
+    fn marker_from_tip(&self, tc_t_tip: &Pose) -> Pose {
+        self.tc_t_ll.inverse() * *tc_t_tip * self.wm_t_tip.inverse()
     }
 }
 
@@ -325,7 +357,7 @@ impl Laps {
 
 /// The control cycle of every arm under one endoscope.
 pub struct ControlCycle {
-    tracker: Tracker,
+    source: Box<dyn MarkerPoseSource>,
     arms: Vec<ArmLoop>,
     nominal_dt: f64,
     first_stamp: Option<Timestamp>,
@@ -336,12 +368,36 @@ pub struct ControlCycle {
 }
 
 impl ControlCycle {
-    /// A cycle for `arms` seen through `rig` (the frame source's calibration). Names and
-    /// marker ids must be unique and every arm's nominal period the same.
+    /// A cycle for `arms` seen through `rig` (the frame source's calibration) by ctwin's
+    /// tracker. Names and marker ids must be unique and every arm's nominal period the same;
+    /// each arm's controller is built by [`crate::plugin::build_controller`].
     pub fn new(
         rig: StereoRig,
         arms: Vec<ArmSetup>,
         tracker_config: TrackerConfig,
+    ) -> Result<Self, CycleError> {
+        Self::with_marker_source_named(rig, arms, tracker_config, None)
+    }
+
+    /// [`new`](Self::new) with the marker source registered as `name` (`None` or `"ctwin"`:
+    /// ctwin's tracker).
+    pub fn with_marker_source_named(
+        rig: StereoRig,
+        arms: Vec<ArmSetup>,
+        tracker_config: TrackerConfig,
+        name: Option<&str>,
+    ) -> Result<Self, CycleError> {
+        arms.first().ok_or(CycleError::NoArms)?;
+        let designs: Vec<MarkerDesign> = arms.iter().map(|a| a.marker.clone()).collect();
+        let source = crate::plugin::build_marker_source(name, rig, &designs, tracker_config)?;
+        Self::with_marker_source(arms, source)
+    }
+
+    /// A cycle for `arms` whose markers `source` tracks (its rig is the frame source's
+    /// calibration; it must track every arm's marker).
+    pub fn with_marker_source(
+        arms: Vec<ArmSetup>,
+        source: Box<dyn MarkerPoseSource>,
     ) -> Result<Self, CycleError> {
         let first = arms.first().ok_or(CycleError::NoArms)?;
         let nominal_dt = first.config.dt;
@@ -357,18 +413,26 @@ impl ControlCycle {
                 });
             }
         }
-        let designs: Vec<MarkerDesign> = arms.iter().map(|a| a.marker.clone()).collect();
-        let tracker = Tracker::new(rig, &designs, tracker_config)?;
+        for (k, a) in arms.iter().enumerate() {
+            if arms[..k].iter().any(|o| o.marker.id == a.marker.id) {
+                return Err(CycleError::Tracker(
+                    crate::tracker::TrackerError::DuplicateMarker(a.marker.id),
+                ));
+            }
+        }
         let arms = arms
             .into_iter()
             .map(|a| {
                 Ok(ArmLoop {
                     marker_id: a.marker.id,
-                    controller: PoseController::new(a.config, a.geometry, a.tc_t_ll, a.wm_t_tip)
-                        .map_err(|e| CycleError::Controller {
+                    controller: crate::plugin::build_controller(&a).map_err(|e| {
+                        CycleError::Controller {
                             arm: a.name.clone(),
                             error: e,
-                        })?,
+                        }
+                    })?,
+                    tc_t_ll: a.tc_t_ll,
+                    wm_t_tip: a.wm_t_tip,
                     name: a.name,
                     region: LostMarkerRegion::default(),
                     hint: None,
@@ -378,7 +442,7 @@ impl ControlCycle {
             })
             .collect::<Result<_, CycleError>>()?;
         Ok(Self {
-            tracker,
+            source,
             arms,
             nominal_dt,
             first_stamp: None,
@@ -393,14 +457,19 @@ impl ControlCycle {
         self.arms.iter().map(|a| a.name.as_str())
     }
 
-    /// Arm `k`'s pose controller (its mode, anchor, eq. 7 and its inverse).
-    pub fn controller(&self, k: usize) -> Option<&PoseController> {
-        self.arms.get(k).map(|a| &a.controller)
+    /// Arm `k`'s controller (its law, mode, anchor).
+    pub fn controller(&self, k: usize) -> Option<&dyn ArmController> {
+        self.arms.get(k).map(|a| a.controller.as_ref())
     }
 
-    /// The tracker.
-    pub fn tracker(&self) -> &Tracker {
-        &self.tracker
+    /// Eq. (7) for arm `k`: `tc_T_tip` from the tracker's `ll_T_wm`, with its registration.
+    pub fn tip_from_vision(&self, k: usize, ll_t_wm: &Pose) -> Option<Pose> {
+        self.arms.get(k).map(|a| a.tip_from_vision(ll_t_wm))
+    }
+
+    /// The marker-pose source.
+    pub fn marker_source(&self) -> &dyn MarkerPoseSource {
+        self.source.as_ref()
     }
 
     /// Counts so far.
@@ -427,7 +496,7 @@ impl ControlCycle {
         let mut timings = CycleTimings::default();
         // 1. The regions the trackers need.
         let hints: Vec<RoiHint> = self.arms.iter().filter_map(|a| a.hint).collect();
-        let parts = self.tracker.region_parts_needed(&hints);
+        let parts = self.source.regions_wanted(&hints);
         let regions = parts.each_ref().map(|p| Rect::bounding(p));
         source.request_region_parts(&parts);
         // 2. The frame.
@@ -474,8 +543,14 @@ impl ControlCycle {
                 estimate,
                 repeated,
                 time,
+                stamp,
             };
-            arms.push(arm.step(&self.tracker, &mut self.counters, &mut **driver, step)?);
+            arms.push(arm.step(
+                self.source.as_ref(),
+                &mut self.counters,
+                &mut **driver,
+                step,
+            )?);
         }
         self.counters.stepped += 1;
         timings.control = laps.lap();
@@ -504,9 +579,9 @@ impl ControlCycle {
                 let digest = frame_digest(&f);
                 let repeated = self.last_frame_digest == Some(digest);
                 self.last_frame_digest = Some(digest);
-                let (estimates, tracker_timings) =
-                    self.tracker.track_timed(f.left(), f.right(), hints)?;
-                timings.tracker = tracker_timings;
+                let poses = self.source.track(&f, hints)?;
+                timings.tracker = poses.timings;
+                let estimates = poses.estimates;
                 Tracked::Frame {
                     outcome: CycleOutcome::Stepped,
                     stamp: f.stamp(),

@@ -56,6 +56,7 @@ fn setup(name: &str, id: u32) -> ArmSetup {
         tc_t_ll: tc_t_ll(),
         wm_t_tip: wm_t_tip(),
         config: ControllerConfig::default(),
+        controller: None,
     }
 }
 

@@ -7,16 +7,19 @@
 
 mod config;
 pub mod cycle;
+mod law;
 mod limits;
 mod mode;
 mod pose_controller;
+mod tracking;
 
 pub use crate::error::ControlError;
-pub use config::ControllerConfig;
+pub use config::{ControlLaw, ControllerConfig, TrackingConfig};
 pub use cycle::{
     ArmCycle, ArmGoal, ArmSetup, ControlCycle, CycleCounters, CycleOutcome, CycleReport,
     CycleTimings,
 };
+pub use law::{ArmController, ControlInput, VisionPose};
 pub use limits::MotionLimits;
 pub use mode::{Mode, ModeCause, ModeEvent};
 pub use pose_controller::{ControlOutput, PoseController};

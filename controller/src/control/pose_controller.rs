@@ -1,7 +1,9 @@
 //! The pose controller of §IV.B for one arm: eq. (7) to (10) and the switching, one
 //! [`PoseController::step`] per control cycle, each stage a named step.
 
-use super::{ControlError, ControllerConfig, Mode, ModeCause, ModeEvent};
+use super::law::{ArmController, ControlInput};
+use super::tracking::{JointHistory, OffsetFilter, ahead_of};
+use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeCause, ModeEvent};
 use crate::Pose;
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
@@ -53,6 +55,15 @@ pub struct PoseController {
     /// Time of the last cycle (s): the elapsed time to the next one is the Δt of its
     /// prediction, derivative and rate-change bound.
     last_time: Option<f64>,
+    /// The `tracking` law's memory (`None` under the paper's law).
+    tracking: Option<TrackingMemory>,
+}
+
+/// What the `tracking` law remembers between cycles.
+#[derive(Clone, Debug)]
+struct TrackingMemory {
+    history: JointHistory,
+    offset: OffsetFilter,
 }
 
 impl PoseController {
@@ -64,68 +75,7 @@ impl PoseController {
         tc_t_ll: Pose,
         wm_t_tip: Pose,
     ) -> Result<Self, ControlError> {
-        let check = |ok: bool, field: &'static str, message: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(ControlError::Config {
-                    field,
-                    message: message.into(),
-                })
-            }
-        };
-        let c = &config;
-        check(
-            c.dt > 0.0 && c.dt.is_finite(),
-            "dt",
-            "must be a positive time",
-        )?;
-        for (v, f) in [
-            (c.p_v, "p_v"),
-            (c.d_v, "d_v"),
-            (c.p_w, "p_w"),
-            (c.d_w, "d_w"),
-        ] {
-            check(
-                v >= 0.0 && v.is_finite(),
-                f,
-                "gains must be finite and non-negative",
-            )?;
-        }
-        check(
-            c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
-            "p_v",
-            "P·dt must stay below 1 or the loop overshoots every cycle",
-        )?;
-        for (v, f) in [
-            (c.dead_zone_position, "dead_zone_position"),
-            (c.dead_zone_angle, "dead_zone_angle"),
-            (c.vision_timeout, "vision_timeout"),
-            (c.max_vision_jump_position, "max_vision_jump_position"),
-            (c.max_vision_jump_angle, "max_vision_jump_angle"),
-            (c.min_vision_jump_position, "min_vision_jump_position"),
-            (c.min_vision_jump_angle, "min_vision_jump_angle"),
-            (c.vision_jump_growth[0], "vision_jump_growth"),
-            (c.vision_jump_growth[1], "vision_jump_growth"),
-        ] {
-            check(
-                v >= 0.0 && v.is_finite(),
-                f,
-                "must be finite and non-negative",
-            )?;
-        }
-        check(
-            c.min_vision_jump_position <= c.max_vision_jump_position
-                && c.min_vision_jump_angle <= c.max_vision_jump_angle,
-            "min_vision_jump_position",
-            "the jump gates' minimum must not exceed their maximum",
-        )?;
-        check(
-            (0.0..=1.0).contains(&c.feed_forward),
-            "feed_forward",
-            "must be between 0 and 1",
-        )?;
-        c.limits.validate()?;
+        config.validate()?;
         if !tc_t_ll.is_finite() || !wm_t_tip.is_finite() {
             return Err(ControlError::NonFinite("registration pose"));
         }
@@ -144,6 +94,10 @@ impl PoseController {
             last_target: None,
             last_vision_time: None,
             last_time: None,
+            tracking: (config.law == ControlLaw::Tracking).then(|| TrackingMemory {
+                history: JointHistory::default(),
+                offset: OffsetFilter::new(),
+            }),
         })
     }
 
@@ -222,25 +176,100 @@ impl PoseController {
         ll_t_wm: Option<&Pose>,
         target: &Pose,
     ) -> Result<ControlOutput, ControlError> {
+        self.step_with(time, 0.0, q, ll_t_wm.map(|p| (*p, [f64::NAN; 2])), target)
+    }
+
+    /// [`step`](Self::step) from the cycle's inputs: the frame's latency (from its stamp to
+    /// the joint state's) and the tracker's standard deviations come with them, and the
+    /// goal's operation transition is applied first.
+    pub fn step_input(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
+        self.set_operation_transition(input.goal.operation_transition);
+        self.step_with(
+            input.time,
+            input.latency,
+            &input.measured.position,
+            input.vision.map(|v| (v.ll_t_wm, v.std)),
+            &input.goal.target,
+        )
+    }
+
+    /// One cycle with the vision pose `vision` (`ll_T_wm` and its standard deviations) of a
+    /// frame `latency` seconds older than `q`.
+    fn step_with(
+        &mut self,
+        time: f64,
+        latency: f64,
+        q: &Configuration,
+        vision: Option<(Pose, [f64; 2])>,
+        target: &Pose,
+    ) -> Result<ControlOutput, ControlError> {
         let dt = self.check_step(time, q, target)?;
+        if !(latency.is_finite() && latency >= 0.0) {
+            return Err(ControlError::NonFinite("latency (must be finite and ≥ 0)"));
+        }
         let mut events = Vec::new();
         let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
-        // The prediction of eq. (10) from last cycle's anchored pose and command.
-        let predicted = self
-            .anchor
-            .map(|c| self.predict(&c, q, &self.last_rate, dt));
-        let vision = self.accept_vision(time, ll_t_wm, predicted.as_ref(), &mut events);
-        if vision.is_some() {
+        // Under `tracking`, the kinematics at the frame's stamp (the joints then, from the
+        // history), against which the frame's vision pose measures the offset.
+        let kinematic_at_frame = match &mut self.tracking {
+            Some(t) => {
+                t.history.push(time + latency, *q);
+                let then = t.history.at(time).unwrap_or(*q);
+                forward_kinematics(&self.geometry, &then).tc_t_tip
+            }
+            None => kinematic,
+        };
+        // The prediction from last cycle's anchored pose: eq. (10) for the paper's law; the
+        // kinematics corrected by the learnt offset under `tracking`.
+        let predicted = self.anchor.map(|c| match &self.tracking {
+            Some(t) if t.offset.offset().is_some() => t.offset.apply(&kinematic_at_frame),
+            _ => self.predict(&c, q, &self.last_rate, dt),
+        });
+        let std = vision.map_or([f64::NAN; 2], |(_, s)| s);
+        let ll_t_wm = vision.map(|(p, _)| p);
+        let vision = self.accept_vision(time, ll_t_wm.as_ref(), predicted.as_ref(), &mut events);
+        if let Some(v) = &vision {
             self.last_vision_time = Some(time);
+            // Under an operation transition the offset is frozen: the arm is pulled by what it
+            // holds, and learning that pull would make open loop fight it again.
+            if let Some(t) = self.tracking.as_mut().filter(|_| !self.forced_open_loop) {
+                let fallback = self.config.tracking.vision_std;
+                let std = [0, 1].map(|k| {
+                    if std[k].is_finite() && std[k] > 0.0 {
+                        std[k]
+                    } else {
+                        fallback[k]
+                    }
+                });
+                t.offset
+                    .measure(&self.config.tracking, time, v, &kinematic_at_frame, std);
+            }
         }
         let mode = self.switch(time, vision.is_some(), predicted.is_some(), &mut events);
-        let (current, error, wanted) = match mode {
-            Mode::ClosedLoop | Mode::Predicted => {
+        // Under `tracking`, the pose fed back is now's: the kinematics of the joints just
+        // measured, corrected by the offset.
+        let corrected = self.tracking.as_ref().map(|t| t.offset.apply(&kinematic));
+        let (current, error, wanted) = match (mode, corrected) {
+            (Mode::ClosedLoop | Mode::Predicted, Some(current)) => {
+                let (error, wanted) = self.tracking_rate(q, &current, target, dt, latency)?;
+                (current, error, wanted)
+            }
+            (Mode::ClosedLoop | Mode::Predicted, None) => {
                 let current = vision.or(predicted).expect("closed loop has a pose");
                 let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
-            Mode::OpenLoop => {
+            (Mode::OpenLoop, Some(current)) => {
+                // The hand-over inherits the offset: the nominal model is sent where the
+                // corrected model puts the tip on the target.
+                let aim = self
+                    .tracking
+                    .as_ref()
+                    .map_or(*target, |t| t.offset.remove(target));
+                let wanted = self.open_loop_rate(q, &aim)?;
+                (current, pose_error(target, &current), wanted)
+            }
+            (Mode::OpenLoop, None) => {
                 let wanted = self.open_loop_rate(q, target)?;
                 (kinematic, pose_error(target, &kinematic), wanted)
             }
@@ -403,6 +432,37 @@ impl PoseController {
         Ok((e, self.rate_for_twist(q, &twist)?))
     }
 
+    /// The `tracking` law: the target's own twist fed forward, the target moved on by the
+    /// frame's latency (the fed-back pose is now's, the target was the frame's), P and D of the
+    /// error past the law's own dead-zones, limited, and the configuration rate that makes it.
+    fn tracking_rate(
+        &mut self,
+        q: &Configuration,
+        current: &Pose,
+        target: &Pose,
+        dt: f64,
+        latency: f64,
+    ) -> Result<(Vector6<f64>, Vector6<f64>), ControlError> {
+        let c = &self.config;
+        let t = &c.tracking;
+        let velocity = match &self.last_target {
+            Some(last) => pose_error(target, last) / dt,
+            None => Vector6::zeros(),
+        };
+        let aim = ahead_of(target, &velocity, latency + t.actuation_delay);
+        let mut e = pose_error(&aim, current);
+        dead_zone(&mut e, t.dead_zone_position, t.dead_zone_angle);
+        let de = e - self.last_error.unwrap_or(e);
+        let mut twist = velocity * t.feed_forward;
+        for k in 0..3 {
+            twist[k] += t.p_v * e[k] + c.d_v * de[k] / dt;
+            twist[k + 3] += t.p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
+        }
+        self.last_error = Some(e);
+        let twist = c.limits.limit_twist(&twist);
+        Ok((e, self.rate_for_twist(q, &twist)?))
+    }
+
     /// Open loop: the nominal IK of the target (paper: open-loop mode of [20]), to be reached
     /// by the next cycle, a nominal period away.
     fn open_loop_rate(
@@ -483,6 +543,32 @@ impl PoseController {
         let j = w * jacobian(&self.geometry, q);
         let (inv, _) = singularity_robust_inverse(&j, self.config.ik.gamma, self.config.ik.xi)?;
         Ok(inv * (w * twist))
+    }
+}
+
+impl ArmController for PoseController {
+    fn law_name(&self) -> &str {
+        self.config.law.name()
+    }
+
+    fn step(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
+        self.step_input(input)
+    }
+
+    fn hold(&mut self, time: f64) -> Result<ControlOutput, ControlError> {
+        PoseController::hold(self, time)
+    }
+
+    fn command_refused(&mut self, running: Vector6<f64>) {
+        PoseController::command_refused(self, running)
+    }
+
+    fn mode(&self) -> Mode {
+        PoseController::mode(self)
+    }
+
+    fn anchor(&self) -> Option<Pose> {
+        PoseController::anchor(self).copied()
     }
 }
 

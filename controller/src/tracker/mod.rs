@@ -33,6 +33,7 @@ mod memory;
 mod monocular;
 pub mod ray_search;
 pub mod roi;
+mod source;
 mod stereo_fusion;
 pub mod stereo_refine;
 pub mod subpixel;
@@ -41,6 +42,7 @@ pub mod template_match;
 pub use crate::error::TrackerError;
 pub use config::TrackerConfig;
 pub use estimate::{LensTimings, LossReason, MarkerEstimate, RoiHint, TrackStatus, TrackTimings};
+pub use source::{MarkerPoseSource, MarkerPoses};
 
 use crate::Pose;
 use crate::camera::{CameraModel, StereoRig};

@@ -5,7 +5,7 @@
 //! controller fed back.
 
 use super::grey::Rect;
-use super::{RoiHint, Tracker};
+use super::{MarkerPoseSource, RoiHint, Tracker};
 use crate::Pose;
 use nalgebra::Vector2;
 
@@ -210,12 +210,18 @@ impl LostMarkerRegion {
     /// The region for the next frame of marker `id` predicted at `ll_t_wm`, with `margin`;
     /// `None` while the marker is seen, on every [`BLIND_FULL_SEARCH_EVERY`]-th blind frame, or
     /// when the prediction is not in front of both lenses.
-    pub fn hint(&self, tracker: &Tracker, id: u32, ll_t_wm: &Pose, margin: f64) -> Option<RoiHint> {
+    pub fn hint(
+        &self,
+        source: &dyn MarkerPoseSource,
+        id: u32,
+        ll_t_wm: &Pose,
+        margin: f64,
+    ) -> Option<RoiHint> {
         let n = self.blind_frames;
         if n == 0 || n.is_multiple_of(BLIND_FULL_SEARCH_EVERY) {
             return None;
         }
-        tracker.hint_from_pose(id, ll_t_wm, margin)
+        source.region_for_pose(id, ll_t_wm, margin)
     }
 }
 

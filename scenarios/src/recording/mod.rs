@@ -128,6 +128,8 @@ pub struct RunSetup<'a> {
     pub tracker_rig: &'a StereoRig,
     /// The tracker's settings.
     pub tracker: &'a TrackerConfig,
+    /// The registered marker source in place of ctwin's tracker, if one ran.
+    pub marker_source: Option<&'a str>,
     /// The arms as the cycle was built.
     pub arms: &'a [ArmSetup],
     /// Each arm's known load, in the arms' order (empty: none known, e.g. over a robot).
@@ -305,6 +307,7 @@ impl Recorder {
             dt: setup.dt,
             tracker_rig: RigRecord::of(setup.tracker_rig),
             tracker: *setup.tracker,
+            marker_source: setup.marker_source.map(str::to_string),
             arms: setup
                 .arms
                 .iter()
@@ -316,6 +319,7 @@ impl Recorder {
                     tc_t_ll: a.tc_t_ll,
                     wm_t_tip: a.wm_t_tip,
                     control: a.config,
+                    controller: a.controller.clone(),
                     load: setup.loads.get(k).copied(),
                 })
                 .collect(),

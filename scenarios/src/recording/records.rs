@@ -92,6 +92,9 @@ pub struct ArmSetupRecord {
     pub wm_t_tip: Pose,
     /// The controller's settings.
     pub control: ControllerConfig,
+    /// The registered controller that ran in place of the built-in law, by name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<String>,
     /// The load the arm carried, when it is known (the twin's runs; `ctwin identify` needs
     /// it). Recordings from before it was written read as `None`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -111,6 +114,9 @@ pub struct SetupRecord {
     pub tracker_rig: RigRecord,
     /// The tracker's settings.
     pub tracker: TrackerConfig,
+    /// The registered marker source that ran in place of ctwin's tracker, by name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub marker_source: Option<String>,
     /// The arms, in the cycle's order.
     pub arms: Vec<ArmSetupRecord>,
 }
@@ -129,6 +135,7 @@ impl SetupRecord {
                     tc_t_ll: a.tc_t_ll,
                     wm_t_tip: a.wm_t_tip,
                     config: a.control,
+                    controller: a.controller.clone(),
                 })
             })
             .collect()

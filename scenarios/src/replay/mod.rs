@@ -95,7 +95,12 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let recorded = read_recording(path)?;
     let rig = recorded.setup.tracker_rig.rig()?;
     let setups = recorded.setup.arm_setups()?;
-    let mut cycle = ControlCycle::new(rig.clone(), setups, recorded.setup.tracker)?;
+    let mut cycle = ControlCycle::with_marker_source_named(
+        rig.clone(),
+        setups,
+        recorded.setup.tracker,
+        recorded.setup.marker_source.as_deref(),
+    )?;
     let frames_with_images = recorded
         .frames
         .iter()

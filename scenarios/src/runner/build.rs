@@ -42,6 +42,7 @@ pub fn arm_setups(spec: &LoopSpec) -> anyhow::Result<Vec<ArmSetup>> {
                     dt: spec.dt,
                     ..a.control
                 },
+                controller: a.controller.clone(),
             })
         })
         .collect()

@@ -19,7 +19,6 @@ use crate::record::{
 };
 use crate::recording;
 use crate::spec::{LoopSpec, Recording};
-use anyhow::Context;
 use ctwin_controller::control::{ArmGoal, ArmSetup, ControlCycle, CycleOutcome, CycleReport};
 use ctwin_twin::{ArmTruth, GroundTruth, Twin};
 use suture::SutureSession;
@@ -86,7 +85,12 @@ impl LoopRunner {
         gpu: Option<ctwin_render::GpuContext>,
     ) -> anyhow::Result<Self> {
         let (twin, setups) = build_twin_on(&spec, gpu)?;
-        let cycle = ControlCycle::new(spec.tracker_rig.clone(), setups.clone(), spec.tracker)?;
+        let cycle = ControlCycle::with_marker_source_named(
+            spec.tracker_rig.clone(),
+            setups.clone(),
+            spec.tracker,
+            spec.marker_source.as_deref(),
+        )?;
         let mut suture = None;
         if let Some(s) = &spec.suture {
             suture = Some(SutureSession::new(
@@ -108,6 +112,7 @@ impl LoopRunner {
                         rig: &spec.rig,
                         tracker_rig: &spec.tracker_rig,
                         tracker: &spec.tracker,
+                        marker_source: spec.marker_source.as_deref(),
                         arms: &setups,
                         loads: &spec.known_loads(),
                     },
@@ -213,6 +218,7 @@ impl LoopRunner {
                     rig: &spec.rig,
                     tracker_rig: &spec.tracker_rig,
                     tracker: &spec.tracker,
+                    marker_source: spec.marker_source.as_deref(),
                     arms: &self.setups,
                     loads: &loads,
                 },
@@ -324,7 +330,7 @@ impl LoopRunner {
         let pixels = rendered.map_or(0, |r| r.drawn);
         self.frame_samples.clear();
         for (a, ((arm, truth), goal)) in report.arms.iter().zip(truths).zip(goals).enumerate() {
-            let controller = self.cycle.controller(a).context("arm index")?;
+            let cycle = &self.cycle;
             let sample = Sample {
                 time: report.time,
                 target: goal.target,
@@ -333,7 +339,7 @@ impl LoopRunner {
                     .estimate
                     .as_ref()
                     .and_then(|e| e.ll_t_wm)
-                    .map(|p| controller.tip_from_vision(&p)),
+                    .and_then(|p| cycle.tip_from_vision(a, &p)),
                 mode: arm.output.mode,
                 loss: arm.estimate.as_ref().and_then(|e| e.loss),
                 pixels,

@@ -231,7 +231,12 @@ impl<'a> RobotLoop<'a> {
         } else {
             (spec.tracker_rig.clone(), Vec::new())
         };
-        let cycle = ControlCycle::new(rig.clone(), setups.clone(), spec.tracker)?;
+        let cycle = ControlCycle::with_marker_source_named(
+            rig.clone(),
+            setups.clone(),
+            spec.tracker,
+            spec.marker_source.as_deref(),
+        )?;
         let source = client.stereo_source(rig);
         let arms: Vec<RemoteManipulator> = (0..spec.arms.len())
             .map(|k| {
@@ -342,12 +347,12 @@ impl<'a> RobotLoop<'a> {
     ) -> anyhow::Result<Vec<Sample>> {
         let mut samples = Vec::with_capacity(report.arms.len());
         for (a, (arm, goal)) in report.arms.iter().zip(goals).enumerate() {
-            let controller = self.cycle.controller(a).context("arm index")?;
+            let cycle = &self.cycle;
             let vision = arm
                 .estimate
                 .as_ref()
                 .and_then(|e| e.ll_t_wm)
-                .map(|p| controller.tip_from_vision(&p));
+                .and_then(|p| cycle.tip_from_vision(a, &p));
             let truth = match self.client.truth_at(a, report.stamp) {
                 Some(t) => t,
                 None if self.client.has_truth() => {
@@ -466,6 +471,7 @@ fn robot_recorder(
             rig: &spec.tracker_rig,
             tracker_rig: &spec.tracker_rig,
             tracker: &spec.tracker,
+            marker_source: spec.marker_source.as_deref(),
             arms: setups,
             // The load the scenario hangs on the robot, as the experimenter knows it.
             loads: &spec.known_loads(),

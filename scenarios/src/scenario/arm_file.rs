@@ -231,13 +231,14 @@ impl Reader<'_> {
         Ok((load_g * 1e-3, arm, marker_id))
     }
 
-    /// The `control` table: closed loop?, and the controller's settings at `rate` (Hz).
+    /// The `control` table: closed loop?, the controller's settings at `rate` (Hz), and the
+    /// registered controller it names in place of a built-in law.
     pub(super) fn control(
         &self,
         c: &ControlSpec,
         at: &str,
         rate: f64,
-    ) -> Result<(bool, ControllerConfig), FileError> {
+    ) -> Result<(bool, ControllerConfig, Option<String>), FileError> {
         let f = |name: &str| format!("{at}.{name}");
         let closed_loop = match c.mode.get_ref().as_str() {
             "closed" => true,
@@ -260,7 +261,14 @@ impl Reader<'_> {
         if let Some(v) = &c.feed_forward {
             control.feed_forward = self.fields.within(v, &f("feed_forward"), 0.0, 1.0, "")?;
         }
-        Ok((closed_loop, control))
+        let mut controller = None;
+        if let Some(v) = &c.law {
+            match choose_law(v.get_ref(), &mut control) {
+                Ok(plugin) => controller = plugin,
+                Err(why) => return Err(self.fields.error(v.span(), &f("law"), why)),
+            }
+        }
+        Ok((closed_loop, control, controller))
     }
 
     /// One arm from its four tables.
@@ -283,7 +291,7 @@ impl Reader<'_> {
             }
         };
         let (load_kg, params, marker_id) = self.manipulator(m, &prefix("manipulator"))?;
-        let (closed_loop, control) = self.control(c, &prefix("control"), rate)?;
+        let (closed_loop, control, controller) = self.control(c, &prefix("control"), rate)?;
         // A suture's arms have no path: the task plans theirs (filled in after the table).
         let path = match p {
             Some(p) => self.path_kind(p, &prefix("path"))?,
@@ -306,7 +314,27 @@ impl Reader<'_> {
             path,
             operation_transitions,
             believed_tc_t_ll: None,
+            controller,
         })
+    }
+}
+
+/// Set `control` to the law `name`: a built-in law goes into its settings (`Ok(None)`), a
+/// registered controller is returned by name; anything else is an error listing the laws.
+pub(crate) fn choose_law(
+    name: &str,
+    control: &mut ControllerConfig,
+) -> Result<Option<String>, String> {
+    if let Some(law) = ctwin_controller::control::ControlLaw::from_name(name) {
+        control.law = law;
+        Ok(None)
+    } else if ctwin_controller::plugin::is_law(name) {
+        Ok(Some(name.to_string()))
+    } else {
+        Err(format!(
+            "unknown law \"{name}\" (known: {})",
+            ctwin_controller::plugin::law_names().join(", ")
+        ))
     }
 }
 

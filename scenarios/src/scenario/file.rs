@@ -85,6 +85,24 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         })
         .transpose()?
         .unwrap_or_default();
+    let marker_source = match file.tracker.as_ref().and_then(|t| t.source.as_ref()) {
+        Some(v) if v.get_ref() == ctwin_controller::plugin::BUILT_IN_MARKER_SOURCE => None,
+        Some(v) if ctwin_controller::plugin::is_marker_source(v.get_ref()) => {
+            Some(v.get_ref().clone())
+        }
+        Some(v) => {
+            return Err(fields.error(
+                v.span(),
+                "tracker.source",
+                format!(
+                    "unknown marker source \"{}\" (known: {})",
+                    v.get_ref(),
+                    ctwin_controller::plugin::marker_source_names().join(", ")
+                ),
+            ));
+        }
+        None => None,
+    };
     Ok(Scenario {
         name: file.name.get_ref().clone(),
         seed: file.seed,
@@ -102,6 +120,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         render,
         output,
         suture,
+        marker_source,
     })
 }
 

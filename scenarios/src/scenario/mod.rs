@@ -36,6 +36,10 @@
 //! mode = "closed"                # "closed" (vision feedback) or "open"
 //! vision_timeout_s = 2.0         # predicted (eq. 10) this long without vision, then open (2)
 //! feed_forward = 0.0             # target-velocity feed-forward, 0 (eq. 9) to 1 (0)
+//! law = "paper_pd"               # "paper_pd" (eq. 9), "tracking", or a registered
+//!                                #   controller's name ("paper_pd"; `ctwin run --law` overrides)
+//! [tracker]
+//! source = "ctwin"               # ctwin's tracker, or a registered marker source ("ctwin")
 //! [path]
 //! kind = "cube"                  # "cube" (the paper's box), "hold" or "waypoints"
 //! size_mm = [20.0, 40.0, 40.0]   # cube: x (between the two orientation faces), y, z
@@ -210,6 +214,8 @@ pub struct ArmScenario {
     /// The registration `tc_T_ll` the controller believes, when the scenario gives one
     /// (`camera.registration`), instead of the one the mountings imply.
     pub believed_tc_t_ll: Option<Pose>,
+    /// A registered controller (`control.law` naming one) in place of the built-in law.
+    pub controller: Option<String>,
 }
 
 /// A hex key over one arm's marker from `start` to `end` (s).
@@ -259,6 +265,8 @@ pub struct Scenario {
     /// The dual-arm suture (`[suture]`): its task drives the two arms, which wait at their
     /// `path`s' hold targets (where the task starts them).
     pub suture: Option<crate::spec::SutureSpec>,
+    /// A registered marker source (`[tracker] source`) in place of ctwin's tracker.
+    pub marker_source: Option<String>,
 }
 
 impl ArmScenario {
@@ -358,6 +366,7 @@ impl Scenario {
                     .map(|w| self.frames_of(*w))
                     .collect(),
                 believed_tc_t_ll: a.believed_tc_t_ll,
+                controller: a.controller.clone(),
             })
             .collect();
         LoopSpec {
@@ -376,7 +385,28 @@ impl Scenario {
             record,
             suture: self.suture.clone(),
             faults: self.faults.clone(),
+            marker_source: self.marker_source.clone(),
         }
+    }
+
+    /// Run every arm under the law `name` (`ctwin run --law`): a built-in one or a registered
+    /// controller. The error lists the laws there are.
+    pub fn set_law(&mut self, name: &str) -> Result<(), String> {
+        for arm in &mut self.arms {
+            arm.controller = arm_file::choose_law(name, &mut arm.control)?;
+        }
+        Ok(())
+    }
+
+    /// The law every arm runs under, by name, when they agree (`None`: they differ).
+    pub fn law(&self) -> Option<String> {
+        let name = |a: &ArmScenario| {
+            a.controller
+                .clone()
+                .unwrap_or_else(|| a.control.law.name().to_string())
+        };
+        let first = name(self.arms.first()?);
+        self.arms.iter().all(|a| name(a) == first).then_some(first)
     }
 }
 

@@ -40,6 +40,8 @@ pub(super) struct ScenarioFile {
     pub(super) campaign: Option<CampaignTable>,
     #[serde(default)]
     pub(super) faults: Option<FaultsTable>,
+    #[serde(default)]
+    pub(super) tracker: Option<TrackerTable>,
 }
 
 #[derive(Deserialize)]
@@ -162,6 +164,15 @@ pub(super) struct ControlSpec {
     pub(super) vision_timeout_s: Option<Spanned<f64>>,
     #[serde(default)]
     pub(super) feed_forward: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) law: Option<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct TrackerTable {
+    #[serde(default)]
+    pub(super) source: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

@@ -45,6 +45,8 @@ pub struct ArmSpec {
     /// The registration `tc_T_ll` the controller believes, when it is not the one the
     /// mountings imply (`world_T_tc⁻¹ · world_T_ll`): e.g. one `ctwin identify` estimated.
     pub believed_tc_t_ll: Option<Pose>,
+    /// A registered controller by name in place of the built-in law of `control.law`.
+    pub controller: Option<String>,
 }
 
 impl Default for ArmSpec {
@@ -59,6 +61,7 @@ impl Default for ArmSpec {
             targets: Vec::new(),
             operation_transitions: Vec::new(),
             believed_tc_t_ll: None,
+            controller: None,
         }
     }
 }
@@ -103,6 +106,8 @@ pub struct LoopSpec {
     pub suture: Option<SutureSpec>,
     /// Injected faults (none by default).
     pub faults: Faults,
+    /// A registered marker source by name in place of ctwin's tracker.
+    pub marker_source: Option<String>,
 }
 
 /// Where and what to record.
@@ -135,6 +140,7 @@ impl LoopSpec {
             record: None,
             suture: None,
             faults: Faults::default(),
+            marker_source: None,
         }
     }
 

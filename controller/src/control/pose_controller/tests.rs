@@ -527,3 +527,6 @@ fn settings_written_before_the_gates_grew_read_as_the_fixed_gate() {
     assert_eq!(old.min_vision_jump_angle, old.max_vision_jump_angle);
     assert_eq!(old.vision_jump_growth, [0.0, 0.0]);
 }
+
+/// The same properties under the `tracking` law.
+mod tracking;

@@ -1,0 +1,230 @@
+//! A lab's own controller or marker tracker, registered by name, so that the scenario files
+//! (`[control] law = "NAME"`, `[tracker] source = "NAME"`), `ctwin run --law NAME`, the
+//! sandbox, replay and campaigns build it as they build the built-in ones — without a fork of
+//! ctwin. A lab's binary registers its code, then hands over to ctwin's command line:
+//!
+//! ```ignore
+//! fn main() -> std::process::ExitCode {
+//!     ctwin_controller::plugin::register_controller("my_law", my_law::build).unwrap();
+//!     ctwin_controller::plugin::register_marker_source("my_tracker", my_tracker::build).unwrap();
+//!     ctwin_cli::main_entry()
+//! }
+//! ```
+//!
+//! The registry is process-wide (a campaign's runs and a sandbox's session are threads of one
+//! process); a name can be registered once, and the built-in names are taken.
+
+use crate::camera::StereoRig;
+use crate::control::{ArmController, ArmSetup, ControlError, ControlLaw, PoseController};
+use crate::tracker::{MarkerPoseSource, Tracker, TrackerConfig, TrackerError};
+use ctwin_assets::catalog::MarkerDesign;
+use std::collections::BTreeMap;
+use std::sync::RwLock;
+
+/// Builds one arm's controller from its setup (model, registration, settings, marker).
+pub type ControllerFactory = fn(&ArmSetup) -> Result<Box<dyn ArmController>, ControlError>;
+
+/// Builds a marker-pose source for the deployed `markers`, reading images with the rig.
+pub type MarkerSourceFactory = fn(
+    StereoRig,
+    &[MarkerDesign],
+    TrackerConfig,
+) -> Result<Box<dyn MarkerPoseSource>, TrackerError>;
+
+/// The built-in marker tracker's name.
+pub const BUILT_IN_MARKER_SOURCE: &str = "ctwin";
+
+/// Why a registration or a lookup failed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PluginError {
+    /// The name is a built-in one, or registered already.
+    #[error("a {kind} named \"{name}\" exists already")]
+    Taken {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// Nothing is registered under the name.
+    #[error("no {kind} is named \"{name}\" in this binary (known: {})", known.join(", "))]
+    Unknown {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The names that are known.
+        known: Vec<String>,
+    },
+    /// The name is empty or not made of `[a-z0-9_-]`.
+    #[error("\"{0}\" is not a name: use lower-case letters, digits, '_' and '-'")]
+    BadName(String),
+}
+
+static CONTROLLERS: RwLock<BTreeMap<String, ControllerFactory>> = RwLock::new(BTreeMap::new());
+static MARKER_SOURCES: RwLock<BTreeMap<String, MarkerSourceFactory>> = RwLock::new(BTreeMap::new());
+
+fn check_name(name: &str) -> Result<(), PluginError> {
+    let ok = !name.is_empty()
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(PluginError::BadName(name.into()))
+    }
+}
+
+/// Register a controller as `name` (then `law = "name"` in a scenario builds it).
+pub fn register_controller(name: &str, factory: ControllerFactory) -> Result<(), PluginError> {
+    check_name(name)?;
+    let mut map = CONTROLLERS.write().unwrap_or_else(|p| p.into_inner());
+    if ControlLaw::from_name(name).is_some() || map.contains_key(name) {
+        return Err(PluginError::Taken {
+            kind: "controller",
+            name: name.into(),
+        });
+    }
+    map.insert(name.into(), factory);
+    Ok(())
+}
+
+/// Register a marker-pose source as `name` (then `[tracker] source = "name"` builds it).
+pub fn register_marker_source(name: &str, factory: MarkerSourceFactory) -> Result<(), PluginError> {
+    check_name(name)?;
+    let mut map = MARKER_SOURCES.write().unwrap_or_else(|p| p.into_inner());
+    if name == BUILT_IN_MARKER_SOURCE || map.contains_key(name) {
+        return Err(PluginError::Taken {
+            kind: "marker source",
+            name: name.into(),
+        });
+    }
+    map.insert(name.into(), factory);
+    Ok(())
+}
+
+/// Every law a scenario may name: the built-in ones, then the registered ones.
+pub fn law_names() -> Vec<String> {
+    let mut names: Vec<String> = ControlLaw::ALL.iter().map(|l| l.name().into()).collect();
+    names.extend(
+        CONTROLLERS
+            .read()
+            .unwrap_or_else(|p| p.into_inner())
+            .keys()
+            .cloned(),
+    );
+    names
+}
+
+/// Every marker source a scenario may name: the built-in one, then the registered ones.
+pub fn marker_source_names() -> Vec<String> {
+    let mut names = vec![BUILT_IN_MARKER_SOURCE.to_string()];
+    names.extend(
+        MARKER_SOURCES
+            .read()
+            .unwrap_or_else(|p| p.into_inner())
+            .keys()
+            .cloned(),
+    );
+    names
+}
+
+/// Whether `name` is a law this binary can build.
+pub fn is_law(name: &str) -> bool {
+    law_names().iter().any(|n| n == name)
+}
+
+/// Whether `name` is a marker source this binary can build.
+pub fn is_marker_source(name: &str) -> bool {
+    marker_source_names().iter().any(|n| n == name)
+}
+
+/// The controller `setup` asks for: its registered one when it names one
+/// ([`ArmSetup::controller`]), else the [`PoseController`] of its `config.law`.
+pub fn build_controller(setup: &ArmSetup) -> Result<Box<dyn ArmController>, ControlError> {
+    match &setup.controller {
+        Some(name) => {
+            let factory = CONTROLLERS
+                .read()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(name)
+                .copied()
+                .ok_or_else(|| ControlError::Plugin(unknown("controller", name, law_names())))?;
+            factory(setup)
+        }
+        None => Ok(Box::new(PoseController::new(
+            setup.config,
+            setup.geometry,
+            setup.tc_t_ll,
+            setup.wm_t_tip,
+        )?)),
+    }
+}
+
+/// The marker source named `name` (`None` or `"ctwin"`: the built-in [`Tracker`]).
+pub fn build_marker_source(
+    name: Option<&str>,
+    rig: StereoRig,
+    markers: &[MarkerDesign],
+    config: TrackerConfig,
+) -> Result<Box<dyn MarkerPoseSource>, TrackerError> {
+    match name {
+        None | Some(BUILT_IN_MARKER_SOURCE) => Ok(Box::new(Tracker::new(rig, markers, config)?)),
+        Some(name) => {
+            let factory = MARKER_SOURCES
+                .read()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(name)
+                .copied()
+                .ok_or_else(|| {
+                    TrackerError::Plugin(unknown("marker source", name, marker_source_names()))
+                })?;
+            factory(rig, markers, config)
+        }
+    }
+}
+
+fn unknown(kind: &'static str, name: &str, known: Vec<String>) -> PluginError {
+    PluginError::Unknown {
+        kind,
+        name: name.into(),
+        known,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn refuse(_: &ArmSetup) -> Result<Box<dyn ArmController>, ControlError> {
+        Err(ControlError::NonFinite("test"))
+    }
+
+    #[test]
+    fn names_are_checked_taken_once_and_listed() {
+        assert!(matches!(
+            register_controller("paper_pd", refuse),
+            Err(PluginError::Taken { .. })
+        ));
+        assert!(matches!(
+            register_controller("Bad Name", refuse),
+            Err(PluginError::BadName(_))
+        ));
+        register_controller("plugin-test-law", refuse).unwrap();
+        assert!(matches!(
+            register_controller("plugin-test-law", refuse),
+            Err(PluginError::Taken { .. })
+        ));
+        assert!(is_law("plugin-test-law") && is_law("tracking") && !is_law("nope"));
+        assert!(is_marker_source("ctwin") && !is_marker_source("nope"));
+        let err = build_marker_source(
+            Some("nope"),
+            StereoRig::default_endoscope(),
+            &[],
+            TrackerConfig::default(),
+        )
+        .err()
+        .unwrap();
+        assert!(err.to_string().contains("known: ctwin"), "{err}");
+    }
+}

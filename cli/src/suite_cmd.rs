@@ -71,6 +71,29 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
             }
         }
     }
+    // --law: on Table I the paper's rows keep the paper's law and its closed-loop runs go
+    // again under the law named, beside them; on any other suite it is every run's law.
+    let table_i = scenarios.iter().any(|s| paper_row_of(s).is_some());
+    if let Some(law) = &args.law {
+        let mut extra = Vec::new();
+        for s in &mut scenarios {
+            if !table_i {
+                if let Err(why) = s.set_law(law) {
+                    eprintln!("error: --law: {why}");
+                    return Ok(ExitCode::from(2));
+                }
+            } else if law != "paper_pd" && s.arms.iter().all(|a| a.closed_loop && paper_law(a)) {
+                let mut again = s.clone();
+                if let Err(why) = again.set_law(law) {
+                    eprintln!("error: --law: {why}");
+                    return Ok(ExitCode::from(2));
+                }
+                again.name = format!("{}-{law}", s.name);
+                extra.push(again);
+            }
+        }
+        scenarios.extend(extra);
+    }
     let out = args.out.join(&suite.name);
     let mut summaries = Vec::new();
     for s in &scenarios {
@@ -89,7 +112,23 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     }
     // A run of the paper's kind: no occluder, the paper's control law.
     let paper_row = |v: &serde_json::Value| {
-        v["occlusion"].is_null() && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+        v["occlusion"].is_null()
+            && v["controller"]["feed_forward"].as_f64() == Some(0.0)
+            && v["controller"]["law"] == "paper_pd"
+    };
+    // The same row under the other law (`--law`), when it ran.
+    let other_law = args.law.as_deref().filter(|l| *l != "paper_pd");
+    let theirs_of = |row: &str| {
+        let (closed, grams) = (
+            row.starts_with("CC"),
+            if row.ends_with("120g") { 120.0 } else { 20.0 },
+        );
+        summaries.iter().find(|v| {
+            v["closed_loop"] == closed
+                && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
+                && v["occlusion"].is_null()
+                && other_law.is_some_and(|l| v["controller"]["law"] == l)
+        })
     };
     let ours_of = |row: &str| {
         let (closed, grams) = (
@@ -105,9 +144,14 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     if PAPER_TABLE_I.iter().all(|row| ours_of(row.0).is_none()) {
         return write_runs_table(&out, suite, &summaries, label);
     }
-    let mut table = format!(
-        "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
-    );
+    let mut table = match other_law {
+        None => format!(
+            "\nTable I, trajectory-following error ({label}; paper beside ctwin)\n\n| run | paper ε_P mm | ctwin ε_P mm | paper ε_R ° | ctwin ε_R ° |\n|---|---|---|---|---|\n"
+        ),
+        Some(law) => format!(
+            "\nTable I, trajectory-following error ({label}; paper beside ctwin under the paper's law and under {law})\n\n| run | paper ε_P mm | ctwin paper_pd ε_P mm | ctwin {law} ε_P mm | paper ε_R ° | ctwin paper_pd ε_R ° | ctwin {law} ε_R ° | ctwin {law} ε_R max ° |\n|---|---|---|---|---|---|---|---|\n"
+        ),
+    };
     for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
         let ours = ours_of(row);
         let cell = |v: Option<&serde_json::Value>, k: &str| {
@@ -122,6 +166,26 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         // The default plant is identified from the paper's OC-120g means: that row is a fit,
         // the others are predictions.
         let mark = if row == FITTED_ROW { " (fitted)" } else { "" };
+        if other_law.is_some() {
+            // Open loop has no feedback law: its row is the same under either.
+            let theirs = theirs_of(row);
+            let worst = theirs.map_or("—".to_string(), |v| {
+                format!(
+                    "{:.2}",
+                    v["following_error"]["orientation_deg"]["max"]
+                        .as_f64()
+                        .unwrap_or(f64::NAN)
+                )
+            });
+            table.push_str(&format!(
+                "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {} | {rp:.2} ± {rs:.2} | {} | {} | {worst} |\n",
+                cell(ours, "position_mm"),
+                cell(theirs, "position_mm"),
+                cell(ours, "orientation_deg"),
+                cell(theirs, "orientation_deg"),
+            ));
+            continue;
+        }
         table.push_str(&format!(
             "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
             cell(ours, "position_mm"),
@@ -142,6 +206,9 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         let ff = v["controller"]["feed_forward"].as_f64().unwrap_or(0.0);
         if ff > 0.0 {
             what.push(format!("feed-forward {ff}"));
+        }
+        if let Some(law) = v["controller"]["law"].as_str().filter(|l| *l != "paper_pd") {
+            what.push(format!("law {law}"));
         }
         let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
         table.push_str(&format!(
@@ -320,4 +387,27 @@ fn write_faults_table(
         "\nLimit violations over the suite: {violations} (rates, rate changes, joint limits, non-finite commands; must be 0).\n"
     ));
     write_suite(out, suite, summaries, label, "faults.md", &table)
+}
+
+/// The Table I row a scenario is a run of (`CC-120g`, …): one arm, no occluder, the paper's
+/// law without feed-forward, 20 or 120 g.
+fn paper_row_of(s: &ctwin_scenarios::scenario::Scenario) -> Option<&'static str> {
+    let [arm] = s.arms.as_slice() else {
+        return None;
+    };
+    if s.occlusion.is_some() || !paper_law(arm) {
+        return None;
+    }
+    let grams = arm.load_kg * 1e3;
+    PAPER_TABLE_I.iter().map(|r| r.0).find(|row| {
+        let want = if row.ends_with("120g") { 120.0 } else { 20.0 };
+        row.starts_with("CC") == arm.closed_loop && (grams - want).abs() < 1e-6
+    })
+}
+
+/// The arm runs the paper's law of eq. (9) as the paper has it (no feed-forward).
+fn paper_law(arm: &ctwin_scenarios::scenario::ArmScenario) -> bool {
+    arm.controller.is_none()
+        && arm.control.law == ctwin_controller::control::ControlLaw::PaperPd
+        && arm.control.feed_forward == 0.0
 }

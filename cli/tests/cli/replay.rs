@@ -4,9 +4,14 @@
 
 use super::common::*;
 
-#[test]
-fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
-    let dir = std::env::temp_dir().join(format!("ctwin-replay-{}", std::process::id()));
+/// Record the hold below under `law` (the scenario's own when `None`), replay it, and check
+/// that every frame's vision pose, mode and command come out the same. Returns the run's
+/// folder, the scenario file and the run's summary.
+fn record_and_replay(
+    tag: &str,
+    law: Option<&str>,
+) -> (std::path::PathBuf, std::path::PathBuf, serde_json::Value) {
+    let dir = std::env::temp_dir().join(format!("ctwin-replay-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("hold.toml");
     // A hold under 120 g with a hex key over the marker for a while: closed loop, the
@@ -19,13 +24,17 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
          [render]\nsupersampling = 1\n[output]\nregions_every = 1\nplots = false\n",
     )
     .unwrap();
-    let run = ctwin(&[
+    let mut args = vec![
         "run",
         "--scenario",
         scenario.to_str().unwrap(),
         "--out",
         dir.to_str().unwrap(),
-    ]);
+    ];
+    if let Some(law) = law {
+        args.extend(["--law", law]);
+    }
+    let run = ctwin(&args);
     assert!(run.status.success(), "{:?}", stderr_lines(&run));
     let mcap = dir.join("hold/run.mcap");
     let out = ctwin(&["replay", "--mcap", mcap.to_str().unwrap(), "--json"]);
@@ -48,6 +57,22 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
             .unwrap();
     assert!(summary["modes"]["predicted_frames"].as_u64().unwrap() > 10);
+    (dir, scenario, summary)
+}
+
+#[test]
+fn a_tracking_run_replays_bit_for_bit() {
+    let (dir, _, summary) = record_and_replay("tracking", Some("tracking"));
+    assert_eq!(summary["law"], "tracking");
+    assert_eq!(summary["controller"]["law"], "tracking");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
+    let (dir, scenario, summary) = record_and_replay("paper", None);
+    assert_eq!(summary["law"], "paper_pd");
+    let mcap = dir.join("hold/run.mcap");
 
     // What cannot be replayed: one line, exit 2.
     let bytes = std::fs::read(&mcap).unwrap();

@@ -8,13 +8,14 @@ use super::cycle::*;
 use super::{ControllerConfig, Mode};
 use crate::Pose;
 use crate::camera::StereoRig;
-use crate::driver::{InMemoryManipulator, ManipulatorDriver, StereoFrame, StereoFrameSource};
+use crate::driver::{
+    InMemoryManipulator, ManipulatorDriver, RayCastCamera, StereoFrame, StereoFrameSource,
+};
 use crate::driver::{JointState, Timestamp};
 use crate::error::{CycleError, DriverError};
 use crate::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics, solve_ik};
 use crate::tracker::TrackerConfig;
 use crate::tracker::grey::Rect;
-use crate::tracker::synthetic::draw_markers_in;
 use ctwin_assets::catalog::{Catalog, MarkerDesign};
 use nalgebra::Vector3;
 
@@ -64,24 +65,23 @@ fn target(y: f64) -> Pose {
     Pose::from_translation(Vector3::new(0.0167, y, 0.1175))
 }
 
-/// What the next frame shows: stamp, sequence, `ll_T_wm` of each marker.
-type Exposure = (Timestamp, u64, Vec<(Pose, MarkerDesign)>);
-
 /// A camera that shows, in its next frame, each marker where the true tip of its arm is; it
 /// honours the regions asked for (a region read-out), as the twin's renderer does.
 struct SyntheticCamera {
     rig: StereoRig,
-    next: Option<Exposure>,
-    requests: Vec<[Rect; 2]>,
+    camera: RayCastCamera,
 }
 
 impl SyntheticCamera {
     fn new() -> Self {
         Self {
             rig: StereoRig::default_endoscope(),
-            next: None,
-            requests: Vec::new(),
+            camera: RayCastCamera::new(StereoRig::default_endoscope()),
         }
+    }
+
+    fn requests(&self) -> &[[Rect; 2]] {
+        self.camera.requests()
     }
 
     fn expose(
@@ -101,7 +101,7 @@ impl SyntheticCamera {
                 )
             })
             .collect();
-        self.next = Some((stamp, sequence, ll_t_wm));
+        self.camera.expose(stamp, sequence, ll_t_wm);
     }
 }
 
@@ -111,25 +111,11 @@ impl StereoFrameSource for SyntheticCamera {
     }
 
     fn request_regions(&mut self, regions: &[Rect; 2]) {
-        self.requests.push(*regions);
+        self.camera.request_regions(regions);
     }
 
     fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
-        let Some((stamp, sequence, markers)) = self.next.take() else {
-            return Ok(None);
-        };
-        let [l, r] = *self.requests.last().expect("the cycle asks first");
-        let rl_t_ll = self.rig.ll_t_rl.inverse();
-        let left: Vec<(Pose, &MarkerDesign)> = markers.iter().map(|(p, d)| (*p, d)).collect();
-        let right: Vec<(Pose, &MarkerDesign)> =
-            markers.iter().map(|(p, d)| (rl_t_ll * *p, d)).collect();
-        StereoFrame::new(
-            stamp,
-            sequence,
-            draw_markers_in(&self.rig.left, &left, &l, 3),
-            draw_markers_in(&self.rig.right, &right, &r, 3),
-        )
-        .map(Some)
+        self.camera.next_stereo_frame()
     }
 }
 
@@ -205,8 +191,8 @@ fn the_cycle_closes_the_loop_through_the_traits_alone() {
     assert_eq!(cycle.controller(0).unwrap().mode(), Mode::ClosedLoop);
     assert_eq!(cycle.counters().stepped, 45);
     // After the first frame the cycle asks only for the marker's region.
-    let first = camera.requests[0][0];
-    let later = camera.requests[44][0];
+    let first = camera.requests()[0][0];
+    let later = camera.requests()[44][0];
     assert_eq!((first.width(), first.height()), (1920, 1080));
     assert!(later.width() < 400 && later.height() < 400, "{later:?}");
 }

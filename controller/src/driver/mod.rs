@@ -8,9 +8,11 @@
 //! change to the controller.
 
 mod memory;
+mod raycast;
 mod traits;
 
 pub use memory::{InMemoryManipulator, InMemoryStereoSource, check_position_command};
+pub use raycast::RayCastCamera;
 pub use traits::{
     JawState, JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
 };

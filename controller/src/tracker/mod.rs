@@ -392,7 +392,6 @@ impl Tracker {
     }
 }
 
-#[cfg(test)]
 pub(crate) mod synthetic;
 
 #[cfg(test)]

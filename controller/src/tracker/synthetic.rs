@@ -12,6 +12,7 @@ use ctwin_assets::texture::is_black;
 use nalgebra::{Point2, Point3};
 
 /// Draw `markers` (`lens_T_wm`, design) into a full frame of `camera`.
+#[cfg(test)]
 pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> GreyImage {
     let full = Rect {
         x0: 0,

@@ -411,4 +411,6 @@ impl Scenario {
 }
 
 #[cfg(test)]
+mod law_tests;
+#[cfg(test)]
 mod tests;

@@ -11,7 +11,7 @@ fn targets(s: &Scenario, fast: bool) -> Vec<Pose> {
     s.arms[0].targets(s.dt, s.duration, fast)
 }
 
-const GOOD: &str = r#"
+pub(super) const GOOD: &str = r#"
 name = "t"
 [manipulator]
 load_g = 120.0
@@ -73,6 +73,12 @@ fn bad_fields_name_file_line_and_field() {
             "control.feed_forward",
             7,
         ),
+        (
+            "mode = \"closed\"",
+            "mode = \"closed\"\nlaw = \"fuzzy\"",
+            "control.law",
+            7,
+        ),
     ] {
         let text = GOOD.replacen(from, to, 1);
         let e = parse_scenario(&text, Path::new("bad.toml"))
@@ -88,6 +94,24 @@ fn bad_fields_name_file_line_and_field() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("x.toml:"), "{e}");
+    // An unknown law or marker source lists what there is.
+    let e = parse_scenario(
+        &GOOD.replace("mode = \"closed\"", "mode = \"closed\"\nlaw = \"fuzzy\""),
+        Path::new("x.toml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("known: paper_pd, tracking"), "{e}");
+    let e = parse_scenario(
+        &format!("{GOOD}\n[tracker]\nsource = \"other\"\n"),
+        Path::new("x.toml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("tracker.source") && e.contains("known: ctwin"),
+        "{e}"
+    );
 }
 
 #[test]

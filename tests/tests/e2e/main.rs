@@ -10,6 +10,7 @@ mod identification;
 mod kinematics_round_trip;
 mod marker_identity;
 mod parser_properties;
+mod plugins;
 mod suture;
 mod test_targets;
 mod tracker_never_blinks;

@@ -35,6 +35,9 @@ pub struct CampaignArgs {
     /// CI-sized runs (as `ctwin run --fast`).
     #[arg(long)]
     pub fast: bool,
+    /// The control law of every arm of every run, over the file's (as `ctwin run --law`).
+    #[arg(long, value_name = "NAME")]
+    pub law: Option<String>,
 }
 
 /// `ctwin campaign merge`.
@@ -60,10 +63,13 @@ fn usage(message: String) -> anyhow::Result<ExitCode> {
 fn print_report(report: &CampaignReport, out: &std::path::Path) {
     let c = &report.campaign;
     println!(
-        "campaign {} ({} runs{}; shards {}): {} of {} completed, success {} ({:.1} %; mean ε_P ≤ {:.3} mm and ε_R ≤ {:.3}°{})",
+        "campaign {} ({} runs{}{}; shards {}): {} of {} completed, success {} ({:.1} %; mean ε_P ≤ {:.3} mm and ε_R ≤ {:.3}°{})",
         c.scenario,
         c.runs,
         if c.fast { ", FAST (CI-sized)" } else { "" },
+        c.law
+            .as_ref()
+            .map_or(String::new(), |l| format!(", law {l}")),
         report.shards.join(", "),
         report.runs_completed,
         c.runs,
@@ -155,10 +161,15 @@ pub fn campaign(args: &CampaignArgs) -> anyhow::Result<ExitCode> {
         Ok(s) => s,
         Err(e) => return usage(e.to_string()),
     };
-    let scenario = match parse_scenario(&source, path) {
+    let mut scenario = match parse_scenario(&source, path) {
         Ok(s) => s,
         Err(e) => return usage(e.to_string()),
     };
+    if let Some(law) = &args.law
+        && let Err(why) = scenario.set_law(law)
+    {
+        return usage(format!("--law: {why}"));
+    }
     let out = args
         .out
         .clone()

@@ -56,7 +56,7 @@ pub(super) fn status_panel(ui: &mut egui::Ui, s: &Snapshot) {
     for arm in &s.arms {
         ui.colored_label(
             mode_colour(arm.mode),
-            format!("{}: {}", arm.name, mode_text(arm.mode)),
+            format!("{}: {} · {}", arm.name, mode_text(arm.mode), arm.law),
         );
         ui.label(format!(
             "  ε_P {:.2} mm · ε_R {:.2}° · load {:.0} g",

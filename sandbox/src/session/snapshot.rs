@@ -56,6 +56,8 @@ pub struct ArmView {
     pub marker_id: u32,
     /// The controller's mode.
     pub mode: Mode,
+    /// The control law it runs (`paper_pd`, `tracking`, a registered controller's name).
+    pub law: String,
     /// Forced open loop.
     pub open_loop: bool,
     /// The target in force (`tc_T_tip`).
@@ -240,15 +242,14 @@ impl Session {
             let last = record.samples.last();
             let truth = twin.arm_truth(a)?.tc_t_tip;
             let target = last.map_or(arm_spec.targets[0], |s| s.target);
-            let mode = self
-                .runner
-                .cycle()
-                .controller(a)
-                .map_or(Mode::OpenLoop, |c| c.mode());
+            let controller = self.runner.cycle().controller(a);
+            let mode = controller.map_or(Mode::OpenLoop, |c| c.mode());
+            let law = controller.map_or(String::new(), |c| c.law_name().to_string());
             arms.push(ArmView {
                 name: arm_spec.name.clone(),
                 marker_id: arm_spec.marker_id,
                 mode,
+                law,
                 open_loop: live.open_loop[a].unwrap_or(!arm_spec.closed_loop),
                 target,
                 manual_target: live.targets[a].is_some(),

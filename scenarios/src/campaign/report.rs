@@ -20,6 +20,10 @@ pub struct CampaignId {
     pub runs: u64,
     /// CI-sized runs.
     pub fast: bool,
+    /// The control law every arm ran under (`ctwin campaign --law` or the file's); campaigns
+    /// written before there was a choice read as `None` (the paper's).
+    #[serde(default)]
+    pub law: Option<String>,
     /// Success: the largest mean ε_P (mm) and ε_R (°) of any arm.
     pub max_position_mm: f64,
     /// See `max_position_mm`.
@@ -38,6 +42,7 @@ impl CampaignId {
             scenario_hash: format!("{:016x}", xxhash_rust::xxh3::xxh3_64(source.as_bytes())),
             runs,
             fast,
+            law: scenario.law(),
             max_position_mm: max_position * 1e3,
             max_rotation_deg: max_rotation.to_degrees(),
         }

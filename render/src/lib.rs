@@ -22,7 +22,7 @@ pub mod view;
 
 pub use error::RenderError;
 pub use gpu::GpuContext;
-pub use renderer::{GreyRegion, Roi, StereoImages, StereoRegions, StereoRenderer};
+pub use renderer::{GreyRegion, RemadeRenderer, Roi, StereoImages, StereoRegions, StereoRenderer};
 pub use scene::{Instrument, MarkerInstance, Needle, Occluder, Scene, Sphere, Tissue};
 pub use settings::{LightSettings, RenderSettings, SensorSettings};
 pub use truth::{FrameTruth, LensTruth, MarkerTruth, PointTruth};

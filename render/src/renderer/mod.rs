@@ -8,9 +8,11 @@ mod frame;
 mod markers;
 mod parts;
 mod regions;
+mod remade;
 mod setup;
 
 pub use regions::{GreyRegion, StereoRegions};
+pub use remade::RemadeRenderer;
 
 use crate::mesh::{Vertex, build_scene_mesh};
 use crate::scene::Scene;

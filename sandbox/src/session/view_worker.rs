@@ -13,7 +13,7 @@ use super::Orbit;
 use super::views::paste_region;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;
-use ctwin_render::{GpuContext, RenderSettings, Scene, StereoRenderer};
+use ctwin_render::{RemadeRenderer, RenderSettings, Scene};
 use ctwin_twin::{RenderedRegion, WholeViewRequest};
 use image::RgbImage;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -115,39 +115,11 @@ impl Drop for ViewWorker {
     }
 }
 
-/// Renderers of their own, made for the rig and settings of the first request and again when
-/// those change.
-#[derive(Default)]
-struct Renderers {
-    gpu: Option<GpuContext>,
-    endoscope: Option<(StereoRig, RenderSettings, StereoRenderer)>,
-    orbit: Option<(StereoRig, RenderSettings, StereoRenderer)>,
-}
-
-impl Renderers {
-    fn get<'a>(
-        gpu: &mut Option<GpuContext>,
-        slot: &'a mut Option<(StereoRig, RenderSettings, StereoRenderer)>,
-        rig: &StereoRig,
-        settings: RenderSettings,
-    ) -> anyhow::Result<&'a mut StereoRenderer> {
-        if slot
-            .as_ref()
-            .is_none_or(|(r, s, _)| r != rig || *s != settings)
-        {
-            let device = match gpu {
-                Some(g) => g.clone(),
-                None => gpu.insert(GpuContext::new()?).clone(),
-            };
-            let renderer = StereoRenderer::with_gpu(device, rig.clone(), settings)?;
-            *slot = Some((rig.clone(), settings, renderer));
-        }
-        Ok(&mut slot.as_mut().expect("made above").2)
-    }
-}
-
 fn draw_views(shared: &Shared) {
-    let mut renderers = Renderers::default();
+    // Renderers of their own, made for the rig and settings of the first request and again
+    // when those change; the 3-D view's on the endoscope's device once that is open.
+    let mut endoscope_renderer = RemadeRenderer::new();
+    let mut orbit_renderer: Option<RemadeRenderer> = None;
     loop {
         let (endoscope, orbit) = {
             let mut p = lock(&shared.pending);
@@ -161,13 +133,10 @@ fn draw_views(shared: &Shared) {
         };
         if let Some((request, rendered)) = endoscope {
             let started = Instant::now();
-            let drawn = Renderers::get(
-                &mut renderers.gpu,
-                &mut renderers.endoscope,
-                &request.rig,
-                request.settings,
-            )
-            .and_then(|r| Ok(request.render(r)?));
+            let drawn = endoscope_renderer
+                .get(&request.rig, request.settings)
+                .map_err(anyhow::Error::from)
+                .and_then(|r| Ok(request.render(r)?));
             let mut d = lock(&shared.drawn);
             match drawn {
                 Ok((mut left, mut right)) => {
@@ -183,9 +152,16 @@ fn draw_views(shared: &Shared) {
         }
         if let Some(o) = orbit {
             let started = Instant::now();
-            let drawn =
-                Renderers::get(&mut renderers.gpu, &mut renderers.orbit, &o.rig, o.settings)
-                    .and_then(|r| Ok(r.render(&o.scene, &o.world_t_cam, None, 0, false)?));
+            let renderer = orbit_renderer.get_or_insert_with(|| {
+                endoscope_renderer
+                    .gpu()
+                    .cloned()
+                    .map_or_else(RemadeRenderer::new, RemadeRenderer::on)
+            });
+            let drawn = renderer
+                .get(&o.rig, o.settings)
+                .map_err(anyhow::Error::from)
+                .and_then(|r| Ok(r.render(&o.scene, &o.world_t_cam, None, 0, false)?));
             let mut d = lock(&shared.drawn);
             match drawn {
                 Ok(images) => {

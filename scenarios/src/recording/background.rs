@@ -10,7 +10,7 @@ use super::{FrameRecord, Recorder, WholeView};
 use crate::record::{Sample, SutureFrame};
 use ctwin_controller::Pose;
 use ctwin_controller::control::{ArmGoal, CycleReport};
-use ctwin_render::{GpuContext, Scene, StereoRenderer};
+use ctwin_render::{RemadeRenderer, Scene};
 use ctwin_twin::{ArmTruth, RenderedRegion, WholeViewRequest};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
@@ -103,25 +103,11 @@ impl Drop for BackgroundRecorder {
 
 /// The thread: each frame in order, then the file's end.
 fn write_frames(mut recorder: Recorder, inbox: Receiver<OwnedFrame>) -> anyhow::Result<()> {
-    let mut viewer: Option<(WholeViewRequest, StereoRenderer)> = None;
+    // A device of its own: the loop's queue never waits for a view.
+    let mut viewer = RemadeRenderer::new();
     for f in inbox {
         let view = match &f.view {
-            Some(request) => {
-                let reusable = viewer.as_ref().is_some_and(|(made_for, _)| {
-                    made_for.rig == request.rig && made_for.settings == request.settings
-                });
-                if !reusable {
-                    // A device of its own: the loop's queue never waits for a view.
-                    let renderer = StereoRenderer::with_gpu(
-                        GpuContext::new()?,
-                        request.rig.clone(),
-                        request.settings,
-                    )?;
-                    viewer = Some((request.clone(), renderer));
-                }
-                let (_, renderer) = viewer.as_mut().expect("made above");
-                Some(request.render(renderer)?)
-            }
+            Some(request) => Some(request.render(viewer.get(&request.rig, request.settings)?)?),
             None => None,
         };
         recorder.frame(

@@ -73,7 +73,11 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     }
     // --law: on Table I the paper's rows keep the paper's law and its closed-loop runs go
     // again under the law named, beside them; on any other suite it is every run's law.
-    let table_i = scenarios.iter().any(|s| paper_row_of(s).is_some());
+    // Table I: a suite holding every row of the paper's table (a faults suite's runs are
+    // closed-loop cubes too, but not the table).
+    let table_i = PAPER_TABLE_I
+        .iter()
+        .all(|row| scenarios.iter().any(|s| paper_row_of(s) == Some(row.0)));
     if let Some(law) = &args.law {
         let mut extra = Vec::new();
         for s in &mut scenarios {
@@ -395,7 +399,7 @@ fn paper_row_of(s: &ctwin_scenarios::scenario::Scenario) -> Option<&'static str>
     let [arm] = s.arms.as_slice() else {
         return None;
     };
-    if s.occlusion.is_some() || !paper_law(arm) {
+    if s.occlusion.is_some() || s.suture.is_some() || s.faults.any() || !paper_law(arm) {
         return None;
     }
     let grams = arm.load_kg * 1e3;

@@ -73,11 +73,7 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     }
     // --law: on Table I the paper's rows keep the paper's law and its closed-loop runs go
     // again under the law named, beside them; on any other suite it is every run's law.
-    // Table I: a suite holding every row of the paper's table (a faults suite's runs are
-    // closed-loop cubes too, but not the table).
-    let table_i = PAPER_TABLE_I
-        .iter()
-        .all(|row| scenarios.iter().any(|s| paper_row_of(s) == Some(row.0)));
+    let table_i = is_table_i(&scenarios);
     if let Some(law) = &args.law {
         let mut extra = Vec::new();
         for s in &mut scenarios {
@@ -414,4 +410,41 @@ fn paper_law(arm: &ctwin_scenarios::scenario::ArmScenario) -> bool {
     arm.controller.is_none()
         && arm.control.law == ctwin_controller::control::ControlLaw::PaperPd
         && arm.control.feed_forward == 0.0
+}
+
+/// Table I: a suite holding every row of the paper's table (a faults suite's runs are
+/// closed-loop cubes too, but not the table).
+fn is_table_i(scenarios: &[ctwin_scenarios::scenario::Scenario]) -> bool {
+    PAPER_TABLE_I
+        .iter()
+        .all(|row| scenarios.iter().any(|s| paper_row_of(s) == Some(row.0)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn suite_scenarios(file: &str) -> Vec<ctwin_scenarios::scenario::Scenario> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/scenarios");
+        let suite: Suite =
+            toml::from_str(&std::fs::read_to_string(dir.join(file)).unwrap()).unwrap();
+        suite
+            .runs
+            .iter()
+            .map(|r| load_scenario(&dir.join(r)).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn only_the_table_i_suite_is_table_i() {
+        let table = suite_scenarios("table1.toml");
+        assert!(is_table_i(&table));
+        let rows: Vec<_> = table.iter().filter_map(paper_row_of).collect();
+        assert_eq!(rows, ["OC-20g", "CC-20g", "OC-120g", "CC-120g"]);
+        // The faults suite's runs are 120 g closed-loop cubes, each with a fault: not rows.
+        let faults = suite_scenarios("faults-suite.toml");
+        assert!(faults.iter().all(|s| paper_row_of(s).is_none()));
+        assert!(!is_table_i(&faults));
+        assert!(!is_table_i(&suite_scenarios("suture-suite.toml")));
+    }
 }

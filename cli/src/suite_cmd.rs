@@ -118,7 +118,8 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     };
     // The same row under the other law (`--law`), when it ran.
     let other_law = args.law.as_deref().filter(|l| *l != "paper_pd");
-    let theirs_of = |row: &str| {
+    // The run of Table I's `row` (its loop and load) that `kind` accepts.
+    let run_of = |row: &str, kind: &dyn Fn(&serde_json::Value) -> bool| {
         let (closed, grams) = (
             row.starts_with("CC"),
             if row.ends_with("120g") { 120.0 } else { 20.0 },
@@ -126,19 +127,13 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         summaries.iter().find(|v| {
             v["closed_loop"] == closed
                 && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
-                && v["occlusion"].is_null()
-                && other_law.is_some_and(|l| v["controller"]["law"] == l)
+                && kind(v)
         })
     };
-    let ours_of = |row: &str| {
-        let (closed, grams) = (
-            row.starts_with("CC"),
-            if row.ends_with("120g") { 120.0 } else { 20.0 },
-        );
-        summaries.iter().find(|v| {
-            v["closed_loop"] == closed
-                && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
-                && paper_row(v)
+    let ours_of = |row: &str| run_of(row, &paper_row);
+    let theirs_of = |row: &str| {
+        run_of(row, &|v: &serde_json::Value| {
+            v["occlusion"].is_null() && other_law.is_some_and(|l| v["controller"]["law"] == l)
         })
     };
     if PAPER_TABLE_I.iter().all(|row| ours_of(row.0).is_none()) {

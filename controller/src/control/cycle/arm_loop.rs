@@ -1,0 +1,197 @@
+//! One arm's share of a control cycle: steps 4–5 (joint state, controller, command) and the
+//! lost marker's predicted region for the next frame's step 1.
+
+use super::{ArmCycle, ArmGoal, CycleCounters, MAX_LATENCY_S};
+use crate::Pose;
+use crate::control::law::{ArmController, ControlInput, VisionPose};
+use crate::control::pose_controller::ControlOutput;
+use crate::driver::{JointState, ManipulatorDriver, Timestamp};
+use crate::error::{CycleError, DriverError};
+use crate::kinematics::ConfigurationRate;
+use crate::tracker::roi::LostMarkerRegion;
+use crate::tracker::{MarkerEstimate, MarkerPoseSource, RoiHint};
+
+/// One arm of the cycle: its controller, registration and what it remembers between frames.
+pub(super) struct ArmLoop {
+    pub(super) name: String,
+    pub(super) marker_id: u32,
+    pub(super) controller: Box<dyn ArmController>,
+    /// `tc_T_ll`, the endoscope's registration (eq. 7).
+    pub(super) tc_t_ll: Pose,
+    /// `wm_T_tip`, the marker's installation (eq. 7).
+    pub(super) wm_t_tip: Pose,
+    pub(super) region: LostMarkerRegion,
+    /// The lost marker's predicted region for the next frame.
+    pub(super) hint: Option<RoiHint>,
+    /// The last joint state read (what a failed read is held at).
+    pub(super) last_measured: Option<JointState>,
+    /// The rate the device runs: the last command it accepted.
+    pub(super) running: ConfigurationRate,
+}
+
+/// What one arm's share of a cycle starts from.
+pub(super) struct ArmStep<'a> {
+    pub(super) goal: &'a ArmGoal,
+    /// The tracker's result for its marker (`None` when no frame came).
+    pub(super) estimate: Option<MarkerEstimate>,
+    /// The frame repeats the last one (a frozen camera if the arm moved).
+    pub(super) repeated: bool,
+    /// The cycle's time (s).
+    pub(super) time: f64,
+    /// The frame's stamp (for a missing frame, a nominal period on).
+    pub(super) stamp: Timestamp,
+}
+
+impl ArmLoop {
+    /// Steps 4–5 for this arm: read the joint state, step the controller, command the
+    /// driver, and predict the lost marker's region for the next frame.
+    pub(super) fn step(
+        &mut self,
+        source: &dyn MarkerPoseSource,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        step: ArmStep<'_>,
+    ) -> Result<ArmCycle, CycleError> {
+        let mut step = step;
+        let mut driver_fault = None;
+        let (measured, output) =
+            self.measure_and_control(counters, driver, &mut step, &mut driver_fault)?;
+        self.command(counters, driver, &output, &mut driver_fault)?;
+        self.predict_region(source, &step.estimate, &output, step.time);
+        Ok(ArmCycle {
+            estimate: step.estimate,
+            measured,
+            output,
+            driver_fault,
+        })
+    }
+
+    /// Step 4: the joint state and the controller's step on it. A frame that repeats the last
+    /// one while the arm moved is a frozen camera, and its pose is not used. A failed read
+    /// holds (brakes within the limits) from the last joint state; with none ever read there
+    /// is nothing to hold from.
+    fn measure_and_control(
+        &mut self,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        step: &mut ArmStep<'_>,
+        driver_fault: &mut Option<String>,
+    ) -> Result<(JointState, ControlOutput), CycleError> {
+        let time = step.time;
+        let estimate = &mut step.estimate;
+        let controller_error = |error| CycleError::Controller {
+            arm: self.name.clone(),
+            error,
+        };
+        match driver.measured_js() {
+            Ok(measured) => {
+                // The same pixels again while this arm moved: the camera is frozen.
+                let moved = self
+                    .last_measured
+                    .is_some_and(|m| m.position != measured.position);
+                if step.repeated && moved {
+                    if estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some()) {
+                        counters.frozen_frames += 1;
+                    }
+                    *estimate = None;
+                }
+                self.last_measured = Some(measured);
+                let vision = estimate.as_ref().and_then(|e| {
+                    e.ll_t_wm.map(|ll_t_wm| VisionPose {
+                        stamp: step.stamp,
+                        ll_t_wm,
+                        tc_t_tip: self.tip_from_vision(&ll_t_wm),
+                        std: e.std,
+                    })
+                });
+                let latency = (measured.stamp.0.saturating_sub(step.stamp.0) as f64 * 1e-9)
+                    .min(MAX_LATENCY_S);
+                let input = ControlInput {
+                    time,
+                    latency,
+                    measured: &measured,
+                    vision,
+                    goal: step.goal,
+                };
+                let output = self.controller.step(&input).map_err(controller_error)?;
+                Ok((measured, output))
+            }
+            Err(error @ DriverError::Transient(_)) => match self.last_measured {
+                Some(last) => {
+                    counters.driver_faults += 1;
+                    *driver_fault = Some(format!("measured_js: {error}"));
+                    *estimate = None;
+                    Ok((last, self.controller.hold(time).map_err(controller_error)?))
+                }
+                None => Err(CycleError::Driver {
+                    arm: self.name.clone(),
+                    error,
+                }),
+            },
+            Err(error) => Err(CycleError::Driver {
+                arm: self.name.clone(),
+                error,
+            }),
+        }
+    }
+
+    /// Step 5: command the rate. A refused command leaves the device at its last rate; the
+    /// controller is told, and the next command is bounded from that one. Any other failure (a
+    /// device gone, a command refused as non-finite) still ends the cycle.
+    fn command(
+        &mut self,
+        counters: &mut CycleCounters,
+        driver: &mut dyn ManipulatorDriver,
+        output: &ControlOutput,
+        driver_fault: &mut Option<String>,
+    ) -> Result<(), CycleError> {
+        match driver.servo_jv(&ConfigurationRate(output.rate)) {
+            Ok(()) => self.running = ConfigurationRate(output.rate),
+            Err(error @ DriverError::Transient(_)) => {
+                counters.driver_faults += 1;
+                *driver_fault = Some(format!("servo_jv: {error}"));
+                self.controller.command_refused(self.running.0);
+            }
+            Err(error) => {
+                return Err(CycleError::Driver {
+                    arm: self.name.clone(),
+                    error,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The lost marker's region for the next frame (step 1 of the next cycle), from the
+    /// vision-anchored pose, or from the nominal kinematics once vision vouches for none.
+    fn predict_region(
+        &mut self,
+        source: &dyn MarkerPoseSource,
+        estimate: &Option<MarkerEstimate>,
+        output: &ControlOutput,
+        time: f64,
+    ) {
+        let seen = estimate.as_ref().is_some_and(|e| e.ll_t_wm.is_some());
+        self.region.update(seen, time);
+        let (tip, anchored) = match self.controller.anchor() {
+            Some(tip) => (tip, true),
+            None => (output.current, false),
+        };
+        self.hint = self.region.hint(
+            source,
+            self.marker_id,
+            &self.marker_from_tip(&tip),
+            self.region.margin(time, anchored),
+        );
+    }
+
+    /// Eq. (7): `tc_T_tip` from the tracker's `ll_T_wm`.
+    pub(super) fn tip_from_vision(&self, ll_t_wm: &Pose) -> Pose {
+        self.tc_t_ll * *ll_t_wm * self.wm_t_tip
+    }
+
+    /// The inverse of eq. (7): `ll_T_wm` of the tip at `tc_t_tip`.
+    fn marker_from_tip(&self, tc_t_tip: &Pose) -> Pose {
+        self.tc_t_ll.inverse() * *tc_t_tip * self.wm_t_tip.inverse()
+    }
+}

@@ -398,7 +398,7 @@ fn failure_text(f: &ctwin_controller::task::SutureFailure) -> String {
 pub(crate) fn suture_line(o: &ctwin_scenarios::record::SutureOutcome) -> String {
     let mm = |v: Option<f64>| v.map_or("—".into(), |v| format!("{v:.2} mm"));
     format!(
-        "{}; entry {}, exit {}, tear {:.3} mm, peak hand-off force {}, {}, {} drops",
+        "{}; entry {}, exit {}, tear {:.3} mm, peak hand-off force {} (rms {}), {}, {} drops",
         if o.success {
             "success".to_string()
         } else {
@@ -411,6 +411,8 @@ pub(crate) fn suture_line(o: &ctwin_scenarios::record::SutureOutcome) -> String 
         mm(o.exit_error_mm),
         o.tissue_tear_mm,
         o.handoff_peak_force_n
+            .map_or("—".into(), |f| format!("{f:.3} N")),
+        o.handoff_rms_force_n
             .map_or("—".into(), |f| format!("{f:.3} N")),
         o.completion_s
             .map_or("not completed".into(), |t| format!("done in {t:.1} s")),

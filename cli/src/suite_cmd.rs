@@ -286,7 +286,7 @@ fn write_suture_table(
     label: &str,
 ) -> anyhow::Result<ExitCode> {
     let mut table = format!(
-        "\nDual-arm grape suture ({label})\n\n| run | switch | result | entry mm | exit mm | tear mm | peak hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|\n"
+        "\nDual-arm grape suture ({label})\n\n| run | switch | result | entry mm | exit mm | tear mm | peak hand-off N | rms hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for v in summaries {
         let s = &v["suture"];
@@ -300,7 +300,7 @@ fn write_suture_table(
             s["reason"].as_str().unwrap_or("failed").to_string()
         };
         table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
             v["scenario"].as_str().unwrap_or("?"),
             if s["switch"] == true { "yes" } else { "no" },
             result,
@@ -308,6 +308,7 @@ fn write_suture_table(
             num("exit_error_mm", 2),
             num("tissue_tear_mm", 3),
             num("handoff_peak_force_n", 3),
+            num("handoff_rms_force_n", 3),
             num("completion_s", 1),
             v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
         ));

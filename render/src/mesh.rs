@@ -189,29 +189,34 @@ impl Mesh {
                 s += ds;
             }
         }
-        // Wrist (marker carrier) as a tube, then a two-jaw gripper.
+        // Wrist (marker carrier) as a tube to the jaws' hinge, then the gripper's two blades
+        // as the task physics has them (`JAW_BLADES`, in the tip frame).
         let w0 = inst.world_t_wrist;
-        let jaw_start = inst.wrist_length * 0.66;
+        let b = crate::scene::JAW_BLADES;
+        let jaw_start = (inst.wrist_length - b.hinge_behind).max(0.0);
         self.tube(
             &[w0, w0 * Pose::translation_z(jaw_start)],
             inst.radius * 0.98,
             32,
             Material::Metal,
         );
-        let jaw_len = inst.wrist_length - jaw_start;
-        for side in [-1.0, 1.0] {
-            // Each jaw turns about its hinge (the wrist's x at the jaw's base) by half the
-            // opening, away from the other.
-            let hinge = w0
-                * Pose::from_translation(Vector3::new(0.0, side * inst.radius * 0.45, jaw_start))
+        for side in [1.0, -1.0] {
+            // Each blade turns about the hinge (the tip's x, `hinge_behind` behind it) by half
+            // the opening, away from the other; shut, their inner faces meet on the axis.
+            let f = inst.world_t_tip
+                * Pose::translation_z(-b.hinge_behind)
                 * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
                     &Vector3::x_axis(),
                     -side * 0.5 * inst.jaw_opening,
+                ))
+                * Pose::from_translation(Vector3::new(
+                    0.0,
+                    side * 0.5 * b.thickness,
+                    0.5 * b.length,
                 ));
-            let f = hinge * Pose::from_translation(Vector3::new(0.0, 0.0, jaw_len / 2.0));
             self.cuboid(
                 &f,
-                Vector3::new(inst.radius * 0.6, inst.radius * 0.35, jaw_len / 2.0),
+                Vector3::new(0.5 * b.width, 0.5 * b.thickness, 0.5 * b.length),
                 Material::Metal,
             );
         }

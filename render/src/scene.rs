@@ -23,6 +23,29 @@ pub struct Instrument {
     pub jaw_opening: f64,
 }
 
+/// The gripper's blades, in the tip frame: hinged on the tip's x `hinge_behind` behind it,
+/// reaching `length` from the hinge (past the tip), `width` along x, `thickness` across.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JawBlades {
+    /// Hinge behind the tip (m).
+    pub hinge_behind: f64,
+    /// Blade length from the hinge (m).
+    pub length: f64,
+    /// Blade width (m).
+    pub width: f64,
+    /// Blade thickness (m).
+    pub thickness: f64,
+}
+
+/// The blades drawn: those of the task physics' default jaw (`ctwin_sim::task::JawSpec`; the
+/// twin's tests hold the two equal), so that what the camera shows is what touches.
+pub const JAW_BLADES: JawBlades = JawBlades {
+    hinge_behind: 5.1e-3,
+    length: 6.1e-3,
+    width: 2.0e-3,
+    thickness: 0.8e-3,
+};
+
 /// A wrist marker: catalog id and its frame `{wm}` in the world.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MarkerInstance {

@@ -77,6 +77,17 @@ impl TwinArm {
         self.sim.set_load(load);
     }
 
+    /// The wrench of a grasp at the tip (true trocar frame, about the tip), the shape of this
+    /// step solved again under it (the task coupling's iterations).
+    pub fn resolve_grasp_load(&mut self, wrench: Wrench) -> Result<(), TwinError> {
+        let load = ArmLoad {
+            tip_wrench: wrench,
+            ..*self.sim.load()
+        };
+        self.sim.resolve_load(load)?;
+        Ok(())
+    }
+
     /// The tip mass (kg) from the next step on.
     pub fn set_tip_mass(&mut self, kg: f64) {
         let load = ArmLoad {

@@ -15,6 +15,21 @@ pub enum TwinError {
     /// An arm has no solved shape.
     #[error("arm \"{0}\" has no solved shape")]
     Unsolved(String),
+    /// The rods and the task world did not agree within the coupling's iterations.
+    #[error(
+        "at {time:.3} s the rods and the task world did not agree after {iterations} iterations: \
+         load mismatch {force:.2e} N, {moment:.2e} N m"
+    )]
+    Coupling {
+        /// Time of the step (s).
+        time: f64,
+        /// Iterations taken.
+        iterations: usize,
+        /// Largest force mismatch left (N).
+        force: f64,
+        /// Largest moment mismatch left (N m).
+        moment: f64,
+    },
     /// No arm with that index.
     #[error("no arm {0}")]
     NoArm(usize),

@@ -12,12 +12,14 @@
 
 mod arm;
 mod camera;
+pub mod coupling;
 mod error;
 mod task;
 
 pub use arm::{TwinArm, wm_t_tip};
 pub use camera::{LensPixels, RenderedRegion, TwinCamera, WholeViewRequest};
-pub use task::{DEFAULT_LOAD_LAG_S, TimedEvent, TwinTask};
+pub use coupling::CouplingSettings;
+pub use task::{CouplingStats, TimedEvent, TwinTask};
 
 use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};

@@ -1,21 +1,21 @@
 //! The suture's task physics in the twin: the rapier world of needle, grape and grasps, fed
-//! each frame with where the simulated tips are and whether their jaws are shut, and feeding
-//! back to each arm the wrench its grasp holds (the next step's tip load of its rod) and the
-//! wire between its jaws (the jaw's stop, which its encoder shows).
+//! each frame with where the simulated tips are, their jaws' openings and whether they are
+//! shut, and giving each arm the load its jaw feels (grasp and blade contacts: its rod's tip
+//! load, found together with the rods' shapes within the step, see [`crate::coupling`]) and
+//! the wire between its jaws (the jaw's stop, which its encoder shows).
 
+use crate::coupling::{Anderson, CouplingSettings};
 use crate::{TwinArm, TwinError};
 use ctwin_controller::Pose;
 use ctwin_render::scene::{Needle, Sphere};
 use ctwin_sim::manipulator::SimulatedJaw;
 use ctwin_sim::rod::Wrench;
 use ctwin_sim::task::{JawInput, TaskEvent, TaskWorld};
-use nalgebra::Point3;
+use nalgebra::{DMatrix, DVector, Point3, Vector3};
 
-/// The rod is quasi-static: it takes a new tip load at once. Coupled explicitly to a needle
-/// held rigidly in the tissue (the track's 400 N/m against the arm's ~100 N/m) that would
-/// ring; the tip load follows the grasp's wrench with this first-order lag instead (s), the
-/// order of the arm's own structural response.
-pub const DEFAULT_LOAD_LAG_S: f64 = 0.2;
+/// Moments enter the coupling's residual divided by this (m): a moment and the force that
+/// makes it 10 mm off the jaw weigh the same.
+const MOMENT_ARM: f64 = 0.01;
 
 /// One task event with the time it happened (s).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -27,24 +27,55 @@ pub struct TimedEvent {
     pub event: TaskEvent,
 }
 
+/// How the coupling went, over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct CouplingStats {
+    /// Steps coupled.
+    pub steps: u64,
+    /// Trial steps of the task world, over all steps (one per iteration).
+    pub iterations: u64,
+    /// The most iterations one step took.
+    pub max_iterations: usize,
+    /// The largest residual a step converged with: force (N) and moment / 10 mm (N).
+    pub max_residual: f64,
+}
+
 /// The task world and what it feeds back to the arms.
 pub struct TwinTask {
     world: TaskWorld,
-    /// Each arm's tip load from its grasp ({world}, about the tip), as the rod takes it.
+    /// Each arm's tip load from its jaw ({world}, about the tip), as its rod is solved.
     loads: Vec<Wrench>,
-    load_lag: f64,
+    settings: CouplingSettings,
+    stats: CouplingStats,
     events: Vec<TimedEvent>,
 }
 
 impl TwinTask {
-    /// `world` (one jaw per arm), tip loads lagging the grasps by `load_lag` (s).
-    pub fn new(world: TaskWorld, load_lag: f64) -> Self {
+    /// `world` (one jaw per arm), coupled to the rods with the default settings.
+    pub fn new(world: TaskWorld) -> Self {
         Self {
             world,
             loads: Vec::new(),
-            load_lag,
+            settings: CouplingSettings::default(),
+            stats: CouplingStats::default(),
             events: Vec::new(),
         }
+    }
+
+    /// The coupling's settings.
+    pub fn with_coupling(mut self, settings: CouplingSettings) -> Self {
+        self.settings = settings;
+        self
+    }
+
+    /// How the coupling went so far.
+    pub fn coupling_stats(&self) -> &CouplingStats {
+        &self.stats
+    }
+
+    /// The load arm `k`'s rod is solved under now ({world}, about its tip).
+    pub fn load(&self, k: usize) -> Wrench {
+        self.loads.get(k).copied().unwrap_or_default()
     }
 
     /// The rapier world (needle pose, grasps, tissue).
@@ -96,36 +127,213 @@ impl TwinTask {
     }
 
     /// After the arms have moved (time `time`, step `dt`): step the task world with their
-    /// tips and jaws, then give each arm its grasp's load and its jaw's stop for the next
-    /// step.
+    /// tips and jaws, the rods solved again under the loads the world puts on the jaws until
+    /// the two agree (within [`CouplingSettings`]); then each arm keeps its load and its
+    /// jaw's stop for the next step. A step that does not converge is an error.
     pub fn advance(&mut self, arms: &mut [TwinArm], time: f64, dt: f64) -> Result<(), TwinError> {
-        let inputs = arms
-            .iter()
-            .map(|arm| {
-                Ok(JawInput {
-                    world_t_jaw: *arm.true_world_t_tc() * arm.state()?.tc_t_tip(),
-                    closed: arm.sim().jaw().is_some_and(SimulatedJaw::closed),
-                })
-            })
-            .collect::<Result<Vec<_>, TwinError>>()?;
-        let events = self.world.step(dt, &inputs)?;
-        self.events
-            .extend(events.into_iter().map(|event| TimedEvent { time, event }));
-        self.loads.resize(arms.len(), Wrench::default());
-        let follow = 1.0 - (-dt / self.load_lag.max(1e-9)).exp();
+        let n = arms.len();
+        self.loads.resize(n, Wrench::default());
+        let settings = self.settings;
+        // Grasps, releases and the stand: decided once, where the step starts.
+        let mut staged = self.world.clone();
+        let begun = staged.begin_step(dt, &jaw_inputs(arms)?)?;
+        let mut coupled = Coupled {
+            arms,
+            staged: &staged,
+            begun: &begun,
+            dt,
+            evaluations: 0,
+        };
+        // The rods are solved under the last step's loads already.
+        let mut x = stack(&self.loads);
+        let mut trial = coupled.trial()?;
+        let mut acc = Anderson::new(settings.mixing, settings.memory);
+        let residual = |t: &Trial, x: &DVector<f64>| (&t.felt - x).amax();
+        loop {
+            let (df, dm) = mismatch(&trial.felt, &x);
+            if df <= settings.force_tolerance && dm <= settings.moment_tolerance {
+                break;
+            }
+            if coupled.evaluations >= settings.max_iterations {
+                return Err(TwinError::Coupling {
+                    time,
+                    iterations: coupled.evaluations,
+                    force: df,
+                    moment: dm,
+                });
+            }
+            if coupled.evaluations < settings.anderson_iterations {
+                x = acc.next(&x, &trial.felt);
+                trial = coupled.at(&x)?;
+                continue;
+            }
+            // Newton on r(x) = W(x) − x with the Jacobian of W by differences: where the
+            // world is much stiffer than the arms (a jaw shutting on a wire another jaw
+            // holds: 4000 N/m between two arms of ~50 N/m), mixing iterates converges too
+            // slowly; the contact is linear between changes of its active set, and Newton
+            // crosses such a region in a step or two.
+            let r = &trial.felt - &x;
+            let mut jacobian = DMatrix::<f64>::zeros(x.len(), x.len());
+            for j in 0..x.len() {
+                let mut xj = x.clone();
+                xj[j] += settings.difference_step;
+                let tj = coupled.at(&xj)?;
+                jacobian.set_column(j, &((&tj.felt - &trial.felt) / settings.difference_step));
+            }
+            jacobian -= DMatrix::<f64>::identity(x.len(), x.len());
+            let Some(dx) = jacobian.lu().solve(&(-&r)) else {
+                return Err(TwinError::Coupling {
+                    time,
+                    iterations: coupled.evaluations,
+                    force: df,
+                    moment: dm,
+                });
+            };
+            // Backtracking: the full step, or half of it, … while it leaves a larger residual.
+            let before = residual(&trial, &x);
+            let mut t = 1.0;
+            let (mut best_x, mut best) = (x.clone(), None);
+            for _ in 0..6 {
+                let xt = &x + &dx * t;
+                let tt = coupled.at(&xt)?;
+                let after = residual(&tt, &xt);
+                let better = after < before;
+                best = Some(tt);
+                best_x = xt;
+                if better {
+                    break;
+                }
+                t *= 0.5;
+            }
+            x = best_x;
+            trial = best.expect("at least one try");
+        }
+        let evaluations = coupled.evaluations;
+        let (df, dm) = mismatch(&trial.felt, &x);
+        self.world = trial.world;
+        self.events.extend(
+            trial
+                .events
+                .into_iter()
+                .map(|event| TimedEvent { time, event }),
+        );
+        self.stats.steps += 1;
+        self.stats.iterations += evaluations as u64;
+        self.stats.max_iterations = self.stats.max_iterations.max(evaluations);
+        self.stats.max_residual = self.stats.max_residual.max(df.max(dm / MOMENT_ARM));
+        self.loads = unstack(&x);
         for (k, arm) in arms.iter_mut().enumerate() {
-            let held = self.world.grasp_wrench(k).unwrap_or_default();
-            let load = &mut self.loads[k];
-            load.force += (held.force - load.force) * follow;
-            load.moment += (held.moment - load.moment) * follow;
-            // In the true trocar frame, about the tip (the jaw is the tip).
-            let tc_r_world = arm.true_world_t_tc().rotation.inverse();
-            arm.set_grasp_load(Wrench {
-                force: tc_r_world * load.force,
-                moment: tc_r_world * load.moment,
-            });
             arm.set_jaw_stop(self.world.held_at(k).map(|_| SimulatedJaw::HOLDING));
         }
         Ok(())
+    }
+}
+
+/// The task world stepped once for the arms as they are solved.
+struct Trial {
+    world: TaskWorld,
+    events: Vec<TaskEvent>,
+    /// What the jaws felt, stacked.
+    felt: DVector<f64>,
+}
+
+/// One step's iterations: the arms, the world staged for the step, and trials on copies of it.
+struct Coupled<'a> {
+    arms: &'a mut [TwinArm],
+    staged: &'a TaskWorld,
+    begun: &'a [TaskEvent],
+    dt: f64,
+    evaluations: usize,
+}
+
+impl Coupled<'_> {
+    /// The world's step for the arms as they are solved now.
+    fn trial(&mut self) -> Result<Trial, TwinError> {
+        let inputs = jaw_inputs(self.arms)?;
+        let mut world = self.staged.clone();
+        let mut events = self.begun.to_vec();
+        events.extend(world.physics_step(self.dt, &inputs)?);
+        let felt: Vec<Wrench> = (0..self.arms.len()).map(|k| world.jaw_load(k)).collect();
+        self.evaluations += 1;
+        Ok(Trial {
+            world,
+            events,
+            felt: stack(&felt),
+        })
+    }
+
+    /// The rods solved again under loads `x` (stacked, `{world}`), and the world's step.
+    fn at(&mut self, x: &DVector<f64>) -> Result<Trial, TwinError> {
+        for (arm, load) in self.arms.iter_mut().zip(unstack(x)) {
+            // In the true trocar frame, about the tip (the jaw is the tip).
+            let tc_r_world = arm.true_world_t_tc().rotation.inverse();
+            arm.resolve_grasp_load(Wrench {
+                force: tc_r_world * load.force,
+                moment: tc_r_world * load.moment,
+            })?;
+        }
+        self.trial()
+    }
+}
+
+/// Each jaw where its arm's tip is, shut or not, and its opening.
+fn jaw_inputs(arms: &[TwinArm]) -> Result<Vec<JawInput>, TwinError> {
+    arms.iter()
+        .map(|arm| {
+            let jaw = arm.sim().jaw();
+            Ok(JawInput {
+                world_t_jaw: *arm.true_world_t_tc() * arm.state()?.tc_t_tip(),
+                closed: jaw.is_some_and(SimulatedJaw::closed),
+                opening: jaw.map_or(0.0, |j| j.opening),
+            })
+        })
+        .collect()
+}
+
+/// The largest force (N) and moment (N m) mismatch between what the jaws felt and the loads.
+fn mismatch(felt: &DVector<f64>, x: &DVector<f64>) -> (f64, f64) {
+    let d = felt - x;
+    d.as_slice().chunks(6).fold((0.0, 0.0), |(f, m), c| {
+        (
+            f64::max(f, c[..3].iter().fold(0.0f64, |a, v| a.max(v.abs()))),
+            f64::max(
+                m,
+                c[3..].iter().fold(0.0f64, |a, v| a.max(v.abs())) * MOMENT_ARM,
+            ),
+        )
+    })
+}
+
+/// Wrenches as one vector, moments over [`MOMENT_ARM`].
+fn stack(w: &[Wrench]) -> DVector<f64> {
+    DVector::from_iterator(
+        6 * w.len(),
+        w.iter().flat_map(|w| {
+            let m = w.moment / MOMENT_ARM;
+            [w.force.x, w.force.y, w.force.z, m.x, m.y, m.z]
+        }),
+    )
+}
+
+fn unstack(v: &DVector<f64>) -> Vec<Wrench> {
+    v.as_slice()
+        .chunks(6)
+        .map(|c| Wrench {
+            force: Vector3::new(c[0], c[1], c[2]),
+            moment: Vector3::new(c[3], c[4], c[5]) * MOMENT_ARM,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_blades_drawn_are_the_blades_that_touch() {
+        let drawn = ctwin_render::scene::JAW_BLADES;
+        let touching = ctwin_sim::task::JawSpec::default();
+        assert_eq!(drawn.hinge_behind, touching.hinge_behind);
+        assert_eq!(drawn.length, touching.blade_length);
+        assert_eq!(drawn.width, touching.blade_width);
+        assert_eq!(drawn.thickness, touching.blade_thickness);
     }
 }

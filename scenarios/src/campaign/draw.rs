@@ -4,6 +4,7 @@
 
 use crate::scenario::{Randomize, Scenario};
 use crate::seeded::Stream;
+use crate::spec::SutureDraw;
 use ctwin_controller::Pose;
 use ctwin_controller::camera::{CameraModel, Intrinsics, StereoRig};
 use nalgebra::Vector3;
@@ -41,6 +42,24 @@ pub struct Drawn {
     /// The occlusion's start (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub occlusion_start_s: Option<f64>,
+    /// The suture's grape and needle.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub suture: Option<SutureDrawn>,
+}
+
+/// What a suture run drew (mm, degrees).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SutureDrawn {
+    /// The grape's offset from the file's place (mm).
+    pub phantom_offset_mm: [f64; 3],
+    /// The grape's radius (mm).
+    pub phantom_radius_mm: f64,
+    /// The needle's radius (mm).
+    pub needle_radius_mm: f64,
+    /// Its wire (mm).
+    pub needle_wire_mm: f64,
+    /// Each grasp's move along the arc (degrees).
+    pub grasp_offset_deg: [f64; 2],
 }
 
 /// A lens whose intrinsics are off by `d` (fx, fy, cx, cy; px).
@@ -159,6 +178,43 @@ pub fn draw(base: &Scenario, randomize: &Randomize, run: u64) -> anyhow::Result<
         o.start = rng.uniform(range);
         o.end = o.start + length;
         drawn.occlusion_start_s = Some(o.start);
+    }
+    if let (Some(r), Some(suture)) = (&randomize.suture, s.suture.clone()) {
+        let p = &suture.physics;
+        let mut within = |w: Option<f64>| w.map_or(0.0, |w| rng.uniform([-w, w]));
+        let phantom_offset = Vector3::new(
+            within(r.phantom_offset),
+            within(r.phantom_offset),
+            within(r.phantom_offset),
+        );
+        let grasp_offset = [within(r.grasp_offset), within(r.grasp_offset)];
+        let mut pick = |range: Option<[f64; 2]>, kept: f64| range.map_or(kept, |r| rng.uniform(r));
+        let d = SutureDraw {
+            phantom_offset,
+            phantom_radius: pick(r.phantom_radius, p.phantom.radius),
+            needle_radius: pick(r.needle_radius, p.needle.radius),
+            wire_diameter: pick(r.needle_wire, p.needle.wire_diameter),
+            grasp_offset,
+        };
+        let redrawn = suture.redrawn(&d)?;
+        let task = ctwin_controller::task::SutureTask::new(redrawn.plan)
+            .ok_or_else(|| anyhow::anyhow!("the drawn needle cannot join entry and exit"))?;
+        // Each arm waits where the task starts it, in its own trocar frame.
+        for (k, arm) in s.arms.iter_mut().enumerate() {
+            let world_t_tip = redrawn.world_t_ph() * redrawn.home(&task, k);
+            arm.path = crate::scenario::PathKind::Hold {
+                target: arm.params.world_t_tc.inverse() * world_t_tip,
+                duration: redrawn.duration,
+            };
+        }
+        s.suture = Some(redrawn);
+        drawn.suture = Some(SutureDrawn {
+            phantom_offset_mm: (d.phantom_offset * 1e3).into(),
+            phantom_radius_mm: d.phantom_radius * 1e3,
+            needle_radius_mm: d.needle_radius * 1e3,
+            needle_wire_mm: d.wire_diameter * 1e3,
+            grasp_offset_deg: d.grasp_offset.map(f64::to_degrees),
+        });
     }
     Ok((s, drawn))
 }

@@ -160,11 +160,24 @@ fn result_of(
         success: r.outcome.success,
         reason: r.outcome.reason.map(|f| format!("{f:?}")),
         completion_s: r.outcome.completion_s,
+        entry_error_mm: r.outcome.entry_error_mm,
+        exit_error_mm: r.outcome.exit_error_mm,
+        tissue_tear_mm: r.outcome.tissue_tear_mm,
+        handoff_peak_force_n: r.outcome.handoff_peak_force_n,
     });
     if let Some(st) = suture.as_ref().filter(|st| !st.success) {
         failure = Some(format!(
             "suture failed: {}",
             st.reason.as_deref().unwrap_or("not completed")
+        ));
+    } else if let Some(st) = suture
+        .as_ref()
+        .filter(|st| st.tissue_tear_mm * 1e-3 > c.max_tear)
+    {
+        failure = Some(format!(
+            "suture failed: tissue torn {:.3} mm beyond {:.3} mm",
+            st.tissue_tear_mm,
+            c.max_tear * 1e3
         ));
     }
     RunResult {

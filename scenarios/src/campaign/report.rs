@@ -36,6 +36,8 @@ impl CampaignId {
         let SuccessCriterion {
             max_position,
             max_rotation,
+            // A suture's bound, in the scenario file and so in its hash.
+            max_tear: _,
         } = scenario.success;
         Self {
             scenario: scenario.name.clone(),
@@ -83,6 +85,18 @@ pub struct SutureResult {
     pub reason: Option<String>,
     /// When it was done (s).
     pub completion_s: Option<f64>,
+    /// The puncture's distance from the planned entry (mm).
+    #[serde(default)]
+    pub entry_error_mm: Option<f64>,
+    /// The exit's distance from the planned exit (mm).
+    #[serde(default)]
+    pub exit_error_mm: Option<f64>,
+    /// The grape's damage: tear and bruise (mm).
+    #[serde(default)]
+    pub tissue_tear_mm: f64,
+    /// Peak force between the grips over the hand-over (N).
+    #[serde(default)]
+    pub handoff_peak_force_n: Option<f64>,
 }
 
 /// Wall-clock figures: they differ between machines and runs, so they are kept apart.
@@ -224,6 +238,9 @@ pub struct CampaignReport {
     pub percentiles: BTreeMap<String, Option<Percentiles>>,
     /// Every run that did not succeed.
     pub failures: Vec<Failure>,
+    /// How many failed for each kind of reason.
+    #[serde(default)]
+    pub failure_reasons: BTreeMap<String, usize>,
     /// Fault counts and limit violations summed over the runs (with `[faults]`).
     pub faults: Option<FaultCounts>,
     /// Wall clock.
@@ -258,6 +275,36 @@ impl CampaignReport {
         for (name, f) in metrics {
             percentiles.insert(name.to_string(), Percentiles::of(worst(f)));
         }
+        type SutureMetric<'a> = (&'a str, &'a dyn Fn(&SutureResult) -> Option<f64>);
+        let suture_metrics: [SutureMetric<'_>; 4] = [
+            ("suture_entry_mm", &|s| s.entry_error_mm),
+            ("suture_exit_mm", &|s| s.exit_error_mm),
+            ("suture_tear_mm", &|s| Some(s.tissue_tear_mm)),
+            ("suture_handoff_peak_n", &|s| s.handoff_peak_force_n),
+        ];
+        if results.iter().any(|r| r.suture.is_some()) {
+            for (name, f) in suture_metrics {
+                let values = results.iter().filter_map(|r| r.suture.as_ref().and_then(f));
+                percentiles.insert(name.to_string(), Percentiles::of(values));
+            }
+        }
+        let mut failure_reasons = BTreeMap::new();
+        for r in results.iter().filter(|r| !r.success) {
+            let why = r.failure.as_deref().unwrap_or("unknown");
+            // The reason's kind: up to its first detail.
+            let kind = why
+                .split(['{', '(', ':'])
+                .take(if why.starts_with("suture failed") {
+                    2
+                } else {
+                    1
+                })
+                .collect::<Vec<_>>()
+                .join(":")
+                .trim()
+                .to_string();
+            *failure_reasons.entry(kind).or_insert(0usize) += 1;
+        }
         let count = results.iter().filter(|r| r.success).count();
         let faults = results
             .iter()
@@ -286,6 +333,7 @@ impl CampaignReport {
                     why: r.failure.clone().unwrap_or_default(),
                 })
                 .collect(),
+            failure_reasons,
             faults,
             timing: CampaignTiming {
                 frames_per_wall_second: Percentiles::of(

@@ -5,7 +5,7 @@ use ctwin_controller::Pose;
 use ctwin_controller::control::Mode;
 use ctwin_controller::task::{SutureFailure, SuturePhase};
 use ctwin_sim::task::{TaskEvent, TissueEvent};
-use ctwin_twin::TimedEvent;
+use ctwin_twin::{CouplingStats, TimedEvent};
 use nalgebra::Point3;
 use serde::Serialize;
 
@@ -26,15 +26,17 @@ pub struct SutureFrame {
     pub handoff_force: Option<f64>,
     /// `world_T_nd`.
     pub world_t_nd: Pose,
-    /// The tissue's tear so far (m).
+    /// The grape's damage so far (m): the needle's tear and a jaw's bruise.
     pub tear: f64,
+    /// The force each jaw's blades press the grape with (N).
+    pub jaw_on_grape: [f64; 2],
 }
 
 /// The frames as CSV (SI; one row per frame): time, phase, each arm's mode, jaw opening and
 /// grasp force, the hand-off force, the tear and the needle's centre.
 pub fn frames_csv(frames: &[SutureFrame]) -> String {
     let mut out = String::from(
-        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,needle_x_m,needle_y_m,needle_z_m\n",
+        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,jaw_on_grape_1_n,jaw_on_grape_2_n,needle_x_m,needle_y_m,needle_z_m\n",
     );
     for f in frames {
         let mode = |m: &Mode| format!("{m:?}");
@@ -44,7 +46,7 @@ pub fn frames_csv(frames: &[SutureFrame]) -> String {
             .unwrap_or_default();
         let p = f.world_t_nd.translation;
         out.push_str(&format!(
-            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.6}\n",
+            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
             f.time,
             mode(&f.modes[0]),
             mode(&f.modes[1]),
@@ -54,6 +56,8 @@ pub fn frames_csv(frames: &[SutureFrame]) -> String {
             f.grasp_force[1],
             f.handoff_force.map_or(String::new(), |v| format!("{v:.6}")),
             f.tear,
+            f.jaw_on_grape[0],
+            f.jaw_on_grape[1],
             p.x,
             p.y,
             p.z
@@ -73,10 +77,19 @@ pub struct SutureOutcome {
     pub entry_error_mm: Option<f64>,
     /// Distance of the exit from the planned exit (mm), when the tip came out.
     pub exit_error_mm: Option<f64>,
-    /// The track's lateral slip at entry and exit, summed (mm).
+    /// The grape's damage (mm): the track's lateral slip at entry and exit, summed, and the
+    /// deepest a jaw pressed it past its bruise.
     pub tissue_tear_mm: f64,
+    /// Of it, the jaws' bruise (mm).
+    pub jaw_bruise_mm: f64,
+    /// Largest force a jaw's blades pressed the grape with (N).
+    pub jaw_on_grape_peak_n: f64,
     /// Largest force between the two grips while both held the needle (N).
     pub handoff_peak_force_n: Option<f64>,
+    /// Root mean square of that force over the frames both held it (N).
+    pub handoff_rms_force_n: Option<f64>,
+    /// How the rods and the task world were solved together (iterations per step).
+    pub coupling: CouplingStats,
     /// Time from the start to the needle through (s).
     pub completion_s: Option<f64>,
     /// Times the needle was lost: slips out of a jaw, and falls.
@@ -109,15 +122,16 @@ pub struct SutureRecord {
 
 impl SutureOutcome {
     /// The figures of a run whose task ended with `ended`, whose physics logged `events`
-    /// and tore the tissue by `tear` (m), over `frames`.
+    /// and damaged the grape by `damage` (m: tear and bruise), over `frames`.
     pub fn new(
         spec: &SutureSpec,
         ended: Option<(f64, Result<(), SutureFailure>)>,
-        events: &[TimedEvent],
-        tear: f64,
+        task: &ctwin_twin::TwinTask,
         frames: &[SutureFrame],
         timeline: &[(SuturePhase, f64)],
     ) -> Self {
+        let events = task.events();
+        let world = task.world();
         let world_t_ph = spec.world_t_ph();
         let planned = |p: &[f64; 3]| world_t_ph.transform_point(&Point3::from(*p));
         let first =
@@ -146,6 +160,9 @@ impl SutureOutcome {
             .iter()
             .filter_map(|f| f.handoff_force)
             .fold(None, |m: Option<f64>, f| Some(m.map_or(f, |m| m.max(f))));
+        let held: Vec<f64> = frames.iter().filter_map(|f| f.handoff_force).collect();
+        let rms = (!held.is_empty())
+            .then(|| (held.iter().map(|f| f * f).sum::<f64>() / held.len() as f64).sqrt());
         let phases = timeline
             .iter()
             .enumerate()
@@ -185,8 +202,15 @@ impl SutureOutcome {
             reason,
             entry_error_mm: mm(entry, &spec.plan.entry),
             exit_error_mm: mm(exit, &spec.plan.exit),
-            tissue_tear_mm: tear * 1e3,
+            tissue_tear_mm: world.tissue_damage() * 1e3,
+            jaw_bruise_mm: world.bruise() * 1e3,
+            jaw_on_grape_peak_n: frames
+                .iter()
+                .flat_map(|f| f.jaw_on_grape)
+                .fold(0.0, f64::max),
             handoff_peak_force_n: handoff,
+            handoff_rms_force_n: rms,
+            coupling: *task.coupling_stats(),
             completion_s: completion,
             drops: slipped_at.len() + falls_not_from_slips,
             phases,

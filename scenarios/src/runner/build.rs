@@ -85,7 +85,7 @@ pub fn build_twin_on(
         anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
         let world =
             ctwin_sim::task::TaskWorld::new(s.physics, &s.world_t_nd_start(), 2)?.with_stand();
-        twin = twin.with_task(TwinTask::new(world, s.load_lag));
+        twin = twin.with_task(TwinTask::new(world));
     }
     Ok((twin, setups))
 }

@@ -374,7 +374,12 @@ impl LoopRunner {
             grasp_force: [force(0), force(1)],
             handoff_force: handoff,
             world_t_nd: world.needle_pose(),
-            tear: world.tissue().tear(),
+            tear: world.tissue_damage(),
+            jaw_on_grape: [0, 1].map(|a| {
+                world
+                    .jaw_contacts(a)
+                    .map_or(0.0, ctwin_sim::task::JawContacts::grape_force)
+            }),
         });
     }
 
@@ -423,8 +428,7 @@ impl LoopRunner {
                 outcome: SutureOutcome::new(
                     spec,
                     session.ended,
-                    task.events(),
-                    task.world().tissue().tear(),
+                    task,
                     &session.frames,
                     session.task().timeline(),
                 ),

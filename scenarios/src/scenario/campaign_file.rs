@@ -14,18 +14,26 @@
 //! light_scale = [0.6, 1.4]        # the light's power times a factor in this range
 //! noise_scale = [0.5, 2.0]        # read and shot noise times a factor in this range
 //! blur_px = [0.0, 1.5]            # defocus blur radius, uniform
-//! marker_ids = [0, 3, 7, 12]      # each arm's marker drawn from these (distinct per arm)
+//! marker_ids = [0, 3, 7, 12]      # each arm's marker drawn from these (distinct per arm), or
+//!                                 #   "catalog": from every marker of the catalog
 //! occlusion_start_s = [3.0, 20.0] # the [occlusion] window moved to start in this range
 //! seed = true                     # a new sensor-noise seed per run (true)
+//! # A suture's grape and needle (only with a [suture]):
+//! suture_phantom_mm = 3.0         # the grape moved by up to this along each axis, uniform
+//! suture_phantom_radius_mm = [9.0, 12.0]  # its radius
+//! suture_needle_radius_mm = [5.0, 7.0]    # the needle's arc radius
+//! suture_needle_wire_mm = [0.3, 0.5]      # its wire
+//! suture_grasp_deg = 5.0          # each grasp moved along the arc by up to this, uniform
 //! [campaign]
 //! max_position_mm = 2.0           # a run succeeds when every arm's mean ε_P …
 //! max_rotation_deg = 3.0          #   … and mean ε_R are within these (2 mm, 3°), and, for
-//!                                 #   the suture, when the needle is through
+//!                                 #   the suture, when the needle is through …
+//! max_tear_mm = 0.1               #   … and the grape is torn or bruised by at most this
 //! ```
 //!
 //! Every range is `[low, high]` with `low ≤ high`; scales and widths are ≥ 0.
 
-use super::tables::{CampaignTable, RandomizeTable};
+use super::tables::{CampaignTable, MarkerIds, RandomizeTable};
 use ctwin_controller::toml_location::{Fields, FileError};
 use serde::Serialize;
 use toml::Spanned;
@@ -55,6 +63,23 @@ pub struct Randomize {
     pub occlusion_start: Option<[f64; 2]>,
     /// A new sensor seed per run.
     pub seed: bool,
+    /// The suture's grape and needle.
+    pub suture: Option<SutureRandomize>,
+}
+
+/// What a suture campaign draws of the grape and the needle (SI; `None`: as the file gives).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct SutureRandomize {
+    /// The grape moved by up to this along each axis (m).
+    pub phantom_offset: Option<f64>,
+    /// The grape's radius range (m).
+    pub phantom_radius: Option<[f64; 2]>,
+    /// The needle's radius range (m).
+    pub needle_radius: Option<[f64; 2]>,
+    /// The wire's diameter range (m).
+    pub needle_wire: Option<[f64; 2]>,
+    /// Each grasp moved along the arc by up to this (rad).
+    pub grasp_offset: Option<f64>,
 }
 
 /// When a campaign's run counts as a success.
@@ -64,14 +89,19 @@ pub struct SuccessCriterion {
     pub max_position: f64,
     /// Largest mean ε_R of any arm (rad).
     pub max_rotation: f64,
+    /// Largest damage of the grape in a suture: tear and bruise (m).
+    pub max_tear: f64,
 }
 
 impl Default for SuccessCriterion {
-    /// 2 mm and 3°: about the paper's closed-loop Table I rows plus three standard deviations.
+    /// 2 mm and 3°: about the paper's closed-loop Table I rows plus three standard deviations;
+    /// a suture's grape damaged by at most 0.1 mm (the needle driven along its own arc tears
+    /// nothing: any tear is the task's fault).
     fn default() -> Self {
         Self {
             max_position: 2.0e-3,
             max_rotation: 3.0f64.to_radians(),
+            max_tear: 0.1e-3,
         }
     }
 }
@@ -101,8 +131,10 @@ pub(super) fn randomize(
     fields: &Fields<'_>,
     t: &RandomizeTable,
     marker_exists: &dyn Fn(u32) -> bool,
+    catalog_size: u32,
     arms: usize,
     has_occlusion: bool,
+    has_suture: bool,
 ) -> Result<Randomize, FileError> {
     let width = |v: &Option<Spanned<f64>>, field: &str| -> Result<Option<f64>, FileError> {
         v.as_ref()
@@ -111,34 +143,85 @@ pub(super) fn randomize(
     };
     let marker_ids = match &t.marker_ids {
         None => None,
-        Some(ids) => {
-            let list = ids.get_ref();
-            if list.len() < arms {
+        Some(ids) => match ids.get_ref() {
+            MarkerIds::Named(name) if name == "catalog" => Some(
+                (0..catalog_size)
+                    .filter(|id| marker_exists(*id))
+                    .collect::<Vec<u32>>(),
+            ),
+            MarkerIds::Named(name) => {
                 return Err(fields.error(
                     ids.span(),
                     "randomize.marker_ids",
-                    format!("{arms} arms need at least {arms} ids, got {}", list.len()),
+                    format!("expected a list of ids or \"catalog\", got \"{name}\""),
                 ));
             }
-            for (k, id) in list.iter().enumerate() {
-                if !marker_exists(*id) {
+            MarkerIds::List(list) => {
+                if list.len() < arms {
                     return Err(fields.error(
                         ids.span(),
                         "randomize.marker_ids",
-                        format!("the catalog has no marker {id}"),
+                        format!("{arms} arms need at least {arms} ids, got {}", list.len()),
                     ));
                 }
-                if list[..k].contains(id) {
-                    return Err(fields.error(
-                        ids.span(),
-                        "randomize.marker_ids",
-                        format!("marker {id} is listed twice"),
-                    ));
+                for (k, id) in list.iter().enumerate() {
+                    if !marker_exists(*id) {
+                        return Err(fields.error(
+                            ids.span(),
+                            "randomize.marker_ids",
+                            format!("the catalog has no marker {id}"),
+                        ));
+                    }
+                    if list[..k].contains(id) {
+                        return Err(fields.error(
+                            ids.span(),
+                            "randomize.marker_ids",
+                            format!("marker {id} is listed twice"),
+                        ));
+                    }
                 }
+                Some(list.clone())
             }
-            Some(list.clone())
-        }
+        },
     };
+    let mm_range =
+        |v: &Option<Spanned<[f64; 2]>>, field: &str| -> Result<Option<[f64; 2]>, FileError> {
+            Ok(range(fields, v, field, 0.0)?.map(|r| r.map(|x| x * 1e-3)))
+        };
+    let suture = SutureRandomize {
+        phantom_offset: width(&t.suture_phantom_mm, "randomize.suture_phantom_mm")?
+            .map(|v| v * 1e-3),
+        phantom_radius: mm_range(
+            &t.suture_phantom_radius_mm,
+            "randomize.suture_phantom_radius_mm",
+        )?,
+        needle_radius: mm_range(
+            &t.suture_needle_radius_mm,
+            "randomize.suture_needle_radius_mm",
+        )?,
+        needle_wire: mm_range(&t.suture_needle_wire_mm, "randomize.suture_needle_wire_mm")?,
+        grasp_offset: width(&t.suture_grasp_deg, "randomize.suture_grasp_deg")?
+            .map(f64::to_radians),
+    };
+    let suture = (suture != SutureRandomize::default()).then_some(suture);
+    if let (Some(_), false) = (suture, has_suture) {
+        let span = [
+            t.suture_phantom_mm.as_ref().map(|v| v.span()),
+            t.suture_grasp_deg.as_ref().map(|v| v.span()),
+            t.suture_phantom_radius_mm.as_ref().map(|v| v.span()),
+            t.suture_needle_radius_mm.as_ref().map(|v| v.span()),
+            t.suture_needle_wire_mm.as_ref().map(|v| v.span()),
+        ]
+        .into_iter()
+        .flatten()
+        .next()
+        .unwrap_or_default();
+        return Err(fields.error(
+            span,
+            "randomize.suture_*",
+            "the scenario has no [suture] to draw for",
+        ));
+    }
     let occlusion_start = range(
         fields,
         &t.occlusion_start_s,
@@ -165,6 +248,7 @@ pub(super) fn randomize(
         marker_ids,
         occlusion_start,
         seed: t.seed.unwrap_or(true),
+        suture,
     })
 }
 
@@ -187,5 +271,11 @@ pub(super) fn success(
             .map(|v| fields.positive(v, "campaign.max_rotation_deg"))
             .transpose()?
             .map_or(d.max_rotation, f64::to_radians),
+        max_tear: t
+            .max_tear_mm
+            .as_ref()
+            .map(|v| fields.positive(v, "campaign.max_tear_mm"))
+            .transpose()?
+            .map_or(d.max_tear, |v| v * 1e-3),
     })
 }

@@ -64,8 +64,10 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
                 &r.fields,
                 t,
                 &|id| r.catalog.marker(id).is_ok(),
+                r.catalog.counts.markers as u32,
                 arms.len(),
                 occlusion.is_some(),
+                suture.is_some(),
             )
         })
         .transpose()?;

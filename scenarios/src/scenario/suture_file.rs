@@ -27,11 +27,9 @@
 //! phase_timeout_s = 8.0          # a phase may overrun its plan by this (8)
 //! handoff_dwell_s = 0.5          # both hold at least this long before arm 1 lets go (0.5)
 //! handoff_turn_deg = 11.46       # arm 1 turns the needle on this far while both hold (0.2 rad)
-//! grasp_reach_mm = 1.0           # a jaw closing this near the wire takes it (1)
 //! slip_force_n = 3.0             # a grasp holding more lets go (3)
 //! grasp_stiffness_n_mm = 0.3     # the compliant grasp of two (0.3)
 //! puncture_force_n = 0.3         # the grape's skin gives at this (0.3)
-//! load_lag_s = 0.08              # the rods' tip loads lag the grasps by this (0.08)
 //! drop_at_s = 4.0                # fault injection: arm 1's jaw opens at this time (none)
 //! ```
 
@@ -39,7 +37,6 @@ use crate::spec::SutureSpec;
 use ctwin_controller::task::{NeedleGeometry, SuturePlan};
 use ctwin_controller::toml_location::{Fields, FileError};
 use ctwin_sim::task::TaskSpec;
-use ctwin_twin::DEFAULT_LOAD_LAG_S;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -90,15 +87,11 @@ pub(super) struct SutureTable {
     #[serde(default)]
     handoff_turn_deg: Option<Spanned<f64>>,
     #[serde(default)]
-    grasp_reach_mm: Option<Spanned<f64>>,
-    #[serde(default)]
     slip_force_n: Option<Spanned<f64>>,
     #[serde(default)]
     grasp_stiffness_n_mm: Option<Spanned<f64>>,
     #[serde(default)]
     puncture_force_n: Option<Spanned<f64>>,
-    #[serde(default)]
-    load_lag_s: Option<Spanned<f64>>,
     #[serde(default)]
     drop_at_s: Option<Spanned<f64>>,
 }
@@ -106,7 +99,7 @@ pub(super) struct SutureTable {
 /// The jaw orientations the default scene's arms reach the needle with: arm 1 from +x
 /// (its tip along −z_nd), arm 2 from −x; their rolls put each stem's rotation mid-range
 /// over its turn of the needle.
-pub const DEFAULT_JAW_RPY_DEG: [[f64; 3]; 2] = [[180.0, 0.0, 225.0], [0.0, 0.0, 270.0]];
+pub const DEFAULT_JAW_RPY_DEG: [[f64; 3]; 2] = [[180.0, 0.0, 290.0], [0.0, 0.0, 250.0]];
 
 /// A unit of the file: how messages write it, and its size in SI.
 #[derive(Clone, Copy)]
@@ -170,14 +163,6 @@ impl SutureTable {
             plan,
             physics,
             switch: self.switch.unwrap_or(true),
-            load_lag: number!(
-                self,
-                fields,
-                load_lag_s,
-                [0.0, 1.0],
-                SECOND,
-                DEFAULT_LOAD_LAG_S
-            )?,
             drop_at: match &self.drop_at_s {
                 None => None,
                 Some(v) => Some(fields.non_negative(v, "suture.drop_at_s")?),
@@ -222,14 +207,6 @@ impl SutureTable {
             [30.0, 359.0],
             DEG,
             p.needle.arc
-        )?;
-        p.grasp.reach = number!(
-            self,
-            fields,
-            grasp_reach_mm,
-            [0.01, 10.0],
-            MM,
-            p.grasp.reach
         )?;
         p.grasp.slip_force = number!(
             self,

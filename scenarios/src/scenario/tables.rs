@@ -55,9 +55,22 @@ pub(super) struct RandomizeTable {
     pub(super) light_scale: Option<Spanned<[f64; 2]>>,
     pub(super) noise_scale: Option<Spanned<[f64; 2]>>,
     pub(super) blur_px: Option<Spanned<[f64; 2]>>,
-    pub(super) marker_ids: Option<Spanned<Vec<u32>>>,
+    pub(super) marker_ids: Option<Spanned<MarkerIds>>,
     pub(super) occlusion_start_s: Option<Spanned<[f64; 2]>>,
     pub(super) seed: Option<bool>,
+    pub(super) suture_phantom_mm: Option<Spanned<f64>>,
+    pub(super) suture_phantom_radius_mm: Option<Spanned<[f64; 2]>>,
+    pub(super) suture_needle_radius_mm: Option<Spanned<[f64; 2]>>,
+    pub(super) suture_needle_wire_mm: Option<Spanned<[f64; 2]>>,
+    pub(super) suture_grasp_deg: Option<Spanned<f64>>,
+}
+
+/// `marker_ids`: a list, or `"catalog"` for every marker of the catalog.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub(super) enum MarkerIds {
+    List(Vec<u32>),
+    Named(String),
 }
 
 #[derive(Deserialize)]
@@ -88,6 +101,7 @@ pub(super) struct FaultsTable {
 pub(super) struct CampaignTable {
     pub(super) max_position_mm: Option<Spanned<f64>>,
     pub(super) max_rotation_deg: Option<Spanned<f64>>,
+    pub(super) max_tear_mm: Option<Spanned<f64>>,
 }
 
 #[derive(Deserialize)]

@@ -7,7 +7,7 @@ mod suture;
 
 pub use faults::Faults;
 pub use images::{ImageEncoding, ImageOptions};
-pub use suture::SutureSpec;
+pub use suture::{SutureDraw, SutureSpec};
 
 use ctwin_controller::Pose;
 use ctwin_controller::camera::StereoRig;

@@ -30,6 +30,18 @@ impl ArmLoad {
     }
 }
 
+/// A finite load with a mass ≥ 0.
+fn valid_load(load: &ArmLoad) -> bool {
+    load.tip_mass.is_finite()
+        && load.tip_mass >= 0.0
+        && load
+            .tip_wrench
+            .force
+            .iter()
+            .chain(load.tip_wrench.moment.iter())
+            .all(|v| v.is_finite())
+}
+
 /// What the actuation achieves after transmission gain, offsets and backlash.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Actuation {
@@ -193,15 +205,7 @@ impl ArmSim {
             None => *command,
         };
         let target = self.params.geometry.limits.clamp(&target);
-        let valid_load = load.tip_mass.is_finite()
-            && load.tip_mass >= 0.0
-            && load
-                .tip_wrench
-                .force
-                .iter()
-                .chain(load.tip_wrench.moment.iter())
-                .all(|v| v.is_finite());
-        if !valid_load {
+        if !valid_load(load) {
             return Err(SimError::InvalidInput(
                 "tip load must be finite, mass ≥ 0".into(),
             ));
@@ -209,8 +213,45 @@ impl ArmSim {
         // Advance the actuators on a copy: a failed solve leaves the state untouched.
         let mut actuators = self.actuators.clone();
         let actuation = actuators.update(&target, &self.params);
+        let (state, warm) = self.solve_state(target, actuation, load, self.warm.as_ref())?;
+        self.actuators = actuators;
+        self.warm = Some(warm);
+        self.state = Some(state);
+        Ok(self.state.as_ref().expect("just set"))
+    }
+
+    /// The last step's actuation solved again under another `load`, the actuators where they
+    /// are: a tip load that depends on the tip's pose (a grasp, a contact) is found by
+    /// solving the same step for a sequence of loads until the two agree (see the twin's
+    /// task coupling). Before any step there is nothing to solve again.
+    pub fn resolve(&mut self, load: &ArmLoad) -> Result<&ArmState, SimError> {
+        let Some(last) = self.state.as_ref() else {
+            return Err(SimError::InvalidInput(
+                "no step to solve again under a new load".into(),
+            ));
+        };
+        if !valid_load(load) {
+            return Err(SimError::InvalidInput(
+                "tip load must be finite, mass ≥ 0".into(),
+            ));
+        }
+        let (command, actuation) = (last.command, last.actuation);
+        let (state, warm) = self.solve_state(command, actuation, load, self.warm.as_ref())?;
+        self.warm = Some(warm);
+        self.state = Some(state);
+        Ok(self.state.as_ref().expect("just set"))
+    }
+
+    /// The solved shape of `actuation` (commanded as `command`) under `load`.
+    fn solve_state(
+        &self,
+        command: Configuration,
+        actuation: Actuation,
+        load: &ArmLoad,
+        warm: Option<&WarmStart>,
+    ) -> Result<(ArmState, WarmStart), SimError> {
         let (chain, layout) = self.chain(&actuation, load)?;
-        let (solution, warm) = solve(&chain, &self.params.solver, self.warm.as_ref())?;
+        let (solution, warm) = solve(&chain, &self.params.solver, warm)?;
         let end = |i: Option<usize>| i.map_or(chain.base, |i| solution.element_ends[i]);
         let frames = Frames {
             tc_t_1b: end(layout.b1),
@@ -223,16 +264,16 @@ impl ArmSim {
         for samples in &solution.samples {
             centerline.extend(samples.iter().skip(1));
         }
-        self.actuators = actuators;
-        self.warm = Some(warm);
-        self.state = Some(ArmState {
-            command: target,
-            actuation,
-            frames,
-            centerline,
-            solution,
-        });
-        Ok(self.state.as_ref().expect("just set"))
+        Ok((
+            ArmState {
+                command,
+                actuation,
+                frames,
+                centerline,
+                solution,
+            },
+            warm,
+        ))
     }
 
     /// The true `tc_T_tip` of one actuation under `load`, solved from `warm` (the solve's own

@@ -133,6 +133,15 @@ impl SimulatedArm {
         self.load = load;
     }
 
+    /// Change the external load and solve this step's shape again under it (the clock, the
+    /// command and the actuators stay): how a load that depends on where the tip is gets
+    /// found within one step.
+    pub fn resolve_load(&mut self, load: ArmLoad) -> Result<&ArmState, SimError> {
+        self.sim.resolve(&load)?;
+        self.load = load;
+        Ok(self.sim.state().expect("solved"))
+    }
+
     /// Let `dt` seconds pass: integrate the commanded rate (clamped to the limits) and solve.
     pub fn advance(&mut self, dt: f64) -> Result<&ArmState, SimError> {
         if !(dt.is_finite() && dt >= 0.0) {

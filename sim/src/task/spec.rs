@@ -1,12 +1,14 @@
 //! What the task world is made of: the grasps, the phantom, the needle, the tissue and the
 //! physics' step, with their defaults and checks.
 
+use super::jaw::JawSpec;
 use super::needle::NeedleSpec;
 use super::tissue::TissueSpec;
 use crate::SimError;
 use serde::{Deserialize, Serialize};
 
-/// The grasps. The first jaw to close on the needle holds it firmly: the needle follows that
+/// The grasps. A jaw shut with both its blades on the wire grasps the needle (see
+/// [`JawSpec`]). The first jaw to close on the needle holds it firmly: the needle follows that
 /// jaw as a kinematic body at the relative pose of the closing instant (a needle driver's
 /// ~2000 N/m on a 19 mg needle is a 1.6 kHz spring, far beyond what a 2 ms step resolves), and
 /// the grasp's wrench is everything else that acts on the needle (its weight, the tissue, the
@@ -17,14 +19,11 @@ use serde::{Deserialize, Serialize};
 /// the wire's own bending (a 0.4 mm steel wire, EI ≈ 2.5·10⁻⁴ N m², is 200–750 N/m over the
 /// 10–15 mm between two grips) and the jaws' inserts, folded into the spring: two grasps that
 /// disagree by δ hold the needle between them with the force k δ — the internal force of a
-/// hand-over. Defaults: a jaw closing within 1 mm of the wire grasps it; 300 N/m and
+/// hand-over. Defaults: 300 N/m and
 /// 10⁻³ N m/rad (the wire turning in the jaws' serrations); a held force over 3 N slips.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GraspSpec {
-    /// Largest distance from the jaw's grasp point to the wire's centre line at which a
-    /// closing jaw takes the needle (m).
-    pub reach: f64,
     /// Held force beyond which the needle slips out of the jaw (N).
     pub slip_force: f64,
     /// Translational stiffness of a compliant grasp (N/m).
@@ -36,7 +35,6 @@ pub struct GraspSpec {
 impl Default for GraspSpec {
     fn default() -> Self {
         Self {
-            reach: 1e-3,
             slip_force: 3.0,
             stiffness: 300.0,
             torsional_stiffness: 1e-3,
@@ -71,6 +69,8 @@ pub struct TaskSpec {
     pub needle: NeedleSpec,
     /// The grasps.
     pub grasp: GraspSpec,
+    /// The jaws' blades and their contacts.
+    pub jaw: JawSpec,
     /// The grape.
     pub phantom: PhantomSpec,
     /// The grape's tissue.
@@ -86,6 +86,7 @@ impl Default for TaskSpec {
         Self {
             needle: NeedleSpec::default(),
             grasp: GraspSpec::default(),
+            jaw: JawSpec::default(),
             phantom: PhantomSpec::default(),
             tissue: TissueSpec::default(),
             gravity: [0.0, 0.0, -9.81],
@@ -99,9 +100,9 @@ impl TaskSpec {
     pub fn validate(&self) -> Result<(), SimError> {
         self.needle.validate()?;
         self.tissue.validate()?;
+        self.jaw.validate()?;
         let g = &self.grasp;
         for (what, v) in [
-            ("grasp reach", g.reach),
             ("grasp slip_force", g.slip_force),
             ("grasp stiffness", g.stiffness),
             ("grasp torsional_stiffness", g.torsional_stiffness),

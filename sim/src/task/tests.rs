@@ -7,6 +7,11 @@ use nalgebra::{Rotation3, Vector3};
 
 const DT: f64 = 1.0 / 60.0;
 
+/// A jaw's opening: shut on the wire (the jaw's holding stop, 2°) or wide open (60°).
+fn opening(closed: bool) -> f64 {
+    if closed { 0.035 } else { 60f64.to_radians() }
+}
+
 /// A world with the grape far below, the needle's centre at 50 mm height, its arc upright in the
 /// x–z plane, and one jaw on its wire at the top of the arc.
 fn hanging_world(spec: TaskSpec) -> (TaskWorld, Pose) {
@@ -39,6 +44,7 @@ fn step_n(w: &mut TaskWorld, jaw: &Pose, closed: bool, n: usize) -> Vec<TaskEven
                 &[JawInput {
                     world_t_jaw: *jaw,
                     closed,
+                    opening: opening(closed),
                 }],
             )
             .unwrap(),
@@ -75,7 +81,13 @@ fn a_needle_let_go_in_mid_air_falls_and_is_reported_dropped() {
     let (mut w, jaw) = hanging_world(TaskSpec::default());
     step_n(&mut w, &jaw, true, 10);
     let z0 = w.needle_pose().translation.z;
-    let events = step_n(&mut w, &jaw, false, 12);
+    // The jaw opens and draws back 3 mm along its axis, its blades clear of the wire: the
+    // needle falls free (an open jaw left around it would catch it on a blade).
+    let back = Pose::new(
+        jaw.rotation,
+        jaw.translation + jaw.rotation * Vector3::z() * -3e-3,
+    );
+    let events = step_n(&mut w, &back, false, 12);
     assert_eq!(
         events,
         vec![TaskEvent::Released { jaw: 0 }, TaskEvent::Dropped]
@@ -133,6 +145,7 @@ fn a_moving_jaw_carries_the_needle_and_bad_inputs_are_errors() {
             &[JawInput {
                 world_t_jaw: to,
                 closed: true,
+                opening: opening(true),
             }],
         )
         .unwrap();
@@ -157,7 +170,8 @@ fn a_moving_jaw_carries_the_needle_and_bad_inputs_are_errors() {
             DT,
             &[JawInput {
                 world_t_jaw: bad,
-                closed: true
+                closed: true,
+                opening: opening(true),
             }]
         )
         .is_err()
@@ -199,6 +213,7 @@ fn a_needle_turned_about_its_centre_punctures_the_grape_and_comes_out_on_its_own
                 &[JawInput {
                     world_t_jaw: jaw,
                     closed: true,
+                    opening: opening(true),
                 }],
             )
             .unwrap(),
@@ -267,10 +282,12 @@ fn two_jaws_that_disagree_hold_the_needle_with_the_grasp_stiffness_and_the_stand
             JawInput {
                 world_t_jaw: *j1,
                 closed: c1,
+                opening: opening(c1),
             },
             JawInput {
                 world_t_jaw: *j2,
                 closed: c2,
+                opening: opening(c2),
             },
         ]
     };

@@ -2,6 +2,7 @@
 //! all; each module is one scenario family.
 
 mod closed_loop;
+mod coupling;
 mod dependency_direction;
 mod false_positives;
 mod faults;

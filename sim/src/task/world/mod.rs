@@ -8,13 +8,18 @@
 //! tenth of a millimetre is far inside `f32`'s precision at the ~0.1 m scale of the scene, and
 //! the solver's tolerances are scaled to millimetres (`IntegrationParameters::length_unit`).
 
+mod contacts;
+mod grasps;
+
+use super::convert::{from_rapier, point, to_rapier, to_rapier_near, vector};
+use super::jaw::JawContacts;
 use super::spec::TaskSpec;
 use super::tissue::{SpringKind, Tissue, TissueEvent};
 use crate::SimError;
 use crate::rod::Wrench;
 use ctwin_controller::Pose;
-use nalgebra::{Point3, Quaternion, Rotation3, UnitQuaternion, Vector3};
-use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
+use nalgebra::{Point3, Rotation3, Vector3};
+use rapier3d::math::Pose as RPose;
 use rapier3d::prelude::*;
 use serde::Serialize;
 
@@ -25,6 +30,8 @@ pub struct JawInput {
     pub world_t_jaw: Pose,
     /// Closed (holding or trying to).
     pub closed: bool,
+    /// The jaw's opening (rad), which places its blades.
+    pub opening: f64,
 }
 
 /// What happened to the grasps in a step.
@@ -38,7 +45,7 @@ pub enum TaskEvent {
         /// Where along the arc (rad).
         at: f64,
     },
-    /// Jaw `jaw` closed on nothing (the wire was beyond its reach).
+    /// Jaw `jaw` shut without both blades on the wire.
     Missed {
         /// Which jaw.
         jaw: usize,
@@ -63,10 +70,15 @@ pub enum TaskEvent {
     Tissue(TissueEvent),
 }
 
+#[derive(Clone)]
 struct Jaw {
     body: RigidBodyHandle,
+    /// Its two blades.
+    blades: [ColliderHandle; 2],
     was_closed: bool,
     grasp: Option<Grasp>,
+    /// What the blades touched in the last physics step, in the jaw's frame.
+    contacts: JawContacts,
 }
 
 #[derive(Clone, Copy)]
@@ -98,53 +110,48 @@ pub struct TaskWorld {
     grasps_made: u64,
     /// Time of one physics step (s) of the last [`step`](Self::step).
     substep_dt: f64,
+    /// The deepest a blade has pressed into the grape past its bruise (m).
+    bruise: f64,
+    /// Whether anything held the needle at the start of this step (for the drop).
+    held_in_step: bool,
 }
 
-fn to_rapier(p: &Pose) -> RPose {
-    let q = UnitQuaternion::from_rotation_matrix(&p.rotation);
-    RPose::from_parts(
-        RVector::new(
-            p.translation.x as f32,
-            p.translation.y as f32,
-            p.translation.z as f32,
-        ),
-        RRotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
-    )
-}
-
-/// `p` for a body now at `now`: the quaternion's sign chosen next to `now`'s, so that the step
-/// rapier takes from one kinematic pose to the next is the short one whichever sign the
-/// conversion from a matrix happens to give.
-fn to_rapier_near(p: &Pose, now: &RPose) -> RPose {
-    let mut r = to_rapier(p);
-    let (a, b) = (r.rotation, now.rotation);
-    if a.x * b.x + a.y * b.y + a.z * b.z + a.w * b.w < 0.0 {
-        r.rotation = RRotation::from_xyzw(-a.x, -a.y, -a.z, -a.w);
+impl Clone for TaskWorld {
+    /// A copy of every body, collider, joint and contact cache, with pipelines of its own
+    /// (they hold only scratch space): a trial step on the copy is the step the world would
+    /// take, which the coupling of the task with the rods iterates on.
+    fn clone(&self) -> Self {
+        let w = &self.world;
+        let world = PhysicsWorld {
+            gravity: w.gravity,
+            integration_parameters: w.integration_parameters,
+            physics_pipeline: PhysicsPipeline::new(),
+            collision_pipeline: CollisionPipeline::new(),
+            islands: w.islands.clone(),
+            broad_phase: w.broad_phase.clone(),
+            narrow_phase: w.narrow_phase.clone(),
+            bodies: w.bodies.clone(),
+            colliders: w.colliders.clone(),
+            impulse_joints: w.impulse_joints.clone(),
+            multibody_joints: w.multibody_joints.clone(),
+            soft_bodies: w.soft_bodies.clone(),
+            ccd_solver: w.ccd_solver.clone(),
+        };
+        Self {
+            spec: self.spec,
+            world,
+            needle: self.needle,
+            phantom: self.phantom,
+            tissue: self.tissue.clone(),
+            tissue_joints: self.tissue_joints.clone(),
+            jaws: self.jaws.clone(),
+            stand: self.stand,
+            grasps_made: self.grasps_made,
+            substep_dt: self.substep_dt,
+            bruise: self.bruise,
+            held_in_step: self.held_in_step,
+        }
     }
-    r
-}
-
-fn from_rapier(p: &RPose) -> Pose {
-    let r = p.rotation;
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(
-        r.w as f64, r.x as f64, r.y as f64, r.z as f64,
-    ));
-    Pose::new(
-        Rotation3::from(q),
-        Vector3::new(
-            p.translation.x as f64,
-            p.translation.y as f64,
-            p.translation.z as f64,
-        ),
-    )
-}
-
-fn vector(v: &[f64; 3]) -> RVector {
-    RVector::new(v[0] as f32, v[1] as f32, v[2] as f32)
-}
-
-fn point(p: &Point3<f64>) -> RVector {
-    RVector::new(p.x as f32, p.y as f32, p.z as f32)
 }
 
 impl TaskWorld {
@@ -199,13 +206,33 @@ impl TaskWorld {
             &mut world.bodies,
         );
         let tissue = Tissue::new(spec.tissue, Point3::from(ph.centre), ph.radius)?;
+        let j = &spec.jaw;
         let jaws = (0..jaws)
-            .map(|_| Jaw {
-                body: world
+            .map(|_| {
+                let body = world
                     .bodies
-                    .insert(RigidBodyBuilder::kinematic_position_based().build()),
-                was_closed: false,
-                grasp: None,
+                    .insert(RigidBodyBuilder::kinematic_position_based().build());
+                // The blades as rapier colliders: a free needle (falling, or in the tissue
+                // with no jaw on it) meets them in rapier's own contact solver.
+                let blades = j.blades(0.0).map(|jaw_t_blade| {
+                    let c = ColliderBuilder::cuboid(
+                        (0.5 * j.blade_width) as f32,
+                        (0.5 * j.blade_thickness) as f32,
+                        (0.5 * j.blade_length) as f32,
+                    )
+                    .position(to_rapier(&jaw_t_blade))
+                    .build();
+                    world
+                        .colliders
+                        .insert_with_parent(c, body, &mut world.bodies)
+                });
+                Jaw {
+                    body,
+                    blades,
+                    was_closed: false,
+                    grasp: None,
+                    contacts: JawContacts::default(),
+                }
             })
             .collect();
         Ok(Self {
@@ -219,6 +246,8 @@ impl TaskWorld {
             stand: None,
             grasps_made: 0,
             substep_dt: 0.0,
+            bruise: 0.0,
+            held_in_step: false,
         })
     }
 
@@ -285,22 +314,53 @@ impl TaskWorld {
         Some(self.jaws.get(jaw)?.grasp?.wrench)
     }
 
+    /// Everything the needle and the grape put on jaw `jaw` in the last physics step: its
+    /// grasp's wrench and its blades' contacts ({world}, about the jaw's grasp point). This is
+    /// the tip load of the jaw's arm.
+    pub fn jaw_load(&self, jaw: usize) -> Wrench {
+        let Some(j) = self.jaws.get(jaw) else {
+            return Wrench::default();
+        };
+        let world_r_jaw = from_rapier(self.world.bodies[j.body].position()).rotation;
+        let c = j.contacts.wrench_on_jaw();
+        let held = j.grasp.map_or(Wrench::default(), |g| g.wrench);
+        Wrench {
+            force: held.force + world_r_jaw * c.force,
+            moment: held.moment + world_r_jaw * c.moment,
+        }
+    }
+
+    /// What jaw `jaw`'s blades touched in the last physics step (its frame).
+    pub fn jaw_contacts(&self, jaw: usize) -> Option<&JawContacts> {
+        self.jaws.get(jaw).map(|j| &j.contacts)
+    }
+
+    /// The grape's damage so far (m): the needle's tear through it and the deepest a blade
+    /// pressed into it past its bruise.
+    pub fn tissue_damage(&self) -> f64 {
+        self.tissue.tear() + self.bruise
+    }
+
+    /// The deepest a blade pressed into the grape past its bruise (m).
+    pub fn bruise(&self) -> f64 {
+        self.bruise
+    }
+
     /// Advance by `dt` (s) with the jaws where `jaws` says (one per jaw; kinematic, they move
     /// linearly to their new poses over the step). Returns the grasp events of the step.
     pub fn step(&mut self, dt: f64, jaws: &[JawInput]) -> Result<Vec<TaskEvent>, SimError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(SimError::Task(format!("step of {dt} s")));
-        }
-        if jaws.len() != self.jaws.len() {
-            return Err(SimError::Task(format!(
-                "{} jaw inputs for {} jaws",
-                jaws.len(),
-                self.jaws.len()
-            )));
-        }
-        if !jaws.iter().all(|j| j.world_t_jaw.is_finite()) {
-            return Err(SimError::Task("jaw pose must be finite".into()));
-        }
+        let mut events = self.begin_step(dt, jaws)?;
+        events.extend(self.physics_step(dt, jaws)?);
+        Ok(events)
+    }
+
+    /// The first half of [`step`](Self::step): the jaws that open let go, those that shut
+    /// grasp (or miss) where `jaws` puts them, and a held needle leaves its stand. The
+    /// coupling with the rods decides these once a step, at the tips the step starts from,
+    /// and iterates only on [`physics_step`](Self::physics_step): a grasp made at one
+    /// iterate and not at the next would have no fixed point.
+    pub fn begin_step(&mut self, dt: f64, jaws: &[JawInput]) -> Result<Vec<TaskEvent>, SimError> {
+        self.check_inputs(dt, jaws)?;
         let mut events = Vec::new();
         let was_held = self.held() || self.tissue.holds_needle() || self.in_stand();
         // Openings first (a jaw that opens lets go before anything moves), then closings.
@@ -313,19 +373,48 @@ impl TaskWorld {
         for (k, input) in jaws.iter().enumerate() {
             let jaw = &self.jaws[k];
             if input.closed && !jaw.was_closed && jaw.grasp.is_none() {
-                events.push(self.try_grasp(k, &input.world_t_jaw));
+                events.push(self.try_grasp(k, input));
             }
             self.jaws[k].was_closed = input.closed;
         }
         // Held at any moment of the step (a grasp made now and slipped at once counts), by a
         // jaw or by the tissue.
-        let was_held = was_held || self.held() || self.tissue.holds_needle();
+        self.held_in_step = was_held || self.held() || self.tissue.holds_needle();
         // A jaw that holds the needle takes it out of its stand.
         if self.held()
             && let Some(stand) = self.stand.take()
         {
             self.world.impulse_joints.remove(stand, true);
         }
+        Ok(events)
+    }
+
+    fn check_inputs(&self, dt: f64, jaws: &[JawInput]) -> Result<(), SimError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SimError::Task(format!("step of {dt} s")));
+        }
+        if jaws.len() != self.jaws.len() {
+            return Err(SimError::Task(format!(
+                "{} jaw inputs for {} jaws",
+                jaws.len(),
+                self.jaws.len()
+            )));
+        }
+        if !jaws
+            .iter()
+            .all(|j| j.world_t_jaw.is_finite() && j.opening.is_finite())
+        {
+            return Err(SimError::Task("jaw pose and opening must be finite".into()));
+        }
+        Ok(())
+    }
+
+    /// The second half of [`step`](Self::step): the physics over `dt` with the jaws moving
+    /// to where `jaws` says (the grasps as [`begin_step`](Self::begin_step) left them).
+    pub fn physics_step(&mut self, dt: f64, jaws: &[JawInput]) -> Result<Vec<TaskEvent>, SimError> {
+        self.check_inputs(dt, jaws)?;
+        let mut events = Vec::new();
+        let was_held = self.held_in_step;
         let substeps = self.spec.substeps;
         let h = dt / substeps as f64;
         self.world.integration_parameters.dt = h as f32;
@@ -355,6 +444,7 @@ impl TaskWorld {
             }
             let mut loads = self.apply_tissue(&mut events);
             loads.extend(self.apply_compliant_grasps());
+            loads.extend(self.apply_blade_contacts(jaws, &starts, f));
             self.firm_grasp_wrench(&loads);
             if let Some(world_t_nd) = firm_next
                 && let Some(b) = self.world.bodies.get_mut(self.needle)
@@ -436,153 +526,5 @@ impl TaskWorld {
             self.tissue_joints.push(handle);
         }
         forces
-    }
-
-    fn release(&mut self, jaw: usize) {
-        self.jaws[jaw].grasp.take();
-        self.reseat();
-    }
-
-    /// The earliest grasp held is firm, every later one a spring (see [`GraspSpec`]). The
-    /// needle follows a firm jaw as a kinematic body (a 19 mg needle on a jaw's ~2000 N/m
-    /// would need microsecond steps), is a dynamic body again when no jaw holds it (with the
-    /// motion it had), and a spring that turns firm keeps the relative pose it has now (no
-    /// snap back over the compliance it had taken up).
-    fn reseat(&mut self) {
-        let firm = self
-            .jaws
-            .iter()
-            .filter_map(|j| j.grasp.map(|g| g.made))
-            .min();
-        let world_t_nd = self.needle_pose();
-        for k in 0..self.jaws.len() {
-            let Some(mut g) = self.jaws[k].grasp else {
-                continue;
-            };
-            let now_firm = Some(g.made) == firm;
-            if now_firm && !g.firm {
-                let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
-                g.nd_t_jaw = world_t_nd.inverse() * world_t_jaw;
-            }
-            g.firm = now_firm;
-            self.jaws[k].grasp = Some(g);
-        }
-        let body = &mut self.world.bodies[self.needle];
-        let wanted = if firm.is_some() {
-            RigidBodyType::KinematicPositionBased
-        } else {
-            RigidBodyType::Dynamic
-        };
-        if body.body_type() != wanted {
-            let (v, w) = (body.linvel(), body.angvel());
-            body.set_body_type(wanted, true);
-            body.set_linvel(v, true);
-            body.set_angvel(w, true);
-        }
-    }
-
-    /// The firm grasp's wrench on its jaw: everything else that acts on the needle (its weight,
-    /// `loads` of the tissue and the compliant grasp), which the jaw holds it against.
-    fn firm_grasp_wrench(&mut self, loads: &[(Point3<f64>, Vector3<f64>)]) {
-        let Some(k) = self
-            .jaws
-            .iter()
-            .position(|j| j.grasp.is_some_and(|g| g.firm))
-        else {
-            return;
-        };
-        let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
-        let world_t_nd = self.needle_pose();
-        let com = world_t_nd.transform_point(&self.spec.needle.centroid());
-        let weight = Vector3::from(self.spec.gravity) * self.spec.needle.mass();
-        let jaw = Point3::from(world_t_jaw.translation);
-        let mut wrench = Wrench {
-            force: weight,
-            moment: (com - jaw).cross(&weight),
-        };
-        for (at, f) in loads {
-            wrench.force += f;
-            wrench.moment += (at - jaw).cross(f);
-        }
-        if let Some(g) = self.jaws[k].grasp.as_mut() {
-            g.wrench = wrench;
-        }
-    }
-
-    /// The compliant grasps' springs for the coming physics step: their forces on the needle
-    /// at the jaw's rest point (returned; the firm grasp carries them), their reaction kept as
-    /// each jaw's wrench.
-    fn apply_compliant_grasps(&mut self) -> Vec<(Point3<f64>, Vector3<f64>)> {
-        let world_t_nd = self.needle_pose();
-        let (k_t, k_r) = (
-            self.spec.grasp.stiffness,
-            self.spec.grasp.torsional_stiffness,
-        );
-        let mut loads = Vec::new();
-        for k in 0..self.jaws.len() {
-            let Some(mut g) = self.jaws[k].grasp else {
-                continue;
-            };
-            if g.firm {
-                continue;
-            }
-            let world_t_jaw = from_rapier(self.world.bodies[self.jaws[k].body].position());
-            // Where the needle's grasped point is, against where the jaw holds it.
-            let world_t_held = world_t_nd * g.nd_t_jaw;
-            let stretch = world_t_jaw.translation - world_t_held.translation;
-            let twist =
-                ctwin_controller::pose::angle_error(&world_t_jaw.rotation, &world_t_held.rotation);
-            let (force, moment) = (stretch * k_t, twist * k_r);
-            g.wrench = Wrench {
-                force: -force,
-                moment: -moment,
-            };
-            self.jaws[k].grasp = Some(g);
-            let at = Point3::from(world_t_held.translation);
-            loads.push((at, force));
-            // The spring's moment as a couple of two opposite forces 1 mm either side.
-            if moment.norm() > 0.0 {
-                let axis = moment.normalize();
-                let other = if axis.x.abs() < 0.9 {
-                    Vector3::x()
-                } else {
-                    Vector3::y()
-                };
-                let across = axis.cross(&other).normalize() * 1e-3;
-                let f = axis.cross(&across).normalize() * (moment.norm() / 2e-3);
-                loads.push((at + across, f));
-                loads.push((at - across, -f));
-            }
-        }
-        loads
-    }
-
-    /// Close jaw `jaw` at `world_t_jaw`: a grasp if the wire is within reach.
-    fn try_grasp(&mut self, jaw: usize, world_t_jaw: &Pose) -> TaskEvent {
-        let world_t_nd = self.needle_pose();
-        let nd_t_jaw = world_t_nd.inverse() * *world_t_jaw;
-        let (at, distance) = self
-            .spec
-            .needle
-            .nearest(&Point3::from(nd_t_jaw.translation));
-        if distance > self.spec.grasp.reach {
-            return TaskEvent::Missed { jaw, distance };
-        }
-        // The jaw is put where its input says, so that the grasp's rest pose is the relative
-        // pose of this instant (no snap).
-        if let Some(b) = self.world.bodies.get_mut(self.jaws[jaw].body) {
-            let at = to_rapier_near(world_t_jaw, b.position());
-            b.set_position(at, true);
-        }
-        self.grasps_made += 1;
-        self.jaws[jaw].grasp = Some(Grasp {
-            firm: false,
-            nd_t_jaw,
-            at,
-            made: self.grasps_made,
-            wrench: Wrench::default(),
-        });
-        self.reseat();
-        TaskEvent::Grasped { jaw, at }
     }
 }

@@ -1,0 +1,142 @@
+//! The fixed point of the rods and the task world within one step.
+//!
+//! Each arm's rod is quasi-static: its tip pose is a function of its tip load. The task world
+//! (grasps, blade contacts, the tissue through a held needle) gives each jaw a load that is a
+//! function of where the tips are. A step is consistent when the loads the rods were solved
+//! under are the loads the world puts on the jaws at those tips: `L = W(x(L))`. Taking the
+//! world's answer as the next load (Jacobi, the old explicit coupling) diverges wherever the
+//! world is stiffer than the arm — a needle held in the tissue's 400 N/m track, or a blade on
+//! the wire's 2000 N/m, against an arm of some 50 N/m — which is why that coupling rang.
+//!
+//! The iteration starts with Anderson acceleration (Walker & Ni, SIAM J. Numer. Anal. 49,
+//! 2011; in partitioned fluid–structure coupling the same scheme is "IQN-ILS", Degroote et
+//! al., 2009): each new load mixes the last few iterates so that their residuals cancel in the
+//! least-squares sense — a grasp on a needle in the air or in the tissue converges in a few
+//! trials. Where it does not (a jaw shutting on a wire another jaw holds couples two soft arms
+//! through 4000 N/m of blade contact), Newton's method takes over, with the Jacobian of the
+//! world's loads by differences and a backtracking step.
+
+use nalgebra::{DMatrix, DVector};
+
+/// How the coupling iterates, and when it has converged.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CouplingSettings {
+    /// Largest force mismatch of a converged step, on any jaw and axis (N): rapier's `f32`
+    /// puts ~10⁻⁸ m on a pose, 2·10⁻⁵ N on the stiffest (2000 N/m) contact.
+    pub force_tolerance: f64,
+    /// Largest moment mismatch (N m).
+    pub moment_tolerance: f64,
+    /// Trial steps of the task world (each with the rods solved again) before the step is
+    /// an error.
+    pub max_iterations: usize,
+    /// Trial steps mixed by Anderson acceleration before Newton takes over.
+    pub anderson_iterations: usize,
+    /// Load step of Newton's differences (N; moments over 10 mm).
+    pub difference_step: f64,
+    /// Fraction of the residual taken in each update (Anderson's β).
+    pub mixing: f64,
+    /// Past iterates mixed into each update.
+    pub memory: usize,
+}
+
+impl Default for CouplingSettings {
+    /// 0.1 mN and 10⁻⁶ N m (the needle weighs 0.18 mN; the hand-over holds tenths of a
+    /// newton), at most 300 trials, 8 of them mixed (β = 0.5, 8 past iterates) before Newton
+    /// (differences of 0.2 mN: some 4 µm of an arm's tip).
+    fn default() -> Self {
+        Self {
+            force_tolerance: 1e-4,
+            moment_tolerance: 1e-6,
+            max_iterations: 300,
+            anderson_iterations: 8,
+            difference_step: 2e-4,
+            mixing: 0.5,
+            memory: 8,
+        }
+    }
+}
+
+/// Anderson acceleration of a fixed point `x = g(x)`.
+pub(crate) struct Anderson {
+    mixing: f64,
+    memory: usize,
+    last: Option<(DVector<f64>, DVector<f64>)>,
+    dx: Vec<DVector<f64>>,
+    df: Vec<DVector<f64>>,
+}
+
+impl Anderson {
+    pub(crate) fn new(mixing: f64, memory: usize) -> Self {
+        Self {
+            mixing,
+            memory: memory.max(1),
+            last: None,
+            dx: Vec::new(),
+            df: Vec::new(),
+        }
+    }
+
+    /// The next iterate from `x` and its image `g = g(x)`.
+    pub(crate) fn next(&mut self, x: &DVector<f64>, g: &DVector<f64>) -> DVector<f64> {
+        let f = g - x;
+        if let Some((x0, f0)) = self.last.take() {
+            self.dx.push(x - x0);
+            self.df.push(&f - f0);
+            if self.dx.len() > self.memory {
+                self.dx.remove(0);
+                self.df.remove(0);
+            }
+        }
+        self.last = Some((x.clone(), f.clone()));
+        let beta = self.mixing;
+        if self.df.is_empty() {
+            return x + &f * beta;
+        }
+        let df = DMatrix::from_columns(&self.df);
+        let dx = DMatrix::from_columns(&self.dx);
+        let scale = df.amax().max(f64::MIN_POSITIVE);
+        let gamma = df
+            .clone()
+            .svd(true, true)
+            .solve(&f, 1e-10 * scale)
+            .unwrap_or_else(|_| DVector::zeros(self.df.len()));
+        x + &f * beta - (dx + df * beta) * gamma
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rod of compliance `c` against a world of stiffness `k` about a rest point: the load
+    /// the world gives at the rod's tip, `W(L) = k (x0 − c L)`. Jacobi diverges for k c > 1.
+    #[test]
+    fn a_stiff_world_on_a_soft_arm_converges_where_jacobi_diverges() {
+        let (k, c, x0) = (
+            DVector::from_vec(vec![2000.0, 400.0, 1.0]),
+            0.02,
+            DVector::from_vec(vec![1e-3, -2e-3, 5e-3]),
+        );
+        let world = |l: &DVector<f64>| (&x0 - l * c).component_mul(&k);
+        let exact = x0.component_mul(&k).component_div(&k.map(|k| 1.0 + k * c));
+        // Jacobi: the mismatch grows.
+        let mut l = DVector::zeros(3);
+        for _ in 0..5 {
+            l = world(&l);
+        }
+        assert!(
+            (&l - &exact).amax() > 10.0,
+            "Jacobi should diverge here: {l}"
+        );
+        // Anderson: converged within a handful of iterations.
+        let mut acc = Anderson::new(0.5, 8);
+        let mut l = DVector::zeros(3);
+        let mut iterations = 0;
+        while (world(&l) - &l).amax() > 1e-9 {
+            l = acc.next(&l, &world(&l));
+            iterations += 1;
+            assert!(iterations < 20, "not converged: {l} against {exact}");
+        }
+        assert!((&l - &exact).amax() < 1e-8, "{l} against {exact}");
+    }
+}

@@ -26,6 +26,11 @@ pub struct CouplingSettings {
     pub force_tolerance: f64,
     /// Largest moment mismatch (N m).
     pub moment_tolerance: f64,
+    /// Where the iterations stall on a kink of the contact (a sample of the wire entering a
+    /// blade), a step within this force mismatch (N) is taken and counted …
+    pub stall_force_tolerance: f64,
+    /// … and this moment mismatch (N m); beyond them it is an error.
+    pub stall_moment_tolerance: f64,
     /// Trial steps of the task world (each with the rods solved again) before the step is
     /// an error.
     pub max_iterations: usize,
@@ -41,15 +46,17 @@ pub struct CouplingSettings {
 
 impl Default for CouplingSettings {
     /// 0.1 mN and 10⁻⁶ N m (the needle weighs 0.18 mN; the hand-over holds tenths of a
-    /// newton), at most 300 trials, 8 of them mixed (β = 0.5, 8 past iterates) before Newton
-    /// (differences of 0.2 mN: some 4 µm of an arm's tip).
+    /// newton), 1 mN and 10⁻⁵ N m where Newton stalls, at most 300 trials, 8 of them mixed (β = 0.5, 8 past iterates) before Newton
+    /// (differences of 1 mN: some 20 µm of an arm's tip, well above rapier's `f32` noise).
     fn default() -> Self {
         Self {
             force_tolerance: 1e-4,
             moment_tolerance: 1e-6,
+            stall_force_tolerance: 1e-3,
+            stall_moment_tolerance: 1e-5,
             max_iterations: 300,
             anderson_iterations: 8,
-            difference_step: 2e-4,
+            difference_step: 1e-3,
             mixing: 0.5,
             memory: 8,
         }

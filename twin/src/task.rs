@@ -38,6 +38,12 @@ pub struct CouplingStats {
     pub max_iterations: usize,
     /// The largest residual a step converged with: force (N) and moment / 10 mm (N).
     pub max_residual: f64,
+    /// Steps taken within the looser tolerance, where Newton stalled on a contact's kink.
+    pub stalled_steps: u64,
+    /// Steps in which the world let go at some loads and not at others, taken at the closest.
+    pub discontinuous_steps: u64,
+    /// The largest mismatch of those (N, moments / 10 mm).
+    pub max_discontinuity: f64,
 }
 
 /// The task world and what it feeds back to the arms.
@@ -149,12 +155,47 @@ impl TwinTask {
         let mut trial = coupled.trial()?;
         let mut acc = Anderson::new(settings.mixing, settings.memory);
         let residual = |t: &Trial, x: &DVector<f64>| (&t.felt - x).amax();
+        // Whether the trials disagree on what happened in the step (the tissue let go of the
+        // needle in some and not in others), and the closest one so far.
+        let first_events = (trial.events.clone(), trial.world.discrete_state());
+        let mut events_differ = false;
+        let mut closest: Option<(f64, DVector<f64>, Trial)> = None;
+        // Newton iterations in a row that did not take a tenth off the residual.
+        let mut stalls = 0;
         loop {
             let (df, dm) = mismatch(&trial.felt, &x);
             if df <= settings.force_tolerance && dm <= settings.moment_tolerance {
                 break;
             }
-            if coupled.evaluations >= settings.max_iterations {
+            events_differ |=
+                trial.events != first_events.0 || trial.world.discrete_state() != first_events.1;
+            let r_now = residual(&trial, &x);
+            if closest.as_ref().is_none_or(|c| r_now < c.0) {
+                closest = Some((r_now, x.clone(), trial.clone()));
+            }
+            if coupled.evaluations >= settings.max_iterations || stalls >= 2 {
+                // Where the contact's active set changes (a sample of the wire entering a
+                // blade) the loads have a kink, and Newton may stall a little above the
+                // tolerance: such a step is taken within the looser one, and counted.
+                if df <= settings.stall_force_tolerance && dm <= settings.stall_moment_tolerance
+                {
+                    self.stats.stalled_steps += 1;
+                    break;
+                }
+                // Where the world lets go within the step (the tissue releases the needle's
+                // tail, a grasp slips) at some loads and not at others, the loads jump and no
+                // load agrees with its own answer: a quasi-static arm would spring through that
+                // instant. The step closest to agreeing is taken, and counted with its
+                // mismatch.
+                if events_differ && let Some((_, cx, ct)) = closest.take() {
+                    let (cf, cm) = mismatch(&ct.felt, &cx);
+                    self.stats.discontinuous_steps += 1;
+                    self.stats.max_discontinuity =
+                        self.stats.max_discontinuity.max(cf.max(cm / MOMENT_ARM));
+                    x = cx;
+                    trial = ct;
+                    break;
+                }
                 return Err(TwinError::Coupling {
                     time,
                     iterations: coupled.evaluations,
@@ -207,9 +248,20 @@ impl TwinTask {
             }
             x = best_x;
             trial = best.expect("at least one try");
+            if residual(&trial, &x) > 0.9 * before {
+                stalls += 1;
+            } else {
+                stalls = 0;
+            }
         }
         let evaluations = coupled.evaluations;
         let (df, dm) = mismatch(&trial.felt, &x);
+        let (df, dm) = if events_differ && df > settings.stall_force_tolerance {
+            // Counted above, not as a converged residual.
+            (0.0, 0.0)
+        } else {
+            (df, dm)
+        };
         self.world = trial.world;
         self.events.extend(
             trial
@@ -223,13 +275,14 @@ impl TwinTask {
         self.stats.max_residual = self.stats.max_residual.max(df.max(dm / MOMENT_ARM));
         self.loads = unstack(&x);
         for (k, arm) in arms.iter_mut().enumerate() {
-            arm.set_jaw_stop(self.world.held_at(k).map(|_| SimulatedJaw::HOLDING));
+            arm.set_jaw_stop(self.world.held_opening(k));
         }
         Ok(())
     }
 }
 
 /// The task world stepped once for the arms as they are solved.
+#[derive(Clone)]
 struct Trial {
     world: TaskWorld,
     events: Vec<TaskEvent>,
@@ -283,7 +336,7 @@ fn jaw_inputs(arms: &[TwinArm]) -> Result<Vec<JawInput>, TwinError> {
             let jaw = arm.sim().jaw();
             Ok(JawInput {
                 world_t_jaw: *arm.true_world_t_tc() * arm.state()?.tc_t_tip(),
-                closed: jaw.is_some_and(SimulatedJaw::closed),
+                closed: jaw.is_some_and(|j| j.command <= SimulatedJaw::HOLDING),
                 opening: jaw.map_or(0.0, |j| j.opening),
             })
         })

@@ -22,7 +22,7 @@ use nalgebra::{Point3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// What the task plans with. Defaults: the ½-circle 6 mm needle, arm 1 grasping 0.35 rad from
-/// the tail and arm 2 0.35 rad from the tip, approaches from 5 mm above, 3 mm/s and 15°/s along
+/// the tail and arm 2 0.35 rad from the tip, approaches along the jaw from 5 mm back, 3 mm/s and 15°/s along
 /// the paths, 0.4 mm / 3° to call a goal reached, entry within 1 mm, each phase within 8 s.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -42,7 +42,7 @@ pub struct SuturePlan {
     /// axis the insertion is a roll about that axis, as a surgeon drives a needle; the
     /// defaults put arm 1's tip along −z_nd and arm 2's along +z_nd.
     pub jaw_rpy: [[f64; 3]; 2],
-    /// How far above (along `{ph}` z) a grasp the approach ends (m).
+    /// How far back along the jaw's axis from a grasp the approach ends (m).
     pub approach_height: f64,
     /// Speed along the paths (m/s).
     pub speed: f64,
@@ -187,8 +187,10 @@ pub enum SutureFailure {
 }
 
 /// The band of a closed jaw's opening (rad) in which it holds something: stopped on a wire
-/// (about 2° for a 0.4 mm wire), neither fully shut on nothing nor still open.
-pub const HOLDING_OPENING: [f64; 2] = [0.01, 0.08];
+/// (blades hinged 5.1 mm behind the grasp point stop on a 0.3–0.5 mm wire there at
+/// 3.4–5.6°, on one a little further in at up to ~8°), neither fully shut on nothing nor still
+/// open.
+pub const HOLDING_OPENING: [f64; 2] = [0.01, 0.15];
 
 /// A jaw moving slower than this (rad/s) has stopped.
 pub const STOPPED_JAW: f64 = 0.05;
@@ -418,10 +420,13 @@ impl SutureTask {
         self.held[arm]
     }
 
+    /// Where a jaw approaching the grasp `p` starts its last stretch: backed off along its own
+    /// axis, so that it comes in tip first with the wire between its open blades (coming down
+    /// across them, a blade would land on the wire).
     fn above(&self, p: &Pose) -> Pose {
         Pose::new(
             p.rotation,
-            p.translation + Vector3::z() * self.plan.approach_height,
+            p.translation - p.rotation * Vector3::z() * self.plan.approach_height,
         )
     }
 

@@ -32,8 +32,9 @@ impl SutureSpec {
         self.world_t_ph() * self.plan.ph_t_nd_start
     }
 
-    /// Where arm `k` waits at the start (`ph_T_tip`): 15 mm above its first grasp (arm 1 on
-    /// the needle in its stand, arm 2 on the needle after the insertion).
+    /// Where arm `k` waits at the start (`ph_T_tip`): 15 mm back along its jaw's axis from its
+    /// first grasp (arm 1 on the needle in its stand, arm 2 on the needle after the
+    /// insertion), out of the needle's plane, which the needle moves in until arm 2 takes it.
     pub fn home(&self, task: &SutureTask, k: usize) -> Pose {
         let grasp = if k == 0 {
             task.grasp_pose(0, &self.plan.ph_t_nd_start)
@@ -42,7 +43,7 @@ impl SutureSpec {
         };
         Pose::new(
             grasp.rotation,
-            grasp.translation + nalgebra::Vector3::z() * 15e-3,
+            grasp.translation - grasp.rotation * nalgebra::Vector3::z() * 15e-3,
         )
     }
 }

@@ -271,8 +271,12 @@ fn wire_contacts(
         if depth <= 0.0 {
             continue;
         }
-        let push = if d > 1e-12 {
-            Vector3::new(ex, dir * up, ez) / d
+        // Out past an edge, or up off the face; a centre sunk below the face is pushed up the
+        // more the deeper it is, so that the direction turns smoothly over the edges.
+        let lift = up + sunk;
+        let n = (lift * lift + ex * ex + ez * ez).sqrt();
+        let push = if n > 1e-12 {
+            Vector3::new(ex, dir * lift, ez) / n
         } else {
             Vector3::new(0.0, dir, 0.0)
         };

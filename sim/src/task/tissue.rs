@@ -216,6 +216,21 @@ impl Tissue {
         (p - self.centre).norm() < self.radius
     }
 
+    /// The tissue's discrete state: punctured, the tip out, the tail past the entry and past
+    /// the exit. What a step did to it can differ between two steps from nearly the same
+    /// place: the coupling with the rods looks for that.
+    pub fn phase(&self) -> [bool; 4] {
+        match self.state {
+            TissueState::Intact => [false; 4],
+            TissueState::Punctured { entry, exit } => [
+                true,
+                exit.is_some(),
+                entry.passed,
+                exit.is_some_and(|e| e.passed),
+            ],
+        }
+    }
+
     /// The tissue's springs on the needle at `world_t_nd` for the next step; updates the state
     /// (puncture, exit, tears, pull-through) and reports what changed.
     pub fn springs(

@@ -166,8 +166,10 @@ fn two_closed_loops_holding_the_needle_for_five_seconds_wind_up_smoothly_without
         "fell back {drawdown} N after 0.5 s"
     );
     // The jaws stayed on their stops, the loads agreed within the coupling's tolerance.
-    for arm in &arms {
-        assert!(arm.sim().jaw().unwrap().opening >= SimulatedJaw::HOLDING - 1e-9);
+    for (k, arm) in arms.iter().enumerate() {
+        let stop = twin_task.world().held_opening(k).unwrap();
+        assert!(stop > SimulatedJaw::HOLDING, "the wire stops the jaw at {stop} rad");
+        assert!((arm.sim().jaw().unwrap().opening - stop).abs() < 1e-9);
     }
     assert!(stats.max_residual <= 1e-4, "{stats:?}");
 }

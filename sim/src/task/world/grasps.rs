@@ -130,7 +130,7 @@ impl TaskWorld {
 
     /// Close jaw `jaw` at `input`: a grasp where both blades touch the wire (its opening
     /// is then the shut one, the wire between the blades).
-    pub(super) fn try_grasp(&mut self, jaw: usize, input: &JawInput) -> TaskEvent {
+    pub(super) fn try_grasp(&mut self, jaw: usize, input: &JawInput) -> Option<TaskEvent> {
         let world_t_jaw = &input.world_t_jaw;
         let world_t_nd = self.needle_pose();
         let nd_t_jaw = world_t_nd.inverse() * *world_t_jaw;
@@ -154,7 +154,8 @@ impl TaskWorld {
             ),
         );
         if !contacts.clamps_wire() {
-            return TaskEvent::Missed { jaw, distance };
+            return (input.opening <= crate::manipulator::SimulatedJaw::HOLDING)
+                .then_some(TaskEvent::Missed { jaw, distance });
         }
         // The jaw is put where its input says, so that the grasp's rest pose is the relative
         // pose of this instant (no snap).
@@ -167,10 +168,11 @@ impl TaskWorld {
             firm: false,
             nd_t_jaw,
             at,
+            opening: input.opening,
             made: self.grasps_made,
             wrench: Wrench::default(),
         });
         self.reseat();
-        TaskEvent::Grasped { jaw, at }
+        Some(TaskEvent::Grasped { jaw, at })
     }
 }

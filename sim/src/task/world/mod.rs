@@ -28,7 +28,9 @@ use serde::Serialize;
 pub struct JawInput {
     /// `world_T_jaw`: the jaw's grasp point and orientation (the instrument's tip).
     pub world_t_jaw: Pose,
-    /// Closed (holding or trying to).
+    /// Commanded shut (closing, or holding): while it is, the jaw grasps the needle as soon
+    /// as both its blades touch the wire, and misses once it is shut past
+    /// [`SimulatedJaw::HOLDING`](crate::manipulator::SimulatedJaw::HOLDING) on nothing.
     pub closed: bool,
     /// The jaw's opening (rad), which places its blades.
     pub opening: f64,
@@ -45,7 +47,7 @@ pub enum TaskEvent {
         /// Where along the arc (rad).
         at: f64,
     },
-    /// Jaw `jaw` shut without both blades on the wire.
+    /// Jaw `jaw` shut (past its holding opening) without both blades on the wire.
     Missed {
         /// Which jaw.
         jaw: usize,
@@ -75,7 +77,8 @@ struct Jaw {
     body: RigidBodyHandle,
     /// Its two blades.
     blades: [ColliderHandle; 2],
-    was_closed: bool,
+    /// This closing has missed already (reset when the jaw is commanded open).
+    missed: bool,
     grasp: Option<Grasp>,
     /// What the blades touched in the last physics step, in the jaw's frame.
     contacts: JawContacts,
@@ -88,6 +91,8 @@ struct Grasp {
     /// `nd_T_jaw` at rest (where the jaw closed, or where a compliant grasp turned firm).
     nd_t_jaw: Pose,
     at: f64,
+    /// The jaw's opening when its blades closed on the wire: where the wire stops it (rad).
+    opening: f64,
     /// Order in which grasps were made: the earliest of those held is the firm one.
     made: u64,
     /// The wrench on the jaw in the last physics step ({world}, about the jaw).
@@ -229,7 +234,7 @@ impl TaskWorld {
                 Jaw {
                     body,
                     blades,
-                    was_closed: false,
+                    missed: false,
                     grasp: None,
                     contacts: JawContacts::default(),
                 }
@@ -289,6 +294,12 @@ impl TaskWorld {
         self.jaws.get(jaw)?.grasp.map(|g| g.at)
     }
 
+    /// The opening at which jaw `jaw`'s blades closed on the wire (rad), if it holds it: the
+    /// wire stops the jaw there.
+    pub fn held_opening(&self, jaw: usize) -> Option<f64> {
+        self.jaws.get(jaw)?.grasp.map(|g| g.opening)
+    }
+
     /// Whether jaw `jaw` holds the needle by the compliant grasp (the later of two).
     pub fn holds_compliantly(&self, jaw: usize) -> bool {
         self.jaws
@@ -335,6 +346,18 @@ impl TaskWorld {
         self.jaws.get(jaw).map(|j| &j.contacts)
     }
 
+    /// The world's discrete state: the stand, each jaw's grasp (and whether it is firm), the
+    /// tissue's [`phase`](Tissue::phase).
+    pub fn discrete_state(&self) -> Vec<bool> {
+        let mut v = vec![self.in_stand()];
+        for j in &self.jaws {
+            v.push(j.grasp.is_some());
+            v.push(j.grasp.is_some_and(|g| g.firm));
+        }
+        v.extend(self.tissue.phase());
+        v
+    }
+
     /// The grape's damage so far (m): the needle's tear through it and the deepest a blade
     /// pressed into it past its bruise.
     pub fn tissue_damage(&self) -> f64 {
@@ -372,10 +395,15 @@ impl TaskWorld {
         }
         for (k, input) in jaws.iter().enumerate() {
             let jaw = &self.jaws[k];
-            if input.closed && !jaw.was_closed && jaw.grasp.is_none() {
-                events.push(self.try_grasp(k, input));
+            if !input.closed {
+                self.jaws[k].missed = false;
+            } else if jaw.grasp.is_none() && !jaw.missed {
+                let event = self.try_grasp(k, input);
+                if matches!(event, Some(TaskEvent::Missed { .. })) {
+                    self.jaws[k].missed = true;
+                }
+                events.extend(event);
             }
-            self.jaws[k].was_closed = input.closed;
         }
         // Held at any moment of the step (a grasp made now and slipped at once counts), by a
         // jaw or by the tissue.

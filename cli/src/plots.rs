@@ -13,6 +13,9 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
+mod handoff;
+pub use handoff::{read_handoff, write_handoff_plot};
+
 /// A plot could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {

@@ -377,6 +377,7 @@ pub(crate) fn suture_summary(
         .map_or(serde_json::Value::Null, |r| json!(failure_text(&r)));
     v["reason_detail"] = json!(o.reason);
     v["switch"] = json!(scenario.suture.as_ref().is_some_and(|s| s.switch));
+    v["handoff_dwell_s"] = json!(scenario.suture.as_ref().map(|s| s.plan.handoff_dwell));
     v
 }
 

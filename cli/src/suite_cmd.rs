@@ -6,12 +6,15 @@ use ctwin_scenarios::scenario::load_scenario;
 use serde_json::json;
 use std::process::ExitCode;
 
-/// A suite file: `name` and the scenario files it runs (relative to itself).
+/// A suite file: `name` and the scenario files it runs (relative to itself); with
+/// `handoff_dwell_s`, each suture among them runs once at each of those hand-over dwells (s).
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct Suite {
     name: String,
     runs: Vec<String>,
+    #[serde(default)]
+    handoff_dwell_s: Option<Vec<f64>>,
 }
 
 /// The paper's Table I: (row, mean ε_P mm, σ mm, mean ε_R deg, σ deg).
@@ -70,6 +73,31 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
                 return Ok(ExitCode::from(2));
             }
         }
+    }
+    if let Some(dwells) = &suite.handoff_dwell_s {
+        if let Some(bad) = dwells
+            .iter()
+            .find(|d| !(d.is_finite() && (0.0..=60.0).contains(*d)))
+        {
+            eprintln!("error: handoff_dwell_s: {bad} s is not within 0–60 s");
+            return Ok(ExitCode::from(2));
+        }
+        let mut swept = Vec::new();
+        for s in &scenarios {
+            if s.suture.is_none() {
+                swept.push(s.clone());
+                continue;
+            }
+            for d in dwells {
+                let mut at = s.clone();
+                if let Some(suture) = at.suture.as_mut() {
+                    suture.plan.handoff_dwell = *d;
+                }
+                at.name = format!("{}-dwell-{d}s", s.name);
+                swept.push(at);
+            }
+        }
+        scenarios = swept;
     }
     // --law: on Table I the paper's rows keep the paper's law and its closed-loop runs go
     // again under the law named, beside them; on any other suite it is every run's law.
@@ -286,7 +314,7 @@ fn write_suture_table(
     label: &str,
 ) -> anyhow::Result<ExitCode> {
     let mut table = format!(
-        "\nDual-arm grape suture ({label})\n\n| run | switch | result | entry mm | exit mm | tear mm | peak hand-off N | rms hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|---|\n"
+        "\nDual-arm grape suture ({label})\n\n| run | switch | dwell s | result | entry mm | exit mm | tear mm | peak hand-off N | rms hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for v in summaries {
         let s = &v["suture"];
@@ -300,9 +328,10 @@ fn write_suture_table(
             s["reason"].as_str().unwrap_or("failed").to_string()
         };
         table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
             v["scenario"].as_str().unwrap_or("?"),
             if s["switch"] == true { "yes" } else { "no" },
+            num("handoff_dwell_s", 1),
             result,
             num("entry_error_mm", 2),
             num("exit_error_mm", 2),
@@ -312,6 +341,22 @@ fn write_suture_table(
             num("completion_s", 1),
             v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
         ));
+    }
+    let mut runs = Vec::new();
+    for v in summaries {
+        if let Some(csv) = v["suture"]["frames_csv"].as_str() {
+            runs.push(crate::plots::read_handoff(
+                std::path::Path::new(csv),
+                v["scenario"].as_str().unwrap_or("?"),
+                v["suture"]["switch"] == true,
+            )?);
+        }
+    }
+    std::fs::create_dir_all(out)?;
+    match crate::plots::write_handoff_plot(out, &runs, &suite.name) {
+        Ok(path) => println!("wrote {}", path.display()),
+        Err(crate::plots::PlotError::Empty) => {}
+        Err(e) => return Err(e.into()),
     }
     write_suite(out, suite, summaries, label, "suture.md", &table)
 }

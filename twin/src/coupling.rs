@@ -63,8 +63,9 @@ impl Default for CouplingSettings {
     }
 }
 
-/// Anderson acceleration of a fixed point `x = g(x)`.
-pub(crate) struct Anderson {
+/// Anderson acceleration of a fixed point `x = g(x)`: `mixing` (β) of each residual taken,
+/// the last `memory` iterates mixed.
+pub struct Anderson {
     mixing: f64,
     memory: usize,
     last: Option<(DVector<f64>, DVector<f64>)>,
@@ -73,7 +74,8 @@ pub(crate) struct Anderson {
 }
 
 impl Anderson {
-    pub(crate) fn new(mixing: f64, memory: usize) -> Self {
+    /// No iterate yet.
+    pub fn new(mixing: f64, memory: usize) -> Self {
         Self {
             mixing,
             memory: memory.max(1),
@@ -84,7 +86,7 @@ impl Anderson {
     }
 
     /// The next iterate from `x` and its image `g = g(x)`.
-    pub(crate) fn next(&mut self, x: &DVector<f64>, g: &DVector<f64>) -> DVector<f64> {
+    pub fn next(&mut self, x: &DVector<f64>, g: &DVector<f64>) -> DVector<f64> {
         let f = g - x;
         if let Some((x0, f0)) = self.last.take() {
             self.dx.push(x - x0);
@@ -108,42 +110,5 @@ impl Anderson {
             .solve(&f, 1e-10 * scale)
             .unwrap_or_else(|_| DVector::zeros(self.df.len()));
         x + &f * beta - (dx + df * beta) * gamma
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A rod of compliance `c` against a world of stiffness `k` about a rest point: the load
-    /// the world gives at the rod's tip, `W(L) = k (x0 − c L)`. Jacobi diverges for k c > 1.
-    #[test]
-    fn a_stiff_world_on_a_soft_arm_converges_where_jacobi_diverges() {
-        let (k, c, x0) = (
-            DVector::from_vec(vec![2000.0, 400.0, 1.0]),
-            0.02,
-            DVector::from_vec(vec![1e-3, -2e-3, 5e-3]),
-        );
-        let world = |l: &DVector<f64>| (&x0 - l * c).component_mul(&k);
-        let exact = x0.component_mul(&k).component_div(&k.map(|k| 1.0 + k * c));
-        // Jacobi: the mismatch grows.
-        let mut l = DVector::zeros(3);
-        for _ in 0..5 {
-            l = world(&l);
-        }
-        assert!(
-            (&l - &exact).amax() > 10.0,
-            "Jacobi should diverge here: {l}"
-        );
-        // Anderson: converged within a handful of iterations.
-        let mut acc = Anderson::new(0.5, 8);
-        let mut l = DVector::zeros(3);
-        let mut iterations = 0;
-        while (world(&l) - &l).amax() > 1e-9 {
-            l = acc.next(&l, &world(&l));
-            iterations += 1;
-            assert!(iterations < 20, "not converged: {l} against {exact}");
-        }
-        assert!((&l - &exact).amax() < 1e-8, "{l} against {exact}");
     }
 }

@@ -177,8 +177,7 @@ impl TwinTask {
                 // Where the contact's active set changes (a sample of the wire entering a
                 // blade) the loads have a kink, and Newton may stall a little above the
                 // tolerance: such a step is taken within the looser one, and counted.
-                if df <= settings.stall_force_tolerance && dm <= settings.stall_moment_tolerance
-                {
+                if df <= settings.stall_force_tolerance && dm <= settings.stall_moment_tolerance {
                     self.stats.stalled_steps += 1;
                     break;
                 }
@@ -376,17 +375,4 @@ fn unstack(v: &DVector<f64>) -> Vec<Wrench> {
             moment: Vector3::new(c[3], c[4], c[5]) * MOMENT_ARM,
         })
         .collect()
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn the_blades_drawn_are_the_blades_that_touch() {
-        let drawn = ctwin_render::scene::JAW_BLADES;
-        let touching = ctwin_sim::task::JawSpec::default();
-        assert_eq!(drawn.hinge_behind, touching.hinge_behind);
-        assert_eq!(drawn.length, touching.blade_length);
-        assert_eq!(drawn.width, touching.blade_width);
-        assert_eq!(drawn.thickness, touching.blade_thickness);
-    }
 }

@@ -413,4 +413,6 @@ impl Scenario {
 #[cfg(test)]
 mod law_tests;
 #[cfg(test)]
+mod suture_draw_tests;
+#[cfg(test)]
 mod tests;

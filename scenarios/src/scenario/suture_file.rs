@@ -25,7 +25,7 @@
 //! overshoot_deg = 40.11          # the insertion drives the tip this far past the exit (0.7 rad)
 //! pull_overshoot_deg = 11.46     # the pull drives the tail this far past the exit (0.2 rad)
 //! phase_timeout_s = 8.0          # a phase may overrun its plan by this (8)
-//! handoff_dwell_s = 0.5          # both hold at least this long before arm 1 lets go (0.5)
+//! handoff_dwell_s = 1.5          # both hold at least this long before arm 1 lets go (1.5)
 //! handoff_turn_deg = 11.46       # arm 1 turns the needle on this far while both hold (0.2 rad)
 //! slip_force_n = 3.0             # a grasp holding more lets go (3)
 //! grasp_stiffness_n_mm = 0.3     # the compliant grasp of two (0.3)

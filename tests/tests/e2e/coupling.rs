@@ -168,7 +168,10 @@ fn two_closed_loops_holding_the_needle_for_five_seconds_wind_up_smoothly_without
     // The jaws stayed on their stops, the loads agreed within the coupling's tolerance.
     for (k, arm) in arms.iter().enumerate() {
         let stop = twin_task.world().held_opening(k).unwrap();
-        assert!(stop > SimulatedJaw::HOLDING, "the wire stops the jaw at {stop} rad");
+        assert!(
+            stop > SimulatedJaw::HOLDING,
+            "the wire stops the jaw at {stop} rad"
+        );
         assert!((arm.sim().jaw().unwrap().opening - stop).abs() < 1e-9);
     }
     assert!(stats.max_residual <= 1e-4, "{stats:?}");
@@ -258,4 +261,47 @@ fn a_jaw_pushed_into_the_grape_is_held_out_by_its_blades_and_the_press_is_record
         (world_task.world().tissue_damage() - (world_task.world().tissue().tear() + bruise)).abs()
             < 1e-12
     );
+}
+
+/// A rod of compliance `c` against a world of stiffness `k` about a rest point: the load the
+/// world gives at the rod's tip, `W(L) = k (x0 − c L)`. Taking the world's answer as the next
+/// load (the explicit coupling) diverges for k c > 1; the coupling's Anderson mixing converges.
+#[test]
+fn a_stiff_world_on_a_soft_arm_converges_where_the_explicit_coupling_diverges() {
+    use ctwin_twin::coupling::Anderson;
+    use nalgebra::DVector;
+    let (k, c, x0) = (
+        DVector::from_vec(vec![2000.0, 400.0, 1.0]),
+        0.02,
+        DVector::from_vec(vec![1e-3, -2e-3, 5e-3]),
+    );
+    let world = |l: &DVector<f64>| (&x0 - l * c).component_mul(&k);
+    let exact = x0.component_mul(&k).component_div(&k.map(|k| 1.0 + k * c));
+    let mut l = DVector::zeros(3);
+    for _ in 0..5 {
+        l = world(&l);
+    }
+    assert!(
+        (&l - &exact).amax() > 10.0,
+        "explicit should diverge here: {l}"
+    );
+    let mut acc = Anderson::new(0.5, 8);
+    let mut l = DVector::zeros(3);
+    let mut iterations = 0;
+    while (world(&l) - &l).amax() > 1e-9 {
+        l = acc.next(&l, &world(&l));
+        iterations += 1;
+        assert!(iterations < 20, "not converged: {l} against {exact}");
+    }
+    assert!((&l - &exact).amax() < 1e-8, "{l} against {exact}");
+}
+
+#[test]
+fn the_blades_drawn_are_the_blades_that_touch() {
+    let drawn = ctwin_render::scene::JAW_BLADES;
+    let touching = ctwin_sim::task::JawSpec::default();
+    assert_eq!(drawn.hinge_behind, touching.hinge_behind);
+    assert_eq!(drawn.length, touching.blade_length);
+    assert_eq!(drawn.width, touching.blade_width);
+    assert_eq!(drawn.thickness, touching.blade_thickness);
 }

@@ -79,10 +79,68 @@ fn the_closed_loop_suture_succeeds_within_a_millimetre_and_the_switch_lowers_the
             .all(|f| f.modes[1] == Mode::ClosedLoop),
         "no switch: arm 2 stays closed loop"
     );
+    // The paper's point, measured at the default 1.5 s dwell: the switch lowers the peak
+    // force between the grips at least twice (the report's goal is five times; see
+    // docs/suture.md for the dwell table).
     assert!(
-        fighting_force > 1.2 * switched_force,
+        fighting_force > 2.0 * switched_force,
         "hand-off force {fighting_force} N without the switch, {switched_force} N with it"
     );
+    // Lag-free coupling: every step's loads agreed with the world's, but for steps where the
+    // world let go (counted), and no jaw pressed the grape.
+    for o in [o, &fighting.outcome] {
+        assert!(o.coupling.max_residual <= 1e-4, "{:?}", o.coupling);
+        assert!(o.coupling.discontinuous_steps <= 5, "{:?}", o.coupling);
+        assert_eq!(o.jaw_bruise_mm, 0.0);
+    }
+}
+
+/// Two runs of the randomised suture campaign (runs 0 and 50 of 100), both at once: each
+/// draws its grape, needle, grasps, markers, errors and tip masses within the file's ranges,
+/// and sutures.
+#[test]
+fn a_two_run_slice_of_the_randomised_suture_campaign_succeeds_within_its_draws() {
+    use ctwin_scenarios::campaign::report::{RunResult, run_file};
+    use ctwin_scenarios::campaign::{CampaignPlan, Shard, run_campaign};
+    let path = scenario_path("suture-grape-campaign.toml");
+    let source = std::fs::read_to_string(&path).unwrap();
+    let scenario = parse_scenario(&source, &path).unwrap();
+    let out = std::env::temp_dir().join(format!("ctwin-suture-campaign-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let plan = CampaignPlan {
+        runs: 100,
+        shard: Shard {
+            index: 0,
+            count: 50,
+        },
+        jobs: 2,
+        fast: false,
+    };
+    let report = run_campaign(&scenario, &source, &plan, &out, &|_, _, _| {}).unwrap();
+    assert_eq!(report.runs_completed, 2);
+    let runs_dir = out.join("runs");
+    let mut markers = std::collections::BTreeSet::new();
+    for run in [0u64, 50] {
+        let text = std::fs::read_to_string(run_file(&runs_dir, run)).unwrap();
+        let r: RunResult = serde_json::from_str(&text).unwrap();
+        eprintln!("run {run}: {:?} drew {:?}", r.suture, r.drawn.suture);
+        let d = r.drawn.suture.as_ref().expect("a suture draw");
+        assert!(d.phantom_offset_mm.iter().all(|v| v.abs() <= 3.0));
+        assert!((9.0..=12.0).contains(&d.phantom_radius_mm));
+        assert!((5.0..=7.0).contains(&d.needle_radius_mm));
+        assert!((0.3..=0.5).contains(&d.needle_wire_mm));
+        assert!(d.grasp_offset_deg.iter().all(|v| v.abs() <= 5.0));
+        let loads = r.drawn.load_g.as_ref().unwrap();
+        assert!(loads.iter().all(|g| (0.0..=20.0).contains(g)));
+        markers.extend(r.drawn.marker_ids.clone().unwrap());
+        let st = r.suture.as_ref().unwrap();
+        assert!(r.success, "run {run}: {:?}", r.failure);
+        assert!(st.entry_error_mm.unwrap() <= 1.0 && st.exit_error_mm.unwrap() <= 1.0);
+        assert!(st.tissue_tear_mm <= 0.1);
+    }
+    // Markers from the whole catalog, distinct per arm.
+    assert_eq!(markers.len(), 4, "{markers:?}");
+    std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]

@@ -50,6 +50,14 @@ impl TaskWorld {
                 }),
                 (&grape, self.spec.phantom.radius),
             );
+            let mut contacts = contacts;
+            if self.jaws[k].letting_go {
+                if contacts.wire.iter().all(Vec::is_empty) {
+                    self.jaws[k].letting_go = false;
+                } else {
+                    contacts.wire = Default::default();
+                }
+            }
             for c in &contacts.grape {
                 if c.on_blade.norm() > spec.bruise_force {
                     let past = c.depth - spec.bruise_force / spec.tissue_stiffness;

@@ -11,6 +11,7 @@ use rapier3d::prelude::*;
 impl TaskWorld {
     pub(super) fn release(&mut self, jaw: usize) {
         self.jaws[jaw].grasp.take();
+        self.jaws[jaw].letting_go = true;
         self.reseat();
     }
 

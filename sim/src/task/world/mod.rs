@@ -79,6 +79,10 @@ struct Jaw {
     blades: [ColliderHandle; 2],
     /// This closing has missed already (reset when the jaw is commanded open).
     missed: bool,
+    /// It let go of the needle and its blades have not cleared the wire yet: they do not
+    /// press it (a jaw opens at 180°/s, its blades leave the wire faster than a needle that
+    /// the other jaw pulls away springs back into them).
+    letting_go: bool,
     grasp: Option<Grasp>,
     /// What the blades touched in the last physics step, in the jaw's frame.
     contacts: JawContacts,
@@ -235,6 +239,7 @@ impl TaskWorld {
                     body,
                     blades,
                     missed: false,
+                    letting_go: false,
                     grasp: None,
                     contacts: JawContacts::default(),
                 }
@@ -353,6 +358,7 @@ impl TaskWorld {
         for j in &self.jaws {
             v.push(j.grasp.is_some());
             v.push(j.grasp.is_some_and(|g| g.firm));
+            v.push(j.letting_go);
         }
         v.extend(self.tissue.phase());
         v
@@ -394,10 +400,13 @@ impl TaskWorld {
             }
         }
         for (k, input) in jaws.iter().enumerate() {
-            let jaw = &self.jaws[k];
             if !input.closed {
                 self.jaws[k].missed = false;
-            } else if jaw.grasp.is_none() && !jaw.missed {
+            } else {
+                self.jaws[k].letting_go = false;
+            }
+            let jaw = &self.jaws[k];
+            if input.closed && jaw.grasp.is_none() && !jaw.missed {
                 let event = self.try_grasp(k, input);
                 if matches!(event, Some(TaskEvent::Missed { .. })) {
                     self.jaws[k].missed = true;

@@ -38,7 +38,10 @@ impl TaskWorld {
         let mut on_needle = Vec::new();
         for (k, input) in jaws.iter().enumerate() {
             let world_t_jaw = starts[k].interpolate(&input.world_t_jaw, f);
-            let holds = self.jaws[k].grasp.is_some();
+            // The wire presses a jaw that does not hold it when it is held (by the other jaw,
+            // or its stand): a free needle meets the blades in rapier's solver, and its 19 mg
+            // put nothing an arm would feel on the arm.
+            let holds = self.jaws[k].grasp.is_some() || (!self.held() && !self.in_stand());
             let contacts = jaw_contacts(
                 &spec,
                 &world_t_jaw,

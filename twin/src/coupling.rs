@@ -29,8 +29,13 @@ pub struct CouplingSettings {
     /// Where the iterations stall on a kink of the contact (a sample of the wire entering a
     /// blade), a step within this force mismatch (N) is taken and counted …
     pub stall_force_tolerance: f64,
-    /// … and this moment mismatch (N m); beyond them it is an error.
+    /// … and this moment mismatch (N m).
     pub stall_moment_tolerance: f64,
+    /// A step that does not converge at all is taken at its closest trial, and counted, within
+    /// this force mismatch (N) …
+    pub give_up_force_tolerance: f64,
+    /// … and this moment mismatch (N m); beyond them it is an error.
+    pub give_up_moment_tolerance: f64,
     /// Trial steps of the task world (each with the rods solved again) before the step is
     /// an error.
     pub max_iterations: usize,
@@ -46,7 +51,7 @@ pub struct CouplingSettings {
 
 impl Default for CouplingSettings {
     /// 0.1 mN and 10⁻⁶ N m (the needle weighs 0.18 mN; the hand-over holds tenths of a
-    /// newton), 1 mN and 10⁻⁵ N m where Newton stalls, at most 300 trials, 8 of them mixed (β = 0.5, 8 past iterates) before Newton
+    /// newton), 1 mN and 10⁻⁵ N m where Newton stalls, 0.1 N and 10⁻³ N m before giving up, at most 300 trials, 8 of them mixed (β = 0.5, 8 past iterates) before Newton
     /// (differences of 1 mN: some 20 µm of an arm's tip, well above rapier's `f32` noise).
     fn default() -> Self {
         Self {
@@ -54,6 +59,8 @@ impl Default for CouplingSettings {
             moment_tolerance: 1e-6,
             stall_force_tolerance: 1e-3,
             stall_moment_tolerance: 1e-5,
+            give_up_force_tolerance: 0.1,
+            give_up_moment_tolerance: 1e-3,
             max_iterations: 300,
             anderson_iterations: 8,
             difference_step: 1e-3,

@@ -44,6 +44,10 @@ pub struct CouplingStats {
     pub discontinuous_steps: u64,
     /// The largest mismatch of those (N, moments / 10 mm).
     pub max_discontinuity: f64,
+    /// Steps that did not converge, taken at the closest trial within the give-up tolerance.
+    pub unconverged_steps: u64,
+    /// The largest mismatch of those (N, moments / 10 mm).
+    pub max_unconverged: f64,
 }
 
 /// The task world and what it feeds back to the arms.
@@ -195,6 +199,24 @@ impl TwinTask {
                     trial = ct;
                     break;
                 }
+                // Otherwise the closest trial, if it is within the give-up tolerance, counted:
+                // a contact whose loads have no fixed point the iterations can find (a blade
+                // pressing the wire in its rigid stand as the jaw turns on it) should not end
+                // a run, nor pass unseen.
+                if let Some((_, cx, ct)) = closest.take() {
+                    let (cf, cm) = mismatch(&ct.felt, &cx);
+                    if cf <= settings.give_up_force_tolerance
+                        && cm <= settings.give_up_moment_tolerance
+                    {
+                        self.stats.unconverged_steps += 1;
+                        self.stats.max_unconverged =
+                            self.stats.max_unconverged.max(cf.max(cm / MOMENT_ARM));
+                        x = cx;
+                        trial = ct;
+                        events_differ = true;
+                        break;
+                    }
+                }
                 return Err(TwinError::Coupling {
                     time,
                     iterations: coupled.evaluations,
@@ -256,7 +278,7 @@ impl TwinTask {
         let evaluations = coupled.evaluations;
         let (df, dm) = mismatch(&trial.felt, &x);
         let (df, dm) = if events_differ && df > settings.stall_force_tolerance {
-            // Counted above, not as a converged residual.
+            // Counted above (a let-go instant, or unconverged), not as a converged residual.
             (0.0, 0.0)
         } else {
             (df, dm)

@@ -217,7 +217,7 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
     assert!(!o.success);
     assert_eq!(o.reason, Some(SutureFailure::Dropped { arm: 0 }));
     assert!(o.drops >= 1);
-    // Carried 10 mm above the grape when let go, it falls under gravity.
+    // Carried 10 mm above the grape when let go.
     let at = |t: f64| {
         suture
             .frames
@@ -226,8 +226,12 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
             .map(|f| f.world_t_nd.translation.z)
             .unwrap()
     };
+    // Let go with the wire between its blades, the needle drops onto the open jaw's lower
+    // blade (rapier's colliders): down, not held, and not carried up again.
     let fell = at(5.95) - at(6.05);
-    assert!(fell > 5e-3, "fell {} mm in 0.1 s", fell * 1e3);
+    assert!(fell > 0.3e-3, "fell {} mm in 0.1 s", fell * 1e3);
+    let last = suture.frames.last().unwrap().world_t_nd.translation.z;
+    assert!(last <= at(6.05) + 1e-4, "{} → {last}", at(6.05));
     let bytes = std::fs::read(&mcap).unwrap();
     let (mut states, mut needles, mut grapes) = (0, 0, 0);
     for m in mcap::MessageStream::new(&bytes).unwrap() {

@@ -291,18 +291,12 @@ impl CampaignReport {
         let mut failure_reasons = BTreeMap::new();
         for r in results.iter().filter(|r| !r.success) {
             let why = r.failure.as_deref().unwrap_or("unknown");
-            // The reason's kind: up to its first detail.
-            let kind = why
-                .split(['{', '(', ':'])
-                .take(if why.starts_with("suture failed") {
-                    2
-                } else {
-                    1
-                })
-                .collect::<Vec<_>>()
-                .join(":")
-                .trim()
-                .to_string();
+            // The reason's kind: up to its first detail (a brace, a parenthesis or a number).
+            let end = why
+                .char_indices()
+                .find(|(_, c)| matches!(c, '{' | '(') || c.is_ascii_digit())
+                .map_or(why.len(), |(i, _)| i);
+            let kind = why[..end].trim().to_string();
             *failure_reasons.entry(kind).or_insert(0usize) += 1;
         }
         let count = results.iter().filter(|r| r.success).count();
@@ -480,6 +474,44 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> anyhow::Result<CampaignReport> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn failures_are_counted_by_their_kind_not_their_numbers() {
+        let id = CampaignId {
+            scenario: "s".into(),
+            scenario_hash: "0".into(),
+            runs: 4,
+            fast: true,
+            law: None,
+            max_position_mm: 1.0,
+            max_rotation_deg: 1.0,
+        };
+        let results = vec![
+            RunResult::failed(0, "suture failed: MissedGrasp { arm: 0 }".into()),
+            RunResult::failed(1, "suture failed: MissedGrasp { arm: 1 }".into()),
+            RunResult::failed(
+                2,
+                "suture failed: tissue torn 0.343 mm beyond 0.100 mm".into(),
+            ),
+            RunResult::failed(
+                3,
+                "suture failed: tissue torn 0.822 mm beyond 0.100 mm".into(),
+            ),
+        ];
+        let r = CampaignReport::new(id, vec!["0/1".into()], results);
+        let kinds: Vec<(&str, usize)> = r
+            .failure_reasons
+            .iter()
+            .map(|(k, n)| (k.as_str(), *n))
+            .collect();
+        assert_eq!(
+            kinds,
+            vec![
+                ("suture failed: MissedGrasp", 2),
+                ("suture failed: tissue torn", 2)
+            ]
+        );
+    }
 
     #[test]
     fn percentiles_take_the_nearest_rank() {

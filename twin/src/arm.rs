@@ -67,16 +67,6 @@ impl TwinArm {
         &self.sim
     }
 
-    /// The wrench of a grasp at the tip (true trocar frame, about the tip), beside the tip
-    /// mass, from the next step on.
-    pub fn set_grasp_load(&mut self, wrench: Wrench) {
-        let load = ArmLoad {
-            tip_wrench: wrench,
-            ..*self.sim.load()
-        };
-        self.sim.set_load(load);
-    }
-
     /// The wrench of a grasp at the tip (true trocar frame, about the tip), the shape of this
     /// step solved again under it (the task coupling's iterations).
     pub fn resolve_grasp_load(&mut self, wrench: Wrench) -> Result<(), TwinError> {

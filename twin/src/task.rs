@@ -163,6 +163,8 @@ impl TwinTask {
         // needle in some and not in others), and the closest one so far.
         let first_events = (trial.events.clone(), trial.world.discrete_state());
         let mut events_differ = false;
+        // Whether the step was taken at a closest trial (counted apart from the residuals).
+        let mut counted = false;
         let mut closest: Option<(f64, DVector<f64>, Trial)> = None;
         // Newton iterations in a row that did not take a tenth off the residual.
         let mut stalls = 0;
@@ -197,6 +199,7 @@ impl TwinTask {
                         self.stats.max_discontinuity.max(cf.max(cm / MOMENT_ARM));
                     x = cx;
                     trial = ct;
+                    counted = true;
                     break;
                 }
                 // Otherwise the closest trial, if it is within the give-up tolerance, counted:
@@ -213,7 +216,7 @@ impl TwinTask {
                             self.stats.max_unconverged.max(cf.max(cm / MOMENT_ARM));
                         x = cx;
                         trial = ct;
-                        events_differ = true;
+                        counted = true;
                         break;
                     }
                 }
@@ -277,12 +280,8 @@ impl TwinTask {
         }
         let evaluations = coupled.evaluations;
         let (df, dm) = mismatch(&trial.felt, &x);
-        let (df, dm) = if events_differ && df > settings.stall_force_tolerance {
-            // Counted above (a let-go instant, or unconverged), not as a converged residual.
-            (0.0, 0.0)
-        } else {
-            (df, dm)
-        };
+        // A step taken at its closest trial was counted above, not as a converged residual.
+        let (df, dm) = if counted { (0.0, 0.0) } else { (df, dm) };
         self.world = trial.world;
         self.events.extend(
             trial

@@ -38,6 +38,10 @@ pub struct CampaignArgs {
     /// The control law of every arm of every run, over the file's (as `ctwin run --law`).
     #[arg(long, value_name = "NAME")]
     pub law: Option<String>,
+    /// Keep the runs already in --out (of this same campaign) and run only the others: a
+    /// campaign stopped part-way goes on.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 /// `ctwin campaign merge`.
@@ -179,12 +183,18 @@ pub fn campaign(args: &CampaignArgs) -> anyhow::Result<ExitCode> {
         shard,
         jobs,
         fast: args.fast,
+        resume: args.resume,
     };
     let todo = shard.runs(runs).len();
     eprintln!(
-        "campaign {}: {todo} of {runs} runs (shard {shard}) on {jobs} jobs into {}",
+        "campaign {}: {todo} of {runs} runs (shard {shard}) on {jobs} jobs into {}{}",
         scenario.name,
-        out.display()
+        out.display(),
+        if args.resume {
+            " (resuming: the runs already there are kept)"
+        } else {
+            ""
+        }
     );
     let report = run_campaign(&scenario, &source, &plan, &out, &|r, n, total| {
         let worst = r

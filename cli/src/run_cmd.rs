@@ -83,13 +83,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         eprintln!("error: --law: {why}");
         return Ok(ExitCode::from(2));
     }
-    if args.robot.is_some() && scenario.suture.is_some() {
-        eprintln!(
-            "error: {}: the suture runs in process only for now (its needle, grasps and grape live in the twin's task world)",
-            args.scenario.display()
-        );
-        return Ok(ExitCode::from(2));
-    }
     let config = match args
         .robot_config
         .as_deref()

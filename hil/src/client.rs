@@ -132,6 +132,8 @@ struct Shared {
     lost: Option<String>,
     /// The stamp of the last frame delivered to the cycle.
     last_frame: Option<Timestamp>,
+    /// The last two seconds of the twin's task states (JSON), oldest first.
+    task_states: std::collections::VecDeque<(Timestamp, String)>,
     bytes_received: u64,
     frame_bytes_received: u64,
 }
@@ -141,6 +143,14 @@ struct Shared {
 /// a busy machine that takes hundreds of ms), and its state must still be there, however many
 /// states came meanwhile.
 const STATE_HISTORY_NS: u64 = 2_000_000_000;
+
+fn find_task_state(s: &Shared, stamp: Timestamp) -> Option<String> {
+    s.task_states
+        .iter()
+        .rev()
+        .find(|(t, _)| *t == stamp)
+        .map(|(_, j)| j.clone())
+}
 
 /// Drop what is older than [`STATE_HISTORY_NS`] before the newest (always keeping the newest).
 fn keep_recent<T>(history: &mut std::collections::VecDeque<T>, stamp: impl Fn(&T) -> u64) {
@@ -285,6 +295,7 @@ impl RobotClient {
                         stamp: convert::timestamp(&m.header)?,
                         position,
                         velocity,
+                        effort: convert::jaw_effort(&m)?,
                     });
                     Ok(())
                 }),
@@ -323,6 +334,22 @@ impl RobotClient {
                 ),
             )?);
         }
+        let t = layout.task_topic();
+        subs.push(node.subscribe::<StringStamped>(
+            &t,
+            decode_into(
+                &link,
+                &drops,
+                t.clone(),
+                false,
+                move |s, m: StringStamped| {
+                    let states = &mut s.task_states;
+                    states.push_back((convert::timestamp(&m.header)?, m.string));
+                    keep_recent(states, |(t, _)| t.0);
+                    Ok(())
+                },
+            ),
+        )?);
         for lens in 0..2 {
             let t = layout.image_topic(lens).to_string();
             let keep = move |s: &mut Shared, stamp: u64, image: LensImage| {
@@ -491,6 +518,64 @@ impl RobotClient {
             .rev()
             .find(|(t, _)| *t == stamp)
             .map(|(_, p)| *p)
+    }
+
+    /// The twin's task state at `stamp` (JSON, from the twin-only task topic; the last two
+    /// seconds are kept).
+    pub fn task_state_at(&self, stamp: Timestamp) -> Option<String> {
+        let s = self.link.lock();
+        find_task_state(&s, stamp)
+    }
+
+    /// [`task_state_at`](Self::task_state_at), waiting for it at most `timeout`; `None` at
+    /// once from a robot that has sent no task state (not a twin, or no task).
+    pub fn wait_task_state_at(&self, stamp: Timestamp, timeout: Duration) -> Option<String> {
+        if self.link.lock().task_states.is_empty() {
+            return None;
+        }
+        self.link
+            .wait_for(Instant::now() + timeout, |s| find_task_state(s, stamp))
+            .ok()
+    }
+
+    /// The first task state stamped after `after`, waiting for it at most `timeout` (`None`
+    /// from a robot that has sent none).
+    pub fn wait_task_state_after(&self, after: Timestamp, timeout: Duration) -> Option<String> {
+        if self.link.lock().task_states.is_empty() {
+            return None;
+        }
+        self.link
+            .wait_for(Instant::now() + timeout, |s| {
+                s.task_states
+                    .iter()
+                    .find(|(t, _)| *t > after)
+                    .map(|(_, j)| j.clone())
+            })
+            .ok()
+    }
+
+    /// Wait until the jaw of arm `k` reports a state stamped after `after` (`None`: any),
+    /// at most `timeout`: the jaw state of the robot's next period.
+    pub fn wait_jaw_after(
+        &self,
+        k: usize,
+        after: Option<Timestamp>,
+        timeout: Duration,
+    ) -> Result<JawState, HilError> {
+        self.link
+            .wait_for(Instant::now() + timeout, |s| {
+                s.arms
+                    .get(k)?
+                    .jaw
+                    .filter(|j| after.is_none_or(|a| j.stamp > a))
+            })
+            .map_err(|why| {
+                HilError::RobotLost(if why.is_empty() {
+                    format!("no jaw state of arm {k} within {timeout:?}")
+                } else {
+                    why
+                })
+            })
     }
 
     /// Whether the robot has sent any ground truth (it is a twin).

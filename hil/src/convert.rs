@@ -173,13 +173,35 @@ pub fn optional_rate(m: &JointState) -> Result<Option<ConfigurationRate>, CdrErr
 
 /// `jaw/measured_js` / `jaw/servo_jp`.
 pub fn jaw_state(stamp: Timestamp, opening: f64, velocity: Option<f64>) -> JointState {
+    jaw_state_with_effort(stamp, opening, velocity, None)
+}
+
+/// A jaw's state with the torque its actuator closes with (N m), as a gripper reports it.
+/// ROS leaves `velocity` empty or full: an effort without a rate sends a NaN rate.
+pub fn jaw_state_with_effort(
+    stamp: Timestamp,
+    opening: f64,
+    velocity: Option<f64>,
+    effort: Option<f64>,
+) -> JointState {
+    let velocity = match (velocity, effort) {
+        (Some(v), _) => vec![v],
+        (None, Some(_)) => vec![f64::NAN],
+        (None, None) => Vec::new(),
+    };
     JointState {
         header: header(stamp, "tip"),
         name: vec![JAW_JOINT.into()],
         position: vec![opening],
-        velocity: velocity.into_iter().collect(),
-        effort: Vec::new(),
+        velocity,
+        effort: effort.into_iter().collect(),
     }
+}
+
+/// The jaw's effort (N m), when the message has a finite one.
+pub fn jaw_effort(m: &JointState) -> Result<Option<f64>, CdrError> {
+    let i = joint_index(m, JAW_JOINT, 0)?;
+    Ok(m.effort.get(i).copied().filter(|e| e.is_finite()))
 }
 
 /// The jaw's opening (and its rate, if given).
@@ -503,5 +525,24 @@ mod tests {
         let mut short = img.clone();
         short.data.pop();
         assert!(grey_image(&short, &info).is_err());
+    }
+
+    #[test]
+    fn a_jaws_effort_crosses_the_wire_and_a_missing_or_bad_one_is_none() {
+        let stamp = Timestamp(1_000);
+        let m =
+            JointState::decode(&jaw_state_with_effort(stamp, 0.03, Some(-0.1), Some(0.1)).encode())
+                .unwrap();
+        assert_eq!(jaw_opening(&m).unwrap(), (0.03, Some(-0.1)));
+        assert_eq!(jaw_effort(&m).unwrap(), Some(0.1));
+        // An effort without a rate: the rate goes as NaN (ROS's JointState has no holes) and
+        // reads back as unknown.
+        let m = jaw_state_with_effort(stamp, 0.03, None, Some(0.1));
+        assert_eq!(jaw_opening(&m).unwrap(), (0.03, None));
+        assert_eq!(jaw_effort(&m).unwrap(), Some(0.1));
+        assert_eq!(jaw_effort(&jaw_state(stamp, 0.03, None)).unwrap(), None);
+        let mut bad = jaw_state_with_effort(stamp, 0.03, None, Some(0.1));
+        bad.effort[0] = f64::INFINITY;
+        assert_eq!(jaw_effort(&bad).unwrap(), None);
     }
 }

@@ -68,6 +68,11 @@ pub mod camera {
 /// the controller believes, for statistics only.
 pub const TRUTH_CP: &str = "truth_cp";
 
+/// The twin-only task leaf, `/<ns>/twin/task_state`: `crtk_msgs/StringStamped`, the task
+/// world's truth at the stamp (a suture's needle, grasps, forces and damage, as JSON), for
+/// the record only.
+pub const TASK_STATE: &str = "task_state";
+
 /// The names of one robot's topics.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RobotLayout {
@@ -245,6 +250,11 @@ impl RobotLayout {
         self.truth_topics[k].clone()
     }
 
+    /// The twin-only task-state topic ([`TASK_STATE`]).
+    pub fn task_topic(&self) -> String {
+        format!("{}/twin/{TASK_STATE}", self.namespace)
+    }
+
     /// Every topic: (name, ROS type, RIHS01 hash, who publishes it).
     pub fn table(&self) -> Vec<(String, &'static str, &'static str, &'static str)> {
         fn row<M: RosMessage>(
@@ -289,6 +299,7 @@ impl RobotLayout {
             ));
             rows.push(row::<PoseStamped>(self.truth_topic(k), "twin only"));
         }
+        rows.push(row::<StringStamped>(self.task_topic(), "twin only"));
         for lens in 0..2 {
             let image = self.image[lens].clone();
             rows.push(if self.image_compressed(lens) {
@@ -318,6 +329,7 @@ mod tests {
         assert_eq!(l.image_topic(1), "/PSM1/camera/right/image_raw");
         assert_eq!(l.region_request_topic(), "/PSM1/camera/region_request");
         assert_eq!(l.truth_topic(0), "/PSM1/twin/truth_cp");
+        assert_eq!(l.task_topic(), "/PSM1/twin/task_state");
         let two = RobotLayout::new("/ctwin/", vec!["left".into(), "right".into()]).unwrap();
         assert_eq!(two.arm_topic(1, arm::SERVO_JV), "/ctwin/right/servo_jv");
         assert_eq!(two.truth_topic(0), "/ctwin/twin/left/truth_cp");

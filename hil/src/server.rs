@@ -72,6 +72,11 @@ pub trait RobotProcess {
         let _ = k;
         None
     }
+    /// The task world's truth now, as JSON (twin only, and only with a task: a suture's
+    /// needle, grasps and damage), published on [`RobotLayout::task_topic`] with each state.
+    fn task_state(&self) -> Option<String> {
+        None
+    }
 }
 
 /// The robot side's settings.
@@ -242,6 +247,7 @@ pub struct RobotServer {
     layout: RobotLayout,
     config: ServerConfig,
     arms: Vec<ArmTopics>,
+    task_state: RosPublisher<StringStamped>,
     images: [ImagePublisher; 2],
     infos: [RosPublisher<CameraInfo>; 2],
     inbox: Receiver<Inbound>,
@@ -335,6 +341,7 @@ impl RobotServer {
             node.publisher(layout.info_topic(0))?,
             node.publisher(layout.info_topic(1))?,
         ];
+        let task_state = node.publisher(&layout.task_topic())?;
         let senders = allow::Senders::default();
         let senders_watch = if config.allow.is_empty() {
             None
@@ -354,6 +361,7 @@ impl RobotServer {
             layout,
             config,
             arms,
+            task_state,
             images,
             infos,
             inbox,

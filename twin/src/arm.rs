@@ -100,6 +100,12 @@ impl TwinArm {
         self.sim.set_jaw_stop(stop);
     }
 
+    /// The torque the jaws' contacts put on their hinge now (N m; see
+    /// [`SimulatedJaw::contact_torque`]).
+    pub fn set_jaw_contact_torque(&mut self, torque: f64) {
+        self.sim.set_contact_torque(torque);
+    }
+
     /// The simulated arm: the driver the controller commands.
     pub fn driver(&mut self) -> &mut SimulatedArm {
         &mut self.sim

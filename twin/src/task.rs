@@ -28,7 +28,7 @@ pub struct TimedEvent {
 }
 
 /// How the coupling went, over a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CouplingStats {
     /// Steps coupled.
     pub steps: u64,
@@ -296,6 +296,7 @@ impl TwinTask {
         self.loads = unstack(&x);
         for (k, arm) in arms.iter_mut().enumerate() {
             arm.set_jaw_stop(self.world.held_opening(k));
+            arm.set_jaw_contact_torque(self.world.jaw_hinge_torque(k));
         }
         Ok(())
     }

@@ -163,6 +163,57 @@ fn a_campaign_merges_to_the_same_result_however_it_is_sharded() {
         read(&merged.join("campaign.json"))["shards"],
         serde_json::json!(["0/3", "1/3", "2/3"])
     );
+
+    // A campaign stopped part-way (shard 0's runs only) resumed: the runs there are kept as
+    // they are, the others run, and the result is the whole campaign's.
+    let resumed = dir.join("resumed");
+    std::fs::create_dir_all(resumed.join("runs")).unwrap();
+    for entry in std::fs::read_dir(shards[0].join("runs")).unwrap() {
+        let p = entry.unwrap().path();
+        std::fs::copy(&p, resumed.join("runs").join(p.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(
+        shards[0].join("campaign.json"),
+        resumed.join("campaign.json"),
+    )
+    .unwrap();
+    let kept = std::fs::read(resumed.join("runs/run-000003.json")).unwrap();
+    let args = |runs: &'static str| {
+        vec![
+            "campaign".to_string(),
+            "--scenario".into(),
+            s.into(),
+            "--runs".into(),
+            runs.into(),
+            "--jobs".into(),
+            "2".into(),
+            "--resume".into(),
+            "--out".into(),
+            resumed.to_str().unwrap().into(),
+        ]
+    };
+    let resume = |runs| {
+        let a = args(runs);
+        ctwin(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let out = resume("5");
+    ok(&out);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(log.matches("] run ").count(), 3, "{log}");
+    assert_eq!(
+        std::fs::read(resumed.join("runs/run-000003.json")).unwrap(),
+        kept,
+        "a kept run is not run again"
+    );
+    assert_same_campaign(&whole, &resumed);
+    // Resuming into another campaign's folder is refused, and says why.
+    let out = resume("6");
+    assert!(!out.status.success());
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        log.contains("--resume") && log.contains("another campaign"),
+        "{log}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -45,6 +45,9 @@ pub struct JawState {
     pub position: f64,
     /// Its rate, if known (rad/s).
     pub velocity: Option<f64>,
+    /// The torque its actuator closes the jaws with, if known (N m; `sensor_msgs/JointState`'s
+    /// effort): what a gripper reports while it squeezes something.
+    pub effort: Option<f64>,
 }
 
 /// A continuum manipulator as the controller sees it.

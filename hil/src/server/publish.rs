@@ -4,7 +4,7 @@
 use super::{ImagePublisher, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::convert;
-use crate::msgs::{OperatingState, RegionRequest};
+use crate::msgs::{OperatingState, RegionRequest, StringStamped};
 use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::Timestamp;
 use ctwin_controller::tracker::grey::Rect;
@@ -61,9 +61,12 @@ impl RobotServer {
                 js.velocity.as_ref().map(|v| &v.0),
             ))?;
             if let Ok(Some(jaw)) = driver.jaw_measured_js() {
-                topics
-                    .jaw
-                    .send(&convert::jaw_state(stamp, jaw.position, jaw.velocity))?;
+                topics.jaw.send(&convert::jaw_state_with_effort(
+                    stamp,
+                    jaw.position,
+                    jaw.velocity,
+                    jaw.effort,
+                ))?;
             }
             if let Ok(Some(cp)) = driver.measured_cp() {
                 topics
@@ -76,6 +79,12 @@ impl RobotServer {
             if with_status {
                 self.publish_operating_state(k, stamp)?;
             }
+        }
+        if let Some(state) = robot.task_state() {
+            self.task_state.send(&StringStamped {
+                header: convert::header(stamp, "world"),
+                string: state,
+            })?;
         }
         Ok(())
     }

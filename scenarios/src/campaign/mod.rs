@@ -77,6 +77,9 @@ pub struct CampaignPlan {
     pub jobs: usize,
     /// CI-sized runs (`ctwin run --fast`).
     pub fast: bool,
+    /// Keep the runs already in the output folder (a campaign stopped part-way goes on
+    /// where it stopped); the folder must be of this campaign.
+    pub resume: bool,
 }
 
 /// Run one drawn scenario and reduce it to its result.
@@ -195,6 +198,24 @@ fn result_of(
     }
 }
 
+/// The runs of this shard (`todo`) that a stopped campaign left in `out`, which must be of
+/// campaign `id`; none when `out` holds no campaign yet.
+fn resumed_runs(out: &Path, id: &CampaignId, todo: &[u64]) -> anyhow::Result<Vec<RunResult>> {
+    if !out.join("campaign.json").exists() {
+        return Ok(Vec::new());
+    }
+    let (report, runs) = report::read_folder(out)?;
+    anyhow::ensure!(
+        report.campaign == *id,
+        "--resume: {} holds another campaign ({} runs of {} [{}]); give another --out",
+        out.display(),
+        report.campaign.runs,
+        report.campaign.scenario,
+        report.campaign.scenario_hash
+    );
+    Ok(runs.into_iter().filter(|r| todo.contains(&r.run)).collect())
+}
+
 /// Run this shard of a campaign into `out` (`runs/run-NNNNNN.json` per run, then
 /// `campaign.json`), calling `on_run` as each run ends. Returns the shard's report.
 pub fn run_campaign(
@@ -208,14 +229,22 @@ pub fn run_campaign(
     let id = CampaignId::new(scenario, source, plan.runs, plan.fast);
     let runs_dir = out.join("runs");
     std::fs::create_dir_all(&runs_dir)?;
-    let todo = plan.shard.runs(plan.runs);
+    let mut todo = plan.shard.runs(plan.runs);
     let shards = vec![plan.shard.to_string()];
+    let kept = if plan.resume {
+        resumed_runs(out, &id, &todo)?
+    } else {
+        Vec::new()
+    };
+    todo.retain(|run| !kept.iter().any(|r| r.run == *run));
     // campaign.json from the start and after every run: a shard stopped part-way (a
     // preempted batch job) still merges, its missing runs listed.
-    report::CampaignReport::new(id.clone(), shards.clone(), Vec::new()).write(out)?;
+    report::CampaignReport::new(id.clone(), shards.clone(), kept.clone()).write(out)?;
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results = Mutex::new(Vec::with_capacity(todo.len()));
+    let mut results = kept;
+    results.reserve(todo.len());
+    let results = Mutex::new(results);
     let first_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     std::thread::scope(|scope| {
         for _ in 0..plan.jobs.max(1).min(todo.len().max(1)) {

@@ -5,7 +5,7 @@ mod fault_counts;
 mod suture;
 
 pub use fault_counts::FaultCounts;
-pub use suture::{PhaseRecord, SutureFrame, SutureOutcome, SutureRecord, frames_csv};
+pub use suture::{PhaseRecord, SutureFrame, SutureOutcome, SutureRecord, SutureTruth, frames_csv};
 
 use crate::spec::LoopSpec;
 use crate::stats::pose_gap;

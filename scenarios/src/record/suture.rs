@@ -4,10 +4,92 @@ use crate::spec::SutureSpec;
 use ctwin_controller::Pose;
 use ctwin_controller::control::Mode;
 use ctwin_controller::task::{SutureFailure, SuturePhase};
-use ctwin_sim::task::{TaskEvent, TissueEvent};
-use ctwin_twin::{CouplingStats, TimedEvent};
+use ctwin_sim::task::{JawContacts, TaskEvent, TissueEvent};
+use ctwin_twin::{CouplingStats, Twin};
 use nalgebra::Point3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+/// The task world's truth at one instant: what the twin knows of the needle, the grasps and
+/// the grape that no robot reports. The suture's record is made of it, in process and over
+/// the transport alike (where the twin sends it on its twin-only task topic, as JSON).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SutureTruth {
+    /// Each arm's jaw opening (rad).
+    pub jaw: [f64; 2],
+    /// Magnitude of each grasp's force (N), 0 when the jaw holds nothing.
+    pub grasp_force: [f64; 2],
+    /// The force between the two grips while both hold (N): the later grasp's.
+    pub handoff_force: Option<f64>,
+    /// `world_T_nd`.
+    pub world_t_nd: Pose,
+    /// The grape's damage so far (m): the needle's tear and a jaw's bruise.
+    pub tear: f64,
+    /// Of it, the jaws' bruise (m).
+    pub bruise: f64,
+    /// The force each jaw's blades press the grape with (N).
+    pub jaw_on_grape: [f64; 2],
+    /// Where the needle first punctured the skin, and where its tip first came out
+    /// (`{world}`, m).
+    pub entry: Option<[f64; 3]>,
+    /// See [`entry`](Self::entry).
+    pub exit: Option<[f64; 3]>,
+    /// Times the needle was lost so far: slips out of a jaw, and falls not from a slip.
+    pub drops: usize,
+    /// How the rods and the task world were solved together so far.
+    pub coupling: CouplingStats,
+    /// Every event of the task physics so far, timed (as the summary writes them).
+    pub events: serde_json::Value,
+}
+
+impl SutureTruth {
+    /// The truth of `twin`'s task world now, if it has one (and two arms).
+    pub fn of(twin: &Twin) -> Option<Self> {
+        let task = twin.task()?;
+        let arms = twin.arms();
+        if arms.len() < 2 {
+            return None;
+        }
+        let world = task.world();
+        let force = |a: usize| task.grasp_wrench(a).map_or(0.0, |w| w.force.norm());
+        let both = world.held_at(0).is_some() && world.held_at(1).is_some();
+        let handoff_force = (0..2)
+            .find(|&a| both && world.holds_compliantly(a))
+            .map(force);
+        let events = task.events();
+        let first =
+            |f: &dyn Fn(&TaskEvent) -> Option<[f64; 3]>| events.iter().find_map(|e| f(&e.event));
+        let slipped_at: Vec<f64> = events
+            .iter()
+            .filter(|e| matches!(e.event, TaskEvent::Slipped { .. }))
+            .map(|e| e.time)
+            .collect();
+        let falls_not_from_slips = events
+            .iter()
+            .filter(|e| matches!(e.event, TaskEvent::Dropped) && !slipped_at.contains(&e.time))
+            .count();
+        Some(Self {
+            jaw: [0, 1].map(|a| arms[a].sim().jaw().map_or(0.0, |j| j.opening)),
+            grasp_force: [force(0), force(1)],
+            handoff_force,
+            world_t_nd: world.needle_pose(),
+            tear: world.tissue_damage(),
+            bruise: world.bruise(),
+            jaw_on_grape: [0, 1]
+                .map(|a| world.jaw_contacts(a).map_or(0.0, JawContacts::grape_force)),
+            entry: first(&|e| match e {
+                TaskEvent::Tissue(TissueEvent::Punctured { at, .. }) => Some(*at),
+                _ => None,
+            }),
+            exit: first(&|e| match e {
+                TaskEvent::Tissue(TissueEvent::Exited { at }) => Some(*at),
+                _ => None,
+            }),
+            drops: slipped_at.len() + falls_not_from_slips,
+            coupling: *task.coupling_stats(),
+            events: serde_json::to_value(events).unwrap_or_default(),
+        })
+    }
+}
 
 /// One frame of a suture run.
 #[derive(Clone, Debug, Serialize)]
@@ -30,13 +112,41 @@ pub struct SutureFrame {
     pub tear: f64,
     /// The force each jaw's blades press the grape with (N).
     pub jaw_on_grape: [f64; 2],
+    /// The torque each jaw closes with as its driver reports it (N m; `jaw/measured_js`'s
+    /// effort, 0 when it reports none).
+    pub jaw_effort: [f64; 2],
+}
+
+impl SutureFrame {
+    /// The frame at `time`: the task's phase, the arms' modes, and the task world's truth.
+    /// `jaw_effort` is what the jaws' drivers reported (N m).
+    pub fn new(
+        time: f64,
+        phase: SuturePhase,
+        modes: [Mode; 2],
+        jaw_effort: [f64; 2],
+        truth: &SutureTruth,
+    ) -> Self {
+        Self {
+            time,
+            phase,
+            modes,
+            jaw: truth.jaw,
+            grasp_force: truth.grasp_force,
+            handoff_force: truth.handoff_force,
+            world_t_nd: truth.world_t_nd,
+            tear: truth.tear,
+            jaw_on_grape: truth.jaw_on_grape,
+            jaw_effort,
+        }
+    }
 }
 
 /// The frames as CSV (SI; one row per frame): time, phase, each arm's mode, jaw opening and
 /// grasp force, the hand-off force, the tear and the needle's centre.
 pub fn frames_csv(frames: &[SutureFrame]) -> String {
     let mut out = String::from(
-        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,jaw_on_grape_1_n,jaw_on_grape_2_n,needle_x_m,needle_y_m,needle_z_m\n",
+        "time_s,phase,mode_1,mode_2,jaw_1_rad,jaw_2_rad,grasp_force_1_n,grasp_force_2_n,handoff_force_n,tear_m,jaw_on_grape_1_n,jaw_on_grape_2_n,jaw_effort_1_nm,jaw_effort_2_nm,needle_x_m,needle_y_m,needle_z_m\n",
     );
     for f in frames {
         let mode = |m: &Mode| format!("{m:?}");
@@ -46,7 +156,7 @@ pub fn frames_csv(frames: &[SutureFrame]) -> String {
             .unwrap_or_default();
         let p = f.world_t_nd.translation;
         out.push_str(&format!(
-            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
+            "{:.4},{phase},{},{},{:.4},{:.4},{:.6},{:.6},{},{:.6e},{:.6},{:.6},{:.4},{:.4},{:.6},{:.6},{:.6}\n",
             f.time,
             mode(&f.modes[0]),
             mode(&f.modes[1]),
@@ -58,6 +168,8 @@ pub fn frames_csv(frames: &[SutureFrame]) -> String {
             f.tear,
             f.jaw_on_grape[0],
             f.jaw_on_grape[1],
+            f.jaw_effort[0],
+            f.jaw_effort[1],
             p.x,
             p.y,
             p.z
@@ -97,7 +209,7 @@ pub struct SutureOutcome {
     /// Each phase: when it started and each arm's mode in most of its frames.
     pub phases: Vec<PhaseRecord>,
     /// Every event of the task physics, timed.
-    pub events: Vec<TimedEvent>,
+    pub events: serde_json::Value,
 }
 
 /// One phase of the timeline.
@@ -121,41 +233,20 @@ pub struct SutureRecord {
 }
 
 impl SutureOutcome {
-    /// The figures of a run whose task ended with `ended`, whose physics logged `events`
-    /// and damaged the grape by `damage` (m: tear and bruise), over `frames`.
+    /// The figures of a run whose task ended with `ended` and whose task world's truth at
+    /// the end was `last`, over `frames`.
     pub fn new(
         spec: &SutureSpec,
         ended: Option<(f64, Result<(), SutureFailure>)>,
-        task: &ctwin_twin::TwinTask,
+        last: &SutureTruth,
         frames: &[SutureFrame],
         timeline: &[(SuturePhase, f64)],
     ) -> Self {
-        let events = task.events();
-        let world = task.world();
         let world_t_ph = spec.world_t_ph();
         let planned = |p: &[f64; 3]| world_t_ph.transform_point(&Point3::from(*p));
-        let first =
-            |f: &dyn Fn(&TaskEvent) -> Option<[f64; 3]>| events.iter().find_map(|e| f(&e.event));
-        let entry = first(&|e| match e {
-            TaskEvent::Tissue(TissueEvent::Punctured { at, .. }) => Some(*at),
-            _ => None,
-        });
-        let exit = first(&|e| match e {
-            TaskEvent::Tissue(TissueEvent::Exited { at }) => Some(*at),
-            _ => None,
-        });
         let mm = |at: Option<[f64; 3]>, p: &[f64; 3]| {
             at.map(|a| (Point3::from(a) - planned(p)).norm() * 1e3)
         };
-        let slipped_at: Vec<f64> = events
-            .iter()
-            .filter(|e| matches!(e.event, TaskEvent::Slipped { .. }))
-            .map(|e| e.time)
-            .collect();
-        let falls_not_from_slips = events
-            .iter()
-            .filter(|e| matches!(e.event, TaskEvent::Dropped) && !slipped_at.contains(&e.time))
-            .count();
         let handoff = frames
             .iter()
             .filter_map(|f| f.handoff_force)
@@ -200,21 +291,21 @@ impl SutureOutcome {
         Self {
             success,
             reason,
-            entry_error_mm: mm(entry, &spec.plan.entry),
-            exit_error_mm: mm(exit, &spec.plan.exit),
-            tissue_tear_mm: world.tissue_damage() * 1e3,
-            jaw_bruise_mm: world.bruise() * 1e3,
+            entry_error_mm: mm(last.entry, &spec.plan.entry),
+            exit_error_mm: mm(last.exit, &spec.plan.exit),
+            tissue_tear_mm: last.tear * 1e3,
+            jaw_bruise_mm: last.bruise * 1e3,
             jaw_on_grape_peak_n: frames
                 .iter()
                 .flat_map(|f| f.jaw_on_grape)
                 .fold(0.0, f64::max),
             handoff_peak_force_n: handoff,
             handoff_rms_force_n: rms,
-            coupling: *task.coupling_stats(),
+            coupling: last.coupling,
             completion_s: completion,
-            drops: slipped_at.len() + falls_not_from_slips,
+            drops: last.drops,
             phases,
-            events: events.to_vec(),
+            events: last.events.clone(),
         }
     }
 }

@@ -13,10 +13,7 @@ mod suture;
 pub use build::{arm_setups, build_twin, build_twin_on, occluder_in_frame};
 pub use live::LiveControls;
 
-use crate::record::{
-    ArmRecord, LoopRecord, Sample, StageTimes, SutureFrame, SutureOutcome, SutureRecord,
-    TrackerStageTimes,
-};
+use crate::record::{ArmRecord, LoopRecord, Sample, StageTimes, SutureTruth, TrackerStageTimes};
 use crate::recording;
 use crate::spec::{LoopSpec, Recording};
 use ctwin_controller::control::{ArmGoal, ArmSetup, ControlCycle, CycleOutcome, CycleReport};
@@ -357,30 +354,10 @@ impl LoopRunner {
 
     /// The suture's state at this exposure (forces of the last physics step).
     fn note_suture_frame(&mut self, report: &CycleReport) {
-        let (Some(session), Some(task)) = (&mut self.suture, self.twin.task()) else {
+        let (Some(session), Some(truth)) = (&mut self.suture, SutureTruth::of(&self.twin)) else {
             return;
         };
-        let world = task.world();
-        let force = |a: usize| task.grasp_wrench(a).map_or(0.0, |w| w.force.norm());
-        let both = world.held_at(0).is_some() && world.held_at(1).is_some();
-        let handoff = (0..2)
-            .find(|&a| both && world.holds_compliantly(a))
-            .map(force);
-        session.frames.push(SutureFrame {
-            time: report.time,
-            phase: session.task().phase(),
-            modes: [report.arms[0].output.mode, report.arms[1].output.mode],
-            jaw: [0, 1].map(|a| self.twin.arms()[a].sim().jaw().map_or(0.0, |j| j.opening)),
-            grasp_force: [force(0), force(1)],
-            handoff_force: handoff,
-            world_t_nd: world.needle_pose(),
-            tear: world.tissue_damage(),
-            jaw_on_grape: [0, 1].map(|a| {
-                world
-                    .jaw_contacts(a)
-                    .map_or(0.0, ctwin_sim::task::JawContacts::grape_force)
-            }),
-        });
+        session.note_frame(report, &truth);
     }
 
     /// Frame `k` into the recording, if one is written (with a whole view when its
@@ -423,17 +400,10 @@ impl LoopRunner {
             r.close()?;
         }
         let n = self.frame.max(1) as f64;
-        let suture = match (&self.suture, &self.spec.suture, self.twin.task()) {
-            (Some(session), Some(spec), Some(task)) => Some(SutureRecord {
-                outcome: SutureOutcome::new(
-                    spec,
-                    session.ended,
-                    task,
-                    &session.frames,
-                    session.task().timeline(),
-                ),
-                frames: session.frames.clone(),
-            }),
+        let suture = match (&self.suture, &self.spec.suture) {
+            (Some(session), Some(spec)) => {
+                SutureTruth::of(&self.twin).map(|last| session.record(spec, &last))
+            }
             _ => None,
         };
         let closed: Vec<bool> = self.spec.arms.iter().map(|a| a.closed_loop).collect();

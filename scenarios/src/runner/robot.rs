@@ -5,7 +5,8 @@
 //! controller's own estimate), and the record says which.
 
 use super::arm_setups;
-use crate::record::{ArmRecord, LoopRecord, Sample, StageTimes, TrackerStageTimes};
+use super::suture::{self, SutureSession};
+use crate::record::{ArmRecord, LoopRecord, Sample, StageTimes, SutureTruth, TrackerStageTimes};
 use crate::recording;
 use crate::spec::{ImageOptions, LoopSpec, Recording};
 use anyhow::Context;
@@ -111,10 +112,6 @@ pub fn run_robot(
     target: &RobotTarget,
     on_frame: &mut dyn FnMut(usize, &[Sample]),
 ) -> anyhow::Result<RobotRun> {
-    anyhow::ensure!(
-        spec.suture.is_none(),
-        "the suture runs in process only for now: its task world (needle, grasps, grape) lives in the twin"
-    );
     if let Some(a) = spec.arms.iter().find(|a| a.targets.is_empty()) {
         anyhow::bail!("arm \"{}\" needs at least one target", a.name);
     }
@@ -140,6 +137,10 @@ pub fn run_robot(
     run.finish(target, lost)
 }
 
+/// How long a suture run over the transport waits for the robot's next state (its jaws and
+/// joints) and for the twin's task state of a frame.
+const STATE_TIMEOUT: Duration = Duration::from_secs(5);
+
 /// A run on a robot in progress: the transport's client and drivers, the cycle, the record.
 struct RobotLoop<'a> {
     spec: &'a LoopSpec,
@@ -162,6 +163,13 @@ struct RobotLoop<'a> {
     free_running: bool,
     /// The first and the last frame's stamps.
     stamps: Option<(Timestamp, Timestamp)>,
+    /// A suture: its task on this side (the controller's); the needle, the grape and the
+    /// grasps stay on the robot's.
+    suture: Option<SutureSession>,
+    /// The frame after which the run stops (a suture that has ended).
+    end_frame: Option<usize>,
+    /// The twin's last task state received (a suture's truth, for the record).
+    last_truth: Option<SutureTruth>,
 }
 
 /// How one frame on the robot went.
@@ -251,6 +259,24 @@ impl<'a> RobotLoop<'a> {
             )?)?),
             None => None,
         };
+        let suture = match &spec.suture {
+            Some(s) => {
+                anyhow::ensure!(
+                    spec.arms.len() == 2,
+                    "the suture needs two arms, the scenario has {}",
+                    spec.arms.len()
+                );
+                Some(SutureSession::new(
+                    s,
+                    [
+                        spec.arms[0].params.world_t_tc,
+                        spec.arms[1].params.world_t_tc,
+                    ],
+                    [spec.arms[0].params.geometry, spec.arms[1].params.geometry],
+                )?)
+            }
+            None => None,
+        };
         Ok(Self {
             spec,
             client,
@@ -273,6 +299,9 @@ impl<'a> RobotLoop<'a> {
             calibration_disagreements,
             free_running: !lock_step,
             stamps: None,
+            suture,
+            end_frame: None,
+            last_truth: None,
         })
     }
 
@@ -284,12 +313,65 @@ impl<'a> RobotLoop<'a> {
                 ((last.0 - first.0) as f64 * 1e-9 / self.spec.dt).round() as usize + 1
             }
         };
-        (k < self.spec.frames()).then_some(k)
+        let ended = self.end_frame.is_some_and(|e| k > e);
+        (k < self.spec.frames() && !ended).then_some(k)
+    }
+
+    /// A suture's goals and jaw commands of frame `k`, from the robot's state of this period
+    /// (its joints and jaws, waited for: the last period's would make every jaw decision a
+    /// frame late), the jaws commanded at once (ahead of the cycle's arm commands, which end
+    /// the robot's period, so that they take effect in this period as in process).
+    fn suture_goals(&mut self, k: usize) -> anyhow::Result<Option<Vec<ArmGoal>>> {
+        let Some(session) = &mut self.suture else {
+            return Ok(None);
+        };
+        let after = self.stamps.map(|(_, last)| last);
+        for a in 0..2 {
+            self.client.wait_jaw_after(a, after, STATE_TIMEOUT)?;
+            if let Some(after) = after {
+                self.client.wait_measured_after(a, after, STATE_TIMEOUT)?;
+            }
+        }
+        let mut drivers: Vec<&mut dyn ManipulatorDriver> = self
+            .arms
+            .iter_mut()
+            .map(|a| a as &mut dyn ManipulatorDriver)
+            .collect();
+        let (goals, jaws) = session.goals(self.spec, k, &mut drivers)?;
+        if session.ended.is_some() && self.end_frame.is_none() {
+            self.end_frame = Some(k + (super::SUTURE_TAIL_S / self.spec.dt).round() as usize);
+        }
+        suture::send_jaws(&mut drivers, jaws)?;
+        Ok(Some(goals))
+    }
+
+    /// A suture's part of frame `k` after the cycle: what the controllers fed back, and the
+    /// frame's record from the twin's task state at its stamp (the twin-only topic; a robot
+    /// that is not a twin sends none, and the suture is then recorded without its truth).
+    fn note_suture(&mut self, report: &CycleReport) -> anyhow::Result<()> {
+        let Some(session) = &mut self.suture else {
+            return Ok(());
+        };
+        session.note_fed_back(self.spec, report);
+        if let Some(json) = self.client.wait_task_state_at(report.stamp, STATE_TIMEOUT) {
+            let truth: SutureTruth = serde_json::from_str(&json)
+                .context("the twin's task state (twin/task_state) does not decode")?;
+            session.note_frame(report, &truth);
+            self.last_truth = Some(truth);
+        }
+        Ok(())
     }
 
     /// Frame `k`: step the cycle on the robot's drivers, take the samples, record.
     fn step(&mut self, k: usize) -> anyhow::Result<RobotStep> {
-        let goals: Vec<ArmGoal> = self.spec.path_goals(k);
+        let goals = match self.suture_goals(k) {
+            Ok(Some(goals)) => goals,
+            Ok(None) => self.spec.path_goals(k),
+            Err(e) => match self.client.lost() {
+                Some(why) => return Ok(RobotStep::Lost(why)),
+                None => return Err(e),
+            },
+        };
         let mut drivers: Vec<&mut dyn ManipulatorDriver> = self
             .arms
             .iter_mut()
@@ -328,6 +410,7 @@ impl<'a> RobotLoop<'a> {
         if report.outcome == CycleOutcome::Stepped {
             self.frames += 1;
         }
+        self.note_suture(&report)?;
         let samples = self.samples(k, &report, &goals, drawn)?;
         let before_record = Instant::now();
         self.record(k, &report, &goals, &samples, drawn)?;
@@ -413,15 +496,29 @@ impl<'a> RobotLoop<'a> {
             scene: None,
             rendered,
             view: None,
-            suture: None,
+            suture: self.suture.as_ref().and_then(|s| s.frames.last()).cloned(),
         })
     }
 
     /// Close the recording; the record and the transport's figures.
-    fn finish(self, target: &RobotTarget, lost: Option<String>) -> anyhow::Result<RobotRun> {
-        if let Some(r) = self.recorder {
+    fn finish(mut self, target: &RobotTarget, lost: Option<String>) -> anyhow::Result<RobotRun> {
+        if let Some(r) = self.recorder.take() {
             r.close()?;
         }
+        // The suture's truth at its end: the state of the robot's period after the last
+        // frame (as in process, after the last step), else the last frame's.
+        if let (Some((_, last)), Some(_), None) = (self.stamps, &self.suture, &lost)
+            && let Some(json) = self
+                .client
+                .wait_task_state_after(last, Duration::from_secs(1))
+            && let Ok(truth) = serde_json::from_str(&json)
+        {
+            self.last_truth = Some(truth);
+        }
+        let suture = match (&self.suture, &self.spec.suture, &self.last_truth) {
+            (Some(session), Some(spec), Some(last)) => Some(session.record(spec, last)),
+            _ => None,
+        };
         let n = self.records.first().map_or(0, |a| a.samples.len()).max(1) as f64;
         let link = LinkFigures {
             endpoint: target.endpoint.clone(),
@@ -446,7 +543,7 @@ impl<'a> RobotLoop<'a> {
                 arms: self.records,
                 counters: self.cycle.counters(),
                 faults: None,
-                suture: None,
+                suture,
             },
             lost,
             link,

@@ -1,8 +1,9 @@
 //! The twin as a robot process (`ctwin serve`): its simulated arms and rendered endoscope
 //! behind hil's [`RobotProcess`], on the twin's own clock, its ground truth on the twin-only
-//! topic.
+//! topics (each tip's, and a suture's task world: needle, grasps, forces, damage).
 
 use super::{build_twin, occluder_in_frame};
+use crate::record::SutureTruth;
 use crate::spec::LoopSpec;
 use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
@@ -65,5 +66,9 @@ impl RobotProcess for TwinRobot<'_> {
 
     fn truth_cp(&self, k: usize) -> Option<Pose> {
         self.twin.arm_truth(k).ok().map(|t| t.tc_t_tip)
+    }
+
+    fn task_state(&self) -> Option<String> {
+        SutureTruth::of(&self.twin).and_then(|t| serde_json::to_string(&t).ok())
     }
 }

@@ -4,7 +4,7 @@
 //! the glue on the robot's side of the driver traits (goal frames, holding a pose, the jaw's
 //! commands); the suture's record and figures are [`crate::record::SutureRecord`].
 
-use crate::record::SutureFrame;
+use crate::record::{SutureFrame, SutureOutcome, SutureRecord, SutureTruth};
 use crate::spec::{LoopSpec, SutureSpec};
 use ctwin_controller::Pose;
 use ctwin_controller::control::{ArmGoal, CycleReport};
@@ -29,6 +29,8 @@ pub(super) struct SutureSession {
     held_goal: [Option<Pose>; 2],
     /// Whether arm `k` was forced open loop last frame.
     was_open: [bool; 2],
+    /// The torque each jaw reported closing with this frame (N m).
+    jaw_effort: [f64; 2],
     /// How the task ended, and when (s).
     pub(super) ended: Option<(f64, Result<(), SutureFailure>)>,
     pub(super) frames: Vec<SutureFrame>,
@@ -54,14 +56,10 @@ impl SutureSession {
             jaw_command: [spec.plan.jaw_open; 2],
             held_goal: [None, None],
             was_open: [false, false],
+            jaw_effort: [0.0; 2],
             ended: None,
             frames: Vec::new(),
         })
-    }
-
-    /// The task.
-    pub(super) fn task(&self) -> &SutureTask {
-        &self.task
     }
 
     fn tc_t_ph(&self, k: usize) -> Pose {
@@ -172,9 +170,9 @@ impl SutureSession {
         let mut openings = [(0.0, 0.0); 2];
         let mut measured = [Configuration::default_start(); 2];
         for (a, d) in drivers.iter_mut().enumerate().take(2) {
-            openings[a] = d
-                .jaw_measured_js()?
-                .map_or((0.0, 0.0), |j| (j.position, j.velocity.unwrap_or(0.0)));
+            let jaw = d.jaw_measured_js()?;
+            openings[a] = jaw.map_or((0.0, 0.0), |j| (j.position, j.velocity.unwrap_or(0.0)));
+            self.jaw_effort[a] = jaw.and_then(|j| j.effort).unwrap_or(0.0);
             measured[a] = d.measured_js()?.position;
         }
         let first = [spec.arms[0].targets[0], spec.arms[1].targets[0]];
@@ -191,9 +189,7 @@ impl SutureSession {
     }
 
     /// The suture's part of a runner step, after the cycle: the jaws' commands, and what each
-    /// controller fed back. Vision whenever the tracker has it (a forced open loop still sees
-    /// the marker), else what the controller fed back; an arm run open loop has no vision
-    /// feedback at all, only its kinematics.
+    /// controller fed back.
     pub(super) fn command_jaws(
         &mut self,
         spec: &LoopSpec,
@@ -201,12 +197,50 @@ impl SutureSession {
         jaw: [f64; 2],
         report: &CycleReport,
     ) -> anyhow::Result<()> {
-        for (a, d) in drivers.iter_mut().enumerate().take(2) {
-            d.jaw_servo_jp(jaw[a])?;
+        send_jaws(drivers, jaw)?;
+        self.note_fed_back(spec, report);
+        Ok(())
+    }
+
+    /// What each controller fed back this frame: vision whenever the tracker has it (a forced
+    /// open loop still sees the marker), else what the controller fed back; an arm run open
+    /// loop has no vision feedback at all, only its kinematics.
+    pub(super) fn note_fed_back(&mut self, spec: &LoopSpec, report: &CycleReport) {
+        for a in 0..2 {
             let out = &report.arms[a].output;
             let seen = out.vision.filter(|_| spec.arms[a].closed_loop);
             self.fed_back(a, seen.unwrap_or(out.current));
         }
-        Ok(())
     }
+
+    /// This frame's record: the task's phase, the arms' modes and the task world's truth.
+    pub(super) fn note_frame(&mut self, report: &CycleReport, truth: &SutureTruth) {
+        let modes = [report.arms[0].output.mode, report.arms[1].output.mode];
+        self.frames.push(SutureFrame::new(
+            report.time,
+            self.task.phase(),
+            modes,
+            self.jaw_effort,
+            truth,
+        ));
+    }
+
+    /// The run's record, the task world's truth at its end being `last`.
+    pub(super) fn record(&self, spec: &SutureSpec, last: &SutureTruth) -> SutureRecord {
+        SutureRecord {
+            outcome: SutureOutcome::new(spec, self.ended, last, &self.frames, self.task.timeline()),
+            frames: self.frames.clone(),
+        }
+    }
+}
+
+/// The jaws' commands to the first two drivers.
+pub(super) fn send_jaws(
+    drivers: &mut [&mut dyn ManipulatorDriver],
+    jaw: [f64; 2],
+) -> anyhow::Result<()> {
+    for (a, d) in drivers.iter_mut().enumerate().take(2) {
+        d.jaw_servo_jp(jaw[a])?;
+    }
+    Ok(())
 }

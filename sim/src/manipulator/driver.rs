@@ -12,7 +12,8 @@ use ctwin_controller::{DriverError, Pose};
 
 /// The gripper of a simulated instrument: its opening moves towards the commanded one at a
 /// bounded rate. Defaults: 0–60° of opening, 180°/s (a needle driver closes in a third of a
-/// second), open at the start.
+/// second), open at the start, a 0.1 N m grip (about 20 N on a wire 5 mm from the hinge, the
+/// order of a robotic needle driver's).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimulatedJaw {
     /// Largest opening (rad).
@@ -26,6 +27,12 @@ pub struct SimulatedJaw {
     /// Something held between the jaws stops them closing below this opening (rad): a wire
     /// in the jaws stops them at [`HOLDING`](Self::HOLDING), and the encoder shows it.
     pub stop: Option<f64>,
+    /// The torque the servo squeezes with when something stops the jaws short of their
+    /// command (N m): its torque limit.
+    pub grip_torque: f64,
+    /// The torque the jaws' contacts put on their hinge now (N m, closing against them), as
+    /// the world that holds them says ([`set_contact_torque`](SimulatedArm::set_contact_torque)).
+    pub contact_torque: f64,
 }
 
 impl Default for SimulatedJaw {
@@ -37,6 +44,8 @@ impl Default for SimulatedJaw {
             opening: open,
             command: open,
             stop: None,
+            grip_torque: 0.1,
+            contact_torque: 0.0,
         }
     }
 }
@@ -49,6 +58,20 @@ impl SimulatedJaw {
     /// Whether the jaws are closed enough to hold a needle.
     pub fn closed(&self) -> bool {
         self.opening <= Self::HOLDING
+    }
+
+    /// The torque the servo closes with (N m): its grip where a stop holds the jaws open of
+    /// their command (the wire between them), else what their contacts push back with (a
+    /// blade on the grape), 0 closing on nothing.
+    pub fn effort(&self) -> f64 {
+        let stopped = self
+            .stop
+            .is_some_and(|s| self.command < s && self.opening <= s + 1e-9);
+        if stopped {
+            self.grip_torque
+        } else {
+            self.contact_torque.clamp(0.0, self.grip_torque)
+        }
     }
 
     fn advance(&mut self, dt: f64) -> f64 {
@@ -120,6 +143,14 @@ impl SimulatedArm {
             if let Some(stop) = stop {
                 jaw.opening = jaw.opening.max(stop);
             }
+        }
+    }
+
+    /// The torque the jaws' contacts put on their hinge now (see
+    /// [`SimulatedJaw::contact_torque`]); nothing without a gripper.
+    pub fn set_contact_torque(&mut self, torque: f64) {
+        if let Some(jaw) = self.jaw.as_mut() {
+            jaw.contact_torque = torque;
         }
     }
 
@@ -216,6 +247,7 @@ impl ManipulatorDriver for SimulatedArm {
             stamp: self.clock,
             position: j.opening,
             velocity: Some(self.jaw_rate),
+            effort: Some(j.effort()),
         }))
     }
 
@@ -302,5 +334,37 @@ mod jaw_tests {
             arm.jaw_servo_jp(-0.1),
             Err(DriverError::OutOfLimits(_))
         ));
+    }
+
+    #[test]
+    fn the_jaw_reports_its_grip_on_a_stop_and_its_contacts_otherwise() {
+        let start = Configuration::new(0.0, 0.03, 0.3, 0.0, 0.2, 0.0);
+        let mut arm = SimulatedArm::new("arm", ArmParameters::default(), start, ArmLoad::default())
+            .unwrap()
+            .with_jaw(SimulatedJaw::default());
+        let effort = |arm: &mut SimulatedArm| arm.jaw_measured_js().unwrap().unwrap().effort;
+        // Open and closing on nothing: no effort.
+        assert_eq!(effort(&mut arm), Some(0.0));
+        arm.jaw_servo_jp(0.0).unwrap();
+        arm.advance(1.0 / 60.0).unwrap();
+        assert_eq!(effort(&mut arm), Some(0.0));
+        // A wire between the jaws stops them at 2°: commanded shut, the servo squeezes at its
+        // grip.
+        arm.set_jaw_stop(Some(SimulatedJaw::HOLDING));
+        for _ in 0..30 {
+            arm.advance(1.0 / 60.0).unwrap();
+        }
+        let grip = SimulatedJaw::default().grip_torque;
+        assert_eq!(effort(&mut arm), Some(grip));
+        // Commanded open past the stop, the jaws leave it: nothing squeezed.
+        arm.jaw_servo_jp(0.5).unwrap();
+        arm.advance(1.0 / 60.0).unwrap();
+        assert_eq!(effort(&mut arm), Some(0.0));
+        // Free of stops, a blade pressing the grape: the contacts' torque, at most the grip.
+        arm.set_jaw_stop(None);
+        arm.set_contact_torque(0.02);
+        assert_eq!(effort(&mut arm), Some(0.02));
+        arm.set_contact_torque(1.0);
+        assert_eq!(effort(&mut arm), Some(grip));
     }
 }

@@ -214,6 +214,28 @@ impl JawContacts {
         self.grape.iter().map(|c| c.depth).fold(0.0, f64::max)
     }
 
+    /// The torque the contacts put on the blades about their hinge, opening them (N m): the
+    /// mean of the two blades' (what one actuator driving both feels). A grape contact is
+    /// the blade's on whose side of the jaw's x–z plane it lies.
+    pub fn hinge_torque(&self, spec: &JawSpec) -> f64 {
+        let hinge = Point3::new(0.0, 0.0, -spec.hinge_behind);
+        let mut per_blade = [0.0f64; 2];
+        let mut add = |side: usize, c: &BladeContact| {
+            // Blade 0 lies on +y: a force on it towards +y turns it open about −x.
+            let moment = (c.at - hinge).cross(&c.on_blade).x;
+            per_blade[side] += if side == 0 { -moment } else { moment };
+        };
+        for (side, contacts) in self.wire.iter().enumerate() {
+            for c in contacts {
+                add(side, c);
+            }
+        }
+        for c in &self.grape {
+            add(usize::from(c.at.y < 0.0), c);
+        }
+        0.5 * (per_blade[0].max(0.0) + per_blade[1].max(0.0))
+    }
+
     /// The wrench of every contact on the jaw, about the grasp point, in the jaw's frame.
     pub fn wrench_on_jaw(&self) -> Wrench {
         let mut w = Wrench::default();
@@ -458,5 +480,42 @@ mod tests {
                 .to_string()
                 .contains("wire_stiffness")
         );
+    }
+
+    #[test]
+    fn the_hinge_torque_is_the_blades_mean_opening_moment() {
+        let spec = JawSpec::default();
+        // 0.1 N pushing the +y blade open 5 mm from its hinge, nothing on the other blade.
+        let lever = 5e-3;
+        let push = |side: f64| BladeContact {
+            at: Point3::new(0.0, side * 0.4e-3, lever - spec.hinge_behind),
+            on_blade: Vector3::new(0.0, side * 0.1, 0.0),
+            depth: 0.0,
+        };
+        let one = JawContacts {
+            wire: [vec![push(1.0)], Vec::new()],
+            grape: Vec::new(),
+        };
+        assert!((one.hinge_torque(&spec) - 0.5 * 0.1 * lever).abs() < 1e-12);
+        // Both blades pushed open alike: each feels the same moment, and so does the servo.
+        let both = JawContacts {
+            wire: [vec![push(1.0)], vec![push(-1.0)]],
+            grape: Vec::new(),
+        };
+        assert!((both.hinge_torque(&spec) - 0.1 * lever).abs() < 1e-12);
+        // A grape contact counts on the blade of its side; a pull (closing) counts nothing.
+        let grape = JawContacts {
+            wire: Default::default(),
+            grape: vec![push(-1.0)],
+        };
+        assert!((grape.hinge_torque(&spec) - 0.5 * 0.1 * lever).abs() < 1e-12);
+        let mut pull = push(1.0);
+        pull.on_blade = -pull.on_blade;
+        let closing = JawContacts {
+            wire: [vec![pull], Vec::new()],
+            grape: Vec::new(),
+        };
+        assert_eq!(closing.hinge_torque(&spec), 0.0);
+        assert_eq!(JawContacts::default().hinge_torque(&spec), 0.0);
     }
 }

@@ -1,7 +1,8 @@
 //! The dual-arm grape suture of the paper's §V.C on the twin (`scenarios/scenarios/suture-*.toml`):
 //! closed loop with the paper's switch it succeeds with entry and exit within 1 mm; without the
 //! switch the force between the grips is larger; open loop it fails with its reason; a needle
-//! let go in mid-air falls and the run reports the drop.
+//! let go in mid-air falls and the run reports the drop; over Zenoh (the twin served on
+//! loopback, the task on the controller's side) it gives the in-process figures.
 
 use ctwin_controller::control::Mode;
 use ctwin_controller::task::{SutureFailure, SuturePhase};
@@ -47,9 +48,16 @@ fn suture_of(scenario: &ctwin_scenarios::scenario::Scenario) -> SutureRecord {
     suture
 }
 
+/// The switched suture with the compared dwell, in process: run once, shared by the tests
+/// that need it (the switch's comparison and the transport's).
+fn switched_in_process() -> &'static SutureRecord {
+    static RUN: std::sync::OnceLock<SutureRecord> = std::sync::OnceLock::new();
+    RUN.get_or_init(|| suture_of(&dwelling("suture-grape.toml")))
+}
+
 #[test]
 fn the_closed_loop_suture_succeeds_within_a_millimetre_and_the_switch_lowers_the_handoff_force() {
-    let switched = suture_of(&dwelling("suture-grape.toml"));
+    let switched = switched_in_process();
     let o = &switched.outcome;
     assert!(o.success, "{:?}", o.reason);
     assert!(o.entry_error_mm.unwrap() < 1.0, "{:?}", o.entry_error_mm);
@@ -135,6 +143,7 @@ fn a_two_run_slice_of_the_randomised_suture_campaign_succeeds_within_its_draws()
         },
         jobs: 2,
         fast: false,
+        resume: false,
     };
     let report = run_campaign(&scenario, &source, &plan, &out, &|_, _, _| {}).unwrap();
     assert_eq!(report.runs_completed, 2);
@@ -259,4 +268,130 @@ fn a_needle_let_go_in_mid_air_falls_and_the_run_reports_a_drop() {
     assert_eq!(states, frames, "one suture state per frame");
     assert_eq!((needles, grapes), (frames, frames));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The suture over Zenoh on loopback: the twin served as a robot process keeps the needle,
+/// the grape and the grasps; the task runs on the controller's side from what a robot gives
+/// (vision, `measured_js`, `jaw/measured_js` with its effort) and commands the jaws over the
+/// wire; the twin-only task topic brings the needle's truth for the record. Its figures are
+/// the in-process run's within 5 %.
+#[test]
+fn the_suture_over_zenoh_gives_the_in_process_figures() {
+    use ctwin_hil::layout::RobotLayout;
+    use ctwin_hil::node::{Endpoints, free_loopback_endpoint};
+    use ctwin_hil::server::{RobotServer, ServerConfig};
+    use ctwin_scenarios::runner::robot::{RobotTarget, run_robot};
+    use ctwin_scenarios::runner::serve::TwinRobot;
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    let scenario = dwelling("suture-grape.toml");
+    let spec = scenario.loop_spec(true, None);
+    let endpoint = free_loopback_endpoint().unwrap();
+    let namespace = "ctwin_suture_e2e";
+    let arms: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
+    let mut server = RobotServer::new(
+        &Endpoints {
+            listen: vec![endpoint.clone()],
+            connect: Vec::new(),
+        },
+        RobotLayout::new(namespace, arms).unwrap(),
+        ServerConfig::default(),
+    )
+    .unwrap();
+    let stop = AtomicBool::new(false);
+    let over_zenoh = std::thread::scope(|scope| {
+        let served = scope.spawn(|| {
+            let mut robot = TwinRobot::new(&spec).unwrap();
+            server.run(&mut robot, &stop)
+        });
+        let target = RobotTarget {
+            endpoint: endpoint.clone(),
+            namespace: namespace.into(),
+            domain: 0,
+            config: None,
+        };
+        let run = run_robot(&spec, &target, &mut |_, _| {});
+        stop.store(true, Ordering::Relaxed);
+        served.join().unwrap().unwrap();
+        run.unwrap()
+    });
+    assert!(over_zenoh.lost.is_none(), "{:?}", over_zenoh.lost);
+    let remote = over_zenoh
+        .record
+        .suture
+        .expect("the suture's record over Zenoh");
+    let local = switched_in_process();
+    let (r, l) = (&remote.outcome, &local.outcome);
+    eprintln!(
+        "over Zenoh: success {} ({:?}), entry {:?} mm, exit {:?} mm, tear {:.3} mm, hand-off peak {:?} N (rms {:?}), done {:?} s",
+        r.success,
+        r.reason,
+        r.entry_error_mm,
+        r.exit_error_mm,
+        r.tissue_tear_mm,
+        r.handoff_peak_force_n,
+        r.handoff_rms_force_n,
+        r.completion_s
+    );
+    assert!(r.success, "{:?}", r.reason);
+    let within = |what: &str, remote: f64, local: f64, floor: f64| {
+        assert!(
+            (remote - local).abs() <= 0.05 * local.abs().max(floor),
+            "{what}: {remote} over Zenoh, {local} in process"
+        );
+    };
+    within(
+        "entry (mm)",
+        r.entry_error_mm.unwrap(),
+        l.entry_error_mm.unwrap(),
+        0.1,
+    );
+    within(
+        "exit (mm)",
+        r.exit_error_mm.unwrap(),
+        l.exit_error_mm.unwrap(),
+        0.1,
+    );
+    within("tear (mm)", r.tissue_tear_mm, l.tissue_tear_mm, 0.1);
+    within(
+        "hand-off peak (N)",
+        r.handoff_peak_force_n.unwrap(),
+        l.handoff_peak_force_n.unwrap(),
+        0.01,
+    );
+    within(
+        "hand-off rms (N)",
+        r.handoff_rms_force_n.unwrap(),
+        l.handoff_rms_force_n.unwrap(),
+        0.01,
+    );
+    within(
+        "completion (s)",
+        r.completion_s.unwrap(),
+        l.completion_s.unwrap(),
+        1.0,
+    );
+    assert_eq!(r.drops, l.drops);
+    // The jaw commands were ordered and timed as in process: each phase began in the same
+    // frame, and every frame's jaws moved alike.
+    let starts = |o: &ctwin_scenarios::record::SutureOutcome| {
+        o.phases
+            .iter()
+            .map(|p| (p.phase, p.start_s))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(starts(r), starts(l));
+    assert_eq!(remote.frames.len(), local.frames.len());
+    for (a, b) in remote.frames.iter().zip(&local.frames) {
+        assert_eq!(a.jaw, b.jaw, "jaw openings at {:.3} s", a.time);
+        assert_eq!(a.jaw_effort, b.jaw_effort, "jaw efforts at {:.3} s", a.time);
+    }
+    // The grippers reported their squeeze over the wire while they held the needle.
+    assert!(
+        remote
+            .frames
+            .iter()
+            .any(|f| f.phase == SuturePhase::BothHold && f.jaw_effort.iter().all(|e| *e > 0.0)),
+        "no jaw effort while both held"
+    );
 }

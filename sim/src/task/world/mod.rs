@@ -346,6 +346,14 @@ impl TaskWorld {
         }
     }
 
+    /// The torque jaw `jaw`'s blade contacts put on its hinge in the last physics step (N m,
+    /// the mean of its two blades'; see [`JawContacts::hinge_torque`]).
+    pub fn jaw_hinge_torque(&self, jaw: usize) -> f64 {
+        self.jaws
+            .get(jaw)
+            .map_or(0.0, |j| j.contacts.hinge_torque(&self.spec.jaw))
+    }
+
     /// What jaw `jaw`'s blades touched in the last physics step (its frame).
     pub fn jaw_contacts(&self, jaw: usize) -> Option<&JawContacts> {
         self.jaws.get(jaw).map(|j| &j.contacts)

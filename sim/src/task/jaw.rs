@@ -106,6 +106,16 @@ impl JawSpec {
         })
     }
 
+    /// The opening at which both blades' inner faces touch a wire of radius `r` lying
+    /// between them, centred, through `jaw_p_wire` (jaw frame): the faces pass through the
+    /// hinge line, so a wire `d` along the blades from it stops them at `2 asin(r / d)`. A
+    /// wire at the hinge (or behind it) would hold them wide open; it is taken a blade's
+    /// thickness out.
+    pub fn wire_opening(&self, r: f64, jaw_p_wire: &Point3<f64>) -> f64 {
+        let d = (jaw_p_wire.z + self.hinge_behind).max(self.blade_thickness);
+        2.0 * (r / d).min(1.0).asin()
+    }
+
     /// A blade for parry, in millimetres.
     fn cuboid(&self) -> Cuboid {
         Cuboid::new(RVector::new(

@@ -339,3 +339,36 @@ fn two_jaws_that_disagree_hold_the_needle_with_the_grasp_stiffness_and_the_stand
         "{f2:?}"
     );
 }
+
+#[test]
+fn a_jaw_found_shut_on_a_thin_wire_stops_at_the_wires_opening_not_at_zero() {
+    // The jaw moves 3° a frame: a 0.3 mm wire (which holds the blades at 3.4° at the grasp
+    // point) is first found clamped at 0°. The grasp stops the jaws where the wire holds them,
+    // so their encoder reads a held wire, not a jaw shut on nothing.
+    for wire in [0.3e-3, 0.4e-3, 0.5e-3] {
+        let mut spec = TaskSpec::default();
+        spec.needle.wire_diameter = wire;
+        let (mut w, jaw) = hanging_world(spec);
+        let events = w
+            .step(
+                DT,
+                &[JawInput {
+                    world_t_jaw: jaw,
+                    closed: true,
+                    opening: 0.0,
+                }],
+            )
+            .unwrap();
+        assert!(
+            matches!(events[0], TaskEvent::Grasped { jaw: 0, .. }),
+            "{wire}: {events:?}"
+        );
+        let expected = 2.0 * (0.5 * wire / spec.jaw.hinge_behind).asin();
+        let held = w.held_opening(0).unwrap();
+        assert!(
+            (held - expected).abs() < 1e-3,
+            "{wire}: held at {held} rad, expected {expected}"
+        );
+        assert!(held > 0.05, "{wire}: {held}");
+    }
+}

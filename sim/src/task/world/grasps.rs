@@ -158,6 +158,16 @@ impl TaskWorld {
             return (input.opening <= crate::manipulator::SimulatedJaw::HOLDING)
                 .then_some(TaskEvent::Missed { jaw, distance });
         }
+        // The jaws stop on the wire: at the opening its diameter holds them at, though this
+        // step's opening (the jaw moves a few degrees a frame) may already lie past it — a
+        // 0.3 mm wire found clamped only at 0° must not read as a jaw shut on nothing.
+        let jaw_p_wire = nd_t_jaw
+            .inverse()
+            .transform_point(&self.spec.needle.point(at));
+        let radius = 0.5 * self.spec.needle.wire_diameter;
+        let opening = input
+            .opening
+            .max(self.spec.jaw.wire_opening(radius, &jaw_p_wire));
         // The jaw is put where its input says, so that the grasp's rest pose is the relative
         // pose of this instant (no snap).
         if let Some(b) = self.world.bodies.get_mut(self.jaws[jaw].body) {
@@ -169,7 +179,7 @@ impl TaskWorld {
             firm: false,
             nd_t_jaw,
             at,
-            opening: input.opening,
+            opening,
             made: self.grasps_made,
             wrench: Wrench::default(),
         });

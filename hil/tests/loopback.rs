@@ -323,7 +323,7 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
     flood(&publishers);
     stop.store(true, Ordering::Relaxed);
     heartbeat.join().unwrap();
-    assert_eq!(to_controller.len(), 14);
+    assert_eq!(to_controller.len(), 15);
     assert_eq!(
         client.dropped(),
         (to_controller.len() * garbage().len()) as u64

@@ -114,10 +114,17 @@ fn the_closed_loop_suture_succeeds_within_a_millimetre_and_the_switch_lowers_the
         "hand-off force {fighting_force} N without the switch, {switched_force} N with it"
     );
     // Lag-free coupling: every step's loads agreed with the world's, but for steps where the
-    // world let go (counted), and no jaw pressed the grape.
+    // world's discrete state (a grasp, a release, the skin, the stand) changed between the
+    // trials of one step: at most one such step for each of the run's task events, and no
+    // jaw pressed the grape.
     for o in [o, &fighting.outcome] {
         assert!(o.coupling.max_residual <= 1e-4, "{:?}", o.coupling);
-        assert!(o.coupling.discontinuous_steps <= 5, "{:?}", o.coupling);
+        let events = o.events.as_array().map_or(0, Vec::len) as u64;
+        assert!(
+            o.coupling.discontinuous_steps <= events,
+            "{:?} over {events} events",
+            o.coupling
+        );
         assert_eq!(o.coupling.unconverged_steps, 0, "{:?}", o.coupling);
         assert_eq!(o.jaw_bruise_mm, 0.0);
     }

@@ -34,6 +34,7 @@ use zenoh::sample::SampleKind;
 mod bring_up;
 mod drivers;
 mod link;
+mod state_waits;
 
 use link::Link;
 pub mod pairing;
@@ -143,14 +144,6 @@ struct Shared {
 /// a busy machine that takes hundreds of ms), and its state must still be there, however many
 /// states came meanwhile.
 const STATE_HISTORY_NS: u64 = 2_000_000_000;
-
-fn find_task_state(s: &Shared, stamp: Timestamp) -> Option<String> {
-    s.task_states
-        .iter()
-        .rev()
-        .find(|(t, _)| *t == stamp)
-        .map(|(_, j)| j.clone())
-}
 
 /// Drop what is older than [`STATE_HISTORY_NS`] before the newest (always keeping the newest).
 fn keep_recent<T>(history: &mut std::collections::VecDeque<T>, stamp: impl Fn(&T) -> u64) {
@@ -505,103 +498,6 @@ impl RobotClient {
             lock_step: self.config.lock_step,
             last_pixels: None,
         }
-    }
-
-    /// Arm `k`'s true `tc_T_tip` at `stamp` from the twin-only topic (a robot that is not a
-    /// twin never sends one; the last few are kept).
-    pub fn truth_at(&self, k: usize, stamp: Timestamp) -> Option<Pose> {
-        let s = self.link.lock();
-        s.arms
-            .get(k)?
-            .truth
-            .iter()
-            .rev()
-            .find(|(t, _)| *t == stamp)
-            .map(|(_, p)| *p)
-    }
-
-    /// The twin's task state at `stamp` (JSON, from the twin-only task topic; the last two
-    /// seconds are kept).
-    pub fn task_state_at(&self, stamp: Timestamp) -> Option<String> {
-        let s = self.link.lock();
-        find_task_state(&s, stamp)
-    }
-
-    /// [`task_state_at`](Self::task_state_at), waiting for it at most `timeout`; `None` at
-    /// once from a robot that has sent no task state (not a twin, or no task).
-    pub fn wait_task_state_at(&self, stamp: Timestamp, timeout: Duration) -> Option<String> {
-        if self.link.lock().task_states.is_empty() {
-            return None;
-        }
-        self.link
-            .wait_for(Instant::now() + timeout, |s| find_task_state(s, stamp))
-            .ok()
-    }
-
-    /// The first task state stamped after `after`, waiting for it at most `timeout` (`None`
-    /// from a robot that has sent none).
-    pub fn wait_task_state_after(&self, after: Timestamp, timeout: Duration) -> Option<String> {
-        if self.link.lock().task_states.is_empty() {
-            return None;
-        }
-        self.link
-            .wait_for(Instant::now() + timeout, |s| {
-                s.task_states
-                    .iter()
-                    .find(|(t, _)| *t > after)
-                    .map(|(_, j)| j.clone())
-            })
-            .ok()
-    }
-
-    /// Wait until the jaw of arm `k` reports a state stamped after `after` (`None`: any),
-    /// at most `timeout`: the jaw state of the robot's next period.
-    pub fn wait_jaw_after(
-        &self,
-        k: usize,
-        after: Option<Timestamp>,
-        timeout: Duration,
-    ) -> Result<JawState, HilError> {
-        self.link
-            .wait_for(Instant::now() + timeout, |s| {
-                s.arms
-                    .get(k)?
-                    .jaw
-                    .filter(|j| after.is_none_or(|a| j.stamp > a))
-            })
-            .map_err(|why| {
-                HilError::RobotLost(if why.is_empty() {
-                    format!("no jaw state of arm {k} within {timeout:?}")
-                } else {
-                    why
-                })
-            })
-    }
-
-    /// Whether the robot has sent any ground truth (it is a twin).
-    pub fn has_truth(&self) -> bool {
-        self.link.lock().arms.iter().any(|a| !a.truth.is_empty())
-    }
-
-    /// Wait until arm `k` reports a state stamped after `after` (the robot moved on), at most
-    /// `timeout`.
-    pub fn wait_measured_after(
-        &self,
-        k: usize,
-        after: Timestamp,
-        timeout: Duration,
-    ) -> Result<MeasuredJoints, HilError> {
-        self.link
-            .wait_for(Instant::now() + timeout, |s| {
-                s.arms.get(k)?.js.filter(|js| js.stamp > after)
-            })
-            .map_err(|why| {
-                HilError::RobotLost(if why.is_empty() {
-                    format!("no state after {} ns within {timeout:?}", after.0)
-                } else {
-                    why
-                })
-            })
     }
 
     /// Arm `k`'s last `operating_state`.

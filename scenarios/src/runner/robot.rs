@@ -5,7 +5,7 @@
 //! controller's own estimate), and the record says which.
 
 use super::arm_setups;
-use super::suture::{self, SutureSession};
+use super::suture::SutureSession;
 use crate::record::{ArmRecord, LoopRecord, Sample, StageTimes, SutureTruth, TrackerStageTimes};
 use crate::recording;
 use crate::spec::{ImageOptions, LoopSpec, Recording};
@@ -20,6 +20,8 @@ use ctwin_hil::robot_config::{CalibrationSource, RobotConfig};
 use ctwin_twin::{LensPixels, RenderedRegion};
 use serde::Serialize;
 use std::time::{Duration, Instant};
+
+mod suture_link;
 
 /// Where the robot is.
 #[derive(Clone, Debug, PartialEq)]
@@ -136,10 +138,6 @@ pub fn run_robot(
     }
     run.finish(target, lost)
 }
-
-/// How long a suture run over the transport waits for the robot's next state (its jaws and
-/// joints) and for the twin's task state of a frame.
-const STATE_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// A run on a robot in progress: the transport's client and drivers, the cycle, the record.
 struct RobotLoop<'a> {
@@ -317,51 +315,6 @@ impl<'a> RobotLoop<'a> {
         (k < self.spec.frames() && !ended).then_some(k)
     }
 
-    /// A suture's goals and jaw commands of frame `k`, from the robot's state of this period
-    /// (its joints and jaws, waited for: the last period's would make every jaw decision a
-    /// frame late), the jaws commanded at once (ahead of the cycle's arm commands, which end
-    /// the robot's period, so that they take effect in this period as in process).
-    fn suture_goals(&mut self, k: usize) -> anyhow::Result<Option<Vec<ArmGoal>>> {
-        let Some(session) = &mut self.suture else {
-            return Ok(None);
-        };
-        let after = self.stamps.map(|(_, last)| last);
-        for a in 0..2 {
-            self.client.wait_jaw_after(a, after, STATE_TIMEOUT)?;
-            if let Some(after) = after {
-                self.client.wait_measured_after(a, after, STATE_TIMEOUT)?;
-            }
-        }
-        let mut drivers: Vec<&mut dyn ManipulatorDriver> = self
-            .arms
-            .iter_mut()
-            .map(|a| a as &mut dyn ManipulatorDriver)
-            .collect();
-        let (goals, jaws) = session.goals(self.spec, k, &mut drivers)?;
-        if session.ended.is_some() && self.end_frame.is_none() {
-            self.end_frame = Some(k + (super::SUTURE_TAIL_S / self.spec.dt).round() as usize);
-        }
-        suture::send_jaws(&mut drivers, jaws)?;
-        Ok(Some(goals))
-    }
-
-    /// A suture's part of frame `k` after the cycle: what the controllers fed back, and the
-    /// frame's record from the twin's task state at its stamp (the twin-only topic; a robot
-    /// that is not a twin sends none, and the suture is then recorded without its truth).
-    fn note_suture(&mut self, report: &CycleReport) -> anyhow::Result<()> {
-        let Some(session) = &mut self.suture else {
-            return Ok(());
-        };
-        session.note_fed_back(self.spec, report);
-        if let Some(json) = self.client.wait_task_state_at(report.stamp, STATE_TIMEOUT) {
-            let truth: SutureTruth = serde_json::from_str(&json)
-                .context("the twin's task state (twin/task_state) does not decode")?;
-            session.note_frame(report, &truth);
-            self.last_truth = Some(truth);
-        }
-        Ok(())
-    }
-
     /// Frame `k`: step the cycle on the robot's drivers, take the samples, record.
     fn step(&mut self, k: usize) -> anyhow::Result<RobotStep> {
         let goals = match self.suture_goals(k) {
@@ -505,20 +458,7 @@ impl<'a> RobotLoop<'a> {
         if let Some(r) = self.recorder.take() {
             r.close()?;
         }
-        // The suture's truth at its end: the state of the robot's period after the last
-        // frame (as in process, after the last step), else the last frame's.
-        if let (Some((_, last)), Some(_), None) = (self.stamps, &self.suture, &lost)
-            && let Some(json) = self
-                .client
-                .wait_task_state_after(last, Duration::from_secs(1))
-            && let Ok(truth) = serde_json::from_str(&json)
-        {
-            self.last_truth = Some(truth);
-        }
-        let suture = match (&self.suture, &self.spec.suture, &self.last_truth) {
-            (Some(session), Some(spec), Some(last)) => Some(session.record(spec, last)),
-            _ => None,
-        };
+        let suture = self.suture_record(lost.is_some());
         let n = self.records.first().map_or(0, |a| a.samples.len()).max(1) as f64;
         let link = LinkFigures {
             endpoint: target.endpoint.clone(),

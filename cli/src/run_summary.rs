@@ -392,6 +392,8 @@ fn failure_text(f: &ctwin_controller::task::SutureFailure) -> String {
         }
         F::Timeout { phase } => format!("timeout in {phase:?}"),
         F::NoTipPose { arm } => format!("no tip pose (arm {})", arm + 1),
+        F::NotThrough { punctured: false } => "needle not through (no puncture)".into(),
+        F::NotThrough { punctured: true } => "needle not through (no exit)".into(),
     }
 }
 

@@ -184,6 +184,14 @@ pub enum SutureFailure {
         /// Which arm.
         arm: usize,
     },
+    /// The task ran to its end, but the needle is not through the tissue: it never punctured
+    /// the skin, or its tip never came out. The task reads only what a robot gives and cannot
+    /// tell (a needle driven past the grape feels like one driven through it); the record,
+    /// which has the task world's truth, judges this.
+    NotThrough {
+        /// Whether the skin was punctured at all.
+        punctured: bool,
+    },
 }
 
 /// The band of a closed jaw's opening (rad) in which it holds something: stopped on a wire

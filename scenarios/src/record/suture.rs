@@ -277,8 +277,17 @@ impl SutureOutcome {
                 }
             })
             .collect();
+        let through = last.entry.is_some() && last.exit.is_some();
         let (success, reason, completion) = match ended {
-            Some((t, Ok(()))) => (true, None, Some(t)),
+            Some((t, Ok(()))) if through => (true, None, Some(t)),
+            // The task's own end is not the surgeon's: the needle must be through.
+            Some((_, Ok(()))) => (
+                false,
+                Some(SutureFailure::NotThrough {
+                    punctured: last.entry.is_some(),
+                }),
+                None,
+            ),
             Some((_, Err(failure))) => (false, Some(failure), None),
             None => (
                 false,
@@ -307,5 +316,63 @@ impl SutureOutcome {
             phases,
             events: last.events.clone(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ctwin_controller::task::SuturePlan;
+    use ctwin_sim::task::TaskSpec;
+
+    fn truth(entry: Option<[f64; 3]>, exit: Option<[f64; 3]>) -> SutureTruth {
+        SutureTruth {
+            jaw: [0.0; 2],
+            grasp_force: [0.0; 2],
+            handoff_force: None,
+            world_t_nd: Pose::identity(),
+            tear: 0.0,
+            bruise: 0.0,
+            jaw_on_grape: [0.0; 2],
+            entry,
+            exit,
+            drops: 0,
+            coupling: CouplingStats::default(),
+            events: serde_json::Value::Null,
+        }
+    }
+
+    #[test]
+    fn a_task_that_ends_with_the_needle_not_through_the_grape_is_not_a_success() {
+        let spec = SutureSpec {
+            plan: SuturePlan::default(),
+            physics: TaskSpec::default(),
+            switch: true,
+            drop_at: None,
+            duration: 60.0,
+        };
+        let ended = Some((30.0, Ok(())));
+        let timeline = [(SuturePhase::Approach1, 0.0)];
+        let at = |p: &[f64; 3]| {
+            let q = spec.world_t_ph().transform_point(&Point3::from(*p));
+            Some([q.x, q.y, q.z])
+        };
+        let (entry, exit) = (at(&spec.plan.entry), at(&spec.plan.exit));
+        let through = SutureOutcome::new(&spec, ended, &truth(entry, exit), &[], &timeline);
+        assert!(through.success, "{:?}", through.reason);
+        assert_eq!(through.entry_error_mm, Some(0.0));
+        assert_eq!(through.completion_s, Some(30.0));
+        let missed = SutureOutcome::new(&spec, ended, &truth(None, None), &[], &timeline);
+        assert!(!missed.success);
+        assert_eq!(
+            missed.reason,
+            Some(SutureFailure::NotThrough { punctured: false })
+        );
+        assert_eq!(missed.completion_s, None);
+        let stuck = SutureOutcome::new(&spec, ended, &truth(entry, None), &[], &timeline);
+        assert_eq!(
+            stuck.reason,
+            Some(SutureFailure::NotThrough { punctured: true })
+        );
     }
 }

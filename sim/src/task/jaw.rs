@@ -136,6 +136,10 @@ pub struct BladeContact {
     pub on_blade: Vector3<f64>,
     /// Penetration (m).
     pub depth: f64,
+    /// Whether the contact is the wire on a blade's inner face, within the blade's length:
+    /// the blade pushes the wire into the gap, towards the other blade (not out past an end
+    /// or through its outer face). Always false on the grape.
+    pub inner_face: bool,
 }
 
 /// Millimetres per metre: the unit of every parry query here.
@@ -185,6 +189,7 @@ fn penalty(
         at,
         on_blade: -vec64(c.normal1) * stiffness * depth,
         depth,
+        inner_face: false,
     })
 }
 
@@ -201,6 +206,15 @@ impl JawContacts {
     /// Whether both blades touch the wire: a jaw shut now holds it.
     pub fn clamps_wire(&self) -> bool {
         self.wire.iter().all(|c| !c.is_empty())
+    }
+
+    /// Whether a jaw shut now holds the wire: both blades touch it, or one blade's inner face
+    /// presses it into the gap. A wire off the jaws' mid-plane is met by one blade first,
+    /// which sweeps it over to the other (the needle and the arm both give); the penalty here
+    /// cannot move a wire held still while the blades close, so that sweep is taken as done.
+    /// A wire past the blades' ends, or pushed out through a blade's outer face, is not held.
+    pub fn captures_wire(&self) -> bool {
+        self.clamps_wire() || self.wire.iter().flatten().any(|c| c.inner_face)
     }
 
     /// The force the grape takes from the blades (N).
@@ -291,7 +305,8 @@ fn wire_contacts(
         let h = g * q.y - ht;
         let ex = (q.x.abs() - hw).max(0.0) * q.x.signum();
         let ez = (q.z.abs() - hl).max(0.0) * q.z.signum();
-        let (up, sunk, dir) = if h >= -ht {
+        let inner = h >= -ht;
+        let (up, sunk, dir) = if inner {
             (h.max(0.0), (-h).max(0.0), g)
         } else {
             // Past the mid-plane: against the outer face.
@@ -318,6 +333,7 @@ fn wire_contacts(
             at: jaw_t_blade.transform_point(&at),
             on_blade: -(jaw_t_blade.rotation * push) * per_length * spacing * depth,
             depth,
+            inner_face: inner && ez == 0.0,
         });
     }
     out
@@ -444,6 +460,42 @@ mod tests {
     }
 
     #[test]
+    fn a_thin_wire_off_the_mid_plane_is_captured_by_the_blade_that_meets_it_first() {
+        let spec = JawSpec::default();
+        let far = (&Point3::new(1.0, 0.0, 0.0), 0.01);
+        let shut = crate::manipulator::SimulatedJaw::HOLDING;
+        // A 0.3 mm wire 0.3 mm to the +y side of the shut jaws' mid-plane, 1 mm inside them:
+        // the +y blade presses it (into the gap), the −y blade does not reach it.
+        let thin = |y: f64, z: f64| {
+            let points = wire_at(y, z);
+            jaw_contacts(
+                &spec,
+                &Pose::identity(),
+                shut,
+                Some(WireSamples {
+                    points: &points,
+                    spacing: 0.05e-3,
+                    radius: 0.15e-3,
+                }),
+                far,
+            )
+        };
+        let off = thin(0.3e-3, 0.0);
+        assert!(!off.clamps_wire(), "{off:?}");
+        assert!(!off.wire[0].is_empty() && off.wire[1].is_empty());
+        assert!(off.captures_wire(), "{off:?}");
+        // Past the blade's mid-plane it is pushed out through the outer face: not held.
+        let outside = thin(0.7e-3, 0.0);
+        assert!(!outside.captures_wire(), "{outside:?}");
+        // Past the blades' ends (they reach 1 mm past the grasp point) by more than its
+        // radius, not held either.
+        let beyond = thin(0.0, 1.2e-3);
+        assert!(!beyond.captures_wire(), "{beyond:?}");
+        // Centred, it is clamped as before.
+        assert!(thin(0.0, 0.0).clamps_wire());
+    }
+
+    #[test]
     fn a_blade_in_the_grape_is_pushed_out_along_the_normal_in_proportion_to_its_depth() {
         let spec = JawSpec::default();
         // The grape's surface 0.2 mm behind the blades' ends (+z of the jaw).
@@ -501,6 +553,7 @@ mod tests {
             at: Point3::new(0.0, side * 0.4e-3, lever - spec.hinge_behind),
             on_blade: Vector3::new(0.0, side * 0.1, 0.0),
             depth: 0.0,
+            inner_face: true,
         };
         let one = JawContacts {
             wire: [vec![push(1.0)], Vec::new()],

@@ -3,7 +3,7 @@
 use super::tissue::TissueEvent;
 use super::*;
 use ctwin_controller::Pose;
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Point3, Rotation3, Vector3};
 
 const DT: f64 = 1.0 / 60.0;
 
@@ -370,5 +370,53 @@ fn a_jaw_found_shut_on_a_thin_wire_stops_at_the_wires_opening_not_at_zero() {
             "{wire}: held at {held} rad, expected {expected}"
         );
         assert!(held > 0.05, "{wire}: {held}");
+    }
+}
+
+#[test]
+fn a_jaw_closing_beside_a_thin_wire_sweeps_it_to_its_mid_plane_and_holds_it() {
+    // A 0.3 mm wire 1 mm to the jaw's +y side (the blades close in the jaw's y–z plane):
+    // closing 3° a step, the +y blade meets it, and at 0° the still wire of the penalty
+    // contacts lies past that blade's mid-plane. The blade has carried it over: a grasp, the
+    // needle moved onto the jaws' mid-plane. 5 mm aside, beyond the open blades, it is a miss.
+    for (aside, grasps) in [(1.0e-3, true), (5.0e-3, false)] {
+        let mut spec = TaskSpec::default();
+        spec.needle.wire_diameter = 0.3e-3;
+        let (w, on_wire) = hanging_world(spec);
+        let mut w = w.with_stand();
+        let jaw = on_wire * Pose::from_translation(Vector3::new(0.0, -aside, 0.0));
+        let mut events = Vec::new();
+        for step in 0..=20 {
+            let opening = (60.0 - 3.0 * step as f64).max(0.0).to_radians();
+            events.extend(
+                w.step(
+                    DT,
+                    &[JawInput {
+                        world_t_jaw: jaw,
+                        closed: true,
+                        opening,
+                    }],
+                )
+                .unwrap(),
+            );
+        }
+        let grasped = events
+            .iter()
+            .any(|e| matches!(e, TaskEvent::Grasped { jaw: 0, .. }));
+        assert_eq!(grasped, grasps, "{aside} m aside: {events:?}");
+        if grasps {
+            // The wire's grasped point now lies on the jaw's mid-plane (its y = 0).
+            let nd_t_jaw = w.needle_pose().inverse() * jaw;
+            let (at, _) = spec.needle.nearest(&Point3::from(nd_t_jaw.translation));
+            let jaw_p_wire = nd_t_jaw.inverse().transform_point(&spec.needle.point(at));
+            assert!(jaw_p_wire.y.abs() < 0.05e-3, "{jaw_p_wire:?}");
+        } else {
+            assert!(
+                events
+                    .iter()
+                    .any(|e| matches!(e, TaskEvent::Missed { jaw: 0, .. })),
+                "{events:?}"
+            );
+        }
     }
 }

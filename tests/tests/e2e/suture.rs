@@ -194,6 +194,7 @@ fn the_open_loop_suture_fails_with_its_reason() {
                 SutureFailure::MissedGrasp { .. }
                     | SutureFailure::EntryBeyondTolerance { .. }
                     | SutureFailure::Dropped { .. }
+                    | SutureFailure::NotThrough { .. }
             )
         ),
         "{:?}",
@@ -306,18 +307,26 @@ fn the_suture_over_zenoh_gives_the_in_process_figures() {
     )
     .unwrap();
     let stop = AtomicBool::new(false);
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let over_zenoh = std::thread::scope(|scope| {
-        let served = scope.spawn(|| {
-            let mut robot = TwinRobot::new(&spec).unwrap();
-            server.run(&mut robot, &stop)
+        let (spec, stop, server) = (&spec, &stop, &mut server);
+        // The twin takes seconds to build on a loaded CI machine; the client looks for the
+        // robot for a bounded time, so it starts only once the robot is there to be found.
+        let served = scope.spawn(move || {
+            let mut robot = TwinRobot::new(spec).unwrap();
+            ready_tx.send(()).unwrap();
+            server.run(&mut robot, stop)
         });
+        ready_rx
+            .recv()
+            .expect("the twin robot was built before the run");
         let target = RobotTarget {
             endpoint: endpoint.clone(),
             namespace: namespace.into(),
             domain: 0,
             config: None,
         };
-        let run = run_robot(&spec, &target, &mut |_, _| {});
+        let run = run_robot(spec, &target, &mut |_, _| {});
         stop.store(true, Ordering::Relaxed);
         served.join().unwrap().unwrap();
         run.unwrap()

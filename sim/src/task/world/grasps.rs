@@ -1,5 +1,6 @@
-//! The grasps: made when a jaw shuts with both blades on the wire, the first firm (the needle
-//! follows its jaw), a later one a spring; their wrenches; let go when a jaw opens.
+//! The grasps: made when a jaw shuts on the wire (both blades on it, or one that swept it to
+//! the mid-plane), the first firm (the needle follows its jaw), a later one a spring; their
+//! wrenches; let go when a jaw opens.
 
 use super::super::convert::{from_rapier, to_rapier_near};
 use super::super::jaw::{WireSamples, jaw_contacts};
@@ -129,8 +130,10 @@ impl TaskWorld {
         loads
     }
 
-    /// Close jaw `jaw` at `input`: a grasp where both blades touch the wire (its opening
-    /// is then the shut one, the wire between the blades).
+    /// Close jaw `jaw` at `input`: a grasp where both blades touch the wire, or, once the jaw
+    /// is shut to its holding opening, where one blade's inner face presses it (see
+    /// [`JawContacts::captures_wire`](crate::task::jaw::JawContacts::captures_wire)); its
+    /// opening is then the one the wire holds the blades at.
     pub(super) fn try_grasp(&mut self, jaw: usize, input: &JawInput) -> Option<TaskEvent> {
         let world_t_jaw = &input.world_t_jaw;
         let world_t_nd = self.needle_pose();
@@ -154,16 +157,30 @@ impl TaskWorld {
                 self.spec.phantom.radius,
             ),
         );
-        if !contacts.clamps_wire() {
-            return (input.opening <= crate::manipulator::SimulatedJaw::HOLDING)
-                .then_some(TaskEvent::Missed { jaw, distance });
+        // What this step's blades meet counts for the sweep as well as the last physics
+        // step's: a blade that meets a thick wire off-centre pushes the arm off it within
+        // that step, and its last contacts may show no wire at all.
+        self.jaws[jaw].swept |= contacts.wire.iter().flatten().any(|c| c.inner_face);
+        let holding = input.opening <= crate::manipulator::SimulatedJaw::HOLDING;
+        let clamped = contacts.clamps_wire();
+        let swept = holding && self.jaws[jaw].swept;
+        if !(clamped || swept) {
+            return holding.then_some(TaskEvent::Missed { jaw, distance });
         }
+        let mut jaw_p_wire = nd_t_jaw
+            .inverse()
+            .transform_point(&self.spec.needle.point(at));
+        // A wire the blade met off the mid-plane ends up on it, carried by the blade: the
+        // grasp rests with the wire there (a firm grasp moves the needle by that much; a
+        // compliant one starts with that stretch, the force the sweep puts on both arms).
+        let centred = (swept && !clamped).then(|| {
+            let y = std::mem::take(&mut jaw_p_wire.y);
+            nd_t_jaw * ctwin_controller::Pose::from_translation(Vector3::new(0.0, y, 0.0))
+        });
+        let nd_t_jaw = centred.unwrap_or(nd_t_jaw);
         // The jaws stop on the wire: at the opening its diameter holds them at, though this
         // step's opening (the jaw moves a few degrees a frame) may already lie past it — a
         // 0.3 mm wire found clamped only at 0° must not read as a jaw shut on nothing.
-        let jaw_p_wire = nd_t_jaw
-            .inverse()
-            .transform_point(&self.spec.needle.point(at));
         let radius = 0.5 * self.spec.needle.wire_diameter;
         let opening = input
             .opening
@@ -184,6 +201,11 @@ impl TaskWorld {
             wrench: Wrench::default(),
         });
         self.reseat();
+        // A grasp that turns firm now rests where the jaw holds the needle now; a swept wire
+        // rests on the mid-plane instead.
+        if let (Some(rest), Some(g)) = (centred, self.jaws[jaw].grasp.as_mut()) {
+            g.nd_t_jaw = rest;
+        }
         Some(TaskEvent::Grasped { jaw, at })
     }
 }

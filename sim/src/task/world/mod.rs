@@ -79,6 +79,10 @@ struct Jaw {
     blades: [ColliderHandle; 2],
     /// This closing has missed already (reset when the jaw is commanded open).
     missed: bool,
+    /// In this closing a blade's inner face has pressed the wire (reset when the jaw is
+    /// commanded open): the wire lies in the closing jaws, which carry it to the mid-plane
+    /// even where the still wire of the penalty contacts has since passed into a blade.
+    swept: bool,
     /// It let go of the needle and its blades have not cleared the wire yet: they do not
     /// press it (a jaw opens at 180°/s, its blades leave the wire faster than a needle that
     /// the other jaw pulls away springs back into them).
@@ -239,6 +243,7 @@ impl TaskWorld {
                     body,
                     blades,
                     missed: false,
+                    swept: false,
                     letting_go: false,
                     grasp: None,
                     contacts: JawContacts::default(),
@@ -410,8 +415,13 @@ impl TaskWorld {
         for (k, input) in jaws.iter().enumerate() {
             if !input.closed {
                 self.jaws[k].missed = false;
+                self.jaws[k].swept = false;
             } else {
                 self.jaws[k].letting_go = false;
+                if self.jaws[k].grasp.is_none() {
+                    let met = self.jaws[k].contacts.wire.iter().flatten();
+                    self.jaws[k].swept |= met.into_iter().any(|c| c.inner_face);
+                }
             }
             let jaw = &self.jaws[k];
             if input.closed && jaw.grasp.is_none() && !jaw.missed {

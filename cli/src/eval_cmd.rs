@@ -53,6 +53,11 @@ pub struct IdentityArgs {
     /// Folder for identity.json and identity.md.
     #[arg(long, default_value = "runs/identity")]
     pub out: PathBuf,
+    /// Run only these frames of the sweep (comma-separated indices, as the report lists
+    /// them), each the same frame as in the whole sweep; their read-out regions are written
+    /// to --out as PNGs.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Option<Vec<usize>>,
 }
 
 /// Arguments of `ctwin eval false-positives`.
@@ -143,9 +148,26 @@ fn identity(args: IdentityArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::from(2));
     }
     let jobs = jobs_or_cores(args.jobs);
-    let bar = progress(frames as u64);
-    let report = id::run(frames, args.markers, args.seed, jobs, &|_| bar.inc(1))?;
-    bar.finish_and_clear();
+    std::fs::create_dir_all(&args.out)?;
+    let report = if let Some(only) = &args.only {
+        if let Some(k) = only.iter().find(|&&k| k >= frames) {
+            eprintln!("error: --only {k}: the sweep has frames 0–{}", frames - 1);
+            return Ok(ExitCode::from(2));
+        }
+        id::run_frames(
+            only,
+            args.markers,
+            args.seed,
+            jobs,
+            Some(&args.out),
+            &|_| {},
+        )?
+    } else {
+        let bar = progress(frames as u64);
+        let r = id::run(frames, args.markers, args.seed, jobs, &|_| bar.inc(1))?;
+        bar.finish_and_clear();
+        r
+    };
     let table = id::markdown(&report);
     println!("{table}");
     for w in report.wrong.iter().take(20) {

@@ -30,7 +30,7 @@ mod visibility;
 
 use report::report;
 pub use report::{BinRow, Counts, IdentityReport, WrongIdentity, markdown};
-pub use visibility::{REGION_MARGIN_PX, marker_region, visible_corner_count};
+pub use visibility::{REGION_MARGIN_PX, VisibleCorners, marker_region, visible_corner_counts};
 /// Depth bin edges (mm).
 pub const DEPTH_BINS_MM: [f64; 5] = [35.0, 50.0, 70.0, 90.0, 120.0];
 /// Tilt bin edges (deg): the angle between the marker axis and the optical axis.
@@ -85,15 +85,30 @@ pub struct Draw {
     pub hidden_fraction: f64,
 }
 
+/// What the tracker reported of a tracked marker beside its pose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Reading {
+    /// Its deviations: position (mm) and orientation (deg).
+    pub std_mm_deg: [f64; 2],
+    /// Points per lens in its fit.
+    pub points: [usize; 2],
+    /// Of them, corners.
+    pub corners: [usize; 2],
+}
+
 /// What happened in one frame.
 #[derive(Clone, Debug)]
 struct Outcome {
     frame: usize,
     draw: Draw,
     in_view: bool,
+    /// In view with the instruments counted as occluders too.
+    unhidden: bool,
     status: TrackStatus,
     wrong: Vec<u32>,
     error: Option<(f64, f64)>,
+    /// The drawn marker's reported deviations (mm, deg) and points per lens, when tracked.
+    reading: Option<Reading>,
     ms: f64,
     /// Time (ms) and the drawn marker's status with only it deployed, on the timed frames.
     own_ms: Option<(f64, TrackStatus)>,
@@ -183,6 +198,22 @@ pub fn run(
     jobs: usize,
     on_frame: &(dyn Fn(usize) + Sync),
 ) -> anyhow::Result<IdentityReport> {
+    let all: Vec<usize> = (0..frames).collect();
+    run_frames(&all, markers, seed, jobs, None, on_frame)
+}
+
+/// Run frames `indices` of the sweep (each frame's draw depends only on its index and the
+/// seed: a frame of a 5000-frame sweep is the same frame run alone), over `jobs` threads;
+/// with `save`, each frame's two read-out regions are written there as
+/// `frame-NNNNNN-{left,right}.png`.
+pub fn run_frames(
+    indices: &[usize],
+    markers: MarkerChoice,
+    seed: u64,
+    jobs: usize,
+    save: Option<&std::path::Path>,
+    on_frame: &(dyn Fn(usize) + Sync),
+) -> anyhow::Result<IdentityReport> {
     let rig = StereoRig::default_endoscope();
     let catalog = Catalog::committed()?;
     let all: Vec<MarkerDesign> = (0..catalog.counts.markers as u32)
@@ -197,7 +228,8 @@ pub fn run(
             Tracker::new(rig.clone(), &all, TrackerConfig::default())?,
         ))
     };
-    let frame = |state: &mut (StereoRenderer, Tracker), k: usize| -> anyhow::Result<Outcome> {
+    let frame = |state: &mut (StereoRenderer, Tracker), i: usize| -> anyhow::Result<Outcome> {
+        let k = indices[i];
         let (draw, pose, scene) = draw_frame(k, &ids, seed);
         state.0.set_sensor(settings(draw.noise, draw.blur).sensor)?;
         let noise_seed = Stream::for_run(seed ^ 0x1D, k as u64).next_u64();
@@ -227,6 +259,13 @@ pub fn run(
             .map(|r| (r.width * r.height) as f64)
             .sum::<f64>()
             / 2.0;
+        if let Some(dir) = save {
+            for (side, g) in [("left", &regions.left), ("right", &regions.right)] {
+                let img = image::GrayImage::from_raw(g.roi.width, g.roi.height, g.pixels.clone())
+                    .ok_or_else(|| anyhow::anyhow!("region {:?} size", g.roi))?;
+                img.save(dir.join(format!("frame-{k:06}-{side}.png")))?;
+            }
+        }
         let (left, right) = (grey(regions.left)?, grey(regions.right)?);
         state.1.reset();
         let started = std::time::Instant::now();
@@ -247,11 +286,9 @@ pub fn run(
                 estimates.first().map_or(TrackStatus::Lost, |e| e.status),
             ))
         };
-        let in_view = (0..2)
-            .map(|lens| visible_corner_count(&rig, lens, &pose, &scene))
-            .max()
-            .unwrap_or(0)
-            >= MIN_VISIBLE_CORNERS;
+        let seen = [0, 1].map(|lens| visible_corner_counts(&rig, lens, &pose, &scene));
+        let in_view = seen.iter().any(|v| v.geometry >= MIN_VISIBLE_CORNERS);
+        let unhidden = seen.iter().any(|v| v.unhidden >= MIN_VISIBLE_CORNERS);
         let own = estimates.iter().find(|e| e.id == draw.id);
         let status = own.map_or(TrackStatus::Lost, |e| e.status);
         let loss = own.and_then(|e| e.loss);
@@ -262,6 +299,13 @@ pub fn run(
                 let e = pose_error(&p, &pose);
                 (e.position * 1e3, e.orientation.to_degrees())
             });
+        let reading = own
+            .filter(|e| e.status == TrackStatus::Tracked)
+            .map(|e| Reading {
+                std_mm_deg: [e.std[0] * 1e3, e.std[1].to_degrees()],
+                points: e.points,
+                corners: e.corners,
+            });
         let wrong = estimates
             .iter()
             .filter(|e| e.id != draw.id && e.ll_t_wm.is_some())
@@ -271,16 +315,18 @@ pub fn run(
             frame: k,
             draw,
             in_view,
+            unhidden,
             status,
             wrong,
             error,
+            reading,
             ms,
             own_ms,
             pixels,
             loss,
         })
     };
-    let results = crate::frames::over_frames(frames, jobs, &init, &frame, on_frame)?;
+    let results = crate::frames::over_frames(indices.len(), jobs, &init, &frame, on_frame)?;
     Ok(report(&results, &catalog, markers, seed, &rig))
 }
 

@@ -170,55 +170,20 @@ impl Mesh {
 
     fn instrument(&mut self, inst: &Instrument) {
         self.tube(&inst.centerline, inst.radius, 32, Material::Metal);
-        // Spacer disks: short, slightly wider rings along the bending sections.
-        if inst.disk_spacing > 0.0 {
-            let mut s_next = inst.disk_spacing;
-            let mut s = 0.0;
-            for w in inst.centerline.windows(2) {
-                let ds = (w[1].translation - w[0].translation).norm();
-                while s + ds >= s_next {
-                    let t = (s_next - s) / ds.max(1e-12);
-                    let mut f = w[0];
-                    f.translation += (w[1].translation - w[0].translation) * t;
-                    let half = 0.3e-3;
-                    let a = f * Pose::translation_z(-half);
-                    let b = f * Pose::translation_z(half);
-                    self.tube(&[a, b], inst.radius * 1.06, 32, Material::Metal);
-                    s_next += inst.disk_spacing;
+        // The spacer disks, the wrist and the blades: the scene's own solids (what a line of
+        // sight meets is what is drawn). The centre line's pieces come first, drawn above as
+        // one bent tube.
+        let pieces = inst.centerline.len().saturating_sub(1);
+        for solid in inst.solids().into_iter().skip(pieces) {
+            match solid {
+                crate::scene::Solid::Tube { a, b, radius } => {
+                    self.tube(&[a, b], radius, 32, Material::Metal);
                 }
-                s += ds;
+                crate::scene::Solid::Cuboid {
+                    world_t_centre,
+                    half,
+                } => self.cuboid(&world_t_centre, half, Material::Metal),
             }
-        }
-        // Wrist (marker carrier) as a tube to the jaws' hinge, then the gripper's two blades
-        // as the task physics has them (`JAW_BLADES`, in the tip frame).
-        let w0 = inst.world_t_wrist;
-        let b = crate::scene::JAW_BLADES;
-        let jaw_start = (inst.wrist_length - b.hinge_behind).max(0.0);
-        self.tube(
-            &[w0, w0 * Pose::translation_z(jaw_start)],
-            inst.radius * 0.98,
-            32,
-            Material::Metal,
-        );
-        for side in [1.0, -1.0] {
-            // Each blade turns about the hinge (the tip's x, `hinge_behind` behind it) by half
-            // the opening, away from the other; shut, their inner faces meet on the axis.
-            let f = inst.world_t_tip
-                * Pose::translation_z(-b.hinge_behind)
-                * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
-                    &Vector3::x_axis(),
-                    -side * 0.5 * inst.jaw_opening,
-                ))
-                * Pose::from_translation(Vector3::new(
-                    0.0,
-                    side * 0.5 * b.thickness,
-                    0.5 * b.length,
-                ));
-            self.cuboid(
-                &f,
-                Vector3::new(0.5 * b.width, 0.5 * b.thickness, 0.5 * b.length),
-                Material::Metal,
-            );
         }
     }
 

@@ -245,3 +245,175 @@ pub fn example_scene(marker_id: u32, with_occluder: bool) -> Scene {
     }
     scene
 }
+
+/// A solid piece of an instrument, in the world frame: what the mesh draws and what a line of
+/// sight can meet.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Solid {
+    /// A straight tube from frame `a` to frame `b` (along their z), capped.
+    Tube {
+        /// One end.
+        a: Pose,
+        /// The other end.
+        b: Pose,
+        /// Its radius (m).
+        radius: f64,
+    },
+    /// A box about `world_t_centre`, `half` its half extents along the box's axes (m).
+    Cuboid {
+        /// The box's centre and axes.
+        world_t_centre: Pose,
+        /// Half extents (m).
+        half: nalgebra::Vector3<f64>,
+    },
+}
+
+impl Solid {
+    /// Whether the segment `from`–`to` passes through the solid (its ends left out by a
+    /// micrometre, so that a point on a surface does not hide itself).
+    pub fn blocks(&self, from: &Point3<f64>, to: &Point3<f64>) -> bool {
+        let (frame, half_z, radius, half_xy) = match *self {
+            Solid::Tube { a, b, radius } => {
+                let axis = b.translation - a.translation;
+                let length = axis.norm();
+                if length < 1e-12 {
+                    return false;
+                }
+                let z = axis / length;
+                let x = if z.x.abs() < 0.9 {
+                    nalgebra::Vector3::x()
+                } else {
+                    nalgebra::Vector3::y()
+                };
+                let x = (x - z * z.dot(&x)).normalize();
+                let rotation = nalgebra::Rotation3::from_basis_unchecked(&[x, z.cross(&x), z]);
+                let centre = a.translation + 0.5 * axis;
+                (
+                    Pose::new(rotation, centre),
+                    0.5 * length,
+                    Some(radius),
+                    None,
+                )
+            }
+            Solid::Cuboid {
+                world_t_centre,
+                half,
+            } => (world_t_centre, half.z, None, Some([half.x, half.y])),
+        };
+        let inv = frame.inverse();
+        let (p, q) = (inv.transform_point(from), inv.transform_point(to));
+        let d = q - p;
+        let length = d.norm();
+        if length < 2e-6 {
+            return false;
+        }
+        let eps = 1e-6 / length;
+        let (mut t0, mut t1) = (eps, 1.0 - eps);
+        // The z slab, then the x–y cross-section: a box's two slabs, or a circle.
+        let slab = |p: f64, v: f64, h: f64, t0: &mut f64, t1: &mut f64| {
+            if v.abs() < 1e-15 {
+                return p.abs() <= h;
+            }
+            let (a, b) = ((-h - p) / v, (h - p) / v);
+            *t0 = t0.max(a.min(b));
+            *t1 = t1.min(a.max(b));
+            *t0 <= *t1
+        };
+        if !slab(p.z, d.z, half_z, &mut t0, &mut t1) {
+            return false;
+        }
+        if let Some([hx, hy]) = half_xy {
+            return slab(p.x, d.x, hx, &mut t0, &mut t1) && slab(p.y, d.y, hy, &mut t0, &mut t1);
+        }
+        let r = radius.unwrap_or(0.0);
+        // |p_xy + t d_xy|² ≤ r²
+        let a = d.x * d.x + d.y * d.y;
+        let b = 2.0 * (p.x * d.x + p.y * d.y);
+        let c = p.x * p.x + p.y * p.y - r * r;
+        if a < 1e-24 {
+            return c <= 0.0;
+        }
+        let disc = b * b - 4.0 * a * c;
+        if disc < 0.0 {
+            return false;
+        }
+        let s = disc.sqrt();
+        let (ta, tb) = ((-b - s) / (2.0 * a), (-b + s) / (2.0 * a));
+        t0.max(ta) <= t1.min(tb)
+    }
+}
+
+impl Instrument {
+    /// The spacer disks' frames along the centre line, every `disk_spacing`: short rings
+    /// (0.6 mm long) 6 % wider than the instrument.
+    pub fn disk_frames(&self) -> Vec<Pose> {
+        let mut out = Vec::new();
+        if self.disk_spacing <= 0.0 {
+            return out;
+        }
+        let mut s_next = self.disk_spacing;
+        let mut s = 0.0;
+        for w in self.centerline.windows(2) {
+            let ds = (w[1].translation - w[0].translation).norm();
+            while s + ds >= s_next {
+                let t = (s_next - s) / ds.max(1e-12);
+                let mut f = w[0];
+                f.translation += (w[1].translation - w[0].translation) * t;
+                out.push(f);
+                s_next += self.disk_spacing;
+            }
+            s += ds;
+        }
+        out
+    }
+
+    /// Every solid piece the mesh draws of the instrument besides its marker: the centre
+    /// line's tube, piece by piece; the spacer disks; the wrist (the marker carrier, 2 %
+    /// thinner than the marker) to the jaws' hinge; the gripper's two blades
+    /// ([`JAW_BLADES`], in the tip frame).
+    pub fn solids(&self) -> Vec<Solid> {
+        let mut out: Vec<Solid> = self
+            .centerline
+            .windows(2)
+            .map(|w| Solid::Tube {
+                a: w[0],
+                b: w[1],
+                radius: self.radius,
+            })
+            .collect();
+        let half = 0.3e-3;
+        out.extend(self.disk_frames().into_iter().map(|f| Solid::Tube {
+            a: f * Pose::translation_z(-half),
+            b: f * Pose::translation_z(half),
+            radius: self.radius * 1.06,
+        }));
+        let b = JAW_BLADES;
+        let w0 = self.world_t_wrist;
+        let jaw_start = (self.wrist_length - b.hinge_behind).max(0.0);
+        out.push(Solid::Tube {
+            a: w0,
+            b: w0 * Pose::translation_z(jaw_start),
+            radius: self.radius * 0.98,
+        });
+        for side in [1.0, -1.0] {
+            // Each blade turns about the hinge (the tip's x, `hinge_behind` behind it) by half
+            // the opening, away from the other; shut, their inner faces meet on the axis.
+            let f = self.world_t_tip
+                * Pose::translation_z(-b.hinge_behind)
+                * Pose::from_rotation(nalgebra::Rotation3::from_axis_angle(
+                    &nalgebra::Vector3::x_axis(),
+                    -side * 0.5 * self.jaw_opening,
+                ))
+                * Pose::from_translation(nalgebra::Vector3::new(
+                    0.0,
+                    side * 0.5 * b.thickness,
+                    0.5 * b.length,
+                ));
+            out.push(Solid::Cuboid {
+                world_t_centre: f,
+                half: nalgebra::Vector3::new(0.5 * b.width, 0.5 * b.thickness, 0.5 * b.length),
+            });
+        }
+        out
+    }
+}

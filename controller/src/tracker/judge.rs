@@ -22,7 +22,7 @@ impl Tracker {
         ll_occluders: &[Pose],
         searched: bool,
     ) -> MarkerEstimate {
-        let (fitted, polished) = self.polished(k, fitted, images, ll_occluders);
+        let (fitted, polished, edges_over_corners) = self.polished(k, fitted, images, ll_occluders);
         let Fitted {
             fit: f,
             observations,
@@ -59,7 +59,7 @@ impl Tracker {
             Some(LossReason::StereoDisagreement)
         } else if points.iter().sum::<usize>() < min_points {
             Some(LossReason::FitFailed)
-        } else if !self.within_rms_gate(&observations, &f.ll_t_wm) {
+        } else if !edges_over_corners && !self.within_rms_gate(&observations, &f.ll_t_wm) {
             Some(LossReason::RmsGate)
         } else if f.std[0].is_nan() || f.std[0] > self.config.max_position_std {
             Some(LossReason::PositionStdGate)
@@ -91,18 +91,21 @@ impl Tracker {
 
     /// `fitted` polished on the marker's cell edges ([`edge_align`](super::edge_align)): the
     /// pose and its deviations become the polish's, the RMS that of the corners at the
-    /// polished pose (the RMS gate still judges the corners). A polish that fails, moves the
-    /// pose beyond three of the corner fit's deviations ([`POLISH_MARGIN`]), or leaves the
-    /// corners' RMS over the gate, leaves the fit as it was.
+    /// polished pose (the RMS gate still judges the corners). A polish that fails, or leaves
+    /// the corners' RMS over the gate, leaves the fit as it was; one that moves the pose
+    /// beyond three of the corner fit's deviations ([`POLISH_MARGIN`]) stands only for a far
+    /// marker that both lenses' edges confirm (the third value: the edges stand over the
+    /// corners, whose RMS gate then does not judge the pose), else leaves the fit with the
+    /// disagreement as its deviations.
     fn polished(
         &self,
         k: usize,
         fitted: Fitted,
         images: [&GreyImage; 2],
         ll_occluders: &[Pose],
-    ) -> (Fitted, Option<Polished>) {
+    ) -> (Fitted, Option<Polished>, bool) {
         if !self.config.polish {
-            return (fitted, None);
+            return (fitted, None, false);
         }
         // Only the other markers that can stand between this one and the lens: nearer than
         // its far side, and within the two bodies' reach of its line of sight.
@@ -141,20 +144,39 @@ impl Tracker {
             &settings,
             &hidden,
         ) else {
-            return (fitted, None);
+            return (fitted, None, false);
         };
-        // The polish refines within what the corners allow: a pose it moves further than
-        // three of the corner fit's deviations (and a margin) from it disagrees with them,
-        // and the corners' fit stands.
+        // The polish refines within what the corners allow: three of the corner fit's
+        // deviations and a margin. Beyond them the two disagree, and the corners' deviations
+        // count their noise, not their bias: a marker small in the image
+        // ([`FAR_CORNER_SPACING_PX`](super::stereo_fusion::FAR_CORNER_SPACING_PX)) has
+        // saddles pulled by its cells' junctions, and there the edges stand where both lenses'
+        // confirm the pose (in 600 frames of the identity sweep, every polish refused so
+        // turned the pose by about its whole error, 2.2–4.0°). Elsewhere the corner fit stands
+        // with the disagreement as its uncertainty: its deviations become at least the
+        // distance between the two, and the gates judge them.
         let moved = p.ll_t_wm.translation - fitted.fit.ll_t_wm.translation;
         let turned = crate::pose::angle_error(&p.ll_t_wm.rotation, &fitted.fit.ll_t_wm.rotation);
-        if moved.norm() > 3.0 * fitted.fit.std[0] + POLISH_MARGIN[0]
-            || turned.norm() > 3.0 * fitted.fit.std[1] + POLISH_MARGIN[1]
-        {
-            return (fitted, None);
-        }
-        let Some(rms_px) = self.rms_within_gate(&fitted.observations, &p.ll_t_wm) else {
-            return (fitted, None);
+        let within = moved.norm() <= 3.0 * fitted.fit.std[0] + POLISH_MARGIN[0]
+            && turned.norm() <= 3.0 * fitted.fit.std[1] + POLISH_MARGIN[1];
+        let edges_stand =
+            !within && p.confirms(0) && p.confirms(1) && self.far(&fitted.fit.ll_t_wm);
+        let rms = if edges_stand {
+            // The corners' RMS at the edges' pose, reported; the biased saddles may lie
+            // beyond the gate there.
+            self.rms_of(&fitted.observations, &p.ll_t_wm)
+        } else {
+            self.rms_within_gate(&fitted.observations, &p.ll_t_wm)
+        };
+        let Some(rms_px) = rms.filter(|_| within || edges_stand) else {
+            let mut fitted = fitted;
+            if !within {
+                fitted.fit.std = [
+                    fitted.fit.std[0].max(moved.norm()),
+                    fitted.fit.std[1].max(turned.norm()),
+                ];
+            }
+            return (fitted, None, false);
         };
         (
             Fitted {
@@ -167,6 +189,7 @@ impl Tracker {
                 observations: fitted.observations,
             },
             Some(p),
+            edges_stand,
         )
     }
 }

@@ -37,6 +37,11 @@ pub const CONSISTENT_RMS_PX: f64 = 0.35;
 /// full cube, every edge reading right) is caught by the turn.
 pub const POLISH_MARGIN: [f64; 2] = [0.5e-3, 0.003];
 
+/// Corner spacing (px) below which a marker counts as small in the image: its elements' own
+/// cell junctions lie 2–3 px from a corner, and the saddles lean towards them (at 120 mm a
+/// corner is ~10 px from the next; 20 px is ~60 mm with the default endoscope).
+pub const FAR_CORNER_SPACING_PX: f64 = 20.0;
+
 /// Radius (m) of the body around another marker that hides what lies behind it: the marker
 /// sleeve and a little more (its edge, blur).
 const OCCLUDER_RADIUS: f64 = 1.1 * ctwin_assets::geometry::RADIUS;
@@ -267,6 +272,26 @@ impl Tracker {
             }
         });
         passes.then(|| stereo_refine::rms_of(&lenses))
+    }
+
+    /// Each lens's RMS reprojection error (px, `NaN` for a lens without points) at `ll_t_wm`,
+    /// gate or no gate.
+    pub(super) fn rms_of(
+        &self,
+        observations: &[Vec<Observation>; 2],
+        ll_t_wm: &Pose,
+    ) -> Option<[f64; 2]> {
+        let views = self.lens_views(observations);
+        let lenses = stereo_refine::residuals_per_lens(&views, ll_t_wm)?;
+        Some(stereo_refine::rms_of(&lenses))
+    }
+
+    /// Whether a marker at `ll_t_wm` is small in the left image: its corners less than
+    /// [`FAR_CORNER_SPACING_PX`] apart.
+    pub(super) fn far(&self, ll_t_wm: &Pose) -> bool {
+        let spacing = ctwin_assets::geometry::ELEMENT * self.rig.left.intrinsics.fx
+            / ll_t_wm.translation.z.max(1e-6);
+        spacing < FAR_CORNER_SPACING_PX
     }
 
     /// `lens_T_ll`: identity for the left lens, `rl_T_ll` for the right.

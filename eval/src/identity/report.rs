@@ -1,7 +1,7 @@
 //! The identity sweep's counts per depth and tilt bin, its wrong identities and errors, and
 //! its Markdown table.
 
-use super::{DEPTH_BINS_MM, Draw, MarkerChoice, Outcome, TILT_BINS_DEG};
+use super::{DEPTH_BINS_MM, Draw, MarkerChoice, Outcome, Reading, TILT_BINS_DEG};
 use ctwin_assets::catalog::Catalog;
 use ctwin_controller::camera::StereoRig;
 use ctwin_controller::tracker::TrackStatus;
@@ -14,8 +14,13 @@ pub struct Counts {
     pub frames: usize,
     /// Frames where a lens saw at least [`MIN_VISIBLE_CORNERS`](super::MIN_VISIBLE_CORNERS) corners.
     pub in_view: usize,
+    /// Of those, in view with the instruments counted as occluders too (the stem, its disks,
+    /// the wrist and the blades hide corners).
+    pub unhidden: usize,
     /// The drawn id tracked.
     pub identified: usize,
+    /// Of the `unhidden` frames, the drawn id tracked.
+    pub identified_unhidden: usize,
     /// In view, and neither identified nor ambiguous.
     pub lost: usize,
     /// In view, and the drawn marker reported ambiguous.
@@ -28,6 +33,10 @@ impl Counts {
     fn add(&mut self, o: &Outcome) {
         self.frames += 1;
         self.wrong += usize::from(!o.wrong.is_empty());
+        if o.in_view && o.unhidden {
+            self.unhidden += 1;
+            self.identified_unhidden += usize::from(o.status == TrackStatus::Tracked);
+        }
         if o.in_view {
             self.in_view += 1;
             match o.status {
@@ -35,6 +44,15 @@ impl Counts {
                 TrackStatus::Ambiguous => self.ambiguous += 1,
                 TrackStatus::Lost => self.lost += 1,
             }
+        }
+    }
+
+    /// Identified over in view with the instruments counted.
+    pub fn identified_unhidden_rate(&self) -> f64 {
+        if self.unhidden == 0 {
+            f64::NAN
+        } else {
+            self.identified_unhidden as f64 / self.unhidden as f64
         }
     }
 
@@ -70,6 +88,37 @@ pub struct WrongIdentity {
     pub reported: Vec<u32>,
 }
 
+/// Orientation error beyond which an identified frame is listed (deg): the goal.
+pub const OUTLIER_DEG: f64 = 2.0;
+/// Position error beyond which an identified frame is listed (mm).
+pub const OUTLIER_MM: f64 = 0.3;
+/// Frames listed per reason of a miss.
+pub const MISSES_LISTED_PER_REASON: usize = 4;
+
+/// An identified frame whose pose is off by more than [`OUTLIER_DEG`] or [`OUTLIER_MM`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Outlier {
+    /// Frame index (`--only` runs it again).
+    pub frame: usize,
+    /// What was drawn.
+    pub draw: Draw,
+    /// Position (mm) and orientation (deg) error.
+    pub error_mm_deg: [f64; 2],
+    /// What the tracker reported of it.
+    pub reading: Option<Reading>,
+}
+
+/// An in-view frame not identified.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Miss {
+    /// Frame index.
+    pub frame: usize,
+    /// What was drawn.
+    pub draw: Draw,
+    /// Whether the instruments hide it below the in-view count.
+    pub hidden_by_instrument: bool,
+}
+
 /// The sweep's result.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct IdentityReport {
@@ -101,6 +150,10 @@ pub struct IdentityReport {
     pub missed_by_reason: std::collections::BTreeMap<String, usize>,
     /// Every frame with a wrong identity.
     pub wrong: Vec<WrongIdentity>,
+    /// Identified frames off by more than [`OUTLIER_DEG`] or [`OUTLIER_MM`], worst first.
+    pub outliers: Vec<Outlier>,
+    /// The first few missed frames of each reason.
+    pub misses: std::collections::BTreeMap<String, Vec<Miss>>,
     /// Position error of the identified frames (mm): mean, p99, max.
     pub position_mm: [f64; 3],
     /// Orientation error of the identified frames (deg): mean, p99, max.
@@ -198,6 +251,7 @@ pub(super) fn report(
         }
     }
     let mut missed_by_reason = std::collections::BTreeMap::new();
+    let mut misses = std::collections::BTreeMap::new();
     for o in results
         .iter()
         .filter(|o| o.in_view && o.status != TrackStatus::Tracked)
@@ -209,8 +263,29 @@ pub(super) fn report(
                 .unwrap_or_else(|| format!("{r:?}")),
             None => format!("{:?}", o.status).to_lowercase(),
         };
-        *missed_by_reason.entry(reason).or_insert(0) += 1;
+        *missed_by_reason.entry(reason.clone()).or_insert(0) += 1;
+        let listed = misses.entry(reason).or_insert_with(Vec::new);
+        if listed.len() < MISSES_LISTED_PER_REASON {
+            listed.push(Miss {
+                frame: o.frame,
+                draw: o.draw,
+                hidden_by_instrument: !o.unhidden,
+            });
+        }
     }
+    let mut outliers: Vec<Outlier> = results
+        .iter()
+        .filter_map(|o| {
+            let (mm, deg) = o.error?;
+            (deg > OUTLIER_DEG || mm > OUTLIER_MM).then_some(Outlier {
+                frame: o.frame,
+                draw: o.draw,
+                error_mm_deg: [mm, deg],
+                reading: o.reading,
+            })
+        })
+        .collect();
+    outliers.sort_by(|a, b| b.error_mm_deg[1].total_cmp(&a.error_mm_deg[1]));
     let mut pos: Vec<f64> = results
         .iter()
         .filter_map(|o| o.error.map(|e| e.0))
@@ -237,6 +312,8 @@ pub(super) fn report(
         by_condition,
         missed_by_reason,
         wrong,
+        outliers,
+        misses,
         position_mm: summary(&mut pos),
         orientation_deg: summary(&mut rot),
         region_px_per_lens: mean(results.iter().map(|o| o.pixels)),
@@ -276,17 +353,19 @@ pub fn markdown(r: &IdentityReport) -> String {
         r.catalog_groups,
         r.catalog_markers
     );
-    s.push_str("| depth mm | tilt ° | frames | in view | identified | lost | ambiguous | **wrong** | identified / in view |\n|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| depth mm | tilt ° | frames | in view | identified | lost | ambiguous | **wrong** | identified / in view | in view, instrument counted | identified / those |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     let row = |label: String, c: &Counts| {
         format!(
-            "| {label} | {} | {} | {} | {} | {} | **{}** | {:.1} % |\n",
+            "| {label} | {} | {} | {} | {} | {} | **{}** | {:.1} % | {} | {:.1} % |\n",
             c.frames,
             c.in_view,
             c.identified,
             c.lost,
             c.ambiguous,
             c.wrong,
-            100.0 * c.identified_rate()
+            100.0 * c.identified_rate(),
+            c.unhidden,
+            100.0 * c.identified_unhidden_rate()
         )
     };
     for b in &r.bins {
@@ -299,7 +378,7 @@ pub fn markdown(r: &IdentityReport) -> String {
         ));
     }
     s.push_str(&row("**all** | ".into(), &r.total));
-    s.push_str("\n| condition | frames | in view | identified | lost | ambiguous | **wrong** | identified / in view |\n|---|---|---|---|---|---|---|---|\n");
+    s.push_str("\n| condition | frames | in view | identified | lost | ambiguous | **wrong** | identified / in view | in view, instrument counted | identified / those |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for (k, c) in &r.by_condition {
         let line = row(k.clone(), c);
         // One label column here.
@@ -335,6 +414,60 @@ pub fn markdown(r: &IdentityReport) -> String {
         "Of the {} in-view frames tracked both ways, {} were identified with the whole catalog deployed and {} with only their own marker.\n",
         r.own_marker_frames, r.own_marker_identified[0], r.own_marker_identified[1]
     ));
+    s.push_str(&format!(
+        "\nIdentified frames off by more than {OUTLIER_DEG}° or {OUTLIER_MM} mm: {}.\n",
+        r.outliers.len()
+    ));
+    if !r.outliers.is_empty() {
+        s.push_str("\n| frame | id | depth mm | tilt ° | noise | blur | key | error mm | error ° | reported std mm | reported std ° | points L/R | corners L/R |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        for o in r.outliers.iter().take(20) {
+            let d = &o.draw;
+            let (std, pts, cor) = o.reading.map_or(
+                ("—".to_string(), "—".to_string(), "—".to_string()),
+                |g| {
+                    (
+                        format!("{:.3} | {:.2}", g.std_mm_deg[0], g.std_mm_deg[1]),
+                        format!("{}/{}", g.points[0], g.points[1]),
+                        format!("{}/{}", g.corners[0], g.corners[1]),
+                    )
+                },
+            );
+            s.push_str(&format!(
+                "| {} | {} | {:.1} | {:.1} | {:?} | {} | {:.0} % | {:.3} | {:.2} | {std} | {pts} | {cor} |\n",
+                o.frame,
+                d.id,
+                d.depth_mm,
+                d.tilt_deg,
+                d.noise,
+                d.blur,
+                100.0 * d.hidden_fraction,
+                o.error_mm_deg[0],
+                o.error_mm_deg[1],
+            ));
+        }
+    }
+    if !r.misses.is_empty() {
+        s.push_str("\nMissed frames, the first of each reason (frame: depth mm / tilt °, hidden by the instrument):\n");
+        for (reason, list) in &r.misses {
+            let frames: Vec<String> = list
+                .iter()
+                .map(|m| {
+                    format!(
+                        "{}: {:.0} / {:.0}{}",
+                        m.frame,
+                        m.draw.depth_mm,
+                        m.draw.tilt_deg,
+                        if m.hidden_by_instrument {
+                            ", hidden"
+                        } else {
+                            ""
+                        }
+                    )
+                })
+                .collect();
+            s.push_str(&format!("- {reason}: {}\n", frames.join("; ")));
+        }
+    }
     s
 }
 

@@ -54,9 +54,18 @@ pub fn marker_region(camera: &CameraModel, lens_t_wm: &Pose) -> Roi {
 
 /// Corners of the marker at `ll_t_wm` that lens `lens` sees: inside the frame, on the face
 /// towards the lens, and not behind a hex key of `scene` (the region read-out gives the
-/// renderer no depth buffer for its truth, so this is the geometry's own). The marker's stem
-/// is coaxial and no wider, so it hides no facing corner.
-pub fn visible_corner_count(rig: &StereoRig, lens: usize, ll_t_wm: &Pose, scene: &Scene) -> usize {
+/// renderer no depth buffer for its truth, so this is the geometry's own); and of those, the
+/// ones no instrument of `scene` hides either (its stem and spacer disks, the wrist, the
+/// blades: [`Instrument::solids`](ctwin_render::Instrument::solids), what the mesh draws).
+/// A coaxial stem no wider than the marker cannot hide a facing corner (a line of sight that
+/// leaves a cylinder outwards stays outside it); its disks, 6 % wider, and a bent instrument
+/// can.
+pub fn visible_corner_counts(
+    rig: &StereoRig,
+    lens: usize,
+    ll_t_wm: &Pose,
+    scene: &Scene,
+) -> VisibleCorners {
     let (camera, ll_t_lens) = if lens == 0 {
         (&rig.left, Pose::identity())
     } else {
@@ -64,33 +73,50 @@ pub fn visible_corner_count(rig: &StereoRig, lens: usize, ll_t_wm: &Pose, scene:
     };
     let eye = nalgebra::Point3::from(ll_t_lens.translation);
     let lens_t_ll = ll_t_lens.inverse();
-    corner_positions()
-        .iter()
-        .filter(|c| {
-            let p = ll_t_wm.transform_point(c);
-            let normal = ll_t_wm.rotation * Vector3::new(c.x, c.y, 0.0);
-            if normal.dot(&(p - eye)) >= 0.0 {
-                return false;
-            }
-            let in_frame = camera
-                .project(&lens_t_ll.transform_point(&p))
-                .is_ok_and(|px| {
-                    px.x >= 0.0
-                        && px.y >= 0.0
-                        && px.x < camera.width as f64
-                        && px.y < camera.height as f64
-                });
-            in_frame
-                && !scene.occluders.iter().any(|o| match o {
-                    Occluder::HexKey {
-                        world_t_key,
-                        across_flats,
-                        length,
-                    } => segment_meets_hex_prism(world_t_key, *across_flats, *length, &eye, &p),
-                    _ => false,
-                })
-        })
-        .count()
+    let solids: Vec<ctwin_render::scene::Solid> =
+        scene.instruments.iter().flat_map(|i| i.solids()).collect();
+    let mut out = VisibleCorners::default();
+    for c in corner_positions() {
+        let p = ll_t_wm.transform_point(&c);
+        let normal = ll_t_wm.rotation * Vector3::new(c.x, c.y, 0.0);
+        if normal.dot(&(p - eye)) >= 0.0 {
+            continue;
+        }
+        let in_frame = camera
+            .project(&lens_t_ll.transform_point(&p))
+            .is_ok_and(|px| {
+                px.x >= 0.0
+                    && px.y >= 0.0
+                    && px.x < camera.width as f64
+                    && px.y < camera.height as f64
+            });
+        let keyed = scene.occluders.iter().any(|o| match o {
+            Occluder::HexKey {
+                world_t_key,
+                across_flats,
+                length,
+            } => segment_meets_hex_prism(world_t_key, *across_flats, *length, &eye, &p),
+            _ => false,
+        });
+        if !in_frame || keyed {
+            continue;
+        }
+        out.geometry += 1;
+        if !solids.iter().any(|s| s.blocks(&p, &eye)) {
+            out.unhidden += 1;
+        }
+    }
+    out
+}
+
+/// How many corners a lens sees of a marker: by the geometry (in the frame, facing, not behind
+/// a key), and of those, not hidden by an instrument.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct VisibleCorners {
+    /// In the frame, facing the lens, not behind a key.
+    pub geometry: usize,
+    /// Of those, not behind an instrument either.
+    pub unhidden: usize,
 }
 
 /// Whether the segment `from`–`to` (world) passes through the hexagonal prism the renderer
@@ -140,6 +166,38 @@ fn segment_meets_hex_prism(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_instrument_in_front_hides_corners_and_the_markers_own_coaxial_stem_does_not() {
+        use crate::scene::{Placement, instrument_for, ll_t_wm};
+        let rig = StereoRig::default_endoscope();
+        for tilt_deg in [35.0, 60.0, 85.0] {
+            let pose = ll_t_wm(&Placement {
+                depth: 0.07,
+                tilt: f64::to_radians(tilt_deg),
+                roll: 0.4,
+                lateral: [0.0, 0.0],
+                azimuth: 1.0,
+            });
+            let own = Scene {
+                instruments: vec![instrument_for(&pose)],
+                ..Scene::default()
+            };
+            let seen = visible_corner_counts(&rig, 0, &pose, &own);
+            assert!(seen.geometry >= 5, "{tilt_deg}°: {seen:?}");
+            assert_eq!(seen.unhidden, seen.geometry, "{tilt_deg}°: {seen:?}");
+            // A second instrument's shaft 20 mm in front, across the marker: it hides some.
+            let across = Pose::new(
+                nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 1.2),
+                pose.translation - Vector3::new(0.0, 0.0, 0.02),
+            );
+            let mut crossed = own.clone();
+            crossed.instruments.push(instrument_for(&across));
+            let hidden = visible_corner_counts(&rig, 0, &pose, &crossed);
+            assert_eq!(hidden.geometry, seen.geometry);
+            assert!(hidden.unhidden < seen.unhidden, "{tilt_deg}°: {hidden:?}");
+        }
+    }
 
     #[test]
     fn a_segment_through_a_hex_key_is_blocked_and_one_beside_it_is_not() {

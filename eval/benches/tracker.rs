@@ -127,6 +127,20 @@ fn tracker(c: &mut Criterion) {
         .collect();
     let mut whole = Tracker::new(rig.clone(), &all, TrackerConfig::default()).unwrap();
     assert!(whole.track(&l1, &r1, &[]).unwrap()[3].ll_t_wm.is_some());
+    for (label, tracker) in [("one marker", &mut t1), ("whole catalog", &mut whole)] {
+        tracker.reset();
+        let (_, t) = tracker.track_timed(&l1, &r1, &[]).unwrap();
+        eprintln!(
+            "first detection, {label}: total {:.1} ms; per lens (left, right) corner maps \
+             {:.1}, {:.1} ms, detection {:.1}, {:.1} ms; fusion {:.1} ms",
+            t.total * 1e3,
+            t.lens[0].corner_maps * 1e3,
+            t.lens[1].corner_maps * 1e3,
+            t.lens[0].detect * 1e3,
+            t.lens[1].detect * 1e3,
+            t.fuse * 1e3,
+        );
+    }
     group.bench_function("first_detection_one_marker_whole_catalog", |b| {
         b.iter(|| {
             whole.reset();

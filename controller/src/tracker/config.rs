@@ -14,8 +14,17 @@ pub struct TrackerConfig {
     /// While at least one marker is tracked, search the whole images for lost markers only
     /// every this many frames (1: every frame).
     pub full_search_interval: u32,
-    /// Fewest corners of a row in one lens to estimate a pose from it.
+    /// Fewest points per lens of a pose reported as tracked (the judge asks twice this of a
+    /// searched reading).
     pub min_corners: usize,
+    /// Fewest corners of a ray-searched row in one lens to read it (IPPE needs four). Four,
+    /// not five: a shallow or far view often shows a row of four, and the identity rule
+    /// (the distinctive units, the margin over every other deployed marker) and the judge's
+    /// point counts still stand over it — in 600 sweep frames of `ctwin eval identity` it
+    /// read 22 more markers (429 → 451), none wrongly, the errors unchanged. Recordings made
+    /// before it existed read as five.
+    #[serde(default = "five_corner_rows")]
+    pub min_row_corners: usize,
     /// Largest RMS reprojection error (px, per lens) of a pose reported as tracked. A lens with
     /// three points or more is judged on its RMS about its residuals' mean, that mean being
     /// bounded by `max_lens_shift_px` instead.
@@ -55,6 +64,10 @@ fn follow_by_default() -> bool {
     true
 }
 
+fn five_corner_rows() -> usize {
+    5
+}
+
 impl Default for TrackerConfig {
     fn default() -> Self {
         Self {
@@ -63,6 +76,7 @@ impl Default for TrackerConfig {
             misses_before_full_search: 10,
             full_search_interval: 10,
             min_corners: 5,
+            min_row_corners: 4,
             max_rms_px: 0.6,
             max_lens_shift_px: 2.0,
             max_position_std: 0.25e-3,
@@ -73,5 +87,19 @@ impl Default for TrackerConfig {
             follow: true,
             polish: true,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_made_before_four_corner_rows_reads_its_rows_of_five() {
+        let mut old = toml::Table::try_from(TrackerConfig::default()).unwrap();
+        assert!(old.remove("min_row_corners").is_some());
+        let read: TrackerConfig = old.try_into().unwrap();
+        assert_eq!(read.min_row_corners, 5);
+        assert_eq!(TrackerConfig::default().min_row_corners, 4);
     }
 }

@@ -60,23 +60,28 @@ fn gaussian_smooth(
     // Horizontal pass over rows grown.y0 - r .. grown.y1 + r.
     let rows = gh + 2 * r as usize;
     sized(horizontal, rows * gw);
+    // Both passes run tap by tap over whole rows (each pixel's sum in tap order, as one
+    // pixel at a time would add them), so that the rows vectorise.
+    let x0 = (grown.x0 - r - image.rect().x0) as usize;
     for j in 0..rows {
         let y = grown.y0 - r + j as i32;
         let row = &image.data()[(y - image.rect().y0) as usize * src_w..][..src_w];
-        for i in 0..gw {
-            let x = grown.x0 + i as i32 - r - image.rect().x0;
-            let taps = &row[x as usize..x as usize + kernel.len()];
-            horizontal[j * gw + i] = taps.iter().zip(kernel).map(|(a, b)| a * b).sum();
+        let out = &mut horizontal[j * gw..][..gw];
+        for (k, &w) in kernel.iter().enumerate() {
+            let taps = &row[x0 + k..][..gw];
+            for (o, &t) in out.iter_mut().zip(taps) {
+                *o += t * w;
+            }
         }
     }
     sized(smooth, gh * gw);
     for j in 0..gh {
-        for i in 0..gw {
-            let mut acc = 0.0;
-            for (k, w) in kernel.iter().enumerate() {
-                acc += w * horizontal[(j + k) * gw + i];
+        let out = &mut smooth[j * gw..][..gw];
+        for (k, &w) in kernel.iter().enumerate() {
+            let taps = &horizontal[(j + k) * gw..][..gw];
+            for (o, &t) in out.iter_mut().zip(taps) {
+                *o += w * t;
             }
-            smooth[j * gw + i] = acc;
         }
     }
 }
@@ -169,14 +174,27 @@ impl CornerMaps {
         for v in [&mut ix, &mut iy, &mut cl] {
             sized(v, w * h);
         }
-        let s = |i: usize, j: usize| smooth[j * gw + i];
         for j in 0..h {
+            // Rows j + 1 ..= j + 3 of the smoothed region (the map's row j is its j + 2), each
+            // read at columns 1 ..= w + 2: a row at a time, with the reads in bounds once.
+            let above = &smooth[(j + 1) * gw..][..w + 4];
+            let centre = &smooth[(j + 2) * gw..][..w + 4];
+            let below = &smooth[(j + 3) * gw..][..w + 4];
+            let s = |i: usize, row: usize| match row {
+                0 => above[i],
+                1 => centre[i],
+                _ => below[i],
+            };
+            let (ix, iy, cl) = (
+                &mut ix[j * w..][..w],
+                &mut iy[j * w..][..w],
+                &mut cl[j * w..][..w],
+            );
             for i in 0..w {
-                let (dx, dy, likelihood) = likelihood_at(&s, i + 2, j + 2, sigma);
-                let k = j * w + i;
-                ix[k] = dx;
-                iy[k] = dy;
-                cl[k] = likelihood;
+                let (dx, dy, likelihood) = likelihood_at(&s, i + 2, 1, sigma);
+                ix[i] = dx;
+                iy[i] = dy;
+                cl[i] = likelihood;
             }
         }
         Some(Self {
@@ -323,6 +341,61 @@ pub(crate) mod tests {
             y1: h as i32,
         };
         GreyImage::new(w, h, rect, data).expect("a whole frame")
+    }
+
+    /// The maps as eq. (1) reads, one pixel at a time (the Gaussian's taps summed per pixel,
+    /// the derivatives read from the smoothed image by coordinates): the row-wise passes
+    /// must give the same numbers to the bit.
+    #[test]
+    fn row_wise_maps_equal_the_pixel_by_pixel_definition() {
+        let (w, h) = (53u32, 41u32);
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let data: Vec<f32> = (0..w * h)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 40) as f32 / (1u64 << 24) as f32
+            })
+            .collect();
+        let image = whole_frame(w, h, data.clone());
+        let want = Rect {
+            x0: 3,
+            y0: 6,
+            x1: 47,
+            y1: 38,
+        };
+        let maps = CornerMaps::compute(&image, &want).expect("maps");
+        let kernel = gaussian_kernel(SMOOTHING_SIGMA);
+        let r = (kernel.len() / 2) as i32;
+        let pixel = |x: i32, y: i32| data[(y * w as i32 + x) as usize];
+        let horizontal = |x: i32, y: i32| -> f32 {
+            let mut acc = 0.0;
+            for (k, wk) in kernel.iter().enumerate() {
+                acc += pixel(x - r + k as i32, y) * wk;
+            }
+            acc
+        };
+        let smooth = |x: i32, y: i32| -> f32 {
+            let mut acc = 0.0;
+            for (k, wk) in kernel.iter().enumerate() {
+                acc += wk * horizontal(x, y - r + k as i32);
+            }
+            acc
+        };
+        let (x0, y0) = (maps.rect.x0, maps.rect.y0);
+        let s = |i: usize, j: usize| smooth(x0 - 2 + i as i32, y0 - 2 + j as i32);
+        let mw = maps.rect.width();
+        assert!(mw > 30 && maps.rect.height() > 20, "{:?}", maps.rect);
+        for j in 0..maps.rect.height() {
+            for i in 0..mw {
+                let (dx, dy, c) = likelihood_at(&s, i + 2, j + 2, SMOOTHING_SIGMA);
+                let k = j * mw + i;
+                assert_eq!(maps.ix[k].to_bits(), dx.to_bits(), "ix at {i}, {j}");
+                assert_eq!(maps.iy[k].to_bits(), dy.to_bits(), "iy at {i}, {j}");
+                assert_eq!(maps.cl[k].to_bits(), c.to_bits(), "cl at {i}, {j}");
+            }
+        }
     }
 
     /// A checkerboard X-corner at (cx, cy), turned by `angle`.

@@ -27,7 +27,7 @@ pub enum LossReason {
     NotSearched,
     /// No candidate matched a first-corner template (§III.A.2).
     FirstCornerNotFound,
-    /// A first corner matched, but the ray search found fewer than `min_corners` (§III.A.3).
+    /// A first corner matched, but the ray search found fewer than `min_row_corners` (§III.A.3).
     RaySearchShort,
     /// A row was read, but IPPE or the distinctive units gave no identity (§III.B).
     IdentityFailed,

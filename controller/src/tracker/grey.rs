@@ -268,16 +268,18 @@ impl GreyImage {
     /// Bilinear sample at full-frame (`x`, `y`), if its four neighbours are held.
     #[inline]
     pub fn sample(&self, x: f64, y: f64) -> Option<f32> {
-        if !(x.is_finite() && y.is_finite()) {
+        let r = &self.rect;
+        // Not finite, or outside every frame a tracker reads (and beyond i32): no sample.
+        // Inside, `floor` by truncation (without SSE4.1 `f64::floor` is a library call, 3 %
+        // of a whole-catalog search).
+        if !(x.abs() < 1e9 && y.abs() < 1e9) {
             return None;
         }
-        let (xf, yf) = (x.floor(), y.floor());
-        let (xi, yi) = (xf as i32, yf as i32);
-        let r = &self.rect;
+        let (xi, yi) = (fast_floor(x), fast_floor(y));
         if xi < r.x0 || yi < r.y0 || xi + 1 >= r.x1 || yi + 1 >= r.y1 {
             return None;
         }
-        let (fx, fy) = ((x - xf) as f32, (y - yf) as f32);
+        let (fx, fy) = ((x - xi as f64) as f32, (y - yi as f64) as f32);
         let w = r.width();
         let i = (yi - r.y0) as usize * w + (xi - r.x0) as usize;
         let d = &self.data;
@@ -287,9 +289,35 @@ impl GreyImage {
     }
 }
 
+/// `x.floor()` as an integer for |x| < 1e9, without the library call.
+#[inline]
+fn fast_floor(x: f64) -> i32 {
+    let t = x as i32;
+    if (t as f64) > x { t - 1 } else { t }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fast_floor_is_floor() {
+        for x in [
+            -3.5,
+            -3.0,
+            -2.999_999,
+            -0.5,
+            -0.0,
+            0.0,
+            0.25,
+            1.0,
+            7.999_999_9,
+            1919.5,
+            -1e8 - 0.5,
+        ] {
+            assert_eq!(fast_floor(x), x.floor() as i32, "{x}");
+        }
+    }
 
     #[test]
     fn a_rectangle_of_extreme_corners_has_a_size_not_an_overflow() {

@@ -352,6 +352,14 @@ impl Tracker {
         images: [&GreyImage; 2],
         this_frame: &mut [Option<Pose>],
     ) -> MarkerEstimate {
+        // Nothing read, followed or predicted: lost, without gathering the other markers'
+        // poses (with a whole catalog deployed that gathering, once per marker, cost ~20 ms).
+        if searched.pair.iter().all(Option::is_none)
+            && searched.followed.is_none()
+            && this_frame[k].is_none()
+        {
+            return self.not_tracked(k, TrackStatus::Lost, searched.furthest);
+        }
         let occluders = follow::others(this_frame, k);
         let fused = self.fuse(k, searched.pair, images, searched.furthest, &occluders);
         let e = match searched.followed {

@@ -7,7 +7,9 @@ use super::distinctive::{self, CornerRow, Identified, identify};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;
-use super::template_match::{EDGE_WINDOWS, FirstMatch, MarkerTemplates, match_first_corner};
+use super::template_match::{
+    EDGE_WINDOWS, FirstMatch, MarkerTemplates, UnitScorers, match_first_corner,
+};
 use super::{LossReason, Tracker};
 use crate::camera::CameraModel;
 use ctwin_assets::unit::Template;
@@ -19,6 +21,7 @@ use std::collections::HashSet;
 struct WantedUnits {
     units: Vec<[u8; 4]>,
     pairs: Vec<[Template; 2]>,
+    scorers: UnitScorers,
 }
 
 impl WantedUnits {
@@ -31,7 +34,12 @@ impl WantedUnits {
                 pairs.push(templates[m].cycled);
             }
         }
-        Self { units, pairs }
+        let scorers = UnitScorers::new(&pairs);
+        Self {
+            units,
+            pairs,
+            scorers,
+        }
     }
 }
 
@@ -117,7 +125,7 @@ impl Tracker {
                     image,
                     maps,
                     corner,
-                    &search.wanted_units.pairs,
+                    &search.wanted_units.scorers,
                     prior.element_px,
                     windows,
                 );
@@ -166,7 +174,7 @@ impl Tracker {
     }
 
     /// §III.A.3: the ray search both ways from the first corner, the row in index order
-    /// (negative indices behind it); `None` when it holds fewer than the minimum of corners.
+    /// (negative indices behind it); `None` when it holds fewer than `min_row_corners`.
     fn search_row(
         &self,
         image: &GreyImage,
@@ -177,7 +185,7 @@ impl Tracker {
         let forward = ray_search(image, maps, &first.corner, first.parity, templates, 1);
         let backward = ray_search(image, maps, &first.corner, first.parity, templates, -1);
         let count = 1 + forward.len() + backward.len();
-        if count < self.config.min_corners {
+        if count < self.config.min_row_corners {
             return None;
         }
         let mut indices = Vec::with_capacity(count);

@@ -147,7 +147,9 @@ mod tests {
     use super::*;
     use crate::camera::StereoRig;
     use crate::tracker::synthetic::draw_markers;
-    use crate::tracker::template_match::{EDGE_WINDOWS, MarkerTemplates, match_first_corner};
+    use crate::tracker::template_match::{
+        EDGE_WINDOWS, MarkerTemplates, UnitScorers, match_first_corner,
+    };
     use crate::tracker::tests::placement;
     use ctwin_assets::catalog::Catalog;
     use ctwin_assets::element::elements;
@@ -176,8 +178,14 @@ mod tests {
         };
         let start = px(2);
         let cand = maps.local_maxima_near(start.x, start.y, 2.0, 0.0)[0];
-        let first =
-            match_first_corner(&img, &maps, &cand, &[t.cycled], None, &EDGE_WINDOWS[..1])[0];
+        let first = match_first_corner(
+            &img,
+            &maps,
+            &cand,
+            &UnitScorers::new(&[t.cycled]),
+            None,
+            &EDGE_WINDOWS[..1],
+        )[0];
         assert_eq!(first.parity, 0, "corner 2 is even");
         assert!((first.corner.pixel - start).norm() < 0.1);
         // `right` points towards corner 3.

@@ -171,7 +171,8 @@ fn frames(edges: &EdgePair) -> [(Vector2<f64>, Vector2<f64>); 4] {
 /// element borders dominate the large one.
 pub const EDGE_WINDOWS: [i32; 2] = [super::edge_directions::HALF, 8];
 
-/// Try a candidate as a first marker corner against `units` (each `[even, odd]` template pair).
+/// Try a candidate as a first marker corner against `units` (each `[even, odd]` template pair,
+/// prepared).
 /// `scale_hint` (px per element) narrows the scales tried; `windows` are the half-sides of
 /// the edge-direction windows whose frames are tried (in turn, the first window that gives a
 /// match ends it).
@@ -185,7 +186,7 @@ pub fn match_first_corner(
     image: &GreyImage,
     maps: &CornerMaps,
     candidate: &Candidate,
-    units: &[[Template; 2]],
+    units: &UnitScorers,
     scale_hint: Option<f64>,
     windows: &[i32],
 ) -> Vec<FirstMatch> {
@@ -213,6 +214,9 @@ struct WalshTemplate {
     quadrants: [(usize, bool); 4],
     /// `N (1 − t̄²)`: the template's sum of squares about its mean.
     squares: f64,
+    /// Its square root (the correlation's denominator is the product of the two roots: one
+    /// square root per sampling, not one per template).
+    norm: f64,
     /// Its mean (black −1, white +1).
     mean: f64,
 }
@@ -242,9 +246,11 @@ impl WalshTemplate {
             })?;
         }
         let mean = (N as f64 - 2.0 * t.0.count_ones() as f64) / N as f64;
+        let squares = N as f64 * (1.0 - mean * mean);
         Some(Self {
             quadrants,
-            squares: N as f64 * (1.0 - mean * mean),
+            squares,
+            norm: squares.sqrt(),
             mean,
         })
     }
@@ -256,6 +262,8 @@ struct Prepared {
     values: [f64; N],
     sum: f64,
     squares: f64,
+    /// `√squares`.
+    norm: f64,
     walsh: [[f64; CELLS * CELLS]; 4],
 }
 
@@ -284,10 +292,12 @@ impl Prepared {
             }
             out
         });
+        let squares: f64 = values.iter().map(|v| v * v).sum();
         Self {
             values,
             sum: values.iter().sum(),
-            squares: values.iter().map(|v| v * v).sum(),
+            squares,
+            norm: squares.sqrt(),
             walsh,
         }
     }
@@ -316,7 +326,7 @@ impl Prepared {
                 }
             })
             .sum();
-        (dot - t.mean * self.sum) / (self.squares * t.squares).sqrt()
+        (dot - t.mean * self.sum) / (self.norm * t.norm)
     }
 
     /// [`ncc`] with any template, cell by cell.
@@ -360,12 +370,24 @@ impl Scorer {
     }
 }
 
+/// Cycled-unit template pairs prepared once per search for the first-corner match (with a
+/// whole catalog deployed, 73 pairs are scored at each of up to 1200 candidates).
+#[derive(Clone, Debug)]
+pub struct UnitScorers(Vec<[Scorer; 2]>);
+
+impl UnitScorers {
+    /// The pairs `[even, odd]` of each unit, in the order the matches index them.
+    pub fn new(units: &[[Template; 2]]) -> Self {
+        Self(units.iter().map(|pair| pair.map(Scorer::new)).collect())
+    }
+}
+
 /// [`match_first_corner`] at `pixel` with the frames one pair of edge lines allows.
 fn match_with_edges(
     image: &GreyImage,
     pixel: Vector2<f64>,
     edges: &EdgePair,
-    units: &[[Template; 2]],
+    scorers: &UnitScorers,
     scale_hint: Option<f64>,
 ) -> Vec<FirstMatch> {
     let (lo, hi) = match scale_hint {
@@ -376,7 +398,6 @@ fn match_with_edges(
     const SURE: f64 = 0.92;
     // (score, unit, parity, right, up) of each frame's best match.
     type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
-    let scorers: Vec<[Scorer; 2]> = units.iter().map(|pair| pair.map(Scorer::new)).collect();
     let mut bests: Vec<Best> = Vec::with_capacity(4);
     for (r, u) in frames(edges) {
         let mut best: Option<Best> = None;
@@ -388,7 +409,7 @@ fn match_with_edges(
                     continue;
                 };
                 let prepared = Prepared::new(&samples);
-                for (k, pair) in scorers.iter().enumerate() {
+                for (k, pair) in scorers.0.iter().enumerate() {
                     for (parity, t) in pair.iter().enumerate() {
                         let score = t.ncc(&prepared);
                         if best.is_none_or(|b| score > b.0) {

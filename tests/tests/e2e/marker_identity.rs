@@ -25,3 +25,19 @@ fn rendered_markers_of_the_whole_catalog_read_as_themselves_and_never_as_others(
         report.total.in_view
     );
 }
+
+/// Frame 107 of the seed-1 sweep (a marker 74 mm away, its axis 41° to the optical axis, noise
+/// high, blur on, a hex key over 12 % of its corners) shows a row of four corners: with rows
+/// of five its search stopped at the ray search; with four it reads as itself.
+#[test]
+fn a_shallow_marker_whose_row_shows_four_corners_reads_as_itself() {
+    use ctwin_eval::identity::run_frames;
+    let report = run_frames(&[107], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, 1);
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    assert_eq!(
+        report.total.identified, 1,
+        "missed: {:?}",
+        report.missed_by_reason
+    );
+}

@@ -261,8 +261,7 @@ impl Tracker {
         observations: &[Vec<Observation>; 2],
         ll_t_wm: &Pose,
     ) -> Option<[f64; 2]> {
-        let views = self.lens_views(observations);
-        let lenses = stereo_refine::residuals_per_lens(&views, ll_t_wm)?;
+        let lenses = self.residuals(observations, ll_t_wm)?;
         let c = &self.config;
         let passes = lenses.iter().flatten().all(|l| {
             if c.max_lens_shift_px > 0.0 && l.points >= SHIFT_MIN_POINTS {
@@ -281,9 +280,19 @@ impl Tracker {
         observations: &[Vec<Observation>; 2],
         ll_t_wm: &Pose,
     ) -> Option<[f64; 2]> {
-        let views = self.lens_views(observations);
-        let lenses = stereo_refine::residuals_per_lens(&views, ll_t_wm)?;
-        Some(stereo_refine::rms_of(&lenses))
+        Some(stereo_refine::rms_of(
+            &self.residuals(observations, ll_t_wm)?,
+        ))
+    }
+
+    /// Each lens's residuals at `ll_t_wm` (`None` for a lens without points); `None` when a
+    /// point does not project.
+    fn residuals(
+        &self,
+        observations: &[Vec<Observation>; 2],
+        ll_t_wm: &Pose,
+    ) -> Option<[Option<stereo_refine::LensResiduals>; 2]> {
+        stereo_refine::residuals_per_lens(&self.lens_views(observations), ll_t_wm)
     }
 
     /// Whether a marker at `ll_t_wm` is small in the left image: its corners less than

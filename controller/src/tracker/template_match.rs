@@ -399,13 +399,41 @@ fn match_with_edges(
     // (score, unit, parity, right, up) of each frame's best match.
     type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
     let mut bests: Vec<Best> = Vec::with_capacity(4);
-    for (r, u) in frames(edges) {
+    // Frames 1 and 3 are frames 0 and 2 turned half a turn (both axes negated): the same
+    // points, the grid read backwards (the cell offsets are symmetric and exact). Each even
+    // frame's samplings, by (scale step, ratio), serve the odd frame after it.
+    let mut turned: Vec<Option<[f32; N]>> = Vec::new();
+    let frames = frames(edges);
+    for (f, &(r, u)) in frames.iter().enumerate() {
         let mut best: Option<Best> = None;
         let mut s = lo;
+        let mut step = 0;
+        if f % 2 == 0 {
+            turned.clear();
+        }
+        // (Edges along one line leave the two frames unturned: no reuse then.)
+        let reuse = f % 2 == 1 && frames[f - 1] == (-r, -u);
         'frame: while s <= hi {
-            for ratio in RATIOS {
+            for (q, ratio) in RATIOS.into_iter().enumerate() {
                 let (right, up) = (r * s, u * s * ratio);
-                let Some(samples) = sample_affine(image, pixel, right, up) else {
+                let key = step * RATIOS.len() + q;
+                let cached = reuse
+                    .then(|| turned.get(key).copied())
+                    .flatten()
+                    .map(|held| {
+                        held.map(|mut samples| {
+                            samples.reverse();
+                            samples
+                        })
+                    });
+                let samples = match cached {
+                    Some(samples) => samples,
+                    None => sample_affine(image, pixel, right, up),
+                };
+                if f % 2 == 0 {
+                    turned.push(samples);
+                }
+                let Some(samples) = samples else {
                     continue;
                 };
                 let prepared = Prepared::new(&samples);
@@ -422,6 +450,7 @@ fn match_with_edges(
                 }
             }
             s *= 1.12;
+            step += 1;
         }
         bests.extend(best.filter(|b| b.0 >= FIRST_MATCH));
     }
@@ -450,6 +479,39 @@ mod tests {
     use crate::tracker::grey::Rect;
     use ctwin_assets::element::elements;
     use ctwin_assets::unit::Unit;
+
+    #[test]
+    fn a_sampling_turned_half_a_turn_is_the_same_grid_read_backwards() {
+        // An image of anything: the claim is about the sampling points, to the bit.
+        let data: Vec<f32> = (0..80 * 60)
+            .map(|k| ((k * 7919 % 997) as f32 / 997.0).sqrt())
+            .collect();
+        let rect = Rect {
+            x0: 0,
+            y0: 0,
+            x1: 80,
+            y1: 60,
+        };
+        let img = GreyImage::new(80, 60, rect, data).expect("a whole frame");
+        let centre = Vector2::new(40.3, 29.8);
+        for (right, up) in [
+            (Vector2::new(3.7, 1.1), Vector2::new(0.6, -2.9)),
+            (Vector2::new(-5.2, 0.3), Vector2::new(-0.4, 4.45)),
+        ] {
+            let forward = sample_affine(&img, centre, right, up).expect("inside");
+            let mut turned = sample_affine(&img, centre, -right, -up).expect("inside");
+            turned.reverse();
+            assert_eq!(forward.map(f32::to_bits), turned.map(f32::to_bits));
+        }
+        // The frames an edge pair allows come in turned pairs.
+        let edges = EdgePair {
+            first: Vector2::new(0.8, 0.6),
+            second: Vector2::new(-0.28, 0.96),
+        };
+        let f = frames(&edges);
+        assert_eq!(f[1], (-f[0].0, -f[0].1));
+        assert_eq!(f[3], (-f[2].0, -f[2].1));
+    }
 
     #[test]
     fn a_drawn_unit_matches_its_template_and_not_its_turns() {

@@ -407,29 +407,24 @@ fn match_with_edges(
     for (f, &(r, u)) in frames.iter().enumerate() {
         let mut best: Option<Best> = None;
         let mut s = lo;
-        let mut step = 0;
+        // The sampling's place in the frame's scan (scale step by ratio), as in the one before.
+        let mut key = 0;
         if f % 2 == 0 {
             turned.clear();
         }
         // (Edges along one line leave the two frames unturned: no reuse then.)
         let reuse = f % 2 == 1 && frames[f - 1] == (-r, -u);
         'frame: while s <= hi {
-            for (q, ratio) in RATIOS.into_iter().enumerate() {
+            for ratio in RATIOS {
                 let (right, up) = (r * s, u * s * ratio);
-                let key = step * RATIOS.len() + q;
-                let cached = reuse
-                    .then(|| turned.get(key).copied())
-                    .flatten()
-                    .map(|held| {
-                        held.map(|mut samples| {
-                            samples.reverse();
-                            samples
-                        })
-                    });
-                let samples = match cached {
-                    Some(samples) => samples,
-                    None => sample_affine(image, pixel, right, up),
+                let samples = match turned.get(key) {
+                    Some(held) if reuse => held.map(|mut samples| {
+                        samples.reverse();
+                        samples
+                    }),
+                    _ => sample_affine(image, pixel, right, up),
                 };
+                key += 1;
                 if f % 2 == 0 {
                     turned.push(samples);
                 }
@@ -450,7 +445,6 @@ fn match_with_edges(
                 }
             }
             s *= 1.12;
-            step += 1;
         }
         bests.extend(best.filter(|b| b.0 >= FIRST_MATCH));
     }

@@ -29,7 +29,10 @@ mod report;
 mod visibility;
 
 use report::report;
-pub use report::{BinRow, Counts, IdentityReport, WrongIdentity, markdown};
+pub use report::{
+    BinRow, Counts, IdentityReport, MISSES_LISTED_PER_REASON, Miss, OUTLIER_DEG, OUTLIER_MM,
+    Outlier, WrongIdentity, markdown,
+};
 pub use visibility::{REGION_MARGIN_PX, VisibleCorners, marker_region, visible_corner_counts};
 /// Depth bin edges (mm).
 pub const DEPTH_BINS_MM: [f64; 5] = [35.0, 50.0, 70.0, 90.0, 120.0];

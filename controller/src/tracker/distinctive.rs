@@ -3,13 +3,15 @@
 //! IPPE solutions and template-matched, giving the roll (which corner lies under 'A'), the
 //! marker identity and the right IPPE solution.
 
+use super::edge_align::{EdgeLens, EdgeModel, PolishSettings, polish};
 use super::grey::GreyImage;
 use super::ippe::ippe;
+use super::stereo_fusion::facing_cosine;
 use super::stereo_refine::{LensObservations, Observation, refine_pose};
 use super::template_match::{MarkerTemplates, ncc, sample_surface};
 use crate::Pose;
 use crate::camera::CameraModel;
-use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, RADIUS};
+use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, RADIUS, corner_positions};
 use nalgebra::{Point3, Rotation3, Vector2, Vector3};
 
 /// Correlation a distinctive unit must reach to count as seen.
@@ -46,6 +48,10 @@ pub struct Identified {
     pub units_seen: usize,
     /// Whether the next-best reading came within [`IDENTITY_MARGIN`].
     pub ambiguous: bool,
+    /// How far (summed correlation) the next-best reading, of any marker, roll or pose, fell
+    /// behind this one; infinite when there was none. Two lenses whose best readings name the
+    /// same marker add their margins (see `stereo_fusion`).
+    pub margin: f64,
 }
 
 pub use crate::error::IdentifyError;
@@ -61,13 +67,16 @@ pub fn identify(
     templates: &[MarkerTemplates],
     candidates: &[usize],
     others: &[usize],
+    cycled_edges: Option<&EdgeModel>,
 ) -> Result<Identified, IdentifyError> {
     let poses = row_poses(camera, row)?;
     let cycled = candidates
         .first()
         .map(|&m| templates[m].cycled)
         .ok_or(IdentifyError::NoDistinctiveUnit)?;
+    let markers = || candidates.iter().chain(others).copied();
     let mut readings = Vec::new();
+    let mut standing = Vec::new();
     for (p, lens_t_wma) in poses.iter().enumerate() {
         if !faces_camera(lens_t_wma, &row.indices) {
             continue;
@@ -77,16 +86,157 @@ pub fn identify(
         if row_agreement(image, camera, lens_t_wma, row, &cycled) < CYCLED_AGREEMENT {
             continue;
         }
-        let under = Under {
-            image,
-            camera,
-            pose: p,
-            lens_t_wma,
-        };
-        let markers = candidates.iter().chain(others).copied();
-        read_distinctive_row(&under, row, templates, markers, &mut readings);
+        standing.push(p);
+        let samples = span_samples(image, camera, lens_t_wma, row);
+        read_distinctive_units(&samples, p, row.parity, templates, markers(), &mut readings);
     }
-    best_reading(readings, &poses, row, others)
+    let over_row = best_reading(readings, &poses, row, others);
+    let settled = match &over_row {
+        Ok(id) => !id.ambiguous,
+        Err(e) => matches!(e, IdentifyError::OtherMarker(_)),
+    };
+    let Some(model) = cycled_edges.filter(|_| !settled) else {
+        return over_row;
+    };
+    // The row's span left the identity open: the whole arc the lens sees, under poses that
+    // the cycled band pins over all of it.
+    let mut arc_poses = poses;
+    let mut readings = Vec::new();
+    for &p in &standing {
+        let Some(polished) = polish_on_cycled_band(image, camera, row, model, &poses[p]) else {
+            continue;
+        };
+        arc_poses[p] = polished;
+        let samples = arc_samples(image, camera, &polished, row);
+        read_distinctive_units(&samples, p, row.parity, templates, markers(), &mut readings);
+    }
+    if readings.is_empty() {
+        return over_row;
+    }
+    match (best_reading(readings, &arc_poses, row, others), &over_row) {
+        // The arc's reading stands in for the row's where it names a rival, or leads by more.
+        (Err(IdentifyError::OtherMarker(m)), _) => Err(IdentifyError::OtherMarker(m)),
+        (Ok(arc), Ok(row)) if arc.margin > row.margin => Ok(arc),
+        (Ok(arc), Err(_)) => Ok(arc),
+        _ => over_row,
+    }
+}
+
+/// Least share of the cycled band's edges that must read with the print's polarity under the
+/// pose polished on them for the whole arc to be read under it.
+pub const ARC_POLARITY: f64 = 0.8;
+/// Least facing cosine of a distinctive unit read over the whole arc: nearer grazing, its
+/// 8×8 samples cover a sliver of the unit.
+pub const ARC_FACING_COSINE: f64 = 0.3;
+
+/// `lens_T_wmA` polished in this lens on the edges of the cycled band (`model`, the same for
+/// every marker of the row's cycled unit and repeating every two corners, so the row's parity
+/// places it) and the row's corners: a pose pinned over the whole band the lens sees, where
+/// IPPE on the row alone is pinned over the row's span. `None` when the polish fails or the
+/// band does not read as printed under it ([`ARC_POLARITY`]).
+fn polish_on_cycled_band(
+    image: &GreyImage,
+    camera: &CameraModel,
+    row: &CornerRow,
+    model: &EdgeModel,
+    lens_t_wma: &Pose,
+) -> Option<Pose> {
+    // {wmA} is {wm} turned by the parity's corners about z (any roll of that parity places
+    // the cycled band alike).
+    let turn = |corners: f64| {
+        Pose::from_rotation(Rotation3::from_axis_angle(
+            &Vector3::z_axis(),
+            corners * BETA,
+        ))
+    };
+    let wm_corners = corner_positions();
+    let observations: Vec<Observation> = row
+        .indices
+        .iter()
+        .zip(&row.pixels)
+        .map(|(&j, px)| Observation {
+            wm_p: wm_corners[(row.parity as i32 + j).rem_euclid(CORNERS as i32) as usize],
+            pixel: nalgebra::Point2::new(px.x, px.y),
+        })
+        .collect();
+    let lens = EdgeLens {
+        camera,
+        lens_t_ll: Pose::identity(),
+        image,
+        points: &observations,
+    };
+    // The polish fits two lenses; the second is this one again with all its edges hidden and
+    // no corners, so it adds nothing.
+    let lenses = [
+        lens,
+        EdgeLens {
+            camera,
+            lens_t_ll: Pose::identity(),
+            image,
+            points: &[],
+        },
+    ];
+    let start = *lens_t_wma * turn(-(row.parity as f64));
+    let polished = polish(
+        &lenses,
+        model,
+        &start,
+        &PolishSettings::default(),
+        &|l, _| l == 1,
+    )?;
+    (polished.polarity[0] >= ARC_POLARITY).then(|| polished.ll_t_wm * turn(row.parity as f64))
+}
+
+/// A distinctive unit's samples (or `None` where it does not face the lens) by relative
+/// corner index.
+type UnitSamples = Vec<(i32, Option<[f32; 64]>)>;
+
+/// The units over the row's span and one corner beyond each end, those that face the lens.
+fn span_samples(
+    image: &GreyImage,
+    camera: &CameraModel,
+    lens_t_wma: &Pose,
+    row: &CornerRow,
+) -> UnitSamples {
+    let (jmin, jmax) = (
+        *row.indices.iter().min().expect("non-empty"),
+        *row.indices.iter().max().expect("non-empty"),
+    );
+    (jmin - 1..=jmax + 1)
+        .map(|j| {
+            let a = j as f64 * BETA;
+            let facing = facing_at(lens_t_wma, a);
+            (
+                j,
+                facing
+                    .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
+                    .flatten(),
+            )
+        })
+        .collect()
+}
+
+/// The units all round the marker, each once, that face the lens by [`ARC_FACING_COSINE`].
+fn arc_samples(
+    image: &GreyImage,
+    camera: &CameraModel,
+    lens_t_wma: &Pose,
+    row: &CornerRow,
+) -> UnitSamples {
+    let jmin = *row.indices.iter().min().expect("non-empty");
+    (jmin - 11..=jmin + 12)
+        .map(|j| {
+            let a = j as f64 * BETA;
+            let centre = Point3::new(RADIUS * a.cos(), RADIUS * a.sin(), DISTINCTIVE_Z);
+            let faces = facing_cosine(lens_t_wma, centre) >= ARC_FACING_COSINE;
+            (
+                j,
+                faces
+                    .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
+                    .flatten(),
+            )
+        })
+        .collect()
 }
 
 /// One reading of the distinctive row: its summed correlation, under which IPPE pose, as
@@ -143,50 +293,21 @@ fn row_poses(camera: &CameraModel, row: &CornerRow) -> Result<[Pose; 2], Identif
     }))
 }
 
-/// One lens's image under one of the row's IPPE poses (`pose`, its index).
-struct Under<'a> {
-    image: &'a GreyImage,
-    camera: &'a CameraModel,
+/// Every reading of the distinctive units sampled (`samples`, under IPPE pose `pose` of a row
+/// of parity `parity`) into `readings`: each of `markers` at each roll of that parity, scored
+/// on the units whose corner index is a multiple of four.
+fn read_distinctive_units(
+    samples: &UnitSamples,
     pose: usize,
-    lens_t_wma: &'a Pose,
-}
-
-/// Every reading of the distinctive row under one pose, into `readings`: each of `markers` at
-/// each roll of the row's parity, scored on the units above every fourth corner of the row's
-/// span (and one beyond each end) that faces the lens.
-fn read_distinctive_row(
-    under: &Under<'_>,
-    row: &CornerRow,
+    parity: usize,
     templates: &[MarkerTemplates],
     markers: impl Iterator<Item = usize>,
     readings: &mut Vec<Reading>,
 ) {
-    let Under {
-        image,
-        camera,
-        pose,
-        lens_t_wma,
-    } = *under;
-    let (jmin, jmax) = (
-        *row.indices.iter().min().expect("non-empty"),
-        *row.indices.iter().max().expect("non-empty"),
-    );
-    let samples: Vec<(i32, Option<[f32; 64]>)> = (jmin - 1..=jmax + 1)
-        .map(|j| {
-            let a = j as f64 * BETA;
-            let facing = facing_at(lens_t_wma, a);
-            (
-                j,
-                facing
-                    .then(|| sample_surface(image, camera, lens_t_wma, a, DISTINCTIVE_Z))
-                    .flatten(),
-            )
-        })
-        .collect();
     for m in markers {
-        for roll in (row.parity..CORNERS).step_by(2) {
+        for roll in (parity..CORNERS).step_by(2) {
             let (mut sum, mut seen) = (0.0, 0);
-            for (j, s) in &samples {
+            for (j, s) in samples {
                 let i = (roll as i32 + j).rem_euclid(CORNERS as i32) as usize;
                 if !i.is_multiple_of(4) {
                     continue;
@@ -229,9 +350,8 @@ fn best_reading(
     if seen == 0 {
         return Err(IdentifyError::NoDistinctiveUnit);
     }
-    let ambiguous = readings
-        .get(1)
-        .is_some_and(|r| r.score > score - IDENTITY_MARGIN);
+    let margin = readings.get(1).map_or(f64::INFINITY, |r| score - r.score);
+    let ambiguous = margin < IDENTITY_MARGIN;
     if others.contains(&m) {
         return Err(IdentifyError::OtherMarker(m));
     }
@@ -251,6 +371,7 @@ fn best_reading(
         score,
         units_seen: seen,
         ambiguous,
+        margin,
     })
 }
 
@@ -329,7 +450,7 @@ mod tests {
             pixels,
             parity: 1,
         };
-        let id = identify(&img, &rig.left, &row, &templates, &[0, 1], &[]).unwrap();
+        let id = identify(&img, &rig.left, &row, &templates, &[0, 1], &[], None).unwrap();
         assert_eq!(id.marker, 0);
         assert!(!id.ambiguous);
         assert_eq!(id.corners[0].0, 3);
@@ -338,10 +459,85 @@ mod tests {
         assert!(d < 0.5e-3 && r < 2f64.to_radians(), "{d} {r}");
         // Looking only for 4 while 3 is deployed: the row is 3's, not a misread 4.
         assert_eq!(
-            identify(&img, &rig.left, &row, &templates, &[1], &[0]).unwrap_err(),
+            identify(&img, &rig.left, &row, &templates, &[1], &[0], None).unwrap_err(),
             IdentifyError::OtherMarker(0)
         );
         // Looking only for 4, 3 not deployed: no distinctive unit of 4 is there.
-        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[]).is_err());
+        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[], None).is_err());
+    }
+
+    #[test]
+    fn a_row_whose_own_unit_is_hidden_reads_from_the_rest_of_the_arc() {
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let e = elements();
+        let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
+        let templates: Vec<_> = designs
+            .iter()
+            .map(|d| MarkerTemplates::new(d, &e))
+            .collect();
+        let model = crate::tracker::edge_align::EdgeModel::new(&designs[0], &e).cycled_band();
+        // Corner 8 faces the lens; the row is corners 6 to 9, whose span (one corner beyond
+        // each end) holds one distinctive unit, C above corner 8.
+        let truth = placement(0.06, 85f64.to_radians(), -8.0 * BETA, [0.001, 0.0]);
+        let mut img = draw_markers(&rig.left, &[(truth, &designs[0])]);
+        // Unit C painted over mid-grey, as a smear on the lens would hide it.
+        let (w, rect) = (img.rect().width(), *img.rect());
+        let data = img.data_mut();
+        for a in 0..=60 {
+            for z in 0..=60 {
+                let angle = (7.0 + a as f64 / 30.0) * BETA;
+                let z =
+                    DISTINCTIVE_Z + (z as f64 / 30.0 - 1.0) * 1.1 * ctwin_assets::geometry::ELEMENT;
+                let p = Point3::new(RADIUS * angle.cos(), RADIUS * angle.sin(), z);
+                let q = rig.left.project(&truth.transform_point(&p)).unwrap();
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (x, y) = (q.x as i32 + dx - rect.x0, q.y as i32 + dy - rect.y0);
+                        data[y as usize * w + x as usize] = 0.5;
+                    }
+                }
+            }
+        }
+        let pixels: Vec<_> = (6..10)
+            .map(|i| {
+                let p = rig
+                    .left
+                    .project(&truth.transform_point(&corner_positions()[i]))
+                    .unwrap();
+                Vector2::new(p.x, p.y)
+            })
+            .collect();
+        let row = CornerRow {
+            indices: (0..4).collect(),
+            pixels,
+            parity: 0,
+        };
+        // The row's span alone cannot tell.
+        let over_row = identify(&img, &rig.left, &row, &templates, &[0, 1], &[], None);
+        assert!(
+            over_row.as_ref().map_or(true, |id| id.ambiguous),
+            "{over_row:?}"
+        );
+        // The arc, under the pose the cycled band pins, shows units B and D.
+        let id = identify(
+            &img,
+            &rig.left,
+            &row,
+            &templates,
+            &[0, 1],
+            &[],
+            Some(&model),
+        )
+        .unwrap();
+        assert_eq!(id.marker, 0);
+        assert!(!id.ambiguous, "margin {}", id.margin);
+        assert_eq!(id.corners[0].0, 6);
+        assert!(id.units_seen >= 2, "{}", id.units_seen);
+        let d = (id.lens_t_wm.translation - truth.translation).norm();
+        let r = crate::pose::angle_error(&id.lens_t_wm.rotation, &truth.rotation).norm();
+        assert!(d < 0.5e-3 && r < 2f64.to_radians(), "{d} {r}");
+        // The other marker of the cycled unit, alone deployed, is not read into it.
+        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[], Some(&model)).is_err());
     }
 }

@@ -84,6 +84,20 @@ impl EdgeModel {
         Self { edges }
     }
 
+    /// Only the edges of the cycled rows (|z| ≤ one element, with the blank margins' borders):
+    /// those every marker of one cycled unit shares, repeating every two corners, so that a
+    /// pose can be polished on them before the marker is known.
+    pub fn cycled_band(&self) -> Self {
+        Self {
+            edges: self
+                .edges
+                .iter()
+                .filter(|e| e.mid.z.abs() <= ELEMENT * (1.0 + 1e-9))
+                .copied()
+                .collect(),
+        }
+    }
+
     /// Number of edges.
     pub fn len(&self) -> usize {
         self.edges.len()
@@ -411,6 +425,45 @@ mod tests {
             let d = (e.dark - e.mid).norm() + (e.light - e.mid).norm();
             assert!(d < 1.01 * ELEMENT / CELLS as f64 * 1.0 + 1e-9, "{d}");
         }
+    }
+
+    #[test]
+    fn the_cycled_band_is_shared_by_a_cycled_unit_and_repeats_every_two_corners() {
+        let catalog = Catalog::committed().unwrap();
+        let e = elements();
+        // Markers 3 and 4 share their cycled unit, not their distinctive units.
+        let (a, b) = (catalog.marker(3).unwrap(), catalog.marker(4).unwrap());
+        assert_eq!(a.cycled, b.cycled);
+        let (full, band) = (EdgeModel::new(&a, &e), EdgeModel::new(&a, &e).cycled_band());
+        assert!(
+            band.len() > 200 && band.len() < full.len(),
+            "{} of {}",
+            band.len(),
+            full.len()
+        );
+        assert!(
+            band.edges
+                .iter()
+                .all(|m| m.mid.z.abs() <= ELEMENT * 1.000001)
+        );
+        assert_eq!(band, EdgeModel::new(&b, &e).cycled_band());
+        assert_ne!(full, EdgeModel::new(&b, &e));
+        // Turned by two corner spacings, every edge lands on one of the band's with the same
+        // polarity; by one, most do not.
+        let lands = |turn: f64| {
+            let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), turn);
+            band.edges
+                .iter()
+                .filter(|m| {
+                    let (mid, dark) = (r * m.mid, r * m.dark);
+                    band.edges
+                        .iter()
+                        .any(|o| (o.mid - mid).norm() < 1e-9 && (o.dark - dark).norm() < 1e-9)
+                })
+                .count()
+        };
+        assert_eq!(lands(2.0 * BETA), band.len());
+        assert!(lands(BETA) < band.len() * 3 / 4, "{}", lands(BETA));
     }
 
     #[test]

@@ -83,6 +83,8 @@ pub struct Tracker {
     templates: Vec<MarkerTemplates>,
     /// Each marker's cell edges, for the polish.
     edge_models: Vec<edge_align::EdgeModel>,
+    /// The cycled band's edges of each cycled unit deployed (the same for all its markers).
+    cycled_bands: Vec<([u8; 4], edge_align::EdgeModel)>,
     states: Vec<MarkerState>,
     /// Frames since the whole images were last searched.
     frames_since_full_search: u32,
@@ -106,17 +108,26 @@ impl Tracker {
             }
         }
         let e = elements();
+        let templates: Vec<MarkerTemplates> = markers
+            .iter()
+            .map(|m| MarkerTemplates::new(m, &e))
+            .collect();
+        let edge_models: Vec<edge_align::EdgeModel> = markers
+            .iter()
+            .map(|m| edge_align::EdgeModel::new(m, &e))
+            .collect();
+        let mut cycled_bands: Vec<([u8; 4], edge_align::EdgeModel)> = Vec::new();
+        for (t, model) in templates.iter().zip(&edge_models) {
+            if !cycled_bands.iter().any(|(u, _)| *u == t.cycled_unit) {
+                cycled_bands.push((t.cycled_unit, model.cycled_band()));
+            }
+        }
         Ok(Self {
             rig,
             config,
-            templates: markers
-                .iter()
-                .map(|m| MarkerTemplates::new(m, &e))
-                .collect(),
-            edge_models: markers
-                .iter()
-                .map(|m| edge_align::EdgeModel::new(m, &e))
-                .collect(),
+            templates,
+            edge_models,
+            cycled_bands,
             states: vec![MarkerState::default(); markers.len()],
             frames_since_full_search: u32::MAX,
             spare_maps: Default::default(),

@@ -235,6 +235,7 @@ impl Tracker {
             &self.templates,
             &wanted_with_unit,
             &others,
+            self.cycled_band(unit),
         ) {
             Ok(identified) => RowReading::Marker(
                 identified,
@@ -253,6 +254,16 @@ impl Tracker {
             }),
             Err(_) => RowReading::Failed,
         }
+    }
+}
+
+impl Tracker {
+    /// The cycled band's edges of cycled unit `unit`, when a deployed marker has it.
+    fn cycled_band(&self, unit: [u8; 4]) -> Option<&super::edge_align::EdgeModel> {
+        self.cycled_bands
+            .iter()
+            .find(|(u, _)| *u == unit)
+            .map(|(_, model)| model)
     }
 }
 

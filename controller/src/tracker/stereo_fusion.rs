@@ -323,9 +323,7 @@ impl Tracker {
         furthest: LossReason,
         ll_occluders: &[Pose],
     ) -> MarkerEstimate {
-        let confident: Vec<usize> = (0..2)
-            .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
-            .collect();
+        let confident = confident_lenses(pair);
         if confident.is_empty() {
             return if pair.iter().any(|r| r.is_some()) {
                 self.not_tracked(k, TrackStatus::Ambiguous, LossReason::Ambiguous)
@@ -518,5 +516,54 @@ impl Tracker {
             fit: f,
             observations,
         })
+    }
+}
+
+/// The lenses whose identity stands: each one that read the marker with the margin of
+/// [`IDENTITY_MARGIN`](super::distinctive::IDENTITY_MARGIN), or, where neither did alone, both
+/// when both read it as their best and their margins add up to it. The sum is the margin of
+/// the two lenses' correlations summed: any rival reading scored at most each lens's
+/// runner-up, so the marker leads every rival by at least the sum.
+fn confident_lenses(pair: &[Option<Identified>; 2]) -> Vec<usize> {
+    let alone: Vec<usize> = (0..2)
+        .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
+        .collect();
+    if !alone.is_empty() {
+        return alone;
+    }
+    match pair {
+        [Some(l), Some(r)] if l.margin + r.margin >= super::distinctive::IDENTITY_MARGIN => {
+            vec![0, 1]
+        }
+        _ => Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(ambiguous: bool, margin: f64) -> Identified {
+        Identified {
+            marker: 0,
+            lens_t_wm: Pose::identity(),
+            corners: Vec::new(),
+            score: 1.0,
+            units_seen: 1,
+            ambiguous,
+            margin,
+        }
+    }
+
+    #[test]
+    fn two_lenses_short_of_the_margin_alone_stand_together_when_their_margins_add_up_to_it() {
+        let m = super::super::distinctive::IDENTITY_MARGIN;
+        let both = |a: Identified, b: Identified| confident_lenses(&[Some(a), Some(b)]);
+        assert_eq!(both(reading(true, 0.6 * m), reading(true, 0.5 * m)), [0, 1]);
+        assert!(both(reading(true, 0.4 * m), reading(true, 0.5 * m)).is_empty());
+        // A lens sure alone stands alone: the doubtful one's start is not tried.
+        assert_eq!(both(reading(true, 0.9 * m), reading(false, 2.0 * m)), [1]);
+        // One lens short of the margin, the other without a reading: nothing stands.
+        assert!(confident_lenses(&[Some(reading(true, 0.9 * m)), None]).is_empty());
     }
 }

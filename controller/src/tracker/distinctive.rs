@@ -11,7 +11,9 @@ use super::stereo_refine::{LensObservations, Observation, refine_pose};
 use super::template_match::{MarkerTemplates, ncc, sample_surface};
 use crate::Pose;
 use crate::camera::CameraModel;
-use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, RADIUS, corner_positions};
+use ctwin_assets::geometry::{
+    BETA, CORNERS, DISTINCTIVE, DISTINCTIVE_Z, ELEMENT, RADIUS, corner_positions,
+};
 use nalgebra::{Point3, Rotation3, Vector2, Vector3};
 
 /// Correlation a distinctive unit must reach to count as seen.
@@ -122,6 +124,58 @@ pub fn identify(
     }
 }
 
+/// A row too short for IPPE read from pose hypotheses `starts` (`lens_T_wmA`, x through the
+/// row's relative corner 0; see [`corner_frame`](super::corner_frame)): each polished on the
+/// cycled band near the row (`model` between one and a half corners beyond each end), then
+/// on the whole band, and the whole arc read under those that hold, the identity rule as for
+/// a full row.
+#[allow(clippy::too_many_arguments)]
+pub fn identify_from_starts(
+    image: &GreyImage,
+    camera: &CameraModel,
+    row: &CornerRow,
+    templates: &[MarkerTemplates],
+    candidates: &[usize],
+    others: &[usize],
+    model: &EdgeModel,
+    starts: &[Pose],
+) -> Result<Identified, IdentifyError> {
+    let (jmin, jmax) = row_span(row);
+    let near = model.between_angles(
+        (row.parity as f64 + jmin as f64 - 1.5) * BETA,
+        (row.parity as f64 + jmax as f64 + 1.5) * BETA,
+    );
+    let mut poses: Vec<Pose> = Vec::new();
+    let mut readings = Vec::new();
+    for start in starts {
+        let Some(fine) = polish_on_cycled_band(image, camera, row, &near, start)
+            .and_then(|coarse| polish_on_cycled_band(image, camera, row, model, &coarse))
+        else {
+            continue;
+        };
+        // Starts that polish onto the same pose read alike: once is enough.
+        let same = |p: &Pose| {
+            (p.translation - fine.translation).norm() < 0.1 * ELEMENT
+                && crate::pose::angle_error(&p.rotation, &fine.rotation).norm() < 0.02
+        };
+        if poses.iter().any(same) {
+            continue;
+        }
+        let samples = arc_samples(image, camera, &fine, row);
+        let markers = candidates.iter().chain(others).copied();
+        read_distinctive_units(
+            &samples,
+            poses.len(),
+            row.parity,
+            templates,
+            markers,
+            &mut readings,
+        );
+        poses.push(fine);
+    }
+    best_reading(readings, &poses, row, others)
+}
+
 /// Least share of the cycled band's edges that must read with the print's polarity under the
 /// pose polished on them for the whole arc to be read under it.
 pub const ARC_POLARITY: f64 = 0.8;
@@ -187,6 +241,14 @@ fn polish_on_cycled_band(
     (polished.polarity[0] >= ARC_POLARITY).then(|| polished.ll_t_wm * turn(row.parity as f64))
 }
 
+/// The lowest and highest relative corner index of a row.
+fn row_span(row: &CornerRow) -> (i32, i32) {
+    (
+        *row.indices.iter().min().expect("non-empty"),
+        *row.indices.iter().max().expect("non-empty"),
+    )
+}
+
 /// A distinctive unit's samples (or `None` where it does not face the lens) by relative
 /// corner index.
 type UnitSamples = Vec<(i32, Option<[f32; 64]>)>;
@@ -198,10 +260,7 @@ fn span_samples(
     lens_t_wma: &Pose,
     row: &CornerRow,
 ) -> UnitSamples {
-    let (jmin, jmax) = (
-        *row.indices.iter().min().expect("non-empty"),
-        *row.indices.iter().max().expect("non-empty"),
-    );
+    let (jmin, jmax) = row_span(row);
     (jmin - 1..=jmax + 1)
         .map(|j| {
             let a = j as f64 * BETA;
@@ -223,7 +282,7 @@ fn arc_samples(
     lens_t_wma: &Pose,
     row: &CornerRow,
 ) -> UnitSamples {
-    let jmin = *row.indices.iter().min().expect("non-empty");
+    let (jmin, _) = row_span(row);
     (jmin - 11..=jmin + 12)
         .map(|j| {
             let a = j as f64 * BETA;
@@ -335,7 +394,7 @@ fn read_distinctive_units(
 /// comes within [`IDENTITY_MARGIN`], refused when it is one of `others` or no unit matched.
 fn best_reading(
     mut readings: Vec<Reading>,
-    poses: &[Pose; 2],
+    poses: &[Pose],
     row: &CornerRow,
     others: &[usize],
 ) -> Result<Identified, IdentifyError> {
@@ -539,5 +598,84 @@ mod tests {
         assert!(d < 0.5e-3 && r < 2f64.to_radians(), "{d} {r}");
         // The other marker of the cycled unit, alone deployed, is not read into it.
         assert!(identify(&img, &rig.left, &row, &templates, &[1], &[], Some(&model)).is_err());
+    }
+
+    #[test]
+    fn a_row_of_three_corners_reads_from_a_coarse_corner_frame_polished_on_the_cycled_band() {
+        use crate::tracker::corner_frame::corner_frame_poses;
+        use crate::tracker::template_match::MatchedCorner;
+        let rig = StereoRig::default_endoscope();
+        let catalog = Catalog::committed().unwrap();
+        let e = elements();
+        let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
+        let templates: Vec<_> = designs
+            .iter()
+            .map(|d| MarkerTemplates::new(d, &e))
+            .collect();
+        let model = crate::tracker::edge_align::EdgeModel::new(&designs[0], &e).cycled_band();
+        let truth = placement(0.08, 55f64.to_radians(), -8.0 * BETA, [0.002, 0.001]);
+        let img = draw_markers(&rig.left, &[(truth, &designs[0])]);
+        let project = |p: Point3<f64>| {
+            let q = rig.left.project(&truth.transform_point(&p)).unwrap();
+            Vector2::new(q.x, q.y)
+        };
+        // Corners 7 to 9 only (a key over the rest, say): too few for IPPE.
+        let pixels: Vec<_> = (7..10).map(|i| project(corner_positions()[i])).collect();
+        let row = CornerRow {
+            indices: (0..3).collect(),
+            pixels: pixels.clone(),
+            parity: 1,
+        };
+        // The frame as the matcher gives it, coarsely: the axis' element 10 % short and
+        // turned by 4°.
+        let c = corner_positions()[7];
+        let up = project(c + Vector3::z() * ctwin_assets::geometry::ELEMENT) - pixels[0];
+        let up = nalgebra::Rotation2::new(4f64.to_radians()) * up * 0.9;
+        let right = pixels[1] - pixels[0];
+        let corner = MatchedCorner {
+            pixel: pixels[0],
+            right,
+            up,
+            score: 1.0,
+        };
+        let starts = corner_frame_poses(&rig.left, &corner, right);
+        assert!(!starts.is_empty());
+        let id = identify_from_starts(
+            &img,
+            &rig.left,
+            &row,
+            &templates,
+            &[0, 1],
+            &[],
+            &model,
+            &starts,
+        )
+        .unwrap();
+        assert_eq!(id.marker, 0);
+        assert!(!id.ambiguous, "margin {}", id.margin);
+        assert_eq!(id.corners[0].0, 7);
+        let d = (id.lens_t_wm.translation - truth.translation).norm();
+        let r = crate::pose::angle_error(&id.lens_t_wm.rotation, &truth.rotation).norm();
+        assert!(
+            d < 0.5e-3 && r < 2f64.to_radians(),
+            "{} mm {}°",
+            d * 1e3,
+            r.to_degrees()
+        );
+        // Only the other marker looked for, this one deployed: recognised as this one's.
+        assert_eq!(
+            identify_from_starts(
+                &img,
+                &rig.left,
+                &row,
+                &templates,
+                &[1],
+                &[0],
+                &model,
+                &starts
+            )
+            .unwrap_err(),
+            IdentifyError::OtherMarker(0)
+        );
     }
 }

@@ -98,6 +98,21 @@ impl EdgeModel {
         }
     }
 
+    /// Only the edges whose midpoints lie between angles `from` and `to` about `z_wm` (rad,
+    /// `from` < `to`, taken round the circle): the part of the band near a short row, on
+    /// which a coarse start is polished before the whole band is.
+    pub fn between_angles(&self, from: f64, to: f64) -> Self {
+        let tau = std::f64::consts::TAU;
+        Self {
+            edges: self
+                .edges
+                .iter()
+                .filter(|e| (e.mid.y.atan2(e.mid.x) - from).rem_euclid(tau) <= to - from)
+                .copied()
+                .collect(),
+        }
+    }
+
     /// Number of edges.
     pub fn len(&self) -> usize {
         self.edges.len()

@@ -20,6 +20,7 @@
 //! lenses' points for eq. (3), `memory` keeps what the next frame's regions need.
 
 mod config;
+pub mod corner_frame;
 pub mod corner_likelihood;
 pub mod distinctive;
 pub mod edge_align;

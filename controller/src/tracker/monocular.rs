@@ -2,8 +2,9 @@
 //! likelihood, the first marker corner by template matching, the ray search both ways, then
 //! IPPE and the distinctive units for roll and identity.
 
+use super::corner_frame::corner_frame_poses;
 use super::corner_likelihood::{Candidate, CornerMaps};
-use super::distinctive::{self, CornerRow, Identified, identify};
+use super::distinctive::{self, CornerRow, Identified, identify, identify_from_starts};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;
@@ -147,12 +148,18 @@ impl Tracker {
     ) {
         for first in hypotheses {
             let templates = search.wanted_units.pairs[first.unit];
-            let Some(row) = self.search_row(image, maps, &first, &templates) else {
+            let row = self.search_row(image, maps, &first, &templates);
+            let unit = search.wanted_units.units[first.unit];
+            let short = row.indices.len() < self.config.min_row_corners;
+            let starts = if !short {
+                None
+            } else if row.indices.len() >= SHORT_ROW_CORNERS {
+                Some(corner_frame_poses(camera, &first.corner, first_chord(&row)))
+            } else {
                 search.furthest = search.furthest.max(LossReason::RaySearchShort);
                 continue;
             };
-            let unit = search.wanted_units.units[first.unit];
-            match self.identify_row(image, camera, &row, unit, &search.wanted) {
+            match self.identify_row(image, camera, &row, unit, &search.wanted, starts.as_deref()) {
                 RowReading::Marker(identified, covered) => {
                     search.consumed.push(covered);
                     let m = identified.marker;
@@ -167,27 +174,29 @@ impl Tracker {
                     return;
                 }
                 RowReading::Failed => {
-                    search.furthest = search.furthest.max(LossReason::IdentityFailed);
+                    let reached = if short {
+                        LossReason::RaySearchShort
+                    } else {
+                        LossReason::IdentityFailed
+                    };
+                    search.furthest = search.furthest.max(reached);
                 }
             }
         }
     }
 
     /// §III.A.3: the ray search both ways from the first corner, the row in index order
-    /// (negative indices behind it); `None` when it holds fewer than `min_row_corners`.
+    /// (negative indices behind it), however short.
     fn search_row(
         &self,
         image: &GreyImage,
         maps: &CornerMaps,
         first: &FirstMatch,
         templates: &[Template; 2],
-    ) -> Option<CornerRow> {
+    ) -> CornerRow {
         let forward = ray_search(image, maps, &first.corner, first.parity, templates, 1);
         let backward = ray_search(image, maps, &first.corner, first.parity, templates, -1);
         let count = 1 + forward.len() + backward.len();
-        if count < self.config.min_row_corners {
-            return None;
-        }
         let mut indices = Vec::with_capacity(count);
         let mut pixels = Vec::with_capacity(count);
         for (j, c) in backward.iter().enumerate().rev() {
@@ -200,17 +209,18 @@ impl Tracker {
             indices.push(j as i32 + 1);
             pixels.push(c.pixel);
         }
-        Some(CornerRow {
+        CornerRow {
             indices,
             pixels,
             parity: first.parity,
-        })
+        }
     }
 
     /// §III.B on one row of cycled unit `unit`: IPPE and the distinctive units among the
     /// wanted markers of that unit, with the deployed markers of that unit that are not looked
     /// for as rivals (a row of theirs is recognised as theirs rather than misread as a wanted
-    /// one).
+    /// one). A row too short for IPPE comes with pose hypotheses (`starts`) instead, which the
+    /// cycled band polishes.
     fn identify_row(
         &self,
         image: &GreyImage,
@@ -218,6 +228,7 @@ impl Tracker {
         row: &CornerRow,
         unit: [u8; 4],
         wanted: &[usize],
+        starts: Option<&[crate::Pose]>,
     ) -> RowReading {
         let wanted_with_unit: Vec<usize> = wanted
             .iter()
@@ -228,15 +239,30 @@ impl Tracker {
         let others: Vec<usize> = (0..self.templates.len())
             .filter(|m| !wanted_with_unit.contains(m) && self.templates[*m].cycled_unit == unit)
             .collect();
-        match identify(
-            image,
-            camera,
-            row,
-            &self.templates,
-            &wanted_with_unit,
-            &others,
-            self.cycled_band(unit),
-        ) {
+        let band = self.cycled_band(unit);
+        let read = match (starts, band) {
+            (None, _) => identify(
+                image,
+                camera,
+                row,
+                &self.templates,
+                &wanted_with_unit,
+                &others,
+                band,
+            ),
+            (Some(starts), Some(band)) => identify_from_starts(
+                image,
+                camera,
+                row,
+                &self.templates,
+                &wanted_with_unit,
+                &others,
+                band,
+                starts,
+            ),
+            (Some(_), None) => return RowReading::Failed,
+        };
+        match read {
             Ok(identified) => RowReading::Marker(
                 identified,
                 Rect {
@@ -280,6 +306,21 @@ fn first_corner_candidates(maps: &CornerMaps, prior: &LensPrior) -> Vec<Candidat
         candidates.sort_by_key(|c| !near(c));
     }
     candidates
+}
+
+/// Fewest corners a row too short for IPPE must hold for the cycled band to be tried from
+/// its first corner's frame: with a neighbour, the chord between the two gives the frame's
+/// element along the row, and the row's extent its region.
+pub const SHORT_ROW_CORNERS: usize = 2;
+
+/// The image of one element along the row at its corner 0: the chord to its neighbour.
+fn first_chord(row: &CornerRow) -> Vector2<f64> {
+    let at = row.indices.iter().position(|&j| j == 0).expect("corner 0");
+    if at + 1 < row.pixels.len() {
+        row.pixels[at + 1] - row.pixels[at]
+    } else {
+        row.pixels[at] - row.pixels[at - 1]
+    }
 }
 
 /// A row's bounding box (its lowest and highest pixel coordinates) and its mean corner

@@ -77,6 +77,7 @@ pub fn identify(
         .map(|&m| templates[m].cycled)
         .ok_or(IdentifyError::NoDistinctiveUnit)?;
     let markers = || candidates.iter().chain(others).copied();
+    let unit = templates[candidates[0]].cycled_unit;
     let mut readings = Vec::new();
     let mut standing = Vec::new();
     for (p, lens_t_wma) in poses.iter().enumerate() {
@@ -105,7 +106,9 @@ pub fn identify(
     let mut arc_poses = poses;
     let mut readings = Vec::new();
     for &p in &standing {
-        let Some(polished) = polish_on_cycled_band(image, camera, row, model, &poses[p]) else {
+        let Some(polished) = polish_on_cycled_band(image, camera, row, model, &poses[p])
+            .filter(|pose| cycled_unit_stands(image, camera, pose, row, templates, unit))
+        else {
             continue;
         };
         arc_poses[p] = polished;
@@ -153,6 +156,19 @@ pub fn identify_from_starts(
         else {
             continue;
         };
+        let Some(&first) = candidates.first() else {
+            return Err(IdentifyError::NoDistinctiveUnit);
+        };
+        if !cycled_unit_stands(
+            image,
+            camera,
+            &fine,
+            row,
+            templates,
+            templates[first].cycled_unit,
+        ) {
+            continue;
+        }
         // Starts that polish onto the same pose read alike: once is enough.
         let same = |p: &Pose| {
             (p.translation - fine.translation).norm() < 0.1 * ELEMENT
@@ -174,6 +190,52 @@ pub fn identify_from_starts(
         poses.push(fine);
     }
     best_reading(readings, &poses, row, others)
+}
+
+/// Whether the cycled unit `unit` reads over the whole arc under `lens_t_wma` (the cycled
+/// units re-projected at every corner that faces the lens by [`ARC_FACING_COSINE`]) better than
+/// every other cycled unit deployed (in `templates`) by [`IDENTITY_MARGIN`] summed correlation.
+///
+/// Why: the identity rule compares only markers of the row's cycled unit, which the
+/// first-corner match chose at one corner and a full row's agreement confirms. A pose
+/// polished on the band from a short or doubtful row has no such check, and markers of two
+/// cycled units that differ by an element share their distinctive groups: in the 5000-frame
+/// sweep five such readings named the marker of the same group two cycled units away.
+fn cycled_unit_stands(
+    image: &GreyImage,
+    camera: &CameraModel,
+    lens_t_wma: &Pose,
+    row: &CornerRow,
+    templates: &[MarkerTemplates],
+    unit: [u8; 4],
+) -> bool {
+    let (jmin, _) = row_span(row);
+    let samples: Vec<(usize, [f32; 64])> = (jmin - 11..=jmin + 12)
+        .filter_map(|j| {
+            let a = j as f64 * BETA;
+            let corner = Point3::new(RADIUS * a.cos(), RADIUS * a.sin(), 0.0);
+            if facing_cosine(lens_t_wma, corner) < ARC_FACING_COSINE {
+                return None;
+            }
+            let parity = (row.parity as i32 + j).rem_euclid(2) as usize;
+            sample_surface(image, camera, lens_t_wma, a, 0.0).map(|s| (parity, s))
+        })
+        .collect();
+    let mut scored: Vec<[u8; 4]> = Vec::new();
+    let (mut own, mut best_other) = (None, f64::NEG_INFINITY);
+    for t in templates {
+        if scored.contains(&t.cycled_unit) {
+            continue;
+        }
+        scored.push(t.cycled_unit);
+        let score: f64 = samples.iter().map(|(p, s)| ncc(s, t.cycled[*p])).sum();
+        if t.cycled_unit == unit {
+            own = Some(score);
+        } else {
+            best_other = best_other.max(score);
+        }
+    }
+    own.is_some_and(|o| o - best_other >= IDENTITY_MARGIN)
 }
 
 /// Least share of the cycled band's edges that must read with the print's polarity under the
@@ -238,7 +300,8 @@ fn polish_on_cycled_band(
         &PolishSettings::default(),
         &|l, _| l == 1,
     )?;
-    (polished.polarity[0] >= ARC_POLARITY).then(|| polished.ll_t_wm * turn(row.parity as f64))
+    (polished.voting_polarity[0] >= ARC_POLARITY)
+        .then(|| polished.ll_t_wm * turn(row.parity as f64))
 }
 
 /// The lowest and highest relative corner index of a row.

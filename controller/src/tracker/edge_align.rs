@@ -132,9 +132,25 @@ pub const CONFIRMING_POLARITY: f64 = 0.95;
 pub const CONFIRMING_EDGES: usize = 150;
 
 impl Polished {
-    /// Whether lens `l`'s edges confirm the pose ([`CONFIRMING_POLARITY`], [`CONFIRMING_EDGES`]).
+    /// Whether lens `l`'s edges confirm the pose ([`CONFIRMING_POLARITY`], [`CONFIRMING_EDGES`]),
+    /// all of those that should show: enough to stand over the corners.
     pub fn confirms(&self, l: usize) -> bool {
         self.edges[l] >= CONFIRMING_EDGES && self.polarity[l] >= CONFIRMING_POLARITY
+    }
+
+    /// Whether lens `l` shows edges enough to judge (a third of [`CONFIRMING_EDGES`]) and
+    /// those that read at all do not read as the marker's
+    /// ([`voting_polarity`](Self::voting_polarity) under [`CONFIRMING_POLARITY`]).
+    pub fn doubts(&self, l: usize) -> bool {
+        self.edges[l] >= CONFIRMING_EDGES / 3 && self.voting_polarity[l] < CONFIRMING_POLARITY
+    }
+
+    /// Whether lens `l`'s edges that read at all read as the marker's
+    /// ([`voting_polarity`](Self::voting_polarity) ≥ [`CONFIRMING_POLARITY`], with
+    /// [`CONFIRMING_EDGES`]): enough to support a reading whose row something hides, not to
+    /// overrule its corners.
+    pub fn supports(&self, l: usize) -> bool {
+        self.edges[l] >= CONFIRMING_EDGES && self.voting_polarity[l] >= CONFIRMING_POLARITY
     }
 }
 
@@ -163,6 +179,14 @@ pub struct Polished {
     /// print has them there (at the last iteration's start): near 1 when the pose, identity
     /// and roll are right, about ½ for a pose that is not the marker's.
     pub polarity: [f64; 2],
+    /// As [`polarity`](Self::polarity), among only the edges that read at all: an edge whose
+    /// contrast, either way, is under `min_relative_contrast` of the upper quartile of the
+    /// lens's contrasts does not vote. Something uniform over the band (a hex key, a smear)
+    /// leaves its edges without contrast and so without a say, where the print's edges read
+    /// light against dark one way or the other (a quartile, not the median, so that up to half
+    /// the band hidden does not lower the bar). It says whether the pattern in view is this
+    /// marker's at this pose, not whether all of it is in view.
+    pub voting_polarity: [f64; 2],
 }
 
 /// Settings of the polish.
@@ -239,13 +263,12 @@ fn measure(
     ll_t_wm: &Pose,
     settings: &PolishSettings,
     hidden: &[[bool; 2]],
-) -> (Vec<Measured>, [f64; 2]) {
+) -> (Vec<Measured>, [Agreement; 2]) {
     // (contrast, edge) of every edge read with the print's polarity.
     let mut out: Vec<(f64, Measured)> = Vec::new();
-    // Per lens: edges that should show (facing, in the image, resolved) and those whose two
-    // sides read dark and light as the print has them.
-    let mut considered = [0usize; 2];
-    let mut polarity = [0usize; 2];
+    // Per lens, the contrast (light side minus dark side) of every edge that should show
+    // (facing, in the image, resolved).
+    let mut contrasts: [Vec<f64>; 2] = Default::default();
     for (l, lens) in lenses.iter().enumerate() {
         let lens_t_wm = lens.lens_t_ll * *ll_t_wm;
         let sample = |q: Vector2<f64>| lens.image.sample(q.x, q.y).map(f64::from);
@@ -270,12 +293,11 @@ fn measure(
             let (Some(id), Some(il), Some(ie)) = (sample(qd), sample(ql), sample(q)) else {
                 continue;
             };
-            considered[l] += 1;
             let c = il - id;
+            contrasts[l].push(c);
             if c <= 0.0 {
                 continue;
             }
-            polarity[l] += 1;
             // The mid-grey crossing, from the slope at the prediction: the steeper of the
             // image's own (over ±½ px) and the ramp from the dark centre to the light one
             // (c / s), so that a sharp edge is not overshot and a flat stretch not run off;
@@ -297,7 +319,7 @@ fn measure(
             ));
         }
     }
-    let agreement = std::array::from_fn(|l| polarity[l] as f64 / considered[l].max(1) as f64);
+    let agreement = std::array::from_fn(|l| Agreement::of(&contrasts[l], settings));
     if out.is_empty() {
         return (Vec::new(), agreement);
     }
@@ -310,6 +332,35 @@ fn measure(
         .map(|(_, m)| m)
         .collect();
     (kept, agreement)
+}
+
+/// How a lens's edges read against the print's polarity.
+#[derive(Clone, Copy, Debug)]
+struct Agreement {
+    /// Share of all the edges that should show.
+    all: f64,
+    /// Share among those that read at all (see [`Polished::voting_polarity`]).
+    voting: f64,
+}
+
+impl Agreement {
+    fn of(contrasts: &[f64], settings: &PolishSettings) -> Self {
+        if contrasts.is_empty() {
+            return Self {
+                all: 0.0,
+                voting: 0.0,
+            };
+        }
+        let mut magnitudes: Vec<f64> = contrasts.iter().map(|c| c.abs()).collect();
+        magnitudes.sort_by(f64::total_cmp);
+        let bar = settings.min_relative_contrast * magnitudes[3 * magnitudes.len() / 4];
+        let agreeing = contrasts.iter().filter(|&&c| c >= bar && c > 0.0).count();
+        let contradicting = contrasts.iter().filter(|&&c| c <= -bar && c < 0.0).count();
+        Self {
+            all: contrasts.iter().filter(|&&c| c > 0.0).count() as f64 / contrasts.len() as f64,
+            voting: agreeing as f64 / (agreeing + contradicting).max(1) as f64,
+        }
+    }
 }
 
 /// The normal equations of one round of the polish and what went into them.
@@ -334,7 +385,10 @@ pub fn polish(
 ) -> Option<Polished> {
     let mut pose = *start;
     let mask = hidden_mask(lenses, model, start, hidden);
-    let mut last_agreement = [f64::NAN; 2];
+    let mut last_agreement = [Agreement {
+        all: f64::NAN,
+        voting: f64::NAN,
+    }; 2];
     let mut last: Option<Round> = None;
     for _ in 0..settings.iterations {
         let (measured, agreement) = measure(lenses, model, &pose, settings, &mask);
@@ -411,7 +465,8 @@ pub fn polish(
         ll_t_wm: pose,
         std: std_of(&pose, &cov),
         edges: counts,
-        polarity: last_agreement,
+        polarity: last_agreement.map(|a| a.all),
+        voting_polarity: last_agreement.map(|a| a.voting),
     })
 }
 
@@ -440,6 +495,22 @@ mod tests {
             let d = (e.dark - e.mid).norm() + (e.light - e.mid).norm();
             assert!(d < 1.01 * ELEMENT / CELLS as f64 * 1.0 + 1e-9, "{d}");
         }
+    }
+
+    #[test]
+    fn edges_without_contrast_do_not_vote_and_edges_against_the_print_do() {
+        let settings = PolishSettings::default();
+        // 60 edges as printed, 40 under something uniform (a key): noise either way.
+        let mut contrasts: Vec<f64> = (0..60).map(|k| 0.3 + 0.001 * k as f64).collect();
+        contrasts.extend((0..40).map(|k| if k % 2 == 0 { 0.01 } else { -0.01 }));
+        let a = Agreement::of(&contrasts, &settings);
+        assert!((a.all - 0.8).abs() < 1e-12, "{a:?}");
+        assert_eq!(a.voting, 1.0);
+        // Ten edges reading against the print, with contrast: they vote.
+        contrasts.extend([-0.3; 10]);
+        let a = Agreement::of(&contrasts, &settings);
+        assert!((a.voting - 60.0 / 70.0).abs() < 1e-12, "{a:?}");
+        assert_eq!(Agreement::of(&[], &settings).voting, 0.0);
     }
 
     #[test]

@@ -31,8 +31,10 @@ impl Tracker {
         // A lens whose cell edges read as the print has them under the pose confirms it
         // (edge_align::CONFIRMING_POLARITY): the pattern itself, not the count of corners,
         // says the reading is the marker's.
+        // Edges that read as the print's where they read at all support it the same way: a
+        // hex key over the row hides corners and edges alike (`Polished::supports`).
         let confirmed: [bool; 2] =
-            std::array::from_fn(|l| polished.as_ref().is_some_and(|p| p.confirms(l)));
+            std::array::from_fn(|l| polished.as_ref().is_some_and(|p| p.supports(l)));
         let min_points = if searched && !(confirmed[0] && confirmed[1]) {
             2 * self.config.min_corners
         } else {
@@ -157,8 +159,24 @@ impl Tracker {
         // distance between the two, and the gates judge them.
         let moved = p.ll_t_wm.translation - fitted.fit.ll_t_wm.translation;
         let turned = crate::pose::angle_error(&p.ll_t_wm.rotation, &fitted.fit.ll_t_wm.rotation);
-        let within = moved.norm() <= 3.0 * fitted.fit.std[0] + POLISH_MARGIN[0]
-            && turned.norm() <= 3.0 * fitted.fit.std[1] + POLISH_MARGIN[1];
+        // The margins beyond the corners' deviations are for their bias, which the edges
+        // measure only where all of them that should show read as printed: with a part of the
+        // band hidden (a hex key: 0.7–0.9 of them) the hiding thing's outline pulls the edges
+        // next to it, and the polish stands within the corners' own deviations only (in the
+        // identity sweep, a key over 31 % moved a far marker 0.43 mm off in depth).
+        let margin = if p.confirms(0) && p.confirms(1) {
+            POLISH_MARGIN
+        } else {
+            [0.0, 0.0]
+        };
+        let within = moved.norm() <= 3.0 * fitted.fit.std[0] + margin[0]
+            && turned.norm() <= 3.0 * fitted.fit.std[1] + margin[1];
+        // A polish whose edges do not read as the print where they read at all has not found
+        // the marker's pattern: it lends neither its pose nor its (small) deviations, however
+        // near the corner fit it ends. Where the corners leave the pose loose (a short arc of
+        // them: 3–4° deviations), such a polish ended 2–8° off with 0.2–0.3° deviations.
+        let read_as_printed = (0..2).all(|l| !p.doubts(l));
+        let within = within && read_as_printed;
         let edges_stand =
             !within && p.confirms(0) && p.confirms(1) && self.far(&fitted.fit.ll_t_wm);
         let rms = if edges_stand {

@@ -41,3 +41,57 @@ fn a_shallow_marker_whose_row_shows_four_corners_reads_as_itself() {
         report.missed_by_reason
     );
 }
+
+/// Frames 2 and 11 of the seed-1 sweep. In frame 2 (85 mm, 43°, a hex key over 30 %) the key
+/// cuts the corner row in two, and neither piece held four corners: the ray search stopped
+/// short. Frame 11 (83 mm, 66°, clean) read ambiguous: its row's span showed too little of
+/// the distinctive row to beat the next marker of its cycled unit by the margin. A short row
+/// is now read from its first corner's frame and a row whose span leaves the identity open
+/// from the whole arc, both under poses polished on the cycled band's edges.
+#[test]
+fn a_row_cut_short_by_a_key_and_a_row_whose_span_is_ambiguous_read_as_themselves() {
+    use ctwin_eval::identity::run_frames;
+    let report = run_frames(&[2, 11], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, 2);
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    assert_eq!(
+        report.total.identified, 2,
+        "missed: {:?}",
+        report.missed_by_reason
+    );
+}
+
+/// Frames 641, 1290 and 4916 of the seed-1 sweep: far or shallow markers (82–110 mm, 32–37°)
+/// whose corners lie on a short arc of five or six per lens, which leaves the axis' tilt
+/// loose (the corner fit's deviations 1–4°). Their edge polish ended near the corners but
+/// with a third of the edges that read at all reading against the print, and lent its own
+/// 0.2–0.3° deviations: they were reported 4–8° off. They must be refused, or read within
+/// the sweep's 2° and 0.3 mm.
+#[test]
+fn a_short_arc_of_corners_under_a_polish_that_does_not_read_as_printed_is_not_reported_degrees_off()
+{
+    use ctwin_eval::identity::run_frames;
+    let report = run_frames(&[641, 1290, 4916], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, 3);
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    assert!(report.outliers.is_empty(), "{:?}", report.outliers);
+}
+
+/// Five frames of the seed-1 sweep (62–104 mm, 38–50°) that a pose polished on the cycled
+/// band read as the marker of the same distinctive group two cycled units away (id − 112):
+/// the two cycled units differ by an element, and only the first corner had chosen between
+/// them. The cycled unit must now read best over the whole arc as well.
+#[test]
+fn a_pose_polished_on_the_cycled_band_does_not_read_a_neighbouring_cycled_units_marker() {
+    use ctwin_eval::identity::run_frames;
+    let frames = [1379, 2866, 3206, 3226, 4593];
+    let report = run_frames(&frames, MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, frames.len());
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    assert_eq!(
+        report.total.identified,
+        frames.len(),
+        "missed: {:?}",
+        report.missed_by_reason
+    );
+}

@@ -44,6 +44,13 @@ pub struct TrackerConfig {
     pub outlier_px: f64,
     /// How many corner candidates a search tries as first corners, at most.
     pub max_first_candidates: usize,
+    /// How many rows one lens's search reads on the cycled band's edges, at most: rows too
+    /// short for IPPE, and rows whose own span left the identity open (`distinctive`). With
+    /// the whole catalog deployed a search never runs out of wanted markers, so every false
+    /// row of a cluttered frame would be polished; the first few, in candidate order, are the
+    /// marker's. Recordings made before it existed read as 0 (none).
+    #[serde(default)]
+    pub max_band_readings: usize,
     /// Points whose surface normal makes a cosine below this with the line of sight are not
     /// used in the pose fit (0.35: beyond ~70°; corners further round are foreshortened
     /// enough that their saddles lean towards the silhouette).
@@ -64,6 +71,9 @@ fn follow_by_default() -> bool {
     true
 }
 
+/// [`TrackerConfig::max_band_readings`] by default.
+pub const BAND_READINGS: usize = 8;
+
 fn five_corner_rows() -> usize {
     5
 }
@@ -83,6 +93,7 @@ impl Default for TrackerConfig {
             max_orientation_std: 1.5f64.to_radians(),
             outlier_px: 2.5,
             max_first_candidates: 600,
+            max_band_readings: BAND_READINGS,
             min_facing_cosine: 0.35,
             follow: true,
             polish: true,
@@ -101,5 +112,14 @@ mod tests {
         let read: TrackerConfig = old.try_into().unwrap();
         assert_eq!(read.min_row_corners, 5);
         assert_eq!(TrackerConfig::default().min_row_corners, 4);
+    }
+
+    #[test]
+    fn a_recording_made_before_band_readings_reads_none() {
+        let mut old = toml::Table::try_from(TrackerConfig::default()).unwrap();
+        assert!(old.remove("max_band_readings").is_some());
+        let read: TrackerConfig = old.try_into().unwrap();
+        assert_eq!(read.max_band_readings, 0);
+        assert_eq!(TrackerConfig::default().max_band_readings, BAND_READINGS);
     }
 }

@@ -69,7 +69,7 @@ pub fn identify(
     templates: &[MarkerTemplates],
     candidates: &[usize],
     others: &[usize],
-    cycled_edges: Option<&EdgeModel>,
+    band: Option<&mut BandReadings<'_>>,
 ) -> Result<Identified, IdentifyError> {
     let poses = row_poses(camera, row)?;
     let cycled = candidates
@@ -98,7 +98,7 @@ pub fn identify(
         Ok(id) => !id.ambiguous,
         Err(e) => matches!(e, IdentifyError::OtherMarker(_)),
     };
-    let Some(model) = cycled_edges.filter(|_| !settled) else {
+    let Some(model) = band.filter(|_| !settled).and_then(|b| b.take()) else {
         return over_row;
     };
     // The row's span left the identity open: the whole arc the lens sees, under poses that
@@ -124,6 +124,25 @@ pub fn identify(
         (Ok(arc), Ok(row)) if arc.margin > row.margin => Ok(arc),
         (Ok(arc), Err(_)) => Ok(arc),
         _ => over_row,
+    }
+}
+
+/// The cycled band's edges of a row's cycled unit, and how many more rows a search may read
+/// on them ([`TrackerConfig::max_band_readings`](super::TrackerConfig::max_band_readings)).
+pub struct BandReadings<'a> {
+    /// The cycled band ([`EdgeModel::cycled_band`]).
+    pub model: &'a EdgeModel,
+    /// Readings left.
+    pub left: &'a mut usize,
+}
+
+impl<'a> BandReadings<'a> {
+    /// The band, counting one reading, or `None` when none is left.
+    pub fn take(&mut self) -> Option<&'a EdgeModel> {
+        (*self.left > 0).then(|| {
+            *self.left -= 1;
+            self.model
+        })
     }
 }
 
@@ -649,7 +668,10 @@ mod tests {
             &templates,
             &[0, 1],
             &[],
-            Some(&model),
+            Some(&mut BandReadings {
+                model: &model,
+                left: &mut 1,
+            }),
         )
         .unwrap();
         assert_eq!(id.marker, 0);
@@ -660,7 +682,18 @@ mod tests {
         let r = crate::pose::angle_error(&id.lens_t_wm.rotation, &truth.rotation).norm();
         assert!(d < 0.5e-3 && r < 2f64.to_radians(), "{d} {r}");
         // The other marker of the cycled unit, alone deployed, is not read into it.
-        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[], Some(&model)).is_err());
+        let band = Some(&mut BandReadings {
+            model: &model,
+            left: &mut 1,
+        });
+        assert!(identify(&img, &rig.left, &row, &templates, &[1], &[], band).is_err());
+        // With no reading left on the band, the row's span alone decides.
+        let spent = Some(&mut BandReadings {
+            model: &model,
+            left: &mut 0,
+        });
+        let id = identify(&img, &rig.left, &row, &templates, &[0, 1], &[], spent);
+        assert!(id.as_ref().map_or(true, |id| id.ambiguous), "{id:?}");
     }
 
     #[test]

@@ -4,7 +4,9 @@
 
 use super::corner_frame::corner_frame_poses;
 use super::corner_likelihood::{Candidate, CornerMaps};
-use super::distinctive::{self, CornerRow, Identified, identify, identify_from_starts};
+use super::distinctive::{
+    self, BandReadings, CornerRow, Identified, identify, identify_from_starts,
+};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;
@@ -55,6 +57,8 @@ struct LensSearch {
     consumed: Vec<Rect>,
     /// How far the search got for the markers it did not find.
     furthest: LossReason,
+    /// Rows it may still read on the cycled band's edges.
+    band_readings_left: usize,
 }
 
 /// How the reading of one row went.
@@ -85,6 +89,7 @@ impl Tracker {
             found: Vec::new(),
             consumed: Vec::new(),
             furthest: LossReason::FirstCornerNotFound,
+            band_readings_left: self.config.max_band_readings,
         };
         let mut corners = first_corner_candidates(maps, prior);
         // Then, only for what is still wanted, every local maximum (a far marker's corners lose
@@ -153,13 +158,14 @@ impl Tracker {
             let short = row.indices.len() < self.config.min_row_corners;
             let starts = if !short {
                 None
-            } else if row.indices.len() >= SHORT_ROW_CORNERS {
+            } else if row.indices.len() >= SHORT_ROW_CORNERS && search.band_readings_left > 0 {
                 Some(corner_frame_poses(camera, &first.corner, first_chord(&row)))
             } else {
                 search.furthest = search.furthest.max(LossReason::RaySearchShort);
                 continue;
             };
-            match self.identify_row(image, camera, &row, unit, &search.wanted, starts.as_deref()) {
+            let reading = self.identify_row(image, camera, &row, unit, starts.as_deref(), search);
+            match reading {
                 RowReading::Marker(identified, covered) => {
                     search.consumed.push(covered);
                     let m = identified.marker;
@@ -227,9 +233,10 @@ impl Tracker {
         camera: &CameraModel,
         row: &CornerRow,
         unit: [u8; 4],
-        wanted: &[usize],
         starts: Option<&[crate::Pose]>,
+        search: &mut LensSearch,
     ) -> RowReading {
+        let wanted = &search.wanted;
         let wanted_with_unit: Vec<usize> = wanted
             .iter()
             .copied()
@@ -239,9 +246,12 @@ impl Tracker {
         let others: Vec<usize> = (0..self.templates.len())
             .filter(|m| !wanted_with_unit.contains(m) && self.templates[*m].cycled_unit == unit)
             .collect();
-        let band = self.cycled_band(unit);
-        let read = match (starts, band) {
-            (None, _) => identify(
+        let mut band = self.cycled_band(unit).map(|model| BandReadings {
+            model,
+            left: &mut search.band_readings_left,
+        });
+        let read = match (starts, band.as_mut()) {
+            (None, band) => identify(
                 image,
                 camera,
                 row,
@@ -250,16 +260,19 @@ impl Tracker {
                 &others,
                 band,
             ),
-            (Some(starts), Some(band)) => identify_from_starts(
-                image,
-                camera,
-                row,
-                &self.templates,
-                &wanted_with_unit,
-                &others,
-                band,
-                starts,
-            ),
+            (Some(starts), Some(band)) => match band.take() {
+                Some(model) => identify_from_starts(
+                    image,
+                    camera,
+                    row,
+                    &self.templates,
+                    &wanted_with_unit,
+                    &others,
+                    model,
+                    starts,
+                ),
+                None => return RowReading::Failed,
+            },
             (Some(_), None) => return RowReading::Failed,
         };
         match read {

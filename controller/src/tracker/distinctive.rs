@@ -563,17 +563,29 @@ mod tests {
     use ctwin_assets::element::elements;
     use ctwin_assets::geometry::corner_positions;
 
-    #[test]
-    fn a_row_reads_as_its_marker_with_the_right_roll() {
-        let rig = StereoRig::default_endoscope();
+    /// The rig, markers 3 and 4 (which share their cycled unit), their templates and their
+    /// cycled band.
+    fn markers_3_and_4() -> (
+        StereoRig,
+        [ctwin_assets::catalog::MarkerDesign; 2],
+        Vec<MarkerTemplates>,
+        EdgeModel,
+    ) {
         let catalog = Catalog::committed().unwrap();
         let e = elements();
-        // Markers 3 and 4 share their cycled unit; 3 is drawn, rolled so that corner 5 faces.
         let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
-        let templates: Vec<_> = designs
+        let templates = designs
             .iter()
             .map(|d| MarkerTemplates::new(d, &e))
             .collect();
+        let band = EdgeModel::new(&designs[0], &e).cycled_band();
+        (StereoRig::default_endoscope(), designs, templates, band)
+    }
+
+    #[test]
+    fn a_row_reads_as_its_marker_with_the_right_roll() {
+        // Markers 3 and 4 share their cycled unit; 3 is drawn, rolled so that corner 5 faces.
+        let (rig, designs, templates, _) = markers_3_and_4();
         let truth = placement(0.06, 85f64.to_radians(), -5.0 * BETA, [0.001, 0.0]);
         let img = draw_markers(&rig.left, &[(truth, &designs[0])]);
         // The row from corner 3 to 7, relative indices 0..5 from corner 3 (odd).
@@ -609,15 +621,7 @@ mod tests {
 
     #[test]
     fn a_row_whose_own_unit_is_hidden_reads_from_the_rest_of_the_arc() {
-        let rig = StereoRig::default_endoscope();
-        let catalog = Catalog::committed().unwrap();
-        let e = elements();
-        let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
-        let templates: Vec<_> = designs
-            .iter()
-            .map(|d| MarkerTemplates::new(d, &e))
-            .collect();
-        let model = crate::tracker::edge_align::EdgeModel::new(&designs[0], &e).cycled_band();
+        let (rig, designs, templates, model) = markers_3_and_4();
         // Corner 8 faces the lens; the row is corners 6 to 9, whose span (one corner beyond
         // each end) holds one distinctive unit, C above corner 8.
         let truth = placement(0.06, 85f64.to_radians(), -8.0 * BETA, [0.001, 0.0]);
@@ -700,15 +704,7 @@ mod tests {
     fn a_row_of_three_corners_reads_from_a_coarse_corner_frame_polished_on_the_cycled_band() {
         use crate::tracker::corner_frame::corner_frame_poses;
         use crate::tracker::template_match::MatchedCorner;
-        let rig = StereoRig::default_endoscope();
-        let catalog = Catalog::committed().unwrap();
-        let e = elements();
-        let designs = [catalog.marker(3).unwrap(), catalog.marker(4).unwrap()];
-        let templates: Vec<_> = designs
-            .iter()
-            .map(|d| MarkerTemplates::new(d, &e))
-            .collect();
-        let model = crate::tracker::edge_align::EdgeModel::new(&designs[0], &e).cycled_band();
+        let (rig, designs, templates, model) = markers_3_and_4();
         let truth = placement(0.08, 55f64.to_radians(), -8.0 * BETA, [0.002, 0.001]);
         let img = draw_markers(&rig.left, &[(truth, &designs[0])]);
         let project = |p: Point3<f64>| {

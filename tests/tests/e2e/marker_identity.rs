@@ -26,15 +26,21 @@ fn rendered_markers_of_the_whole_catalog_read_as_themselves_and_never_as_others(
     );
 }
 
+/// Frames of the seed-1 sweep, each as in the whole sweep, with the whole catalog deployed.
+fn sweep_frames(frames: &[usize]) -> ctwin_eval::identity::IdentityReport {
+    let report =
+        ctwin_eval::identity::run_frames(frames, MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, frames.len());
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    report
+}
+
 /// Frame 107 of the seed-1 sweep (a marker 74 mm away, its axis 41° to the optical axis, noise
 /// high, blur on, a hex key over 12 % of its corners) shows a row of four corners: with rows
 /// of five its search stopped at the ray search; with four it reads as itself.
 #[test]
 fn a_shallow_marker_whose_row_shows_four_corners_reads_as_itself() {
-    use ctwin_eval::identity::run_frames;
-    let report = run_frames(&[107], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
-    assert_eq!(report.total.in_view, 1);
-    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    let report = sweep_frames(&[107]);
     assert_eq!(
         report.total.identified, 1,
         "missed: {:?}",
@@ -50,10 +56,7 @@ fn a_shallow_marker_whose_row_shows_four_corners_reads_as_itself() {
 /// from the whole arc, both under poses polished on the cycled band's edges.
 #[test]
 fn a_row_cut_short_by_a_key_and_a_row_whose_span_is_ambiguous_read_as_themselves() {
-    use ctwin_eval::identity::run_frames;
-    let report = run_frames(&[2, 11], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
-    assert_eq!(report.total.in_view, 2);
-    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    let report = sweep_frames(&[2, 11]);
     assert_eq!(
         report.total.identified, 2,
         "missed: {:?}",
@@ -70,10 +73,7 @@ fn a_row_cut_short_by_a_key_and_a_row_whose_span_is_ambiguous_read_as_themselves
 #[test]
 fn a_short_arc_of_corners_under_a_polish_that_does_not_read_as_printed_is_not_reported_degrees_off()
 {
-    use ctwin_eval::identity::run_frames;
-    let report = run_frames(&[641, 1290, 4916], MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
-    assert_eq!(report.total.in_view, 3);
-    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    let report = sweep_frames(&[641, 1290, 4916]);
     assert!(report.outliers.is_empty(), "{:?}", report.outliers);
 }
 
@@ -83,11 +83,8 @@ fn a_short_arc_of_corners_under_a_polish_that_does_not_read_as_printed_is_not_re
 /// them. The cycled unit must now read best over the whole arc as well.
 #[test]
 fn a_pose_polished_on_the_cycled_band_does_not_read_a_neighbouring_cycled_units_marker() {
-    use ctwin_eval::identity::run_frames;
     let frames = [1379, 2866, 3206, 3226, 4593];
-    let report = run_frames(&frames, MarkerChoice::All, 1, 1, None, &|_| {}).unwrap();
-    assert_eq!(report.total.in_view, frames.len());
-    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+    let report = sweep_frames(&frames);
     assert_eq!(
         report.total.identified,
         frames.len(),

@@ -45,7 +45,7 @@ pub struct TrackerConfig {
     /// How many corner candidates a search tries as first corners, at most.
     pub max_first_candidates: usize,
     /// How many rows one lens's search reads on the cycled band's edges, at most: rows too
-    /// short for IPPE, and rows whose own span left the identity open (`distinctive`). With
+    /// short for IPPE, and rows whose own span left the identity open (`band_reading`). With
     /// the whole catalog deployed a search never runs out of wanted markers, so every false
     /// row of a cluttered frame would be polished; the first few, in candidate order, are the
     /// marker's. Recordings made before it existed read as 0 (none).

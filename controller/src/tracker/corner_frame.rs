@@ -7,7 +7,7 @@
 //! surface's orientation and distance up to the sign of its tilt out of the image (the
 //! weak-perspective ambiguity; exact to first order once the view is turned onto the corner's
 //! ray). The cycled band's edges then polish such a start
-//! ([`identify_from_starts`](super::distinctive::identify_from_starts)).
+//! ([`identify_from_starts`](super::band_reading::identify_from_starts)).
 
 use super::template_match::MatchedCorner;
 use crate::Pose;

@@ -19,6 +19,7 @@
 //! §III.A–B in one lens, `stereo_fusion` gathers both
 //! lenses' points for eq. (3), `memory` keeps what the next frame's regions need.
 
+pub mod band_reading;
 mod config;
 pub mod corner_frame;
 pub mod corner_likelihood;

@@ -2,11 +2,10 @@
 //! likelihood, the first marker corner by template matching, the ray search both ways, then
 //! IPPE and the distinctive units for roll and identity.
 
+use super::band_reading::{BandReadings, identify_from_starts};
 use super::corner_frame::corner_frame_poses;
 use super::corner_likelihood::{Candidate, CornerMaps};
-use super::distinctive::{
-    self, BandReadings, CornerRow, Identified, identify, identify_from_starts,
-};
+use super::distinctive::{self, CornerRow, Identified, identify};
 use super::grey::{GreyImage, Rect};
 use super::memory::LensPrior;
 use super::ray_search::ray_search;

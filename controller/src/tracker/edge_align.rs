@@ -14,115 +14,9 @@ use super::stereo_fusion::facing_cosine;
 use super::stereo_refine::{Observation, perturbed, std_of};
 use crate::Pose;
 use crate::camera::CameraModel;
-use ctwin_assets::catalog::MarkerDesign;
-use ctwin_assets::element::{CELLS, Element};
-use ctwin_assets::geometry::{BETA, CORNERS, ELEMENT, RADIUS, Z_MAX, Z_MIN};
-use ctwin_assets::texture::is_black;
 use nalgebra::{Matrix3, Matrix6, Point3, SMatrix, Vector2, Vector3, Vector6};
 
-/// One boundary between a black and a white cell: its midpoint and the centres of the cells on
-/// either side, in `{wm}`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct ModelEdge {
-    mid: Point3<f64>,
-    dark: Point3<f64>,
-    light: Point3<f64>,
-}
-
-/// Every black/white cell boundary of one marker design inside the band (the band's own top and
-/// bottom are left out: what lies beyond them is the instrument, not the print).
-#[derive(Clone, Debug, PartialEq)]
-pub struct EdgeModel {
-    edges: Vec<ModelEdge>,
-}
-
-fn surface(angle: f64, z: f64) -> Point3<f64> {
-    Point3::new(RADIUS * angle.cos(), RADIUS * angle.sin(), z)
-}
-
-impl EdgeModel {
-    /// The edges of `design`.
-    pub fn new(design: &MarkerDesign, elements: &[Element]) -> Self {
-        let columns = CORNERS * CELLS;
-        let rows = ((Z_MAX - Z_MIN) / ELEMENT * CELLS as f64).round() as usize;
-        let (da, dz) = (BETA / CELLS as f64, ELEMENT / CELLS as f64);
-        // Cell (c, r): angle (c + ½) da, z = Z_MIN + (r + ½) dz.
-        let centre = |c: usize, r: usize| ((c as f64 + 0.5) * da, Z_MIN + (r as f64 + 0.5) * dz);
-        let black = |c: usize, r: usize| -> bool {
-            let (a, z) = centre(c, r);
-            is_black(elements, design, a, z)
-        };
-        let mut edges = Vec::new();
-        let mut push = |a: (usize, usize), b: (usize, usize), mid: Point3<f64>| {
-            let (ba, bb) = (black(a.0, a.1), black(b.0, b.1));
-            if ba == bb {
-                return;
-            }
-            let at = |(c, r): (usize, usize)| {
-                let (ang, z) = centre(c, r);
-                surface(ang, z)
-            };
-            let (dark, light) = if ba { (at(a), at(b)) } else { (at(b), at(a)) };
-            edges.push(ModelEdge { mid, dark, light });
-        };
-        for r in 0..rows {
-            for c in 0..columns {
-                let (_, z) = centre(c, r);
-                // Towards increasing angle (the column boundary at (c + 1) da).
-                push(
-                    (c, r),
-                    ((c + 1) % columns, r),
-                    surface((c + 1) as f64 * da, z),
-                );
-                // Towards increasing z.
-                if r + 1 < rows {
-                    let (a, _) = centre(c, r);
-                    push((c, r), (c, r + 1), surface(a, Z_MIN + (r + 1) as f64 * dz));
-                }
-            }
-        }
-        Self { edges }
-    }
-
-    /// Only the edges of the cycled rows (|z| ≤ one element, with the blank margins' borders):
-    /// those every marker of one cycled unit shares, repeating every two corners, so that a
-    /// pose can be polished on them before the marker is known.
-    pub fn cycled_band(&self) -> Self {
-        Self {
-            edges: self
-                .edges
-                .iter()
-                .filter(|e| e.mid.z.abs() <= ELEMENT * (1.0 + 1e-9))
-                .copied()
-                .collect(),
-        }
-    }
-
-    /// Only the edges whose midpoints lie between angles `from` and `to` about `z_wm` (rad,
-    /// `from` < `to`, taken round the circle): the part of the band near a short row, on
-    /// which a coarse start is polished before the whole band is.
-    pub fn between_angles(&self, from: f64, to: f64) -> Self {
-        let tau = std::f64::consts::TAU;
-        Self {
-            edges: self
-                .edges
-                .iter()
-                .filter(|e| (e.mid.y.atan2(e.mid.x) - from).rem_euclid(tau) <= to - from)
-                .copied()
-                .collect(),
-        }
-    }
-
-    /// Number of edges.
-    pub fn len(&self) -> usize {
-        self.edges.len()
-    }
-
-    /// Whether the design has no edge at all.
-    pub fn is_empty(&self) -> bool {
-        self.edges.is_empty()
-    }
-}
+pub use super::edge_model::EdgeModel;
 
 /// Share of a lens's edges that must read with the print's polarity for that lens to confirm
 /// a pose: the right pose reads 0.99–1 on rendered and ray-cast frames, one rolled by a corner
@@ -477,25 +371,7 @@ mod tests {
     use crate::tracker::synthetic::draw_markers;
     use ctwin_assets::catalog::Catalog;
     use ctwin_assets::element::elements;
-
-    #[test]
-    fn a_design_has_edges_in_both_directions_and_none_on_the_band_limits() {
-        let catalog = Catalog::committed().unwrap();
-        let design = catalog.marker(3).unwrap();
-        let model = EdgeModel::new(&design, &elements());
-        assert!(model.len() > 500, "{} edges", model.len());
-        assert!(
-            model
-                .edges
-                .iter()
-                .all(|e| e.mid.z > Z_MIN + 1e-9 && e.mid.z < Z_MAX - 1e-9)
-        );
-        // Each edge's two cells straddle its midpoint.
-        for e in &model.edges {
-            let d = (e.dark - e.mid).norm() + (e.light - e.mid).norm();
-            assert!(d < 1.01 * ELEMENT / CELLS as f64 * 1.0 + 1e-9, "{d}");
-        }
-    }
+    use ctwin_assets::geometry::BETA;
 
     #[test]
     fn edges_without_contrast_do_not_vote_and_edges_against_the_print_do() {
@@ -511,45 +387,6 @@ mod tests {
         let a = Agreement::of(&contrasts, &settings);
         assert!((a.voting - 60.0 / 70.0).abs() < 1e-12, "{a:?}");
         assert_eq!(Agreement::of(&[], &settings).voting, 0.0);
-    }
-
-    #[test]
-    fn the_cycled_band_is_shared_by_a_cycled_unit_and_repeats_every_two_corners() {
-        let catalog = Catalog::committed().unwrap();
-        let e = elements();
-        // Markers 3 and 4 share their cycled unit, not their distinctive units.
-        let (a, b) = (catalog.marker(3).unwrap(), catalog.marker(4).unwrap());
-        assert_eq!(a.cycled, b.cycled);
-        let (full, band) = (EdgeModel::new(&a, &e), EdgeModel::new(&a, &e).cycled_band());
-        assert!(
-            band.len() > 200 && band.len() < full.len(),
-            "{} of {}",
-            band.len(),
-            full.len()
-        );
-        assert!(
-            band.edges
-                .iter()
-                .all(|m| m.mid.z.abs() <= ELEMENT * 1.000001)
-        );
-        assert_eq!(band, EdgeModel::new(&b, &e).cycled_band());
-        assert_ne!(full, EdgeModel::new(&b, &e));
-        // Turned by two corner spacings, every edge lands on one of the band's with the same
-        // polarity; by one, most do not.
-        let lands = |turn: f64| {
-            let r = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), turn);
-            band.edges
-                .iter()
-                .filter(|m| {
-                    let (mid, dark) = (r * m.mid, r * m.dark);
-                    band.edges
-                        .iter()
-                        .any(|o| (o.mid - mid).norm() < 1e-9 && (o.dark - dark).norm() < 1e-9)
-                })
-                .count()
-        };
-        assert_eq!(lands(2.0 * BETA), band.len());
-        assert!(lands(BETA) < band.len() * 3 / 4, "{}", lands(BETA));
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub mod corner_likelihood;
 pub mod distinctive;
 pub mod edge_align;
 pub mod edge_directions;
+pub mod edge_model;
 mod estimate;
 pub mod follow;
 pub mod grey;

@@ -56,6 +56,15 @@ pub struct ServeArgs {
     /// name compressed topics itself).
     #[arg(long)]
     pub compressed: bool,
+    /// Run ctwin's tracker on the robot's side and publish each arm's wrist marker as
+    /// `<arm>/tracker/marker_pose` (`geometry_msgs/PoseStamped`, frame `ll`) and
+    /// `<arm>/tracker/marker_pose_covariance` (`PoseWithCovarianceStamped`), as an optical
+    /// tracking system would. The images are served as before.
+    #[arg(long)]
+    pub tracker: bool,
+    /// The seed of every random source, in place of the scenario's (a reset may change it).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 /// Run `ctwin serve`: a bad scenario exits 2; a listen endpoint that cannot be opened, 3.
@@ -67,7 +76,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(2));
         }
     };
-    let spec = scenario.loop_spec(args.fast, None);
+    let mut spec = scenario.loop_spec(args.fast, None);
+    if let Some(seed) = args.seed {
+        spec.seed = seed;
+    }
     let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
     let usage = |e: &dyn std::fmt::Display| {
         eprintln!("error: {e}");
@@ -163,8 +175,11 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         }
     };
     let mut robot = TwinRobot::new(&spec)?;
+    if args.tracker {
+        robot = robot.with_tracker()?;
+    }
     eprintln!(
-        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {}, zid {}); Ctrl-C to stop",
+        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {}{}, seed {}, zid {}); Ctrl-C to stop",
         scenario.name,
         spec.arms.len(),
         if spec.arms.len() == 1 { "" } else { "s" },
@@ -174,6 +189,8 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         } else {
             "free-running"
         },
+        if args.tracker { ", tracker on" } else { "" },
+        spec.seed,
         server.zid()
     );
     let result = server.run(&mut robot, &stop);

@@ -10,8 +10,8 @@ use crate::HilError;
 use crate::convert::JOINT_NAMES;
 use crate::keys::NodeName;
 use crate::msgs::{
-    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
-    RosMessage, StringStamped,
+    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped,
+    PoseWithCovarianceStamped, RegionRequest, RosMessage, StringStamped,
 };
 use crate::robot_config::{ArmConnection, CameraConnection};
 
@@ -51,6 +51,12 @@ pub mod arm {
     pub const JAW_SERVO_JP: &str = "jaw/servo_jp";
     /// `crtk_msgs/StringStamped`, controller → robot: `enable`, `disable`, `home`, `unhome`.
     pub const STATE_COMMAND: &str = "state_command";
+    /// `geometry_msgs/PoseStamped`, robot → controller (`ctwin serve --tracker`): the arm's
+    /// wrist marker `ll_T_wm` as the robot-side tracker saw it in the period's frame, frame
+    /// `ll`; sent only when tracked, just before the period's `measured_js`.
+    pub const TRACKER_POSE: &str = "tracker/marker_pose";
+    /// `geometry_msgs/PoseWithCovarianceStamped`, the same pose with the tracker's covariance.
+    pub const TRACKER_POSE_COVARIANCE: &str = "tracker/marker_pose_covariance";
 }
 
 /// Topic leaves of the endoscope.
@@ -72,6 +78,14 @@ pub const TRUTH_CP: &str = "truth_cp";
 /// world's truth at the stamp (a suture's needle, grasps, forces and damage, as JSON), for
 /// the record only.
 pub const TASK_STATE: &str = "task_state";
+
+/// The twin-only reset leaf, `/<ns>/twin/reset`: `crtk_msgs/StringStamped`, controller →
+/// twin, its `string` a JSON request (`{"seed": 7}`; see `RobotProcess::reset`).
+pub const RESET: &str = "reset";
+
+/// The twin's answer to a reset, `/<ns>/twin/reset_done`: `crtk_msgs/StringStamped`, JSON
+/// (the scenario's start as the twin now stands at it, or `{"error": …}`).
+pub const RESET_DONE: &str = "reset_done";
 
 /// The names of one robot's topics.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -255,6 +269,16 @@ impl RobotLayout {
         format!("{}/twin/{TASK_STATE}", self.namespace)
     }
 
+    /// The twin-only reset request topic ([`RESET`]).
+    pub fn reset_topic(&self) -> String {
+        format!("{}/twin/{RESET}", self.namespace)
+    }
+
+    /// The twin-only reset answer topic ([`RESET_DONE`]).
+    pub fn reset_done_topic(&self) -> String {
+        format!("{}/twin/{RESET_DONE}", self.namespace)
+    }
+
     /// Every topic: (name, ROS type, RIHS01 hash, who publishes it).
     pub fn table(&self) -> Vec<(String, &'static str, &'static str, &'static str)> {
         fn row<M: RosMessage>(
@@ -297,9 +321,22 @@ impl RobotLayout {
                 self.arm_topic(k, arm::STATE_COMMAND),
                 "controller",
             ));
+            rows.push(row::<PoseStamped>(
+                self.arm_topic(k, arm::TRACKER_POSE),
+                "robot (--tracker)",
+            ));
+            rows.push(row::<PoseWithCovarianceStamped>(
+                self.arm_topic(k, arm::TRACKER_POSE_COVARIANCE),
+                "robot (--tracker)",
+            ));
             rows.push(row::<PoseStamped>(self.truth_topic(k), "twin only"));
         }
         rows.push(row::<StringStamped>(self.task_topic(), "twin only"));
+        rows.push(row::<StringStamped>(
+            self.reset_topic(),
+            "controller (twin only)",
+        ));
+        rows.push(row::<StringStamped>(self.reset_done_topic(), "twin only"));
         for lens in 0..2 {
             let image = self.image[lens].clone();
             rows.push(if self.image_compressed(lens) {
@@ -330,6 +367,11 @@ mod tests {
         assert_eq!(l.region_request_topic(), "/PSM1/camera/region_request");
         assert_eq!(l.truth_topic(0), "/PSM1/twin/truth_cp");
         assert_eq!(l.task_topic(), "/PSM1/twin/task_state");
+        assert_eq!(l.reset_topic(), "/PSM1/twin/reset");
+        assert_eq!(
+            l.arm_topic(0, arm::TRACKER_POSE),
+            "/PSM1/tracker/marker_pose"
+        );
         let two = RobotLayout::new("/ctwin/", vec!["left".into(), "right".into()]).unwrap();
         assert_eq!(two.arm_topic(1, arm::SERVO_JV), "/ctwin/right/servo_jv");
         assert_eq!(two.truth_topic(0), "/ctwin/twin/left/truth_cp");

@@ -30,8 +30,8 @@ use crate::convert;
 use crate::encoding::{Compression, Encoding};
 use crate::layout::{RobotLayout, arm};
 use crate::msgs::{
-    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
-    RosMessage, StringStamped,
+    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped,
+    PoseWithCovarianceStamped, RegionRequest, RosMessage, StringStamped,
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
 use crate::robot_config::{TlsFiles, TransportMode};
@@ -76,6 +76,44 @@ pub trait RobotProcess {
     /// needle, grasps and damage), published on [`RobotLayout::task_topic`] with each state.
     fn task_state(&self) -> Option<String> {
         None
+    }
+    /// Go back to the start, as `request` (JSON, e.g. `{"seed": 7}`) asks: twin only, over
+    /// [`RobotLayout::reset_topic`]. The answer (JSON) goes back on
+    /// [`RobotLayout::reset_done_topic`]; an error is answered as `{"error": "…"}`. A robot
+    /// that is not a twin cannot go back in time, and says so.
+    fn reset(&mut self, request: &str) -> Result<String, String> {
+        let _ = request;
+        Err("this robot cannot be reset: only a twin goes back to its start".into())
+    }
+    /// Arm `k`'s wrist marker as a tracker on the robot's side read the frame exposed last
+    /// (`ctwin serve --tracker`), published with each state; `None` when there is no such
+    /// tracker or it lost the marker.
+    fn tracked_marker(&self, k: usize) -> Option<TrackedMarker> {
+        let _ = k;
+        None
+    }
+}
+
+/// A marker pose as an optical tracking system reports one: `ll_T_wm` at the frame's stamp,
+/// with the tracker's standard deviations of position (m) and orientation (rad).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackedMarker {
+    /// `ll_T_wm`.
+    pub ll_t_wm: Pose,
+    /// Standard deviation of the position (m, each axis) and of the orientation (rad, each
+    /// axis), as the tracker's fit implies.
+    pub std: [f64; 2],
+}
+
+impl TrackedMarker {
+    /// The row-major 6×6 covariance over (x, y, z, rx, ry, rz), diagonal: the tracker reports
+    /// one deviation for position and one for orientation.
+    pub fn covariance(&self) -> [f64; 36] {
+        let mut c = [0.0; 36];
+        for i in 0..6 {
+            c[i * 7] = self.std[i / 3].powi(2);
+        }
+        c
     }
 }
 
@@ -209,6 +247,7 @@ enum Inbound {
     Command(usize, Command, Vec<u8>, Option<[u8; 16]>),
     Region(Vec<u8>),
     StateCommand(usize, Vec<u8>),
+    Reset(Vec<u8>),
 }
 
 /// Where a CRTK arm stands on its controller's `state_command`s.
@@ -224,6 +263,8 @@ struct ArmTopics {
     operating_state: RosPublisher<OperatingState>,
     jaw: RosPublisher<JointState>,
     truth: RosPublisher<PoseStamped>,
+    tracker_pose: RosPublisher<PoseStamped>,
+    tracker_covariance: RosPublisher<PoseWithCovarianceStamped>,
 }
 
 /// One lens's image topic: raw in an encoding, or compressed.
@@ -248,6 +289,7 @@ pub struct RobotServer {
     config: ServerConfig,
     arms: Vec<ArmTopics>,
     task_state: RosPublisher<StringStamped>,
+    reset_done: RosPublisher<StringStamped>,
     images: [ImagePublisher; 2],
     infos: [RosPublisher<CameraInfo>; 2],
     inbox: Receiver<Inbound>,
@@ -296,6 +338,9 @@ impl RobotServer {
                 operating_state: node.publisher(&layout.arm_topic(k, arm::OPERATING_STATE))?,
                 jaw: node.publisher(&layout.arm_topic(k, arm::JAW_MEASURED_JS))?,
                 truth: node.publisher(&layout.truth_topic(k))?,
+                tracker_pose: node.publisher(&layout.arm_topic(k, arm::TRACKER_POSE))?,
+                tracker_covariance: node
+                    .publisher(&layout.arm_topic(k, arm::TRACKER_POSE_COVARIANCE))?,
             });
             let state_tx: Sender<Inbound> = tx.clone();
             subscriptions.push(node.subscribe::<StringStamped>(
@@ -318,6 +363,13 @@ impl RobotServer {
                 )?);
             }
         }
+        let reset_tx = tx.clone();
+        subscriptions.push(node.subscribe::<StringStamped>(
+            &layout.reset_topic(),
+            move |payload| {
+                let _ = reset_tx.send(Inbound::Reset(payload));
+            },
+        )?);
         let region_tx = tx.clone();
         subscriptions.push(node.subscribe::<RegionRequest>(
             layout.region_request_topic(),
@@ -342,6 +394,7 @@ impl RobotServer {
             node.publisher(layout.info_topic(1))?,
         ];
         let task_state = node.publisher(&layout.task_topic())?;
+        let reset_done = node.publisher(&layout.reset_done_topic())?;
         let senders = allow::Senders::default();
         let senders_watch = if config.allow.is_empty() {
             None
@@ -362,6 +415,7 @@ impl RobotServer {
             config,
             arms,
             task_state,
+            reset_done,
             images,
             infos,
             inbox,
@@ -445,7 +499,7 @@ impl RobotServer {
         // are counted from the frame.
         let mut answered_at: Option<Instant> = None;
         let mut last_whole: Option<Instant> = None;
-        while !stop.load(Ordering::Relaxed) {
+        'period: while !stop.load(Ordering::Relaxed) {
             robot.expose().map_err(HilError::Robot)?;
             let mut exposed = true;
             let stamp = robot.stamp();
@@ -500,6 +554,14 @@ impl RobotServer {
                     Some(Inbound::StateCommand(k, payload)) => {
                         self.handle_state_command(k, &payload, stamp)?;
                     }
+                    Some(Inbound::Reset(payload)) => {
+                        if self.handle_reset(robot, &payload)? {
+                            // Back at the start: the period begins afresh at the new stamp,
+                            // and a request made before the reset is void.
+                            self.pending_region = None;
+                            continue 'period;
+                        }
+                    }
                     Some(Inbound::Region(payload)) => match RegionRequest::decode(&payload) {
                         Ok(r) => request = Some(r),
                         Err(e) => self.drops.drop_payload("robot", "region_request", &e),
@@ -523,6 +585,45 @@ impl RobotServer {
             self.report.periods += 1;
         }
         Ok(())
+    }
+
+    /// Answer a reset request on the reset-done topic; `true` when the robot went back to its
+    /// start.
+    fn handle_reset(
+        &mut self,
+        robot: &mut dyn RobotProcess,
+        payload: &[u8],
+    ) -> Result<bool, HilError> {
+        let request = match StringStamped::decode(payload) {
+            Ok(r) => r,
+            Err(e) => {
+                self.drops.drop_payload("robot", "twin/reset", &e);
+                return Ok(false);
+            }
+        };
+        let (answer, done) = if self.config.free_running {
+            (
+                Err("a free-running robot follows the wall clock and cannot be reset".into()),
+                false,
+            )
+        } else {
+            match robot.reset(&request.string) {
+                Ok(a) => (Ok(a), true),
+                Err(e) => (Err(e), false),
+            }
+        };
+        let string = match answer {
+            Ok(a) => a,
+            Err(e) => {
+                eprintln!("robot: reset refused: {e}");
+                serde_json::json!({ "error": e }).to_string()
+            }
+        };
+        self.reset_done.send(&StringStamped {
+            header: convert::header(robot.stamp(), ""),
+            string,
+        })?;
+        Ok(done)
     }
 
     fn watchdog_hold(

@@ -20,7 +20,8 @@ T = store.types
 TYPES = ['sensor_msgs/msg/JointState', 'geometry_msgs/msg/PoseStamped', 'sensor_msgs/msg/Image',
          'sensor_msgs/msg/CameraInfo', 'sensor_msgs/msg/RegionOfInterest',
          'crtk_msgs/msg/OperatingState', 'ctwin_msgs/msg/RegionRequest', 'std_msgs/msg/String',
-         'sensor_msgs/msg/CompressedImage', 'crtk_msgs/msg/StringStamped']
+         'sensor_msgs/msg/CompressedImage', 'crtk_msgs/msg/StringStamped',
+         'geometry_msgs/msg/PoseWithCovarianceStamped']
 for t in TYPES:
     print(f'// {t}: {store.hash_rihs01(t)}')
 
@@ -49,6 +50,12 @@ samples = {
     'COMPRESSED_IMAGE': T['sensor_msgs/msg/CompressedImage'](header=header(9, 10, 'll'), format='jpeg',
                                                               data=np.array([255, 216, 255, 217], dtype=np.uint8)),
     'STRING_STAMPED': T['crtk_msgs/msg/StringStamped'](header=header(11, 12, ''), string='enable'),
+    'POSE_WITH_COVARIANCE_STAMPED': T['geometry_msgs/msg/PoseWithCovarianceStamped'](
+        header=header(13, 14, 'll'),
+        pose=T['geometry_msgs/msg/PoseWithCovariance'](
+            pose=T['geometry_msgs/msg/Pose'](position=T['geometry_msgs/msg/Point'](x=0.01, y=0.02, z=0.09),
+                                             orientation=T['geometry_msgs/msg/Quaternion'](x=0.6, y=0.0, z=0.0, w=0.8)),
+            covariance=np.array([float(i) * 1e-6 for i in range(36)]))),
     'REGION_REQUEST': T['ctwin_msgs/msg/RegionRequest'](header=header(7, 8, ''), first=True, left=[roi(1, 2, 3, 4, False), roi(9, 10, 11, 12, True)], right=[]),
 }
 for name, msg in samples.items():

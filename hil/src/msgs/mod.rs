@@ -189,6 +189,53 @@ impl RosMessage for PoseStamped {
     }
 }
 
+/// `geometry_msgs/msg/PoseWithCovarianceStamped`: the robot-side tracker's marker pose with
+/// its uncertainty, as an optical tracking system reports one.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseWithCovarianceStamped {
+    /// Stamp and the frame the pose is in.
+    pub header: Header,
+    /// `pose.pose.position` (m).
+    pub position: [f64; 3],
+    /// `pose.pose.orientation`, `[x, y, z, w]`.
+    pub orientation: [f64; 4],
+    /// `pose.covariance`: row-major 6×6 over (x, y, z, rotation about x, y, z), m² and rad².
+    pub covariance: [f64; 36],
+}
+
+impl Default for PoseWithCovarianceStamped {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            position: [0.0; 3],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            covariance: [0.0; 36],
+        }
+    }
+}
+
+impl RosMessage for PoseWithCovarianceStamped {
+    const TYPE: &'static str = "geometry_msgs/msg/PoseWithCovarianceStamped";
+    const HASH: &'static str =
+        "RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e";
+
+    fn write(&self, w: &mut CdrWriter) {
+        self.header.write(w);
+        w.f64_array(&self.position);
+        w.f64_array(&self.orientation);
+        w.f64_array(&self.covariance);
+    }
+
+    fn read(r: &mut CdrReader<'_>) -> Result<Self, CdrError> {
+        Ok(Self {
+            header: Header::read(r)?,
+            position: r.f64_array("pose.pose.position")?,
+            orientation: r.f64_array("pose.pose.orientation")?,
+            covariance: r.f64_array("pose.covariance")?,
+        })
+    }
+}
+
 /// `sensor_msgs/msg/Image`: one lens's frame (or its region, see [`CameraInfo::roi`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Image {

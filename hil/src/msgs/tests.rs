@@ -38,6 +38,15 @@ fn pose_stamped() -> PoseStamped {
     }
 }
 
+fn pose_with_covariance() -> PoseWithCovarianceStamped {
+    PoseWithCovarianceStamped {
+        header: header(13, 14, "ll"),
+        position: [0.01, 0.02, 0.09],
+        orientation: [0.6, 0.0, 0.0, 0.8],
+        covariance: std::array::from_fn(|i| i as f64 * 1e-6),
+    }
+}
+
 fn image() -> Image {
     Image {
         header: header(0, 16_666_667, "ll"),
@@ -122,6 +131,10 @@ fn every_message_matches_the_reference_bytes() {
     matches_golden(&region_request(), golden::REGION_REQUEST);
     matches_golden(&compressed_image(), golden::COMPRESSED_IMAGE);
     matches_golden(&string_stamped(), golden::STRING_STAMPED);
+    matches_golden(
+        &pose_with_covariance(),
+        golden::POSE_WITH_COVARIANCE_STAMPED,
+    );
 }
 
 #[test]
@@ -191,6 +204,7 @@ fn every_truncation_is_an_error() {
     all::<RegionRequest>(golden::REGION_REQUEST);
     all::<CompressedImage>(golden::COMPRESSED_IMAGE);
     all::<StringStamped>(golden::STRING_STAMPED);
+    all::<PoseWithCovarianceStamped>(golden::POSE_WITH_COVARIANCE_STAMPED);
 }
 
 proptest! {

@@ -78,6 +78,9 @@ impl RobotServer {
                         Ok(r) => hint = Some(r),
                         Err(e) => self.drops.drop_payload("robot", "region_request", &e),
                     },
+                    Inbound::Reset(payload) => {
+                        self.handle_reset(robot, &payload)?;
+                    }
                     Inbound::StateCommand(k, payload) => {
                         self.handle_state_command(k, &payload, stamp)?;
                     }

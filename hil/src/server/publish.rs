@@ -4,7 +4,7 @@
 use super::{ImagePublisher, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::convert;
-use crate::msgs::{OperatingState, RegionRequest, StringStamped};
+use crate::msgs::{OperatingState, PoseWithCovarianceStamped, RegionRequest, StringStamped};
 use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::Timestamp;
 use ctwin_controller::tracker::grey::Rect;
@@ -49,11 +49,22 @@ impl RobotServer {
     ) -> Result<(), HilError> {
         for k in 0..self.arms.len() {
             let truth = robot.truth_cp(k);
+            let topics = &self.arms[k];
+            // Before the joints: a client that has the period's `measured_js` has its marker.
+            if let Some(m) = robot.tracked_marker(k) {
+                let pose = convert::pose_stamped(stamp, "ll", &m.ll_t_wm);
+                topics.tracker_covariance.send(&PoseWithCovarianceStamped {
+                    header: pose.header.clone(),
+                    position: pose.position,
+                    orientation: pose.orientation,
+                    covariance: m.covariance(),
+                })?;
+                topics.tracker_pose.send(&pose)?;
+            }
             let driver = robot.arm(k);
             let js = driver
                 .measured_js()
                 .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
-            let topics = &self.arms[k];
             topics.measured_js.send(&convert::joint_state_as(
                 self.layout.joint_names(k),
                 stamp,

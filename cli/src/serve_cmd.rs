@@ -65,6 +65,10 @@ pub struct ServeArgs {
     /// The seed of every random source, in place of the scenario's (a reset may change it).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Print what a reset would answer (JSON: period, each arm's registration, geometry,
+    /// limits and path) and exit, without serving.
+    #[arg(long)]
+    pub describe: bool,
 }
 
 /// Run `ctwin serve`: a bad scenario exits 2; a listen endpoint that cannot be opened, 3.
@@ -79,6 +83,17 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let mut spec = scenario.loop_spec(args.fast, None);
     if let Some(seed) = args.seed {
         spec.seed = seed;
+    }
+    if args.describe {
+        let setups = ctwin_scenarios::runner::arm_setups(&spec)?;
+        let answer = ctwin_scenarios::runner::serve::ResetAnswer::of(
+            &spec,
+            &setups,
+            ctwin_controller::driver::Timestamp(0),
+            true,
+        );
+        println!("{}", serde_json::to_string(&answer)?);
+        return Ok(ExitCode::SUCCESS);
     }
     let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
     let usage = |e: &dyn std::fmt::Display| {

@@ -50,7 +50,9 @@ impl RobotServer {
         for k in 0..self.arms.len() {
             let truth = robot.truth_cp(k);
             let topics = &self.arms[k];
-            // Before the joints: a client that has the period's `measured_js` has its marker.
+            // The joints go last: a client that has an arm's `measured_js` of a period has the
+            // rest of that arm's state (marker, jaw, `measured_cp`, truth): a session keeps
+            // its order.
             if let Some(m) = robot.tracked_marker(k) {
                 let pose = convert::pose_stamped(stamp, "ll", &m.ll_t_wm);
                 topics.tracker_covariance.send(&PoseWithCovarianceStamped {
@@ -65,12 +67,6 @@ impl RobotServer {
             let js = driver
                 .measured_js()
                 .map_err(|e| HilError::Robot(format!("measured_js: {e}")))?;
-            topics.measured_js.send(&convert::joint_state_as(
-                self.layout.joint_names(k),
-                stamp,
-                Some(js.position.as_vector()),
-                js.velocity.as_ref().map(|v| &v.0),
-            ))?;
             if let Ok(Some(jaw)) = driver.jaw_measured_js() {
                 topics.jaw.send(&convert::jaw_state_with_effort(
                     stamp,
@@ -87,6 +83,12 @@ impl RobotServer {
             if let Some(t) = truth {
                 topics.truth.send(&convert::pose_stamped(stamp, "tc", &t))?;
             }
+            topics.measured_js.send(&convert::joint_state_as(
+                self.layout.joint_names(k),
+                stamp,
+                Some(js.position.as_vector()),
+                js.velocity.as_ref().map(|v| &v.0),
+            ))?;
             if with_status {
                 self.publish_operating_state(k, stamp)?;
             }

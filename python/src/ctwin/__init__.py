@@ -2,7 +2,7 @@
 names), and Gymnasium environments (``ctwin.gym``)."""
 
 from .client import Client, CtwinError, Frame, JOINT_NAMES, Lens, RobotLost, ServerExited, State
-from .twin import Robot, Twin, find_ctwin, free_port
+from .twin import Robot, Twin, describe, find_ctwin, free_port
 
 __all__ = [
     "Client",
@@ -15,6 +15,7 @@ __all__ = [
     "ServerExited",
     "State",
     "Twin",
+    "describe",
     "find_ctwin",
     "free_port",
 ]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import threading
 import time
 from typing import Optional, Sequence
@@ -32,6 +33,20 @@ JOINT_NAMES = (
 
 ROBOT_NODE = "ctwin_robot"
 CLIENT_NODE = "ctwin_python"
+
+
+# zenoh's runtime threads do not survive a fork: a process forked after this one opened a
+# session cannot open one of its own (it hangs). Such a child is told so instead.
+_SESSION_OPENED = False
+_FORKED_AFTER_SESSION = False
+
+
+def _after_fork_in_child():
+    global _FORKED_AFTER_SESSION
+    _FORKED_AFTER_SESSION = _FORKED_AFTER_SESSION or _SESSION_OPENED
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 class CtwinError(RuntimeError):
@@ -169,8 +184,19 @@ class Client:
         self._robot_seen = False
         self._stamp: Optional[int] = None
         self._last_frame_stamp: Optional[int] = None
+        self._last_frame: Optional[Frame] = None
         self._rates = np.zeros((len(self.arms), 6))
         self._entities = []
+        self._routes = {}
+        if _FORKED_AFTER_SESSION:
+            raise CtwinError(
+                "this process was forked after its parent opened a Zenoh session, and Zenoh "
+                "cannot run in it: start workers with the 'spawn' or 'forkserver' context "
+                "(gymnasium.vector.AsyncVectorEnv(..., context='spawn')), or make the "
+                "environments before opening any client in the parent"
+            )
+        global _SESSION_OPENED
+        _SESSION_OPENED = True
         self._session = zenoh.open(self._config(endpoint, mode))
         try:
             self._declare(watch_robot_node)
@@ -192,17 +218,32 @@ class Client:
         return zenoh.Config.from_json5(json.dumps(conf))
 
     def _subscribe(self, topic, ros_type, handle):
-        def callback(sample):
-            try:
-                msg = wire.decode(sample.payload.to_bytes(), ros_type)
-            except Exception:  # a payload that does not decode is dropped, as the Rust side does
-                return
-            with self._cond:
-                handle(msg)
-                self._cond.notify_all()
+        """Route ``topic``'s samples to ``handle`` (see :meth:`_listen`)."""
+        self._routes[wire.key_expr(topic, ros_type, self.domain)] = (ros_type, handle)
 
-        sub = self._session.declare_subscriber(wire.key_expr(topic, ros_type, self.domain), callback)
-        self._entities.append(sub)
+    def _dispatch(self, sample):
+        route = self._routes.get(str(sample.key_expr))
+        if route is None:
+            return
+        ros_type, handle = route
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), ros_type)
+        except Exception:  # a payload that does not decode is dropped, as the Rust side does
+            return
+        with self._cond:
+            handle(msg)
+            self._cond.notify_all()
+
+    def _listen(self):
+        """One subscriber for every topic under the namespace, so that the robot's samples
+        are handled in the order it sent them (zenoh-python runs each subscriber's callbacks
+        on a thread of its own): an arm's ``measured_js`` comes after the rest of its state.
+        Topics elsewhere (a rig's cameras) get a subscriber each."""
+        prefix = f"{self.domain}/{self.namespace.strip('/')}/"
+        self._entities.append(self._session.declare_subscriber(prefix + "**", self._dispatch))
+        for key in self._routes:
+            if not key.startswith(prefix):
+                self._entities.append(self._session.declare_subscriber(key, self._dispatch))
 
     def _declare(self, watch_robot_node):
         zid = str(self._session.zid())
@@ -231,6 +272,7 @@ class Client:
             self._subscribe(self._topics[f"{side}_image"], wire.IMAGE, self._on_lens(lens, "image"))
             self._subscribe(self._topics[f"{side}_info"], wire.CAMERA_INFO, self._on_lens(lens, "info"))
         self._subscribe(f"{self.namespace}/twin/reset_done", wire.STRING_STAMPED, self._on_reset)
+        self._listen()
         if watch_robot_node:
             key = f"@ros2_lv/{self.domain}/*/*/*/NN/%/{wire.mangle(self.namespace)}/{ROBOT_NODE}"
             self._entities.append(
@@ -398,10 +440,15 @@ class Client:
 
     def frame(self, regions=None) -> Frame:
         """This period's stereo frame: whole frames, or per lens the rectangles
-        ``[(x, y, w, h), …]`` of ``regions = (left, right)`` (their bounding box comes back)."""
+        ``[(x, y, w, h), …]`` of ``regions = (left, right)`` (their bounding box comes back).
+
+        The robot renders one frame a period: asked again in the same period, this returns
+        the frame it sent first, whatever the regions."""
         if self._stamp is None:
             self.wait_for_robot()
         now = self._stamp
+        if self._last_frame_stamp == now and self._last_frame is not None:
+            return self._last_frame
         roi = lambda x, y, w, h: wire.T["sensor_msgs/msg/RegionOfInterest"](  # noqa: E731
             x_offset=int(x), y_offset=int(y), height=int(h), width=int(w), do_rectify=False
         )
@@ -440,7 +487,8 @@ class Client:
                     stamp_ns=t,
                 )
             )
-        return Frame(*out)
+        self._last_frame = Frame(*out)
+        return self._last_frame
 
     def reset(self, seed: Optional[int] = None, load_kg: Optional[float] = None, with_targets: bool = False) -> dict:
         """Back to the scenario's start (twin only), with ``seed`` and every arm's tip load

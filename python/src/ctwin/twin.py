@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import json
 import os
 import shutil
 import signal
@@ -67,6 +68,17 @@ def _arm_names(scenario: str, ctwin: str) -> list:
             parts = topic.strip("/").split("/")
             names.append(parts[-2] if len(parts) > 2 else "arm")
     return names
+
+
+def describe(scenario, fast: bool = True, ctwin: Optional[str] = None) -> dict:
+    """What a served twin of ``scenario`` would answer to a reset (``ctwin serve --describe``):
+    period, each arm's registration, geometry, limits and path; no server, no session."""
+    binary = find_ctwin(ctwin)
+    cmd = [binary, "serve", "--scenario", str(scenario), "--describe"] + (["--fast"] if fast else [])
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if out.returncode != 0:
+        raise CtwinError(f"ctwin serve --scenario {scenario}: {out.stderr.strip()}")
+    return json.loads(out.stdout)
 
 
 class Twin(Client):

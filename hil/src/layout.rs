@@ -332,10 +332,7 @@ impl RobotLayout {
             rows.push(row::<PoseStamped>(self.truth_topic(k), "twin only"));
         }
         rows.push(row::<StringStamped>(self.task_topic(), "twin only"));
-        rows.push(row::<StringStamped>(
-            self.reset_topic(),
-            "controller (twin only)",
-        ));
+        rows.push(row::<StringStamped>(self.reset_topic(), "controller"));
         rows.push(row::<StringStamped>(self.reset_done_topic(), "twin only"));
         for lens in 0..2 {
             let image = self.image[lens].clone();

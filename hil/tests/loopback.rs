@@ -210,6 +210,9 @@ fn raw_publisher(node: &RosNode, l: &RobotLayout, topic: &str) -> Box<dyn Fn(Vec
         "ctwin_msgs/msg/RegionRequest" => raw!(RegionRequest),
         "crtk_msgs/msg/StringStamped" => raw!(StringStamped),
         "sensor_msgs/msg/CompressedImage" => raw!(CompressedImage),
+        "geometry_msgs/msg/PoseWithCovarianceStamped" => {
+            raw!(ctwin_hil::msgs::PoseWithCovarianceStamped)
+        }
         other => panic!("no publisher for {other}"),
     }
 }
@@ -275,7 +278,7 @@ fn malformed_payloads_on_every_robot_key_are_dropped_and_the_robot_goes_on() {
         }
     }
     let report = served.finish();
-    assert_eq!(to_robot.len(), 9);
+    assert_eq!(to_robot.len(), 10);
     assert_eq!(report.dropped, (to_robot.len() * garbage().len()) as u64);
     assert_eq!(report.refused, 0);
 }
@@ -313,7 +316,11 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
     let to_controller: Vec<String> = l
         .table()
         .into_iter()
-        .filter(|r| r.3 != "controller")
+        // ctwin's controller reads neither the robot-side tracker (it tracks for itself) nor
+        // the answers to resets (it never asks for one).
+        .filter(|r| {
+            r.3 != "controller" && !r.0.contains("/tracker/") && !r.0.ends_with("/reset_done")
+        })
         .map(|r| r.0)
         .collect();
     let publishers: Vec<_> = to_controller
@@ -648,4 +655,54 @@ fn jpeg_frames_and_the_wires_calibration_reach_the_controller() {
     assert!(worst < 0.1, "{worst}");
     stop.store(true, Ordering::Relaxed);
     handle.join().unwrap().unwrap();
+}
+
+#[test]
+fn a_robot_that_is_not_a_twin_refuses_a_reset_in_words_and_goes_on() {
+    use ctwin_hil::msgs::StringStamped;
+    let endpoint = free_endpoint();
+    let served = serve(&endpoint);
+    let client = connect(&endpoint);
+    let l = layout();
+    let node = RosNode::new(
+        session_to(&endpoint, false),
+        0,
+        NodeName {
+            namespace: "/".into(),
+            name: "resetter".into(),
+        },
+    )
+    .unwrap();
+    let (tx, answers) = std::sync::mpsc::channel();
+    let _answers = node
+        .subscribe::<StringStamped>(&l.reset_done_topic(), move |payload| {
+            let _ = tx.send(StringStamped::decode(&payload).unwrap());
+        })
+        .unwrap();
+    let reset = node.publisher::<StringStamped>(&l.reset_topic()).unwrap();
+    std::thread::sleep(Duration::from_millis(200)); // the robot's subscription meets ours
+    reset
+        .send(&StringStamped {
+            header: Default::default(),
+            string: r#"{"seed": 3}"#.into(),
+        })
+        .unwrap();
+    let answer = answers.recv_timeout(Duration::from_secs(5)).unwrap();
+    assert!(
+        answer.string.starts_with(r#"{"error":"#) && answer.string.contains("only a twin"),
+        "{}",
+        answer.string
+    );
+    // Still served, its clock where it was.
+    let mut arms: Vec<_> = (0..2)
+        .map(|k| client.manipulator(k, None).unwrap())
+        .collect();
+    let mut source = client.stereo_source(small_rig());
+    source.request_regions(&[Rect::square(50.0, 30.0, 10.0); 2]);
+    let frame = source.next_stereo_frame().unwrap().unwrap();
+    assert_eq!(frame.stamp(), Timestamp(0));
+    for a in &mut arms {
+        a.servo_jv(&ConfigurationRate::default()).unwrap();
+    }
+    served.finish();
 }

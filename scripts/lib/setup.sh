@@ -120,3 +120,24 @@ ctwin_apt_install() {
   fi
   rm -f "$log"
 }
+
+# The Python client's virtual environment, target/python-venv (made once; the pinned packages
+# of python/pyproject.toml and python/constraints.txt from PyPI, the package itself editable).
+# Prints the venv's python.
+ctwin_ensure_python_venv() {
+  local venv=target/python-venv
+  local stamp="$venv/.ctwin-installed"
+  local want
+  want=$(cat python/pyproject.toml python/constraints.txt | sha256sum | cut -d' ' -f1)
+  if [ ! -x "$venv/bin/python" ]; then
+    command -v python3 >/dev/null || { ctwin_note "python3 not found: install Python 3.10 or later"; return 1; }
+    python3 -m venv "$venv" >&2 || { ctwin_note "python3 -m venv failed (on Debian: apt-get install python3-venv)"; return 1; }
+  fi
+  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    ctwin_note "installing the Python client's packages into $venv..."
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+      -c python/constraints.txt -e "./python[test]" >&2 || return 1
+    echo "$want" > "$stamp"
+  fi
+  echo "$venv/bin/python"
+}

@@ -104,7 +104,7 @@ impl RobotSideTracker {
             spec.marker_source.as_deref(),
             spec.tracker_rig.clone(),
             &designs,
-            spec.tracker.clone(),
+            spec.tracker,
         )
         .context("the robot-side tracker")?;
         Ok(Self {

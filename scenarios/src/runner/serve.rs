@@ -4,7 +4,7 @@
 //! the scenario's start, and optionally ctwin's tracker on the robot's side
 //! (`ctwin serve --tracker`), as an optical tracking system beside the robot.
 
-mod reset;
+pub mod reset;
 
 use super::{build_twin, occluder_in_frame};
 use crate::record::SutureTruth;

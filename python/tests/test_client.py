@@ -165,3 +165,38 @@ def assert_gone(pid, within_s=10.0):
             return
         time.sleep(0.1)
     raise AssertionError(f"server {pid} still runs")
+
+
+def test_a_robot_described_by_a_robot_connection_file(ctwin_binary, tmp_path):
+    config = tmp_path / "rig.toml"
+    config.write_text(
+        textwrap.dedent(
+            """
+            [transport]
+            domain = 3
+            [arm]
+            namespace = "/rig"
+            joint_names = ["j_phi", "j_d", "j_t1", "j_d1", "j_t2", "j_d2"]
+            """
+        )
+    )
+    endpoint = f"tcp/127.0.0.1:{ctwin.free_port()}"
+    server = subprocess.Popen(
+        [ctwin_binary, "serve", "--scenario", str(CUBE), "--fast", "--robot-config", str(config), "--listen", endpoint],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        with ctwin.Robot(endpoint, robot_config=config) as robot:
+            q0 = robot.state().joints[0]
+            robot.command([0.0, 0.01, 0.0, 0.0, 0.0, 0.0])
+            s = robot.step()
+            assert s.stamp_ns == round(1e9 / 60)
+            assert s.joints[0][1] > q0[1]
+        bad = tmp_path / "bad.toml"
+        bad.write_text('[arm]\ncommand = "servo_jp"\n')
+        with pytest.raises(ctwin.CtwinError, match="command"):
+            ctwin.Robot(endpoint, robot_config=bad)
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=10)

@@ -74,3 +74,11 @@ def test_the_packaged_copies_are_the_repositorys():
     scenario = "cube-120g-closed.toml"
     assert (pkg / "scenarios" / scenario).read_text() == (REPO / "scenarios" / "scenarios" / scenario).read_text()
     assert ctwin.__file__
+
+
+def test_the_joint_names_are_the_rust_sides():
+    import ctwin
+
+    text = (REPO / "hil" / "src" / "convert.rs").read_text()
+    block = re.search(r"pub const JOINT_NAMES: \[&str; 6\] = \[(.*?)\];", text, re.S).group(1)
+    assert tuple(re.findall(r'"(\w+)"', block)) == ctwin.JOINT_NAMES

@@ -200,3 +200,35 @@ def test_a_robot_described_by_a_robot_connection_file(ctwin_binary, tmp_path):
     finally:
         server.send_signal(signal.SIGINT)
         server.wait(timeout=10)
+
+
+def test_a_robot_through_a_zenoh_router(ctwin_binary, tmp_path):
+    from conftest import REPO
+
+    router_bin = REPO / "target" / "release" / "examples" / "router"
+    if not router_bin.exists():
+        pytest.skip("hil's router example is built by `cargo test --workspace --release`")
+    config = tmp_path / "client.toml"
+    config.write_text('[transport]\nmode = "client"\n[arm]\nnamespace = "/PSM1"\n')
+    router_at = f"tcp/127.0.0.1:{ctwin.free_port()}"
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    router = subprocess.Popen([str(router_bin), router_at], **quiet)
+    server = None
+    try:
+        time.sleep(0.5)
+        server = subprocess.Popen(
+            [ctwin_binary, "serve", "--scenario", str(CUBE), "--fast", "--robot-config", str(config), "--connect", router_at],
+            **quiet,
+        )
+        with ctwin.Robot(router_at, robot_config=config) as robot:
+            robot.state()
+            for _ in range(3):
+                robot.command(np.zeros(6))
+                s = robot.step()
+            assert s.stamp_ns == round(3e9 / 60)
+            assert robot.frame().left.image.shape == (1080, 1920)
+    finally:
+        for p in (server, router):
+            if p is not None:
+                p.send_signal(signal.SIGINT)
+                p.wait(timeout=10)

@@ -130,7 +130,7 @@ ctwin_ensure_python_venv() {
   local want
   want=$(cat python/pyproject.toml python/constraints.txt | sha256sum | cut -d' ' -f1)
   if [ ! -x "$venv/bin/python" ]; then
-    command -v python3 >/dev/null || { ctwin_note "python3 not found: install Python 3.10 or later"; return 1; }
+    command -v python3 >/dev/null || { ctwin_note "python3 not found: install Python 3.11 or later"; return 1; }
     python3 -m venv "$venv" >&2 || { ctwin_note "python3 -m venv failed (on Debian: apt-get install python3-venv)"; return 1; }
   fi
   if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then

@@ -12,7 +12,6 @@ import signal
 import socket
 import subprocess
 import tempfile
-import time
 import tomllib
 import weakref
 from pathlib import Path
@@ -133,7 +132,7 @@ class Twin(Client):
             except ServerExited:
                 # Another process took the port between choosing and binding it: try another.
                 if "Address already in use" in self.log_tail() and attempt < 2:
-                    self._stop_process()
+                    self.close()
                     continue
                 self.close()
                 raise

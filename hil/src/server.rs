@@ -26,17 +26,15 @@
 //! failure of the robot itself is `FAULT`.
 
 use crate::HilError;
-use crate::convert;
 use crate::encoding::{Compression, Encoding};
 use crate::layout::{RobotLayout, arm};
 use crate::msgs::{
     CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped,
-    PoseWithCovarianceStamped, RegionRequest, RosMessage, StringStamped,
+    PoseWithCovarianceStamped, RegionRequest, StringStamped,
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
 use crate::robot_config::{TlsFiles, TransportMode};
 use ctwin_controller::Pose;
-use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
 use ctwin_controller::kinematics::ConfigurationRate;
 use std::sync::Arc;
@@ -47,7 +45,11 @@ use std::time::{Duration, Instant};
 mod allow;
 mod commands;
 mod free;
+mod lock_step;
 mod publish;
+mod reset;
+
+pub use reset::TrackedMarker;
 
 /// What a robot process serves: its arms, its endoscope, its clock.
 pub trait RobotProcess {
@@ -91,29 +93,6 @@ pub trait RobotProcess {
     fn tracked_marker(&self, k: usize) -> Option<TrackedMarker> {
         let _ = k;
         None
-    }
-}
-
-/// A marker pose as an optical tracking system reports one: `ll_T_wm` at the frame's stamp,
-/// with the tracker's standard deviations of position (m) and orientation (rad).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TrackedMarker {
-    /// `ll_T_wm`.
-    pub ll_t_wm: Pose,
-    /// Standard deviation of the position (m, each axis) and of the orientation (rad, each
-    /// axis), as the tracker's fit implies.
-    pub std: [f64; 2],
-}
-
-impl TrackedMarker {
-    /// The row-major 6×6 covariance over (x, y, z, rx, ry, rz), diagonal: the tracker reports
-    /// one deviation for position and one for orientation.
-    pub fn covariance(&self) -> [f64; 36] {
-        let mut c = [0.0; 36];
-        for i in 0..6 {
-            c[i * 7] = self.std[i / 3].powi(2);
-        }
-        c
     }
 }
 
@@ -485,145 +464,6 @@ impl RobotServer {
             let _ = self.publish_operating_state(k, stamp);
         }
         result.map(|()| self.report())
-    }
-
-    fn serve(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        calibration: &RectifiedCalibration,
-        stop: &AtomicBool,
-    ) -> Result<(), HilError> {
-        let n = self.arms.len();
-        // When the controller last completed a period: its next region request follows its
-        // commands at once, so the watchdog counts from there; the commands answering a frame
-        // are counted from the frame.
-        let mut answered_at: Option<Instant> = None;
-        let mut last_whole: Option<Instant> = None;
-        'period: while !stop.load(Ordering::Relaxed) {
-            robot.expose().map_err(HilError::Robot)?;
-            let mut exposed = true;
-            let stamp = robot.stamp();
-            self.publish_state(robot, stamp)?;
-            let mut frame_sent = false;
-            let mut answered = vec![false; n];
-            let since = match (self.mode, answered_at) {
-                (OperatingMode::Enabled, Some(at)) => at,
-                _ => Instant::now(),
-            };
-            let mut deadline = since + self.config.watchdog;
-            let mut request = self.pending_region.take();
-            while !answered.iter().all(|a| *a) {
-                if let Some(r) = request.take() {
-                    let has_it =
-                        !r.first && convert::timestamp(&r.header).is_ok_and(|t| t >= stamp);
-                    if frame_sent && has_it {
-                        // The client has this frame: the request is for the next one.
-                        self.pending_region = Some(r);
-                    } else {
-                        if !exposed {
-                            robot.expose().map_err(HilError::Robot)?;
-                        }
-                        self.publish_frame(robot, calibration, Some(&r))?;
-                        exposed = false;
-                        frame_sent = true;
-                        deadline = Instant::now() + self.config.watchdog;
-                    }
-                }
-                match self.next_inbound(deadline, stop) {
-                    None if stop.load(Ordering::Relaxed) => return Ok(()),
-                    None => {
-                        // The controller is silent: hold, and wait on at this stamp (the
-                        // twin's clock runs only with its controller), telling the world.
-                        if self.mode == OperatingMode::Enabled {
-                            self.watchdog_hold(robot, stamp)?;
-                        }
-                        self.publish_state(robot, stamp)?;
-                        let due =
-                            last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period);
-                        if answered_at.is_some() && due {
-                            if !exposed {
-                                robot.expose().map_err(HilError::Robot)?;
-                            }
-                            self.publish_frame(robot, calibration, None)?;
-                            exposed = false;
-                            frame_sent = true;
-                            last_whole = Some(Instant::now());
-                        }
-                        deadline = Instant::now() + self.config.watchdog;
-                    }
-                    Some(Inbound::StateCommand(k, payload)) => {
-                        self.handle_state_command(k, &payload, stamp)?;
-                    }
-                    Some(Inbound::Reset(payload)) => {
-                        if self.handle_reset(robot, &payload)? {
-                            // Back at the start: the period begins afresh at the new stamp,
-                            // and a request made before the reset is void.
-                            self.pending_region = None;
-                            continue 'period;
-                        }
-                    }
-                    Some(Inbound::Region(payload)) => match RegionRequest::decode(&payload) {
-                        Ok(r) => request = Some(r),
-                        Err(e) => self.drops.drop_payload("robot", "region_request", &e),
-                    },
-                    Some(Inbound::Command(k, command, payload, gid)) => {
-                        if let Some(t) = self
-                            .admit(k, command, gid)
-                            .then(|| self.handle_command(robot, k, command, &payload))
-                            .flatten()
-                            && t >= stamp
-                            && command != Command::JawServoJp
-                        {
-                            answered[k] = true;
-                        }
-                    }
-                }
-            }
-            answered_at = Some(Instant::now());
-            self.set_mode(OperatingMode::Enabled, stamp)?;
-            robot.advance().map_err(HilError::Robot)?;
-            self.report.periods += 1;
-        }
-        Ok(())
-    }
-
-    /// Answer a reset request on the reset-done topic; `true` when the robot went back to its
-    /// start.
-    fn handle_reset(
-        &mut self,
-        robot: &mut dyn RobotProcess,
-        payload: &[u8],
-    ) -> Result<bool, HilError> {
-        let request = match StringStamped::decode(payload) {
-            Ok(r) => r,
-            Err(e) => {
-                self.drops.drop_payload("robot", "twin/reset", &e);
-                return Ok(false);
-            }
-        };
-        let (answer, done) = if self.config.free_running {
-            (
-                Err("a free-running robot follows the wall clock and cannot be reset".into()),
-                false,
-            )
-        } else {
-            match robot.reset(&request.string) {
-                Ok(a) => (Ok(a), true),
-                Err(e) => (Err(e), false),
-            }
-        };
-        let string = match answer {
-            Ok(a) => a,
-            Err(e) => {
-                eprintln!("robot: reset refused: {e}");
-                serde_json::json!({ "error": e }).to_string()
-            }
-        };
-        self.reset_done.send(&StringStamped {
-            header: convert::header(robot.stamp(), ""),
-            string,
-        })?;
-        Ok(done)
     }
 
     fn watchdog_hold(

@@ -153,6 +153,9 @@ pub enum ControlError {
     /// The kinematics failed.
     #[error(transparent)]
     Kinematics(#[from] KinematicsError),
+    /// The camera's timing is beyond what the loop can hold.
+    #[error(transparent)]
+    Timing(#[from] crate::control::TimingError),
     /// A registered controller could not be found.
     #[error(transparent)]
     Plugin(#[from] crate::plugin::PluginError),

@@ -1,5 +1,6 @@
 //! The controller's settings: gains, dead-zones, switching thresholds and limits.
 
+use super::timing::{CameraTiming, GainLimit};
 use super::{ControlError, MotionLimits};
 use crate::kinematics::IkOptions;
 use serde::{Deserialize, Serialize};
@@ -59,6 +60,22 @@ pub struct ControllerConfig {
     /// The `tracking` law's own settings (unused by the paper's law).
     #[serde(default)]
     pub tracking: TrackingConfig,
+    /// Judge each frame against the joints at its mid-exposure stamp and carry its correction
+    /// to now through the kinematics (a Smith predictor), and keep the loop closed between a
+    /// slow camera's frames while the last one is fresh. Off is the paper's law as published:
+    /// the frame's pose taken as now's. Settings recorded before there was a choice read as
+    /// off (how they ran).
+    #[serde(default)]
+    pub delay_compensation: bool,
+    /// Whether the P gains are capped by what the camera's timing allows
+    /// ([`crate::control::timing`]) or used as given. Settings recorded before read as given.
+    #[serde(default)]
+    pub gains: GainMode,
+    /// The camera's timing as declared (a scenario's `[camera]` or a robot-connection file):
+    /// the gains are derived from it until the cycle has measured its own. `None`: a
+    /// lock-step camera at the control period.
+    #[serde(default)]
+    pub camera: Option<CameraTiming>,
     /// Motion limits (Cartesian speed, configuration rate and its change).
     pub limits: MotionLimits,
     /// Eq. (6) and the open-loop IK.
@@ -97,11 +114,17 @@ impl ControllerConfig {
                 "gains must be finite and non-negative",
             )?;
         }
-        check(
-            c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
-            "p_v",
-            "P·dt must stay below 1 or the loop overshoots every cycle",
-        )?;
+        if c.gains == GainMode::Fixed {
+            check(
+                c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
+                "p_v",
+                &format!(
+                    "P {:.1}/s at a {:.1} Hz control rate: P·dt must stay below 1 or the loop overshoots every cycle (gains = \"derived\" caps P at what the timing allows)",
+                    c.p_v.max(c.p_w),
+                    1.0 / c.dt
+                ),
+            )?;
+        }
         for (v, f) in [
             (c.dead_zone_position, "dead_zone_position"),
             (c.dead_zone_angle, "dead_zone_angle"),
@@ -138,10 +161,24 @@ impl ControllerConfig {
             "must be between 0 and 1",
         )?;
         check(
-            t.p_v >= 0.0 && t.p_w >= 0.0 && t.p_v * c.dt < 1.0 && t.p_w * c.dt < 1.0,
+            t.p_v >= 0.0 && t.p_w >= 0.0 && t.p_v.is_finite() && t.p_w.is_finite(),
             "tracking.p_v",
-            "gains must be non-negative with P·dt below 1",
+            "gains must be finite and non-negative",
         )?;
+        if c.gains == GainMode::Fixed {
+            check(
+                t.p_v * c.dt < 1.0 && t.p_w * c.dt < 1.0,
+                "tracking.p_v",
+                &format!(
+                    "P {:.1}/s at a {:.1} Hz control rate: P·dt must stay below 1 (gains = \"derived\" caps P at what the timing allows)",
+                    t.p_v.max(t.p_w),
+                    1.0 / c.dt
+                ),
+            )?;
+        }
+        if let Some(camera) = &c.camera {
+            camera.check(c.dt, c.vision_timeout)?;
+        }
         for (v, f) in [
             (t.dead_zone_position, "tracking.dead_zone_position"),
             (t.dead_zone_angle, "tracking.dead_zone_angle"),
@@ -175,11 +212,82 @@ fn legacy_jump_angle() -> f64 {
     10f64.to_radians()
 }
 
+/// Whether the gains are derived from the timing or used as given.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainMode {
+    /// The configured P, capped at the largest the camera's timing allows (the default of new
+    /// settings).
+    Derived,
+    /// The configured P as given, whatever the timing (a gain study; an unstable loop is
+    /// then the user's, and the run reports it as not converged).
+    #[default]
+    Fixed,
+}
+
+impl GainMode {
+    /// The name in scenario files and summaries.
+    pub fn name(&self) -> &'static str {
+        match self {
+            GainMode::Derived => "derived",
+            GainMode::Fixed => "fixed",
+        }
+    }
+}
+
+/// The P gains a controller runs with, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EffectiveGains {
+    /// P on position (1/s).
+    pub p_v: f64,
+    /// P on orientation (1/s).
+    pub p_w: f64,
+    /// The largest P the timing allows (1/s).
+    pub max: f64,
+    /// The bound that sets `max`.
+    pub limit: GainLimit,
+    /// The timing they were derived for.
+    pub timing: CameraTiming,
+}
+
+impl ControllerConfig {
+    /// The configured P of the law in force (position, orientation; 1/s).
+    pub fn configured_p(&self) -> [f64; 2] {
+        match self.law {
+            ControlLaw::PaperPd => [self.p_v, self.p_w],
+            ControlLaw::Tracking => [self.tracking.p_v, self.tracking.p_w],
+        }
+    }
+
+    /// The P gains at `timing` (the declared camera's when `None`, else a lock-step camera at
+    /// the control period): capped at the timing's bound under [`GainMode::Derived`], as
+    /// given under [`GainMode::Fixed`].
+    pub fn effective_gains(&self, timing: Option<&CameraTiming>) -> EffectiveGains {
+        let timing = timing
+            .copied()
+            .or(self.camera)
+            .unwrap_or_else(|| CameraTiming::lock_step(self.dt));
+        let (max, limit) = timing.max_gain(self.dt);
+        let [p_v, p_w] = self.configured_p().map(|p| match self.gains {
+            GainMode::Derived => p.min(max),
+            GainMode::Fixed => p,
+        });
+        EffectiveGains {
+            p_v,
+            p_w,
+            max,
+            limit,
+            timing,
+        }
+    }
+}
+
 impl Default for ControllerConfig {
     /// 60 Hz, P = 6/s on position and orientation (P·Δt = 0.1), D = 0.5, the paper's dead-zones, open loop
     /// after 2 s without vision, vision rejected beyond 1 mm or 2.5° from the prediction one
     /// cycle after the last accepted pose, the gates opening by 5 mm/s and 20°/s of blindness
-    /// up to 5 mm and 10°.
+    /// up to 5 mm and 10°; delay compensation on, the P gains derived from the camera's timing
+    /// (a lock-step camera at the control period until one is declared or measured).
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
@@ -198,6 +306,9 @@ impl Default for ControllerConfig {
             min_vision_jump_position: 1e-3,
             min_vision_jump_angle: 2.5f64.to_radians(),
             vision_jump_growth: [5e-3, 20f64.to_radians()],
+            delay_compensation: true,
+            gains: GainMode::Derived,
+            camera: None,
             limits: MotionLimits::default(),
             ik: IkOptions {
                 restarts: 0,

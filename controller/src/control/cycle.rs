@@ -5,12 +5,18 @@
 //! One [`ControlCycle::step`]:
 //! 1. ask the frame source for the regions the trackers need: each marker's region from the
 //!    last frame (§III.A.1), or, for a lost marker, the region its arm's kinematics predicts;
-//! 2. take the next timestamped stereo frame; one older than the last is dropped and counted,
-//!    a frame that does not come is a vision loss for every arm;
-//! 3. track every arm's marker in it (§III);
-//! 4. step each arm's pose controller (§IV.B) at the frame's time, so a late frame is
-//!    predicted and rate-limited over the time that really passed;
+//! 2. take the newest stereo frame that has arrived, if any, and read every arm's joint state:
+//!    the cycle's time is now, the joint states' stamp, whatever the camera's clock;
+//! 3. track every arm's marker in the frame (§III); a frame not newer than the last, or older
+//!    than every joint state kept, is dropped and counted, never waited on;
+//! 4. step each arm's pose controller (§IV.B) at now, with the frame's pose and the
+//!    configuration at the frame's mid-exposure stamp (from a stamped history of joint states
+//!    and commands), so that a frame one or two periods old is judged against what the arm
+//!    was doing then and its correction carried to now;
 //! 5. command each arm's driver (`servo_jv`).
+//!
+//! The cycle also measures the camera's timing (period, latency and its spread) from the
+//! frames' stamps and arrivals, and hands it to the controllers, whose gains may follow it.
 
 use super::config::ControllerConfig;
 use super::law::ArmController;
@@ -26,12 +32,9 @@ use crate::tracker::{MarkerEstimate, MarkerPoseSource, RoiHint, TrackTimings, Tr
 use ctwin_assets::catalog::MarkerDesign;
 
 mod arm_loop;
-use arm_loop::{ArmLoop, ArmStep};
-
-/// The most frame-to-command latency the cycle passes on to a controller (s). A joint state
-/// stamped further after its frame is on another clock (a robot's and a camera's clock not
-/// synchronised), and its difference no latency.
-pub const MAX_LATENCY_S: f64 = 0.25;
+mod history;
+use super::timing::{CameraTiming, TimingMonitor};
+use arm_loop::{ArmLoop, ArmStep, Reading};
 
 /// One arm as the cycle runs it.
 #[derive(Clone, Debug)]
@@ -67,11 +70,14 @@ pub struct ArmGoal {
 pub enum CycleOutcome {
     /// A frame came, was tracked, and every arm was commanded.
     Stepped,
-    /// No frame came this cycle: every arm was stepped without vision.
+    /// No new frame came this cycle: every arm was stepped without vision.
     FrameMissing,
-    /// The frame was not newer than the last one: dropped, nothing commanded.
+    /// The frame was not newer than the last: dropped, every arm stepped without it.
     FrameStale,
-    /// No frame has come yet, so there is no time to step on: nothing commanded.
+    /// The frame was older than every joint state kept (it cannot be judged): dropped, every
+    /// arm stepped without it.
+    FrameTooOld,
+    /// No frame has come yet: the joint states are kept, nothing is commanded.
     NotStarted,
 }
 
@@ -93,9 +99,11 @@ pub struct ArmCycle {
 pub struct CycleReport {
     /// What happened.
     pub outcome: CycleOutcome,
-    /// The frame's stamp (for a missing frame: the last stamp plus the nominal period).
+    /// The cycle's stamp: now, the newest joint state's (on the arms' clock).
     pub stamp: Timestamp,
-    /// The cycle's time: seconds since the first frame's stamp.
+    /// The frame's mid-exposure stamp, when a frame was tracked.
+    pub frame_stamp: Option<Timestamp>,
+    /// The cycle's time: seconds since the first joint state the cycle heard.
     pub time: f64,
     /// The frame's sequence number, when a frame came.
     pub sequence: Option<u64>,
@@ -125,10 +133,15 @@ pub struct CycleTimings {
 pub struct CycleCounters {
     /// Cycles that commanded the arms.
     pub stepped: u64,
-    /// Cycles without a frame.
+    /// Frames tracked.
+    pub frames: u64,
+    /// Cycles without a new frame (a camera slower than the loop has many).
     pub missing_frames: u64,
     /// Frames dropped for being older than (or as old as) the last.
     pub stale_frames: u64,
+    /// Frames dropped for being older than every joint state kept (a camera later than the
+    /// history reaches, or a first frame exposed before the first state was heard).
+    pub too_old_frames: u64,
     /// Frames whose pixels repeat the last frame's exactly while an arm moved: a frozen camera
     /// (sensor noise makes two real exposures differ); their poses are not used.
     pub frozen_frames: u64,
@@ -136,25 +149,15 @@ pub struct CycleCounters {
     pub driver_faults: u64,
 }
 
-/// What steps 2–3 made of the source's answer.
-enum Tracked {
-    /// Nothing to command on: a stale frame, or none yet.
-    NotStepped {
-        outcome: CycleOutcome,
-        stamp: Timestamp,
-        time: f64,
-        sequence: Option<u64>,
-    },
-    /// A frame was tracked, or is missing with time running on: the arms are stepped.
-    Frame {
-        outcome: CycleOutcome,
-        stamp: Timestamp,
-        sequence: Option<u64>,
-        /// Every marker's estimate (`None`: no frame came).
-        estimates: Option<Vec<MarkerEstimate>>,
-        /// The frame's pixels repeat the last frame's exactly.
-        repeated: bool,
-    },
+/// What step 3 made of the source's answer.
+struct Tracked {
+    outcome: CycleOutcome,
+    /// The frame's stamp and sequence number, when it was tracked.
+    frame: Option<(Timestamp, u64)>,
+    /// Every marker's estimate (`None`: no frame tracked).
+    estimates: Option<Vec<MarkerEstimate>>,
+    /// The frame's pixels repeat the last frame's exactly.
+    repeated: bool,
 }
 
 /// Wall-clock laps of a cycle's stages.
@@ -179,11 +182,17 @@ pub struct ControlCycle {
     source: Box<dyn MarkerPoseSource>,
     arms: Vec<ArmLoop>,
     nominal_dt: f64,
+    /// The first joint state's stamp: the cycle's time is counted from it.
     first_stamp: Option<Timestamp>,
+    /// The last cycle's stamp (now, then).
     last_stamp: Option<Timestamp>,
+    /// The last tracked frame's stamp.
+    last_frame_stamp: Option<Timestamp>,
     /// A digest of the last tracked frame's pixels (frozen-camera check).
     last_frame_digest: Option<u64>,
     counters: CycleCounters,
+    /// The camera's timing as measured.
+    timing: TimingMonitor,
 }
 
 impl ControlCycle {
@@ -257,6 +266,7 @@ impl ControlCycle {
                     hint: None,
                     last_measured: None,
                     running: ConfigurationRate(nalgebra::Vector6::zeros()),
+                    history: Default::default(),
                 })
             })
             .collect::<Result<_, CycleError>>()?;
@@ -266,8 +276,10 @@ impl ControlCycle {
             nominal_dt,
             first_stamp: None,
             last_stamp: None,
+            last_frame_stamp: None,
             last_frame_digest: None,
             counters: CycleCounters::default(),
+            timing: TimingMonitor::default(),
         })
     }
 
@@ -296,6 +308,11 @@ impl ControlCycle {
         self.counters
     }
 
+    /// The camera's timing as measured so far (once two frames have come).
+    pub fn camera_timing(&self) -> Option<CameraTiming> {
+        self.timing.timing()
+    }
+
     /// Run one cycle: `drivers[k]` and `goals[k]` belong to arm `k`.
     pub fn step(
         &mut self,
@@ -318,51 +335,75 @@ impl ControlCycle {
         let parts = self.source.regions_wanted(&hints);
         let regions = parts.each_ref().map(|p| Rect::bounding(p));
         source.request_region_parts(&parts);
-        // 2. The frame.
+        // 2. The newest frame, and every arm's joint state: now.
         let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
         timings.frame = laps.lap();
+        let mut readings = Vec::with_capacity(n);
+        for (arm, driver) in self.arms.iter_mut().zip(drivers.iter_mut()) {
+            readings.push(arm.read(&mut self.counters, &mut **driver)?);
+        }
+        let newest = readings
+            .iter()
+            .filter_map(|(r, _)| match r {
+                Reading::Fresh(js) => Some(js.stamp),
+                Reading::Held(_) => None,
+            })
+            .max();
+        let stamp = match (newest, self.last_stamp) {
+            (Some(s), Some(last)) if s <= last => {
+                Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64)
+            }
+            (Some(s), _) => s,
+            (None, Some(last)) => Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
+            (None, None) => frame.as_ref().map_or(Timestamp(0), |f| f.stamp()),
+        };
+        self.first_stamp.get_or_insert(stamp);
         // 3. Track every marker in it.
-        let tracked = self.track_frame(frame, &hints, &mut timings)?;
-        let report = |outcome, stamp, time, sequence, arms, timings| CycleReport {
+        let tracked = self.track_frame(frame, stamp, &hints, &mut timings)?;
+        timings.track = laps.lap();
+        let time = self.seconds(stamp);
+        let report = |outcome, arms, timings| CycleReport {
             outcome,
             stamp,
+            frame_stamp: tracked.frame.map(|(s, _)| s),
             time,
-            sequence,
+            sequence: tracked.frame.map(|(_, q)| q),
             regions,
             arms,
             timings,
         };
-        let (outcome, stamp, sequence, estimates, repeated) = match tracked {
-            Tracked::Frame {
-                outcome,
-                stamp,
-                sequence,
-                estimates,
-                repeated,
-            } => (outcome, stamp, sequence, estimates, repeated),
-            Tracked::NotStepped {
-                outcome,
-                stamp,
-                time,
-                sequence,
-            } => return Ok(report(outcome, stamp, time, sequence, Vec::new(), timings)),
-        };
-        timings.track = laps.lap();
-        self.first_stamp.get_or_insert(stamp);
+        if self.last_frame_stamp.is_none() {
+            // No frame yet: nothing to close the loop on (the states are kept).
+            let outcome = match tracked.outcome {
+                CycleOutcome::FrameMissing => CycleOutcome::NotStarted,
+                dropped => dropped,
+            };
+            return Ok(report(outcome, Vec::new(), timings));
+        }
         self.last_stamp = Some(stamp);
-        let time = self.seconds(stamp);
+        let frame_period = self.timing.timing().map_or(self.nominal_dt, |t| t.period);
         // 4–5. Each arm's controller and command.
         let mut arms = Vec::with_capacity(n);
-        for (k, (arm, driver)) in self.arms.iter_mut().zip(drivers.iter_mut()).enumerate() {
-            let estimate = estimates
+        for (k, ((arm, driver), (reading, fault))) in self
+            .arms
+            .iter_mut()
+            .zip(drivers.iter_mut())
+            .zip(readings)
+            .enumerate()
+        {
+            let estimate = tracked
+                .estimates
                 .as_ref()
                 .and_then(|e| e.iter().find(|e| e.id == arm.marker_id).cloned());
             let step = ArmStep {
                 goal: &goals[k],
                 estimate,
-                repeated,
+                repeated: tracked.repeated,
+                fault,
                 time,
-                stamp,
+                stamp: tracked.frame.map(|(s, _)| s),
+                reading,
+                frame_period,
             };
             arms.push(arm.step(
                 self.source.as_ref(),
@@ -373,64 +414,65 @@ impl ControlCycle {
         }
         self.counters.stepped += 1;
         timings.control = laps.lap();
-        Ok(report(outcome, stamp, time, sequence, arms, timings))
+        Ok(report(tracked.outcome, arms, timings))
     }
 
-    /// Steps 2–3 on what the source gave: a stale frame is dropped and counted, a new one
-    /// tracked (and checked for a frozen camera), a missing one stamped a nominal period on.
+    /// Step 3 on what the source gave at `now`: a stale frame or one older than every joint
+    /// state kept is dropped and counted, a new one tracked (and checked for a frozen camera)
+    /// and its timing measured.
     fn track_frame(
         &mut self,
         frame: Option<StereoFrame>,
+        now: Timestamp,
         hints: &[RoiHint],
         timings: &mut CycleTimings,
     ) -> Result<Tracked, CycleError> {
-        Ok(match frame {
-            Some(f) if self.last_stamp.is_some_and(|last| f.stamp() <= last) => {
-                self.counters.stale_frames += 1;
-                Tracked::NotStepped {
-                    outcome: CycleOutcome::FrameStale,
-                    stamp: f.stamp(),
-                    time: self.seconds(f.stamp()),
-                    sequence: Some(f.sequence()),
-                }
+        let dropped = |outcome| Tracked {
+            outcome,
+            frame: None,
+            estimates: None,
+            repeated: false,
+        };
+        let Some(f) = frame else {
+            if self.last_frame_stamp.is_some() {
+                self.counters.missing_frames += 1;
             }
-            Some(f) => {
-                let digest = frame_digest(&f);
-                let repeated = self.last_frame_digest == Some(digest);
-                self.last_frame_digest = Some(digest);
-                let poses = self.source.track(&f, hints)?;
-                timings.tracker = poses.timings;
-                let estimates = poses.estimates;
-                Tracked::Frame {
-                    outcome: CycleOutcome::Stepped,
-                    stamp: f.stamp(),
-                    sequence: Some(f.sequence()),
-                    estimates: Some(estimates),
-                    repeated,
-                }
+            return Ok(dropped(CycleOutcome::FrameMissing));
+        };
+        if self.last_frame_stamp.is_some_and(|last| f.stamp() <= last) {
+            self.counters.stale_frames += 1;
+            return Ok(dropped(CycleOutcome::FrameStale));
+        }
+        if self.arms.iter().all(|a| a.too_old(f.stamp())) {
+            self.counters.too_old_frames += 1;
+            return Ok(dropped(CycleOutcome::FrameTooOld));
+        }
+        let digest = frame_digest(&f);
+        let repeated = self.last_frame_digest == Some(digest);
+        self.last_frame_digest = Some(digest);
+        self.last_frame_stamp = Some(f.stamp());
+        let age = now.0.saturating_sub(f.stamp().0) as f64 * 1e-9;
+        let before = self.timing.timing();
+        self.timing.frame(f.stamp().as_secs_f64(), age);
+        if let Some(timing) = self.timing.timing()
+            && before != Some(timing)
+        {
+            for arm in &mut self.arms {
+                arm.controller.camera_timing(&timing);
             }
-            None => match self.last_stamp {
-                Some(last) => {
-                    self.counters.missing_frames += 1;
-                    Tracked::Frame {
-                        outcome: CycleOutcome::FrameMissing,
-                        stamp: Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
-                        sequence: None,
-                        estimates: None,
-                        repeated: false,
-                    }
-                }
-                None => Tracked::NotStepped {
-                    outcome: CycleOutcome::NotStarted,
-                    stamp: Timestamp(0),
-                    time: 0.0,
-                    sequence: None,
-                },
-            },
+        }
+        let poses = self.source.track(&f, hints)?;
+        timings.tracker = poses.timings;
+        self.counters.frames += 1;
+        Ok(Tracked {
+            outcome: CycleOutcome::Stepped,
+            frame: Some((f.stamp(), f.sequence())),
+            estimates: Some(poses.estimates),
+            repeated,
         })
     }
 
-    /// Seconds from the first frame's stamp to `stamp` (negative before it).
+    /// Seconds from the first joint state's stamp to `stamp` (negative before it).
     fn seconds(&self, stamp: Timestamp) -> f64 {
         let first = self.first_stamp.unwrap_or(stamp);
         (stamp.0 as i128 - first.0 as i128) as f64 * 1e-9

@@ -8,6 +8,7 @@
 use super::{ArmGoal, ControlError, ControlOutput, Mode};
 use crate::Pose;
 use crate::driver::{JointState, Timestamp};
+use crate::kinematics::Configuration;
 use nalgebra::Vector6;
 
 /// The tracker's pose of an arm's marker in one frame.
@@ -22,17 +23,27 @@ pub struct VisionPose {
     /// The fit's standard deviation of position (m) and orientation (rad); `NaN` when the
     /// source gives none.
     pub std: [f64; 2],
+    /// The measured configuration at the frame's stamp (interpolated in the cycle's joint
+    /// history): what the arm was doing when the frame was exposed, against which its pose
+    /// is judged.
+    pub configuration_at_stamp: Configuration,
 }
 
 /// One arm's inputs to a control cycle.
 #[derive(Clone, Copy, Debug)]
 pub struct ControlInput<'a> {
-    /// The cycle's time: the frame's stamp in seconds since the first frame (for a frame that
-    /// did not come, a nominal period on). Later every cycle.
+    /// The cycle's time: the joint state's stamp in seconds since the first joint state the
+    /// cycle heard (now, on the arms' clock). Later every cycle.
     pub time: f64,
-    /// From the frame's stamp to the joint state's (s, ≥ 0): how old the vision pose is when
-    /// the command goes out (0 in lock-step).
+    /// From the frame's mid-exposure stamp to the joint state's (s, ≥ 0): how old the vision
+    /// pose is now (0 in lock-step, and on cycles without a new frame).
     pub latency: f64,
+    /// A new frame came this cycle (whether or not it showed this arm's marker): without
+    /// one, a missing `vision` says nothing about the marker.
+    pub frame_arrived: bool,
+    /// The camera's frame period as the cycle measures it (s; the control period until two
+    /// frames have come): how long a frame's correction stands before the next is due.
+    pub frame_period: f64,
     /// The joint state read this cycle.
     pub measured: &'a JointState,
     /// The tracker's pose of this arm's marker, or `None` (not seen, no frame, frozen camera).
@@ -67,5 +78,11 @@ pub trait ArmController: Send {
     /// region is predicted from it); `None` lets the cycle predict from the pose fed back.
     fn anchor(&self) -> Option<Pose> {
         None
+    }
+
+    /// The camera's timing as the cycle measured it from the frames' stamps and arrivals
+    /// (called when it changes): a law whose gains follow the timing re-derives them.
+    fn camera_timing(&mut self, timing: &crate::control::CameraTiming) {
+        let _ = timing;
     }
 }

@@ -11,10 +11,11 @@ mod law;
 mod limits;
 mod mode;
 mod pose_controller;
+pub mod timing;
 mod tracking;
 
 pub use crate::error::ControlError;
-pub use config::{ControlLaw, ControllerConfig, TrackingConfig};
+pub use config::{ControlLaw, ControllerConfig, EffectiveGains, GainMode, TrackingConfig};
 pub use cycle::{
     ArmCycle, ArmGoal, ArmSetup, ControlCycle, CycleCounters, CycleOutcome, CycleReport,
     CycleTimings,
@@ -23,6 +24,7 @@ pub use law::{ArmController, ControlInput, VisionPose};
 pub use limits::MotionLimits;
 pub use mode::{Mode, ModeCause, ModeEvent};
 pub use pose_controller::{ControlOutput, PoseController};
+pub use timing::{CameraTiming, GainLimit, TimingError, TimingMonitor};
 
 #[cfg(test)]
 mod cycle_tests;

@@ -1,8 +1,10 @@
 //! The pose controller of §IV.B for one arm: eq. (7) to (10) and the switching, one
 //! [`PoseController::step`] per control cycle, each stage a named step.
 
+use super::config::EffectiveGains;
 use super::law::{ArmController, ControlInput};
-use super::tracking::{JointHistory, OffsetFilter, ahead_of};
+use super::timing::CameraTiming;
+use super::tracking::{OffsetFilter, ahead_of, apply_offset};
 use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeCause, ModeEvent};
 use crate::Pose;
 use crate::kinematics::{
@@ -55,16 +57,31 @@ pub struct PoseController {
     /// Time of the last cycle (s): the elapsed time to the next one is the Δt of its
     /// prediction, derivative and rate-change bound.
     last_time: Option<f64>,
-    /// The `tracking` law's memory (`None` under the paper's law).
-    tracking: Option<TrackingMemory>,
+    /// The `tracking` law's offset filter (`None` under the paper's law).
+    tracking: Option<OffsetFilter>,
+    /// Under delay compensation, the paper's law's correction: the last accepted frame's
+    /// vision − kinematics offset, carried to now by the kinematics of the joints since.
+    carried: Option<Vector6<f64>>,
+    /// When the last accepted frame arrived (the cycle's time, s): a frame's correction
+    /// stands until the next is due.
+    last_vision_arrival: Option<f64>,
+    /// The P gains in force.
+    gains: EffectiveGains,
 }
 
-/// What the `tracking` law remembers between cycles.
-#[derive(Clone, Debug)]
-struct TrackingMemory {
-    history: JointHistory,
-    offset: OffsetFilter,
+/// A frame's pose of the marker as the controller takes it in.
+#[derive(Clone, Copy, Debug)]
+struct Seen {
+    ll_t_wm: Pose,
+    /// The tracker's standard deviations (NaN: none).
+    std: [f64; 2],
+    /// The configuration at the frame's stamp.
+    then: Configuration,
 }
+
+/// How many frame periods a frame's correction stands without the next one before vision
+/// counts as lost: one missed frame is ridden out in closed loop, two are a loss.
+pub const FRESH_PERIODS: f64 = 2.5;
 
 impl PoseController {
     /// A controller for `geometry`, with the endoscope at `tc_t_ll` and the marker at
@@ -80,6 +97,7 @@ impl PoseController {
             return Err(ControlError::NonFinite("registration pose"));
         }
         geometry.validate()?;
+        let gains = config.effective_gains(None);
         Ok(Self {
             config,
             geometry,
@@ -94,11 +112,29 @@ impl PoseController {
             last_target: None,
             last_vision_time: None,
             last_time: None,
-            tracking: (config.law == ControlLaw::Tracking).then(|| TrackingMemory {
-                history: JointHistory::default(),
-                offset: OffsetFilter::new(),
-            }),
+            tracking: (config.law == ControlLaw::Tracking).then(OffsetFilter::new),
+            carried: None,
+            last_vision_arrival: None,
+            gains,
         })
+    }
+
+    /// The P gains in force, with the timing they were derived for.
+    pub fn gains(&self) -> &EffectiveGains {
+        &self.gains
+    }
+
+    /// Derive the gains again for the camera's measured `timing` (when the gains follow the
+    /// timing and its delay differs from the one they were derived for by more than a fifth).
+    pub fn set_camera_timing(&mut self, timing: &CameraTiming) {
+        let dt = self.config.dt;
+        let (now, new) = (
+            self.gains.timing.effective_delay(dt),
+            timing.effective_delay(dt),
+        );
+        if (new - now).abs() > 0.2 * now {
+            self.gains = self.config.effective_gains(Some(timing));
+        }
     }
 
     /// The settings.
@@ -176,60 +212,106 @@ impl PoseController {
         ll_t_wm: Option<&Pose>,
         target: &Pose,
     ) -> Result<ControlOutput, ControlError> {
-        self.step_with(time, 0.0, q, ll_t_wm.map(|p| (*p, [f64::NAN; 2])), target)
+        let seen = ll_t_wm.map(|p| Seen {
+            ll_t_wm: *p,
+            std: [f64::NAN; 2],
+            then: *q,
+        });
+        self.step_with(time, 0.0, q, seen, true, self.config.dt, target)
     }
 
     /// [`step`](Self::step) from the cycle's inputs: the frame's latency (from its stamp to
-    /// the joint state's) and the tracker's standard deviations come with them, and the
-    /// goal's operation transition is applied first.
+    /// the joint state's), the configuration at its stamp and the tracker's standard
+    /// deviations come with them, and the goal's operation transition is applied first.
     pub fn step_input(&mut self, input: &ControlInput<'_>) -> Result<ControlOutput, ControlError> {
         self.set_operation_transition(input.goal.operation_transition);
+        let seen = input.vision.map(|v| Seen {
+            ll_t_wm: v.ll_t_wm,
+            std: v.std,
+            then: v.configuration_at_stamp,
+        });
         self.step_with(
             input.time,
             input.latency,
             &input.measured.position,
-            input.vision.map(|v| (v.ll_t_wm, v.std)),
+            seen,
+            input.frame_arrived,
+            input.frame_period,
             &input.goal.target,
         )
     }
 
-    /// One cycle with the vision pose `vision` (`ll_T_wm` and its standard deviations) of a
-    /// frame `latency` seconds older than `q`.
+    /// The vision − kinematics offset the pose fed back is corrected by, when one is known:
+    /// the `tracking` law's filtered one, or (under delay compensation) the paper's law's
+    /// last accepted frame's.
+    fn known_offset(&self) -> Option<Vector6<f64>> {
+        match &self.tracking {
+            Some(t) => t.offset(),
+            None if self.config.delay_compensation => self.carried,
+            None => None,
+        }
+    }
+
+    /// One cycle at `time` (now) with the vision pose `seen` of a frame `latency` seconds
+    /// older than `q`; `frame_arrived` whether a new frame came at all, `frame_period` the
+    /// camera's measured period.
+    #[allow(clippy::too_many_arguments)] // one cycle's inputs, named where they are read
     fn step_with(
         &mut self,
         time: f64,
         latency: f64,
         q: &Configuration,
-        vision: Option<(Pose, [f64; 2])>,
+        seen: Option<Seen>,
+        frame_arrived: bool,
+        frame_period: f64,
         target: &Pose,
     ) -> Result<ControlOutput, ControlError> {
         let dt = self.check_step(time, q, target)?;
         if !(latency.is_finite() && latency >= 0.0) {
             return Err(ControlError::NonFinite("latency (must be finite and ≥ 0)"));
         }
+        if !(frame_period.is_finite() && frame_period > 0.0) {
+            return Err(ControlError::NonFinite(
+                "frame period (must be finite and > 0)",
+            ));
+        }
+        if let Some(s) = &seen
+            && !s.then.is_finite()
+        {
+            return Err(ControlError::NonFinite(
+                "configuration at the frame's stamp",
+            ));
+        }
+        let compensate = self.config.delay_compensation;
         let mut events = Vec::new();
         let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
-        // Under `tracking`, the kinematics at the frame's stamp (the joints then, from the
-        // history), against which the frame's vision pose measures the offset.
-        let kinematic_at_frame = match &mut self.tracking {
-            Some(t) => {
-                t.history.push(time + latency, *q);
-                let then = t.history.at(time).unwrap_or(*q);
-                forward_kinematics(&self.geometry, &then).tc_t_tip
-            }
-            None => kinematic,
-        };
-        // The prediction from last cycle's anchored pose: eq. (10) for the paper's law; the
-        // kinematics corrected by the learnt offset under `tracking`.
-        let predicted = self.anchor.map(|c| match &self.tracking {
-            Some(t) if t.offset.offset().is_some() => t.offset.apply(&kinematic_at_frame),
-            _ => self.predict(&c, q, &self.last_rate, dt),
+        // The kinematics at the frame's stamp (the joints then), against which the frame's
+        // vision pose is judged and its offset measured.
+        let kinematic_at_frame = seen.map(|s| forward_kinematics(&self.geometry, &s.then).tc_t_tip);
+        let offset = self.known_offset();
+        // The prediction of the pose at the frame's stamp, from last cycle's anchored state:
+        // the kinematics then corrected by the known offset; without one, eq. (10) from the
+        // anchor (the paper's law as published: the frame taken as now's).
+        let predicted_at_frame = self.anchor.map(|c| match offset {
+            Some(o) => apply_offset(&o, &kinematic_at_frame.unwrap_or(kinematic)),
+            None => self.predict(&c, q, &self.last_rate, dt),
         });
-        let std = vision.map_or([f64::NAN; 2], |(_, s)| s);
-        let ll_t_wm = vision.map(|(p, _)| p);
-        let vision = self.accept_vision(time, ll_t_wm.as_ref(), predicted.as_ref(), &mut events);
-        if let Some(v) = &vision {
-            self.last_vision_time = Some(time);
+        let std = seen.map_or([f64::NAN; 2], |s| s.std);
+        let ll_t_wm = seen.map(|s| s.ll_t_wm);
+        let frame_time = time - latency;
+        let gate_time = if compensate { frame_time } else { time };
+        let vision = self.accept_vision(
+            gate_time,
+            ll_t_wm.as_ref(),
+            predicted_at_frame.as_ref(),
+            &mut events,
+        );
+        if let (Some(v), Some(k_then)) = (&vision, &kinematic_at_frame) {
+            self.last_vision_time = Some(gate_time);
+            self.last_vision_arrival = Some(time);
+            if compensate && self.tracking.is_none() {
+                self.carried = Some(pose_error(v, k_then));
+            }
             // Under an operation transition the offset is frozen: the arm is pulled by what it
             // holds, and learning that pull would make open loop fight it again.
             if let Some(t) = self.tracking.as_mut().filter(|_| !self.forced_open_loop) {
@@ -241,31 +323,50 @@ impl PoseController {
                         fallback[k]
                     }
                 });
-                t.offset
-                    .measure(&self.config.tracking, time, v, &kinematic_at_frame, std);
+                t.measure(&self.config.tracking, frame_time, v, k_then, std);
             }
         }
-        let mode = self.switch(time, vision.is_some(), predicted.is_some(), &mut events);
-        // Under `tracking`, the pose fed back is now's: the kinematics of the joints just
-        // measured, corrected by the offset.
-        let corrected = self.tracking.as_ref().map(|t| t.offset.apply(&kinematic));
+        // The pose for now: the kinematics of the joints just measured, corrected by the
+        // offset (the tracking law; the paper's law under delay compensation); the paper's
+        // law as published feeds back the frame's pose, or eq. (10) without one.
+        let corrected = self.known_offset().map(|o| apply_offset(&o, &kinematic));
+        let predicted_now = match corrected {
+            Some(c) => self.anchor.map(|_| c),
+            None => predicted_at_frame,
+        };
+        // Between a slow camera's frames the last correction stands while it is fresh.
+        let carried = compensate
+            && !frame_arrived
+            && self.mode == Mode::ClosedLoop
+            && corrected.is_some()
+            && self
+                .last_vision_arrival
+                .is_some_and(|t| time - t <= FRESH_PERIODS * frame_period);
+        let mode = self.switch(
+            time,
+            vision.is_some() || carried,
+            predicted_now.is_some(),
+            &mut events,
+        );
+        let aim_ahead = if compensate { 0.0 } else { latency };
         let (current, error, wanted) = match (mode, corrected) {
+            (Mode::ClosedLoop | Mode::Predicted, Some(current)) if self.tracking.is_some() => {
+                let (error, wanted) = self.tracking_rate(q, &current, target, dt, aim_ahead)?;
+                (current, error, wanted)
+            }
             (Mode::ClosedLoop | Mode::Predicted, Some(current)) => {
-                let (error, wanted) = self.tracking_rate(q, &current, target, dt, latency)?;
+                let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
             (Mode::ClosedLoop | Mode::Predicted, None) => {
-                let current = vision.or(predicted).expect("closed loop has a pose");
+                let current = vision.or(predicted_now).expect("closed loop has a pose");
                 let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
             (Mode::OpenLoop, Some(current)) => {
-                // The hand-over inherits the offset: the nominal model is sent where the
-                // corrected model puts the tip on the target.
-                let aim = self
-                    .tracking
-                    .as_ref()
-                    .map_or(*target, |t| t.offset.remove(target));
+                // The tracking law's hand-over inherits the offset: the nominal model is sent
+                // where the corrected model puts the tip on the target.
+                let aim = self.tracking.as_ref().map_or(*target, |t| t.remove(target));
                 let wanted = self.open_loop_rate(q, &aim)?;
                 (current, pose_error(target, &current), wanted)
             }
@@ -288,7 +389,9 @@ impl PoseController {
         );
         self.last_rate = rate;
         self.last_time = Some(time);
-        self.update_anchor(time, vision, predicted);
+        // The anchor is now's pose: an accepted frame's correction carried to now.
+        let vision_now = vision.map(|v| corrected.unwrap_or(v));
+        self.update_anchor(time, vision_now, predicted_now);
         self.last_target = Some(*target);
         self.last_current = Some(current);
         Ok(ControlOutput {
@@ -423,9 +526,10 @@ impl PoseController {
             Some(last) if c.feed_forward > 0.0 => pose_error(target, last) * (c.feed_forward / dt),
             _ => Vector6::zeros(),
         };
+        let (p_v, p_w) = (self.gains.p_v, self.gains.p_w);
         for k in 0..3 {
-            twist[k] += c.p_v * e[k] + c.d_v * de[k] / dt;
-            twist[k + 3] += c.p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
+            twist[k] += p_v * e[k] + c.d_v * de[k] / dt;
+            twist[k + 3] += p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
         }
         self.last_error = Some(e);
         let twist = self.config.limits.limit_twist(&twist);
@@ -454,9 +558,10 @@ impl PoseController {
         dead_zone(&mut e, t.dead_zone_position, t.dead_zone_angle);
         let de = e - self.last_error.unwrap_or(e);
         let mut twist = velocity * t.feed_forward;
+        let (p_v, p_w) = (self.gains.p_v, self.gains.p_w);
         for k in 0..3 {
-            twist[k] += t.p_v * e[k] + c.d_v * de[k] / dt;
-            twist[k + 3] += t.p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
+            twist[k] += p_v * e[k] + c.d_v * de[k] / dt;
+            twist[k + 3] += p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
         }
         self.last_error = Some(e);
         let twist = c.limits.limit_twist(&twist);
@@ -569,6 +674,10 @@ impl ArmController for PoseController {
 
     fn anchor(&self) -> Option<Pose> {
         PoseController::anchor(self).copied()
+    }
+
+    fn camera_timing(&mut self, timing: &CameraTiming) {
+        self.set_camera_timing(timing)
     }
 }
 

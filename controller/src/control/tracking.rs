@@ -1,6 +1,5 @@
-//! The `tracking` law's memory: the measured joints of the last moments (to read the
-//! configuration at a frame's stamp, however late the frame is handled) and a Kalman filter on
-//! the offset between vision and the nominal kinematics.
+//! The `tracking` law's memory: a Kalman filter on the offset between vision and the nominal
+//! kinematics (the cycle's joint history gives the configuration at each frame's stamp).
 //!
 //! Why an offset: under a load the nominal model is millimetres off, but smoothly so — the
 //! sag changes with the configuration, slowly against a 60 Hz loop. Vision measures it once a
@@ -11,55 +10,9 @@
 
 use super::TrackingConfig;
 use crate::Pose;
-use crate::kinematics::{Configuration, pose_error};
+use crate::kinematics::pose_error;
 use crate::pose::exp_so3;
 use nalgebra::{Vector3, Vector6};
-use std::collections::VecDeque;
-
-/// How long the joint history reaches back (s): longer than any frame is late.
-const HISTORY_S: f64 = 1.0;
-
-/// Measured configurations by time (the cycle's clock, s), oldest first.
-#[derive(Clone, Debug, Default)]
-pub(super) struct JointHistory {
-    entries: VecDeque<(f64, Configuration)>,
-}
-
-impl JointHistory {
-    /// Record `q` measured at `time`; a time not after the last replaces nothing and is
-    /// dropped (the history stays ordered).
-    pub(super) fn push(&mut self, time: f64, q: Configuration) {
-        if self.entries.back().is_some_and(|(t, _)| *t >= time) {
-            return;
-        }
-        self.entries.push_back((time, q));
-        while self
-            .entries
-            .front()
-            .is_some_and(|(t, _)| *t < time - HISTORY_S)
-        {
-            self.entries.pop_front();
-        }
-    }
-
-    /// The configuration at `time`: interpolated between the two measurements around it, the
-    /// oldest before the history starts, the newest after it ends; `None` when empty.
-    pub(super) fn at(&self, time: f64) -> Option<Configuration> {
-        let after = self.entries.iter().position(|(t, _)| *t >= time);
-        match after {
-            None => self.entries.back().map(|(_, q)| *q),
-            Some(0) => self.entries.front().map(|(_, q)| *q),
-            Some(k) => {
-                let (t0, q0) = self.entries[k - 1];
-                let (t1, q1) = self.entries[k];
-                let s = (time - t0) / (t1 - t0);
-                Some(Configuration::from_vector(
-                    q0.as_vector() + (q1.as_vector() - q0.as_vector()) * s,
-                ))
-            }
-        }
-    }
-}
 
 /// The vision − kinematics offset `[p_v − p_k; log(R_v R_kᵀ)]` in `{tc}` (m, rad), one
 /// scalar Kalman filter per axis with a random-walk model: each axis is measured directly, and
@@ -122,12 +75,10 @@ impl OffsetFilter {
 
     /// `kinematic` corrected by the offset: where the tip is when the model says `kinematic`
     /// (the pose unchanged while no offset is known).
+    #[cfg(test)]
     pub(super) fn apply(&self, kinematic: &Pose) -> Pose {
         match self.offset() {
-            Some(o) => Pose::new(
-                exp_so3(&Vector3::new(o[3], o[4], o[5])) * kinematic.rotation,
-                kinematic.translation + Vector3::new(o[0], o[1], o[2]),
-            ),
+            Some(o) => apply_offset(&o, kinematic),
             None => *kinematic,
         }
     }
@@ -145,6 +96,15 @@ impl OffsetFilter {
     }
 }
 
+/// `kinematic` corrected by the vision − kinematics offset `o` (`[Δp; log(R_v R_kᵀ)]` in
+/// `{tc}`).
+pub(super) fn apply_offset(o: &Vector6<f64>, kinematic: &Pose) -> Pose {
+    Pose::new(
+        exp_so3(&Vector3::new(o[3], o[4], o[5])) * kinematic.rotation,
+        kinematic.translation + Vector3::new(o[0], o[1], o[2]),
+    )
+}
+
 /// `pose` moved on by the twist `velocity` (`[v; ω]` in `{tc}`, m/s and rad/s) for `ahead`
 /// seconds.
 pub(super) fn ahead_of(pose: &Pose, velocity: &Vector6<f64>, ahead: f64) -> Pose {
@@ -157,22 +117,6 @@ pub(super) fn ahead_of(pose: &Pose, velocity: &Vector6<f64>, ahead: f64) -> Pose
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_history_interpolates_between_measurements_and_holds_at_its_ends() {
-        let mut h = JointHistory::default();
-        assert!(h.at(0.0).is_none());
-        h.push(0.0, Configuration::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0));
-        h.push(0.1, Configuration::new(1.0, 0.01, 0.0, 0.0, 0.0, 0.0));
-        h.push(0.05, Configuration::new(9.0, 9.0, 9.0, 9.0, 9.0, 9.0)); // out of order: dropped
-        let mid = h.at(0.025).unwrap();
-        assert!((mid.as_vector()[0] - 0.25).abs() < 1e-12);
-        assert_eq!(h.at(-1.0).unwrap().as_vector()[0], 0.0);
-        assert_eq!(h.at(5.0).unwrap().as_vector()[0], 1.0);
-        // A second later the first entries are gone.
-        h.push(2.0, Configuration::new(2.0, 0.0, 0.0, 0.0, 0.0, 0.0));
-        assert_eq!(h.at(0.0).unwrap().as_vector()[0], 2.0);
-    }
 
     #[test]
     fn the_offset_filter_averages_noise_and_apply_undoes_remove() {

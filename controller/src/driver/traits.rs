@@ -62,6 +62,14 @@ pub trait ManipulatorDriver {
     /// CRTK `measured_js`: the current measured configuration.
     fn measured_js(&mut self) -> Result<JointState, DriverError>;
 
+    /// The joint states the driver heard since the last call, oldest first, for the cycle's
+    /// stamped history: a robot that streams its states faster than the cycle reads them (or
+    /// before the first cycle, while it was brought up) hands them over here, so that a frame
+    /// exposed back then can still be judged. A driver that keeps none returns none.
+    fn joint_states_heard(&mut self) -> Vec<JointState> {
+        Vec::new()
+    }
+
     /// CRTK `servo_jp`: move to configuration `goal` as fast as the device allows.
     fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError>;
 

@@ -312,11 +312,49 @@ fn bad_settings_and_inputs_are_errors() {
         PoseController::new(bad, g, tc_t_ll, wm_t_tip),
         Err(ControlError::Config { field: "dt", .. })
     ));
+    // P·dt = 1.67: as given, a loop that overshoots every cycle is refused, naming the
+    // numbers; derived, the gain is capped at what the period allows (P·dt = 0.5).
     let bad = ControllerConfig {
         p_v: 100.0,
+        gains: crate::control::GainMode::Fixed,
         ..ControllerConfig::default()
     };
-    assert!(PoseController::new(bad, g, tc_t_ll, wm_t_tip).is_err());
+    match PoseController::new(bad, g, tc_t_ll, wm_t_tip) {
+        Err(e @ ControlError::Config { field: "p_v", .. }) => {
+            let e = e.to_string();
+            assert!(e.contains("P 100.0/s") && e.contains("60.0 Hz"), "{e}");
+        }
+        other => panic!("{:?}", other.err()),
+    }
+    let capped = PoseController::new(
+        ControllerConfig {
+            gains: crate::control::GainMode::Derived,
+            ..bad
+        },
+        g,
+        tc_t_ll,
+        wm_t_tip,
+    )
+    .unwrap();
+    assert!(
+        (capped.gains().p_v - 30.0).abs() < 1e-9,
+        "{:?}",
+        capped.gains()
+    );
+    assert_eq!(capped.gains().p_w, 6.0);
+    // A camera the loop cannot hold is refused with its numbers.
+    let late = ControllerConfig {
+        camera: Some(crate::control::CameraTiming {
+            period: 0.1,
+            latency: 2.5,
+            jitter: 0.0,
+        }),
+        ..ControllerConfig::default()
+    };
+    assert!(matches!(
+        PoseController::new(late, g, tc_t_ll, wm_t_tip),
+        Err(ControlError::Timing(_))
+    ));
     let bad = ControllerConfig {
         min_vision_jump_position: 6e-3,
         ..ControllerConfig::default()
@@ -474,8 +512,13 @@ fn a_late_cycle_predicts_over_the_time_that_really_passed() {
         target().rotation,
         target().translation + Vector3::new(0.0, 0.01, 0.0),
     );
+    // Eq. (10) as published, uncompensated (with delay compensation the prediction follows
+    // the joints measured, not the clock).
     let run = || {
-        let mut l = Loop::new(ControllerConfig::default());
+        let mut l = Loop::new(ControllerConfig {
+            delay_compensation: false,
+            ..ControllerConfig::default()
+        });
         for _ in 0..60 {
             l.step(&target(), true);
         }

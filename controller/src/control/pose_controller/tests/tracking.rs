@@ -281,7 +281,13 @@ fn the_frames_latency_is_compensated_from_the_joints_measured_since() {
                     l.time,
                     if tell { latency } else { 0.0 },
                     &l.q,
-                    Some((seen, [f64::NAN; 2])),
+                    Some(Seen {
+                        ll_t_wm: seen,
+                        std: [f64::NAN; 2],
+                        then: if tell { then } else { l.q },
+                    }),
+                    true,
+                    dt,
                     &l.true_tip(),
                 )
                 .unwrap();
@@ -380,8 +386,10 @@ fn bad_tracking_settings_and_latencies_are_errors() {
             "tracking.feed_forward",
         ),
     ] {
+        // Gains as given: derived gains are capped at what the timing allows instead.
         let config = ControllerConfig {
             tracking: bad,
+            gains: crate::control::GainMode::Fixed,
             ..tracking()
         };
         match PoseController::new(config, g, tc_t_ll, wm_t_tip) {
@@ -391,6 +399,17 @@ fn bad_tracking_settings_and_latencies_are_errors() {
     }
     let mut c = PoseController::new(tracking(), g, tc_t_ll, wm_t_tip).unwrap();
     let q = Configuration::default_start();
-    assert!(c.step_with(0.0, -0.1, &q, None, &target()).is_err());
-    assert!(c.step_with(0.0, f64::NAN, &q, None, &target()).is_err());
+    let dt = c.config().dt;
+    assert!(
+        c.step_with(0.0, -0.1, &q, None, true, dt, &target())
+            .is_err()
+    );
+    assert!(
+        c.step_with(0.0, f64::NAN, &q, None, true, dt, &target())
+            .is_err()
+    );
+    assert!(
+        c.step_with(0.0, 0.0, &q, None, true, 0.0, &target())
+            .is_err()
+    );
 }

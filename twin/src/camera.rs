@@ -10,13 +10,31 @@ use ctwin_controller::driver::{StereoFrame, StereoFrameSource, Timestamp};
 use ctwin_controller::tracker::grey::{GreyImage, Rect};
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
 use image::{DynamicImage, GrayImage, RgbImage};
+use std::collections::VecDeque;
 
 /// What one exposure shows.
-struct Exposure {
-    scene: Scene,
-    world_t_ll: Pose,
+#[derive(Clone)]
+pub(crate) struct Exposure {
+    pub(crate) scene: Scene,
+    pub(crate) world_t_ll: Pose,
+    pub(crate) stamp: Timestamp,
+    pub(crate) seed: u64,
+}
+
+/// One frame being taken: the instants its exposure integrates over (at least one; more
+/// blur the motion between them), its mid-exposure stamp and when it arrives.
+struct Take {
+    subs: Vec<Exposure>,
     stamp: Timestamp,
-    seed: u64,
+    arrival: Timestamp,
+}
+
+/// A frame rendered and on its way.
+struct InFlight {
+    arrival: Timestamp,
+    frame: StereoFrame,
+    pixels: RenderedRegion,
+    shown: Exposure,
 }
 
 /// Everything a whole view is drawn from: the frame's scene, pose and noise seed, and the
@@ -73,7 +91,13 @@ pub struct TwinCamera {
     calibration: StereoRig,
     /// The rectangles asked for, per lens.
     requested: Option<[Vec<Rect>; 2]>,
-    pending: Option<Exposure>,
+    pending: Option<Take>,
+    /// Frames rendered, not yet arrived.
+    in_flight: VecDeque<InFlight>,
+    /// The twin's clock: frames arrived by now are delivered.
+    now: Timestamp,
+    /// Frames that arrived but were passed over for a newer one (a driver keeps its newest).
+    superseded: u64,
     /// What the last frame showed (for a whole view of it).
     shown: Option<Exposure>,
     sequence: u64,
@@ -117,6 +141,9 @@ impl TwinCamera {
             calibration,
             requested: None,
             pending: None,
+            in_flight: VecDeque::new(),
+            now: Timestamp(0),
+            superseded: 0,
             shown: None,
             sequence: 0,
             last: None,
@@ -171,12 +198,43 @@ impl TwinCamera {
     /// The next frame shows `scene` from `world_t_ll` at `stamp`, its sensor noise seeded by
     /// `seed`. Without a new exposure the next frame does not come.
     pub fn expose(&mut self, scene: Scene, world_t_ll: Pose, stamp: Timestamp, seed: u64) {
-        self.pending = Some(Exposure {
-            scene,
-            world_t_ll,
+        self.now = self.now.max(stamp);
+        self.pending = Some(Take {
+            subs: vec![Exposure {
+                scene,
+                world_t_ll,
+                stamp,
+                seed,
+            }],
             stamp,
-            seed,
+            arrival: stamp,
         });
+    }
+
+    /// A frame integrated over the instants `subs` (oldest first; their mean is its
+    /// mid-exposure stamp), rendered with the regions asked for by then and arriving at
+    /// `arrival` (not before the twin's clock passes it).
+    pub(crate) fn expose_over(&mut self, subs: Vec<Exposure>, arrival: Timestamp) {
+        if subs.is_empty() {
+            return;
+        }
+        let mean = subs.iter().map(|e| e.stamp.0 as f64).sum::<f64>() / subs.len() as f64;
+        let stamp = Timestamp(mean.round() as u64);
+        self.pending = Some(Take {
+            subs,
+            stamp,
+            arrival: arrival.max(stamp),
+        });
+    }
+
+    /// The twin's clock is at `now`: frames that have arrived by then may be delivered.
+    pub fn set_now(&mut self, now: Timestamp) {
+        self.now = now;
+    }
+
+    /// Frames that arrived but were passed over for a newer one before the cycle read them.
+    pub fn superseded(&self) -> u64 {
+        self.superseded
     }
 
     /// The whole view of both lenses of the last frame delivered, at `scale` of the camera's
@@ -327,24 +385,60 @@ impl StereoFrameSource for TwinCamera {
     }
 
     fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
-        let Some(exposure) = self.pending.take() else {
-            return Ok(None);
-        };
-        if self.dropping > 0 {
-            self.dropping -= 1;
-            return Ok(None);
+        if let Some(take) = self.pending.take() {
+            if self.dropping > 0 {
+                self.dropping -= 1;
+            } else {
+                self.take(take)?;
+            }
         }
+        // The newest frame that has arrived; older arrivals are passed over.
+        let mut newest = None;
+        while self
+            .in_flight
+            .front()
+            .is_some_and(|f| f.arrival <= self.now)
+        {
+            if newest.is_some() {
+                self.superseded += 1;
+            }
+            newest = self.in_flight.pop_front();
+        }
+        Ok(newest.map(|f| {
+            self.last = Some(f.pixels);
+            self.shown = Some(f.shown);
+            f.frame
+        }))
+    }
+}
+
+impl TwinCamera {
+    /// Render `take` with the regions asked for now and send it on its way (arrivals keep
+    /// their order, as a camera's driver delivers them).
+    fn take(&mut self, take: Take) -> Result<(), DriverError> {
         let parts = self.parts();
+        let last = take.subs.last().expect("a take has an instant").clone();
         let (left, right, pixels) = if self.renderer.settings().msaa_samples == 1 {
-            self.render_grey_parts(&exposure, &parts)?
+            self.render_grey_parts(&take.subs, &parts)?
         } else {
-            self.render_colour_union(&exposure, &parts)?
+            self.render_colour_union(&last, &parts)?
         };
-        let frame = StereoFrame::new(exposure.stamp, self.sequence, left, right)?;
+        let frame = StereoFrame::new(take.stamp, self.sequence, left, right)?;
         self.sequence += 1;
-        self.last = Some(pixels);
-        self.shown = Some(exposure);
-        Ok(Some(frame))
+        let arrival = self
+            .in_flight
+            .back()
+            .map_or(take.arrival, |f| f.arrival.max(take.arrival));
+        self.in_flight.push_back(InFlight {
+            arrival,
+            frame,
+            pixels,
+            shown: Exposure {
+                stamp: take.stamp,
+                ..last
+            },
+        });
+        Ok(())
     }
 }
 
@@ -360,10 +454,11 @@ fn outside(roi: &Roi) -> DriverError {
 }
 
 impl TwinCamera {
-    /// The closed loop's path: each lens renders its own regions, grey.
+    /// The closed loop's path: each lens renders its own regions, grey, once per instant of
+    /// the exposure, averaged (motion blur over the exposure; one instant: none).
     fn render_grey_parts(
         &mut self,
-        exposure: &Exposure,
+        subs: &[Exposure],
         parts: &[Vec<Roi>; 2],
     ) -> Result<LensFrame, DriverError> {
         let area = |r: &Roi| r.width as u64 * r.height as u64;
@@ -372,15 +467,42 @@ impl TwinCamera {
             self.renderer.rig().left.width,
             self.renderer.rig().left.height,
         );
-        let r = self
+        let last = subs.last().expect("a take has an instant");
+        let mut r = self
             .renderer
             .render_region_parts(
-                &exposure.scene,
-                &exposure.world_t_ll,
+                &last.scene,
+                &last.world_t_ll,
                 [&parts[0], &parts[1]],
-                exposure.seed,
+                last.seed,
             )
             .map_err(render_failed)?;
+        if subs.len() > 1 {
+            let mut sums: [Vec<u32>; 2] =
+                [&r.left, &r.right].map(|g| g.pixels.iter().map(|&v| v as u32).collect());
+            for sub in &subs[..subs.len() - 1] {
+                let o = self
+                    .renderer
+                    .render_region_parts(
+                        &sub.scene,
+                        &sub.world_t_ll,
+                        [&parts[0], &parts[1]],
+                        last.seed,
+                    )
+                    .map_err(render_failed)?;
+                for (sum, g) in sums.iter_mut().zip([&o.left, &o.right]) {
+                    for (a, &v) in sum.iter_mut().zip(&g.pixels) {
+                        *a += v as u32;
+                    }
+                }
+            }
+            let n = subs.len() as u32;
+            for (sum, g) in sums.iter().zip([&mut r.left, &mut r.right]) {
+                for (v, &a) in g.pixels.iter_mut().zip(sum) {
+                    *v = ((a + n / 2) / n) as u8;
+                }
+            }
+        }
         let lens = |g: ctwin_render::GreyRegion| -> Result<(GreyImage, LensPixels), DriverError> {
             let img = GrayImage::from_raw(g.roi.width, g.roi.height, g.pixels)
                 .ok_or_else(|| outside(&g.roi))?;

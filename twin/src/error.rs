@@ -33,4 +33,9 @@ pub enum TwinError {
     /// No arm with that index.
     #[error("no arm {0}")]
     NoArm(usize),
+    /// A camera clock whose numbers are not a clock.
+    #[error(
+        "camera clock {0}: the period must be positive, latency, jitter and exposure finite and non-negative"
+    )]
+    Clock(String),
 }

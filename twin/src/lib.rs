@@ -17,6 +17,7 @@ mod error;
 mod task;
 
 pub use arm::{TwinArm, wm_t_tip};
+use camera::Exposure;
 pub use camera::{LensPixels, RenderedRegion, TwinCamera, WholeViewRequest};
 pub use coupling::CouplingSettings;
 pub use task::{CouplingStats, TimedEvent, TwinTask};
@@ -65,6 +66,34 @@ pub trait GroundTruth {
     fn scene(&self) -> &Scene;
 }
 
+/// The endoscope's own clock (SI): it exposes once a `period` (not the control period),
+/// each exposure integrating over `exposure` seconds (the arm's motion over it blurs the
+/// image), stamped at mid-exposure, and arriving `latency` after that stamp plus a seeded
+/// `jitter` (uniform in `[0, jitter]`), in order, never before the exposure ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraClock {
+    /// Time between exposures (s).
+    pub period: f64,
+    /// From mid-exposure to arrival (s).
+    pub latency: f64,
+    /// The latency's seeded spread (s).
+    pub jitter: f64,
+    /// Exposure time (s): the motion it integrates is rendered at the control period's
+    /// instants within it (none below one period).
+    pub exposure: f64,
+}
+
+impl CameraClock {
+    /// Whether its numbers are a clock: positive period, finite non-negative rest.
+    pub fn is_valid(&self) -> bool {
+        self.period.is_finite()
+            && self.period > 0.0
+            && [self.latency, self.jitter, self.exposure]
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0)
+    }
+}
+
 /// Simulated arms and one rendered endoscope.
 pub struct Twin {
     arms: Vec<TwinArm>,
@@ -76,6 +105,14 @@ pub struct Twin {
     seed: u64,
     scene: Scene,
     task: Option<TwinTask>,
+    /// The camera's own clock (`None`: an exposure every period, arriving at once).
+    clock: Option<CameraClock>,
+    /// When the next exposure ends (s).
+    next_exposure: f64,
+    /// Exposures taken so far on the clock (the jitter's stream).
+    exposures: u64,
+    /// The last periods' instants, for exposures that span several.
+    recent: std::collections::VecDeque<Exposure>,
 }
 
 impl Twin {
@@ -103,7 +140,26 @@ impl Twin {
             seed,
             scene: Scene::default(),
             task: None,
+            clock: None,
+            next_exposure: 0.0,
+            exposures: 0,
+            recent: std::collections::VecDeque::new(),
         }
+    }
+
+    /// Put the camera on its own clock (from the next exposure on).
+    pub fn with_camera_clock(mut self, clock: CameraClock) -> Result<Self, TwinError> {
+        if !clock.is_valid() {
+            return Err(TwinError::Clock(format!("{clock:?}")));
+        }
+        self.clock = Some(clock);
+        self.next_exposure = self.frame as f64 * self.dt;
+        Ok(self)
+    }
+
+    /// The camera's clock, if it has its own.
+    pub fn camera_clock(&self) -> Option<&CameraClock> {
+        self.clock.as_ref()
     }
 
     /// The twin with the suture's task physics (needle, grape, grasps) beside the arms.
@@ -187,14 +243,47 @@ impl Twin {
             ));
         }
         let stamp = self.stamp_of(self.frame);
-        self.camera.expose(
-            scene.clone(),
-            self.world_t_ll,
-            stamp,
-            self.seed.wrapping_add(self.frame),
-        );
+        let seed = self.seed.wrapping_add(self.frame);
+        match self.clock {
+            None => self
+                .camera
+                .expose(scene.clone(), self.world_t_ll, stamp, seed),
+            Some(clock) => self.expose_on_clock(&clock, &scene, stamp, seed),
+        }
         self.scene = scene;
         Ok(())
+    }
+
+    /// On the camera's own clock: this period's instant is kept, and when an exposure ends
+    /// now it is taken over the instants it spans.
+    fn expose_on_clock(&mut self, clock: &CameraClock, scene: &Scene, stamp: Timestamp, seed: u64) {
+        let now = self.frame as f64 * self.dt;
+        let spans = (clock.exposure / self.dt + 1e-9).floor() as usize + 1;
+        self.recent.push_back(Exposure {
+            scene: scene.clone(),
+            world_t_ll: self.world_t_ll,
+            stamp,
+            seed,
+        });
+        while self.recent.len() > spans {
+            self.recent.pop_front();
+        }
+        self.camera.set_now(stamp);
+        if now + 1e-9 * self.dt < self.next_exposure {
+            return;
+        }
+        while self.next_exposure <= now + 1e-9 * self.dt {
+            self.next_exposure += clock.period;
+        }
+        let subs: Vec<Exposure> = self.recent.iter().cloned().collect();
+        let mid = subs.iter().map(|e| e.stamp.as_secs_f64()).sum::<f64>() / subs.len() as f64;
+        let u = unit_draw(self.seed, self.exposures);
+        self.exposures += 1;
+        let arrival = mid + clock.latency + u * clock.jitter;
+        self.camera.expose_over(
+            subs,
+            Timestamp::from_secs_f64(arrival.max(now)).unwrap_or(stamp),
+        );
     }
 
     /// The devices the control cycle talks to: the camera and each arm's driver, in order.
@@ -247,6 +336,19 @@ impl GroundTruth for Twin {
     fn scene(&self) -> &Scene {
         &self.scene
     }
+}
+
+/// A uniform draw in `[0, 1)` for the `k`-th exposure of a run seeded `seed` (SplitMix64):
+/// the same run, the same jitter.
+fn unit_draw(seed: u64, k: u64) -> f64 {
+    let mut z = seed
+        .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        .wrapping_add(k.wrapping_add(0x5eed_c10c))
+        .wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// A hex key 12 mm in front of the marker at `world_t_wm`, across the image's vertical,

@@ -81,6 +81,9 @@ pub fn build_twin_on(
         None => TwinCamera::new(spec.rig.clone(), spec.tracker_rig.clone(), spec.render)?,
     };
     let mut twin = Twin::new(twin_arms, camera, spec.world_t_ll, spec.dt, spec.seed);
+    if let Some(clock) = spec.camera_clock {
+        twin = twin.with_camera_clock(clock)?;
+    }
     if let Some(s) = &spec.suture {
         anyhow::ensure!(spec.arms.len() == 2, "a suture needs two arms");
         let world =

@@ -260,6 +260,7 @@ impl LoopRunner {
         let truths = (0..spec.arms.len())
             .map(|a| self.twin.arm_truth(a))
             .collect::<Result<Vec<_>, _>>()?;
+        let clocked = self.twin.camera_clock().is_some();
         let (camera, mut drivers) = self.twin.devices();
         let (goals, jaws) = match &mut self.suture {
             Some(session) => {
@@ -277,7 +278,7 @@ impl LoopRunner {
             None => self.cycle.step(camera, &mut drivers, &goals)?,
             Some(f) => faults::step_through(f, &mut self.cycle, camera, &mut drivers, &goals)?,
         };
-        check_stepped(&report, k, dropped, self.faults.is_some())?;
+        check_stepped(&report, k, dropped || clocked, self.faults.is_some())?;
         if let (Some(jaws), Some(session)) = (jaws, &mut self.suture) {
             session.command_jaws(spec, &mut drivers, jaws, &report)?;
         }
@@ -422,8 +423,9 @@ impl LoopRunner {
     }
 }
 
-/// Without faults the twin's camera gives every frame (unless told to drop some); with them,
-/// missing and stale frames are what the faults are for.
+/// Without faults a lock-step camera gives every frame (unless told to drop some); a camera
+/// on its own clock gives frames when they arrive, and its first may be older than every
+/// joint state; with faults, missing and stale frames are what the faults are for.
 fn check_stepped(
     report: &CycleReport,
     k: usize,
@@ -435,7 +437,9 @@ fn check_stepped(
             || ((dropped || faults)
                 && matches!(
                     report.outcome,
-                    CycleOutcome::FrameMissing | CycleOutcome::NotStarted
+                    CycleOutcome::FrameMissing
+                        | CycleOutcome::NotStarted
+                        | CycleOutcome::FrameTooOld
                 ))
             || (faults && report.outcome == CycleOutcome::FrameStale),
         "the twin's frame {k} was not stepped: {:?}",

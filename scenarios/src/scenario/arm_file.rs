@@ -7,7 +7,7 @@ use super::{ArmScenario, PathKind};
 use crate::plant_file::load_plant_file;
 use crate::units::pose_from_mm_rpy_deg;
 use ctwin_controller::Pose;
-use ctwin_controller::control::ControllerConfig;
+use ctwin_controller::control::{ControlLaw, ControllerConfig, GainMode};
 use ctwin_controller::toml_location::FileError;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
 use std::path::Path;
@@ -267,6 +267,60 @@ impl Reader<'_> {
                 Ok(plugin) => controller = plugin,
                 Err(why) => return Err(self.fields.error(v.span(), &f("law"), why)),
             }
+        }
+        if let Some(v) = &c.gains {
+            control.gains = match v.get_ref().as_str() {
+                "derived" => GainMode::Derived,
+                "fixed" => GainMode::Fixed,
+                other => {
+                    return Err(self.fields.error(
+                        v.span(),
+                        &f("gains"),
+                        format!("expected \"derived\" or \"fixed\", got \"{other}\""),
+                    ));
+                }
+            };
+        }
+        if let Some(on) = c.delay_compensation {
+            control.delay_compensation = on;
+        }
+        // The gains of the law in force (the tracking law's P are its own; D is shared).
+        let tracking = control.law == ControlLaw::Tracking;
+        if let Some(v) = &c.p_position_per_s {
+            let p = self
+                .fields
+                .within(v, &f("p_position_per_s"), 0.0, 1000.0, " /s")?;
+            if tracking {
+                control.tracking.p_v = p;
+            } else {
+                control.p_v = p;
+            }
+        }
+        if let Some(v) = &c.p_orientation_per_s {
+            let p = self
+                .fields
+                .within(v, &f("p_orientation_per_s"), 0.0, 1000.0, " /s")?;
+            if tracking {
+                control.tracking.p_w = p;
+            } else {
+                control.p_w = p;
+            }
+        }
+        if let Some(v) = &c.d_position {
+            control.d_v = self.fields.within(v, &f("d_position"), 0.0, 100.0, "")?;
+        }
+        if let Some(v) = &c.d_orientation {
+            control.d_w = self.fields.within(v, &f("d_orientation"), 0.0, 100.0, "")?;
+        }
+        if let Err(e) = control.validate() {
+            let span = c
+                .p_position_per_s
+                .as_ref()
+                .or(c.p_orientation_per_s.as_ref())
+                .map_or(c.mode.span(), |v| v.span());
+            return Err(self
+                .fields
+                .error(span, &f("p_position_per_s"), e.to_string()));
         }
         Ok((closed_loop, control, controller))
     }

@@ -69,6 +69,89 @@ impl Reader<'_> {
         Ok((rig, tracker_rig, *world_t_parent * pose))
     }
 
+    /// The camera's own clock (`camera.rate_hz`, `latency_ms`, `latency_jitter_ms`,
+    /// `exposure_ms`), when any of them is given: the rest default to the control rate, no
+    /// latency, no jitter and no exposure. Each arm's controller is told the timing, and a
+    /// timing its loop cannot hold is refused here, at the key that set it.
+    pub(super) fn camera_clock(
+        &self,
+        c: Option<&CameraSpec>,
+        dt: f64,
+        arms: &mut [ArmScenario],
+    ) -> Result<Option<ctwin_twin::CameraClock>, FileError> {
+        let Some(c) = c else {
+            return Ok(None);
+        };
+        let keys = [
+            &c.rate_hz,
+            &c.latency_ms,
+            &c.latency_jitter_ms,
+            &c.exposure_ms,
+        ];
+        let Some(span) = keys.iter().find_map(|k| k.as_ref().map(|v| v.span())) else {
+            return Ok(None);
+        };
+        let f = &self.fields;
+        let period = match &c.rate_hz {
+            Some(v) => 1.0 / f.within(v, "camera.rate_hz", 0.1, 1000.0, " Hz")?,
+            None => dt,
+        };
+        let ms = |v: &Option<Spanned<f64>>, field: &str| -> Result<f64, FileError> {
+            Ok(match v {
+                Some(v) => f.within(v, field, 0.0, 10_000.0, " ms")? * 1e-3,
+                None => 0.0,
+            })
+        };
+        let latency = ms(&c.latency_ms, "camera.latency_ms")?;
+        let jitter = ms(&c.latency_jitter_ms, "camera.latency_jitter_ms")?;
+        let exposure = ms(&c.exposure_ms, "camera.exposure_ms")?;
+        if exposure > period {
+            let v = c.exposure_ms.as_ref().expect("exposure given");
+            return Err(f.error(
+                v.span(),
+                "camera.exposure_ms",
+                format!(
+                    "an exposure of {:.1} ms is longer than the {:.1} ms between frames",
+                    exposure * 1e3,
+                    period * 1e3
+                ),
+            ));
+        }
+        if latency < 0.5 * exposure {
+            let v = c.latency_ms.as_ref().map_or(span.clone(), |v| v.span());
+            return Err(f.error(
+                v,
+                "camera.latency_ms",
+                format!(
+                    "a frame arrives after its exposure ends: latency (from mid-exposure) must be at least half the {:.1} ms exposure",
+                    exposure * 1e3
+                ),
+            ));
+        }
+        let timing = ctwin_controller::control::CameraTiming {
+            period,
+            latency,
+            jitter,
+        };
+        for arm in arms.iter_mut() {
+            timing.check(dt, arm.control.vision_timeout).map_err(|e| {
+                let at = c
+                    .latency_ms
+                    .as_ref()
+                    .or(c.rate_hz.as_ref())
+                    .map_or(span.clone(), |v| v.span());
+                f.error(at, "camera.rate_hz", e.to_string())
+            })?;
+            arm.control.camera = Some(timing);
+        }
+        Ok(Some(ctwin_twin::CameraClock {
+            period,
+            latency,
+            jitter,
+            exposure,
+        }))
+    }
+
     /// The `camera.registration` plant file's `ll_T_tc` (single-arm form only), as the first
     /// arm's believed `tc_T_ll`.
     pub(super) fn registration(

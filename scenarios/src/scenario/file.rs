@@ -49,6 +49,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         r.camera(file.camera.as_ref(), &arms[0].params.world_t_tc, false)?
     };
     r.registration(&file, multi_arm, &mut arms)?;
+    let camera_clock = r.camera_clock(file.camera.as_ref(), 1.0 / rate, &mut arms)?;
     let occlusion = r.occlusion(&file, &arms)?;
     let output = r.output(&file)?;
     let render = match &file.render {
@@ -123,6 +124,7 @@ pub fn parse_scenario(source: &str, path: &Path) -> Result<Scenario, FileError> 
         output,
         suture,
         marker_source,
+        camera_clock,
     })
 }
 

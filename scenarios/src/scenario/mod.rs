@@ -7,7 +7,7 @@
 //! ```toml
 //! name = "cube-120g-closed"
 //! seed = 1                       # sensor noise (0)
-//! frame_rate_hz = 60             # control and camera rate (60)
+//! frame_rate_hz = 60             # control rate, and the camera's unless [camera] gives its own (60)
 //! duration_s = 30.0              # cut the paths, or hold their last targets, to this length
 //! [manipulator]
 //! load_g = 120.0                 # tip load
@@ -32,12 +32,25 @@
 //! registration = "plant.toml"        # the registration the controller believes: a plant
 //!                                    #   file's [registration] ll_T_tc (single-arm form; the
 //!                                    #   lens pose above still places the camera)
+//! rate_hz = 15.0                     # the camera's own clock: its frame rate (frame_rate_hz)
+//! latency_ms = 100.0                 #   from mid-exposure to arrival (0; ≥ half the exposure)
+//! latency_jitter_ms = 10.0           #   seeded spread added to it, uniform in [0, jitter] (0)
+//! exposure_ms = 0.0                  #   exposure: the motion over it blurs the image, at the
+//!                                    #   control period's instants within it (0)
 //! [control]
 //! mode = "closed"                # "closed" (vision feedback) or "open"
 //! vision_timeout_s = 2.0         # predicted (eq. 10) this long without vision, then open (2)
 //! feed_forward = 0.0             # target-velocity feed-forward, 0 (eq. 9) to 1 (0)
 //! law = "paper_pd"               # "paper_pd" (eq. 9), "tracking", or a registered
 //!                                #   controller's name ("paper_pd"; `ctwin run --law` overrides)
+//! gains = "derived"              # "derived": P capped at what the camera's timing allows
+//!                                #   (docs/closed-loop.md); "fixed": as given ("derived")
+//! p_position_per_s = 6.0         # the file's law's P on position (paper_pd 6, tracking 12)
+//! p_orientation_per_s = 6.0      #   and on orientation (paper_pd 6, tracking 12)
+//! d_position = 0.5               # D of eq. (9) on position and orientation (0.5)
+//! d_orientation = 0.5
+//! delay_compensation = true      # judge each frame at its stamp, carry its correction to
+//!                                #   now (true; false: the paper's law as published)
 //! [tracker]
 //! source = "ctwin"               # ctwin's tracker, or a registered marker source ("ctwin")
 //! [path]
@@ -267,6 +280,8 @@ pub struct Scenario {
     pub suture: Option<crate::spec::SutureSpec>,
     /// A registered marker source (`[tracker] source`) in place of ctwin's tracker.
     pub marker_source: Option<String>,
+    /// The camera's own clock (`[camera] rate_hz`, `latency_ms`, …), when the file gives one.
+    pub camera_clock: Option<ctwin_twin::CameraClock>,
 }
 
 impl ArmScenario {
@@ -386,6 +401,7 @@ impl Scenario {
             suture: self.suture.clone(),
             faults: self.faults.clone(),
             marker_source: self.marker_source.clone(),
+            camera_clock: self.camera_clock,
         }
     }
 

@@ -164,6 +164,14 @@ pub(super) struct CameraSpec {
     pub(super) down: Option<Spanned<[f64; 3]>>,
     #[serde(default)]
     pub(super) registration: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) rate_hz: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) latency_ms: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) latency_jitter_ms: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) exposure_ms: Option<Spanned<f64>>,
 }
 
 pub(super) fn yes() -> bool {
@@ -180,6 +188,18 @@ pub(super) struct ControlSpec {
     pub(super) feed_forward: Option<Spanned<f64>>,
     #[serde(default)]
     pub(super) law: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) gains: Option<Spanned<String>>,
+    #[serde(default)]
+    pub(super) p_position_per_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) p_orientation_per_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) d_position: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) d_orientation: Option<Spanned<f64>>,
+    #[serde(default)]
+    pub(super) delay_compensation: Option<bool>,
 }
 
 #[derive(Deserialize)]

@@ -108,6 +108,8 @@ pub struct LoopSpec {
     pub faults: Faults,
     /// A registered marker source by name in place of ctwin's tracker.
     pub marker_source: Option<String>,
+    /// The camera's own clock (`None`: an exposure every control period, arriving at once).
+    pub camera_clock: Option<ctwin_twin::CameraClock>,
 }
 
 /// Where and what to record.
@@ -141,6 +143,7 @@ impl LoopSpec {
             suture: None,
             faults: Faults::default(),
             marker_source: None,
+            camera_clock: None,
         }
     }
 

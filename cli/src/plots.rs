@@ -528,6 +528,7 @@ mod tests {
             vision: (k % 50 > 10).then_some(target),
             loss: (k % 50 <= 10)
                 .then_some(ctwin_controller::tracker::LossReason::FirstCornerNotFound),
+            truth_at_frame: None,
             mode: if k % 50 > 10 {
                 Mode::ClosedLoop
             } else {

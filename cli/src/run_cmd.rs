@@ -55,6 +55,11 @@ pub struct RunArgs {
 /// Exit status of a run whose robot was not found or was lost.
 pub const EXIT_ROBOT: u8 = 3;
 
+/// Exit status of a run that ended but did not converge: a closed-loop arm's vision was
+/// rejected in too many frames, or its mode switched back and forth (`summary.json`'s
+/// `converged` and each arm's `convergence` say which, with the counts).
+pub const EXIT_NOT_CONVERGED: u8 = 4;
+
 /// Run `ctwin run`. A bad scenario file is a usage error (exit 2) naming file, line, field.
 /// A suite file (`name` and `runs = [...]`, e.g. `table1.toml`) runs each scenario and, for
 /// the Table I suite, prints the paper's table beside ours.
@@ -102,6 +107,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         config: config.clone(),
     });
     match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
+        Ok((summary, None)) if summary["converged"] == serde_json::json!(false) => {
+            eprintln!("error: the loop did not converge (see summary.json's convergence)");
+            Ok(ExitCode::from(EXIT_NOT_CONVERGED))
+        }
         Ok((_, None)) => Ok(ExitCode::SUCCESS),
         Ok((_, Some(why))) => {
             eprintln!("error: robot lost: {why} (the outputs hold the run up to there)");
@@ -187,12 +196,50 @@ fn run_one_on(
         lost: lost.as_deref(),
     };
     let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
-    let summary = summary_json(&run, &dir, mcap_written.as_deref(), &plots)?;
+    let mut summary = summary_json(&run, &dir, mcap_written.as_deref(), &plots)?;
+    let convergence: Vec<_> = record
+        .arms
+        .iter()
+        .zip(&scenario.arms)
+        .map(|(r, a)| ctwin_scenarios::record::convergence(r, a.closed_loop))
+        .collect();
+    summary["converged"] = serde_json::json!(convergence.iter().all(|c| c.converged));
+    for (k, c) in convergence.iter().enumerate() {
+        summary["arms"][k]["convergence"] = serde_json::to_value(c)?;
+    }
+    if let Some(c) = convergence.first()
+        && !scenario.multi_arm
+    {
+        summary["convergence"] = serde_json::to_value(c)?;
+    }
+    summary["camera_timing"] = match record.camera_timing {
+        Some(t) => serde_json::json!({
+            "rate_hz": t.rate_hz(),
+            "latency_ms": t.latency * 1e3,
+            "latency_jitter_ms": t.jitter * 1e3,
+        }),
+        None => serde_json::Value::Null,
+    };
+    summary["frames_too_old"] = serde_json::json!(record.counters.too_old_frames);
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
     print_run(&run);
+    for (c, a) in convergence.iter().zip(&scenario.arms) {
+        if !c.converged {
+            println!("  NOT CONVERGED ({}): {}", a.name, c.reasons.join("; "));
+        }
+    }
+    if let Some(t) = record.camera_timing {
+        println!(
+            "  camera as measured: {:.1} Hz, {:.0} ms latency (+{:.0} ms jitter); {} frames too old to judge",
+            t.rate_hz(),
+            t.latency * 1e3,
+            t.jitter * 1e3,
+            record.counters.too_old_frames
+        );
+    }
     let mut written = vec![dir.join("summary.json").display().to_string()];
     written.extend(mcap_written);
     written.extend(plots.iter().map(|p| p.display().to_string()));

@@ -61,6 +61,7 @@ pub fn open_loop_figures(arm: &ArmSpec, dt: f64, settle: usize) -> anyhow::Resul
             configuration: measured.position,
             rate: out.rate.into(),
             loss: None,
+            truth_at_frame: None,
         });
     }
     let after = samples

@@ -1,9 +1,13 @@
 //! What one run gives: each arm's samples and mode events, the stage times, the suture's
 //! record and the faults' counts.
 
+mod convergence;
 mod fault_counts;
 mod suture;
 
+pub use convergence::{
+    Convergence, MAX_REJECTED_FRACTION, MAX_SWITCHES_PER_S, MIN_REJECTED, MIN_SWITCHES, convergence,
+};
 pub use fault_counts::FaultCounts;
 pub use suture::{PhaseRecord, SutureFrame, SutureOutcome, SutureRecord, SutureTruth, frames_csv};
 
@@ -36,6 +40,10 @@ pub struct Sample {
     pub rate: [f64; 6],
     /// Why the tracker did not report the marker, when it did not.
     pub loss: Option<LossReason>,
+    /// True `tc_T_tip` at the frame's mid-exposure stamp, when the frame is older than the
+    /// cycle (a camera with latency): what the vision pose is measured against.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth_at_frame: Option<Pose>,
 }
 
 impl Sample {
@@ -46,7 +54,8 @@ impl Sample {
 
     /// The vision error: the tracker's tip against the true tip (m, rad), when it saw one.
     pub fn vision_gap(&self) -> Option<(f64, f64)> {
-        self.vision.map(|v| pose_gap(&v, &self.truth))
+        self.vision
+            .map(|v| pose_gap(&v, self.truth_at_frame.as_ref().unwrap_or(&self.truth)))
     }
 }
 
@@ -170,6 +179,9 @@ pub struct LoopRecord {
     pub suture: Option<SutureRecord>,
     /// What the injected faults did and what the limit checks found (with faults).
     pub faults: Option<FaultCounts>,
+    /// The camera's timing as the cycle measured it.
+    #[serde(skip)]
+    pub camera_timing: Option<ctwin_controller::control::CameraTiming>,
 }
 
 impl LoopRecord {

@@ -60,6 +60,12 @@ pub struct LoopRunner {
     last_report: Option<ctwin_controller::control::CycleReport>,
     /// The injected faults, when the spec has any.
     faults: Option<std::cell::RefCell<faults::FaultInjector>>,
+    /// Each arm's true `tc_T_tip` at the last exposures' stamps (the vision error of a late
+    /// frame is measured against the tip when it was exposed).
+    past_truths: std::collections::VecDeque<(
+        ctwin_controller::driver::Timestamp,
+        Vec<ctwin_controller::Pose>,
+    )>,
 }
 
 /// Seconds a suture run goes on after its task ended (a dropped needle is seen falling).
@@ -142,6 +148,7 @@ impl LoopRunner {
             live: LiveControls::default(),
             last_report: None,
             faults,
+            past_truths: std::collections::VecDeque::new(),
         })
     }
 
@@ -260,6 +267,14 @@ impl LoopRunner {
         let truths = (0..spec.arms.len())
             .map(|a| self.twin.arm_truth(a))
             .collect::<Result<Vec<_>, _>>()?;
+        self.past_truths.push_back((
+            self.twin.stamp_of(k as u64),
+            truths.iter().map(|t| t.tc_t_tip).collect(),
+        ));
+        let keep = (ctwin_controller::control::timing::HISTORY_S / spec.dt).ceil() as usize + 2;
+        while self.past_truths.len() > keep {
+            self.past_truths.pop_front();
+        }
         let clocked = self.twin.camera_clock().is_some();
         let (camera, mut drivers) = self.twin.devices();
         let (goals, jaws) = match &mut self.suture {
@@ -340,6 +355,10 @@ impl LoopRunner {
                     .and_then(|p| cycle.tip_from_vision(a, &p)),
                 mode: arm.output.mode,
                 loss: arm.estimate.as_ref().and_then(|e| e.loss),
+                truth_at_frame: report
+                    .frame_stamp
+                    .filter(|f| *f != report.stamp)
+                    .and_then(|f| self.truth_at(f, a)),
                 pixels,
                 configuration: arm.measured.position,
                 rate: arm.output.rate.into(),
@@ -351,6 +370,18 @@ impl LoopRunner {
             self.frame_samples.push(sample);
         }
         Ok(())
+    }
+
+    /// Arm `a`'s true tip at the exposure nearest `stamp`.
+    fn truth_at(
+        &self,
+        stamp: ctwin_controller::driver::Timestamp,
+        a: usize,
+    ) -> Option<ctwin_controller::Pose> {
+        self.past_truths
+            .iter()
+            .min_by_key(|(s, _)| s.0.abs_diff(stamp.0))
+            .and_then(|(_, t)| t.get(a).copied())
     }
 
     /// The suture's state at this exposure (forces of the last physics step).
@@ -419,6 +450,7 @@ impl LoopRunner {
             stages: self.stages.scaled(1.0 / n),
             arms: self.arms,
             counters: self.cycle.counters(),
+            camera_timing: self.cycle.camera_timing(),
         })
     }
 }

@@ -204,6 +204,24 @@ fn run_one_on(
         .map(|(r, a)| ctwin_scenarios::record::convergence(r, a.closed_loop))
         .collect();
     summary["converged"] = serde_json::json!(convergence.iter().all(|c| c.converged));
+    // The error once settled: the mean over everything 5 s or more after the start (a hold's
+    // convergence; the timing map reads it).
+    for (k, a) in record.arms.iter().enumerate() {
+        let t0 = a.samples.first().map_or(0.0, |s| s.time);
+        let late: Vec<_> = a
+            .samples
+            .iter()
+            .filter(|s| s.time - t0 >= 5.0)
+            .cloned()
+            .collect();
+        if !late.is_empty() {
+            let (p, r) = ctwin_scenarios::stats::following_error(&late);
+            summary["arms"][k]["following_error_after_5s"] = serde_json::json!({
+                "position_mm": p[0] * 1e3,
+                "orientation_deg": r[0].to_degrees(),
+            });
+        }
+    }
     for (k, c) in convergence.iter().enumerate() {
         summary["arms"][k]["convergence"] = serde_json::to_value(c)?;
     }

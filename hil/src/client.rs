@@ -32,6 +32,7 @@ use zenoh::Wait;
 use zenoh::sample::SampleKind;
 
 mod bring_up;
+pub use bring_up::RESEND_AFTER;
 mod drivers;
 mod link;
 mod state_waits;

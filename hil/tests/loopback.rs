@@ -706,3 +706,87 @@ fn a_robot_that_is_not_a_twin_refuses_a_reset_in_words_and_goes_on() {
     }
     served.finish();
 }
+
+#[test]
+fn a_rig_whose_homing_restarts_on_every_home_homes() {
+    // A CRTK arm as a lab's rig plays it: `enable` takes 100 ms; each `home` (re)starts a
+    // homing that takes 600 ms. A controller that repeats `home` faster than that never homes.
+    let endpoint = free_endpoint();
+    let l = layout();
+    let rig = Arc::new(RosNode::new(session_to(&endpoint, true), 0, l.robot_node()).unwrap());
+    #[derive(Default)]
+    struct Rig {
+        enabled_at: Option<Instant>,
+        homing_since: Option<Instant>,
+        enables: usize,
+        homes: usize,
+    }
+    let state = Arc::new(std::sync::Mutex::new(Rig::default()));
+    let s = state.clone();
+    let _commands = rig
+        .subscribe::<ctwin_hil::msgs::StringStamped>(
+            &l.arm_topic(0, arm::STATE_COMMAND),
+            move |payload| {
+                let Ok(m) = ctwin_hil::msgs::StringStamped::decode(&payload) else {
+                    return;
+                };
+                let mut s = s.lock().unwrap();
+                match m.string.as_str() {
+                    "enable" => {
+                        s.enables += 1;
+                        s.enabled_at.get_or_insert(Instant::now());
+                    }
+                    "home" => {
+                        s.homes += 1;
+                        s.homing_since = Some(Instant::now());
+                    }
+                    _ => {}
+                }
+            },
+        )
+        .unwrap();
+    let js = rig
+        .publisher::<JointState>(&l.arm_topic(0, arm::MEASURED_JS))
+        .unwrap();
+    let op = rig
+        .publisher::<ctwin_hil::msgs::OperatingState>(&l.arm_topic(0, arm::OPERATING_STATE))
+        .unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let (flag, q, s) = (stop.clone(), Configuration::default_start(), state.clone());
+    let heartbeat = std::thread::spawn(move || {
+        while !flag.load(Ordering::Relaxed) {
+            let (enabled, homed) = {
+                let s = s.lock().unwrap();
+                let enabled = s
+                    .enabled_at
+                    .is_some_and(|t| t.elapsed() > Duration::from_millis(100));
+                let homed = enabled
+                    && s.homing_since
+                        .is_some_and(|t| t.elapsed() > Duration::from_millis(600));
+                (enabled, homed)
+            };
+            js.send(&ctwin_hil::convert::joint_state(
+                Timestamp(0),
+                Some(q.as_vector()),
+                None,
+            ))
+            .unwrap();
+            op.send(&ctwin_hil::msgs::OperatingState {
+                header: ctwin_hil::convert::header(Timestamp(0), ""),
+                state: if enabled { "ENABLED" } else { "DISABLED" }.into(),
+                is_homed: homed,
+                is_busy: !homed,
+            })
+            .unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    });
+    let client = connect(&endpoint);
+    let result = client.enable_and_home(0, Duration::from_secs(5));
+    stop.store(true, Ordering::Relaxed);
+    heartbeat.join().unwrap();
+    result.unwrap();
+    let s = state.lock().unwrap();
+    // Each command went once: the arm answered within the first wait.
+    assert_eq!((s.enables, s.homes), (1, 1));
+}

@@ -251,3 +251,53 @@ fn a_run_killed_midway_leaves_an_mcap_the_reader_opens_up_to_its_last_chunk() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_loop_forced_past_what_its_delay_allows_ends_not_converged() {
+    // The paper's law as published, its gains forced to three times what a 10 Hz camera
+    // 200 ms late allows: the run must not end as a success.
+    let root = env!("CARGO_MANIFEST_DIR");
+    let scenario = format!("{root}/../scenarios/scenarios/hold-camera-10hz-oscillating.toml");
+    let dir = std::env::temp_dir().join(format!("ctwin-run-osc-{}", std::process::id()));
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        &scenario,
+        "--fast",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(4), "{stdout}");
+    assert!(stdout.contains("NOT CONVERGED"), "{stdout}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("hold-camera-10hz-oscillating/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["converged"], serde_json::json!(false));
+    let c = &summary["convergence"];
+    assert!(c["rejected"].as_u64().unwrap() >= 5, "{c}");
+    assert!(c["switches"].as_u64().unwrap() >= 10, "{c}");
+    assert_eq!(
+        summary["camera_timing"]["rate_hz"].as_f64().map(f64::round),
+        Some(10.0)
+    );
+    // The same rig with the delay compensated and the gains derived converges (exit 0).
+    let text = std::fs::read_to_string(&scenario)
+        .unwrap()
+        .replace("delay_compensation = false", "delay_compensation = true")
+        .replace("gains = \"fixed\"", "gains = \"derived\"");
+    let fixed = dir.join("compensated.toml");
+    std::fs::write(&fixed, text).unwrap();
+    let out = ctwin(&[
+        "run",
+        "--scenario",
+        fixed.to_str().unwrap(),
+        "--fast",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}

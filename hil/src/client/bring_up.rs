@@ -10,6 +10,10 @@ use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::Timestamp;
 use std::time::{Duration, Instant};
 
+/// How long a bring-up command is given before it is sent again (then twice as long each
+/// time): longer than a CRTK arm takes to answer, shorter than a homing takes to give up.
+pub const RESEND_AFTER: Duration = Duration::from_secs(1);
+
 impl RobotClient {
     /// The rig of the robot's `camera_info` messages (the first pair within `timeout`; a
     /// lock-step robot sends them with its first frame, so one is asked for).
@@ -40,9 +44,10 @@ impl RobotClient {
             .map_err(|e| HilError::Refused(format!("the robot's camera_info: {e}")))
     }
 
-    /// Bring arm `k` up as a CRTK arm wants: `state_command` `enable`, wait for `ENABLED` (or
-    /// `PAUSED`: enabled, holding until commands come), then `home`, wait until it says it is
-    /// homed; each within `timeout`. An arm that does not get there is
+    /// Bring arm `k` up as a CRTK arm wants: `state_command` `enable` once, wait for `ENABLED`
+    /// (or `PAUSED`: enabled, holding until commands come), then `home` once, wait until it
+    /// says it is homed; each within `timeout`. A command is sent again only after
+    /// [`RESEND_AFTER`] without the state it asks for, and then after twice as long each time. An arm that does not get there is
     /// [`HilError::Refused`], naming the state it reached.
     pub fn enable_and_home(&self, k: usize, timeout: Duration) -> Result<(), HilError> {
         let arm_name = self.layout.arms()[k].clone();
@@ -75,21 +80,24 @@ impl RobotClient {
                 self.layout.arm_topic(k, arm::STATE_COMMAND)
             ))
         };
-        // Commands are repeated every 100 ms while waiting: a robot that subscribes late
-        // (through a router, discovery takes a moment) still hears one.
+        // Each command is sent once, then its state watched; it is sent again only when the
+        // arm has not got there within RESEND_AFTER, then after twice that, and so on (a
+        // robot that subscribed late, through a router, still hears one; one whose homing
+        // restarts on every `home` is given ever longer to finish).
         for (command, what, done) in [
             ("enable", "enable", &enabled as &dyn Fn(&Shared) -> bool),
             ("home", "home", &|s: &Shared| enabled(s) && s.arms[k].homed),
         ] {
             let deadline = Instant::now() + timeout;
+            let mut wait = RESEND_AFTER;
             loop {
                 send(command)?;
-                let slice = (Instant::now() + Duration::from_millis(100)).min(deadline);
+                let slice = (Instant::now() + wait).min(deadline);
                 match self.link.wait_for(slice, |s| done(s).then_some(())) {
                     Ok(()) => break,
                     Err(why) if !why.is_empty() => return Err(HilError::RobotLost(why)),
                     Err(_) if Instant::now() >= deadline => return Err(reached(what)),
-                    Err(_) => {}
+                    Err(_) => wait *= 2,
                 }
             }
         }

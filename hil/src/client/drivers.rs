@@ -133,7 +133,11 @@ impl ManipulatorDriver for RemoteManipulator {
                 let Some(frame) = s.last_frame else {
                     return s.arms[k].js;
                 };
-                state_at(&s.arms[k].js_history, frame)
+                // The state at the frame's stamp when one was kept; else (a frame exposed
+                // before the first state heard, or far later than the newest) the newest: the
+                // cycle's own history judges the frame, and no state is waited for that
+                // will never come.
+                state_at(&s.arms[k].js_history, frame).or(s.arms[k].js)
             })
             .map_err(|why| {
                 let why = if why.is_empty() {

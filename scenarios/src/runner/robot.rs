@@ -37,8 +37,9 @@ pub struct RobotTarget {
     pub config: Option<RobotConfig>,
 }
 
-/// How long a CRTK arm may take to enable, and then to home.
-const ENABLE_TIMEOUT: Duration = Duration::from_secs(5);
+/// How long a CRTK arm may take to enable, and then to home (each command is sent once, and
+/// again only after [`ctwin_hil::client::RESEND_AFTER`], doubling: 1, 2, 4 and 8 s fit).
+const ENABLE_TIMEOUT: Duration = Duration::from_secs(16);
 
 /// Where the statistics' truth came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

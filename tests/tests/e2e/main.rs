@@ -1,6 +1,7 @@
 //! The headless end-to-end tests, one test binary (one link of the whole twin) holding them
 //! all; each module is one scenario family.
 
+mod camera_clock;
 mod closed_loop;
 mod coupling;
 mod dependency_direction;

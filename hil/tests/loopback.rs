@@ -745,12 +745,20 @@ fn a_rig_whose_homing_restarts_on_every_home_homes() {
             },
         )
         .unwrap();
-    let js = rig
-        .publisher::<JointState>(&l.arm_topic(0, arm::MEASURED_JS))
-        .unwrap();
-    let op = rig
-        .publisher::<ctwin_hil::msgs::OperatingState>(&l.arm_topic(0, arm::OPERATING_STATE))
-        .unwrap();
+    // Both arms of the layout publish (the client waits to discover every arm); arm 0 is
+    // the one brought up.
+    let publishers: Vec<_> = (0..2)
+        .map(|k| {
+            (
+                rig.publisher::<JointState>(&l.arm_topic(k, arm::MEASURED_JS))
+                    .unwrap(),
+                rig.publisher::<ctwin_hil::msgs::OperatingState>(
+                    &l.arm_topic(k, arm::OPERATING_STATE),
+                )
+                .unwrap(),
+            )
+        })
+        .collect();
     let stop = Arc::new(AtomicBool::new(false));
     let (flag, q, s) = (stop.clone(), Configuration::default_start(), state.clone());
     let heartbeat = std::thread::spawn(move || {
@@ -765,19 +773,21 @@ fn a_rig_whose_homing_restarts_on_every_home_homes() {
                         .is_some_and(|t| t.elapsed() > Duration::from_millis(600));
                 (enabled, homed)
             };
-            js.send(&ctwin_hil::convert::joint_state(
-                Timestamp(0),
-                Some(q.as_vector()),
-                None,
-            ))
-            .unwrap();
-            op.send(&ctwin_hil::msgs::OperatingState {
-                header: ctwin_hil::convert::header(Timestamp(0), ""),
-                state: if enabled { "ENABLED" } else { "DISABLED" }.into(),
-                is_homed: homed,
-                is_busy: !homed,
-            })
-            .unwrap();
+            for (js, op) in &publishers {
+                js.send(&ctwin_hil::convert::joint_state(
+                    Timestamp(0),
+                    Some(q.as_vector()),
+                    None,
+                ))
+                .unwrap();
+                op.send(&ctwin_hil::msgs::OperatingState {
+                    header: ctwin_hil::convert::header(Timestamp(0), ""),
+                    state: if enabled { "ENABLED" } else { "DISABLED" }.into(),
+                    is_homed: homed,
+                    is_busy: !homed,
+                })
+                .unwrap();
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
     });

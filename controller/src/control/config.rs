@@ -114,17 +114,6 @@ impl ControllerConfig {
                 "gains must be finite and non-negative",
             )?;
         }
-        if c.gains == GainMode::Fixed {
-            check(
-                c.p_v * c.dt < 1.0 && c.p_w * c.dt < 1.0,
-                "p_v",
-                &format!(
-                    "P {:.1}/s at a {:.1} Hz control rate: P·dt must stay below 1 or the loop overshoots every cycle (gains = \"derived\" caps P at what the timing allows)",
-                    c.p_v.max(c.p_w),
-                    1.0 / c.dt
-                ),
-            )?;
-        }
         for (v, f) in [
             (c.dead_zone_position, "dead_zone_position"),
             (c.dead_zone_angle, "dead_zone_angle"),
@@ -165,16 +154,20 @@ impl ControllerConfig {
             "tracking.p_v",
             "gains must be finite and non-negative",
         )?;
+        // Gains used as given must leave the discrete loop's pole inside the unit circle's
+        // positive side; derived ones are capped at half that.
         if c.gains == GainMode::Fixed {
-            check(
-                t.p_v * c.dt < 1.0 && t.p_w * c.dt < 1.0,
-                "tracking.p_v",
-                &format!(
-                    "P {:.1}/s at a {:.1} Hz control rate: P·dt must stay below 1 (gains = \"derived\" caps P at what the timing allows)",
-                    t.p_v.max(t.p_w),
-                    1.0 / c.dt
-                ),
-            )?;
+            for ([p_v, p_w], field) in [([c.p_v, c.p_w], "p_v"), ([t.p_v, t.p_w], "tracking.p_v")] {
+                check(
+                    p_v * c.dt < 1.0 && p_w * c.dt < 1.0,
+                    field,
+                    &format!(
+                        "P {:.1}/s at a {:.1} Hz control rate: P·dt must stay below 1 or the loop overshoots every cycle (gains = \"derived\" caps P at what the timing allows)",
+                        p_v.max(p_w),
+                        1.0 / c.dt
+                    ),
+                )?;
+            }
         }
         if let Some(camera) = &c.camera {
             camera.check(c.dt, c.vision_timeout)?;
@@ -256,6 +249,14 @@ impl ControllerConfig {
         match self.law {
             ControlLaw::PaperPd => [self.p_v, self.p_w],
             ControlLaw::Tracking => [self.tracking.p_v, self.tracking.p_w],
+        }
+    }
+
+    /// The configured P of the law in force, to set (position, orientation).
+    pub fn configured_p_mut(&mut self) -> [&mut f64; 2] {
+        match self.law {
+            ControlLaw::PaperPd => [&mut self.p_v, &mut self.p_w],
+            ControlLaw::Tracking => [&mut self.tracking.p_v, &mut self.tracking.p_w],
         }
     }
 

@@ -349,13 +349,12 @@ impl ControlCycle {
                 Reading::Held(_) => None,
             })
             .max();
+        // Now: the newest joint state; a nominal period on when no state is newer than the
+        // last cycle's (a read held, a robot whose states come more rarely than the cycle).
         let stamp = match (newest, self.last_stamp) {
-            (Some(s), Some(last)) if s <= last => {
-                Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64)
-            }
-            (Some(s), _) => s,
-            (None, Some(last)) => Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
-            (None, None) => frame.as_ref().map_or(Timestamp(0), |f| f.stamp()),
+            (Some(s), last) if last.is_none_or(|l| s > l) => s,
+            (_, Some(last)) => Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
+            (_, None) => frame.as_ref().map_or(Timestamp(0), |f| f.stamp()),
         };
         self.first_stamp.get_or_insert(stamp);
         // 3. Track every marker in it.
@@ -452,10 +451,8 @@ impl ControlCycle {
         self.last_frame_digest = Some(digest);
         self.last_frame_stamp = Some(f.stamp());
         let age = now.0.saturating_sub(f.stamp().0) as f64 * 1e-9;
-        let before = self.timing.timing();
-        self.timing.frame(f.stamp().as_secs_f64(), age);
-        if let Some(timing) = self.timing.timing()
-            && before != Some(timing)
+        if self.timing.frame(f.stamp().as_secs_f64(), age)
+            && let Some(timing) = self.timing.timing()
         {
             for arm in &mut self.arms {
                 arm.controller.camera_timing(&timing);

@@ -197,14 +197,17 @@ pub struct TimingMonitor {
     intervals: std::collections::VecDeque<f64>,
     ages: std::collections::VecDeque<f64>,
     last_stamp: Option<f64>,
+    /// The estimate from the frames so far (recomputed once a frame).
+    current: Option<CameraTiming>,
 }
 
 /// How many frames the running estimate spans.
 const WINDOW: usize = 31;
 
 impl TimingMonitor {
-    /// A frame stamped `stamp` arrived `age` seconds after it (both s).
-    pub fn frame(&mut self, stamp: f64, age: f64) {
+    /// A frame stamped `stamp` arrived `age` seconds after it (both s). Returns whether the
+    /// estimate changed.
+    pub fn frame(&mut self, stamp: f64, age: f64) -> bool {
         if let Some(last) = self.last_stamp
             && stamp > last
         {
@@ -212,10 +215,17 @@ impl TimingMonitor {
         }
         self.last_stamp = Some(stamp);
         push(&mut self.ages, age.max(0.0));
+        let before = self.current;
+        self.current = self.estimate();
+        self.current != before
     }
 
     /// The measured timing, once two frames have come.
     pub fn timing(&self) -> Option<CameraTiming> {
+        self.current
+    }
+
+    fn estimate(&self) -> Option<CameraTiming> {
         let period = median(&self.intervals)?;
         let latency = median(&self.ages)?;
         let worst = self.ages.iter().copied().fold(0.0, f64::max);

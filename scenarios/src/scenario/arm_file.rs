@@ -7,7 +7,7 @@ use super::{ArmScenario, PathKind};
 use crate::plant_file::load_plant_file;
 use crate::units::pose_from_mm_rpy_deg;
 use ctwin_controller::Pose;
-use ctwin_controller::control::{ControlLaw, ControllerConfig, GainMode};
+use ctwin_controller::control::{ControllerConfig, GainMode};
 use ctwin_controller::toml_location::FileError;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
 use std::path::Path;
@@ -285,25 +285,13 @@ impl Reader<'_> {
             control.delay_compensation = on;
         }
         // The gains of the law in force (the tracking law's P are its own; D is shared).
-        let tracking = control.law == ControlLaw::Tracking;
-        if let Some(v) = &c.p_position_per_s {
-            let p = self
-                .fields
-                .within(v, &f("p_position_per_s"), 0.0, 1000.0, " /s")?;
-            if tracking {
-                control.tracking.p_v = p;
-            } else {
-                control.p_v = p;
-            }
-        }
-        if let Some(v) = &c.p_orientation_per_s {
-            let p = self
-                .fields
-                .within(v, &f("p_orientation_per_s"), 0.0, 1000.0, " /s")?;
-            if tracking {
-                control.tracking.p_w = p;
-            } else {
-                control.p_w = p;
+        let [p_position, p_orientation] = control.configured_p_mut();
+        for (v, name, p) in [
+            (&c.p_position_per_s, "p_position_per_s", p_position),
+            (&c.p_orientation_per_s, "p_orientation_per_s", p_orientation),
+        ] {
+            if let Some(v) = v {
+                *p = self.fields.within(v, &f(name), 0.0, 1000.0, " /s")?;
             }
         }
         if let Some(v) = &c.d_position {

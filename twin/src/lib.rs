@@ -203,11 +203,11 @@ impl Twin {
         self.frame
     }
 
-    /// The stamp of frame `k` on the twin's clock (ns): `k` periods of `dt` rounded to the
-    /// ns, as the simulated arms' clocks count them, so that a lock-step frame and the joint
-    /// states read with it carry the same stamp.
+    /// The stamp of frame `k`: `k · dt` on the twin's clock (ns), the simulated arms'
+    /// clocks' reading after `k` periods, so that a lock-step frame and the joint states
+    /// read with it carry the same stamp.
     pub fn stamp_of(&self, k: u64) -> Timestamp {
-        Timestamp(k * (self.dt * 1e9).round() as u64)
+        Timestamp((k as f64 * self.dt * 1e9).round() as u64)
     }
 
     /// Move the endoscope to `world_t_ll` (a camera drifting off its registration): the

@@ -177,8 +177,7 @@ fn the_cycle_closes_the_loop_through_the_traits_alone() {
         let report = cycle.step(&mut camera, &mut [&mut arm], &goal).unwrap();
         assert_eq!(report.outcome, CycleOutcome::Stepped);
         assert_eq!(report.sequence, Some(k));
-        // The cycle's time is the arm's clock (its stamps round each period to the ns).
-        assert!((report.time - k as f64 * DT).abs() < 1e-6);
+        assert!((report.time - k as f64 * DT).abs() < 1e-9);
         arm.advance(DT);
     }
     let closed_error = true_error(&mut arm, &t);
@@ -224,7 +223,7 @@ fn stale_frames_are_dropped_and_missing_frames_are_bridged_by_the_prediction() {
     for f in 1..30 {
         let r = run(&mut camera, &mut arm, Some(f));
         assert_eq!(r.outcome, CycleOutcome::Stepped);
-        assert!((r.time - f as f64 * DT).abs() < 1e-6, "{}", r.time);
+        assert!((r.time - f as f64 * DT).abs() < 1e-9, "{}", r.time);
     }
     // A frame as old as the last: dropped, and the arm is still commanded on its joints.
     let stale = run(&mut camera, &mut arm, Some(29));
@@ -257,7 +256,7 @@ fn stale_frames_are_dropped_and_missing_frames_are_bridged_by_the_prediction() {
     let now = 35;
     let back = run(&mut camera, &mut arm, Some(now));
     assert_eq!(back.outcome, CycleOutcome::Stepped);
-    assert!((back.time - now as f64 * DT).abs() < 1e-6, "{}", back.time);
+    assert!((back.time - now as f64 * DT).abs() < 1e-9, "{}", back.time);
     assert_eq!(back.arms[0].output.mode, Mode::ClosedLoop);
     let counters = cycle.counters();
     assert_eq!((counters.stale_frames, counters.missing_frames), (1, 4));

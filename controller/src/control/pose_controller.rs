@@ -363,14 +363,15 @@ impl PoseController {
                 let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
-            (Mode::OpenLoop, Some(current)) => {
+            (Mode::OpenLoop, Some(current)) if self.tracking.is_some() => {
                 // The tracking law's hand-over inherits the offset: the nominal model is sent
                 // where the corrected model puts the tip on the target.
                 let aim = self.tracking.as_ref().map_or(*target, |t| t.remove(target));
                 let wanted = self.open_loop_rate(q, &aim)?;
                 (current, pose_error(target, &current), wanted)
             }
-            (Mode::OpenLoop, None) => {
+            // The paper's law's open loop is the nominal model's, whatever vision knows.
+            (Mode::OpenLoop, _) => {
                 let wanted = self.open_loop_rate(q, target)?;
                 (kinematic, pose_error(target, &kinematic), wanted)
             }

@@ -15,6 +15,8 @@ pub struct InMemoryManipulator {
     limits: JointLimits,
     position: Configuration,
     velocity: ConfigurationRate,
+    /// Seconds passed: the clock is this to the nearest ns.
+    elapsed: f64,
     clock: Timestamp,
 }
 
@@ -27,6 +29,7 @@ impl InMemoryManipulator {
             limits,
             position: start,
             velocity: ConfigurationRate::default(),
+            elapsed: 0.0,
             clock: Timestamp(0),
         })
     }
@@ -39,7 +42,8 @@ impl InMemoryManipulator {
         }
         let next = *self.position.as_vector() + self.velocity.0 * dt;
         self.position = self.limits.clamp(&Configuration::from_vector(next));
-        self.clock = Timestamp(self.clock.0 + (dt * 1e9).round() as u64);
+        self.elapsed += dt;
+        self.clock = Timestamp((self.elapsed * 1e9).round() as u64);
     }
 }
 

@@ -91,6 +91,9 @@ pub struct SimulatedArm {
     command: Configuration,
     rate: ConfigurationRate,
     load: ArmLoad,
+    /// Seconds simulated: the clock is this to the nearest ns (not a sum of rounded steps,
+    /// which drifts from the twin's frame stamps by a third of a ns a period at 60 Hz).
+    elapsed: f64,
     clock: Timestamp,
     jaw: Option<SimulatedJaw>,
     jaw_rate: f64,
@@ -117,6 +120,7 @@ impl SimulatedArm {
             command: start,
             rate: ConfigurationRate::default(),
             load,
+            elapsed: 0.0,
             clock: Timestamp(0),
             jaw: None,
             jaw_rate: 0.0,
@@ -189,7 +193,8 @@ impl SimulatedArm {
         if let Some(jaw) = self.jaw.as_mut() {
             self.jaw_rate = jaw.advance(dt);
         }
-        self.clock = Timestamp(self.clock.0 + (dt * 1e9).round() as u64);
+        self.elapsed += dt;
+        self.clock = Timestamp((self.elapsed * 1e9).round() as u64);
         Ok(self.sim.state().expect("stepped"))
     }
 

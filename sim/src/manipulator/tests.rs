@@ -151,7 +151,8 @@ fn the_controller_drives_the_simulator_through_the_driver_trait() {
     }
     let js = arm.measured_js().unwrap();
     assert!((js.position.theta1() - (start.theta1() + 0.5 * 10.0 / 60.0)).abs() < 1e-12);
-    assert_eq!(js.stamp.0, 166_666_670);
+    // 10/60 s to the nearest ns.
+    assert_eq!(js.stamp.0, 166_666_667);
     let after = arm.measured_cp().unwrap().unwrap();
     assert!((after.translation - before.translation).norm() > 1e-3);
     assert!(

@@ -138,9 +138,7 @@ fn an_operation_transition_opens_the_loop_and_closing_it_again_does_not_jerk() {
         .find(|e| e.to == Mode::OpenLoop)
         .expect("the transition is an event");
     assert_eq!(opened.cause, ModeCause::OperationTransition);
-    // The cycle's time is the arms' clock, which counts periods rounded to the ns (60 of
-    // them are 1 s + 20 ns).
-    assert!((opened.time - 1.0).abs() < 1e-7, "{}", opened.time);
+    assert!((opened.time - 1.0).abs() < 1e-9, "{}", opened.time);
     // Under 120 g the open-loop tip sags away; back in closed loop it returns, and no cycle
     // changes the command faster than the rate-change bound.
     let error =

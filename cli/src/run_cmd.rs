@@ -239,6 +239,7 @@ fn run_one_on(
         None => serde_json::Value::Null,
     };
     summary["frames_too_old"] = serde_json::json!(record.counters.too_old_frames);
+    summary["frames_superseded"] = serde_json::json!(record.frames_superseded);
     std::fs::write(
         dir.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,

@@ -211,15 +211,18 @@ impl TwinCamera {
         });
     }
 
-    /// A frame integrated over the instants `subs` (oldest first; their mean is its
-    /// mid-exposure stamp), rendered with the regions asked for by then and arriving at
-    /// `arrival` (not before the twin's clock passes it).
-    pub(crate) fn expose_over(&mut self, subs: Vec<Exposure>, arrival: Timestamp) {
+    /// A frame integrated over the instants `subs` (oldest first), stamped `stamp` (their
+    /// mid-exposure), rendered with the regions asked for by then and arriving at `arrival`
+    /// (not before its stamp, nor before the twin's clock passes it).
+    pub(crate) fn expose_over(
+        &mut self,
+        subs: Vec<Exposure>,
+        stamp: Timestamp,
+        arrival: Timestamp,
+    ) {
         if subs.is_empty() {
             return;
         }
-        let mean = subs.iter().map(|e| e.stamp.0 as f64).sum::<f64>() / subs.len() as f64;
-        let stamp = Timestamp(mean.round() as u64);
         self.pending = Some(Take {
             subs,
             stamp,

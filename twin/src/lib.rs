@@ -111,7 +111,7 @@ pub struct Twin {
     next_exposure: f64,
     /// Exposures taken so far on the clock (the jitter's stream).
     exposures: u64,
-    /// The last periods' instants, for exposures that span several.
+    /// The last periods' instants (before this one), for exposures that span several.
     recent: std::collections::VecDeque<Exposure>,
 }
 
@@ -256,36 +256,41 @@ impl Twin {
         Ok(())
     }
 
-    /// On the camera's own clock: this period's instant is kept, and when an exposure ends
-    /// now it is taken over the instants it spans.
+    /// On the camera's own clock: when an exposure ends now it is taken over the instants it
+    /// spans (the last periods' and this one); the last periods' instants are kept only when
+    /// an exposure spans more than one.
     fn expose_on_clock(&mut self, clock: &CameraClock, scene: &Scene, stamp: Timestamp, seed: u64) {
         let now = self.frame as f64 * self.dt;
         let spans = (clock.exposure / self.dt + 1e-9).floor() as usize + 1;
-        self.recent.push_back(Exposure {
+        let instant = || Exposure {
             scene: scene.clone(),
             world_t_ll: self.world_t_ll,
             stamp,
             seed,
-        });
-        while self.recent.len() > spans {
-            self.recent.pop_front();
-        }
+        };
         self.camera.set_now(stamp);
-        if now + 1e-9 * self.dt < self.next_exposure {
-            return;
+        if now + 1e-9 * self.dt >= self.next_exposure {
+            while self.next_exposure <= now + 1e-9 * self.dt {
+                self.next_exposure += clock.period;
+            }
+            let mut subs: Vec<Exposure> = self.recent.iter().cloned().collect();
+            subs.push(instant());
+            let mid = subs.iter().map(|e| e.stamp.as_secs_f64()).sum::<f64>() / subs.len() as f64;
+            let u = unit_draw(self.seed, self.exposures);
+            self.exposures += 1;
+            let arrival = (mid + clock.latency + u * clock.jitter).max(now);
+            self.camera.expose_over(
+                subs,
+                Timestamp::from_secs_f64(mid).unwrap_or(stamp),
+                Timestamp::from_secs_f64(arrival).unwrap_or(stamp),
+            );
         }
-        while self.next_exposure <= now + 1e-9 * self.dt {
-            self.next_exposure += clock.period;
+        if spans > 1 {
+            self.recent.push_back(instant());
+            while self.recent.len() > spans - 1 {
+                self.recent.pop_front();
+            }
         }
-        let subs: Vec<Exposure> = self.recent.iter().cloned().collect();
-        let mid = subs.iter().map(|e| e.stamp.as_secs_f64()).sum::<f64>() / subs.len() as f64;
-        let u = unit_draw(self.seed, self.exposures);
-        self.exposures += 1;
-        let arrival = mid + clock.latency + u * clock.jitter;
-        self.camera.expose_over(
-            subs,
-            Timestamp::from_secs_f64(arrival.max(now)).unwrap_or(stamp),
-        );
     }
 
     /// The devices the control cycle talks to: the camera and each arm's driver, in order.

@@ -182,6 +182,9 @@ pub struct LoopRecord {
     /// The camera's timing as the cycle measured it.
     #[serde(skip)]
     pub camera_timing: Option<ctwin_controller::control::CameraTiming>,
+    /// Frames that arrived but were passed over for a newer one before a cycle read them (a
+    /// camera faster than the loop; the transport counts its own in its link figures).
+    pub frames_superseded: u64,
 }
 
 impl LoopRecord {

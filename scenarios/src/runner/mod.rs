@@ -451,6 +451,7 @@ impl LoopRunner {
             arms: self.arms,
             counters: self.cycle.counters(),
             camera_timing: self.cycle.camera_timing(),
+            frames_superseded: self.twin.camera().superseded(),
         })
     }
 }

@@ -487,6 +487,7 @@ impl<'a> RobotLoop<'a> {
                 faults: None,
                 suture,
                 camera_timing: self.cycle.camera_timing(),
+                frames_superseded: 0,
             },
             lost,
             link,

@@ -427,7 +427,11 @@ impl Scenario {
 }
 
 #[cfg(test)]
+mod camera_clock_tests;
+#[cfg(test)]
 mod law_tests;
+#[cfg(test)]
+mod multi_arm_tests;
 #[cfg(test)]
 mod suture_draw_tests;
 #[cfg(test)]

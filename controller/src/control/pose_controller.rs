@@ -4,15 +4,14 @@
 use super::config::EffectiveGains;
 use super::law::{ArmController, ControlInput};
 use super::timing::CameraTiming;
-use super::tracking::{OffsetFilter, ahead_of, apply_offset};
+use super::tracking::{OffsetFilter, apply_offset};
 use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeCause, ModeEvent};
 use crate::Pose;
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
-    singularity_robust_inverse, solve_ik,
 };
 use crate::pose::exp_so3;
-use nalgebra::{Matrix6, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 
 /// What one control cycle decided.
 #[derive(Clone, Debug, PartialEq)]
@@ -328,11 +327,24 @@ impl PoseController {
         }
         // The pose for now: the kinematics of the joints just measured, corrected by the
         // offset (the tracking law; the paper's law under delay compensation); the paper's
-        // law as published feeds back the frame's pose, or eq. (10) without one.
+        // law as published feeds back the frame's pose.
         let corrected = self.known_offset().map(|o| apply_offset(&o, &kinematic));
-        let predicted_now = match corrected {
-            Some(c) => self.anchor.map(|_| c),
-            None => predicted_at_frame,
+        // The paper's law's accepted frame, carried to now: itself when it shows now (its
+        // joints are the ones just measured: carrying it over no motion is the identity, and
+        // so lock-step runs feed back exactly the paper's pose), else its correction on the
+        // kinematics of now.
+        let frame_now = seen.is_some_and(|s| s.then == *q);
+        let vision_now = vision.map(|v| match corrected {
+            Some(c) if self.tracking.is_some() || !frame_now => c,
+            _ => v,
+        });
+        // Without vision: the tracking law's corrected kinematics; the paper's law's eq. (10)
+        // from the anchor (its prediction, compensated or not).
+        let predicted_now = match (&self.tracking, corrected) {
+            (Some(_), Some(c)) => self.anchor.map(|_| c),
+            _ => self
+                .anchor
+                .map(|c| self.predict(&c, q, &self.last_rate, dt)),
         };
         // Between a slow camera's frames the last correction stands while it is fresh.
         let carried = compensate
@@ -354,12 +366,12 @@ impl PoseController {
                 let (error, wanted) = self.tracking_rate(q, &current, target, dt, aim_ahead)?;
                 (current, error, wanted)
             }
-            (Mode::ClosedLoop | Mode::Predicted, Some(current)) => {
-                let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
-                (current, error, wanted)
-            }
-            (Mode::ClosedLoop | Mode::Predicted, None) => {
-                let current = vision.or(predicted_now).expect("closed loop has a pose");
+            (Mode::ClosedLoop | Mode::Predicted, _) => {
+                let current = match mode {
+                    Mode::ClosedLoop => vision_now.or(corrected),
+                    _ => predicted_now,
+                }
+                .expect("closed loop and prediction have a pose");
                 let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
@@ -390,8 +402,7 @@ impl PoseController {
         );
         self.last_rate = rate;
         self.last_time = Some(time);
-        // The anchor is now's pose: an accepted frame's correction carried to now.
-        let vision_now = vision.map(|v| corrected.unwrap_or(v));
+        // The anchor is now's pose: an accepted frame carried to now.
         self.update_anchor(time, vision_now, predicted_now);
         self.last_target = Some(*target);
         self.last_current = Some(current);
@@ -504,86 +515,6 @@ impl PoseController {
         mode
     }
 
-    /// Eqs. (8), (9) and (6): the error of `current` against `target` with the dead-zones,
-    /// the PD twist (plus the target's feed-forward when on), limited, and the configuration
-    /// rate that makes it. Returns the error and the wanted rate.
-    fn pd_rate(
-        &mut self,
-        q: &Configuration,
-        current: &Pose,
-        target: &Pose,
-        dt: f64,
-    ) -> Result<(Vector6<f64>, Vector6<f64>), ControlError> {
-        let mut e = pose_error(target, current);
-        dead_zone(
-            &mut e,
-            self.config.dead_zone_position,
-            self.config.dead_zone_angle,
-        );
-        let previous = self.last_error.unwrap_or(e);
-        let c = &self.config;
-        let de = e - previous;
-        let mut twist = match &self.last_target {
-            Some(last) if c.feed_forward > 0.0 => pose_error(target, last) * (c.feed_forward / dt),
-            _ => Vector6::zeros(),
-        };
-        let (p_v, p_w) = (self.gains.p_v, self.gains.p_w);
-        for k in 0..3 {
-            twist[k] += p_v * e[k] + c.d_v * de[k] / dt;
-            twist[k + 3] += p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
-        }
-        self.last_error = Some(e);
-        let twist = self.config.limits.limit_twist(&twist);
-        Ok((e, self.rate_for_twist(q, &twist)?))
-    }
-
-    /// The `tracking` law: the target's own twist fed forward, the target moved on by the
-    /// frame's latency (the fed-back pose is now's, the target was the frame's), P and D of the
-    /// error past the law's own dead-zones, limited, and the configuration rate that makes it.
-    fn tracking_rate(
-        &mut self,
-        q: &Configuration,
-        current: &Pose,
-        target: &Pose,
-        dt: f64,
-        latency: f64,
-    ) -> Result<(Vector6<f64>, Vector6<f64>), ControlError> {
-        let c = &self.config;
-        let t = &c.tracking;
-        let velocity = match &self.last_target {
-            Some(last) => pose_error(target, last) / dt,
-            None => Vector6::zeros(),
-        };
-        let aim = ahead_of(target, &velocity, latency + t.actuation_delay);
-        let mut e = pose_error(&aim, current);
-        dead_zone(&mut e, t.dead_zone_position, t.dead_zone_angle);
-        let de = e - self.last_error.unwrap_or(e);
-        let mut twist = velocity * t.feed_forward;
-        let (p_v, p_w) = (self.gains.p_v, self.gains.p_w);
-        for k in 0..3 {
-            twist[k] += p_v * e[k] + c.d_v * de[k] / dt;
-            twist[k + 3] += p_w * e[k + 3] + c.d_w * de[k + 3] / dt;
-        }
-        self.last_error = Some(e);
-        let twist = c.limits.limit_twist(&twist);
-        Ok((e, self.rate_for_twist(q, &twist)?))
-    }
-
-    /// Open loop: the nominal IK of the target (paper: open-loop mode of [20]), to be reached
-    /// by the next cycle, a nominal period away.
-    fn open_loop_rate(
-        &mut self,
-        q: &Configuration,
-        target: &Pose,
-    ) -> Result<Vector6<f64>, ControlError> {
-        let ik = solve_ik(&self.geometry, target, q, &self.config.ik)?;
-        let mut step = ik.configuration.as_vector() - q.as_vector();
-        step[3] = crate::kinematics::wrap_angle(step[3]);
-        step[5] = crate::kinematics::wrap_angle(step[5]);
-        self.last_error = None;
-        Ok(step / self.config.dt)
-    }
-
     /// The anchor: vision when accepted (in every mode, so that a forced open loop that still
     /// sees the marker hands a good pose back), else the prediction while it is young enough.
     fn update_anchor(&mut self, time: f64, vision: Option<Pose>, predicted: Option<Pose>) {
@@ -637,19 +568,6 @@ impl PoseController {
     pub fn command_refused(&mut self, running: Vector6<f64>) {
         self.last_rate = running;
     }
-
-    /// Eq. (6) on the task-scaled Jacobian: the configuration rate that produces `twist`.
-    fn rate_for_twist(
-        &self,
-        q: &Configuration,
-        twist: &Vector6<f64>,
-    ) -> Result<Vector6<f64>, ControlError> {
-        let l = self.config.ik.orientation_weight;
-        let w = Matrix6::from_diagonal(&Vector6::new(1.0 / l, 1.0 / l, 1.0 / l, 1.0, 1.0, 1.0));
-        let j = w * jacobian(&self.geometry, q);
-        let (inv, _) = singularity_robust_inverse(&j, self.config.ik.gamma, self.config.ik.xi)?;
-        Ok(inv * (w * twist))
-    }
 }
 
 impl ArmController for PoseController {
@@ -682,16 +600,7 @@ impl ArmController for PoseController {
     }
 }
 
-/// Zero the position error inside the position dead-zone and the orientation error inside the
-/// angle dead-zone (each as a whole vector).
-fn dead_zone(e: &mut Vector6<f64>, position: f64, angle: f64) {
-    if e.fixed_rows::<3>(0).norm() < position {
-        e.fixed_rows_mut::<3>(0).fill(0.0);
-    }
-    if e.fixed_rows::<3>(3).norm() < angle {
-        e.fixed_rows_mut::<3>(3).fill(0.0);
-    }
-}
+mod rates;
 
 #[cfg(test)]
 mod tests;

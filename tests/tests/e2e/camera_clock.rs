@@ -38,10 +38,11 @@ fn a_10_hz_camera_150_ms_late_closes_the_loop_on_the_fast_cube() {
     );
     assert!(c.converged, "{c:?}");
     assert_eq!(c.rejected, 0, "a late frame is judged at its stamp");
-    // The camera as measured is the camera as declared.
+    // The camera as measured is the camera as declared, its arrivals seen at the first
+    // control period after them (a 60 Hz loop reads a frame up to 16.7 ms after it came).
     assert!((timing.period - 0.1).abs() < 2e-3, "{timing:?}");
     assert!(
-        timing.latency >= 0.15 && timing.latency <= 0.161,
+        timing.latency >= 0.15 && timing.latency <= 0.16 + 1.0 / 60.0 + 1e-6,
         "{timing:?}"
     );
     // The frames before the first joint state are not waited on; the loop closes on the rest.

@@ -5,7 +5,7 @@ use super::config::EffectiveGains;
 use super::law::{ArmController, ControlInput};
 use super::timing::CameraTiming;
 use super::tracking::{OffsetFilter, apply_offset};
-use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeCause, ModeEvent};
+use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeEvent};
 use crate::Pose;
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
@@ -435,99 +435,6 @@ impl PoseController {
         }
     }
 
-    /// Eq. (7) on the tracker's pose, unless it is not finite or jumps impossibly far from
-    /// the prediction (both logged as rejections).
-    fn accept_vision(
-        &self,
-        time: f64,
-        ll_t_wm: Option<&Pose>,
-        predicted: Option<&Pose>,
-        events: &mut Vec<ModeEvent>,
-    ) -> Option<Pose> {
-        let p = ll_t_wm?;
-        if !p.is_finite() {
-            events.push(ModeEvent::rejected(
-                time,
-                self.mode,
-                "vision pose not finite",
-            ));
-            return None;
-        }
-        let v = self.tip_from_vision(p);
-        let Some(pred) = predicted else {
-            return Some(v);
-        };
-        let e = pose_error(&v, pred);
-        let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-        let (gate_p, gate_r) = self.vision_gates(time);
-        if dp > gate_p || dr > gate_r {
-            events.push(ModeEvent::rejected(
-                time,
-                self.mode,
-                &format!(
-                    "vision {:.1} mm / {:.1}° from the prediction (gate {:.1} mm / {:.1}°)",
-                    dp * 1e3,
-                    dr.to_degrees(),
-                    gate_p * 1e3,
-                    gate_r.to_degrees()
-                ),
-            ));
-            None
-        } else {
-            Some(v)
-        }
-    }
-
-    /// The switching of §IV.B: open loop under an operation transition, closed loop with
-    /// vision, predicted (eq. 10) within the vision timeout, open loop after it. A change is
-    /// logged with its cause and starts the PD history afresh (no derivative kick).
-    fn switch(
-        &mut self,
-        time: f64,
-        vision: bool,
-        predicted: bool,
-        events: &mut Vec<ModeEvent>,
-    ) -> Mode {
-        let (mode, cause) = if self.forced_open_loop {
-            (Mode::OpenLoop, ModeCause::OperationTransition)
-        } else if vision {
-            (Mode::ClosedLoop, ModeCause::VisionAvailable)
-        } else {
-            let since = self.last_vision_time.map(|t| time - t);
-            match since {
-                Some(s) if s <= self.config.vision_timeout && predicted => {
-                    (Mode::Predicted, ModeCause::VisionLost)
-                }
-                _ => (Mode::OpenLoop, ModeCause::VisionTimeout),
-            }
-        };
-        if mode != self.mode {
-            events.push(ModeEvent {
-                time,
-                from: self.mode,
-                to: mode,
-                cause,
-                detail: String::new(),
-            });
-            self.last_error = None;
-        }
-        self.mode = mode;
-        mode
-    }
-
-    /// The anchor: vision when accepted (in every mode, so that a forced open loop that still
-    /// sees the marker hands a good pose back), else the prediction while it is young enough.
-    fn update_anchor(&mut self, time: f64, vision: Option<Pose>, predicted: Option<Pose>) {
-        let fresh = self
-            .last_vision_time
-            .is_some_and(|t| time - t <= self.config.vision_timeout);
-        self.anchor = match (vision, predicted) {
-            (Some(v), _) => Some(v),
-            (None, Some(p)) if fresh => Some(p),
-            _ => None,
-        };
-    }
-
     /// A cycle without a joint state (the driver's `measured_js` failed): nothing to feed back
     /// or solve with, so the last command is ramped towards rest at the rate-change limit
     /// (never a jump), the vision anchor is dropped (it cannot be carried forward without the
@@ -601,6 +508,7 @@ impl ArmController for PoseController {
 }
 
 mod rates;
+mod switching;
 
 #[cfg(test)]
 mod tests;

@@ -2,6 +2,7 @@
 //! segments, 1 mm longer tip): open loop keeps the mismatch, closed loop removes it.
 
 use super::*;
+use crate::control::ModeCause;
 use crate::kinematics::forward_kinematics;
 
 fn plant_geometry() -> ManipulatorGeometry {

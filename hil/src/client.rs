@@ -481,6 +481,7 @@ impl RobotClient {
                 .copied()
                 .unwrap_or(CommandKind::ServoJv),
             reference: None,
+            handed: None,
         })
     }
 

@@ -41,6 +41,8 @@ pub struct RemoteManipulator {
     /// With `servo_jp`: the reference the rates have integrated, at its stamp, and the rate
     /// commanded then.
     pub(super) reference: Option<(Timestamp, Configuration, ConfigurationRate)>,
+    /// The newest joint state handed to the cycle's history so far.
+    pub(super) handed: Option<Timestamp>,
 }
 
 impl RemoteManipulator {
@@ -148,6 +150,22 @@ impl ManipulatorDriver for RemoteManipulator {
                 self.link.lose(why.clone());
                 lost_error(why)
             })
+    }
+
+    /// Every state heard since the last call (from the first one heard, before any cycle:
+    /// the robot's bring-up), within the 2 s the link keeps.
+    fn joint_states_heard(&mut self) -> Vec<MeasuredJoints> {
+        let handed = self.handed;
+        let heard: Vec<MeasuredJoints> = self.link.lock().arms[self.k]
+            .js_history
+            .iter()
+            .filter(|js| handed.is_none_or(|h| js.stamp > h))
+            .copied()
+            .collect();
+        if let Some(last) = heard.last() {
+            self.handed = Some(last.stamp);
+        }
+        heard
     }
 
     fn servo_jp(&mut self, goal: &Configuration) -> Result<(), DriverError> {

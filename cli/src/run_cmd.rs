@@ -100,6 +100,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::from(2));
         }
     };
+    if let (Some(file), Some(path)) = (&config, &args.robot_config) {
+        // The rig's gains and camera timing over the scenario's, checked as a scenario's.
+        let timing = file.camera.declared_timing();
+        for arm in &mut scenario.arms {
+            if let Err(e) = file.control.apply(&mut arm.control, timing) {
+                eprintln!(
+                    "error: {}: [control] and [camera] for arm \"{}\": {e}",
+                    path.display(),
+                    arm.name
+                );
+                return Ok(ExitCode::from(2));
+            }
+        }
+    }
     let robot = args.robot.as_ref().map(|endpoint| RobotTarget {
         endpoint: endpoint.clone(),
         namespace: args.namespace.clone(),

@@ -164,6 +164,12 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
+    if let (Some(clock), Some(rate)) = (spec.camera_clock, config.camera.rate_hz) {
+        return usage(&format!(
+            "the camera's rate is set twice: the scenario's [camera] rate_hz = {:.3} (its own clock) and the robot-connection file's [camera] rate_hz = {rate}; keep one",
+            1.0 / clock.period
+        ));
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
@@ -191,7 +197,10 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     };
     let mut robot = TwinRobot::new(&spec)?;
     if args.tracker {
-        robot = robot.with_tracker()?;
+        robot = match robot.with_tracker() {
+            Ok(r) => r,
+            Err(e) => return usage(&format!("{e:#}")),
+        };
     }
     eprintln!(
         "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {}{}, seed {}, zid {}); Ctrl-C to stop",
@@ -211,11 +220,12 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
     let result = server.run(&mut robot, &stop);
     let r = server.report();
     eprintln!(
-        "robot {}: {} periods, {} frames ({} whole), {} commands, {} refused, {} dropped, {} watchdog holds, {:.0} bytes of image and camera info per frame",
+        "robot {}: {} periods, {} frames ({} whole), {} periods without a frame, {} commands, {} refused, {} dropped, {} watchdog holds, {:.0} bytes of image and camera info per frame",
         if result.is_ok() { "DISABLED" } else { "FAULT" },
         r.periods,
         r.frames,
         r.whole_frames,
+        r.periods_without_frame,
         r.commands,
         r.refused,
         r.dropped,

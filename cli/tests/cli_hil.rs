@@ -4,6 +4,8 @@
 //! mid-run ends the controller with 3, its message and a readable MCAP; killing the
 //! controller holds the robot within 150 ms.
 
+#[path = "cli_hil/camera_clock.rs"]
+mod camera_clock;
 mod common;
 use common::*;
 use ctwin_hil::keys::NodeName;

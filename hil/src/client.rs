@@ -63,6 +63,11 @@ pub struct ClientConfig {
     /// Lock-step (ask for each frame's regions, take frames in order) or free-running (ask
     /// for nothing, take the newest complete pair and drop older ones).
     pub lock_step: bool,
+    /// Free-running: the longest a cycle waits for a new frame before it goes on without one
+    /// (zero: it takes what has come, and the controller paces itself at its own period
+    /// beside a slower camera, as in process); `None`: until a frame comes (the cycle runs
+    /// at the camera's rate).
+    pub cycle_period: Option<Duration>,
     /// Per arm, how the controller's rates are sent (`servo_jv` for an arm not listed).
     pub commands: Vec<CommandKind>,
     /// Mutual TLS (the endpoint is then a `quic/` or `tls/` one).
@@ -79,6 +84,7 @@ impl Default for ClientConfig {
             frame_timeout: Duration::from_secs(2),
             sync_slop: Duration::ZERO,
             lock_step: true,
+            cycle_period: None,
             commands: Vec::new(),
             tls: None,
         }
@@ -134,6 +140,9 @@ struct Shared {
     lost: Option<String>,
     /// The stamp of the last frame delivered to the cycle.
     last_frame: Option<Timestamp>,
+    /// The newest lock-step period a twin whose camera runs on its own clock said has no
+    /// frame ([`crate::layout::NO_FRAME`]).
+    no_frame_at: Option<Timestamp>,
     /// The last two seconds of the twin's task states (JSON), oldest first.
     task_states: std::collections::VecDeque<(Timestamp, String)>,
     bytes_received: u64,
@@ -159,10 +168,6 @@ fn keep_recent<T>(history: &mut std::collections::VecDeque<T>, stamp: impl Fn(&T
         history.pop_front();
     }
 }
-
-/// How far a free-running robot's state may lie from the frame it is taken for: ten periods
-/// of a 200 Hz arm. A state further off means the arm's states are late or stopped.
-pub const STATE_TOLERANCE: Duration = Duration::from_millis(50);
 
 /// Frames being assembled that are kept at most: a lens whose parts never all come must not
 /// grow the map.
@@ -328,6 +333,21 @@ impl RobotClient {
                 ),
             )?);
         }
+        let t = layout.no_frame_topic();
+        subs.push(node.subscribe::<StringStamped>(
+            &t,
+            decode_into(
+                &link,
+                &drops,
+                t.clone(),
+                false,
+                move |s, m: StringStamped| {
+                    let stamp = convert::timestamp(&m.header)?;
+                    s.no_frame_at = Some(s.no_frame_at.map_or(stamp, |t| t.max(stamp)));
+                    Ok(())
+                },
+            ),
+        )?);
         let t = layout.task_topic();
         subs.push(node.subscribe::<StringStamped>(
             &t,
@@ -498,6 +518,10 @@ impl RobotClient {
             timeout: self.config.frame_timeout,
             sync_slop_ns: self.config.sync_slop.as_nanos() as u64,
             lock_step: self.config.lock_step,
+            cycle_period: self.config.cycle_period.filter(|_| !self.config.lock_step),
+            last_frame_at: None,
+            created_at: Instant::now(),
+            no_frame_consumed: None,
             last_pixels: None,
         }
     }

@@ -87,6 +87,13 @@ pub const RESET: &str = "reset";
 /// (the scenario's start as the twin now stands at it, or `{"error": …}`).
 pub const RESET_DONE: &str = "reset_done";
 
+/// The twin-only leaf `/<ns>/twin/no_frame`: `crtk_msgs/StringStamped`, robot → controller.
+/// A lock-step twin whose camera runs on its own clock answers a period's region request with
+/// it, stamped with the period, when no frame has arrived by then (the camera's next one is
+/// still exposing or on its way), so that the controller goes on without one instead of
+/// waiting for a frame that is not coming. A free-running robot never sends it.
+pub const NO_FRAME: &str = "no_frame";
+
 /// The names of one robot's topics.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RobotLayout {
@@ -279,6 +286,11 @@ impl RobotLayout {
         format!("{}/twin/{RESET_DONE}", self.namespace)
     }
 
+    /// The twin-only no-frame topic ([`NO_FRAME`]).
+    pub fn no_frame_topic(&self) -> String {
+        format!("{}/twin/{NO_FRAME}", self.namespace)
+    }
+
     /// Every topic: (name, ROS type, RIHS01 hash, who publishes it).
     pub fn table(&self) -> Vec<(String, &'static str, &'static str, &'static str)> {
         fn row<M: RosMessage>(
@@ -334,6 +346,7 @@ impl RobotLayout {
         rows.push(row::<StringStamped>(self.task_topic(), "twin only"));
         rows.push(row::<StringStamped>(self.reset_topic(), "controller"));
         rows.push(row::<StringStamped>(self.reset_done_topic(), "twin only"));
+        rows.push(row::<StringStamped>(self.no_frame_topic(), "twin only"));
         for lens in 0..2 {
             let image = self.image[lens].clone();
             rows.push(if self.image_compressed(lens) {

@@ -87,6 +87,15 @@ pub trait RobotProcess {
         let _ = request;
         Err("this robot cannot be reset: only a twin goes back to its start".into())
     }
+    /// Whether the camera runs on a clock of its own (the twin's `[camera] rate_hz`): it
+    /// takes its exposures at its own instants whatever the period, and a frame arrives
+    /// its latency after mid-exposure. The server then exposes every period, and in
+    /// lock-step answers a period whose frame has not arrived on
+    /// [`RobotLayout::no_frame_topic`]. Off (a camera that shows each period's world when
+    /// asked, or hardware, whose frames simply come): as before.
+    fn camera_on_own_clock(&self) -> bool {
+        false
+    }
     /// Arm `k`'s wrist marker as a tracker on the robot's side read the frame exposed last
     /// (`ctwin serve --tracker`), published with each state; `None` when there is no such
     /// tracker or it lost the marker.
@@ -198,6 +207,8 @@ pub struct ServeReport {
     pub frames: u64,
     /// Of those, whole frames.
     pub whole_frames: u64,
+    /// Lock-step periods answered with no frame (the camera's own clock had none ready).
+    pub periods_without_frame: u64,
     /// Commands applied.
     pub commands: u64,
     /// Commands refused (limits, non-finite).
@@ -269,6 +280,7 @@ pub struct RobotServer {
     arms: Vec<ArmTopics>,
     task_state: RosPublisher<StringStamped>,
     reset_done: RosPublisher<StringStamped>,
+    no_frame: RosPublisher<StringStamped>,
     images: [ImagePublisher; 2],
     infos: [RosPublisher<CameraInfo>; 2],
     inbox: Receiver<Inbound>,
@@ -374,6 +386,7 @@ impl RobotServer {
         ];
         let task_state = node.publisher(&layout.task_topic())?;
         let reset_done = node.publisher(&layout.reset_done_topic())?;
+        let no_frame = node.publisher(&layout.no_frame_topic())?;
         let senders = allow::Senders::default();
         let senders_watch = if config.allow.is_empty() {
             None
@@ -395,6 +408,7 @@ impl RobotServer {
             arms,
             task_state,
             reset_done,
+            no_frame,
             images,
             infos,
             inbox,

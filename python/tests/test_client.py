@@ -232,3 +232,30 @@ def test_a_robot_through_a_zenoh_router(ctwin_binary, tmp_path):
             if p is not None:
                 p.send_signal(signal.SIGINT)
                 p.wait(timeout=10)
+
+
+def test_a_camera_on_its_own_clock_sends_frames_only_when_they_arrive(ctwin_binary):
+    # 10 Hz at 150 ms (+ up to 10 ms): beside the 60 Hz periods, a frame about every sixth
+    # period, stamped at its mid-exposure some nine periods back; none in the others.
+    from conftest import REPO
+
+    clocked = REPO / "scenarios" / "scenarios" / "cube-120g-camera-10hz.toml"
+    with ctwin.Twin(clocked, seed=1, fast=True, tracker=False) as twin:
+        frames, stamps = [], []
+        for _ in range(40):
+            f = twin.frame()
+            now = twin.state().stamp_ns
+            if f is not None:
+                ages_ms = (now - f.left.stamp_ns) * 1e-6
+                assert 150.0 <= ages_ms <= 160.0 + 1000 / 60, ages_ms
+                frames.append(f.left.stamp_ns)
+            stamps.append(now)
+            # Asked again in the period: the same answer.
+            again = twin.frame()
+            assert (again is None) == (f is None)
+            twin.command(np.zeros(6))
+            twin.step()
+        # 40 periods of 60 Hz are 0.65 s: the frames exposed at 0, 0.1, … 0.4 s (0.5 s) have come.
+        assert len(frames) in (5, 6), frames
+        gaps = np.diff(frames) * 1e-9
+        assert np.allclose(gaps, 0.1, atol=1e-6), gaps

@@ -77,8 +77,14 @@ pub enum CycleOutcome {
     /// The frame was older than every joint state kept (it cannot be judged): dropped, every
     /// arm stepped without it.
     FrameTooOld,
-    /// No frame has come yet: the joint states are kept, nothing is commanded.
+    /// No frame has come yet: the joint states are kept, every arm told to hold.
     NotStarted,
+    /// No joint state newer than the last cycle's has come for longer than the cycle may
+    /// carry the joints by its commands (a free-running robot whose states lag or stopped):
+    /// nothing is commanded (the robot keeps the last command, and its watchdog holds it when
+    /// this lasts), the cycle's clock does not run ahead of the robot's, and a frame that
+    /// came is kept for the next cycle.
+    StatesStalled,
 }
 
 /// One arm's share of a cycle.
@@ -147,6 +153,9 @@ pub struct CycleCounters {
     pub frozen_frames: u64,
     /// Driver calls that failed and were ridden out (`measured_js` held, `servo_jv` refused).
     pub driver_faults: u64,
+    /// Cycles skipped because no joint state newer than the last had come for too long
+    /// ([`CycleOutcome::StatesStalled`]).
+    pub states_stalled: u64,
 }
 
 /// What step 3 made of the source's answer.
@@ -186,6 +195,8 @@ pub struct ControlCycle {
     first_stamp: Option<Timestamp>,
     /// The last cycle's stamp (now, then).
     last_stamp: Option<Timestamp>,
+    /// A frame that came in a cycle whose joint states had stalled, for the next cycle.
+    held_frame: Option<StereoFrame>,
     /// The last tracked frame's stamp.
     last_frame_stamp: Option<Timestamp>,
     /// A digest of the last tracked frame's pixels (frozen-camera check).
@@ -276,6 +287,7 @@ impl ControlCycle {
             nominal_dt,
             first_stamp: None,
             last_stamp: None,
+            held_frame: None,
             last_frame_stamp: None,
             last_frame_digest: None,
             counters: CycleCounters::default(),
@@ -336,7 +348,11 @@ impl ControlCycle {
         let regions = parts.each_ref().map(|p| Rect::bounding(p));
         source.request_region_parts(&parts);
         // 2. The newest frame, and every arm's joint state: now.
-        let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
+        let mut frame = source.next_stereo_frame().map_err(CycleError::Source)?;
+        if let Some(held) = self.held_frame.take() {
+            // A frame kept from a stalled cycle, unless a newer one came since.
+            frame = Some(frame.filter(|f| f.stamp() > held.stamp()).unwrap_or(held));
+        }
         timings.frame = laps.lap();
         let mut readings = Vec::with_capacity(n);
         for (arm, driver) in self.arms.iter_mut().zip(drivers.iter_mut()) {
@@ -350,10 +366,29 @@ impl ControlCycle {
             })
             .max();
         // Now: the newest joint state; a nominal period on when no state is newer than the
-        // last cycle's (a read held, a robot whose states come more rarely than the cycle).
+        // last cycle's (a read held, a robot whose states come more rarely than the cycle),
+        // as far as the joints can be carried past the newest state by the commands.
+        let period_ns = (self.nominal_dt * 1e9).round() as u64;
         let stamp = match (newest, self.last_stamp) {
             (Some(s), last) if last.is_none_or(|l| s > l) => s,
-            (_, Some(last)) => Timestamp(last.0 + (self.nominal_dt * 1e9).round() as u64),
+            (Some(s), Some(last))
+                if (last.0 + period_ns).saturating_sub(s.0) as f64 * 1e-9
+                    > history::EXTRAPOLATE_S =>
+            {
+                self.held_frame = frame.or(self.held_frame.take());
+                self.counters.states_stalled += 1;
+                return Ok(CycleReport {
+                    outcome: CycleOutcome::StatesStalled,
+                    stamp: last,
+                    frame_stamp: None,
+                    time: self.seconds(last),
+                    sequence: None,
+                    regions,
+                    arms: Vec::new(),
+                    timings,
+                });
+            }
+            (_, Some(last)) => Timestamp(last.0 + period_ns),
             (_, None) => frame.as_ref().map_or(Timestamp(0), |f| f.stamp()),
         };
         self.first_stamp.get_or_insert(stamp);
@@ -372,7 +407,14 @@ impl ControlCycle {
             timings,
         };
         if self.last_frame_stamp.is_none() {
-            // No frame yet: nothing to close the loop on (the states are kept).
+            // No frame yet: nothing to close the loop on (the states are kept). Every arm is
+            // told to hold, as an arm not yet commanded does: a lock-step robot goes on to its
+            // next period on its controller's commands, and a rig's watchdog hears one.
+            for driver in drivers.iter_mut() {
+                if driver.servo_jv(&ConfigurationRate::default()).is_err() {
+                    self.counters.driver_faults += 1;
+                }
+            }
             let outcome = match tracked.outcome {
                 CycleOutcome::FrameMissing => CycleOutcome::NotStarted,
                 dropped => dropped,

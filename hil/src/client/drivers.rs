@@ -64,7 +64,8 @@ impl RemoteManipulator {
         }
     }
 
-    /// The stamp commands carry: that of the last frame delivered (the state they answer).
+    /// The stamp commands carry: that of the last frame delivered (the state they answer);
+    /// lock-step, that of the period they answer, when newer.
     /// An arm that says it is `DISABLED` or in `FAULT` takes no command: the robot counts as
     /// lost, with its state as the reason.
     fn command_stamp(&self) -> Result<Timestamp, DriverError> {
@@ -78,7 +79,15 @@ impl RemoteManipulator {
             self.link.lose(why.clone());
             return Err(lost_error(why));
         }
-        Ok(s.last_frame.unwrap_or_default())
+        let frame = s.last_frame.unwrap_or_default();
+        if self.lock_step {
+            // Lock-step, a command answers its period: the period's state is as new as its
+            // frame, or newer when the camera runs on its own clock and the last frame came
+            // periods ago (the robot goes on once each arm has answered the period).
+            let period = s.arms[self.k].js.map_or(frame, |js| js.stamp);
+            return Ok(frame.max(period));
+        }
+        Ok(frame)
     }
 
     fn send(
@@ -94,29 +103,13 @@ impl RemoteManipulator {
     }
 }
 
-/// A free-running arm's state for the frame of `frame`: the newest stamped at or before it,
-/// else the first after it, within [`STATE_TOLERANCE`](super::STATE_TOLERANCE) of it.
-fn state_at(
-    history: &std::collections::VecDeque<MeasuredJoints>,
-    frame: Timestamp,
-) -> Option<MeasuredJoints> {
-    let tolerance = super::STATE_TOLERANCE.as_nanos() as u64;
-    let before = history.iter().rev().find(|js| js.stamp <= frame);
-    let after = history.iter().find(|js| js.stamp > frame);
-    [before, after]
-        .into_iter()
-        .flatten()
-        .find(|js| js.stamp.0.abs_diff(frame.0) <= tolerance)
-        .copied()
-}
-
 impl ManipulatorDriver for RemoteManipulator {
     fn name(&self) -> &str {
         &self.name
     }
 
-    /// The state published with the last frame delivered (waited for, at most the frame
-    /// timeout).
+    /// Lock-step, the state of the period of the last frame delivered; free-running, the
+    /// newest (waited for, at most the frame timeout, when none has come).
     fn measured_js(&mut self) -> Result<MeasuredJoints, DriverError> {
         let k = self.k;
         let timeout = if self.commanded {
@@ -132,14 +125,10 @@ impl ManipulatorDriver for RemoteManipulator {
                     let js = s.arms[k].js?;
                     return s.last_frame.is_none_or(|f| js.stamp >= f).then_some(js);
                 }
-                let Some(frame) = s.last_frame else {
-                    return s.arms[k].js;
-                };
-                // The state at the frame's stamp when one was kept; else (a frame exposed
-                // before the first state heard, or far later than the newest) the newest: the
-                // cycle's own history judges the frame, and no state is waited for that
-                // will never come.
-                state_at(&s.arms[k].js_history, frame).or(s.arms[k].js)
+                // Free-running, the newest: now. The cycle judges each frame against the
+                // states it was handed ([`Self::joint_states_heard`]) at the frame's own
+                // stamp, and no state is waited for that will never come.
+                s.arms[k].js
             })
             .map_err(|why| {
                 let why = if why.is_empty() {
@@ -241,6 +230,15 @@ pub struct RemoteStereoSource {
     pub(super) timeout: Duration,
     pub(super) sync_slop_ns: u64,
     pub(super) lock_step: bool,
+    /// Free-running: how long a cycle waits for a new frame ([`super::ClientConfig`]).
+    pub(super) cycle_period: Option<Duration>,
+    /// When the last frame was delivered (free-running with a cycle period: the robot is
+    /// lost once none has come for the frame timeout).
+    pub(super) last_frame_at: Option<Instant>,
+    /// When the source was made: the first frame's timeout counts from there.
+    pub(super) created_at: Instant,
+    /// The stamp of the last no-frame notice taken as a period's answer.
+    pub(super) no_frame_consumed: Option<Timestamp>,
     pub(super) last_pixels: Option<[(Rect, Vec<u8>); 2]>,
 }
 
@@ -314,10 +312,26 @@ impl StereoFrameSource for RemoteStereoSource {
         } else {
             self.timeout
         };
-        let (slop, newest) = (self.sync_slop_ns, !self.lock_step);
+        let (slop, newest, lock_step) = (self.sync_slop_ns, !self.lock_step, self.lock_step);
+        let mut consumed = self.no_frame_consumed;
+        let lost_at = match (self.cycle_period, self.last_frame_at) {
+            (Some(_), Some(at)) => at + timeout,
+            (Some(_), None) => self.created_at + timeout,
+            (None, _) => Instant::now() + timeout,
+        };
+        let deadline = match self.cycle_period {
+            Some(period) => lost_at.min(Instant::now() + period),
+            None => lost_at,
+        };
         let parts = self
             .link
-            .wait_for(Instant::now() + timeout, |s| {
+            .wait_for(deadline, |s| {
+                // A lock-step twin whose camera's next frame has not arrived by this period
+                // answers the period's request with a notice instead: each notice answers
+                // one request, so one not taken yet is this period's.
+                let no_frame = lock_step
+                    && s.no_frame_at
+                        .is_some_and(|t| consumed.is_none_or(|c| t > c));
                 let complete = |lens: usize| -> Vec<u64> {
                     s.lenses[lens]
                         .iter()
@@ -325,7 +339,12 @@ impl StereoFrameSource for RemoteStereoSource {
                         .map(|(t, _)| *t)
                         .collect()
                 };
-                let (l, r) = pick_pair(&complete(0), &complete(1), slop, newest)?;
+                let Some((l, r)) = pick_pair(&complete(0), &complete(1), slop, newest) else {
+                    return no_frame.then(|| {
+                        consumed = s.no_frame_at;
+                        None
+                    });
+                };
                 let left = s.lenses[0].remove(&l)?;
                 let right = s.lenses[1].remove(&r)?;
                 let older = s.lenses[0].range(..l).filter(|(_, x)| x.complete()).count();
@@ -333,7 +352,12 @@ impl StereoFrameSource for RemoteStereoSource {
                 s.lenses[0].retain(|t, _| *t > l);
                 s.lenses[1].retain(|t, _| *t > r);
                 s.last_frame = Some(Timestamp(l));
-                Some((l, left, right))
+                Some(Some((l, left, right)))
+            })
+            .or_else(|why| match why.is_empty() && Instant::now() < lost_at {
+                // A period without a new frame: the cycle goes on without one.
+                true => Ok(None),
+                false => Err(why),
             })
             .map_err(|why| {
                 let why = if why.is_empty() {
@@ -344,7 +368,11 @@ impl StereoFrameSource for RemoteStereoSource {
                 self.link.lose(why.clone());
                 lost_error(why)
             })?;
-        let (stamp, left, right) = parts;
+        self.no_frame_consumed = consumed;
+        let Some((stamp, left, right)) = parts else {
+            return Ok(None);
+        };
+        self.last_frame_at = Some(Instant::now());
         let (Some(li), Some(lc), Some(ri), Some(rc)) =
             (left.image, left.info, right.image, right.info)
         else {

@@ -21,6 +21,19 @@ impl RobotClient {
             .map(|(_, p)| *p)
     }
 
+    /// Arm `k`'s newest twin truth stamped at or before `stamp` (a free-running robot's
+    /// truth of the cycle's now, when the cycle's clock ran on past the last state heard).
+    pub fn truth_at_or_before(&self, k: usize, stamp: Timestamp) -> Option<Pose> {
+        let s = self.link.lock();
+        s.arms
+            .get(k)?
+            .truth
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= stamp)
+            .map(|(_, p)| *p)
+    }
+
     /// The twin's task state at `stamp` (JSON, from the twin-only task topic; the last two
     /// seconds are kept).
     pub fn task_state_at(&self, stamp: Timestamp) -> Option<String> {

@@ -37,13 +37,27 @@
 //! #                          # as it renders)
 //! lens_offset_ms = 0.0       # ctwin serve: the right lens stamped this much after the left
 //!
+//! # latency_ms = 120         # ctwin run: from mid-exposure to arrival, with rate_hz the
+//! #                          # camera's timing declared to the controller (its gains are
+//! #                          # derived from it until the frames' own timing is measured)
+//!
 //! [robot]                    # ctwin serve
 //! allow = []                 # Zenoh ids that may command the robot; empty: anyone
+//!
+//! [control]                  # ctwin run: this rig's gains, over the scenario's [control]
+//! # gains = "derived"        # or "fixed"; the same keys, ranges and defaults as a scenario's
+//! # p_position_per_s = 6.0
+//! # p_orientation_per_s = 6.0
+//! # d_position = 0.5
+//! # d_orientation = 0.5
+//! # delay_compensation = true
 //! ```
 
 use crate::convert::JOINT_NAMES;
 use crate::encoding::Encoding;
 use crate::layout::RobotLayout;
+use ctwin_controller::control::{CameraTiming, ControllerConfig, GainMode};
+use ctwin_controller::error::ControlError;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -153,8 +167,76 @@ pub struct CameraConnection {
     pub encoding: Encoding,
     /// `ctwin serve`, free-running: frames per second (`None`: as fast as it renders).
     pub rate_hz: Option<f64>,
+    /// `ctwin run`, with [`rate_hz`](Self::rate_hz): from mid-exposure to arrival, declared
+    /// to the controller.
+    pub latency: Option<Duration>,
     /// `ctwin serve`: the right lens's stamp after the left's.
     pub lens_offset: Duration,
+}
+
+impl CameraConnection {
+    /// The camera's timing as the file declares it (`rate_hz`, and `latency_ms` or 0), for
+    /// the controller's derived gains; `None` when the file gives no rate.
+    pub fn declared_timing(&self) -> Option<CameraTiming> {
+        self.rate_hz.map(|hz| CameraTiming {
+            period: 1.0 / hz,
+            latency: self.latency.map_or(0.0, |l| l.as_secs_f64()),
+            jitter: 0.0,
+        })
+    }
+}
+
+/// `[control]`: a rig's gains, laid over the scenario's `[control]` by `ctwin run`. Each
+/// `None` keeps the scenario's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlOverrides {
+    /// `gains`.
+    pub gains: Option<GainMode>,
+    /// `p_position_per_s`: the law in force's P on position (1/s).
+    pub p_position_per_s: Option<f64>,
+    /// `p_orientation_per_s` (1/s).
+    pub p_orientation_per_s: Option<f64>,
+    /// `d_position`.
+    pub d_position: Option<f64>,
+    /// `d_orientation`.
+    pub d_orientation: Option<f64>,
+    /// `delay_compensation`.
+    pub delay_compensation: Option<bool>,
+}
+
+impl ControlOverrides {
+    /// Lay these over `control`, and the file's declared camera timing, when it gives one;
+    /// the result is checked as a scenario's is (a fixed gain the declared timing cannot
+    /// hold is an error naming both).
+    pub fn apply(
+        &self,
+        control: &mut ControllerConfig,
+        timing: Option<CameraTiming>,
+    ) -> Result<(), ControlError> {
+        if let Some(g) = self.gains {
+            control.gains = g;
+        }
+        if let Some(on) = self.delay_compensation {
+            control.delay_compensation = on;
+        }
+        let [p_position, p_orientation] = control.configured_p_mut();
+        if let Some(p) = self.p_position_per_s {
+            *p_position = p;
+        }
+        if let Some(p) = self.p_orientation_per_s {
+            *p_orientation = p;
+        }
+        if let Some(d) = self.d_position {
+            control.d_v = d;
+        }
+        if let Some(d) = self.d_orientation {
+            control.d_w = d;
+        }
+        if timing.is_some() {
+            control.camera = timing;
+        }
+        control.validate()
+    }
 }
 
 impl CameraConnection {
@@ -188,6 +270,8 @@ pub struct RobotConfig {
     pub camera: CameraConnection,
     /// `[robot]`.
     pub robot: RobotSide,
+    /// `[control]`.
+    pub control: ControlOverrides,
 }
 
 impl RobotConfig {

@@ -2,12 +2,13 @@
 //! errors at a line and field), checked value by value into a [`RobotConfig`].
 
 use super::{
-    ArmConnection, CalibrationSource, CameraConnection, CommandKind, DEFAULT_NAMESPACE,
-    RobotConfig, RobotSide, TlsFiles, TransportConfig, TransportMode,
+    ArmConnection, CalibrationSource, CameraConnection, CommandKind, ControlOverrides,
+    DEFAULT_NAMESPACE, RobotConfig, RobotSide, TlsFiles, TransportConfig, TransportMode,
 };
 use crate::convert::JOINT_NAMES;
 use crate::encoding::Encoding;
 use crate::layout::camera as camera_leaf;
+use ctwin_controller::control::GainMode;
 use ctwin_controller::toml_location::{Fields, FileError, read_file};
 use serde::Deserialize;
 use std::path::Path;
@@ -24,6 +25,19 @@ struct FileSpec<A> {
     camera: CameraSpec,
     #[serde(default)]
     robot: RobotSpec,
+    #[serde(default)]
+    control: ControlSpec,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ControlSpec {
+    gains: Option<Spanned<String>>,
+    p_position_per_s: Option<Spanned<f64>>,
+    p_orientation_per_s: Option<Spanned<f64>>,
+    d_position: Option<Spanned<f64>>,
+    d_orientation: Option<Spanned<f64>>,
+    delay_compensation: Option<bool>,
 }
 
 #[derive(Deserialize, Default)]
@@ -60,6 +74,7 @@ struct CameraSpec {
     calibration: Option<Spanned<String>>,
     encoding: Option<Spanned<String>>,
     rate_hz: Option<Spanned<f64>>,
+    latency_ms: Option<Spanned<f64>>,
     lens_offset_ms: Option<Spanned<f64>>,
 }
 
@@ -144,6 +159,7 @@ fn assemble<A>(
             list.get_ref().clone()
         }
     };
+    let control = control(&spec.control, &fields)?;
     Ok(RobotConfig {
         transport,
         namespace,
@@ -151,7 +167,46 @@ fn assemble<A>(
         named_arms,
         camera,
         robot: RobotSide { allow },
+        control,
     })
+}
+
+/// `[control]`: the same keys, ranges and words as a scenario's `[control]`.
+fn control(spec: &ControlSpec, fields: &Fields<'_>) -> Result<ControlOverrides, FileError> {
+    let gains = one_of(
+        &spec.gains,
+        "control.gains",
+        None,
+        &[
+            ("derived", Some(GainMode::Derived)),
+            ("fixed", Some(GainMode::Fixed)),
+        ],
+        fields,
+    )?;
+    let within = |v: &Option<Spanned<f64>>, field: &str, max: f64, unit: &str| {
+        v.as_ref()
+            .map(|v| fields.within(v, field, 0.0, max, unit))
+            .transpose()
+    };
+    let overrides = ControlOverrides {
+        gains,
+        p_position_per_s: within(
+            &spec.p_position_per_s,
+            "control.p_position_per_s",
+            1000.0,
+            " /s",
+        )?,
+        p_orientation_per_s: within(
+            &spec.p_orientation_per_s,
+            "control.p_orientation_per_s",
+            1000.0,
+            " /s",
+        )?,
+        d_position: within(&spec.d_position, "control.d_position", 100.0, "")?,
+        d_orientation: within(&spec.d_orientation, "control.d_orientation", 100.0, "")?,
+        delay_compensation: spec.delay_compensation,
+    };
+    Ok(overrides)
 }
 
 /// A Zenoh id as it prints: up to 16 bytes in lowercase hex.
@@ -408,6 +463,22 @@ fn camera(
         .as_ref()
         .map(|v| fields.within(v, "camera.rate_hz", 0.1, 1000.0, "Hz"))
         .transpose()?;
+    let latency = spec
+        .latency_ms
+        .as_ref()
+        .map(|v| {
+            fields
+                .within(v, "camera.latency_ms", 0.0, 2000.0, "ms")
+                .map(|ms| Duration::from_secs_f64(ms * 1e-3))
+        })
+        .transpose()?;
+    if let (Some(v), None) = (&spec.latency_ms, rate_hz) {
+        return Err(fields.error(
+            v.span(),
+            "camera.latency_ms",
+            "the camera's latency is declared with its rate: give camera.rate_hz too",
+        ));
+    }
     let lens_offset = match &spec.lens_offset_ms {
         None => Duration::ZERO,
         Some(v) => Duration::from_secs_f64(
@@ -423,6 +494,7 @@ fn camera(
         calibration,
         encoding,
         rate_hz,
+        latency,
         lens_offset,
     };
     Ok(camera)

@@ -142,6 +142,23 @@ fn bad_values_name_the_line_and_the_field() {
         ("[arm]\nname = \"left\"\n", "arm.name", 2),
         ("[arm]\nstate_rate_hz = 0.0\n", "arm.state_rate_hz", 2),
         ("[camera]\nsync_slop_ms = -1.0\n", "camera.sync_slop_ms", 2),
+        ("[camera]\nlatency_ms = 100.0\n", "camera.latency_ms", 2),
+        (
+            "[camera]\nrate_hz = 10\nlatency_ms = -1.0\n",
+            "camera.latency_ms",
+            3,
+        ),
+        ("[control]\ngains = \"auto\"\n", "control.gains", 2),
+        (
+            "[control]\np_position_per_s = -2.0\n",
+            "control.p_position_per_s",
+            2,
+        ),
+        (
+            "[control]\nd_orientation = 1e9\n",
+            "control.d_orientation",
+            2,
+        ),
         (
             "[camera]\ncalibration = \"yaml\"\n",
             "camera.calibration",
@@ -201,4 +218,47 @@ fn tls_files_are_found_beside_the_file_unless_absolute() {
     assert_eq!(tls.ca, PathBuf::from("/lab/rigs/certs/ca.pem"));
     assert_eq!(tls.cert, PathBuf::from("/etc/lab/me.pem"));
     assert_eq!(tls.key, PathBuf::from("/lab/rigs/me.key"));
+}
+
+#[test]
+fn a_rigs_control_table_and_camera_timing_lie_over_the_scenarios_gains() {
+    use ctwin_controller::control::{ControllerConfig, GainMode};
+    let c = parse(
+        "[camera]\nrate_hz = 12.5\nlatency_ms = 120\n[control]\ngains = \"fixed\"\np_position_per_s = 3.0\nd_orientation = 0.25\ndelay_compensation = false\n",
+    )
+    .unwrap();
+    let timing = c.camera.declared_timing().unwrap();
+    assert!((timing.period - 0.08).abs() < 1e-12 && (timing.latency - 0.12).abs() < 1e-12);
+    let mut control = ControllerConfig {
+        dt: 1.0 / 60.0,
+        ..ControllerConfig::default()
+    };
+    let (p_orientation, d_position) = (control.configured_p()[1], control.d_v);
+    c.control.apply(&mut control, Some(timing)).unwrap();
+    assert_eq!(control.gains, GainMode::Fixed);
+    assert!(!control.delay_compensation);
+    assert_eq!(control.configured_p()[0], 3.0);
+    // What the file does not give stays the scenario's.
+    assert_eq!(control.configured_p()[1], p_orientation);
+    assert_eq!(control.d_v, d_position);
+    assert_eq!(control.d_w, 0.25);
+    assert_eq!(control.camera, Some(timing));
+    // An empty file changes nothing.
+    let before = control;
+    RobotConfig::default()
+        .control
+        .apply(&mut control, None)
+        .unwrap();
+    assert_eq!(control, before);
+    // A declared camera the loop cannot hold is refused with its numbers.
+    let slow = parse("[camera]\nrate_hz = 0.5\nlatency_ms = 1500\n").unwrap();
+    let e = slow
+        .control
+        .apply(&mut control, slow.camera.declared_timing())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("0.5 Hz") && e.contains("1500 ms") && e.contains("vision timeout"),
+        "{e}"
+    );
 }

@@ -3,6 +3,10 @@
 //! set rate), and nothing waits for the controller. Commands take effect when they arrive;
 //! the watchdog still holds the arms when they stop.
 //!
+//! A camera on its own clock ([`RobotProcess::camera_on_own_clock`]) is shown every period's
+//! world and sends each frame when it arrives on the robot's clock, in place of the frames
+//! at a set rate.
+//!
 //! The twin's simulation and its renderer share this thread: the clock catches up with the
 //! wall clock between frames, so while a frame renders (tens of ms on lavapipe) no state goes
 //! out, and the states that follow jump by the periods the render took. A region request, when
@@ -48,6 +52,11 @@ impl RobotServer {
             .frame_rate_hz
             .map(|hz| Duration::from_secs_f64(1.0 / hz.max(1e-3)));
         let (mut next_state, mut next_frame, mut next_status) = (started, started, started);
+        let own_clock = robot.camera_on_own_clock();
+        if own_clock {
+            robot.expose().map_err(HilError::Robot)?;
+            self.publish_frame_with(robot, calibration, None, false)?;
+        }
         let mut last_command: Option<Instant> = None;
         let mut hint: Option<RegionRequest> = None;
         let mut early: VecDeque<Inbound> = VecDeque::new();
@@ -95,6 +104,22 @@ impl RobotServer {
             while robot.stamp().0 + period_ns <= due {
                 robot.advance().map_err(HilError::Robot)?;
                 self.report.periods += 1;
+                if own_clock {
+                    // The camera takes its exposures on its own clock, whatever the state
+                    // rate: show it every period's world, and send a frame once it arrives
+                    // (its latency after mid-exposure, on the robot's clock). The states go
+                    // on while the clock catches up after a render.
+                    let now = Instant::now();
+                    if now >= next_state {
+                        let stamp = robot.stamp();
+                        self.publish_measured(robot, stamp, false)?;
+                        next_state = next_beat(next_state, state_every, now);
+                    }
+                    robot.expose().map_err(HilError::Robot)?;
+                    // Its frame goes out alone: the states of its instant went out when they
+                    // were due (a frame arriving late is not a state of now).
+                    self.publish_frame_with(robot, calibration, hint.as_ref(), false)?;
+                }
             }
             let now = Instant::now();
             let stamp = robot.stamp();
@@ -108,7 +133,7 @@ impl RobotServer {
                 }
                 next_status = now + STATUS_EVERY;
             }
-            if frame_every.is_none_or(|_| now >= next_frame) {
+            if !own_clock && frame_every.is_none_or(|_| now >= next_frame) {
                 // The state at the frame's own stamp goes out with it, once it has rendered (a
                 // rig's state stream has one within a period of any frame; the twin's truth
                 // must match a frame, also for a controller that joined while it rendered).
@@ -119,7 +144,13 @@ impl RobotServer {
                 }
                 continue;
             }
-            let wake = next_state.min(next_frame).min(next_status);
+            let wake = if own_clock {
+                // The next period, when the camera's next exposure or arrival may fall.
+                Instant::now() + Duration::from_nanos(period_ns)
+            } else {
+                next_frame
+            };
+            let wake = next_state.min(wake).min(next_status);
             let wait = wake
                 .saturating_duration_since(Instant::now())
                 .min(Duration::from_millis(20));

@@ -28,6 +28,11 @@ impl RobotServer {
             let stamp = robot.stamp();
             self.publish_state(robot, stamp)?;
             let mut frame_sent = false;
+            // A camera on its own clock exposed at this period's instant already (a second
+            // exposure would be a second frame); each period is answered once, with its
+            // frame or with none.
+            let own_clock = robot.camera_on_own_clock();
+            let mut told_none = false;
             let mut answered = vec![false; n];
             let since = match (self.mode, answered_at) {
                 (OperatingMode::Enabled, Some(at)) => at,
@@ -39,16 +44,22 @@ impl RobotServer {
                 if let Some(r) = request.take() {
                     let has_it =
                         !r.first && convert::timestamp(&r.header).is_ok_and(|t| t >= stamp);
-                    if frame_sent && has_it {
-                        // The client has this frame: the request is for the next one.
+                    if (frame_sent && has_it) || told_none {
+                        // The client has this period's answer: the request is for the next.
                         self.pending_region = Some(r);
                     } else {
-                        if !exposed {
+                        if !exposed && !own_clock {
                             robot.expose().map_err(HilError::Robot)?;
                         }
-                        self.publish_frame(robot, calibration, Some(&r))?;
+                        let sent = self.publish_frame(robot, calibration, Some(&r))?;
+                        if !sent && own_clock {
+                            // Nothing has arrived by this period: say so, so that the
+                            // controller goes on without a frame, as it does in process.
+                            self.publish_no_frame(stamp)?;
+                            told_none = true;
+                        }
                         exposed = false;
-                        frame_sent = true;
+                        frame_sent = sent;
                         deadline = Instant::now() + self.config.watchdog;
                     }
                 }
@@ -63,7 +74,7 @@ impl RobotServer {
                         self.publish_state(robot, stamp)?;
                         let due =
                             last_whole.is_none_or(|t| t.elapsed() >= self.config.idle_frame_period);
-                        if answered_at.is_some() && due {
+                        if answered_at.is_some() && due && !own_clock {
                             if !exposed {
                                 robot.expose().map_err(HilError::Robot)?;
                             }

@@ -102,14 +102,25 @@ impl RobotServer {
         Ok(())
     }
 
-    /// Render and publish one stereo frame: the request's regions, or whole frames.
+    /// Render and publish one stereo frame: the request's regions, or whole frames. False
+    /// when the camera had none to give (its own clock's next frame has not arrived).
     pub(super) fn publish_frame(
         &mut self,
         robot: &mut dyn RobotProcess,
         calibration: &RectifiedCalibration,
         request: Option<&RegionRequest>,
-    ) -> Result<(), HilError> {
+    ) -> Result<bool, HilError> {
         self.publish_frame_with(robot, calibration, request, false)
+    }
+
+    /// Tell a lock-step controller that the period of `stamp` has no frame (see
+    /// [`crate::layout::NO_FRAME`]).
+    pub(super) fn publish_no_frame(&mut self, stamp: Timestamp) -> Result<(), HilError> {
+        self.report.periods_without_frame += 1;
+        self.no_frame.send(&StringStamped {
+            header: convert::header(stamp, "ll"),
+            string: String::new(),
+        })
     }
 
     /// The same; with `with_state`, each arm's state at the frame's stamp goes out after the
@@ -121,7 +132,7 @@ impl RobotServer {
         calibration: &RectifiedCalibration,
         request: Option<&RegionRequest>,
         with_state: bool,
-    ) -> Result<(), HilError> {
+    ) -> Result<bool, HilError> {
         let camera = robot.camera();
         let (w, h) = (
             calibration.left.width as i32,
@@ -145,7 +156,7 @@ impl RobotServer {
         camera.request_region_parts(&regions);
         let frame = match camera.next_stereo_frame() {
             Ok(Some(f)) => f,
-            Ok(None) => return Ok(()),
+            Ok(None) => return Ok(false),
             Err(e) => return Err(HilError::Robot(format!("camera: {e}"))),
         };
         let left_stamp = frame.stamp();
@@ -178,6 +189,6 @@ impl RobotServer {
         if is_whole {
             self.report.whole_frames += 1;
         }
-        Ok(())
+        Ok(true)
     }
 }

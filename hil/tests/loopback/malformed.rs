@@ -148,7 +148,9 @@ fn malformed_payloads_on_every_controller_key_are_dropped() {
     flood(&publishers);
     stop.store(true, Ordering::Relaxed);
     heartbeat.join().unwrap();
-    assert_eq!(to_controller.len(), 15);
+    // For each of the two arms its state's four topics and its truth; the two lenses' image
+    // and info; the task state and the twin's no-frame notice.
+    assert_eq!(to_controller.len(), 16);
     assert_eq!(
         client.dropped(),
         (to_controller.len() * garbage().len()) as u64

@@ -185,6 +185,10 @@ class Client:
         self._stamp: Optional[int] = None
         self._last_frame_stamp: Optional[int] = None
         self._last_frame: Optional[Frame] = None
+        # The period last answered (with a frame or without), and the newest period a twin
+        # whose camera runs on its own clock said has no frame (``twin/no_frame``).
+        self._answered_period: Optional[int] = None
+        self._no_frame_at: Optional[int] = None
         self._rates = np.zeros((len(self.arms), 6))
         self._entities = []
         self._routes = {}
@@ -272,6 +276,7 @@ class Client:
             self._subscribe(self._topics[f"{side}_image"], wire.IMAGE, self._on_lens(lens, "image"))
             self._subscribe(self._topics[f"{side}_info"], wire.CAMERA_INFO, self._on_lens(lens, "info"))
         self._subscribe(f"{self.namespace}/twin/reset_done", wire.STRING_STAMPED, self._on_reset)
+        self._subscribe(f"{self.namespace}/twin/no_frame", wire.STRING_STAMPED, self._on_no_frame)
         self._listen()
         if watch_robot_node:
             key = f"@ros2_lv/{self.domain}/*/*/*/NN/%/{wire.mangle(self.namespace)}/{ROBOT_NODE}"
@@ -331,6 +336,10 @@ class Client:
                 del self._lenses[lens][min(self._lenses[lens])]
 
         return handle
+
+    def _on_no_frame(self, msg):
+        stamp = wire.stamp_ns(msg.header)
+        self._no_frame_at = stamp if self._no_frame_at is None else max(self._no_frame_at, stamp)
 
     def _on_reset(self, msg):
         answer = json.loads(msg.string)
@@ -438,22 +447,30 @@ class Client:
         self._stamp = self._wait(lambda: self._common_stamp(now), "state of the next period")
         return self.state()
 
-    def frame(self, regions=None) -> Frame:
+    def frame(self, regions=None) -> Optional[Frame]:
         """This period's stereo frame: whole frames, or per lens the rectangles
         ``[(x, y, w, h), …]`` of ``regions = (left, right)`` (their bounding box comes back).
 
         The robot renders one frame a period: asked again in the same period, this returns
-        the frame it sent first, whatever the regions."""
+        the frame it sent first, whatever the regions. A twin whose camera runs on its own
+        clock (a scenario's ``[camera] rate_hz``) has a frame only in the periods one
+        arrives, stamped at its mid-exposure, some periods back: in the others this is
+        ``None``."""
         if self._stamp is None:
             self.wait_for_robot()
         now = self._stamp
-        if self._last_frame_stamp == now and self._last_frame is not None:
+        if self._answered_period == now:
             return self._last_frame
         roi = lambda x, y, w, h: wire.T["sensor_msgs/msg/RegionOfInterest"](  # noqa: E731
             x_offset=int(x), y_offset=int(y), height=int(h), width=int(w), do_rectify=False
         )
         left, right = regions or ((), ())
         first = self._last_frame_stamp is None
+        with self._cond:
+            # What came before the request (a whole frame the robot sent while nobody
+            # asked) is no answer to it.
+            for lens in self._lenses:
+                lens.clear()
         self._region.put(
             wire.T[wire.REGION_REQUEST](
                 header=wire.header(0 if first else self._last_frame_stamp),
@@ -463,17 +480,30 @@ class Client:
             )
         )
 
-        def complete():
-            left = self._lenses[0].get(now)
-            if not left or len(left) < 2:
-                return None
-            rights = [t for t, e in self._lenses[1].items() if t >= now and len(e) == 2]
-            if not rights:
-                return None
-            return now, min(rights)
+        last = self._last_frame_stamp
 
-        tl, tr = self._wait(complete, "stereo frame")
-        self._last_frame_stamp = now
+        def complete():
+            lefts = [
+                t
+                for t, e in self._lenses[0].items()
+                if len(e) == 2 and t <= now and (last is None or t > last)
+            ]
+            if lefts:
+                tl = max(lefts)
+                rights = [t for t, e in self._lenses[1].items() if t >= tl and len(e) == 2]
+                if rights:
+                    return tl, min(rights)
+            if self._no_frame_at is not None and self._no_frame_at >= now:
+                return "none"
+            return None
+
+        answer = self._wait(complete, "stereo frame")
+        self._answered_period = now
+        if answer == "none":
+            self._last_frame = None
+            return None
+        tl, tr = answer
+        self._last_frame_stamp = tl
         with self._cond:
             lenses = [self._lenses[0][tl], self._lenses[1][tr]]
         out = []
@@ -506,6 +536,8 @@ class Client:
         if "error" in answer:
             raise CtwinError(f"reset refused: {answer['error']}")
         self._last_frame_stamp = None
+        self._answered_period = None
+        self._no_frame_at = None
         self._rates[:] = 0.0
         start = int(answer["stamp_ns"])
         self._stamp = self._wait(

@@ -56,6 +56,14 @@ pub fn convergence(arm: &ArmRecord, closed_loop: bool) -> Convergence {
     let rejected_fraction = rejected as f64 / frames_with_marker.max(1) as f64;
     let switches_per_s = switches as f64 / span;
     let mut reasons = Vec::new();
+    if arm.samples.is_empty() {
+        reasons.push("no frame was run: the loop never started".to_string());
+    } else if closed_loop && frames_with_marker == 0 {
+        reasons.push(format!(
+            "the marker was seen in none of the {} frames: the loop never closed",
+            arm.samples.len()
+        ));
+    }
     if closed_loop && rejected >= MIN_REJECTED && rejected_fraction > MAX_REJECTED_FRACTION {
         reasons.push(format!(
             "vision rejected in {rejected} of {frames_with_marker} frames ({:.0} %, more than {:.0} %)",
@@ -76,5 +84,24 @@ pub fn convergence(arm: &ArmRecord, closed_loop: bool) -> Convergence {
         switches,
         switches_per_s,
         reasons,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_without_frames_or_without_the_marker_has_not_converged() {
+        let empty = ArmRecord {
+            name: "arm".into(),
+            samples: Vec::new(),
+            events: Vec::new(),
+        };
+        let c = convergence(&empty, true);
+        assert!(!c.converged);
+        assert!(c.reasons[0].contains("never started"), "{:?}", c.reasons);
+        // Open loop too: nothing ran, nothing converged.
+        assert!(!convergence(&empty, false).converged);
     }
 }

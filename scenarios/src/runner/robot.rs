@@ -169,6 +169,8 @@ struct RobotLoop<'a> {
     end_frame: Option<usize>,
     /// The twin's last task state received (a suture's truth, for the record).
     last_truth: Option<SutureTruth>,
+    /// Free-running: when the next cycle is due (the controller's own period).
+    next_tick: Option<Instant>,
 }
 
 /// How one frame on the robot went.
@@ -205,6 +207,9 @@ impl<'a> RobotLoop<'a> {
                         frame_timeout: c.transport.lost_after,
                         sync_slop: c.camera.sync_slop,
                         lock_step: c.camera.lock_step,
+                        // Free-running, the cycle takes the frames that have come and keeps
+                        // its own period (see `RobotLoop::pace`).
+                        cycle_period: Some(Duration::ZERO),
                         commands: arms.iter().map(|a| a.command).collect(),
                         tls: c.transport.tls.clone(),
                         ..ClientConfig::default()
@@ -301,7 +306,26 @@ impl<'a> RobotLoop<'a> {
             suture,
             end_frame: None,
             last_truth: None,
+            next_tick: None,
         })
+    }
+
+    /// Free-running, wait for the cycle's next period on the wall clock, as a real-time
+    /// controller does: the robot's states and frames come on their own clocks, and the cycle
+    /// takes what has come. Behind by more than a period (a slow render, a busy machine), it
+    /// starts its periods afresh instead of bunching the ones it missed.
+    fn pace(&mut self) {
+        if !self.free_running {
+            return;
+        }
+        let period = Duration::from_secs_f64(self.spec.dt);
+        let now = Instant::now();
+        let due = *self.next_tick.get_or_insert(now);
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        let base = if now > due + period { now } else { due };
+        self.next_tick = Some(base + period);
     }
 
     /// The path's frame that the `frame`-th frame follows, `None` past the path's end.
@@ -326,6 +350,7 @@ impl<'a> RobotLoop<'a> {
                 None => return Err(e),
             },
         };
+        self.pace();
         let mut drivers: Vec<&mut dyn ManipulatorDriver> = self
             .arms
             .iter_mut()
@@ -341,7 +366,11 @@ impl<'a> RobotLoop<'a> {
         let connected = self.connected;
         self.first_frame_s
             .get_or_insert_with(|| connected.elapsed().as_secs_f64());
-        if matches!(report.outcome, CycleOutcome::Stepped) {
+        // Free-running, the path goes by the robot's clock from the first frame on, through
+        // the cycles between frames too.
+        if report.outcome == CycleOutcome::Stepped
+            || (self.stamps.is_some() && report.outcome == CycleOutcome::FrameMissing)
+        {
             let first = self.stamps.map_or(report.stamp, |(f, _)| f);
             self.stamps = Some((first, report.stamp));
         }
@@ -390,7 +419,12 @@ impl<'a> RobotLoop<'a> {
                 .as_ref()
                 .and_then(|e| e.ll_t_wm)
                 .and_then(|p| cycle.tip_from_vision(a, &p));
-            let truth = match self.client.truth_at(a, report.stamp) {
+            let truth = match self.client.truth_at(a, report.stamp).or_else(|| {
+                // Free-running, the cycle's clock runs on between states.
+                self.free_running
+                    .then(|| self.client.truth_at_or_before(a, report.stamp))
+                    .flatten()
+            }) {
                 Some(t) => t,
                 None if self.client.has_truth() => {
                     anyhow::bail!("the twin sent no truth for frame {k} of arm {a}")
@@ -407,7 +441,10 @@ impl<'a> RobotLoop<'a> {
                 vision,
                 mode: arm.output.mode,
                 loss: arm.estimate.as_ref().and_then(|e| e.loss),
-                truth_at_frame: None,
+                truth_at_frame: report
+                    .frame_stamp
+                    .filter(|f| *f != report.stamp)
+                    .and_then(|f| self.client.truth_at(a, f)),
                 pixels: drawn,
                 configuration: arm.measured.position,
                 rate: arm.output.rate.into(),

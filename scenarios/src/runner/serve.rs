@@ -51,6 +51,13 @@ impl TwinRobot {
     /// The same, with ctwin's tracker (or the scenario's registered marker source) reading
     /// each frame on the robot's side and publishing each arm's marker pose.
     pub fn with_tracker(mut self) -> anyhow::Result<Self> {
+        if self.twin.camera_clock().is_some() {
+            // The robot-side tracker reads each period's exposure and then exposes the same
+            // scene again; a camera on its own clock has one exposure per its own period.
+            anyhow::bail!(
+                "the robot-side tracker (--tracker) reads a camera that exposes every period; this scenario's camera runs on its own clock ([camera] rate_hz): serve it without --tracker"
+            );
+        }
         self.tracker = Some(RobotSideTracker::new(&self.spec)?);
         Ok(self)
     }
@@ -126,6 +133,10 @@ impl RobotProcess for TwinRobot {
             self.expose_now()?;
         }
         Ok(())
+    }
+
+    fn camera_on_own_clock(&self) -> bool {
+        self.twin.camera_clock().is_some()
     }
 
     fn arm(&mut self, k: usize) -> &mut dyn ManipulatorDriver {

@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 
 /// The most the configuration is carried past the newest joint state by the commanded rate
 /// (s): beyond it the joints are not known well enough to judge a frame by.
-const EXTRAPOLATE_S: f64 = 0.1;
+pub(crate) const EXTRAPOLATE_S: f64 = 0.1;
 
 /// Stamped joint states and commands, oldest first, at most [`HISTORY_S`] deep.
 #[derive(Clone, Debug, Default)]

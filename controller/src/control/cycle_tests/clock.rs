@@ -13,7 +13,7 @@ fn stale_frames_are_dropped_and_missing_frames_are_bridged_by_the_prediction() {
         target: t,
         operation_transition: false,
     }];
-    // No frame before the first: the joint state is kept, nothing commanded.
+    // No frame before the first: the joint state is kept, the arm told to hold.
     let r = cycle.step(&mut camera, &mut [&mut arm], &goal).unwrap();
     assert_eq!(r.outcome, CycleOutcome::NotStarted);
     arm.advance(DT);

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import ctwin
-from conftest import CUBE
+from conftest import CUBE, reset_signals, stop
 from ctwin import kinematics as kin
 
 
@@ -142,11 +142,28 @@ def test_ctrl_c_stops_the_server(ctwin_binary, tmp_path):
             """
         )
     )
-    p = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True, env=os.environ.copy())
-    server = int(p.stdout.readline())
-    p.send_signal(signal.SIGINT)
-    p.wait(timeout=20)
-    assert_gone(server)
+    # Ctrl-C reaches the script as it would from a terminal, also when this run was started
+    # in the background (its SIGINT then ignored, and a child inherits that).
+    p = subprocess.Popen(
+        [sys.executable, str(script)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=os.environ.copy(),
+        preexec_fn=reset_signals,
+    )
+    server = None
+    try:
+        server = int(p.stdout.readline())
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=20)
+        assert_gone(server)
+    finally:
+        stop(p)
+        if server is not None:
+            try:
+                os.kill(server, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
 
 
 def assert_gone(pid, within_s=10.0):
@@ -198,8 +215,7 @@ def test_a_robot_described_by_a_robot_connection_file(ctwin_binary, tmp_path):
         with pytest.raises(ctwin.CtwinError, match="command"):
             ctwin.Robot(endpoint, robot_config=bad)
     finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=10)
+        stop(server)
 
 
 def test_a_robot_through_a_zenoh_router(ctwin_binary, tmp_path):
@@ -229,9 +245,7 @@ def test_a_robot_through_a_zenoh_router(ctwin_binary, tmp_path):
             assert robot.frame().left.image.shape == (1080, 1920)
     finally:
         for p in (server, router):
-            if p is not None:
-                p.send_signal(signal.SIGINT)
-                p.wait(timeout=10)
+            stop(p)
 
 
 def test_a_camera_on_its_own_clock_sends_frames_only_when_they_arrive(ctwin_binary):

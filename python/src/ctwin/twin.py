@@ -46,7 +46,11 @@ def free_port() -> int:
 
 
 def _die_with_parent():
-    """In the child: SIGTERM when the parent dies (a crashed worker leaves no server)."""
+    """In the child: SIGTERM when the parent dies (a crashed worker leaves no server), and
+    SIGINT and SIGTERM at their defaults, whatever this process inherited (a job started in
+    the background by a shell ignores SIGINT, and so would its children)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
@@ -157,7 +161,9 @@ class Twin(Client):
     def _stop_process(self):
         p, self.process = self.process, None
         if p is not None and p.poll() is None:
-            p.send_signal(signal.SIGINT)  # DISABLED, then exit 0
+            # SIGTERM, which `ctwin serve` handles as Ctrl-C (DISABLED, then exit 0), and which
+            # no shell's job control leaves ignored.
+            p.send_signal(signal.SIGTERM)
             try:
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:

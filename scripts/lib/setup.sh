@@ -92,6 +92,28 @@ ctwin_ensure_build_deps() {
   ctwin_apt_install "$sudo" libwayland-dev pkg-config
 }
 
+# CI's build from a clean clone: no incremental state to keep (it only costs there), and
+# mold as the linker when it is installed or can be (the ~30 test binaries each link the
+# whole tree; mold links them in a fraction of GNU ld's time). Both change how the tree is
+# built, never what it computes. Only .ci/run calls this: RUSTFLAGS are part of every
+# crate's fingerprint, so a developer's own cargo and scripts/test keep sharing one build.
+ctwin_ci_build_settings() {
+  export CARGO_INCREMENTAL=0
+  if ! command -v mold >/dev/null 2>&1; then
+    local sudo
+    if sudo=$(ctwin_root_prefix) && command -v apt-get >/dev/null 2>&1; then
+      ctwin_note "installing mold, the linker CI uses..."
+      ctwin_apt_install "$sudo" mold
+    fi
+  fi
+  if command -v mold >/dev/null 2>&1; then
+    export RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C link-arg=-fuse-ld=mold"
+    ctwin_note "linking with $(mold --version | head -n 1)"
+  else
+    ctwin_note "mold not available: linking with the system linker"
+  fi
+}
+
 # The prefix that runs apt-get as root here: nothing as root, "sudo -n" with password-less
 # sudo; fails when neither.
 ctwin_root_prefix() {

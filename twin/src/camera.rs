@@ -424,7 +424,7 @@ impl TwinCamera {
         let (left, right, pixels) = if self.renderer.settings().msaa_samples == 1 {
             self.render_grey_parts(&take.subs, &parts)?
         } else {
-            self.render_colour_union(&last, &parts)?
+            self.render_colour_union(&take.subs, &parts)?
         };
         let frame = StereoFrame::new(take.stamp, self.sequence, left, right)?;
         self.sequence += 1;
@@ -535,9 +535,10 @@ impl TwinCamera {
     /// With MSAA: one colour region covering both lenses' parts, turned grey.
     fn render_colour_union(
         &mut self,
-        exposure: &Exposure,
+        subs: &[Exposure],
         parts: &[Vec<Roi>; 2],
     ) -> Result<LensFrame, DriverError> {
+        let exposure = subs.last().expect("a take has an instant");
         let area = |r: &Roi| r.width as u64 * r.height as u64;
         let (w, h) = (
             self.renderer.rig().left.width,
@@ -548,7 +549,7 @@ impl TwinCamera {
             .flatten()
             .skip(1)
             .fold(parts[0][0], |u, r| u.union(r));
-        let images = self
+        let mut images = self
             .renderer
             .render(
                 &exposure.scene,
@@ -558,6 +559,29 @@ impl TwinCamera {
                 false,
             )
             .map_err(render_failed)?;
+        if subs.len() > 1 {
+            // The exposure's other instants, averaged in colour (motion blur, as the grey
+            // path does; the last instant's sensor noise seed for all).
+            let mut sums: [Vec<u32>; 2] = [&images.left, &images.right]
+                .map(|img| img.as_raw().iter().map(|&v| v as u32).collect());
+            for sub in &subs[..subs.len() - 1] {
+                let o = self
+                    .renderer
+                    .render(&sub.scene, &sub.world_t_ll, Some(roi), exposure.seed, false)
+                    .map_err(render_failed)?;
+                for (sum, img) in sums.iter_mut().zip([&o.left, &o.right]) {
+                    for (a, &v) in sum.iter_mut().zip(img.as_raw()) {
+                        *a += v as u32;
+                    }
+                }
+            }
+            let n = subs.len() as u32;
+            for (sum, img) in sums.iter().zip([&mut images.left, &mut images.right]) {
+                for (v, &a) in img.iter_mut().zip(sum) {
+                    *v = ((a + n / 2) / n) as u8;
+                }
+            }
+        }
         let grey = |img: &RgbImage| {
             GreyImage::region_from_rgb(img, w, h, roi.x, roi.y).ok_or_else(|| outside(&roi))
         };

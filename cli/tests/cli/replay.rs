@@ -110,3 +110,58 @@ fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_recording_through_a_camera_on_its_own_clock_replays_its_frames_at_their_cycles_and_stamps() {
+    let dir = std::env::temp_dir().join(format!("ctwin-replay-clock-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("hold.toml");
+    // The hold above through a 15 Hz camera 100 ms late: a frame in about one cycle of four.
+    std::fs::write(
+        &scenario,
+        "name = \"hold\"\nseed = 3\n[manipulator]\nload_g = 120.0\n\
+         [camera]\nrate_hz = 15.0\nlatency_ms = 100.0\nlatency_jitter_ms = 5.0\n\
+         [control]\nmode = \"closed\"\n\
+         [path]\nkind = \"hold\"\nposition_mm = [16.7, 0.0, 117.5]\nduration_s = 1.5\n\
+         [occlusion]\nstart_s = 0.6\nend_s = 0.9\n\
+         [render]\nsupersampling = 1\n[output]\nregions_every = 1\nplots = false\n",
+    )
+    .unwrap();
+    let run = ctwin(&[
+        "run",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    // The hex key hides the marker for a third of this short hold: whether it converged is
+    // not what this checks.
+    assert!(
+        matches!(run.status.code(), Some(0 | 4)),
+        "{:?}",
+        stderr_lines(&run)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
+            .unwrap();
+    let tracked = summary["vision_error"]["frames_with_vision"]
+        .as_u64()
+        .unwrap()
+        + summary["tracker_losses"]["frames"].as_u64().unwrap();
+    let mcap = dir.join("hold/run.mcap");
+    let out = ctwin(&["replay", "--mcap", mcap.to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{:?}", stderr_lines(&out));
+    let v = json_of(&out);
+    eprintln!("{v:#}");
+    // Images only of the cycles that read a frame, each replayed in its cycle at its
+    // mid-exposure stamp, with the states of the cycles before the first frame to judge it
+    // by: the same vision poses, modes and commands as the run.
+    assert_eq!(v["frames_with_images"].as_u64().unwrap(), tracked);
+    assert!(tracked * 6 < v["frames"].as_u64().unwrap() * 2, "{v}");
+    let arm = &v["arms"][0];
+    assert_eq!(arm["vision_presence_differs"], 0);
+    assert_eq!(arm["mode_differs"], 0);
+    let num = |a: &str, b: &str| arm[a][b].as_f64().unwrap();
+    assert!(num("vision_position_mm", "max") <= 1e-9, "{arm}");
+    assert!(num("rate", "max") <= 1e-12, "{arm}");
+}

@@ -11,14 +11,17 @@ fn clocked() -> String {
     )
 }
 
-/// `/arm/control/cycle`'s commanded rates of a run's MCAP.
+/// `/arm/control/cycle`'s commanded rates of a run's MCAP (of the cycles that commanded the
+/// arm: the in-process recording also keeps the states of those before the first frame).
 fn rates(dir: &Path) -> Vec<serde_json::Value> {
     let bytes = std::fs::read(dir.join("cube-120g-camera-10hz/run.mcap")).unwrap();
     mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())
         .filter(|m| m.channel.topic == "/arm/control/cycle")
-        .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["rate"].clone())
+        .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap())
+        .filter(|v| v["commanded"] != false)
+        .map(|v| v["rate"].clone())
         .collect()
 }
 

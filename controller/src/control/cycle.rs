@@ -117,6 +117,10 @@ pub struct CycleReport {
     pub regions: [Rect; 2],
     /// One per arm, in the cycle's order; empty unless stepped or missing.
     pub arms: Vec<ArmCycle>,
+    /// Every arm's joint state the cycle read (held at the last one where a read failed), in
+    /// every outcome: a recording of the cycles that commanded nothing (before the first
+    /// frame) keeps the states a replay's history needs to judge the first frame by.
+    pub measured: Vec<JointState>,
     /// Wall time of the cycle's stages.
     pub timings: CycleTimings,
 }
@@ -358,6 +362,12 @@ impl ControlCycle {
         for (arm, driver) in self.arms.iter_mut().zip(drivers.iter_mut()) {
             readings.push(arm.read(&mut self.counters, &mut **driver)?);
         }
+        let measured: Vec<JointState> = readings
+            .iter()
+            .map(|(r, _)| match r {
+                Reading::Fresh(js) | Reading::Held(js) => *js,
+            })
+            .collect();
         let newest = readings
             .iter()
             .filter_map(|(r, _)| match r {
@@ -385,6 +395,7 @@ impl ControlCycle {
                     sequence: None,
                     regions,
                     arms: Vec::new(),
+                    measured,
                     timings,
                 });
             }
@@ -404,6 +415,7 @@ impl ControlCycle {
             sequence: tracked.frame.map(|(_, q)| q),
             regions,
             arms,
+            measured: measured.clone(),
             timings,
         };
         if self.last_frame_stamp.is_none() {

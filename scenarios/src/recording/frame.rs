@@ -128,6 +128,29 @@ impl Recorder {
 
     /// The replay's record of each arm's cycle, and its mode events.
     fn log_cycles(&self, f: &FrameRecord<'_>, ns: u64) -> anyhow::Result<()> {
+        if f.report.arms.is_empty() {
+            // A cycle that commanded nothing: its states and targets, for a replay's history.
+            for ((arm, js), goal) in self.arms.iter().zip(&f.report.measured).zip(f.goals) {
+                log_json(
+                    &arm.cycle,
+                    &CycleRecord {
+                        stamp_ns: ns,
+                        measured: (*js.position.as_vector()).into(),
+                        measured_stamp_ns: js.stamp.0,
+                        measured_rate: js.velocity.map(|v| v.0.into()),
+                        target: goal.target,
+                        operation_transition: goal.operation_transition,
+                        ll_t_wm: None,
+                        vision: None,
+                        mode: ctwin_controller::control::Mode::OpenLoop,
+                        rate: [0.0; 6],
+                        commanded: false,
+                    },
+                    ns,
+                )?;
+            }
+            return Ok(());
+        }
         for ((arm, cycle), goal) in self.arms.iter().zip(&f.report.arms).zip(f.goals) {
             let js = &cycle.measured;
             log_json(
@@ -143,6 +166,7 @@ impl Recorder {
                     vision: cycle.output.vision,
                     mode: cycle.output.mode,
                     rate: cycle.output.rate.into(),
+                    commanded: true,
                 },
                 ns,
             )?;
@@ -177,12 +201,19 @@ impl Recorder {
                 regions: regions
                     .as_ref()
                     .map_or([[0; 4]; 2], |r| r.each_ref().map(rect)),
-                regions_recorded: with_regions && f.rendered.is_some(),
+                regions_recorded: with_regions
+                    && f.rendered.is_some()
+                    && f.report.frame_stamp.is_some(),
+                frame_stamp_ns: f.report.frame_stamp.map(|t| t.0),
+                frame_stamp_recorded: true,
             },
             ns,
         )?;
+        // The pixels of a cycle that read a frame only (between a slow camera's frames the
+        // camera still holds the last one's).
         if let (Some(rendered), Some(regions)) = (f.rendered, regions)
             && with_regions
+            && f.report.frame_stamp.is_some()
         {
             let cal = self.rig.rectified();
             for (lens, (pixels, c)) in [(&rendered.left, &cal.left), (&rendered.right, &cal.right)]

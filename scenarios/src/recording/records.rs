@@ -158,6 +158,26 @@ pub struct FrameInfo {
     pub regions: [RectRecord; 2],
     /// Whether this frame's tracker regions (`/ll/region`, `/rl/region`) are recorded.
     pub regions_recorded: bool,
+    /// The mid-exposure stamp of the frame the cycle tracked (ns), `None` in a cycle that
+    /// had none (a camera on its own clock has a frame only in some cycles). A recording
+    /// from before the camera clock lacks the field: each cycle then had its frame, stamped
+    /// `stamp_ns` (see [`Self::frame_stamp_recorded`]).
+    #[serde(default)]
+    pub frame_stamp_ns: Option<u64>,
+    /// Whether [`Self::frame_stamp_ns`] is recorded (false: a recording from before it).
+    #[serde(default)]
+    pub frame_stamp_recorded: bool,
+}
+
+impl FrameInfo {
+    /// The stamp of the frame this cycle read, or `None` when it read none.
+    pub fn frame_stamp(&self) -> Option<u64> {
+        if self.frame_stamp_recorded {
+            self.frame_stamp_ns
+        } else {
+            Some(self.stamp_ns)
+        }
+    }
 }
 
 /// One arm in one cycle.
@@ -183,4 +203,14 @@ pub struct CycleRecord {
     pub mode: Mode,
     /// The commanded configuration rate.
     pub rate: [f64; 6],
+    /// Whether the cycle commanded the arm. A cycle that did not (before the first frame,
+    /// or while the joint states stalled) is recorded with its measured state and target
+    /// only (`mode` open loop, `rate` zero), for a replay's history; a recording from before
+    /// lacks the field and such cycles.
+    #[serde(default = "commanded_by_default")]
+    pub commanded: bool,
+}
+
+fn commanded_by_default() -> bool {
+    true
 }

@@ -43,7 +43,9 @@ impl StereoFrameSource for RecordedFrames {
 
     fn next_stereo_frame(&mut self) -> Result<Option<StereoFrame>, DriverError> {
         let frame = self.frames.pop_front().ok_or(DriverError::EndOfStream)?;
-        let Some((left, right)) = &frame.images else {
+        // A cycle that read no frame (a camera on its own clock between its frames), or one
+        // whose images were not recorded: no frame comes.
+        let (Some(stamp), Some((left, right))) = (frame.info.frame_stamp(), &frame.images) else {
             return Ok(None);
         };
         let [w, h] = frame.info.frame_size;
@@ -79,7 +81,7 @@ impl StereoFrameSource for RecordedFrames {
         };
         let [rl, rr] = frame.info.regions;
         StereoFrame::new(
-            Timestamp(frame.info.stamp_ns),
+            Timestamp(stamp),
             frame.info.sequence,
             grey(left, rl)?,
             grey(right, rr)?,

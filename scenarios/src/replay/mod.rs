@@ -154,6 +154,11 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             continue;
         }
         for (k, (out, r)) in report.arms.iter().zip(&records).enumerate() {
+            if !r.commanded {
+                // The recorded cycle commanded nothing where this one did.
+                modes[k] += 1;
+                continue;
+            }
             compared[k] += 1;
             if out.output.mode != r.mode {
                 modes[k] += 1;

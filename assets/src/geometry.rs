@@ -1,4 +1,4 @@
-//! Marker geometry (DESIGN.md §6, paper §II–III), SI units, in `{wm}`.
+//! Marker geometry (docs/design.md §6, paper §II–III), SI units, in `{wm}`.
 //!
 //! `{wm}`: origin at the centre of the circle through the 24 marker corners, z along the
 //! marker axis towards the distinctive row, x through the corner under the first ('A')

@@ -3,7 +3,7 @@
 //! criteria, the marker catalog, marker geometry in `{wm}`, template patches, the unwrapped
 //! cylinder texture with its exact mapping, and printable 1:1 sheets.
 //!
-//! It sits at the bottom of the dependency graph (DESIGN.md §1), so the controller's tracker
+//! It sits at the bottom of the dependency graph (docs/design.md §1), so the controller's tracker
 //! and the renderer share one marker geometry.
 #![deny(missing_docs)]
 

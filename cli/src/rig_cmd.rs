@@ -10,7 +10,7 @@ use std::process::ExitCode;
 /// Arguments of `ctwin rig`.
 #[derive(Debug, Args)]
 pub struct RigArgs {
-    /// A rig file to validate and print (default: the built-in endoscope of DESIGN.md §5).
+    /// A rig file to validate and print (default: the built-in endoscope of docs/design.md §5).
     #[arg(long)]
     pub rig: Option<PathBuf>,
     /// Print the OpenCV/Foxglove calibration messages (K, D, R, P) as JSON instead of TOML.

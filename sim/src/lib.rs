@@ -1,9 +1,9 @@
 //! The Cosserat-rod simulator of the continuum manipulators: the twin's "real robot", with
 //! gravity, tip loads and the unmodelled effects (transmission gain, backlash, stem compliance,
-//! registration error) that make open-loop control inaccurate (DESIGN.md §4).
+//! registration error) that make open-loop control inaccurate (docs/design.md §4).
 //!
 //! It implements the controller's driver traits and never depends on the renderer
-//! (DESIGN.md §1).
+//! (docs/design.md §1).
 #![deny(missing_docs)]
 
 mod error;

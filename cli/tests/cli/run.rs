@@ -142,7 +142,7 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
     assert_eq!(count("/ctwin/setup"), 1);
     assert_eq!(count("/camera/frame"), frames);
     assert_eq!(count("/arm/control/cycle"), frames);
-    // Every frame of DESIGN.md §2 is in the transform tree (protobuf keeps strings verbatim).
+    // Every frame of docs/design.md §2 is in the transform tree (protobuf keeps strings verbatim).
     let first_tf = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)

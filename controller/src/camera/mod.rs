@@ -1,4 +1,4 @@
-//! The endoscope camera model shared by the renderer and the tracker (DESIGN.md §5).
+//! The endoscope camera model shared by the renderer and the tracker (docs/design.md §5).
 //!
 //! One lens is a pinhole with plumb-bob distortion ([`CameraModel`]); two lenses and their
 //! relative pose make a [`StereoRig`]. Field names follow OpenCV and Foxglove's

@@ -67,7 +67,7 @@ impl StereoRig {
         })
     }
 
-    /// The default 3-D endoscope of DESIGN.md §5: 1920×1080 per lens, f ≈ 1150 px, principal
+    /// The default 3-D endoscope of docs/design.md §5: 1920×1080 per lens, f ≈ 1150 px, principal
     /// points a few px off centre, moderate barrel distortion, a 5 mm baseline with the small
     /// residual misalignment a factory calibration shows. Replace it with your calibration.
     pub fn default_endoscope() -> Self {

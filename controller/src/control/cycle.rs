@@ -1,4 +1,4 @@
-//! The control cycle of DESIGN.md §1 and the paper's Fig. 9, for any number of arms seen by one
+//! The control cycle of docs/design.md §1 and the paper's Fig. 9, for any number of arms seen by one
 //! stereo endoscope, against the driver traits only: the same cycle closes the loop on the
 //! twin, on a recording and on a robot over a transport.
 //!

@@ -1,4 +1,4 @@
-//! The closed-loop pose controller of the paper's §IV.B (Fig. 9, DESIGN.md §8): tip pose from
+//! The closed-loop pose controller of the paper's §IV.B (Fig. 9, docs/design.md §8): tip pose from
 //! vision by eq. (7), errors of eq. (8) with dead-zones, the PD law of eq. (9), the
 //! singularity-robust inverse of eq. (6), the kinematic prediction of eq. (10) when vision is
 //! missing, and the switching between closed-loop, predicted and open-loop modes. It talks to

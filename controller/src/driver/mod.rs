@@ -1,4 +1,4 @@
-//! Driver traits: the only way the controller talks to a robot and its camera (DESIGN.md §9).
+//! Driver traits: the only way the controller talks to a robot and its camera (docs/design.md §9).
 //!
 //! Named after the CRTK conventions used by the dVRK: `measured_js` (measured joint state),
 //! `servo_jp` (joint position set-point), `servo_jv` (joint velocity set-point), the

@@ -2,7 +2,7 @@ use super::Configuration;
 use crate::error::KinematicsError;
 use serde::{Deserialize, Serialize};
 
-/// Nominal geometry of the manipulator (DESIGN.md §3), in metres.
+/// Nominal geometry of the manipulator (docs/design.md §3), in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ManipulatorGeometry {
     /// Outer diameter of the segments and the stem (m). Used for drawing and collision only.

@@ -1,6 +1,6 @@
 //! Rigid poses, SO(3) exponential and logarithm, and the paper's angle-error vector.
 //!
-//! Naming follows DESIGN.md §2: `a_T_b` is the pose of frame `b` expressed in frame `a`, so
+//! Naming follows docs/design.md §2: `a_T_b` is the pose of frame `b` expressed in frame `a`, so
 //! `a_T_c = a_T_b * b_T_c` and `a_p = a_T_b * b_p`.
 
 mod glam_interop;

@@ -1,4 +1,4 @@
-//! The stereo wrist-marker tracker of the paper's §III (DESIGN.md §7). It runs on the robot:
+//! The stereo wrist-marker tracker of the paper's §III (docs/design.md §7). It runs on the robot:
 //! grey images in, `ll_T_wm` per deployed marker out, with an honest status.
 //!
 //! One module per stage of the paper, in the order a frame meets them:

@@ -11,26 +11,23 @@ impl RobotClient {
     /// Arm `k`'s true `tc_T_tip` at `stamp` from the twin-only topic (a robot that is not a
     /// twin never sends one; the last few are kept).
     pub fn truth_at(&self, k: usize, stamp: Timestamp) -> Option<Pose> {
-        let s = self.link.lock();
-        s.arms
-            .get(k)?
-            .truth
-            .iter()
-            .rev()
-            .find(|(t, _)| *t == stamp)
-            .map(|(_, p)| *p)
+        self.newest_truth(k, |t| t == stamp)
     }
 
     /// Arm `k`'s newest twin truth stamped at or before `stamp` (a free-running robot's
     /// truth of the cycle's now, when the cycle's clock ran on past the last state heard).
     pub fn truth_at_or_before(&self, k: usize, stamp: Timestamp) -> Option<Pose> {
+        self.newest_truth(k, |t| t <= stamp)
+    }
+
+    fn newest_truth(&self, k: usize, at: impl Fn(Timestamp) -> bool) -> Option<Pose> {
         let s = self.link.lock();
         s.arms
             .get(k)?
             .truth
             .iter()
             .rev()
-            .find(|(t, _)| *t <= stamp)
+            .find(|(t, _)| at(*t))
             .map(|(_, p)| *p)
     }
 

@@ -131,45 +131,20 @@ impl Recorder {
         if f.report.arms.is_empty() {
             // A cycle that commanded nothing: its states and targets, for a replay's history.
             for ((arm, js), goal) in self.arms.iter().zip(&f.report.measured).zip(f.goals) {
-                log_json(
-                    &arm.cycle,
-                    &CycleRecord {
-                        stamp_ns: ns,
-                        measured: (*js.position.as_vector()).into(),
-                        measured_stamp_ns: js.stamp.0,
-                        measured_rate: js.velocity.map(|v| v.0.into()),
-                        target: goal.target,
-                        operation_transition: goal.operation_transition,
-                        ll_t_wm: None,
-                        vision: None,
-                        mode: ctwin_controller::control::Mode::OpenLoop,
-                        rate: [0.0; 6],
-                        commanded: false,
-                    },
-                    ns,
-                )?;
+                log_json(&arm.cycle, &state_record(ns, js, goal), ns)?;
             }
             return Ok(());
         }
         for ((arm, cycle), goal) in self.arms.iter().zip(&f.report.arms).zip(f.goals) {
-            let js = &cycle.measured;
-            log_json(
-                &arm.cycle,
-                &CycleRecord {
-                    stamp_ns: ns,
-                    measured: (*js.position.as_vector()).into(),
-                    measured_stamp_ns: js.stamp.0,
-                    measured_rate: js.velocity.map(|v| v.0.into()),
-                    target: goal.target,
-                    operation_transition: goal.operation_transition,
-                    ll_t_wm: cycle.estimate.as_ref().and_then(|e| e.ll_t_wm),
-                    vision: cycle.output.vision,
-                    mode: cycle.output.mode,
-                    rate: cycle.output.rate.into(),
-                    commanded: true,
-                },
-                ns,
-            )?;
+            let record = CycleRecord {
+                ll_t_wm: cycle.estimate.as_ref().and_then(|e| e.ll_t_wm),
+                vision: cycle.output.vision,
+                mode: cycle.output.mode,
+                rate: cycle.output.rate.into(),
+                commanded: true,
+                ..state_record(ns, &cycle.measured, goal)
+            };
+            log_json(&arm.cycle, &record, ns)?;
             for e in &cycle.output.events {
                 Self::event(arm, e);
             }
@@ -268,5 +243,26 @@ fn compressed(data: Vec<u8>, format: &str, lens: usize, t: f64) -> CompressedIma
         frame_id: lens_frame(lens).into(),
         data: data.into(),
         format: format.into(),
+    }
+}
+
+/// An arm's record of a cycle at `ns` that read `js` towards `goal` and commanded nothing.
+fn state_record(
+    ns: u64,
+    js: &ctwin_controller::driver::JointState,
+    goal: &ctwin_controller::control::ArmGoal,
+) -> CycleRecord {
+    CycleRecord {
+        stamp_ns: ns,
+        measured: (*js.position.as_vector()).into(),
+        measured_stamp_ns: js.stamp.0,
+        measured_rate: js.velocity.map(|v| v.0.into()),
+        target: goal.target,
+        operation_transition: goal.operation_transition,
+        ll_t_wm: None,
+        vision: None,
+        mode: ctwin_controller::control::Mode::OpenLoop,
+        rate: [0.0; 6],
+        commanded: false,
     }
 }

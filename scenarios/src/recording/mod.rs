@@ -1,4 +1,4 @@
-//! MCAP recording of a run with Foxglove's schemas (DESIGN.md §11), one context per run so
+//! MCAP recording of a run with Foxglove's schemas (docs/design.md §11), one context per run so
 //! that concurrent runs never mix. Topics (`<arm>` is each arm's name):
 //! - `/ll/image`, `/rl/image`: `CompressedImage`, the endoscope's whole view every
 //!   `images_every` frames (JPEG or PNG, at `image_scale` of the camera's resolution), with
@@ -6,7 +6,7 @@
 //! - `/ll/region`, `/rl/region`: the pixels the tracker read (lossless grey PNG, or colour with
 //!   MSAA) every `regions_every` frames, with `/ll/region_calibration`,
 //!   `/rl/region_calibration` (the principal point shifted by the region's corner);
-//! - `/tf`: `FrameTransforms` of every frame of DESIGN.md §2 each cycle: `world → ll → rl`
+//! - `/tf`: `FrameTransforms` of every frame of docs/design.md §2 each cycle: `world → ll → rl`
 //!   (the endoscope), and per arm `world → <arm>/tc` (the believed mounting, where targets are
 //!   given), `world → <arm>/tc_true` (the simulator's, with the registration error),
 //!   `<arm>/tc_true → <arm>/1b, 1e, 2b, 2e, tip` (the true shape), `<arm>/tip → <arm>/wm`,

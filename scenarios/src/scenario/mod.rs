@@ -17,7 +17,7 @@
 //!                                #   writes one), over the default plant; with mismatch = true
 //! mounting_position_mm = [0.0, 0.0, 0.0]   # world_T_tc (stem along world −x, gravity
 //! mounting_rpy_deg = [-90.0, 0.0, 90.0]    #   along +y_tc: the simulator's default)
-//! [manipulator.geometry]         # the nominal geometry (DESIGN.md §3), shared by plant and model
+//! [manipulator.geometry]         # the nominal geometry (docs/design.md §3), shared by plant and model
 //! outer_diameter_mm = 8.0
 //! segment1_length_mm = 40.0
 //! rigid_link_mm = 10.0

@@ -124,7 +124,7 @@ pub struct Recording {
 }
 
 impl LoopSpec {
-    /// One arm seen by the documented default endoscope (DESIGN.md §5) placed at the default
+    /// One arm seen by the documented default endoscope (docs/design.md §5) placed at the default
     /// registration [`default_tc_t_ll`] from its believed trocar; 60 Hz, seed 0,
     /// default rendering, nothing recorded.
     pub fn single_arm(arm: ArmSpec) -> Self {

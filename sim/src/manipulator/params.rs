@@ -2,7 +2,7 @@
 //!
 //! # Defaults and why
 //!
-//! The arm is the 2-segment manipulator of DESIGN.md §3 (8 mm, L1 = 40 mm, link 10 mm,
+//! The arm is the 2-segment manipulator of docs/design.md §3 (8 mm, L1 = 40 mm, link 10 mm,
 //! L2 = 25 mm, tip 15 mm past `2e`). Each segment is one effective Kirchhoff rod standing for
 //! its backbone bundle:
 //!

@@ -1,4 +1,4 @@
-//! Task physics of the suture (paper §V.C, DESIGN.md §10) in rapier3d: the needle, the grape
+//! Task physics of the suture (paper §V.C, docs/design.md §10) in rapier3d: the needle, the grape
 //! phantom, the instruments' jaws and their grasps. The arms stay Cosserat rods
 //! ([`crate::manipulator`]); a jaw's load (its grasp's wrench, its blades' contacts) is the tip load of its arm's rod,
 //! solved together with the rods within each step (the twin's task coupling).

@@ -1,4 +1,4 @@
-//! DESIGN.md §1 as a test. Every arrow between ctwin's crates points down its layers (assets;
+//! docs/design.md §1 as a test. Every arrow between ctwin's crates points down its layers (assets;
 //! controller; sim, render, hil; twin; scenarios; identify, eval, sandbox; cli and tests), so
 //! the graph has no cycle and each crate builds without anything above it. The controller runs
 //! on the real robot: its tree holds no simulator, renderer, wgpu, rapier or transport. `sim`

@@ -338,7 +338,11 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
         frames / path_s,
         v["robot"]["frames_dropped"]
     );
-    assert!((e - el).abs() <= 0.25 * el, "{e} against {el}");
+    // Free-running, the controller keeps its own 60 Hz period between the 30 Hz frames and
+    // judges each against the joints at its stamp with the latency it measured (issue 48), so
+    // it may follow closer than the lock-step run (0.57–0.69 mm against 0.83 measured), not
+    // further: the transport must cost no more than a quarter of the in-process error.
+    assert!(e <= 1.25 * el, "{e} against {el}");
     assert_eq!(v["robot"]["free_running"], true);
     // Paced by the robot's 30 Hz camera, not by the path's 60 Hz as in lock-step. How close
     // to 30 Hz it keeps up is the machine's speed (24.98 Hz on a busy CI run, 28.6 on a quiet

@@ -16,16 +16,17 @@
 //! the robot until the marker comes into view.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::camera::StereoRig;
+use ctwin_controller::DriverError;
 use ctwin_controller::control::{ArmGoal, ArmSetup, ControlCycle, ControllerConfig};
 use ctwin_controller::driver::{
     JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
     check_position_command,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, ManipulatorGeometry};
-use ctwin_controller::tracker::TrackerConfig;
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::{DriverError, Pose};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
+use ctwin_tracker::TrackerConfig;
 use nalgebra::Vector3;
 use std::time::{Duration, Instant};
 
@@ -78,7 +79,7 @@ impl ManipulatorDriver for ArmBox {
 
 /// The endoscope's capture card.
 struct CaptureCard {
-    /// The calibration of this endoscope (load yours with `ctwin_controller::camera::load_rig`).
+    /// The calibration of this endoscope (load yours with `ctwin_geometry::camera::load_rig`).
     rig: StereoRig,
     sequence: u64,
     started: Instant,

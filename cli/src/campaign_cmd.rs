@@ -161,7 +161,7 @@ pub fn campaign(args: &CampaignArgs) -> anyhow::Result<ExitCode> {
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let source = match ctwin_controller::toml_location::read_file(path) {
+    let source = match ctwin_geometry::toml_location::read_file(path) {
         Ok(s) => s,
         Err(e) => return usage(e.to_string()),
     };

@@ -1,7 +1,7 @@
 //! JSON views of poses and configurations in edge units (mm, degrees).
 
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Centerline, Configuration, Frames};
+use ctwin_geometry::Pose;
 use ctwin_scenarios::units::{MM_PER_M, configuration_to_deg_mm};
 use serde_json::{Value, json};
 

@@ -100,7 +100,7 @@ fn render_png(
     })
 }
 
-fn mm(p: &ctwin_controller::Pose) -> (f64, f64, f64) {
+fn mm(p: &ctwin_geometry::Pose) -> (f64, f64, f64) {
     let v = p.translation * 1e3;
     (v.x, v.y, v.z)
 }
@@ -515,7 +515,7 @@ fn draw_suture(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ctwin_controller::Pose;
+    use ctwin_geometry::Pose;
     use nalgebra::Vector3;
 
     fn sample(k: usize) -> Sample {
@@ -526,8 +526,7 @@ mod tests {
             target,
             truth: Pose::from_translation(target.translation + Vector3::new(0.0, 0.001, 0.0)),
             vision: (k % 50 > 10).then_some(target),
-            loss: (k % 50 <= 10)
-                .then_some(ctwin_controller::tracker::LossReason::FirstCornerNotFound),
+            loss: (k % 50 <= 10).then_some(ctwin_tracker::LossReason::FirstCornerNotFound),
             truth_at_frame: None,
             mode: if k % 50 > 10 {
                 Mode::ClosedLoop

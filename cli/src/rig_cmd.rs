@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use clap::Args;
-use ctwin_controller::camera::{StereoRig, load_rig, rig_to_toml};
+use ctwin_geometry::camera::{StereoRig, load_rig, rig_to_toml};
 use ctwin_hil::ros_calibration::load_ros_pair;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -1,7 +1,6 @@
 //! The figures of one run: `summary.json` and the lines `ctwin run` prints.
 
 use ctwin_controller::control::Mode;
-use ctwin_controller::tracker::LossReason;
 use ctwin_scenarios::record::ArmRecord;
 use ctwin_scenarios::record::LoopRecord;
 use ctwin_scenarios::runner::robot::LinkFigures;
@@ -10,6 +9,7 @@ use ctwin_scenarios::scenario::Scenario;
 use ctwin_scenarios::stats::{
     following_error, following_error_max, following_error_quantile, vision_error, vision_error_max,
 };
+use ctwin_tracker::LossReason;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 

@@ -157,7 +157,7 @@ pub fn sim_arm(args: &SimArmArgs) -> anyhow::Result<ExitCode> {
     let model = forward_kinematics(&params.geometry, &q).tc_t_tip;
     let tip = state.tc_t_tip();
     let error_mm = (tip.translation - model.translation).norm() * MM_PER_M;
-    let angle_deg = ctwin_controller::pose::angle_error(&tip.rotation, &model.rotation)
+    let angle_deg = ctwin_geometry::pose::angle_error(&tip.rotation, &model.rotation)
         .norm()
         .to_degrees();
     if args.json {

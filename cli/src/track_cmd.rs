@@ -2,9 +2,9 @@
 
 use clap::Args;
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::camera::load_rig;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{TrackStatus, Tracker, TrackerConfig};
+use ctwin_geometry::camera::load_rig;
+use ctwin_geometry::grey::GreyImage;
+use ctwin_tracker::{TrackStatus, Tracker, TrackerConfig};
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -18,7 +18,7 @@ pub struct TrackArgs {
     /// Right image (PNG or JPEG).
     #[arg(long)]
     pub right: PathBuf,
-    /// The stereo rig (TOML, e.g. `controller/rigs/default.toml`).
+    /// The stereo rig (TOML, e.g. `geometry/rigs/default.toml`).
     #[arg(long)]
     pub rig: PathBuf,
     /// Marker ids to look for, comma-separated (default: the catalog's default set of 15).

@@ -1,53 +1,7 @@
 //! Error types of the controller crate, one enum per concern, each variant carrying the data a
 //! user needs to act on it.
 
-use crate::tracker::grey::Rect;
-use std::path::PathBuf;
-
-/// Errors of the camera model.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CameraError {
-    /// The point lies on or behind the image plane (z ≤ 0 in the lens frame).
-    #[error("point at depth z = {z} m is behind the camera")]
-    BehindCamera {
-        /// Depth of the point in the lens frame (m).
-        z: f64,
-    },
-    /// An input coordinate was NaN or infinite.
-    #[error("non-finite {what}")]
-    NonFinite {
-        /// Which input it was.
-        what: &'static str,
-    },
-    /// The point is so far off-axis that the distortion polynomial has folded back: its pixel
-    /// would be wrong, so none is given.
-    #[error(
-        "point at normalised radius {radius:.3} is outside the lens model's valid field (max {max_radius:.3})"
-    )]
-    OutsideValidField {
-        /// Normalised radius `sqrt(x² + y²)` of the point.
-        radius: f64,
-        /// Largest radius the model accepts.
-        max_radius: f64,
-    },
-    /// Iterative undistortion did not converge (the pixel lies outside the region where the
-    /// distortion model is invertible).
-    #[error("undistortion of pixel ({u}, {v}) did not converge (residual {residual:e})")]
-    UndistortionDiverged {
-        /// Pixel column (px).
-        u: f64,
-        /// Pixel row (px).
-        v: f64,
-        /// Last residual in normalised image coordinates.
-        residual: f64,
-    },
-    /// The calibration itself is invalid.
-    #[error("invalid camera calibration: {0}")]
-    InvalidCalibration(String),
-}
-
-/// A rig file that could not be read, with the place in the file that is wrong.
-pub type RigFileError = crate::toml_location::FileError;
+use ctwin_tracker::TrackerError;
 
 /// Errors of the kinematics and inverse kinematics.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -97,37 +51,6 @@ pub enum DriverError {
     Unsupported(&'static str),
 }
 
-/// Why a tracker could not be built.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum TrackerError {
-    /// No markers to track.
-    #[error("no markers deployed")]
-    NoMarkers,
-    /// The same id twice.
-    #[error("marker {0} is deployed twice")]
-    DuplicateMarker(u32),
-    /// The images do not match the rig.
-    #[error("the {lens} image is {got_w}×{got_h}, the rig expects {want_w}×{want_h}")]
-    ImageSize {
-        /// Which lens.
-        lens: &'static str,
-        /// Got.
-        got_w: u32,
-        /// Got.
-        got_h: u32,
-        /// Expected.
-        want_w: u32,
-        /// Expected.
-        want_h: u32,
-    },
-    /// A registered marker source could not be found.
-    #[error(transparent)]
-    Plugin(#[from] crate::plugin::PluginError),
-    /// A plug-in marker source failed: its own words.
-    #[error("marker source: {0}")]
-    Source(String),
-}
-
 /// Why the controller could not be built or stepped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ControlError {
@@ -158,7 +81,7 @@ pub enum ControlError {
     Timing(#[from] crate::control::TimingError),
     /// A registered controller could not be found.
     #[error(transparent)]
-    Plugin(#[from] crate::plugin::PluginError),
+    Plugin(#[from] ctwin_tracker::registry::PluginError),
     /// A plug-in controller failed: its own words.
     #[error("controller: {0}")]
     Law(String),
@@ -217,87 +140,8 @@ pub enum CycleError {
     },
 }
 
-/// A file that could not be read or is wrong at a place a user can find.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}:{line}: {field}: {message}", path.display())]
-pub struct FileError {
-    /// The file.
-    pub path: PathBuf,
-    /// 1-based line of the offending entry (0 when the file could not be read at all).
-    pub line: usize,
-    /// Dotted path of the offending field (`left.K`), or `file` for I/O errors.
-    pub field: String,
-    /// What was expected.
-    pub message: String,
-}
-
-/// Why samples do not make a [`GreyImage`](crate::tracker::grey::GreyImage).
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum GreyImageError {
-    /// The region is not inside the frame, or empty.
-    #[error("region {rect:?} is not inside the {frame_width}×{frame_height} frame")]
-    Region {
-        /// The region.
-        rect: Rect,
-        /// Frame width (px).
-        frame_width: u32,
-        /// Frame height (px).
-        frame_height: u32,
-    },
-    /// The samples do not fill the region.
-    #[error("{got} samples for a {width}×{height} region")]
-    Samples {
-        /// Samples given.
-        got: usize,
-        /// Region width (px).
-        width: usize,
-        /// Region height (px).
-        height: usize,
-    },
-    /// A sample is NaN or infinite.
-    #[error("sample {index} is not finite")]
-    NonFinite {
-        /// Row-major index in the region.
-        index: usize,
-    },
-}
-
-/// Why the refinement failed.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum RefineError {
-    /// Fewer residuals than parameters.
-    #[error("{0} observations cannot fix six pose parameters")]
-    TooFewObservations(usize),
-    /// A point fell behind a lens or outside its valid field, or the system became singular.
-    #[error("the pose refinement diverged")]
-    Diverged,
-}
-
-/// Why IPPE gave no pose.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum IppeError {
-    /// Fewer than four points, or mismatched lengths.
-    #[error("IPPE needs at least four point pairs, got {0}")]
-    TooFewPoints(usize),
-    /// The points do not determine a homography (collinear, coincident, or non-finite).
-    #[error("the points do not determine a plane's pose")]
-    Degenerate,
-}
-
-/// Why a row gave no reading.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum IdentifyError {
-    /// IPPE failed.
-    #[error("no pose from the corner row: {0}")]
-    Pose(#[from] IppeError),
-    /// A corner could not be undistorted.
-    #[error("a corner could not be undistorted")]
-    Undistort,
-    /// No distinctive unit of the candidate markers was recognised.
-    #[error("no distinctive unit recognised")]
-    NoDistinctiveUnit,
-    /// The row reads best as marker `0` (an index into the templates), deployed but not looked
-    /// for: the caller need not try its corners again.
-    #[error("the row is deployed marker #{0}'s, which is not looked for")]
-    OtherMarker(usize),
+impl From<ctwin_geometry::FrameSizeError> for DriverError {
+    fn from(error: ctwin_geometry::FrameSizeError) -> Self {
+        DriverError::Device(error.to_string())
+    }
 }

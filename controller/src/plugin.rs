@@ -14,66 +14,19 @@
 //! The registry is process-wide (a campaign's runs and a sandbox's session are threads of one
 //! process); a name can be registered once, and the built-in names are taken.
 
-use crate::camera::StereoRig;
 use crate::control::{ArmController, ArmSetup, ControlError, ControlLaw, PoseController};
-use crate::tracker::{MarkerPoseSource, Tracker, TrackerConfig, TrackerError};
-use ctwin_assets::catalog::MarkerDesign;
+pub use ctwin_tracker::registry::{
+    BUILT_IN_MARKER_SOURCE, MarkerSourceFactory, PluginError, build_marker_source,
+    is_marker_source, marker_source_names, register_marker_source,
+};
+use ctwin_tracker::registry::{check_name, unknown};
 use std::collections::BTreeMap;
 use std::sync::RwLock;
 
 /// Builds one arm's controller from its setup (model, registration, settings, marker).
 pub type ControllerFactory = fn(&ArmSetup) -> Result<Box<dyn ArmController>, ControlError>;
 
-/// Builds a marker-pose source for the deployed `markers`, reading images with the rig.
-pub type MarkerSourceFactory = fn(
-    StereoRig,
-    &[MarkerDesign],
-    TrackerConfig,
-) -> Result<Box<dyn MarkerPoseSource>, TrackerError>;
-
-/// The built-in marker tracker's name.
-pub const BUILT_IN_MARKER_SOURCE: &str = "ctwin";
-
-/// Why a registration or a lookup failed.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum PluginError {
-    /// The name is a built-in one, or registered already.
-    #[error("a {kind} named \"{name}\" exists already")]
-    Taken {
-        /// `controller` or `marker source`.
-        kind: &'static str,
-        /// The name.
-        name: String,
-    },
-    /// Nothing is registered under the name.
-    #[error("no {kind} is named \"{name}\" in this binary (known: {})", known.join(", "))]
-    Unknown {
-        /// `controller` or `marker source`.
-        kind: &'static str,
-        /// The name asked for.
-        name: String,
-        /// The names that are known.
-        known: Vec<String>,
-    },
-    /// The name is empty or not made of `[a-z0-9_-]`.
-    #[error("\"{0}\" is not a name: use lower-case letters, digits, '_' and '-'")]
-    BadName(String),
-}
-
 static CONTROLLERS: RwLock<BTreeMap<String, ControllerFactory>> = RwLock::new(BTreeMap::new());
-static MARKER_SOURCES: RwLock<BTreeMap<String, MarkerSourceFactory>> = RwLock::new(BTreeMap::new());
-
-fn check_name(name: &str) -> Result<(), PluginError> {
-    let ok = !name.is_empty()
-        && name
-            .bytes()
-            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
-    if ok {
-        Ok(())
-    } else {
-        Err(PluginError::BadName(name.into()))
-    }
-}
 
 /// Register a controller as `name` (then `law = "name"` in a scenario builds it).
 pub fn register_controller(name: &str, factory: ControllerFactory) -> Result<(), PluginError> {
@@ -82,20 +35,6 @@ pub fn register_controller(name: &str, factory: ControllerFactory) -> Result<(),
     if ControlLaw::from_name(name).is_some() || map.contains_key(name) {
         return Err(PluginError::Taken {
             kind: "controller",
-            name: name.into(),
-        });
-    }
-    map.insert(name.into(), factory);
-    Ok(())
-}
-
-/// Register a marker-pose source as `name` (then `[tracker] source = "name"` builds it).
-pub fn register_marker_source(name: &str, factory: MarkerSourceFactory) -> Result<(), PluginError> {
-    check_name(name)?;
-    let mut map = MARKER_SOURCES.write().unwrap_or_else(|p| p.into_inner());
-    if name == BUILT_IN_MARKER_SOURCE || map.contains_key(name) {
-        return Err(PluginError::Taken {
-            kind: "marker source",
             name: name.into(),
         });
     }
@@ -116,27 +55,9 @@ pub fn law_names() -> Vec<String> {
     names
 }
 
-/// Every marker source a scenario may name: the built-in one, then the registered ones.
-pub fn marker_source_names() -> Vec<String> {
-    let mut names = vec![BUILT_IN_MARKER_SOURCE.to_string()];
-    names.extend(
-        MARKER_SOURCES
-            .read()
-            .unwrap_or_else(|p| p.into_inner())
-            .keys()
-            .cloned(),
-    );
-    names
-}
-
 /// Whether `name` is a law this binary can build.
 pub fn is_law(name: &str) -> bool {
     law_names().iter().any(|n| n == name)
-}
-
-/// Whether `name` is a marker source this binary can build.
-pub fn is_marker_source(name: &str) -> bool {
-    marker_source_names().iter().any(|n| n == name)
 }
 
 /// The controller `setup` asks for: its registered one when it names one
@@ -161,40 +82,11 @@ pub fn build_controller(setup: &ArmSetup) -> Result<Box<dyn ArmController>, Cont
     }
 }
 
-/// The marker source named `name` (`None` or `"ctwin"`: the built-in [`Tracker`]).
-pub fn build_marker_source(
-    name: Option<&str>,
-    rig: StereoRig,
-    markers: &[MarkerDesign],
-    config: TrackerConfig,
-) -> Result<Box<dyn MarkerPoseSource>, TrackerError> {
-    match name {
-        None | Some(BUILT_IN_MARKER_SOURCE) => Ok(Box::new(Tracker::new(rig, markers, config)?)),
-        Some(name) => {
-            let factory = MARKER_SOURCES
-                .read()
-                .unwrap_or_else(|p| p.into_inner())
-                .get(name)
-                .copied()
-                .ok_or_else(|| {
-                    TrackerError::Plugin(unknown("marker source", name, marker_source_names()))
-                })?;
-            factory(rig, markers, config)
-        }
-    }
-}
-
-fn unknown(kind: &'static str, name: &str, known: Vec<String>) -> PluginError {
-    PluginError::Unknown {
-        kind,
-        name: name.into(),
-        known,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ctwin_geometry::camera::StereoRig;
+    use ctwin_tracker::TrackerConfig;
 
     fn refuse(_: &ArmSetup) -> Result<Box<dyn ArmController>, ControlError> {
         Err(ControlError::NonFinite("test"))

@@ -6,12 +6,12 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
-use ctwin_controller::tracker::corner_likelihood::CornerMaps;
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::tracker::{Tracker, TrackerConfig};
 use ctwin_eval::{Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, settings};
+use ctwin_geometry::Pose;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use ctwin_render::Scene;
+use ctwin_tracker::corner_likelihood::CornerMaps;
+use ctwin_tracker::{Tracker, TrackerConfig};
 
 fn frame(bench: &mut Bench, scene: &Scene, seed: u64) -> (GreyImage, GreyImage) {
     let f = bench

@@ -2,12 +2,12 @@
 //! `ll_T_wm` against the renderer's truth.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{MarkerEstimate, TrackStatus, Tracker, TrackerConfig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::GreyImage;
 use ctwin_render::truth::FrameTruth;
 use ctwin_render::{RenderSettings, Scene, StereoRenderer};
+use ctwin_tracker::{MarkerEstimate, TrackStatus, Tracker, TrackerConfig};
 use serde::Serialize;
 
 /// The error of one estimate against the truth.
@@ -23,8 +23,7 @@ pub struct PoseError {
 pub fn pose_error(estimate: &Pose, truth: &Pose) -> PoseError {
     PoseError {
         position: (estimate.translation - truth.translation).norm(),
-        orientation: ctwin_controller::pose::angle_error(&estimate.rotation, &truth.rotation)
-            .norm(),
+        orientation: ctwin_geometry::pose::angle_error(&estimate.rotation, &truth.rotation).norm(),
     }
 }
 

@@ -16,12 +16,12 @@
 //! for free.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{Tracker, TrackerConfig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::GreyImage;
 use ctwin_render::{Occluder, RenderSettings, Scene, Sphere, StereoRenderer, Tissue};
 use ctwin_scenarios::seeded::Stream;
+use ctwin_tracker::{Tracker, TrackerConfig};
 use nalgebra::Vector3;
 use serde::Serialize;
 use std::collections::BTreeMap;

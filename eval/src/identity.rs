@@ -15,13 +15,13 @@ use crate::scene::Placement;
 use crate::scene::{Noise, instrument_for, ll_t_wm, occluder_over, settings};
 use ctwin_assets::catalog::{Catalog, MarkerDesign};
 use ctwin_assets::geometry::corner_positions;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::GreyImage;
 use ctwin_render::scene::{MarkerInstance, Tissue};
 use ctwin_render::{Scene, StereoRenderer};
 use ctwin_scenarios::seeded::Stream;
+use ctwin_tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
 use nalgebra::Vector3;
 use serde::Serialize;
 

@@ -1,8 +1,8 @@
 //! Scenes of the evaluations: markers placed before the left lens, instruments, occluders,
 //! and the sensor presets they are rendered with.
 
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::ManipulatorGeometry;
+use ctwin_geometry::Pose;
 use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance, Occluder, Tissue};
 use ctwin_render::{RenderSettings, Scene, SensorSettings};
 use nalgebra::{Rotation3, Unit, Vector3};

@@ -5,12 +5,12 @@
 //! one tracker (the way the loop runs it), so what is measured is what the loop would get.
 
 use crate::bench::{Bench, pose_error, stats, uniform};
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::ManipulatorGeometry;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{LossReason, MarkerEstimate, TrackStatus, Tracker, TrackerConfig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::grey::GreyImage;
 use ctwin_render::scene::{Instrument, MarkerInstance, Needle, Occluder, Scene, Tissue};
 use ctwin_render::truth::FrameTruth;
+use ctwin_tracker::{LossReason, MarkerEstimate, TrackStatus, Tracker, TrackerConfig};
 use nalgebra::{Rotation3, Vector3};
 use serde::Serialize;
 

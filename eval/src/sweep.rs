@@ -3,7 +3,7 @@
 
 use crate::bench::{Bench, FrameResult, is_tracked, pose_error, stats, uniform, visible_corners};
 use crate::scene::{Noise, Placement, ll_t_wm, marker_scene, occluder_over, settings};
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use serde::Serialize;
 
 /// One cell of the sweep: a set of placements rendered with one sensor setting.

@@ -3,10 +3,10 @@
 //! 1920×1080 `mono8` image.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource};
 use ctwin_controller::kinematics::ConfigurationRate;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::RobotLayout;
 use ctwin_hil::memory::InMemoryRobot;

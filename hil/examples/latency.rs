@@ -6,10 +6,10 @@
 //!
 //!     cargo run --release -p ctwin-hil --example latency [PERIODS] [REGION_PX, 0: whole frames]
 
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource};
 use ctwin_controller::kinematics::ConfigurationRate;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::RobotLayout;
 use ctwin_hil::memory::InMemoryRobot;

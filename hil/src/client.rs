@@ -21,10 +21,10 @@ use crate::msgs::{
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
 use crate::robot_config::{CommandKind, TlsFiles, TransportMode};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{JawState, JointState as MeasuredJoints, Timestamp};
 use ctwin_controller::kinematics::JointLimits;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};

@@ -10,11 +10,11 @@ use crate::encoding::{
 use crate::msgs::{
     CameraInfo, CompressedImage, Header, Image, JointState, PoseStamped, RegionOfInterest, Time,
 };
-use ctwin_controller::Pose;
-use ctwin_controller::camera::LensCalibration;
 use ctwin_controller::driver::Timestamp;
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::LensCalibration;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3, Vector6};
 
 /// The joints of `measured_js`, `servo_jp` and `servo_jv`, in the order of the configuration
@@ -500,7 +500,7 @@ mod tests {
         };
         let data: Vec<f32> = (0..6).map(|k| (40 * k) as f32 / 255.0).collect();
         let grey = GreyImage::new(64, 48, rect, data).unwrap();
-        let lens = ctwin_controller::camera::StereoRig::default_endoscope()
+        let lens = ctwin_geometry::camera::StereoRig::default_endoscope()
             .scaled(64.0 / 1920.0)
             .unwrap()
             .rectified()

@@ -4,13 +4,13 @@
 
 use crate::server::RobotProcess;
 use ctwin_controller::DriverError;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{
     InMemoryManipulator, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
 };
 use ctwin_controller::kinematics::{Configuration, JointLimits};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
 
 /// The grey value the [`PatternCamera`] paints at pixel (x, y) of the frame of `stamp`.
 pub fn pattern(x: i32, y: i32, stamp: Timestamp) -> f32 {

@@ -4,7 +4,7 @@
 //! [`StereoRig::from_rectified`].
 
 use crate::msgs::CameraInfo;
-use ctwin_controller::camera::{LensCalibration, RectifiedCalibration, StereoRig};
+use ctwin_geometry::camera::{LensCalibration, RectifiedCalibration, StereoRig};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -194,7 +194,7 @@ mod tests {
     use super::*;
     use crate::convert;
     use ctwin_controller::driver::Timestamp;
-    use ctwin_controller::tracker::grey::Rect;
+    use ctwin_geometry::grey::Rect;
 
     /// A `camera_calibration` file as a lab's calibration writes it, filled in with `lens`'s
     /// numbers (the layout of image_pipeline's `camera_calibration_parsers`).
@@ -217,8 +217,8 @@ mod tests {
     }
 
     fn close(a: &StereoRig, b: &StereoRig) -> f64 {
-        let lens = |x: &ctwin_controller::camera::CameraModel,
-                    y: &ctwin_controller::camera::CameraModel| {
+        let lens = |x: &ctwin_geometry::camera::CameraModel,
+                    y: &ctwin_geometry::camera::CameraModel| {
             let (i, j) = (&x.intrinsics, &y.intrinsics);
             let d = x
                 .distortion

@@ -34,9 +34,9 @@ use crate::msgs::{
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
 use crate::robot_config::{TlsFiles, TransportMode};
-use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
 use ctwin_controller::kinematics::ConfigurationRate;
+use ctwin_geometry::Pose;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};

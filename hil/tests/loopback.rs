@@ -3,11 +3,11 @@
 //! drivers, through a real Zenoh session on an explicit TCP endpoint.
 
 use ctwin_controller::DriverError;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::{RobotLayout, arm};
 use ctwin_hil::memory::{InMemoryRobot, pattern};

@@ -2,10 +2,10 @@
 //! controller and a router, and a stranger's from another authority. Only holders of the
 //! authority's certificates reach the robot; nothing of anyone else's arrives.
 
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource};
 use ctwin_controller::kinematics::ConfigurationRate;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use ctwin_hil::HilError;
 use ctwin_hil::client::{ClientConfig, RobotClient};
 use ctwin_hil::layout::{RobotLayout, arm};

@@ -4,8 +4,8 @@
 //! 30 Hz of which 296 are compared — the size of one fast excitation run.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
+use ctwin_geometry::Pose;
 use ctwin_identify::data::{ArmRun, Observation};
 use ctwin_identify::model::{FitRun, Problem, to_vector};
 use ctwin_identify::{IdentifyOptions, identify};

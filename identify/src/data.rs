@@ -2,8 +2,8 @@
 //! and the tracker's marker pose, with the setup it ran under and the load it carried.
 
 use crate::error::IdentifyError;
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
+use ctwin_geometry::Pose;
 use ctwin_scenarios::recording::records::{CycleRecord, SETUP_TOPIC, SetupRecord, cycle_topic};
 use ctwin_scenarios::spec::KnownLoad;
 use std::collections::BTreeMap;

@@ -40,7 +40,7 @@ pub mod open_loop;
 
 pub use error::IdentifyError;
 
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use ctwin_scenarios::plant_file::PlantValues;
 use ctwin_sim::manipulator::ArmParameters;
 use data::ArmRun;

@@ -6,8 +6,8 @@
 
 use crate::data::ArmRun;
 use crate::error::IdentifyError;
-use ctwin_controller::Pose;
-use ctwin_controller::pose::{exp_so3, log_so3};
+use ctwin_geometry::Pose;
+use ctwin_geometry::pose::{exp_so3, log_so3};
 use ctwin_scenarios::plant_file::PlantValues;
 use ctwin_sim::manipulator::{ActuatorState, ArmLoad, ArmParameters, ArmSim, StemCompliance};
 use ctwin_sim::rod::WarmStart;

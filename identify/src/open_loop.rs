@@ -36,7 +36,7 @@ pub fn open_loop_figures(arm: &ArmSpec, dt: f64, settle: usize) -> anyhow::Resul
     let mut controller = PoseController::new(
         ControllerConfig { dt, ..arm.control },
         arm.params.geometry,
-        ctwin_controller::Pose::identity(),
+        ctwin_geometry::Pose::identity(),
         wm_t_tip(&arm.params),
     )?;
     controller.set_operation_transition(true);

@@ -10,8 +10,8 @@
 //! cost of a frame of no pixels (set-up, submission, the wait).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer, Tissue};
 use std::time::Instant;

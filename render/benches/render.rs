@@ -3,8 +3,8 @@
 //! 256×256 region pair.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, Roi, StereoRenderer};
 

@@ -1,6 +1,6 @@
 //! Render the example scene and write `left.png` / `right.png` to the folder given.
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, StereoRenderer};
 

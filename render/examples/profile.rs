@@ -2,8 +2,8 @@
 //! pair through the colour path, and the closed loop's grey region path, split into what the
 //! scene costs and what the remap and the fixed costs do (the same region with the scene
 //! emptied, and a region of 8×8 pixels).
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, Roi, Scene, SensorSettings, StereoRenderer};
 

@@ -3,7 +3,7 @@
 use crate::scene::{Instrument, MarkerInstance, Needle, Occluder, Scene, Sphere, Tissue};
 use ctwin_assets::geometry;
 use ctwin_assets::texture::COLUMN0_ANGLE;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Vector3};
 
 /// Surface kinds the shader knows.

@@ -1,7 +1,7 @@
 //! What the renderer draws, in the world frame (m), with no dependency on the simulator: the
 //! simulator (or the kinematics, or a recording) fills it.
 
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::Point3;
 
 /// A continuum instrument: its sampled centre line and what hangs on it.

@@ -3,7 +3,7 @@
 use crate::StereoRenderer;
 use crate::scene::Scene;
 use ctwin_assets::geometry;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point2, Point3};
 use serde::Serialize;
 

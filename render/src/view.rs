@@ -3,7 +3,7 @@
 //! in it, computed with the controller's camera model (the only copy of the projection maths).
 
 use crate::RenderError;
-use ctwin_controller::camera::CameraModel;
+use ctwin_geometry::camera::CameraModel;
 
 /// The intermediate image and the remap table of one lens.
 #[derive(Clone, Debug)]

@@ -2,8 +2,8 @@
 //! vignetting darkens the corners, noise has the configured spread, and a grape (sphere) and a
 //! curved needle are drawn where their truth projects.
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::{Needle, RenderSettings, Scene, SensorSettings, Sphere, StereoRenderer, Tissue};
 use image::RgbImage;
 use nalgebra::{Point2, Point3, Vector3};

@@ -3,8 +3,8 @@
 //! their depth; frames are deterministic and a region of interest equals the same pixels of a
 //! full frame.
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::{RenderSettings, Roi, Scene, SensorSettings, Sphere, StereoRenderer};
 use image::RgbImage;
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
@@ -160,12 +160,11 @@ fn disparity_gives_depth_within_one_percent() {
                 half,
             )
             .unwrap();
-            let rect = |cam: &ctwin_controller::camera::CameraModel,
-                        rot: &Matrix3<f64>,
-                        px: Point2<f64>| {
-                let ray: Vector3<f64> = rot * cam.unproject(&px).unwrap();
-                f * ray.x / ray.z
-            };
+            let rect =
+                |cam: &ctwin_geometry::camera::CameraModel, rot: &Matrix3<f64>, px: Point2<f64>| {
+                    let ray: Vector3<f64> = rot * cam.unproject(&px).unwrap();
+                    f * ray.x / ray.z
+                };
             let disparity = rect(&rig.left, &r1, l) - rect(&rig.right, &r2, r);
             let z = f * rig.baseline() / disparity;
             let truth = (r1 * c.coords).z;

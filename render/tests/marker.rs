@@ -4,8 +4,8 @@
 //! gradient vanishes) and compared with
 //! the projected truth. Also the truth's visibility flags.
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::{
     MarkerInstance, Occluder, RenderSettings, Scene, SensorSettings, StereoRenderer,
 };

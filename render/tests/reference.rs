@@ -3,8 +3,8 @@
 //! `*-actual.png` and `*-difference.png` beside the reference and names the adapter. Set
 //! `CTWIN_BLESS=1` to rewrite the references (then look at them).
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, Roi, StereoRenderer};
 use image::RgbImage;

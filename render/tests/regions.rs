@@ -4,8 +4,8 @@
 //! rounds once, the colour path rounds each channel first), but for the rare pixel whose
 //! (sub-)sample centre lies on a triangle edge.
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::scene::example_scene;
 use ctwin_render::{RenderSettings, Roi, StereoRenderer};
 

@@ -4,8 +4,8 @@
 //! in as a [`Command`], so the loop can run on its own thread or inline in a test.
 
 use anyhow::Context;
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, forward_kinematics};
+use ctwin_geometry::Pose;
 use ctwin_render::{GpuContext, StereoRenderer};
 use ctwin_scenarios::runner::{LiveControls, LoopRunner};
 use ctwin_scenarios::scenario::{Scenario, load_scenario};

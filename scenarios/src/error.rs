@@ -42,7 +42,7 @@ pub enum ReplayError {
     NoImages(String),
     /// The recorded calibration is not a valid rig.
     #[error("recorded calibration: {0}")]
-    Calibration(#[from] ctwin_controller::CameraError),
+    Calibration(#[from] ctwin_geometry::CameraError),
     /// A recorded marker is not in the committed catalog.
     #[error("recorded marker: {0}")]
     Catalog(#[from] ctwin_assets::catalog::CatalogError),

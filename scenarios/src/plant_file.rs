@@ -23,8 +23,8 @@
 //! Other tables (`[fit]`, written by `ctwin identify` for the reader) are allowed and ignored.
 
 use crate::units::{pose_from_mm_rpy_deg, pose_to_mm_rpy_deg};
-use ctwin_controller::Pose;
-use ctwin_controller::toml_location::{Fields, FileError, read_file};
+use ctwin_geometry::Pose;
+use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use ctwin_sim::manipulator::{ArmParameters, BacklashWidths, StemCompliance};
 use serde::Deserialize;
 use std::path::Path;

@@ -33,10 +33,10 @@
 //! the camera to look down on the scene.
 
 use crate::units::{MM_PER_M, configuration_from_deg_mm, pose_from_mm_rpy_deg};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{StereoRig, load_rig};
 use ctwin_controller::kinematics::ManipulatorGeometry;
-use ctwin_controller::toml_location::{Fields, FileError, read_file};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{StereoRig, load_rig};
+use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use ctwin_render::scene::instrument_from_kinematics;
 use ctwin_render::{
     Instrument, MarkerInstance, Occluder, RenderSettings, Scene, SensorSettings, Tissue,

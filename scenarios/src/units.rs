@@ -1,7 +1,7 @@
 //! The one place where edge units (mm, degrees) meet SI units (m, rad).
 
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::Configuration;
+use ctwin_geometry::Pose;
 use nalgebra::Vector3;
 
 /// Millimetres per metre.

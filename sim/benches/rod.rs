@@ -1,8 +1,8 @@
 //! Speed of the rod solver and of one quasi-static step of the simulated arm.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::Configuration;
+use ctwin_geometry::Pose;
 use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmSim, reference_configuration};
 use ctwin_sim::rod::{
     Chain, ConstitutiveModel, Element, Rod, SolverOptions, Stiffness, Wrench, solve,

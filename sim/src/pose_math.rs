@@ -21,7 +21,7 @@ pub fn mat_mul_diag_transpose(e: &Mat3, d: &[f64; 3]) -> Mat3 {
 
 /// `exp([w]×)` by Rodrigues' formula, exact through |w| = 0.
 pub fn rotation_exp(w: [f64; 3]) -> Mat3 {
-    let r = ctwin_controller::pose::exp_so3(&nalgebra::Vector3::from(w));
+    let r = ctwin_geometry::pose::exp_so3(&nalgebra::Vector3::from(w));
     let m = r.matrix();
     std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
 }

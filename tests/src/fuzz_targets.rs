@@ -9,9 +9,8 @@
 //! bad values instead of panicking.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::camera::{CameraModel, Distortion, Intrinsics, StereoRig, parse_rig};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::tracker::{RoiHint, Tracker, TrackerConfig};
+use ctwin_geometry::camera::{CameraModel, Distortion, Intrinsics, StereoRig, parse_rig};
+use ctwin_geometry::grey::{GreyImage, Rect};
 use ctwin_hil::msgs::{
     CameraInfo, Image, JointState, OperatingState, PoseStamped, RegionOfInterest, RegionRequest,
     RosMessage,
@@ -23,6 +22,7 @@ use ctwin_scenarios::scenario::parse_scenario;
 use ctwin_scenarios::scene_file::parse_scene;
 use ctwin_sim::rod::spec::parse_rod_spec;
 use ctwin_sim::rod::{SolverOptions, solve};
+use ctwin_tracker::{RoiHint, Tracker, TrackerConfig};
 use std::path::Path;
 
 /// A fuzz target's body.

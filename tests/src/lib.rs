@@ -3,6 +3,7 @@
 #![deny(missing_docs)]
 
 pub mod fuzz_targets;
+pub mod module_graph;
 
 use std::path::PathBuf;
 

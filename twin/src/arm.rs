@@ -2,8 +2,8 @@
 //! (believed and true) and its wrist marker.
 
 use crate::TwinError;
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, IkOptions, solve_ik};
+use ctwin_geometry::Pose;
 use ctwin_render::scene::{Instrument, MARKER_OFFSET, MarkerInstance};
 use ctwin_sim::manipulator::{ArmLoad, ArmParameters, ArmState, SimulatedArm, SimulatedJaw};
 use ctwin_sim::rod::Wrench;

@@ -4,10 +4,10 @@
 //! believe.
 
 use ctwin_controller::DriverError;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{StereoFrame, StereoFrameSource, Timestamp};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use ctwin_render::{RenderSettings, Roi, Scene, StereoRenderer};
 use image::{DynamicImage, GrayImage, RgbImage};
 use std::collections::VecDeque;

@@ -22,9 +22,9 @@ pub use camera::{LensPixels, RenderedRegion, TwinCamera, WholeViewRequest};
 pub use coupling::CouplingSettings;
 pub use task::{CouplingStats, TimedEvent, TwinTask};
 
-use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
 use ctwin_controller::kinematics::Frames;
+use ctwin_geometry::Pose;
 use ctwin_render::scene::Occluder;
 use ctwin_render::{Scene, Tissue};
 use nalgebra::{Rotation3, Vector3};

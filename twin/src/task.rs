@@ -6,7 +6,7 @@
 
 use crate::coupling::{Anderson, CouplingSettings};
 use crate::{TwinArm, TwinError};
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use ctwin_render::scene::{Needle, Sphere};
 use ctwin_sim::manipulator::SimulatedJaw;
 use ctwin_sim::rod::Wrench;

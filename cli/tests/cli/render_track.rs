@@ -85,7 +85,7 @@ fn render_writes_images_and_truth_for_the_example_scene() {
 fn track_finds_the_marker_that_render_drew() {
     let root = env!("CARGO_MANIFEST_DIR");
     let scene = format!("{root}/../render/scenes/example.toml");
-    let rig = format!("{root}/../controller/rigs/default.toml");
+    let rig = format!("{root}/../geometry/rigs/default.toml");
     let dir = std::env::temp_dir().join(format!("ctwin-track-{}", std::process::id()));
     let out = ctwin(&["render", "--scene", &scene, "--out", dir.to_str().unwrap()]);
     assert!(out.status.success());
@@ -131,7 +131,7 @@ fn track_finds_the_marker_that_render_drew() {
 #[test]
 fn track_takes_any_image_without_panicking() {
     let root = env!("CARGO_MANIFEST_DIR");
-    let rig = format!("{root}/../controller/rigs/default.toml");
+    let rig = format!("{root}/../geometry/rigs/default.toml");
     let dir = std::env::temp_dir().join(format!("ctwin-track-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = |name: &str| dir.join(name).to_str().unwrap().to_string();

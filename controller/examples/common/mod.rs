@@ -5,14 +5,14 @@
 //! does not see the marker.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::{ArmGoal, ArmSetup, ControlCycle, ControllerConfig, Mode};
 use ctwin_controller::driver::{InMemoryManipulator, ManipulatorDriver, RayCastCamera, Timestamp};
 use ctwin_controller::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, solve_ik,
 };
-use ctwin_controller::tracker::MarkerPoseSource;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_tracker::MarkerPoseSource;
 use nalgebra::{Rotation3, Vector3};
 
 /// Control period (s).
@@ -132,7 +132,7 @@ pub fn run(
             let truth = forward_kinematics(&plant, &q).tc_t_tip;
             p.push((truth.translation - goal.target.translation).norm());
             r.push(
-                ctwin_controller::pose::angle_error(&truth.rotation, &goal.target.rotation).norm(),
+                ctwin_geometry::pose::angle_error(&truth.rotation, &goal.target.rotation).norm(),
             );
             match report.arms[0].output.mode {
                 Mode::ClosedLoop => closed += 1,

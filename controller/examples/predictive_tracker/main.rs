@@ -9,8 +9,8 @@
 mod common;
 mod source;
 
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::plugin::build_marker_source;
+use ctwin_geometry::camera::StereoRig;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     source::register();

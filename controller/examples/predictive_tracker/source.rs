@@ -7,12 +7,12 @@
 //! every pose). Regions are ctwin's tracker's.
 
 use ctwin_assets::catalog::MarkerDesign;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{StereoFrame, Timestamp};
-use ctwin_controller::pose::{angle_error, exp_so3};
-use ctwin_controller::tracker::grey::Rect;
-use ctwin_controller::tracker::{
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
+use ctwin_geometry::pose::{angle_error, exp_so3};
+use ctwin_tracker::{
     MarkerPoseSource, MarkerPoses, RoiHint, TrackStatus, Tracker, TrackerConfig, TrackerError,
 };
 use nalgebra::Vector3;

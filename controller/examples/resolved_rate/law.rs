@@ -4,13 +4,13 @@
 //! of eq. (6), within the arm's motion limits. No D term, no feed-forward, no jump gate, no
 //! prediction: a baseline, not a recommendation.
 
-use ctwin_controller::Pose;
 use ctwin_controller::control::{
     ArmController, ArmSetup, ControlError, ControlInput, ControlOutput, Mode,
 };
 use ctwin_controller::kinematics::{
     forward_kinematics, jacobian, pose_error, singularity_robust_inverse,
 };
+use ctwin_geometry::Pose;
 use nalgebra::Vector6;
 
 /// The name it is registered under.

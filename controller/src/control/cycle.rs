@@ -21,15 +21,15 @@
 use super::config::ControllerConfig;
 use super::law::ArmController;
 use super::pose_controller::ControlOutput;
-use crate::Pose;
-use crate::camera::StereoRig;
 use crate::driver::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
 use crate::error::CycleError;
 use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
-use crate::tracker::grey::Rect;
-use crate::tracker::roi::LostMarkerRegion;
-use crate::tracker::{MarkerEstimate, MarkerPoseSource, RoiHint, TrackTimings, TrackerConfig};
 use ctwin_assets::catalog::MarkerDesign;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
+use ctwin_tracker::roi::LostMarkerRegion;
+use ctwin_tracker::{MarkerEstimate, MarkerPoseSource, RoiHint, TrackTimings, TrackerConfig};
 
 mod arm_loop;
 mod history;
@@ -259,7 +259,7 @@ impl ControlCycle {
         for (k, a) in arms.iter().enumerate() {
             if arms[..k].iter().any(|o| o.marker.id == a.marker.id) {
                 return Err(CycleError::Tracker(
-                    crate::tracker::TrackerError::DuplicateMarker(a.marker.id),
+                    ctwin_tracker::TrackerError::DuplicateMarker(a.marker.id),
                 ));
             }
         }

@@ -6,17 +6,17 @@
 
 use super::cycle::*;
 use super::{ControllerConfig, Mode};
-use crate::Pose;
-use crate::camera::StereoRig;
 use crate::driver::{
     InMemoryManipulator, ManipulatorDriver, RayCastCamera, StereoFrame, StereoFrameSource,
 };
 use crate::driver::{JointState, Timestamp};
 use crate::error::{CycleError, DriverError};
 use crate::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics, solve_ik};
-use crate::tracker::TrackerConfig;
-use crate::tracker::grey::Rect;
 use ctwin_assets::catalog::{Catalog, MarkerDesign};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
+use ctwin_tracker::TrackerConfig;
 use nalgebra::Vector3;
 
 const DT: f64 = 1.0 / 60.0;
@@ -476,6 +476,7 @@ fn a_frozen_camera_is_recognised_and_its_repeated_frames_not_fed_back() {
                         first.right().clone(),
                     )
                     .map(Some)
+                    .map_err(DriverError::from)
                 }
             }
             let mut source = Repeat(&mut camera, &mut held, k);

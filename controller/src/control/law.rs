@@ -6,9 +6,9 @@
 //! [`register_controller`](crate::plugin::register_controller)).
 
 use super::{ArmGoal, ControlError, ControlOutput, Mode};
-use crate::Pose;
 use crate::driver::{JointState, Timestamp};
 use crate::kinematics::Configuration;
+use ctwin_geometry::Pose;
 use nalgebra::Vector6;
 
 /// The tracker's pose of an arm's marker in one frame.

@@ -6,11 +6,11 @@ use super::law::{ArmController, ControlInput};
 use super::timing::CameraTiming;
 use super::tracking::{OffsetFilter, apply_offset};
 use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeEvent};
-use crate::Pose;
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
 };
-use crate::pose::exp_so3;
+use ctwin_geometry::Pose;
+use ctwin_geometry::pose::exp_so3;
 use nalgebra::{Vector3, Vector6};
 
 /// What one control cycle decided.

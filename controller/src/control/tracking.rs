@@ -9,9 +9,9 @@
 //! predicted frames and the open-loop hand-over can go on using.
 
 use super::TrackingConfig;
-use crate::Pose;
 use crate::kinematics::pose_error;
-use crate::pose::exp_so3;
+use ctwin_geometry::Pose;
+use ctwin_geometry::pose::exp_so3;
 use nalgebra::{Vector3, Vector6};
 
 /// The vision − kinematics offset `[p_v − p_k; log(R_v R_kᵀ)]` in `{tc}` (m, rad), one

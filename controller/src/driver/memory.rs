@@ -1,10 +1,10 @@
 //! Tiny in-memory implementations of the driver traits, for tests and examples.
 
 use super::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
-use crate::camera::StereoRig;
 use crate::error::DriverError;
 use crate::kinematics::{Configuration, ConfigurationRate, JointLimits};
-use crate::tracker::grey::Rect;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use std::collections::VecDeque;
 
 /// An ideal manipulator: positions are reached at once, velocities are integrated exactly by
@@ -126,7 +126,7 @@ impl StereoFrameSource for InMemoryStereoSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tracker::grey::GreyImage;
+    use ctwin_geometry::grey::GreyImage;
     use nalgebra::Vector6;
 
     /// One cycle of a toy joint-space loop that talks only through the trait, as the

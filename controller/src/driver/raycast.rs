@@ -5,12 +5,12 @@
 //! controller crate alone.
 
 use super::{StereoFrame, StereoFrameSource, Timestamp};
-use crate::Pose;
-use crate::camera::StereoRig;
 use crate::error::DriverError;
-use crate::tracker::grey::Rect;
-use crate::tracker::synthetic::draw_markers_in;
 use ctwin_assets::catalog::MarkerDesign;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
+use ctwin_tracker::synthetic::draw_markers_in;
 
 /// What the next frame shows.
 type Exposure = (Timestamp, u64, Vec<(Pose, MarkerDesign)>);
@@ -78,5 +78,6 @@ impl StereoFrameSource for RayCastCamera {
             draw_markers_in(&self.rig.right, &right, &r, 3),
         )
         .map(Some)
+        .map_err(DriverError::from)
     }
 }

@@ -1,6 +1,6 @@
 use super::segment::segment_pose;
 use super::{Configuration, ManipulatorGeometry};
-use crate::pose::Pose;
+use ctwin_geometry::pose::Pose;
 use serde::{Deserialize, Serialize};
 
 /// Every frame of the manipulator in `{tc}` for one configuration (paper eq. 4).

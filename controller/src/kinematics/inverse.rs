@@ -2,7 +2,7 @@
 
 use super::{Configuration, ManipulatorGeometry, forward_kinematics, jacobian};
 use crate::error::KinematicsError;
-use crate::pose::{Pose, angle_error};
+use ctwin_geometry::pose::{Pose, angle_error};
 use nalgebra::{Matrix6, Vector6};
 use serde::{Deserialize, Serialize};
 

@@ -1,6 +1,6 @@
 use super::segment::{segment_derivatives, segment_pose};
 use super::{Configuration, ManipulatorGeometry};
-use crate::pose::Pose;
+use ctwin_geometry::pose::Pose;
 use nalgebra::{Matrix6, Vector3};
 
 /// The analytic 6×6 Jacobian `J` of eq. (5): `[v; ω] = J ψ̇`, with `v` the velocity of the
@@ -66,7 +66,7 @@ pub fn jacobian(geometry: &ManipulatorGeometry, q: &Configuration) -> Matrix6<f6
 mod tests {
     use super::*;
     use crate::kinematics::forward_kinematics;
-    use crate::pose::angle_error;
+    use ctwin_geometry::pose::angle_error;
     use nalgebra::Vector6;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

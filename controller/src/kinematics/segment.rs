@@ -10,8 +10,8 @@
 //! are evaluated without division by zero (products of `sinc` or series), so the Jacobian is
 //! smooth there; only the δ column vanishes, because δ is undefined for a straight segment.
 
-use crate::pose::Pose;
-use crate::pose::so3::sinc;
+use ctwin_geometry::pose::Pose;
+use ctwin_geometry::pose::so3::sinc;
 use nalgebra::{Rotation3, Unit, Vector3};
 
 /// `(1 − cos θ)/θ = 2 sin²(θ/2)/θ = (θ/2) sinc²(θ/2)`.

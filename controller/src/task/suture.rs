@@ -16,8 +16,8 @@
 //! `{jaw}` is the instrument's tip frame at the grasp point; at a grasp it has `{nd}`'s axes.
 
 use super::needle::NeedleGeometry;
-use crate::Pose;
-use crate::pose::angle_error;
+use ctwin_geometry::Pose;
+use ctwin_geometry::pose::angle_error;
 use nalgebra::{Point3, Rotation3, Vector3};
 use serde::{Deserialize, Serialize};
 

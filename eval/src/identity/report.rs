@@ -3,8 +3,8 @@
 
 use super::{DEPTH_BINS_MM, Draw, MarkerChoice, Outcome, Reading, TILT_BINS_DEG};
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::camera::StereoRig;
-use ctwin_controller::tracker::TrackStatus;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_tracker::TrackStatus;
 use serde::Serialize;
 
 /// Counts of one bin (or of all frames).

@@ -2,8 +2,8 @@
 //! facing the lens, not behind the hex key).
 
 use ctwin_assets::geometry::corner_positions;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{CameraModel, StereoRig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{CameraModel, StereoRig};
 use ctwin_render::scene::Occluder;
 use ctwin_render::{Roi, Scene};
 use nalgebra::Vector3;

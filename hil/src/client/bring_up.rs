@@ -6,8 +6,8 @@ use crate::HilError;
 use crate::convert;
 use crate::layout::arm;
 use crate::msgs::{RegionRequest, StringStamped};
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::Timestamp;
+use ctwin_geometry::camera::StereoRig;
 use std::time::{Duration, Instant};
 
 /// How long a bring-up command is given before it is sent again (then twice as long each

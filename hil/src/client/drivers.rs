@@ -8,14 +8,14 @@ use crate::msgs::{CameraInfo, JointState, RegionRequest};
 use crate::node::RosPublisher;
 use crate::robot_config::CommandKind;
 use ctwin_controller::DriverError;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{
     JawState, JointState as MeasuredJoints, ManipulatorDriver, StereoFrame, StereoFrameSource,
     Timestamp, check_position_command,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, JointLimits};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 

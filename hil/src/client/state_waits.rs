@@ -3,8 +3,8 @@
 
 use super::{RobotClient, Shared};
 use crate::HilError;
-use ctwin_controller::Pose;
 use ctwin_controller::driver::{JawState, JointState as MeasuredJoints, Timestamp};
+use ctwin_geometry::Pose;
 use std::time::{Duration, Instant};
 
 impl RobotClient {

@@ -9,7 +9,7 @@ use crate::convert::JOINT_NAMES;
 use crate::encoding::Encoding;
 use crate::layout::camera as camera_leaf;
 use ctwin_controller::control::GainMode;
-use ctwin_controller::toml_location::{Fields, FileError, read_file};
+use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use serde::Deserialize;
 use std::path::Path;
 use std::time::Duration;

@@ -1,5 +1,5 @@
 use super::*;
-use ctwin_controller::toml_location::FileError;
+use ctwin_geometry::toml_location::FileError;
 use std::path::Path;
 
 fn parse(source: &str) -> Result<RobotConfig, FileError> {

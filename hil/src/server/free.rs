@@ -16,7 +16,7 @@
 use super::{Command, Inbound, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::msgs::{RegionRequest, RosMessage};
-use ctwin_controller::camera::RectifiedCalibration;
+use ctwin_geometry::camera::RectifiedCalibration;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::RecvTimeoutError;

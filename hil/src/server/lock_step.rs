@@ -5,7 +5,7 @@ use super::{Inbound, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::msgs::{RegionRequest, RosMessage};
 use crate::{convert, server::Command};
-use ctwin_controller::camera::RectifiedCalibration;
+use ctwin_geometry::camera::RectifiedCalibration;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 

@@ -5,9 +5,9 @@ use super::{ImagePublisher, OperatingMode, RobotProcess, RobotServer};
 use crate::HilError;
 use crate::convert;
 use crate::msgs::{OperatingState, PoseWithCovarianceStamped, RegionRequest, StringStamped};
-use ctwin_controller::camera::RectifiedCalibration;
 use ctwin_controller::driver::Timestamp;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::camera::RectifiedCalibration;
+use ctwin_geometry::grey::Rect;
 
 impl RobotServer {
     pub(super) fn publish_operating_state(

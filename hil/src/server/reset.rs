@@ -5,7 +5,7 @@ use super::{RobotProcess, RobotServer};
 use crate::HilError;
 use crate::convert;
 use crate::msgs::{RosMessage, StringStamped};
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 
 /// A marker pose as an optical tracking system reports one: `ll_T_wm` at the frame's stamp,
 /// with the tracker's standard deviations of position (m) and orientation (rad).

@@ -21,9 +21,9 @@ use crate::view::LensView;
 use crate::{GpuContext, RenderError};
 use ctwin_assets::catalog::Catalog;
 use ctwin_assets::texture::{TextureMap, render_texture};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
-use ctwin_controller::pose::pose_to_glam_mat4;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::pose::pose_to_glam_mat4;
 use image::RgbImage;
 use wgpu::util::DeviceExt;
 

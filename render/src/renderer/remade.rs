@@ -4,7 +4,7 @@
 
 use super::StereoRenderer;
 use crate::{GpuContext, RenderError, RenderSettings};
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::camera::StereoRig;
 
 /// A renderer for the last rig and settings asked for, on a device opened once.
 #[derive(Default)]

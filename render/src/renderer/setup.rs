@@ -216,88 +216,87 @@ impl StereoRenderer {
             ..Default::default()
         });
         let margin = settings.sensor.blur_reach_px();
-        let make =
-            |cam: &ctwin_controller::camera::CameraModel| -> Result<LensTargets, RenderError> {
-                let view = LensView::new(cam, settings.supersampling, margin)?;
-                let lut = texture(
+        let make = |cam: &ctwin_geometry::camera::CameraModel| -> Result<LensTargets, RenderError> {
+            let view = LensView::new(cam, settings.supersampling, margin)?;
+            let lut = texture(
+                &gpu,
+                "lut",
+                cam.width,
+                cam.height,
+                wgpu::TextureFormat::Rg32Float,
+                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                1,
+                1,
+            );
+            gpu.queue.write_texture(
+                lut.as_image_copy(),
+                bytemuck::cast_slice(&view.lut),
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(cam.width * 8),
+                    rows_per_image: Some(cam.height),
+                },
+                wgpu::Extent3d {
+                    width: cam.width,
+                    height: cam.height,
+                    depth_or_array_layers: 1,
+                },
+            );
+            let render = wgpu::TextureUsages::RENDER_ATTACHMENT;
+            Ok(LensTargets {
+                colour: texture(
                     &gpu,
-                    "lut",
-                    cam.width,
-                    cam.height,
-                    wgpu::TextureFormat::Rg32Float,
-                    wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    "colour",
+                    view.width,
+                    view.height,
+                    COLOUR_FORMAT,
+                    render | wgpu::TextureUsages::TEXTURE_BINDING,
                     1,
                     1,
-                );
-                gpu.queue.write_texture(
-                    lut.as_image_copy(),
-                    bytemuck::cast_slice(&view.lut),
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(cam.width * 8),
-                        rows_per_image: Some(cam.height),
-                    },
-                    wgpu::Extent3d {
-                        width: cam.width,
-                        height: cam.height,
-                        depth_or_array_layers: 1,
-                    },
-                );
-                let render = wgpu::TextureUsages::RENDER_ATTACHMENT;
-                Ok(LensTargets {
-                    colour: texture(
-                        &gpu,
-                        "colour",
-                        view.width,
-                        view.height,
-                        COLOUR_FORMAT,
-                        render | wgpu::TextureUsages::TEXTURE_BINDING,
-                        1,
-                        1,
-                    ),
-                    linear_depth: texture(
-                        &gpu,
-                        "linear-depth",
-                        view.width,
-                        view.height,
-                        LINEAR_DEPTH_FORMAT,
-                        render | wgpu::TextureUsages::COPY_SRC,
-                        1,
-                        1,
-                    ),
-                    depth: texture(
-                        &gpu,
-                        "depth",
-                        view.width,
-                        view.height,
-                        DEPTH_FORMAT,
-                        render,
-                        1,
-                        1,
-                    ),
-                    msaa: (msaa > 1).then(|| {
-                        let target = |label, format| {
-                            multisampled_texture(
-                                &gpu,
-                                label,
-                                view.width,
-                                view.height,
-                                format,
-                                render,
-                                1,
-                                1,
-                                msaa,
-                            )
-                        };
-                        (
-                            target("colour-msaa", COLOUR_FORMAT),
-                            target("depth-msaa", DEPTH_FORMAT),
+                ),
+                linear_depth: texture(
+                    &gpu,
+                    "linear-depth",
+                    view.width,
+                    view.height,
+                    LINEAR_DEPTH_FORMAT,
+                    render | wgpu::TextureUsages::COPY_SRC,
+                    1,
+                    1,
+                ),
+                depth: texture(
+                    &gpu,
+                    "depth",
+                    view.width,
+                    view.height,
+                    DEPTH_FORMAT,
+                    render,
+                    1,
+                    1,
+                ),
+                msaa: (msaa > 1).then(|| {
+                    let target = |label, format| {
+                        multisampled_texture(
+                            &gpu,
+                            label,
+                            view.width,
+                            view.height,
+                            format,
+                            render,
+                            1,
+                            1,
+                            msaa,
                         )
-                    }),
-                    lut,
-                    view,
-                })
-            };
+                    };
+                    (
+                        target("colour-msaa", COLOUR_FORMAT),
+                        target("depth-msaa", DEPTH_FORMAT),
+                    )
+                }),
+                lut,
+                view,
+            })
+        };
         let lenses = [make(&rig.left)?, make(&rig.right)?];
         let side = crate::tissue::SIZE;
         let tissue = texture(

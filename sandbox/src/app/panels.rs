@@ -1,8 +1,8 @@
 //! The status panel and the live plots, and the texts and colours they share.
 
 use crate::session::Snapshot;
-use ctwin_controller::Pose;
 use ctwin_controller::control::Mode;
+use ctwin_geometry::Pose;
 use egui::Color32;
 
 pub(super) fn speed_text(speed: f64) -> String {

@@ -3,12 +3,12 @@
 
 use super::Session;
 use super::views::Orbit;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{CameraModel, StereoRig};
 use ctwin_controller::control::{CycleOutcome, Mode};
 use ctwin_controller::kinematics::Configuration;
-use ctwin_controller::tracker::{LossReason, TrackStatus};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{CameraModel, StereoRig};
 use ctwin_scenarios::stats::pose_gap;
+use ctwin_tracker::{LossReason, TrackStatus};
 use ctwin_twin::{GroundTruth, KeyOverMarker};
 use image::RgbImage;
 use nalgebra::{Point3, Vector3};
@@ -175,7 +175,7 @@ pub(super) fn axes_in(
     Some(out)
 }
 
-fn marker_overlay(rig: &StereoRig, e: &ctwin_controller::tracker::MarkerEstimate) -> MarkerOverlay {
+fn marker_overlay(rig: &StereoRig, e: &ctwin_tracker::MarkerEstimate) -> MarkerOverlay {
     let axes = e.ll_t_wm.map_or([None, None], |ll_t_wm| {
         [
             axes_in(&rig.left, &ll_t_wm, 0.006),

@@ -11,8 +11,8 @@
 
 use super::Orbit;
 use super::views::paste_region;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::{RemadeRenderer, RenderSettings, Scene};
 use ctwin_twin::{RenderedRegion, WholeViewRequest};
 use image::RgbImage;

@@ -4,8 +4,8 @@
 use super::snapshot::{ArmView, StereoView, axes_in, mean_into};
 use super::view_worker::OrbitRequest;
 use super::{ORBIT_SIZE, Session, VIEW_SCALE};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
 use ctwin_render::{RenderSettings, StereoRenderer};
 use ctwin_scenarios::spec::LoopSpec;
 use ctwin_twin::GroundTruth;

@@ -4,8 +4,8 @@
 //! twin between frames.
 
 use ctwin_controller::control::Mode;
-use ctwin_controller::tracker::TrackStatus;
 use ctwin_sandbox::{Engine, SandboxApp, Session};
+use ctwin_tracker::TrackStatus;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 

@@ -5,8 +5,8 @@
 use crate::scenario::{Randomize, Scenario};
 use crate::seeded::Stream;
 use crate::spec::SutureDraw;
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{CameraModel, Intrinsics, StereoRig};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{CameraModel, Intrinsics, StereoRig};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 

@@ -13,10 +13,10 @@ pub use suture::{PhaseRecord, SutureFrame, SutureOutcome, SutureRecord, SutureTr
 
 use crate::spec::LoopSpec;
 use crate::stats::pose_gap;
-use ctwin_controller::Pose;
 use ctwin_controller::control::{CycleCounters, Mode, ModeEvent};
 use ctwin_controller::kinematics::Configuration;
-use ctwin_controller::tracker::LossReason;
+use ctwin_geometry::Pose;
+use ctwin_tracker::LossReason;
 use serde::Serialize;
 
 /// One arm in one frame of the record.
@@ -78,7 +78,7 @@ pub struct StageTimes {
     pub sim: f64,
 }
 
-/// The tracker's stages of one frame (s), from [`ctwin_controller::tracker::TrackTimings`].
+/// The tracker's stages of one frame (s), from [`ctwin_tracker::TrackTimings`].
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct TrackerStageTimes {
     /// Following the markers reported a moment ago from their predicted poses.
@@ -94,10 +94,7 @@ pub struct TrackerStageTimes {
 }
 
 impl TrackerStageTimes {
-    pub(crate) fn from_timings(
-        t: &ctwin_controller::tracker::TrackTimings,
-        markers: usize,
-    ) -> Self {
+    pub(crate) fn from_timings(t: &ctwin_tracker::TrackTimings, markers: usize) -> Self {
         Self {
             follow: t.follow,
             followed_share: t.followed as f64 / markers.max(1) as f64,

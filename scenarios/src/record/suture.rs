@@ -1,9 +1,9 @@
 //! The record and figures of a suture run.
 
 use crate::spec::SutureSpec;
-use ctwin_controller::Pose;
 use ctwin_controller::control::Mode;
 use ctwin_controller::task::{SutureFailure, SuturePhase};
+use ctwin_geometry::Pose;
 use ctwin_sim::task::{JawContacts, TaskEvent, TissueEvent};
 use ctwin_twin::{CouplingStats, Twin};
 use nalgebra::Point3;

@@ -8,8 +8,8 @@
 
 use super::{FrameRecord, Recorder, WholeView};
 use crate::record::{Sample, SutureFrame};
-use ctwin_controller::Pose;
 use ctwin_controller::control::{ArmGoal, CycleReport};
+use ctwin_geometry::Pose;
 use ctwin_render::{RemadeRenderer, Scene};
 use ctwin_twin::{ArmTruth, RenderedRegion, WholeViewRequest};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};

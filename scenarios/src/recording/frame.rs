@@ -7,7 +7,7 @@ use super::{
     CycleState, FrameRecord, Recorder, SutureState, WholeView, encode, log_json, region_calibration,
 };
 use crate::record::SutureFrame;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::grey::Rect;
 use foxglove::schemas::{CompressedImage, FrameTransforms};
 
 impl Recorder {

@@ -35,12 +35,12 @@ pub mod records;
 
 use crate::record::Sample;
 use crate::spec::{ImageEncoding, ImageOptions, KnownLoad};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::{ArmGoal, ArmSetup, CycleReport, ModeEvent};
-use ctwin_controller::tracker::TrackerConfig;
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::Rect;
 use ctwin_render::Scene;
+use ctwin_tracker::TrackerConfig;
 use ctwin_twin::{ArmTruth, RenderedRegion};
 use foxglove::schemas::{CameraCalibration, CompressedImage, FrameTransforms};
 use foxglove::{Channel, Context, McapWriterHandle, PartialMetadata, RawChannel, Schema};
@@ -228,7 +228,7 @@ fn log_json(channel: &RawChannel, value: &impl Serialize, ns: u64) -> anyhow::Re
 
 /// The calibration message of `lens` for an image of `region` of its frame.
 fn region_calibration(
-    lens: &ctwin_controller::camera::LensCalibration,
+    lens: &ctwin_geometry::camera::LensCalibration,
     frame: &str,
     region: &Rect,
     time: f64,

@@ -11,11 +11,11 @@
 
 use crate::spec::KnownLoad;
 use ctwin_assets::catalog::{Catalog, CatalogError};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
 use ctwin_controller::control::{ArmSetup, ControllerConfig, Mode};
 use ctwin_controller::kinematics::ManipulatorGeometry;
-use ctwin_controller::tracker::TrackerConfig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
+use ctwin_tracker::TrackerConfig;
 use serde::{Deserialize, Serialize};
 
 /// Version of these records.
@@ -71,7 +71,7 @@ impl RigRecord {
     }
 
     /// The rig again, validated as any calibration is.
-    pub fn rig(&self) -> Result<StereoRig, ctwin_controller::CameraError> {
+    pub fn rig(&self) -> Result<StereoRig, ctwin_geometry::CameraError> {
         let lens = |l: &LensRecord| CameraModel::new(l.width, l.height, l.intrinsics, l.distortion);
         StereoRig::new(lens(&self.left)?, lens(&self.right)?, self.ll_t_rl)
     }

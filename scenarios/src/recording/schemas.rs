@@ -1,7 +1,7 @@
 //! Foxglove's schemas from ctwin's types: time stamps, poses, frame transforms and the scene
 //! as a `SceneUpdate`.
 
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use ctwin_render::Scene;
 use ctwin_render::scene::Occluder;
 use foxglove::schemas::{

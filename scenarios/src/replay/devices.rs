@@ -4,12 +4,12 @@
 
 use super::reader::RecordedFrame;
 use ctwin_controller::DriverError;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::driver::{
     JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use std::collections::VecDeque;
 
 /// Recorded frames played in order; a frame recorded without images does not come (the
@@ -87,6 +87,7 @@ impl StereoFrameSource for RecordedFrames {
             grey(right, rr)?,
         )
         .map(Some)
+        .map_err(DriverError::from)
     }
 }
 

@@ -8,14 +8,15 @@ use crate::record::FaultCounts;
 use crate::seeded::Stream;
 use crate::spec::Faults;
 use ctwin_controller::CycleError;
-use ctwin_controller::camera::StereoRig;
+use ctwin_controller::DriverError;
 use ctwin_controller::control::{ArmGoal, ControlCycle, CycleReport, MotionLimits};
 use ctwin_controller::driver::{
     JawState, JointState, ManipulatorDriver, StereoFrame, StereoFrameSource,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, ManipulatorGeometry};
-use ctwin_controller::tracker::grey::{GreyImage, Rect};
-use ctwin_controller::{DriverError, Pose};
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
+use ctwin_geometry::grey::{GreyImage, Rect};
 use nalgebra::{Vector3, Vector6};
 use std::cell::RefCell;
 use std::collections::VecDeque;
@@ -242,6 +243,7 @@ fn map_images(
         f(frame.left())?,
         f(frame.right())?,
     )
+    .map_err(DriverError::from)
 }
 
 /// `img` with a band of `rows` rows read as black, starting at the fraction `at` of its

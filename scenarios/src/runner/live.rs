@@ -1,7 +1,7 @@
 //! What an interactive session changes while the loop runs.
 
-use ctwin_controller::Pose;
 use ctwin_controller::control::ArmGoal;
+use ctwin_geometry::Pose;
 use ctwin_twin::KeyOverMarker;
 
 /// What an interactive session changes while the loop runs (the sandbox); the defaults

@@ -64,7 +64,7 @@ pub struct LoopRunner {
     /// frame is measured against the tip when it was exposed).
     past_truths: std::collections::VecDeque<(
         ctwin_controller::driver::Timestamp,
-        Vec<ctwin_controller::Pose>,
+        Vec<ctwin_geometry::Pose>,
     )>,
 }
 
@@ -377,7 +377,7 @@ impl LoopRunner {
         &self,
         stamp: ctwin_controller::driver::Timestamp,
         a: usize,
-    ) -> Option<ctwin_controller::Pose> {
+    ) -> Option<ctwin_geometry::Pose> {
         self.past_truths
             .iter()
             .min_by_key(|(s, _)| s.0.abs_diff(stamp.0))

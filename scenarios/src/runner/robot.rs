@@ -12,7 +12,7 @@ use crate::spec::{ImageOptions, LoopSpec, Recording};
 use anyhow::Context;
 use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome, CycleReport};
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
-use ctwin_controller::tracker::grey::Rect;
+use ctwin_geometry::grey::Rect;
 use ctwin_hil::HilError;
 use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
 use ctwin_hil::layout::RobotLayout;

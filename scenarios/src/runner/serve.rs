@@ -10,10 +10,10 @@ use super::{build_twin, occluder_in_frame};
 use crate::record::SutureTruth;
 use crate::spec::LoopSpec;
 use anyhow::Context;
-use ctwin_controller::Pose;
 use ctwin_controller::driver::{ManipulatorDriver, StereoFrameSource, Timestamp};
-use ctwin_controller::tracker::MarkerPoseSource;
+use ctwin_geometry::Pose;
 use ctwin_hil::server::{RobotProcess, TrackedMarker};
+use ctwin_tracker::MarkerPoseSource;
 use ctwin_twin::{GroundTruth, Twin};
 
 pub use reset::{ResetAnswer, ResetRequest};

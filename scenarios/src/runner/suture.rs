@@ -6,11 +6,11 @@
 
 use crate::record::{SutureFrame, SutureOutcome, SutureRecord, SutureTruth};
 use crate::spec::{LoopSpec, SutureSpec};
-use ctwin_controller::Pose;
 use ctwin_controller::control::{ArmGoal, CycleReport};
 use ctwin_controller::driver::ManipulatorDriver;
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics};
 use ctwin_controller::task::{ArmView, SutureCommand, SutureFailure, SuturePhase, SutureTask};
+use ctwin_geometry::Pose;
 
 /// The robot's side of one suture run: the task and what it keeps between frames.
 pub(super) struct SutureSession {

@@ -6,9 +6,9 @@ use super::tables::*;
 use super::{ArmScenario, PathKind};
 use crate::plant_file::load_plant_file;
 use crate::units::pose_from_mm_rpy_deg;
-use ctwin_controller::Pose;
 use ctwin_controller::control::{ControllerConfig, GainMode};
-use ctwin_controller::toml_location::FileError;
+use ctwin_geometry::Pose;
+use ctwin_geometry::toml_location::FileError;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
 use std::path::Path;
 

@@ -34,7 +34,7 @@
 //! Every range is `[low, high]` with `low ≤ high`; scales and widths are ≥ 0.
 
 use super::tables::{CampaignTable, MarkerIds, RandomizeTable};
-use ctwin_controller::toml_location::{Fields, FileError};
+use ctwin_geometry::toml_location::{Fields, FileError};
 use serde::Serialize;
 use toml::Spanned;
 

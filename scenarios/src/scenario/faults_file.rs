@@ -27,7 +27,7 @@
 
 use super::tables::{FaultsTable, WindowSpec};
 use crate::spec::Faults;
-use ctwin_controller::toml_location::{Fields, FileError};
+use ctwin_geometry::toml_location::{Fields, FileError};
 use toml::Spanned;
 
 /// Checks a `[start_s, end_s]` window of a field.

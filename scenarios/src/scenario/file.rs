@@ -9,9 +9,9 @@ use super::{ArmScenario, PathKind, Scenario};
 use super::{campaign_file, faults_file};
 use crate::spec::SutureSpec;
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
 use ctwin_controller::task::SutureTask;
-use ctwin_controller::toml_location::{Fields, FileError, read_file};
+use ctwin_geometry::Pose;
+use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use ctwin_render::RenderSettings;
 use std::path::Path;
 

@@ -24,7 +24,7 @@
 //! segment2_length_mm = 25.0
 //! tip_offset_mm = 15.0
 //! [camera]
-//! rig = "../../controller/rigs/default.toml"   # stereo rig file, relative to this file
+//! rig = "../../geometry/rigs/default.toml"   # stereo rig file, relative to this file
 //! tracker_rig = "wrong.toml"     # the calibration the tracker believes (the rig)
 //! position_mm = [-35.0, 0.0, 100.0]  # left lens in {tc} (in {world} with [[arm]])
 //! look_at_mm = [25.0, 0.0, 100.0]    # where its optical axis points
@@ -126,12 +126,12 @@ pub use file::{load_scenario, parse_scenario};
 pub use paths::{cube_path, waypoint_path};
 
 use crate::spec::{ArmSpec, Faults, ImageOptions, LoopSpec, Occlusion, Recording};
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::ControllerConfig;
-use ctwin_controller::tracker::TrackerConfig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::RenderSettings;
 use ctwin_sim::manipulator::{ArmParameters, Mismatch};
+use ctwin_tracker::TrackerConfig;
 
 /// Seconds a cube or waypoint run holds its first target before the path starts; the
 /// following error is taken after it (the paper's runs start from a settled tip).

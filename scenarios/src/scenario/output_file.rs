@@ -4,7 +4,7 @@ use super::reader::Reader;
 use super::tables::*;
 use super::{ArmScenario, OcclusionWindow, OutputOptions};
 use crate::spec::{ImageEncoding, ImageOptions};
-use ctwin_controller::toml_location::FileError;
+use ctwin_geometry::toml_location::FileError;
 use toml::Spanned;
 
 impl Reader<'_> {

@@ -4,7 +4,7 @@ use super::reader::Reader;
 use super::tables::*;
 use super::{DEFAULT_ANGULAR_SPEED, Leg, PathKind};
 use crate::units::pose_from_mm_rpy_deg;
-use ctwin_controller::toml_location::FileError;
+use ctwin_geometry::toml_location::FileError;
 use toml::Spanned;
 
 impl Reader<'_> {

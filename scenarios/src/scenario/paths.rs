@@ -2,7 +2,7 @@
 //! after a settling hold.
 
 use super::{Leg, SETTLE_S};
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// Targets from `start` along straight `legs` (position linear, orientation slerped), each

@@ -1,7 +1,7 @@
 //! The checks of one scenario file, shared by every table's reader.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::toml_location::{Fields, FileError};
+use ctwin_geometry::toml_location::{Fields, FileError};
 use std::path::Path;
 use toml::Spanned;
 

@@ -35,7 +35,7 @@
 
 use crate::spec::SutureSpec;
 use ctwin_controller::task::{NeedleGeometry, SuturePlan};
-use ctwin_controller::toml_location::{Fields, FileError};
+use ctwin_geometry::toml_location::{Fields, FileError};
 use ctwin_sim::task::TaskSpec;
 use serde::Deserialize;
 use toml::Spanned;

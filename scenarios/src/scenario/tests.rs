@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::spec::{ImageEncoding, default_tc_t_ll};
-use ctwin_controller::camera::load_rig;
+use ctwin_geometry::camera::load_rig;
 use nalgebra::Vector3;
 use std::path::Path;
 
@@ -187,10 +187,7 @@ fn the_camera_marker_mounting_and_outputs_come_from_the_file() {
     assert!((ll.rotation * Vector3::y() - Vector3::y()).norm() < 1e-12);
     assert!((ll.translation - Vector3::new(-0.035, 0.0, 0.1)).norm() < 1e-12);
 
-    let rig = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../controller/rigs/default.toml"
-    );
+    let rig = concat!(env!("CARGO_MANIFEST_DIR"), "/../geometry/rigs/default.toml");
     let text = GOOD.replace(
         "[control]",
         &format!(

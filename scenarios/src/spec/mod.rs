@@ -9,12 +9,12 @@ pub use faults::Faults;
 pub use images::{ImageEncoding, ImageOptions};
 pub use suture::{SutureDraw, SutureSpec};
 
-use ctwin_controller::Pose;
-use ctwin_controller::camera::StereoRig;
 use ctwin_controller::control::{ArmGoal, ControllerConfig};
-use ctwin_controller::tracker::TrackerConfig;
+use ctwin_geometry::Pose;
+use ctwin_geometry::camera::StereoRig;
 use ctwin_render::RenderSettings;
 use ctwin_sim::manipulator::ArmParameters;
+use ctwin_tracker::TrackerConfig;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;

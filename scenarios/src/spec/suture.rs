@@ -1,7 +1,7 @@
 //! What a suture run does beside its two arms.
 
-use ctwin_controller::Pose;
 use ctwin_controller::task::{SuturePlan, SutureTask};
+use ctwin_geometry::Pose;
 use ctwin_sim::task::TaskSpec;
 
 /// What a suture run does beside its two arms. The phantom frame `{ph}` is the grape's

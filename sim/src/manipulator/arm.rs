@@ -6,8 +6,8 @@ use crate::SimError;
 use crate::rod::{
     Chain, CurvaturePiece, Element, RigidBody, Rod, Solution, Stiffness, WarmStart, Wrench, solve,
 };
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate, Frames};
+use ctwin_geometry::Pose;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 

@@ -4,11 +4,12 @@
 use super::arm::{ArmLoad, ArmSim, ArmState};
 use super::params::ArmParameters;
 use crate::SimError;
+use ctwin_controller::DriverError;
 use ctwin_controller::driver::{
     JawState, JointState, ManipulatorDriver, Timestamp, check_position_command,
 };
 use ctwin_controller::kinematics::{Configuration, ConfigurationRate};
-use ctwin_controller::{DriverError, Pose};
+use ctwin_geometry::Pose;
 
 /// The gripper of a simulated instrument: its opening moves towards the commanded one at a
 /// bounded rate. Defaults: 0–60° of opening, 180°/s (a needle driver closes in a third of a

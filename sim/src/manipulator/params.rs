@@ -53,8 +53,8 @@
 
 use super::super::rod::{ConstitutiveModel, SolverOptions};
 use crate::SimError;
-use ctwin_controller::Pose;
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry};
+use ctwin_geometry::Pose;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 

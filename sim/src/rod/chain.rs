@@ -3,7 +3,7 @@
 
 use super::material::{ConstitutiveModel, Stiffness, positive};
 use crate::SimError;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 

@@ -8,7 +8,7 @@ use super::ode::{self, Node};
 use super::shooting::SolverOptions;
 use crate::SimError;
 use crate::pose_math::Mat3;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Vector3, Vector6};
 
 pub(super) enum Step {

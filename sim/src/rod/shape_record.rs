@@ -2,7 +2,7 @@
 //! converged shape never needs an integration of its own.
 
 use super::ode;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 /// The value part of every node of the last integration, so that the converged shape never

@@ -15,7 +15,7 @@ use super::ode;
 use super::plan::{Plan, Step, plan};
 use super::shape_record::Recorder;
 use crate::SimError;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Matrix6, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 

@@ -18,8 +18,8 @@
 //! The base is clamped at the origin with identity orientation (tangent +z).
 
 use super::{Chain, ConstitutiveModel, CurvaturePiece, Element, Rod, Stiffness, Wrench};
-use ctwin_controller::Pose;
-use ctwin_controller::toml_location::{Fields, FileError, read_file};
+use ctwin_geometry::Pose;
+use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use nalgebra::Vector3;
 use serde::Deserialize;
 use std::path::Path;

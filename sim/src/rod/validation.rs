@@ -14,7 +14,7 @@
 
 use super::*;
 use crate::SimError;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::Vector3;
 
 fn nitinol(radius: f64) -> Stiffness {

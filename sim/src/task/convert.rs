@@ -1,6 +1,6 @@
 //! ctwin's `f64` poses and points to rapier's `f32` ones and back.
 
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
 

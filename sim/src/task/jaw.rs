@@ -21,7 +21,7 @@
 
 use crate::SimError;
 use crate::rod::Wrench;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Rotation3, Vector3};
 use rapier3d::math::{Pose as RPose, Rotation as RRotation, Vector as RVector};
 use rapier3d::parry::query;

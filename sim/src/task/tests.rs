@@ -2,7 +2,7 @@
 
 use super::tissue::TissueEvent;
 use super::*;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Rotation3, Vector3};
 
 const DT: f64 = 1.0 / 60.0;

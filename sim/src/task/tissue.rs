@@ -10,7 +10,7 @@
 
 use super::needle::NeedleSpec;
 use crate::SimError;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 

@@ -2,9 +2,9 @@
 //! holds the tip many times closer to its target than open loop, and an occlusion makes the
 //! controller bridge on the kinematic prediction and come back, with the error bounded.
 
-use ctwin_controller::Pose;
 use ctwin_controller::control::{Mode, ModeCause};
 use ctwin_controller::kinematics::{Configuration, ManipulatorGeometry, forward_kinematics};
+use ctwin_geometry::Pose;
 use ctwin_render::RenderSettings;
 use ctwin_scenarios::runner::run;
 use ctwin_scenarios::spec::{ArmSpec, LoopSpec, Occlusion};

@@ -8,12 +8,12 @@
 //! resolved-rate P law through the controller's Jacobian, so that the test is about the
 //! coupling, not the tracker.
 
-use ctwin_controller::Pose;
 use ctwin_controller::driver::ManipulatorDriver;
 use ctwin_controller::kinematics::{
     ConfigurationRate, jacobian, pose_error, singularity_robust_inverse,
 };
 use ctwin_controller::task::SutureTask;
+use ctwin_geometry::Pose;
 use ctwin_scenarios::scenario::load_scenario;
 use ctwin_sim::manipulator::SimulatedJaw;
 use ctwin_sim::task::TaskWorld;

@@ -1,5 +1,6 @@
-//! docs/design.md §1 as a test. Every arrow between ctwin's crates points down its layers (assets;
-//! controller; sim, render, hil; twin; scenarios; identify, eval, sandbox; cli and tests), so
+//! docs/design.md §1 as a test. Every arrow between ctwin's crates points down its layers
+//! (geometry, assets; tracker; controller; sim, render, hil; twin; scenarios; identify, eval,
+//! sandbox; cli and tests), so
 //! the graph has no cycle and each crate builds without anything above it. The controller runs
 //! on the real robot: its tree holds no simulator, renderer, wgpu, rapier or transport. `sim`
 //! and `render` never depend on each other; only the twin wires them. The GUI stack (eframe,
@@ -118,18 +119,20 @@ fn assert_free_of(g: &Graph, krate: &str, forbidden: &[&str]) {
 
 /// ctwin's crates by layer: a crate may depend only on crates of lower layers.
 const LAYERS: &[(&str, u32)] = &[
+    ("ctwin-geometry", 0),
     ("ctwin-assets", 0),
-    ("ctwin-controller", 1),
-    ("ctwin-sim", 2),
-    ("ctwin-render", 2),
-    ("ctwin-hil", 2),
-    ("ctwin-twin", 3),
-    ("ctwin-scenarios", 4),
-    ("ctwin-identify", 5),
-    ("ctwin-eval", 5),
-    ("ctwin-sandbox", 5),
-    ("ctwin-cli", 6),
-    ("ctwin-tests", 6),
+    ("ctwin-tracker", 1),
+    ("ctwin-controller", 2),
+    ("ctwin-sim", 3),
+    ("ctwin-render", 3),
+    ("ctwin-hil", 3),
+    ("ctwin-twin", 4),
+    ("ctwin-scenarios", 5),
+    ("ctwin-identify", 6),
+    ("ctwin-eval", 6),
+    ("ctwin-sandbox", 6),
+    ("ctwin-cli", 7),
+    ("ctwin-tests", 7),
 ];
 
 /// The window toolkit and its GUI stack: only the sandbox (and the CLI above it) may hold them.
@@ -173,6 +176,30 @@ fn every_arrow_between_ctwin_crates_points_to_a_lower_layer() {
     }
 }
 
+/// The geometry is the ground floor; the tracker stands on it and the marker designs alone.
+#[test]
+fn geometry_depends_on_no_ctwin_crate_and_the_tracker_on_geometry_and_assets_alone() {
+    let g = graph();
+    let ctwin = |krate: &str| -> BTreeSet<String> {
+        g.closure(krate)
+            .into_iter()
+            .filter(|n| n.starts_with("ctwin-"))
+            .collect()
+    };
+    assert!(
+        ctwin("ctwin-geometry").is_empty(),
+        "{:?}",
+        ctwin("ctwin-geometry")
+    );
+    assert_eq!(
+        ctwin("ctwin-tracker"),
+        BTreeSet::from(["ctwin-assets".to_string(), "ctwin-geometry".to_string()])
+    );
+    for krate in ["ctwin-geometry", "ctwin-tracker"] {
+        assert_free_of(&g, krate, &["wgpu", "rapier3d", "zenoh", "egui", "mcap"]);
+    }
+}
+
 #[test]
 fn controller_depends_on_no_simulator_renderer_or_gpu() {
     let g = graph();
@@ -191,7 +218,13 @@ fn controller_depends_on_no_simulator_renderer_or_gpu() {
             "zenoh",
         ],
     );
-    assert!(g.closure("ctwin-controller").contains("ctwin-assets"));
+    let controller = g.closure("ctwin-controller");
+    for needed in ["ctwin-assets", "ctwin-geometry", "ctwin-tracker"] {
+        assert!(
+            controller.contains(needed),
+            "ctwin-controller should depend on {needed}"
+        );
+    }
 }
 
 #[test]

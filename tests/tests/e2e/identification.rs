@@ -44,7 +44,7 @@ fn true_plant() -> PlantValues {
 
 struct Fixture {
     result: Identification,
-    true_ll_t_tc: ctwin_controller::Pose,
+    true_ll_t_tc: ctwin_geometry::Pose,
 }
 
 fn fixture() -> &'static Fixture {

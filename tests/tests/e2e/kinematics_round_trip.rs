@@ -26,7 +26,7 @@ fn fk_then_ik_returns_the_same_tip_pose() {
             "case {i}"
         );
         assert!(
-            ctwin_controller::pose::angle_error(&reached.rotation, &target.rotation).norm() < 1e-7
+            ctwin_geometry::pose::angle_error(&reached.rotation, &target.rotation).norm() < 1e-7
         );
     }
 }

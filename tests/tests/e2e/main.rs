@@ -11,6 +11,7 @@ mod fuzz_corpus;
 mod identification;
 mod kinematics_round_trip;
 mod marker_identity;
+mod module_cycles;
 mod parser_properties;
 mod plugins;
 mod suture;

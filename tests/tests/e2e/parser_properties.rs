@@ -3,8 +3,8 @@
 //! parser panics, a non-finite number is refused at the line that holds it, and every error
 //! names a line of the file.
 
-use ctwin_controller::camera::parse_rig;
-use ctwin_controller::toml_location::FileError;
+use ctwin_geometry::camera::parse_rig;
+use ctwin_geometry::toml_location::FileError;
 use ctwin_hil::msgs::{Header, JointState, RosMessage, Time};
 use ctwin_scenarios::plant_file::parse_plant_file;
 use ctwin_scenarios::scenario::parse_scenario;
@@ -20,7 +20,7 @@ type Parser = fn(&str, &Path) -> Result<(), FileError>;
 fn shipped() -> Vec<(PathBuf, Parser)> {
     let root = workspace_root();
     let mut files: Vec<(PathBuf, Parser)> = vec![
-        (root.join("controller/rigs/default.toml"), |s, p| {
+        (root.join("geometry/rigs/default.toml"), |s, p| {
             parse_rig(s, p).map(drop)
         }),
         (root.join("render/scenes/example.toml"), |s, p| {

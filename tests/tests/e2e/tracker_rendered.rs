@@ -3,14 +3,14 @@
 //! apart, and the region-of-interest loop keeps a moving marker.
 
 use ctwin_assets::catalog::Catalog;
-use ctwin_controller::Pose;
-use ctwin_controller::tracker::grey::GreyImage;
-use ctwin_controller::tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
 use ctwin_eval::{
     Bench, Noise, Placement, ll_t_wm, marker_scene, markers_only_scene, occluder_over, pose_error,
     settings, visible_corners,
 };
+use ctwin_geometry::Pose;
+use ctwin_geometry::grey::GreyImage;
 use ctwin_render::Roi;
+use ctwin_tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
 
 fn placement(depth_mm: f64, tilt_deg: f64, roll_deg: f64) -> Placement {
     Placement {

@@ -41,7 +41,7 @@ fn both_arms_converge_and_no_frame_swaps_their_markers() {
     // Every vision pose is this arm's own tip, never the other's: the two tips stay more
     // than 40 mm apart, and each arm's vision stays within 10 mm of its own (the tracker's
     // rare outliers reach 2–4 mm; a swapped identity would be off by the whole distance).
-    let world = |k: usize, p: &ctwin_controller::Pose| spec.arms[k].params.world_t_tc * *p;
+    let world = |k: usize, p: &ctwin_geometry::Pose| spec.arms[k].params.world_t_tc * *p;
     for (k, arm) in record.arms.iter().enumerate() {
         let other = &record.arms[1 - k];
         for (s, o) in arm.samples.iter().zip(&other.samples) {

@@ -3,14 +3,14 @@
 
 use super::history::{ArmHistory, NotInHistory};
 use super::{ArmCycle, ArmGoal, CycleCounters};
-use crate::Pose;
 use crate::control::law::{ArmController, ControlInput, VisionPose};
 use crate::control::pose_controller::ControlOutput;
 use crate::driver::{JointState, ManipulatorDriver, Timestamp};
 use crate::error::{CycleError, DriverError};
 use crate::kinematics::ConfigurationRate;
-use crate::tracker::roi::LostMarkerRegion;
-use crate::tracker::{MarkerEstimate, MarkerPoseSource, RoiHint};
+use ctwin_geometry::Pose;
+use ctwin_tracker::roi::LostMarkerRegion;
+use ctwin_tracker::{MarkerEstimate, MarkerPoseSource, RoiHint};
 
 /// One arm of the cycle: its controller, registration and what it remembers between frames.
 pub(super) struct ArmLoop {

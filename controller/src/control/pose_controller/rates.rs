@@ -3,12 +3,12 @@
 //! nominal IK.
 
 use super::PoseController;
-use crate::Pose;
 use crate::control::ControlError;
 use crate::control::tracking::ahead_of;
 use crate::kinematics::{
     Configuration, jacobian, pose_error, singularity_robust_inverse, solve_ik,
 };
+use ctwin_geometry::Pose;
 use nalgebra::{Matrix6, Vector6};
 
 impl PoseController {

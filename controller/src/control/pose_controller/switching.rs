@@ -2,9 +2,9 @@
 //! mode it leaves the controller in, and the anchor that predictions start from.
 
 use super::PoseController;
-use crate::Pose;
 use crate::control::{Mode, ModeCause, ModeEvent};
 use crate::kinematics::pose_error;
+use ctwin_geometry::Pose;
 
 impl PoseController {
     /// Eq. (7) on the tracker's pose, unless it is not finite or jumps impossibly far from

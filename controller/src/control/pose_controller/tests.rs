@@ -87,7 +87,8 @@ fn closed_loop_removes_the_model_mismatch_that_open_loop_keeps() {
         closed.step(&t, true);
     }
     let (e_open, e_closed) = (position_error(&open, &t), position_error(&closed, &t));
-    let r_closed = crate::pose::angle_error(&closed.true_tip().rotation, &t.rotation).norm();
+    let r_closed =
+        ctwin_geometry::pose::angle_error(&closed.true_tip().rotation, &t.rotation).norm();
     eprintln!(
         "after 10 s: open loop {:.3} mm, closed loop {:.3} mm / {:.3}°",
         e_open * 1e3,
@@ -405,7 +406,9 @@ fn target_feed_forward_removes_the_lag_behind_a_moving_target() {
             l.step(&t, true);
             if k >= 120 {
                 p = p.max(position_error(&l, &t));
-                r = r.max(crate::pose::angle_error(&l.true_tip().rotation, &t.rotation).norm());
+                r = r.max(
+                    ctwin_geometry::pose::angle_error(&l.true_tip().rotation, &t.rotation).norm(),
+                );
             }
         }
         (p, r)

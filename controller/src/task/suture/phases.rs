@@ -2,7 +2,7 @@
 //! phase's goals, jaw commands and operation transitions, and when it ends.
 
 use super::{ArmView, SutureCommand, SutureFailure, SuturePhase, SutureTask};
-use crate::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::Point3;
 
 /// What the arms are told this cycle: goals (`ph_T_tip`), jaw commands (rad) and which arm

@@ -6,9 +6,9 @@
 //! Units are SI throughout; poses are `[x, y, z, qx, qy, qz, qw]` (m, unit quaternion).
 
 use crate::spec::LoopSpec;
-use ctwin_controller::Pose;
 use ctwin_controller::control::ArmSetup;
 use ctwin_controller::driver::Timestamp;
+use ctwin_geometry::Pose;
 use serde::{Deserialize, Serialize};
 
 /// The heaviest tip load a reset may ask for (kg): beyond it the rod model leaves the range it

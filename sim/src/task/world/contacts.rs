@@ -3,7 +3,7 @@
 use super::super::convert::to_rapier;
 use super::super::jaw::{WireSamples, jaw_contacts};
 use super::{JawInput, TaskWorld};
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Vector3};
 
 impl TaskWorld {

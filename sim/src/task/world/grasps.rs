@@ -104,7 +104,7 @@ impl TaskWorld {
             let world_t_held = world_t_nd * g.nd_t_jaw;
             let stretch = world_t_jaw.translation - world_t_held.translation;
             let twist =
-                ctwin_controller::pose::angle_error(&world_t_jaw.rotation, &world_t_held.rotation);
+                ctwin_geometry::pose::angle_error(&world_t_jaw.rotation, &world_t_held.rotation);
             let (force, moment) = (stretch * k_t, twist * k_r);
             g.wrench = Wrench {
                 force: -force,
@@ -175,7 +175,7 @@ impl TaskWorld {
         // compliant one starts with that stretch, the force the sweep puts on both arms).
         let centred = (swept && !clamped).then(|| {
             let y = std::mem::take(&mut jaw_p_wire.y);
-            nd_t_jaw * ctwin_controller::Pose::from_translation(Vector3::new(0.0, y, 0.0))
+            nd_t_jaw * ctwin_geometry::Pose::from_translation(Vector3::new(0.0, y, 0.0))
         });
         let nd_t_jaw = centred.unwrap_or(nd_t_jaw);
         // The jaws stop on the wire: at the opening its diameter holds them at, though this

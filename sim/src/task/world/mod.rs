@@ -17,7 +17,7 @@ use super::spec::TaskSpec;
 use super::tissue::{SpringKind, Tissue, TissueEvent};
 use crate::SimError;
 use crate::rod::Wrench;
-use ctwin_controller::Pose;
+use ctwin_geometry::Pose;
 use nalgebra::{Point3, Rotation3, Vector3};
 use rapier3d::math::Pose as RPose;
 use rapier3d::prelude::*;

@@ -13,7 +13,7 @@ fn tracking() -> ControllerConfig {
 }
 
 fn angle(l: &Loop, t: &Pose) -> f64 {
-    crate::pose::angle_error(&l.true_tip().rotation, &t.rotation).norm()
+    ctwin_geometry::pose::angle_error(&l.true_tip().rotation, &t.rotation).norm()
 }
 
 #[test]

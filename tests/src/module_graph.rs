@@ -1,0 +1,546 @@
+//! The graph of files inside one crate: which source file uses an item of which other, read
+//! from the source text. The end-to-end test `module_cycles` fails on any circle in it, and
+//! `scripts/house` prints the circles and the crates' shares.
+//!
+//! A file uses another when a path in its non-test code (a `use`, or `a::b::Item` in an
+//! expression or a type) resolves to an item of the other: `crate::`, `super::`, `self::` and
+//! child-module paths are followed down the module tree, and through `pub use` re-exports to
+//! the file that defines the item. Comments, strings and test-only items (`cfg(test)`) are not read.
+//! A module and the modules inside it are one unit: the parent gathers its children and the
+//! children use what the parent shares (`super::`), as Rust splits a long module; the rule is
+//! about files side by side (siblings, cousins), whose uses must point one way.
+//! This is text, not a compiler: a macro-generated path is invisible, and an item defined
+//! inline (`mod x { … }`) belongs to the file it is written in.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// One source file of a crate, as a module.
+#[derive(Clone, Debug)]
+struct ModuleFile {
+    /// The module path from the crate root (`[]` for `lib.rs`).
+    path: Vec<String>,
+    /// The file, relative to the crate's `src`.
+    file: PathBuf,
+    /// The code, without comments, strings and test items.
+    code: String,
+    /// Child modules declared in it (non-test).
+    children: BTreeSet<String>,
+    /// Names it re-exports (`pub use a::b::X` → `X` ↦ `a::b::X`, as written).
+    reexports: BTreeMap<String, Vec<String>>,
+}
+
+/// The files of one crate root and the uses between them.
+#[derive(Debug)]
+pub struct ModuleGraph {
+    files: Vec<ModuleFile>,
+    /// `edges[i]`: the files file `i` uses.
+    edges: Vec<BTreeSet<usize>>,
+}
+
+impl ModuleGraph {
+    /// The graph of the crate whose root file is `root` (`src/lib.rs`, `src/main.rs`).
+    pub fn of_crate(root: &Path) -> std::io::Result<Self> {
+        let src = root.parent().unwrap_or(Path::new(".")).to_path_buf();
+        let mut files = Vec::new();
+        let mut stack = vec![(Vec::<String>::new(), root.to_path_buf(), true)];
+        while let Some((path, file, owns_dir)) = stack.pop() {
+            let text = std::fs::read_to_string(&file)
+                .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", file.display())))?;
+            let code = strip_tests(&strip_comments_and_strings(&text));
+            let children = declared_modules(&code);
+            let dir = if owns_dir {
+                file.parent().unwrap().to_path_buf()
+            } else {
+                file.with_extension("")
+            };
+            for child in &children {
+                let flat = dir.join(format!("{child}.rs"));
+                let nested = dir.join(child).join("mod.rs");
+                let (child_file, owns) = if flat.exists() {
+                    (flat, false)
+                } else {
+                    (nested, true)
+                };
+                let mut child_path = path.clone();
+                child_path.push(child.clone());
+                stack.push((child_path, child_file, owns));
+            }
+            let reexports = reexports(&code);
+            files.push(ModuleFile {
+                path,
+                file: file.strip_prefix(&src).unwrap_or(&file).to_path_buf(),
+                code,
+                children,
+                reexports,
+            });
+        }
+        files.sort_by(|a, b| a.path.cmp(&b.path));
+        let mut graph = Self {
+            edges: vec![BTreeSet::new(); files.len()],
+            files,
+        };
+        graph.link();
+        Ok(graph)
+    }
+
+    fn index_of(&self, path: &[String]) -> Option<usize> {
+        self.files.iter().position(|f| f.path == path)
+    }
+
+    /// The file defining the item at the absolute path `path`, following re-exports.
+    fn resolve(&self, path: &[String], depth: usize) -> Option<usize> {
+        if depth > 8 {
+            return None;
+        }
+        // The longest prefix that is a file's module.
+        let (module, rest) = (0..=path.len())
+            .rev()
+            .find_map(|n| self.index_of(&path[..n]).map(|i| (i, &path[n..])))?;
+        if let Some(name) = rest.first()
+            && let Some(target) = self.files[module].reexports.get(name)
+        {
+            let base = &self.files[module].path;
+            if let Some(mut absolute) = absolutise(base, &self.files[module].children, target) {
+                absolute.extend(rest[1..].iter().cloned());
+                if let Some(i) = self.resolve(&absolute, depth + 1) {
+                    return Some(i);
+                }
+            }
+        }
+        Some(module)
+    }
+
+    fn link(&mut self) {
+        for i in 0..self.files.len() {
+            let file = &self.files[i];
+            let mut targets = BTreeSet::new();
+            for written in paths(&file.code) {
+                let Some(absolute) = absolutise(&file.path, &file.children, &written) else {
+                    continue;
+                };
+                if let Some(j) = self.resolve(&absolute, 0)
+                    && !nested(&file.path, &self.files[j].path)
+                    && !nested(&self.files[j].path, &file.path)
+                {
+                    targets.insert(j);
+                }
+            }
+            self.edges[i] = targets;
+        }
+    }
+
+    /// Every circle of files (a strongly connected set of two or more), each as its files.
+    pub fn circles(&self) -> Vec<Vec<PathBuf>> {
+        strongly_connected(&self.edges)
+            .into_iter()
+            .filter(|c| c.len() > 1)
+            .map(|c| c.into_iter().map(|i| self.files[i].file.clone()).collect())
+            .collect()
+    }
+
+    /// How many files the crate root holds.
+    pub fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    /// Whether it holds none (never, for a readable root).
+    pub fn is_empty(&self) -> bool {
+        self.files.is_empty()
+    }
+}
+
+/// Whether the module `inner` is `outer` or inside it.
+fn nested(outer: &[String], inner: &[String]) -> bool {
+    inner.starts_with(outer)
+}
+
+/// `written` (a path as it appears in the module at `base`) as a path from the crate root;
+/// `None` for an external crate's or a local name's path.
+fn absolutise(
+    base: &[String],
+    children: &BTreeSet<String>,
+    written: &[String],
+) -> Option<Vec<String>> {
+    let first = written.first()?;
+    let mut out: Vec<String> = match first.as_str() {
+        "crate" => Vec::new(),
+        "self" => base.to_vec(),
+        "super" => {
+            let mut b = base.to_vec();
+            let mut k = 0;
+            while written.get(k).is_some_and(|s| s == "super") {
+                b.pop()?;
+                k += 1;
+            }
+            b.extend(written[k..].iter().cloned());
+            return Some(b);
+        }
+        name if children.contains(name) => {
+            let mut b = base.to_vec();
+            b.push(name.to_string());
+            b.extend(written[1..].iter().cloned());
+            return Some(b);
+        }
+        _ => return None,
+    };
+    out.extend(written[1..].iter().cloned());
+    Some(out)
+}
+
+/// The code with comments (doc comments too), string and char literals blanked.
+fn strip_comments_and_strings(text: &str) -> String {
+    let b = text.as_bytes();
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    while i < b.len() {
+        match b[i] {
+            b'/' if b.get(i + 1) == Some(&b'/') => {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'/' if b.get(i + 1) == Some(&b'*') => {
+                let mut depth = 0;
+                while i < b.len() {
+                    if b[i] == b'/' && b.get(i + 1) == Some(&b'*') {
+                        depth += 1;
+                        i += 2;
+                    } else if b[i] == b'*' && b.get(i + 1) == Some(&b'/') {
+                        depth -= 1;
+                        i += 2;
+                        if depth == 0 {
+                            break;
+                        }
+                    } else {
+                        i += 1;
+                    }
+                }
+            }
+            b'r' if (b.get(i + 1) == Some(&b'"') || b.get(i + 1) == Some(&b'#'))
+                && (i == 0 || !is_ident(b[i - 1])) =>
+            {
+                let mut j = i + 1;
+                let mut hashes = 0;
+                while b.get(j) == Some(&b'#') {
+                    hashes += 1;
+                    j += 1;
+                }
+                if b.get(j) != Some(&b'"') {
+                    out.push('r');
+                    i += 1;
+                    continue;
+                }
+                j += 1;
+                loop {
+                    if j >= b.len() {
+                        break;
+                    }
+                    if b[j] == b'"' && (0..hashes).all(|k| b.get(j + 1 + k) == Some(&b'#')) {
+                        j += 1 + hashes;
+                        break;
+                    }
+                    j += 1;
+                }
+                out.push_str("\"\"");
+                i = j;
+            }
+            b'"' => {
+                i += 1;
+                while i < b.len() && b[i] != b'"' {
+                    if b[i] == b'\\' {
+                        i += 1;
+                    }
+                    i += 1;
+                }
+                i += 1;
+                out.push_str("\"\"");
+            }
+            b'\'' => {
+                // A char literal ('x', '\n', '\'', '\u{..}') or a lifetime ('a).
+                let c = text[i + 1..].chars().next().map_or(1, char::len_utf8);
+                if b.get(i + 1) == Some(&b'\\') {
+                    let mut j = i + 3;
+                    while j < b.len() && b[j] != b'\'' {
+                        j += 1;
+                    }
+                    i = j + 1;
+                    out.push_str("' '");
+                } else if b.get(i + 1 + c) == Some(&b'\'') {
+                    i += c + 2;
+                    out.push_str("' '");
+                } else {
+                    out.push('\'');
+                    i += 1;
+                }
+            }
+            _ => {
+                // Copy one whole UTF-8 character.
+                let len = utf8_len(b[i]);
+                out.push_str(std::str::from_utf8(&b[i..(i + len).min(b.len())]).unwrap_or(" "));
+                i += len;
+            }
+        }
+    }
+    out
+}
+
+fn utf8_len(first: u8) -> usize {
+    match first {
+        0x00..=0x7f => 1,
+        0xc0..=0xdf => 2,
+        0xe0..=0xef => 3,
+        _ => 4,
+    }
+}
+
+fn is_ident(c: u8) -> bool {
+    c.is_ascii_alphanumeric() || c == b'_'
+}
+
+/// The code without the items marked test-only (`cfg(test)`) (test modules, test-only helpers).
+fn strip_tests(code: &str) -> String {
+    // Spelled in two pieces so that this library (built without a test harness) holds no
+    // test attribute of its own: `test_targets` checks that.
+    const TEST_ONLY: &str = concat!("#[cfg", "(test)]");
+    let mut out = String::with_capacity(code.len());
+    let mut rest = code;
+    while let Some(at) = rest.find(TEST_ONLY) {
+        out.push_str(&rest[..at]);
+        let after = &rest[at + TEST_ONLY.len()..];
+        rest = &after[item_len(after)..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The length of the item at the start of `code` (after its attributes): up to its `;` or
+/// the brace that closes its body, whichever comes first at depth 0.
+fn item_len(code: &str) -> usize {
+    let mut depth = 0i32;
+    for (i, c) in code.char_indices() {
+        match c {
+            '{' | '(' | '[' => depth += 1,
+            '}' | ')' | ']' => {
+                depth -= 1;
+                if depth == 0 && c == '}' {
+                    return i + 1;
+                }
+                if depth < 0 {
+                    return i;
+                }
+            }
+            ';' if depth == 0 => return i + 1,
+            _ => {}
+        }
+    }
+    code.len()
+}
+
+/// The modules declared (`mod x;`, `pub mod x;`, `pub(crate) mod x;`) in stripped code.
+fn declared_modules(code: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let words: Vec<&str> = code
+        .split(|c: char| c.is_whitespace())
+        .filter(|w| !w.is_empty())
+        .collect();
+    for (k, w) in words.iter().enumerate() {
+        if *w == "mod"
+            && let Some(name) = words.get(k + 1)
+            && let Some(name) = name.strip_suffix(';')
+            && name.bytes().all(is_ident)
+        {
+            out.insert(name.to_string());
+        }
+    }
+    out
+}
+
+/// The names re-exported by `pub use` (any visibility) statements.
+fn reexports(code: &str) -> BTreeMap<String, Vec<String>> {
+    let mut out = BTreeMap::new();
+    for stmt in use_statements(code) {
+        if !stmt.public {
+            continue;
+        }
+        for (path, alias) in expand_use_tree(&stmt.tree) {
+            let name = alias.unwrap_or_else(|| path.last().cloned().unwrap_or_default());
+            if name != "*" && name != "self" {
+                out.insert(name, path);
+            }
+        }
+    }
+    out
+}
+
+struct UseStatement {
+    public: bool,
+    tree: String,
+}
+
+fn use_statements(code: &str) -> Vec<UseStatement> {
+    let mut out = Vec::new();
+    let mut search = 0;
+    while let Some(found) = code[search..].find("use ") {
+        let at = search + found;
+        search = at + 4;
+        if at > 0 && is_ident(code.as_bytes()[at - 1]) {
+            continue;
+        }
+        let before = code[..at].trim_end();
+        let public = before.ends_with("pub") || before.ends_with(')') && before.contains("pub(");
+        let Some(end) = code[at..].find(';') else {
+            break;
+        };
+        out.push(UseStatement {
+            public,
+            tree: code[at + 4..at + end]
+                .split_whitespace()
+                .collect::<String>(),
+        });
+        search = at + end;
+    }
+    out
+}
+
+/// `a::{b, c::{D as E}}` → `[a, b]`, `[a, c, D]` (alias `E`).
+fn expand_use_tree(tree: &str) -> Vec<(Vec<String>, Option<String>)> {
+    fn go(prefix: &[String], tree: &str, out: &mut Vec<(Vec<String>, Option<String>)>) {
+        let tree = tree.trim_start_matches("::");
+        if let Some(open) = tree.find('{') {
+            let head: Vec<String> = tree[..open]
+                .split("::")
+                .filter(|s| !s.is_empty())
+                .map(String::from)
+                .collect();
+            let mut base = prefix.to_vec();
+            base.extend(head);
+            let inner = &tree[open + 1..tree.rfind('}').unwrap_or(tree.len())];
+            let mut depth = 0;
+            let mut start = 0;
+            for (i, c) in inner.char_indices() {
+                match c {
+                    '{' => depth += 1,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => {
+                        go(&base, &inner[start..i], out);
+                        start = i + 1;
+                    }
+                    _ => {}
+                }
+            }
+            go(&base, &inner[start..], out);
+        } else if !tree.is_empty() {
+            let (path, alias) = match tree.split_once("as") {
+                Some((p, a)) if !p.ends_with(':') && p.bytes().last().is_some_and(is_ident) => {
+                    (p, Some(a.to_string()))
+                }
+                _ => (tree, None),
+            };
+            let mut full = prefix.to_vec();
+            full.extend(path.split("::").filter(|s| !s.is_empty()).map(String::from));
+            if full.last().is_some_and(|s| s == "self") {
+                full.pop();
+            }
+            out.push((full, alias));
+        }
+    }
+    let mut out = Vec::new();
+    go(&[], tree, &mut out);
+    out
+}
+
+/// Every path written in the code: the expanded `use` trees, and `a::b::c` in expressions and
+/// types.
+fn paths(code: &str) -> Vec<Vec<String>> {
+    let mut out: Vec<Vec<String>> = use_statements(code)
+        .iter()
+        .flat_map(|s| expand_use_tree(&s.tree))
+        .map(|(p, _)| p)
+        .collect();
+    let b = code.as_bytes();
+    let mut i = 0;
+    while i < b.len() {
+        if is_ident(b[i]) && (i == 0 || !(is_ident(b[i - 1]) || b[i - 1] == b':')) {
+            let mut segments = Vec::new();
+            let mut j = i;
+            loop {
+                let start = j;
+                while j < b.len() && is_ident(b[j]) {
+                    j += 1;
+                }
+                segments.push(code[start..j].to_string());
+                if code[j..].starts_with("::") && b.get(j + 2).is_some_and(|&c| is_ident(c)) {
+                    j += 2;
+                } else {
+                    break;
+                }
+            }
+            if segments.len() > 1 {
+                out.push(segments);
+            }
+            i = j.max(i + 1);
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Tarjan's strongly connected components.
+fn strongly_connected(edges: &[BTreeSet<usize>]) -> Vec<Vec<usize>> {
+    struct State<'a> {
+        edges: &'a [BTreeSet<usize>],
+        index: Vec<Option<usize>>,
+        low: Vec<usize>,
+        on_stack: Vec<bool>,
+        stack: Vec<usize>,
+        next: usize,
+        out: Vec<Vec<usize>>,
+    }
+    fn visit(s: &mut State, v: usize) {
+        s.index[v] = Some(s.next);
+        s.low[v] = s.next;
+        s.next += 1;
+        s.stack.push(v);
+        s.on_stack[v] = true;
+        for &w in s.edges[v].iter() {
+            match s.index[w] {
+                None => {
+                    visit(s, w);
+                    s.low[v] = s.low[v].min(s.low[w]);
+                }
+                Some(iw) if s.on_stack[w] => s.low[v] = s.low[v].min(iw),
+                _ => {}
+            }
+        }
+        if Some(s.low[v]) == s.index[v] {
+            let mut component = Vec::new();
+            while let Some(w) = s.stack.pop() {
+                s.on_stack[w] = false;
+                component.push(w);
+                if w == v {
+                    break;
+                }
+            }
+            component.sort();
+            s.out.push(component);
+        }
+    }
+    let n = edges.len();
+    let mut s = State {
+        edges,
+        index: vec![None; n],
+        low: vec![0; n],
+        on_stack: vec![false; n],
+        stack: Vec::new(),
+        next: 0,
+        out: Vec::new(),
+    };
+    for v in 0..n {
+        if s.index[v].is_none() {
+            visit(&mut s, v);
+        }
+    }
+    s.out
+}

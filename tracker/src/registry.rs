@@ -1,0 +1,146 @@
+//! The marker trackers a binary can build, by name: the built-in one (`ctwin`) and those a lab
+//! registers (`[tracker] source = "NAME"` in a scenario). `ctwin_controller::plugin` holds the
+//! controllers' registry beside it and re-exports this one, so a lab registers both in one
+//! place.
+//!
+//! The registry is process-wide (a campaign's runs and a sandbox's session are threads of one
+//! process); a name can be registered once, and the built-in name is taken.
+
+use crate::{MarkerPoseSource, Tracker, TrackerConfig, TrackerError};
+use ctwin_assets::catalog::MarkerDesign;
+use ctwin_geometry::camera::StereoRig;
+use std::collections::BTreeMap;
+use std::sync::RwLock;
+
+/// Builds a marker-pose source for the deployed `markers`, reading images with the rig.
+pub type MarkerSourceFactory = fn(
+    StereoRig,
+    &[MarkerDesign],
+    TrackerConfig,
+) -> Result<Box<dyn MarkerPoseSource>, TrackerError>;
+
+/// The built-in marker tracker's name.
+pub const BUILT_IN_MARKER_SOURCE: &str = "ctwin";
+
+/// Why a registration or a lookup failed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PluginError {
+    /// The name is a built-in one, or registered already.
+    #[error("a {kind} named \"{name}\" exists already")]
+    Taken {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// Nothing is registered under the name.
+    #[error("no {kind} is named \"{name}\" in this binary (known: {})", known.join(", "))]
+    Unknown {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The names that are known.
+        known: Vec<String>,
+    },
+    /// The name is empty or not made of `[a-z0-9_-]`.
+    #[error("\"{0}\" is not a name: use lower-case letters, digits, '_' and '-'")]
+    BadName(String),
+}
+
+static MARKER_SOURCES: RwLock<BTreeMap<String, MarkerSourceFactory>> = RwLock::new(BTreeMap::new());
+
+/// Whether `name` may be registered: `[a-z0-9_-]`, not empty.
+pub fn check_name(name: &str) -> Result<(), PluginError> {
+    let ok = !name.is_empty()
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-');
+    if ok {
+        Ok(())
+    } else {
+        Err(PluginError::BadName(name.into()))
+    }
+}
+
+/// Register a marker-pose source as `name` (then `[tracker] source = "name"` builds it).
+pub fn register_marker_source(name: &str, factory: MarkerSourceFactory) -> Result<(), PluginError> {
+    check_name(name)?;
+    let mut map = MARKER_SOURCES.write().unwrap_or_else(|p| p.into_inner());
+    if name == BUILT_IN_MARKER_SOURCE || map.contains_key(name) {
+        return Err(PluginError::Taken {
+            kind: "marker source",
+            name: name.into(),
+        });
+    }
+    map.insert(name.into(), factory);
+    Ok(())
+}
+
+/// Every marker source a scenario may name: the built-in one, then the registered ones.
+pub fn marker_source_names() -> Vec<String> {
+    let mut names = vec![BUILT_IN_MARKER_SOURCE.to_string()];
+    names.extend(
+        MARKER_SOURCES
+            .read()
+            .unwrap_or_else(|p| p.into_inner())
+            .keys()
+            .cloned(),
+    );
+    names
+}
+
+/// Whether `name` is a marker source this binary can build.
+pub fn is_marker_source(name: &str) -> bool {
+    marker_source_names().iter().any(|n| n == name)
+}
+
+/// The marker source named `name` (`None` or `"ctwin"`: the built-in [`Tracker`]).
+pub fn build_marker_source(
+    name: Option<&str>,
+    rig: StereoRig,
+    markers: &[MarkerDesign],
+    config: TrackerConfig,
+) -> Result<Box<dyn MarkerPoseSource>, TrackerError> {
+    match name {
+        None | Some(BUILT_IN_MARKER_SOURCE) => Ok(Box::new(Tracker::new(rig, markers, config)?)),
+        Some(name) => {
+            let factory = MARKER_SOURCES
+                .read()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(name)
+                .copied()
+                .ok_or_else(|| {
+                    TrackerError::Plugin(unknown("marker source", name, marker_source_names()))
+                })?;
+            factory(rig, markers, config)
+        }
+    }
+}
+
+/// The error for a lookup of `name` among `known`.
+pub fn unknown(kind: &'static str, name: &str, known: Vec<String>) -> PluginError {
+    PluginError::Unknown {
+        kind,
+        name: name.into(),
+        known,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marker_source_names_are_checked_and_listed() {
+        assert!(matches!(
+            register_marker_source("ctwin", |_, _, _| Err(TrackerError::NoMarkers)),
+            Err(PluginError::Taken { .. })
+        ));
+        assert!(matches!(
+            register_marker_source("Bad Name", |_, _, _| Err(TrackerError::NoMarkers)),
+            Err(PluginError::BadName(_))
+        ));
+        assert!(is_marker_source("ctwin") && !is_marker_source("nope"));
+    }
+}

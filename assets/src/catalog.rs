@@ -11,8 +11,7 @@ use serde::{Deserialize, Serialize};
 pub const FORMAT_VERSION: u32 = 1;
 /// The committed catalog.
 pub const COMMITTED_JSON: &str = include_str!("../markers.json");
-/// Cycled units in the default set (paper Fig. 10(c): three).
-pub const DEFAULT_CYCLED: usize = 3;
+pub use crate::selection::DEFAULT_CYCLED;
 /// Distinctive groups in the default set (paper Fig. 10(c): five).
 pub const DEFAULT_GROUPS: usize = 5;
 
@@ -170,6 +169,7 @@ impl Catalog {
         let catalog: Catalog = serde_json::from_str(text)?;
         if catalog.format_version != FORMAT_VERSION {
             return Err(CatalogError::Version {
+                supported: FORMAT_VERSION,
                 found: catalog.format_version,
             });
         }

@@ -1,7 +1,5 @@
 //! Errors of the marker assets, each variant carrying what a user needs to act on it.
 
-use crate::catalog::FORMAT_VERSION;
-
 /// Errors reading a catalog.
 #[derive(Debug, thiserror::Error)]
 pub enum CatalogError {
@@ -9,10 +7,12 @@ pub enum CatalogError {
     #[error("invalid marker catalog: {0}")]
     Parse(#[from] serde_json::Error),
     /// A different format version.
-    #[error("marker catalog format {found} is not the supported {FORMAT_VERSION}")]
+    #[error("marker catalog format {found} is not the supported {supported}")]
     Version {
         /// Version in the file.
         found: u32,
+        /// The version this build reads.
+        supported: u32,
     },
     /// The file parses but contradicts itself (counts against lists, an index past its list).
     #[error("inconsistent marker catalog: {field}: {message}")]

@@ -37,10 +37,12 @@ use crate::unit::{
 
 /// Tie-break seed of the cycled pool.
 pub const CYCLED_SEED: u64 = 11;
-/// First-wave units kept: the default set's (catalog `DEFAULT_CYCLED`), so the default
+/// Cycled units in the catalog's default set (paper Fig. 10(c): three).
+pub const DEFAULT_CYCLED: usize = 3;
+/// First-wave units kept: the default set's ([`DEFAULT_CYCLED`]), so the default
 /// markers, and every scenario and recording that names them, are unchanged. Keeping all 27
 /// would leave room for 39 more (66 in all); keeping 3, for 70 (73).
-pub const KEPT_FIRST_WAVE: usize = crate::catalog::DEFAULT_CYCLED;
+pub const KEPT_FIRST_WAVE: usize = DEFAULT_CYCLED;
 /// Perturbations of the second wave's local search.
 pub const SECOND_WAVE_ITERATIONS: usize = 30_000;
 /// Seed of the second wave's local search.

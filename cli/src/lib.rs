@@ -14,12 +14,14 @@ mod plots;
 mod render_cmd;
 mod replay_cmd;
 mod rig_cmd;
+mod run_args;
 mod run_cmd;
 mod run_summary;
 mod runtime_dir;
 mod sandbox_cmd;
 mod serve_cmd;
 mod sim_cmd;
+mod single_run;
 mod suite_cmd;
 mod track_cmd;
 

@@ -1,6 +1,7 @@
 //! `ctwin serve`: the twin as a robot process over Zenoh (ROS 2 rmw_zenoh keys, CDR, CRTK
 //! names), until Ctrl-C.
 
+use crate::run_args::DEFAULT_NAMESPACE;
 use clap::Args;
 use ctwin_hil::encoding::Encoding;
 use ctwin_hil::layout::RobotLayout;
@@ -13,9 +14,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-
-/// The namespace of `ctwin serve` and `ctwin run --robot` unless told otherwise.
-pub const DEFAULT_NAMESPACE: &str = "ctwin";
 
 /// Arguments of `ctwin serve`.
 #[derive(Debug, Args)]
@@ -110,7 +108,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         Err(e) => return usage(&e),
     };
     let layout = match &file {
-        Some(c) => c.layout(&arm_names),
+        Some(c) => ctwin_hil::layout::RobotLayout::configured(c, &arm_names),
         None => RobotLayout::new(&args.namespace, arm_names.clone()),
     };
     let layout = match layout {
@@ -192,7 +190,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         Err(e @ ctwin_hil::HilError::Config(_)) => return usage(&e),
         Err(e) => {
             eprintln!("error: {e}");
-            return Ok(ExitCode::from(crate::run_cmd::EXIT_ROBOT));
+            return Ok(ExitCode::from(crate::run_args::EXIT_ROBOT));
         }
     };
     let mut robot = TwinRobot::new(&spec)?;

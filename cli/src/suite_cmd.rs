@@ -1,7 +1,8 @@
 //! `ctwin run` on a suite file: each of its scenarios in turn, their table (Table I beside the
 //! paper's, the suture's, the faults') and the suite's summary.
 
-use crate::run_cmd::{RunArgs, run_one};
+use crate::run_args::RunArgs;
+use crate::single_run::run_one;
 use ctwin_scenarios::scenario::load_scenario;
 use serde_json::json;
 use std::process::ExitCode;

@@ -1,7 +1,7 @@
 //! Error types of the shared geometry, one enum per concern, each variant carrying the data a
 //! user needs to act on it.
 
-use crate::grey::Rect;
+use crate::rect::Rect;
 use std::path::PathBuf;
 
 /// Errors of the camera model.

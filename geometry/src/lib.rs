@@ -13,6 +13,7 @@ pub mod error;
 pub mod frame;
 pub mod grey;
 pub mod pose;
+pub mod rect;
 pub mod toml_location;
 
 pub use error::{CameraError, FileError, FrameSizeError, GreyImageError, RigFileError};

@@ -13,7 +13,7 @@ use crate::msgs::{
     CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped,
     PoseWithCovarianceStamped, RegionRequest, RosMessage, StringStamped,
 };
-use crate::robot_config::{ArmConnection, CameraConnection};
+use crate::robot_config::{ArmConnection, CameraConnection, RobotConfig};
 
 /// The twin-only truth topics: `/<ns>/twin/truth_cp` for one arm, `/<ns>/twin/<arm>/truth_cp`
 /// for several.
@@ -169,11 +169,21 @@ impl RobotLayout {
         })
     }
 
-    /// The robot of a robot-connection file: `namespace` is its own (node, truth topics),
-    /// `connections[k]` arm `arms[k]`'s namespace and joint names, `camera` the endoscope's
-    /// topics (the region requests, which only a lock-step robot reads, at
-    /// `/<namespace>/camera/region_request`).
-    pub fn configured(
+    /// The robot of a robot-connection file for `scenario_arms`: the file's namespace is its
+    /// own (node, truth topics), each `[arm]` gives an arm's namespace and joint names, and
+    /// `[camera]` the endoscope's topics (the region requests, which only a lock-step robot
+    /// reads, at `/<namespace>/camera/region_request`).
+    pub fn configured(config: &RobotConfig, scenario_arms: &[String]) -> Result<Self, HilError> {
+        let connections = config.for_arms(scenario_arms).map_err(HilError::Name)?;
+        Self::connected(
+            &config.namespace,
+            scenario_arms.to_vec(),
+            &connections,
+            &config.camera,
+        )
+    }
+
+    fn connected(
         namespace: &str,
         arms: Vec<String>,
         connections: &[ArmConnection],

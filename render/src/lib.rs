@@ -14,6 +14,7 @@ mod error;
 pub mod gpu;
 pub mod mesh;
 mod renderer;
+mod roi;
 pub mod scene;
 pub mod settings;
 mod tissue;

@@ -82,7 +82,7 @@ impl LensView {
 
     /// Bounding box (x, y, w, h) in the intermediate image of the output region, grown by
     /// `grow` intermediate pixels and clamped to the image.
-    pub fn source_box(&self, roi: &crate::Roi, grow: f64) -> (u32, u32, u32, u32) {
+    pub fn source_box(&self, roi: &crate::roi::Roi, grow: f64) -> (u32, u32, u32, u32) {
         let w = self.camera.width as usize;
         let (mut x0, mut y0, mut x1, mut y1) = (f32::MAX, f32::MAX, f32::MIN, f32::MIN);
         for v in roi.y..roi.y + roi.height {

@@ -18,14 +18,16 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+mod orbit;
 mod snapshot;
 mod view_worker;
 mod views;
 
+pub use orbit::Orbit;
+use orbit::default_orbit;
 use snapshot::mean_into;
 pub use snapshot::{ArmView, MarkerOverlay, PlotSample, Snapshot, StereoView};
-use views::default_orbit;
-pub use views::{NativeViews, Orbit};
+pub use views::NativeViews;
 /// Plot samples kept per arm (a minute at 60 Hz).
 pub const HISTORY: usize = 3600;
 

@@ -2,15 +2,8 @@
 //! deviation), as the paper's Table I and §V.B report them.
 
 use crate::record::Sample;
-use ctwin_geometry::Pose;
 
-/// How far pose `a` is from pose `b`: distance between origins (m), rotation angle (rad).
-pub fn pose_gap(a: &Pose, b: &Pose) -> (f64, f64) {
-    (
-        (a.translation - b.translation).norm(),
-        ctwin_geometry::pose::angle_error(&a.rotation, &b.rotation).norm(),
-    )
-}
+pub use ctwin_geometry::pose::pose_gap;
 
 /// Mean and standard deviation of the position (m) and orientation (rad) errors between the
 /// target and the true tip over `samples`.

@@ -36,6 +36,8 @@ pub struct ModuleGraph {
     files: Vec<ModuleFile>,
     /// `edges[i]`: the files file `i` uses.
     edges: Vec<BTreeSet<usize>>,
+    /// One path, as written, behind each edge `(i, j)`.
+    witness: BTreeMap<(usize, usize), String>,
 }
 
 impl ModuleGraph {
@@ -78,6 +80,7 @@ impl ModuleGraph {
         files.sort_by(|a, b| a.path.cmp(&b.path));
         let mut graph = Self {
             edges: vec![BTreeSet::new(); files.len()],
+            witness: BTreeMap::new(),
             files,
         };
         graph.link();
@@ -124,6 +127,9 @@ impl ModuleGraph {
                     && !nested(&self.files[j].path, &file.path)
                 {
                     targets.insert(j);
+                    self.witness
+                        .entry((i, j))
+                        .or_insert_with(|| written.join("::"));
                 }
             }
             self.edges[i] = targets;
@@ -136,6 +142,30 @@ impl ModuleGraph {
             .into_iter()
             .filter(|c| c.len() > 1)
             .map(|c| c.into_iter().map(|i| self.files[i].file.clone()).collect())
+            .collect()
+    }
+
+    /// The uses inside each circle: `(from, to, a path from uses to)`, for a reader to
+    /// decide which one to turn round.
+    pub fn circle_uses(&self) -> Vec<Vec<(PathBuf, PathBuf, String)>> {
+        strongly_connected(&self.edges)
+            .into_iter()
+            .filter(|c| c.len() > 1)
+            .map(|c| {
+                let mut uses = Vec::new();
+                for &i in &c {
+                    for &j in &self.edges[i] {
+                        if c.contains(&j) {
+                            uses.push((
+                                self.files[i].file.clone(),
+                                self.files[j].file.clone(),
+                                self.witness[&(i, j)].clone(),
+                            ));
+                        }
+                    }
+                }
+                uses
+            })
             .collect()
     }
 
@@ -394,11 +424,22 @@ fn use_statements(code: &str) -> Vec<UseStatement> {
         };
         out.push(UseStatement {
             public,
-            tree: code[at + 4..at + end]
-                .split_whitespace()
-                .collect::<String>(),
+            tree: tidy_use_tree(&code[at + 4..at + end]),
         });
         search = at + end;
+    }
+    out
+}
+
+/// A use tree with one space only around `as`: `a :: { b as c }` → `a::{b as c}`.
+fn tidy_use_tree(tree: &str) -> String {
+    let words: Vec<&str> = tree.split_whitespace().collect();
+    let mut out = String::new();
+    for (k, w) in words.iter().enumerate() {
+        if *w == "as" || k > 0 && words[k - 1] == "as" {
+            out.push(' ');
+        }
+        out.push_str(w);
     }
     out
 }
@@ -431,11 +472,9 @@ fn expand_use_tree(tree: &str) -> Vec<(Vec<String>, Option<String>)> {
             }
             go(&base, &inner[start..], out);
         } else if !tree.is_empty() {
-            let (path, alias) = match tree.split_once("as") {
-                Some((p, a)) if !p.ends_with(':') && p.bytes().last().is_some_and(is_ident) => {
-                    (p, Some(a.to_string()))
-                }
-                _ => (tree, None),
+            let (path, alias) = match tree.split_once(" as ") {
+                Some((p, a)) => (p, Some(a.to_string())),
+                None => (tree, None),
             };
             let mut full = prefix.to_vec();
             full.extend(path.split("::").filter(|s| !s.is_empty()).map(String::from));

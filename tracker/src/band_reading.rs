@@ -4,14 +4,15 @@
 //! for a row whose span left the identity open, [`identify_from_starts`] for a row too short for
 //! IPPE).
 
-use super::distinctive::{
-    CornerRow, IDENTITY_MARGIN, Identified, IdentifyError, UnitSamples, best_reading,
-    read_distinctive_units, row_span,
-};
 use super::edge_align::{EdgeLens, EdgeModel, PolishSettings, polish};
-use super::stereo_fusion::facing_cosine;
+use super::facing::facing_cosine;
 use super::stereo_refine::Observation;
 use super::template_match::{MarkerTemplates, ncc, sample_surface};
+use super::unit_reading::{
+    CornerRow, IDENTITY_MARGIN, Identified, UnitSamples, best_reading, read_distinctive_units,
+    row_span,
+};
+use crate::error::IdentifyError;
 use ctwin_assets::geometry::{BETA, CORNERS, DISTINCTIVE_Z, ELEMENT, RADIUS, corner_positions};
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::CameraModel;

@@ -9,7 +9,7 @@
 //! along the axis, pin the tilt with the whole height of the band and do not need a resolved
 //! saddle: the crossing of a blurred step stays where the step is.
 
-use super::stereo_fusion::facing_cosine;
+use super::facing::facing_cosine;
 use super::stereo_refine::{Observation, perturbed, std_of};
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::CameraModel;

@@ -26,7 +26,7 @@ pub enum TrackerError {
     },
     /// A registered marker source could not be found.
     #[error(transparent)]
-    Plugin(#[from] crate::registry::PluginError),
+    Plugin(#[from] PluginError),
     /// A plug-in marker source failed: its own words.
     #[error("marker source: {0}")]
     Source(String),
@@ -70,4 +70,30 @@ pub enum IdentifyError {
     /// for: the caller need not try its corners again.
     #[error("the row is deployed marker #{0}'s, which is not looked for")]
     OtherMarker(usize),
+}
+
+/// Why a registration or a lookup failed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PluginError {
+    /// The name is a built-in one, or registered already.
+    #[error("a {kind} named \"{name}\" exists already")]
+    Taken {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// Nothing is registered under the name.
+    #[error("no {kind} is named \"{name}\" in this binary (known: {})", known.join(", "))]
+    Unknown {
+        /// `controller` or `marker source`.
+        kind: &'static str,
+        /// The name asked for.
+        name: String,
+        /// The names that are known.
+        known: Vec<String>,
+    },
+    /// The name is empty or not made of `[a-z0-9_-]`.
+    #[error("\"{0}\" is not a name: use lower-case letters, digits, '_' and '-'")]
+    BadName(String),
 }

@@ -12,10 +12,11 @@
 use super::IndexedPixel;
 use super::corner_likelihood::CornerMaps;
 use super::distinctive::{DISTINCTIVE_MATCH, IDENTITY_MARGIN};
+use super::facing::facing_cosine;
 use super::memory::FOLLOW_COVERAGE;
 use super::ray_search::{NEXT_MATCH, SEARCH_LENGTH, corner_near};
 use super::stereo_fusion::Fitted;
-use super::stereo_fusion::{facing_cosine, hidden_by};
+use super::stereo_fusion::hidden_by;
 use super::stereo_refine::refine_pose;
 use super::template_match::{ncc, sample_surface};
 use super::{MarkerEstimate, TrackStatus, Tracker};

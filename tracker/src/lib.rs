@@ -31,6 +31,7 @@ pub mod edge_directions;
 pub mod edge_model;
 pub mod error;
 mod estimate;
+pub mod facing;
 pub mod follow;
 pub mod ippe;
 mod judge;
@@ -44,6 +45,7 @@ mod stereo_fusion;
 pub mod stereo_refine;
 pub mod subpixel;
 pub mod template_match;
+pub mod unit_reading;
 
 pub use config::TrackerConfig;
 pub use error::TrackerError;

@@ -3,7 +3,7 @@
 //! looked for first).
 
 use super::Tracker;
-use super::stereo_fusion::facing_cosine;
+use super::facing::facing_cosine;
 use ctwin_assets::geometry::corner_positions;
 use ctwin_geometry::Pose;
 use nalgebra::Vector2;

@@ -6,6 +6,7 @@
 //! The registry is process-wide (a campaign's runs and a sandbox's session are threads of one
 //! process); a name can be registered once, and the built-in name is taken.
 
+pub use crate::error::PluginError;
 use crate::{MarkerPoseSource, Tracker, TrackerConfig, TrackerError};
 use ctwin_assets::catalog::MarkerDesign;
 use ctwin_geometry::camera::StereoRig;
@@ -21,32 +22,6 @@ pub type MarkerSourceFactory = fn(
 
 /// The built-in marker tracker's name.
 pub const BUILT_IN_MARKER_SOURCE: &str = "ctwin";
-
-/// Why a registration or a lookup failed.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-pub enum PluginError {
-    /// The name is a built-in one, or registered already.
-    #[error("a {kind} named \"{name}\" exists already")]
-    Taken {
-        /// `controller` or `marker source`.
-        kind: &'static str,
-        /// The name.
-        name: String,
-    },
-    /// Nothing is registered under the name.
-    #[error("no {kind} is named \"{name}\" in this binary (known: {})", known.join(", "))]
-    Unknown {
-        /// `controller` or `marker source`.
-        kind: &'static str,
-        /// The name asked for.
-        name: String,
-        /// The names that are known.
-        known: Vec<String>,
-    },
-    /// The name is empty or not made of `[a-z0-9_-]`.
-    #[error("\"{0}\" is not a name: use lower-case letters, digits, '_' and '-'")]
-    BadName(String),
-}
 
 static MARKER_SOURCES: RwLock<BTreeMap<String, MarkerSourceFactory>> = RwLock::new(BTreeMap::new());
 

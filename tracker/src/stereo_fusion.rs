@@ -5,6 +5,7 @@
 //! pins it down.
 
 use super::distinctive::Identified;
+use super::facing::facing_cosine;
 use super::stereo_refine::{self, LensObservations, Observation, refine_pose};
 use super::subpixel;
 use super::{IndexedPixel, LossReason, MarkerEstimate, TrackStatus, Tracker};
@@ -16,14 +17,6 @@ use nalgebra::{Point2, Vector2};
 /// Fewest points of a lens whose residuals' common shift is set apart from their scatter:
 /// with three, four of their six numbers are left to show a misfit.
 const SHIFT_MIN_POINTS: usize = 3;
-
-/// Cosine between the outward normal at a marker point (in `{wm}`) and the direction from the
-/// point to the lens.
-pub(super) fn facing_cosine(lens_t_wm: &Pose, wm_p: nalgebra::Point3<f64>) -> f64 {
-    let p = lens_t_wm.transform_point(&wm_p);
-    let n = lens_t_wm.transform_vector(&nalgebra::Vector3::new(wm_p.x, wm_p.y, 0.0).normalize());
-    -n.dot(&p.coords.normalize())
-}
 
 /// RMS reprojection error (px, per lens) above which a fit's worst point is dropped and the
 /// pose refitted: clean frames fit to 0.05–0.3 px, and one corner off by a pixel or two lifts

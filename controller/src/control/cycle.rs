@@ -18,12 +18,11 @@
 //! The cycle also measures the camera's timing (period, latency and its spread) from the
 //! frames' stamps and arrivals, and hands it to the controllers, whose gains may follow it.
 
-use super::config::ControllerConfig;
 use super::law::ArmController;
-use super::pose_controller::ControlOutput;
+use super::law::{ArmGoal, ArmSetup, ControlOutput};
 use crate::driver::{JointState, ManipulatorDriver, StereoFrame, StereoFrameSource, Timestamp};
 use crate::error::CycleError;
-use crate::kinematics::{ConfigurationRate, ManipulatorGeometry};
+use crate::kinematics::ConfigurationRate;
 use ctwin_assets::catalog::MarkerDesign;
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::StereoRig;
@@ -35,35 +34,6 @@ mod arm_loop;
 mod history;
 use super::timing::{CameraTiming, TimingMonitor};
 use arm_loop::{ArmLoop, ArmStep, Reading};
-
-/// One arm as the cycle runs it.
-#[derive(Clone, Debug)]
-pub struct ArmSetup {
-    /// A short name (`"left"`, `"psm1"`), unique in the cycle.
-    pub name: String,
-    /// The wrist marker on its tip (ids unique in the cycle).
-    pub marker: MarkerDesign,
-    /// The controller's kinematic model.
-    pub geometry: ManipulatorGeometry,
-    /// `tc_T_ll`: the endoscope's registration to this arm's trocar.
-    pub tc_t_ll: Pose,
-    /// `wm_T_tip`: the marker's installation on the tip.
-    pub wm_t_tip: Pose,
-    /// Gains, dead-zones, switching and limits; its `dt` is the nominal period.
-    pub config: ControllerConfig,
-    /// A controller registered by this name ([`crate::plugin::register_controller`]) in
-    /// place of the built-in law of `config.law`; `None` for the built-in one.
-    pub controller: Option<String>,
-}
-
-/// What an arm is asked to do this cycle.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ArmGoal {
-    /// The wanted `tc_T_tip`.
-    pub target: Pose,
-    /// Force open loop (the paper's operation transition, e.g. both grippers on the needle).
-    pub operation_transition: bool,
-}
 
 /// How a cycle went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -232,7 +202,8 @@ impl ControlCycle {
     ) -> Result<Self, CycleError> {
         arms.first().ok_or(CycleError::NoArms)?;
         let designs: Vec<MarkerDesign> = arms.iter().map(|a| a.marker.clone()).collect();
-        let source = crate::plugin::build_marker_source(name, rig, &designs, tracker_config)?;
+        let source =
+            ctwin_tracker::registry::build_marker_source(name, rig, &designs, tracker_config)?;
         Self::with_marker_source(arms, source)
     }
 

@@ -5,7 +5,7 @@
 //! markers apart.
 
 use super::cycle::*;
-use super::{ControllerConfig, Mode};
+use super::{ArmGoal, ArmSetup, ControllerConfig, Mode};
 use crate::driver::{
     InMemoryManipulator, ManipulatorDriver, RayCastCamera, StereoFrame, StereoFrameSource,
 };

@@ -5,11 +5,60 @@
 //! replay and campaigns (registered by name with
 //! [`register_controller`](crate::plugin::register_controller)).
 
-use super::{ArmGoal, ControlError, ControlOutput, Mode};
+use super::config::ControllerConfig;
+use super::mode::{Mode, ModeEvent};
 use crate::driver::{JointState, Timestamp};
-use crate::kinematics::Configuration;
+use crate::error::ControlError;
+use crate::kinematics::{Configuration, ManipulatorGeometry};
+use ctwin_assets::catalog::MarkerDesign;
 use ctwin_geometry::Pose;
 use nalgebra::Vector6;
+
+/// One arm as the cycle runs it.
+#[derive(Clone, Debug)]
+pub struct ArmSetup {
+    /// A short name (`"left"`, `"psm1"`), unique in the cycle.
+    pub name: String,
+    /// The wrist marker on its tip (ids unique in the cycle).
+    pub marker: MarkerDesign,
+    /// The controller's kinematic model.
+    pub geometry: ManipulatorGeometry,
+    /// `tc_T_ll`: the endoscope's registration to this arm's trocar.
+    pub tc_t_ll: Pose,
+    /// `wm_T_tip`: the marker's installation on the tip.
+    pub wm_t_tip: Pose,
+    /// Gains, dead-zones, switching and limits; its `dt` is the nominal period.
+    pub config: ControllerConfig,
+    /// A controller registered by this name ([`crate::plugin::register_controller`]) in
+    /// place of the built-in law of `config.law`; `None` for the built-in one.
+    pub controller: Option<String>,
+}
+
+/// What an arm is asked to do this cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmGoal {
+    /// The wanted `tc_T_tip`.
+    pub target: Pose,
+    /// Force open loop (the paper's operation transition, e.g. both grippers on the needle).
+    pub operation_transition: bool,
+}
+
+/// What one control cycle decided.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlOutput {
+    /// The configuration rate to command (within every limit).
+    pub rate: Vector6<f64>,
+    /// The mode the cycle ran in.
+    pub mode: Mode,
+    /// `tc_T_tip` the cycle fed back (vision, prediction, or the kinematics in open loop).
+    pub current: Pose,
+    /// `tc_T_tip` from vision this cycle, when accepted.
+    pub vision: Option<Pose>,
+    /// The error of eq. (8) `[ε_p; ε_R]` (m, rad) against the fed-back pose.
+    pub error: Vector6<f64>,
+    /// Mode changes and rejected measurements of this cycle.
+    pub events: Vec<ModeEvent>,
+}
 
 /// The tracker's pose of an arm's marker in one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -16,14 +16,11 @@ mod tracking;
 
 pub use crate::error::ControlError;
 pub use config::{ControlLaw, ControllerConfig, EffectiveGains, GainMode, TrackingConfig};
-pub use cycle::{
-    ArmCycle, ArmGoal, ArmSetup, ControlCycle, CycleCounters, CycleOutcome, CycleReport,
-    CycleTimings,
-};
-pub use law::{ArmController, ControlInput, VisionPose};
+pub use cycle::{ArmCycle, ControlCycle, CycleCounters, CycleOutcome, CycleReport, CycleTimings};
+pub use law::{ArmController, ArmGoal, ArmSetup, ControlInput, ControlOutput, VisionPose};
 pub use limits::MotionLimits;
 pub use mode::{Mode, ModeCause, ModeEvent};
-pub use pose_controller::{ControlOutput, PoseController};
+pub use pose_controller::PoseController;
 pub use timing::{CameraTiming, GainLimit, TimingError, TimingMonitor};
 
 #[cfg(test)]

@@ -2,33 +2,16 @@
 //! [`PoseController::step`] per control cycle, each stage a named step.
 
 use super::config::EffectiveGains;
-use super::law::{ArmController, ControlInput};
+use super::law::{ArmController, ControlInput, ControlOutput};
 use super::timing::CameraTiming;
 use super::tracking::{OffsetFilter, apply_offset};
-use super::{ControlError, ControlLaw, ControllerConfig, Mode, ModeEvent};
+use super::{ControlError, ControlLaw, ControllerConfig, Mode};
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
 };
 use ctwin_geometry::Pose;
 use ctwin_geometry::pose::exp_so3;
 use nalgebra::{Vector3, Vector6};
-
-/// What one control cycle decided.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ControlOutput {
-    /// The configuration rate to command (within every limit).
-    pub rate: Vector6<f64>,
-    /// The mode the cycle ran in.
-    pub mode: Mode,
-    /// `tc_T_tip` the cycle fed back (vision, prediction, or the kinematics in open loop).
-    pub current: Pose,
-    /// `tc_T_tip` from vision this cycle, when accepted.
-    pub vision: Option<Pose>,
-    /// The error of eq. (8) `[ε_p; ε_R]` (m, rad) against the fed-back pose.
-    pub error: Vector6<f64>,
-    /// Mode changes and rejected measurements of this cycle.
-    pub events: Vec<ModeEvent>,
-}
 
 /// The closed-loop pose controller of one manipulator.
 pub struct PoseController {

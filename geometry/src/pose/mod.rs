@@ -11,4 +11,4 @@ pub use glam_interop::{
     point_from_glam, point_to_glam, pose_from_glam_mat4, pose_to_glam_mat4, vector_to_glam,
 };
 pub use rigid::Pose;
-pub use so3::{angle_error, exp_so3, log_so3};
+pub use so3::{angle_error, exp_so3, log_so3, pose_gap};

@@ -83,6 +83,14 @@ pub fn angle_error(r1: &Rotation3<f64>, r2: &Rotation3<f64>) -> Vector3<f64> {
     log_so3(&(r1 * r2.inverse()))
 }
 
+/// How far pose `a` is from pose `b`: distance between origins (m), rotation angle (rad).
+pub fn pose_gap(a: &crate::Pose, b: &crate::Pose) -> (f64, f64) {
+    (
+        (a.translation - b.translation).norm(),
+        angle_error(&a.rotation, &b.rotation).norm(),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

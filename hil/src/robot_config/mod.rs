@@ -55,7 +55,6 @@
 
 use crate::convert::JOINT_NAMES;
 use crate::encoding::Encoding;
-use crate::layout::RobotLayout;
 use ctwin_controller::control::{CameraTiming, ControllerConfig, GainMode};
 use ctwin_controller::error::ControlError;
 use std::path::PathBuf;
@@ -323,14 +322,6 @@ impl RobotConfig {
             ));
         }
         Ok(out)
-    }
-
-    /// The robot's topics for `scenario_arms`.
-    pub fn layout(&self, scenario_arms: &[String]) -> Result<RobotLayout, crate::HilError> {
-        let arms = self
-            .for_arms(scenario_arms)
-            .map_err(crate::HilError::Name)?;
-        RobotLayout::configured(&self.namespace, scenario_arms.to_vec(), &arms, &self.camera)
     }
 }
 

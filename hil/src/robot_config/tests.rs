@@ -1,4 +1,5 @@
 use super::*;
+use crate::layout::RobotLayout;
 use ctwin_geometry::toml_location::FileError;
 use std::path::Path;
 
@@ -25,12 +26,12 @@ fn the_empty_file_is_ctwins_own_robot() {
     // The same topics as ctwin serve's own layout, for one arm and for two.
     let arm = vec!["arm".to_string()];
     assert_eq!(
-        c.layout(&arm).unwrap(),
+        RobotLayout::configured(&c, &arm).unwrap(),
         RobotLayout::new("ctwin", arm).unwrap()
     );
     let two = vec!["left".to_string(), "right".to_string()];
     assert_eq!(
-        c.layout(&two).unwrap(),
+        RobotLayout::configured(&c, &two).unwrap(),
         RobotLayout::new("ctwin", two).unwrap()
     );
 }
@@ -70,7 +71,7 @@ calibration = "camera_info"
     assert_eq!(c.camera.sync_slop, Duration::from_millis(10));
     assert!(!c.camera.lock_step);
     assert_eq!(c.camera.calibration, CalibrationSource::CameraInfo);
-    let l = c.layout(&["arm".to_string()]).unwrap();
+    let l = RobotLayout::configured(&c, &["arm".to_string()]).unwrap();
     assert_eq!(l.arm_topic(0, "measured_js"), "/PSM1/measured_js");
     assert_eq!(l.image_topic(0), "/jhu_daVinci/left/image_raw/compressed");
     assert!(l.image_compressed(0));
@@ -95,7 +96,7 @@ namespace = "/PSM1"
     assert_eq!(fitted[0].namespace, "/PSM1");
     assert_eq!(fitted[1].namespace, "/PSM2");
     // The camera and the truth topics stay in ctwin's namespace.
-    let l = c.layout(&arms).unwrap();
+    let l = RobotLayout::configured(&c, &arms).unwrap();
     assert_eq!(l.image_topic(0), "/ctwin/camera/left/image_raw");
     assert_eq!(l.truth_topic(1), "/ctwin/twin/right/truth_cp");
     let missing = c.for_arms(&["left".to_string(), "third".to_string()]);

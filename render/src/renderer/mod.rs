@@ -15,6 +15,7 @@ pub use regions::{GreyRegion, StereoRegions};
 pub use remade::RemadeRenderer;
 
 use crate::mesh::{Vertex, build_scene_mesh};
+pub use crate::roi::Roi;
 use crate::scene::Scene;
 use crate::settings::RenderSettings;
 use crate::view::LensView;
@@ -42,44 +43,6 @@ const BACKGROUND: wgpu::Color = wgpu::Color {
     b: 0.005,
     a: 1.0,
 };
-
-/// A rectangle of the output image (px), as an industrial camera's region of interest.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct Roi {
-    /// Left column.
-    pub x: u32,
-    /// Top row.
-    pub y: u32,
-    /// Width.
-    pub width: u32,
-    /// Height.
-    pub height: u32,
-}
-
-impl Roi {
-    /// The smallest region holding both.
-    pub fn union(&self, other: &Roi) -> Roi {
-        let (x0, y0) = (self.x.min(other.x), self.y.min(other.y));
-        let x1 = (self.x + self.width).max(other.x + other.width);
-        let y1 = (self.y + self.height).max(other.y + other.height);
-        Roi {
-            x: x0,
-            y: y0,
-            width: x1 - x0,
-            height: y1 - y0,
-        }
-    }
-
-    /// The whole image.
-    pub fn full(width: u32, height: u32) -> Self {
-        Self {
-            x: 0,
-            y: 0,
-            width,
-            height,
-        }
-    }
-}
 
 /// One rendered stereo frame (both lenses cover the same region).
 #[derive(Clone, Debug, PartialEq)]

@@ -2,7 +2,8 @@
 //! live session.
 
 use super::Session;
-use super::views::Orbit;
+use super::VIEW_SCALE;
+use super::orbit::Orbit;
 use ctwin_controller::control::{CycleOutcome, Mode};
 use ctwin_controller::kinematics::Configuration;
 use ctwin_geometry::Pose;
@@ -327,5 +328,35 @@ impl Session {
             ended: self.ended,
             stage_ms: self.stage_ms,
         })
+    }
+}
+
+/// A lens's rendered region (full-resolution pixels, grey) pasted into a whole view at
+/// [`VIEW_SCALE`], nearest pixel.
+pub(super) fn paste_region(view: &mut RgbImage, region: &ctwin_twin::LensPixels) {
+    let luma = region.image.to_luma8();
+    let (w, h) = view.dimensions();
+    let s = VIEW_SCALE;
+    let x0 = (region.roi.x as f64 * s).floor() as u32;
+    let y0 = (region.roi.y as f64 * s).floor() as u32;
+    let x1 = (((region.roi.x + region.roi.width) as f64) * s).ceil() as u32;
+    let y1 = (((region.roi.y + region.roi.height) as f64) * s).ceil() as u32;
+    for y in y0..y1.min(h) {
+        for x in x0..x1.min(w) {
+            let sx = ((x as f64 + 0.5) / s) as u32;
+            let sy = ((y as f64 + 0.5) / s) as u32;
+            if sx < region.roi.x || sy < region.roi.y {
+                continue;
+            }
+            let (lx, ly) = (sx - region.roi.x, sy - region.roi.y);
+            // A box of several parts leaves what lies between them undrawn (0): the whole
+            // view shows there.
+            if lx < luma.width() && ly < luma.height() {
+                let g = luma.get_pixel(lx, ly)[0];
+                if g > 0 {
+                    view.put_pixel(x, y, image::Rgb([g, g, g]));
+                }
+            }
+        }
     }
 }

@@ -9,8 +9,8 @@
 //! on a software adapter; tests (the loop inline) and a GPU adapter (the views drawn into the
 //! window's textures on its own device) draw in line as before.
 
-use super::Orbit;
-use super::views::paste_region;
+use super::orbit::Orbit;
+use super::snapshot::paste_region;
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::StereoRig;
 use ctwin_render::{RemadeRenderer, RenderSettings, Scene};

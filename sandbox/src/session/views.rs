@@ -1,15 +1,13 @@
 //! The endoscope's whole views (every few frames, the tracker's regions pasted in) and the
 //! 3-D view from the free orbit camera.
 
-use super::snapshot::{ArmView, StereoView, axes_in, mean_into};
+use super::snapshot::{ArmView, StereoView, axes_in, mean_into, paste_region};
 use super::view_worker::OrbitRequest;
 use super::{ORBIT_SIZE, Session, VIEW_SCALE};
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::{CameraModel, Distortion, Intrinsics, StereoRig};
 use ctwin_render::{RenderSettings, StereoRenderer};
-use ctwin_scenarios::spec::LoopSpec;
 use ctwin_twin::GroundTruth;
-use image::RgbImage;
 use nalgebra::Vector3;
 use std::sync::Arc;
 
@@ -23,91 +21,12 @@ fn orbit_settings() -> RenderSettings {
     }
 }
 
-/// The free camera of the 3-D view: on a sphere about the workspace, looking at its centre.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Orbit {
-    /// Azimuth about the world's vertical (rad).
-    pub yaw: f64,
-    /// Elevation (rad).
-    pub pitch: f64,
-    /// Distance from the centre (m).
-    pub distance: f64,
-}
-
-impl Default for Orbit {
-    /// From the side and a little above, 180 mm away.
-    fn default() -> Self {
-        Self {
-            yaw: -2.2,
-            pitch: 0.45,
-            distance: 0.18,
-        }
-    }
-}
-
 /// Textures on the window's device that the whole views are drawn into, so that they reach
 /// the screen without a copy through the CPU (`Rgba8Unorm`, the size of
 /// [`Session::view_size`]).
 pub struct NativeViews {
     /// Left and right lens.
     pub views: [wgpu::TextureView; 2],
-}
-
-/// The free camera's centre (the middle of the trocars, the arms' first targets and the
-/// lens) and its first orbit: from beside the endoscope, turned 35° and raised 20°, a little
-/// further out than the lens, so that the tissue is behind what it shows.
-pub(super) fn default_orbit(spec: &LoopSpec) -> (Vector3<f64>, Orbit) {
-    let lens = spec.world_t_ll.translation;
-    let mut points = vec![lens];
-    for a in &spec.arms {
-        points.push(a.params.world_t_tc.translation);
-        if let Some(t) = a.targets.first() {
-            points.push((a.params.world_t_tc * *t).translation);
-        }
-    }
-    let centre = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
-    let back = lens - centre;
-    let distance = (1.8 * back.norm()).clamp(0.12, 0.5);
-    let yaw = back.y.atan2(back.x) + 35f64.to_radians();
-    let pitch = (back.z / back.norm().max(1e-9)).asin() + 20f64.to_radians();
-    (
-        centre,
-        Orbit {
-            yaw,
-            pitch: pitch.clamp(-1.4, 1.4),
-            distance,
-        },
-    )
-}
-
-/// A lens's rendered region (full-resolution pixels, grey) pasted into a whole view at
-/// [`VIEW_SCALE`], nearest pixel.
-pub(super) fn paste_region(view: &mut RgbImage, region: &ctwin_twin::LensPixels) {
-    let luma = region.image.to_luma8();
-    let (w, h) = view.dimensions();
-    let s = VIEW_SCALE;
-    let x0 = (region.roi.x as f64 * s).floor() as u32;
-    let y0 = (region.roi.y as f64 * s).floor() as u32;
-    let x1 = (((region.roi.x + region.roi.width) as f64) * s).ceil() as u32;
-    let y1 = (((region.roi.y + region.roi.height) as f64) * s).ceil() as u32;
-    for y in y0..y1.min(h) {
-        for x in x0..x1.min(w) {
-            let sx = ((x as f64 + 0.5) / s) as u32;
-            let sy = ((y as f64 + 0.5) / s) as u32;
-            if sx < region.roi.x || sy < region.roi.y {
-                continue;
-            }
-            let (lx, ly) = (sx - region.roi.x, sy - region.roi.y);
-            // A box of several parts leaves what lies between them undrawn (0): the whole
-            // view shows there.
-            if lx < luma.width() && ly < luma.height() {
-                let g = luma.get_pixel(lx, ly)[0];
-                if g > 0 {
-                    view.put_pixel(x, y, image::Rgb([g, g, g]));
-                }
-            }
-        }
-    }
 }
 
 impl Session {

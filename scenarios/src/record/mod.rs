@@ -12,10 +12,10 @@ pub use fault_counts::FaultCounts;
 pub use suture::{PhaseRecord, SutureFrame, SutureOutcome, SutureRecord, SutureTruth, frames_csv};
 
 use crate::spec::LoopSpec;
-use crate::stats::pose_gap;
 use ctwin_controller::control::{CycleCounters, Mode, ModeEvent};
 use ctwin_controller::kinematics::Configuration;
 use ctwin_geometry::Pose;
+use ctwin_geometry::pose::pose_gap;
 use ctwin_tracker::LossReason;
 use serde::Serialize;
 

@@ -200,7 +200,7 @@ impl<'a> RobotLoop<'a> {
             Some(c) => {
                 let arms = c.for_arms(&arm_names).map_err(anyhow::Error::msg)?;
                 (
-                    c.layout(&arm_names)?,
+                    ctwin_hil::layout::RobotLayout::configured(c, &arm_names)?,
                     ClientConfig {
                         domain: c.transport.domain,
                         mode: c.transport.mode,

@@ -5,6 +5,7 @@ mod chain;
 pub mod dual;
 mod material;
 pub mod ode;
+mod options;
 mod plan;
 mod shape_record;
 mod shooting;
@@ -12,7 +13,8 @@ pub mod spec;
 
 pub use chain::{Chain, CurvaturePiece, Element, PointLoad, RigidBody, Rod, Wrench};
 pub use material::{ConstitutiveModel, Stiffness};
-pub use shooting::{Solution, SolverOptions, WarmStart, solve};
+pub use options::SolverOptions;
+pub use shooting::{Solution, WarmStart, solve};
 
 #[cfg(test)]
 mod validation;

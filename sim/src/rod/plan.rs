@@ -5,7 +5,7 @@
 use super::chain::{Chain, Element};
 use super::material::ConstitutiveModel;
 use super::ode::{self, Node};
-use super::shooting::SolverOptions;
+use super::options::SolverOptions;
 use crate::SimError;
 use crate::pose_math::Mat3;
 use ctwin_geometry::Pose;

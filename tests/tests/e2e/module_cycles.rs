@@ -33,16 +33,16 @@ fn the_reader_finds_a_circle_through_a_reexport_and_nested_modules() {
     let root = write_crate(
         "circle",
         &[
-            ("lib.rs", "mod a;\npub mod b;\npub use a::Alpha;\n"),
+            ("lib.rs", "mod a;\npub mod b;\npub use a::Alpha as Aleph;\n"),
             (
                 "a.rs",
                 "use crate::b::inner::Beta;\npub struct Alpha(Beta);\n",
             ),
             ("b/mod.rs", "pub mod inner;\n"),
-            // `crate::Alpha` is a re-export: the use is of `a.rs`, closing a → b/inner → a.
+            // `crate::Aleph` is a re-export: the use is of `a.rs`, closing a → b/inner → a.
             (
                 "b/inner.rs",
-                "pub struct Beta;\nfn f() -> Option<crate::Alpha> { None }\n",
+                "pub struct Beta;\nfn f() -> Option<crate::Aleph> { None }\n",
             ),
         ],
     );
@@ -58,10 +58,10 @@ fn the_reader_ignores_comments_strings_tests_and_other_crates() {
         "clean",
         &[
             ("lib.rs", "mod a;\nmod b;\n"),
-            ("a.rs", "use super::b::Beta;\npub struct Alpha(Beta);\n"),
+            ("a.rs", "use super::b::{Beta, passed};\npub struct Alpha(Beta);\n"),
             (
                 "b.rs",
-                "//! See [`crate::a::Alpha`].\npub struct Beta;\n\
+                "pub fn passed() {}\n//! See [`crate::a::Alpha`].\npub struct Beta;\n\
                  const S: &str = \"crate::a::Alpha\";\nconst C: char = '\"';\n\
                  fn g<'x>(_: &'x str) -> std::option::Option<other_crate::a::Alpha> { None }\n\
                  #[cfg(test)]\nmod tests {\n    use crate::a::Alpha;\n}\n",
@@ -105,9 +105,16 @@ fn no_crate_has_a_circle_of_files() {
     for root in &roots {
         let graph = ModuleGraph::of_crate(root).unwrap();
         assert!(!graph.is_empty());
-        for circle in graph.circles() {
+        for (circle, uses) in graph.circles().iter().zip(graph.circle_uses()) {
             let files: Vec<String> = circle.iter().map(|p| p.display().to_string()).collect();
             found.push(format!("{}: {}", root.display(), files.join(" ↔ ")));
+            for (from, to, path) in uses {
+                found.push(format!(
+                    "    {} → {} ({path})",
+                    from.display(),
+                    to.display()
+                ));
+            }
         }
     }
     assert!(found.is_empty(), "circles of files:\n{}", found.join("\n"));

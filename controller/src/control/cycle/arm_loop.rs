@@ -3,8 +3,8 @@
 
 use super::history::{ArmHistory, NotInHistory};
 use super::{ArmCycle, ArmGoal, CycleCounters};
+use crate::control::law::ControlOutput;
 use crate::control::law::{ArmController, ControlInput, VisionPose};
-use crate::control::pose_controller::ControlOutput;
 use crate::driver::{JointState, ManipulatorDriver, Timestamp};
 use crate::error::{CycleError, DriverError};
 use crate::kinematics::ConfigurationRate;

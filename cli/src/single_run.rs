@@ -1,0 +1,217 @@
+//! One scenario of `ctwin run`, in process or on a robot over the transport: its run, its
+//! summary on the terminal and in `summary.json`, its MCAP and plots.
+
+use crate::run_summary::{RunFigures, arm_summary, print_run, summary_json};
+use ctwin_scenarios::record::{LoopRecord, Sample};
+use ctwin_scenarios::runner::robot::{LinkFigures, RobotTarget, run_robot};
+use ctwin_scenarios::runner::run_with;
+use ctwin_scenarios::scenario::Scenario;
+use ctwin_scenarios::spec::{LoopSpec, Recording};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+/// Run one scenario in process, print its summary and write `OUT/NAME/summary.json`; returns
+/// the summary.
+pub(crate) fn run_one(
+    scenario: &ctwin_scenarios::scenario::Scenario,
+    fast: bool,
+    out: &std::path::Path,
+) -> anyhow::Result<serde_json::Value> {
+    Ok(run_one_on(scenario, fast, out, None)?.0)
+}
+
+/// Run one scenario in process, or on `robot` over the transport; print its summary and write
+/// `OUT/NAME/summary.json` (also when the robot was lost mid-run: then with what came, and why
+/// it ended). Returns the summary and, when the robot was lost, why.
+pub(crate) fn run_one_on(
+    scenario: &Scenario,
+    fast: bool,
+    out: &Path,
+    robot: Option<&RobotTarget>,
+) -> anyhow::Result<(serde_json::Value, Option<String>)> {
+    let dir = out.join(&scenario.name);
+    std::fs::create_dir_all(&dir)?;
+    let mcap = dir.join("run.mcap");
+    if mcap.exists() {
+        std::fs::remove_file(&mcap)?;
+    }
+    let record_to = scenario.output.mcap.then(|| Recording {
+        path: mcap.clone(),
+        images: scenario.output.images,
+        scenario: scenario.name.clone(),
+    });
+    let spec = scenario.loop_spec(fast, record_to);
+    let (record, link, lost) = execute(&spec, robot)?;
+    let label = if fast {
+        "FAST (CI-sized) run"
+    } else {
+        "full run"
+    };
+    // Following errors over the path proper (after the settling hold); vision errors over
+    // every frame with vision.
+    let settle = scenario.settle_frames();
+    // A free-running robot's frames come at its camera's rate, not the path's: the settling
+    // hold is then the samples of its first seconds.
+    let settle = match &link {
+        Some(l) if l.free_running => {
+            let hold_s = settle as f64 * spec.dt - 1e-9;
+            record.arms.first().map_or(0, |a| {
+                let t0 = a.samples.first().map_or(0.0, |s| s.time);
+                a.samples
+                    .iter()
+                    .take_while(|s| s.time - t0 < hold_s)
+                    .count()
+            })
+        }
+        _ => settle,
+    };
+    let per_arm: Vec<_> = record.arms.iter().map(|a| arm_summary(a, settle)).collect();
+    let plots = write_plots(scenario, &record, &dir, label)?;
+    let run = RunFigures {
+        scenario,
+        record: &record,
+        per_arm: &per_arm,
+        label,
+        frames: spec.frames(),
+        settle,
+        link: link.as_ref(),
+        lost: lost.as_deref(),
+    };
+    let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
+    let mut summary = summary_json(&run, &dir, mcap_written.as_deref(), &plots)?;
+    let convergence: Vec<_> = record
+        .arms
+        .iter()
+        .zip(&scenario.arms)
+        .map(|(r, a)| ctwin_scenarios::record::convergence(r, a.closed_loop))
+        .collect();
+    summary["converged"] = serde_json::json!(convergence.iter().all(|c| c.converged));
+    // The error once settled: the mean over everything 5 s or more after the start (a hold's
+    // convergence; the timing map reads it).
+    for (k, a) in record.arms.iter().enumerate() {
+        let t0 = a.samples.first().map_or(0.0, |s| s.time);
+        let late: Vec<_> = a
+            .samples
+            .iter()
+            .filter(|s| s.time - t0 >= 5.0)
+            .cloned()
+            .collect();
+        if !late.is_empty() {
+            let (p, r) = ctwin_scenarios::stats::following_error(&late);
+            summary["arms"][k]["following_error_after_5s"] = serde_json::json!({
+                "position_mm": p[0] * 1e3,
+                "orientation_deg": r[0].to_degrees(),
+            });
+        }
+    }
+    for (k, c) in convergence.iter().enumerate() {
+        summary["arms"][k]["convergence"] = serde_json::to_value(c)?;
+    }
+    if let Some(c) = convergence.first()
+        && !scenario.multi_arm
+    {
+        summary["convergence"] = serde_json::to_value(c)?;
+    }
+    summary["camera_timing"] = match record.camera_timing {
+        Some(t) => serde_json::json!({
+            "rate_hz": t.rate_hz(),
+            "latency_ms": t.latency * 1e3,
+            "latency_jitter_ms": t.jitter * 1e3,
+        }),
+        None => serde_json::Value::Null,
+    };
+    summary["frames_too_old"] = serde_json::json!(record.counters.too_old_frames);
+    summary["frames_superseded"] = serde_json::json!(record.frames_superseded);
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    print_run(&run);
+    for (c, a) in convergence.iter().zip(&scenario.arms) {
+        if !c.converged {
+            println!("  NOT CONVERGED ({}): {}", a.name, c.reasons.join("; "));
+        }
+    }
+    if let Some(t) = record.camera_timing {
+        println!(
+            "  camera as measured: {:.1} Hz, {:.0} ms latency (+{:.0} ms jitter); {} frames too old to judge",
+            t.rate_hz(),
+            t.latency * 1e3,
+            t.jitter * 1e3,
+            record.counters.too_old_frames
+        );
+    }
+    let mut written = vec![dir.join("summary.json").display().to_string()];
+    written.extend(mcap_written);
+    written.extend(plots.iter().map(|p| p.display().to_string()));
+    if let Some(l) = &link {
+        println!(
+            "  transport: {} frames, {:.0} bytes of image and camera info per frame, {} payloads dropped, first frame after {:.2} s",
+            l.frames, l.frame_bytes_per_frame, l.dropped, l.first_frame_s
+        );
+    }
+    println!("  wrote {}", written.join(", "));
+    Ok((summary, lost))
+}
+
+/// Run `spec` in process, or on `robot`, with a progress bar on a terminal: the record, the
+/// transport's figures and why the robot was lost (on a robot).
+fn execute(
+    spec: &LoopSpec,
+    robot: Option<&RobotTarget>,
+) -> anyhow::Result<(LoopRecord, Option<LinkFigures>, Option<String>)> {
+    let frames = spec.frames();
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(frames as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, ETA {eta} {msg}")
+            .expect("valid template"),
+    );
+    let mut progress = |_, samples: &[Sample]| {
+        let msg: Vec<String> = samples
+            .iter()
+            .map(|s| format!("ε_P {:.2} mm ({:?})", s.following_gap().0 * 1e3, s.mode))
+            .collect();
+        bar.set_message(msg.join(", "));
+        bar.inc(1);
+    };
+    let (record, link, lost) = match robot {
+        None => (run_with(spec, &mut progress)?, None, None),
+        Some(target) => {
+            let run = run_robot(spec, target, &mut progress)?;
+            (run.record, Some(run.link), run.lost)
+        }
+    };
+    bar.finish_and_clear();
+    Ok((record, link, lost))
+}
+
+/// `path.png` and `errors.png` (per arm with several), and `suture.png` for a suture, when
+/// the scenario's outputs ask for plots.
+fn write_plots(
+    scenario: &Scenario,
+    record: &LoopRecord,
+    dir: &Path,
+    label: &str,
+) -> anyhow::Result<Vec<PathBuf>> {
+    // A robot lost before its first frame leaves nothing to draw; the summary says why.
+    let nothing = record.arms.iter().all(|a| a.samples.is_empty());
+    Ok(if scenario.output.plots && !nothing {
+        let title = format!("{} ({label})", scenario.name);
+        let mut plots = crate::plots::write_plots(dir, &record.arms, &title)?;
+        if let Some(s) = &record.suture {
+            plots.push(crate::plots::write_suture_plot(
+                dir,
+                &record.arms,
+                &s.frames,
+                &title,
+            )?);
+        }
+        plots
+    } else {
+        Vec::new()
+    })
+}

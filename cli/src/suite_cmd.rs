@@ -145,8 +145,18 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
             && v["controller"]["feed_forward"].as_f64() == Some(0.0)
             && v["controller"]["law"] == "paper_pd"
     };
-    // The same row under the other law (`--law`), when it ran.
-    let other_law = args.law.as_deref().filter(|l| *l != "paper_pd");
+    // The same row under the other law, when it ran: `--law`'s, or the law of a closed-loop
+    // run of the suite's own that is not the paper's (the demo's `tracking` cube).
+    let suite_law = summaries.iter().find_map(|v| {
+        v["controller"]["law"]
+            .as_str()
+            .filter(|l| v["closed_loop"] == true && v["occlusion"].is_null() && *l != "paper_pd")
+    });
+    let other_law = args
+        .law
+        .as_deref()
+        .filter(|l| *l != "paper_pd")
+        .or(suite_law);
     // The run of Table I's `row` (its loop and load) that `kind` accepts.
     let run_of = |row: &str, kind: &dyn Fn(&serde_json::Value) -> bool| {
         let (closed, grams) = (
@@ -178,6 +188,10 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     };
     for (row, pp, ps, rp, rs) in PAPER_TABLE_I {
         let ours = ours_of(row);
+        // A suite that holds only some of the table's rows (the demo's) shows those.
+        if !table_i && ours.is_none() && theirs_of(row).is_none() {
+            continue;
+        }
         let cell = |v: Option<&serde_json::Value>, k: &str| {
             v.map_or("—".to_string(), |v| {
                 format!(
@@ -216,9 +230,11 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
             cell(ours, "orientation_deg")
         ));
     }
-    table.push_str(&format!(
+    if table_i || ours_of(FITTED_ROW).is_some() {
+        table.push_str(&format!(
         "\n{FITTED_ROW} (fitted): the default plant's segment stiffness and stem compliance are identified from this row's two means (sim/src/manipulator/params.rs); every other row is a prediction.\n"
     ));
+    }
     for v in summaries.iter().filter(|v| !paper_row(v)) {
         let mut what = Vec::new();
         if !v["occlusion"].is_null() {

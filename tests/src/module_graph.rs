@@ -169,6 +169,57 @@ impl ModuleGraph {
             .collect()
     }
 
+    /// Lines of the crate's non-test code (comments and docs included; test modules,
+    /// test-only items and files only test code declares left out).
+    pub fn non_test_lines(&self) -> usize {
+        self.files.iter().map(|f| f.code.lines().count()).sum()
+    }
+
+    /// The functions of the non-test code longer than `limit` lines (signature to closing
+    /// brace), as (file, name, lines), longest first.
+    pub fn long_functions(&self, limit: usize) -> Vec<(PathBuf, String, usize)> {
+        let mut out = Vec::new();
+        for f in &self.files {
+            let b = f.code.as_bytes();
+            let mut search = 0;
+            while let Some(found) = f.code[search..].find("fn ") {
+                let at = search + found;
+                search = at + 3;
+                if at > 0 && is_ident(b[at - 1]) {
+                    continue;
+                }
+                let name: String = f.code[at + 3..]
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                // The body: the first `{` at depth 0 of the signature's brackets, unless a `;`
+                // (a trait's declaration) comes first.
+                let mut depth = 0i32;
+                let mut open = None;
+                for (k, c) in f.code[at..].char_indices() {
+                    match c {
+                        '(' | '[' | '<' => depth += 1,
+                        ')' | ']' | '>' => depth -= 1,
+                        ';' if depth <= 0 => break,
+                        '{' if depth <= 0 => {
+                            open = Some(at + k);
+                            break;
+                        }
+                        _ => {}
+                    }
+                }
+                let Some(open) = open else { continue };
+                let len = item_len(&f.code[open..]);
+                let lines = f.code[at..open + len].lines().count();
+                if lines > limit {
+                    out.push((f.file.clone(), name, lines));
+                }
+            }
+        }
+        out.sort_by_key(|f| std::cmp::Reverse(f.2));
+        out
+    }
+
     /// How many files the crate root holds.
     pub fn len(&self) -> usize {
         self.files.len()
@@ -218,7 +269,8 @@ fn absolutise(
     Some(out)
 }
 
-/// The code with comments (doc comments too), string and char literals blanked.
+/// The code with comments (doc comments too), string and char literals blanked; every line
+/// break stays, so lines count as in the file.
 fn strip_comments_and_strings(text: &str) -> String {
     let b = text.as_bytes();
     let mut out = String::with_capacity(text.len());
@@ -243,6 +295,9 @@ fn strip_comments_and_strings(text: &str) -> String {
                             break;
                         }
                     } else {
+                        if b[i] == b'\n' {
+                            out.push('\n');
+                        }
                         i += 1;
                     }
                 }
@@ -270,6 +325,9 @@ fn strip_comments_and_strings(text: &str) -> String {
                         j += 1 + hashes;
                         break;
                     }
+                    if b[j] == b'\n' {
+                        out.push('\n');
+                    }
                     j += 1;
                 }
                 out.push_str("\"\"");
@@ -280,6 +338,9 @@ fn strip_comments_and_strings(text: &str) -> String {
                 while i < b.len() && b[i] != b'"' {
                     if b[i] == b'\\' {
                         i += 1;
+                    }
+                    if b.get(i) == Some(&b'\n') {
+                        out.push('\n');
                     }
                     i += 1;
                 }

@@ -23,7 +23,7 @@ pub fn draw_markers(camera: &CameraModel, markers: &[(Pose, &MarkerDesign)]) -> 
     draw_markers_in(camera, markers, &full, 8)
 }
 
-/// As [`draw_markers`], only the region `clip` of the frame (a region read-out), with
+/// As `draw_markers` (the tests' whole frame), only the region `clip` of the frame (a region read-out), with
 /// `sub` × `sub` rays per pixel.
 pub fn draw_markers_in(
     camera: &CameraModel,

@@ -8,6 +8,7 @@ mod dependency_direction;
 mod false_positives;
 mod faults;
 mod fuzz_corpus;
+mod house;
 mod identification;
 mod kinematics_round_trip;
 mod marker_identity;

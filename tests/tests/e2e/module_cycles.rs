@@ -58,7 +58,10 @@ fn the_reader_ignores_comments_strings_tests_and_other_crates() {
         "clean",
         &[
             ("lib.rs", "mod a;\nmod b;\n"),
-            ("a.rs", "use super::b::{Beta, passed};\npub struct Alpha(Beta);\n"),
+            (
+                "a.rs",
+                "use super::b::{Beta, passed};\npub struct Alpha(Beta);\n",
+            ),
             (
                 "b.rs",
                 "pub fn passed() {}\n//! See [`crate::a::Alpha`].\npub struct Beta;\n\
@@ -118,4 +121,26 @@ fn no_crate_has_a_circle_of_files() {
         }
     }
     assert!(found.is_empty(), "circles of files:\n{}", found.join("\n"));
+}
+
+/// No crate is a ground floor that everything leans on: each holds at most a fifth of the
+/// workspace's non-test lines (`scripts/house` prints the table).
+#[test]
+fn no_crate_holds_more_than_a_fifth_of_the_code() {
+    let roots = crate_roots();
+    let mut lines = std::collections::BTreeMap::<PathBuf, usize>::new();
+    for root in &roots {
+        let krate = root.parent().unwrap().parent().unwrap().to_path_buf();
+        *lines.entry(krate).or_default() += ModuleGraph::of_crate(root).unwrap().non_test_lines();
+    }
+    let total: usize = lines.values().sum();
+    for (krate, n) in &lines {
+        let share = *n as f64 / total as f64;
+        assert!(
+            share <= 0.20,
+            "{} holds {n} of {total} non-test lines ({:.1} %)",
+            krate.display(),
+            100.0 * share
+        );
+    }
 }

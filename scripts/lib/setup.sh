@@ -114,6 +114,21 @@ ctwin_ci_build_settings() {
   fi
 }
 
+# CI's cache of the dependencies' build between runs (scripts/lib/ci-cache.py), in
+# $CTWIN_CI_CACHE (default ~/.cache/ctwin-ci; CTWIN_CI_CACHE=off for none). Its key is what
+# decides the dependencies' builds: the lock file, the compiler, the flags and the profiles.
+ctwin_ci_cache_key() {
+  { cat Cargo.lock; rustc -vV; echo "${RUSTFLAGS:-}"; sed -n '/^\[profile/,$p' Cargo.toml; } \
+    | sha256sum | cut -c1-16
+}
+
+ctwin_ci_cache() { # restore|save
+  local root="${CTWIN_CI_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/ctwin-ci}"
+  [ "$root" = off ] && return 0
+  python3 scripts/lib/ci-cache.py "$1" "$root" "$(ctwin_ci_cache_key)" \
+    || ctwin_note "the build cache could not $1 (CI goes on without it)"
+}
+
 # The prefix that runs apt-get as root here: nothing as root, "sudo -n" with password-less
 # sudo; fails when neither.
 ctwin_root_prefix() {

@@ -290,50 +290,13 @@ pub fn polish(
         if measured.len() < 24 {
             return None;
         }
-        let mut jtj = Matrix6::zeros();
-        let mut jtr = Vector6::zeros();
-        let (mut cost, mut m) = (0.0, 0);
-        let mut counts = [0usize; 2];
-        for e in &measured {
-            let j = e.row;
-            // The prediction should move by `offset` along the normal.
-            let r = -e.offset;
-            let w = if r.abs() <= settings.huber_px {
-                1.0
-            } else {
-                settings.huber_px / r.abs()
-            };
-            jtj += w * j.transpose() * j;
-            jtr += w * j.transpose() * r;
-            cost += w * r * r;
-            m += 1;
-            counts[e.lens] += 1;
-        }
-        // The corner observations, at their measured pixels.
-        for lens in lenses {
-            for o in lens.points {
-                let ll_p = pose.transform_point(&o.wm_p);
-                let lens_p = lens.lens_t_ll.transform_point(&ll_p);
-                let (q, jp) = lens.camera.project_with_jacobian(&lens_p).ok()?;
-                let r = Vector2::new(q.x - o.pixel.x, q.y - o.pixel.y);
-                let j = jp * point_jacobian(&lens.lens_t_ll, &ll_p);
-                jtj += j.transpose() * j;
-                jtr += j.transpose() * r;
-                cost += r.norm_squared();
-                m += 2;
-            }
-        }
-        let step = jtj.cholesky()?.solve(&(-jtr));
+        let (round, jtr) = normal_equations(lenses, &measured, &pose, settings)?;
+        let step = round.jtj.cholesky()?.solve(&(-jtr));
         if !step.iter().all(|v| v.is_finite()) {
             return None;
         }
         pose = perturbed(&pose, &step);
-        last = Some(Round {
-            jtj,
-            cost,
-            rows: m,
-            counts,
-        });
+        last = Some(round);
         // Once the marker moves by less than a micrometre and a hundredth of a degree the
         // edges are measured as well as they can be. (The step turns about the {ll} origin:
         // the marker's own motion is v + ω × t.)
@@ -362,6 +325,59 @@ pub fn polish(
         polarity: last_agreement.map(|a| a.all),
         voting_polarity: last_agreement.map(|a| a.voting),
     })
+}
+
+/// One Gauss–Newton round's normal equations at `pose`: the edges measured (Huber-weighted
+/// offsets along their normals) and the lenses' corner observations at their pixels. `None`
+/// when a corner leaves its lens's valid field.
+fn normal_equations(
+    lenses: &[EdgeLens; 2],
+    measured: &[Measured],
+    pose: &Pose,
+    settings: &PolishSettings,
+) -> Option<(Round, Vector6<f64>)> {
+    let mut jtj = Matrix6::zeros();
+    let mut jtr = Vector6::zeros();
+    let (mut cost, mut m) = (0.0, 0);
+    let mut counts = [0usize; 2];
+    for e in measured {
+        let j = e.row;
+        // The prediction should move by `offset` along the normal.
+        let r = -e.offset;
+        let w = if r.abs() <= settings.huber_px {
+            1.0
+        } else {
+            settings.huber_px / r.abs()
+        };
+        jtj += w * j.transpose() * j;
+        jtr += w * j.transpose() * r;
+        cost += w * r * r;
+        m += 1;
+        counts[e.lens] += 1;
+    }
+    // The corner observations, at their measured pixels.
+    for lens in lenses {
+        for o in lens.points {
+            let ll_p = pose.transform_point(&o.wm_p);
+            let lens_p = lens.lens_t_ll.transform_point(&ll_p);
+            let (q, jp) = lens.camera.project_with_jacobian(&lens_p).ok()?;
+            let r = Vector2::new(q.x - o.pixel.x, q.y - o.pixel.y);
+            let j = jp * point_jacobian(&lens.lens_t_ll, &ll_p);
+            jtj += j.transpose() * j;
+            jtr += j.transpose() * r;
+            cost += r.norm_squared();
+            m += 2;
+        }
+    }
+    Some((
+        Round {
+            jtj,
+            cost,
+            rows: m,
+            counts,
+        },
+        jtr,
+    ))
 }
 
 #[cfg(test)]

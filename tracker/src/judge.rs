@@ -109,23 +109,7 @@ impl Tracker {
         if !self.config.polish {
             return (fitted, None, false);
         }
-        // Only the other markers that can stand between this one and the lens: nearer than
-        // its far side, and within the two bodies' reach of its line of sight.
-        let lens_t_occluders: [Vec<Pose>; 2] = std::array::from_fn(|l| {
-            let lens_t_wm = self.lens_t_ll(l) * fitted.fit.ll_t_wm;
-            let to_marker = lens_t_wm.translation;
-            ll_occluders
-                .iter()
-                .map(|o| self.lens_t_ll(l) * *o)
-                .filter(|o| {
-                    const REACH: f64 = 15e-3;
-                    let to_other = o.translation;
-                    let d = to_other.norm();
-                    d < to_marker.norm() + REACH
-                        && to_other.angle(&to_marker) < (2.0 * REACH / d.max(REACH)).atan()
-                })
-                .collect()
-        });
+        let lens_t_occluders = self.occluders_in_view(&fitted.fit.ll_t_wm, ll_occluders);
         let hidden = |l: usize, p: &nalgebra::Point3<f64>| {
             lens_t_occluders[l].iter().any(|o| hidden_by(p, o))
         };
@@ -148,6 +132,33 @@ impl Tracker {
         ) else {
             return (fitted, None, false);
         };
+        self.judge_polish(fitted, p)
+    }
+
+    /// Only the other markers that can stand between the marker at `ll_t_wm` and each lens:
+    /// nearer than its far side, and within the two bodies' reach of its line of sight.
+    fn occluders_in_view(&self, ll_t_wm: &Pose, ll_occluders: &[Pose]) -> [Vec<Pose>; 2] {
+        std::array::from_fn(|l| {
+            let lens_t_wm = self.lens_t_ll(l) * *ll_t_wm;
+            let to_marker = lens_t_wm.translation;
+            ll_occluders
+                .iter()
+                .map(|o| self.lens_t_ll(l) * *o)
+                .filter(|o| {
+                    const REACH: f64 = 15e-3;
+                    let to_other = o.translation;
+                    let d = to_other.norm();
+                    d < to_marker.norm() + REACH
+                        && to_other.angle(&to_marker) < (2.0 * REACH / d.max(REACH)).atan()
+                })
+                .collect()
+        })
+    }
+
+    /// Whether the edge polish `p` of the corner fit `fitted` stands, and what is reported:
+    /// the polished pose (with whether the edges stand against the corners), or the corner
+    /// fit with the disagreement as its uncertainty.
+    fn judge_polish(&self, fitted: Fitted, p: Polished) -> (Fitted, Option<Polished>, bool) {
         // The polish refines within what the corners allow: three of the corner fit's
         // deviations and a margin. Beyond them the two disagree, and the corners' deviations
         // count their noise, not their bias: a marker small in the image

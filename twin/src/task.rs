@@ -180,105 +180,63 @@ impl TwinTask {
                 closest = Some((r_now, x.clone(), trial.clone()));
             }
             if coupled.evaluations >= settings.max_iterations || stalls >= 2 {
-                // Where the contact's active set changes (a sample of the wire entering a
-                // blade) the loads have a kink, and Newton may stall a little above the
-                // tolerance: such a step is taken within the looser one, and counted.
-                if df <= settings.stall_force_tolerance && dm <= settings.stall_moment_tolerance {
-                    self.stats.stalled_steps += 1;
-                    break;
-                }
-                // Where the world lets go within the step (the tissue releases the needle's
-                // tail, a grasp slips) at some loads and not at others, the loads jump and no
-                // load agrees with its own answer: a quasi-static arm would spring through that
-                // instant. The step closest to agreeing is taken, and counted with its
-                // mismatch.
-                if events_differ && let Some((_, cx, ct)) = closest.take() {
-                    let (cf, cm) = mismatch(&ct.felt, &cx);
-                    self.stats.discontinuous_steps += 1;
-                    self.stats.max_discontinuity =
-                        self.stats.max_discontinuity.max(cf.max(cm / MOMENT_ARM));
-                    x = cx;
-                    trial = ct;
-                    counted = true;
-                    break;
-                }
-                // Otherwise the closest trial, if it is within the give-up tolerance, counted:
-                // a contact whose loads have no fixed point the iterations can find (a blade
-                // pressing the wire in its rigid stand as the jaw turns on it) should not end
-                // a run, nor pass unseen.
-                if let Some((_, cx, ct)) = closest.take() {
-                    let (cf, cm) = mismatch(&ct.felt, &cx);
-                    if cf <= settings.give_up_force_tolerance
-                        && cm <= settings.give_up_moment_tolerance
-                    {
-                        self.stats.unconverged_steps += 1;
-                        self.stats.max_unconverged =
-                            self.stats.max_unconverged.max(cf.max(cm / MOMENT_ARM));
+                match out_of_iterations(
+                    &mut self.stats,
+                    &settings,
+                    (df, dm),
+                    events_differ,
+                    closest.take(),
+                ) {
+                    Settled::WithinStallTolerance => break,
+                    Settled::AtClosest(cx, ct) => {
                         x = cx;
-                        trial = ct;
+                        trial = *ct;
                         counted = true;
                         break;
                     }
+                    Settled::Failed => {
+                        return Err(TwinError::Coupling {
+                            time,
+                            iterations: coupled.evaluations,
+                            force: df,
+                            moment: dm,
+                        });
+                    }
                 }
-                return Err(TwinError::Coupling {
-                    time,
-                    iterations: coupled.evaluations,
-                    force: df,
-                    moment: dm,
-                });
             }
             if coupled.evaluations < settings.anderson_iterations {
                 x = acc.next(&x, &trial.felt);
                 trial = coupled.at(&x)?;
                 continue;
             }
-            // Newton on r(x) = W(x) − x with the Jacobian of W by differences: where the
-            // world is much stiffer than the arms (a jaw shutting on a wire another jaw
-            // holds: 4000 N/m between two arms of ~50 N/m), mixing iterates converges too
-            // slowly; the contact is linear between changes of its active set, and Newton
-            // crosses such a region in a step or two.
-            let r = &trial.felt - &x;
-            let mut jacobian = DMatrix::<f64>::zeros(x.len(), x.len());
-            for j in 0..x.len() {
-                let mut xj = x.clone();
-                xj[j] += settings.difference_step;
-                let tj = coupled.at(&xj)?;
-                jacobian.set_column(j, &((&tj.felt - &trial.felt) / settings.difference_step));
-            }
-            jacobian -= DMatrix::<f64>::identity(x.len(), x.len());
-            let Some(dx) = jacobian.lu().solve(&(-&r)) else {
-                return Err(TwinError::Coupling {
-                    time,
-                    iterations: coupled.evaluations,
-                    force: df,
-                    moment: dm,
-                });
-            };
-            // Backtracking: the full step, or half of it, … while it leaves a larger residual.
-            let before = residual(&trial, &x);
-            let mut t = 1.0;
-            let (mut best_x, mut best) = (x.clone(), None);
-            for _ in 0..6 {
-                let xt = &x + &dx * t;
-                let tt = coupled.at(&xt)?;
-                let after = residual(&tt, &xt);
-                let better = after < before;
-                best = Some(tt);
-                best_x = xt;
-                if better {
-                    break;
-                }
-                t *= 0.5;
-            }
-            x = best_x;
-            trial = best.expect("at least one try");
-            if residual(&trial, &x) > 0.9 * before {
+            let (nx, nt, stalled) =
+                newton_step(&mut coupled, &settings, &x, &trial, time, (df, dm))?;
+            x = nx;
+            trial = nt;
+            if stalled {
                 stalls += 1;
             } else {
                 stalls = 0;
             }
         }
         let evaluations = coupled.evaluations;
+        self.take_step(arms, time, x, trial, evaluations, counted);
+        Ok(())
+    }
+
+    /// The step taken at the loads `x` and their `trial`, after `evaluations` trials: the
+    /// world and its events, the coupling's figures (`counted`: taken at its closest trial and
+    /// counted already, not as a converged residual), and each arm's load, jaw stop and
+    /// contact torque for the next step.
+    fn take_step(
+        &mut self,
+        arms: &mut [TwinArm],
+        time: f64,
+        x: DVector<f64>,
+        trial: Trial,
+        evaluations: usize,
+        counted: bool,
+    ) {
         let (df, dm) = mismatch(&trial.felt, &x);
         // A step taken at its closest trial was counted above, not as a converged residual.
         let (df, dm) = if counted { (0.0, 0.0) } else { (df, dm) };
@@ -298,8 +256,111 @@ impl TwinTask {
             arm.set_jaw_stop(self.world.held_opening(k));
             arm.set_jaw_contact_torque(self.world.jaw_hinge_torque(k));
         }
-        Ok(())
     }
+}
+
+/// How a step that ran out of iterations (or stalled) is settled.
+enum Settled {
+    /// Within the looser tolerance of a kink in the contact's loads: taken as it is.
+    WithinStallTolerance,
+    /// At its closest trial (loads, trial), counted.
+    AtClosest(DVector<f64>, Box<Trial>),
+    /// Not at all: the run ends with the coupling's error.
+    Failed,
+}
+
+/// Settle a step out of iterations with the mismatch `(df, dm)` left, counting how in
+/// `stats`; `closest` is the trial nearest to agreeing, with its residual and loads.
+fn out_of_iterations(
+    stats: &mut CouplingStats,
+    settings: &CouplingSettings,
+    (df, dm): (f64, f64),
+    events_differ: bool,
+    closest: Option<(f64, DVector<f64>, Trial)>,
+) -> Settled {
+    // Where the contact's active set changes (a sample of the wire entering a blade) the
+    // loads have a kink, and Newton may stall a little above the tolerance: such a step is
+    // taken within the looser one, and counted.
+    if df <= settings.stall_force_tolerance && dm <= settings.stall_moment_tolerance {
+        stats.stalled_steps += 1;
+        return Settled::WithinStallTolerance;
+    }
+    let Some((_, cx, ct)) = closest else {
+        return Settled::Failed;
+    };
+    let (cf, cm) = mismatch(&ct.felt, &cx);
+    // Where the world lets go within the step (the tissue releases the needle's tail, a grasp
+    // slips) at some loads and not at others, the loads jump and no load agrees with its own
+    // answer: a quasi-static arm would spring through that instant. The step closest to
+    // agreeing is taken, and counted with its mismatch.
+    if events_differ {
+        stats.discontinuous_steps += 1;
+        stats.max_discontinuity = stats.max_discontinuity.max(cf.max(cm / MOMENT_ARM));
+        return Settled::AtClosest(cx, Box::new(ct));
+    }
+    // Otherwise the closest trial, if it is within the give-up tolerance, counted: a contact
+    // whose loads have no fixed point the iterations can find (a blade pressing the wire in
+    // its rigid stand as the jaw turns on it) should not end a run, nor pass unseen.
+    if cf <= settings.give_up_force_tolerance && cm <= settings.give_up_moment_tolerance {
+        stats.unconverged_steps += 1;
+        stats.max_unconverged = stats.max_unconverged.max(cf.max(cm / MOMENT_ARM));
+        return Settled::AtClosest(cx, Box::new(ct));
+    }
+    Settled::Failed
+}
+
+/// One Newton step on r(x) = W(x) − x from the loads `x` and their `trial`: the new loads,
+/// their trial, and whether the step took less than a tenth off the residual. `(df, dm)` is
+/// the mismatch the error reports when the Jacobian is singular.
+fn newton_step(
+    coupled: &mut Coupled<'_>,
+    settings: &CouplingSettings,
+    x: &DVector<f64>,
+    trial: &Trial,
+    time: f64,
+    (df, dm): (f64, f64),
+) -> Result<(DVector<f64>, Trial, bool), TwinError> {
+    let residual = |t: &Trial, x: &DVector<f64>| (&t.felt - x).amax();
+    // The Jacobian of W by differences: where the world is much stiffer than the arms (a jaw
+    // shutting on a wire another jaw holds: 4000 N/m between two arms of ~50 N/m), mixing
+    // iterates converges too slowly; the contact is linear between changes of its active
+    // set, and Newton crosses such a region in a step or two.
+    let r = &trial.felt - x;
+    let mut jacobian = DMatrix::<f64>::zeros(x.len(), x.len());
+    for j in 0..x.len() {
+        let mut xj = x.clone();
+        xj[j] += settings.difference_step;
+        let tj = coupled.at(&xj)?;
+        jacobian.set_column(j, &((&tj.felt - &trial.felt) / settings.difference_step));
+    }
+    jacobian -= DMatrix::<f64>::identity(x.len(), x.len());
+    let Some(dx) = jacobian.lu().solve(&(-&r)) else {
+        return Err(TwinError::Coupling {
+            time,
+            iterations: coupled.evaluations,
+            force: df,
+            moment: dm,
+        });
+    };
+    // Backtracking: the full step, or half of it, … while it leaves a larger residual.
+    let before = residual(trial, x);
+    let mut t = 1.0;
+    let (mut best_x, mut best) = (x.clone(), None);
+    for _ in 0..6 {
+        let xt = x + &dx * t;
+        let tt = coupled.at(&xt)?;
+        let after = residual(&tt, &xt);
+        let better = after < before;
+        best = Some(tt);
+        best_x = xt;
+        if better {
+            break;
+        }
+        t *= 0.5;
+    }
+    let trial = best.expect("at least one try");
+    let stalled = residual(&trial, &best_x) > 0.9 * before;
+    Ok((best_x, trial, stalled))
 }
 
 /// The task world stepped once for the arms as they are solved.

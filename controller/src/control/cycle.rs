@@ -323,39 +323,19 @@ impl ControlCycle {
         let regions = parts.each_ref().map(|p| Rect::bounding(p));
         source.request_region_parts(&parts);
         // 2. The newest frame, and every arm's joint state: now.
-        let mut frame = source.next_stereo_frame().map_err(CycleError::Source)?;
-        if let Some(held) = self.held_frame.take() {
-            // A frame kept from a stalled cycle, unless a newer one came since.
-            frame = Some(frame.filter(|f| f.stamp() > held.stamp()).unwrap_or(held));
-        }
+        let frame = self.newest_frame(source)?;
         timings.frame = laps.lap();
-        let mut readings = Vec::with_capacity(n);
-        for (arm, driver) in self.arms.iter_mut().zip(drivers.iter_mut()) {
-            readings.push(arm.read(&mut self.counters, &mut **driver)?);
-        }
+        let readings = self.read_arms(drivers)?;
         let measured: Vec<JointState> = readings
             .iter()
             .map(|(r, _)| match r {
                 Reading::Fresh(js) | Reading::Held(js) => *js,
             })
             .collect();
-        let newest = readings
-            .iter()
-            .filter_map(|(r, _)| match r {
-                Reading::Fresh(js) => Some(js.stamp),
-                Reading::Held(_) => None,
-            })
-            .max();
-        // Now: the newest joint state; a nominal period on when no state is newer than the
-        // last cycle's (a read held, a robot whose states come more rarely than the cycle),
-        // as far as the joints can be carried past the newest state by the commands.
-        let period_ns = (self.nominal_dt * 1e9).round() as u64;
-        let stamp = match (newest, self.last_stamp) {
-            (Some(s), last) if last.is_none_or(|l| s > l) => s,
-            (Some(s), Some(last))
-                if (last.0 + period_ns).saturating_sub(s.0) as f64 * 1e-9
-                    > history::EXTRAPOLATE_S =>
-            {
+        let stamp = match self.now(&readings, frame.as_ref()) {
+            Ok(stamp) => stamp,
+            Err(last) => {
+                // The states stalled: the frame is kept for the cycle they come back in.
                 self.held_frame = frame.or(self.held_frame.take());
                 self.counters.states_stalled += 1;
                 return Ok(CycleReport {
@@ -370,8 +350,6 @@ impl ControlCycle {
                     timings,
                 });
             }
-            (_, Some(last)) => Timestamp(last.0 + period_ns),
-            (_, None) => frame.as_ref().map_or(Timestamp(0), |f| f.stamp()),
         };
         self.first_stamp.get_or_insert(stamp);
         // 3. Track every marker in it.
@@ -390,24 +368,102 @@ impl ControlCycle {
             timings,
         };
         if self.last_frame_stamp.is_none() {
-            // No frame yet: nothing to close the loop on (the states are kept). Every arm is
-            // told to hold, as an arm not yet commanded does: a lock-step robot goes on to its
-            // next period on its controller's commands, and a rig's watchdog hears one.
-            for driver in drivers.iter_mut() {
-                if driver.servo_jv(&ConfigurationRate::default()).is_err() {
-                    self.counters.driver_faults += 1;
-                }
-            }
-            let outcome = match tracked.outcome {
-                CycleOutcome::FrameMissing => CycleOutcome::NotStarted,
-                dropped => dropped,
-            };
+            let outcome = self.hold_before_the_first_frame(drivers, tracked.outcome);
             return Ok(report(outcome, Vec::new(), timings));
         }
         self.last_stamp = Some(stamp);
-        let frame_period = self.timing.timing().map_or(self.nominal_dt, |t| t.period);
         // 4–5. Each arm's controller and command.
-        let mut arms = Vec::with_capacity(n);
+        let arms = self.step_arms(drivers, goals, readings, &tracked, time)?;
+        self.counters.stepped += 1;
+        timings.control = laps.lap();
+        Ok(report(tracked.outcome, arms, timings))
+    }
+
+    /// Step 2's frame: the source's newest, or a frame kept from a stalled cycle unless a
+    /// newer one came since.
+    fn newest_frame(
+        &mut self,
+        source: &mut dyn StereoFrameSource,
+    ) -> Result<Option<StereoFrame>, CycleError> {
+        let frame = source.next_stereo_frame().map_err(CycleError::Source)?;
+        Ok(match self.held_frame.take() {
+            Some(held) => Some(frame.filter(|f| f.stamp() > held.stamp()).unwrap_or(held)),
+            None => frame,
+        })
+    }
+
+    /// Step 2's joint states: every arm's reading and the fault it met, if any.
+    fn read_arms(
+        &mut self,
+        drivers: &mut [&mut dyn ManipulatorDriver],
+    ) -> Result<Vec<(Reading, Option<String>)>, CycleError> {
+        let mut readings = Vec::with_capacity(self.arms.len());
+        for (arm, driver) in self.arms.iter_mut().zip(drivers.iter_mut()) {
+            readings.push(arm.read(&mut self.counters, &mut **driver)?);
+        }
+        Ok(readings)
+    }
+
+    /// Now: the newest joint state; a nominal period on when no state is newer than the last
+    /// cycle's (a read held, a robot whose states come more rarely than the cycle), as far as
+    /// the joints can be carried past the newest state by the commands. `Err(last)`: the
+    /// states stalled for longer than that, at the last cycle's stamp.
+    fn now(
+        &self,
+        readings: &[(Reading, Option<String>)],
+        frame: Option<&StereoFrame>,
+    ) -> Result<Timestamp, Timestamp> {
+        let newest = readings
+            .iter()
+            .filter_map(|(r, _)| match r {
+                Reading::Fresh(js) => Some(js.stamp),
+                Reading::Held(_) => None,
+            })
+            .max();
+        let period_ns = (self.nominal_dt * 1e9).round() as u64;
+        match (newest, self.last_stamp) {
+            (Some(s), last) if last.is_none_or(|l| s > l) => Ok(s),
+            (Some(s), Some(last))
+                if (last.0 + period_ns).saturating_sub(s.0) as f64 * 1e-9
+                    > history::EXTRAPOLATE_S =>
+            {
+                Err(last)
+            }
+            (_, Some(last)) => Ok(Timestamp(last.0 + period_ns)),
+            (_, None) => Ok(frame.map_or(Timestamp(0), |f| f.stamp())),
+        }
+    }
+
+    /// No frame yet: nothing to close the loop on (the states are kept). Every arm is told to
+    /// hold, as an arm not yet commanded does: a lock-step robot goes on to its next period on
+    /// its controller's commands, and a rig's watchdog hears one.
+    fn hold_before_the_first_frame(
+        &mut self,
+        drivers: &mut [&mut dyn ManipulatorDriver],
+        tracked: CycleOutcome,
+    ) -> CycleOutcome {
+        for driver in drivers.iter_mut() {
+            if driver.servo_jv(&ConfigurationRate::default()).is_err() {
+                self.counters.driver_faults += 1;
+            }
+        }
+        match tracked {
+            CycleOutcome::FrameMissing => CycleOutcome::NotStarted,
+            dropped => dropped,
+        }
+    }
+
+    /// Steps 4–5: each arm's controller on its marker's estimate, and its command.
+    fn step_arms(
+        &mut self,
+        drivers: &mut [&mut dyn ManipulatorDriver],
+        goals: &[ArmGoal],
+        readings: Vec<(Reading, Option<String>)>,
+        tracked: &Tracked,
+        time: f64,
+    ) -> Result<Vec<ArmCycle>, CycleError> {
+        let frame_period = self.timing.timing().map_or(self.nominal_dt, |t| t.period);
+        let mut arms = Vec::with_capacity(self.arms.len());
         for (k, ((arm, driver), (reading, fault))) in self
             .arms
             .iter_mut()
@@ -436,9 +492,7 @@ impl ControlCycle {
                 step,
             )?);
         }
-        self.counters.stepped += 1;
-        timings.control = laps.lap();
-        Ok(report(tracked.outcome, arms, timings))
+        Ok(arms)
     }
 
     /// Step 3 on what the source gave at `now`: a stale frame or one older than every joint

@@ -15,43 +15,26 @@
 //! process); a name can be registered once, and the built-in names are taken.
 
 use crate::control::{ArmController, ArmSetup, ControlError, ControlLaw, PoseController};
+use ctwin_tracker::registry::Registry;
 pub use ctwin_tracker::registry::{
     BUILT_IN_MARKER_SOURCE, MarkerSourceFactory, PluginError, build_marker_source,
     is_marker_source, marker_source_names, register_marker_source,
 };
-use ctwin_tracker::registry::{check_name, unknown};
-use std::collections::BTreeMap;
-use std::sync::RwLock;
 
 /// Builds one arm's controller from its setup (model, registration, settings, marker).
 pub type ControllerFactory = fn(&ArmSetup) -> Result<Box<dyn ArmController>, ControlError>;
 
-static CONTROLLERS: RwLock<BTreeMap<String, ControllerFactory>> = RwLock::new(BTreeMap::new());
+static CONTROLLERS: Registry<ControllerFactory> = Registry::new("controller");
 
 /// Register a controller as `name` (then `law = "name"` in a scenario builds it).
 pub fn register_controller(name: &str, factory: ControllerFactory) -> Result<(), PluginError> {
-    check_name(name)?;
-    let mut map = CONTROLLERS.write().unwrap_or_else(|p| p.into_inner());
-    if ControlLaw::from_name(name).is_some() || map.contains_key(name) {
-        return Err(PluginError::Taken {
-            kind: "controller",
-            name: name.into(),
-        });
-    }
-    map.insert(name.into(), factory);
-    Ok(())
+    CONTROLLERS.register(name, ControlLaw::from_name(name).is_some(), factory)
 }
 
 /// Every law a scenario may name: the built-in ones, then the registered ones.
 pub fn law_names() -> Vec<String> {
     let mut names: Vec<String> = ControlLaw::ALL.iter().map(|l| l.name().into()).collect();
-    names.extend(
-        CONTROLLERS
-            .read()
-            .unwrap_or_else(|p| p.into_inner())
-            .keys()
-            .cloned(),
-    );
+    names.extend(CONTROLLERS.names());
     names
 }
 
@@ -66,11 +49,8 @@ pub fn build_controller(setup: &ArmSetup) -> Result<Box<dyn ArmController>, Cont
     match &setup.controller {
         Some(name) => {
             let factory = CONTROLLERS
-                .read()
-                .unwrap_or_else(|p| p.into_inner())
-                .get(name)
-                .copied()
-                .ok_or_else(|| ControlError::Plugin(unknown("controller", name, law_names())))?;
+                .get(name, law_names)
+                .map_err(ControlError::Plugin)?;
             factory(setup)
         }
         None => Ok(Box::new(PoseController::new(

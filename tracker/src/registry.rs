@@ -23,10 +23,56 @@ pub type MarkerSourceFactory = fn(
 /// The built-in marker tracker's name.
 pub const BUILT_IN_MARKER_SOURCE: &str = "ctwin";
 
-static MARKER_SOURCES: RwLock<BTreeMap<String, MarkerSourceFactory>> = RwLock::new(BTreeMap::new());
+static MARKER_SOURCES: Registry<MarkerSourceFactory> = Registry::new("marker source");
+
+/// A process-wide table of factories by name (the marker sources here, the controllers in
+/// `ctwin_controller::plugin`): a name is taken once, and a built-in one never.
+pub struct Registry<F: Copy> {
+    kind: &'static str,
+    map: RwLock<BTreeMap<String, F>>,
+}
+
+impl<F: Copy> Registry<F> {
+    /// An empty table of `kind`s (`"controller"`, `"marker source"`: the errors' word).
+    pub const fn new(kind: &'static str) -> Self {
+        Self {
+            kind,
+            map: RwLock::new(BTreeMap::new()),
+        }
+    }
+
+    /// Register `factory` as `name`; `built_in` says the name is one of the binary's own.
+    pub fn register(&self, name: &str, built_in: bool, factory: F) -> Result<(), PluginError> {
+        check_name(name)?;
+        let mut map = self.map.write().unwrap_or_else(|p| p.into_inner());
+        if built_in || map.contains_key(name) {
+            return Err(PluginError::Taken {
+                kind: self.kind,
+                name: name.into(),
+            });
+        }
+        map.insert(name.into(), factory);
+        Ok(())
+    }
+
+    /// The registered names, in order.
+    pub fn names(&self) -> Vec<String> {
+        let map = self.map.read().unwrap_or_else(|p| p.into_inner());
+        map.keys().cloned().collect()
+    }
+
+    /// The factory registered as `name`; unknown, the error lists `known()`.
+    pub fn get(&self, name: &str, known: impl FnOnce() -> Vec<String>) -> Result<F, PluginError> {
+        let factory = {
+            let map = self.map.read().unwrap_or_else(|p| p.into_inner());
+            map.get(name).copied()
+        };
+        factory.ok_or_else(|| unknown(self.kind, name, known()))
+    }
+}
 
 /// Whether `name` may be registered: `[a-z0-9_-]`, not empty.
-pub fn check_name(name: &str) -> Result<(), PluginError> {
+fn check_name(name: &str) -> Result<(), PluginError> {
     let ok = !name.is_empty()
         && name
             .bytes()
@@ -40,28 +86,13 @@ pub fn check_name(name: &str) -> Result<(), PluginError> {
 
 /// Register a marker-pose source as `name` (then `[tracker] source = "name"` builds it).
 pub fn register_marker_source(name: &str, factory: MarkerSourceFactory) -> Result<(), PluginError> {
-    check_name(name)?;
-    let mut map = MARKER_SOURCES.write().unwrap_or_else(|p| p.into_inner());
-    if name == BUILT_IN_MARKER_SOURCE || map.contains_key(name) {
-        return Err(PluginError::Taken {
-            kind: "marker source",
-            name: name.into(),
-        });
-    }
-    map.insert(name.into(), factory);
-    Ok(())
+    MARKER_SOURCES.register(name, name == BUILT_IN_MARKER_SOURCE, factory)
 }
 
 /// Every marker source a scenario may name: the built-in one, then the registered ones.
 pub fn marker_source_names() -> Vec<String> {
     let mut names = vec![BUILT_IN_MARKER_SOURCE.to_string()];
-    names.extend(
-        MARKER_SOURCES
-            .read()
-            .unwrap_or_else(|p| p.into_inner())
-            .keys()
-            .cloned(),
-    );
+    names.extend(MARKER_SOURCES.names());
     names
 }
 
@@ -81,20 +112,15 @@ pub fn build_marker_source(
         None | Some(BUILT_IN_MARKER_SOURCE) => Ok(Box::new(Tracker::new(rig, markers, config)?)),
         Some(name) => {
             let factory = MARKER_SOURCES
-                .read()
-                .unwrap_or_else(|p| p.into_inner())
-                .get(name)
-                .copied()
-                .ok_or_else(|| {
-                    TrackerError::Plugin(unknown("marker source", name, marker_source_names()))
-                })?;
+                .get(name, marker_source_names)
+                .map_err(TrackerError::Plugin)?;
             factory(rig, markers, config)
         }
     }
 }
 
 /// The error for a lookup of `name` among `known`.
-pub fn unknown(kind: &'static str, name: &str, known: Vec<String>) -> PluginError {
+fn unknown(kind: &'static str, name: &str, known: Vec<String>) -> PluginError {
     PluginError::Unknown {
         kind,
         name: name.into(),

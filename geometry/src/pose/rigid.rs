@@ -9,7 +9,7 @@ use std::ops::Mul;
 /// `a_T_c = a_T_b * b_T_c`. This is the one pose type shared by every ctwin crate.
 ///
 /// ```
-/// use ctwin_controller::Pose;
+/// use ctwin_geometry::Pose;
 /// use nalgebra::{Point3, Vector3};
 ///
 /// // The wrist marker 60 mm in front of the left lens, and the tip 12 mm along its axis.

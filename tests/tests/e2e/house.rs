@@ -15,17 +15,14 @@ fn house_report() {
         .map(PathBuf::from)
         .unwrap_or_else(ctwin_tests::workspace_root);
     let mut rows = Vec::new();
-    for entry in std::fs::read_dir(&root).unwrap() {
-        let dir = entry.unwrap().path();
-        let lib = dir.join("src/lib.rs");
-        if !dir.join("Cargo.toml").exists() || !lib.exists() {
+    for (name, roots) in ctwin_tests::module_graph::crate_roots(&root).unwrap() {
+        if !roots.iter().any(|r| r.ends_with("src/lib.rs")) {
             continue;
         }
-        let mut graphs = vec![ModuleGraph::of_crate(&lib).unwrap()];
-        if dir.join("src/main.rs").exists() {
-            graphs.push(ModuleGraph::of_crate(&dir.join("src/main.rs")).unwrap());
-        }
-        let name = dir.file_name().unwrap().to_string_lossy().to_string();
+        let graphs: Vec<ModuleGraph> = roots
+            .iter()
+            .map(|r| ModuleGraph::of_crate(r).unwrap())
+            .collect();
         let lines: usize = graphs.iter().map(|g| g.non_test_lines()).sum();
         let circles: Vec<String> = graphs
             .iter()

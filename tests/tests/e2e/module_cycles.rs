@@ -4,7 +4,7 @@
 //! `ctwin_tests::module_graph`; first checked on small crates written here, whose circles are
 //! known, then on every crate root of the workspace.
 
-use ctwin_tests::module_graph::ModuleGraph;
+use ctwin_tests::module_graph::{self, ModuleGraph};
 use std::path::{Path, PathBuf};
 
 /// Write `files` (path under `src`, text) as a crate in a fresh folder; its `src/lib.rs`.
@@ -86,18 +86,11 @@ fn the_reader_ignores_comments_strings_tests_and_other_crates() {
 
 /// Every crate root of the workspace: `src/lib.rs` and `src/main.rs` of each member.
 fn crate_roots() -> Vec<PathBuf> {
-    let root = ctwin_tests::workspace_root();
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(&root).unwrap() {
-        let dir = entry.unwrap().path();
-        for file in ["src/lib.rs", "src/main.rs"] {
-            if dir.join("Cargo.toml").exists() && dir.join(file).exists() {
-                out.push(dir.join(file));
-            }
-        }
-    }
-    out.sort();
-    out
+    module_graph::crate_roots(&ctwin_tests::workspace_root())
+        .unwrap()
+        .into_iter()
+        .flat_map(|(_, roots)| roots)
+        .collect()
 }
 
 #[test]
@@ -127,19 +120,24 @@ fn no_crate_has_a_circle_of_files() {
 /// workspace's non-test lines (`scripts/house` prints the table).
 #[test]
 fn no_crate_holds_more_than_a_fifth_of_the_code() {
-    let roots = crate_roots();
-    let mut lines = std::collections::BTreeMap::<PathBuf, usize>::new();
-    for root in &roots {
-        let krate = root.parent().unwrap().parent().unwrap().to_path_buf();
-        *lines.entry(krate).or_default() += ModuleGraph::of_crate(root).unwrap().non_test_lines();
-    }
+    let lines: std::collections::BTreeMap<String, usize> =
+        module_graph::crate_roots(&ctwin_tests::workspace_root())
+            .unwrap()
+            .into_iter()
+            .map(|(krate, roots)| {
+                let n = roots
+                    .iter()
+                    .map(|r| ModuleGraph::of_crate(r).unwrap().non_test_lines())
+                    .sum();
+                (krate, n)
+            })
+            .collect();
     let total: usize = lines.values().sum();
     for (krate, n) in &lines {
         let share = *n as f64 / total as f64;
         assert!(
             share <= 0.20,
-            "{} holds {n} of {total} non-test lines ({:.1} %)",
-            krate.display(),
+            "{krate} holds {n} of {total} non-test lines ({:.1} %)",
             100.0 * share
         );
     }

@@ -8,6 +8,7 @@ as on a fresh machine.
 
 Usage: ci-cache.py restore|save CACHE_ROOT KEY
 """
+import json
 import os
 import shutil
 import subprocess
@@ -18,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PROFILE_DIRS = ["release"]
 
 
-def workspace_artifact(deps: Path, dep_info: Path) -> bool:
+def workspace_artifact(dep_info: Path) -> bool:
     """Whether the unit behind `dep_info` was built from a file of this workspace."""
     try:
         first = dep_info.read_text(errors="replace").split("\n", 1)[0]
@@ -41,7 +42,7 @@ def dependency_files(target: Path):
         deps = base / "deps"
         workspace_stems = set()
         if deps.is_dir():
-            workspace_stems = {i.stem for i in deps.glob("*.d") if workspace_artifact(deps, i)}
+            workspace_stems = {i.stem for i in deps.glob("*.d") if workspace_artifact(i)}
         for sub in ("deps", "build", ".fingerprint"):
             root = base / sub
             if not root.is_dir():
@@ -67,8 +68,6 @@ def workspace_members() -> set:
         ["cargo", "metadata", "--no-deps", "--format-version", "1"],
         cwd=ROOT, capture_output=True, text=True, check=True,
     ).stdout
-    import json
-
     return {p["name"] for p in json.loads(out)["packages"]}
 
 

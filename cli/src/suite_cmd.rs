@@ -230,7 +230,8 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
             cell(ours, "orientation_deg")
         ));
     }
-    if table_i || ours_of(FITTED_ROW).is_some() {
+    // Table I holds every row; a partial suite notes the fit only where it shows that row.
+    if ours_of(FITTED_ROW).is_some() {
         table.push_str(&format!(
         "\n{FITTED_ROW} (fitted): the default plant's segment stiffness and stem compliance are identified from this row's two means (sim/src/manipulator/params.rs); every other row is a prediction.\n"
     ));

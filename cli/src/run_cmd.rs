@@ -70,7 +70,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         config: config.clone(),
     });
     match run_one_on(&scenario, args.fast, &args.out, robot.as_ref()) {
-        Ok((summary, None)) if summary["converged"] == serde_json::json!(false) => {
+        Ok((summary, None)) if !summary.converged => {
             eprintln!("error: the loop did not converge (see summary.json's convergence)");
             Ok(ExitCode::from(EXIT_NOT_CONVERGED))
         }

@@ -2,23 +2,29 @@
 
 use ctwin_controller::control::Mode;
 use ctwin_scenarios::record::ArmRecord;
+use ctwin_scenarios::record::FaultCounts;
 use ctwin_scenarios::record::LoopRecord;
 use ctwin_scenarios::runner::robot::LinkFigures;
 use ctwin_scenarios::runner::robot::TruthSource;
-use ctwin_scenarios::scenario::Scenario;
+use ctwin_scenarios::scenario::{ArmScenario, Scenario};
 use ctwin_scenarios::stats::{
     following_error, following_error_max, following_error_quantile, vision_error, vision_error_max,
 };
+use ctwin_scenarios::summary::{
+    ArmSummary, CameraTimingSummary, ControllerSummary, FaultSummary, FollowingError,
+    FollowingErrorAfter, LossAt, ModeCounts, OcclusionSummary, RenderSummary, RobotSummary,
+    RunSummary, SUMMARY_VERSION, SettledStats, SingleArm, StageMs, Stats, SutureSummary,
+    TrackerLosses, TrackerMs, VisionError, Window,
+};
 use ctwin_tracker::LossReason;
-use serde_json::json;
 use std::path::{Path, PathBuf};
 
 /// One finished run as the summary and the printout see it.
 pub(crate) struct RunFigures<'a> {
     pub(crate) scenario: &'a Scenario,
     pub(crate) record: &'a LoopRecord,
-    /// Each arm's summary (JSON) and printed figures.
-    pub(crate) per_arm: &'a [(serde_json::Value, ArmFigures)],
+    /// Each arm's summary and printed figures.
+    pub(crate) per_arm: &'a [(ArmSummary, ArmFigures)],
     /// "FAST (CI-sized) run" or "full run".
     pub(crate) label: &'a str,
     pub(crate) frames: usize,
@@ -29,12 +35,12 @@ pub(crate) struct RunFigures<'a> {
 }
 
 /// `summary.json` of a run (and its `suture.csv`, for a suture, into `dir`).
-pub(crate) fn summary_json(
+pub(crate) fn run_summary(
     run: &RunFigures<'_>,
     dir: &Path,
     mcap_written: Option<&str>,
     plots: &[PathBuf],
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<RunSummary> {
     let RunFigures {
         scenario,
         record,
@@ -52,114 +58,111 @@ pub(crate) fn summary_json(
         .map(|s| s.pixels as f64)
         .sum::<f64>()
         / record.samples().len().max(1) as f64;
-    let mut summary = json!({
-        "scenario": scenario.name,
-        "run": label,
-        "law": scenario.law(),
-        "frames": frames,
-        "frame_rate_hz": 1.0 / scenario.dt,
-        "render": {
-            "supersampling": scenario.render.supersampling,
-            "msaa_samples": scenario.render.msaa_samples,
-        },
-        "occlusion": scenario.occlusion.map(|o| json!({
-            "arm": scenario.arms[o.arm].name,
-            "start_s": o.start,
-            "end_s": o.end,
-        })),
-        "settling_frames_excluded": settle,
-        "arms": per_arm.iter().zip(&scenario.arms).map(|((v, _), a)| {
-            let mut v = v.clone();
-            v["marker_id"] = json!(a.marker_id);
-            v["load_g"] = json!(a.load_kg * 1e3);
-            v["closed_loop"] = json!(a.closed_loop);
-            v["law"] = json!(law_name(a));
-            v
-        }).collect::<Vec<_>>(),
-        "frames_missing": record.counters.missing_frames,
-        "frames_stale": record.counters.stale_frames,
-        "mcap": mcap_written,
-        "plots": plots.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "wall_s_per_frame": record.wall_per_frame,
-        "frames_per_wall_second": 1.0 / record.wall_per_frame,
-        "wall_ms_per_frame_by_stage": {
-            "scene": st.scene * 1e3,
-            "render": st.render * 1e3,
-            "track": st.track * 1e3,
-            "control": st.control * 1e3,
-            "record": st.record * 1e3,
-            "sim": st.sim * 1e3,
-        },
-        // Inside `track`: the follow, then per lens (at the same time) the search's corner
-        // maps and detection, then the fusion.
-        "tracker_ms_per_frame": {
-            "follow": st.tracker.follow * 1e3,
-            "followed_share": st.tracker.followed_share,
-            "corner_maps": st.tracker.corner_maps.map(|t| t * 1e3),
-            "detect": st.tracker.detect.map(|t| t * 1e3),
-            "fuse": st.tracker.fuse * 1e3,
-        },
-        "mean_pixels_rendered_per_frame": pixels,
-    });
-    if !scenario.multi_arm {
-        // The single-arm form keeps its arm's figures at the top level.
-        let arm = &scenario.arms[0];
-        let (v, _) = &per_arm[0];
-        let fields = [
-            ("load_g", json!(arm.load_kg * 1e3)),
-            ("closed_loop", json!(arm.closed_loop)),
-            ("mismatch", json!(arm.has_mismatch())),
-            ("marker_id", json!(arm.marker_id)),
-            (
-                "controller",
-                json!({
-                    "law": law_name(arm),
-                    "vision_timeout_s": arm.control.vision_timeout,
-                    "feed_forward": arm.control.feed_forward,
-                }),
-            ),
-            (
-                "operation_transitions",
-                json!(
-                    arm.operation_transitions
-                        .iter()
-                        .map(|(a, b)| json!({ "start_s": a, "end_s": b }))
-                        .collect::<Vec<_>>()
-                ),
-            ),
-            ("following_error", v["following_error"].clone()),
-            ("vision_error", v["vision_error"].clone()),
-            ("tracker_losses", v["tracker_losses"].clone()),
-            ("modes", v["modes"].clone()),
-            ("events", json!(record.arms[0].events)),
-        ];
-        for (k, value) in fields {
-            summary[k] = value;
+    let suture = match &record.suture {
+        Some(s) => {
+            let csv = dir.join("suture.csv");
+            std::fs::write(&csv, ctwin_scenarios::record::frames_csv(&s.frames))?;
+            Some(suture_summary(&s.outcome, scenario, &csv))
         }
-    }
-    if let Some(f) = &record.faults {
-        summary["faults"] = json!(f);
-        let worst = record
-            .arms
+        None => None,
+    };
+    Ok(RunSummary {
+        version: SUMMARY_VERSION,
+        scenario: scenario.name.clone(),
+        run: label.to_string(),
+        law: scenario.law(),
+        frames,
+        frame_rate_hz: 1.0 / scenario.dt,
+        render: RenderSummary {
+            supersampling: scenario.render.supersampling,
+            msaa_samples: scenario.render.msaa_samples,
+        },
+        occlusion: scenario.occlusion.map(|o| OcclusionSummary {
+            arm: scenario.arms[o.arm].name.clone(),
+            start_s: o.start,
+            end_s: o.end,
+        }),
+        settling_frames_excluded: settle,
+        arms: per_arm.iter().map(|(a, _)| a.clone()).collect(),
+        frames_missing: record.counters.missing_frames,
+        frames_stale: record.counters.stale_frames,
+        mcap: mcap_written.map(str::to_string),
+        plots: plots.iter().map(|p| p.display().to_string()).collect(),
+        wall_s_per_frame: record.wall_per_frame,
+        frames_per_wall_second: 1.0 / record.wall_per_frame,
+        wall_ms_per_frame_by_stage: StageMs {
+            scene: st.scene * 1e3,
+            render: st.render * 1e3,
+            track: st.track * 1e3,
+            control: st.control * 1e3,
+            record: st.record * 1e3,
+            sim: st.sim * 1e3,
+        },
+        tracker_ms_per_frame: TrackerMs {
+            follow: st.tracker.follow * 1e3,
+            followed_share: st.tracker.followed_share,
+            corner_maps: st.tracker.corner_maps.map(|t| t * 1e3),
+            detect: st.tracker.detect.map(|t| t * 1e3),
+            fuse: st.tracker.fuse * 1e3,
+        },
+        mean_pixels_rendered_per_frame: pixels,
+        single_arm: (!scenario.multi_arm).then(|| single_arm(scenario, record, &per_arm[0].0)),
+        faults: record
+            .faults
+            .as_ref()
+            .map(|f| fault_summary(f, record, settle)),
+        robot: link.map(|l| RobotSummary::new(l, lost)),
+        suture,
+        converged: per_arm.iter().all(|(a, _)| a.convergence.converged),
+        camera_timing: record.camera_timing.map(|t| CameraTimingSummary {
+            rate_hz: t.rate_hz(),
+            latency_ms: t.latency * 1e3,
+            latency_jitter_ms: t.jitter * 1e3,
+        }),
+        frames_too_old: record.counters.too_old_frames,
+        frames_superseded: record.frames_superseded,
+    })
+}
+
+/// The single-arm form's top level: its arm's figures with the controller's settings.
+fn single_arm(scenario: &Scenario, record: &LoopRecord, figures: &ArmSummary) -> SingleArm {
+    let arm = &scenario.arms[0];
+    SingleArm {
+        load_g: arm.load_kg * 1e3,
+        closed_loop: arm.closed_loop,
+        mismatch: arm.has_mismatch(),
+        marker_id: arm.marker_id,
+        controller: ControllerSummary {
+            law: law_name(arm),
+            vision_timeout_s: arm.control.vision_timeout,
+            feed_forward: arm.control.feed_forward,
+        },
+        operation_transitions: arm
+            .operation_transitions
             .iter()
-            .map(|a| {
-                following_error_max(&a.samples[settle.min(a.samples.len().saturating_sub(1))..])
-            })
-            .fold([0.0f64; 2], |w, [p, r]| [w[0].max(p), w[1].max(r)]);
-        summary["faults"]["worst_position_mm"] = json!(worst[0] * 1e3);
-        summary["faults"]["worst_rotation_deg"] = json!(worst[1].to_degrees());
+            .map(|&(start_s, end_s)| Window { start_s, end_s })
+            .collect(),
+        following_error: figures.following_error,
+        vision_error: figures.vision_error,
+        tracker_losses: figures.tracker_losses.clone(),
+        modes: figures.modes,
+        events: record.arms[0].events.clone(),
+        convergence: figures.convergence.clone(),
     }
-    if let Some(link) = &link {
-        summary["robot"] = json!(link);
-        summary["robot"]["lost"] = json!(lost);
+}
+
+/// The faults' counts with the worst following error of any arm after the settling hold.
+fn fault_summary(f: &FaultCounts, record: &LoopRecord, settle: usize) -> FaultSummary {
+    let worst = record
+        .arms
+        .iter()
+        .map(|a| following_error_max(&a.samples[settle.min(a.samples.len().saturating_sub(1))..]))
+        .fold([0.0f64; 2], |w, [p, r]| [w[0].max(p), w[1].max(r)]);
+    FaultSummary {
+        counts: f.clone(),
+        worst_position_mm: worst[0] * 1e3,
+        worst_rotation_deg: worst[1].to_degrees(),
     }
-    if let Some(s) = &record.suture {
-        summary["suture"] = suture_summary(&s.outcome, scenario);
-        let csv = dir.join("suture.csv");
-        std::fs::write(&csv, ctwin_scenarios::record::frames_csv(&s.frames))?;
-        summary["suture"]["frames_csv"] = json!(csv.display().to_string());
-    }
-    Ok(summary)
 }
 
 /// The run's lines on stdout: errors, modes, tracker losses, faults, frame rate.
@@ -280,8 +283,12 @@ pub(crate) fn print_run(run: &RunFigures<'_>) {
     );
 }
 
-/// One arm's figures in the summary's shapes (`following_error`, `vision_error`, `modes`).
-pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value, ArmFigures) {
+/// One arm's figures: the summary's and the printout's.
+pub(crate) fn arm_summary(
+    arm: &ArmRecord,
+    setup: &ArmScenario,
+    settle: usize,
+) -> (ArmSummary, ArmFigures) {
     let samples = &arm.samples;
     let settle = settle.min(samples.len().saturating_sub(1));
     let (p, r) = following_error(&samples[settle..]);
@@ -302,51 +309,66 @@ pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value,
     let switches = arm.events.iter().filter(|e| e.from != e.to).count();
     let rejected = arm.events.len() - switches;
     let seen = samples.iter().filter(|s| s.vision.is_some()).count();
-    let value = json!({
-        "name": arm.name,
-        "following_error": {
-            "position_mm": {
-                "mean": p[0] * 1e3,
-                "std": p[1] * 1e3,
-                "p99": f99[0] * 1e3,
-                "max": fmax[0] * 1e3,
+    let stats_mm = |[mean, std, max]: [f64; 3]| Stats {
+        mean: mean * 1e3,
+        std: std * 1e3,
+        max: max * 1e3,
+    };
+    let stats_deg = |[mean, std, max]: [f64; 3]| Stats {
+        mean: mean.to_degrees(),
+        std: std.to_degrees(),
+        max: max.to_degrees(),
+    };
+    let modes = ModeCounts {
+        closed_loop_frames: count(Mode::ClosedLoop),
+        predicted_frames: count(Mode::Predicted),
+        open_loop_frames: count(Mode::OpenLoop),
+        switches,
+        rejected_measurements: rejected,
+    };
+    let summary = ArmSummary {
+        name: arm.name.clone(),
+        following_error: FollowingError {
+            position_mm: SettledStats {
+                mean: p[0] * 1e3,
+                std: p[1] * 1e3,
+                p99: f99[0] * 1e3,
+                max: fmax[0] * 1e3,
             },
-            "orientation_deg": {
-                "mean": r[0].to_degrees(),
-                "std": r[1].to_degrees(),
-                "p99": f99[1].to_degrees(),
-                "max": fmax[1].to_degrees(),
+            orientation_deg: SettledStats {
+                mean: r[0].to_degrees(),
+                std: r[1].to_degrees(),
+                p99: f99[1].to_degrees(),
+                max: fmax[1].to_degrees(),
             },
         },
-        "vision_error": {
-            "position_mm": { "mean": vp[0] * 1e3, "std": vp[1] * 1e3, "max": vmax[0] * 1e3 },
-            "orientation_deg": {
-                "mean": vr[0].to_degrees(),
-                "std": vr[1].to_degrees(),
-                "max": vmax[1].to_degrees(),
-            },
-            "frames_with_vision": seen,
+        vision_error: VisionError {
+            position_mm: stats_mm([vp[0], vp[1], vmax[0]]),
+            orientation_deg: stats_deg([vr[0], vr[1], vmax[1]]),
+            frames_with_vision: seen,
         },
-        // Every frame the tracker did not report the marker, with the stage that gave up.
-        "tracker_losses": {
-            "frames": lost.len(),
-            "by_reason": by_reason
+        tracker_losses: TrackerLosses {
+            frames: lost.len(),
+            by_reason: by_reason
                 .iter()
-                .map(|(r, n)| (r.name().to_string(), json!(n)))
-                .collect::<serde_json::Map<_, _>>(),
-            "per_frame": lost
+                .map(|(r, n)| (r.name().to_string(), *n))
+                .collect(),
+            per_frame: lost
                 .iter()
-                .map(|(t, r)| json!({ "time_s": t, "reason": r.name() }))
-                .collect::<Vec<_>>(),
+                .map(|(t, r)| LossAt {
+                    time_s: *t,
+                    reason: r.name().to_string(),
+                })
+                .collect(),
         },
-        "modes": {
-            "closed_loop_frames": count(Mode::ClosedLoop),
-            "predicted_frames": count(Mode::Predicted),
-            "open_loop_frames": count(Mode::OpenLoop),
-            "switches": switches,
-            "rejected_measurements": rejected,
-        },
-    });
+        modes,
+        marker_id: setup.marker_id,
+        load_g: setup.load_kg * 1e3,
+        closed_loop: setup.closed_loop,
+        law: law_name(setup),
+        following_error_after_5s: following_error_after(arm, 5.0),
+        convergence: ctwin_scenarios::record::convergence(arm, setup.closed_loop),
+    };
     let figures = ArmFigures {
         following: (p, r),
         following_max: fmax,
@@ -356,29 +378,61 @@ pub(crate) fn arm_summary(arm: &ArmRecord, settle: usize) -> (serde_json::Value,
         losses: by_reason,
         seen,
         modes: [
-            count(Mode::ClosedLoop),
-            count(Mode::Predicted),
-            count(Mode::OpenLoop),
+            modes.closed_loop_frames,
+            modes.predicted_frames,
+            modes.open_loop_frames,
         ],
         switches,
         rejected,
     };
-    (value, figures)
+    (summary, figures)
 }
 
-/// `summary.json`'s `suture`.
+/// The mean error over everything `after_s` or more after the start (a hold's convergence;
+/// the timing map reads it), when the run lasted that long.
+fn following_error_after(arm: &ArmRecord, after_s: f64) -> Option<FollowingErrorAfter> {
+    let t0 = arm.samples.first().map_or(0.0, |s| s.time);
+    let late: Vec<_> = arm
+        .samples
+        .iter()
+        .filter(|s| s.time - t0 >= after_s)
+        .cloned()
+        .collect();
+    (!late.is_empty()).then(|| {
+        let (p, r) = following_error(&late);
+        FollowingErrorAfter {
+            position_mm: p[0] * 1e3,
+            orientation_deg: r[0].to_degrees(),
+        }
+    })
+}
+
+/// `summary.json`'s `suture`, its frames written to `csv`.
 pub(crate) fn suture_summary(
     o: &ctwin_scenarios::record::SutureOutcome,
-    scenario: &ctwin_scenarios::scenario::Scenario,
-) -> serde_json::Value {
-    let mut v = serde_json::to_value(o).unwrap_or(serde_json::Value::Null);
-    v["reason"] = o
-        .reason
-        .map_or(serde_json::Value::Null, |r| json!(failure_text(&r)));
-    v["reason_detail"] = json!(o.reason);
-    v["switch"] = json!(scenario.suture.as_ref().is_some_and(|s| s.switch));
-    v["handoff_dwell_s"] = json!(scenario.suture.as_ref().map(|s| s.plan.handoff_dwell));
-    v
+    scenario: &Scenario,
+    csv: &Path,
+) -> SutureSummary {
+    SutureSummary {
+        success: o.success,
+        reason: o.reason.as_ref().map(failure_text),
+        reason_detail: o.reason,
+        entry_error_mm: o.entry_error_mm,
+        exit_error_mm: o.exit_error_mm,
+        tissue_tear_mm: o.tissue_tear_mm,
+        jaw_bruise_mm: o.jaw_bruise_mm,
+        jaw_on_grape_peak_n: o.jaw_on_grape_peak_n,
+        handoff_peak_force_n: o.handoff_peak_force_n,
+        handoff_rms_force_n: o.handoff_rms_force_n,
+        coupling: o.coupling,
+        completion_s: o.completion_s,
+        drops: o.drops,
+        phases: o.phases.clone(),
+        events: o.events.clone(),
+        switch: scenario.suture.as_ref().is_some_and(|s| s.switch),
+        handoff_dwell_s: scenario.suture.as_ref().map(|s| s.plan.handoff_dwell),
+        frames_csv: csv.display().to_string(),
+    }
 }
 
 /// A failure in words.
@@ -440,7 +494,7 @@ pub(crate) struct ArmFigures {
 }
 
 /// The law an arm runs under, by name (a registered controller's, or the built-in one's).
-pub(crate) fn law_name(arm: &ctwin_scenarios::scenario::ArmScenario) -> String {
+pub(crate) fn law_name(arm: &ArmScenario) -> String {
     arm.controller
         .clone()
         .unwrap_or_else(|| arm.control.law.name().to_string())

@@ -1,12 +1,13 @@
 //! One scenario of `ctwin run`, in process or on a robot over the transport: its run, its
 //! summary on the terminal and in `summary.json`, its MCAP and plots.
 
-use crate::run_summary::{RunFigures, arm_summary, print_run, summary_json};
+use crate::run_summary::{RunFigures, arm_summary, print_run, run_summary};
 use ctwin_scenarios::record::{LoopRecord, Sample};
 use ctwin_scenarios::runner::robot::{LinkFigures, RobotTarget, run_robot};
 use ctwin_scenarios::runner::run_with;
 use ctwin_scenarios::scenario::Scenario;
 use ctwin_scenarios::spec::{LoopSpec, Recording};
+use ctwin_scenarios::summary::RunSummary;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
@@ -16,7 +17,7 @@ pub(crate) fn run_one(
     scenario: &ctwin_scenarios::scenario::Scenario,
     fast: bool,
     out: &std::path::Path,
-) -> anyhow::Result<serde_json::Value> {
+) -> anyhow::Result<RunSummary> {
     Ok(run_one_on(scenario, fast, out, None)?.0)
 }
 
@@ -28,7 +29,7 @@ pub(crate) fn run_one_on(
     fast: bool,
     out: &Path,
     robot: Option<&RobotTarget>,
-) -> anyhow::Result<(serde_json::Value, Option<String>)> {
+) -> anyhow::Result<(RunSummary, Option<String>)> {
     let dir = out.join(&scenario.name);
     std::fs::create_dir_all(&dir)?;
     let mcap = dir.join("run.mcap");
@@ -65,7 +66,12 @@ pub(crate) fn run_one_on(
         }
         _ => settle,
     };
-    let per_arm: Vec<_> = record.arms.iter().map(|a| arm_summary(a, settle)).collect();
+    let per_arm: Vec<_> = record
+        .arms
+        .iter()
+        .zip(&scenario.arms)
+        .map(|(a, setup)| arm_summary(a, setup, settle))
+        .collect();
     let plots = write_plots(scenario, &record, &dir, label)?;
     let run = RunFigures {
         scenario,
@@ -78,58 +84,16 @@ pub(crate) fn run_one_on(
         lost: lost.as_deref(),
     };
     let mcap_written = scenario.output.mcap.then(|| mcap.display().to_string());
-    let mut summary = summary_json(&run, &dir, mcap_written.as_deref(), &plots)?;
-    let convergence: Vec<_> = record
-        .arms
-        .iter()
-        .zip(&scenario.arms)
-        .map(|(r, a)| ctwin_scenarios::record::convergence(r, a.closed_loop))
-        .collect();
-    summary["converged"] = serde_json::json!(convergence.iter().all(|c| c.converged));
-    // The error once settled: the mean over everything 5 s or more after the start (a hold's
-    // convergence; the timing map reads it).
-    for (k, a) in record.arms.iter().enumerate() {
-        let t0 = a.samples.first().map_or(0.0, |s| s.time);
-        let late: Vec<_> = a
-            .samples
-            .iter()
-            .filter(|s| s.time - t0 >= 5.0)
-            .cloned()
-            .collect();
-        if !late.is_empty() {
-            let (p, r) = ctwin_scenarios::stats::following_error(&late);
-            summary["arms"][k]["following_error_after_5s"] = serde_json::json!({
-                "position_mm": p[0] * 1e3,
-                "orientation_deg": r[0].to_degrees(),
-            });
-        }
-    }
-    for (k, c) in convergence.iter().enumerate() {
-        summary["arms"][k]["convergence"] = serde_json::to_value(c)?;
-    }
-    if let Some(c) = convergence.first()
-        && !scenario.multi_arm
-    {
-        summary["convergence"] = serde_json::to_value(c)?;
-    }
-    summary["camera_timing"] = match record.camera_timing {
-        Some(t) => serde_json::json!({
-            "rate_hz": t.rate_hz(),
-            "latency_ms": t.latency * 1e3,
-            "latency_jitter_ms": t.jitter * 1e3,
-        }),
-        None => serde_json::Value::Null,
-    };
-    summary["frames_too_old"] = serde_json::json!(record.counters.too_old_frames);
-    summary["frames_superseded"] = serde_json::json!(record.frames_superseded);
-    std::fs::write(
-        dir.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
+    let summary = run_summary(&run, &dir, mcap_written.as_deref(), &plots)?;
+    summary.write(&dir.join("summary.json"))?;
     print_run(&run);
-    for (c, a) in convergence.iter().zip(&scenario.arms) {
-        if !c.converged {
-            println!("  NOT CONVERGED ({}): {}", a.name, c.reasons.join("; "));
+    for (a, _) in &per_arm {
+        if !a.convergence.converged {
+            println!(
+                "  NOT CONVERGED ({}): {}",
+                a.name,
+                a.convergence.reasons.join("; ")
+            );
         }
     }
     if let Some(t) = record.camera_timing {

@@ -4,7 +4,7 @@
 use crate::run_args::RunArgs;
 use crate::single_run::run_one;
 use ctwin_scenarios::scenario::load_scenario;
-use serde_json::json;
+use ctwin_scenarios::summary::{ArmSummary, RunSummary, SettledStats};
 use std::process::ExitCode;
 
 /// A suite file: `name` and the scenario files it runs (relative to itself); with
@@ -33,7 +33,7 @@ const FITTED_ROW: &str = "OC-120g";
 fn write_runs_table(
     out: &std::path::Path,
     suite: &Suite,
-    summaries: &[serde_json::Value],
+    summaries: &[RunSummary],
     label: &str,
 ) -> anyhow::Result<ExitCode> {
     let mut table = format!(
@@ -41,23 +41,20 @@ fn write_runs_table(
         suite.name
     );
     for v in summaries {
-        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        let Some(a) = v.first_arm() else { continue };
+        let f = &a.following_error;
         table.push_str(&format!(
             "| {} | {:.0} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.3} | {:.2} | {:.1} |\n",
-            v["scenario"].as_str().unwrap_or("?"),
-            v["load_g"].as_f64().unwrap_or(f64::NAN),
-            if v["closed_loop"] == true {
-                "closed"
-            } else {
-                "open"
-            },
-            num("following_error", "position_mm", "mean"),
-            num("following_error", "position_mm", "std"),
-            num("following_error", "orientation_deg", "mean"),
-            num("following_error", "orientation_deg", "std"),
-            num("vision_error", "position_mm", "mean"),
-            num("vision_error", "orientation_deg", "mean"),
-            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+            v.scenario,
+            a.load_g,
+            if a.closed_loop { "closed" } else { "open" },
+            f.position_mm.mean,
+            f.position_mm.std,
+            f.orientation_deg.mean,
+            f.orientation_deg.std,
+            a.vision_error.position_mm.mean,
+            a.vision_error.orientation_deg.mean,
+            v.frames_per_wall_second,
         ));
     }
     write_suite(out, suite, summaries, label, "suite.md", &table)
@@ -133,24 +130,25 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     } else {
         "full runs"
     };
-    if summaries.iter().any(|v| !v["suture"].is_null()) {
+    if summaries.iter().any(|v| v.suture.is_some()) {
         return write_suture_table(&out, suite, &summaries, label);
     }
-    if summaries.iter().any(|v| !v["faults"].is_null()) {
+    if summaries.iter().any(|v| v.faults.is_some()) {
         return write_faults_table(&out, suite, &summaries, label);
     }
     // A run of the paper's kind: no occluder, the paper's control law.
-    let paper_row = |v: &serde_json::Value| {
-        v["occlusion"].is_null()
-            && v["controller"]["feed_forward"].as_f64() == Some(0.0)
-            && v["controller"]["law"] == "paper_pd"
+    let paper_row = |v: &RunSummary| {
+        v.occlusion.is_none()
+            && v.single_arm
+                .as_ref()
+                .is_some_and(|a| a.controller.feed_forward == 0.0 && a.controller.law == "paper_pd")
     };
     // The same row under the other law, when it ran: `--law`'s, or the law of a closed-loop
     // run of the suite's own that is not the paper's (the demo's `tracking` cube).
     let suite_law = summaries.iter().find_map(|v| {
-        v["controller"]["law"]
-            .as_str()
-            .filter(|l| v["closed_loop"] == true && v["occlusion"].is_null() && *l != "paper_pd")
+        let a = v.single_arm.as_ref()?;
+        let law = a.controller.law.as_str();
+        (a.closed_loop && v.occlusion.is_none() && law != "paper_pd").then_some(law)
     });
     let other_law = args
         .law
@@ -158,21 +156,24 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         .filter(|l| *l != "paper_pd")
         .or(suite_law);
     // The run of Table I's `row` (its loop and load) that `kind` accepts.
-    let run_of = |row: &str, kind: &dyn Fn(&serde_json::Value) -> bool| {
+    let run_of = |row: &str, kind: &dyn Fn(&RunSummary) -> bool| {
         let (closed, grams) = (
             row.starts_with("CC"),
             if row.ends_with("120g") { 120.0 } else { 20.0 },
         );
         summaries.iter().find(|v| {
-            v["closed_loop"] == closed
-                && (v["load_g"].as_f64().unwrap_or(-1.0) - grams).abs() < 1e-9
+            v.single_arm
+                .as_ref()
+                .is_some_and(|a| a.closed_loop == closed && (a.load_g - grams).abs() < 1e-9)
                 && kind(v)
         })
     };
     let ours_of = |row: &str| run_of(row, &paper_row);
     let theirs_of = |row: &str| {
-        run_of(row, &|v: &serde_json::Value| {
-            v["occlusion"].is_null() && other_law.is_some_and(|l| v["controller"]["law"] == l)
+        run_of(row, &|v: &RunSummary| {
+            v.occlusion.is_none()
+                && other_law
+                    .is_some_and(|l| v.single_arm.as_ref().is_some_and(|a| a.controller.law == l))
         })
     };
     if PAPER_TABLE_I.iter().all(|row| ours_of(row.0).is_none()) {
@@ -192,14 +193,11 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         if !table_i && ours.is_none() && theirs_of(row).is_none() {
             continue;
         }
-        let cell = |v: Option<&serde_json::Value>, k: &str| {
-            v.map_or("—".to_string(), |v| {
-                format!(
-                    "{:.2} ± {:.2}",
-                    v["following_error"][k]["mean"].as_f64().unwrap_or(f64::NAN),
-                    v["following_error"][k]["std"].as_f64().unwrap_or(f64::NAN)
-                )
-            })
+        let cell = |v: Option<&RunSummary>, k: fn(&ArmSummary) -> SettledStats| {
+            v.and_then(RunSummary::first_arm)
+                .map_or("—".to_string(), |a| {
+                    format!("{:.2} ± {:.2}", k(a).mean, k(a).std)
+                })
         };
         // The default plant is identified from the paper's OC-120g means: that row is a fit,
         // the others are predictions.
@@ -207,27 +205,24 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
         if other_law.is_some() {
             // Open loop has no feedback law: its row is the same under either.
             let theirs = theirs_of(row);
-            let worst = theirs.map_or("—".to_string(), |v| {
-                format!(
-                    "{:.2}",
-                    v["following_error"]["orientation_deg"]["max"]
-                        .as_f64()
-                        .unwrap_or(f64::NAN)
-                )
-            });
+            let worst = theirs
+                .and_then(RunSummary::first_arm)
+                .map_or("—".to_string(), |a| {
+                    format!("{:.2}", a.following_error.orientation_deg.max)
+                });
             table.push_str(&format!(
                 "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {} | {rp:.2} ± {rs:.2} | {} | {} | {worst} |\n",
-                cell(ours, "position_mm"),
-                cell(theirs, "position_mm"),
-                cell(ours, "orientation_deg"),
-                cell(theirs, "orientation_deg"),
+                cell(ours, position),
+                cell(theirs, position),
+                cell(ours, orientation),
+                cell(theirs, orientation),
             ));
             continue;
         }
         table.push_str(&format!(
             "| {row}{mark} | {pp:.2} ± {ps:.2} | {} | {rp:.2} ± {rs:.2} | {} |\n",
-            cell(ours, "position_mm"),
-            cell(ours, "orientation_deg")
+            cell(ours, position),
+            cell(ours, orientation)
         ));
     }
     // Table I holds every row; a partial suite notes the fit only where it shows that row.
@@ -237,46 +232,43 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     ));
     }
     for v in summaries.iter().filter(|v| !paper_row(v)) {
+        let Some(a) = v.first_arm() else { continue };
         let mut what = Vec::new();
-        if !v["occlusion"].is_null() {
-            what.push(format!(
-                "key over the marker {}–{} s",
-                v["occlusion"]["start_s"], v["occlusion"]["end_s"]
-            ));
+        if let Some(o) = &v.occlusion {
+            what.push(format!("key over the marker {}–{} s", o.start_s, o.end_s));
         }
-        let ff = v["controller"]["feed_forward"].as_f64().unwrap_or(0.0);
+        let ff = v
+            .single_arm
+            .as_ref()
+            .map_or(0.0, |a| a.controller.feed_forward);
         if ff > 0.0 {
             what.push(format!("feed-forward {ff}"));
         }
-        if let Some(law) = v["controller"]["law"].as_str().filter(|l| *l != "paper_pd") {
-            what.push(format!("law {law}"));
+        if let Some(c) = v.single_arm.as_ref().map(|a| &a.controller)
+            && c.law != "paper_pd"
+        {
+            what.push(format!("law {}", c.law));
         }
-        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
+        let f = &a.following_error;
         table.push_str(&format!(
             "\n{} ({}): ε_P {:.2} ± {:.2} mm, ε_R {:.2} ± {:.2}°, {} switches, {} predicted frames\n",
-            v["scenario"].as_str().unwrap_or("?"),
+            v.scenario,
             what.join(", "),
-            num("following_error", "position_mm", "mean"),
-            num("following_error", "position_mm", "std"),
-            num("following_error", "orientation_deg", "mean"),
-            num("following_error", "orientation_deg", "std"),
-            v["modes"]["switches"],
-            v["modes"]["predicted_frames"],
+            f.position_mm.mean,
+            f.position_mm.std,
+            f.orientation_deg.mean,
+            f.orientation_deg.std,
+            a.modes.switches,
+            a.modes.predicted_frames,
         ));
     }
     let vision: Vec<String> = summaries
         .iter()
-        .filter(|v| v["closed_loop"] == true)
-        .map(|v| {
+        .filter_map(|v| v.first_arm().filter(|a| a.closed_loop).map(|a| (v, a)))
+        .map(|(v, a)| {
             format!(
                 "{} {:.3} mm / {:.2}°",
-                v["scenario"].as_str().unwrap_or("?"),
-                v["vision_error"]["position_mm"]["mean"]
-                    .as_f64()
-                    .unwrap_or(f64::NAN),
-                v["vision_error"]["orientation_deg"]["mean"]
-                    .as_f64()
-                    .unwrap_or(f64::NAN)
+                v.scenario, a.vision_error.position_mm.mean, a.vision_error.orientation_deg.mean
             )
         })
         .collect();
@@ -286,12 +278,7 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     ));
     let fps: Vec<String> = summaries
         .iter()
-        .map(|v| {
-            format!(
-                "{:.1}",
-                v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN)
-            )
-        })
+        .map(|v| format!("{:.1}", v.frames_per_wall_second))
         .collect();
     table.push_str(&format!(
         "Frames per wall second: {} (goal 60)\n",
@@ -300,12 +287,30 @@ pub(crate) fn run_suite(args: &RunArgs, suite: &Suite) -> anyhow::Result<ExitCod
     write_suite(&out, suite, &summaries, label, "table1.md", &table)
 }
 
+/// A suite's `summary.json`: every run's summary.
+#[derive(serde::Serialize)]
+struct SuiteSummary<'a> {
+    suite: &'a str,
+    run: &'a str,
+    runs: &'a [RunSummary],
+}
+
+/// A Table I cell's figures.
+fn position(a: &ArmSummary) -> SettledStats {
+    a.following_error.position_mm
+}
+
+/// See [`position`].
+fn orientation(a: &ArmSummary) -> SettledStats {
+    a.following_error.orientation_deg
+}
+
 /// Print a suite's `table` and write it (`table_file`) with the suite's `summary.json` into
 /// `out`.
 fn write_suite(
     out: &std::path::Path,
     suite: &Suite,
-    summaries: &[serde_json::Value],
+    summaries: &[RunSummary],
     label: &str,
     table_file: &str,
     table: &str,
@@ -315,9 +320,11 @@ fn write_suite(
     std::fs::write(out.join(table_file), table)?;
     std::fs::write(
         out.join("summary.json"),
-        serde_json::to_string_pretty(
-            &json!({ "suite": suite.name, "run": label, "runs": summaries }),
-        )?,
+        serde_json::to_string_pretty(&SuiteSummary {
+            suite: &suite.name,
+            run: label,
+            runs: summaries,
+        })?,
     )?;
     println!("wrote {}", out.display());
     Ok(ExitCode::SUCCESS)
@@ -328,45 +335,44 @@ fn write_suite(
 fn write_suture_table(
     out: &std::path::Path,
     suite: &Suite,
-    summaries: &[serde_json::Value],
+    summaries: &[RunSummary],
     label: &str,
 ) -> anyhow::Result<ExitCode> {
     let mut table = format!(
         "\nDual-arm grape suture ({label})\n\n| run | switch | dwell s | result | entry mm | exit mm | tear mm | peak hand-off N | rms hand-off N | time s | frames per wall s |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     for v in summaries {
-        let s = &v["suture"];
-        let num = |k: &str, digits: usize| {
-            s[k].as_f64()
-                .map_or("—".to_string(), |x| format!("{x:.digits$}"))
+        let Some(s) = &v.suture else { continue };
+        let num = |x: Option<f64>, digits: usize| {
+            x.map_or("—".to_string(), |x| format!("{x:.digits$}"))
         };
-        let result = if s["success"] == true {
+        let result = if s.success {
             "success".to_string()
         } else {
-            s["reason"].as_str().unwrap_or("failed").to_string()
+            s.reason.clone().unwrap_or_else(|| "failed".into())
         };
         table.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} |\n",
-            v["scenario"].as_str().unwrap_or("?"),
-            if s["switch"] == true { "yes" } else { "no" },
-            num("handoff_dwell_s", 1),
+            v.scenario,
+            if s.switch { "yes" } else { "no" },
+            num(s.handoff_dwell_s, 1),
             result,
-            num("entry_error_mm", 2),
-            num("exit_error_mm", 2),
-            num("tissue_tear_mm", 3),
-            num("handoff_peak_force_n", 3),
-            num("handoff_rms_force_n", 3),
-            num("completion_s", 1),
-            v["frames_per_wall_second"].as_f64().unwrap_or(f64::NAN),
+            num(s.entry_error_mm, 2),
+            num(s.exit_error_mm, 2),
+            num(Some(s.tissue_tear_mm), 3),
+            num(s.handoff_peak_force_n, 3),
+            num(s.handoff_rms_force_n, 3),
+            num(s.completion_s, 1),
+            v.frames_per_wall_second,
         ));
     }
     let mut runs = Vec::new();
     for v in summaries {
-        if let Some(csv) = v["suture"]["frames_csv"].as_str() {
+        if let Some(s) = &v.suture {
             runs.push(crate::plots::read_handoff(
-                std::path::Path::new(csv),
-                v["scenario"].as_str().unwrap_or("?"),
-                v["suture"]["switch"] == true,
+                std::path::Path::new(&s.frames_csv),
+                &v.scenario,
+                s.switch,
             )?);
         }
     }
@@ -384,7 +390,7 @@ fn write_suture_table(
 fn write_faults_table(
     out: &std::path::Path,
     suite: &Suite,
-    summaries: &[serde_json::Value],
+    summaries: &[RunSummary],
     label: &str,
 ) -> anyhow::Result<ExitCode> {
     let mut table = format!(
@@ -393,53 +399,52 @@ fn write_faults_table(
     );
     let mut violations = 0;
     for v in summaries {
-        let f = &v["faults"];
-        let n = |k: &str| f[k].as_u64().unwrap_or(0);
-        let x = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+        let (Some(fs), Some(a)) = (&v.faults, v.first_arm()) else {
+            continue;
+        };
+        let f = &fs.counts;
         let mut what = Vec::new();
-        for (k, label) in [
-            ("frames_dropped", "dropped"),
-            ("frames_late", "late"),
-            ("frames_late_missed_cycle", "missed cycle"),
-            ("frames_frozen", "frozen"),
-            ("frozen_frames_detected", "frozen detected"),
-            ("frames_rows_lost", "rows lost"),
-            ("frames_flashed", "flashed"),
-            ("offset_reads", "offset reads"),
-            ("servo_refused", "servo_jv refused"),
-            ("measured_timeouts", "measured_js timeouts"),
+        for (n, label) in [
+            (f.frames_dropped, "dropped"),
+            (f.frames_late, "late"),
+            (f.frames_late_missed_cycle, "missed cycle"),
+            (f.frames_frozen, "frozen"),
+            (f.frozen_frames_detected, "frozen detected"),
+            (f.frames_rows_lost, "rows lost"),
+            (f.frames_flashed, "flashed"),
+            (f.offset_reads, "offset reads"),
+            (f.servo_refused, "servo_jv refused"),
+            (f.measured_timeouts, "measured_js timeouts"),
         ] {
-            if n(k) > 0 {
-                what.push(format!("{} {label}", n(k)));
+            if n > 0 {
+                what.push(format!("{n} {label}"));
             }
         }
-        if x("drift_final_mm") > 0.0 || x("drift_final_deg") > 0.0 {
+        if f.drift_final_mm > 0.0 || f.drift_final_deg > 0.0 {
             what.push(format!(
                 "drift {:.2} mm / {:.2}°",
-                x("drift_final_mm"),
-                x("drift_final_deg")
+                f.drift_final_mm, f.drift_final_deg
             ));
         }
-        let v_all = n("rate_violations")
-            + n("acceleration_violations")
-            + n("joint_limit_violations")
-            + n("non_finite_commands");
+        let v_all = f.rate_violations
+            + f.acceleration_violations
+            + f.joint_limit_violations
+            + f.non_finite_commands;
         violations += v_all;
-        let num = |a: &str, b: &str, c: &str| v[a][b][c].as_f64().unwrap_or(f64::NAN);
         table.push_str(&format!(
             "| {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {} / {} | {:.2} | {} | {} of {} commands |\n",
-            v["scenario"].as_str().unwrap_or("?"),
+            v.scenario,
             if what.is_empty() { "—".to_string() } else { what.join(", ") },
-            num("following_error", "position_mm", "mean"),
-            x("worst_position_mm"),
-            num("following_error", "orientation_deg", "mean"),
-            x("worst_rotation_deg"),
-            v["modes"]["predicted_frames"],
-            v["modes"]["open_loop_frames"],
-            x("worst_recovery_s"),
-            n("unrecovered"),
+            a.following_error.position_mm.mean,
+            fs.worst_position_mm,
+            a.following_error.orientation_deg.mean,
+            fs.worst_rotation_deg,
+            a.modes.predicted_frames,
+            a.modes.open_loop_frames,
+            f.worst_recovery_s,
+            f.unrecovered,
             v_all,
-            n("commands_checked"),
+            f.commands_checked,
         ));
     }
     table.push_str(&format!(

@@ -12,6 +12,8 @@ use ctwin_hil::keys::NodeName;
 use ctwin_hil::layout::{RobotLayout, arm};
 use ctwin_hil::msgs::{OperatingState, RosMessage};
 use ctwin_hil::node::{Endpoints, RosNode, open_session};
+use ctwin_scenarios::runner::robot::TruthSource;
+use ctwin_scenarios::summary::{RobotSummary, RunSummary};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -195,15 +197,17 @@ fn run_robot(endpoint: &str, out: &Path) -> Watched {
     ])
 }
 
-fn summary(out: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join("cube-120g-closed/summary.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
+fn summary(out: &Path) -> RunSummary {
+    RunSummary::read(&out.join("cube-120g-closed/summary.json")).unwrap()
 }
 
-fn mean_position_error_mm(v: &serde_json::Value) -> f64 {
-    v["following_error"]["position_mm"]["mean"]
-        .as_f64()
-        .unwrap()
+fn mean_position_error_mm(v: &RunSummary) -> f64 {
+    v.arms[0].following_error.position_mm.mean
+}
+
+/// The transport's figures of a run on a robot.
+fn robot(v: &RunSummary) -> &RobotSummary {
+    v.robot.as_ref().expect("a run on a robot")
 }
 
 /// Messages on `topic` in a recording (it opens and its summary reads).
@@ -251,15 +255,15 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     let (er, el) = (mean_position_error_mm(&r), mean_position_error_mm(&l));
     eprintln!(
         "ε_P over Zenoh {er:.4} mm, in process {el:.4} mm; {:.1} against {:.1} frames per wall second; {:.0} bytes per frame",
-        r["frames_per_wall_second"].as_f64().unwrap(),
-        l["frames_per_wall_second"].as_f64().unwrap(),
-        r["robot"]["frame_bytes_per_frame"].as_f64().unwrap()
+        r.frames_per_wall_second,
+        l.frames_per_wall_second,
+        robot(&r).frame_bytes_per_frame
     );
     assert!((er - el).abs() <= 0.1 * el, "{er} against {el}");
-    assert_eq!(r["frames"], l["frames"]);
-    assert_eq!(r["robot"]["truth_source"], "twin");
-    assert_eq!(r["robot"]["dropped"], 0);
-    assert!(r["robot"]["lost"].is_null());
+    assert_eq!(r.frames, l.frames);
+    assert_eq!(robot(&r).truth_source, TruthSource::Twin);
+    assert_eq!(robot(&r).dropped, 0);
+    assert!(robot(&r).lost.is_none());
     // The lock-step: every frame's commanded rate is the in-process run's, bit for bit.
     let rates = |dir: &Path| -> Vec<serde_json::Value> {
         let bytes = std::fs::read(dir.join("cube-120g-closed/run.mcap")).unwrap();
@@ -271,7 +275,7 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
             .collect()
     };
     let (rr, rl) = (rates(&remote), rates(&local));
-    assert_eq!(rr.len(), r["frames"].as_u64().unwrap() as usize);
+    assert_eq!(rr.len(), r.frames);
     assert_eq!(rr, rl);
 
     // The same cube on the twin playing a lab's rig (one robot-connection file for both
@@ -292,15 +296,15 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     let e = mean_position_error_mm(&v);
     eprintln!(
         "lab rig: ε_P {e:.4} mm against {el:.4} in process; {:.0} bytes per frame",
-        v["robot"]["frame_bytes_per_frame"].as_f64().unwrap()
+        robot(&v).frame_bytes_per_frame
     );
     assert!((e - el).abs() <= 0.25 * el, "{e} against {el}");
-    assert_eq!(v["frames"], l["frames"]);
-    assert_eq!(v["robot"]["frames_refused"], 0);
+    assert_eq!(v.frames, l.frames);
+    assert_eq!(robot(&v).frames_refused, 0);
     // Three bytes a pixel against mono8's one (the camera info is the same on both).
     let (rgb, mono) = (
-        v["robot"]["frame_bytes_per_frame"].as_f64().unwrap(),
-        r["robot"]["frame_bytes_per_frame"].as_f64().unwrap(),
+        robot(&v).frame_bytes_per_frame,
+        robot(&r).frame_bytes_per_frame,
     );
     assert!(rgb > 2.5 * mono && rgb < 3.1 * mono, "{rgb} against {mono}");
 
@@ -331,19 +335,19 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
     free_rig.kill();
     let v = summary(&free);
     let e = mean_position_error_mm(&v);
-    let frames = v["robot"]["frames"].as_f64().unwrap();
-    let path_s = l["frames"].as_f64().unwrap() / 60.0;
+    let frames = robot(&v).frames as f64;
+    let path_s = l.frames as f64 / 60.0;
     eprintln!(
         "free-running through a router: ε_P {e:.4} mm against {el:.4} in process; {frames} frames over the {path_s:.1} s path ({:.1} Hz), {} dropped",
         frames / path_s,
-        v["robot"]["frames_dropped"]
+        robot(&v).frames_dropped
     );
     // Free-running, the controller keeps its own 60 Hz period between the 30 Hz frames and
     // judges each against the joints at its stamp with the latency it measured (issue 48), so
     // it may follow closer than the lock-step run (0.57–0.69 mm against 0.83 measured), not
     // further: the transport must cost no more than a quarter of the in-process error.
     assert!(e <= 1.25 * el, "{e} against {el}");
-    assert_eq!(v["robot"]["free_running"], true);
+    assert!(robot(&v).free_running);
     // Paced by the robot's 30 Hz camera, not by the path's 60 Hz as in lock-step. How close
     // to 30 Hz it keeps up is the machine's speed (24.98 Hz on a busy CI run, 28.6 on a quiet
     // one), reported above, not asserted: the following error above is what must hold.
@@ -351,10 +355,7 @@ fn the_fast_cube_over_zenoh_gives_the_in_process_following_error() {
         frames / path_s <= 30.0 * 1.05,
         "{frames} frames in {path_s} s"
     );
-    assert!(
-        frames < l["frames"].as_f64().unwrap(),
-        "{frames} frames: lock-step?"
-    );
+    assert!(frames < l.frames as f64, "{frames} frames: lock-step?");
 }
 
 #[test]
@@ -387,8 +388,8 @@ fn a_rigs_joint_names_must_match_and_an_arm_not_enabled_takes_no_command() {
         disabled.seen
     );
     let v = summary(&out);
-    let why = v["robot"]["lost"].as_str().unwrap_or_default();
-    assert!(why.contains("DISABLED"), "{v}");
+    let why = robot(&v).lost.clone().unwrap_or_default();
+    assert!(why.contains("DISABLED"), "{v:?}");
     rig.child.kill().unwrap();
 }
 
@@ -408,11 +409,10 @@ fn killing_the_robot_mid_run_exits_3_with_its_message_and_a_readable_mcap() {
     assert!(after < Duration::from_millis(500), "{after:?}");
     assert_eq!(client.wait_exit(Duration::from_secs(60)), Some(3));
     let v = summary(&out);
-    let why = v["robot"]["lost"].as_str().unwrap_or_default();
-    assert!(!why.is_empty(), "{v}");
-    let frames = v["frames"].as_u64().unwrap();
-    let recorded = v["arms"][0]["following_error"]["position_mm"]["mean"].as_f64();
-    assert!(recorded.is_some_and(f64::is_finite));
+    let why = robot(&v).lost.clone().unwrap_or_default();
+    assert!(!why.is_empty(), "{v:?}");
+    let frames = v.frames as u64;
+    assert!(mean_position_error_mm(&v).is_finite());
     let cycles = mcap_messages(&out.join("cube-120g-closed/run.mcap"), "/arm/control/cycle");
     assert!(
         cycles > 30 && (cycles as u64) < frames,

@@ -18,7 +18,6 @@ excluded, as ``ctwin run`` counts them) beside those of ``ctwin run`` on the sam
 """
 
 import argparse
-import json
 import subprocess
 import tempfile
 from pathlib import Path
@@ -87,9 +86,8 @@ def ctwin_run(scenario):
             check=True,
             capture_output=True,
         )
-        summary = json.loads(next(Path(out).glob("*/summary.json")).read_text())
-    f = summary["arms"][0]["following_error"]
-    return f["position_mm"], f["orientation_deg"]
+        arm = ctwin.RunSummary.read(next(Path(out).glob("*/summary.json"))).arms[0]
+    return arm.position_mm, arm.orientation_deg
 
 
 def main():
@@ -106,8 +104,8 @@ def main():
     if not args.no_compare:
         p, r = ctwin_run(args.scenario)
         print("ctwin run (the paper's PD, in process):")
-        print(f"  ε_P {p['mean']:.3f} ± {p['std']:.3f} mm (max {p['max']:.3f})")
-        print(f"  ε_R {r['mean']:.3f} ± {r['std']:.3f}° (max {r['max']:.3f})")
+        print(f"  ε_P {p.mean:.3f} ± {p.std:.3f} mm (max {p.max:.3f})")
+        print(f"  ε_R {r.mean:.3f} ± {r.std:.3f}° (max {r.max:.3f})")
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@
 //!   recorded devices);
 //! - [`runner`]: one run on the twin ([`runner::LoopRunner`]), on a robot
 //!   ([`runner::robot`]), or the twin served as a robot ([`runner::serve`]);
+//! - [`summary`]: `summary.json`, the typed figures of one run;
 //! - [`campaign`]: many seeded runs of one scenario.
 #![deny(missing_docs)]
 
@@ -25,4 +26,5 @@ pub mod scene_file;
 pub mod seeded;
 pub mod spec;
 pub mod stats;
+pub mod summary;
 pub mod units;

@@ -3,6 +3,7 @@
 //! replayed are one-line errors with exit code 2.
 
 use super::common::*;
+use ctwin_scenarios::summary::RunSummary;
 
 /// Record the hold below under `law` (the scenario's own when `None`), replay it, and check
 /// that every frame's vision pose, mode and command come out the same. Returns the run's
@@ -10,7 +11,7 @@ use super::common::*;
 fn record_and_replay(
     tag: &str,
     law: Option<&str>,
-) -> (std::path::PathBuf, std::path::PathBuf, serde_json::Value) {
+) -> (std::path::PathBuf, std::path::PathBuf, RunSummary) {
     let dir = std::env::temp_dir().join(format!("ctwin-replay-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scenario = dir.join("hold.toml");
@@ -53,25 +54,24 @@ fn record_and_replay(
     assert!(num("vision_orientation_deg", "max") <= 1e-9, "{arm}");
     assert!(num("rate", "max") <= 1e-12, "{arm}");
     // The key hid the marker for a while: the replay went through blind frames too.
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
-            .unwrap();
-    assert!(summary["modes"]["predicted_frames"].as_u64().unwrap() > 10);
+    let summary = RunSummary::read(&dir.join("hold/summary.json")).unwrap();
+    assert!(summary.arms[0].modes.predicted_frames > 10);
     (dir, scenario, summary)
 }
 
 #[test]
 fn a_tracking_run_replays_bit_for_bit() {
     let (dir, _, summary) = record_and_replay("tracking", Some("tracking"));
-    assert_eq!(summary["law"], "tracking");
-    assert_eq!(summary["controller"]["law"], "tracking");
+    assert_eq!(summary.law.as_deref(), Some("tracking"));
+    assert_eq!(summary.arms[0].law, "tracking");
+    assert_eq!(summary.single_arm.unwrap().controller.law, "tracking");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn a_run_recorded_every_frame_replays_to_the_same_poses_and_commands() {
     let (dir, scenario, summary) = record_and_replay("paper", None);
-    assert_eq!(summary["law"], "paper_pd");
+    assert_eq!(summary.law.as_deref(), Some("paper_pd"));
     let mcap = dir.join("hold/run.mcap");
 
     // What cannot be replayed: one line, exit 2.
@@ -141,13 +141,9 @@ fn a_recording_through_a_camera_on_its_own_clock_replays_its_frames_at_their_cyc
         "{:?}",
         stderr_lines(&run)
     );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
-            .unwrap();
-    let tracked = summary["vision_error"]["frames_with_vision"]
-        .as_u64()
-        .unwrap()
-        + summary["tracker_losses"]["frames"].as_u64().unwrap();
+    let summary = RunSummary::read(&dir.join("hold/summary.json")).unwrap();
+    let arm = &summary.arms[0];
+    let tracked = arm.vision_error.frames_with_vision + arm.tracker_losses.frames;
     let mcap = dir.join("hold/run.mcap");
     let out = ctwin(&["replay", "--mcap", mcap.to_str().unwrap(), "--json"]);
     assert!(out.status.success(), "{:?}", stderr_lines(&out));
@@ -156,8 +152,11 @@ fn a_recording_through_a_camera_on_its_own_clock_replays_its_frames_at_their_cyc
     // Images only of the cycles that read a frame, each replayed in its cycle at its
     // mid-exposure stamp, with the states of the cycles before the first frame to judge it
     // by: the same vision poses, modes and commands as the run.
-    assert_eq!(v["frames_with_images"].as_u64().unwrap(), tracked);
-    assert!(tracked * 6 < v["frames"].as_u64().unwrap() * 2, "{v}");
+    assert_eq!(v["frames_with_images"].as_u64().unwrap() as usize, tracked);
+    assert!(
+        tracked as u64 * 6 < v["frames"].as_u64().unwrap() * 2,
+        "{v}"
+    );
     let arm = &v["arms"][0];
     assert_eq!(arm["vision_presence_differs"], 0);
     assert_eq!(arm["mode_differs"], 0);

@@ -2,6 +2,7 @@
 //! malformed scenarios refused with file, line and field.
 
 use super::common::*;
+use ctwin_scenarios::summary::RunSummary;
 use std::process::Command;
 
 #[test]
@@ -66,44 +67,30 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("hold/summary.json")).unwrap())
-            .unwrap();
-    let frames = summary["frames"].as_u64().unwrap();
+    let summary = RunSummary::read(&dir.join("hold/summary.json")).unwrap();
+    let frames = summary.frames;
     assert_eq!(frames, 60);
-    assert!(
-        summary["following_error"]["position_mm"]["mean"]
-            .as_f64()
-            .unwrap()
-            .is_finite()
-    );
+    let arm = summary.single_arm.as_ref().expect("the single-arm form");
+    assert!(arm.following_error.position_mm.mean.is_finite());
     // The largest vision errors, and a reason for every frame without vision.
-    let vision = &summary["vision_error"];
-    for key in ["position_mm", "orientation_deg"] {
-        let (mean, max) = (
-            vision[key]["mean"].as_f64().unwrap(),
-            vision[key]["max"].as_f64().unwrap(),
+    let vision = &arm.vision_error;
+    for (key, stats) in [
+        ("position_mm", vision.position_mm),
+        ("orientation_deg", vision.orientation_deg),
+    ] {
+        assert!(
+            stats.max >= stats.mean && stats.max.is_finite(),
+            "{key}: {vision:?}"
         );
-        assert!(max >= mean && max.is_finite(), "{key}: {vision}");
     }
-    let seen = vision["frames_with_vision"].as_u64().unwrap();
-    let losses = &summary["tracker_losses"];
-    assert_eq!(
-        losses["frames"].as_u64().unwrap(),
-        frames - seen,
-        "{losses}"
-    );
-    assert_eq!(
-        losses["per_frame"].as_array().unwrap().len() as u64,
-        frames - seen
-    );
-    let by_reason: u64 = losses["by_reason"]
-        .as_object()
-        .unwrap()
-        .values()
-        .map(|n| n.as_u64().unwrap())
-        .sum();
+    let seen = vision.frames_with_vision;
+    let losses = &arm.tracker_losses;
+    assert_eq!(losses.frames, frames - seen, "{losses:?}");
+    assert_eq!(losses.per_frame.len(), frames - seen);
+    let by_reason: usize = losses.by_reason.values().sum();
     assert_eq!(by_reason, frames - seen);
+    // The single-arm form's top level is its arm's own figures.
+    assert_eq!(summary.arms[0].tracker_losses, *losses);
     let bytes = std::fs::read(dir.join("hold/run.mcap")).unwrap();
     let mut counts: std::collections::BTreeMap<String, (String, u64)> = Default::default();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
@@ -118,7 +105,7 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
             .or_insert((schema, 0))
             .1 += 1;
     }
-    let count = |t: &str| counts.get(t).map_or(0, |c| c.1);
+    let count = |t: &str| counts.get(t).map_or(0, |c| c.1 as usize);
     let schema = |t: &str| counts.get(t).map_or(String::new(), |c| c.0.clone());
     assert_eq!(count("/tf"), frames, "{counts:?}");
     assert_eq!(count("/arm/tip/target"), frames);
@@ -179,7 +166,7 @@ fn run_writes_a_summary_and_an_mcap_the_reader_opens() {
         let img = image::open(dir.join("hold").join(plot)).unwrap();
         assert!(img.width() > 100 && img.height() > 100);
     }
-    assert_eq!(summary["plots"].as_array().unwrap().len(), 2);
+    assert_eq!(summary.plots.len(), 2);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -270,18 +257,12 @@ fn a_loop_forced_past_what_its_delay_allows_ends_not_converged() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(4), "{stdout}");
     assert!(stdout.contains("NOT CONVERGED"), "{stdout}");
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("hold-camera-10hz-oscillating/summary.json")).unwrap(),
-    )
-    .unwrap();
-    assert_eq!(summary["converged"], serde_json::json!(false));
-    let c = &summary["convergence"];
-    assert!(c["rejected"].as_u64().unwrap() >= 5, "{c}");
-    assert!(c["switches"].as_u64().unwrap() >= 10, "{c}");
-    assert_eq!(
-        summary["camera_timing"]["rate_hz"].as_f64().map(f64::round),
-        Some(10.0)
-    );
+    let summary = RunSummary::read(&dir.join("hold-camera-10hz-oscillating/summary.json")).unwrap();
+    assert!(!summary.converged);
+    let c = &summary.arms[0].convergence;
+    assert!(c.rejected >= 5, "{c:?}");
+    assert!(c.switches >= 10, "{c:?}");
+    assert_eq!(summary.camera_timing.map(|t| t.rate_hz.round()), Some(10.0));
     // The same rig with the delay compensated and the gains derived converges (exit 0).
     let text = std::fs::read_to_string(&scenario)
         .unwrap()

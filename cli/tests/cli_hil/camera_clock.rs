@@ -25,9 +25,8 @@ fn rates(dir: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-fn clocked_summary(out: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(out.join("cube-120g-camera-10hz/summary.json")).unwrap();
-    serde_json::from_str(&text).unwrap()
+fn clocked_summary(out: &Path) -> RunSummary {
+    RunSummary::read(&out.join("cube-120g-camera-10hz/summary.json")).unwrap()
 }
 
 #[test]
@@ -106,9 +105,9 @@ fn a_camera_on_its_own_clock_over_zenoh_is_the_in_process_run_and_runs_free() {
     assert_eq!(frames + without, periods, "{line}");
     assert!(frames * 5 < periods && frames * 7 > periods, "{line}");
     let (r, l) = (clocked_summary(&remote), clocked_summary(&local));
-    assert_eq!(r["frames"], l["frames"]);
-    assert_eq!(r["camera_timing"], l["camera_timing"]);
-    assert_eq!(r["converged"], true);
+    assert_eq!(r.frames, l.frames);
+    assert_eq!(r.camera_timing, l.camera_timing);
+    assert!(r.converged);
     let (rr, rl) = (rates(&remote), rates(&local));
     assert_eq!(rr.len(), rl.len());
     assert_eq!(rr, rl);
@@ -153,9 +152,9 @@ fn a_camera_on_its_own_clock_over_zenoh_is_the_in_process_run_and_runs_free() {
     server.kill();
     let v = clocked_summary(&free);
     eprintln!(
-        "free-running: exit {exit:?}, ε_P {:.3} mm, camera {}",
+        "free-running: exit {exit:?}, ε_P {:.3} mm, camera {:?}",
         mean_position_error_mm(&v),
-        v["camera_timing"]
+        v.camera_timing
     );
     assert!(
         matches!(exit, Some(0 | 4)),
@@ -163,10 +162,10 @@ fn a_camera_on_its_own_clock_over_zenoh_is_the_in_process_run_and_runs_free() {
         client.drained(),
         server.drained()
     );
-    assert_eq!(exit == Some(0), v["converged"] == true);
-    assert_eq!(v["robot"]["free_running"], true);
-    let rate = v["camera_timing"]["rate_hz"].as_f64().unwrap();
-    let latency = v["camera_timing"]["latency_ms"].as_f64().unwrap();
+    assert_eq!(exit == Some(0), v.converged);
+    assert!(robot(&v).free_running);
+    let timing = v.camera_timing.expect("a clocked camera's timing");
+    let (rate, latency) = (timing.rate_hz, timing.latency_ms);
     assert!((rate - 10.0).abs() < 0.5, "{rate} Hz");
     assert!(latency >= 150.0, "{latency} ms");
 }

@@ -2,6 +2,7 @@
 names), and Gymnasium environments (``ctwin.gym``)."""
 
 from .client import Client, CtwinError, Frame, JOINT_NAMES, Lens, RobotLost, ServerExited, State
+from .summary import RunSummary, SummaryError
 from .twin import Robot, Twin, describe, find_ctwin, free_port
 
 __all__ = [
@@ -12,8 +13,10 @@ __all__ = [
     "Lens",
     "Robot",
     "RobotLost",
+    "RunSummary",
     "ServerExited",
     "State",
+    "SummaryError",
     "Twin",
     "describe",
     "find_ctwin",

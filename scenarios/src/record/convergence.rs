@@ -5,7 +5,7 @@
 
 use super::ArmRecord;
 use ctwin_controller::control::{Mode, ModeCause};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// More than this fraction of the frames that showed the marker rejected is not converged.
 pub const MAX_REJECTED_FRACTION: f64 = 0.1;
@@ -17,7 +17,7 @@ pub const MAX_SWITCHES_PER_S: f64 = 0.5;
 pub const MIN_SWITCHES: usize = 10;
 
 /// One arm's convergence figures.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Convergence {
     /// Neither rule below fired.
     pub converged: bool,

@@ -213,7 +213,7 @@ pub struct SutureOutcome {
 }
 
 /// One phase of the timeline.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PhaseRecord {
     /// The phase.
     pub phase: SuturePhase,

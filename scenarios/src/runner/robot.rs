@@ -18,7 +18,7 @@ use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
 use ctwin_hil::layout::RobotLayout;
 use ctwin_hil::robot_config::{CalibrationSource, RobotConfig};
 use ctwin_twin::{LensPixels, RenderedRegion};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 mod suture_link;
@@ -42,7 +42,7 @@ pub struct RobotTarget {
 const ENABLE_TIMEOUT: Duration = Duration::from_secs(16);
 
 /// Where the statistics' truth came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TruthSource {
     /// The twin's ground-truth topic.

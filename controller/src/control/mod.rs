@@ -7,6 +7,7 @@
 
 mod config;
 pub mod cycle;
+mod feedback;
 mod law;
 mod limits;
 mod mode;

@@ -2,10 +2,11 @@
 //! [`PoseController::step`] per control cycle, each stage a named step.
 
 use super::config::EffectiveGains;
+use super::feedback::{AcceptedFrame, Command, FeedbackLaw, law_of};
 use super::law::{ArmController, ControlInput, ControlOutput};
 use super::timing::CameraTiming;
-use super::tracking::{OffsetFilter, apply_offset};
-use super::{ControlError, ControlLaw, ControllerConfig, Mode};
+use super::tracking::apply_offset;
+use super::{ControlError, ControllerConfig, Mode};
 use crate::kinematics::{
     Configuration, ManipulatorGeometry, forward_kinematics, jacobian, pose_error,
 };
@@ -39,11 +40,9 @@ pub struct PoseController {
     /// Time of the last cycle (s): the elapsed time to the next one is the Δt of its
     /// prediction, derivative and rate-change bound.
     last_time: Option<f64>,
-    /// The `tracking` law's offset filter (`None` under the paper's law).
-    tracking: Option<OffsetFilter>,
-    /// Under delay compensation, the paper's law's correction: the last accepted frame's
-    /// vision − kinematics offset, carried to now by the kinematics of the joints since.
-    carried: Option<Vector6<f64>>,
+    /// The law's own decisions and memory (the paper's, or `tracking` with its offset
+    /// filter).
+    law: Box<dyn FeedbackLaw>,
     /// When the last accepted frame arrived (the cycle's time, s): a frame's correction
     /// stands until the next is due.
     last_vision_arrival: Option<f64>,
@@ -59,6 +58,24 @@ struct Seen {
     std: [f64; 2],
     /// The configuration at the frame's stamp.
     then: Configuration,
+}
+
+/// A frame's latency and period must be finite and not negative, its joints finite.
+fn check_frame(latency: f64, frame_period: f64, seen: Option<&Seen>) -> Result<(), ControlError> {
+    if !(latency.is_finite() && latency >= 0.0) {
+        return Err(ControlError::NonFinite("latency (must be finite and ≥ 0)"));
+    }
+    if !(frame_period.is_finite() && frame_period > 0.0) {
+        return Err(ControlError::NonFinite(
+            "frame period (must be finite and > 0)",
+        ));
+    }
+    if seen.is_some_and(|s| !s.then.is_finite()) {
+        return Err(ControlError::NonFinite(
+            "configuration at the frame's stamp",
+        ));
+    }
+    Ok(())
 }
 
 /// How many frame periods a frame's correction stands without the next one before vision
@@ -94,8 +111,7 @@ impl PoseController {
             last_target: None,
             last_vision_time: None,
             last_time: None,
-            tracking: (config.law == ControlLaw::Tracking).then(OffsetFilter::new),
-            carried: None,
+            law: law_of(&config),
             last_vision_arrival: None,
             gains,
         })
@@ -223,17 +239,6 @@ impl PoseController {
         )
     }
 
-    /// The vision − kinematics offset the pose fed back is corrected by, when one is known:
-    /// the `tracking` law's filtered one, or (under delay compensation) the paper's law's
-    /// last accepted frame's.
-    fn known_offset(&self) -> Option<Vector6<f64>> {
-        match &self.tracking {
-            Some(t) => t.offset(),
-            None if self.config.delay_compensation => self.carried,
-            None => None,
-        }
-    }
-
     /// One cycle at `time` (now) with the vision pose `seen` of a frame `latency` seconds
     /// older than `q`; `frame_arrived` whether a new frame came at all, `frame_period` the
     /// camera's measured period.
@@ -249,107 +254,38 @@ impl PoseController {
         target: &Pose,
     ) -> Result<ControlOutput, ControlError> {
         let dt = self.check_step(time, q, target)?;
-        if !(latency.is_finite() && latency >= 0.0) {
-            return Err(ControlError::NonFinite("latency (must be finite and ≥ 0)"));
-        }
-        if !(frame_period.is_finite() && frame_period > 0.0) {
-            return Err(ControlError::NonFinite(
-                "frame period (must be finite and > 0)",
-            ));
-        }
-        if let Some(s) = &seen
-            && !s.then.is_finite()
-        {
-            return Err(ControlError::NonFinite(
-                "configuration at the frame's stamp",
-            ));
-        }
-        let compensate = self.config.delay_compensation;
+        check_frame(latency, frame_period, seen.as_ref())?;
         let mut events = Vec::new();
         let kinematic = forward_kinematics(&self.geometry, q).tc_t_tip;
-        // The kinematics at the frame's stamp (the joints then), against which the frame's
-        // vision pose is judged and its offset measured.
-        let kinematic_at_frame = seen.map(|s| forward_kinematics(&self.geometry, &s.then).tc_t_tip);
-        let offset = self.known_offset();
-        // The prediction of the pose at the frame's stamp, from last cycle's anchored state:
-        // the kinematics then corrected by the known offset; without one, eq. (10) from the
-        // anchor (the paper's law as published: the frame taken as now's).
-        let predicted_at_frame = self.anchor.map(|c| match offset {
-            Some(o) => apply_offset(&o, &kinematic_at_frame.unwrap_or(kinematic)),
-            None => self.predict(&c, q, &self.last_rate, dt),
-        });
-        let std = seen.map_or([f64::NAN; 2], |s| s.std);
-        let ll_t_wm = seen.map(|s| s.ll_t_wm);
-        let frame_time = time - latency;
-        let gate_time = if compensate { frame_time } else { time };
-        let vision = self.accept_vision(
-            gate_time,
-            ll_t_wm.as_ref(),
-            predicted_at_frame.as_ref(),
-            &mut events,
-        );
-        if let (Some(v), Some(k_then)) = (&vision, &kinematic_at_frame) {
-            self.last_vision_time = Some(gate_time);
-            self.last_vision_arrival = Some(time);
-            if compensate && self.tracking.is_none() {
-                self.carried = Some(pose_error(v, k_then));
-            }
-            // Under an operation transition the offset is frozen: the arm is pulled by what it
-            // holds, and learning that pull would make open loop fight it again.
-            if let Some(t) = self.tracking.as_mut().filter(|_| !self.forced_open_loop) {
-                let fallback = self.config.tracking.vision_std;
-                let std = [0, 1].map(|k| {
-                    if std[k].is_finite() && std[k] > 0.0 {
-                        std[k]
-                    } else {
-                        fallback[k]
-                    }
-                });
-                t.measure(&self.config.tracking, frame_time, v, k_then, std);
-            }
-        }
+        let vision = self.judge_frame(time, latency, dt, q, seen, &kinematic, &mut events);
         // The pose for now: the kinematics of the joints just measured, corrected by the
-        // offset (the tracking law; the paper's law under delay compensation); the paper's
-        // law as published feeds back the frame's pose.
-        let corrected = self.known_offset().map(|o| apply_offset(&o, &kinematic));
-        // The paper's law's accepted frame, carried to now: itself when it shows now (its
-        // joints are the ones just measured: carrying it over no motion is the identity, and
-        // so lock-step runs feed back exactly the paper's pose), else its correction on the
-        // kinematics of now.
+        // law's offset when it keeps one.
+        let corrected = self.law.offset().map(|o| apply_offset(&o, &kinematic));
         let frame_now = seen.is_some_and(|s| s.then == *q);
-        let vision_now = vision.map(|v| match corrected {
-            Some(c) if self.tracking.is_some() || !frame_now => c,
-            _ => v,
-        });
-        // Without vision: the tracking law's corrected kinematics; the paper's law's eq. (10)
-        // from the anchor (its prediction, compensated or not).
-        let predicted_now = match (&self.tracking, corrected) {
-            (Some(_), Some(c)) => self.anchor.map(|_| c),
-            _ => self
-                .anchor
-                .map(|c| self.predict(&c, q, &self.last_rate, dt)),
-        };
-        // Between a slow camera's frames the last correction stands while it is fresh.
-        let carried = compensate
-            && !frame_arrived
-            && self.mode == Mode::ClosedLoop
-            && corrected.is_some()
-            && self
-                .last_vision_arrival
-                .is_some_and(|t| time - t <= FRESH_PERIODS * frame_period);
+        let vision_now = vision.map(|v| self.law.vision_now(v, corrected, frame_now));
+        let predicted_now = self
+            .law
+            .predicted_now(self.anchor.as_ref(), corrected, &|c| {
+                self.predict(c, q, &self.last_rate, dt)
+            });
+        let carried = self.correction_stands(time, frame_arrived, frame_period, &corrected);
         let mode = self.switch(
             time,
             vision.is_some() || carried,
             predicted_now.is_some(),
             &mut events,
         );
-        let aim_ahead = if compensate { 0.0 } else { latency };
-        let (current, error, wanted) = match (mode, corrected) {
-            (Mode::ClosedLoop | Mode::Predicted, Some(current)) if self.tracking.is_some() => {
+        let aim_ahead = if self.config.delay_compensation {
+            0.0
+        } else {
+            latency
+        };
+        let (current, error, wanted) = match self.law.command(mode, corrected, target) {
+            Command::Track { current } => {
                 let (error, wanted) = self.tracking_rate(q, &current, target, dt, aim_ahead)?;
                 (current, error, wanted)
             }
-            (Mode::ClosedLoop | Mode::Predicted, _) => {
+            Command::Pd => {
                 let current = match mode {
                     Mode::ClosedLoop => vision_now.or(corrected),
                     _ => predicted_now,
@@ -358,32 +294,16 @@ impl PoseController {
                 let (error, wanted) = self.pd_rate(q, &current, target, dt)?;
                 (current, error, wanted)
             }
-            (Mode::OpenLoop, Some(current)) if self.tracking.is_some() => {
-                // The tracking law's hand-over inherits the offset: the nominal model is sent
-                // where the corrected model puts the tip on the target.
-                let aim = self.tracking.as_ref().map_or(*target, |t| t.remove(target));
+            Command::OpenLoopTowards { current, aim } => {
                 let wanted = self.open_loop_rate(q, &aim)?;
                 (current, pose_error(target, &current), wanted)
             }
-            // The paper's law's open loop is the nominal model's, whatever vision knows.
-            (Mode::OpenLoop, _) => {
+            Command::Nominal => {
                 let wanted = self.open_loop_rate(q, target)?;
                 (kinematic, pose_error(target, &kinematic), wanted)
             }
         };
-        // The change from the last command is bounded over at most one nominal period: a late
-        // frame stretches the time between frames, not between commands (a cycle commands
-        // once a period, whatever the frame's age), so it must not widen the step.
-        let command_dt = dt.min(self.config.dt);
-        let rate = self.config.limits.limit_rate(
-            &wanted,
-            &self.last_rate,
-            q,
-            &self.geometry,
-            command_dt,
-            &jacobian(&self.geometry, q),
-        );
-        self.last_rate = rate;
+        let rate = self.limited(&wanted, q, dt);
         self.last_time = Some(time);
         // The anchor is now's pose: an accepted frame carried to now.
         self.update_anchor(time, vision_now, predicted_now);
@@ -397,6 +317,93 @@ impl PoseController {
             error,
             events,
         })
+    }
+
+    /// Between a slow camera's frames (none arrived this cycle) the last frame's correction
+    /// stands, in closed loop and under delay compensation, while it is fresh.
+    fn correction_stands(
+        &self,
+        time: f64,
+        frame_arrived: bool,
+        frame_period: f64,
+        corrected: &Option<Pose>,
+    ) -> bool {
+        self.config.delay_compensation
+            && !frame_arrived
+            && self.mode == Mode::ClosedLoop
+            && corrected.is_some()
+            && self
+                .last_vision_arrival
+                .is_some_and(|t| time - t <= FRESH_PERIODS * frame_period)
+    }
+
+    /// The frame's vision pose judged against the prediction of the pose at its stamp (from
+    /// last cycle's anchor: the kinematics then corrected by the law's offset, or without one
+    /// eq. (10) from the anchor: the paper's law as published, the frame taken as now's);
+    /// an accepted one is what the law learns from. Returns the accepted pose, `tc_T_tip`.
+    #[allow(clippy::too_many_arguments)] // the cycle's inputs the judgement reads
+    fn judge_frame(
+        &mut self,
+        time: f64,
+        latency: f64,
+        dt: f64,
+        q: &Configuration,
+        seen: Option<Seen>,
+        kinematic: &Pose,
+        events: &mut Vec<super::ModeEvent>,
+    ) -> Option<Pose> {
+        // The kinematics at the frame's stamp (the joints then), against which the frame's
+        // vision pose is judged and its offset measured.
+        let kinematic_at_frame = seen.map(|s| forward_kinematics(&self.geometry, &s.then).tc_t_tip);
+        let offset = self.law.offset();
+        let predicted_at_frame = self.anchor.map(|c| match offset {
+            Some(o) => apply_offset(&o, &kinematic_at_frame.unwrap_or(*kinematic)),
+            None => self.predict(&c, q, &self.last_rate, dt),
+        });
+        let frame_time = time - latency;
+        let gate_time = if self.config.delay_compensation {
+            frame_time
+        } else {
+            time
+        };
+        let ll_t_wm = seen.map(|s| s.ll_t_wm);
+        let vision = self.accept_vision(
+            gate_time,
+            ll_t_wm.as_ref(),
+            predicted_at_frame.as_ref(),
+            events,
+        );
+        if let (Some(v), Some(k_then), Some(s)) = (&vision, &kinematic_at_frame, &seen) {
+            self.last_vision_time = Some(gate_time);
+            self.last_vision_arrival = Some(time);
+            let frame = AcceptedFrame {
+                time: frame_time,
+                vision: v,
+                kinematic_then: k_then,
+                std: s.std,
+                forced_open_loop: self.forced_open_loop,
+            };
+            self.law.learn(&self.config, &frame);
+        }
+        vision
+    }
+
+    /// The wanted rate bounded by the limits, the change from the last command over at most
+    /// one nominal period: a late frame stretches the time between frames, not between
+    /// commands (a cycle commands once a period, whatever the frame's age), so it must not
+    /// widen the step. The bounded rate is the last command from now on.
+    fn limited(&mut self, wanted: &Vector6<f64>, q: &Configuration, dt: f64) -> Vector6<f64> {
+        let command_dt = dt.min(self.config.dt);
+        let rate = self.config.limits.limit_rate(
+            wanted,
+            &self.last_rate,
+            q,
+            &self.geometry,
+            command_dt,
+            &jacobian(&self.geometry, q),
+        );
+        self.last_rate = rate;
+        rate
     }
 
     /// Inputs must be finite and time must move on: the Δt since the last cycle (the

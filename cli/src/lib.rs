@@ -11,6 +11,7 @@ mod json;
 mod kinematics_cmd;
 mod markers_cmd;
 mod plots;
+mod profile;
 mod render_cmd;
 mod replay_cmd;
 mod rig_cmd;
@@ -82,7 +83,9 @@ pub enum Command {
 /// Parse the process arguments and run; bad arguments print one line and exit with 2.
 pub fn main_entry() -> ExitCode {
     runtime_dir::ensure();
-    ctwin_hil::node::log_from_env();
+    if !profile::from_env() {
+        ctwin_hil::node::log_from_env();
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => return usage_error(e),

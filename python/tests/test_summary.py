@@ -1,6 +1,7 @@
 """``ctwin.RunSummary`` reads what ``ctwin run`` writes, and refuses what it cannot read."""
 
 import json
+import math
 import subprocess
 
 import pytest
@@ -61,3 +62,11 @@ def test_another_version_or_a_missing_field_is_a_clear_error(hold_summary):
     arm = {k: v for k, v in d["arms"][0].items() if k != "modes"}
     with pytest.raises(ctwin.SummaryError, match=r"arms\[0\]: no field 'modes'"):
         ctwin.RunSummary.from_dict({**d, "arms": [arm]})
+
+
+def test_a_figure_over_no_samples_reads_as_nan(hold_summary):
+    # A robot lost before its first frame has no mean error: null in the file, NaN here.
+    d = json.loads(hold_summary.read_text())
+    d["arms"][0]["following_error"]["position_mm"]["mean"] = None
+    s = ctwin.RunSummary.from_dict(d)
+    assert math.isnan(s.arms[0].position_mm.mean)

@@ -30,6 +30,12 @@ def _get(d: dict, key: str, where: str) -> Any:
         raise SummaryError(f"{where}: no field {key!r}") from None
 
 
+def _figure(d: dict, key: str, where: str) -> float:
+    """A figure over no samples is ``null`` in the file (JSON has no NaN): NaN here."""
+    v = _get(d, key, where)
+    return float("nan") if v is None else float(v)
+
+
 @dataclass(frozen=True)
 class Stats:
     """A mean, spread and largest value."""
@@ -40,7 +46,7 @@ class Stats:
 
     @classmethod
     def _read(cls, d: dict, where: str) -> Stats:
-        return cls(*(float(_get(d, k, where)) for k in ("mean", "std", "max")))
+        return cls(*(_figure(d, k, where) for k in ("mean", "std", "max")))
 
 
 @dataclass(frozen=True)
@@ -54,7 +60,7 @@ class SettledStats:
 
     @classmethod
     def _read(cls, d: dict, where: str) -> SettledStats:
-        return cls(*(float(_get(d, k, where)) for k in ("mean", "std", "p99", "max")))
+        return cls(*(_figure(d, k, where) for k in ("mean", "std", "p99", "max")))
 
 
 @dataclass(frozen=True)
@@ -104,7 +110,7 @@ class Arm:
             name=str(_get(d, "name", where)),
             law=str(_get(d, "law", where)),
             closed_loop=bool(_get(d, "closed_loop", where)),
-            load_g=float(_get(d, "load_g", where)),
+            load_g=_figure(d, "load_g", where),
             marker_id=int(_get(d, "marker_id", where)),
             position_mm=SettledStats._read(_get(fe, "position_mm", w), w + ".position_mm"),
             orientation_deg=SettledStats._read(
@@ -149,7 +155,7 @@ class Robot:
             frames_dropped=int(_get(d, "frames_dropped", where)),
             frames_refused=int(_get(d, "frames_refused", where)),
             free_running=bool(_get(d, "free_running", where)),
-            frame_bytes_per_frame=float(_get(d, "frame_bytes_per_frame", where)),
+            frame_bytes_per_frame=_figure(d, "frame_bytes_per_frame", where),
             lost=_get(d, "lost", where),
         )
 
@@ -173,7 +179,7 @@ class Suture:
             reason=_get(d, "reason", where),
             entry_error_mm=_get(d, "entry_error_mm", where),
             exit_error_mm=_get(d, "exit_error_mm", where),
-            tissue_tear_mm=float(_get(d, "tissue_tear_mm", where)),
+            tissue_tear_mm=_figure(d, "tissue_tear_mm", where),
             completion_s=_get(d, "completion_s", where),
             drops=int(_get(d, "drops", where)),
         )
@@ -221,9 +227,9 @@ class RunSummary:
             scenario=str(_get(d, "scenario", where)),
             law=_get(d, "law", where),
             frames=int(_get(d, "frames", where)),
-            frame_rate_hz=float(_get(d, "frame_rate_hz", where)),
+            frame_rate_hz=_figure(d, "frame_rate_hz", where),
             converged=bool(_get(d, "converged", where)),
-            frames_per_wall_second=float(_get(d, "frames_per_wall_second", where)),
+            frames_per_wall_second=_figure(d, "frames_per_wall_second", where),
             arms=tuple(
                 Arm._read(a, f"{where}: arms[{k}]")
                 for k, a in enumerate(_get(d, "arms", where))
@@ -233,7 +239,7 @@ class RunSummary:
             camera_timing=None
             if timing is None
             else CameraTiming(
-                *(float(_get(timing, k, f"{where}: camera_timing"))
+                *(_figure(timing, k, f"{where}: camera_timing")
                   for k in ("rate_hz", "latency_ms", "latency_jitter_ms"))
             ),
             raw=d,

@@ -2,6 +2,7 @@
 //! box only, when a region is asked), the remap through the lens model and the sensor, and
 //! the read-back.
 
+use super::reuse::{padded_rgba_row, readback_buffer};
 use super::*;
 
 /// The attachments of one scene pass.
@@ -17,8 +18,8 @@ struct SceneTargets<'a> {
 /// What one scene pass draws, and where.
 struct SceneDraw<'a> {
     group: &'a wgpu::BindGroup,
-    vertices: &'a wgpu::Buffer,
-    indices: &'a wgpu::Buffer,
+    vertices: wgpu::BufferSlice<'a>,
+    indices: wgpu::BufferSlice<'a>,
     index_count: u32,
     /// The source box (x, y, width, height) of the intermediate image.
     scissor: (u32, u32, u32, u32),
@@ -89,8 +90,8 @@ impl SceneDraw<'_> {
             pass.draw(0..3, 0..1);
         }
         pass.set_pipeline(scene);
-        pass.set_vertex_buffer(0, self.vertices.slice(..));
-        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.set_vertex_buffer(0, self.vertices);
+        pass.set_index_buffer(self.indices, wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..self.index_count, 0, 0..1);
     }
 }
@@ -127,7 +128,8 @@ impl StereoRenderer {
     }
 
     /// [`render`](Self::render), or [`render_into`](Self::render_into) when `targets` are
-    /// given (then `None` comes back).
+    /// given (then `None` comes back): per lens its scene pass, its remap through the lens
+    /// and the sensor, and its read-back, on the resources kept between frames.
     fn render_frame(
         &mut self,
         scene: &Scene,
@@ -137,6 +139,51 @@ impl StereoRenderer {
         keep_depth: bool,
         into: Option<[&wgpu::TextureView; 2]>,
     ) -> Result<Option<StereoImages>, RenderError> {
+        let _frame = tracing::debug_span!("render_frame", keep_depth).entered();
+        let roi = self.whole_frame_roi(roi, world_t_ll)?;
+        self.prepare_markers(scene)?;
+        self.upload_mesh(scene);
+        self.frame_groups();
+        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
+        let exposure = self
+            .settings
+            .light
+            .exposure_at(metering_distance(scene, world_t_ll));
+        if into.is_none() {
+            self.frame.output_for(&self.gpu, (roi.width, roi.height));
+        }
+        let mut images = Vec::new();
+        for (lens, pose) in world_t_lens.iter().enumerate() {
+            let _lens = tracing::debug_span!("lens", lens).entered();
+            let (view, remap) = self.lens_uniforms(lens, pose, exposure, &roi, frame_seed);
+            let f = &self.frame.lenses[lens];
+            self.gpu
+                .queue
+                .write_buffer(&f.view_uniform, 0, bytemuck::bytes_of(&view));
+            self.gpu
+                .queue
+                .write_buffer(&f.remap_uniform, 0, bytemuck::bytes_of(&remap));
+            let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
+            self.encode_scene(&mut encoder, lens, &roi, keep_depth);
+            self.encode_remap(&mut encoder, lens, into.map(|t| t[lens]));
+            if into.is_some() {
+                // Drawn where the caller shows it: nothing to read back.
+                self.gpu.queue.submit([encoder.finish()]);
+                continue;
+            }
+            images.push(self.read_lens(encoder, lens, &roi, keep_depth)?);
+        }
+        if into.is_some() {
+            return Ok(None);
+        }
+        let right = images.pop().expect("two lenses");
+        let left = images.pop().expect("two lenses");
+        Ok(Some(StereoImages { roi, left, right }))
+    }
+
+    /// The region of a whole-frame render (the whole image when `None`), refused when it is
+    /// not inside the image or the camera pose is not finite.
+    fn whole_frame_roi(&self, roi: Option<Roi>, world_t_ll: &Pose) -> Result<Roi, RenderError> {
         let (w, h) = (self.rig.left.width, self.rig.left.height);
         let roi = roi.unwrap_or(Roi::full(w, h));
         if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h {
@@ -147,76 +194,40 @@ impl StereoRenderer {
         if !world_t_ll.is_finite() {
             return Err(RenderError::Unsupported("camera pose is not finite".into()));
         }
-        self.prepare_markers(scene)?;
-        let t0 = std::time::Instant::now();
+        Ok(roi)
+    }
+
+    /// The scene's mesh into the shared mesh buffers.
+    pub(super) fn upload_mesh(&mut self, scene: &Scene) {
+        let span = tracing::debug_span!("mesh", triangles = tracing::field::Empty).entered();
         let (mesh, index_count) = self.scene_mesh(scene);
-        let profile = self.profile;
-        if profile {
-            eprintln!(
-                "  mesh {:.1} ms ({} triangles)",
-                t0.elapsed().as_secs_f64() * 1e3,
-                index_count / 3
-            );
+        span.record("triangles", index_count / 3);
+        self.mesh.upload(&self.gpu, &mesh);
+    }
+
+    /// The whole-frame path's bind groups, made again when the markers' texture changed.
+    fn frame_groups(&mut self) {
+        if self.frame.markers_built == self.marker_uploads
+            && self.frame.lenses.iter().all(|l| l.groups.is_some())
+        {
+            return;
         }
         let markers = self.markers.as_ref().expect("prepared");
-        let device = &self.gpu.device;
-        let (vertices, indices) = (mesh.vertices, mesh.indices);
-        let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vertices"),
-            contents: bytemuck::cast_slice(&vertices),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let index_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: bytemuck::cast_slice(&indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
-        let tissue_view = self.tissue.create_view(&Default::default());
         let marker_view = markers.texture.create_view(&wgpu::TextureViewDescriptor {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
             ..Default::default()
         });
-        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
-        let exposure = self
-            .settings
-            .light
-            .exposure_at(metering_distance(scene, world_t_ll));
-        let output = texture(
-            &self.gpu,
-            "output",
-            roi.width,
-            roi.height,
-            OUTPUT_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            1,
-            1,
-        );
-        let output_view = output.create_view(&Default::default());
-        let padded = (roi.width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let mut images = Vec::new();
-        for (lens, pose) in world_t_lens.iter().enumerate() {
+        let tissue_view = self.tissue.create_view(&Default::default());
+        let device = &self.gpu.device;
+        for (lens, f) in self.frame.lenses.iter_mut().enumerate() {
             let t = &self.lenses[lens];
-            let v = &t.view;
-            let (view_uniform, remap_uniform) =
-                self.lens_uniforms(lens, pose, exposure, &roi, frame_seed);
-            let view_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("view"),
-                contents: bytemuck::bytes_of(&view_uniform),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-            let remap_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("remap"),
-                contents: bytemuck::bytes_of(&remap_uniform),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
             let scene_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("scene"),
                 layout: &self.scene_layout,
                 entries: &[
                     wgpu::BindGroupEntry {
                         binding: 0,
-                        resource: view_buffer.as_entire_binding(),
+                        resource: f.view_uniform.as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
                         binding: 1,
@@ -244,7 +255,7 @@ impl StereoRenderer {
                 entries: &[
                     wgpu::BindGroupEntry {
                         binding: 0,
-                        resource: remap_buffer.as_entire_binding(),
+                        resource: f.remap_uniform.as_entire_binding(),
                     },
                     wgpu::BindGroupEntry {
                         binding: 1,
@@ -260,182 +271,204 @@ impl StereoRenderer {
                     },
                 ],
             });
-            let grow = v.scale as f64 * self.settings.sensor.blur_reach_px();
-            let (sx, sy, sw, sh) = if roi == Roi::full(w, h) {
-                (0, 0, v.width, v.height)
-            } else {
-                v.source_box(&roi, grow)
-            };
-            let mut encoder = device.create_command_encoder(&Default::default());
-            // A region clears only its source box (by the background pipeline below); a full
-            // frame clears the whole targets.
-            let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
-            let linear_view = keep_depth.then(|| t.linear_depth.create_view(&Default::default()));
-            let targets = SceneTargets {
-                colour: &colour_view,
-                resolve: None,
-                depth: &t.depth.create_view(&Default::default()),
-                linear_depth: linear_view.as_ref(),
-            };
-            let draw = SceneDraw {
-                group: &scene_group,
-                vertices: &vertex_buffer,
-                indices: &index_buffer,
-                index_count: indices.len() as u32,
-                scissor: (sx, sy, sw, sh),
-                partial,
-            };
-            match (&t.msaa, &self.msaa_pipelines) {
-                (Some((colour_ms, depth_ms)), Some(msaa)) => {
-                    // The truth's linear depth is drawn single-sampled (an average of depths
-                    // across an edge is no surface's depth); the MSAA pass then resolves over
-                    // its colour.
-                    if keep_depth {
-                        let (background, scene) =
-                            (&self.background_pipelines[0], &self.scene_pipeline);
-                        draw.encode(&mut encoder, &targets, background, scene);
-                    }
-                    let ms_targets = SceneTargets {
-                        colour: &colour_ms.create_view(&Default::default()),
-                        resolve: Some(&colour_view),
-                        depth: &depth_ms.create_view(&Default::default()),
-                        linear_depth: None,
-                    };
-                    draw.encode(&mut encoder, &ms_targets, &msaa.background, &msaa.scene);
+            f.groups = Some((scene_group, remap_group));
+        }
+        self.frame.markers_built = self.marker_uploads;
+    }
+
+    /// Lens `lens`'s scene pass into its intermediate image (a region's source box only),
+    /// multisampled when MSAA is on; with `keep_depth`, also the truth's linear depth.
+    fn encode_scene(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        lens: usize,
+        roi: &Roi,
+        keep_depth: bool,
+    ) {
+        let t = &self.lenses[lens];
+        let v = &t.view;
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        let grow = v.scale as f64 * self.settings.sensor.blur_reach_px();
+        let (sx, sy, sw, sh) = if *roi == Roi::full(w, h) {
+            (0, 0, v.width, v.height)
+        } else {
+            v.source_box(roi, grow)
+        };
+        // A region clears only its source box (by the background pipeline below); a full
+        // frame clears the whole targets.
+        let partial = (sx, sy, sw, sh) != (0, 0, v.width, v.height);
+        let colour_view = t.colour.create_view(&Default::default());
+        let linear_view = keep_depth.then(|| t.linear_depth.create_view(&Default::default()));
+        let targets = SceneTargets {
+            colour: &colour_view,
+            resolve: None,
+            depth: &t.depth.create_view(&Default::default()),
+            linear_depth: linear_view.as_ref(),
+        };
+        let (vertices, indices, index_count) = self.mesh.slices();
+        let (scene_group, _) = self.frame.lenses[lens].groups.as_ref().expect("made");
+        let draw = SceneDraw {
+            group: scene_group,
+            vertices,
+            indices,
+            index_count,
+            scissor: (sx, sy, sw, sh),
+            partial,
+        };
+        match (&t.msaa, &self.msaa_pipelines) {
+            (Some((colour_ms, depth_ms)), Some(msaa)) => {
+                // The truth's linear depth is drawn single-sampled (an average of depths
+                // across an edge is no surface's depth); the MSAA pass then resolves over
+                // its colour.
+                if keep_depth {
+                    let (background, scene) = (&self.background_pipelines[0], &self.scene_pipeline);
+                    draw.encode(encoder, &targets, background, scene);
                 }
-                _ => {
-                    let (background, scene) = if keep_depth {
-                        (&self.background_pipelines[0], &self.scene_pipeline)
-                    } else {
-                        (&self.background_pipelines[1], &self.colour_pipeline)
-                    };
-                    draw.encode(&mut encoder, &targets, background, scene);
-                }
+                let ms_targets = SceneTargets {
+                    colour: &colour_ms.create_view(&Default::default()),
+                    resolve: Some(&colour_view),
+                    depth: &depth_ms.create_view(&Default::default()),
+                    linear_depth: None,
+                };
+                draw.encode(encoder, &ms_targets, &msaa.background, &msaa.scene);
             }
-            {
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("remap"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: into.map_or(&output_view, |t| t[lens]),
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    ..Default::default()
-                });
-                pass.set_pipeline(&self.remap_pipeline);
-                pass.set_bind_group(0, &remap_group, &[]);
-                pass.draw(0..3, 0..1);
+            _ => {
+                let (background, scene) = if keep_depth {
+                    (&self.background_pipelines[0], &self.scene_pipeline)
+                } else {
+                    (&self.background_pipelines[1], &self.colour_pipeline)
+                };
+                draw.encode(encoder, &targets, background, scene);
             }
-            if into.is_some() {
-                // Drawn where the caller shows it: nothing to read back.
-                self.gpu.queue.submit([encoder.finish()]);
-                continue;
-            }
-            let readback = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("read-back"),
-                size: (padded * roi.height) as u64,
-                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                mapped_at_creation: false,
-            });
-            encoder.copy_texture_to_buffer(
-                output.as_image_copy(),
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(padded),
-                        rows_per_image: Some(roi.height),
-                    },
+        }
+    }
+
+    /// Lens `lens`'s remap of its intermediate image through the lens model and the sensor,
+    /// into `into` or the kept output.
+    fn encode_remap(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        lens: usize,
+        into: Option<&wgpu::TextureView>,
+    ) {
+        let output = into.or(self.frame.output.as_ref().map(|o| &o.view));
+        let (_, remap_group) = self.frame.lenses[lens].groups.as_ref().expect("made");
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("remap"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: output.expect("an output to draw into"),
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
                 },
-                wgpu::Extent3d {
-                    width: roi.width,
-                    height: roi.height,
-                    depth_or_array_layers: 1,
-                },
-            );
-            let depth_padded = (v.width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
-                * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-            let depth_readback = keep_depth.then(|| {
-                let b = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("depth read-back"),
-                    size: (depth_padded * v.height) as u64,
-                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-                    mapped_at_creation: false,
-                });
-                encoder.copy_texture_to_buffer(
-                    t.linear_depth.as_image_copy(),
-                    wgpu::TexelCopyBufferInfo {
-                        buffer: &b,
-                        layout: wgpu::TexelCopyBufferLayout {
-                            offset: 0,
-                            bytes_per_row: Some(depth_padded),
-                            rows_per_image: Some(v.height),
-                        },
-                    },
-                    wgpu::Extent3d {
-                        width: v.width,
-                        height: v.height,
-                        depth_or_array_layers: 1,
-                    },
-                );
-                b
+            })],
+            ..Default::default()
+        });
+        pass.set_pipeline(&self.remap_pipeline);
+        pass.set_bind_group(0, remap_group, &[]);
+        pass.draw(0..3, 0..1);
+    }
+
+    /// Submit lens `lens`'s passes with the copies of its output (and, with `keep_depth`, its
+    /// linear depth, kept in `last_depth`) and read them back: its image of `roi`.
+    fn read_lens(
+        &mut self,
+        mut encoder: wgpu::CommandEncoder,
+        lens: usize,
+        roi: &Roi,
+        keep_depth: bool,
+    ) -> Result<RgbImage, RenderError> {
+        let v = &self.lenses[lens].view;
+        let (vw, vh) = (v.width, v.height);
+        let padded = padded_rgba_row(roi.width);
+        let depth_padded = padded_rgba_row(vw);
+        let output = self.frame.output.as_ref().expect("made for the frame");
+        copy_to_buffer(
+            &mut encoder,
+            &output.texture,
+            &output.readback,
+            padded,
+            (roi.width, roi.height),
+        );
+        let f = &mut self.frame.lenses[lens];
+        if keep_depth {
+            let depth = f.depth_readback.get_or_insert_with(|| {
+                readback_buffer(&self.gpu, "depth read-back", (depth_padded * vh) as u64)
             });
-            let t1 = std::time::Instant::now();
+            let linear_depth = &self.lenses[lens].linear_depth;
+            copy_to_buffer(&mut encoder, linear_depth, depth, depth_padded, (vw, vh));
+        }
+        let bytes = {
+            let _gpu = tracing::debug_span!("gpu").entered();
             self.gpu.queue.submit([encoder.finish()]);
-            let bytes = self.gpu.read_buffer(&readback)?;
-            if profile {
-                eprintln!(
-                    "  lens {lens}: GPU {:.1} ms",
-                    t1.elapsed().as_secs_f64() * 1e3
-                );
-            }
-            let t2 = std::time::Instant::now();
-            let mut img = RgbImage::new(roi.width, roi.height);
-            for (y, row) in bytes
-                .chunks(padded as usize)
-                .take(roi.height as usize)
-                .enumerate()
-            {
-                for x in 0..roi.width as usize {
-                    img.put_pixel(
-                        x as u32,
-                        y as u32,
-                        image::Rgb([row[4 * x], row[4 * x + 1], row[4 * x + 2]]),
+            self.gpu.read_buffer(&output.readback)?
+        };
+        let img = {
+            let _convert = tracing::debug_span!("convert").entered();
+            rgb_of(&bytes, padded, roi)
+        };
+        self.last_depth[lens] = match f.depth_readback.as_ref().filter(|_| keep_depth) {
+            Some(b) => {
+                let raw = self.gpu.read_buffer(b)?;
+                let mut depth = Vec::with_capacity((vw * vh) as usize);
+                for row in raw.chunks(depth_padded as usize).take(vh as usize) {
+                    depth.extend(
+                        bytemuck::cast_slice::<u8, f32>(&row[..(vw * 4) as usize])
+                            .iter()
+                            .copied(),
                     );
                 }
+                Some(depth)
             }
-            if profile {
-                eprintln!(
-                    "  lens {lens}: convert {:.1} ms",
-                    t2.elapsed().as_secs_f64() * 1e3
-                );
-            }
-            images.push(img);
-            self.last_depth[lens] = match depth_readback {
-                Some(b) => {
-                    let raw = self.gpu.read_buffer(&b)?;
-                    let mut depth = Vec::with_capacity((v.width * v.height) as usize);
-                    for row in raw.chunks(depth_padded as usize).take(v.height as usize) {
-                        depth.extend(
-                            bytemuck::cast_slice::<u8, f32>(&row[..(v.width * 4) as usize])
-                                .iter()
-                                .copied(),
-                        );
-                    }
-                    Some(depth)
-                }
-                None => None,
-            };
-        }
-        if into.is_some() {
-            return Ok(None);
-        }
-        let right = images.pop().expect("two lenses");
-        let left = images.pop().expect("two lenses");
-        Ok(Some(StereoImages { roi, left, right }))
+            None => None,
+        };
+        Ok(img)
     }
+}
+
+/// Copy the top-left `width`×`height` of `texture` into `buffer`, rows `padded` bytes apart.
+fn copy_to_buffer(
+    encoder: &mut wgpu::CommandEncoder,
+    texture: &wgpu::Texture,
+    buffer: &wgpu::Buffer,
+    padded: u32,
+    (width, height): (u32, u32),
+) {
+    encoder.copy_texture_to_buffer(
+        texture.as_image_copy(),
+        wgpu::TexelCopyBufferInfo {
+            buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(padded),
+                rows_per_image: Some(height),
+            },
+        },
+        wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+    );
+}
+
+/// The RGB image of `roi` from read-back RGBA rows `padded` bytes apart.
+fn rgb_of(bytes: &[u8], padded: u32, roi: &Roi) -> RgbImage {
+    let mut img = RgbImage::new(roi.width, roi.height);
+    for (y, row) in bytes
+        .chunks(padded as usize)
+        .take(roi.height as usize)
+        .enumerate()
+    {
+        for x in 0..roi.width as usize {
+            img.put_pixel(
+                x as u32,
+                y as u32,
+                image::Rgb([row[4 * x], row[4 * x + 1], row[4 * x + 2]]),
+            );
+        }
+    }
+    img
 }

@@ -9,6 +9,7 @@ mod markers;
 mod parts;
 mod regions;
 mod remade;
+mod reuse;
 mod setup;
 
 pub use regions::{GreyRegion, StereoRegions};
@@ -26,7 +27,6 @@ use ctwin_geometry::Pose;
 use ctwin_geometry::camera::StereoRig;
 use ctwin_geometry::pose::pose_to_glam_mat4;
 use image::RgbImage;
-use wgpu::util::DeviceExt;
 
 /// Near and far planes of the scene pass (m).
 const NEAR: f32 = 1e-3;
@@ -121,8 +121,10 @@ pub struct StereoRenderer {
     /// What the region path reuses, made on its first frame.
     regions: Option<regions::RegionResources>,
     catalog: Catalog,
-    /// Print per-frame timings to stderr (`CTWIN_PROFILE` set when the renderer was made).
-    profile: bool,
+    /// The scene's mesh buffers, shared by both paths.
+    mesh: reuse::MeshBuffers,
+    /// What the whole-frame path reuses.
+    frame: reuse::FrameResources,
     /// The blur reach (px) the intermediate images were sized for.
     built_blur_reach_px: f64,
     /// The linear depth (m) of the last frame's intermediate images, when kept for truth.
@@ -216,8 +218,6 @@ impl StereoRenderer {
         &self.lenses[lens].view
     }
 
-    /// The scene's mesh, never empty (a degenerate triangle stands in for nothing), and its
-    /// index count.
     /// Lens `lens`'s scene and remap uniforms for a frame drawn from `world_t_lens` at
     /// `exposure`, its output being region `roi` of the frame (whole frames and regions alike).
     fn lens_uniforms(
@@ -260,6 +260,8 @@ impl StereoRenderer {
         (view_uniform, remap_uniform)
     }
 
+    /// The scene's mesh, never empty (a degenerate triangle stands in for nothing), and its
+    /// index count.
     fn scene_mesh(&self, scene: &Scene) -> (crate::mesh::Mesh, u32) {
         let markers = self.markers.as_ref().expect("prepared");
         let layer_of = |id: u32| markers.ids.iter().position(|&i| i == id).unwrap_or(0) as u32;

@@ -38,10 +38,8 @@ pub(super) struct RegionLens {
     parts: Vec<PartTarget>,
 }
 
-/// Everything the region path reuses.
+/// Everything the region path reuses (beside the mesh buffers both paths share).
 pub(super) struct RegionResources {
-    vertices: wgpu::Buffer,
-    indices: wgpu::Buffer,
     lenses: [RegionLens; 2],
     /// The marker upload the bind groups were built with.
     markers_built: u64,
@@ -109,24 +107,6 @@ impl RegionLens {
     }
 }
 
-/// A grow-only buffer holding at least `bytes`.
-fn buffer_for(
-    gpu: &GpuContext,
-    buffer: &mut wgpu::Buffer,
-    bytes: u64,
-    usage: wgpu::BufferUsages,
-    label: &str,
-) {
-    if buffer.size() < bytes {
-        *buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size: bytes.next_power_of_two(),
-            usage: usage | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-    }
-}
-
 impl StereoRenderer {
     fn region_resources(&mut self) -> &mut RegionResources {
         if self.regions.is_none() {
@@ -146,17 +126,7 @@ impl StereoRenderer {
                 "fs_grey",
                 GREY_FORMAT,
             );
-            let buffer = |label, usage| {
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size: 1 << 16,
-                    usage: usage | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                })
-            };
             self.regions = Some(RegionResources {
-                vertices: buffer("region vertices", wgpu::BufferUsages::VERTEX),
-                indices: buffer("region indices", wgpu::BufferUsages::INDEX),
                 lenses: [RegionLens::new(&self.gpu), RegionLens::new(&self.gpu)],
                 markers_built: u64::MAX,
                 grey_pipeline,
@@ -222,9 +192,14 @@ impl StereoRenderer {
         if !world_t_ll.is_finite() {
             return Err(RenderError::Unsupported("camera pose is not finite".into()));
         }
+        let _span = tracing::debug_span!(
+            "render_regions",
+            left = ?(regions[0].width, regions[0].height, parts[0].len()),
+            right = ?(regions[1].width, regions[1].height, parts[1].len()),
+        )
+        .entered();
         self.prepare_markers(scene)?;
-        let t0 = std::time::Instant::now();
-        let (mesh, index_count) = self.scene_mesh(scene);
+        self.upload_mesh(scene);
         let exposure = self
             .settings
             .light
@@ -243,26 +218,6 @@ impl StereoRenderer {
         self.region_resources();
         let resources = self.regions.as_mut().expect("made above");
         let gpu = &self.gpu;
-        let (vertex_bytes, index_bytes): (&[u8], &[u8]) = (
-            bytemuck::cast_slice(&mesh.vertices),
-            bytemuck::cast_slice(&mesh.indices),
-        );
-        buffer_for(
-            gpu,
-            &mut resources.vertices,
-            vertex_bytes.len() as u64,
-            wgpu::BufferUsages::VERTEX,
-            "region vertices",
-        );
-        buffer_for(
-            gpu,
-            &mut resources.indices,
-            index_bytes.len() as u64,
-            wgpu::BufferUsages::INDEX,
-            "region indices",
-        );
-        gpu.queue.write_buffer(&resources.vertices, 0, vertex_bytes);
-        gpu.queue.write_buffer(&resources.indices, 0, index_bytes);
         if resources.markers_built != uploads {
             resources
                 .lenses
@@ -289,8 +244,7 @@ impl StereoRenderer {
         };
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let s = &self.settings.sensor;
-        let vertices = resources.vertices.slice(..vertex_bytes.len() as u64);
-        let indices = resources.indices.slice(..index_bytes.len() as u64);
+        let (vertices, indices, index_count) = self.mesh.slices();
         for (lens, roi) in regions.iter().enumerate() {
             let t = &self.lenses[lens];
             let v = &t.view;
@@ -354,24 +308,12 @@ impl StereoRenderer {
                 },
             );
         }
-        let t1 = std::time::Instant::now();
-        gpu.queue.submit([encoder.finish()]);
-        let [left, right] = &resources.lenses;
-        let bytes = gpu.read_buffers(&[&left.readback, &right.readback])?;
-        if self.profile {
-            eprintln!(
-                "  regions: mesh and set-up {:.1} ms, GPU {:.1} ms, {} triangles, regions {}×{} and {}×{} px in {} and {} parts",
-                (t1 - t0).as_secs_f64() * 1e3,
-                t1.elapsed().as_secs_f64() * 1e3,
-                index_count / 3,
-                regions[0].width,
-                regions[0].height,
-                regions[1].width,
-                regions[1].height,
-                parts[0].len(),
-                parts[1].len(),
-            );
-        }
+        let bytes = {
+            let _gpu = tracing::debug_span!("gpu").entered();
+            gpu.queue.submit([encoder.finish()]);
+            let [left, right] = &resources.lenses;
+            gpu.read_buffers(&[&left.readback, &right.readback])?
+        };
         let unpad = |raw: &[u8], roi: &Roi| GreyRegion {
             roi: *roi,
             pixels: raw

@@ -334,6 +334,8 @@ impl StereoRenderer {
             ..Default::default()
         });
         Ok(Self {
+            mesh: super::reuse::MeshBuffers::new(&gpu),
+            frame: super::reuse::FrameResources::new(&gpu),
             built_blur_reach_px: settings.sensor.blur_reach_px(),
             background_pipelines,
             colour_pipeline,
@@ -355,7 +357,6 @@ impl StereoRenderer {
             marker_uploads: 0,
             regions: None,
             last_depth: [None, None],
-            profile: std::env::var_os("CTWIN_PROFILE").is_some(),
         })
     }
 }

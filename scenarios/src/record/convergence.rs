@@ -26,10 +26,12 @@ pub struct Convergence {
     /// Of those, rejected by the controller's jump gate.
     pub rejected: usize,
     /// `rejected / frames_with_marker`.
+    #[serde(deserialize_with = "crate::summary::figure")]
     pub rejected_fraction: f64,
     /// Switches between closed loop and predicted (either way).
     pub switches: usize,
     /// Switches per second of run.
+    #[serde(deserialize_with = "crate::summary::figure")]
     pub switches_per_s: f64,
     /// What fired, in words (empty when converged).
     pub reasons: Vec<String>,

@@ -1,5 +1,6 @@
 //! One arm's figures in `summary.json`.
 
+use super::figure;
 use crate::record::Convergence;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -20,6 +21,7 @@ pub struct ArmSummary {
     /// The wrist marker's id.
     pub marker_id: u32,
     /// The tip load (g).
+    #[serde(deserialize_with = "figure")]
     pub load_g: f64,
     /// Whether the arm ran closed-loop.
     pub closed_loop: bool,
@@ -46,12 +48,16 @@ pub struct FollowingError {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SettledStats {
     /// Mean.
+    #[serde(deserialize_with = "figure")]
     pub mean: f64,
     /// Standard deviation.
+    #[serde(deserialize_with = "figure")]
     pub std: f64,
     /// 99th percentile.
+    #[serde(deserialize_with = "figure")]
     pub p99: f64,
     /// Largest.
+    #[serde(deserialize_with = "figure")]
     pub max: f64,
 }
 
@@ -70,10 +76,13 @@ pub struct VisionError {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     /// Mean.
+    #[serde(deserialize_with = "figure")]
     pub mean: f64,
     /// Standard deviation.
+    #[serde(deserialize_with = "figure")]
     pub std: f64,
     /// Largest.
+    #[serde(deserialize_with = "figure")]
     pub max: f64,
 }
 
@@ -92,6 +101,7 @@ pub struct TrackerLosses {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LossAt {
     /// The frame's time (s).
+    #[serde(deserialize_with = "figure")]
     pub time_s: f64,
     /// The stage that gave up.
     pub reason: String,
@@ -116,8 +126,10 @@ pub struct ModeCounts {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FollowingErrorAfter {
     /// Mean ε_P (mm).
+    #[serde(deserialize_with = "figure")]
     pub position_mm: f64,
     /// Mean ε_R (°).
+    #[serde(deserialize_with = "figure")]
     pub orientation_deg: f64,
 }
 
@@ -127,8 +139,10 @@ pub struct ControllerSummary {
     /// The law's name.
     pub law: String,
     /// How long without a measurement before the open-loop switch (s).
+    #[serde(deserialize_with = "figure")]
     pub vision_timeout_s: f64,
     /// The path's velocity fed forward (0 = the paper's pure PD).
+    #[serde(deserialize_with = "figure")]
     pub feed_forward: f64,
 }
 
@@ -136,7 +150,9 @@ pub struct ControllerSummary {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Window {
     /// Start (s).
+    #[serde(deserialize_with = "figure")]
     pub start_s: f64,
     /// End (s).
+    #[serde(deserialize_with = "figure")]
     pub end_s: f64,
 }

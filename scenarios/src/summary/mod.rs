@@ -27,6 +27,17 @@ use ctwin_controller::control::ModeEvent;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// A figure that does not exist (over no samples: NaN; a rate over no time: infinite) is
+/// `null` in the file, as JSON has no NaN; it reads back as NaN.
+pub(crate) fn figure<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// [`figure`] for a pair (the two lenses).
+pub(crate) fn figures<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    Ok(<[Option<f64>; 2]>::deserialize(d)?.map(|v| v.unwrap_or(f64::NAN)))
+}
+
 /// The version of `summary.json` this build writes and reads.
 pub const SUMMARY_VERSION: u32 = 1;
 
@@ -45,6 +56,7 @@ pub struct RunSummary {
     /// deliver fewer, see [`RobotSummary::frames`]).
     pub frames: usize,
     /// The path's frame rate (Hz).
+    #[serde(deserialize_with = "figure")]
     pub frame_rate_hz: f64,
     /// The renderer's anti-aliasing.
     pub render: RenderSummary,
@@ -63,14 +75,17 @@ pub struct RunSummary {
     /// The plots written.
     pub plots: Vec<String>,
     /// Wall seconds per frame (the whole loop).
+    #[serde(deserialize_with = "figure")]
     pub wall_s_per_frame: f64,
     /// Frames per wall second.
+    #[serde(deserialize_with = "figure")]
     pub frames_per_wall_second: f64,
     /// Wall milliseconds per frame, by stage.
     pub wall_ms_per_frame_by_stage: StageMs,
     /// The tracker's stages inside `track` (ms per frame).
     pub tracker_ms_per_frame: TrackerMs,
     /// Pixels rendered per frame (both lenses, the tracker's regions), mean.
+    #[serde(deserialize_with = "figure")]
     pub mean_pixels_rendered_per_frame: f64,
     /// The single-arm form: the arm's figures also at the top level (absent with several arms).
     #[serde(flatten)]
@@ -98,6 +113,7 @@ pub struct RunSummary {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SingleArm {
     /// The tip load (g).
+    #[serde(deserialize_with = "figure")]
     pub load_g: f64,
     /// Whether the arm ran closed-loop.
     pub closed_loop: bool,

@@ -1,6 +1,7 @@
 //! The parts of `summary.json` beside the arms: the renderer's settings, the stages' times,
 //! and what only some runs have (an occluder, faults, a robot, a suture, a camera clock).
 
+use super::{figure, figures};
 use crate::record::{FaultCounts, PhaseRecord};
 use crate::runner::robot::{LinkFigures, TruthSource};
 use ctwin_controller::task::SutureFailure;
@@ -22,8 +23,10 @@ pub struct OcclusionSummary {
     /// Whose marker it hides.
     pub arm: String,
     /// Start (s).
+    #[serde(deserialize_with = "figure")]
     pub start_s: f64,
     /// End (s).
+    #[serde(deserialize_with = "figure")]
     pub end_s: f64,
 }
 
@@ -31,16 +34,22 @@ pub struct OcclusionSummary {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StageMs {
     /// Reading the arms' shapes and building the scene.
+    #[serde(deserialize_with = "figure")]
     pub scene: f64,
     /// Rendering the tracker's regions and reading them back.
+    #[serde(deserialize_with = "figure")]
     pub render: f64,
     /// Tracking.
+    #[serde(deserialize_with = "figure")]
     pub track: f64,
     /// The controllers and the commands.
+    #[serde(deserialize_with = "figure")]
     pub control: f64,
     /// Recording (MCAP).
+    #[serde(deserialize_with = "figure")]
     pub record: f64,
     /// Advancing the simulated arms by one period.
+    #[serde(deserialize_with = "figure")]
     pub sim: f64,
 }
 
@@ -49,14 +58,19 @@ pub struct StageMs {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrackerMs {
     /// Following the markers from their predicted poses.
+    #[serde(deserialize_with = "figure")]
     pub follow: f64,
     /// Share of markers the follow settled without a search (0–1, mean over frames).
+    #[serde(deserialize_with = "figure")]
     pub followed_share: f64,
     /// Eq. (1)–(2) maps, left and right lens.
+    #[serde(deserialize_with = "figures")]
     pub corner_maps: [f64; 2],
     /// §III.A.2–B detection, left and right lens.
+    #[serde(deserialize_with = "figures")]
     pub detect: [f64; 2],
     /// Eq. (3) and the next frame's regions.
+    #[serde(deserialize_with = "figure")]
     pub fuse: f64,
 }
 
@@ -67,8 +81,10 @@ pub struct FaultSummary {
     #[serde(flatten)]
     pub counts: FaultCounts,
     /// The largest ε_P of any arm after the settling hold (mm).
+    #[serde(deserialize_with = "figure")]
     pub worst_position_mm: f64,
     /// The largest ε_R of any arm after the settling hold (°).
+    #[serde(deserialize_with = "figure")]
     pub worst_rotation_deg: f64,
 }
 
@@ -86,10 +102,12 @@ pub struct RobotSummary {
     /// Payload bytes received (states, frames, truth).
     pub bytes_received: u64,
     /// Image and camera-info bytes per frame (both lenses).
+    #[serde(deserialize_with = "figure")]
     pub frame_bytes_per_frame: f64,
     /// Payloads that did not decode.
     pub dropped: u64,
     /// Wall seconds from connecting to the first frame.
+    #[serde(deserialize_with = "figure")]
     pub first_frame_s: f64,
     /// Complete stereo frames passed over for a newer one (free-running cameras).
     pub frames_dropped: u64,
@@ -141,10 +159,13 @@ pub struct SutureSummary {
     /// Distance of the exit from the planned exit (mm), when the tip came out.
     pub exit_error_mm: Option<f64>,
     /// The tissue's damage (mm): the track's slip at entry and exit, and the jaws' bruise.
+    #[serde(deserialize_with = "figure")]
     pub tissue_tear_mm: f64,
     /// Of it, the jaws' bruise (mm).
+    #[serde(deserialize_with = "figure")]
     pub jaw_bruise_mm: f64,
     /// Largest force a jaw pressed the tissue with (N).
+    #[serde(deserialize_with = "figure")]
     pub jaw_on_grape_peak_n: f64,
     /// Largest force between the two grips while both held the needle (N).
     pub handoff_peak_force_n: Option<f64>,
@@ -172,9 +193,12 @@ pub struct SutureSummary {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CameraTimingSummary {
     /// Frames per second.
+    #[serde(deserialize_with = "figure")]
     pub rate_hz: f64,
     /// From mid-exposure to arrival (ms).
+    #[serde(deserialize_with = "figure")]
     pub latency_ms: f64,
     /// The latency's largest excess over `latency_ms` (ms).
+    #[serde(deserialize_with = "figure")]
     pub latency_jitter_ms: f64,
 }

@@ -181,3 +181,28 @@ fn a_missing_field_names_itself_and_the_file() {
     assert_eq!(RunSummary::read(&path).unwrap(), summary(true));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_figure_over_no_samples_reads_back_as_nan() {
+    // A robot lost before its first frame: no following error to take the mean of. JSON has
+    // no NaN; the file says null and the reader gives NaN back, not an error.
+    let mut s = summary(false);
+    s.arms[0].following_error.position_mm.mean = f64::NAN;
+    s.arms[0].convergence.switches_per_s = f64::INFINITY;
+    s.tracker_ms_per_frame.detect = [f64::NAN, 0.2];
+    let text = serde_json::to_string(&s).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(v["arms"][0]["following_error"]["position_mm"]["mean"].is_null());
+    let back = RunSummary::from_json(&text).unwrap();
+    assert!(back.arms[0].following_error.position_mm.mean.is_nan());
+    assert!(back.arms[0].convergence.switches_per_s.is_nan());
+    assert!(back.tracker_ms_per_frame.detect[0].is_nan());
+    assert_eq!(back.tracker_ms_per_frame.detect[1], 0.2);
+    // A figure the file lacks altogether is still an error.
+    let mut v = v;
+    v["arms"][0]["following_error"]["position_mm"]
+        .as_object_mut()
+        .unwrap()
+        .remove("mean");
+    assert!(RunSummary::from_json(&v.to_string()).is_err());
+}

@@ -144,25 +144,20 @@ impl StereoRenderer {
         self.prepare_markers(scene)?;
         self.upload_mesh(scene);
         self.frame_groups();
-        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
-        let exposure = self
-            .settings
-            .light
-            .exposure_at(metering_distance(scene, world_t_ll));
+        let uniforms = self.stereo_uniforms(scene, world_t_ll, [&roi, &roi], frame_seed);
         if into.is_none() {
             self.frame.output_for(&self.gpu, (roi.width, roi.height));
         }
         let mut images = Vec::new();
-        for (lens, pose) in world_t_lens.iter().enumerate() {
+        for (lens, (view, remap)) in uniforms.iter().enumerate() {
             let _lens = tracing::debug_span!("lens", lens).entered();
-            let (view, remap) = self.lens_uniforms(lens, pose, exposure, &roi, frame_seed);
             let f = &self.frame.lenses[lens];
             self.gpu
                 .queue
-                .write_buffer(&f.view_uniform, 0, bytemuck::bytes_of(&view));
+                .write_buffer(&f.view_uniform, 0, bytemuck::bytes_of(view));
             self.gpu
                 .queue
-                .write_buffer(&f.remap_uniform, 0, bytemuck::bytes_of(&remap));
+                .write_buffer(&f.remap_uniform, 0, bytemuck::bytes_of(remap));
             let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
             self.encode_scene(&mut encoder, lens, &roi, keep_depth);
             self.encode_remap(&mut encoder, lens, into.map(|t| t[lens]));

@@ -218,6 +218,26 @@ impl StereoRenderer {
         &self.lenses[lens].view
     }
 
+    /// Both lenses' scene and remap uniforms for a frame of `scene` from the left lens at
+    /// `world_t_ll`, each lens's output being its region of `rois` (whole frames and regions
+    /// alike), exposed for the scene's metering distance.
+    fn stereo_uniforms(
+        &self,
+        scene: &Scene,
+        world_t_ll: &Pose,
+        rois: [&Roi; 2],
+        frame_seed: u64,
+    ) -> [(ViewUniform, RemapUniform); 2] {
+        let exposure = self
+            .settings
+            .light
+            .exposure_at(metering_distance(scene, world_t_ll));
+        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
+        std::array::from_fn(|lens| {
+            self.lens_uniforms(lens, &world_t_lens[lens], exposure, rois[lens], frame_seed)
+        })
+    }
+
     /// Lens `lens`'s scene and remap uniforms for a frame drawn from `world_t_lens` at
     /// `exposure`, its output being region `roi` of the frame (whole frames and regions alike).
     fn lens_uniforms(

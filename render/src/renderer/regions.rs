@@ -107,7 +107,118 @@ impl RegionLens {
     }
 }
 
+/// One lens's regions of a frame as the encoder draws them: each part's scene pass into its
+/// own target, their remap into the lens's grey output, and the copy to its read-back.
+struct LensRegionDraw<'a> {
+    lens: &'a LensTargets,
+    blur_reach_px: f64,
+    parts: &'a [Roi],
+    /// Their bounding box: the lens's region.
+    roi: &'a Roi,
+    uniforms: (ViewUniform, RemapUniform),
+    mesh: (&'a wgpu::BufferSlice<'a>, &'a wgpu::BufferSlice<'a>, u32),
+    colour_pipeline: &'a wgpu::RenderPipeline,
+    grey_pipeline: &'a wgpu::RenderPipeline,
+}
+
+impl LensRegionDraw<'_> {
+    fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        r: &mut RegionLens,
+        bindings: &PartBindings<'_>,
+    ) {
+        let (t, roi, gpu) = (self.lens, self.roi, bindings.gpu);
+        let v = &t.view;
+        // The box holds the blur's taps and the supersampling filter's (half a sample
+        // each side, and the bilinear neighbour).
+        let grow = v.scale as f64 * self.blur_reach_px + 0.5 * v.scale as f64 + 1.0;
+        r.reserve(gpu, (roi.width, roi.height));
+        while r.parts.len() < self.parts.len() {
+            r.parts.push(PartTarget::new(gpu));
+        }
+        let lut_view = t.lut.create_view(&Default::default());
+        for (part, target) in self.parts.iter().zip(&mut r.parts) {
+            let source = quad_aligned(v.source_box(part, grow));
+            target.reserve(gpu, (source.2, source.3));
+            target.write_uniforms(gpu, v, self.uniforms, source);
+            target.groups(bindings, &lut_view);
+            target.encode_scene(encoder, self.colour_pipeline, self.mesh, source);
+        }
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("region remap"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &r.output_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                ..Default::default()
+            });
+            pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
+            pass.set_pipeline(self.grey_pipeline);
+            for (part, target) in self.parts.iter().zip(&r.parts) {
+                pass.set_bind_group(0, target.remap_group(), &[]);
+                pass.set_scissor_rect(part.x - roi.x, part.y - roi.y, part.width, part.height);
+                pass.draw(0..3, 0..1);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            r.output.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &r.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(padded_row(roi.width)),
+                    rows_per_image: Some(roi.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: roi.width,
+                height: roi.height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+}
+
 impl StereoRenderer {
+    /// Each lens's region: its parts' bounding box. Refused: a part outside the image, a
+    /// lens without parts, MSAA (the region path draws without it), a camera pose not finite.
+    fn region_boxes(&self, parts: [&[Roi]; 2], world_t_ll: &Pose) -> Result<[Roi; 2], RenderError> {
+        let (w, h) = (self.rig.left.width, self.rig.left.height);
+        for roi in parts.iter().flat_map(|p| p.iter()) {
+            if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h
+            {
+                return Err(RenderError::Unsupported(format!(
+                    "region {roi:?} is not inside the {w}×{h} image"
+                )));
+            }
+        }
+        let bounds = |p: &[Roi]| {
+            let first = p.first()?;
+            Some(p.iter().skip(1).fold(*first, |u, r| u.union(r)))
+        };
+        let (Some(left_box), Some(right_box)) = (bounds(parts[0]), bounds(parts[1])) else {
+            return Err(RenderError::Unsupported(
+                "every lens needs at least one region".into(),
+            ));
+        };
+        if self.settings.msaa_samples > 1 {
+            return Err(RenderError::Unsupported(
+                "region frames are drawn without MSAA; use render()".into(),
+            ));
+        }
+        if !world_t_ll.is_finite() {
+            return Err(RenderError::Unsupported("camera pose is not finite".into()));
+        }
+        Ok([left_box, right_box])
+    }
+
     fn region_resources(&mut self) -> &mut RegionResources {
         if self.regions.is_none() {
             let device = &self.gpu.device;
@@ -132,7 +243,18 @@ impl StereoRenderer {
                 grey_pipeline,
             });
         }
-        self.regions.as_mut().expect("made above")
+        let uploads = self.marker_uploads;
+        let resources = self.regions.as_mut().expect("made above");
+        // Bind groups built with an older marker texture are stale.
+        if resources.markers_built != uploads {
+            resources
+                .lenses
+                .iter_mut()
+                .flat_map(|l| l.parts.iter_mut())
+                .for_each(PartTarget::forget_groups);
+            resources.markers_built = uploads;
+        }
+        resources
     }
 
     /// Render `scene` from the left lens at `world_t_ll` over `regions` (left, right: each
@@ -165,33 +287,7 @@ impl StereoRenderer {
         parts: [&[Roi]; 2],
         frame_seed: u64,
     ) -> Result<StereoRegions, RenderError> {
-        let (w, h) = (self.rig.left.width, self.rig.left.height);
-        for roi in parts.iter().flat_map(|p| p.iter()) {
-            if roi.width == 0 || roi.height == 0 || roi.x + roi.width > w || roi.y + roi.height > h
-            {
-                return Err(RenderError::Unsupported(format!(
-                    "region {roi:?} is not inside the {w}×{h} image"
-                )));
-            }
-        }
-        let bounds = |p: &[Roi]| {
-            let first = p.first()?;
-            Some(p.iter().skip(1).fold(*first, |u, r| u.union(r)))
-        };
-        let (Some(left_box), Some(right_box)) = (bounds(parts[0]), bounds(parts[1])) else {
-            return Err(RenderError::Unsupported(
-                "every lens needs at least one region".into(),
-            ));
-        };
-        let regions = [left_box, right_box];
-        if self.settings.msaa_samples > 1 {
-            return Err(RenderError::Unsupported(
-                "region frames are drawn without MSAA; use render()".into(),
-            ));
-        }
-        if !world_t_ll.is_finite() {
-            return Err(RenderError::Unsupported("camera pose is not finite".into()));
-        }
+        let regions = self.region_boxes(parts, world_t_ll)?;
         let _span = tracing::debug_span!(
             "render_regions",
             left = ?(regions[0].width, regions[0].height, parts[0].len()),
@@ -200,32 +296,11 @@ impl StereoRenderer {
         .entered();
         self.prepare_markers(scene)?;
         self.upload_mesh(scene);
-        let exposure = self
-            .settings
-            .light
-            .exposure_at(metering_distance(scene, world_t_ll));
-        let world_t_lens = [*world_t_ll, *world_t_ll * self.rig.ll_t_rl];
-        let uploads = self.marker_uploads;
-        let uniforms: [(ViewUniform, RemapUniform); 2] = std::array::from_fn(|lens| {
-            self.lens_uniforms(
-                lens,
-                &world_t_lens[lens],
-                exposure,
-                &regions[lens],
-                frame_seed,
-            )
-        });
+        let uniforms =
+            self.stereo_uniforms(scene, world_t_ll, [&regions[0], &regions[1]], frame_seed);
         self.region_resources();
         let resources = self.regions.as_mut().expect("made above");
         let gpu = &self.gpu;
-        if resources.markers_built != uploads {
-            resources
-                .lenses
-                .iter_mut()
-                .flat_map(|l| l.parts.iter_mut())
-                .for_each(PartTarget::forget_groups);
-            resources.markers_built = uploads;
-        }
         let markers = self.markers.as_ref().expect("prepared");
         let marker_view = markers.texture.create_view(&wgpu::TextureViewDescriptor {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
@@ -246,67 +321,17 @@ impl StereoRenderer {
         let s = &self.settings.sensor;
         let (vertices, indices, index_count) = self.mesh.slices();
         for (lens, roi) in regions.iter().enumerate() {
-            let t = &self.lenses[lens];
-            let v = &t.view;
-            // The box holds the blur's taps and the supersampling filter's (half a sample
-            // each side, and the bilinear neighbour).
-            let grow = v.scale as f64 * s.blur_reach_px() + 0.5 * v.scale as f64 + 1.0;
-            let r = &mut resources.lenses[lens];
-            r.reserve(gpu, (roi.width, roi.height));
-            while r.parts.len() < parts[lens].len() {
-                r.parts.push(PartTarget::new(gpu));
-            }
-            let lut_view = t.lut.create_view(&Default::default());
-            for (part, target) in parts[lens].iter().zip(&mut r.parts) {
-                let source = quad_aligned(v.source_box(part, grow));
-                target.reserve(gpu, (source.2, source.3));
-                target.write_uniforms(gpu, v, uniforms[lens], source);
-                target.groups(&bindings, &lut_view);
-                target.encode_scene(
-                    &mut encoder,
-                    &self.colour_pipeline,
-                    (&vertices, &indices, index_count),
-                    source,
-                );
-            }
-            {
-                let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("region remap"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &r.output_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    ..Default::default()
-                });
-                pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
-                pass.set_pipeline(&resources.grey_pipeline);
-                for (part, target) in parts[lens].iter().zip(&r.parts) {
-                    pass.set_bind_group(0, target.remap_group(), &[]);
-                    pass.set_scissor_rect(part.x - roi.x, part.y - roi.y, part.width, part.height);
-                    pass.draw(0..3, 0..1);
-                }
-            }
-            encoder.copy_texture_to_buffer(
-                r.output.as_image_copy(),
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &r.readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(padded_row(roi.width)),
-                        rows_per_image: Some(roi.height),
-                    },
-                },
-                wgpu::Extent3d {
-                    width: roi.width,
-                    height: roi.height,
-                    depth_or_array_layers: 1,
-                },
-            );
+            let draw = LensRegionDraw {
+                lens: &self.lenses[lens],
+                blur_reach_px: s.blur_reach_px(),
+                parts: parts[lens],
+                roi,
+                uniforms: uniforms[lens],
+                mesh: (&vertices, &indices, index_count),
+                colour_pipeline: &self.colour_pipeline,
+                grey_pipeline: &resources.grey_pipeline,
+            };
+            draw.encode(&mut encoder, &mut resources.lenses[lens], &bindings);
         }
         let bytes = {
             let _gpu = tracing::debug_span!("gpu").entered();

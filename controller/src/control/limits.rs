@@ -85,17 +85,6 @@ impl MotionLimits {
         if !wanted.iter().all(|v| v.is_finite()) {
             return Vector6::zeros();
         }
-        let scale_to = |v: &Vector6<f64>, limit: &[f64; 6]| -> f64 {
-            (0..6)
-                .map(|k| {
-                    if v[k].abs() > limit[k] {
-                        limit[k] / v[k].abs()
-                    } else {
-                        1.0
-                    }
-                })
-                .fold(1.0, f64::min)
-        };
         // Tip speed first: then the bounded change below blends two commands that both respect
         // it (the speed limits are balls, so the blend does too, up to the change of J).
         let cartesian = |r: &Vector6<f64>| {
@@ -109,26 +98,15 @@ impl MotionLimits {
                 .min(1.0)
         };
         let mut rate = wanted * cartesian(wanted);
-        rate *= scale_to(&rate, &self.max_rate);
+        rate *= fit_scale(&rate, &self.max_rate);
         let change = rate - last;
         let per_cycle = self.max_rate_change.map(|a| a * dt);
-        rate = last + change * scale_to(&change, &per_cycle);
+        rate = last + change * fit_scale(&change, &per_cycle);
         // Joint limits over the coming cycle: never move further out, stop at the bound.
         // (Safety before smoothness: this stop may exceed the rate-change bound.)
         let bounds = geometry.limits.bounds();
         let psi = q.as_vector();
-        let within_joints = |mut rate: Vector6<f64>| {
-            for k in 0..6 {
-                let [lo, hi] = bounds[k];
-                let next = psi[k] + rate[k] * dt;
-                if next > hi {
-                    rate[k] = ((hi - psi[k]) / dt).max(0.0);
-                } else if next < lo {
-                    rate[k] = ((lo - psi[k]) / dt).min(0.0);
-                }
-            }
-            rate
-        };
+        let within_joints = |rate| within_joint_bounds(rate, psi, &bounds, dt);
         rate = within_joints(rate);
         if cartesian(&rate) >= 1.0 {
             return rate;
@@ -156,6 +134,39 @@ impl MotionLimits {
         // stop and the tip within its speed.
         rate * cartesian(&rate)
     }
+}
+
+/// The largest factor (≤ 1) that brings every component of `v` within its `limit`.
+fn fit_scale(v: &Vector6<f64>, limit: &[f64; 6]) -> f64 {
+    (0..6)
+        .map(|k| {
+            if v[k].abs() > limit[k] {
+                limit[k] / v[k].abs()
+            } else {
+                1.0
+            }
+        })
+        .fold(1.0, f64::min)
+}
+
+/// `rate` with each joint that would pass its bound within `dt` from `psi` stopped at the
+/// bound (never moved further out).
+fn within_joint_bounds(
+    mut rate: Vector6<f64>,
+    psi: &Vector6<f64>,
+    bounds: &[[f64; 2]; 6],
+    dt: f64,
+) -> Vector6<f64> {
+    for k in 0..6 {
+        let [lo, hi] = bounds[k];
+        let next = psi[k] + rate[k] * dt;
+        if next > hi {
+            rate[k] = ((hi - psi[k]) / dt).max(0.0);
+        } else if next < lo {
+            rate[k] = ((lo - psi[k]) / dt).min(0.0);
+        }
+    }
+    rate
 }
 
 #[cfg(test)]

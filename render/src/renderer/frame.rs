@@ -2,7 +2,7 @@
 //! box only, when a region is asked), the remap through the lens model and the sensor, and
 //! the read-back.
 
-use super::reuse::{padded_rgba_row, readback_buffer};
+use super::reuse::{copy_to_buffer, padded_rgba_row, readback_buffer, remap_pass};
 use super::*;
 
 /// The attachments of one scene pass.
@@ -202,9 +202,7 @@ impl StereoRenderer {
 
     /// The whole-frame path's bind groups, made again when the markers' texture changed.
     fn frame_groups(&mut self) {
-        if self.frame.markers_built == self.marker_uploads
-            && self.frame.lenses.iter().all(|l| l.groups.is_some())
-        {
+        if self.frame.markers_built == self.marker_uploads {
             return;
         }
         let markers = self.markers.as_ref().expect("prepared");
@@ -348,19 +346,7 @@ impl StereoRenderer {
     ) {
         let output = into.or(self.frame.output.as_ref().map(|o| &o.view));
         let (_, remap_group) = self.frame.lenses[lens].groups.as_ref().expect("made");
-        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("remap"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: output.expect("an output to draw into"),
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            ..Default::default()
-        });
+        let mut pass = remap_pass(encoder, "remap", output.expect("an output to draw into"));
         pass.set_pipeline(&self.remap_pipeline);
         pass.set_bind_group(0, remap_group, &[]);
         pass.draw(0..3, 0..1);
@@ -421,32 +407,6 @@ impl StereoRenderer {
         };
         Ok(img)
     }
-}
-
-/// Copy the top-left `width`×`height` of `texture` into `buffer`, rows `padded` bytes apart.
-fn copy_to_buffer(
-    encoder: &mut wgpu::CommandEncoder,
-    texture: &wgpu::Texture,
-    buffer: &wgpu::Buffer,
-    padded: u32,
-    (width, height): (u32, u32),
-) {
-    encoder.copy_texture_to_buffer(
-        texture.as_image_copy(),
-        wgpu::TexelCopyBufferInfo {
-            buffer,
-            layout: wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(padded),
-                rows_per_image: Some(height),
-            },
-        },
-        wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        },
-    );
 }
 
 /// The RGB image of `roi` from read-back RGBA rows `padded` bytes apart.

@@ -8,6 +8,7 @@
 //! and only the regions' grey pixels come back. No pass touches a whole-frame target.
 
 use super::parts::{PartBindings, PartTarget, grown};
+use super::reuse::{copy_to_buffer, remap_pass};
 use super::*;
 
 /// One lens's region of a frame, as grey.
@@ -146,19 +147,7 @@ impl LensRegionDraw<'_> {
             target.encode_scene(encoder, self.colour_pipeline, self.mesh, source);
         }
         {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("region remap"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &r.output_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                ..Default::default()
-            });
+            let mut pass = remap_pass(encoder, "region remap", &r.output_view);
             pass.set_viewport(0.0, 0.0, roi.width as f32, roi.height as f32, 0.0, 1.0);
             pass.set_pipeline(self.grey_pipeline);
             for (part, target) in self.parts.iter().zip(&r.parts) {
@@ -167,22 +156,8 @@ impl LensRegionDraw<'_> {
                 pass.draw(0..3, 0..1);
             }
         }
-        encoder.copy_texture_to_buffer(
-            r.output.as_image_copy(),
-            wgpu::TexelCopyBufferInfo {
-                buffer: &r.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(padded_row(roi.width)),
-                    rows_per_image: Some(roi.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: roi.width,
-                height: roi.height,
-                depth_or_array_layers: 1,
-            },
-        );
+        let size = (roi.width, roi.height);
+        copy_to_buffer(encoder, &r.output, &r.readback, padded_row(roi.width), size);
     }
 }
 

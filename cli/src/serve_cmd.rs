@@ -83,106 +83,37 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
         spec.seed = seed;
     }
     if args.describe {
-        let setups = ctwin_scenarios::runner::arm_setups(&spec)?;
-        let answer = ctwin_scenarios::runner::serve::ResetAnswer::of(
-            &spec,
-            &setups,
-            ctwin_controller::driver::Timestamp(0),
-            true,
-        );
-        println!("{}", serde_json::to_string(&answer)?);
+        describe(&spec)?;
         return Ok(ExitCode::SUCCESS);
     }
-    let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
     let usage = |e: &dyn std::fmt::Display| {
         eprintln!("error: {e}");
         Ok(ExitCode::from(2))
     };
-    let file = match args
-        .robot_config
-        .as_deref()
-        .map(load_robot_config)
-        .transpose()
-    {
-        Ok(f) => f,
+    let robot_side = match RobotSide::of(args, &spec) {
+        Ok(r) => r,
         Err(e) => return usage(&e),
-    };
-    let layout = match &file {
-        Some(c) => ctwin_hil::layout::RobotLayout::configured(c, &arm_names),
-        None => RobotLayout::new(&args.namespace, arm_names.clone()),
-    };
-    let layout = match layout {
-        Ok(l) if args.compressed => l.with_compressed_images(),
-        Ok(l) => l,
-        Err(e) => return usage(&e),
-    };
-    let config = file.clone().unwrap_or_default();
-    let encoding = match args.encoding.as_deref().map(Encoding::parse).transpose() {
-        Ok(e) => e.unwrap_or(config.camera.encoding),
-        Err(e) => return usage(&e),
-    };
-    let domain = if file.is_some() {
-        config.transport.domain
-    } else {
-        args.domain
-    };
-    let (endpoints, where_) = match (config.transport.mode, &args.connect) {
-        (TransportMode::Client, Some(router)) => (
-            Endpoints {
-                listen: Vec::new(),
-                connect: vec![router.clone()],
-            },
-            format!("through the router at {router}"),
-        ),
-        (TransportMode::Client, None) => {
-            return usage(&"client mode connects to a router: give --connect ENDPOINT");
-        }
-        (TransportMode::Peer, Some(_)) => {
-            return usage(
-                &"--connect is for client mode ([transport] mode = \"client\"); a peer robot --listen s",
-            );
-        }
-        (TransportMode::Peer, None) => (
-            Endpoints {
-                listen: vec![args.listen.clone()],
-                connect: Vec::new(),
-            },
-            format!("on {}", args.listen),
-        ),
     };
     if args.topics {
-        for (name, ty, hash, from) in layout.table() {
-            let key = ctwin_hil::keys::Topic {
-                name: name.clone(),
-                ros_type: ty,
-                hash,
-            }
-            .key_expr(domain);
-            println!("{name}\t{ty}\t{from}\t{key}");
-        }
+        print_topics(&robot_side.layout, robot_side.server.domain);
         return Ok(ExitCode::SUCCESS);
     }
-    if let (Some(clock), Some(rate)) = (spec.camera_clock, config.camera.rate_hz) {
-        return usage(&format!(
-            "the camera's rate is set twice: the scenario's [camera] rate_hz = {:.3} (its own clock) and the robot-connection file's [camera] rate_hz = {rate}; keep one",
-            1.0 / clock.period
-        ));
+    if let Err(e) = robot_side.one_camera_rate(&spec) {
+        return usage(&e);
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))?;
-    let server_config = ServerConfig {
-        domain,
-        mode: config.transport.mode,
-        encoding,
-        lens_offset: config.camera.lens_offset,
-        crtk_enable: config.arms.iter().any(|a| a.enable),
-        free_running: !config.camera.lock_step,
-        state_rate_hz: config.arms[0].state_rate_hz,
-        frame_rate_hz: config.camera.rate_hz,
-        allow: config.robot.allow.clone(),
-        tls: config.transport.tls.clone(),
-        ..ServerConfig::default()
+    let RobotSide {
+        layout,
+        server: server_config,
+        endpoints,
+        where_,
+    } = robot_side;
+    let (domain, encoding) = (server_config.domain, server_config.encoding);
+    let mode = match server_config.free_running {
+        false => "lock-step",
+        true => "free-running",
     };
     let mut server = match RobotServer::new(&endpoints, layout, server_config) {
         Ok(s) => s,
@@ -200,26 +131,153 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             Err(e) => return usage(&format!("{e:#}")),
         };
     }
+    let tracker = if args.tracker { ", tracker on" } else { "" };
     eprintln!(
-        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {}{}, seed {}, zid {}); Ctrl-C to stop",
+        "serving the twin of {} ({} arm{}) {where_} as {} (domain {domain}, {encoding}, {mode}{tracker}, seed {}, zid {}); Ctrl-C to stop",
         scenario.name,
         spec.arms.len(),
         if spec.arms.len() == 1 { "" } else { "s" },
         server.layout().namespace(),
-        if config.camera.lock_step {
-            "lock-step"
-        } else {
-            "free-running"
-        },
-        if args.tracker { ", tracker on" } else { "" },
         spec.seed,
         server.zid()
     );
     let result = server.run(&mut robot, &stop);
-    let r = server.report();
+    print_report(&server.report(), result.is_ok());
+    result?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--describe`: what a reset would answer, as JSON on stdout.
+fn describe(spec: &ctwin_scenarios::spec::LoopSpec) -> anyhow::Result<()> {
+    let setups = ctwin_scenarios::runner::arm_setups(spec)?;
+    let answer = ctwin_scenarios::runner::serve::ResetAnswer::of(
+        spec,
+        &setups,
+        ctwin_controller::driver::Timestamp(0),
+        true,
+    );
+    println!("{}", serde_json::to_string(&answer)?);
+    Ok(())
+}
+
+/// What the robot side is, from the arguments and the robot-connection file: its topics,
+/// its server's settings and where it is found. An error is the user's (exit 2).
+struct RobotSide {
+    layout: RobotLayout,
+    server: ServerConfig,
+    endpoints: Endpoints,
+    /// Where, in words, for the banner.
+    where_: String,
+}
+
+impl RobotSide {
+    /// A camera on its own clock (the scenario's rate) may not be given a rate by the file too.
+    fn one_camera_rate(&self, spec: &ctwin_scenarios::spec::LoopSpec) -> Result<(), String> {
+        match (spec.camera_clock, self.server.frame_rate_hz) {
+            (Some(clock), Some(rate)) => Err(format!(
+                "the camera's rate is set twice: the scenario's [camera] rate_hz = {:.3} (its own clock) and the robot-connection file's [camera] rate_hz = {rate}; keep one",
+                1.0 / clock.period
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    fn of(args: &ServeArgs, spec: &ctwin_scenarios::spec::LoopSpec) -> Result<Self, String> {
+        let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
+        let file = args
+            .robot_config
+            .as_deref()
+            .map(load_robot_config)
+            .transpose()
+            .map_err(|e| e.to_string())?;
+        let layout = match &file {
+            Some(c) => RobotLayout::configured(c, &arm_names),
+            None => RobotLayout::new(&args.namespace, arm_names),
+        }
+        .map_err(|e| e.to_string())?;
+        let layout = if args.compressed {
+            layout.with_compressed_images()
+        } else {
+            layout
+        };
+        let config = file.clone().unwrap_or_default();
+        let encoding = match args.encoding.as_deref().map(Encoding::parse).transpose() {
+            Ok(e) => e.unwrap_or(config.camera.encoding),
+            Err(e) => return Err(e.to_string()),
+        };
+        let domain = if file.is_some() {
+            config.transport.domain
+        } else {
+            args.domain
+        };
+        let (endpoints, where_) = endpoints(args, config.transport.mode)?;
+        let server = ServerConfig {
+            domain,
+            mode: config.transport.mode,
+            encoding,
+            lens_offset: config.camera.lens_offset,
+            crtk_enable: config.arms.iter().any(|a| a.enable),
+            free_running: !config.camera.lock_step,
+            state_rate_hz: config.arms[0].state_rate_hz,
+            frame_rate_hz: config.camera.rate_hz,
+            allow: config.robot.allow.clone(),
+            tls: config.transport.tls.clone(),
+            ..ServerConfig::default()
+        };
+        Ok(Self {
+            layout,
+            server,
+            endpoints,
+            where_,
+        })
+    }
+}
+
+/// Listen (a peer) or connect to a router (a client), and where that is in words.
+fn endpoints(args: &ServeArgs, mode: TransportMode) -> Result<(Endpoints, String), String> {
+    match (mode, &args.connect) {
+        (TransportMode::Client, Some(router)) => Ok((
+            Endpoints {
+                listen: Vec::new(),
+                connect: vec![router.clone()],
+            },
+            format!("through the router at {router}"),
+        )),
+        (TransportMode::Client, None) => {
+            Err("client mode connects to a router: give --connect ENDPOINT".into())
+        }
+        (TransportMode::Peer, Some(_)) => Err(
+            "--connect is for client mode ([transport] mode = \"client\"); a peer robot --listen s"
+                .into(),
+        ),
+        (TransportMode::Peer, None) => Ok((
+            Endpoints {
+                listen: vec![args.listen.clone()],
+                connect: Vec::new(),
+            },
+            format!("on {}", args.listen),
+        )),
+    }
+}
+
+/// `--topics`: name, type, who publishes, Zenoh key expression, one topic a line.
+fn print_topics(layout: &RobotLayout, domain: u32) {
+    for (name, ty, hash, from) in layout.table() {
+        let key = ctwin_hil::keys::Topic {
+            name: name.clone(),
+            ros_type: ty,
+            hash,
+        }
+        .key_expr(domain);
+        println!("{name}\t{ty}\t{from}\t{key}");
+    }
+}
+
+/// The robot's closing report, with the command latency's quantiles when it measured them.
+fn print_report(r: &ctwin_hil::server::ServeReport, ok: bool) {
     eprintln!(
         "robot {}: {} periods, {} frames ({} whole), {} periods without a frame, {} commands, {} refused, {} dropped, {} watchdog holds, {:.0} bytes of image and camera info per frame",
-        if result.is_ok() { "DISABLED" } else { "FAULT" },
+        if ok { "DISABLED" } else { "FAULT" },
         r.periods,
         r.frames,
         r.whole_frames,
@@ -241,6 +299,4 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<ExitCode> {
             l.len()
         );
     }
-    result?;
-    Ok(ExitCode::SUCCESS)
 }

@@ -13,11 +13,9 @@
 //! call fails, so the cycle stops commanding, and [`RobotClient::lost`] says why.
 
 use crate::HilError;
-use crate::convert;
 use crate::layout::{RobotLayout, arm};
 use crate::msgs::{
-    CameraInfo, CompressedImage, Image, JointState, OperatingState, PoseStamped, RegionRequest,
-    RosMessage, StringStamped,
+    CameraInfo, CompressedImage, Image, JointState, RegionRequest, RosMessage, StringStamped,
 };
 use crate::node::{DropLog, Endpoints, RosNode, RosPublisher, RosSubscription, open_session_as};
 use crate::robot_config::{CommandKind, TlsFiles, TransportMode};
@@ -35,6 +33,7 @@ mod bring_up;
 pub use bring_up::RESEND_AFTER;
 mod drivers;
 mod link;
+mod listen;
 mod state_waits;
 
 use link::Link;
@@ -186,6 +185,67 @@ struct ArmCommands {
     jaw_servo_jp: RosPublisher<JointState>,
 }
 
+impl ArmCommands {
+    /// Arm `k`'s command publishers.
+    fn declare(node: &RosNode, layout: &RobotLayout, k: usize) -> Result<Self, HilError> {
+        Ok(Self {
+            state_command: node.publisher(&layout.arm_topic(k, arm::STATE_COMMAND))?,
+            servo_jp: node.publisher(&layout.arm_topic(k, arm::SERVO_JP))?,
+            servo_jv: node.publisher(&layout.arm_topic(k, arm::SERVO_JV))?,
+            jaw_servo_jp: node.publisher(&layout.arm_topic(k, arm::JAW_SERVO_JP))?,
+        })
+    }
+}
+
+/// Watch the robot's node token (history included, so a robot already there counts): its
+/// going loses the robot at once.
+fn watch_robot_node(
+    node: &RosNode,
+    domain: u32,
+    layout: &RobotLayout,
+    link: &Arc<Link>,
+) -> Result<zenoh::pubsub::Subscriber<()>, HilError> {
+    let token = RosNode::node_token_pattern(domain, &layout.robot_node());
+    let watch = link.clone();
+    node.session()
+        .liveliness()
+        .declare_subscriber(token.clone())
+        .history(true)
+        .callback(move |sample| match sample.kind() {
+            SampleKind::Put => {}
+            SampleKind::Delete => watch.update(|s| {
+                s.lost.get_or_insert_with(|| {
+                    "the robot's node left the network (its process ended or the link broke)".into()
+                });
+            }),
+        })
+        .wait()
+        .map_err(|e| HilError::Transport(format!("liveliness {token}: {e}")))
+}
+
+/// Why no robot was found: an arm's `measured_js` that came but did not fit its joint names
+/// (the likely mistake in a rig's file), else nobody there.
+fn not_found(s: &Shared, layout: &RobotLayout, endpoint: &str, started: Instant) -> HilError {
+    if let Some((k, why)) = s
+        .arms
+        .iter()
+        .enumerate()
+        .find_map(|(k, a)| a.js_refused.as_ref().map(|w| (k, w)))
+    {
+        return HilError::Refused(format!(
+            "{}'s measured_js on {} does not fit the robot's joint names {:?}: {why} (set [arm] joint_names in the robot-config file)",
+            layout.arms()[k],
+            layout.arm_topic(k, arm::MEASURED_JS),
+            layout.joint_names(k)
+        ));
+    }
+    HilError::NoRobot {
+        endpoint: endpoint.to_string(),
+        namespace: layout.namespace().to_string(),
+        waited_s: started.elapsed().as_secs_f64(),
+    }
+}
+
 /// A connection to one robot process.
 pub struct RobotClient {
     node: RosNode,
@@ -253,191 +313,11 @@ impl RobotClient {
             changed: Condvar::new(),
         });
         let drops = DropLog::new();
-        let mut subs = Vec::new();
-        for k in 0..n {
-            let t = layout.arm_topic(k, arm::MEASURED_JS);
-            let names = layout.joint_names(k).clone();
-            subs.push(node.subscribe::<JointState>(
-                &t,
-                decode_into(&link, &drops, t.clone(), false, move |s, m: JointState| {
-                    let read = || -> Result<MeasuredJoints, crate::cdr::CdrError> {
-                        Ok(MeasuredJoints {
-                            stamp: convert::timestamp(&m.header)?,
-                            position: convert::configuration_as(&names, &m)?,
-                            velocity: convert::optional_rate_as(&names, &m)?,
-                        })
-                    };
-                    match read() {
-                        Ok(js) => {
-                            s.arms[k].js = Some(js);
-                            let history = &mut s.arms[k].js_history;
-                            history.push_back(js);
-                            keep_recent(history, |js| js.stamp.0);
-                            s.arms[k].js_refused = None;
-                            Ok(())
-                        }
-                        Err(e) => {
-                            if s.arms[k].js.is_none() {
-                                s.arms[k].js_refused = Some(e.to_string());
-                            }
-                            Err(e)
-                        }
-                    }
-                }),
-            )?);
-            let t = layout.arm_topic(k, arm::JAW_MEASURED_JS);
-            subs.push(node.subscribe::<JointState>(
-                &t,
-                decode_into(&link, &drops, t.clone(), false, move |s, m: JointState| {
-                    let (position, velocity) = convert::jaw_opening(&m)?;
-                    s.arms[k].jaw = Some(JawState {
-                        stamp: convert::timestamp(&m.header)?,
-                        position,
-                        velocity,
-                        effort: convert::jaw_effort(&m)?,
-                    });
-                    Ok(())
-                }),
-            )?);
-            let t = layout.arm_topic(k, arm::MEASURED_CP);
-            subs.push(node.subscribe::<PoseStamped>(
-                &t,
-                decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
-                    s.arms[k].cp = Some(convert::pose(&m)?);
-                    Ok(())
-                }),
-            )?);
-            let t = layout.truth_topic(k);
-            subs.push(node.subscribe::<PoseStamped>(
-                &t,
-                decode_into(&link, &drops, t.clone(), false, move |s, m: PoseStamped| {
-                    let truths = &mut s.arms[k].truth;
-                    truths.push_back((convert::timestamp(&m.header)?, convert::pose(&m)?));
-                    keep_recent(truths, |(t, _)| t.0);
-                    Ok(())
-                }),
-            )?);
-            let t = layout.arm_topic(k, arm::OPERATING_STATE);
-            subs.push(node.subscribe::<OperatingState>(
-                &t,
-                decode_into(
-                    &link,
-                    &drops,
-                    t.clone(),
-                    false,
-                    move |s, m: OperatingState| {
-                        s.arms[k].operating_state = Some(m.state);
-                        s.arms[k].homed = m.is_homed;
-                        Ok(())
-                    },
-                ),
-            )?);
-        }
-        let t = layout.no_frame_topic();
-        subs.push(node.subscribe::<StringStamped>(
-            &t,
-            decode_into(
-                &link,
-                &drops,
-                t.clone(),
-                false,
-                move |s, m: StringStamped| {
-                    let stamp = convert::timestamp(&m.header)?;
-                    s.no_frame_at = Some(s.no_frame_at.map_or(stamp, |t| t.max(stamp)));
-                    Ok(())
-                },
-            ),
-        )?);
-        let t = layout.task_topic();
-        subs.push(node.subscribe::<StringStamped>(
-            &t,
-            decode_into(
-                &link,
-                &drops,
-                t.clone(),
-                false,
-                move |s, m: StringStamped| {
-                    let states = &mut s.task_states;
-                    states.push_back((convert::timestamp(&m.header)?, m.string));
-                    keep_recent(states, |(t, _)| t.0);
-                    Ok(())
-                },
-            ),
-        )?);
-        for lens in 0..2 {
-            let t = layout.image_topic(lens).to_string();
-            let keep = move |s: &mut Shared, stamp: u64, image: LensImage| {
-                if s.last_frame.is_none_or(|l| stamp > l.0) {
-                    s.lenses[lens].entry(stamp).or_default().image = Some(image);
-                    trim_frames(&mut s.lenses[lens]);
-                }
-            };
-            subs.push(if layout.image_compressed(lens) {
-                node.subscribe::<CompressedImage>(
-                    &t,
-                    decode_into(
-                        &link,
-                        &drops,
-                        t.clone(),
-                        true,
-                        move |s, m: CompressedImage| {
-                            let stamp = convert::timestamp(&m.header)?.0;
-                            keep(s, stamp, LensImage::Compressed(m));
-                            Ok(())
-                        },
-                    ),
-                )?
-            } else {
-                node.subscribe::<Image>(
-                    &t,
-                    decode_into(&link, &drops, t.clone(), true, move |s, m: Image| {
-                        let stamp = convert::timestamp(&m.header)?.0;
-                        keep(s, stamp, LensImage::Raw(m));
-                        Ok(())
-                    }),
-                )?
-            });
-            let t = layout.info_topic(lens).to_string();
-            subs.push(node.subscribe::<CameraInfo>(
-                &t,
-                decode_into(&link, &drops, t.clone(), true, move |s, m: CameraInfo| {
-                    let stamp = convert::timestamp(&m.header)?.0;
-                    s.latest_info[lens] = Some(m.clone());
-                    if s.last_frame.is_none_or(|l| stamp > l.0) {
-                        s.lenses[lens].entry(stamp).or_default().info = Some(m);
-                        trim_frames(&mut s.lenses[lens]);
-                    }
-                    Ok(())
-                }),
-            )?);
-        }
-        let token = RosNode::node_token_pattern(config.domain, &layout.robot_node());
-        let watch = link.clone();
-        let liveliness = node
-            .session()
-            .liveliness()
-            .declare_subscriber(token.clone())
-            .history(true)
-            .callback(move |sample| match sample.kind() {
-                SampleKind::Put => {}
-                SampleKind::Delete => watch.update(|s| {
-                    s.lost.get_or_insert_with(|| {
-                        "the robot's node left the network (its process ended or the link broke)"
-                            .into()
-                    });
-                }),
-            })
-            .wait()
-            .map_err(|e| HilError::Transport(format!("liveliness {token}: {e}")))?;
-        let mut commands = Vec::new();
-        for k in 0..n {
-            commands.push(Arc::new(ArmCommands {
-                state_command: node.publisher(&layout.arm_topic(k, arm::STATE_COMMAND))?,
-                servo_jp: node.publisher(&layout.arm_topic(k, arm::SERVO_JP))?,
-                servo_jv: node.publisher(&layout.arm_topic(k, arm::SERVO_JV))?,
-                jaw_servo_jp: node.publisher(&layout.arm_topic(k, arm::JAW_SERVO_JP))?,
-            }));
-        }
+        let subs = listen::Listener::new(&node, &layout, &link, &drops).all()?;
+        let liveliness = watch_robot_node(&node, config.domain, &layout, &link)?;
+        let commands = (0..layout.arms().len())
+            .map(|k| ArmCommands::declare(&node, &layout, k).map(Arc::new))
+            .collect::<Result<Vec<_>, _>>()?;
         let region = Arc::new(node.publisher(layout.region_request_topic())?);
         // The robot is found by its state, not by a node name: a lab's arm is whatever node
         // publishes its measured_js (its node token, when it has ctwin's, only speeds up
@@ -446,25 +326,7 @@ impl RobotClient {
             s.arms.iter().all(|a| a.js.is_some()).then_some(())
         });
         if found.is_err() {
-            let s = link.lock();
-            if let Some((k, why)) = s
-                .arms
-                .iter()
-                .enumerate()
-                .find_map(|(k, a)| a.js_refused.as_ref().map(|w| (k, w)))
-            {
-                return Err(HilError::Refused(format!(
-                    "{}'s measured_js on {} does not fit the robot's joint names {:?}: {why} (set [arm] joint_names in the robot-config file)",
-                    layout.arms()[k],
-                    layout.arm_topic(k, arm::MEASURED_JS),
-                    layout.joint_names(k)
-                )));
-            }
-            return Err(HilError::NoRobot {
-                endpoint: endpoint.to_string(),
-                namespace: layout.namespace().to_string(),
-                waited_s: started.elapsed().as_secs_f64(),
-            });
+            return Err(not_found(&link.lock(), &layout, endpoint, started));
         }
         Ok(Self {
             node,

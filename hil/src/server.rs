@@ -233,6 +233,17 @@ enum Command {
     JawServoJp,
 }
 
+impl Command {
+    /// The arm's topic leaf the command comes on.
+    fn leaf(self) -> &'static str {
+        match self {
+            Command::ServoJp => arm::SERVO_JP,
+            Command::ServoJv => arm::SERVO_JV,
+            Command::JawServoJp => arm::JAW_SERVO_JP,
+        }
+    }
+}
+
 enum Inbound {
     Command(usize, Command, Vec<u8>, Option<[u8; 16]>),
     Region(Vec<u8>),
@@ -310,6 +321,70 @@ fn refuse(server: &mut RobotServer, arm: usize, what: &str, why: &dyn std::fmt::
     }
 }
 
+impl ArmTopics {
+    /// Arm `k`'s publishers: its state, jaw, pose, the twin's truth and the tracker's view.
+    fn declare(node: &RosNode, layout: &RobotLayout, k: usize) -> Result<Self, HilError> {
+        Ok(Self {
+            measured_js: node.publisher(&layout.arm_topic(k, arm::MEASURED_JS))?,
+            measured_cp: node.publisher(&layout.arm_topic(k, arm::MEASURED_CP))?,
+            operating_state: node.publisher(&layout.arm_topic(k, arm::OPERATING_STATE))?,
+            jaw: node.publisher(&layout.arm_topic(k, arm::JAW_MEASURED_JS))?,
+            truth: node.publisher(&layout.truth_topic(k))?,
+            tracker_pose: node.publisher(&layout.arm_topic(k, arm::TRACKER_POSE))?,
+            tracker_covariance: node
+                .publisher(&layout.arm_topic(k, arm::TRACKER_POSE_COVARIANCE))?,
+        })
+    }
+}
+
+/// What the robot hears for arm `k`, forwarded undecoded into the serve loop's inbox: its
+/// state command and its motion commands (with their sender).
+fn arm_subscriptions(
+    node: &RosNode,
+    layout: &RobotLayout,
+    k: usize,
+    tx: &Sender<Inbound>,
+) -> Result<Vec<RosSubscription>, HilError> {
+    let state_tx = tx.clone();
+    let mut subscriptions = vec![node.subscribe::<StringStamped>(
+        &layout.arm_topic(k, arm::STATE_COMMAND),
+        move |payload| {
+            let _ = state_tx.send(Inbound::StateCommand(k, payload));
+        },
+    )?];
+    for (leaf, command) in [
+        (arm::SERVO_JP, Command::ServoJp),
+        (arm::SERVO_JV, Command::ServoJv),
+        (arm::JAW_SERVO_JP, Command::JawServoJp),
+    ] {
+        let tx = tx.clone();
+        subscriptions.push(node.subscribe_with_sender::<JointState>(
+            &layout.arm_topic(k, leaf),
+            move |payload, gid| {
+                let _ = tx.send(Inbound::Command(k, command, payload, gid));
+            },
+        )?);
+    }
+    Ok(subscriptions)
+}
+
+/// What the robot hears for itself: the reset and the region requests.
+fn robot_subscriptions(
+    node: &RosNode,
+    layout: &RobotLayout,
+    tx: &Sender<Inbound>,
+) -> Result<Vec<RosSubscription>, HilError> {
+    let (reset_tx, region_tx) = (tx.clone(), tx.clone());
+    Ok(vec![
+        node.subscribe::<StringStamped>(&layout.reset_topic(), move |payload| {
+            let _ = reset_tx.send(Inbound::Reset(payload));
+        })?,
+        node.subscribe::<RegionRequest>(layout.region_request_topic(), move |payload| {
+            let _ = region_tx.send(Inbound::Region(payload));
+        })?,
+    ])
+}
+
 impl RobotServer {
     /// Open the robot's node on `endpoints` and declare every topic of `layout`.
     pub fn new(
@@ -320,54 +395,14 @@ impl RobotServer {
         let session = open_session_as(endpoints, config.mode, config.tls.as_ref())?;
         let node = RosNode::new(session, config.domain, layout.robot_node())?;
         let (tx, inbox) = channel();
-        let mut subscriptions = Vec::new();
-        let mut arms = Vec::new();
+        // Declared in this order (each arm's publishers, then its subscriptions), which fixes
+        // the entities' ids.
+        let (mut arms, mut subscriptions) = (Vec::new(), Vec::new());
         for k in 0..layout.arms().len() {
-            arms.push(ArmTopics {
-                measured_js: node.publisher(&layout.arm_topic(k, arm::MEASURED_JS))?,
-                measured_cp: node.publisher(&layout.arm_topic(k, arm::MEASURED_CP))?,
-                operating_state: node.publisher(&layout.arm_topic(k, arm::OPERATING_STATE))?,
-                jaw: node.publisher(&layout.arm_topic(k, arm::JAW_MEASURED_JS))?,
-                truth: node.publisher(&layout.truth_topic(k))?,
-                tracker_pose: node.publisher(&layout.arm_topic(k, arm::TRACKER_POSE))?,
-                tracker_covariance: node
-                    .publisher(&layout.arm_topic(k, arm::TRACKER_POSE_COVARIANCE))?,
-            });
-            let state_tx: Sender<Inbound> = tx.clone();
-            subscriptions.push(node.subscribe::<StringStamped>(
-                &layout.arm_topic(k, arm::STATE_COMMAND),
-                move |payload| {
-                    let _ = state_tx.send(Inbound::StateCommand(k, payload));
-                },
-            )?);
-            for (leaf, command) in [
-                (arm::SERVO_JP, Command::ServoJp),
-                (arm::SERVO_JV, Command::ServoJv),
-                (arm::JAW_SERVO_JP, Command::JawServoJp),
-            ] {
-                let tx: Sender<Inbound> = tx.clone();
-                subscriptions.push(node.subscribe_with_sender::<JointState>(
-                    &layout.arm_topic(k, leaf),
-                    move |payload, gid| {
-                        let _ = tx.send(Inbound::Command(k, command, payload, gid));
-                    },
-                )?);
-            }
+            arms.push(ArmTopics::declare(&node, &layout, k)?);
+            subscriptions.extend(arm_subscriptions(&node, &layout, k, &tx)?);
         }
-        let reset_tx = tx.clone();
-        subscriptions.push(node.subscribe::<StringStamped>(
-            &layout.reset_topic(),
-            move |payload| {
-                let _ = reset_tx.send(Inbound::Reset(payload));
-            },
-        )?);
-        let region_tx = tx.clone();
-        subscriptions.push(node.subscribe::<RegionRequest>(
-            layout.region_request_topic(),
-            move |payload| {
-                let _ = region_tx.send(Inbound::Region(payload));
-            },
-        )?);
+        subscriptions.extend(robot_subscriptions(&node, &layout, &tx)?);
         let image = |lens: usize| -> Result<ImagePublisher, HilError> {
             let topic = layout.image_topic(lens);
             Ok(if layout.image_compressed(lens) {

@@ -1,6 +1,7 @@
 //! Sensor effects and the objects later scenarios need: motion blur smears along its vector,
 //! vignetting darkens the corners, noise has the configured spread, and a grape (sphere) and a
-//! curved needle are drawn where their truth projects.
+//! curved needle are drawn where their truth projects; settings changed in place draw as a
+//! renderer made for them.
 
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::StereoRig;
@@ -247,4 +248,82 @@ fn automatic_exposure_keeps_the_label_from_burning_out_up_close() {
         far_fixed < mid - 0.2,
         "fixed exposure is dim at 120 mm: {far_fixed}"
     );
+}
+
+/// A settings change in place draws what a renderer made for the new settings draws, to the
+/// byte, on both paths (whole frames and the closed loop's grey regions): the sensor and the
+/// light alone (uniforms), and a blur of another reach (the lens targets made again).
+#[test]
+fn settings_changed_in_place_draw_as_a_renderer_made_for_them() {
+    use ctwin_render::{LightSettings, Roi};
+    let rig = StereoRig::default_endoscope();
+    let scene = ctwin_render::scene::example_scene(3, false);
+    let pose = Pose::identity();
+    let roi = Roi {
+        x: 860,
+        y: 460,
+        width: 200,
+        height: 200,
+    };
+    let first = RenderSettings {
+        supersampling: 1,
+        sensor: SensorSettings::ideal(),
+        ..RenderSettings::default()
+    };
+    let draw = |r: &mut StereoRenderer, seed: u64| {
+        let whole = r.render(&scene, &pose, Some(roi), seed, false).unwrap();
+        let regions = r.render_regions(&scene, &pose, [roi; 2], seed).unwrap();
+        (whole.left, whole.right, regions)
+    };
+    let noisy = RenderSettings {
+        sensor: SensorSettings {
+            read_noise: 0.02,
+            vignetting: 0.3,
+            ..SensorSettings::ideal()
+        },
+        light: LightSettings {
+            exposure: 1.4,
+            ..LightSettings::default()
+        },
+        ..first
+    };
+    let blurred = RenderSettings {
+        sensor: SensorSettings {
+            defocus_px: 2.0,
+            motion_blur_px: [3.0, -1.0],
+            ..noisy.sensor
+        },
+        ..noisy
+    };
+    assert_ne!(
+        noisy.sensor.blur_reach_px(),
+        blurred.sensor.blur_reach_px(),
+        "the second change must reach further"
+    );
+    let mut changed = StereoRenderer::new(rig.clone(), first).unwrap();
+    let before = draw(&mut changed, 1);
+    for (k, settings) in [noisy, blurred, first].into_iter().enumerate() {
+        changed.set_settings(settings).unwrap();
+        assert_eq!(*changed.settings(), settings);
+        let seed = 2 + k as u64;
+        let in_place = draw(&mut changed, seed);
+        let made = draw(
+            &mut StereoRenderer::with_gpu(changed.gpu().clone(), rig.clone(), settings).unwrap(),
+            seed,
+        );
+        assert!(in_place.0 == made.0, "left whole view, change {k}");
+        assert!(in_place.1 == made.1, "right whole view, change {k}");
+        assert!(in_place.2 == made.2, "grey regions, change {k}");
+    }
+    // Back at the first settings, the first frame again (and the changes did change it).
+    assert!(draw(&mut changed, 1) == before);
+    changed.set_settings(noisy).unwrap();
+    assert!(draw(&mut changed, 1) != before);
+    // Another supersampling is refused and leaves the renderer as it was.
+    let refused = changed.set_settings(RenderSettings {
+        supersampling: 2,
+        ..first
+    });
+    assert!(refused.is_err(), "{refused:?}");
+    assert_eq!(*changed.settings(), noisy);
 }

@@ -155,70 +155,10 @@ impl TwinTask {
             evaluations: 0,
         };
         // The rods are solved under the last step's loads already.
-        let mut x = stack(&self.loads);
-        let mut trial = coupled.trial()?;
-        let mut acc = Anderson::new(settings.mixing, settings.memory);
-        let residual = |t: &Trial, x: &DVector<f64>| (&t.felt - x).amax();
-        // Whether the trials disagree on what happened in the step (the tissue let go of the
-        // needle in some and not in others), and the closest one so far.
-        let first_events = (trial.events.clone(), trial.world.discrete_state());
-        let mut events_differ = false;
-        // Whether the step was taken at a closest trial (counted apart from the residuals).
-        let mut counted = false;
-        let mut closest: Option<(f64, DVector<f64>, Trial)> = None;
-        // Newton iterations in a row that did not take a tenth off the residual.
-        let mut stalls = 0;
-        loop {
-            let (df, dm) = mismatch(&trial.felt, &x);
-            if df <= settings.force_tolerance && dm <= settings.moment_tolerance {
-                break;
-            }
-            events_differ |=
-                trial.events != first_events.0 || trial.world.discrete_state() != first_events.1;
-            let r_now = residual(&trial, &x);
-            if closest.as_ref().is_none_or(|c| r_now < c.0) {
-                closest = Some((r_now, x.clone(), trial.clone()));
-            }
-            if coupled.evaluations >= settings.max_iterations || stalls >= 2 {
-                match out_of_iterations(
-                    &mut self.stats,
-                    &settings,
-                    (df, dm),
-                    events_differ,
-                    closest.take(),
-                ) {
-                    Settled::WithinStallTolerance => break,
-                    Settled::AtClosest(cx, ct) => {
-                        x = cx;
-                        trial = *ct;
-                        counted = true;
-                        break;
-                    }
-                    Settled::Failed => {
-                        return Err(TwinError::Coupling {
-                            time,
-                            iterations: coupled.evaluations,
-                            force: df,
-                            moment: dm,
-                        });
-                    }
-                }
-            }
-            if coupled.evaluations < settings.anderson_iterations {
-                x = acc.next(&x, &trial.felt);
-                trial = coupled.at(&x)?;
-                continue;
-            }
-            let (nx, nt, stalled) =
-                newton_step(&mut coupled, &settings, &x, &trial, time, (df, dm))?;
-            x = nx;
-            trial = nt;
-            if stalled {
-                stalls += 1;
-            } else {
-                stalls = 0;
-            }
-        }
+        let x = stack(&self.loads);
+        let trial = coupled.trial()?;
+        let (x, trial, counted) =
+            converge(&mut self.stats, &settings, &mut coupled, x, trial, time)?;
         let evaluations = coupled.evaluations;
         self.take_step(arms, time, x, trial, evaluations, counted);
         Ok(())
@@ -267,6 +207,76 @@ enum Settled {
     AtClosest(DVector<f64>, Box<Trial>),
     /// Not at all: the run ends with the coupling's error.
     Failed,
+}
+
+/// The loads on the rods at the step's fixed point, from `x` (the last step's) and its
+/// `trial`: Anderson mixing for the first iterations, then Newton's; the trial taken, and
+/// whether it was taken at the closest trial after running out of iterations (counted apart
+/// from the residuals). Out of iterations and not close enough is an error.
+fn converge(
+    stats: &mut CouplingStats,
+    settings: &CouplingSettings,
+    coupled: &mut Coupled<'_>,
+    mut x: DVector<f64>,
+    mut trial: Trial,
+    time: f64,
+) -> Result<(DVector<f64>, Trial, bool), TwinError> {
+    let mut acc = Anderson::new(settings.mixing, settings.memory);
+    let residual = |t: &Trial, x: &DVector<f64>| (&t.felt - x).amax();
+    // Whether the trials disagree on what happened in the step (the tissue let go of the
+    // needle in some and not in others), and the closest one so far.
+    let first_events = (trial.events.clone(), trial.world.discrete_state());
+    let mut events_differ = false;
+    // Whether the step was taken at a closest trial (counted apart from the residuals).
+    let mut counted = false;
+    let mut closest: Option<(f64, DVector<f64>, Trial)> = None;
+    // Newton iterations in a row that did not take a tenth off the residual.
+    let mut stalls = 0;
+    loop {
+        let (df, dm) = mismatch(&trial.felt, &x);
+        if df <= settings.force_tolerance && dm <= settings.moment_tolerance {
+            break;
+        }
+        events_differ |=
+            trial.events != first_events.0 || trial.world.discrete_state() != first_events.1;
+        let r_now = residual(&trial, &x);
+        if closest.as_ref().is_none_or(|c| r_now < c.0) {
+            closest = Some((r_now, x.clone(), trial.clone()));
+        }
+        if coupled.evaluations >= settings.max_iterations || stalls >= 2 {
+            match out_of_iterations(stats, settings, (df, dm), events_differ, closest.take()) {
+                Settled::WithinStallTolerance => break,
+                Settled::AtClosest(cx, ct) => {
+                    x = cx;
+                    trial = *ct;
+                    counted = true;
+                    break;
+                }
+                Settled::Failed => {
+                    return Err(TwinError::Coupling {
+                        time,
+                        iterations: coupled.evaluations,
+                        force: df,
+                        moment: dm,
+                    });
+                }
+            }
+        }
+        if coupled.evaluations < settings.anderson_iterations {
+            x = acc.next(&x, &trial.felt);
+            trial = coupled.at(&x)?;
+            continue;
+        }
+        let (nx, nt, stalled) = newton_step(coupled, settings, &x, &trial, time, (df, dm))?;
+        x = nx;
+        trial = nt;
+        if stalled {
+            stalls += 1;
+        } else {
+            stalls = 0;
+        }
+    }
+    Ok((x, trial, counted))
 }
 
 /// Settle a step out of iterations with the mismatch `(df, dm)` left, counting how in

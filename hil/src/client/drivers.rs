@@ -2,7 +2,7 @@
 //! endoscope's [`StereoFrameSource`], on the client's shared link.
 
 use super::pairing::pick_pair;
-use super::{ArmCommands, LensImage, Link};
+use super::{ArmCommands, Lens, LensImage, Link, Shared};
 use crate::convert;
 use crate::msgs::{CameraInfo, JointState, RegionRequest};
 use crate::node::RosPublisher;
@@ -18,6 +18,42 @@ use ctwin_geometry::camera::StereoRig;
 use ctwin_geometry::grey::{GreyImage, Rect};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// Take the next stereo pair from what has come: `Some(Some(pair))` a pair (the oldest
+/// complete one in lock-step, the newest free-running, older ones counted as dropped),
+/// `Some(None)` a lock-step twin's notice that this period has no frame (each notice answers
+/// one request, so one not `consumed` yet is this period's), `None` nothing yet.
+fn take_pair(
+    s: &mut Shared,
+    slop_ns: u64,
+    lock_step: bool,
+    consumed: &mut Option<Timestamp>,
+) -> Option<Option<(u64, Lens, Lens)>> {
+    let no_frame = lock_step
+        && s.no_frame_at
+            .is_some_and(|t| consumed.is_none_or(|c| t > c));
+    let complete = |lens: usize| -> Vec<u64> {
+        s.lenses[lens]
+            .iter()
+            .filter(|(_, l)| l.complete())
+            .map(|(t, _)| *t)
+            .collect()
+    };
+    let Some((l, r)) = pick_pair(&complete(0), &complete(1), slop_ns, !lock_step) else {
+        return no_frame.then(|| {
+            *consumed = s.no_frame_at;
+            None
+        });
+    };
+    let left = s.lenses[0].remove(&l)?;
+    let right = s.lenses[1].remove(&r)?;
+    let older = s.lenses[0].range(..l).filter(|(_, x)| x.complete()).count();
+    s.frames_dropped += older as u64;
+    s.lenses[0].retain(|t, _| *t > l);
+    s.lenses[1].retain(|t, _| *t > r);
+    s.last_frame = Some(Timestamp(l));
+    Some(Some((l, left, right)))
+}
 
 fn lost_error(why: String) -> DriverError {
     DriverError::Device(format!("robot lost: {why}"))
@@ -249,6 +285,69 @@ impl RemoteStereoSource {
         self.last_pixels.as_ref()
     }
 
+    /// This frame's timeout (the first frame's is longer), when the robot counts as lost
+    /// without one, and how long this cycle waits (a cycle period cuts the wait short).
+    fn deadlines(&self) -> (Duration, Instant, Instant) {
+        let first = self.link.lock().last_frame.is_none();
+        let timeout = if first {
+            self.first_timeout
+        } else {
+            self.timeout
+        };
+        let lost_at = match (self.cycle_period, self.last_frame_at) {
+            (Some(_), Some(at)) => at + timeout,
+            (Some(_), None) => self.created_at + timeout,
+            (None, _) => Instant::now() + timeout,
+        };
+        let deadline = match self.cycle_period {
+            Some(period) => lost_at.min(Instant::now() + period),
+            None => lost_at,
+        };
+        (timeout, lost_at, deadline)
+    }
+
+    /// The frame of a pair taken at `stamp`: both lenses as grey (a pair whose pixels do not
+    /// convert is counted as refused and skipped), their bytes kept for the recording.
+    fn frame_of(
+        &mut self,
+        stamp: u64,
+        left: Lens,
+        right: Lens,
+    ) -> Result<Option<StereoFrame>, DriverError> {
+        let (Some(li), Some(lc), Some(ri), Some(rc)) =
+            (left.image, left.info, right.image, right.info)
+        else {
+            return Ok(None);
+        };
+        let grey = |i: &LensImage, c: &CameraInfo| match i {
+            LensImage::Raw(m) => convert::grey_image(m, c),
+            LensImage::Compressed(m) => convert::grey_compressed(m, c),
+        };
+        let (left, right) = match (grey(&li, &lc), grey(&ri, &rc)) {
+            (Ok(l), Ok(r)) => (l, r),
+            (Err(e), _) | (_, Err(e)) => {
+                self.link.lock().frames_refused += 1;
+                eprintln!("controller: dropped the frame of {stamp} ns: {e}");
+                return Ok(None);
+            }
+        };
+        let frame = StereoFrame::new(Timestamp(stamp), self.sequence, left, right)?;
+        self.sequence += 1;
+        let bytes = |i: LensImage, g: &GreyImage| match i {
+            LensImage::Raw(m) if m.encoding == "mono8" && m.step == m.width => m.data,
+            _ => g
+                .data()
+                .iter()
+                .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+                .collect(),
+        };
+        self.last_pixels = Some([
+            (*frame.left().rect(), bytes(li, frame.left())),
+            (*frame.right().rect(), bytes(ri, frame.right())),
+        ]);
+        Ok(Some(frame))
+    }
+
     /// Clamp a rectangle into the frame as the robot's camera does (at least one pixel).
     fn clamp(&self, r: &Rect) -> Rect {
         let (w, h) = (self.rig.left.width as i32, self.rig.left.height as i32);
@@ -306,54 +405,12 @@ impl StereoFrameSource for RemoteStereoSource {
             self.ask(&[Vec::new(), Vec::new()]);
         }
         self.asked = false;
-        let first = self.link.lock().last_frame.is_none();
-        let timeout = if first {
-            self.first_timeout
-        } else {
-            self.timeout
-        };
-        let (slop, newest, lock_step) = (self.sync_slop_ns, !self.lock_step, self.lock_step);
+        let (timeout, lost_at, deadline) = self.deadlines();
+        let (slop, lock_step) = (self.sync_slop_ns, self.lock_step);
         let mut consumed = self.no_frame_consumed;
-        let lost_at = match (self.cycle_period, self.last_frame_at) {
-            (Some(_), Some(at)) => at + timeout,
-            (Some(_), None) => self.created_at + timeout,
-            (None, _) => Instant::now() + timeout,
-        };
-        let deadline = match self.cycle_period {
-            Some(period) => lost_at.min(Instant::now() + period),
-            None => lost_at,
-        };
         let parts = self
             .link
-            .wait_for(deadline, |s| {
-                // A lock-step twin whose camera's next frame has not arrived by this period
-                // answers the period's request with a notice instead: each notice answers
-                // one request, so one not taken yet is this period's.
-                let no_frame = lock_step
-                    && s.no_frame_at
-                        .is_some_and(|t| consumed.is_none_or(|c| t > c));
-                let complete = |lens: usize| -> Vec<u64> {
-                    s.lenses[lens]
-                        .iter()
-                        .filter(|(_, l)| l.complete())
-                        .map(|(t, _)| *t)
-                        .collect()
-                };
-                let Some((l, r)) = pick_pair(&complete(0), &complete(1), slop, newest) else {
-                    return no_frame.then(|| {
-                        consumed = s.no_frame_at;
-                        None
-                    });
-                };
-                let left = s.lenses[0].remove(&l)?;
-                let right = s.lenses[1].remove(&r)?;
-                let older = s.lenses[0].range(..l).filter(|(_, x)| x.complete()).count();
-                s.frames_dropped += older as u64;
-                s.lenses[0].retain(|t, _| *t > l);
-                s.lenses[1].retain(|t, _| *t > r);
-                s.last_frame = Some(Timestamp(l));
-                Some(Some((l, left, right)))
-            })
+            .wait_for(deadline, |s| take_pair(s, slop, lock_step, &mut consumed))
             .or_else(|why| match why.is_empty() && Instant::now() < lost_at {
                 // A period without a new frame: the cycle goes on without one.
                 true => Ok(None),
@@ -373,37 +430,6 @@ impl StereoFrameSource for RemoteStereoSource {
             return Ok(None);
         };
         self.last_frame_at = Some(Instant::now());
-        let (Some(li), Some(lc), Some(ri), Some(rc)) =
-            (left.image, left.info, right.image, right.info)
-        else {
-            return Ok(None);
-        };
-        let grey = |i: &LensImage, c: &CameraInfo| match i {
-            LensImage::Raw(m) => convert::grey_image(m, c),
-            LensImage::Compressed(m) => convert::grey_compressed(m, c),
-        };
-        let (left, right) = match (grey(&li, &lc), grey(&ri, &rc)) {
-            (Ok(l), Ok(r)) => (l, r),
-            (Err(e), _) | (_, Err(e)) => {
-                self.link.lock().frames_refused += 1;
-                eprintln!("controller: dropped the frame of {stamp} ns: {e}");
-                return Ok(None);
-            }
-        };
-        let frame = StereoFrame::new(Timestamp(stamp), self.sequence, left, right)?;
-        self.sequence += 1;
-        let bytes = |i: LensImage, g: &GreyImage| match i {
-            LensImage::Raw(m) if m.encoding == "mono8" && m.step == m.width => m.data,
-            _ => g
-                .data()
-                .iter()
-                .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-                .collect(),
-        };
-        self.last_pixels = Some([
-            (*frame.left().rect(), bytes(li, frame.left())),
-            (*frame.right().rect(), bytes(ri, frame.right())),
-        ]);
-        Ok(Some(frame))
+        self.frame_of(stamp, left, right)
     }
 }

@@ -6,8 +6,63 @@ use crate::HilError;
 use crate::convert;
 use crate::layout::arm;
 use crate::msgs::{JointState, RosMessage, StringStamped};
-use ctwin_controller::driver::Timestamp;
+use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
 use ctwin_controller::kinematics::ConfigurationRate;
+
+/// An arm's joint names and the robot's rate limits (rad/s, m/s), which every commanded rate
+/// must keep.
+struct RateLimits<'a> {
+    names: &'a [String; 6],
+    max_rate: &'a [f64; 6],
+}
+
+impl RateLimits<'_> {
+    fn check(&self, rate: &ConfigurationRate) -> Result<(), String> {
+        match (0..6).find(|&i| rate.0[i].abs() > self.max_rate[i]) {
+            Some(i) => Err(format!(
+                "{} rate {:.4} beyond the robot's limit {:.4}",
+                self.names[i], rate.0[i], self.max_rate[i]
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Apply a decoded command to an arm that is enabled and homed; why not, if it is refused.
+fn apply(
+    driver: &mut dyn ManipulatorDriver,
+    command: Command,
+    message: &JointState,
+    limits: &RateLimits<'_>,
+) -> Result<(), String> {
+    let names = limits.names;
+    match command {
+        Command::ServoJv => convert::configuration_rate_as(names, message)
+            .map_err(|e| e.to_string())
+            .and_then(|rate| {
+                limits.check(&rate)?;
+                driver.servo_jv(&rate).map_err(|e| e.to_string())
+            }),
+        // A position, and with velocities the rate to move on at from there (CRTK's
+        // feed-forward).
+        Command::ServoJp => convert::configuration_as(names, message)
+            .and_then(|q| Ok((q, convert::optional_rate_as(names, message)?)))
+            .map_err(|e| e.to_string())
+            .and_then(|(q, rate)| {
+                if let Some(rate) = &rate {
+                    limits.check(rate)?;
+                }
+                driver.servo_jp(&q).map_err(|e| e.to_string())?;
+                match rate {
+                    Some(rate) => driver.servo_jv(&rate).map_err(|e| e.to_string()),
+                    None => Ok(()),
+                }
+            }),
+        Command::JawServoJp => convert::jaw_opening(message)
+            .map_err(|e| e.to_string())
+            .and_then(|(angle, _)| driver.jaw_servo_jp(angle).map_err(|e| e.to_string())),
+    }
+}
 
 impl RobotServer {
     /// Decode, check and apply one command; the stamp it answers when it was a command at all
@@ -19,73 +74,34 @@ impl RobotServer {
         command: Command,
         payload: &[u8],
     ) -> Option<Timestamp> {
-        let leaf = match command {
-            Command::ServoJp => arm::SERVO_JP,
-            Command::ServoJv => arm::SERVO_JV,
-            Command::JawServoJp => arm::JAW_SERVO_JP,
-        };
-        let message = match JointState::decode(payload) {
-            Ok(m) => m,
+        let leaf = command.leaf();
+        let decoded =
+            JointState::decode(payload).and_then(|m| Ok((convert::timestamp(&m.header)?, m)));
+        let (stamp, message) = match decoded {
+            Ok(d) => d,
             Err(e) => {
                 self.drops
                     .drop_payload("robot", &self.layout.arm_topic(k, leaf), &e);
                 return None;
             }
         };
-        let stamp = match convert::timestamp(&message.header) {
-            Ok(s) => s,
-            Err(e) => {
-                self.drops
-                    .drop_payload("robot", &self.layout.arm_topic(k, leaf), &e);
-                return None;
-            }
+        let limits = RateLimits {
+            names: self.layout.joint_names(k),
+            max_rate: &self.config.max_rate,
         };
-        let names = self.layout.joint_names(k);
-        let ready = self.crtk[k];
-        let max_rate = self.config.max_rate;
-        let within_limits = |rate: &ConfigurationRate| -> Result<(), String> {
-            match (0..6).find(|&i| rate.0[i].abs() > max_rate[i]) {
-                Some(i) => Err(format!(
-                    "{} rate {:.4} beyond the robot's limit {:.4}",
-                    names[i], rate.0[i], max_rate[i]
-                )),
-                None => Ok(()),
-            }
-        };
-        let driver = robot.arm(k);
-        let applied: Result<(), String> = match command {
-            _ if !(ready.enabled && ready.homed) => Err(format!(
+        let applied = match self.crtk[k] {
+            CrtkState {
+                enabled: true,
+                homed: true,
+            } => apply(robot.arm(k), command, &message, &limits),
+            CrtkState { enabled, .. } => Err(format!(
                 "the arm is {} (send state_command \"enable\" and \"home\" first)",
-                if ready.enabled {
+                if enabled {
                     "enabled but not homed"
                 } else {
                     "DISABLED"
                 }
             )),
-            Command::ServoJv => convert::configuration_rate_as(names, &message)
-                .map_err(|e| e.to_string())
-                .and_then(|rate| {
-                    within_limits(&rate)?;
-                    driver.servo_jv(&rate).map_err(|e| e.to_string())
-                }),
-            // A position, and with velocities the rate to move on at from there (CRTK's
-            // feed-forward).
-            Command::ServoJp => convert::configuration_as(names, &message)
-                .and_then(|q| Ok((q, convert::optional_rate_as(names, &message)?)))
-                .map_err(|e| e.to_string())
-                .and_then(|(q, rate)| {
-                    if let Some(rate) = &rate {
-                        within_limits(rate)?;
-                    }
-                    driver.servo_jp(&q).map_err(|e| e.to_string())?;
-                    match rate {
-                        Some(rate) => driver.servo_jv(&rate).map_err(|e| e.to_string()),
-                        None => Ok(()),
-                    }
-                }),
-            Command::JawServoJp => convert::jaw_opening(&message)
-                .map_err(|e| e.to_string())
-                .and_then(|(angle, _)| driver.jaw_servo_jp(angle).map_err(|e| e.to_string())),
         };
         match applied {
             Ok(()) => self.report.commands += 1,
@@ -110,11 +126,7 @@ impl RobotServer {
             return true;
         }
         self.report.unauthorized += 1;
-        let leaf = match command {
-            Command::ServoJp => arm::SERVO_JP,
-            Command::ServoJv => arm::SERVO_JV,
-            Command::JawServoJp => arm::JAW_SERVO_JP,
-        };
+        let leaf = command.leaf();
         let who = zid.unwrap_or_else(|| "an unknown sender".into());
         self.report.refused += 1;
         let n = self.report.unauthorized;

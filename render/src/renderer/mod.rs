@@ -203,6 +203,46 @@ impl StereoRenderer {
         Ok(())
     }
 
+    /// Draw with `settings` from the next frame on, as a renderer made for them draws, keeping
+    /// the device, the pipelines, the samplers and the tissue texture: the sensor's and the
+    /// light's settings are uniforms; a blur of another reach re-makes each lens's targets
+    /// (the intermediate image is sized for the reach) and whatever refers to them; another
+    /// marker resolution uploads the markers again. Refused: settings out of range, and
+    /// another supersampling or MSAA (the pipelines are built for them; make a new renderer).
+    pub fn set_settings(&mut self, settings: RenderSettings) -> Result<(), RenderError> {
+        setup::check_settings(&settings)?;
+        if settings.supersampling != self.settings.supersampling
+            || settings.msaa_samples != self.settings.msaa_samples
+        {
+            return Err(RenderError::Unsupported(format!(
+                "{}×{} supersampling and {} MSAA samples in place of {}×{} and {}: make a new renderer",
+                settings.supersampling,
+                settings.supersampling,
+                settings.msaa_samples,
+                self.settings.supersampling,
+                self.settings.supersampling,
+                self.settings.msaa_samples
+            )));
+        }
+        let reach = settings.sensor.blur_reach_px();
+        if reach != self.built_blur_reach_px {
+            self.lenses = [
+                setup::lens_targets(&self.gpu, &self.rig.left, &settings)?,
+                setup::lens_targets(&self.gpu, &self.rig.right, &settings)?,
+            ];
+            self.built_blur_reach_px = reach;
+            // Both paths' bind groups, outputs and read-backs were made for the old targets.
+            self.frame = reuse::FrameResources::new(&self.gpu);
+            self.regions = None;
+            self.last_depth = [None, None];
+        }
+        if settings.marker_px_per_mm != self.settings.marker_px_per_mm {
+            self.markers = None;
+        }
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The GPU it draws on.
     pub fn gpu(&self) -> &GpuContext {
         &self.gpu

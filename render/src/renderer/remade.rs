@@ -1,6 +1,7 @@
-//! A renderer kept for the rig and settings it was asked for, and made again (on the same
-//! device) only when they change: what a worker that draws views on a device of its own needs
-//! (the recording's whole views, the sandbox's views), written once.
+//! A renderer kept for the rig and settings it was asked for, its settings changed in place
+//! when they change, and made again (on the same device) only for another rig or sampling:
+//! what a worker that draws views on a device of its own needs (the recording's whole views,
+//! the sandbox's views), written once.
 
 use super::StereoRenderer;
 use crate::{GpuContext, RenderError, RenderSettings};
@@ -32,18 +33,27 @@ impl RemadeRenderer {
         self.gpu.as_ref()
     }
 
-    /// The renderer for `rig` and `settings`: the last one when they are the same, else a new
-    /// one on this object's device (opened on the first call).
+    /// The renderer for `rig` and `settings`: the last one when the rig is the same (its
+    /// settings changed in place when they differ, see [`StereoRenderer::set_settings`]),
+    /// else a new one on this object's device (opened on the first call).
     pub fn get(
         &mut self,
         rig: &StereoRig,
         settings: RenderSettings,
     ) -> Result<&mut StereoRenderer, RenderError> {
-        let stale = self
-            .made
-            .as_ref()
-            .is_none_or(|(r, s, _)| r != rig || *s != settings);
-        if stale {
+        let kept = match &mut self.made {
+            Some((r, s, renderer)) if r == rig => {
+                *s == settings || {
+                    let changed = renderer.set_settings(settings).is_ok();
+                    if changed {
+                        *s = settings;
+                    }
+                    changed
+                }
+            }
+            _ => false,
+        };
+        if !kept {
             let gpu = match &self.gpu {
                 Some(g) => g.clone(),
                 None => self.gpu.insert(GpuContext::new()?).clone(),

@@ -65,7 +65,7 @@ impl StereoRenderer {
 }
 
 /// Supersampling 1–4 and MSAA 1 or 4 (the counts every Vulkan device supports).
-fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
+pub(super) fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
     if !(1..=4).contains(&settings.supersampling) {
         return Err(RenderError::Unsupported(format!(
             "supersampling must be 1–4, got {}",
@@ -305,7 +305,7 @@ impl Samplers {
 
 /// One lens's intermediate view, its remap table on the GPU and its targets (the
 /// intermediate image's colour, linear depth and depth; multisampled ones under MSAA).
-fn lens_targets(
+pub(super) fn lens_targets(
     gpu: &GpuContext,
     cam: &ctwin_geometry::camera::CameraModel,
     settings: &RenderSettings,

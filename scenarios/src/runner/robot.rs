@@ -14,14 +14,16 @@ use ctwin_controller::control::{ArmGoal, ControlCycle, CycleOutcome, CycleReport
 use ctwin_controller::driver::{ManipulatorDriver, Timestamp};
 use ctwin_geometry::grey::Rect;
 use ctwin_hil::HilError;
-use ctwin_hil::client::{ClientConfig, RemoteManipulator, RobotClient};
-use ctwin_hil::layout::RobotLayout;
+use ctwin_hil::client::{RemoteManipulator, RobotClient};
 use ctwin_hil::robot_config::{CalibrationSource, RobotConfig};
 use ctwin_twin::{LensPixels, RenderedRegion};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
+mod bring_up;
 mod suture_link;
+
+use bring_up::{client_side, suture_session, wire_rig};
 
 /// Where the robot is.
 #[derive(Clone, Debug, PartialEq)]
@@ -186,38 +188,8 @@ enum RobotStep {
 impl<'a> RobotLoop<'a> {
     /// Connect to the robot at `target` and build the cycle and the recording for `spec`.
     fn connect(spec: &'a LoopSpec, target: &RobotTarget) -> anyhow::Result<Self> {
-        let arm_names: Vec<String> = spec.arms.iter().map(|a| a.name.clone()).collect();
         let lock_step = target.config.as_ref().is_none_or(|c| c.camera.lock_step);
-        let (layout, client_config, enable) = match &target.config {
-            None => (
-                RobotLayout::new(&target.namespace, arm_names)?,
-                ClientConfig {
-                    domain: target.domain,
-                    ..ClientConfig::default()
-                },
-                vec![false; spec.arms.len()],
-            ),
-            Some(c) => {
-                let arms = c.for_arms(&arm_names).map_err(anyhow::Error::msg)?;
-                (
-                    ctwin_hil::layout::RobotLayout::configured(c, &arm_names)?,
-                    ClientConfig {
-                        domain: c.transport.domain,
-                        mode: c.transport.mode,
-                        frame_timeout: c.transport.lost_after,
-                        sync_slop: c.camera.sync_slop,
-                        lock_step: c.camera.lock_step,
-                        // Free-running, the cycle takes the frames that have come and keeps
-                        // its own period (see `RobotLoop::pace`).
-                        cycle_period: Some(Duration::ZERO),
-                        commands: arms.iter().map(|a| a.command).collect(),
-                        tls: c.transport.tls.clone(),
-                        ..ClientConfig::default()
-                    },
-                    arms.iter().map(|a| a.enable).collect(),
-                )
-            }
-        };
+        let (layout, client_config, enable) = client_side(spec, target)?;
         let setups = arm_setups(spec)?;
         let connected = Instant::now();
         let first_frame_timeout = client_config.first_frame_timeout;
@@ -232,14 +204,7 @@ impl<'a> RobotLoop<'a> {
             .as_ref()
             .is_some_and(|c| c.camera.calibration == CalibrationSource::CameraInfo);
         let (rig, calibration_disagreements) = if wire_calibration {
-            let wire = client.camera_info_rig(first_frame_timeout)?;
-            let differ = spec.tracker_rig.disagreements(&wire);
-            for d in &differ {
-                eprintln!(
-                    "calibration: the robot's camera_info and the scenario's rig differ: {d}"
-                );
-            }
-            (wire, differ)
+            wire_rig(spec, &client, first_frame_timeout)?
         } else {
             (spec.tracker_rig.clone(), Vec::new())
         };
@@ -263,24 +228,11 @@ impl<'a> RobotLoop<'a> {
             )?)?),
             None => None,
         };
-        let suture = match &spec.suture {
-            Some(s) => {
-                anyhow::ensure!(
-                    spec.arms.len() == 2,
-                    "the suture needs two arms, the scenario has {}",
-                    spec.arms.len()
-                );
-                Some(SutureSession::new(
-                    s,
-                    [
-                        spec.arms[0].params.world_t_tc,
-                        spec.arms[1].params.world_t_tc,
-                    ],
-                    [spec.arms[0].params.geometry, spec.arms[1].params.geometry],
-                )?)
-            }
-            None => None,
-        };
+        let suture = spec
+            .suture
+            .as_ref()
+            .map(|s| suture_session(spec, s))
+            .transpose()?;
         Ok(Self {
             spec,
             client,

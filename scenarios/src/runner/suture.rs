@@ -85,21 +85,7 @@ impl SutureSession {
                 self.jaw_command[k],
             )
         });
-        let command = match self.ended {
-            Some(_) => None,
-            None => match self.task.step(time, &views) {
-                Ok(c) => {
-                    if c.phase == SuturePhase::Done || self.task.phase() == SuturePhase::Done {
-                        self.ended = Some((time, Ok(())));
-                    }
-                    Some(c)
-                }
-                Err(failure) => {
-                    self.ended = Some((time, Err(failure)));
-                    None
-                }
-            },
-        };
+        let command = self.step_task(time, &views);
         let SutureCommand {
             goals,
             jaw,
@@ -116,32 +102,8 @@ impl SutureSession {
         } else {
             [false, false]
         };
-        let mut out = [first[0], first[1]];
-        for k in 0..2 {
-            out[k] = match goals[k] {
-                Some(g) => {
-                    let g = self.tc_t_ph(k) * g;
-                    self.held_goal[k] = Some(g);
-                    g
-                }
-                None => {
-                    // Entering open loop with no goal: hold the pose the model gives the
-                    // configuration it is in (no jump to the nominal IK of an old goal); the
-                    // arm then follows through its compliance.
-                    if open_loop[k] && !self.was_open[k] {
-                        self.held_goal[k] =
-                            Some(forward_kinematics(&self.geometry[k], measured[k]).tc_t_tip);
-                    }
-                    // Back to closed loop with no goal: hold where the tip is now (it has
-                    // followed the other arm; the kinematics' pose is off by the plant's
-                    // mismatch, and pulling the tip back onto it would drag the needle).
-                    if !open_loop[k] && self.was_open[k] {
-                        self.held_goal[k] = self.current[k];
-                    }
-                    self.held_goal[k].or(self.current[k]).unwrap_or(first[k])
-                }
-            };
-        }
+        let out: [Pose; 2] =
+            std::array::from_fn(|k| self.goal_of(k, goals[k], open_loop[k], measured[k], first[k]));
         let mut jaw = jaw;
         if let Some(t) = self.drop_at
             && time >= t
@@ -151,6 +113,56 @@ impl SutureSession {
         self.jaw_command = jaw;
         self.was_open = open_loop;
         (out, open_loop, jaw)
+    }
+
+    /// The task's command at `time`, unless it has ended (its end, success or failure, is
+    /// kept with its time).
+    fn step_task(&mut self, time: f64, views: &[ArmView; 2]) -> Option<SutureCommand> {
+        if self.ended.is_some() {
+            return None;
+        }
+        match self.task.step(time, views) {
+            Ok(c) => {
+                if c.phase == SuturePhase::Done || self.task.phase() == SuturePhase::Done {
+                    self.ended = Some((time, Ok(())));
+                }
+                Some(c)
+            }
+            Err(failure) => {
+                self.ended = Some((time, Err(failure)));
+                None
+            }
+        }
+    }
+
+    /// Arm `k`'s pose goal in the trocar frame: the task's goal when it gives one (held
+    /// afterwards), else the goal held.
+    fn goal_of(
+        &mut self,
+        k: usize,
+        goal: Option<Pose>,
+        open_loop: bool,
+        measured: &ctwin_controller::kinematics::Configuration,
+        first: Pose,
+    ) -> Pose {
+        if let Some(g) = goal {
+            let g = self.tc_t_ph(k) * g;
+            self.held_goal[k] = Some(g);
+            return g;
+        }
+        // Entering open loop with no goal: hold the pose the model gives the configuration it
+        // is in (no jump to the nominal IK of an old goal); the arm then follows through its
+        // compliance.
+        if open_loop && !self.was_open[k] {
+            self.held_goal[k] = Some(forward_kinematics(&self.geometry[k], measured).tc_t_tip);
+        }
+        // Back to closed loop with no goal: hold where the tip is now (it has followed the
+        // other arm; the kinematics' pose is off by the plant's mismatch, and pulling the tip
+        // back onto it would drag the needle).
+        if !open_loop && self.was_open[k] {
+            self.held_goal[k] = self.current[k];
+        }
+        self.held_goal[k].or(self.current[k]).unwrap_or(first)
     }
 
     /// What the controllers fed back this frame (`tc_T_tip`).

@@ -167,25 +167,26 @@ impl TwinCamera {
         self.renderer.settings()
     }
 
-    /// Change the sensor's noise and blur from the next frame on (a new renderer on the same
-    /// GPU when the blur reaches further than the renderer was built for).
+    /// Change the sensor's noise and blur from the next frame on (the renderer's targets
+    /// made again for the new reach when the blur reaches further than they were made for).
     pub fn set_sensor(
         &mut self,
         sensor: ctwin_render::SensorSettings,
     ) -> Result<(), ctwin_render::RenderError> {
         if self.renderer.set_sensor(sensor).is_err() {
-            let settings = RenderSettings {
+            self.renderer.set_settings(RenderSettings {
                 sensor,
                 ..*self.renderer.settings()
-            };
-            let gpu = self.renderer.gpu().clone();
-            let rig = self.renderer.rig().clone();
-            self.renderer = StereoRenderer::with_gpu(gpu, rig, settings)?;
+            })?;
         }
         if let Some((_, viewer)) = &mut self.viewer
             && viewer.set_sensor(sensor).is_err()
         {
-            self.viewer = None;
+            let settings = RenderSettings {
+                sensor,
+                ..*viewer.settings()
+            };
+            viewer.set_settings(settings)?;
         }
         Ok(())
     }

@@ -6,7 +6,8 @@
 use super::band_reading::{BandReadings, arc_samples, cycled_unit_stands, polish_on_cycled_band};
 use super::template_match::MarkerTemplates;
 pub use super::unit_reading::{
-    CYCLED_AGREEMENT, CornerRow, DISTINCTIVE_MATCH, IDENTITY_MARGIN, Identified, facing_at,
+    CYCLED_AGREEMENT, CornerRow, DISTINCTIVE_MATCH, IDENTITY_MARGIN, Identified,
+    UNITS_TO_STAND_ALONE, facing_at,
 };
 use super::unit_reading::{
     best_reading, faces_camera, read_distinctive_units, row_agreement, row_poses, span_samples,
@@ -51,8 +52,10 @@ pub fn identify(
         read_distinctive_units(&samples, p, row.parity, templates, markers(), &mut readings);
     }
     let over_row = best_reading(readings, &poses, row, others);
+    // A row sure of a marker on a single unit is read over the whole arc too, which must
+    // name the same marker.
     let settled = match &over_row {
-        Ok(id) => !id.ambiguous,
+        Ok(id) => !id.ambiguous && id.units_seen >= UNITS_TO_STAND_ALONE,
         Err(e) => matches!(e, IdentifyError::OtherMarker(_)),
     };
     let Some(model) = band.filter(|_| !settled).and_then(|b| b.take()) else {
@@ -78,6 +81,12 @@ pub fn identify(
     match (best_reading(readings, &arc_poses, row, others), &over_row) {
         // The arc's reading stands in for the row's where it names a rival, or leads by more.
         (Err(IdentifyError::OtherMarker(m)), _) => Err(IdentifyError::OtherMarker(m)),
+        // A sure row on one unit that the arc reads as another marker: neither stands.
+        (Ok(arc), Ok(row)) if !row.ambiguous && arc.marker != row.marker => Ok(Identified {
+            ambiguous: true,
+            margin: 0.0,
+            ..row.clone()
+        }),
         (Ok(arc), Ok(row)) if arc.margin > row.margin => Ok(arc),
         (Ok(arc), Err(_)) => Ok(arc),
         _ => over_row,

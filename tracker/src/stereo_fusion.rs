@@ -513,13 +513,20 @@ impl Tracker {
 }
 
 /// The lenses whose identity stands: each one that read the marker with the margin of
-/// [`IDENTITY_MARGIN`](super::distinctive::IDENTITY_MARGIN), or, where neither did alone, both
-/// when both read it as their best and their margins add up to it. The sum is the margin of
-/// the two lenses' correlations summed: any rival reading scored at most each lens's
-/// runner-up, so the marker leads every rival by at least the sum.
+/// [`IDENTITY_MARGIN`](super::distinctive::IDENTITY_MARGIN) on at least
+/// [`UNITS_TO_STAND_ALONE`](super::distinctive::UNITS_TO_STAND_ALONE) units, or on fewer where
+/// the other lens read the same marker too; or, where neither did alone, both when both read it as their best and their margins add up
+/// to it. The sum is the margin of the two lenses' correlations summed: any rival reading
+/// scored at most each lens's runner-up, so the marker leads every rival by at least the sum.
 fn confident_lenses(pair: &[Option<Identified>; 2]) -> Vec<usize> {
     let alone: Vec<usize> = (0..2)
-        .filter(|&l| pair[l].as_ref().is_some_and(|r| !r.ambiguous))
+        .filter(|&l| {
+            pair[l].as_ref().is_some_and(|r| {
+                !r.ambiguous
+                    && (r.units_seen >= super::distinctive::UNITS_TO_STAND_ALONE
+                        || pair[1 - l].is_some())
+            })
+        })
         .collect();
     if !alone.is_empty() {
         return alone;
@@ -542,10 +549,34 @@ mod tests {
             lens_t_wm: Pose::identity(),
             corners: Vec::new(),
             score: 1.0,
-            units_seen: 1,
+            units_seen: super::super::distinctive::UNITS_TO_STAND_ALONE,
             ambiguous,
             margin,
         }
+    }
+
+    #[test]
+    fn a_reading_on_one_unit_stands_only_beside_the_other_lenss_reading() {
+        let m = super::super::distinctive::IDENTITY_MARGIN;
+        let one_unit = Identified {
+            units_seen: 1,
+            ..reading(false, 2.0 * m)
+        };
+        assert!(confident_lenses(&[Some(one_unit.clone()), None]).is_empty());
+        assert!(confident_lenses(&[None, Some(one_unit.clone())]).is_empty());
+        assert_eq!(
+            confident_lenses(&[None, Some(reading(false, 2.0 * m))]),
+            [1]
+        );
+        // Beside the other lens's reading of the same marker, even a doubtful one, it stands.
+        assert_eq!(
+            confident_lenses(&[Some(one_unit.clone()), Some(reading(true, 0.1 * m))]),
+            [0]
+        );
+        assert_eq!(
+            confident_lenses(&[Some(one_unit.clone()), Some(one_unit)]),
+            [0, 1]
+        );
     }
 
     #[test]

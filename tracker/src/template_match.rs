@@ -396,8 +396,7 @@ fn match_with_edges(
     };
     // A match this good ends the frame's scan (the rest of it can only tie).
     const SURE: f64 = 0.92;
-    // (score, unit, parity, right, up) of each frame's best match.
-    type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
+    // Each frame's best match.
     let mut bests: Vec<Best> = Vec::with_capacity(4);
     // Frames 1 and 3 are frames 0 and 2 turned half a turn (both axes negated): the same
     // points, the grid read backwards (the cell offsets are symmetric and exact). Each even
@@ -431,15 +430,7 @@ fn match_with_edges(
                 let Some(samples) = samples else {
                     continue;
                 };
-                let prepared = Prepared::new(&samples);
-                for (k, pair) in scorers.0.iter().enumerate() {
-                    for (parity, t) in pair.iter().enumerate() {
-                        let score = t.ncc(&prepared);
-                        if best.is_none_or(|b| score > b.0) {
-                            best = Some((score, k, parity, right, up));
-                        }
-                    }
-                }
+                score_units(scorers, &samples, (right, up), &mut best);
                 if best.is_some_and(|b| b.0 >= SURE) {
                     break 'frame;
                 }
@@ -451,20 +442,49 @@ fn match_with_edges(
     bests.sort_by(|a, b| b.0.total_cmp(&a.0));
     bests
         .into_iter()
-        .filter_map(|(score, unit, parity, right, up)| {
-            let pixel = refine_corner(image, pixel, &right, &up)?;
-            Some(FirstMatch {
-                unit,
-                parity,
-                corner: MatchedCorner {
-                    pixel,
-                    right,
-                    up,
-                    score,
-                },
-            })
-        })
+        .filter_map(|best| refined(image, pixel, best))
         .collect()
+}
+
+/// (score, unit, parity, right, up) of a frame's best match.
+type Best = (f64, usize, usize, Vector2<f64>, Vector2<f64>);
+
+/// Score one sampling (taken along `axes`, right and up) against every unit's templates in
+/// both parities, keeping the best so far.
+fn score_units(
+    scorers: &UnitScorers,
+    samples: &[f32; N],
+    axes: (Vector2<f64>, Vector2<f64>),
+    best: &mut Option<Best>,
+) {
+    let prepared = Prepared::new(samples);
+    for (k, pair) in scorers.0.iter().enumerate() {
+        for (parity, t) in pair.iter().enumerate() {
+            let score = t.ncc(&prepared);
+            if best.is_none_or(|b| score > b.0) {
+                *best = Some((score, k, parity, axes.0, axes.1));
+            }
+        }
+    }
+}
+
+/// A frame's best match with its corner refined to the pixel (none where it cannot be).
+fn refined(
+    image: &GreyImage,
+    pixel: Vector2<f64>,
+    (score, unit, parity, right, up): Best,
+) -> Option<FirstMatch> {
+    let pixel = refine_corner(image, pixel, &right, &up)?;
+    Some(FirstMatch {
+        unit,
+        parity,
+        corner: MatchedCorner {
+            pixel,
+            right,
+            up,
+            score,
+        },
+    })
 }
 
 #[cfg(test)]

@@ -19,6 +19,18 @@ pub const CYCLED_AGREEMENT: f64 = 0.5;
 /// How much better (summed correlation) the chosen reading must be than the next one.
 pub const IDENTITY_MARGIN: f64 = 0.4;
 
+/// Distinctive units a lens's reading must have matched to stand without the other lens (or,
+/// within a lens, without the whole arc's reading of the same marker).
+///
+/// Why: one unit is one 8×8 sample of the identity. With the whole catalog deployed a single
+/// unit, sampled under the pose of a short or doubtful row, can correlate with another
+/// marker's unit better than with any rival by the margin: in a 2400-frame sweep (seed 11)
+/// frame 264 read marker 3180 as 3168 in the left lens from one unit while the right lens
+/// read 3180 from two, and frame 1062 read 995 as 883 from one unit of a two-corner row that
+/// the right lens did not see. A reading on two units or more, or the other lens's reading of
+/// the same marker, is a second sample.
+pub const UNITS_TO_STAND_ALONE: usize = 2;
+
 /// A corner row in one lens: corner `j` (relative index, angle `j β` from the first corner)
 /// seen at a pixel.
 #[derive(Clone, Debug, PartialEq)]

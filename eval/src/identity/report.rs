@@ -158,6 +158,10 @@ pub struct IdentityReport {
     pub position_mm: [f64; 3],
     /// Orientation error of the identified frames (deg): mean, p99, max.
     pub orientation_deg: [f64; 3],
+    /// The calibration of the tracker's deviations: of the identified frames, the share whose
+    /// true position error is within twice the reported position deviation, and the same of
+    /// the orientation (a deviation that tells the truth covers about 95 %).
+    pub within_two_sigma: [f64; 2],
     /// Mean read-out region per lens (px): the tracker searches these whole.
     pub region_px_per_lens: f64,
     /// Mean tracker time per frame (ms, wall clock) with the whole catalog deployed.
@@ -195,6 +199,25 @@ fn summary(v: &mut [f64]) -> [f64; 3] {
 fn mean(v: impl Iterator<Item = f64>) -> f64 {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+/// Of the identified frames with a reading, the share whose true position and orientation
+/// errors lie within twice the deviations reported (NaN without such frames).
+fn two_sigma_coverage(results: &[Outcome]) -> [f64; 2] {
+    // (true error, reported deviation) of position (mm) and orientation (deg).
+    let read: Vec<[(f64, f64); 2]> = results
+        .iter()
+        .filter_map(|o| {
+            let (mm, deg) = o.error?;
+            let std = o.reading?.std_mm_deg;
+            Some([(mm, std[0]), (deg, std[1])])
+        })
+        .collect();
+    let share = |k: usize| {
+        let within = read.iter().filter(|r| r[k].0 <= 2.0 * r[k].1).count();
+        within as f64 / read.len() as f64
+    };
+    [share(0), share(1)]
 }
 
 pub(super) fn report(
@@ -294,6 +317,7 @@ pub(super) fn report(
         .iter()
         .filter_map(|o| o.error.map(|e| e.1))
         .collect();
+    let within_two_sigma = two_sigma_coverage(results);
     let mut distinct: Vec<u32> = results.iter().map(|o| o.draw.id).collect();
     distinct.sort_unstable();
     distinct.dedup();
@@ -316,6 +340,7 @@ pub(super) fn report(
         misses,
         position_mm: summary(&mut pos),
         orientation_deg: summary(&mut rot),
+        within_two_sigma,
         region_px_per_lens: mean(results.iter().map(|o| o.pixels)),
         tracker_ms_whole_catalog: mean(results.iter().map(|o| o.ms)),
         tracker_ms_own_marker: mean(results.iter().filter_map(|o| o.own_ms.map(|t| t.0))),
@@ -397,13 +422,15 @@ pub fn markdown(r: &IdentityReport) -> String {
     });
     s.push('\n');
     s.push_str(&format!(
-        "\nIdentified frames: position error mean {:.3} / p99 {:.3} / max {:.3} mm, orientation {:.2} / {:.2} / {:.2}°.\nEach lens reads out a region round the marker (mean {:.0} px, the marker's projection and a margin), which the tracker searches whole. Tracker (wall clock, a first search): {:.1} ms per frame with all {} markers deployed; on the same frames {:.1} ms with all against {:.1} ms with only its own marker.\n",
+        "\nIdentified frames: position error mean {:.3} / p99 {:.3} / max {:.3} mm, orientation {:.2} / {:.2} / {:.2}°. Within twice the reported deviation: {:.1} % of the positions, {:.1} % of the orientations.\nEach lens reads out a region round the marker (mean {:.0} px, the marker's projection and a margin), which the tracker searches whole. Tracker (wall clock, a first search): {:.1} ms per frame with all {} markers deployed; on the same frames {:.1} ms with all against {:.1} ms with only its own marker.\n",
         r.position_mm[0],
         r.position_mm[1],
         r.position_mm[2],
         r.orientation_deg[0],
         r.orientation_deg[1],
         r.orientation_deg[2],
+        100.0 * r.within_two_sigma[0],
+        100.0 * r.within_two_sigma[1],
         r.region_px_per_lens,
         r.tracker_ms_whole_catalog,
         r.catalog_markers,

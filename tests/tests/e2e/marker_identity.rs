@@ -92,3 +92,26 @@ fn a_pose_polished_on_the_cycled_band_does_not_read_a_neighbouring_cycled_units_
         report.missed_by_reason
     );
 }
+
+/// Frames 264 and 1062 of a 2400-frame sweep of seed 11 (the whole catalog deployed), both
+/// clean and at default noise, once read as other markers: 3180 as 3168 (41 mm, 52°, roll 93°),
+/// where the left lens read 3168 on one distinctive unit of its row and the right lens read
+/// 3180 on two; and 995 as 883 (87 mm, 37°, roll 225°) from one unit of a two-corner row the
+/// right lens did not see. A reading on a single unit now stands only beside the other lens's
+/// reading of the same marker: frame 264 reads as 3180 from the right lens, frame 1062 is lost
+/// rather than wrong.
+#[test]
+fn a_reading_on_one_distinctive_unit_alone_does_not_name_another_marker() {
+    let run = |frames: &[usize]| {
+        ctwin_eval::identity::run_frames(frames, MarkerChoice::All, 11, 1, None, &|_| {}).unwrap()
+    };
+    let both = run(&[264, 1062]);
+    assert_eq!(both.total.in_view, 2);
+    assert_eq!(both.total.wrong, 0, "{:?}", both.wrong);
+    let first = run(&[264]);
+    assert_eq!(
+        first.total.identified, 1,
+        "missed: {:?}",
+        first.missed_by_reason
+    );
+}

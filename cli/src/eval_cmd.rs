@@ -50,7 +50,7 @@ pub struct IdentityArgs {
     /// Threads (default: this machine's cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Folder for identity.json and identity.md.
+    /// Folder for identity.json, identity.md and frames.csv (every frame's draw and outcome).
     #[arg(long, default_value = "runs/identity")]
     pub out: PathBuf,
     /// Run only these frames of the sweep (comma-separated indices, as the report lists
@@ -182,6 +182,7 @@ fn identity(args: IdentityArgs) -> anyhow::Result<ExitCode> {
         serde_json::to_string_pretty(&report)? + "\n",
     )?;
     std::fs::write(args.out.join("identity.md"), &table)?;
+    std::fs::write(args.out.join("frames.csv"), report.frames_csv())?;
     println!("wrote {}", args.out.display());
     Ok(if report.total.wrong == 0 {
         ExitCode::SUCCESS

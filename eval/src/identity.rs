@@ -30,8 +30,8 @@ mod visibility;
 
 use report::report;
 pub use report::{
-    BinRow, Counts, IdentityReport, MISSES_LISTED_PER_REASON, Miss, OUTLIER_DEG, OUTLIER_MM,
-    Outlier, WrongIdentity, markdown,
+    BinRow, Counts, FRAMES_CSV_HEADER, FrameRow, IdentityReport, MISSES_LISTED_PER_REASON, Miss,
+    OUTLIER_DEG, OUTLIER_MM, Outlier, WrongIdentity, markdown,
 };
 pub use visibility::{REGION_MARGIN_PX, VisibleCorners, marker_region, visible_corner_counts};
 /// Depth bin edges (mm).

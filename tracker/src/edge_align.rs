@@ -10,6 +10,7 @@
 //! saddle: the crossing of a blurred step stays where the step is.
 
 use super::facing::facing_cosine;
+use super::image_bias::{BiasScores, design_effect};
 use super::stereo_refine::{Observation, perturbed, std_of};
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::CameraModel;
@@ -119,6 +120,10 @@ struct Measured {
     /// ∂(offset of the prediction along the normal)/∂δ at the pose measured at.
     row: SMatrix<f64, 1, 6>,
     offset: f64,
+    /// The image normal the offset is measured along.
+    normal: Vector2<f64>,
+    /// The predicted crossing (px).
+    pixel: Vector2<f64>,
 }
 
 /// d(lens point)/dδ for δ = (ω, v) applied on the left of `ll_T_wm`: `R_lens_ll [−[P_ll]× | I]`.
@@ -209,6 +214,8 @@ fn measure(
                     lens: l,
                     row,
                     offset,
+                    normal: n,
+                    pixel: q,
                 },
             ));
         }
@@ -266,6 +273,10 @@ struct Round {
     rows: usize,
     /// Edges per lens.
     counts: [usize; 2],
+    /// The fit's response to each lens's shared error field.
+    bias: BiasScores,
+    /// How much neighbouring edges' correlated offsets inflate the noise's variance.
+    design_effect: f64,
 }
 
 /// Polish `start` (`ll_T_wm`) on the edges of `model` and the lenses' corner observations.
@@ -311,13 +322,15 @@ pub fn polish(
         cost,
         rows: m,
         counts,
+        bias,
+        design_effect,
     } = last?;
     if !pose.is_finite() {
         return None;
     }
     let dof = (m as f64 - 6.0).max(1.0);
-    let sigma2 = (cost / dof).max(0.05 * 0.05);
-    let cov = jtj.try_inverse()? * sigma2;
+    let sigma2 = (cost / dof).max(0.05 * 0.05) * design_effect;
+    let cov = bias.covariance(&jtj.try_inverse()?, sigma2);
     Some(Polished {
         ll_t_wm: pose,
         std: std_of(&pose, &cov),
@@ -340,7 +353,16 @@ fn normal_equations(
     let mut jtr = Vector6::zeros();
     let (mut cost, mut m) = (0.0, 0);
     let mut counts = [0usize; 2];
+    let pixels: [Vec<Vector2<f64>>; 2] = std::array::from_fn(|l| {
+        let edges = measured.iter().filter(|e| e.lens == l).map(|e| e.pixel);
+        edges
+            .chain(lenses[l].points.iter().map(|o| o.pixel.coords))
+            .collect()
+    });
+    let mut bias = BiasScores::new([&pixels[0], &pixels[1]]);
+    let mut offsets: [Vec<f64>; 2] = Default::default();
     for e in measured {
+        offsets[e.lens].push(e.offset);
         let j = e.row;
         // The prediction should move by `offset` along the normal.
         let r = -e.offset;
@@ -354,9 +376,11 @@ fn normal_equations(
         cost += w * r * r;
         m += 1;
         counts[e.lens] += 1;
+        // A shift s of the lens's image moves the crossing by n·s along the normal.
+        bias.add(e.lens, e.pixel, e.normal, &(w * j));
     }
     // The corner observations, at their measured pixels.
-    for lens in lenses {
+    for (l, lens) in lenses.iter().enumerate() {
         for o in lens.points {
             let ll_p = pose.transform_point(&o.wm_p);
             let lens_p = lens.lens_t_ll.transform_point(&ll_p);
@@ -367,6 +391,14 @@ fn normal_equations(
             jtr += j.transpose() * r;
             cost += r.norm_squared();
             m += 2;
+            for (axis, response) in [Vector2::x(), Vector2::y()].into_iter().enumerate() {
+                bias.add(
+                    l,
+                    o.pixel.coords,
+                    response,
+                    &j.fixed_rows::<1>(axis).into_owned(),
+                );
+            }
         }
     }
     Some((
@@ -375,6 +407,8 @@ fn normal_equations(
             cost,
             rows: m,
             counts,
+            bias,
+            design_effect: design_effect(&offsets.each_ref().map(Vec::as_slice)),
         },
         jtr,
     ))

@@ -33,10 +33,12 @@ pub mod error;
 mod estimate;
 pub mod facing;
 pub mod follow;
+mod image_bias;
 pub mod ippe;
 mod judge;
 mod memory;
 mod monocular;
+pub mod one_place;
 pub mod ray_search;
 pub mod registry;
 pub mod roi;
@@ -287,8 +289,11 @@ impl Tracker {
                     self.settle_searched(k, searched, images, &mut this_frame)
                 }
             };
-            self.remember(k, &estimate, this_frame[k]);
             out.push(estimate);
+        }
+        one_place::refuse_readings_in_one_place(&mut out);
+        for (k, estimate) in out.iter().enumerate() {
+            self.remember(k, estimate, this_frame[k]);
         }
         timings.fuse = fusing.elapsed().as_secs_f64();
         timings.total = started.elapsed().as_secs_f64();

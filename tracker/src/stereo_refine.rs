@@ -5,10 +5,11 @@
 //! second nalgebra (0.34) and needs its default features forced on for f64; six parameters
 //! and a few dozen residuals need forty lines.
 
+use super::image_bias::BiasScores;
 use ctwin_geometry::Pose;
 use ctwin_geometry::camera::CameraModel;
 use ctwin_geometry::pose::exp_so3;
-use nalgebra::{Matrix6, Point2, Point3, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix6, Point2, Point3, SMatrix, Vector2, Vector3, Vector6};
 
 /// One observation: a point of the marker in `{wm}` (m) seen at `pixel` by a lens.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,7 +41,8 @@ pub struct Refined {
     pub iterations: usize,
     /// Standard deviation of the position (m, the root of the covariance's translation trace)
     /// and of the orientation (rad), from `σ² (JᵀJ)⁻¹` with σ the residual RMS per coordinate
-    /// (at least 0.05 px): how well the points pin the pose down.
+    /// (at least 0.05 px), and each lens's shared error field
+    /// ([`image_bias`](super::image_bias)): how well the points pin the pose down.
     pub std: [f64; 2],
 }
 
@@ -299,6 +301,29 @@ fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], Refine
             columns[i][k] = (rp[i] - rm[i]) / (2.0 * h);
         }
     }
+    // Rows run lens by lens, x then y per point (at most two lenses: a stereo fit).
+    let pixels: Vec<Vec<Vector2<f64>>> = lenses
+        .iter()
+        .map(|l| l.points.iter().map(|o| o.pixel.coords).collect())
+        .collect();
+    let none: &[Vector2<f64>] = &[];
+    let lens_pixels = |l: usize| pixels.get(l).map_or(none, |p| p.as_slice());
+    let mut bias = BiasScores::new([lens_pixels(0), lens_pixels(1)]);
+    let mut i = 0;
+    for (l, lens) in lenses.iter().enumerate().take(2) {
+        for o in lens.points {
+            for axis in 0..2 {
+                let row = SMatrix::<f64, 1, 6>::from_row_slice(&columns[i]);
+                let response = if axis == 0 {
+                    Vector2::x()
+                } else {
+                    Vector2::y()
+                };
+                bias.add(l, o.pixel.coords, response, &row);
+                i += 1;
+            }
+        }
+    }
     for c in &columns {
         let row = SMatrix::<f64, 1, 6>::from_row_slice(c);
         jtj += row.transpose() * row;
@@ -308,7 +333,7 @@ fn pose_std(lenses: &[LensObservations], pose: &Pose) -> Result<[f64; 2], Refine
     let Some(inv) = jtj.try_inverse() else {
         return Ok([f64::INFINITY; 2]);
     };
-    Ok(std_of(pose, &(inv * sigma2)))
+    Ok(std_of(pose, &bias.covariance(&inv, sigma2)))
 }
 
 /// Standard deviations of position and orientation (root traces, m and rad) of a pose whose

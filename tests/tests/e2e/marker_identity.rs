@@ -115,3 +115,33 @@ fn a_reading_on_one_distinctive_unit_alone_does_not_name_another_marker() {
         first.missed_by_reason
     );
 }
+
+/// Frames 1030 and 1034 of the seed-1 sweep (95 and 114 mm, tilts 46° and 75°, default noise,
+/// no blur, no key): their poses are off by 0.11 and 0.13 mm, which the deviations that
+/// counted a thousand edges as independent put at five of them (0.021 and 0.026 mm). Counting
+/// each lens's shared error field and the neighbouring edges' correlation
+/// (`tracker::image_bias`), both errors lie within twice the reported deviation, in position
+/// and in orientation.
+#[test]
+fn the_reported_deviation_covers_the_error_that_independent_edges_under_reported() {
+    let report = sweep_frames(&[1030, 1034]);
+    let rows: Vec<_> = report
+        .per_frame
+        .iter()
+        .filter(|r| r.reading.is_some())
+        .collect();
+    assert_eq!(
+        rows.len(),
+        2,
+        "both identified: {:?}",
+        report.missed_by_reason
+    );
+    for row in rows {
+        let (error, std) = (row.error_mm_deg.unwrap(), row.reading.unwrap().std_mm_deg);
+        assert!(
+            error[0] <= 2.0 * std[0] && error[1] <= 2.0 * std[1],
+            "frame {}: error {error:?} (mm, deg), deviation {std:?}",
+            row.frame
+        );
+    }
+}

@@ -273,10 +273,6 @@ struct Round {
     rows: usize,
     /// Edges per lens.
     counts: [usize; 2],
-    /// The fit's response to each lens's shared error field.
-    bias: BiasScores,
-    /// How much neighbouring edges' correlated offsets inflate the noise's variance.
-    design_effect: f64,
 }
 
 /// Polish `start` (`ll_T_wm`) on the edges of `model` and the lenses' corner observations.
@@ -294,7 +290,8 @@ pub fn polish(
         all: f64::NAN,
         voting: f64::NAN,
     }; 2];
-    let mut last: Option<Round> = None;
+    // The last round, its edges and the pose they were measured at.
+    let mut last: Option<(Round, Vec<Measured>, Pose)> = None;
     for _ in 0..settings.iterations {
         let (measured, agreement) = measure(lenses, model, &pose, settings, &mask);
         last_agreement = agreement;
@@ -306,8 +303,8 @@ pub fn polish(
         if !step.iter().all(|v| v.is_finite()) {
             return None;
         }
+        last = Some((round, measured, pose));
         pose = perturbed(&pose, &step);
-        last = Some(round);
         // Once the marker moves by less than a micrometre and a hundredth of a degree the
         // edges are measured as well as they can be. (The step turns about the {ll} origin:
         // the marker's own motion is v + ω × t.)
@@ -317,18 +314,21 @@ pub fn polish(
             break;
         }
     }
-    let Round {
-        jtj,
-        cost,
-        rows: m,
-        counts,
-        bias,
-        design_effect,
-    } = last?;
+    let (
+        Round {
+            jtj,
+            cost,
+            rows: m,
+            counts,
+        },
+        measured,
+        measured_at,
+    ) = last?;
     if !pose.is_finite() {
         return None;
     }
     let dof = (m as f64 - 6.0).max(1.0);
+    let (bias, design_effect) = shared_error(lenses, &measured, &measured_at, settings)?;
     let sigma2 = (cost / dof).max(0.05 * 0.05) * design_effect;
     let cov = bias.covariance(&jtj.try_inverse()?, sigma2);
     Some(Polished {
@@ -353,16 +353,7 @@ fn normal_equations(
     let mut jtr = Vector6::zeros();
     let (mut cost, mut m) = (0.0, 0);
     let mut counts = [0usize; 2];
-    let pixels: [Vec<Vector2<f64>>; 2] = std::array::from_fn(|l| {
-        let edges = measured.iter().filter(|e| e.lens == l).map(|e| e.pixel);
-        edges
-            .chain(lenses[l].points.iter().map(|o| o.pixel.coords))
-            .collect()
-    });
-    let mut bias = BiasScores::new([&pixels[0], &pixels[1]]);
-    let mut offsets: [Vec<f64>; 2] = Default::default();
     for e in measured {
-        offsets[e.lens].push(e.offset);
         let j = e.row;
         // The prediction should move by `offset` along the normal.
         let r = -e.offset;
@@ -376,21 +367,72 @@ fn normal_equations(
         cost += w * r * r;
         m += 1;
         counts[e.lens] += 1;
-        // A shift s of the lens's image moves the crossing by n·s along the normal.
-        bias.add(e.lens, e.pixel, e.normal, &(w * j));
     }
     // The corner observations, at their measured pixels.
-    for (l, lens) in lenses.iter().enumerate() {
+    for lens in lenses {
         for o in lens.points {
-            let ll_p = pose.transform_point(&o.wm_p);
-            let lens_p = lens.lens_t_ll.transform_point(&ll_p);
-            let (q, jp) = lens.camera.project_with_jacobian(&lens_p).ok()?;
-            let r = Vector2::new(q.x - o.pixel.x, q.y - o.pixel.y);
-            let j = jp * point_jacobian(&lens.lens_t_ll, &ll_p);
+            let (r, j) = corner_row(lens, o, pose)?;
             jtj += j.transpose() * j;
             jtr += j.transpose() * r;
             cost += r.norm_squared();
             m += 2;
+        }
+    }
+    Some((
+        Round {
+            jtj,
+            cost,
+            rows: m,
+            counts,
+        },
+        jtr,
+    ))
+}
+
+/// A corner observation's residual (px) at `pose` and its Jacobian in `δ`; `None` when it
+/// leaves the lens's valid field.
+fn corner_row(
+    lens: &EdgeLens,
+    o: &Observation,
+    pose: &Pose,
+) -> Option<(Vector2<f64>, SMatrix<f64, 2, 6>)> {
+    let ll_p = pose.transform_point(&o.wm_p);
+    let lens_p = lens.lens_t_ll.transform_point(&ll_p);
+    let (q, jp) = lens.camera.project_with_jacobian(&lens_p).ok()?;
+    let r = Vector2::new(q.x - o.pixel.x, q.y - o.pixel.y);
+    Some((r, jp * point_jacobian(&lens.lens_t_ll, &ll_p)))
+}
+
+/// What many edges do not average down, of the round measured at `pose`: the fit's response
+/// to each lens's shared error field ([`BiasScores`]) and the neighbouring edges' correlation
+/// ([`design_effect`]). Once per polish, at its last round.
+fn shared_error(
+    lenses: &[EdgeLens; 2],
+    measured: &[Measured],
+    pose: &Pose,
+    settings: &PolishSettings,
+) -> Option<(BiasScores, f64)> {
+    let pixels: [Vec<Vector2<f64>>; 2] = std::array::from_fn(|l| {
+        let edges = measured.iter().filter(|e| e.lens == l).map(|e| e.pixel);
+        edges
+            .chain(lenses[l].points.iter().map(|o| o.pixel.coords))
+            .collect()
+    });
+    let mut bias = BiasScores::new([&pixels[0], &pixels[1]]);
+    let mut offsets: [Vec<f64>; 2] = Default::default();
+    for e in measured {
+        offsets[e.lens].push(e.offset);
+        let w = if e.offset.abs() <= settings.huber_px {
+            1.0
+        } else {
+            settings.huber_px / e.offset.abs()
+        };
+        // A shift s of the lens's image moves the crossing by n·s along the normal.
+        bias.add(e.lens, e.pixel, e.normal, &(w * e.row));
+    }
+    for (l, lens) in lenses.iter().enumerate() {
+        for o in lens.points {
+            let (_, j) = corner_row(lens, o, pose)?;
             for (axis, response) in [Vector2::x(), Vector2::y()].into_iter().enumerate() {
                 bias.add(
                     l,
@@ -401,17 +443,7 @@ fn normal_equations(
             }
         }
     }
-    Some((
-        Round {
-            jtj,
-            cost,
-            rows: m,
-            counts,
-            bias,
-            design_effect: design_effect(&offsets.each_ref().map(Vec::as_slice)),
-        },
-        jtr,
-    ))
+    Some((bias, design_effect(&offsets.each_ref().map(Vec::as_slice))))
 }
 
 #[cfg(test)]

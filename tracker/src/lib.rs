@@ -274,7 +274,11 @@ impl Tracker {
         timings.followed = settled.iter().filter(|s| s.is_some()).count();
         timings.follow = following.elapsed().as_secs_f64();
         let is_settled: Vec<bool> = settled.iter().map(|s| s.is_some()).collect();
-        let (readings, furthest) = self.search_lenses(images, hints, &is_settled, &mut timings);
+        let (mut readings, furthest) = self.search_lenses(images, hints, &is_settled, &mut timings);
+        one_place::refuse_conflicting_readings(
+            &mut readings,
+            [0, 1].map(|l| self.lens_t_ll(l).inverse()),
+        );
         let fusing = std::time::Instant::now();
         let mut out = Vec::with_capacity(n);
         for (k, pair) in readings.into_iter().enumerate() {

@@ -145,3 +145,16 @@ fn the_reported_deviation_covers_the_error_that_independent_edges_under_reported
         );
     }
 }
+
+/// Frame 1446 of the seed-2 sweep (marker 1000 at 75 mm, 43°, default noise, blur on, a key
+/// over 12 %): the left lens reads 888 from a two-corner row on two units while the right lens
+/// reads 1000 on six corners, in one place; 1000's fit fails and 888 used to be reported
+/// alone. Readings of different markers in one place refuse each other
+/// (`tracker::one_place`): no identity is reported rather than a wrong one.
+#[test]
+fn two_lenses_reading_different_markers_in_one_place_report_neither() {
+    let report =
+        ctwin_eval::identity::run_frames(&[1446], MarkerChoice::All, 2, 1, None, &|_| {}).unwrap();
+    assert_eq!(report.total.in_view, 1);
+    assert_eq!(report.total.wrong, 0, "{:?}", report.wrong);
+}

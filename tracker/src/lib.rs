@@ -33,7 +33,7 @@ pub mod error;
 mod estimate;
 pub mod facing;
 pub mod follow;
-mod image_bias;
+pub mod image_bias;
 pub mod ippe;
 mod judge;
 mod memory;

@@ -182,7 +182,10 @@ fn identity(args: IdentityArgs) -> anyhow::Result<ExitCode> {
         serde_json::to_string_pretty(&report)? + "\n",
     )?;
     std::fs::write(args.out.join("identity.md"), &table)?;
-    std::fs::write(args.out.join("frames.csv"), report.frames_csv())?;
+    std::fs::write(
+        args.out.join("frames.csv"),
+        id::frames_csv(&report.per_frame),
+    )?;
     println!("wrote {}", args.out.display());
     Ok(if report.total.wrong == 0 {
         ExitCode::SUCCESS

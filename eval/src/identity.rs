@@ -25,13 +25,15 @@ use ctwin_tracker::{LossReason, TrackStatus, Tracker, TrackerConfig};
 use nalgebra::Vector3;
 use serde::Serialize;
 
+mod frames_csv;
 mod report;
 mod visibility;
 
+pub use frames_csv::{FRAMES_CSV_HEADER, FrameRow, frames_csv};
 use report::report;
 pub use report::{
-    BinRow, Counts, FRAMES_CSV_HEADER, FrameRow, IdentityReport, MISSES_LISTED_PER_REASON, Miss,
-    OUTLIER_DEG, OUTLIER_MM, Outlier, WrongIdentity, markdown,
+    BinRow, Counts, IdentityReport, MISSES_LISTED_PER_REASON, Miss, OUTLIER_DEG, OUTLIER_MM,
+    Outlier, WrongIdentity, markdown,
 };
 pub use visibility::{REGION_MARGIN_PX, VisibleCorners, marker_region, visible_corner_counts};
 /// Depth bin edges (mm).

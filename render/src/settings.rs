@@ -118,10 +118,22 @@ pub struct RenderSettings {
     pub light: LightSettings,
     /// Texture resolution of the wrist markers (px/mm).
     pub marker_px_per_mm: f64,
+    /// Anisotropic filtering of the markers' labels: the most texels along a footprint's long
+    /// axis (1 = off, trilinear only; 2, 4, 8 or 16 where the adapter has it). Off by default:
+    /// on Mesa's lavapipe (22.3) the anisotropic filter put the tracker's orientation error at
+    /// 4–7 times that of trilinear filtering (fast cube 0.161° against 0.037°, the two-arm
+    /// cube 0.44–0.58° against 0.06–0.08°, the suture 0.33–0.36° against 0.09–0.12°) and cost
+    /// a third of a frame's drawing; the same images on every adapter keep CI and a GPU alike.
+    #[serde(default = "no_anisotropy")]
+    pub marker_anisotropy: u16,
+}
+
+fn no_anisotropy() -> u16 {
+    1
 }
 
 impl Default for RenderSettings {
-    /// 2×2 supersampling, default sensor and light, markers at 40 px/mm.
+    /// 2×2 supersampling, default sensor and light, markers at 40 px/mm, trilinear.
     fn default() -> Self {
         Self {
             supersampling: 2,
@@ -129,6 +141,7 @@ impl Default for RenderSettings {
             sensor: SensorSettings::default(),
             light: LightSettings::default(),
             marker_px_per_mm: 40.0,
+            marker_anisotropy: no_anisotropy(),
         }
     }
 }

@@ -9,6 +9,7 @@
 //! [render]
 //! supersampling = 2                   # 1 (no anti-aliasing) to 4
 //! msaa_samples = 1                    # 1 (off) or 4: multisampling, alone or with the above
+//! marker_anisotropy = 1               # 1 (off: trilinear), 2, 4, 8 or 16: the labels' filter
 //! sensor = "endoscope"                # or "ideal" (no noise, blur, vignetting; linear)
 //! [[instrument]]
 //! source = "kinematics"               # or "sim" (Cosserat rod under its weight and load)
@@ -80,6 +81,8 @@ pub(crate) struct RenderSpec {
     #[serde(default)]
     msaa_samples: Option<Spanned<u32>>,
     #[serde(default)]
+    marker_anisotropy: Option<Spanned<u16>>,
+    #[serde(default)]
     sensor: Option<Spanned<String>>,
 }
 
@@ -112,6 +115,16 @@ impl RenderSpec {
                 ));
             }
             settings.msaa_samples = *s.get_ref();
+        }
+        if let Some(s) = &r.marker_anisotropy {
+            if ![1, 2, 4, 8, 16].contains(s.get_ref()) {
+                return Err(fail(
+                    s.span(),
+                    "render.marker_anisotropy",
+                    format!("expected 1 (off), 2, 4, 8 or 16, got {}", s.get_ref()),
+                ));
+            }
+            settings.marker_anisotropy = *s.get_ref();
         }
         if let Some(s) = &r.sensor {
             settings.sensor = match s.get_ref().as_str() {

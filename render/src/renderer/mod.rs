@@ -4,6 +4,7 @@
 //! Split by job: [`setup`] builds the pipelines, targets and remap tables once, [`markers`]
 //! uploads the marker textures a scene needs, [`frame`] renders one stereo frame.
 
+mod culling;
 mod frame;
 mod markers;
 mod parts;
@@ -208,9 +209,16 @@ impl StereoRenderer {
     /// light's settings are uniforms; a blur of another reach re-makes each lens's targets
     /// (the intermediate image is sized for the reach) and whatever refers to them; another
     /// marker resolution uploads the markers again. Refused: settings out of range, and
-    /// another supersampling or MSAA (the pipelines are built for them; make a new renderer).
+    /// another supersampling, MSAA or marker anisotropy (the pipelines and the markers'
+    /// sampler are built for them; make a new renderer).
     pub fn set_settings(&mut self, settings: RenderSettings) -> Result<(), RenderError> {
         setup::check_settings(&settings)?;
+        if settings.marker_anisotropy != self.settings.marker_anisotropy {
+            return Err(RenderError::Unsupported(format!(
+                "marker anisotropy {} in place of {}: the sampler is made with the renderer; make a new one",
+                settings.marker_anisotropy, self.settings.marker_anisotropy
+            )));
+        }
         if settings.supersampling != self.settings.supersampling
             || settings.msaa_samples != self.settings.msaa_samples
         {

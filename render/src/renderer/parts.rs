@@ -111,14 +111,15 @@ impl PartTarget {
     }
 
     /// Write this frame's uniforms: the lens's, with the principal point moved to the box's
-    /// corner and the image the box's size (scene), and the box's origin (remap).
+    /// corner and the image the box's size (scene), and the box's origin (remap). The scene's
+    /// comes back.
     pub(super) fn write_uniforms(
         &self,
         gpu: &GpuContext,
         lens_view: &LensView,
         (view, remap): (ViewUniform, RemapUniform),
         source: (u32, u32, u32, u32),
-    ) {
+    ) -> ViewUniform {
         let (sx, sy, sw, sh) = source;
         let mut view = view;
         view.intrinsics[2] = (lens_view.cx - sx as f64) as f32;
@@ -131,6 +132,7 @@ impl PartTarget {
             .write_buffer(&self.view_uniform, 0, bytemuck::bytes_of(&view));
         gpu.queue
             .write_buffer(&self.remap_uniform, 0, bytemuck::bytes_of(&remap));
+        view
     }
 
     /// The scene and remap bind groups, made on first use.
@@ -168,16 +170,18 @@ impl PartTarget {
         self.groups.as_ref().expect("made above")
     }
 
-    /// The scene pass of this part: clear the box's target, draw the scene into it.
+    /// The scene pass of this part: clear the box's target, draw into it the mesh's index
+    /// `ranges` (those that reach it).
     pub(super) fn encode_scene(
         &self,
         encoder: &mut wgpu::CommandEncoder,
         pipeline: &wgpu::RenderPipeline,
-        mesh: (&wgpu::BufferSlice<'_>, &wgpu::BufferSlice<'_>, u32),
+        mesh: (&wgpu::BufferSlice<'_>, &wgpu::BufferSlice<'_>),
+        ranges: &[std::ops::Range<u32>],
         source: (u32, u32, u32, u32),
     ) {
         let (_, _, sw, sh) = source;
-        let (vertices, indices, index_count) = mesh;
+        let (vertices, indices) = mesh;
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("part scene"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -206,7 +210,9 @@ impl PartTarget {
         pass.set_pipeline(pipeline);
         pass.set_vertex_buffer(0, *vertices);
         pass.set_index_buffer(*indices, wgpu::IndexFormat::Uint32);
-        pass.draw_indexed(0..index_count, 0, 0..1);
+        for range in ranges {
+            pass.draw_indexed(range.clone(), 0, 0..1);
+        }
     }
 
     /// The remap bind group (after [`groups`](Self::groups)).

@@ -45,6 +45,9 @@ pub(super) struct RegionResources {
     /// The marker upload the bind groups were built with.
     markers_built: u64,
     grey_pipeline: wgpu::RenderPipeline,
+    /// Whether a part draws only the mesh's runs that reach it ([`culling`](super::culling));
+    /// off only to show, in a test, that the images are the same either way.
+    cull: bool,
 }
 
 /// `source` grown to start on even texels: fragments shade in 2×2 quads, whose texture
@@ -117,7 +120,8 @@ struct LensRegionDraw<'a> {
     /// Their bounding box: the lens's region.
     roi: &'a Roi,
     uniforms: (ViewUniform, RemapUniform),
-    mesh: (&'a wgpu::BufferSlice<'a>, &'a wgpu::BufferSlice<'a>, u32),
+    mesh: &'a super::reuse::MeshBuffers,
+    cull: bool,
     colour_pipeline: &'a wgpu::RenderPipeline,
     grey_pipeline: &'a wgpu::RenderPipeline,
 }
@@ -139,12 +143,21 @@ impl LensRegionDraw<'_> {
             r.parts.push(PartTarget::new(gpu));
         }
         let lut_view = t.lut.create_view(&Default::default());
+        let (vertices, indices, index_count) = self.mesh.slices();
+        let mut ranges = Vec::new();
         for (part, target) in self.parts.iter().zip(&mut r.parts) {
             let source = quad_aligned(v.source_box(part, grow));
             target.reserve(gpu, (source.2, source.3));
-            target.write_uniforms(gpu, v, self.uniforms, source);
+            let view = target.write_uniforms(gpu, v, self.uniforms, source);
+            if self.cull {
+                self.mesh.ranges_reaching(&view, &mut ranges);
+            } else {
+                ranges.clear();
+                ranges.push(0..index_count);
+            }
             target.groups(bindings, &lut_view);
-            target.encode_scene(encoder, self.colour_pipeline, self.mesh, source);
+            let slices = (&vertices, &indices);
+            target.encode_scene(encoder, self.colour_pipeline, slices, &ranges, source);
         }
         {
             let mut pass = remap_pass(encoder, "region remap", &r.output_view);
@@ -216,6 +229,7 @@ impl StereoRenderer {
                 lenses: [RegionLens::new(&self.gpu), RegionLens::new(&self.gpu)],
                 markers_built: u64::MAX,
                 grey_pipeline,
+                cull: true,
             });
         }
         let uploads = self.marker_uploads;
@@ -294,7 +308,6 @@ impl StereoRenderer {
         };
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let s = &self.settings.sensor;
-        let (vertices, indices, index_count) = self.mesh.slices();
         for (lens, roi) in regions.iter().enumerate() {
             let draw = LensRegionDraw {
                 lens: &self.lenses[lens],
@@ -302,7 +315,8 @@ impl StereoRenderer {
                 parts: parts[lens],
                 roi,
                 uniforms: uniforms[lens],
-                mesh: (&vertices, &indices, index_count),
+                mesh: &self.mesh,
+                cull: resources.cull,
                 colour_pipeline: &self.colour_pipeline,
                 grey_pipeline: &resources.grey_pipeline,
             };
@@ -326,5 +340,51 @@ impl StereoRenderer {
             left: unpad(&bytes[0], &regions[0]),
             right: unpad(&bytes[1], &regions[1]),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::example_scene;
+
+    /// The marker's part, one on the tissue beside it, one at the image's corner.
+    fn parts() -> Vec<Roi> {
+        let roi = |x, y, width, height| Roi {
+            x,
+            y,
+            width,
+            height,
+        };
+        vec![
+            roi(860, 460, 200, 200),
+            roi(300, 700, 120, 90),
+            roi(0, 0, 64, 48),
+        ]
+    }
+
+    #[test]
+    fn parts_drawing_only_the_runs_that_reach_them_draw_the_same_pixels() {
+        for supersampling in [1, 2] {
+            let settings = RenderSettings {
+                supersampling,
+                ..RenderSettings::default()
+            };
+            let mut r = StereoRenderer::new(StereoRig::default_endoscope(), settings).unwrap();
+            let scene = example_scene(3, true);
+            let parts = parts();
+            let mut draw = |cull: bool| {
+                r.region_resources().cull = cull;
+                r.render_region_parts(&scene, &Pose::identity(), [&parts, &parts[..2]], 5)
+                    .unwrap()
+            };
+            let culled = draw(true);
+            let whole = draw(false);
+            assert!(
+                culled.left.pixels.iter().any(|&p| p > 50),
+                "something drawn"
+            );
+            assert_eq!(culled, whole, "supersampling {supersampling}");
+        }
     }
 }

@@ -31,6 +31,8 @@ pub(super) struct MeshBuffers {
     written: (u64, u64),
     /// Its index count.
     index_count: u32,
+    /// Its runs' boxes, for a part to draw only what reaches it.
+    boxes: Vec<super::culling::ChunkBox>,
 }
 
 impl MeshBuffers {
@@ -48,6 +50,7 @@ impl MeshBuffers {
             indices: buffer("scene indices", wgpu::BufferUsages::INDEX),
             written: (0, 0),
             index_count: 0,
+            boxes: Vec::new(),
         }
     }
 
@@ -66,6 +69,13 @@ impl MeshBuffers {
         gpu.queue.write_buffer(&self.indices, 0, index_bytes);
         self.written = sizes;
         self.index_count = mesh.indices.len() as u32;
+        self.boxes =
+            super::culling::chunk_boxes(|i| mesh.vertices[i as usize].position, &mesh.indices);
+    }
+
+    /// The index ranges of the last mesh that reach the target of `view`, into `out`.
+    pub(super) fn ranges_reaching(&self, view: &ViewUniform, out: &mut Vec<std::ops::Range<u32>>) {
+        super::culling::visible_ranges(&self.boxes, self.index_count, view, out);
     }
 
     /// The last mesh written: its vertices, indices and index count.

@@ -31,7 +31,7 @@ impl StereoRenderer {
             "fs_main",
             OUTPUT_FORMAT,
         );
-        let samplers = Samplers::new(&gpu);
+        let samplers = Samplers::new(&gpu, settings.marker_anisotropy);
         let lenses = [
             lens_targets(&gpu, &rig.left, &settings)?,
             lens_targets(&gpu, &rig.right, &settings)?,
@@ -64,8 +64,15 @@ impl StereoRenderer {
     }
 }
 
-/// Supersampling 1–4 and MSAA 1 or 4 (the counts every Vulkan device supports).
+/// Supersampling 1–4, MSAA 1 or 4 (the counts every Vulkan device supports), anisotropy 1,
+/// 2, 4, 8 or 16 (the clamps wgpu takes).
 pub(super) fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
+    if ![1, 2, 4, 8, 16].contains(&settings.marker_anisotropy) {
+        return Err(RenderError::Unsupported(format!(
+            "marker anisotropy must be 1 (off), 2, 4, 8 or 16, got {}",
+            settings.marker_anisotropy
+        )));
+    }
     if !(1..=4).contains(&settings.supersampling) {
         return Err(RenderError::Unsupported(format!(
             "supersampling must be 1–4, got {}",
@@ -261,8 +268,8 @@ fn scene_pipeline(
     })
 }
 
-/// The samplers: bilinear (the remap's), the markers' (trilinear, anisotropic where the
-/// adapter has it) and the tissue's (plain bilinear: anisotropic filtering over a whole frame
+/// The samplers: bilinear (the remap's), the markers' (trilinear, anisotropic when the
+/// settings ask for it and the adapter has it) and the tissue's (plain bilinear: anisotropic filtering over a whole frame
 /// is what a software rasteriser pays most for).
 struct Samplers {
     linear: wgpu::Sampler,
@@ -271,7 +278,7 @@ struct Samplers {
 }
 
 impl Samplers {
-    fn new(gpu: &GpuContext) -> Self {
+    fn new(gpu: &GpuContext, marker_anisotropy: u16) -> Self {
         let device = &gpu.device;
         let anisotropic = gpu.adapter_downlevel_anisotropic;
         Self {
@@ -288,7 +295,7 @@ impl Samplers {
                 mag_filter: wgpu::FilterMode::Linear,
                 min_filter: wgpu::FilterMode::Linear,
                 mipmap_filter: wgpu::MipmapFilterMode::Linear,
-                anisotropy_clamp: if anisotropic { 8 } else { 1 },
+                anisotropy_clamp: if anisotropic { marker_anisotropy } else { 1 },
                 ..Default::default()
             }),
             tissue: device.create_sampler(&wgpu::SamplerDescriptor {

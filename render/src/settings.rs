@@ -119,21 +119,24 @@ pub struct RenderSettings {
     /// Texture resolution of the wrist markers (px/mm).
     pub marker_px_per_mm: f64,
     /// Anisotropic filtering of the markers' labels: the most texels along a footprint's long
-    /// axis (1 = off, trilinear only; 2, 4, 8 or 16 where the adapter has it). Off by default:
-    /// on Mesa's lavapipe (22.3) the anisotropic filter put the tracker's orientation error at
-    /// 4–7 times that of trilinear filtering (fast cube 0.161° against 0.037°, the two-arm
-    /// cube 0.44–0.58° against 0.06–0.08°, the suture 0.33–0.36° against 0.09–0.12°) and cost
-    /// a third of a frame's drawing; the same images on every adapter keep CI and a GPU alike.
-    #[serde(default = "no_anisotropy")]
+    /// axis (1 = off, trilinear only; 2, 4, 8 or 16), where the adapter has it (else 1).
+    /// 8 by default. Measured on Mesa's lavapipe (22.3), trilinear filtering put the tracker's
+    /// orientation error in closed loop at a quarter of the anisotropic filter's (fast cube
+    /// 0.037° against 0.161°, the two-arm cube 0.06 / 0.08° against 0.44 / 0.58°) and drew a
+    /// region frame a third faster, but it blurs a label seen obliquely: two of the tracker's
+    /// far and shallow regression frames then fail to read their identity, and the suture's
+    /// switch lowers the hand-off force 1.94× (against 2× with the default). See
+    /// `docs/renderer.md`.
+    #[serde(default = "default_anisotropy")]
     pub marker_anisotropy: u16,
 }
 
-fn no_anisotropy() -> u16 {
-    1
+fn default_anisotropy() -> u16 {
+    8
 }
 
 impl Default for RenderSettings {
-    /// 2×2 supersampling, default sensor and light, markers at 40 px/mm, trilinear.
+    /// 2×2 supersampling, default sensor and light, markers at 40 px/mm, 8× anisotropic.
     fn default() -> Self {
         Self {
             supersampling: 2,
@@ -141,7 +144,7 @@ impl Default for RenderSettings {
             sensor: SensorSettings::default(),
             light: LightSettings::default(),
             marker_px_per_mm: 40.0,
-            marker_anisotropy: no_anisotropy(),
+            marker_anisotropy: default_anisotropy(),
         }
     }
 }

@@ -9,7 +9,7 @@
 //! [render]
 //! supersampling = 2                   # 1 (no anti-aliasing) to 4
 //! msaa_samples = 1                    # 1 (off) or 4: multisampling, alone or with the above
-//! marker_anisotropy = 1               # 1 (off: trilinear), 2, 4, 8 or 16: the labels' filter
+//! marker_anisotropy = 8               # 1 (off: trilinear), 2, 4, 8 or 16: the labels' filter
 //! sensor = "endoscope"                # or "ideal" (no noise, blur, vignetting; linear)
 //! [[instrument]]
 //! source = "kinematics"               # or "sim" (Cosserat rod under its weight and load)

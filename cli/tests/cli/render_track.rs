@@ -78,6 +78,28 @@ fn render_writes_images_and_truth_for_the_example_scene() {
         stderr.contains("render.msaa_samples") && stderr.contains("bad.toml:13"),
         "{stderr}"
     );
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&scene).unwrap().replacen(
+            "supersampling = 2",
+            "supersampling = 2\nmarker_anisotropy = 3",
+            1,
+        ),
+    )
+    .unwrap();
+    let out = ctwin(&[
+        "render",
+        "--scene",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("render.marker_anisotropy") && stderr.contains("bad.toml:13"),
+        "{stderr}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -433,3 +433,26 @@ pub(super) fn remap_pipeline(
         cache: None,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn anisotropy_is_one_of_the_clamps_wgpu_takes() {
+        for (anisotropy, ok) in [
+            (0, false),
+            (1, true),
+            (3, false),
+            (8, true),
+            (16, true),
+            (32, false),
+        ] {
+            let settings = RenderSettings {
+                marker_anisotropy: anisotropy,
+                ..RenderSettings::default()
+            };
+            assert_eq!(check_settings(&settings).is_ok(), ok, "{anisotropy}");
+        }
+    }
+}

@@ -75,7 +75,7 @@
 //! [render]                       # as in scene files
 //! supersampling = 2              # 1 (no anti-aliasing) to 4 (2)
 //! msaa_samples = 1               # 1 (off) or 4 (1)
-//! marker_anisotropy = 1          # the labels' anisotropic filter: 1 (off), 2, 4, 8, 16 (1)
+//! marker_anisotropy = 8          # the labels' anisotropic filter: 1 (off), 2, 4, 8, 16 (8)
 //! sensor = "endoscope"           # "endoscope" (noise, blur) or "ideal"
 //! [[operation_transition]]      # optional, any number: the arm forced into open loop (the
 //! start_s = 10.0                 #   paper's dual-arm hand-over), closed loop again after

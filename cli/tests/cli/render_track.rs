@@ -33,72 +33,34 @@ fn render_writes_images_and_truth_for_the_example_scene() {
         .count();
     assert!(visible >= 8, "{visible}");
     // A bad scene names its line and field.
-    let bad = dir.join("bad.toml");
-    std::fs::write(
-        &bad,
-        std::fs::read_to_string(&scene).unwrap().replacen(
-            "supersampling = 2",
-            "supersampling = 9",
-            1,
-        ),
-    )
-    .unwrap();
-    let out = ctwin(&[
-        "render",
-        "--scene",
-        bad.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("render.supersampling") && stderr.contains("bad.toml:"),
-        "{stderr}"
+    let refused = |with: &str, field: &str, line: u32| {
+        let bad = dir.join("bad.toml");
+        let text = std::fs::read_to_string(&scene).unwrap();
+        std::fs::write(&bad, text.replacen("supersampling = 2", with, 1)).unwrap();
+        let out = ctwin(&[
+            "render",
+            "--scene",
+            bad.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{with}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(field) && stderr.contains(&format!("bad.toml:{line}:")),
+            "{stderr}"
+        );
+    };
+    refused("supersampling = 9", "render.supersampling", 12);
+    refused(
+        "supersampling = 2\nmsaa_samples = 2",
+        "render.msaa_samples",
+        13,
     );
-    std::fs::write(
-        &bad,
-        std::fs::read_to_string(&scene).unwrap().replacen(
-            "supersampling = 2",
-            "supersampling = 2\nmsaa_samples = 2",
-            1,
-        ),
-    )
-    .unwrap();
-    let out = ctwin(&[
-        "render",
-        "--scene",
-        bad.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("render.msaa_samples") && stderr.contains("bad.toml:13"),
-        "{stderr}"
-    );
-    std::fs::write(
-        &bad,
-        std::fs::read_to_string(&scene).unwrap().replacen(
-            "supersampling = 2",
-            "supersampling = 2\nmarker_anisotropy = 3",
-            1,
-        ),
-    )
-    .unwrap();
-    let out = ctwin(&[
-        "render",
-        "--scene",
-        bad.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("render.marker_anisotropy") && stderr.contains("bad.toml:13"),
-        "{stderr}"
+    refused(
+        "supersampling = 2\nmarker_anisotropy = 3",
+        "render.marker_anisotropy",
+        13,
     );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -131,6 +131,9 @@ pub struct RenderSettings {
     pub marker_anisotropy: u16,
 }
 
+/// The anisotropy clamps a renderer takes ([`RenderSettings::marker_anisotropy`]): wgpu's.
+pub const MARKER_ANISOTROPY_CLAMPS: [u16; 5] = [1, 2, 4, 8, 16];
+
 fn default_anisotropy() -> u16 {
     8
 }

@@ -39,6 +39,7 @@ use ctwin_geometry::Pose;
 use ctwin_geometry::camera::{StereoRig, load_rig};
 use ctwin_geometry::toml_location::{Fields, FileError, read_file};
 use ctwin_render::scene::instrument_from_kinematics;
+use ctwin_render::settings::MARKER_ANISOTROPY_CLAMPS;
 use ctwin_render::{
     Instrument, MarkerInstance, Occluder, RenderSettings, Scene, SensorSettings, Tissue,
 };
@@ -117,7 +118,7 @@ impl RenderSpec {
             settings.msaa_samples = *s.get_ref();
         }
         if let Some(s) = &r.marker_anisotropy {
-            if ![1, 2, 4, 8, 16].contains(s.get_ref()) {
+            if !MARKER_ANISOTROPY_CLAMPS.contains(s.get_ref()) {
                 return Err(fail(
                     s.span(),
                     "render.marker_anisotropy",

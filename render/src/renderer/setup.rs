@@ -67,7 +67,7 @@ impl StereoRenderer {
 /// Supersampling 1–4, MSAA 1 or 4 (the counts every Vulkan device supports), anisotropy 1,
 /// 2, 4, 8 or 16 (the clamps wgpu takes).
 pub(super) fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
-    if ![1, 2, 4, 8, 16].contains(&settings.marker_anisotropy) {
+    if !crate::settings::MARKER_ANISOTROPY_CLAMPS.contains(&settings.marker_anisotropy) {
         return Err(RenderError::Unsupported(format!(
             "marker anisotropy must be 1 (off), 2, 4, 8 or 16, got {}",
             settings.marker_anisotropy
